@@ -1,0 +1,70 @@
+"""Parsing of physical quantities given in YAML as SI numbers or strings with units (pint)."""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import pint
+
+from saddlectl.errors import ConfigError
+
+
+@functools.cache
+def unit_registry() -> pint.UnitRegistry:
+    """The one pint registry of saddlectl (cached)."""
+    return pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
+
+
+def to_si(value: object, dimension: str, si_unit: str, key: str | None = None) -> float:
+    """Convert a number (taken as SI) or a string with units to a float in ``si_unit``.
+
+    Parameters
+    ----------
+    value : float or str
+        ``1.5e-7`` (already SI) or ``"150 nm"``.
+    dimension : str
+        Pint dimensionality the value must have, e.g. ``"[length]"``.
+    si_unit : str
+        Unit of the returned number, e.g. ``"m"``.
+    key : str, optional
+        Key path put in front of error messages, e.g. ``"particle.radius"``.
+
+    Returns
+    -------
+    float
+        The value in ``si_unit``.
+
+    Raises
+    ------
+    ConfigError
+        If the value cannot be parsed, has the wrong dimension or is not finite.
+    """
+    prefix = f"{key}: " if key else ""
+    if isinstance(value, bool):
+        raise ConfigError(prefix + f"got {value!r}, expected a number in {si_unit} or a string "
+                          f"with units of {dimension}")
+    if isinstance(value, int | float):
+        number = float(value)
+    elif isinstance(value, str):
+        ureg = unit_registry()
+        try:
+            quantity = ureg.Quantity(value.strip())
+        except Exception as exc:  # pint raises many kinds of errors for bad strings
+            raise ConfigError(prefix + f"cannot parse {value!r} as a quantity ({exc.__class__.__name__}); "
+                              f"expected e.g. '1.0 {si_unit}'") from None
+        if not isinstance(quantity, pint.Quantity):
+            quantity = ureg.Quantity(float(quantity), "dimensionless")
+        if quantity.dimensionless and dimension != "[]":
+            raise ConfigError(prefix + f"{value!r} has no units, expected a quantity of dimension "
+                              f"{dimension} (e.g. '1.0 {si_unit}') or a plain number in {si_unit}")
+        if not quantity.check(dimension) and not (dimension == "[]" and quantity.dimensionless):
+            raise ConfigError(prefix + f"{value!r} has dimension {quantity.dimensionality}, "
+                              f"expected {dimension} (e.g. '1.0 {si_unit}')")
+        number = float(quantity.to(si_unit).magnitude)
+    else:
+        raise ConfigError(prefix + f"got {value!r} of type {type(value).__name__}, expected a number "
+                          f"in {si_unit} or a string with units of {dimension}")
+    if not math.isfinite(number):
+        raise ConfigError(prefix + f"got {value!r}, expected a finite value")
+    return number

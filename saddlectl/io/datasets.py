@@ -1,0 +1,43 @@
+"""Writing and reading results datasets (NetCDF via h5netcdf)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from saddlectl.errors import SaddlectlError
+
+
+def write_dataset(ds: xr.Dataset, path: str | Path) -> Path:
+    """Write ``ds`` to NetCDF atomically; every data variable and coordinate must have ``units``.
+
+    Boolean variables are stored as int8 with ``dtype_bool = 1`` and restored by :func:`read_dataset`.
+    """
+    path = Path(path)
+    missing = [name for name in list(ds.data_vars) + list(ds.coords) if "units" not in ds[name].attrs]
+    if missing:
+        raise SaddlectlError(f"dataset variables without a units attribute: {', '.join(missing)}")
+    out = ds.copy()
+    for name in list(out.data_vars) + list(out.coords):
+        if out[name].dtype == bool:
+            attrs = {**out[name].attrs, "dtype_bool": 1}
+            out[name] = out[name].astype(np.int8)
+            out[name].attrs.update(attrs)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    out.to_netcdf(tmp, engine="h5netcdf")
+    os.replace(tmp, path)
+    return path
+
+
+def read_dataset(path: str | Path) -> xr.Dataset:
+    """Read a dataset written by :func:`write_dataset` (booleans restored)."""
+    ds = xr.load_dataset(path, engine="h5netcdf")
+    for name in list(ds.data_vars) + list(ds.coords):
+        if ds[name].attrs.pop("dtype_bool", 0):
+            attrs = ds[name].attrs
+            ds[name] = ds[name].astype(bool)
+            ds[name].attrs.update(attrs)
+    return ds

@@ -1,0 +1,255 @@
+"""TrapModel: a validated setup with its physics, derived quantities and CasADi model."""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import constants as sc
+from scipy import optimize
+
+from saddlectl.config.loading import load_setup
+from saddlectl.config.schema import Setup
+from saddlectl.errors import ConfigError, SolverError
+from saddlectl.physics import gas, noise, particle
+from saddlectl.physics.field import BeamSpec, beam_spec
+from saddlectl.symbolic.casadi_model import ForceParameters, SymbolicModel
+from saddlectl.symbolic.closed_forms import omega_c_function
+
+DERIVED_UNITS = {
+    "waist_m": "m", "rayleigh_range_m": "m", "wavelength_m": "m", "power_W": "W",
+    "mass_kg": "kg", "density_kg_m3": "kg/m^3", "polarizability_re": "F m^2",
+    "polarizability_im": "F m^2", "extinction_cross_section_m2": "m^2",
+    "scattering_cross_section_m2": "m^2", "damping_rate_per_s": "1/s", "knudsen_number": "1",
+    "omega_x_rad_s": "rad/s", "omega_y_rad_s": "rad/s", "omega_z_rad_s": "rad/s",
+    "omega_c_rad_s": "rad/s", "omega_c_hz": "Hz", "omega_c_linearised_rad_s": "rad/s",
+    "z_eq_m": "m", "omega_z_eq_rad_s": "rad/s", "peak_separation_x_m": "m",
+    "peak_separation_y_m": "m", "thermal_velocity_m_s": "m/s", "thermal_force_psd_N2_s": "N^2 s",
+}
+
+
+class TrapModel:
+    """A physical setup with everything derived from it.
+
+    Parameters
+    ----------
+    setup : Setup
+        Validated setup (see :mod:`saddlectl.config.schema`).
+
+    Attributes
+    ----------
+    setup : Setup
+    beam : BeamSpec
+        Normalised LG superposition, waist and wavelength.
+    mass_kg, alpha, sigma_ext_m2, sigma_scat_m2, damping_rate_per_s : float
+        Particle mass [kg], polarisability [F m^2] (complex), extinction and scattering cross-sections
+        [m^2], gas damping rate gamma [1/s].
+    """
+
+    def __init__(self, setup: Setup):
+        self.setup = setup
+        p, laser = setup.particle, setup.laser
+        self.beam: BeamSpec = beam_spec(setup)
+        volume = particle.sphere_volume(p.radius)
+        self.mass_kg = p.mass if p.mass is not None else p.density * volume
+        self.density_kg_m3 = self.mass_kg / volume
+        self.alpha = particle.polarizability(
+            p.radius, complex(p.refractive_index, p.extinction_coefficient), laser.wavelength)
+        self.sigma_ext_m2 = particle.extinction_cross_section(self.alpha, laser.wavelength)
+        self.sigma_scat_m2 = particle.scattering_cross_section(self.alpha, laser.wavelength)
+        g = setup.gas
+        self.damping_rate_per_s = gas.damping_rate(g.species, g.pressure, g.temperature, p.radius,
+                                                   self.mass_kg)
+        self.knudsen_number = gas.mean_free_path(g.species, g.pressure, g.temperature) / p.radius
+
+    @property
+    def temperature_K(self) -> float:
+        """Gas temperature [K]."""
+        return self.setup.gas.temperature
+
+    @functools.cached_property
+    def key(self) -> str:
+        """Stable hash of the setup (used to cache compiled kernels)."""
+        return hashlib.sha256(self.setup.model_dump_json().encode()).hexdigest()[:16]
+
+    @functools.cached_property
+    def force_parameters(self) -> ForceParameters:
+        """The parameters of the equations of motion."""
+        return ForceParameters(re_alpha=self.alpha.real, sigma_ext=self.sigma_ext_m2,
+                               mass_kg=self.mass_kg, damping_rate_per_s=self.damping_rate_per_s,
+                               scattering=self.setup.forces.scattering)
+
+    @functools.cached_property
+    def symbolic(self) -> SymbolicModel:
+        """The CasADi model (built once per TrapModel)."""
+        return SymbolicModel(self.beam, self.force_parameters)
+
+    @property
+    def functions(self):
+        """All named CasADi functions of the model (see :class:`SymbolicModel`)."""
+        return self.symbolic.functions()
+
+    # ---------------------------------------------------------------- equilibrium and stiffness
+    @functools.cached_property
+    def z_eq_m(self) -> float:
+        """Axial equilibrium on the beam axis [m]: F_z(0, 0, z) = 0 with negative slope.
+
+        The stable root nearest the focus of the full optical force (gradient + scattering),
+        bracketed on a grid over [-3 z_R, 3 z_R] and refined with Brent's method.
+        """
+        zr = self.beam.rayleigh_range_m
+        fz = self._axial_force
+        if fz(0.0) == 0.0:
+            return 0.0
+        grid = np.linspace(0.0, 3 * zr, 601) * np.sign(fz(0.0))
+        values = np.array([fz(z) for z in grid])
+        crossing = np.nonzero(np.sign(values[:-1]) != np.sign(values[1:]))[0]
+        if crossing.size == 0:
+            raise SolverError(
+                "no stable axial equilibrium: the scattering force exceeds the axial gradient force "
+                f"everywhere within 3 z_R (w0 = {self.beam.waist_m:.3g} m); use a smaller waist "
+                "(larger NA), a smaller particle or disable forces.scattering")
+        i = crossing[0]
+        return float(optimize.brentq(fz, grid[i], grid[i + 1], xtol=1e-16, rtol=1e-14))
+
+    def _axial_force(self, z: float) -> float:
+        return float(self.symbolic.force([0.0, 0.0, z])[2])
+
+    @functools.cached_property
+    def equilibrium_state(self) -> np.ndarray:
+        """Rotating-frame (and lab-frame) equilibrium state [x, y, z, vx, vy, vz] (SI)."""
+        return np.array([0.0, 0.0, self.z_eq_m, 0.0, 0.0, 0.0])
+
+    def focal_stiffness(self) -> tuple[float, float, float]:
+        """(omega_x^2, omega_y^2, omega_z^2) [rad^2/s^2] of the gradient force at the focus.
+
+        From the Hessian of the intensity (CasADi, automatic differentiation) at the origin with the
+        saddle at theta = 0; omega_x^2 > 0 is anti-trapping along x' (paper's convention).
+        """
+        hessian = np.asarray(self.symbolic.intensity_hessian([0.0, 0.0, 0.0], 0.0))
+        scale = self.alpha.real / (2 * sc.c * sc.epsilon_0 * self.mass_kg)
+        if abs(hessian[0, 1]) > 1e-9 * abs(hessian[0, 0]):
+            raise ConfigError("beam.modes: the saddle's principal axes are not x, y at theta = 0")
+        return (scale * hessian[0, 0], -scale * hessian[1, 1], -scale * hessian[2, 2])
+
+    # ---------------------------------------------------------------- linear models
+    def rotating_frame_matrices(self, omega_rad_s: float, theta_rad: float = 0.0
+                                ) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) of the rotating-frame dynamics linearised at the equilibrium.
+
+        Parameters
+        ----------
+        omega_rad_s : float
+            Rotation rate Omega [rad/s].
+        theta_rad : float
+            Current saddle angle (irrelevant for an ideal rotating pattern).
+
+        Returns
+        -------
+        A : ndarray (6, 6)
+            State matrix [1/s, 1/s^2] for the state [x', y', z', vx', vy', vz'].
+        B : ndarray (6, 3)
+            Input matrix [1/kg] for an external force in rotating-frame components [N].
+        """
+        a, b = self.symbolic.rotating_jacobians(self.equilibrium_state, theta_rad, omega_rad_s)
+        return np.asarray(a), np.asarray(b)
+
+    def max_real_eigenvalue(self, omega_rad_s: float) -> float:
+        """Largest real part [1/s] of the eigenvalues of the rotating-frame state matrix."""
+        return float(np.max(np.linalg.eigvals(self.rotating_frame_matrices(omega_rad_s)[0]).real))
+
+    def omega_c_numerical(self, tolerance: float = 1e-12) -> float:
+        """Stability boundary [rad/s] of the full linearisation, by bisection on the eigenvalues.
+
+        Independent of the closed form: bisects Omega between 0 and a rate where the largest real
+        part of the eigenvalues of A(Omega) is negative.
+        """
+        hi = 10.0 * math.sqrt(abs(self.focal_stiffness()[1])) + 1.0
+        if self.max_real_eigenvalue(hi) >= 0:
+            raise SolverError(f"the linearisation is unstable even at Omega = {hi:.3g} rad/s")
+        lo = 0.0
+        if self.max_real_eigenvalue(lo) < 0:
+            return 0.0
+        while hi - lo > tolerance * hi:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if self.max_real_eigenvalue(mid) < 0 else (mid, hi)
+        return 0.5 * (lo + hi)
+
+    def omega_c_closed_form(self) -> float:
+        """Omega_c [rad/s] from the sympy-derived closed form with the focal stiffnesses and gamma."""
+        wx2, wy2, _ = self.focal_stiffness()
+        if wx2 <= 0:
+            return 0.0  # no anti-trapping direction: statically stable
+        return float(omega_c_function()(math.sqrt(wx2), math.sqrt(wy2), self.damping_rate_per_s))
+
+    def peak_positions(self) -> tuple[float, float]:
+        """Distances [m] of the bright peaks from the axis along x' and y' (focal plane, theta = 0).
+
+        Found numerically: the brightest local maximum off the axis on a grid out to 3 w0 (the
+        axis itself is a local maximum along y'), refined by bounded maximisation of the intensity.
+        """
+        w0 = self.beam.waist_m
+        result = []
+        for axis in (0, 1):
+            def minus_intensity(s, axis=axis):
+                r = [0.0, 0.0, 0.0]
+                r[axis] = s
+                return -float(self.symbolic.intensity(r, 0.0))
+
+            grid = np.linspace(0.0, 3 * w0, 601)
+            values = -np.array([minus_intensity(s) for s in grid])
+            peaks = np.nonzero((values[1:-1] > values[:-2]) & (values[1:-1] >= values[2:]))[0] + 1
+            if peaks.size == 0:
+                raise SolverError(f"no intensity peak off the axis along {'xy'[axis]}' within 3 w0")
+            best = peaks[np.argmax(values[peaks])]
+            lo, hi = grid[best - 1], grid[best + 1]
+            found = optimize.minimize_scalar(minus_intensity, bounds=(lo, hi), method="bounded",
+                                             options={"xatol": 1e-9 * w0})
+            result.append(float(found.x))
+        return result[0], result[1]
+
+    # ---------------------------------------------------------------- summary
+    def derived(self) -> dict[str, Any]:
+        """Derived quantities in SI units (the keys of ``saddlectl info --json``)."""
+        wx2, wy2, wz2 = self.focal_stiffness()
+        omega_c = self.omega_c_closed_form()
+        px, py = self.peak_positions()
+        a_eq = self.rotating_frame_matrices(0.0)[0]
+        return {
+            "name": self.setup.name,
+            "wavelength_m": self.beam.wavelength_m,
+            "power_W": self.beam.power_W,
+            "waist_m": self.beam.waist_m,
+            "rayleigh_range_m": self.beam.rayleigh_range_m,
+            "mass_kg": self.mass_kg,
+            "density_kg_m3": self.density_kg_m3,
+            "polarizability_re": self.alpha.real,
+            "polarizability_im": self.alpha.imag,
+            "extinction_cross_section_m2": self.sigma_ext_m2,
+            "scattering_cross_section_m2": self.sigma_scat_m2,
+            "damping_rate_per_s": self.damping_rate_per_s,
+            "knudsen_number": self.knudsen_number,
+            "omega_x_rad_s": math.sqrt(abs(wx2)),
+            "omega_y_rad_s": math.sqrt(abs(wy2)),
+            "omega_z_rad_s": math.sqrt(abs(wz2)),
+            "omega_c_rad_s": omega_c,
+            "omega_c_hz": omega_c / (2 * math.pi),
+            "omega_c_linearised_rad_s": self.omega_c_numerical(),
+            "z_eq_m": self.z_eq_m,
+            "omega_z_eq_rad_s": math.sqrt(max(-a_eq[5, 2], 0.0)),
+            "peak_separation_x_m": 2 * px,
+            "peak_separation_y_m": 2 * py,
+            "thermal_velocity_m_s": noise.thermal_velocity(self.mass_kg, self.temperature_K),
+            "thermal_force_psd_N2_s": noise.thermal_force_psd(
+                self.mass_kg, self.damping_rate_per_s, self.temperature_K),
+        }
+
+
+def load_model(path: str | Path, overrides: Mapping[str, Any] | None = None) -> TrapModel:
+    """Load a setup YAML file (with dotted-key overrides) and build its :class:`TrapModel`."""
+    return TrapModel(load_setup(path, overrides))

@@ -1,0 +1,47 @@
+"""Force-noise strengths: thermal (fluctuation–dissipation) and photon recoil."""
+
+from __future__ import annotations
+
+import math
+
+from scipy import constants as sc
+
+
+def thermal_force_psd(mass_kg: float, damping_rate_per_s: float, temperature_K: float) -> float:
+    """Two-sided white force-noise intensity S_F = 2 m gamma k_B T [N^2 s] of each axis.
+
+    Fluctuation–dissipation: <F_i(t) F_j(t')> = S_F delta_ij delta(t - t'), the paper's
+    Eq. (thermalCorrelation); the stationary velocity variance is then k_B T / m.
+    """
+    return 2.0 * mass_kg * damping_rate_per_s * sc.k * temperature_K
+
+
+def thermal_velocity(mass_kg: float, temperature_K: float) -> float:
+    """Thermal velocity spread sqrt(k_B T / m) [m/s] of one axis."""
+    return math.sqrt(sc.k * temperature_K / mass_kg)
+
+
+def recoil_axis_weights(polarization: str) -> tuple[float, float, float]:
+    """Share of (hbar k)^2 per scattered photon in the momentum variance along x, y, z.
+
+    A dipole oscillating along the polarisation axis p emits with the sin^2 pattern, for which
+    <n_p^2> = 1/5 and <n_q^2> = 2/5 for the two perpendicular axes; the absorbed photon adds a kick
+    of hbar k along the propagation axis z with Poisson statistics (variance (hbar k)^2 per photon).
+    Hence (1/5, 2/5, 2/5 + 1) for polarisation along x (Jain et al., PRL 116, 243601 (2016);
+    Seberson & Robicheaux, PRA 102, 033505 (2020)).
+    """
+    emission = {"x": (0.2, 0.4, 0.4), "y": (0.4, 0.2, 0.4)}[polarization]
+    return (emission[0], emission[1], emission[2] + 1.0)
+
+
+def recoil_force_psd(scattered_power_W: float, wavelength_m: float,
+                     polarization: str) -> tuple[float, float, float]:
+    """Two-sided white photon-recoil force-noise intensities [N^2 s] along lab x, y, z.
+
+    S_i = w_i (hbar k)^2 Gamma, with the photon scattering rate Gamma = P_scat / (hbar omega) and
+    the weights w_i of :func:`recoil_axis_weights`; the heating rate is dE_i/dt = S_i / (2 m).
+    """
+    k = 2.0 * math.pi / wavelength_m
+    photon_energy = sc.hbar * sc.c * k
+    rate = scattered_power_W / photon_energy
+    return tuple(w * (sc.hbar * k) ** 2 * rate for w in recoil_axis_weights(polarization))

@@ -1,0 +1,81 @@
+"""Study kind ``stability``: Omega_c and the eigenvalue real parts against Omega / Omega_c."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field
+
+from saddlectl.studies.registry import StudyKind, register
+
+
+class StabilityParams(BaseModel):
+    """Parameters of a ``stability`` study."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    omega_ratio_min: float = Field(default=0.0, ge=0, description="lowest Omega / Omega_c")
+    omega_ratio_max: float = Field(default=3.0, gt=0, description="highest Omega / Omega_c")
+    n_omega: int = Field(default=301, ge=2, le=100000, description="number of rotation rates")
+
+
+def compute(model, params: StabilityParams, ctx) -> xr.Dataset:
+    omega_c = model.omega_c_closed_form()
+    ratios = np.linspace(params.omega_ratio_min, params.omega_ratio_max, params.n_omega)
+    eig = np.empty((ratios.size, 6), dtype=complex)
+    for i, ratio in enumerate(ctx.progress(ratios, "eigenvalues")):
+        values = np.linalg.eigvals(model.rotating_frame_matrices(ratio * omega_c)[0])
+        eig[i] = values[np.lexsort((values.imag, -values.real))]
+    omega_lin = model.omega_c_numerical()
+    return xr.Dataset(
+        {
+            "eigenvalue_real": (("omega_ratio", "mode"), eig.real, {"units": "1/s"}),
+            "eigenvalue_imag": (("omega_ratio", "mode"), eig.imag, {"units": "rad/s"}),
+            "max_real_part": (("omega_ratio",), eig.real.max(axis=1), {"units": "1/s"}),
+            "stable": (("omega_ratio",), eig.real.max(axis=1) < 0, {"units": "1"}),
+        },
+        coords={"omega_ratio": ("omega_ratio", ratios, {"units": "1"}),
+                "omega_rad_s": ("omega_ratio", ratios * omega_c, {"units": "rad/s"}),
+                "mode": ("mode", np.arange(6), {"units": "1"})},
+        attrs={"omega_c_rad_s": omega_c, "omega_c_linearised_rad_s": omega_lin,
+               "damping_rate_per_s": model.damping_rate_per_s, "z_eq_m": model.z_eq_m},
+    )
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    stable = ds["stable"].values
+    ratios = ds["omega_ratio"].values
+    first = ratios[np.argmax(stable)] if stable.any() else None
+    return {
+        "omega_c_rad_s": ds.attrs["omega_c_rad_s"],
+        "omega_c_hz": ds.attrs["omega_c_rad_s"] / (2 * np.pi),
+        "omega_c_linearised_rad_s": ds.attrs["omega_c_linearised_rad_s"],
+        "omega_c_linearised_ratio": ds.attrs["omega_c_linearised_rad_s"] / ds.attrs["omega_c_rad_s"],
+        "first_stable_omega_ratio_on_grid": None if first is None else float(first),
+        "z_eq_m": ds.attrs["z_eq_m"],
+    }
+
+
+def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    for mode in ds["mode"].values:
+        ax.plot(ds["omega_ratio"], ds["eigenvalue_real"].sel(mode=mode), ".", ms=2, color="C0")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.axvline(1, color="C3", ls="--", label="closed-form Omega_c (focal plane)")
+    ax.axvline(ds.attrs["omega_c_linearised_rad_s"] / ds.attrs["omega_c_rad_s"], color="C2",
+               ls=":", label="boundary of the linearisation at z_eq")
+    ax.set_yscale("symlog", linthresh=max(ds.attrs["damping_rate_per_s"], 1.0))
+    ax.set_xlabel("Omega / Omega_c")
+    ax.set_ylabel("Re(lambda) [1/s]")
+    ax.legend(fontsize=8)
+    path = out / "eigenvalues_vs_omega.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+register(StudyKind("stability", "Omega_c and eigenvalue real parts against Omega / Omega_c",
+                   StabilityParams, compute, summarize, plot))

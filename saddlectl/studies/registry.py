@@ -1,0 +1,92 @@
+"""Registry of study kinds: each kind validates its parameters, computes a dataset, summarises and plots.
+
+A kind is pure below the runner: ``compute`` gets a :class:`~saddlectl.model.TrapModel`, validated
+parameters and a :class:`StudyContext`, and returns an :class:`xarray.Dataset`; ``summarize`` and
+``plot`` work from that dataset only. New kinds register themselves with :func:`register` and the
+runner never changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel
+from tqdm.auto import tqdm
+
+from saddlectl.errors import ConfigError
+
+
+@dataclass
+class StudyContext:
+    """What a study kind may use besides the model and its parameters.
+
+    Attributes
+    ----------
+    seed : int
+        Root seed of the study; spawn children with :meth:`seed_sequence`.
+    smoke : bool
+        True when the study runs in ``--smoke`` mode.
+    show_progress : bool
+        Draw progress bars (on stderr).
+    """
+
+    seed: int = 0
+    smoke: bool = False
+    show_progress: bool = True
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    def seed_sequence(self) -> np.random.SeedSequence:
+        """The study's root :class:`numpy.random.SeedSequence`."""
+        return np.random.SeedSequence(self.seed)
+
+    def progress(self, iterable: Iterable, desc: str, total: int | None = None):
+        """Wrap ``iterable`` in a progress bar (disabled when ``show_progress`` is False)."""
+        return tqdm(iterable, desc=desc, total=total, disable=not self.show_progress, leave=False)
+
+
+@dataclass(frozen=True)
+class StudyKind:
+    """One kind of study."""
+
+    name: str
+    description: str
+    params_model: type[BaseModel]
+    compute: Callable[[Any, Any, StudyContext], xr.Dataset]
+    summarize: Callable[[xr.Dataset], dict[str, Any]]
+    plot: Callable[[xr.Dataset, Path], list[Path]]
+
+
+_KINDS: dict[str, StudyKind] = {}
+
+
+def register(kind: StudyKind) -> StudyKind:
+    """Add a study kind to the registry (its name must be new)."""
+    if kind.name in _KINDS:
+        raise ValueError(f"study kind {kind.name!r} is already registered")
+    _KINDS[kind.name] = kind
+    return kind
+
+
+def get_kind(name: str) -> StudyKind:
+    """Look up a study kind; unknown names raise :class:`ConfigError` listing the known ones."""
+    _load_builtin_kinds()
+    try:
+        return _KINDS[name]
+    except KeyError:
+        raise ConfigError(f"kind: unknown study kind {name!r}, expected one of "
+                          f"{', '.join(sorted(_KINDS))}") from None
+
+
+def kinds() -> dict[str, StudyKind]:
+    """All registered study kinds."""
+    _load_builtin_kinds()
+    return dict(_KINDS)
+
+
+def _load_builtin_kinds() -> None:
+    from saddlectl.studies import kinds as _  # noqa: F401  (registers the built-in kinds)

@@ -1,0 +1,132 @@
+"""Study files: validation and running (the only place, with the CLI, that reads and writes files)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field
+
+from saddlectl.config.loading import apply_overrides, parse_yaml, read_yaml, validate
+from saddlectl.config.schema import Setup
+from saddlectl.errors import ConfigError
+from saddlectl.io.datasets import write_dataset
+from saddlectl.io.provenance import provenance
+from saddlectl.model import TrapModel
+from saddlectl.studies.registry import StudyContext, StudyKind, get_kind
+
+STUDY_KEYS = {"name", "kind", "description", "model", "set", "seed", "params", "smoke"}
+
+
+class Study(BaseModel):
+    """A study file: which setup, which kind, its parameters and the smoke-mode shrink."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", description="results go to DIR/<name>/")
+    kind: str
+    description: str = ""
+    model: str = Field(description="setup YAML, relative to the study file")
+    set: dict[str, Any] = Field(default_factory=dict, description="setup overrides (dotted keys)")
+    seed: int = Field(default=0, ge=0)
+    params: dict[str, Any] = Field(default_factory=dict)
+    smoke: dict[str, Any] = Field(default_factory=dict, description="params overrides for --smoke")
+
+
+@dataclass(frozen=True)
+class PreparedStudy:
+    """A validated study with its setup, kind and parameters, ready to run."""
+
+    study: Study
+    kind: StudyKind
+    params: BaseModel
+    setup: Setup
+    text: str
+    setup_text: str
+    smoke: bool
+
+
+def split_overrides(overrides: Mapping[str, Any] | None) -> tuple[dict, dict]:
+    """Split CLI ``--set`` items into study overrides (``params.*``, top-level study keys) and setup ones."""
+    study, setup = {}, {}
+    for key, value in (overrides or {}).items():
+        (study if key.split(".")[0] in STUDY_KEYS else setup)[key] = value
+    return study, setup
+
+
+def prepare(path: str | Path, overrides: Mapping[str, Any] | None = None,
+            smoke: bool = False) -> PreparedStudy:
+    """Read and validate a study file and its setup (no computation).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file, the key path, the bad value and what was expected.
+    """
+    path = Path(path)
+    text = path.read_text() if path.is_file() else None
+    if text is None:
+        raise ConfigError(f"{path}: study file not found")
+    study_over, setup_over = split_overrides(overrides)
+    raw = apply_overrides(parse_yaml(text, str(path)), study_over, source="--set")
+    try:
+        study = validate(Study, raw)
+        kind = get_kind(study.kind)
+        params_raw = {**study.params, **(study.smoke if smoke else {})}
+        params = validate(kind.params_model, params_raw, prefix="params.")
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    model_path = (path.parent / study.model).resolve()
+    setup_data = apply_overrides(read_yaml(model_path), {**study.set, **setup_over})
+    try:
+        setup = validate(Setup, setup_data)
+    except ConfigError as exc:
+        raise ConfigError(f"{model_path}: {exc}") from None
+    return PreparedStudy(study, kind, params, setup, text,
+                         yaml.safe_dump(setup_data, sort_keys=False), smoke)
+
+
+def run(prepared: PreparedStudy, out_dir: str | Path = "results",
+        show_progress: bool = True) -> Path:
+    """Compute a prepared study and write ``results.nc``, ``summary.json`` and figures.
+
+    Returns
+    -------
+    Path
+        The results folder ``out_dir/<study name>/``.
+    """
+    folder = Path(out_dir) / prepared.study.name
+    folder.mkdir(parents=True, exist_ok=True)
+    model = TrapModel(prepared.setup)
+    ctx = StudyContext(seed=prepared.study.seed, smoke=prepared.smoke, show_progress=show_progress,
+                       extras={"folder": folder})
+    ds = prepared.kind.compute(model, prepared.params, ctx)
+    ds.attrs.update(provenance(prepared.text, prepared.setup_text, prepared.study.seed,
+                               prepared.smoke, prepared.kind.name))
+    write_dataset(ds, folder / "results.nc")
+    summary = {"study": prepared.study.name, "kind": prepared.kind.name, "smoke": prepared.smoke,
+               **prepared.kind.summarize(ds)}
+    (folder / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+    prepared.kind.plot(ds, folder)
+    return folder
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.bool_ | bool):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value

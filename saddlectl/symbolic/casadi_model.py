@@ -1,0 +1,149 @@
+"""The CasADi model of the trap: intensity, optical force, lab- and rotating-frame dynamics.
+
+Everything here is generated from :func:`saddlectl.physics.field.superposition`, the one field
+expression: the gradient force by automatic differentiation of the intensity, the scattering force
+from the paraxial Poynting vector, the rotating-frame dynamics by transforming the lab-frame ones,
+and the linearisations by differentiating those.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy import constants as sc
+
+from saddlectl.physics.field import BeamSpec, superposition
+
+
+@dataclass(frozen=True)
+class ForceParameters:
+    """Particle and medium parameters entering the equations of motion.
+
+    Attributes
+    ----------
+    re_alpha : float
+        Re(alpha) [F m^2] (SI polarisability).
+    sigma_ext : float
+        Extinction cross-section [m^2].
+    mass_kg : float
+        Particle mass [kg].
+    damping_rate_per_s : float
+        Gas damping rate gamma [1/s].
+    scattering : bool
+        Include the scattering force.
+    """
+
+    re_alpha: float
+    sigma_ext: float
+    mass_kg: float
+    damping_rate_per_s: float
+    scattering: bool = True
+
+
+def rotation_z(theta) -> ca.SX:
+    """R_z(theta): maps rotating-frame components to lab components (r = R r')."""
+    c, s = ca.cos(theta), ca.sin(theta)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def _cross_z(omega, v) -> ca.SX:
+    """(Omega z_hat) x v."""
+    return ca.vertcat(-omega * v[1], omega * v[0], 0)
+
+
+class SymbolicModel:
+    """Named CasADi functions of one setup.
+
+    Functions (all SI; states are ``[x, y, z, vx, vy, vz]``):
+
+    ``intensity(r, theta) -> I`` [W/m^2]; ``poynting(r, theta) -> S`` [W/m^2] (paraxial, 3-vector);
+    ``optical_force(r, theta) -> F`` [N] (gradient + scattering); ``lab_dynamics(s, theta, f) -> ds/dt``
+    with lab-frame external force ``f`` [N]; ``rotating_dynamics(s', theta, Omega, f') -> ds'/dt`` in the
+    frame rotating with the saddle at constant ``Omega`` [rad/s], ``theta`` being the frame's current
+    angle (the dynamics do not depend on it for an ideal rotating pattern), ``f'`` the external
+    force in rotating components; ``rotating_jacobians(s', theta, Omega) -> (A, B)`` the Jacobians of
+    ``rotating_dynamics`` with respect to the state and the force.
+    """
+
+    def __init__(self, beam: BeamSpec, params: ForceParameters):
+        self.beam = beam
+        self.params = params
+        r = ca.SX.sym("r", 3)
+        theta = ca.SX.sym("theta")
+        re_u, im_u = superposition(beam, r[0], r[1], r[2], theta, ca)
+        intensity = beam.power_W * (re_u**2 + im_u**2)
+        grad_re = ca.gradient(re_u, r)
+        grad_im = ca.gradient(im_u, r)
+        # paraxial Poynting vector: S_perp = (P / k) Im(U* grad_perp U), S_z = I (leading order)
+        flow = beam.power_W / beam.wavenumber_per_m * (re_u * grad_im - im_u * grad_re)
+        poynting = ca.vertcat(flow[0], flow[1], intensity)
+        force = params.re_alpha / (2 * sc.c * sc.epsilon_0) * ca.gradient(intensity, r)
+        if params.scattering:
+            force = force + params.sigma_ext / sc.c * poynting
+        self.intensity = ca.Function("intensity", [r, theta], [intensity], ["r", "theta"], ["I"])
+        self.poynting = ca.Function("poynting", [r, theta], [poynting], ["r", "theta"], ["S"])
+        self.optical_force = ca.Function("optical_force", [r, theta], [force], ["r", "theta"], ["F"])
+
+        m, gamma = params.mass_kg, params.damping_rate_per_s
+        s = ca.SX.sym("s", 6)
+        f = ca.SX.sym("f", 3)
+        pos, vel = s[:3], s[3:]
+        acc = self.optical_force(pos, theta) / m - gamma * vel + f / m
+        self.lab_dynamics = ca.Function("lab_dynamics", [s, theta, f], [ca.vertcat(vel, acc)],
+                                        ["s", "theta", "f"], ["ds"])
+
+        # rotating frame: r = R r', v = R (v' + Omega x r'), a = R (a' + 2 Omega x v' + Omega x (Omega x r'))
+        sp = ca.SX.sym("sp", 6)
+        fp = ca.SX.sym("fp", 3)
+        omega = ca.SX.sym("Omega")
+        rot = rotation_z(theta)
+        pos_p, vel_p = sp[:3], sp[3:]
+        lab_state = ca.vertcat(rot @ pos_p, rot @ (vel_p + _cross_z(omega, pos_p)))
+        acc_lab = self.lab_dynamics(lab_state, theta, rot @ fp)[3:]
+        acc_p = (rot.T @ acc_lab - 2 * _cross_z(omega, vel_p)
+                 - _cross_z(omega, _cross_z(omega, pos_p)))
+        rhs_p = ca.vertcat(vel_p, acc_p)
+        self.rotating_dynamics = ca.Function(
+            "rotating_dynamics", [sp, theta, omega, fp], [rhs_p], ["s", "theta", "Omega", "f"],
+            ["ds"])
+        self.rotating_jacobians = ca.Function(
+            "rotating_jacobians", [sp, theta, omega],
+            [ca.substitute(ca.jacobian(rhs_p, sp), fp, ca.DM.zeros(3)),
+             ca.substitute(ca.jacobian(rhs_p, fp), fp, ca.DM.zeros(3))],
+            ["s", "theta", "Omega"], ["A", "B"])
+        self.lab_jacobians = ca.Function(
+            "lab_jacobians", [s, theta],
+            [ca.substitute(ca.jacobian(self.lab_dynamics(s, theta, f), s), f, ca.DM.zeros(3)),
+             ca.jacobian(self.lab_dynamics(s, theta, f), f)], ["s", "theta"], ["A", "B"])
+        self.intensity_hessian = ca.Function(
+            "intensity_hessian", [r, theta], [ca.hessian(intensity, r)[0]], ["r", "theta"], ["H"])
+
+    def functions(self) -> dict[str, ca.Function]:
+        """All named CasADi functions of the model."""
+        names = ("intensity", "poynting", "optical_force", "lab_dynamics", "rotating_dynamics",
+                 "rotating_jacobians", "lab_jacobians", "intensity_hessian")
+        return {name: getattr(self, name) for name in names}
+
+    def force(self, position_m, theta_rad: float = 0.0) -> np.ndarray:
+        """Optical force [N] at one position [m] (numpy convenience)."""
+        return np.asarray(self.optical_force(np.asarray(position_m, float), theta_rad)).ravel()
+
+
+def lab_measurement_matrix() -> np.ndarray:
+    """C (3 x 6): lab-frame position from the lab state [x, y, z, vx, vy, vz]."""
+    return np.hstack([np.eye(3), np.zeros((3, 3))])
+
+
+def frame_transform(theta_rad: float, omega_rad_s: float) -> np.ndarray:
+    """T(theta) (6 x 6) with x_lab = T x_rot: [[R, 0], [dR/dt, R]] for dtheta/dt = Omega."""
+    c, s = np.cos(theta_rad), np.sin(theta_rad)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    drot = omega_rad_s * np.array([[-s, -c, 0.0], [c, -s, 0.0], [0.0, 0.0, 0.0]])
+    return np.block([[rot, np.zeros((3, 3))], [drot, rot]])
+
+
+def rotating_measurement_matrix(theta_rad: float, omega_rad_s: float = 0.0) -> np.ndarray:
+    """C'(theta) = C T(theta) (3 x 6): lab-frame position from the rotating-frame state."""
+    return lab_measurement_matrix() @ frame_transform(theta_rad, omega_rad_s)

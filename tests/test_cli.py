@@ -1,0 +1,99 @@
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from saddlectl.cli import main
+from saddlectl.io.datasets import read_dataset
+from tests.conftest import MODELS, STUDIES
+
+INFO_KEYS = {"waist_m", "rayleigh_range_m", "mass_kg", "polarizability_re", "polarizability_im",
+             "extinction_cross_section_m2", "damping_rate_per_s", "omega_x_rad_s", "omega_y_rad_s",
+             "omega_z_rad_s", "omega_c_rad_s", "z_eq_m", "peak_separation_x_m",
+             "peak_separation_y_m", "thermal_velocity_m_s"}
+
+
+def run_cli(capsys, *args):
+    code = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_info_json_has_the_documented_keys(capsys, table1):
+    code, out, _ = run_cli(capsys, "info", MODELS / "paper_table1.yaml", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert INFO_KEYS <= set(data)
+    assert data["waist_m"] == pytest.approx(1550e-9 / (math.pi * 0.6), rel=1e-12)
+    assert data["omega_c_rad_s"] / (2 * math.pi) == pytest.approx(280e3, rel=0.01)
+    assert data == pytest.approx(table1.derived())
+
+
+def test_info_set_overrides(capsys):
+    code, out, _ = run_cli(capsys, "info", MODELS / "paper_table1.yaml", "--json",
+                           "--set", "laser.power=250 mW")
+    assert code == 0
+    assert json.loads(out)["power_W"] == pytest.approx(0.25)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["info", MODELS / "paper_table1.yaml", "--set", "laser.power=3 m"],
+     "laser.power: '3 m' has dimension [length], expected [power]"),
+    (["info", MODELS / "paper_table1.yaml", "--set", "particle.colour=red"],
+     "particle.colour: unknown key"),
+    (["info", MODELS / "missing.yaml"], "missing.yaml: cannot read file"),
+    (["validate", STUDIES / "quickstart.yaml", "--set", "params.n_omega=-4"],
+     "params.n_omega: got -4 (SI), expected a value >= 2"),
+    (["validate", STUDIES / "quickstart.yaml", "--set", "kind=nonsense"],
+     "kind: unknown study kind 'nonsense'"),
+    (["validate", STUDIES / "quickstart.yaml", "--set", "params.bogus=1"],
+     "params.bogus: unknown key; allowed keys here: n_omega"),
+])
+def test_bad_input_exits_2_with_one_line(capsys, args, message):
+    code, _, err = run_cli(capsys, *args)
+    assert code == 2
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_bad_yaml_file(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nparticle: {radius: [1, 2\n")
+    code, _, err = run_cli(capsys, "info", bad)
+    assert code == 2 and "invalid YAML" in err and err.count("\n") == 1
+
+
+def test_console_script_error_has_no_traceback():
+    proc = subprocess.run([sys.executable, "-m", "saddlectl.cli", "info",
+                           str(MODELS / "paper_table1.yaml"), "--set", "gas.pressure=1 kg"],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (
+        f"saddlectl: error: {MODELS / 'paper_table1.yaml'}: gas.pressure: '1 kg' has dimension "
+        "[mass], expected [pressure] (e.g. '1.0 Pa')")
+
+
+@pytest.mark.parametrize("study", sorted(STUDIES.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_study_runs_in_smoke_mode(study, tmp_path, capsys):
+    code, _, err = run_cli(capsys, "run", study, "--smoke", "--out", tmp_path, "--no-progress")
+    assert code == 0, err
+    folders = list(tmp_path.iterdir())
+    assert len(folders) == 1
+    folder = folders[0]
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["smoke"] is True
+    ds = read_dataset(folder / "results.nc")
+    for name in list(ds.data_vars) + list(ds.coords):
+        assert "units" in ds[name].attrs, name
+    assert ds.attrs["study_yaml"] == study.read_text()
+    assert ds.attrs["saddlectl_version"]
+    assert list(folder.glob("*.png"))
+
+
+def test_validate_accepts_every_study(capsys):
+    for study in STUDIES.glob("*.yaml"):
+        code, out, err = run_cli(capsys, "validate", study)
+        assert code == 0, err
+        assert out.startswith(f"{study}: ok")
