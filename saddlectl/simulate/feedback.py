@@ -1,0 +1,55 @@
+"""Feedback in the simulation loop: the controller protocol, measurement and a cold-damping example."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the simulator calls at every sample.
+
+    ``reset()`` before a run; ``step(t, y) -> force`` with ``t`` [s] the sample time and ``y``
+    (n_particles, 3) the measured lab-frame positions [m] (NaN rows for escaped particles),
+    returning lab-frame forces [N] of the same shape, applied (after the configured delay) and
+    held constant until the next sample (zero-order hold).
+    """
+
+    def reset(self) -> None: ...
+
+    def step(self, t: float, y: np.ndarray) -> np.ndarray: ...
+
+
+class ColdDamping:
+    """Velocity feedback F = -m gamma_fb v_est, v_est from the difference of successive samples.
+
+    Parameters
+    ----------
+    mass_kg : float
+        Particle mass [kg].
+    gains_per_s : sequence of 3 floats
+        Feedback damping rates gamma_fb per lab axis [1/s].
+    sample_rate_hz : float
+        Rate at which :meth:`step` is called [Hz].
+    setpoint_m : sequence of 3 floats
+        Position the differences are taken from (irrelevant for the velocity, kept for clarity).
+    """
+
+    def __init__(self, mass_kg: float, gains_per_s, sample_rate_hz: float):
+        self.mass_kg = float(mass_kg)
+        self.gains = np.asarray(gains_per_s, float)
+        self.sample_rate_hz = float(sample_rate_hz)
+        self._last: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._last = None
+
+    def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        y = np.nan_to_num(np.asarray(y, float))
+        if self._last is None:
+            self._last = y.copy()
+        velocity = (y - self._last) * self.sample_rate_hz
+        self._last = y.copy()
+        return -self.mass_kg * self.gains * velocity

@@ -1,0 +1,102 @@
+import numpy as np
+import pytest
+from scipy import constants as sc
+
+from saddlectl import load_model
+from saddlectl.errors import ConfigError
+from saddlectl.simulate.analysis import stationary_covariance
+from saddlectl.simulate.core import simulate, to_rotating_frame
+from saddlectl.simulate.feedback import ColdDamping
+from saddlectl.simulate.plant import force_noise_psd
+from tests.conftest import MODELS
+
+
+@pytest.fixture(scope="module")
+def gaussian():
+    return load_model(MODELS / "paper_table1.yaml", {
+        "beam.modes": [{"p": 0, "l": 0, "amplitude": 1.0}], "gas.pressure": "100 mbar",
+        "forces.scattering": False})  # equilibrium at the focus, where focal_stiffness applies
+
+
+def test_equipartition_in_a_harmonic_trap(gaussian):
+    # LG00 tweezer, linear plant: <x_i^2> = k_B T / (m omega_i^2). N = 400 particles; with 4 saved
+    # times the effective sample is at least N, so the relative standard error of each variance is
+    # at most sigma = sqrt(2/N) = 7.1 %; the test allows 3 sigma.
+    n = 400
+    ds = simulate(gaussian, omega=0.0, duration_s=40e-6, dt_s=4e-9, n_particles=n, seed=11,
+                  plant="linear", save_every=2500)
+    wx2, wy2, wz2 = gaussian.focal_stiffness()  # saddle convention: wx2 < 0 means trapping
+    omega2 = np.array([-wx2, wy2, wz2])
+    expected = sc.k * gaussian.temperature_K / (gaussian.mass_kg * omega2)
+    pos = ds["position"].values[1:] - gaussian.equilibrium_state[:3]
+    measured = np.mean(pos**2, axis=(0, 1))
+    sigma = np.sqrt(2 / n)
+    assert np.all(np.abs(measured / expected - 1) < 3 * sigma), measured / expected
+    kinetic = np.mean(ds["velocity"].values[1:] ** 2, axis=(0, 1))
+    assert np.all(np.abs(kinetic * gaussian.mass_kg / (sc.k * gaussian.temperature_K) - 1)
+                  < 3 * sigma)
+
+
+def test_linear_plant_stationary_covariance_matches_lyapunov(table1):
+    # Omega = 1.5 Omega_c, 10 mbar: rotating-frame stationary covariance from A P + P A' + Q = 0.
+    # 300 particles, 6 saved times in the last 50 us (>= 1/gamma apart at most partly correlated):
+    # sigma = sqrt(2/300) = 8.2 % per variance (conservative, N_eff = 300); allowed 3.5 sigma.
+    omega = 1.5 * table1.omega_c_closed_form()
+    n = 300
+    ds = simulate(table1, omega=omega, duration_s=200e-6, dt_s=4e-9, n_particles=n, seed=5,
+                  plant="linear", save_every=2500)
+    assert bool(ds["survived"].all())
+    a, b = table1.rotating_frame_matrices(omega)
+    q = b @ np.diag(force_noise_psd(table1) * np.ones(3)) @ b.T
+    p = stationary_covariance(a, q)
+    rot = to_rotating_frame(ds).sel(time=slice(150e-6, None))
+    pos = rot["position"].values - table1.equilibrium_state[:3]
+    measured = np.mean(pos**2, axis=(0, 1))
+    ratio = measured / np.diag(p)[:3]
+    assert np.all(np.abs(ratio - 1) < 3.5 * np.sqrt(2 / n)), ratio
+
+
+def test_same_seed_same_trajectories_and_different_seed_differs(table1):
+    kwargs = dict(omega=1.2 * table1.omega_c_closed_form(), duration_s=2e-6, dt_s=2e-9,
+                  n_particles=4, save_every=100)
+    a = simulate(table1, seed=3, **kwargs)
+    b = simulate(table1, seed=3, **kwargs)
+    c = simulate(table1, seed=4, **kwargs)
+    np.testing.assert_array_equal(a["position"].values, b["position"].values)
+    assert not np.allclose(a["position"].values, c["position"].values)
+
+
+def test_slow_rotation_ejects_and_flags_escape(table1):
+    # Omega = 0.5 Omega_c: the paper's regime (b), the particle is expelled
+    ds = simulate(table1, omega=0.5 * table1.omega_c_closed_form(), duration_s=300e-6, dt_s=5e-9,
+                  n_particles=8, seed=2, save_every=1000)
+    assert not bool(ds["survived"].any())
+    assert np.all(ds["escape_time"].values > 0)
+    last = ds["position"].isel(time=-1).values
+    assert np.isnan(last).all()
+
+
+def test_cold_damping_removes_energy(table1):
+    feedback = load_model(MODELS / "paper_feedback.yaml")
+    omega = 1.5 * feedback.omega_c_closed_form()
+    kwargs = dict(omega=omega, duration_s=100e-6, dt_s=2e-9, n_particles=40, seed=8,
+                  save_every=1000, plant="linear", measurement_noise=False)
+    free = simulate(feedback, **kwargs)
+    ctrl = ColdDamping(feedback.mass_kg, [2e5, 2e5, 2e5], sample_rate_hz=25e6)
+    cooled = simulate(feedback, controller=ctrl, sample_rate_hz=25e6, delay_samples=1, **kwargs)
+    energy_free = np.nanmean(free["velocity"].isel(time=-1).values ** 2)
+    energy_cooled = np.nanmean(cooled["velocity"].isel(time=-1).values ** 2)
+    assert energy_cooled < 0.2 * energy_free
+
+
+def test_bad_arguments():
+    model = load_model(MODELS / "paper_table1.yaml")
+    with pytest.raises(ConfigError, match="plant: got 'quadratic'"):
+        simulate(model, omega=1e6, duration_s=1e-6, dt_s=1e-9, n_particles=1, seed=0,
+                 plant="quadratic")
+    with pytest.raises(ConfigError, match=r"initial: expected shape \(2, 6\)"):
+        simulate(model, omega=1e6, duration_s=1e-6, dt_s=1e-9, n_particles=2, seed=0,
+                 initial=np.zeros((3, 6)))
+    with pytest.raises(ConfigError, match="sample_rate_hz"):
+        simulate(model, omega=1e6, duration_s=1e-6, dt_s=1e-9, n_particles=1, seed=0,
+                 controller=ColdDamping(1.0, [1, 1, 1], 1e6))
