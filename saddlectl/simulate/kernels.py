@@ -15,8 +15,8 @@ Integrator: Rößler's SRA schemes for additive noise (A. Rößler, SIAM J. Nume
 with dW, dZ independent N(0, h) (chi = I_(1,0) / h). SRA1 (2 stages) has strong order 1.5 and weak
 order 2; SRA3 (3 stages, deterministic part Kutta's third-order method) strong order 1.5; its
 weak order for additive noise is 3 in Rößler's analysis, but on the linear test problem of
-``tests/test_simulate_integrator.py`` the second moments converge at order 2 (with a ten times smaller
-constant than SRA1), which is what :attr:`Tableau.weak_order` records. Every stage is evaluated at its own time through theta(t_n + c0_i h).
+``tests/test_simulate_integrator.py`` the second moments converge at order 2 (with a ten times
+smaller constant than SRA1), which is what :attr:`Tableau.weak_order` records.
 
 ``run_chunk(..., noise)`` replays given standard normals instead, shape (n_steps, particles, 2, 3)
 holding (dW / sqrt h, sqrt 3 (2 chi / sqrt h - dW / sqrt h)) per axis, so that one Brownian path can

@@ -1,0 +1,763 @@
+"""Numba kernels generated from CasADi SX Functions.
+
+The optical forces of saddlectl are written once, as CasADi SX expressions. The stochastic
+simulator needs them as compiled scalar kernels it can call per particle from inside numba
+code (for instance in a ``numba.prange`` loop over particles). This module translates the
+algorithm of an SX :class:`casadi.Function` -- its list of scalar instructions -- into
+straight-line Python source, compiles it with :func:`numba.njit` and caches the result in
+memory and on disk.
+
+Calling convention of a generated kernel ``name(in_0, ..., in_{n-1}, out_0, ..., out_{m-1})``:
+
+* ``in_i`` is a 1-D float64 array holding input ``i`` densely, in column-major order (as
+  ``casadi.DM(value).full().ravel(order="F")``), of length ``func.numel_in(i)``;
+* ``out_j`` is a preallocated 1-D float64 array of length ``func.numel_out(j)``; the kernel
+  writes every entry of it, structurally zero entries included (as ``0.0``);
+* the kernel returns ``None``; outputs must not alias inputs; lengths are not checked.
+
+Arithmetic follows IEEE 754 like CasADi's own virtual machine (``error_model="numpy"``:
+``1.0 / 0.0`` gives ``inf`` rather than raising), and no fast-math reassociation is allowed,
+so the kernels reproduce ``func(...)`` to rounding.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.util
+import inspect
+import keyword
+import math
+import os
+import re
+import sys
+import tempfile
+import threading
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import casadi
+import numpy as np
+
+from saddlectl.errors import ConfigError, SolverError
+
+__all__ = [
+    "CODEGEN_VERSION",
+    "BatchEvaluator",
+    "kernel_cache_dir",
+    "numba_kernel",
+    "numba_source",
+    "vectorized",
+]
+
+#: Version of the code generator; part of the cache key of every generated kernel file.
+CODEGEN_VERSION = "saddlectl-numba-codegen-1"
+
+#: Options of :func:`numba.njit` for the generated per-evaluation kernels. ``inline`` is not
+#: among them: it defaults to numba's "never" (see the ``inline`` argument of
+#: :func:`numba_kernel`). Measured on the 363-instruction gradient of
+#: ``benchmarks/bench_codegen.py``: ``inline="always"`` made an RK4-like caller (4 kernel calls)
+#: compile in 8.6-11 s instead of 0.8-0.9 s, for a speed change within the noise (-10 % to
+#: +10 %; up to +20 % in a bare loop with loop-invariant inputs).
+KERNEL_JIT_OPTIONS: dict[str, Any] = {
+    "cache": True,
+    "fastmath": False,
+    "error_model": "numpy",
+    "nogil": True,
+}
+
+_LOCK = threading.RLock()
+
+_OP_NAMES: dict[int, str] = {
+    int(getattr(casadi, attr)): attr for attr in dir(casadi) if attr.startswith("OP_")
+}
+
+
+def _op(name: str) -> int:
+    return int(getattr(casadi, name))
+
+
+# Python expression of every supported scalar operation, by number of operands. The operands
+# are always plain local names (``w3``), so no parenthesisation is needed around them.
+_UNARY: dict[int, str] = {
+    _op("OP_ASSIGN"): "{0}",
+    _op("OP_NEG"): "-{0}",
+    _op("OP_EXP"): "math.exp({0})",
+    _op("OP_LOG"): "math.log({0})",
+    _op("OP_SQRT"): "math.sqrt({0})",
+    _op("OP_SQ"): "{0} * {0}",
+    _op("OP_TWICE"): "{0} + {0}",
+    _op("OP_SIN"): "math.sin({0})",
+    _op("OP_COS"): "math.cos({0})",
+    _op("OP_TAN"): "math.tan({0})",
+    _op("OP_ASIN"): "math.asin({0})",
+    _op("OP_ACOS"): "math.acos({0})",
+    _op("OP_ATAN"): "math.atan({0})",
+    _op("OP_NOT"): "({0} == 0.0) * 1.0",
+    _op("OP_FLOOR"): "np.floor({0})",
+    _op("OP_CEIL"): "np.ceil({0})",
+    _op("OP_FABS"): "math.fabs({0})",
+    _op("OP_SIGN"): "_sx_sign({0})",
+    _op("OP_ERF"): "math.erf({0})",
+    _op("OP_INV"): "1.0 / {0}",
+    _op("OP_SINH"): "math.sinh({0})",
+    _op("OP_COSH"): "math.cosh({0})",
+    _op("OP_TANH"): "math.tanh({0})",
+    _op("OP_ASINH"): "math.asinh({0})",
+    _op("OP_ACOSH"): "math.acosh({0})",
+    _op("OP_ATANH"): "math.atanh({0})",
+    _op("OP_LOG1P"): "math.log1p({0})",
+    _op("OP_EXPM1"): "math.expm1({0})",
+    _op("OP_ERFINV"): "_sx_erfinv({0})",
+}
+
+_BINARY: dict[int, str] = {
+    _op("OP_ADD"): "{0} + {1}",
+    _op("OP_SUB"): "{0} - {1}",
+    _op("OP_MUL"): "{0} * {1}",
+    _op("OP_DIV"): "{0} / {1}",
+    _op("OP_POW"): "math.pow({0}, {1})",
+    _op("OP_CONSTPOW"): "math.pow({0}, {1})",
+    _op("OP_LT"): "({0} < {1}) * 1.0",
+    _op("OP_LE"): "({0} <= {1}) * 1.0",
+    _op("OP_EQ"): "({0} == {1}) * 1.0",
+    _op("OP_NE"): "({0} != {1}) * 1.0",
+    # C truthiness: any nonzero value, nan included, is true. Non-short-circuit & and |.
+    _op("OP_AND"): "(({0} != 0.0) & ({1} != 0.0)) * 1.0",
+    _op("OP_OR"): "(({0} != 0.0) | ({1} != 0.0)) * 1.0",
+    _op("OP_FMOD"): "np.fmod({0}, {1})",
+    _op("OP_COPYSIGN"): "math.copysign({0}, {1})",
+    _op("OP_IF_ELSE_ZERO"): "_sx_if_else_zero({0}, {1})",
+    _op("OP_FMIN"): "_sx_fmin({0}, {1})",
+    _op("OP_FMAX"): "_sx_fmax({0}, {1})",
+    _op("OP_ATAN2"): "math.atan2({0}, {1})",
+    _op("OP_HYPOT"): "math.hypot({0}, {1})",
+    _op("OP_REMAINDER"): "_sx_remainder({0}, {1})",
+}
+
+# Helper functions for the operations that need a branch or several statements. They are
+# written here once: their source (``inspect.getsource``) is copied into :func:`numba_source`
+# output, so that it stays self-contained plain Python, and the compiled kernel modules use
+# the njit versions of this module instead (see ``_jit_helper``), compiled once per machine
+# (numba's on-disk cache) and shared by every kernel. A conditional expression in the kernel
+# body itself would split it into basic blocks, which numba compiles markedly more slowly.
+
+
+def _sx_sign(x):
+    """CasADi's sign: x < 0 ? -1 : x > 0 ? 1 : x (so sign(nan) is nan, sign(-0.0) is -0.0)."""
+    if x < 0.0:
+        return -1.0
+    if x > 0.0:
+        return 1.0
+    return x
+
+
+def _sx_if_else_zero(c, y):
+    """CasADi's if_else_zero: c == 0 ? 0 : y (nan counts as true)."""
+    if c == 0.0:
+        return 0.0
+    return y
+
+
+def _sx_fmin(x, y):
+    """C fmin: the smaller operand, a nan operand being ignored."""
+    if x != x or y < x:
+        return y
+    return x
+
+
+def _sx_fmax(x, y):
+    """C fmax: the larger operand, a nan operand being ignored."""
+    if x != x or y > x:
+        return y
+    return x
+
+
+def _sx_remainder(x, y):
+    """IEEE 754 remainder of x by y, as C ``remainder`` (the fdlibm algorithm)."""
+    if x != x or y != y or y == 0.0 or math.isinf(x):
+        return math.nan
+    p = math.fabs(y)
+    if math.isinf(p):
+        return x
+    if p <= 8.98846567431158e307:  # DBL_MAX / 2
+        x2 = np.fmod(x, p + p)
+    else:
+        x2 = x
+    a = math.fabs(x2)
+    if p < 4.450147717014403e-308:  # 2 * DBL_MIN
+        if a + a > p:
+            a -= p
+            if a + a >= p:
+                a -= p
+    else:
+        half = 0.5 * p
+        if a > half:
+            a -= p
+            if a >= half:
+                a -= p
+    return -a if math.copysign(1.0, x) < 0.0 else a
+
+
+def _sx_erfinv(x):
+    """Inverse error function, the same algorithm as CasADi's own (casadi/core/calculus.hpp).
+
+    As in CasADi, the branch x < -0.7 is not polished by Newton steps (about 1e-8 accurate).
+    """
+    if x >= 1.0:
+        return math.inf if x == 1.0 else math.nan
+    if x <= -1.0:
+        return -math.inf if x == -1.0 else math.nan
+    if x < -0.7:
+        z = math.sqrt(-math.log((1.0 + x) / 2.0))
+        return -(((1.641345311 * z + 3.429567803) * z - 1.624906493) * z - 1.970840454) / (
+            (1.637067800 * z + 3.543889200) * z + 1.0
+        )
+    if x < 0.7:
+        z = x * x
+        y = (
+            x
+            * (((-0.140543331 * z + 0.914624893) * z - 1.645349621) * z + 0.886226899)
+            / ((((-0.329097515 * z + 0.012229801) * z + 1.442710462) * z - 2.118377725) * z + 1.0)
+        )
+    else:
+        z = math.sqrt(-math.log((1.0 - x) / 2.0))
+        y = (((1.641345311 * z + 3.429567803) * z - 1.624906493) * z - 1.970840454) / (
+            (1.637067800 * z + 3.543889200) * z + 1.0
+        )
+    y = y - (math.erf(y) - x) / (2.0 / math.sqrt(math.pi) * math.exp(-y * y))
+    y = y - (math.erf(y) - x) / (2.0 / math.sqrt(math.pi) * math.exp(-y * y))
+    return y
+
+
+_HELPER_FUNCS = (_sx_sign, _sx_if_else_zero, _sx_fmin, _sx_fmax, _sx_remainder, _sx_erfinv)
+_HELPERS: dict[str, str] = {f.__name__: inspect.getsource(f) for f in _HELPER_FUNCS}
+_HELPER_JIT: dict[str, Any] = {}
+
+
+def _jit_helper(name: str) -> Any:
+    """The shared njit version of helper ``name`` (imported by the generated kernel modules)."""
+    with _LOCK:
+        jitted = _HELPER_JIT.get(name)
+        if jitted is None:
+            import numba
+
+            jitted = numba.njit(**KERNEL_JIT_OPTIONS)(globals()[name])
+            _HELPER_JIT[name] = jitted
+        return jitted
+
+
+_RESERVED_NAME = re.compile(
+    r"^(in_\d+|out_\d+|w\d+|math|np|_numba|_n|_row|_sx_\w*|_jit_helper|KERNEL|BATCH|SERIAL|FUNCTION)$"
+)
+
+_MAX_ZERO_STORES = 16  # above this many structural zeros in an output, fill it with a slice
+
+_CONST_OP = _op("OP_CONST")
+_INPUT_OP = _op("OP_INPUT")
+_OUTPUT_OP = _op("OP_OUTPUT")
+_PARAMETER_OP = _op("OP_PARAMETER")
+_CALL_OP = _op("OP_CALL")
+
+
+def _op_name(op: int) -> str:
+    return _OP_NAMES.get(op, f"operation #{op}")
+
+
+def _float_literal(value: float) -> str:
+    """Python literal of a float that round-trips exactly (``repr``), inf and nan included."""
+    value = float(value)
+    if math.isnan(value):
+        return "math.nan"
+    if math.isinf(value):
+        return "math.inf" if value > 0 else "-math.inf"
+    return repr(value)
+
+
+def _as_sx_function(func: casadi.Function) -> casadi.Function:
+    """Return ``func`` itself if it is an SX Function, else its SX expansion."""
+    if not isinstance(func, casadi.Function):
+        raise SolverError(f"expected a casadi.Function, got {type(func).__name__}")
+    if func.is_a("SXFunction"):
+        sx = func
+    else:
+        try:
+            sx = func.expand()
+        except RuntimeError as err:
+            raise SolverError(
+                f"CasADi Function {func.name()!r} is a {func.class_name()} that cannot be "
+                f"expanded to an SX Function (numba code generation needs scalar instructions): "
+                f"{str(err).strip().splitlines()[-1]}"
+            ) from err
+        if not sx.is_a("SXFunction"):
+            raise SolverError(
+                f"expanding CasADi Function {func.name()!r} ({func.class_name()}) gave a "
+                f"{sx.class_name()}, not an SX Function"
+            )
+    if sx.has_free():
+        free = ", ".join(str(v) for v in sx.free_sx())
+        raise SolverError(f"CasADi Function {func.name()!r} has free variables ({free}); make them inputs")
+    return sx
+
+
+def _default_name(func: casadi.Function) -> str:
+    name = re.sub(r"\W", "_", func.name())
+    if not name or name[0].isdigit() or keyword.iskeyword(name) or _RESERVED_NAME.match(name):
+        name = "k_" + name
+    return name
+
+
+def _check_name(name: str) -> str:
+    if (
+        not isinstance(name, str)
+        or not name.isidentifier()
+        or keyword.iskeyword(name)
+        or _RESERVED_NAME.match(name)
+    ):
+        raise ConfigError(
+            f"kernel name {name!r} is not usable: expected a Python identifier that is not a "
+            f"keyword nor one of the generated names (in_<i>, out_<j>, w<k>, math, np, _sx_*)"
+        )
+    return name
+
+
+def numba_source(func: casadi.Function, name: str | None = None) -> str:
+    """Translate the algorithm of a CasADi SX Function into numba-compatible Python source.
+
+    Parameters
+    ----------
+    func : casadi.Function
+        The function to translate. An SX Function is used as is; any other Function (an MX
+        Function, typically) is expanded with ``func.expand()`` first.
+    name : str, optional
+        Name of the generated Python function; defaults to ``func.name()`` made an identifier.
+
+    Returns
+    -------
+    str
+        Source of a module that imports ``math`` and ``numpy as np``, defines the helper
+        functions some operations need (``_sx_erfinv``, ``_sx_remainder``) and the function
+        ``name(in_0, ..., in_{n-1}, out_0, ..., out_{m-1})``. That function reads input ``i``
+        from the 1-D float64 array ``in_i`` (the input's dense column-major flattening, of
+        length ``func.numel_in(i)``) and writes output ``j`` densely, column-major, into the
+        preallocated 1-D float64 array ``out_j`` (``0.0`` where the output is structurally
+        zero). Its body is straight-line scalar code on local variables ``w0``, ``w1``, ...,
+        one statement per CasADi instruction (the ``w`` numbers are CasADi's work-vector
+        slots, reused as CasADi reuses them). The source is plain Python; it is meant to be
+        compiled with :func:`numba.njit`, helpers included (see :func:`numba_kernel`).
+
+    Raises
+    ------
+    SolverError
+        If ``func`` cannot be expanded to SX, has free variables, or contains an operation
+        with no scalar translation (an embedded call, ``printme``, ...); the message names
+        the operation.
+    ConfigError
+        If ``name`` is not a usable identifier.
+
+    Notes
+    -----
+    Constants are printed with ``repr(float)`` and so round-trip exactly. Operations follow
+    CasADi's scalar semantics (``casadi/core/calculus.hpp``): comparisons and logical
+    operations give ``1.0``/``0.0`` with C truthiness (nan is true), ``sign(nan)`` is nan,
+    ``fmin``/``fmax`` ignore a nan operand, ``erfinv`` uses CasADi's own approximation.
+    """
+    sx = _as_sx_function(func)
+    name = _check_name(_default_name(sx) if name is None else name)
+    n_in, n_out = sx.n_in(), sx.n_out()
+    in_dense = [np.asarray(sx.sparsity_in(i).find(), dtype=np.int64) for i in range(n_in)]
+    out_dense = [np.asarray(sx.sparsity_out(j).find(), dtype=np.int64) for j in range(n_out)]
+
+    body: list[str] = []
+    helpers: set[str] = set()
+    written: list[set[int]] = [set() for _ in range(n_out)]
+    for k in range(sx.n_instructions()):
+        op = int(sx.instruction_id(k))
+        # For OP_INPUT, instruction_input is [input index, nonzero] and instruction_output
+        # [work slot]; for OP_OUTPUT, instruction_input is [work slot] and instruction_output
+        # [output index, nonzero]; otherwise both list work slots.
+        args = [int(a) for a in sx.instruction_input(k)]
+        res = [int(r) for r in sx.instruction_output(k)]
+        if op == _INPUT_OP:
+            i, nz = args
+            body.append(f"w{res[0]} = in_{i}[{int(in_dense[i][nz])}]")
+        elif op == _OUTPUT_OP:
+            j, nz = res
+            pos = int(out_dense[j][nz])
+            written[j].add(pos)
+            body.append(f"out_{j}[{pos}] = w{args[0]}")
+        elif op == _CONST_OP:
+            body.append(f"w{res[0]} = {_float_literal(sx.instruction_constant(k))}")
+        elif op in _UNARY and len(args) == 1:
+            expr = _UNARY[op].format(f"w{args[0]}")
+            helpers.update(h for h in _HELPERS if h in expr)
+            body.append(f"w{res[0]} = {expr}")
+        elif op in _BINARY and len(args) == 2:
+            expr = _BINARY[op].format(f"w{args[0]}", f"w{args[1]}")
+            helpers.update(h for h in _HELPERS if h in expr)
+            body.append(f"w{res[0]} = {expr}")
+        elif op == _PARAMETER_OP:
+            raise SolverError(
+                f"CasADi Function {func.name()!r}: instruction {k} is OP_PARAMETER (a free "
+                f"variable); make it an input"
+            )
+        elif op == _CALL_OP:
+            raise SolverError(
+                f"CasADi Function {func.name()!r}: instruction {k} is OP_CALL (an embedded "
+                f"Function call), which numba code generation does not support; build the "
+                f"expression without 'never_inline' so that the call is inlined into the SX graph"
+            )
+        else:
+            raise SolverError(
+                f"CasADi Function {func.name()!r}: instruction {k} is {_op_name(op)} with "
+                f"{len(args)} operand(s), which numba code generation does not support"
+            )
+    # Structural zeros: one store each if they are few, else a slice fill before the body
+    # (outputs do not alias inputs), so that compile time does not grow with numel.
+    prologue: list[str] = []
+    for j in range(n_out):
+        zeros = [pos for pos in range(sx.numel_out(j)) if pos not in written[j]]
+        if len(zeros) > _MAX_ZERO_STORES:
+            prologue.append(f"out_{j}[:] = 0.0")
+        else:
+            body += [f"out_{j}[{pos}] = 0.0" for pos in zeros]
+    body = prologue + body
+    if not body:
+        body.append("pass")
+
+    params = [f"in_{i}" for i in range(n_in)] + [f"out_{j}" for j in range(n_out)]
+    lines = [
+        f"# Generated by saddlectl.symbolic.numba_codegen ({CODEGEN_VERSION}) from the CasADi",
+        f"# Function {sx.name()!r}: {sx.n_instructions()} instructions, {sx.sz_w()} work slots.",
+    ]
+    for i in range(n_in):
+        lines.append(
+            f"# in_{i}: {sx.name_in(i)!r}, {sx.size1_in(i)}x{sx.size2_in(i)} dense column-major "
+            f"({sx.numel_in(i)} entries, {sx.nnz_in(i)} structural nonzeros)"
+        )
+    for j in range(n_out):
+        lines.append(
+            f"# out_{j}: {sx.name_out(j)!r}, {sx.size1_out(j)}x{sx.size2_out(j)} dense "
+            f"column-major ({sx.numel_out(j)} entries, {sx.nnz_out(j)} structural nonzeros)"
+        )
+    lines += ["import math", "", "import numpy as np", ""]
+    for helper in sorted(helpers):
+        lines += ["", _HELPERS[helper].strip("\n"), ""]
+    lines += ["", f"def {name}({', '.join(params)}):"]
+    lines += [f"    {stmt}" for stmt in body]
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------------------
+# Compilation and caching
+# ---------------------------------------------------------------------------------------------
+
+
+def kernel_cache_dir() -> Path:
+    """Directory of the generated kernel modules and of numba's on-disk cache of them.
+
+    Returns
+    -------
+    pathlib.Path
+        ``$SADDLECTL_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/saddlectl/kernels`` (that is
+        ``~/.cache/saddlectl/kernels`` by default). Read at every call, not at import.
+    """
+    env = os.environ.get("SADDLECTL_CACHE_DIR")
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or "~/.cache"
+    return Path(base).expanduser() / "saddlectl" / "kernels"
+
+
+_MODULES: dict[str, Any] = {}
+
+
+def _module_footer(name: str, n_in: int, n_out: int, helpers: Sequence[str], inline: bool) -> str:
+    opts = ", ".join(f"{k}={v!r}" for k, v in KERNEL_JIT_OPTIONS.items())
+    kernel_opts = opts + (", inline='always'" if inline else "")
+    ins = [f"in_{i}" for i in range(n_in)]
+    outs = [f"out_{j}" for j in range(n_out)]
+    rows = ", ".join(f"{a}[_row]" for a in ins + outs)
+    params = ", ".join(["_n", *ins, *outs])
+    lines = [
+        "",
+        "",
+        "# --- compilation (appended by numba_kernel) ---",
+        "import numba as _numba",
+        "",
+    ]
+    if helpers:
+        lines.append("from saddlectl.symbolic.numba_codegen import _jit_helper")
+        lines.append("")
+    for helper in helpers:
+        lines.append(f"{helper} = _jit_helper({helper!r})")
+    lines += [
+        f"{name} = _numba.njit({kernel_opts})({name})",
+        "",
+        "",
+        f"@_numba.njit({opts}, parallel=True)",
+        f"def {name}__batch({params}):",
+        "    for _row in _numba.prange(_n):",
+        f"        {name}({rows})",
+        "",
+        "",
+        f"@_numba.njit({opts})",
+        f"def {name}__serial({params}):",
+        "    for _row in range(_n):",
+        f"        {name}({rows})",
+        "",
+        "",
+        f"KERNEL = {name}",
+        f"BATCH = {name}__batch",
+        f"SERIAL = {name}__serial",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _cache_key(func: casadi.Function, name: str | None, inline: bool) -> str:
+    digest = hashlib.sha256()
+    digest.update(CODEGEN_VERSION.encode())
+    digest.update("".join(_HELPERS.values()).encode())  # kernels embed the helpers' code
+    digest.update(b"\0" + repr((name, bool(inline))).encode() + b"\0")
+    try:
+        payload = func.serialize()
+    except RuntimeError:  # e.g. an MX Function embedding a non-serializable callback
+        payload = "source:" + numba_source(func, name)
+    digest.update(payload.encode())
+    return digest.hexdigest()[:40]
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` unless already there, via a temp file and ``os.replace``."""
+    with contextlib.suppress(OSError):
+        if path.read_text(encoding="utf-8") == text:
+            return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0o600; let other users share the cache
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _exec_module(modname: str, path: Path) -> Any:
+    spec = importlib.util.spec_from_file_location(modname, path)
+    if spec is None or spec.loader is None:  # pragma: no cover - only for a broken path
+        raise SolverError(f"cannot import the generated kernel module {path}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[modname] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(modname, None)
+        raise
+    return module
+
+
+def _exec_in_memory(modname: str, text: str) -> Any:
+    """Fallback when the cache directory is not writable: no on-disk caching."""
+    import types
+
+    module = types.ModuleType(modname)
+    module.__file__ = f"<{modname}>"
+    code = compile(text.replace("cache=True", "cache=False"), module.__file__, "exec")
+    sys.modules[modname] = module
+    exec(code, module.__dict__)
+    return module
+
+
+def _kernel_module(func: casadi.Function, name: str | None, inline: bool = False) -> Any:
+    """The imported generated module of ``func`` (in-process cache, then disk, then codegen)."""
+    if name is not None:
+        _check_name(name)
+    if not isinstance(func, casadi.Function):
+        raise SolverError(f"expected a casadi.Function, got {type(func).__name__}")
+    key = _cache_key(func, name, inline)
+    with _LOCK:
+        module = _MODULES.get(key)
+        if module is not None:
+            return module
+        sx = _as_sx_function(func)
+        kname = _default_name(sx) if name is None else name
+        source = numba_source(sx, kname)
+        helpers = sorted(h for h in _HELPERS if f"\ndef {h}(" in source)
+        text = source + _module_footer(kname, sx.n_in(), sx.n_out(), helpers, inline)
+        modname = f"_saddlectl_kernel_{key}"
+        path = kernel_cache_dir() / f"{modname}.py"
+        try:
+            _write_atomic(path, text)
+        except OSError as err:
+            warnings.warn(
+                f"cannot write the kernel cache file {path} ({err}); compiling {kname!r} "
+                f"without on-disk caching",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            module = _exec_in_memory(modname, text)
+        else:
+            module = _exec_module(modname, path)
+        module.FUNCTION = sx
+        _MODULES[key] = module
+        return module
+
+
+def numba_kernel(
+    func: casadi.Function, name: str | None = None, *, inline: bool = False
+) -> Callable[..., None]:
+    """Compile a CasADi SX Function into a numba kernel, with in-process and on-disk caching.
+
+    Parameters
+    ----------
+    func : casadi.Function
+        The function (SX, or expandable to SX) to compile; see :func:`numba_source`.
+    name : str, optional
+        Name of the generated function (default: ``func.name()`` made an identifier).
+    inline : bool, default False
+        Compile with ``inline="always"``: numba then inlines the kernel's IR into every njit
+        caller. Callers compile much more slowly (about 10x for an RK4 step calling a
+        363-instruction kernel 4 times) for a speed-up within measurement noise, hence off by
+        default.
+
+    Returns
+    -------
+    numba.core.registry.CPUDispatcher
+        ``kernel(in_0, ..., in_{n-1}, out_0, ..., out_{m-1})``, compiled with
+        ``numba.njit(cache=True, fastmath=False, error_model="numpy", nogil=True)``. It
+        reads dense column-major 1-D float64 inputs and fills preallocated dense column-major
+        1-D float64 outputs (see :func:`numba_source`); it does not check lengths and its
+        outputs must not alias its inputs. It is callable from Python and from other
+        ``njit`` code, e.g. in a ``numba.prange`` loop over particles. Compilation is lazy
+        (at the first call with given argument types) and cached by numba on disk.
+
+    Raises
+    ------
+    SolverError
+        If the function cannot be translated (see :func:`numba_source`).
+    ConfigError
+        If ``name`` is not a usable identifier.
+
+    Notes
+    -----
+    The generated module (source of :func:`numba_source` plus the ``njit`` decorations) is
+    written to ``kernel_cache_dir() / "_saddlectl_kernel_<hash>.py"``, the hash covering
+    :data:`CODEGEN_VERSION`, ``name`` and ``func.serialize()``, and imported from there, so that
+    numba's ``cache=True`` can reuse machine code across processes (numba stores it in the
+    ``__pycache__`` folder next to that file). The file is written only when missing or
+    different, through a temporary file and :func:`os.replace`, so concurrent processes are
+    safe. A second call with an equal function returns the same dispatcher from an in-process
+    dictionary. If the cache directory is not writable, a :class:`RuntimeWarning` is issued
+    and the kernel is compiled without on-disk caching.
+    """
+    return _kernel_module(func, name, inline).KERNEL
+
+
+class BatchEvaluator:
+    """Evaluate a generated kernel over a batch of independent points (rows).
+
+    Created by :func:`vectorized`.
+
+    Attributes
+    ----------
+    function : casadi.Function
+        The SX function that was translated.
+    kernel : numba.core.registry.CPUDispatcher
+        The per-evaluation kernel (see :func:`numba_kernel`).
+    parallel : bool
+        Whether rows are distributed over threads with ``numba.prange``.
+    """
+
+    def __init__(self, module: Any, parallel: bool) -> None:
+        self._module = module
+        self.function: casadi.Function = module.FUNCTION
+        self.kernel = module.KERNEL
+        self.parallel = bool(parallel)
+        self._loop = module.BATCH if parallel else module.SERIAL
+        self._numel_in = [int(self.function.numel_in(i)) for i in range(self.function.n_in())]
+        self._numel_out = [int(self.function.numel_out(j)) for j in range(self.function.n_out())]
+
+    def __call__(self, *inputs: Any, n: int | None = None) -> tuple[np.ndarray, ...]:
+        """Evaluate the function on every row.
+
+        Parameters
+        ----------
+        *inputs : array_like
+            One per function input: either an ``(N, numel_in(i))`` array (row ``r`` is the
+            dense column-major flattening of input ``i`` at point ``r``) or a 1-D array of
+            ``numel_in(i)`` entries (or a scalar, for a 1x1 input) shared by all rows.
+        n : int, optional
+            Number of rows; needed only if no input is 2-D (default then 1).
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            One ``(N, numel_out(j))`` float64 array per output, rows as for the inputs. An
+            output of shape ``(n1, n2)`` at point ``r`` is ``out[r].reshape(n1, n2,
+            order="F")``.
+
+        Raises
+        ------
+        ConfigError
+            On a wrong number of inputs or an input of the wrong shape.
+        """
+        fname = self.function.name()
+        if len(inputs) != len(self._numel_in):
+            raise ConfigError(f"{fname}: expected {len(self._numel_in)} inputs, got {len(inputs)}")
+        arrays = [np.asarray(a, dtype=np.float64) for a in inputs]
+        rows = {a.shape[0] for a in arrays if a.ndim == 2}
+        if n is not None:
+            rows.add(int(n))
+        if len(rows) > 1:
+            raise ConfigError(f"{fname}: inputs have different numbers of rows {sorted(rows)}")
+        nrow = rows.pop() if rows else 1
+        batch_in = []
+        for i, (a, numel) in enumerate(zip(arrays, self._numel_in, strict=True)):
+            if a.ndim == 2 and a.shape[1] == numel:
+                batch_in.append(np.ascontiguousarray(a))
+            elif a.ndim <= 1 and a.size == numel:
+                batch_in.append(np.ascontiguousarray(np.broadcast_to(a.ravel(), (nrow, numel))))
+            else:
+                raise ConfigError(
+                    f"{fname}: input {i} ({self.function.name_in(i)!r}) has shape {a.shape}; "
+                    f"expected ({nrow}, {numel}) or ({numel},)"
+                )
+        outs = tuple(np.empty((nrow, numel)) for numel in self._numel_out)
+        self._loop(nrow, *batch_in, *outs)
+        return outs
+
+
+def vectorized(func: casadi.Function, name: str | None = None, *, parallel: bool = True) -> BatchEvaluator:
+    """Batch evaluator of the numba kernel of ``func`` (rows = independent evaluations).
+
+    Parameters
+    ----------
+    func : casadi.Function
+        The function to compile (see :func:`numba_kernel`).
+    name : str, optional
+        Name of the generated kernel.
+    parallel : bool, default True
+        Distribute rows over numba's threads (``numba.prange``); with ``False`` a serial
+        loop is used (shorter to compile, no thread pool).
+
+    Returns
+    -------
+    BatchEvaluator
+        ``evaluator(*inputs) -> tuple of (N, numel_out(j)) arrays``.
+
+    Examples
+    --------
+    >>> import casadi, numpy as np
+    >>> x = casadi.SX.sym("x", 2)
+    >>> f = casadi.Function("f", [x], [casadi.sin(x[0]) * x[1]])
+    >>> (y,) = vectorized(f)(np.array([[0.0, 1.0], [np.pi / 2, 3.0]]))
+    >>> y.ravel().tolist()
+    [0.0, 3.0]
+    """
+    return BatchEvaluator(_kernel_module(func, name), parallel)
