@@ -1,0 +1,93 @@
+"""Study kind ``radius_vs_omega``: the paper's Fig. 5, mean radial position against Omega / Omega_c."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field
+
+from saddlectl.simulate.core import radial_distance, simulate
+from saddlectl.studies.registry import StudyKind, register
+
+
+class RadiusParams(BaseModel):
+    """Parameters of a ``radius_vs_omega`` study."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    omega_ratios: tuple[float, ...] = Field(min_length=1, description="Omega / Omega_c values")
+    plants: tuple[str, ...] = Field(default=("linear", "full"), min_length=1)
+    n_runs: int = Field(default=20, ge=1, description="particles (runs) per point")
+    duration_s: float = Field(default=10e-3, gt=0, description="simulated time per run [s]")
+    dt_s: float = Field(default=10e-9, gt=0, description="integrator step [s]")
+    average_last_s: float = Field(default=1e-3, gt=0, description="averaging window at the end [s]")
+    save_every: int = Field(default=100, ge=1)
+
+
+def compute(model, params: RadiusParams, ctx) -> xr.Dataset:
+    omega_c = model.omega_c_closed_form()
+    shape = (len(params.plants), len(params.omega_ratios))
+    mean_radius = np.full(shape, np.nan)
+    survival = np.zeros(shape)
+    seeds = ctx.seed_sequence().spawn(shape[0] * shape[1])
+    points = [(i, j) for i in range(shape[0]) for j in range(shape[1])]
+    for i, j in ctx.progress(points, "radius vs Omega"):
+        ds = simulate(model, omega=params.omega_ratios[j] * omega_c, duration_s=params.duration_s,
+                      dt_s=params.dt_s, n_particles=params.n_runs,
+                      seed=int(seeds[i * shape[1] + j].generate_state(1)[0]),
+                      plant=params.plants[i], save_every=params.save_every)
+        window = radial_distance(ds).sel(time=slice(params.duration_s - params.average_last_s,
+                                                    None))
+        survived = ds["survived"].values
+        survival[i, j] = survived.mean()
+        if survived.any():
+            mean_radius[i, j] = float(window.isel(particle=np.nonzero(survived)[0]).mean())
+    return xr.Dataset(
+        {"mean_radius_m": (("plant", "omega_ratio"), mean_radius, {"units": "m",
+                           "long_name": "mean radial position over the last window, survivors"}),
+         "survival_fraction": (("plant", "omega_ratio"), survival, {"units": "1"})},
+        coords={"plant": ("plant", list(params.plants), {"units": "1"}),
+                "omega_ratio": ("omega_ratio", np.asarray(params.omega_ratios), {"units": "1"})},
+        attrs={"omega_c_rad_s": omega_c, "waist_m": model.beam.waist_m,
+               "peak_position_x_m": model.peak_positions()[0], "duration_s": params.duration_s,
+               "n_runs": params.n_runs},
+    )
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    thresholds = {}
+    for plant in ds["plant"].values:
+        frac = ds["survival_fraction"].sel(plant=plant).values
+        ratios = ds["omega_ratio"].values
+        stable_above = [r for k, r in enumerate(ratios) if np.all(frac[k:] == 1.0)]
+        thresholds[str(plant)] = float(min(stable_above)) if stable_above else None
+    return {"omega_c_rad_s": ds.attrs["omega_c_rad_s"],
+            "threshold_omega_ratio": thresholds,
+            "survival_fraction": {str(p): ds["survival_fraction"].sel(plant=p).values.tolist()
+                                  for p in ds["plant"].values},
+            "omega_ratios": ds["omega_ratio"].values.tolist()}
+
+
+def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 5.5), sharex=True, constrained_layout=True)
+    for plant in ds["plant"].values:
+        a1.plot(ds["omega_ratio"], ds["mean_radius_m"].sel(plant=plant) / ds.attrs["waist_m"], "o-",
+                label=f"{plant} plant")
+        a2.plot(ds["omega_ratio"], ds["survival_fraction"].sel(plant=plant), "o-")
+    a1.axhline(ds.attrs["peak_position_x_m"] / ds.attrs["waist_m"], color="k", ls=":",
+               label="bright peak x'")
+    a1.set_ylabel("<r> / w0 (survivors)")
+    a1.legend(fontsize=8)
+    a2.set_ylabel("survival fraction")
+    a2.set_xlabel("Omega / Omega_c")
+    path = out / "fig5_radius_vs_omega.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+register(StudyKind("radius_vs_omega", "mean radial position and survival against Omega/Omega_c "
+                   "(paper Fig. 5)", RadiusParams, compute, summarize, plot))
