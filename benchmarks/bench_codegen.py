@@ -6,13 +6,15 @@ graph has about 300 instructions. Each evaluator computes it at ``N`` random poi
 
     PYTHONPATH=. python benchmarks/bench_codegen.py [N]
 
-Printed: instructions, one-off compile time, evaluations per second of the numba kernel (parallel
-``prange`` batch and serial loop) and of ``func.map(N)`` (serial), and the ratios. The results are
+Printed: instructions, one-off compile time, evaluations per second (per wall-clock second and per
+CPU second, best of a few runs) of the numba kernel (parallel ``prange`` batch and serial loop) and
+of ``func.map(N)`` (serial and 2 threads), and the ratios. The results are
 checked against each other to 1e-12 relative.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -48,13 +50,15 @@ def saddle_gradient() -> ca.Function:
     return ca.Function("saddle_grad", [q, p], [ca.gradient(u, q)], ["q", "p"], ["dU_dq"])
 
 
-def _rate(fn, n: int, repeat: int = 3) -> float:
-    best = np.inf
+def _rate(fn, n: int, repeat: int = 3) -> tuple[float, float]:
+    """Best evaluations per second over ``repeat`` runs: (per wall second, per CPU second)."""
+    wall = cpu = np.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return n / best
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return n / wall, n / cpu
 
 
 def main(n: int = 1_000_000) -> None:
@@ -77,7 +81,7 @@ def main(n: int = 1_000_000) -> None:
     r_ser = _rate(lambda: out.__setitem__("ser", ser(q, p)[0]), n)
 
     mapped = func.map(n)
-    q_dm, p_dm = ca.DM(q.T), ca.DM(np.tile(p, (n, 1)).T)
+    q_dm, p_dm = ca.DM(q.T), ca.DM(p)  # map broadcasts an input given at its original size
     r_map = _rate(lambda: out.__setitem__("map", np.asarray(mapped(q_dm, p_dm)).T), n, repeat=2)
     mapped_thr = func.map(n, "thread", 2)
     r_thr = _rate(lambda: out.__setitem__("thr", np.asarray(mapped_thr(q_dm, p_dm)).T), n, 2)
@@ -88,12 +92,17 @@ def main(n: int = 1_000_000) -> None:
         assert err < 1e-12, (key, err)
     _ = kernel  # the per-point kernel is what the simulator calls from njit code
 
-    print(f"numba prange batch     : {r_par / 1e6:8.2f} M evaluations/s")
-    print(f"numba serial loop      : {r_ser / 1e6:8.2f} M evaluations/s")
-    print(f"casadi map(N) serial   : {r_map / 1e6:8.2f} M evaluations/s")
-    print(f"casadi map(N) thread x2: {r_thr / 1e6:8.2f} M evaluations/s")
-    print(f"ratio numba serial / casadi serial : {r_ser / r_map:6.1f}")
-    print(f"ratio numba prange / casadi thread : {r_par / r_thr:6.1f}")
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; M evaluations/s:")
+    print("                        per wall s   per CPU s")
+    for label, (wall, cpu) in (
+        ("numba prange batch", r_par),
+        ("numba serial loop", r_ser),
+        ("casadi map(N) serial", r_map),
+        ("casadi map(N) thread x2", r_thr),
+    ):
+        print(f"{label:24s}{wall / 1e6:10.2f}  {cpu / 1e6:10.2f}")
+    print(f"ratio numba serial / casadi serial (per CPU s): {r_ser[1] / r_map[1]:5.1f}")
+    print(f"ratio numba prange / casadi thread (per wall s): {r_par[0] / r_thr[0]:5.1f}")
 
 
 if __name__ == "__main__":

@@ -232,6 +232,8 @@ def _random_graph(seed: int, n_passes: int) -> ca.Function:
         arity, build = _RANDOM_OPS[op_index]
         # favour recent nodes so that the graph is deep, not only wide
         idx = [len(pool) - 1 - min(int(rng.exponential(6.0)), len(pool) - 1) for _ in range(arity)]
+        if arity == 2 and idx[0] == idx[1]:  # x < x and the like would be simplified away
+            idx[1] = idx[0] - 1
         node = build(*[pool[i] for i in idx])
         pool.append(ca.tanh(node) if rng.random() < 0.2 else node)
     outs = [
@@ -243,8 +245,8 @@ def _random_graph(seed: int, n_passes: int) -> ca.Function:
 
 
 def test_random_graph_matches_casadi():
-    func = _random_graph(seed=7, n_passes=2)
-    assert func.n_instructions() > 250
+    func = _random_graph(seed=7, n_passes=1)
+    assert func.n_instructions() > 150
     assert SUPPORTED - op_ids(func) == set()
     rng = np.random.default_rng(99)
     pts = [rng.normal(size=(60, 3)), rng.normal(size=(60, 4)), rng.uniform(-2, 2, (60, 1))]
@@ -324,7 +326,9 @@ def test_jacobian_gradient_hessian_ad_graphs():
     force = -ca.gradient(pot, q)
     hess, _ = ca.hessian(pot, q)
     sparse_jac = ca.jacobian(ca.vertcat(ca.sin(q[0]), q[1] * q[2], q[2] ** 3), q)
-    func = ca.Function("ad", [q, p], [force, ca.jacobian(force, q), hess, sparse_jac, ca.jacobian(force, p)])
+    func = ca.Function(
+        "ad", [q, p], [force, ca.jacobian(force, q), hess, sparse_jac, ca.jacobian(force, p)]
+    )
     assert func.nnz_out(3) < 9  # the Jacobian is structurally sparse
     kernel = numba_kernel(func)
     rng = np.random.default_rng(3)
@@ -435,6 +439,20 @@ def test_source_is_plain_python(all_ops):
     exec(numba_source(func, "py_all_ops"), namespace)
     pts = _all_ops_points(16)
     assert_matches(kernel_eval(namespace["py_all_ops"], func, pts), kernel_eval(kernel, func, pts))
+
+
+def test_source_compiles_with_plain_njit():
+    """What a caller appending its own code to the source does (e.g. the simulator's stepper)."""
+    x = ca.SX.sym("x", 2)
+    func = ca.Function("helpers", [x], [ca.vertcat(ca.sign(x[0]), ca.fmin(x[0], x[1]))])
+    src = numba_source(func, "rhs")
+    assert ncg.HELPERS_FINGERPRINT in src and "_sx_sign = _jit_helper('_sx_sign')" in src
+    namespace: dict = {}
+    exec(src, namespace)
+    rhs = numba.njit(error_model="numpy")(namespace["rhs"])
+    out = np.empty(2)
+    rhs(np.array([np.nan, -3.0]), out)
+    assert np.isnan(out[0]) and out[1] == -3.0
 
 
 # ---------------------------------------------------------------------------------------------

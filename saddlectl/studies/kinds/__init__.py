@@ -1,3 +1,9 @@
 """Built-in study kinds; importing this package registers them."""
 
-from saddlectl.studies.kinds import field, radius_vs_omega, stability  # noqa: F401
+from saddlectl.studies.kinds import (  # noqa: F401
+    field,
+    psd,
+    radius_vs_omega,
+    stability,
+    trajectories,
+)

@@ -1,0 +1,129 @@
+"""Study kind ``psd``: the paper's Fig. 7, lab-frame x PSD, simulated ensemble against the analytic one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.signal import find_peaks
+
+from saddlectl.simulate.analysis import lab_psd_from_rotating, natural_frequencies, welch_psd
+from saddlectl.simulate.core import simulate
+from saddlectl.simulate.plant import force_noise_psd
+from saddlectl.studies.registry import StudyKind, register
+
+
+class PsdParams(BaseModel):
+    """Parameters of a ``psd`` study."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    omega_ratios: tuple[float, ...] = Field(default=(2.0, 1.1), min_length=1)
+    plants: tuple[str, ...] = Field(default=("linear", "full"), min_length=1)
+    axis: str = Field(default="x", pattern="^[xyz]$")
+    n_particles: int = Field(default=200, ge=1)
+    duration_s: float = Field(default=4e-3, gt=0, description="simulated time [s]")
+    discard_s: float = Field(default=0.5e-3, ge=0, description="initial transient dropped [s]")
+    dt_s: float = Field(default=10e-9, gt=0, description="integrator step [s]")
+    save_every: int = Field(default=10, ge=1, description="sampling: every n-th step")
+    segment_s: float = Field(default=0.5e-3, gt=0, description="Welch segment length [s]")
+    max_frequency_hz: float = Field(default=1.5e6, gt=0)
+
+
+def compute(model, params: PsdParams, ctx) -> xr.Dataset:
+    omega_c = model.omega_c_closed_form()
+    sample_dt = params.dt_s * params.save_every
+    nperseg = max(16, round(params.segment_s / sample_dt))
+    seeds = ctx.seed_sequence().spawn(len(params.plants) * len(params.omega_ratios))
+    freqs = None
+    simulated = np.full((len(params.plants), len(params.omega_ratios), nperseg // 2 + 1), np.nan)
+    survival = np.zeros((len(params.plants), len(params.omega_ratios)))
+    points = [(i, j) for i in range(len(params.plants)) for j in range(len(params.omega_ratios))]
+    for i, j in ctx.progress(points, "PSD ensembles"):
+        omega = params.omega_ratios[j] * omega_c
+        ds = simulate(model, omega=omega, duration_s=params.duration_s, dt_s=params.dt_s,
+                      n_particles=params.n_particles, plant=params.plants[i],
+                      seed=int(seeds[i * len(params.omega_ratios) + j].generate_state(1)[0]),
+                      save_every=params.save_every)
+        survival[i, j] = float(ds["survived"].mean())
+        if survival[i, j] > 0:
+            freqs, simulated[i, j] = welch_psd(ds.sel(time=slice(params.discard_s, None)),
+                                               params.axis, nperseg)
+    if freqs is None:
+        freqs = np.fft.rfftfreq(nperseg, sample_dt)
+    analytic = np.empty((len(params.omega_ratios), freqs.size))
+    natural = np.empty((len(params.omega_ratios), 4))
+    for j, ratio in enumerate(params.omega_ratios):
+        a, b = model.rotating_frame_matrices(ratio * omega_c)
+        analytic[j] = lab_psd_from_rotating(a, b, force_noise_psd(model), ratio * omega_c,
+                                            freqs)[params.axis]
+        natural[j] = natural_frequencies(a, ratio * omega_c)["lab"] / (2 * np.pi)
+    keep = freqs <= params.max_frequency_hz
+    return xr.Dataset(
+        {"psd_simulated": (("plant", "omega_ratio", "frequency"), simulated[..., keep],
+                           {"units": "m^2/Hz", "long_name": f"one-sided lab {params.axis} PSD"}),
+         "psd_analytic": (("omega_ratio", "frequency"), analytic[:, keep], {"units": "m^2/Hz"}),
+         "natural_frequency_hz": (("omega_ratio", "mode"), natural, {"units": "Hz"}),
+         "survival_fraction": (("plant", "omega_ratio"), survival, {"units": "1"})},
+        coords={"plant": ("plant", list(params.plants), {"units": "1"}),
+                "omega_ratio": ("omega_ratio", np.asarray(params.omega_ratios), {"units": "1"}),
+                "frequency": ("frequency", freqs[keep], {"units": "Hz"}),
+                "mode": ("mode", np.arange(1, 5), {"units": "1"})},
+        attrs={"omega_c_rad_s": omega_c, "axis": params.axis, "n_particles": params.n_particles},
+    )
+
+
+def peaks(freqs: np.ndarray, analytic: np.ndarray, simulated: np.ndarray) -> dict:
+    """Analytic PSD peaks (prominent local maxima of log S) and the simulated maxima near each."""
+    found, _ = find_peaks(np.log(analytic), prominence=0.5)
+    df = freqs[1] - freqs[0]
+    sim = []
+    for k in found:
+        half = max(3, round(0.03 * freqs[k] / df))
+        lo, hi = max(k - half, 0), min(k + half + 1, freqs.size)
+        window = simulated[lo:hi]
+        sim.append(float(freqs[lo + int(np.nanargmax(window))]) if np.isfinite(window).any()
+                   else None)
+    return {"analytic": freqs[found].tolist(), "simulated": sim}
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    result = {}
+    freqs = ds["frequency"].values
+    for j, ratio in enumerate(ds["omega_ratio"].values):
+        entry = {"natural_hz": ds["natural_frequency_hz"].values[j].tolist()}
+        for plant in ds["plant"].values:
+            found = peaks(freqs, ds["psd_analytic"].values[j],
+                          ds["psd_simulated"].sel(plant=plant).values[j])
+            entry["analytic"] = found["analytic"]
+            entry[f"simulated_{plant}"] = found["simulated"]
+        result[f"{ratio:g}"] = entry
+    return {"omega_c_rad_s": ds.attrs["omega_c_rad_s"], "psd_peaks_hz": result,
+            "survival_fraction": ds["survival_fraction"].values.tolist()}
+
+
+def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    n = ds.sizes["omega_ratio"]
+    fig, axes = plt.subplots(n, 1, figsize=(7, 3 * n), squeeze=False, constrained_layout=True)
+    f_khz = ds["frequency"] / 1e3
+    for ax, ratio in zip(axes[:, 0], ds["omega_ratio"].values, strict=True):
+        for plant in ds["plant"].values:
+            ax.semilogy(f_khz, ds["psd_simulated"].sel(plant=plant, omega_ratio=ratio),
+                        label=f"simulated, {plant} plant", lw=0.8)
+        ax.semilogy(f_khz, ds["psd_analytic"].sel(omega_ratio=ratio), "k--", lw=1,
+                    label="analytic (linear)")
+        ax.set_title(f"Omega / Omega_c = {ratio:g}")
+        ax.set_ylabel(f"S_{ds.attrs['axis']}{ds.attrs['axis']} [m^2/Hz]")
+        ax.legend(fontsize=8)
+    axes[-1, 0].set_xlabel("frequency [kHz]")
+    path = out / "fig7_psd.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+register(StudyKind("psd", "lab-frame PSD: simulated ensemble against the analytic linear PSD "
+                   "(paper Fig. 7)", PsdParams, compute, summarize, plot))

@@ -1,0 +1,105 @@
+"""Study kind ``trajectories``: the paper's Fig. 4, lab-frame trajectories over the intensity map."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field
+
+from saddlectl.physics.field import NUMPY, intensity
+from saddlectl.simulate.core import simulate
+from saddlectl.studies.registry import StudyKind, register
+
+
+class TrajectoryParams(BaseModel):
+    """Parameters of a ``trajectories`` study."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    omega_ratios: tuple[float, ...] = Field(default=(0.1, 0.5, 1.0), min_length=1)
+    plant: str = "full"
+    n_particles: int = Field(default=1, ge=1)
+    duration_s: float = Field(default=10e-3, gt=0)
+    show_last_s: float = Field(default=0.4e-3, gt=0, description="window drawn [s]")
+    dt_s: float = Field(default=10e-9, gt=0)
+    save_every: int = Field(default=20, ge=1)
+    map_extent_waists: float = Field(default=2.0, gt=0)
+
+
+def compute(model, params: TrajectoryParams, ctx) -> xr.Dataset:
+    omega_c = model.omega_c_closed_form()
+    seeds = ctx.seed_sequence().spawn(len(params.omega_ratios))
+    runs = []
+    for j, ratio in enumerate(ctx.progress(params.omega_ratios, "trajectories")):
+        runs.append(simulate(model, omega=ratio * omega_c, duration_s=params.duration_s,
+                             dt_s=params.dt_s, n_particles=params.n_particles, plant=params.plant,
+                             seed=int(seeds[j].generate_state(1)[0]),
+                             save_every=params.save_every))
+    w0 = model.beam.waist_m
+    g = np.linspace(-params.map_extent_waists * w0, params.map_extent_waists * w0, 151)
+    xx, yy = np.meshgrid(g, g)
+    theta_end = np.array([float(r["theta"].values[-1]) for r in runs])
+    maps = np.array([intensity(model.beam, xx, yy, model.z_eq_m, th, NUMPY) for th in theta_end])
+    return xr.Dataset(
+        {"position": (("omega_ratio", "time", "particle", "axis"),
+                      np.stack([r["position"].values for r in runs]), {"units": "m"}),
+         "survived": (("omega_ratio", "particle"), np.stack([r["survived"].values for r in runs]),
+                      {"units": "1"}),
+         "escape_time": (("omega_ratio", "particle"),
+                         np.stack([r["escape_time"].values for r in runs]), {"units": "s"}),
+         "intensity_map": (("omega_ratio", "y", "x"), maps,
+                           {"units": "W/m^2", "long_name": "intensity at z_eq at the last time"})},
+        coords={"omega_ratio": ("omega_ratio", np.asarray(params.omega_ratios), {"units": "1"}),
+                "time": ("time", runs[0]["time"].values, {"units": "s"}),
+                "particle": ("particle", np.arange(params.n_particles), {"units": "1"}),
+                "axis": ("axis", ["x", "y", "z"], {"units": "1"}),
+                "x": ("x", g, {"units": "m"}), "y": ("y", g, {"units": "m"})},
+        attrs={"omega_c_rad_s": omega_c, "waist_m": w0, "show_last_s": params.show_last_s,
+               "plant": params.plant},
+    )
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    out = {}
+    for ratio in ds["omega_ratio"].values:
+        pos = ds["position"].sel(omega_ratio=ratio).values
+        r = np.hypot(pos[..., 0], pos[..., 1])
+        out[f"{ratio:g}"] = {
+            "survival_fraction": float(ds["survived"].sel(omega_ratio=ratio).mean()),
+            "final_mean_radius_m": float(np.nanmean(r[-1])) if np.isfinite(r[-1]).any() else None,
+        }
+    return {"omega_c_rad_s": ds.attrs["omega_c_rad_s"], "regimes": out}
+
+
+def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    n = ds.sizes["omega_ratio"]
+    w0 = ds.attrs["waist_m"]
+    fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.6), squeeze=False, constrained_layout=True)
+    for ax, ratio in zip(axes[0], ds["omega_ratio"].values, strict=True):
+        m = ds["intensity_map"].sel(omega_ratio=ratio)
+        ax.pcolormesh(ds["x"] / w0, ds["y"] / w0, m / m.max(), cmap="Greys_r", shading="auto")
+        pos = ds["position"].sel(omega_ratio=ratio).values[:, 0]
+        valid = np.nonzero(np.isfinite(pos[:, 0]))[0]
+        t = ds["time"].values
+        if valid.size:
+            end = t[valid[-1]]
+            sel = valid[t[valid] >= end - ds.attrs["show_last_s"]]
+            ax.plot(pos[sel, 0] / w0, pos[sel, 1] / w0, lw=0.6, color="C1")
+        escaped = not bool(ds["survived"].sel(omega_ratio=ratio).values[0])
+        ax.set_title(f"Omega/Omega_c = {ratio:g}" + (" (escapes)" if escaped else ""))
+        ax.set_xlim(ds["x"].values[0] / w0, ds["x"].values[-1] / w0)
+        ax.set_ylim(ds["y"].values[0] / w0, ds["y"].values[-1] / w0)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x / w0")
+    axes[0][0].set_ylabel("y / w0")
+    path = out / "fig4_regimes.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+register(StudyKind("trajectories", "lab-frame trajectories over the intensity map (paper Fig. 4)",
+                   TrajectoryParams, compute, summarize, plot))
