@@ -59,7 +59,9 @@ def test_linear_plant_stationary_covariance_matches_lyapunov(table1):
 def test_same_seed_same_trajectories_and_different_seed_differs(table1):
     kwargs = dict(omega=1.2 * table1.omega_c_closed_form(), duration_s=2e-6, dt_s=2e-9,
                   n_particles=4, save_every=100)
-    a = simulate(table1, seed=3, **kwargs)
+    import saddlectl
+
+    a = saddlectl.simulate(table1, seed=3, **kwargs)  # the package is callable
     b = simulate(table1, seed=3, **kwargs)
     c = simulate(table1, seed=4, **kwargs)
     np.testing.assert_array_equal(a["position"].values, b["position"].values)
