@@ -1,0 +1,261 @@
+"""Lab-frame detection and actuation seen from the rotating frame, and the LTI LQG design.
+
+Detectors measure lab-frame positions, y = C x_lab + m with white imprecision noise of two-sided
+PSD M = diag(S_imp) (from the detection efficiencies, :func:`saddlectl.simulate.plant.imprecision_psd`);
+electrodes apply lab-frame forces. With x_lab = T(theta) x' (T = [[R, 0], [dR/dt, R]]) the
+rotating-frame model is
+
+    dx'/dt = A' x' + B'(theta) u + w',    y'(t) = R(theta)^T y = C'(theta) x' + R^T m,
+
+C'(theta) = R^T C T(theta) and B'(theta) = B_f R(theta)^T G, B_f the force-input matrix of the
+rotating-frame linearisation (from the symbolic model) and G the electrode gains. With isotropic
+transverse detection and actuation, C' = [I 0], R^T M R = M and the problem is time invariant:
+:func:`design_lti_lqg` solves it with the algebraic Riccati equations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg
+
+from saddlectl.errors import ConfigError
+from saddlectl.simulate.analysis import stationary_covariance
+from saddlectl.simulate.plant import force_noise_psd, imprecision_psd
+from saddlectl.symbolic.casadi_model import frame_transform, lab_measurement_matrix
+
+
+def _rotation(theta: float) -> np.ndarray:
+    return frame_transform(theta, 0.0)[:3, :3]
+
+
+def rotating_measurement_matrix(theta_rad: float, omega_rad_s: float,
+                                calibration=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """C'(theta) = R(theta)^T C T(theta) (3 x 6) for detectors with calibration factors C = diag(c) [I 0].
+
+    ``y' = R^T y`` is the measurement expressed along the rotating axes.
+    """
+    c_lab = np.diag(np.asarray(calibration, float)) @ lab_measurement_matrix()
+    return _rotation(theta_rad).T @ c_lab @ frame_transform(theta_rad, omega_rad_s)
+
+
+def rotating_input_matrix(model, theta_rad: float, gains=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """B'(theta) = B_f R(theta)^T G (6 x 3): lab-frame electrode commands acting on x'."""
+    _, b_force = model.rotating_frame_matrices(0.0)
+    return b_force @ _rotation(theta_rad).T @ np.diag(np.asarray(gains, float))
+
+
+def rotating_measurement_noise(theta_rad: float, lab_psd) -> np.ndarray:
+    """R^T M R: two-sided PSD matrix [m^2 s] of the measurement noise along the rotating axes."""
+    rot = _rotation(theta_rad)
+    return rot.T @ np.diag(np.asarray(lab_psd, float)) @ rot
+
+
+@dataclass(frozen=True)
+class LqgDesign:
+    """An LTI LQG design in the rotating frame (state x' = [x', y', z', vx', vy', vz'] about z_eq).
+
+    Attributes
+    ----------
+    omega_rad_s : float
+        Rotation rate Omega [rad/s] the design is for.
+    A, B, C : ndarray
+        Rotating-frame model (6x6 [1/s, 1/s^2]; 6x3 [1/kg], input = force along x', y', z' [N];
+        3x6).
+    W, V : ndarray
+        Process-noise intensity B S_F B' [m^2/s^3 per ...] and measurement-noise PSD [m^2 s].
+    Q, R : ndarray
+        State and input weights of the cost integral of x'Qx + u'Ru.
+    K : ndarray (3, 6)
+        State-feedback gain, u = -K x_hat [N per state unit].
+    L : ndarray (6, 3)
+        Kalman–Bucy gain [1/s, 1/s^2].
+    X, P : ndarray (6, 6)
+        Control and filter Riccati solutions.
+    """
+
+    omega_rad_s: float
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    W: np.ndarray
+    V: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    K: np.ndarray
+    L: np.ndarray
+    X: np.ndarray
+    P: np.ndarray
+
+    def closed_loop_matrix(self) -> np.ndarray:
+        """(12 x 12) matrix of [x'; x_hat'] with u = -K x_hat and the Kalman–Bucy filter."""
+        a, b, c, k, ell = self.A, self.B, self.C, self.K, self.L
+        return np.block([[a, -b @ k], [ell @ c, a - b @ k - ell @ c]])
+
+    def closed_loop_covariance(self) -> np.ndarray:
+        """Stationary covariance (12 x 12) of [x'; x_hat'] (Lyapunov equation)."""
+        n = self.A.shape[0]
+        noise = np.zeros((2 * n, 2 * n))
+        noise[:n, :n] = self.W
+        noise[n:, n:] = self.L @ self.V @ self.L.T
+        return stationary_covariance(self.closed_loop_matrix(), noise)
+
+
+def energy_weights(model, omega_rad_s: float, position_weight: float = 1.0,
+                   velocity_weight: float = 1.0) -> np.ndarray:
+    """State weight Q [J/m^2, J s^2/m^2] penalising the mechanical energy scale of each axis.
+
+    Q = diag(q_r m omega_i^2 ... , q_v m ...) / 2 with omega_i^2 = |A'[3+i, i]| (rotating-frame
+    stiffness magnitudes including the centrifugal term), so both weights are in joules.
+    """
+    a, _ = model.rotating_frame_matrices(omega_rad_s)
+    stiffness = np.abs(np.diag(a[3:, :3]))
+    m = model.mass_kg
+    return np.diag(np.concatenate([position_weight * m * stiffness,
+                                   velocity_weight * m * np.ones(3)])) / 2
+
+
+def rotation_averaged(lab_diagonal) -> np.ndarray:
+    """Diagonal of R(theta)^T diag(s) R(theta) averaged over a turn: ((s_x+s_y)/2, (s_x+s_y)/2, s_z)."""
+    s = np.asarray(lab_diagonal, float)
+    mean = 0.5 * (s[0] + s[1])
+    return np.array([mean, mean, s[2]])
+
+
+def design_lti_lqg(model, omega_rad_s: float, *, Q=None, R=None, input_weight=None,
+                   check_isotropic: bool = False) -> LqgDesign:
+    """LTI LQG in the rotating frame, with the lab-frame noise averaged over a turn.
+
+    The lab-frame force noise (thermal + photon recoil, whose x and y strengths differ with the
+    polarisation) and the detector imprecision (S_imp,i = hbar^2/(4 eta_i S_ba,i), so it differs
+    between x and y even for eta_x = eta_y) become periodic in the rotating frame, R^T S R(theta).
+    This design uses their average over a turn, which is exact when they are isotropic in the
+    transverse plane; the periodic design treats the general case exactly.
+
+    Parameters
+    ----------
+    model : TrapModel
+        Setup with a ``detection`` section.
+    omega_rad_s : float
+        Rotation rate [rad/s].
+    Q : ndarray (6, 6), optional
+        State weight [J/m^2, J s^2/m^2]; default :func:`energy_weights`.
+    R : ndarray (3, 3), optional
+        Input weight [J/N^2]; default ``input_weight / (m Omega^2) * I``: a force F moves
+        the particle by ~F/(m Omega^2), so F^2/(m Omega^2) is its energy scale.
+    input_weight : float, optional
+        Dimensionless factor of the default R (default 100: regulator poles below ~4e5 /s for the
+        paper's feedback setup, slow against a 50 MHz sample rate; 1 gives poles at ~2.6e6 /s,
+        where a sampled implementation departs from the continuous prediction by ~15 %).
+    check_isotropic : bool
+        Raise :class:`ConfigError` unless the lab-frame noise is isotropic in x, y (the case where
+        this design is exact).
+
+    Notes
+    -----
+    Gains come from :func:`scipy.linalg.solve_continuous_are` (control: A, B, Q, R; filter by
+    duality: A', C', W, V).
+    """
+    s_imp_lab = imprecision_psd(model)
+    s_force_lab = force_noise_psd(model) * np.ones(3)
+    if check_isotropic and not (np.isclose(s_imp_lab[0], s_imp_lab[1], rtol=1e-9, atol=0.0)
+                                and np.isclose(s_force_lab[0], s_force_lab[1], rtol=1e-9, atol=0.0)):
+        raise ConfigError("detection: the lab-frame noise differs between x and y, so the "
+                          "rotating-frame problem is periodic; use the periodic design")
+    s_imp = rotation_averaged(s_imp_lab)
+    a, b = model.rotating_frame_matrices(omega_rad_s)
+    c = rotating_measurement_matrix(0.0, omega_rad_s)
+    w = b @ np.diag(rotation_averaged(s_force_lab)) @ b.T
+    v = np.diag(s_imp)
+    q = energy_weights(model, omega_rad_s) if Q is None else np.asarray(Q, float)
+    if R is None:
+        factor = 100.0 if input_weight is None else input_weight
+        r = factor * np.eye(3) / (model.mass_kg * omega_rad_s**2)
+    else:
+        r = np.asarray(R, float)
+    # SI numbers span ~40 decades (positions ~1e-11 m, V ~ 1e-27 m^2 s, forces ~1e-18 N): solve
+    # both Riccati equations in units of length ell = sqrt(S_imp Omega), time 1/Omega and force
+    # m ell Omega^2, where every matrix is O(1), then transform back (see _nondimensional_care)
+    ell_m = float(np.sqrt(np.mean(s_imp) * omega_rad_s))
+    d = np.diag([ell_m] * 3 + [ell_m * omega_rad_s] * 3)
+    u0 = model.mass_kg * ell_m * omega_rad_s**2
+    x = _nondimensional_care(a, b, q, r, d, omega_rad_s, u0)
+    k = np.linalg.solve(r, b.T @ x)
+    # filter by duality: A -> A', B -> C' (output scale ell), Q -> W, R -> V
+    p = _nondimensional_care(a.T, c.T, w, v, np.linalg.inv(d), omega_rad_s, 1.0 / ell_m)
+    ell = p @ c.T @ np.linalg.inv(v)
+    return LqgDesign(omega_rad_s, a, b, c, w, v, q, r, k, ell, x, p)
+
+
+def _nondimensional_care(a, b, q, r, d, rate, u0):
+    """Stabilising X of A'X + XA - X B R^-1 B' X + Q = 0, solved in scaled units.
+
+    With x = D x~, t = tau / rate and u = u0 u~ the equation becomes the same CARE for
+    A~ = D^-1 A D / rate, B~ = D^-1 B u0 / rate, Q~ = D Q D / rate, R~ = u0^2 R / rate, whose
+    solution gives X = D^-1 X~ D^-1 (the value x'Xx is unit-free in time); Q~ and R~ are further
+    divided by ||Q~|| (which leaves the gain unchanged). For the dual (filter) equation pass D^-1
+    and 1/(output scale).
+    """
+    d_inv = np.linalg.inv(d)
+    q_s, r_s = d @ q @ d / rate, u0**2 * r / rate
+    cost = np.linalg.norm(q_s, 2)  # the cost's overall scale does not change the gain
+    x_scaled = linalg.solve_continuous_are(d_inv @ a @ d / rate, d_inv @ b * (u0 / rate),
+                                           q_s / cost, r_s / cost)
+    return cost * (d_inv @ x_scaled @ d_inv)
+
+
+class RotatingLqgController:
+    """Sampled implementation of an LTI rotating-frame LQG for the simulator's controller protocol.
+
+    At each sample k (period dt): u' = -K x_hat(t_k) is returned as the lab force
+    R(theta_k + Omega dt / 2) u', then with y' = R(theta_k)^T (y - r_eq) the Kalman–Bucy filter is
+    advanced to t_k + dt by the exact discretisation of dx_hat/dt = (A - L C) x_hat + L y' + B u'
+    (y' and u' held over the sample).
+
+    Parameters
+    ----------
+    design : LqgDesign
+    sample_rate_hz : float
+    equilibrium_m : sequence of 3 floats
+        Lab position the state is measured from (0, 0, z_eq).
+    theta0_rad : float
+        Saddle angle at t = 0 (theta = theta0 + Omega t).
+    n_particles : int
+    feedback_on_s : float
+        Time [s] from which the force is applied; before it the filter runs with u = 0.
+    """
+
+    def __init__(self, design: LqgDesign, sample_rate_hz: float, equilibrium_m, n_particles: int,
+                 theta0_rad: float = 0.0, feedback_on_s: float = 0.0):
+        self.design = design
+        self.feedback_on_s = feedback_on_s
+        self.dt = 1.0 / sample_rate_hz
+        self.equilibrium = np.asarray(equilibrium_m, float)
+        self.theta0 = theta0_rad
+        self.n_particles = n_particles
+        n = design.A.shape[0]
+        a_f = design.A - design.L @ design.C
+        inputs = np.hstack([design.L, design.B])
+        big = np.zeros((n + inputs.shape[1], n + inputs.shape[1]))
+        big[:n, :n] = a_f * self.dt
+        big[:n, n:] = inputs * self.dt
+        phi = linalg.expm(big)
+        self._phi = phi[:n, :n]
+        self._gamma_y = phi[:n, n:n + 3]
+        self._gamma_u = phi[:n, n + 3:]
+        self.reset()
+
+    def reset(self) -> None:
+        self.x_hat = np.zeros((self.n_particles, self.design.A.shape[0]))
+
+    def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        theta = self.theta0 + self.design.omega_rad_s * t
+        y_rot = np.nan_to_num(np.asarray(y, float) - self.equilibrium) @ _rotation(theta)  # R^T y
+        u = -self.x_hat @ self.design.K.T  # from the estimate at t
+        if t < self.feedback_on_s:
+            u = np.zeros_like(u)
+        self.x_hat = self.x_hat @ self._phi.T + y_rot @ self._gamma_y.T + u @ self._gamma_u.T
+        # the force is held for one sample while the frame turns by Omega dt: use the mid-sample
+        # orientation (second-order accurate)
+        return u @ _rotation(theta + 0.5 * self.design.omega_rad_s * self.dt).T
