@@ -43,7 +43,21 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="results", help="results directory (default: results)")
     run.add_argument("--smoke", action="store_true", help="shrink the study to seconds")
     run.add_argument("--no-progress", action="store_true", help="hide progress bars")
+    run.add_argument("--resume", action="store_true",
+                     help="keep the tasks an interrupted run of the same study finished "
+                          "(<out>/<name>/checkpoint.jsonl) and compute only the rest")
+    run.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                     help="run batched tasks on a Dask distributed scheduler, e.g. tcp://host:8786")
+    run.add_argument("--workers", type=int, default=None, metavar="N",
+                     help="local process-pool size for batched tasks (1: in-process)")
     _add_set(run)
+
+    export = sub.add_parser("export-gains", help="write the controller of an lqg results folder")
+    export.add_argument("results", help="results folder of an lqg study (holds results.nc)")
+    export.add_argument("--format", required=True, choices=("json", "npz", "mat", "c-header"),
+                        help="output format")
+    export.add_argument("--fixed-point", metavar="Qm.n", default=None,
+                        help="also quantise the gains to signed fixed point, e.g. Q3.28")
     return parser
 
 
@@ -74,6 +88,8 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
+    if args.command == "export-gains":
+        return _export_gains(args)
     overrides = parse_set_arguments(args.overrides)
     if args.command == "info":
         return _info(args, overrides)
@@ -84,12 +100,26 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         print(f"{args.study}: ok (kind {prepared.kind.name}, setup {prepared.setup.name}"
               f"{', smoke' if prepared.smoke else ''})")
         return 0
-    folder = runner.run(prepared, args.out, show_progress=not args.no_progress)
+    folder = runner.run(prepared, args.out, show_progress=not args.no_progress, resume=args.resume,
+                        scheduler=args.scheduler, workers=args.workers)
     summary = json.loads((folder / "summary.json").read_text())
     print(f"results written to {folder}/")
     for key, value in summary.items():
         if isinstance(value, int | float | str | bool) or value is None:
             print(f"  {key}: {value}")
+    return 0
+
+
+def _export_gains(args: argparse.Namespace) -> int:
+    from saddlectl.io.gains import export_gains
+
+    paths = export_gains(args.results, args.format, fixed_point=args.fixed_point)
+    for path in paths:
+        print(f"wrote {path}")
+    if args.fixed_point:
+        report = json.loads(paths[1].read_text())
+        print(f"  {args.fixed_point}: max relative quantisation error {report['max_rel_error']:.3g}, "
+              f"closed loop with the quantised gains stable: {report['stable']}")
     return 0
 
 

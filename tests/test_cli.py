@@ -90,6 +90,17 @@ def test_every_study_runs_in_smoke_mode(study, tmp_path, capsys):
     assert ds.attrs["study_yaml"] == study.read_text()
     assert ds.attrs["saddlectl_version"]
     assert list(folder.glob("*.png"))
+    if summary["kind"] == "lqg":  # the stored design exports in every format
+        for fmt, name in (("json", "gains.json"), ("npz", "gains.npz"), ("mat", "gains.mat"),
+                          ("c-header", "gains.h")):
+            code, out, err = run_cli(capsys, "export-gains", folder, "--format", fmt)
+            assert code == 0, err
+            assert (folder / name).is_file() and name in out
+
+
+def test_export_gains_errors(tmp_path, capsys):
+    code, _, err = run_cli(capsys, "export-gains", tmp_path, "--format", "json")
+    assert code == 2 and "no results.nc here" in err and err.count("\n") == 1
 
 
 def test_validate_accepts_every_study(capsys):

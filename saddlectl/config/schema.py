@@ -13,6 +13,10 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_valida
 from saddlectl.config.units import to_si
 
 
+class SIUnit(str):
+    """Marker in a field's metadata: the SI unit its validated value is stored in."""
+
+
 def _quantity(dimension: str, si_unit: str):
     def convert(value):
         return to_si(value, dimension, si_unit, key=None)
@@ -20,14 +24,14 @@ def _quantity(dimension: str, si_unit: str):
     return BeforeValidator(convert)
 
 
-Length = Annotated[float, _quantity("[length]", "m")]
-Mass = Annotated[float, _quantity("[mass]", "kg")]
-Density = Annotated[float, _quantity("[mass]/[length]**3", "kg/m^3")]
-Power = Annotated[float, _quantity("[power]", "W")]
-Pressure = Annotated[float, _quantity("[pressure]", "Pa")]
-Temperature = Annotated[float, _quantity("[temperature]", "K")]
-Frequency = Annotated[float, _quantity("1/[time]", "Hz")]
-Fraction = Annotated[float, _quantity("[]", "dimensionless")]
+Length = Annotated[float, _quantity("[length]", "m"), SIUnit("m")]
+Mass = Annotated[float, _quantity("[mass]", "kg"), SIUnit("kg")]
+Density = Annotated[float, _quantity("[mass]/[length]**3", "kg/m^3"), SIUnit("kg/m^3")]
+Power = Annotated[float, _quantity("[power]", "W"), SIUnit("W")]
+Pressure = Annotated[float, _quantity("[pressure]", "Pa"), SIUnit("Pa")]
+Temperature = Annotated[float, _quantity("[temperature]", "K"), SIUnit("K")]
+Frequency = Annotated[float, _quantity("1/[time]", "Hz"), SIUnit("Hz")]
+Fraction = Annotated[float, _quantity("[]", "dimensionless"), SIUnit("1")]
 
 
 class _Frozen(BaseModel):
@@ -87,11 +91,42 @@ class Beam(_Frozen):
     """Superposition of LG modes, normalised so that its intensity integrates to the laser power."""
 
     modes: tuple[Mode, ...] = Field(default_factory=_default_modes, min_length=1)
+    ellipticity: Fraction = Field(
+        default=0.0, gt=-0.9, lt=0.9,
+        description="lab-fixed ellipticity of the focal spot e = (w0x - w0y) / (w0x + w0y) at constant "
+                    "area w0x w0y = w0^2 (whole beam stretched along the lab x axis for e > 0, y for "
+                    "e < 0, as from a linear polarisation or astigmatism); 0 is the ideal round "
+                    "focus. Used by the lab-frame Floquet analysis (saddlectl.stability.lab_frame)")
 
     @model_validator(mode="after")
     def _nonzero(self):
         if sum(abs(m.complex_amplitude) ** 2 for m in self.modes) == 0:
             raise ValueError("all mode amplitudes are zero")
+        return self
+
+
+class Modulation(_Frozen):
+    """Periodic modulation of the rotation rate and of the power (lab-frame Floquet analysis).
+
+    ``Omega(t) = Omega0 (1 + rotation_depth cos(2 pi rotation_frequency t))`` with Omega0 the mean
+    rotation rate of the study, and ``P(t) = P (1 + power_depth cos(2 pi power_frequency t))``; both
+    cosines start at t = 0 with the saddle at theta = 0. The defaults (depth 0) give the ideal trap.
+    """
+
+    rotation_depth: Fraction = Field(default=0.0, ge=0, lt=1,
+                                     description="relative depth eps of the rotation-rate modulation")
+    rotation_frequency: Frequency = Field(default=0.0, ge=0,
+                                          description="cyclic frequency nu/2pi of that modulation [Hz]")
+    power_depth: Fraction = Field(default=0.0, ge=0, lt=1,
+                                  description="relative depth eta of the power modulation")
+    power_frequency: Frequency = Field(default=0.0, ge=0,
+                                       description="cyclic frequency of the power modulation [Hz]")
+
+    @model_validator(mode="after")
+    def _frequency_given(self):
+        for what in ("rotation", "power"):
+            if getattr(self, f"{what}_depth") > 0 and getattr(self, f"{what}_frequency") <= 0:
+                raise ValueError(f"{what}_depth > 0 needs {what}_frequency > 0 Hz")
         return self
 
 
@@ -146,3 +181,40 @@ class Setup(_Frozen):
     gas: Gas
     detection: Detection | None = None
     forces: Forces = Field(default_factory=Forces)
+    modulation: Modulation = Field(default_factory=Modulation)
+
+
+def setup_value_unit(key: str) -> str:
+    """SI unit of the numeric setup value at a dotted key, e.g. ``"gas.pressure"`` -> ``"Pa"``.
+
+    Raises
+    ------
+    KeyError
+        If the key does not name a numeric (float) setup value; the message lists what is allowed.
+    """
+    node: type[BaseModel] = Setup
+    parts = key.split(".")
+    for depth, part in enumerate(parts):
+        fields = node.model_fields
+        if part not in fields:
+            raise KeyError(f"{'.'.join(parts[:depth + 1])}: unknown key; allowed keys here: "
+                           f"{', '.join(sorted(fields))}")
+        info = fields[part]
+        annotation = info.annotation
+        if depth < len(parts) - 1:
+            if not (isinstance(annotation, type) and issubclass(annotation, BaseModel)):
+                raise KeyError(f"{'.'.join(parts[:depth + 1])} is not a section with keys")
+            node = annotation
+            continue
+        units = [m for m in info.metadata if isinstance(m, SIUnit)]
+        args = getattr(annotation, "__args__", ()) or ()
+        if units:
+            return str(units[0])
+        if annotation is float or (float in args and all(a in (float, type(None)) for a in args)):
+            return "1"
+        for arg in args:  # Optional[Length] etc.
+            extra = [m for m in getattr(arg, "__metadata__", ()) if isinstance(m, SIUnit)]
+            if extra:
+                return str(extra[0])
+        raise KeyError(f"{key}: not a numeric setup value")
+    raise KeyError(f"{key}: not a numeric setup value")

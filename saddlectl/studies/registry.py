@@ -33,12 +33,18 @@ class StudyContext:
         True when the study runs in ``--smoke`` mode.
     show_progress : bool
         Draw progress bars (on stderr).
+    executor : Executor, optional
+        Where batched tasks run (:mod:`saddlectl.studies.executors`); default in-process.
+    checkpoint : Checkpoint, optional
+        Finished tasks of this run (and of the interrupted run it resumes).
     """
 
     seed: int = 0
     smoke: bool = False
     show_progress: bool = True
     extras: dict[str, Any] = field(default_factory=dict)
+    executor: Any = None
+    checkpoint: Any = None
 
     def seed_sequence(self) -> np.random.SeedSequence:
         """The study's root :class:`numpy.random.SeedSequence`."""
@@ -47,6 +53,18 @@ class StudyContext:
     def progress(self, iterable: Iterable, desc: str, total: int | None = None):
         """Wrap ``iterable`` in a progress bar (disabled when ``show_progress`` is False)."""
         return tqdm(iterable, desc=desc, total=total, disable=not self.show_progress, leave=False)
+
+    def map(self, fn: Callable[[Any], Any], tasks: dict[str, Any], desc: str = "tasks") -> dict[str, Any]:
+        """Run ``fn(item)`` for every ``key: item`` through the executor and the checkpoint.
+
+        See :func:`saddlectl.studies.executors.run_tasks`: keys must be stable across runs (they
+        index the checkpoint); finished tasks are recorded as they complete and skipped on resume;
+        a task that raised gives a :class:`~saddlectl.studies.executors.TaskFailure`.
+        """
+        from saddlectl.studies.executors import run_tasks
+
+        return run_tasks(fn, tasks, executor=self.executor, checkpoint=self.checkpoint,
+                         progress=self.progress, desc=desc)
 
 
 @dataclass(frozen=True)

@@ -19,9 +19,10 @@ from saddlectl.errors import ConfigError
 from saddlectl.io.datasets import write_dataset
 from saddlectl.io.provenance import provenance
 from saddlectl.model import TrapModel
+from saddlectl.studies.executors import Checkpoint, ExecutorSpec, fingerprint, make_executor
 from saddlectl.studies.registry import StudyContext, StudyKind, get_kind
 
-STUDY_KEYS = {"name", "kind", "description", "model", "set", "seed", "params", "smoke"}
+STUDY_KEYS = {"name", "kind", "description", "model", "set", "seed", "params", "smoke", "executor"}
 
 
 class Study(BaseModel):
@@ -36,6 +37,8 @@ class Study(BaseModel):
     seed: int = Field(default=0, ge=0)
     params: dict[str, Any] = Field(default_factory=dict)
     smoke: dict[str, Any] = Field(default_factory=dict, description="params overrides for --smoke")
+    executor: ExecutorSpec | None = Field(
+        default=None, description="where batched tasks run: local process pool (default), serial, dask")
 
 
 @dataclass(frozen=True)
@@ -91,23 +94,59 @@ def prepare(path: str | Path, overrides: Mapping[str, Any] | None = None,
                          yaml.safe_dump(setup_data, sort_keys=False), smoke)
 
 
-def run(prepared: PreparedStudy, out_dir: str | Path = "results",
-        show_progress: bool = True) -> Path:
+CHECKPOINT_FILE = "checkpoint.jsonl"
+
+
+def run(prepared: PreparedStudy, out_dir: str | Path = "results", show_progress: bool = True,
+        *, resume: bool = False, scheduler: str | None = None, workers: int | None = None) -> Path:
     """Compute a prepared study and write ``results.nc``, ``summary.json`` and figures.
+
+    Parameters
+    ----------
+    prepared : PreparedStudy
+    out_dir : str or Path
+        Results directory; the study writes to ``out_dir/<study name>/``.
+    show_progress : bool
+        Draw progress bars.
+    resume : bool
+        Reuse the tasks finished by an earlier, interrupted run of the same study (same parameters,
+        setup, seed and smoke mode) from ``<folder>/checkpoint.jsonl``; without it the checkpoint
+        starts empty.
+    scheduler : str, optional
+        Address of a Dask scheduler for batched tasks (overrides the study's ``executor``).
+    workers : int, optional
+        Size of the local process pool (1: in-process).
 
     Returns
     -------
     Path
         The results folder ``out_dir/<study name>/``.
     """
+    # smoke runs are seconds long: a process pool would cost more than it saves
+    default = "serial" if prepared.smoke else "local"
+    executor = make_executor(prepared.study.executor, scheduler=scheduler, workers=workers,
+                             default=default)
     folder = Path(out_dir) / prepared.study.name
-    folder.mkdir(parents=True, exist_ok=True)
-    model = TrapModel(prepared.setup)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        params_json = prepared.params.model_dump(mode="json")
+        key = fingerprint(prepared.kind.name, params_json, prepared.setup.model_dump(mode="json"),
+                          prepared.study.seed, prepared.smoke)
+        checkpoint = Checkpoint(folder / CHECKPOINT_FILE, key, resume=resume)
+    except BaseException:
+        executor.close()
+        raise
     ctx = StudyContext(seed=prepared.study.seed, smoke=prepared.smoke, show_progress=show_progress,
-                       extras={"folder": folder})
-    ds = prepared.kind.compute(model, prepared.params, ctx)
+                       extras={"folder": folder}, executor=executor, checkpoint=checkpoint)
+    try:
+        model = TrapModel(prepared.setup)
+        ds = prepared.kind.compute(model, prepared.params, ctx)
+    finally:
+        executor.close()
     ds.attrs.update(provenance(prepared.text, prepared.setup_text, prepared.study.seed,
                                prepared.smoke, prepared.kind.name))
+    ds.attrs["executor"] = executor.describe()
+    ds.attrs["resumed_tasks"] = int(checkpoint.loaded)
     write_dataset(ds, folder / "results.nc")
     summary = {"study": prepared.study.name, "kind": prepared.kind.name, "smoke": prepared.smoke,
                **prepared.kind.summarize(ds)}

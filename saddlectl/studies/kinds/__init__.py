@@ -2,8 +2,11 @@
 
 from saddlectl.studies.kinds import (  # noqa: F401
     field,
+    lqg,
+    lqg_compare,
     psd,
     radius_vs_omega,
     stability,
+    stability_map,
     trajectories,
 )

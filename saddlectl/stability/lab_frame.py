@@ -1,0 +1,769 @@
+"""The saddle trap as a periodic linear system in the lab frame (or in the frame rotating at the mean rate).
+
+The ideal rotating saddle has a rotating-frame shortcut: in the frame turning with the pattern the
+linearisation is constant. The setup options below have none, and their stability needs Floquet
+theory (:func:`saddlectl.stability.floquet.floquet`):
+
+* **Lab-fixed ellipticity** of the focal spot, ``beam.ellipticity`` = ``e`` =
+  ``(w0x - w0y) / (w0x + w0y)`` at constant area ``w0x w0y = w0^2``: the whole beam (all LG
+  components, as from the focusing of a linearly polarised beam or from astigmatism of the common
+  optics) is stretched along the lab axes, ``U_e(x, y, z) = U(x / s_x, y / s_y, z) / sqrt(s_x s_y)``
+  with ``s_x = sqrt((1 + e) / (1 - e)) = 1 / s_y``. The paraxial optical force then transforms
+  exactly as ``F_e(r, theta) = D^-1 F(D^-1 r, theta) / (s_x s_y)``, ``D = diag(s_x, s_y, 1)``, for
+  the gradient part (chain rule on the intensity) *and* the scattering part (the transverse
+  Poynting vector ``(P/k) Im(U* grad U)`` picks up the same ``D^-1``), so it is built by composing
+  the model's CasADi ``optical_force`` with scaled coordinates, nothing re-typed. The Rayleigh range
+  is kept (exact for the transverse curvatures at the focus; an approximation of a truly
+  astigmatic beam away from it). The ellipse's orientation is irrelevant for stability (rotating
+  it is a time shift of the rotating pattern), so only the axes x, y are offered.
+* **Rotation modulation** ``Omega(t) = Omega0 (1 + eps cos(nu t))``, ``nu = 2 pi f``:
+  ``theta(t) = Omega0 t + (eps Omega0 / nu) sin(nu t)``.
+* **Power modulation** ``P(t) = P (1 + eta cos(nu_P t))``: the optical force is linear in P, so it
+  is scaled by ``p(t) = 1 + eta cos(nu_P t)``; the equilibrium does not move.
+
+The equilibrium ``(0, 0, z_eq)`` (with the scattering force) is the same for every ``theta``,
+ellipticity and power (checked numerically when the model is built). The lab-frame Jacobian is
+``A(t) = J0 + p(t) dJ(theta(t); e)``, ``dJ`` being the optical part. ``dJ`` is a trigonometric
+polynomial in ``theta`` (degree 2 for the saddle: the axis Hessian of ``|U|^2`` only couples
+``|l| <= 2``); it is sampled on 16 angles with CasADi, represented by its Fourier series and checked
+against direct evaluation, so that a Floquet map never calls CasADi in its inner loop.
+
+Frames and periods
+------------------
+``frame="lab"``: ``A(t)`` above; periodic when every active period -- ``Theta / Omega0`` (``Theta``
+the angular period of the pattern, ``pi`` for ``l = 0, +-2``), ``2 pi / nu`` (rotation modulation),
+``2 pi / nu_P`` (power modulation) -- is commensurate; the period is their least common multiple.
+``frame="rotating"``: the frame turning at the *mean* rate, ``x_lab = T(Omega0 t) x'``
+(:func:`saddlectl.symbolic.casadi_model.frame_transform`), ``A' = T^-1 A T - T^-1 dT/dt``. There the
+ideal saddle is constant, a rotation modulation is a wobble ``phi(t)`` of the pattern (period
+``2 pi / nu`` whatever ``Omega0``), a lab-fixed ellipse turns backwards (period ``pi / Omega0``).
+``frame="auto"`` takes the frame with the shorter common period (the lab frame on a tie), so an
+Omega modulation at any frequency is exact, without commensurability with the rotation. Growth
+rates (Lyapunov exponents) are the same in both frames because ``T(theta)`` and its inverse are
+bounded; multipliers refer to the period used (:attr:`PeriodicLinearModel.period_s`).
+
+Half-turn sign: for the ideal trap the lab monodromy over ``pi / Omega0`` is
+``T(pi) expm(A' pi / Omega0) T(0)^-1`` with ``T(pi) = diag(R(pi), R(pi)) T(0)`` and
+``R(pi) = diag(-1, -1, 1)``, so the transverse lab multipliers are ``-exp(lambda pi / Omega0)`` and
+the axial ones ``+exp(lambda pi / Omega0)``, ``lambda`` the rotating-frame eigenvalues.
+
+Numerics: the Floquet problem is solved for the scaled state ``y = [r, v / omega_s]``
+(``omega_s`` the largest trap rate), which leaves multipliers unchanged and makes the Magnus step
+rule of :func:`~saddlectl.stability.floquet.floquet` meaningful (SI states mix ``1`` and ``1e12``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from saddlectl.errors import ConfigError, SolverError
+from saddlectl.stability.floquet import FloquetResult, floquet
+
+__all__ = [
+    "FRAMES",
+    "BatchFloquet",
+    "Drive",
+    "JacobianSeries",
+    "LabLinearisation",
+    "PeriodicLinearModel",
+    "batch_floquet",
+    "common_period",
+    "lab_floquet",
+    "lab_frame_system",
+    "linearisation",
+    "modified_lab_dynamics",
+]
+
+FRAMES = ("auto", "lab", "rotating")
+_N_THETA = 16  # angles sampled for the Fourier series of dJ(theta)
+_SERIES_RTOL = 1e-10  # relative agreement required between the series and CasADi
+STEP_NORM = 0.1  # default h ||A|| of the Magnus steps of a map point
+SUBSTEPS = 8  # Magnus steps per periodic-Schur factor
+MIN_STEPS = 16  # at least this many steps per period
+_J3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+# ------------------------------------------------------------------------------------------ drive
+@dataclass(frozen=True)
+class Drive:
+    """Time dependence of the trap: mean rotation rate and the two modulations.
+
+    Attributes
+    ----------
+    omega_rad_s : float
+        Mean rotation rate Omega0 [rad/s], >= 0.
+    rotation_depth : float
+        ``eps`` in ``Omega(t) = Omega0 (1 + eps cos(2 pi f t))`` (dimensionless).
+    rotation_frequency_hz : float
+        ``f`` [Hz] (cyclic), > 0 when ``rotation_depth != 0``.
+    power_depth : float
+        ``eta`` in ``P(t) = P (1 + eta cos(2 pi f_P t))`` (dimensionless).
+    power_frequency_hz : float
+        ``f_P`` [Hz] (cyclic), > 0 when ``power_depth != 0``.
+    """
+
+    omega_rad_s: float
+    rotation_depth: float = 0.0
+    rotation_frequency_hz: float = 0.0
+    power_depth: float = 0.0
+    power_frequency_hz: float = 0.0
+
+    def __post_init__(self):
+        for name in ("omega_rad_s", "rotation_depth", "rotation_frequency_hz", "power_depth",
+                     "power_frequency_hz"):
+            value = getattr(self, name)
+            if not isinstance(value, int | float | np.floating | np.integer) or not math.isfinite(value):
+                raise ConfigError(f"{name}: got {value!r}, expected a finite number")
+        if self.omega_rad_s < 0:
+            raise ConfigError(f"omega_rad_s: got {self.omega_rad_s!r}, expected a rate >= 0 rad/s")
+        for depth, freq in (("rotation_depth", "rotation_frequency_hz"),
+                            ("power_depth", "power_frequency_hz")):
+            if getattr(self, depth) != 0 and getattr(self, freq) <= 0:
+                raise ConfigError(f"{freq}: got {getattr(self, freq)!r}; a modulation with "
+                                  f"{depth} = {getattr(self, depth)!r} needs a frequency > 0 Hz")
+
+    @classmethod
+    def from_setup(cls, setup, omega_rad_s: float) -> Drive:
+        """The drive of a validated setup's ``modulation`` section at mean rate ``omega_rad_s``."""
+        mod = getattr(setup, "modulation", None)
+        if mod is None:
+            return cls(float(omega_rad_s))
+        return cls(float(omega_rad_s), mod.rotation_depth, mod.rotation_frequency,
+                   mod.power_depth, mod.power_frequency)
+
+    @property
+    def rotation_modulated(self) -> bool:
+        """True when the rotation rate is modulated (and the rotation is not zero)."""
+        return self.rotation_depth != 0 and self.omega_rad_s > 0
+
+    @property
+    def power_modulated(self) -> bool:
+        """True when the power is modulated."""
+        return self.power_depth != 0
+
+    def wobble(self, t) -> np.ndarray:
+        """``phi(t) = theta(t) - Omega0 t`` [rad], the pattern's angle in the mean-rate frame."""
+        t = np.asarray(t, float)
+        if not self.rotation_modulated:
+            return np.zeros_like(t)
+        nu = 2 * math.pi * self.rotation_frequency_hz
+        return (self.rotation_depth * self.omega_rad_s / nu) * np.sin(nu * t)
+
+    def theta(self, t) -> np.ndarray:
+        """Saddle angle ``theta(t)`` [rad] (exact integral of Omega(t), theta(0) = 0)."""
+        t = np.asarray(t, float)
+        return self.omega_rad_s * t + self.wobble(t)
+
+    def omega(self, t) -> np.ndarray:
+        """Rotation rate ``Omega(t)`` [rad/s]."""
+        t = np.asarray(t, float)
+        nu = 2 * math.pi * self.rotation_frequency_hz
+        return self.omega_rad_s * (1.0 + self.rotation_depth * np.cos(nu * t))
+
+    def power_scale(self, t) -> np.ndarray:
+        """``P(t) / P`` (dimensionless)."""
+        t = np.asarray(t, float)
+        if not self.power_modulated:
+            return np.ones_like(t)
+        return 1.0 + self.power_depth * np.cos(2 * math.pi * self.power_frequency_hz * t)
+
+
+def common_period(periods, *, max_multiple: int = 64, rtol: float = 1e-9) -> float | None:
+    """Least common multiple of periods [s], or ``None`` if they are not (practically) commensurate.
+
+    Parameters
+    ----------
+    periods : sequence of float
+        Positive periods [s] (at least one).
+    max_multiple : int
+        Largest accepted ``T / max(periods)``; ratios are matched by fractions with denominators
+        up to this value.
+    rtol : float
+        Relative tolerance on the ratios.
+
+    Returns
+    -------
+    float or None
+        The common period [s].
+    """
+    values = [float(p) for p in periods]
+    if not values or any(not math.isfinite(p) or p <= 0 for p in values):
+        raise ConfigError(f"periods: got {periods!r}, expected positive finite values (s)")
+    longest = max(values)
+    multiple = 1
+    for p in values:
+        ratio = longest / p
+        frac = Fraction(ratio).limit_denominator(max_multiple)
+        if abs(float(frac) - ratio) > rtol * ratio:
+            return None
+        multiple = math.lcm(multiple, frac.denominator)
+        if multiple > max_multiple:
+            return None
+    return longest * multiple
+
+
+# ------------------------------------------------------------------------------- symbolic pieces
+def _ellipse_scales(e):
+    """(s_x, s_y) of ellipticity e = (w0x - w0y) / (w0x + w0y) at constant area (s_x s_y = 1)."""
+    sx = ca.sqrt((1 + e) / (1 - e)) if isinstance(e, ca.SX) else math.sqrt((1 + e) / (1 - e))
+    return sx, 1 / sx
+
+
+def modified_lab_dynamics(model) -> ca.Function:
+    """Lab-frame dynamics with a lab-fixed ellipticity and a power scale, from the model's functions.
+
+    ``(s, theta, f, power_scale, ellipticity) -> ds/dt``: the model's ``lab_dynamics`` with the
+    optical force replaced by ``power_scale * D^-1 F(D^-1 r, theta) / (s_x s_y)`` (see the module
+    docstring), i.e. ``lab_dynamics(s, theta, f + F_e - F)``; identical to ``lab_dynamics`` at
+    ``power_scale = 1, ellipticity = 0``.
+
+    Parameters
+    ----------
+    model : TrapModel
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``s`` (6) [m, m/s], ``theta`` [rad], ``f`` (3) [N] lab-frame external force,
+        ``power_scale`` [1], ``ellipticity`` [1]; output ``ds`` (6) [m/s, m/s^2].
+    """
+    return _modified_lab_dynamics(model.symbolic)
+
+
+@functools.lru_cache(maxsize=16)
+def _modified_lab_dynamics(symbolic) -> ca.Function:
+    s = ca.SX.sym("s", 6)
+    theta = ca.SX.sym("theta")
+    f = ca.SX.sym("f", 3)
+    p = ca.SX.sym("power_scale")
+    e = ca.SX.sym("ellipticity")
+    sx, sy = _ellipse_scales(e)
+    r = s[:3]
+    force = symbolic.optical_force(r, theta)
+    stretched = symbolic.optical_force(ca.vertcat(r[0] / sx, r[1] / sy, r[2]), theta)
+    force_e = p * ca.vertcat(stretched[0] / sx, stretched[1] / sy, stretched[2]) / (sx * sy)
+    rhs = symbolic.lab_dynamics(s, theta, f + force_e - force)
+    return ca.Function("modified_lab_dynamics", [s, theta, f, p, e], [rhs],
+                       ["s", "theta", "f", "power_scale", "ellipticity"], ["ds"])
+
+
+@dataclass(frozen=True, eq=False)
+class JacobianSeries:
+    """Lab-frame Jacobian at the equilibrium, ``J(theta, p) = J0 + p dJ(theta)``, as a Fourier series.
+
+    Attributes
+    ----------
+    ellipticity : float
+        The ellipticity it was built for (dimensionless).
+    base : ndarray (6, 6)
+        ``J0``: kinematics and gas drag [1, 1/s].
+    harmonics : ndarray of int (h,)
+        Harmonic orders ``m`` present in ``dJ`` (``0`` and ``2`` for the saddle).
+    cos, sin : ndarray (h, 6, 6)
+        ``dJ(theta) = sum_m cos[m] cos(m theta) + sin[m] sin(m theta)`` [1/s^2 in the position block].
+    theta_period_rad : float
+        Smallest angular period of ``dJ`` [rad] (``pi`` for the saddle; ``inf`` if constant).
+    rate_scale_rad_s : float
+        ``omega_s = sqrt(max |d a / d r|)`` [rad/s] at ``theta = 0``, the trap's largest rate.
+    """
+
+    ellipticity: float
+    base: np.ndarray
+    harmonics: np.ndarray
+    cos: np.ndarray
+    sin: np.ndarray
+    theta_period_rad: float
+    rate_scale_rad_s: float = math.nan
+
+    def optical(self, theta) -> np.ndarray:
+        """``dJ(theta)`` for an array of angles [rad], shape ``(*theta.shape, 6, 6)``."""
+        theta = np.asarray(theta, float)
+        angles = theta[..., None] * self.harmonics
+        return (np.einsum("...h,hij->...ij", np.cos(angles), self.cos)
+                + np.einsum("...h,hij->...ij", np.sin(angles), self.sin))
+
+    def __call__(self, theta, power_scale=1.0) -> np.ndarray:
+        """``J(theta, p) = J0 + p dJ(theta)``, shape ``(*theta.shape, 6, 6)``."""
+        theta = np.asarray(theta, float)
+        p = np.broadcast_to(np.asarray(power_scale, float), theta.shape)
+        return self.base + p[..., None, None] * self.optical(theta)
+
+
+
+class LabLinearisation:
+    """Lab-frame linearisation of one :class:`~saddlectl.model.TrapModel` at its on-axis equilibrium.
+
+    Builds the CasADi Jacobian ``(theta, power_scale, ellipticity) -> d(ds/dt)/ds`` of
+    :func:`modified_lab_dynamics` once, and caches a :class:`JacobianSeries` per ellipticity.
+
+    Parameters
+    ----------
+    model : TrapModel
+    """
+
+    def __init__(self, model):
+        self.model = model
+        self.damping_rate_per_s = model.damping_rate_per_s
+        self.state = np.asarray(model.equilibrium_state, float)
+        dyn = modified_lab_dynamics(model)
+        s = ca.SX.sym("s", 6)
+        theta = ca.SX.sym("theta")
+        p = ca.SX.sym("power_scale")
+        e = ca.SX.sym("ellipticity")
+        rhs = dyn(s, theta, ca.DM.zeros(3), p, e)
+        jac = ca.substitute(ca.jacobian(rhs, s), s, ca.DM(self.state))
+        self.jacobian = ca.Function("lab_jacobian", [theta, p, e], [jac],
+                                    ["theta", "power_scale", "ellipticity"], ["A"])
+        self.rhs_at_equilibrium = ca.Function(
+            "rhs_at_equilibrium", [theta, p, e], [ca.substitute(rhs, s, ca.DM(self.state))],
+            ["theta", "power_scale", "ellipticity"], ["ds"])
+        self._series: dict[float, JacobianSeries] = {}
+
+    def _evaluate(self, thetas: np.ndarray, p: float, e: float) -> np.ndarray:
+        n = thetas.size
+        out = self.jacobian.map(n)(ca.DM(thetas.reshape(1, n)), p, e)
+        return np.array(out, dtype=float).reshape(6, n, 6).transpose(1, 0, 2)
+
+    def series(self, ellipticity: float = 0.0) -> JacobianSeries:
+        """The :class:`JacobianSeries` at one ellipticity (cached).
+
+        Raises
+        ------
+        ConfigError
+            ``|ellipticity| >= 1``.
+        SolverError
+            The on-axis point is not an equilibrium for every angle, or ``dJ(theta)`` is not
+            represented by its 16-angle Fourier series to 1e-10 (relative).
+        """
+        e = float(ellipticity)
+        if not math.isfinite(e) or abs(e) >= 1:
+            raise ConfigError(f"beam.ellipticity: got {ellipticity!r}, expected a value in (-1, 1)")
+        cached = self._series.get(e)
+        if cached is not None:
+            return cached
+        thetas = 2 * math.pi * np.arange(_N_THETA) / _N_THETA
+        base = self._evaluate(np.zeros(1), 0.0, e)[0]
+        samples = self._evaluate(thetas, 1.0, e) - base
+        scale = float(np.max(np.abs(samples)))
+        if scale == 0.0:
+            raise SolverError("the optical force has no gradient at the equilibrium")
+        # the equilibrium must not move with theta: ds/dt = 0 there for every angle
+        rhs = np.array(self.rhs_at_equilibrium.map(_N_THETA)(ca.DM(thetas.reshape(1, -1)), 1.0, e))
+        length = self.model.beam.waist_m
+        if np.max(np.abs(rhs)) > 1e-8 * scale * length:
+            raise SolverError(
+                "the on-axis point (0, 0, z_eq) is not an equilibrium for every saddle angle "
+                f"(acceleration up to {np.max(np.abs(rhs)):.3g} m/s^2); the lab-frame Floquet "
+                "analysis needs a beam whose transverse force vanishes on the axis")
+        coeffs = np.fft.rfft(samples, axis=0) / _N_THETA
+        magnitude = np.max(np.abs(coeffs), axis=(1, 2))
+        present = np.nonzero(magnitude > 1e-13 * scale)[0]
+        if present.size and present[-1] >= _N_THETA // 2:
+            raise SolverError(f"dJ(theta) has harmonics beyond {_N_THETA // 2 - 1}; the Fourier "
+                              "series of the lab-frame Jacobian would alias")
+        weight = np.where(present == 0, 1.0, 2.0)[:, None, None]
+        series = JacobianSeries(
+            ellipticity=e, base=base, harmonics=present.astype(float),
+            cos=weight * coeffs[present].real, sin=-weight * coeffs[present].imag,
+            theta_period_rad=(2 * math.pi / math.gcd(*present[present > 0].tolist())
+                              if np.any(present > 0) else math.inf),
+            rate_scale_rad_s=math.sqrt(float(np.max(np.abs(samples[0][3:, :3])))))
+        check = np.array([0.1234, 1.7, 2.9, 4.4, 5.81])
+        direct = self._evaluate(check, 1.0, e) - base
+        error = float(np.max(np.abs(series.optical(check) - direct)))
+        if error > _SERIES_RTOL * scale:
+            raise SolverError(f"the Fourier series of the lab-frame Jacobian misses it by "
+                              f"{error / scale:.2g} (relative); the beam has too many harmonics")
+        self._series[e] = series
+        return series
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_linearisation(model) -> LabLinearisation:
+    return LabLinearisation(model)
+
+
+def linearisation(model) -> LabLinearisation:
+    """The (cached) :class:`LabLinearisation` of a model."""
+    return _cached_linearisation(model)
+
+
+# --------------------------------------------------------------------------- the periodic system
+def _block_rotations(theta: np.ndarray) -> np.ndarray:
+    """diag(R(theta), R(theta)) for an array of angles, shape (m, 6, 6)."""
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.zeros((theta.size, 6, 6))
+    for k in (0, 3):
+        out[:, k, k] = c
+        out[:, k, k + 1] = -s
+        out[:, k + 1, k] = s
+        out[:, k + 1, k + 1] = c
+        out[:, k + 2, k + 2] = 1.0
+    return out
+
+
+def _to_mean_frame(lab: np.ndarray, t: np.ndarray, omega) -> np.ndarray:
+    """``T^-1 A T - T^-1 dT/dt`` with ``T = T(omega t)`` (:func:`frame_transform`).
+
+    ``T(theta) = diag(R, R) C`` with ``C = [[I, 0], [omega J, I]]`` (``J`` the generator of
+    rotations about z), hence ``T^-1 dT/dt = omega diag(J, J)`` and
+    ``A' = C^-1 diag(R, R)^T A diag(R, R) C - omega diag(J, J)``. ``lab`` (m, 6, 6) at times
+    ``t`` (m,), ``omega`` a scalar or an array (m,) [rad/s].
+    """
+    w = np.broadcast_to(np.asarray(omega, float), t.shape)
+    rot = _block_rotations(w * t)
+    turned = rot.transpose(0, 2, 1) @ lab @ rot
+    wj = w[:, None, None] * _J3
+    out = turned.copy()
+    # C^-1 X C with C = [[I, 0], [W, I]], W = omega J: blocks [[a, b], [c, d]] ->
+    # [[a + b W, b], [c + d W - W a - W b W, d - W b]]
+    a, b, c, d = turned[:, :3, :3], turned[:, :3, 3:], turned[:, 3:, :3], turned[:, 3:, 3:]
+    bw = b @ wj
+    out[:, :3, :3] = a + bw
+    out[:, 3:, :3] = c + d @ wj - wj @ a - wj @ bw
+    out[:, 3:, 3:] = d - wj @ b
+    out[:, :3, :3] -= wj
+    out[:, 3:, 3:] -= wj
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodicLinearModel:
+    """``x'(t) = A(t) x(t)``: the saddle linearised at its equilibrium, periodic with ``period_s``.
+
+    Attributes
+    ----------
+    series : JacobianSeries
+        Lab-frame Jacobian of the setup (with its ellipticity).
+    drive : Drive
+        Mean rotation rate and modulations.
+    frame : {"lab", "rotating"}
+        ``"lab"``: lab state ``[x, y, z, vx, vy, vz]``; ``"rotating"``: state in the frame turning
+        at the mean rate ``Omega0`` (``x_lab = T(Omega0 t) x'``).
+    period_s : float
+        Period of ``A(t)`` [s].
+    rate_scale_rad_s : float
+        ``omega_s`` [rad/s] of the scaled state ``y = [r, v / omega_s]`` used by :meth:`floquet`.
+    lti : bool
+        True when ``A`` is constant (ideal trap in the rotating frame).
+    """
+
+    series: JacobianSeries
+    drive: Drive
+    frame: str
+    period_s: float
+    rate_scale_rad_s: float
+    lti: bool = False
+
+    def A(self, t) -> np.ndarray:
+        """State matrix at times ``t`` [s] (SI state), shape ``(*t.shape, 6, 6)`` [1, 1/s, 1/s^2]."""
+        t = np.asarray(t, float)
+        d = self.drive
+        flat = t.ravel()
+        lab = self.series(d.theta(flat), d.power_scale(flat))
+        if self.frame == "lab":
+            return lab.reshape(*t.shape, 6, 6)
+        return _to_mean_frame(lab, flat, d.omega_rad_s).reshape(*t.shape, 6, 6)
+
+    @property
+    def scale(self) -> np.ndarray:
+        """``S = diag(1, 1, 1, omega_s, omega_s, omega_s)`` with ``x = S y``."""
+        return np.array([1.0, 1.0, 1.0, *([self.rate_scale_rad_s] * 3)])
+
+    def scaled_A(self, t) -> np.ndarray:
+        """``S^-1 A(t) S`` [1/s] for the scaled state ``y = [r, v / omega_s]``."""
+        s = self.scale
+        return self.A(t) * (s[None, :] / s[:, None])
+
+    def discretisation(self, step_norm: float = STEP_NORM, substeps: int = SUBSTEPS,
+                       min_steps: int = MIN_STEPS) -> tuple[int, int]:
+        """``(n_intervals, substeps)`` for :func:`floquet`: Magnus steps with ``h ||A|| <= step_norm``.
+
+        ``||A||`` is the largest ``sqrt(||A||_1 ||A||_inf)`` (an upper bound of the 2-norm) of the
+        scaled matrix on 8 sample times; the steps (at least
+        ``min_steps``) are grouped ``substeps`` to a factor, which keeps the periodic Schur
+        decomposition small without losing accuracy (each factor spans ``h ||A|| <= ~1``).
+        """
+        T = self.period_s
+        ts = (np.arange(8) + 0.5) * (T / 8)
+        norm = float(np.max(_norm_bound(self.scaled_A(ts))))
+        return _steps(T * norm, step_norm, substeps, min_steps)
+
+    def floquet(self, **options: Any) -> FloquetResult:
+        """Floquet multipliers over :attr:`period_s` (``options`` go to :func:`floquet`).
+
+        Defaults: the discretisation of :meth:`discretisation` (Magnus-6, ``h ||A|| <= 0.1``,
+        multipliers to about 1e-9) and ``stability_tol_per_s = 1e-3 gamma / 2``: the multipliers of
+        a lightly damped trap sit at ``exp(-gamma T / 2)``, and that margin separates decay from
+        neutral stability far above the integration error, down to 1e-6 mbar.
+
+        The result describes the scaled state ``y = S^-1 x`` (:attr:`scale`): multipliers and
+        exponents are those of ``x``; the monodromy of ``x`` is ``S M S^-1``
+        (:meth:`monodromy_si`).
+        """
+        if "stability_tol_per_s" not in options:
+            options["stability_tol_per_s"] = 1e-3 * 0.5 * self.series_damping()
+        if "n_intervals" not in options and "substeps" not in options:
+            options["n_intervals"], options["substeps"] = self.discretisation()
+        return floquet(self.scaled_A, self.period_s, vectorized=True, **options)
+
+    def series_damping(self) -> float:
+        """Amplitude damping rate gamma [1/s] read off the velocity block of ``J0``."""
+        return float(-np.mean(np.diag(self.series.base)[3:]))
+
+    def monodromy_si(self, result: FloquetResult) -> np.ndarray:
+        """Monodromy of the SI state from a result of :meth:`floquet`."""
+        s = self.scale
+        return result.monodromy * (s[:, None] / s[None, :])
+
+
+def _norm_bound(a: np.ndarray) -> np.ndarray:
+    """``sqrt(||A||_1 ||A||_inf) >= ||A||_2`` for a stack of matrices (cheaper than an SVD)."""
+    return np.sqrt(np.abs(a).sum(axis=-2).max(axis=-1) * np.abs(a).sum(axis=-1).max(axis=-1))
+
+
+def _steps(period_norm: float, step_norm: float, substeps: int, min_steps: int) -> tuple[int, int]:
+    n_steps = max(int(min_steps), math.ceil(period_norm / step_norm))
+    return max(1, math.ceil(n_steps / substeps)), int(substeps)
+
+
+def _periods(series: JacobianSeries, drive: Drive, frame: str) -> list[float]:
+    w = drive.omega_rad_s
+    periods = []
+    turning = math.isfinite(series.theta_period_rad) and w > 0
+    if frame == "lab":
+        if turning:
+            periods.append(series.theta_period_rad / w)
+        if drive.rotation_modulated and turning:
+            periods.append(1.0 / drive.rotation_frequency_hz)
+    else:
+        if series.ellipticity != 0 and w > 0:
+            periods.append(math.pi / w)
+        if drive.rotation_modulated and math.isfinite(series.theta_period_rad):
+            periods.append(1.0 / drive.rotation_frequency_hz)
+    if drive.power_modulated:
+        periods.append(1.0 / drive.power_frequency_hz)
+    return periods
+
+
+def lab_frame_system(model, omega_rad_s: float, *, ellipticity: float | None = None,
+                     modulation: Drive | None = None, frame: str = "auto",
+                     max_multiple: int = 64) -> PeriodicLinearModel:
+    """The periodic linear model of a setup rotating at mean rate ``omega_rad_s``.
+
+    Parameters
+    ----------
+    model : TrapModel
+        The setup; its ``beam.ellipticity`` and ``modulation`` are used unless overridden.
+    omega_rad_s : float
+        Mean rotation rate Omega0 [rad/s], >= 0.
+    ellipticity : float, optional
+        Overrides ``beam.ellipticity`` (dimensionless, in (-1, 1)).
+    modulation : Drive, optional
+        Overrides the setup's modulation (its ``omega_rad_s`` is replaced by ``omega_rad_s``).
+    frame : {"auto", "lab", "rotating"}
+        See the module docstring.
+    max_multiple : int
+        Largest accepted common period in units of the longest active period.
+
+    Returns
+    -------
+    PeriodicLinearModel
+
+    Raises
+    ------
+    ConfigError
+        Bad frame, or the active periods are not commensurate in the requested frame (in any
+        frame for ``"auto"``).
+    """
+    if frame not in FRAMES:
+        raise ConfigError(f"frame: got {frame!r}, expected one of {', '.join(FRAMES)}")
+    if ellipticity is None:
+        ellipticity = float(getattr(model.setup.beam, "ellipticity", 0.0))
+    if modulation is None:
+        drive = Drive.from_setup(model.setup, omega_rad_s)
+    else:
+        drive = Drive(float(omega_rad_s), modulation.rotation_depth, modulation.rotation_frequency_hz,
+                      modulation.power_depth, modulation.power_frequency_hz)
+    series = linearisation(model).series(ellipticity)
+    omega_s = series.rate_scale_rad_s
+    candidates = {}
+    for name in ("lab", "rotating"):
+        if frame not in ("auto", name):
+            continue
+        periods = _periods(series, drive, name)
+        if not periods:
+            candidates[name] = (None, True)  # constant system
+            continue
+        candidates[name] = (common_period(periods, max_multiple=max_multiple), False)
+    if frame == "auto":
+        usable = {k: v for k, v in candidates.items() if v[1] or v[0] is not None}
+        if not usable:
+            raise ConfigError(
+                f"no common period: rotation Omega0 = {drive.omega_rad_s:.6g} rad/s, ellipticity "
+                f"{ellipticity:g}, modulation frequencies {drive.rotation_frequency_hz:.6g} Hz "
+                f"(rotation) and {drive.power_frequency_hz:.6g} Hz (power) are not commensurate "
+                f"within {max_multiple} periods; choose frequencies with a simple rational ratio")
+        # prefer a constant system, then the shorter period, then the lab frame
+        def rank(item):
+            name, (period, constant) = item
+            return (not constant, period if period is not None else 0.0, name != "lab")
+        chosen, (period, constant) = min(usable.items(), key=rank)
+    else:
+        chosen = frame
+        period, constant = candidates[frame]
+        if period is None and not constant:
+            raise ConfigError(
+                f"frame {frame!r}: the active periods {_periods(series, drive, frame)} s are not "
+                f"commensurate within {max_multiple} periods; use frame='auto'")
+    if constant:
+        # any period will do; use the lab half-turn (or the trap's own time scale if not turning)
+        w = drive.omega_rad_s
+        theta_period = series.theta_period_rad if math.isfinite(series.theta_period_rad) else math.pi
+        period = theta_period / w if w > 0 else 2 * math.pi / omega_s
+    return PeriodicLinearModel(series=series, drive=drive, frame=chosen, period_s=float(period),
+                               rate_scale_rad_s=omega_s, lti=constant)
+
+
+@dataclass(frozen=True, eq=False)
+class BatchFloquet:
+    """Largest Floquet multiplier of many :class:`PeriodicLinearModel` systems (see :func:`batch_floquet`).
+
+    Attributes
+    ----------
+    growth_rate_per_s : ndarray (N,)
+        Largest real part of the Floquet exponents [1/s].
+    max_abs_multiplier : ndarray (N,)
+        ``exp(growth_rate_per_s * period_s)`` (dimensionless).
+    stable : ndarray of bool (N,)
+        ``growth_rate_per_s < -1e-3 gamma / 2`` (the default of :meth:`PeriodicLinearModel.floquet`).
+    n_steps : ndarray of int (N,)
+        Magnus steps per period used for each system (0 for a constant system).
+    """
+
+    growth_rate_per_s: np.ndarray
+    max_abs_multiplier: np.ndarray
+    stable: np.ndarray
+    n_steps: np.ndarray
+
+
+def _stacked_A(systems: list[PeriodicLinearModel], tau: np.ndarray) -> np.ndarray:
+    """``T_i S^-1 A_i(T_i tau) S``: the scaled matrices in the time ``tau = t / T_i`` (N, m, 6, 6).
+
+    All systems share one :class:`JacobianSeries`.
+    """
+    series = systems[0].series
+    periods = np.array([sy.period_s for sy in systems])
+    t = periods[:, None] * tau[None, :]
+    theta = np.stack([sy.drive.theta(ti) for sy, ti in zip(systems, t, strict=True)])
+    power = np.stack([sy.drive.power_scale(ti) for sy, ti in zip(systems, t, strict=True)])
+    out = series(theta, power)
+    rotating = np.array([sy.frame == "rotating" for sy in systems])
+    if rotating.any():
+        m = tau.size
+        omegas = np.array([sy.drive.omega_rad_s for sy in systems])[rotating]
+        flat = out[rotating].reshape(-1, 6, 6)
+        turned = _to_mean_frame(flat, t[rotating].ravel(), np.repeat(omegas, m))
+        out[rotating] = turned.reshape(-1, m, 6, 6)
+    scale = systems[0].scale
+    return out * (scale[None, :] / scale[:, None]) * periods[:, None, None, None]
+
+
+def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBSTEPS,
+                  min_steps: int = MIN_STEPS) -> BatchFloquet:
+    """Largest Floquet multipliers of many systems at once (a column of a stability map).
+
+    The same method as :meth:`PeriodicLinearModel.floquet` with its default discretisation
+    (:meth:`PeriodicLinearModel.discretisation`: Magnus-6 steps with ``h ||A|| <= step_norm``) --
+    each system integrated over its own period in the time ``tau = t / T``, a constant system (the
+    ideal trap in the rotating frame) taken from the eigenvalues of its matrix -- but vectorised
+    over the systems: the Magnus exponents and their exponentials (the Pade-13 exponential of
+    :mod:`saddlectl.stability.floquet`) are computed for all systems in a few array operations, and
+    the largest multiplier is the dominant eigenvalue of each monodromy, which is accurate
+    whatever the spread of the others (a monodromy that overflows falls back to the periodic Schur
+    decomposition of its factors). Systems sharing a :class:`JacobianSeries` are batched together.
+
+    Parameters
+    ----------
+    systems : sequence of PeriodicLinearModel
+    step_norm, substeps, min_steps
+        See :meth:`PeriodicLinearModel.discretisation`.
+
+    Returns
+    -------
+    BatchFloquet
+    """
+    from saddlectl.linalg.periodic_schur import periodic_schur
+    from saddlectl.stability.floquet import _NODES, _expm_batch, _magnus_exponents
+
+    systems = list(systems)
+    n = len(systems)
+    growth = np.full(n, np.nan)
+    log_max = np.full(n, np.nan)
+    n_steps = np.zeros(n, dtype=int)
+    groups: dict[int, list[int]] = {}
+    constant = [i for i, sy in enumerate(systems) if sy.lti]
+    if constant:  # A constant: the multipliers are exp(eig(A) T), no integration needed
+        a0 = np.stack([systems[i].scaled_A(np.zeros(1))[0] for i in constant])
+        rates = np.linalg.eigvals(a0).real.max(axis=1)
+        for i, rate in zip(constant, rates, strict=True):
+            growth[i], log_max[i] = rate, rate * systems[i].period_s
+    for i, sy in enumerate(systems):
+        if not sy.lti:
+            groups.setdefault(id(sy.series), []).append(i)
+    nodes = _NODES["magnus6"]
+    for members in groups.values():
+        group = [systems[i] for i in members]
+        sample = _stacked_A(group, (np.arange(8) + 0.5) / 8)
+        norms = _norm_bound(sample).max(axis=1)
+        intervals = np.array([_steps(v, step_norm, substeps, min_steps)[0] for v in norms])
+        for k in np.unique(intervals):
+            subset = [members[j] for j in np.nonzero(intervals == k)[0]]
+            chunk = [systems[i] for i in subset]
+            steps = int(k) * substeps
+            h = 1.0 / steps
+            tau = ((np.arange(steps)[:, None] + nodes[None, :]) * h).ravel()
+            av = _stacked_A(chunk, tau).reshape(len(chunk) * steps, nodes.size, 6, 6)
+            step = _expm_batch(_magnus_exponents(av, h, "magnus6")).reshape(len(chunk), steps, 6, 6)
+            factors = step[:, 0::substeps].copy()
+            for j in range(1, substeps):
+                factors = step[:, j::substeps] @ factors
+            with np.errstate(over="ignore", invalid="ignore"):
+                mono = factors[:, 0]
+                for q in range(1, int(k)):
+                    mono = factors[:, q] @ mono
+            finite = np.all(np.isfinite(mono), axis=(1, 2))
+            logs = np.full(len(chunk), np.nan)
+            if finite.any():
+                eig = np.linalg.eigvals(mono[finite])
+                with np.errstate(divide="ignore"):
+                    logs[finite] = np.log(np.abs(eig)).max(axis=1)
+            for j in np.nonzero(~finite)[0]:
+                logs[j] = float(np.max(periodic_schur(factors[j]).log_abs))
+            for j, i in enumerate(subset):
+                log_max[i] = logs[j]
+                growth[i] = logs[j] / systems[i].period_s
+                n_steps[i] = steps
+    damping = np.array([sy.series_damping() for sy in systems])
+    with np.errstate(over="ignore"):
+        max_abs = np.exp(log_max)
+    return BatchFloquet(growth_rate_per_s=growth, max_abs_multiplier=max_abs,
+                        stable=growth < -1e-3 * 0.5 * damping, n_steps=n_steps)
+
+
+def lab_floquet(model, omega_rad_s: float, *, ellipticity: float | None = None,
+                modulation: Drive | None = None, frame: str = "auto", **options: Any) -> FloquetResult:
+    """Floquet multipliers of the setup at mean rotation ``omega_rad_s`` [rad/s].
+
+    Shorthand for ``lab_frame_system(model, omega_rad_s, ...).floquet(**options)``.
+    """
+    system = lab_frame_system(model, omega_rad_s, ellipticity=ellipticity, modulation=modulation,
+                              frame=frame)
+    return system.floquet(**options)

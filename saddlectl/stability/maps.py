@@ -1,0 +1,344 @@
+"""Stability maps: Floquet multipliers of the lab-frame saddle over a grid of two parameters.
+
+A map sweeps two parameters, each either a study parameter -- ``omega_ratio`` (the mean rotation
+rate in units of the closed-form Omega_c of the reference setup) or ``omega`` (rad/s) -- or any
+numeric setup value by its dotted key (``gas.pressure``, ``beam.ellipticity``,
+``modulation.rotation_frequency``, ``laser.power``...). Every grid point is a validated setup
+(:func:`point_setup`) and a mean rotation rate; its Floquet analysis is
+:func:`saddlectl.stability.lab_frame.lab_frame_system` + :meth:`PeriodicLinearModel.floquet`.
+
+The grid is cut into *columns* (one value of the first parameter, all values of the second), which
+are the tasks given to an executor (:mod:`saddlectl.studies.executors`): put the parameter that
+changes the physics (pressure, radius...) first, so that a column builds one
+:class:`~saddlectl.model.TrapModel`; ellipticity and modulation values do not need a new one.
+A point that fails (invalid setup, no common period, solver failure) gets a status message and NaN
+values instead of stopping the map.
+
+The optional Monte Carlo check runs the nonlinear stochastic simulator
+(:func:`saddlectl.simulate.core.simulate`) at a coarse sub-grid and records the fraction of
+particles that stay within the escape radius over a given time and of those that end near the
+equilibrium (linear stability is about the latter). Rotation modulation is passed to
+the simulator as an Omega(t) schedule; ellipticity and power modulation are not (yet) options of
+the simulator's plant, so those points get the status ``unsupported``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from saddlectl.config.loading import apply_overrides, validate
+from saddlectl.config.schema import Setup, setup_value_unit
+from saddlectl.errors import ConfigError, SaddlectlError
+
+__all__ = [
+    "DYNAMIC_KEYS",
+    "STUDY_PARAMETERS",
+    "MapAxis",
+    "evaluate_column",
+    "monte_carlo_point",
+    "point_setup",
+    "reference_point",
+    "structural_setup",
+]
+
+#: study parameters that a map can sweep, with their units
+STUDY_PARAMETERS = {"omega_ratio": "1", "omega": "rad/s"}
+#: setup values that change only the time dependence, not the TrapModel
+DYNAMIC_KEYS = ("beam.ellipticity", "modulation.rotation_depth", "modulation.rotation_frequency",
+                "modulation.power_depth", "modulation.power_frequency")
+
+
+@dataclass(frozen=True)
+class MapAxis:
+    """One swept parameter.
+
+    Attributes
+    ----------
+    param : str
+        ``omega_ratio``, ``omega`` or a dotted setup key.
+    values : tuple of float
+        Grid values in SI units (``omega_ratio`` dimensionless, ``omega`` rad/s).
+    scale : {"linear", "log"}
+        Spacing (for the figure's axis).
+    units : str
+        SI unit of the values.
+    """
+
+    param: str
+    values: tuple[float, ...]
+    scale: str
+    units: str
+
+    @property
+    def dim(self) -> str:
+        """Dimension name of the dataset: the parameter with dots replaced by underscores."""
+        return self.param.replace(".", "_")
+
+    @property
+    def is_omega(self) -> bool:
+        return self.param in STUDY_PARAMETERS
+
+    @property
+    def is_setup(self) -> bool:
+        return not self.is_omega
+
+
+def parameter_units(param: str) -> str:
+    """SI unit of a map parameter; :class:`ConfigError` if it cannot be swept."""
+    if param in STUDY_PARAMETERS:
+        return STUDY_PARAMETERS[param]
+    try:
+        return setup_value_unit(param)
+    except KeyError as exc:
+        raise ConfigError(f"{exc.args[0]}; a map sweeps omega_ratio, omega or a numeric setup "
+                          "value such as gas.pressure or beam.ellipticity") from None
+
+
+@functools.lru_cache(maxsize=4096)
+def _cached_setup(base_json: str, overrides: tuple[tuple[str, float], ...]) -> Setup:
+    import json
+
+    data = apply_overrides(json.loads(base_json), dict(overrides))
+    return validate(Setup, data)
+
+
+def point_setup(base_json: str, overrides: dict[str, float]) -> Setup:
+    """The validated setup of one grid point: the base setup (JSON of a Setup) with SI overrides.
+
+    Raises
+    ------
+    ConfigError
+        The overridden setup is invalid (the message names the key).
+    """
+    return _cached_setup(base_json, tuple(sorted(overrides.items())))
+
+
+def structural_setup(setup: Setup) -> Setup:
+    """The setup without ellipticity and modulation (what a :class:`TrapModel` depends on)."""
+    return setup.model_copy(update={"beam": setup.beam.model_copy(update={"ellipticity": 0.0}),
+                                    "modulation": type(setup.modulation)()})
+
+
+@functools.lru_cache(maxsize=128)
+def _trap_model(structural_json: str):
+    from saddlectl.model import TrapModel
+
+    return TrapModel(Setup.model_validate_json(structural_json))
+
+
+def trap_model(setup: Setup):
+    """A cached :class:`TrapModel` of the structural part of ``setup`` (per process)."""
+    return _trap_model(structural_setup(setup).model_dump_json())
+
+
+def _is_ideal(setup: Setup) -> bool:
+    mod = setup.modulation
+    return setup.beam.ellipticity == 0 and mod.rotation_depth == 0 and mod.power_depth == 0
+
+
+def _point(item: dict, value_y: float) -> tuple[Setup, float]:
+    overrides = {}
+    omega = item["omega_rad_s"]
+    for param, value in ((item["x_param"], item["x_value"]), (item["y_param"], value_y)):
+        if param == "omega_ratio":
+            omega = value * item["omega_c_ref_rad_s"]
+        elif param == "omega":
+            omega = value
+        else:
+            overrides[param] = value
+    return point_setup(item["base_setup"], overrides), float(omega)
+
+
+def evaluate_column(item: dict) -> dict:
+    """Floquet analysis of one column of a map (the task function of a map).
+
+    Parameters
+    ----------
+    item : dict
+        ``base_setup`` (JSON of the reference Setup), ``x_param``, ``x_value``, ``y_param``,
+        ``y_values`` (SI), ``omega_c_ref_rad_s`` (reference Omega_c [rad/s]), ``omega_rad_s``
+        (mean rotation when no parameter is a rotation rate), ``frame``, ``max_multiple`` and
+        ``floquet`` (options of :func:`~saddlectl.stability.floquet.floquet`; when empty, the
+        column is computed at once by :func:`~saddlectl.stability.lab_frame.batch_floquet`, with
+        the same default discretisation).
+
+    Returns
+    -------
+    dict
+        Lists over ``y_values``: ``growth_rate_per_s``, ``max_abs_multiplier``, ``stable``,
+        ``period_s``, ``omega_rad_s``, ``frame``, ``status`` (``"ok"`` or the error).
+    """
+    from saddlectl.stability.lab_frame import Drive, batch_floquet, lab_frame_system
+
+    n = len(item["y_values"])
+    growth, max_abs = np.full(n, math.nan), np.full(n, math.nan)
+    stable = np.zeros(n, dtype=bool)
+    period, omegas = np.full(n, math.nan), np.full(n, math.nan)
+    frames, status = [""] * n, ["ok"] * n
+    systems: dict[int, Any] = {}
+    models: dict[int, Any] = {}  # per setup object of this column (point_setup caches them)
+    for j, value_y in enumerate(item["y_values"]):
+        try:
+            setup, omega = _point(item, value_y)
+            if id(setup) not in models:
+                models[id(setup)] = (setup, trap_model(setup))
+            # the model is the structural part: ellipticity and drive are given here
+            model = models[id(setup)][1]
+            systems[j] = lab_frame_system(model, omega, ellipticity=setup.beam.ellipticity,
+                                          modulation=Drive.from_setup(setup, omega),
+                                          frame=item.get("frame", "auto"),
+                                          max_multiple=item.get("max_multiple", 64))
+            period[j], omegas[j], frames[j] = systems[j].period_s, omega, systems[j].frame
+        except _POINT_ERRORS as exc:
+            status[j] = _failure(exc)
+    options = dict(item.get("floquet") or {})
+    if systems and not options:
+        try:
+            batch = batch_floquet(list(systems.values()))
+            for j, (g, a, st) in zip(systems, zip(batch.growth_rate_per_s, batch.max_abs_multiplier,
+                                                  batch.stable, strict=True), strict=True):
+                growth[j], max_abs[j], stable[j] = g, a, st
+            systems = {}
+        except _POINT_ERRORS:
+            pass  # find the failing points one by one below
+    for j, system in systems.items():
+        try:
+            result = system.floquet(**options)
+            growth[j], max_abs[j] = result.growth_rate_per_s, result.max_abs_multiplier
+            stable[j] = result.stable
+        except _POINT_ERRORS as exc:
+            status[j] = _failure(exc)
+    failed = np.array([s != "ok" for s in status], dtype=bool)
+    for array in (growth, max_abs, period, omegas):
+        array[failed] = math.nan
+    stable[failed] = False
+    return {"growth_rate_per_s": growth.tolist(), "max_abs_multiplier": max_abs.tolist(),
+            "stable": stable.tolist(), "period_s": period.tolist(), "omega_rad_s": omegas.tolist(),
+            "frame": [f if s == "ok" else "" for f, s in zip(frames, status, strict=True)],
+            "status": status}
+
+
+_POINT_ERRORS = (SaddlectlError, np.linalg.LinAlgError, ArithmeticError)
+
+
+def _failure(exc: BaseException) -> str:
+    message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return f"failed: {message}"[:300]
+
+
+def reference_point(item: dict) -> dict:
+    """Ideal-trap stability boundaries of one setup (a task function of a map's reference curve).
+
+    Parameters
+    ----------
+    item : dict
+        ``base_setup`` (JSON of a Setup) and ``overrides`` (dotted key -> SI value).
+
+    Returns
+    -------
+    dict
+        ``omega_c_closed_form_rad_s`` (closed form, focal stiffnesses and gamma),
+        ``omega_c_linearised_rad_s`` (rotating-frame eigenvalues of the full linearisation at z_eq),
+        both of the setup without ellipticity and modulation [rad/s] (NaN on failure), and
+        ``ideal`` (the setup has neither).
+    """
+    try:
+        setup = point_setup(item["base_setup"], item["overrides"])
+        model = trap_model(setup)
+        return {"omega_c_closed_form_rad_s": float(model.omega_c_closed_form()),
+                "omega_c_linearised_rad_s": float(model.omega_c_numerical()),
+                "ideal": _is_ideal(setup)}
+    except SaddlectlError:
+        return {"omega_c_closed_form_rad_s": math.nan, "omega_c_linearised_rad_s": math.nan,
+                "ideal": False}
+
+
+# ------------------------------------------------------------------------------------- Monte Carlo
+def monte_carlo_point(item: dict) -> dict:
+    """Survival fraction of the nonlinear stochastic simulator at one map point (a task function).
+
+    Parameters
+    ----------
+    item : dict
+        As for :func:`evaluate_column` (``x_value`` and one ``y_value``), plus ``n_particles``,
+        ``duration_s`` [s], ``dt_s`` [s], ``plant``, ``center_radius_waists`` and ``seed`` (an int
+        drawn from the point's spawned :class:`numpy.random.SeedSequence`).
+
+    Returns
+    -------
+    dict
+        ``survival_fraction``: particles still within the simulator's escape radius (3 w0) at the
+        end; ``center_fraction``: particles within ``center_radius_waists * w0`` of the
+        equilibrium at the end (what linear stability of the equilibrium predicts; a particle can
+        also stay bounded off-centre by nonlinear forces, e.g. on a ring or in a bright lobe);
+        both NaN unless ``status == "ok"``.
+    """
+    from saddlectl.simulate.core import simulate
+    from saddlectl.simulate.schedule import OmegaSchedule
+    from saddlectl.stability.lab_frame import Drive
+
+    try:
+        setup, omega = _point(item, item["y_value"])
+        mod = setup.modulation
+        missing = [name for name, value in (("power modulation", mod.power_depth),
+                                            ("ellipticity", setup.beam.ellipticity)) if value != 0]
+        if missing:
+            return {"survival_fraction": math.nan, "center_fraction": math.nan,
+                    "status": f"unsupported: {' and '.join(missing)} not in the simulator"}
+        model = trap_model(setup)
+        drive = Drive.from_setup(setup, omega)
+        if drive.rotation_modulated:
+            # the exact theta(t) of the Floquet analysis (a callable schedule would integrate it)
+            omega_schedule = OmegaSchedule(drive.omega, drive.theta,
+                                           f"{omega:.6g} rad/s (1 + {drive.rotation_depth:g} cos"
+                                           f"(2 pi {drive.rotation_frequency_hz:.6g} Hz t))")
+        else:
+            omega_schedule = omega
+        n_steps = max(1, round(item["duration_s"] / item["dt_s"]))
+        ds = simulate(model, omega=omega_schedule, duration_s=item["duration_s"], dt_s=item["dt_s"],
+                      n_particles=item["n_particles"], seed=item["seed"], plant=item["plant"],
+                      save_every=n_steps)
+        final = ds["position"].values[-1] - model.equilibrium_state[:3]
+        distance = np.sqrt(np.sum(final**2, axis=1))  # NaN for escaped particles
+        radius = item.get("center_radius_waists", 0.1) * model.beam.waist_m
+        with np.errstate(invalid="ignore"):
+            centred = np.where(np.isfinite(distance), distance < radius, False)
+        return {"survival_fraction": float(np.mean(ds["survived"].values)),
+                "center_fraction": float(np.mean(centred)), "status": "ok"}
+    except (SaddlectlError, ArithmeticError) as exc:
+        return {"survival_fraction": math.nan, "center_fraction": math.nan, "status": _failure(exc)}
+
+
+def subgrid_indices(n: int, count: int) -> np.ndarray:
+    """``count`` indices spread evenly over ``range(n)`` (ends included), unique and sorted."""
+    if n <= 0 or count <= 0:
+        return np.zeros(0, dtype=int)
+    return np.unique(np.round(np.linspace(0, n - 1, min(count, n))).astype(int))
+
+
+def grid_values(start: float, stop: float, num: int, scale: str) -> np.ndarray:
+    """``num`` values from ``start`` to ``stop`` (SI), evenly spaced (``linear``) or in ratio (``log``)."""
+    if scale == "log":
+        if start <= 0 or stop <= 0:
+            raise ConfigError(f"a log grid needs positive ends, got {start!r} and {stop!r}")
+        return np.geomspace(start, stop, num)
+    return np.linspace(start, stop, num)
+
+
+def as_sequence(values: Sequence[float]) -> tuple[float, ...]:
+    """Tuple of floats (helper for task items)."""
+    return tuple(float(v) for v in values)
+
+
+def summarize_status(status: np.ndarray) -> dict[str, Any]:
+    """Counts of ok and failed points, with the first failure message."""
+    flat = np.asarray(status, dtype=object).ravel()
+    failed = [s for s in flat if s != "ok"]
+    return {"n_points": int(flat.size), "n_failed": len(failed),
+            "first_failure": failed[0] if failed else None}

@@ -1,0 +1,401 @@
+"""Executors for batched work (stability maps, Monte Carlo ensembles) and the checkpoint of finished tasks.
+
+One interface, three back ends:
+
+* :class:`SerialExecutor` -- in this process, one task after the other;
+* :class:`LocalPoolExecutor` -- a pool of local worker processes (``concurrent.futures``,
+  ``forkserver`` start method; embedded, no services);
+* :class:`DaskExecutor` -- the workers of a running Dask distributed scheduler
+  (``saddlectl run ... --scheduler tcp://host:8786`` or ``executor: {kind: dask, address: ...}`` in the
+  study file).
+
+A task is ``fn(item)`` with a picklable, importable ``fn`` and a picklable ``item`` that carries
+everything the task needs, its seed included (spawned per point from the study's
+:class:`numpy.random.SeedSequence`), so the results do not depend on the executor or the number of
+workers. :func:`run_tasks` submits the tasks that are not yet in the :class:`Checkpoint`, records
+each result as soon as it arrives (one JSON line, flushed and synced), and returns all results; a
+task that raises becomes a :class:`TaskFailure` (not recorded, so ``--resume`` retries it) instead of
+aborting the batch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from concurrent import futures
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from saddlectl.errors import ConfigError
+
+__all__ = [
+    "Checkpoint",
+    "DaskExecutor",
+    "Executor",
+    "ExecutorSpec",
+    "LocalPoolExecutor",
+    "SerialExecutor",
+    "TaskFailure",
+    "fingerprint",
+    "make_executor",
+    "run_tasks",
+]
+
+CHECKPOINT_VERSION = 1
+DASK_TIMEOUT_S = 20.0  # connection timeout to a Dask scheduler [s]
+
+
+class ExecutorSpec(BaseModel):
+    """The ``executor:`` section of a study file.
+
+    ``kind: local`` (default) runs a process pool of ``workers`` processes (default: the number of
+    CPUs, at most the number of tasks; ``workers: 1`` runs in-process); ``kind: serial`` runs
+    in-process; ``kind: dask`` sends the tasks to the Dask scheduler at ``address``.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    kind: Literal["serial", "local", "dask"] = "local"
+    workers: int | None = Field(default=None, ge=1, le=1024, description="local pool size")
+    address: str | None = Field(default=None, description="Dask scheduler address, e.g. tcp://host:8786")
+
+
+@dataclass(frozen=True)
+class TaskFailure:
+    """A task that raised: its key and the one-line error (``Type: message``)."""
+
+    key: str
+    message: str
+
+
+class Executor:
+    """Runs ``fn(item)`` for many items and yields ``(index, result)`` as tasks complete.
+
+    A result is the return value or the exception raised by the task (the caller decides).
+    """
+
+    name = "executor"
+    workers = 1
+
+    def run(self, fn: Callable[[Any], Any], items: list[Any]) -> Iterator[tuple[int, Any]]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release the workers (idempotent)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def describe(self) -> str:
+        """One line for provenance, e.g. ``local pool (2 workers)``."""
+        return self.name
+
+
+class SerialExecutor(Executor):
+    """In-process execution, one task after the other (the reference for every other executor)."""
+
+    name = "serial"
+
+    def run(self, fn, items):
+        for i, item in enumerate(items):
+            try:
+                result = fn(item)
+            except Exception as exc:  # recorded as a per-task failure by run_tasks
+                result = exc
+            yield i, result
+
+    def describe(self) -> str:
+        return "serial (in-process)"
+
+
+def _pool_context():
+    methods = multiprocessing.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["saddlectl.stability.maps"])
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+class LocalPoolExecutor(Executor):
+    """A pool of local worker processes (``concurrent.futures.ProcessPoolExecutor``).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Number of processes (default: ``os.cpu_count()``).
+    """
+
+    name = "local"
+
+    def __init__(self, workers: int | None = None):
+        self.workers = int(workers or os.cpu_count() or 1)
+        self._pool: futures.ProcessPoolExecutor | None = None
+
+    def run(self, fn, items):
+        if not items:
+            return
+        if self._pool is None:
+            self._pool = futures.ProcessPoolExecutor(max_workers=min(self.workers, len(items)),
+                                                     mp_context=_pool_context())
+        pending = {self._pool.submit(fn, item): i for i, item in enumerate(items)}
+        try:
+            for future in futures.as_completed(pending):
+                try:
+                    result = future.result()
+                except Exception as exc:
+                    result = exc
+                yield pending[future], result
+        finally:
+            for future in pending:
+                future.cancel()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def describe(self) -> str:
+        return f"local process pool ({self.workers} workers)"
+
+
+class DaskExecutor(Executor):
+    """The workers of a Dask distributed scheduler.
+
+    Parameters
+    ----------
+    address : str
+        Scheduler address, e.g. ``tcp://127.0.0.1:8786``. The workers must be able to import
+        saddlectl (same environment).
+    timeout_s : float, optional
+        Connection timeout [s] (default :data:`DASK_TIMEOUT_S`).
+
+    Raises
+    ------
+    ConfigError
+        If the scheduler cannot be reached.
+    """
+
+    name = "dask"
+
+    def __init__(self, address: str, timeout_s: float | None = None):
+        try:
+            from distributed import Client
+        except ImportError as exc:  # pragma: no cover - distributed is a dependency
+            raise ConfigError(f"executor dask needs the 'distributed' package ({exc})") from None
+        self.address = str(address)
+        try:
+            self._client = Client(self.address, set_as_default=False,
+                                  timeout=DASK_TIMEOUT_S if timeout_s is None else timeout_s)
+        except (OSError, TimeoutError, ValueError) as exc:
+            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ConfigError(f"--scheduler {self.address}: cannot connect to the Dask scheduler "
+                              f"({message}); start one with `dask scheduler` or omit --scheduler "
+                              "to run locally") from None
+        self.workers = max(1, sum(self._client.nthreads().values()))
+
+    def run(self, fn, items):
+        from distributed import as_completed
+
+        if not items:
+            return
+        futs = [self._client.submit(fn, item, pure=False) for item in items]
+        index = {f.key: i for i, f in enumerate(futs)}
+        try:
+            for future in as_completed(futs, loop=self._client.loop):
+                try:
+                    result = future.result()
+                except Exception as exc:
+                    result = exc
+                yield index[future.key], result
+        finally:
+            self._client.cancel([f for f in futs if not f.done()])
+
+    def close(self) -> None:
+        client = getattr(self, "_client", None)
+        if client is not None:
+            client.close()
+            self._client = None
+
+    def describe(self) -> str:
+        return f"dask scheduler {self.address} ({self.workers} worker threads)"
+
+
+def make_executor(spec: ExecutorSpec | None = None, *, scheduler: str | None = None,
+                  workers: int | None = None, default: str = "local") -> Executor:
+    """Build the executor of a run.
+
+    Parameters
+    ----------
+    spec : ExecutorSpec, optional
+        The study's ``executor:`` section.
+    scheduler : str, optional
+        ``--scheduler ADDRESS``: a Dask scheduler (overrides ``spec``).
+    workers : int, optional
+        ``--workers N`` for the local pool (overrides ``spec.workers``; 1 runs in-process).
+    default : {"local", "serial"}
+        Kind used when neither ``spec`` nor ``scheduler`` is given.
+    """
+    if workers is not None and (isinstance(workers, bool) or int(workers) < 1):
+        raise ConfigError(f"--workers: got {workers!r}, expected an integer >= 1")
+    if scheduler:
+        return DaskExecutor(scheduler)
+    kind = spec.kind if spec is not None else default
+    n = workers if workers is not None else (spec.workers if spec is not None else None)
+    if kind == "dask":
+        if spec is None or not spec.address:
+            raise ConfigError("executor.address: a dask executor needs the scheduler address, "
+                              "e.g. tcp://127.0.0.1:8786 (or pass --scheduler)")
+        return DaskExecutor(spec.address)
+    if kind == "serial" or n == 1:
+        return SerialExecutor()
+    return LocalPoolExecutor(n)
+
+
+# ------------------------------------------------------------------------------------ checkpoint
+def fingerprint(*parts: Any) -> str:
+    """Stable hash (16 hex digits) of JSON-able parts (study parameters, setup text, seed...)."""
+    text = json.dumps([CHECKPOINT_VERSION, *parts], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _encode(value):
+    if isinstance(value, np.ndarray):
+        if np.iscomplexobj(value):
+            return {"__complex__": [_encode(value.real), _encode(value.imag)]}
+        return {"__ndarray__": value.tolist(), "dtype": value.dtype.str}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, complex):
+        return {"__complex__": [value.real, value.imag]}
+    raise TypeError(f"cannot checkpoint a {type(value).__name__}")
+
+
+def _decode(obj):
+    if "__ndarray__" in obj:
+        return np.array(obj["__ndarray__"], dtype=np.dtype(obj["dtype"]))
+    if "__complex__" in obj:
+        re, im = obj["__complex__"]
+        return np.asarray(re) + 1j * np.asarray(im) if isinstance(re, np.ndarray) else complex(re, im)
+    return obj
+
+
+class Checkpoint:
+    """Finished task results of one study run, appended to a JSON-lines file as they complete.
+
+    Parameters
+    ----------
+    path : Path or None
+        File (``<results folder>/checkpoint.jsonl``); ``None`` keeps results in memory only.
+    fingerprint : str
+        Hash of everything the results depend on (see :func:`fingerprint`).
+    resume : bool
+        Load the results already in the file (if its fingerprint matches). Without ``resume`` an
+        existing file is replaced.
+
+    Raises
+    ------
+    ConfigError
+        ``resume`` with a checkpoint written for a different study (fingerprint mismatch).
+    """
+
+    def __init__(self, path: str | Path | None, fingerprint: str, resume: bool = False):
+        self.path = Path(path) if path is not None else None
+        self.fingerprint = fingerprint
+        self.done: dict[str, Any] = {}
+        self.loaded = 0
+        if self.path is None:
+            return
+        if resume and self.path.is_file():
+            self._load()
+        if not self.done:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with open(self.path, "w") as fh:
+                fh.write(json.dumps({"fingerprint": fingerprint, "version": CHECKPOINT_VERSION}) + "\n")
+        self.loaded = len(self.done)
+
+    def _load(self) -> None:
+        lines = self.path.read_text().splitlines()
+        try:
+            header = json.loads(lines[0]) if lines else {}
+        except json.JSONDecodeError:
+            header = {}
+        if header.get("fingerprint") != self.fingerprint:
+            raise ConfigError(
+                f"--resume: {self.path} was written for different study parameters or setup "
+                f"(fingerprint {header.get('fingerprint')!r}, this run {self.fingerprint!r}); "
+                "run without --resume to start again")
+        for line in lines[1:]:
+            try:
+                entry = json.loads(line, object_hook=_decode)
+            except json.JSONDecodeError:
+                continue  # a line cut short by the interruption
+            if isinstance(entry, dict) and "key" in entry:
+                self.done[entry["key"]] = entry.get("value")
+
+    def record(self, key: str, value: Any) -> None:
+        """Store one finished task (written to disk before returning)."""
+        self.done[key] = value
+        if self.path is None:
+            return
+        line = json.dumps({"key": key, "value": value}, default=_encode)
+        with open(self.path, "a") as fh:
+            fh.write(line + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def run_tasks(fn: Callable[[Any], Any], tasks: Mapping[str, Any], *, executor: Executor | None = None,
+              checkpoint: Checkpoint | None = None,
+              progress: Callable[[Iterable, str, int], Iterable] | None = None,
+              desc: str = "tasks") -> dict[str, Any]:
+    """Run ``fn(item)`` for every ``key: item`` of ``tasks`` that the checkpoint does not hold yet.
+
+    Parameters
+    ----------
+    fn : callable
+        Importable top-level function (pickled by reference for worker processes).
+    tasks : mapping of str to item
+        Task keys (unique, stable across runs: they index the checkpoint) and their inputs.
+    executor : Executor, optional
+        Default :class:`SerialExecutor`.
+    checkpoint : Checkpoint, optional
+        Finished results to skip, and where new ones are recorded as they complete.
+    progress : callable, optional
+        ``progress(iterable, desc, total)`` wrapping the stream of completions (a progress bar).
+    desc : str
+        Progress label.
+
+    Returns
+    -------
+    dict
+        ``key -> result`` for every task, in the order of ``tasks``; a task that raised gives a
+        :class:`TaskFailure`.
+    """
+    executor = executor or SerialExecutor()
+    done = dict(checkpoint.done) if checkpoint is not None else {}
+    keys = [k for k in tasks if k not in done]
+    items = [tasks[k] for k in keys]
+    results: dict[str, Any] = {k: done[k] for k in tasks if k in done}
+    stream = executor.run(fn, items)
+    if progress is not None:
+        stream = progress(stream, desc, len(items))
+    for i, value in stream:
+        key = keys[i]
+        if isinstance(value, BaseException):
+            message = str(value).splitlines()[0] if str(value) else ""
+            results[key] = TaskFailure(key, f"{type(value).__name__}: {message}"[:500])
+            continue
+        results[key] = value
+        if checkpoint is not None:
+            checkpoint.record(key, value)
+    return {k: results[k] for k in tasks}

@@ -1,0 +1,115 @@
+"""Study kind ``lqg_compare``: sampled periodic LQG against the best LTI design on the simulator.
+
+With lab-frame detection whose noise differs between x and y, the rotating-frame problem is
+periodic; :func:`saddlectl.control.sampled.design_periodic_lqg` solves it exactly with N gain pairs
+per half-turn, :func:`saddlectl.control.sampled.best_lti_lqg` is the best time-invariant design.
+Both run on the simulator with common random numbers; the periodic design is stored for
+``saddlectl export-gains``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field
+
+from saddlectl.control import sampled
+from saddlectl.studies.registry import StudyKind, register
+
+AXES = ("xp", "yp", "z")
+DESIGNS = ("periodic", "best_lti")
+
+
+class CompareParams(BaseModel):
+    """Parameters of an ``lqg_compare`` study."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    sample_rate_hz: float = Field(default=10e6, gt=0)
+    samples_per_half_turn: int = Field(default=12, ge=2, description="N: Omega = pi fs / N")
+    n_particles: int = Field(default=200, ge=2)
+    duration_s: float = Field(default=300e-6, gt=0)
+    dt_s: float = Field(default=10e-9, gt=0)
+    plant: str = "full"
+
+
+def compute(model, params: CompareParams, ctx) -> xr.Dataset:
+    omega = math.pi * params.sample_rate_hz / params.samples_per_half_turn
+    designs = {"periodic": sampled.design_periodic_lqg(model, omega, params.sample_rate_hz),
+               "best_lti": sampled.best_lti_lqg(model, omega, params.sample_rate_hz)}
+    res = sampled.simulate_designs(model, designs, n_particles=params.n_particles,
+                                   duration_s=params.duration_s, dt_s=params.dt_s,
+                                   seed=ctx.seed, plant=params.plant)
+
+    def table(key):
+        return np.array([np.asarray(res[d][key], float) for d in DESIGNS])
+
+    diff = (res["best_lti"]["per_particle_energy_J"][:, :2].sum(1)
+            - res["periodic"]["per_particle_energy_J"][:, :2].sum(1))
+    out = xr.Dataset(
+        {"predicted_temperature_K": (("design", "rot_axis"), table("predicted_temperature_K"),
+                                     {"units": "K", "long_name": "energy / k_B per axis"}),
+         "simulated_temperature_K": (("design", "rot_axis"), table("simulated_temperature_K"),
+                                     {"units": "K"}),
+         "simulated_temperature_sigma_K": (("design", "rot_axis"),
+                                           table("simulated_temperature_sigma_K"), {"units": "K"}),
+         "predicted_quanta": (("design", "rot_axis"), table("predicted_quanta"), {"units": "1"}),
+         "simulated_quanta": (("design", "rot_axis"), table("simulated_quanta"), {"units": "1"})},
+        coords={"design": ("design", list(DESIGNS), {"units": "1"}),
+                "rot_axis": ("rot_axis", list(AXES), {"units": "1"})},
+        attrs={"omega_rad_s": omega, "omega_ratio": omega / model.omega_c_closed_form(),
+               "sample_rate_hz": params.sample_rate_hz,
+               "samples_per_half_turn": params.samples_per_half_turn,
+               "paired_difference_sigma": float(diff.mean() / (diff.std(ddof=1) / math.sqrt(diff.size))),
+               "plant": params.plant},
+    )
+    from saddlectl.io.gains import design_to_dataset
+
+    return xr.merge([out, design_to_dataset(designs["periodic"])], combine_attrs="no_conflicts")
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    def transverse(name, design):
+        return float(ds[name].sel(design=design, rot_axis=["xp", "yp"]).sum())
+
+    return {
+        "omega_rad_s": ds.attrs["omega_rad_s"], "omega_ratio": ds.attrs["omega_ratio"],
+        "transverse_energy_ratio_lti_over_periodic": {
+            "predicted": transverse("predicted_temperature_K", "best_lti")
+            / transverse("predicted_temperature_K", "periodic"),
+            "simulated": transverse("simulated_temperature_K", "best_lti")
+            / transverse("simulated_temperature_K", "periodic")},
+        "paired_difference_sigma": ds.attrs["paired_difference_sigma"],
+        "temperature_K": {d: {"predicted": ds["predicted_temperature_K"].sel(design=d).values.tolist(),
+                              "simulated": ds["simulated_temperature_K"].sel(design=d).values.tolist()}
+                          for d in DESIGNS},
+        "quanta": {d: {"predicted": ds["predicted_quanta"].sel(design=d).values.tolist(),
+                       "simulated": ds["simulated_quanta"].sel(design=d).values.tolist()}
+                   for d in DESIGNS},
+    }
+
+
+def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.8), constrained_layout=True)
+    x = np.arange(len(AXES))
+    for i, design in enumerate(DESIGNS):
+        ax.bar(x + 0.4 * i - 0.2, ds["simulated_temperature_K"].sel(design=design) * 1e3, 0.38,
+               yerr=ds["simulated_temperature_sigma_K"].sel(design=design) * 1e3,
+               label=f"{design} (simulated)")
+        ax.plot(x + 0.4 * i - 0.2, ds["predicted_temperature_K"].sel(design=design) * 1e3, "k_",
+                ms=20, label="predicted" if i == 0 else None)
+    ax.set_xticks(x, ["x'", "y'", "z"])
+    ax.set_ylabel("energy / k_B [mK]")
+    ax.legend(fontsize=8)
+    path = out / "lqg_periodic_vs_lti.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+register(StudyKind("lqg_compare", "sampled periodic LQG against the best LTI design on the "
+                   "simulator", CompareParams, compute, summarize, plot))

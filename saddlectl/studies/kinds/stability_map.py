@@ -1,0 +1,386 @@
+"""Study kind ``stability_map``: Floquet stability of the lab-frame saddle over a grid of two parameters.
+
+Each axis is ``omega_ratio`` (mean rotation in units of the closed-form Omega_c of the study's
+setup), ``omega`` (rad/s) or any numeric setup value by its dotted key (``gas.pressure``,
+``beam.ellipticity``, ``modulation.rotation_frequency``...), on a linear or log grid::
+
+    params:
+      x: {param: gas.pressure, start: 1e-6 mbar, stop: 100 mbar, num: 41, scale: log}
+      y: {param: omega_ratio, start: 0.5, stop: 1.5, num: 81}
+      omega_ratio: 1.5          # mean rotation when neither axis is a rotation rate
+      monte_carlo: {enabled: true, n_x: 4, n_y: 5, n_particles: 16, duration_s: 1e-3}
+
+The dataset has ``max_abs_multiplier``, ``growth_rate_per_s``, ``stable``, ``period_s``,
+``omega_rad_s``, ``frame`` and ``status`` on dims named after the parameters (dots become
+underscores: ``gas_pressure``, ``omega_ratio``), the ideal-trap boundaries along the other axis
+when one axis is a rotation rate (``omega_c_closed_form_rad_s``: closed form at the focus;
+``omega_c_linearised_rad_s``: rotating-frame eigenvalues of the full linearisation at z_eq), and the
+Monte Carlo ``mc_survival_fraction`` (within 3 w0) and ``mc_center_fraction`` (within
+``center_radius_waists`` of the equilibrium) on the sub-grid dims ``<dim>_mc``. Grid columns (one value of
+``x``) are the tasks of the executor and of the checkpoint, so put the parameter that changes the
+physics (pressure, radius) on ``x``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from saddlectl.config.units import to_si, unit_registry
+from saddlectl.errors import ConfigError
+from saddlectl.stability import maps
+from saddlectl.studies.executors import SerialExecutor, TaskFailure, run_tasks
+from saddlectl.studies.registry import StudyKind, register
+
+
+class AxisParams(BaseModel):
+    """One swept parameter: ``param`` and either ``values`` or ``start``/``stop``/``num``/``scale``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    param: str = Field(description="omega_ratio, omega [rad/s] or a dotted numeric setup key")
+    start: float | str | None = Field(default=None, description="first value (SI or with units)")
+    stop: float | str | None = Field(default=None, description="last value (SI or with units)")
+    num: int = Field(default=21, ge=1, le=4000, description="number of grid values")
+    scale: Literal["linear", "log"] = "linear"
+    values: tuple[float | str, ...] | None = Field(default=None, min_length=1,
+                                                   description="explicit grid (instead of start/stop)")
+
+    @model_validator(mode="after")
+    def _check(self):
+        self.axis()  # raises ValueError with a clear message
+        return self
+
+    def axis(self) -> maps.MapAxis:
+        """The grid in SI units."""
+        try:
+            units = maps.parameter_units(self.param)
+        except ConfigError as exc:
+            raise ValueError(f"param {exc}") from None
+
+        def si(value, what):
+            if isinstance(value, str) and self.param not in maps.STUDY_PARAMETERS:
+                dimension = str(unit_registry().Unit(units).dimensionality) if units != "1" else "[]"
+                return to_si(value, dimension, units, key=what)
+            if isinstance(value, str):
+                raise ValueError(f"{what}: got {value!r}, {self.param} takes plain numbers "
+                                 f"({units})")
+            return float(value)
+
+        try:
+            if self.values is not None:
+                if self.start is not None or self.stop is not None:
+                    raise ValueError("give either values or start/stop, not both")
+                values = np.array([si(v, "values") for v in self.values])
+            else:
+                if self.start is None or self.stop is None:
+                    raise ValueError("give start and stop (or values)")
+                values = maps.grid_values(si(self.start, "start"), si(self.stop, "stop"), self.num,
+                                          self.scale)
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
+        if not np.all(np.isfinite(values)):
+            raise ValueError("grid values must be finite")
+        if self.param in maps.STUDY_PARAMETERS and np.any(values < 0):
+            raise ValueError(f"{self.param} must be >= 0")
+        return maps.MapAxis(self.param, maps.as_sequence(values), self.scale, units)
+
+
+class MonteCarloParams(BaseModel):
+    """Optional check of the map with the nonlinear stochastic simulator on a coarse sub-grid."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    enabled: bool = False
+    n_x: int = Field(default=4, ge=1, le=100, description="sub-grid points along x")
+    n_y: int = Field(default=4, ge=1, le=100, description="sub-grid points along y")
+    n_particles: int = Field(default=16, ge=1, le=100000, description="particles per point")
+    duration_s: float = Field(default=1e-3, gt=0, description="survival time [s]")
+    dt_s: float = Field(default=10e-9, gt=0, description="integrator step [s]")
+    plant: Literal["full", "linear"] = "full"
+    center_radius_waists: float = Field(
+        default=0.1, gt=0, description="'at the centre': final distance from the equilibrium below "
+                                       "this many waists")
+
+
+class MapParams(BaseModel):
+    """Parameters of a ``stability_map`` study."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    x: AxisParams
+    y: AxisParams
+    omega_ratio: float = Field(default=1.5, ge=0,
+                               description="Omega / Omega_c when no axis is a rotation rate")
+    frame: Literal["auto", "lab", "rotating"] = "auto"
+    max_multiple: int = Field(default=64, ge=1, le=10000,
+                              description="largest common period in units of the longest one")
+    n_intervals: int | None = Field(default=None, ge=1, le=1000000,
+                                    description="Magnus steps per period (default: automatic)")
+    monte_carlo: MonteCarloParams = Field(default_factory=MonteCarloParams)
+
+    @model_validator(mode="after")
+    def _distinct(self):
+        if self.x.param == self.y.param:
+            raise ValueError(f"x and y sweep the same parameter {self.x.param!r}")
+        if self.x.param in maps.STUDY_PARAMETERS and self.y.param in maps.STUDY_PARAMETERS:
+            raise ValueError("at most one axis can be a rotation rate (omega_ratio or omega)")
+        return self
+
+
+def _omega_axis(x: maps.MapAxis, y: maps.MapAxis):
+    if x.is_omega:
+        return x, y
+    if y.is_omega:
+        return y, x
+    return None, None
+
+
+def compute(model, params: MapParams, ctx) -> xr.Dataset:
+    x, y = params.x.axis(), params.y.axis()
+    omega_c = model.omega_c_closed_form()
+    base = model.setup.model_dump_json()
+    floquet_options = {} if params.n_intervals is None else {"n_intervals": params.n_intervals}
+    common = {"base_setup": base, "x_param": x.param, "y_param": y.param,
+              "omega_c_ref_rad_s": omega_c, "omega_rad_s": params.omega_ratio * omega_c,
+              "frame": params.frame, "max_multiple": params.max_multiple,
+              "floquet": floquet_options}
+    tasks = {f"map/{i}": {**common, "x_value": xv, "y_values": y.values}
+             for i, xv in enumerate(x.values)}
+    columns = ctx.map(maps.evaluate_column, tasks, desc="stability map")
+    shape = (len(x.values), len(y.values))
+    fields = {"growth_rate_per_s": np.full(shape, np.nan), "max_abs_multiplier": np.full(shape, np.nan),
+              "stable": np.zeros(shape, bool), "period_s": np.full(shape, np.nan),
+              "omega_rad_s": np.full(shape, np.nan), "frame": np.full(shape, "", dtype=object),
+              "status": np.full(shape, "", dtype=object)}
+    for i, key in enumerate(tasks):
+        column = columns[key]
+        if isinstance(column, TaskFailure):
+            fields["status"][i, :] = f"failed: task {column.message}"
+            continue
+        for name, array in fields.items():
+            array[i, :] = column[name]
+
+    coords = {x.dim: (x.dim, np.asarray(x.values), {"units": x.units, "parameter": x.param,
+                                                     "scale": x.scale}),
+              y.dim: (y.dim, np.asarray(y.values), {"units": y.units, "parameter": y.param,
+                                                     "scale": y.scale})}
+    dims = (x.dim, y.dim)
+    data = {
+        "max_abs_multiplier": (dims, fields["max_abs_multiplier"], {
+            "units": "1", "long_name": "largest Floquet multiplier modulus over period_s"}),
+        "growth_rate_per_s": (dims, fields["growth_rate_per_s"], {
+            "units": "1/s", "long_name": "largest real part of the Floquet exponents"}),
+        "stable": (dims, fields["stable"], {
+            "units": "1", "long_name": "every mode decays (growth < -1e-3 gamma/2)"}),
+        "period_s": (dims, fields["period_s"], {"units": "s", "long_name": "period of A(t)"}),
+        "omega_rad_s": (dims, fields["omega_rad_s"], {"units": "rad/s",
+                                                      "long_name": "mean rotation rate"}),
+        "frame": (dims, fields["frame"].astype(str), {"units": "1",
+                                                      "long_name": "frame of the Floquet problem"}),
+        "status": (dims, fields["status"].astype(str), {"units": "1"}),
+    }
+
+    omega_axis, other = _omega_axis(x, y)
+    if omega_axis is not None:
+        ref_tasks = {f"ref/{k}": {"base_setup": base,
+                                  "overrides": {} if other.is_omega else {other.param: v}}
+                     for k, v in enumerate(other.values)}
+        # in this process: one TrapModel per value, and the sympy closed form is already derived
+        # here (a fresh worker would spend seconds deriving it again)
+        refs = run_tasks(maps.reference_point, ref_tasks, executor=SerialExecutor(),
+                         checkpoint=ctx.checkpoint, progress=ctx.progress, desc="reference boundary")
+        closed = np.full(len(other.values), np.nan)
+        linear = np.full(len(other.values), np.nan)
+        ideal = np.zeros(len(other.values), bool)
+        for k, key in enumerate(ref_tasks):
+            ref = refs[key]
+            if isinstance(ref, TaskFailure):
+                continue
+            closed[k], linear[k], ideal[k] = (ref["omega_c_closed_form_rad_s"],
+                                              ref["omega_c_linearised_rad_s"], ref["ideal"])
+        data["omega_c_closed_form_rad_s"] = ((other.dim,), closed, {
+            "units": "rad/s", "long_name": "closed-form Omega_c (focal stiffnesses, gamma), ideal trap"})
+        data["omega_c_linearised_rad_s"] = ((other.dim,), linear, {
+            "units": "rad/s",
+            "long_name": "boundary of the rotating-frame linearisation at z_eq, ideal trap"})
+        data["ideal_trap"] = ((other.dim,), ideal, {
+            "units": "1", "long_name": "no ellipticity and no modulation: the closed form applies"})
+
+    mc = params.monte_carlo
+    if mc.enabled:
+        ix, iy = maps.subgrid_indices(shape[0], mc.n_x), maps.subgrid_indices(shape[1], mc.n_y)
+        children = ctx.seed_sequence().spawn(shape[0] * shape[1])
+        mc_tasks = {}
+        for i in ix:
+            for j in iy:
+                seed = int(children[i * shape[1] + j].generate_state(1)[0])
+                mc_tasks[f"mc/{i},{j}"] = {
+                    **common, "x_value": x.values[i], "y_value": y.values[j], "seed": seed,
+                    "n_particles": mc.n_particles, "duration_s": mc.duration_s, "dt_s": mc.dt_s,
+                    "plant": mc.plant, "center_radius_waists": mc.center_radius_waists}
+        results = ctx.map(maps.monte_carlo_point, mc_tasks, desc="Monte Carlo check")
+        survival = np.full((ix.size, iy.size), np.nan)
+        centre = np.full((ix.size, iy.size), np.nan)
+        status = np.full((ix.size, iy.size), "", dtype=object)
+        for a, i in enumerate(ix):
+            for b, j in enumerate(iy):
+                r = results[f"mc/{i},{j}"]
+                if isinstance(r, TaskFailure):
+                    status[a, b] = f"failed: task {r.message}"
+                else:
+                    survival[a, b], centre[a, b] = r["survival_fraction"], r["center_fraction"]
+                    status[a, b] = r["status"]
+        mx, my = f"{x.dim}_mc", f"{y.dim}_mc"
+        coords[mx] = (mx, np.asarray(x.values)[ix], {"units": x.units, "parameter": x.param})
+        coords[my] = (my, np.asarray(y.values)[iy], {"units": y.units, "parameter": y.param})
+        data["mc_survival_fraction"] = ((mx, my), survival, {
+            "units": "1", "long_name": f"fraction of {mc.n_particles} particles within 3 w0 after "
+                                       f"{mc.duration_s:g} s ({mc.plant} plant)"})
+        data["mc_center_fraction"] = ((mx, my), centre, {
+            "units": "1", "long_name": f"fraction of {mc.n_particles} particles within "
+                                       f"{mc.center_radius_waists:g} w0 of the equilibrium after "
+                                       f"{mc.duration_s:g} s ({mc.plant} plant)"})
+        data["mc_status"] = ((mx, my), status.astype(str), {"units": "1"})
+
+    attrs = {"omega_c_ref_rad_s": omega_c, "omega_ratio": params.omega_ratio,
+             "x_parameter": x.param, "y_parameter": y.param, "x_scale": x.scale,
+             "y_scale": y.scale, "damping_rate_per_s": model.damping_rate_per_s,
+             "setup_name": model.setup.name}
+    if mc.enabled:
+        attrs.update({"mc_duration_s": mc.duration_s, "mc_n_particles": mc.n_particles,
+                      "mc_plant": mc.plant})
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _ratio_scale(ds: xr.Dataset, param: str) -> float:
+    """Factor turning an Omega in rad/s into the units of the omega axis."""
+    return 1.0 / ds.attrs["omega_c_ref_rad_s"] if param == "omega_ratio" else 1.0
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    x, y = ds.attrs["x_parameter"], ds.attrs["y_parameter"]
+    xd, yd = x.replace(".", "_"), y.replace(".", "_")
+    stable = ds["stable"].values
+    ok = ds["status"].values == "ok"
+    out = {"x_parameter": x, "y_parameter": y, **maps.summarize_status(ds["status"].values),
+           "stable_fraction": float(stable[ok].mean()) if ok.any() else None,
+           "omega_c_ref_rad_s": ds.attrs["omega_c_ref_rad_s"],
+           "omega_c_ref_hz": ds.attrs["omega_c_ref_rad_s"] / (2 * math.pi),
+           "max_growth_rate_per_s": float(np.nanmax(ds["growth_rate_per_s"].values))
+           if ok.any() else None}
+    omega_dim = xd if x in maps.STUDY_PARAMETERS else yd if y in maps.STUDY_PARAMETERS else None
+    if omega_dim is not None and "omega_c_linearised_rad_s" in ds:
+        other = yd if omega_dim == xd else xd
+        param = x if omega_dim == xd else y
+        st = ds["stable"].transpose(other, omega_dim).values
+        grid = ds[omega_dim].values
+        lowest = [float(grid[np.argmax(row)]) if row.any() else None for row in st]
+        scale = _ratio_scale(ds, param)
+        linear = ds["omega_c_linearised_rad_s"].values * scale
+        ideal = ds["ideal_trap"].values
+        out["lowest_stable_omega_on_grid"] = lowest
+        deviation = [abs(lo - li) for lo, li, ok_ in zip(lowest, linear, ideal, strict=True)
+                     if ok_ and lo is not None and math.isfinite(li)]
+        out["ideal_boundary_max_deviation"] = max(deviation) if deviation else None
+        out["grid_step_omega"] = float(np.max(np.diff(grid))) if grid.size > 1 else None
+    if "mc_center_fraction" in ds:
+        mx, my = f"{xd}_mc", f"{yd}_mc"
+        centre = ds["mc_center_fraction"].values
+        surv = ds["mc_survival_fraction"].values
+        fl = ds["stable"].sel({xd: ds[mx].values, yd: ds[my].values}).values
+        mask = np.isfinite(centre)
+        agree = ((centre > 0.5) == fl)[mask]
+        out["mc_points"] = int(mask.sum())
+        out["mc_agreement_fraction"] = float(agree.mean()) if agree.size else None
+        out["mc_bounded_off_centre_points"] = int(np.sum(mask & (surv > 0.5) & (centre <= 0.5)))
+    return out
+
+
+def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+    from matplotlib import colors
+
+    x, y = ds.attrs["x_parameter"], ds.attrs["y_parameter"]
+    xd, yd = x.replace(".", "_"), y.replace(".", "_")
+    xv, yv = ds[xd].values, ds[yd].values
+    growth = ds["growth_rate_per_s"].transpose(yd, xd).values
+    gamma = max(ds.attrs["damping_rate_per_s"], 1e-300)
+    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
+    finite = growth[np.isfinite(growth)]
+    if finite.size:
+        vmax = max(float(np.max(np.abs(finite))), gamma)
+        norm = colors.SymLogNorm(linthresh=gamma / 2, vmin=-vmax, vmax=vmax, base=10)
+        mesh = ax.pcolormesh(xv, yv, growth, cmap="RdBu_r", norm=norm, shading="nearest")
+        fig.colorbar(mesh, ax=ax, label="growth rate max Re(Floquet exponent) [1/s]")
+        if xv.size > 1 and yv.size > 1:
+            stable = ds["stable"].transpose(yd, xd).values.astype(float)
+            if 0 < stable.mean() < 1:
+                ax.contour(xv, yv, stable, levels=[0.5], colors="k", linewidths=0.8)
+    failed = ds["status"].transpose(yd, xd).values != "ok"
+    if failed.any():
+        gx, gy = np.meshgrid(xv, yv)
+        ax.plot(gx[failed], gy[failed], "x", color="0.4", ms=3, label="failed point")
+
+    if "omega_c_closed_form_rad_s" in ds:
+        omega_param = x if x in maps.STUDY_PARAMETERS else y
+        other = yd if omega_param == x else xd
+        scale = _ratio_scale(ds, omega_param)
+        ov = ds[other].values
+        ideal = ds["ideal_trap"].values
+        suffix = "" if ideal.all() else " of the ideal trap (reference)"
+        for name, style, label in (("omega_c_closed_form_rad_s", "--", "closed-form Omega_c (focus)"),
+                                   ("omega_c_linearised_rad_s", ":", "rotating-frame boundary at z_eq")):
+            curve = ds[name].values * scale
+            ov_plot = ov
+            if ov.size == 1:  # a single value: draw it across the map
+                curve = np.repeat(curve, 2)
+                ov_plot = np.array([ov[0], ov[0]])
+            if omega_param == y:
+                ax.plot(ov_plot, curve, style, color="k", lw=1.6, label=label + suffix)
+            else:
+                ax.plot(curve, ov_plot, style, color="k", lw=1.6, label=label + suffix)
+    if "mc_center_fraction" in ds:
+        mx, my = ds[f"{xd}_mc"].values, ds[f"{yd}_mc"].values
+        gx, gy = np.meshgrid(mx, my, indexing="ij")
+        centre = ds["mc_center_fraction"].values
+        surv = ds["mc_survival_fraction"].values
+        ok = np.isfinite(centre)
+        duration = ds.attrs.get("mc_duration_s", 0)
+        sc = ax.scatter(gx[ok], gy[ok], c=centre[ok], cmap="Greys", vmin=0, vmax=1, s=70,
+                        edgecolors="gold", linewidths=1.4,
+                        label=f"simulator: fraction at the centre after {duration:g} s")
+        off = ok & (surv > 0.5) & (centre <= 0.5)
+        if off.any():
+            ax.plot(gx[off], gy[off], "+", color="gold", ms=9, mew=1.5,
+                    label="simulator: bounded off-centre (nonlinear)")
+        fig.colorbar(sc, ax=ax, label="fraction at the centre (simulator)", pad=0.01)
+    ax.set_xscale("log" if ds.attrs["x_scale"] == "log" else "linear")
+    ax.set_yscale("log" if ds.attrs["y_scale"] == "log" else "linear")
+    ax.set_xlabel(_label(x, ds[xd].attrs["units"]))
+    ax.set_ylabel(_label(y, ds[yd].attrs["units"]))
+    fixed = "" if (x in maps.STUDY_PARAMETERS or y in maps.STUDY_PARAMETERS) else (
+        f", Omega = {ds.attrs['omega_ratio']:g} Omega_c")
+    ax.set_title(f"Floquet stability map ({ds.attrs['setup_name']}{fixed}); black: stability edge",
+                 fontsize=9)
+    handles, _ = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(fontsize=7, loc="best")
+    path = out / "stability_map.png"
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return [path]
+
+
+def _label(param: str, units: str) -> str:
+    if param == "omega_ratio":
+        return "Omega / Omega_c"
+    if param == "omega":
+        return "Omega [rad/s]"
+    return f"{param} [{units}]" if units != "1" else param
+
+
+register(StudyKind("stability_map", "Floquet stability of the lab-frame saddle over two swept "
+                   "parameters", MapParams, compute, summarize, plot))
