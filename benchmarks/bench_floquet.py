@@ -1,6 +1,6 @@
 """Time of a 100 x 100 Floquet stability map (ellipticity case) against solve_ivp, same process.
 
-Run: python benchmarks/bench_floquet.py [--n 100] [--subset 12]
+Run: python benchmarks/bench_floquet.py [--n 100] [--subset 12] [--repeat 3]
 
 The map is Omega/Omega_c in [0.5, 3] against beam.ellipticity in [0, 0.3] for the paper's Table I
 (10 mbar), computed as the study kind does it (:func:`saddlectl.stability.maps.evaluate_column`,
@@ -16,7 +16,7 @@ Accuracy: both are compared with a reference (the fast method with 16x more Magn
 largest error of max|multiplier| (what the map records) over the subset; the distance between
 all matched multipliers is printed too. The baseline runs at several tolerances; the ratio is
 reported at the loosest tolerance whose error is at most the fast map's ("equal accuracy").
-Also prints the load average (the machine may be shared).
+Times are the best of ``--repeat`` runs; also prints the load average (the machine may be shared).
 """
 
 from __future__ import annotations
@@ -67,6 +67,7 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--n", type=int, default=100, help="grid points per axis")
     parser.add_argument("--subset", type=int, default=12, help="baseline points")
+    parser.add_argument("--repeat", type=int, default=3, help="timings are the best of this many")
     args = parser.parse_args()
     model = load_model(ROOT / "models" / "paper_table1.yaml")
     oc = model.omega_c_closed_form()
@@ -77,12 +78,14 @@ def main():
               "frame": "auto", "max_multiple": 64, "floquet": {}}
     # warm up: TrapModel, Fourier series, numba kernels (loaded from their disk cache)
     maps.evaluate_column({**common, "x_value": 0.1, "y_values": (1.0, 2.0)})
-    t0 = time.perf_counter()
     max_abs = np.empty((args.n, args.n))
-    for i, e in enumerate(ellipticities):
-        column = maps.evaluate_column({**common, "x_value": float(e), "y_values": tuple(ratios)})
-        max_abs[i] = column["max_abs_multiplier"]
-    fast_total = time.perf_counter() - t0
+    fast_total = math.inf
+    for _ in range(args.repeat):  # best of the repeats: the machine may be shared
+        t0 = time.perf_counter()
+        for i, e in enumerate(ellipticities):
+            column = maps.evaluate_column({**common, "x_value": float(e), "y_values": tuple(ratios)})
+            max_abs[i] = column["max_abs_multiplier"]
+        fast_total = min(fast_total, time.perf_counter() - t0)
     fast_per_point = fast_total / args.n**2
     print(f"fast map {args.n} x {args.n}: {fast_total:.2f} s, {fast_per_point * 1e3:.3f} ms/point, "
           f"{np.mean(max_abs < 1):.3f} of the points with all multipliers inside the unit circle")
@@ -104,14 +107,17 @@ def main():
 
     chosen = None
     for rtol in (1e-6, 1e-8, 1e-10, 1e-12):
-        err, spectrum, nfev = 0.0, 0.0, 0
-        t = time.perf_counter()
-        for (i, j), ref in zip(index, reference, strict=True):
-            mult, n = baseline_multipliers(model, float(ratios[j]) * oc, float(ellipticities[i]), rtol)
-            err = max(err, abs(np.max(np.abs(mult)) - np.max(np.abs(ref))))
-            spectrum = max(spectrum, match(mult, ref))
-            nfev += n
-        per_point = (time.perf_counter() - t) / len(index)
+        per_point = math.inf
+        for _ in range(args.repeat):
+            err, spectrum, nfev = 0.0, 0.0, 0
+            t = time.perf_counter()
+            for (i, j), ref in zip(index, reference, strict=True):
+                mult, n = baseline_multipliers(model, float(ratios[j]) * oc, float(ellipticities[i]),
+                                               rtol)
+                err = max(err, abs(np.max(np.abs(mult)) - np.max(np.abs(ref))))
+                spectrum = max(spectrum, match(mult, ref))
+                nfev += n
+            per_point = min(per_point, (time.perf_counter() - t) / len(index))
         print(f"baseline solve_ivp DOP853 rtol={rtol:.0e}: error of max|multiplier| {err:.2e} "
               f"(all multipliers {spectrum:.2e}), {per_point * 1e3:.1f} ms/point, "
               f"{nfev / len(index):.0f} RHS calls/point")

@@ -137,7 +137,10 @@ def test_monte_carlo_survival_agrees_with_floquet(table1):
     assert ds["omega_ratio_mc"].values.tolist() == [0.5, 1.5]
     assert ds["mc_status"].values.ravel().tolist() == ["ok", "ok"]
     assert ds["mc_survival_fraction"].values.ravel().tolist() == [0.0, 1.0]
-    assert ds["mc_center_fraction"].values.ravel().tolist() == [0.0, 1.0]
+    # centred (within 0.1 w0): none where unstable, and never more than survive; with 4 thermal
+    # particles after 50 us an exact count would be a statistical claim without a stated sigma
+    centre = ds["mc_center_fraction"].values.ravel()
+    assert centre[0] == 0.0 and 0.0 < centre[1] <= 1.0
     summary = get_kind("stability_map").summarize(ds)
     assert summary["mc_agreement_fraction"] == 1.0
 

@@ -102,3 +102,16 @@ def test_bad_arguments():
     with pytest.raises(ConfigError, match="sample_rate_hz"):
         simulate(model, omega=1e6, duration_s=1e-6, dt_s=1e-9, n_particles=1, seed=0,
                  controller=ColdDamping(1.0, [1, 1, 1], 1e6))
+
+
+def test_callable_schedule_theta_is_the_integral_far_from_zero():
+    from saddlectl.simulate.schedule import OmegaSchedule
+
+    w0, eps, nu = 2.6e6, 0.3, 2 * np.pi * 274e3
+    schedule = OmegaSchedule.from_callable(lambda t: w0 * (1 + eps * np.cos(nu * t)))
+    exact = (lambda t: w0 * t + w0 * eps * np.sin(nu * t) / nu)
+    # a chunk of stage times far from t = 0, as the simulator requests them
+    times = 0.5e-3 + np.arange(64)[:, None] * 1e-9 + np.array([0.0, 0.5, 1.0])[None, :] * 1e-9
+    np.testing.assert_allclose(schedule.theta(times), exact(times), rtol=1e-12)
+    pw = OmegaSchedule.piecewise_linear([0.0, 1e-4, 3e-4], [w0, 0.5 * w0, 0.0])
+    assert pw.theta(np.array([3e-4]))[0] == pytest.approx(w0 * 0.75e-4 + 0.5 * w0 * 1e-4, rel=1e-13)

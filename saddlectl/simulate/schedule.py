@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from scipy import integrate
 
 from saddlectl.errors import ConfigError
 
@@ -16,9 +17,9 @@ class OmegaSchedule:
 
     Build with :meth:`constant`, :meth:`piecewise_linear` or :meth:`from_callable`, or let
     :meth:`coerce` turn a number, a ``(times, values)`` pair or a callable into a schedule.
-    For piecewise-linear schedules theta is the exact quadratic integral; for callables it is an
-    8-point Gauss–Legendre quadrature per interval of the requested time grid (exact for
-    polynomials of degree 15 on each interval).
+    For piecewise-linear schedules theta is the exact quadratic integral; for callables it is
+    adaptive quadrature (relative tolerance 1e-13) from 0 to the first requested time, then an
+    8-point Gauss–Legendre rule per interval of the requested (sorted) times.
     """
 
     def __init__(self, omega: Callable[[np.ndarray], np.ndarray],
@@ -75,17 +76,23 @@ class OmegaSchedule:
                       theta0_rad: float = 0.0) -> OmegaSchedule:
         """Any vectorised callable Omega(t) [rad/s]."""
 
+        def scalar(s):
+            return float(np.asarray(func(np.array([s])), float).ravel()[0])
+
         def theta(t):
             t = np.asarray(t, float)
             flat = t.ravel()
             order = np.argsort(flat)
-            grid = np.concatenate([[0.0], flat[order]])
+            start = flat[order[0]] if flat.size else 0.0
+            # from 0 to the first requested time (possibly long): adaptive quadrature
+            head = integrate.quad(scalar, 0.0, start, limit=10000, epsabs=0.0, epsrel=1e-13)[0]
+            grid = flat[order]
             a, b = grid[:-1], grid[1:]
             mid, half = (a + b) / 2, (b - a) / 2
             nodes = mid[:, None] + half[:, None] * _GL_NODES[None, :]
             pieces = (np.asarray(func(nodes), float) * _GL_WEIGHTS).sum(axis=1) * half
             out = np.empty_like(flat)
-            out[order] = theta0_rad + np.cumsum(pieces)
+            out[order] = theta0_rad + head + np.concatenate([[0.0], np.cumsum(pieces)])
             return out.reshape(t.shape)
 
         return cls(lambda t: np.asarray(func(t), float) * np.ones_like(t), theta,

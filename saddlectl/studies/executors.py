@@ -300,7 +300,8 @@ class Checkpoint:
         Hash of everything the results depend on (see :func:`fingerprint`).
     resume : bool
         Load the results already in the file (if its fingerprint matches). Without ``resume`` an
-        existing file is replaced.
+        existing file is removed. The file is (re)written from the first recorded task on, so a
+        study without batched tasks leaves none.
 
     Raises
     ------
@@ -317,10 +318,9 @@ class Checkpoint:
             return
         if resume and self.path.is_file():
             self._load()
-        if not self.done:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            with open(self.path, "w") as fh:
-                fh.write(json.dumps({"fingerprint": fingerprint, "version": CHECKPOINT_VERSION}) + "\n")
+        self._header = bool(self.done)  # the file is written on the first record
+        if not self.done and self.path.is_file():
+            self.path.unlink()
         self.loaded = len(self.done)
 
     def _load(self) -> None:
@@ -348,6 +348,11 @@ class Checkpoint:
         if self.path is None:
             return
         line = json.dumps({"key": key, "value": value}, default=_encode)
+        if not self._header:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            line = json.dumps({"fingerprint": self.fingerprint, "version": CHECKPOINT_VERSION}) \
+                + "\n" + line
+            self._header = True
         with open(self.path, "a") as fh:
             fh.write(line + "\n")
             fh.flush()
