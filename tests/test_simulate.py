@@ -109,7 +109,10 @@ def test_callable_schedule_theta_is_the_integral_far_from_zero():
 
     w0, eps, nu = 2.6e6, 0.3, 2 * np.pi * 274e3
     schedule = OmegaSchedule.from_callable(lambda t: w0 * (1 + eps * np.cos(nu * t)))
-    exact = (lambda t: w0 * t + w0 * eps * np.sin(nu * t) / nu)
+
+    def exact(t):
+        return w0 * t + w0 * eps * np.sin(nu * t) / nu
+
     # a chunk of stage times far from t = 0, as the simulator requests them
     times = 0.5e-3 + np.arange(64)[:, None] * 1e-9 + np.array([0.0, 0.5, 1.0])[None, :] * 1e-9
     np.testing.assert_allclose(schedule.theta(times), exact(times), rtol=1e-12)
