@@ -7,7 +7,7 @@ model: ../models/paper_feedback.yaml
 seed: 9
 params:
   omega_ratio: 1.5
-  input_weights: [100.0, 10000.0, 1000000.0]
+  input_weights: [100.0, 300.0, 1000.0]
   sample_rate_hz: 50.0e6
   dt_s: 5.0e-9
   duration_s: 0.5e-3

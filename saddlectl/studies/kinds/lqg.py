@@ -28,7 +28,7 @@ class LqgParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     omega_ratio: float = Field(default=1.5, gt=0, description="Omega / Omega_c")
-    input_weights: tuple[float, ...] = Field(default=(100.0, 1e4, 1e6), min_length=1,
+    input_weights: tuple[float, ...] = Field(default=(100.0, 300.0, 1000.0), min_length=1,
                                              description="input-weight factors (larger = softer)")
     sample_rate_hz: float = Field(default=50e6, gt=0)
     dt_s: float = Field(default=5e-9, gt=0)
