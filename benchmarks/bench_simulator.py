@@ -1,17 +1,23 @@
 """Particle-steps per second of the simulator against a straightforward RK4 loop, same process.
 
-Run: python benchmarks/bench_simulator.py [--particles 200] [--steps 20000]
-Prints particle-steps/s for the full and linear plants (200 particles, dt = 1 ns, Table I at
-1.5 Omega_c) and the ratio against a single-trajectory RK4 loop written the usual way: a Python
-loop calling the model's CasADi function `lab_dynamics` (numpy arrays) four times per step.
+Run: python benchmarks/bench_simulator.py [--particles 200] [--steps 20000] [--repeat 3]
+Prints, for the full and linear plants (200 particles, dt = 1 ns, Table I at 1.5 Omega_c, SRA3):
+the time to compile or load the stepper, particle-steps/s per wall-clock second on numba's
+threads (both cores by default) and on one thread, the CPU time per particle-step (which a shared
+machine distorts less than the wall clock), and the ratio against a single-trajectory RK4 loop
+written the usual way: a Python loop calling the model's CasADi function `lab_dynamics` (numpy
+arrays) four times per step. The machine's load average is printed with each figure: on a
+shared machine, wall-clock rates scale with the CPU share the benchmark gets.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from saddlectl import load_model
@@ -35,25 +41,46 @@ def baseline_rk4(model, omega, dt, n_steps):
     return n_steps / (time.perf_counter() - t0)
 
 
+def load() -> str:
+    return "load " + " ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def measure(model, plant, omega, dt, particles, steps, repeat):
+    """Best (wall rate, CPU seconds per particle-step) over ``repeat`` runs."""
+    best = (0.0, np.inf)
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        simulate(model, omega=omega, duration_s=steps * dt, dt_s=dt, n_particles=particles, seed=1,
+                 plant=plant, save_every=1000)
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+        best = (max(best[0], particles * steps / wall), min(best[1], cpu / (particles * steps)))
+    return best
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--particles", type=int, default=200)
     parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     model = load_model(ROOT / "models" / "paper_table1.yaml")
     omega = 1.5 * model.omega_c_closed_form()
     dt = 1e-9
     base = baseline_rk4(model, omega, dt, 3000)
-    print(f"baseline (numpy/CasADi RK4, 1 trajectory): {base:.3g} particle-steps/s")
+    print(f"baseline (numpy/CasADi RK4, 1 trajectory): {base:.3g} particle-steps/s ({load()})")
+    threads = numba.get_num_threads()
     for plant in ("full", "linear"):
+        t0 = time.perf_counter()
         simulate(model, omega=omega, duration_s=10 * dt, dt_s=dt, n_particles=2, seed=0,
                  plant=plant)  # compile (or load from the kernel cache)
-        t0 = time.perf_counter()
-        simulate(model, omega=omega, duration_s=args.steps * dt, dt_s=dt,
-                 n_particles=args.particles, seed=1, plant=plant, save_every=1000)
-        rate = args.particles * args.steps / (time.perf_counter() - t0)
-        print(f"{plant:>6} plant, {args.particles} particles, SRA3: {rate:.3g} particle-steps/s "
-              f"= {rate / base:.0f} x baseline")
+        print(f"{plant:>6} plant: stepper compiled or loaded in {time.perf_counter() - t0:.1f} s")
+        for n in (threads, 1):
+            numba.set_num_threads(n)
+            rate, cpu = measure(model, plant, omega, dt, args.particles, args.steps, args.repeat)
+            print(f"{plant:>6} plant, {args.particles} particles, SRA3, {n} thread(s): "
+                  f"{rate:.3g} particle-steps/s = {rate / base:.0f} x baseline; "
+                  f"CPU {cpu * 1e9:.0f} ns/particle-step ({load()})")
+        numba.set_num_threads(threads)
 
 
 if __name__ == "__main__":

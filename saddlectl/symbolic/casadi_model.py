@@ -1,9 +1,10 @@
 """The CasADi model of the trap: intensity, optical force, lab- and rotating-frame dynamics.
 
-Everything here is generated from :func:`saddlectl.physics.field.superposition`, the one field
-expression: the gradient force by automatic differentiation of the intensity, the scattering force
-from the paraxial Poynting vector, the rotating-frame dynamics by transforming the lab-frame ones,
-and the linearisations by differentiating those.
+Everything here is generated from the one field expression (in its factored form,
+:func:`saddlectl.physics.field.superposition_factored`): the gradient force by automatic
+differentiation of the intensity, the scattering force from the paraxial Poynting vector, the
+rotating-frame dynamics by transforming the lab-frame ones, and the linearisations by
+differentiating those.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import casadi as ca
 import numpy as np
 from scipy import constants as sc
 
-from saddlectl.physics.field import BeamSpec, superposition
+from saddlectl.physics.field import BeamSpec, superposition_factored
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,42 @@ def _cross_z(omega, v) -> ca.SX:
     return ca.vertcat(-omega * v[1], omega * v[0], 0)
 
 
+def optical_expressions(beam: BeamSpec, params: ForceParameters, r, theta) -> tuple:
+    """SX expressions (I, S, F) of intensity, paraxial Poynting vector and optical force at r.
+
+    From :func:`~saddlectl.physics.field.superposition_factored`, U = V exp(i Phi): I = P |V|^2,
+    S_perp = (P / k) Im(U* grad_perp U) = (P / k) (|V|^2 grad Phi + Im(V* grad V)), S_z = I
+    (leading order), F = Re(alpha) / (2 c eps0) grad I + sigma_ext / c S, with grad I = 2 P
+    (Re V grad Re V + Im V grad Im V). All gradients come from one Jacobian of (Re V, Im V, Phi)
+    (automatic differentiation). The beam's and the parameters' numbers may be SX symbols.
+    """
+    (re_v, im_v), phase = superposition_factored(beam, r[0], r[1], r[2], theta, ca)
+    jac = ca.jacobian(ca.vertcat(re_v, im_v, phase), r)
+    grad_re, grad_im, grad_phase = jac[0, :].T, jac[1, :].T, jac[2, :].T
+    power = beam.power_W
+    modulus2 = re_v**2 + im_v**2
+    intensity = power * modulus2
+    flow = power / beam.wavenumber_per_m * (modulus2 * grad_phase + re_v * grad_im
+                                            - im_v * grad_re)
+    poynting = ca.vertcat(flow[0], flow[1], intensity)
+    force = params.re_alpha / (sc.c * sc.epsilon_0) * power * (re_v * grad_re + im_v * grad_im)
+    if params.scattering:
+        force = force + params.sigma_ext / sc.c * poynting
+    return intensity, poynting, force
+
+
+def lab_dynamics_expression(beam: BeamSpec, params: ForceParameters, s, theta, f) -> ca.SX:
+    """ds/dt of the lab state s = [r, v]: (v, F(r, theta) / m - gamma v + f / m) (SX).
+
+    ``f`` is the external lab-frame force [N]; the beam's and the parameters' numbers may be SX
+    symbols (see :func:`optical_expressions`).
+    """
+    pos, vel = s[:3], s[3:]
+    force = optical_expressions(beam, params, pos, theta)[2]
+    acc = force / params.mass_kg - params.damping_rate_per_s * vel + f / params.mass_kg
+    return ca.vertcat(vel, acc)
+
+
 class SymbolicModel:
     """Named CasADi functions of one setup.
 
@@ -72,26 +109,15 @@ class SymbolicModel:
         self.params = params
         r = ca.SX.sym("r", 3)
         theta = ca.SX.sym("theta")
-        re_u, im_u = superposition(beam, r[0], r[1], r[2], theta, ca)
-        intensity = beam.power_W * (re_u**2 + im_u**2)
-        grad_re = ca.gradient(re_u, r)
-        grad_im = ca.gradient(im_u, r)
-        # paraxial Poynting vector: S_perp = (P / k) Im(U* grad_perp U), S_z = I (leading order)
-        flow = beam.power_W / beam.wavenumber_per_m * (re_u * grad_im - im_u * grad_re)
-        poynting = ca.vertcat(flow[0], flow[1], intensity)
-        force = params.re_alpha / (2 * sc.c * sc.epsilon_0) * ca.gradient(intensity, r)
-        if params.scattering:
-            force = force + params.sigma_ext / sc.c * poynting
+        intensity, poynting, force = optical_expressions(beam, params, r, theta)
         self.intensity = ca.Function("intensity", [r, theta], [intensity], ["r", "theta"], ["I"])
         self.poynting = ca.Function("poynting", [r, theta], [poynting], ["r", "theta"], ["S"])
         self.optical_force = ca.Function("optical_force", [r, theta], [force], ["r", "theta"], ["F"])
 
-        m, gamma = params.mass_kg, params.damping_rate_per_s
         s = ca.SX.sym("s", 6)
         f = ca.SX.sym("f", 3)
-        pos, vel = s[:3], s[3:]
-        acc = self.optical_force(pos, theta) / m - gamma * vel + f / m
-        self.lab_dynamics = ca.Function("lab_dynamics", [s, theta, f], [ca.vertcat(vel, acc)],
+        self.lab_dynamics = ca.Function("lab_dynamics", [s, theta, f],
+                                        [lab_dynamics_expression(beam, params, s, theta, f)],
                                         ["s", "theta", "f"], ["ds"])
 
         # rotating frame: r = R r', v = R (v' + Omega x r'), a = R (a' + 2 Omega x v' + Omega x (Omega x r'))

@@ -15,6 +15,10 @@ Calling convention of a generated kernel ``name(in_0, ..., in_{n-1}, out_0, ...,
   writes every entry of it, structurally zero entries included (as ``0.0``);
 * the kernel returns ``None``; outputs must not alias inputs; lengths are not checked.
 
+:func:`staged_source` translates the same instructions split by how often the inputs they depend
+on change (loop-invariant hoisting for callers that evaluate a function in nested loops, such as
+the simulator's stepper: parameters, then the saddle angle, then the particle state).
+
 Arithmetic follows IEEE 754 like CasADi's own virtual machine (``error_model="numpy"``:
 ``1.0 / 0.0`` gives ``inf`` rather than raising), and no fast-math reassociation is allowed,
 so the kernels reproduce ``func(...)`` to rounding.
@@ -34,7 +38,8 @@ import sys
 import tempfile
 import threading
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -46,9 +51,11 @@ from saddlectl.errors import ConfigError, SolverError
 __all__ = [
     "CODEGEN_VERSION",
     "BatchEvaluator",
+    "StagedSource",
     "kernel_cache_dir",
     "numba_kernel",
     "numba_source",
+    "staged_source",
     "vectorized",
 ]
 
@@ -329,6 +336,29 @@ def _check_name(name: str) -> str:
     return name
 
 
+def _operation(sx: casadi.Function, k: int, op: int, operands: list[str]) -> str:
+    """Python expression of instruction ``k`` (a unary or binary operation) on ``operands``."""
+    if op in _UNARY and len(operands) == 1:
+        return _UNARY[op].format(*operands)
+    if op in _BINARY and len(operands) == 2:
+        return _BINARY[op].format(*operands)
+    if op == _PARAMETER_OP:
+        raise SolverError(
+            f"CasADi Function {sx.name()!r}: instruction {k} is OP_PARAMETER (a free "
+            f"variable); make it an input"
+        )
+    if op == _CALL_OP:
+        raise SolverError(
+            f"CasADi Function {sx.name()!r}: instruction {k} is OP_CALL (an embedded "
+            f"Function call), which numba code generation does not support; build the "
+            f"expression without 'never_inline' so that the call is inlined into the SX graph"
+        )
+    raise SolverError(
+        f"CasADi Function {sx.name()!r}: instruction {k} is {_op_name(op)} with "
+        f"{len(operands)} operand(s), which numba code generation does not support"
+    )
+
+
 def numba_source(func: casadi.Function, name: str | None = None) -> str:
     """Translate the algorithm of a CasADi SX Function into numba-compatible Python source.
 
@@ -398,30 +428,10 @@ def numba_source(func: casadi.Function, name: str | None = None) -> str:
             body.append(f"out_{j}[{pos}] = w{args[0]}")
         elif op == _CONST_OP:
             body.append(f"w{res[0]} = {_float_literal(sx.instruction_constant(k))}")
-        elif op in _UNARY and len(args) == 1:
-            expr = _UNARY[op].format(f"w{args[0]}")
-            helpers.update(h for h in _HELPERS if h in expr)
-            body.append(f"w{res[0]} = {expr}")
-        elif op in _BINARY and len(args) == 2:
-            expr = _BINARY[op].format(f"w{args[0]}", f"w{args[1]}")
-            helpers.update(h for h in _HELPERS if h in expr)
-            body.append(f"w{res[0]} = {expr}")
-        elif op == _PARAMETER_OP:
-            raise SolverError(
-                f"CasADi Function {func.name()!r}: instruction {k} is OP_PARAMETER (a free "
-                f"variable); make it an input"
-            )
-        elif op == _CALL_OP:
-            raise SolverError(
-                f"CasADi Function {func.name()!r}: instruction {k} is OP_CALL (an embedded "
-                f"Function call), which numba code generation does not support; build the "
-                f"expression without 'never_inline' so that the call is inlined into the SX graph"
-            )
         else:
-            raise SolverError(
-                f"CasADi Function {func.name()!r}: instruction {k} is {_op_name(op)} with "
-                f"{len(args)} operand(s), which numba code generation does not support"
-            )
+            expr = _operation(sx, k, op, [f"w{a}" for a in args])
+            helpers.update(h for h in _HELPERS if h in expr)
+            body.append(f"w{res[0]} = {expr}")
     # Structural zeros: one store each if they are few, else a slice fill before the body
     # (outputs do not alias inputs), so that compile time does not grow with numel.
     prologue: list[str] = []
@@ -458,6 +468,219 @@ def numba_source(func: casadi.Function, name: str | None = None) -> str:
     lines += ["", "", f"def {name}({', '.join(params)}):"]
     lines += [f"    {stmt}" for stmt in body]
     return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class StagedSource:
+    """Straight-line code of an SX Function split by how often its inputs change.
+
+    Made by :func:`staged_source`. Stage ``k`` computes the instructions whose operands depend on
+    the inputs of stages ``0..k`` only (constants count as stage 0), so that a caller can hoist
+    stage 0 out of every loop, stage 1 out of the inner loops, and so on.
+
+    Attributes
+    ----------
+    loads : tuple of tuple of str
+        Per stage, the statements ``h<j>_<index> = <hoisted[j] entry>`` that load the values
+        of earlier stages ``j`` it uses (run them before its body, possibly outside a loop the
+        body is in).
+    bodies : tuple of tuple of str
+        Python statements of each stage (no indentation), in CasADi's instruction order. Stage
+        ``k`` reads input ``i`` of its own as ``inputs[i].format(nz)``, the hoisted values as
+        the locals ``h<j>_<index>`` of its loads and (the last stage only) writes output ``j``
+        as ``outputs[j].format(position)``; stage ``k < last`` writes the values it passes on
+        as ``hoisted[k].format(index)``. Other locals are ``w<slot>``. Never empty.
+    n_hoisted : tuple of int
+        Number of values each stage but the last passes on (the length of its hoisted array).
+    helpers : tuple of str
+        Helper functions the statements call (``_sx_sign``, ...), to bind with
+        :func:`_jit_helper`.
+    n_instructions : tuple of int
+        Arithmetic instructions (not counting input, output and constant loads) in each stage.
+    """
+
+    loads: tuple[tuple[str, ...], ...]
+    bodies: tuple[tuple[str, ...], ...]
+    n_hoisted: tuple[int, ...]
+    helpers: tuple[str, ...]
+    n_instructions: tuple[int, ...]
+
+
+def _safe_reciprocal(value: float) -> bool:
+    """Whether ``x / value`` may become ``x * (1 / value)``: 1 / value finite and normal."""
+    return value != 0.0 and math.isfinite(value) and 2.2250738585072014e-308 < abs(1.0 / value) < math.inf
+
+
+def staged_source(
+    func: casadi.Function,
+    stages: Sequence[Sequence[int]],
+    inputs: Sequence[str],
+    hoisted: Sequence[str],
+    outputs: Sequence[str],
+    *,
+    reciprocals: bool = False,
+) -> StagedSource:
+    """Translate an SX Function into per-stage straight-line code (loop-invariant hoisting).
+
+    Parameters
+    ----------
+    func : casadi.Function
+        The function (SX, or expandable to SX).
+    stages : sequence of sequence of int
+        Input indices of each stage, from the slowest-changing (stage 0) to the fastest (last
+        stage); every input appears exactly once.
+    inputs : sequence of str
+        Per input ``i``, a format string of its nonzero entry ``nz`` in the dense column-major
+        order, e.g. ``"state[{}]"`` or ``"theta"`` for a scalar local.
+    hoisted : sequence of str
+        Per stage but the last, a format string of an entry of the array of values it passes on,
+        e.g. ``"hp[{}]"`` or ``"ht[n, i, {}]"``.
+    outputs : sequence of str
+        Per output ``j``, a format string of its dense column-major entry (written by the last
+        stage, structural zeros included).
+    reciprocals : bool, default False
+        Replace a division ``a / b`` by ``a * (1 / b)`` where that saves divisions: if ``b`` comes
+        from an earlier stage (its reciprocal is computed there, once), is a constant (the
+        reciprocal is a literal) or divides several values of its own stage (the reciprocal is
+        computed once, into a local ``rcp<instruction>``). The result may then differ from
+        CasADi's ``a / b`` by the rounding of the reciprocal (relative 1.1e-16).
+
+    Returns
+    -------
+    StagedSource
+
+    Notes
+    -----
+    Every instruction is translated exactly as by :func:`numba_source`; the stages only decide
+    where it runs, so the staged code computes the same numbers as the one-piece kernel (unless
+    ``reciprocals`` is set).
+    """
+    sx = _as_sx_function(func)
+    n_in, n_out, n_stages = sx.n_in(), sx.n_out(), len(stages)
+    stage_of = {}
+    for s, members in enumerate(stages):
+        for i in members:
+            if i in stage_of or not 0 <= i < n_in:
+                raise ConfigError(f"stages: input {i} is repeated or out of range")
+            stage_of[i] = s
+    if len(stage_of) != n_in or len(inputs) != n_in or len(outputs) != n_out:
+        raise ConfigError("stages, inputs and outputs must cover every input and output once")
+    if len(hoisted) != n_stages - 1:
+        raise ConfigError("hoisted: one format string per stage but the last")
+    in_dense = [np.asarray(sx.sparsity_in(i).find(), dtype=np.int64) for i in range(n_in)]
+    out_dense = [np.asarray(sx.sparsity_out(j).find(), dtype=np.int64) for j in range(n_out)]
+
+    last = n_stages - 1
+    # pass 1: the stage of every instruction (-1: a constant), and the values that cross stages
+    program = []
+    stage_at: list[int] = []
+    producer: dict[int, int] = {}  # work slot -> instruction that last wrote it
+    crossing: dict[int, None] = {}  # instructions whose value a later stage reads (ordered)
+    inverted: dict[int, None] = {}  # instructions whose reciprocal a later stage reads
+    divisions: dict[int, int] = {}  # same-stage divisor -> number of divisions by it
+    div_op = _op("OP_DIV")
+    for k in range(sx.n_instructions()):
+        op = int(sx.instruction_id(k))
+        args = [int(a) for a in sx.instruction_input(k)]
+        res = [int(r) for r in sx.instruction_output(k)]
+        if op == _INPUT_OP:
+            s = stage_of[args[0]]
+            reads: list[int] = []
+        elif op == _OUTPUT_OP:
+            s, reads = last, [producer[args[0]]]
+        elif op == _CONST_OP:
+            s, reads = -1, []
+        else:
+            reads = [producer[a] for a in args]
+            s = max([stage_at[p] for p in reads] + [0])
+        for pos, p in enumerate(reads):
+            if stage_at[p] not in (-1, s):
+                if reciprocals and op == div_op and pos == 1:
+                    inverted[p] = None
+                else:
+                    crossing[p] = None
+        if reciprocals and op == div_op and stage_at[reads[1]] == s:
+            divisions[reads[1]] = divisions.get(reads[1], 0) + 1
+        program.append((op, args, res, reads))
+        stage_at.append(s)
+        if op != _OUTPUT_OP:
+            producer[res[0]] = k
+
+    # pass 2: the statements
+    index: dict[int, int] = {}
+    inverse_index: dict[int, int] = {}
+    n_hoisted = [0] * last
+    for p in crossing:
+        index[p] = n_hoisted[stage_at[p]]
+        n_hoisted[stage_at[p]] += 1
+    for p in inverted:
+        inverse_index[p] = n_hoisted[stage_at[p]]
+        n_hoisted[stage_at[p]] += 1
+    local_inverse = {p for p, count in divisions.items() if count > 1}
+    bodies: list[list[str]] = [[] for _ in range(n_stages)]
+    loads: list[dict[tuple[int, int], str]] = [{} for _ in range(n_stages)]
+    counts = [0] * n_stages
+    helpers: set[str] = set()
+    written: list[set[int]] = [set() for _ in range(n_out)]
+
+    def operand(slot: int, p: int, s: int, inverse: bool = False) -> str:
+        if stage_at[p] in (-1, s):
+            return f"w{slot}"
+        idx = (inverse_index if inverse else index)[p]
+        name = f"h{stage_at[p]}_{idx}"
+        loads[s].setdefault((stage_at[p], idx), f"{name} = " + hoisted[stage_at[p]].format(idx))
+        return name
+
+    for k, (op, args, res, reads) in enumerate(program):
+        s = stage_at[k]
+        if op == _INPUT_OP:
+            i, nz = args
+            stmt = f"w{res[0]} = " + inputs[i].format(int(in_dense[i][nz]))
+        elif op == _OUTPUT_OP:
+            j, nz = res
+            pos = int(out_dense[j][nz])
+            written[j].add(pos)
+            stmt = outputs[j].format(pos) + " = " + operand(args[0], reads[0], s)
+        elif op == _CONST_OP:
+            stmt = f"w{res[0]} = {_float_literal(sx.instruction_constant(k))}"
+        elif op == div_op and reads[1] in inverse_index and stage_at[reads[1]] != s:
+            stmt = (f"w{res[0]} = {operand(args[0], reads[0], s)} * "
+                    f"{operand(args[1], reads[1], s, inverse=True)}")
+            counts[s] += 1
+        elif op == div_op and reads[1] in local_inverse and stage_at[reads[1]] == s:
+            stmt = f"w{res[0]} = {operand(args[0], reads[0], s)} * rcp{reads[1]}"
+            counts[s] += 1
+        elif (op == div_op and reciprocals and stage_at[reads[1]] == -1
+              and _safe_reciprocal(sx.instruction_constant(reads[1]))):
+            inverse = _float_literal(1.0 / sx.instruction_constant(reads[1]))
+            stmt = f"w{res[0]} = {operand(args[0], reads[0], s)} * {inverse}"
+            counts[s] += 1
+        else:
+            expr = _operation(sx, k, op, [operand(a, p, s) for a, p in zip(args, reads, strict=True)])
+            helpers.update(h for h in _HELPERS if h in expr)
+            stmt = f"w{res[0]} = {expr}"
+            counts[s] += 1
+        if s == -1:  # constants go to every stage (unused ones cost nothing)
+            for body in bodies:
+                body.append(stmt)
+            continue
+        bodies[s].append(stmt)
+        if k in crossing:
+            bodies[s].append(hoisted[s].format(index[k]) + f" = w{res[0]}")
+        if k in inverse_index:
+            bodies[s].append(hoisted[s].format(inverse_index[k]) + f" = 1.0 / w{res[0]}")
+        if k in local_inverse:
+            bodies[s].append(f"rcp{k} = 1.0 / w{res[0]}")
+    for j in range(n_out):
+        bodies[last] += [outputs[j].format(pos) + " = 0.0"
+                         for pos in range(sx.numel_out(j)) if pos not in written[j]]
+    return StagedSource(
+        loads=tuple(tuple(loads[s].values()) for s in range(n_stages)),
+        bodies=tuple(tuple(bodies[s]) or ("pass",) for s in range(n_stages)),
+        n_hoisted=tuple(n_hoisted),
+        helpers=tuple(sorted(helpers)),
+        n_instructions=tuple(counts),
+    )
 
 
 # ---------------------------------------------------------------------------------------------
