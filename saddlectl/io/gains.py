@@ -69,6 +69,7 @@ import xarray as xr
 from scipy import linalg
 
 from saddlectl.errors import ConfigError, SaddlectlError, SolverError
+from saddlectl.io.jsonable import to_jsonable
 
 __all__ = [
     "FORMATS",
@@ -1254,24 +1255,7 @@ def quantise_design(design: Any, q_format: str | QFormat) -> FixedPointGains:
 # --------------------------------------------------------------------------------------------
 
 def _jsonable(value):
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        if np.iscomplexobj(value):
-            return {"real": _jsonable(value.real), "imag": _jsonable(value.imag)}
-        return _jsonable(value.tolist())
-    if isinstance(value, np.bool_ | bool):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        value = float(value)
-        if math.isfinite(value):
-            return value
-        return "-inf" if value == -math.inf else ("inf" if value == math.inf else "nan")
-    return value
+    return to_jsonable(value, nonfinite="string")
 
 
 def _metadata(g: GainDesign, source: Mapping[str, Any]) -> dict[str, Any]:

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -17,6 +15,7 @@ from saddlectl.config.loading import apply_overrides, parse_yaml, read_yaml, val
 from saddlectl.config.schema import Setup
 from saddlectl.errors import ConfigError
 from saddlectl.io.datasets import write_dataset
+from saddlectl.io.jsonable import to_jsonable
 from saddlectl.io.provenance import provenance
 from saddlectl.model import TrapModel
 from saddlectl.studies.executors import Checkpoint, ExecutorSpec, fingerprint, make_executor
@@ -150,22 +149,6 @@ def run(prepared: PreparedStudy, out_dir: str | Path = "results", show_progress:
     write_dataset(ds, folder / "results.nc")
     summary = {"study": prepared.study.name, "kind": prepared.kind.name, "smoke": prepared.smoke,
                **prepared.kind.summarize(ds)}
-    (folder / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+    (folder / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
     prepared.kind.plot(ds, folder)
     return folder
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, np.bool_ | bool):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    return value
