@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from saddlectl.errors import ConfigError
+from saddlectl.linalg.expm import expm_batch as _expm_batch
 from saddlectl.linalg.periodic_schur import PeriodicSchur, periodic_schur
 
 __all__ = ["FloquetResult", "floquet", "lti_multipliers", "transition_factors"]
@@ -46,49 +47,6 @@ _NODES = {
 
 # Pade [13/13] scaling-and-squaring exponential (Higham 2005), batched on stacked matmul (the
 # per-matrix BLAS calls of scipy.linalg.expm are very slow for tiny matrices on a busy machine).
-_B13 = (
-    64764752532480000.0,
-    32382376266240000.0,
-    7771770303897600.0,
-    1187353796428800.0,
-    129060195264000.0,
-    10559470521600.0,
-    670442572800.0,
-    33522128640.0,
-    1323241920.0,
-    40840800.0,
-    960960.0,
-    16380.0,
-    182.0,
-    1.0,
-)
-_THETA13 = 5.371920351148152
-
-
-def _expm_batch(A: np.ndarray) -> np.ndarray:
-    """Matrix exponential of every matrix of a stack ``(m, n, n)`` (Pade 13, scaling-squaring)."""
-    n = A.shape[-1]
-    norm1 = np.abs(A).sum(axis=-2).max(axis=-1)
-    with np.errstate(divide="ignore"):
-        s = np.ceil(np.log2(norm1 / _THETA13))
-    s = np.where(np.isfinite(s) & (s > 0), s, 0).astype(int)
-    As = A * np.ldexp(1.0, -s)[:, None, None]
-    b = _B13
-    eye = np.broadcast_to(np.eye(n), As.shape)
-    A2 = As @ As
-    A4 = A2 @ A2
-    A6 = A4 @ A2
-    U = As @ (
-        A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye
-    )
-    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
-    R = np.linalg.solve(V - U, V + U)
-    with np.errstate(over="ignore", invalid="ignore"):
-        for i in range(int(s.max()) if s.size else 0):
-            R = np.where((s > i)[:, None, None], R @ R, R)
-    return R
-
-
 def _is_casadi_function(A: Any) -> bool:
     try:
         import casadi
