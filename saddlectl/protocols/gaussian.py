@@ -1,0 +1,269 @@
+"""Linear-Gaussian prediction of a rotation protocol in the lab frame.
+
+About the on-axis equilibrium s_eq = (0, 0, z_eq, 0, 0, 0) (an equilibrium for every saddle angle),
+the lab-frame deviation obeys ds = J(theta(t)) s dt + dW with the Jacobian J(theta) of the CasADi
+lab dynamics (:class:`saddlectl.stability.lab_frame.JacobianSeries`, exact in cos/sin 2 theta) and
+white velocity noise of intensity Q = diag(0, 0, 0, S_F / m^2) (two-sided force PSD S_F per lab
+axis: gas and photon recoil). Mean and covariance obey
+
+    dm/dt = J m,    dP/dt = J P + P J' + Q     (differential Lyapunov equation),
+
+integrated here with an adaptive Dormand–Prince 8(5,3) scheme on the exact theta(t) of the protocol.
+
+Objectives (:func:`expansion_metrics`): the position spread along a lab direction beta at T and
+across it, the axial spread, the probability that the transverse radius exceeds a stated fraction
+of the peak separation (exact for a 2-D Gaussian, :func:`transverse_escape_probability`) and the
+orientation of the inverted axis once the rotation has stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.constants as sc
+from scipy import integrate
+
+from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
+from saddlectl.errors import ConfigError, SolverError
+from saddlectl.simulate.analysis import stationary_covariance
+from saddlectl.simulate.plant import force_noise_psd, gaussian_tweezer_frequencies
+from saddlectl.stability.lab_frame import linearisation
+from saddlectl.symbolic.casadi_model import frame_transform
+
+#: angular quadrature points of the escape probability (periodic trapezoid rule: converges
+#: geometrically; 64 points give 1e-12 for axis ratios up to ~100)
+ESCAPE_QUADRATURE = 64
+
+
+class LinearGaussianModel:
+    """The lab-frame linear-Gaussian model of one :class:`~saddlectl.model.TrapModel`.
+
+    Parameters
+    ----------
+    model : TrapModel
+    recoil : bool, optional
+        Include photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
+    """
+
+    def __init__(self, model, recoil: bool | None = None):
+        if model.setup.beam.ellipticity:
+            raise ConfigError("beam.ellipticity: protocols assume the ideal (round) saddle; got "
+                              f"{model.setup.beam.ellipticity!r}, expected 0")
+        self.model = model
+        self.series = linearisation(model).series(0.0)
+        self.mass_kg = model.mass_kg
+        self.equilibrium = np.asarray(model.equilibrium_state, float)
+        self.force_psd = force_noise_psd(model, recoil) * np.ones(3)
+        self.noise = np.zeros((6, 6))
+        self.noise[3:, 3:] = np.diag(self.force_psd) / self.mass_kg**2
+        self.input_matrix = np.vstack([np.zeros((3, 3)), np.eye(3) / self.mass_kg])
+
+    # ------------------------------------------------------------------ dynamics
+    def A(self, theta) -> np.ndarray:
+        """J(theta), shape ``(*theta.shape, 6, 6)`` [1/s, 1/s^2]."""
+        return self.series(theta)
+
+    def casadi_A(self, theta):
+        """J(theta) as a CasADi expression of a symbolic angle (same Fourier series)."""
+        out = ca.DM(self.series.base)
+        for m, c, s in zip(self.series.harmonics, self.series.cos, self.series.sin, strict=True):
+            out = out + ca.DM(c) * ca.cos(m * theta) + ca.DM(s) * ca.sin(m * theta)
+        return out
+
+    def inverted_axis_angle(self, theta_rad: float) -> float:
+        """Lab angle [rad, in [0, pi)] of the expanding (negative-stiffness) transverse axis at rest.
+
+        From the eigenvectors of the transverse stiffness block of J(theta) (Omega = 0).
+        """
+        block = self.A(np.asarray(theta_rad, float))[3:5, :2]
+        values, vectors = np.linalg.eigh(0.5 * (block + block.T))
+        if values[-1] <= 0:
+            raise SolverError("the saddle has no inverted transverse axis at rest")
+        v = vectors[:, -1]
+        return float(math.atan2(v[1], v[0]) % math.pi)
+
+    def inverted_rate_per_s(self) -> float:
+        """Growth rate kappa [1/s] of the position along the inverted axis at Omega = 0 (undamped)."""
+        block = self.A(np.asarray(0.0))[3:5, :2]
+        return float(math.sqrt(np.max(np.linalg.eigvalsh(0.5 * (block + block.T)))))
+
+    # ------------------------------------------------------------------ initial states
+    def initial_covariance(self, omega_rad_s: float, theta_rad: float = 0.0, *,
+                           kind: str = "lqg", temperature_K: float | None = None,
+                           input_weight: float = 100.0) -> np.ndarray:
+        """Lab-frame covariance (6 x 6) [m^2, m^2/s, m^2/s^2] of the state the protocol starts from.
+
+        Parameters
+        ----------
+        omega_rad_s, theta_rad : float
+            Rotation rate and saddle angle at t = 0.
+        kind : {"lqg", "thermal", "tweezer"}
+            ``lqg``: stationary state of the rotating trap under the LTI LQG feedback of
+            :func:`~saddlectl.control.lqg.design_lti_lqg` (switched off at t = 0);
+            ``thermal``: stationary state of the free rotating trap coupled to a bath at
+            ``temperature_K`` (gas noise scaled by temperature_K / T_gas);
+            ``tweezer``: the simulator's default, the thermal state of the Gaussian tweezer.
+        """
+        if kind == "tweezer":
+            kt_m = sc.k * self.model.temperature_K / self.mass_kg
+            sigma = np.sqrt(kt_m) / gaussian_tweezer_frequencies(self.model)
+            return np.diag(np.concatenate([sigma**2, [kt_m] * 3]))
+        if kind == "lqg":
+            design = design_lti_lqg(self.model, omega_rad_s, input_weight=input_weight)
+            p_rot = design.closed_loop_covariance()[:6, :6]
+        elif kind == "thermal":
+            if temperature_K is None or temperature_K <= 0:
+                raise ConfigError(f"initial.temperature_K: got {temperature_K!r}, expected a "
+                                  "positive temperature for kind 'thermal'")
+            a, b = self.model.rotating_frame_matrices(omega_rad_s)
+            gas = force_noise_psd(self.model, recoil=False) * np.ones(3)
+            w = b @ np.diag(rotation_averaged(gas)) @ b.T
+            p_rot = stationary_covariance(a, w) * temperature_K / self.model.temperature_K
+        else:
+            raise ConfigError(f"initial.kind: got {kind!r}, expected lqg, thermal or tweezer")
+        t = frame_transform(theta_rad, omega_rad_s)
+        return t @ p_rot @ t.T
+
+    def sample_initial_states(self, covariance: np.ndarray, n: int, seed) -> np.ndarray:
+        """(n, 6) lab states about the equilibrium drawn from N(0, covariance)."""
+        rng = np.random.default_rng(seed)
+        chol = np.linalg.cholesky(0.5 * (covariance + covariance.T) + 1e-30 * np.eye(6)
+                                  * np.max(np.diag(covariance)))
+        return self.equilibrium + rng.normal(size=(n, 6)) @ chol.T
+
+    # ------------------------------------------------------------------ propagation
+    def propagate(self, protocol, times_s, covariance0: np.ndarray, mean0=None, *,
+                  rtol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and covariance of the lab-frame deviation at ``times_s`` (sorted, within [0, T']).
+
+        Beyond the protocol's end, Omega stays at its last value (0 for a stopping ramp).
+
+        Returns
+        -------
+        means : ndarray (n, 6)
+        covariances : ndarray (n, 6, 6)
+        """
+        times = np.asarray(times_s, float)
+        if times.ndim != 1 or np.any(np.diff(times) < 0) or times[0] < 0:
+            raise ConfigError("propagate: times must be sorted and non-negative")
+        m0 = np.zeros(6) if mean0 is None else np.asarray(mean0, float)
+        scale = np.sqrt(np.maximum(np.diag(covariance0), 1e-300))
+        inv = 1.0 / scale
+        a_scaled = lambda t: inv[:, None] * self.A(protocol.theta(t)) * scale[None, :]  # noqa: E731
+        q_scaled = inv[:, None] * self.noise * inv[None, :]
+
+        def rhs(t, y):
+            a = a_scaled(t)
+            p = y[6:].reshape(6, 6)
+            ap = a @ p
+            return np.concatenate([a @ y[:6], (ap + ap.T + q_scaled).ravel()])
+
+        y0 = np.concatenate([m0 * inv, (inv[:, None] * covariance0 * inv[None, :]).ravel()])
+        if times[-1] == 0.0:
+            sol_y = np.repeat(y0[:, None], times.size, axis=1)
+        else:
+            # the Jacobian turns at 2 Omega: bound the step by a fraction of the fastest rate
+            fastest = 2 * float(np.max(protocol.omega_rad_s)) + self.series.rate_scale_rad_s
+            sol = integrate.solve_ivp(rhs, (0.0, times[-1]), y0, method="DOP853", t_eval=times,
+                                      rtol=rtol, atol=rtol * 1e-3, max_step=1.0 / fastest)
+            if not sol.success:
+                raise SolverError(f"covariance propagation failed: {sol.message}")
+            sol_y = sol.y
+        means = sol_y[:6].T * scale
+        covs = sol_y[6:].T.reshape(-1, 6, 6) * scale[None, :, None] * scale[None, None, :]
+        return means, 0.5 * (covs + covs.transpose(0, 2, 1))
+
+
+# ---------------------------------------------------------------------- objectives
+def transverse_escape_probability(sxx, sxy, syy, radius_m, xp=np):
+    """P(x^2 + y^2 > R^2) for a zero-mean 2-D Gaussian of covariance [[sxx, sxy], [sxy, syy]].
+
+    Exact: with the Cholesky factor L (Sigma = L L') write (x, y) = rho L e_psi, where psi is
+    uniform and rho^2 / 2 is a unit exponential variable; then |r|^2 = rho^2 q(psi) with
+    q = e_psi' L' L e_psi and P = (1 / 2 pi) int_0^{2 pi} exp(-R^2 / (2 q(psi))) dpsi.
+    The integrand is smooth and periodic even for extreme axis ratios (it only narrows to a width
+    ~ sqrt(lambda_max) / R when the probability is tiny), so the trapezoid rule with
+    :data:`ESCAPE_QUADRATURE` points converges geometrically. ``xp`` is ``numpy`` or ``casadi``
+    (the optimisers differentiate it).
+    """
+    a2 = sxx
+    b = sxy / xp.sqrt(sxx)
+    c2 = syy - b * b
+    c = xp.sqrt(c2)
+    total = 0
+    for k in range(ESCAPE_QUADRATURE):
+        psi = 2 * math.pi * k / ESCAPE_QUADRATURE
+        cs, sn = math.cos(psi), math.sin(psi)
+        q = (a2 + b * b) * cs * cs + 2 * b * c * cs * sn + c2 * sn * sn
+        total = total + xp.exp(-0.5 * radius_m**2 / q)
+    return total / ESCAPE_QUADRATURE
+
+
+@dataclass(frozen=True)
+class ExpansionObjective:
+    """What an expansion protocol is judged by (all optimisers minimise the same J).
+
+    J = -ln(s_beta(T)/s_beta(0)) + w_perp ln(s_perp(T)/s_perp(0)) + w_z ln(s_z(T)/s_z(0))
+        + w_orient sin^2(phi_inv(T) - beta),
+    subject to P(|r_perp(T)| > f l_peak) <= p_max, with s the position standard deviations along
+    the lab direction beta, across it and along z, phi_inv the lab angle of the inverted axis and
+    l_peak the separation of the bright peaks (2 x' of the peak).
+
+    Attributes
+    ----------
+    direction_rad : float
+        beta [rad], the lab direction the state should expand along.
+    perp_weight, axial_weight, orientation_weight : float
+        w_perp, w_z, w_orient (dimensionless).
+    linear_fraction : float
+        f, radius of the linear region in units of the peak separation.
+    escape_probability_max : float
+        p_max.
+    """
+
+    direction_rad: float = 0.0
+    perp_weight: float = 1.0
+    axial_weight: float = 0.5
+    orientation_weight: float = 1.0
+    linear_fraction: float = 0.1
+    escape_probability_max: float = 0.01
+
+
+def peak_separation_m(model) -> float:
+    """Distance [m] between the two bright peaks (on the inverted axis), 2 x'_peak."""
+    return 2.0 * model.peak_positions()[0]
+
+
+def directional_variances(p, beta: float):
+    """(var along beta, var across beta, var z) [m^2] of a lab covariance (numpy or CasADi)."""
+    c, s = math.cos(beta), math.sin(beta)
+    along = c * c * p[0, 0] + 2 * c * s * p[0, 1] + s * s * p[1, 1]
+    across = s * s * p[0, 0] - 2 * c * s * p[0, 1] + c * c * p[1, 1]
+    return along, across, p[2, 2]
+
+
+def expansion_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective,
+                      covariance0: np.ndarray, covariance_T: np.ndarray,
+                      final_theta_rad: float) -> dict[str, float]:
+    """The objective's terms for a predicted final covariance (see :class:`ExpansionObjective`)."""
+    beta = objective.direction_rad
+    v0 = directional_variances(covariance0, beta)
+    vt = directional_variances(covariance_T, beta)
+    radius = objective.linear_fraction * peak_separation_m(lgm.model)
+    p_esc = float(transverse_escape_probability(covariance_T[0, 0], covariance_T[0, 1],
+                                                covariance_T[1, 1], radius))
+    phi = lgm.inverted_axis_angle(final_theta_rad)
+    misalign = math.remainder(phi - beta, math.pi)
+    factors = [math.sqrt(b / a) for a, b in zip(v0, vt, strict=True)]
+    j = (-math.log(factors[0]) + objective.perp_weight * math.log(factors[1])
+         + objective.axial_weight * math.log(factors[2])
+         + objective.orientation_weight * math.sin(misalign) ** 2)
+    return {"objective_J": j, "expansion_factor": factors[0], "perp_spread_factor": factors[1],
+            "axial_spread_factor": factors[2], "escape_probability": p_esc,
+            "linear_radius_m": radius, "final_orientation_rad": phi,
+            "orientation_error_rad": misalign,
+            "std_along_m": math.sqrt(vt[0]), "std_across_m": math.sqrt(vt[1])}
+

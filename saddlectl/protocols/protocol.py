@@ -1,0 +1,263 @@
+"""Rotation protocols Omega(t) on [0, T] for state expansion, their constraints and AOM waveforms.
+
+A protocol is piecewise linear in Omega (knots ``times_s``, ``omega_rad_s``): slew-limited
+switches, smooth ramps from the optimal-control solver (piecewise-constant dOmega/dt) and linear
+ramps are all of this form, and theta(t) is then its exact quadratic integral
+(:class:`~saddlectl.simulate.schedule.OmegaSchedule`).
+
+AOM waveform. The saddle is LG00 + a (LG0,+2 + LG0,-2). Shifting the optical frequency of the
+l = +-2 components by delta_+-2 relative to the Gaussian multiplies them by exp(-2 pi i delta t);
+the pattern depends on the angle only through exp(+-2 i (phi - theta)), so it is rotated by theta
+when the accumulated phase of the l = +2 component is 2 theta and that of l = -2 is -2 theta:
+delta_+-2(t) = +-2 Omega(t) / (2 pi) = +-Omega(t) / pi
+(:func:`saddlectl.physics.field.frequency_shift_for_rotation`). The exported waveform gives the
+shifts and the phases +-2 theta(t) (the phase a DDS must accumulate, so that the final orientation
+is exact even when the shift is resampled).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from saddlectl.errors import ConfigError
+from saddlectl.physics.field import frequency_shift_for_rotation
+from saddlectl.simulate.schedule import OmegaSchedule
+
+#: relative tolerance of the constraint checks (knot values come from floating-point solvers)
+CHECK_RTOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Protocol:
+    """A rotation protocol: piecewise-linear Omega(t) [rad/s] on [0, T] with its constraints.
+
+    Attributes
+    ----------
+    times_s : ndarray (k,)
+        Knot times [s], strictly increasing, from 0 to T.
+    omega_rad_s : ndarray (k,)
+        Omega at the knots [rad/s]; linear in between.
+    omega_max_rad_s : float
+        Upper bound of Omega [rad/s] (the lower bound is 0).
+    slew_limit_rad_s2 : float
+        Bound on |dOmega/dt| [rad/s^2] (AOM frequency ramp rate times pi).
+    theta0_rad : float
+        Saddle angle at t = 0 [rad].
+    feedback_windows_s : tuple of (start, stop)
+        Intervals [s] in which feedback forces may act.
+    force_limit_N : float, optional
+        Bound on each lab component of the feedback force [N].
+    label : str
+        Short description (method and parameters).
+    """
+
+    times_s: np.ndarray
+    omega_rad_s: np.ndarray
+    omega_max_rad_s: float
+    slew_limit_rad_s2: float
+    theta0_rad: float = 0.0
+    feedback_windows_s: tuple[tuple[float, float], ...] = ()
+    force_limit_N: float | None = None
+    label: str = ""
+    _schedule: OmegaSchedule = field(init=False, repr=False)
+
+    def __post_init__(self):
+        ts = np.asarray(self.times_s, float)
+        ws = np.asarray(self.omega_rad_s, float)
+        object.__setattr__(self, "times_s", ts)
+        object.__setattr__(self, "omega_rad_s", ws)
+        object.__setattr__(self, "feedback_windows_s",
+                           tuple((float(a), float(b)) for a, b in self.feedback_windows_s))
+        if ts.ndim != 1 or ts.size < 2 or ts.shape != ws.shape:
+            raise ConfigError(f"protocol: times and omega need equal 1-D lengths >= 2, got "
+                              f"{ts.shape} and {ws.shape}")
+        if ts[0] != 0.0 or np.any(np.diff(ts) <= 0):
+            raise ConfigError("protocol: knot times must start at 0 and increase strictly")
+        object.__setattr__(self, "_schedule",
+                           OmegaSchedule.piecewise_linear(ts, ws, self.theta0_rad))
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_slopes(cls, omega0_rad_s: float, slopes_rad_s2: Sequence[float], duration_s: float,
+                    **kwargs) -> Protocol:
+        """Omega from ``omega0`` with piecewise-constant dOmega/dt on equal intervals of [0, T]."""
+        slopes = np.asarray(slopes_rad_s2, float)
+        ts = np.linspace(0.0, duration_s, slopes.size + 1)
+        ws = omega0_rad_s + np.concatenate([[0.0], np.cumsum(slopes * np.diff(ts))])
+        return cls(ts, ws, **kwargs)
+
+    @classmethod
+    def switching(cls, levels_rad_s: Sequence[float], dwell_s: Sequence[float],
+                  slew_limit_rad_s2: float, **kwargs) -> Protocol:
+        """Bang-bang sequence: dwell at each level, switch between levels at the slew limit.
+
+        Parameters
+        ----------
+        levels_rad_s : sequence of k floats
+            Omega levels [rad/s], visited in order.
+        dwell_s : sequence of k floats
+            Time [s] spent at each level (>= 0); the switches of duration |dOmega| / slew come
+            in between, so T = sum(dwell) + sum(|dOmega|) / slew.
+        """
+        levels = np.asarray(levels_rad_s, float)
+        dwell = np.asarray(dwell_s, float)
+        if levels.shape != dwell.shape or levels.size < 1:
+            raise ConfigError(f"switching protocol: {levels.size} levels need as many dwell times, "
+                              f"got {dwell.size}")
+        if np.any(dwell < 0):
+            raise ConfigError(f"switching protocol: dwell times must be >= 0, got {dwell.tolist()}")
+        ts, ws = [0.0], [levels[0]]
+        for i, level in enumerate(levels):
+            if i > 0:
+                ts.append(ts[-1] + abs(level - levels[i - 1]) / slew_limit_rad_s2)
+                ws.append(level)
+            ts.append(ts[-1] + dwell[i])
+            ws.append(level)
+        ts, ws = np.array(ts), np.array(ws)
+        keep = np.concatenate([[True], np.diff(ts) > 0])  # zero-length pieces
+        return cls(ts[keep], ws[keep], slew_limit_rad_s2=slew_limit_rad_s2, **kwargs)
+
+    # ------------------------------------------------------------------ evaluation
+    @property
+    def duration_s(self) -> float:
+        """T [s]."""
+        return float(self.times_s[-1])
+
+    @property
+    def schedule(self) -> OmegaSchedule:
+        """The :class:`OmegaSchedule` the simulator takes."""
+        return self._schedule
+
+    def omega(self, t) -> np.ndarray:
+        """Omega(t) [rad/s]."""
+        return self._schedule.omega(t)
+
+    def theta(self, t) -> np.ndarray:
+        """theta(t) [rad], the exact integral of Omega."""
+        return self._schedule.theta(t)
+
+    @property
+    def slopes_rad_s2(self) -> np.ndarray:
+        """dOmega/dt on each knot interval [rad/s^2]."""
+        return np.diff(self.omega_rad_s) / np.diff(self.times_s)
+
+    @property
+    def max_abs_domega_dt(self) -> float:
+        """max |dOmega/dt| [rad/s^2] over the protocol."""
+        return float(np.max(np.abs(self.slopes_rad_s2)))
+
+    @property
+    def final_theta_rad(self) -> float:
+        """theta(T) [rad]; the saddle stays at this angle once Omega = 0."""
+        return float(self.theta(self.duration_s))
+
+    def feedback_on(self, t) -> np.ndarray:
+        """True where t [s] lies in a feedback window."""
+        t = np.asarray(t, float)
+        on = np.zeros(t.shape, bool)
+        for start, stop in self.feedback_windows_s:
+            on |= (t >= start) & (t < stop)
+        return on
+
+    def violations(self) -> list[str]:
+        """Human-readable constraint violations (empty when the protocol is admissible)."""
+        out = []
+        tol_w = CHECK_RTOL * self.omega_max_rad_s
+        if np.min(self.omega_rad_s) < -tol_w:
+            out.append(f"Omega reaches {np.min(self.omega_rad_s):.6g} rad/s < 0")
+        if np.max(self.omega_rad_s) > self.omega_max_rad_s + tol_w:
+            out.append(f"Omega reaches {np.max(self.omega_rad_s):.6g} rad/s > omega_max "
+                       f"{self.omega_max_rad_s:.6g}")
+        if self.max_abs_domega_dt > self.slew_limit_rad_s2 * (1 + CHECK_RTOL):
+            out.append(f"|dOmega/dt| reaches {self.max_abs_domega_dt:.6g} rad/s^2 > slew limit "
+                       f"{self.slew_limit_rad_s2:.6g}")
+        for start, stop in self.feedback_windows_s:
+            if not 0.0 <= start < stop <= self.duration_s * (1 + CHECK_RTOL):
+                out.append(f"feedback window ({start:.6g}, {stop:.6g}) s is not inside [0, T]")
+        return out
+
+    def check(self) -> Protocol:
+        """Raise :class:`ConfigError` naming the first violated constraint; return self."""
+        bad = self.violations()
+        if bad:
+            raise ConfigError(f"protocol {self.label or ''}: {bad[0]}".replace("  ", " "))
+        return self
+
+    # ------------------------------------------------------------------ AOM waveform
+    def waveform(self, sample_rate_hz: float) -> dict[str, np.ndarray]:
+        """The protocol sampled for an AOM/DDS driver.
+
+        Returns
+        -------
+        dict of ndarray
+            ``time_s``; ``omega_rad_s``; ``theta_rad``; ``shift_l_plus2_hz`` and
+            ``shift_l_minus2_hz``, the optical frequency shifts of the l = +2 and l = -2 components
+            relative to the Gaussian (+-Omega/pi) [Hz]; ``phase_l_plus2_rad`` and
+            ``phase_l_minus2_rad`` (+-2 theta) [rad]; ``feedback_on`` (0/1). The knots are
+            included so that the piecewise-linear shift is reproduced exactly by linear
+            interpolation.
+        """
+        if sample_rate_hz <= 0:
+            raise ConfigError(f"sample_rate_hz: got {sample_rate_hz!r}, expected a positive rate")
+        n = max(2, math.ceil(self.duration_s * sample_rate_hz) + 1)
+        t = np.union1d(np.linspace(0.0, self.duration_s, n), self.times_s)
+        omega = self.omega(t)
+        theta = self.theta(t)
+        return {
+            "time_s": t,
+            "omega_rad_s": omega,
+            "theta_rad": theta,
+            "shift_l_plus2_hz": frequency_shift_for_rotation(2, omega),
+            "shift_l_minus2_hz": frequency_shift_for_rotation(-2, omega),
+            "phase_l_plus2_rad": 2.0 * theta,
+            "phase_l_minus2_rad": -2.0 * theta,
+            "feedback_on": self.feedback_on(t).astype(int),
+        }
+
+    def export_waveform(self, path: str | Path, sample_rate_hz: float = 100e6,
+                        fmt: str | None = None) -> Path:
+        """Write :meth:`waveform` as CSV (header row with units) or NPZ; return the path.
+
+        ``fmt`` defaults to the file suffix (``.csv`` or ``.npz``).
+        """
+        path = Path(path)
+        fmt = (fmt or path.suffix.lstrip(".")).lower()
+        if fmt not in ("csv", "npz"):
+            raise ConfigError(f"waveform format: got {fmt!r}, expected csv or npz")
+        self.check()
+        wave = self.waveform(sample_rate_hz)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {"slew_limit_rad_s2": self.slew_limit_rad_s2, "omega_max_rad_s": self.omega_max_rad_s,
+                "max_abs_domega_dt": self.max_abs_domega_dt, "final_theta_rad": self.final_theta_rad,
+                "force_limit_N": np.nan if self.force_limit_N is None else self.force_limit_N}
+        if fmt == "npz":
+            np.savez(path, **wave, **{k: np.asarray(v) for k, v in meta.items()},
+                     label=np.asarray(self.label))
+        else:
+            with path.open("w", newline="") as fh:
+                fh.write(f"# saddlectl protocol {self.label}; " + "; ".join(
+                    f"{k} = {v:.12g}" for k, v in meta.items()) + "\n")
+                writer = csv.writer(fh)
+                writer.writerow(list(wave))
+                for row in zip(*wave.values(), strict=True):
+                    writer.writerow([f"{v:.15g}" for v in row])
+        return path
+
+
+def read_waveform(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a waveform written by :meth:`Protocol.export_waveform` (CSV or NPZ)."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    with path.open() as fh:
+        lines = [line for line in fh if not line.startswith("#")]
+    header = lines[0].strip().split(",")
+    values = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
+    return {name: values[:, i] for i, name in enumerate(header)}
