@@ -207,17 +207,19 @@ class ExpansionObjective:
     """What an expansion protocol is judged by (all optimisers minimise the same J).
 
     J = -ln(s_beta(T)/s_beta(0)) + w_perp ln(s_perp(T)/s_perp(0)) + w_z ln(s_z(T)/s_z(0))
-        + w_orient sin^2(phi_inv(T) - beta),
-    subject to P(|r_perp(T)| > f l_peak) <= p_max, with s the position standard deviations along
-    the lab direction beta, across it and along z, phi_inv the lab angle of the inverted axis and
-    l_peak the separation of the bright peaks (2 x' of the peak).
+    subject to P(|r_perp(T)| > f l_peak) <= p_max and to the final orientation: the inverted axis
+    at rest points along beta (theta(T) = beta - phi_inv(0) mod pi). s are the position standard
+    deviations along the lab direction beta, across it and along z, l_peak the separation of the
+    bright peaks (2 x' of the peak). Without the orientation constraint a misalignment delta
+    projects the expanding axis onto the perpendicular one, which then grows by delta times the
+    expansion factor: at an expansion of 10^3 the saddle must stop within ~1 mrad.
 
     Attributes
     ----------
     direction_rad : float
         beta [rad], the lab direction the state should expand along.
-    perp_weight, axial_weight, orientation_weight : float
-        w_perp, w_z, w_orient (dimensionless).
+    perp_weight, axial_weight : float
+        w_perp, w_z (dimensionless).
     linear_fraction : float
         f, radius of the linear region in units of the peak separation.
     escape_probability_max : float
@@ -227,7 +229,6 @@ class ExpansionObjective:
     direction_rad: float = 0.0
     perp_weight: float = 1.0
     axial_weight: float = 0.5
-    orientation_weight: float = 1.0
     linear_fraction: float = 0.1
     escape_probability_max: float = 0.01
 
@@ -259,8 +260,7 @@ def expansion_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective,
     misalign = math.remainder(phi - beta, math.pi)
     factors = [math.sqrt(b / a) for a, b in zip(v0, vt, strict=True)]
     j = (-math.log(factors[0]) + objective.perp_weight * math.log(factors[1])
-         + objective.axial_weight * math.log(factors[2])
-         + objective.orientation_weight * math.sin(misalign) ** 2)
+         + objective.axial_weight * math.log(factors[2]))
     return {"objective_J": j, "expansion_factor": factors[0], "perp_spread_factor": factors[1],
             "axial_spread_factor": factors[2], "escape_probability": p_esc,
             "linear_radius_m": radius, "final_orientation_rad": phi,

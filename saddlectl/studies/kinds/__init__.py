@@ -1,6 +1,7 @@
 """Built-in study kinds; importing this package registers them."""
 
 from saddlectl.studies.kinds import (  # noqa: F401
+    expansion,
     field,
     lqg,
     lqg_compare,

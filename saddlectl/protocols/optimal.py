@@ -1,0 +1,448 @@
+"""Optimal stopping protocols: smooth ramps (direct multiple shooting) and optimal switching times.
+
+Both optimisers minimise the same :class:`~saddlectl.protocols.gaussian.ExpansionObjective` of
+the lab-frame covariance at T, subject to the escape-probability bound, 0 <= Omega <= Omega_max,
+|dOmega/dt| <= slew and Omega(T) = 0, with CasADi Opti and IPOPT:
+
+* :func:`optimal_ramp` — dOmega/dt piecewise constant on N intervals (Omega piecewise linear, theta
+  its exact integral); the covariance is a multiple-shooting state (one node per interval, scaled
+  by the growth of the initial guess so that IPOPT sees O(1) numbers);
+* :func:`optimal_switching` — dwell at given Omega levels, switch between them at the slew limit;
+  the dwell times (hence the switching times) are optimised, the covariance is integrated through
+  the phases by time scaling (single shooting), from the best point of a grid search.
+
+The covariance dynamics use the same lab-frame Jacobian series as
+:meth:`LinearGaussianModel.propagate`, integrated by RK4 at the exact theta(t) of each sub-step;
+every result is re-evaluated with the adaptive propagator and reported with that value.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from saddlectl.errors import ConfigError
+from saddlectl.protocols.gaussian import (
+    ExpansionObjective,
+    LinearGaussianModel,
+    directional_variances,
+    expansion_metrics,
+    peak_separation_m,
+    transverse_escape_probability,
+)
+from saddlectl.protocols.protocol import Protocol
+
+#: largest |rate| x RK4 sub-step (the Jacobian turns at 2 Omega; 0.1 keeps the RK4 error ~1e-6)
+MAX_PHASE_STEP = 0.1
+
+
+@dataclass(frozen=True)
+class ProblemSetup:
+    """The fixed data of a stopping problem.
+
+    Attributes
+    ----------
+    omega0_rad_s : float
+        Omega at t = 0 [rad/s] (the rotating trap the particle was prepared in).
+    duration_s : float
+        T [s]; Omega(T) = 0.
+    omega_max_rad_s, slew_limit_rad_s2 : float
+        Bounds on Omega [rad/s] and |dOmega/dt| [rad/s^2].
+    covariance0 : ndarray (6, 6)
+        Lab-frame covariance at t = 0.
+    objective : ExpansionObjective
+    theta0_rad : float
+        Saddle angle at t = 0 [rad].
+    """
+
+    omega0_rad_s: float
+    duration_s: float
+    omega_max_rad_s: float
+    slew_limit_rad_s2: float
+    covariance0: np.ndarray
+    objective: ExpansionObjective
+    theta0_rad: float = 0.0
+
+    def __post_init__(self):
+        if not 0 <= self.omega0_rad_s <= self.omega_max_rad_s:
+            raise ConfigError(f"omega0: got {self.omega0_rad_s:.6g} rad/s, expected within "
+                              f"[0, omega_max = {self.omega_max_rad_s:.6g}]")
+        if self.duration_s <= self.omega0_rad_s / self.slew_limit_rad_s2:
+            raise ConfigError(f"duration_s: got {self.duration_s:.6g} s, expected more than the "
+                              f"fastest stop omega0/slew = "
+                              f"{self.omega0_rad_s / self.slew_limit_rad_s2:.6g} s")
+
+    def protocol_kwargs(self, label: str) -> dict:
+        return {"omega_max_rad_s": self.omega_max_rad_s,
+                "slew_limit_rad_s2": self.slew_limit_rad_s2, "theta0_rad": self.theta0_rad,
+                "label": label}
+
+
+@dataclass(frozen=True)
+class OptimisationResult:
+    """An optimised protocol with its predicted metrics.
+
+    Attributes
+    ----------
+    protocol : Protocol
+    metrics : dict
+        :func:`~saddlectl.protocols.gaussian.expansion_metrics` from the adaptive propagator.
+    solver_objective : float
+        J as the optimiser saw it (RK4 covariance, without the smoothing term).
+    status : str
+        IPOPT's return status.
+    iterations : int
+    initial_metrics : dict
+        Metrics of the initial guess.
+    """
+
+    protocol: Protocol
+    metrics: dict
+    solver_objective: float
+    status: str
+    iterations: int
+    initial_metrics: dict
+
+
+class CovarianceIntegrator:
+    """RK4 sub-steps of dP/dt = J P + P J' + Q in units of the initial standard deviations.
+
+    ``step(carry, theta_a, omega_a, slope, h)`` advances ``carry = [vec P (36), tau]`` by h,
+    tau being the time since the phase start where theta = theta_a + omega_a tau + slope tau^2 / 2.
+    """
+
+    def __init__(self, lgm: LinearGaussianModel, covariance0: np.ndarray):
+        self.lgm = lgm
+        self.scale = np.sqrt(np.diag(covariance0))
+        d, d_inv = ca.DM(np.diag(self.scale)), ca.DM(np.diag(1.0 / self.scale))
+        carry = ca.SX.sym("carry", 37)
+        theta_a, omega_a, slope, h = (ca.SX.sym(n) for n in ("theta_a", "omega_a", "slope", "h"))
+        q = d_inv @ ca.DM(lgm.noise) @ d_inv
+
+        def rhs(tau, p):
+            a = d_inv @ lgm.casadi_A(theta_a + omega_a * tau + 0.5 * slope * tau**2) @ d
+            ap = a @ p
+            return ap + ap.T + q
+
+        p = ca.reshape(carry[:36], 6, 6)
+        tau = carry[36]
+        k1 = rhs(tau, p)
+        k2 = rhs(tau + h / 2, p + h / 2 * k1)
+        k3 = rhs(tau + h / 2, p + h / 2 * k2)
+        k4 = rhs(tau + h, p + h * k3)
+        p_next = p + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.step = ca.Function("rk4_covariance", [carry, theta_a, omega_a, slope, h],
+                                [ca.vertcat(ca.reshape(p_next, 36, 1), tau + h)])
+        self._folds: dict[int, ca.Function] = {}
+
+    def phase(self, n_steps: int) -> ca.Function:
+        """``n_steps`` sub-steps of equal length h as one CasADi function (cached)."""
+        if n_steps not in self._folds:
+            self._folds[n_steps] = self.step.fold(n_steps)
+        return self._folds[n_steps]
+
+    def advance(self, p_scaled, theta_a, omega_a, slope, duration, n_steps: int):
+        """Scaled covariance after a phase of given duration (numbers or CasADi expressions)."""
+        carry = ca.vertcat(ca.reshape(p_scaled, 36, 1), 0)
+        out = self.phase(n_steps)(carry, theta_a, omega_a, slope, duration / n_steps)
+        return ca.reshape(out[:36], 6, 6)
+
+    def unscale(self, p_scaled):
+        d = ca.DM(np.diag(self.scale))
+        return d @ p_scaled @ d
+
+
+def _steps_for(duration_s: float, omega_max: float, lgm: LinearGaussianModel) -> int:
+    fastest = 2.0 * omega_max + lgm.series.rate_scale_rad_s
+    return max(4, math.ceil(duration_s * fastest / MAX_PHASE_STEP))
+
+
+def _symbolic_objective(lgm: LinearGaussianModel, setup: ProblemSetup, p_final):
+    """(J, P_esc / p_max) of a final covariance in CasADi (same terms as expansion_metrics)."""
+    obj = setup.objective
+    v0 = directional_variances(setup.covariance0, obj.direction_rad)
+    vt = directional_variances(p_final, obj.direction_rad)
+    j = (-0.5 * ca.log(vt[0] / v0[0]) + obj.perp_weight * 0.5 * ca.log(vt[1] / v0[1])
+         + obj.axial_weight * 0.5 * ca.log(vt[2] / v0[2]))
+    radius = obj.linear_fraction * peak_separation_m(lgm.model)
+    p_esc = transverse_escape_probability(p_final[0, 0], p_final[0, 1], p_final[1, 1], radius,
+                                          xp=ca)
+    return j, p_esc / obj.escape_probability_max
+
+
+def orientation_targets(lgm: LinearGaussianModel, direction_rad: float, lo: float, hi: float):
+    """Final saddle angles theta(T) in [lo, hi] [rad] that put the inverted axis along beta.
+
+    For the round saddle the lab stiffness block is R(theta) diag(k_x', k_y') R(theta)', so the
+    inverted axis lies at theta + phi_inv(0) (mod pi); the targets are beta - phi_inv(0) + k pi.
+    """
+    base = direction_rad - lgm.inverted_axis_angle(0.0)
+    k = np.arange(math.ceil((lo - base) / math.pi), math.floor((hi - base) / math.pi) + 1)
+    return base + k * math.pi
+
+
+def _ipopt_options(max_iter: int, verbose: bool) -> dict:
+    return {"ipopt.max_iter": max_iter, "ipopt.print_level": 5 if verbose else 0,
+            "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
+            "ipopt.acceptable_tol": 1e-5,
+            # exact Hessians through thousands of RK4 sub-steps cost far more than they save
+            "ipopt.hessian_approximation": "limited-memory"}
+
+
+def _finish(lgm, setup, protocol, solver_objective, stats, initial_protocol) -> OptimisationResult:
+    def metrics(pr):
+        _, covs = lgm.propagate(pr, [0.0, pr.duration_s], setup.covariance0)
+        return expansion_metrics(lgm, setup.objective, setup.covariance0, covs[-1],
+                                 pr.final_theta_rad)
+
+    return OptimisationResult(protocol.check(), metrics(protocol), float(solver_objective),
+                              str(stats.get("return_status", "")), int(stats.get("iter_count", 0)),
+                              metrics(initial_protocol))
+
+
+# ---------------------------------------------------------------------- optimal switching
+def _switching_problem(lgm, setup, levels):
+    """Symbolic J(dwell), P_esc/p_max (dwell) and theta(T)(dwell) for the given levels."""
+    integ = CovarianceIntegrator(lgm, setup.covariance0)
+    slew = setup.slew_limit_rad_s2
+    switch_durations = np.abs(np.diff(levels)) / slew
+    free = setup.duration_s - switch_durations.sum()
+    if free <= 0:
+        raise ConfigError(f"levels: the switches alone take {switch_durations.sum():.6g} s, more "
+                          f"than duration_s = {setup.duration_s:.6g} s")
+    dwell = ca.MX.sym("dwell", len(levels))
+    n_dwell = _steps_for(free, max(levels), lgm)
+    inv = np.diag(1.0 / integ.scale)
+    p = ca.DM(inv @ setup.covariance0 @ inv)
+    theta = setup.theta0_rad
+    for i, level in enumerate(levels):
+        if i > 0:
+            slope = math.copysign(slew, level - levels[i - 1])
+            tau = switch_durations[i - 1]
+            p = integ.advance(p, theta, levels[i - 1], slope, tau,
+                              _steps_for(tau, max(levels), lgm))
+            theta = theta + levels[i - 1] * tau + 0.5 * slope * tau**2
+        p = integ.advance(p, theta, level, 0.0, dwell[i], n_dwell)
+        theta = theta + level * dwell[i]
+    j, esc = _symbolic_objective(lgm, setup, integ.unscale(p))
+    return ca.Function("switching", [dwell], [j, esc, theta]), free
+
+
+def _oriented_candidates(levels, free, targets, theta_of, grid_points):
+    """Dwell vectors on the simplex sum = free that meet one of the orientation targets.
+
+    A grid over the simplex, each point moved onto the nearest target by changing the dwell at
+    the first level (theta is linear in the dwells) and the last (Omega = 0) dwell to keep the sum.
+    """
+    k = len(levels)
+    out = []
+    for c in itertools.product(range(grid_points + 1), repeat=k - 1):
+        if sum(c) > grid_points:
+            continue
+        d = np.array([*c, grid_points - sum(c)], float) / grid_points * free
+        theta = theta_of(d)
+        target = targets[np.argmin(np.abs(targets - theta))]
+        d[0] += (target - theta) / levels[0]
+        d[-1] = free - d[:-1].sum()
+        if np.all(d >= 0):
+            out.append((d, target))
+    return out
+
+
+def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_s, *,
+                      grid_points: int = 24, starts: int = 4, max_iter: int = 200,
+                      verbose: bool = False) -> OptimisationResult:
+    """Optimal dwell (switching) times of a bang-bang sequence through ``levels_rad_s``.
+
+    The orientation constraint theta(T) = target is linear in the dwell times; candidates on it
+    from a grid over the dwell simplex are ranked by J (plus a penalty above p_max) and the best
+    ``starts`` are refined with IPOPT.
+
+    Parameters
+    ----------
+    levels_rad_s : sequence of floats
+        Omega levels [rad/s]: the first must be ``omega0``, the last 0. Between levels Omega
+        changes at the slew limit.
+    grid_points : int
+        Resolution of the grid over the dwell simplex (per free dimension).
+    starts : int
+        Number of IPOPT refinements.
+
+    Returns
+    -------
+    OptimisationResult
+    """
+    levels = [float(v) for v in levels_rad_s]
+    if len(levels) < 2 or not math.isclose(levels[0], setup.omega0_rad_s, rel_tol=1e-12) \
+            or levels[-1] != 0.0 or levels[0] <= 0:
+        raise ConfigError(f"levels: got {levels}, expected omega0 = {setup.omega0_rad_s:.6g} "
+                          "first, 0 last and at least two levels")
+    if any(not 0 <= v <= setup.omega_max_rad_s for v in levels):
+        raise ConfigError(f"levels: got {levels}, expected values within [0, omega_max]")
+    evaluate, free = _switching_problem(lgm, setup, levels)
+    theta_fn = ca.Function("theta_T", [evaluate.mx_in(0)], [evaluate(evaluate.mx_in(0))[2]])
+
+    def theta_of(d):
+        return float(theta_fn(d))
+
+    zeros = np.zeros(len(levels) - 1)
+    lo, hi = theta_of(np.r_[zeros, free]), theta_of(np.r_[free, zeros])
+    targets = orientation_targets(lgm, setup.objective.direction_rad, lo, hi)
+    if targets.size == 0:
+        raise ConfigError("levels: no dwell times reach the required final orientation; "
+                          "lengthen duration_s")
+    cands = _oriented_candidates(levels, free, targets, theta_of, grid_points)
+    dmat = np.array([c[0] for c in cands]).T
+    js, escs, _ = (np.array(v).ravel() for v in evaluate.map(dmat.shape[1], "thread", 2)(dmat))
+    score = np.where(escs <= 1.0, js, js + 1e3 * (escs - 1.0))
+    best = None
+    for start in np.argsort(score)[:starts]:
+        opti = ca.Opti()
+        d = opti.variable(len(levels))
+        opti.subject_to(d >= 0)
+        opti.subject_to(ca.sum1(d) == free)
+        jd, escd, thetad = evaluate(d)
+        opti.subject_to(escd <= 1.0)
+        opti.subject_to(thetad - cands[start][1] == 0)
+        opti.minimize(jd)
+        opti.set_initial(d, dmat[:, start])
+        opti.solver("ipopt", _ipopt_options(max_iter, verbose))
+        try:
+            sol = opti.solve()
+        except RuntimeError:
+            sol = opti.debug
+        value = float(sol.value(jd))
+        feasible = float(sol.value(escd)) <= 1.0 + 1e-6 and sol.stats()["success"]
+        if best is None or (feasible, -value) > (best[0], -best[1]):
+            best = (feasible, value, np.maximum(np.asarray(sol.value(d)).ravel(), 0.0),
+                    sol.stats(), dmat[:, start])
+    _, value, d_opt, stats, d0 = best
+    d_opt[-1] = free - d_opt[:-1].sum()
+    kwargs = setup.protocol_kwargs(f"switching through {len(levels)} levels")
+    protocol = Protocol.switching(levels, d_opt, **kwargs)
+    initial = Protocol.switching(levels, d0, **kwargs)
+    return _finish(lgm, setup, protocol, value, stats, initial)
+
+
+# ---------------------------------------------------------------------- smooth ramps
+def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: int = 60,
+                 initial: Protocol | None = None, smoothing_weight: float = 0.1,
+                 max_iter: int = 500, verbose: bool = False) -> OptimisationResult:
+    """Smooth optimal stop by direct multiple shooting on the covariance dynamics.
+
+    Parameters
+    ----------
+    intervals : int
+        N, intervals of piecewise-constant dOmega/dt on [0, T].
+    initial : Protocol, optional
+        Initial guess (e.g. the optimal switching protocol); its slopes averaged over the N
+        intervals. Default: hold Omega0, then ramp at half the slew limit, the hold chosen by a
+        grid search on J.
+    smoothing_weight : float
+        Weight of the mean squared change of dOmega/dt / slew between intervals, added to J:
+        keeps the ramp smooth (without it the optimum chatters at the slew limit).
+
+    Returns
+    -------
+    OptimisationResult
+    """
+    if intervals < 2:
+        raise ConfigError(f"intervals: got {intervals!r}, expected at least 2")
+    n = intervals
+    h = setup.duration_s / n
+    slew = setup.slew_limit_rad_s2
+    if initial is None:
+        initial = _hold_then_ramp_guess(lgm, setup)
+    grid = np.linspace(0.0, setup.duration_s, n + 1)
+    u0 = np.clip(np.diff(initial.omega(grid)) / h, -slew, slew)
+    guess = Protocol.from_slopes(setup.omega0_rad_s, u0, setup.duration_s,
+                                 **setup.protocol_kwargs("initial guess"))
+    _, guess_covs = lgm.propagate(guess, grid, setup.covariance0)
+    integ = CovarianceIntegrator(lgm, setup.covariance0)
+    inv = np.diag(1.0 / integ.scale)
+    guess_scaled = inv @ guess_covs @ inv
+    node_scale = np.max(np.abs(guess_scaled), axis=(1, 2))
+    steps = _steps_for(h, setup.omega_max_rad_s, lgm)
+
+    opti = ca.Opti()
+    v = opti.variable(n)  # dOmega/dt / slew
+    x = [opti.variable(6, 6) for _ in range(n)]  # scaled covariance / node scale at nodes 1..n
+    opti.subject_to(opti.bounded(-1, v, 1))
+    omega = [setup.omega0_rad_s]
+    theta = [setup.theta0_rad]
+    for k in range(n):
+        omega.append(omega[-1] + slew * v[k] * h)
+        theta.append(theta[-1] + omega[k] * h + 0.5 * slew * v[k] * h**2)
+    omega_nodes = ca.vertcat(*omega[1:])
+    opti.subject_to(opti.bounded(0, omega_nodes / setup.omega_max_rad_s, 1))
+    opti.subject_to(omega[-1] / setup.omega_max_rad_s == 0)
+    p_prev = ca.DM(guess_scaled[0])
+    for k in range(n):
+        p_next = integ.advance(p_prev, theta[k], omega[k], slew * v[k], h, steps)
+        opti.subject_to(ca.reshape(p_next / node_scale[k + 1] - x[k], 36, 1) == 0)
+        p_prev = x[k] * node_scale[k + 1]
+        opti.set_initial(x[k], guess_scaled[k + 1] / node_scale[k + 1])
+    j, esc = _symbolic_objective(lgm, setup, integ.unscale(p_prev))
+    opti.subject_to(esc <= 1.0)
+    # final orientation: the target nearest to the initial guess's final angle
+    target = orientation_targets(lgm, setup.objective.direction_rad,
+                                 guess.final_theta_rad - math.pi / 2,
+                                 guess.final_theta_rad + math.pi / 2)[0]
+    opti.subject_to(theta[-1] - target == 0)
+    opti.minimize(j + smoothing_weight * ca.sumsqr(ca.diff(v)) / n)
+    opti.set_initial(v, u0 / slew)
+    opti.solver("ipopt", _ipopt_options(max_iter, verbose))
+    try:
+        sol = opti.solve()
+    except RuntimeError:
+        sol = opti.debug
+    slopes = np.clip(np.asarray(sol.value(v)).ravel(), -1, 1) * slew
+    # the final node must be exactly 0 and Omega >= 0: remove the solver's residual
+    protocol_omega = setup.omega0_rad_s + np.concatenate([[0.0], np.cumsum(slopes * h)])
+    protocol_omega = np.clip(protocol_omega, 0.0, setup.omega_max_rad_s)
+    protocol_omega[-1] = 0.0
+    protocol = Protocol(grid, protocol_omega, **setup.protocol_kwargs(f"smooth ramp N={n}"))
+    if protocol.max_abs_domega_dt > slew:  # clipping moved a knot: rescale the offending slope
+        protocol = Protocol(grid, _limit_slopes(grid, protocol_omega, slew),
+                            **setup.protocol_kwargs(f"smooth ramp N={n}"))
+    return _finish(lgm, setup, protocol, float(sol.value(j)), opti.stats(), guess)
+
+
+def _limit_slopes(grid, omega, slew):
+    out = omega.copy()
+    for k in range(1, out.size):
+        step = slew * (grid[k] - grid[k - 1])
+        out[k] = np.clip(out[k], out[k - 1] - step, out[k - 1] + step)
+    out[-1] = 0.0
+    return out
+
+
+def _hold_then_ramp_guess(lgm, setup) -> Protocol:
+    """Hold Omega0, ramp to 0 at half the slew limit, oriented; the hold by a search on J."""
+    ramp = 2.0 * setup.omega0_rad_s / setup.slew_limit_rad_s2
+    if ramp >= setup.duration_s:
+        ramp = setup.omega0_rad_s / setup.slew_limit_rad_s2
+    w0 = setup.omega0_rad_s
+    start = setup.theta0_rad + w0 * ramp / 2  # theta(T) for hold = 0
+    targets = orientation_targets(lgm, setup.objective.direction_rad, start,
+                                  start + w0 * (setup.duration_s - ramp))
+    best = None
+    for target in targets:
+        hold = (target - start) / w0
+        ts = np.array([0.0, hold, hold + ramp, setup.duration_s])
+        ws = np.array([w0, w0, 0.0, 0.0])
+        keep = np.concatenate([[True], np.diff(ts) > 1e-15])
+        pr = Protocol(ts[keep], ws[keep], **setup.protocol_kwargs("hold then ramp"))
+        _, covs = lgm.propagate(pr, [0.0, pr.duration_s], setup.covariance0, rtol=1e-7)
+        m = expansion_metrics(lgm, setup.objective, setup.covariance0, covs[-1], pr.final_theta_rad)
+        score = m["objective_J"] + 1e3 * max(
+            0.0, m["escape_probability"] / setup.objective.escape_probability_max - 1.0)
+        if best is None or score < best[0]:
+            best = (score, pr)
+    if best is None:
+        raise ConfigError("duration_s: too short to reach the required final orientation")
+    return best[1]

@@ -1,0 +1,342 @@
+"""Study kinds ``expansion_ramp``, ``expansion_switching`` and ``expansion_mpc``: stopping the rotation.
+
+Each kind designs protocols that bring Omega from omega0 (the rotating trap the particle was
+cooled in) to 0, so that the particle ends on the inverted potential along a chosen lab direction,
+predicts the lab-frame covariance at T (linear-Gaussian model), runs every protocol on the
+nonlinear simulator (Monte Carlo, :func:`saddlectl.protocols.verify.verify`) and writes the AOM
+waveforms (``waveform_<protocol>.csv`` and ``.npz``) next to the results.
+
+* ``expansion_ramp``: smooth optimal ramp (CasADi Opti + IPOPT, multiple shooting), compared with
+  a naive linear ramp at the same T;
+* ``expansion_switching``: optimal switching times for bang-bang sequences through given levels;
+* ``expansion_mpc``: a slow (slew-limited) ramp through the unstable band held by LTV MPC of the
+  feedback forces (cvxpy + Clarabel), released for the free expansion, against the same ramp
+  without feedback.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field
+
+from saddlectl.protocols.gaussian import ExpansionObjective, LinearGaussianModel, expansion_metrics
+from saddlectl.protocols.mpc import MpcController, MpcSettings, predict_closed_loop
+from saddlectl.protocols.optimal import (
+    ProblemSetup,
+    optimal_ramp,
+    optimal_switching,
+    orientation_targets,
+)
+from saddlectl.protocols.protocol import Protocol
+from saddlectl.protocols.verify import verify
+from saddlectl.studies.registry import StudyKind, register
+
+
+class ObjectiveParams(BaseModel):
+    """:class:`~saddlectl.protocols.gaussian.ExpansionObjective` as study parameters."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    direction_rad: float = 0.0
+    perp_weight: float = Field(default=1.0, ge=0)
+    axial_weight: float = Field(default=0.5, ge=0)
+    linear_fraction: float = Field(default=0.1, gt=0, le=1)
+    escape_probability_max: float = Field(default=0.01, gt=0, lt=1)
+
+
+class InitialParams(BaseModel):
+    """The state at t = 0 (see :meth:`LinearGaussianModel.initial_covariance`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    kind: str = Field(default="lqg", pattern="^(lqg|thermal|tweezer)$")
+    input_weight: float = Field(default=100.0, gt=0)
+    temperature_K: float | None = Field(default=None, gt=0)
+
+
+class ExpansionParams(BaseModel):
+    """Parameters shared by the expansion kinds."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    omega0_ratio: float = Field(default=1.5, gt=0, description="omega0 / Omega_c")
+    omega_max_ratio: float = Field(default=2.0, gt=0, description="Omega_max / Omega_c")
+    duration_s: float = Field(default=15e-6, gt=0)
+    slew_limit_rad_s2: float = Field(default=1e12, gt=0)
+    theta0_rad: float = 0.0
+    objective: ObjectiveParams = ObjectiveParams()
+    initial: InitialParams = InitialParams()
+    n_particles: int = Field(default=500, ge=2)
+    dt_s: float = Field(default=1e-9, gt=0)
+    plant: str = Field(default="full", pattern="^(full|linear)$")
+    extend_s: float = Field(default=5e-6, ge=0, description="simulated beyond T")
+    n_snapshots: int = Field(default=80, ge=2)
+    waveform_sample_rate_hz: float = Field(default=100e6, gt=0)
+
+
+class RampParams(ExpansionParams):
+    intervals: int = Field(default=30, ge=2)
+    smoothing_weight: float = Field(default=0.1, ge=0)
+    max_iter: int = Field(default=200, ge=1)
+
+
+class SwitchingParams(ExpansionParams):
+    levels_omega_ratio: list[list[float]] = Field(
+        default=[[1.5, 0.0], [1.5, 1.05, 0.0]],
+        description="level sequences in units of Omega_c (first omega0_ratio, last 0)")
+    grid_points: int = Field(default=24, ge=2)
+    max_iter: int = Field(default=200, ge=1)
+
+
+class MpcParams(ExpansionParams):
+    ramp_duration_s: float = Field(default=8e-6, gt=0,
+                                   description="linear ramp omega0 -> 0 (snapped to the orientation)")
+    expansion_s: float = Field(default=6e-6, gt=0, description="free expansion after release")
+    force_limit_N: float = Field(default=2e-15, gt=0)
+    sample_rate_hz: float = Field(default=4e6, gt=0)
+    horizon: int = Field(default=12, ge=1)
+    input_weight: float = Field(default=1.0, gt=0)
+    position_limit_m: float | None = Field(default=None, gt=0)
+
+
+# ---------------------------------------------------------------------- shared pieces
+def _setup(model, params: ExpansionParams):
+    lgm = LinearGaussianModel(model)
+    oc = model.omega_c_closed_form()
+    omega0 = params.omega0_ratio * oc
+    ini = params.initial
+    p0 = lgm.initial_covariance(omega0, params.theta0_rad, kind=ini.kind,
+                                temperature_K=ini.temperature_K, input_weight=ini.input_weight)
+    objective = ExpansionObjective(**params.objective.model_dump())
+    setup = ProblemSetup(omega0, params.duration_s, params.omega_max_ratio * oc,
+                         params.slew_limit_rad_s2, p0, objective, params.theta0_rad)
+    return lgm, setup, oc
+
+
+def _open_loop(lgm, protocol, p0):
+    return lambda ts: lgm.propagate(protocol, ts, p0)[1]
+
+
+def _check(lgm, protocol, p0, params, ctx, name, predicted=None, **sim):
+    n = min(params.n_particles, 24) if ctx.smoke else params.n_particles
+    check = verify(lgm, protocol, p0, predicted or _open_loop(lgm, protocol, p0), n_particles=n,
+                   seed=ctx.seed, dt_s=params.dt_s, plant=params.plant,
+                   extend_s=0.0 if sim else params.extend_s, n_snapshots=params.n_snapshots,
+                   linear_fraction=params.objective.linear_fraction,
+                   show_progress=ctx.show_progress, **sim)
+    folder = ctx.extras.get("folder")
+    if folder is not None:
+        for fmt in ("csv", "npz"):
+            protocol.export_waveform(Path(folder) / f"waveform_{name}.{fmt}",
+                                     params.waveform_sample_rate_hz)
+    return check
+
+
+def _protocol_dataset(name: str, protocol: Protocol, metrics: dict, check: xr.Dataset,
+                      extra_attrs: dict | None = None) -> xr.Dataset:
+    """One protocol's knots, metrics and Monte Carlo comparison, variables prefixed by its name."""
+    ds = check.rename({v: f"{name}__{v}" for v in check.data_vars}).rename(
+        {"time": f"{name}__time"})
+    ds[f"{name}__knot_time"] = ((f"{name}__knot",), protocol.times_s, {"units": "s"})
+    ds[f"{name}__knot_omega"] = ((f"{name}__knot",), protocol.omega_rad_s, {"units": "rad/s"})
+    attrs = {f"{name}__{k}": v for k, v in check.attrs.items()}
+    attrs.update({f"{name}__metric__{k}": v for k, v in metrics.items()})
+    attrs.update({f"{name}__{k}": v for k, v in (extra_attrs or {}).items()})
+    attrs.update({f"{name}__max_abs_domega_dt": protocol.max_abs_domega_dt,
+                  f"{name}__slew_limit_rad_s2": protocol.slew_limit_rad_s2,
+                  f"{name}__final_theta_rad": protocol.final_theta_rad,
+                  f"{name}__label": protocol.label,
+                  f"{name}__theta0_rad": protocol.theta0_rad,
+                  f"{name}__omega_max_rad_s": protocol.omega_max_rad_s})
+    for v in ds.coords:
+        ds[v].attrs.setdefault("units", "1")
+    ds.attrs = attrs
+    return ds
+
+
+def _names(ds: xr.Dataset) -> list[str]:
+    return list(dict.fromkeys(k.split("__")[0] for k in ds.attrs if "__" in k))
+
+
+def _protocol_summary(ds: xr.Dataset, name: str) -> dict:
+    at = ds.attrs
+    i = at[f"{name}__index_at_T"]
+
+    def per_axis(var):
+        return {a: float(ds[f"{name}__{var}"].isel({f"{name}__time": i}).sel(axis=a))
+                for a in ("x", "y", "z")}
+
+    metrics = {k.split("__metric__")[1]: v for k, v in at.items() if k.startswith(f"{name}__metric__")}
+    return {
+        "label": at[f"{name}__label"],
+        "predicted_position_std_m": per_axis("predicted_std"),
+        "simulated_position_std_m": per_axis("simulated_std"),
+        "std_ratio_at_T": per_axis("std_ratio"),
+        "std_ratio_sigma_at_T": float(ds[f"{name}__std_ratio_sigma"].isel({f"{name}__time": i}).max()),
+        "survival_fraction": at[f"{name}__survival_fraction"],
+        "linear_failure_time_s": at[f"{name}__linear_failure_time_s"],
+        "simulated_outside_linear_fraction": float(
+            ds[f"{name}__outside_linear_fraction"].isel({f"{name}__time": i})),
+        "max_abs_domega_dt": at[f"{name}__max_abs_domega_dt"],
+        "slew_limit_rad_s2": at[f"{name}__slew_limit_rad_s2"],
+        "objective": metrics,
+        **{k.split("__", 1)[1]: v for k, v in at.items()
+           if k.startswith(f"{name}__solver_") or k.startswith(f"{name}__mpc_")},
+    }
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    """Top-level keys of the main protocol plus every protocol under ``protocols``."""
+    names = _names(ds)
+    main = ds.attrs["main_protocol"]
+    per = {n: _protocol_summary(ds, n) for n in names}
+    return {**per[main], "main_protocol": main, "protocols": per,
+            "omega_c_rad_s": ds.attrs["omega_c_rad_s"]}
+
+
+def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    names = _names(ds)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
+    oc = ds.attrs["omega_c_rad_s"]
+    for i, name in enumerate(names):
+        c = f"C{i}"
+        axes[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
+                     label=ds.attrs[f"{name}__label"])
+        t = ds[f"{name}__time"] * 1e6
+        for axis, ls in (("x", "-"), ("y", "--")):
+            axes[1].semilogy(t, ds[f"{name}__simulated_std"].sel(axis=axis), ls, color=c, lw=1)
+            axes[1].semilogy(t, ds[f"{name}__predicted_std"].sel(axis=axis), ls, color="k", lw=0.5)
+            axes[2].plot(t, ds[f"{name}__std_ratio"].sel(axis=axis), ls, color=c,
+                         label=f"{name} {axis}")
+    axes[0].axhline(1.0, color="gray", lw=0.5)
+    axes[0].set(xlabel="time [us]", ylabel="Omega / Omega_c", title="protocols")
+    axes[0].legend(fontsize=7)
+    axes[1].set(xlabel="time [us]", ylabel="lab position std [m]",
+                title="simulated (colour) vs linear prediction (black); x solid, y dashed")
+    axes[2].axhline(1.0, color="k", lw=0.5)
+    axes[2].set(xlabel="time [us]", ylabel="simulated / predicted std", ylim=(0, 2))
+    axes[2].legend(fontsize=7)
+    path = out / "expansion.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+def _merge(parts: list[xr.Dataset], main: str, oc: float, extra: dict | None = None) -> xr.Dataset:
+    ds = xr.merge(parts, combine_attrs="no_conflicts")
+    ds.attrs.update({"main_protocol": main, "omega_c_rad_s": oc, **(extra or {})})
+    return ds
+
+
+# ---------------------------------------------------------------------- expansion_ramp
+def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
+    lgm, setup, oc = _setup(model, params)
+    result = optimal_ramp(lgm, setup, intervals=6 if ctx.smoke else params.intervals,
+                          smoothing_weight=params.smoothing_weight,
+                          max_iter=15 if ctx.smoke else params.max_iter)
+    # naive: one linear ramp over the whole T (stopped exactly at T)
+    naive = Protocol(np.array([0.0, setup.duration_s]), np.array([setup.omega0_rad_s, 0.0]),
+                     **setup.protocol_kwargs("naive linear ramp over T")).check()
+    parts = []
+    for name, pr, metrics, extra in (
+            ("smooth", result.protocol, result.metrics,
+             {"solver_status": result.status, "solver_iterations": result.iterations,
+              "solver_objective": result.solver_objective,
+              "solver_initial_objective": result.initial_metrics["objective_J"]}),
+            ("naive", naive, _metrics(lgm, setup, naive), {})):
+        check = _check(lgm, pr, setup.covariance0, params, ctx, name)
+        parts.append(_protocol_dataset(name, pr, metrics, check, extra))
+    return _merge(parts, "smooth", oc)
+
+
+def _metrics(lgm, setup, protocol):
+    _, covs = lgm.propagate(protocol, [0.0, protocol.duration_s], setup.covariance0)
+    return expansion_metrics(lgm, setup.objective, setup.covariance0, covs[-1],
+                             protocol.final_theta_rad)
+
+
+# ---------------------------------------------------------------------- expansion_switching
+def compute_switching(model, params: SwitchingParams, ctx) -> xr.Dataset:
+    lgm, setup, oc = _setup(model, params)
+    parts, best = [], None
+    for i, ratios in enumerate(params.levels_omega_ratio):
+        levels = [r * oc for r in ratios]
+        levels[0] = setup.omega0_rad_s
+        result = optimal_switching(lgm, setup, levels,
+                                   grid_points=6 if ctx.smoke else params.grid_points,
+                                   starts=1 if ctx.smoke else 4,
+                                   max_iter=10 if ctx.smoke else params.max_iter)
+        name = f"switching{i}"
+        check = _check(lgm, result.protocol, setup.covariance0, params, ctx, name)
+        parts.append(_protocol_dataset(
+            name, result.protocol, result.metrics, check,
+            {"solver_status": result.status, "solver_iterations": result.iterations,
+             "solver_objective": result.solver_objective,
+             "solver_levels_omega_ratio": np.asarray(ratios, float)}))
+        if best is None or result.metrics["objective_J"] < best[1]:
+            best = (name, result.metrics["objective_J"])
+    return _merge(parts, best[0], oc)
+
+
+# ---------------------------------------------------------------------- expansion_mpc
+def compute_mpc(model, params: MpcParams, ctx) -> xr.Dataset:
+    lgm, setup, oc = _setup(model, params)
+    w0 = setup.omega0_rad_s
+    # a linear ramp omega0 -> 0 over tau turns the saddle by omega0 tau / 2: snap tau to orientation
+    start = params.theta0_rad
+    targets = orientation_targets(lgm, params.objective.direction_rad, start,
+                                  start + w0 * params.ramp_duration_s)
+    tau = 2.0 * (targets[-1] - start) / w0 if targets.size else params.ramp_duration_s
+    expansion = params.expansion_s
+    hold = 1e-6
+    total = tau + hold + expansion
+    kwargs = {"omega_max_rad_s": setup.omega_max_rad_s,
+              "slew_limit_rad_s2": max(params.slew_limit_rad_s2, w0 / tau),
+              "theta0_rad": params.theta0_rad}
+    knots_t = np.array([0.0, tau, total])
+    knots_w = np.array([w0, 0.0, 0.0])
+    with_fb = Protocol(knots_t, knots_w, feedback_windows_s=((0.0, tau + hold),),
+                       force_limit_N=params.force_limit_N, label="slow ramp + MPC, released",
+                       **kwargs).check()
+    without = Protocol(knots_t, knots_w, label="slow ramp, no feedback", **kwargs).check()
+    settings = MpcSettings(sample_rate_hz=params.sample_rate_hz, horizon=params.horizon,
+                           input_weight=params.input_weight, force_limit_N=params.force_limit_N,
+                           position_limit_m=params.position_limit_m)
+    p0 = setup.covariance0
+    n_fb = math.ceil(total * params.sample_rate_hz) + 1
+    closed = predict_closed_loop(lgm, with_fb, settings, p0, n_fb)
+
+    def predicted(ts):
+        return closed[np.clip(np.rint(np.asarray(ts) * params.sample_rate_hz).astype(int), 0, n_fb)]
+
+    n = min(params.n_particles, 12) if ctx.smoke else params.n_particles
+    controller = MpcController(lgm, with_fb, settings, n, p0)
+    check = _check(lgm, with_fb, p0, params.model_copy(update={"n_particles": n}), ctx, "mpc",
+                   predicted=predicted, controller=controller,
+                   sample_rate_hz=params.sample_rate_hz)
+    times = np.asarray(controller.solve_times_s)
+    mpc_attrs = {"mpc_solves": int(times.size),
+                 "mpc_median_solve_time_s": float(np.median(times)) if times.size else math.nan,
+                 "mpc_active_force_fraction": float(controller.active_force_fraction),
+                 "mpc_statuses": ", ".join(f"{k}: {v}" for k, v in controller.statuses.items()),
+                 "mpc_force_limit_N": params.force_limit_N,
+                 "mpc_sample_rate_hz": params.sample_rate_hz}
+    metrics_fb = expansion_metrics(lgm, setup.objective, p0, closed[-1], with_fb.final_theta_rad)
+    parts = [_protocol_dataset("mpc", with_fb, metrics_fb, check, mpc_attrs)]
+    check_free = _check(lgm, without, p0, params.model_copy(update={"extend_s": 0.0}), ctx, "free")
+    parts.append(_protocol_dataset("free", without, _metrics(lgm, setup, without), check_free))
+    return _merge(parts, "mpc", oc)
+
+
+register(StudyKind("expansion_ramp", "smooth optimal stop of the rotation (CasADi + IPOPT) for "
+                   "state expansion, verified by Monte Carlo", RampParams, compute_ramp,
+                   summarize, plot))
+register(StudyKind("expansion_switching", "optimal switching times of bang-bang Omega sequences "
+                   "for state expansion, verified by Monte Carlo", SwitchingParams,
+                   compute_switching, summarize, plot))
+register(StudyKind("expansion_mpc", "slow stop held by LTV MPC of the feedback forces (cvxpy + "
+                   "Clarabel), released for expansion, verified on the simulator", MpcParams,
+                   compute_mpc, summarize, plot))

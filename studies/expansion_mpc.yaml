@@ -1,0 +1,28 @@
+# State expansion through a slow stop: with a slow AOM (ramp 1.5 Omega_c -> 0 in ~8 us) the particle
+# spends microseconds in the unstable band. LTV MPC of the feedback forces (cvxpy + Clarabel,
+# parametrised QP re-solved at every sample, force limit) holds it until it is released at Omega = 0
+# for 6 us of free expansion; the same protocol without feedback for comparison.
+name: expansion_mpc
+kind: expansion_mpc
+description: Slow stop held by LTV MPC, released for state expansion, verified on the simulator
+model: ../models/paper_feedback.yaml
+seed: 63
+params:
+  omega0_ratio: 1.5
+  ramp_duration_s: 8.0e-6
+  expansion_s: 6.0e-6
+  slew_limit_rad_s2: 1.0e12
+  force_limit_N: 2.0e-15
+  sample_rate_hz: 4.0e6
+  horizon: 12
+  objective:
+    direction_rad: 0.0
+    linear_fraction: 0.1
+  initial: {kind: lqg, input_weight: 100.0}
+  n_particles: 500
+  dt_s: 2.0e-9
+  plant: full
+smoke:
+  n_particles: 12
+  ramp_duration_s: 3.0e-6
+  expansion_s: 2.0e-6
