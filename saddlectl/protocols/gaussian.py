@@ -191,7 +191,9 @@ def transverse_escape_probability(sxx, sxy, syy, radius_m, xp=np):
     """
     a2 = sxx
     b = sxy / xp.sqrt(sxx)
-    c2 = syy - b * b
+    c2 = syy - b * b  # = det / sxx >= 0
+    if xp is np:  # rounding can make it slightly negative for nearly singular covariances
+        c2 = np.maximum(c2, 0.0)
     c = xp.sqrt(c2)
     total = 0
     for k in range(ESCAPE_QUADRATURE):

@@ -370,7 +370,16 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
 
     opti = ca.Opti()
     v = opti.variable(n)  # dOmega/dt / slew
-    x = [opti.variable(6, 6) for _ in range(n)]  # scaled covariance / node scale at nodes 1..n
+    # node covariances (scaled, / node scale) as L L' with L lower triangular: positive
+    # semidefinite at every iterate, so the log-variances and the escape probability stay defined
+    tril = np.tril(np.ones((6, 6), bool))
+    factors = [opti.variable(21) for _ in range(n)]
+    x = []
+    for f in factors:
+        low = ca.MX.zeros(6, 6)
+        for idx, (r, c) in enumerate(zip(*np.nonzero(tril), strict=True)):
+            low[int(r), int(c)] = f[idx]
+        x.append(low @ low.T)
     opti.subject_to(opti.bounded(-1, v, 1))
     omega = [setup.omega0_rad_s]
     theta = [setup.theta0_rad]
@@ -383,9 +392,12 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     p_prev = ca.DM(guess_scaled[0])
     for k in range(n):
         p_next = integ.advance(p_prev, theta[k], omega[k], slew * v[k], h, steps)
-        opti.subject_to(ca.reshape(p_next / node_scale[k + 1] - x[k], 36, 1) == 0)
+        gap = p_next / node_scale[k + 1] - x[k]
+        opti.subject_to(ca.vertcat(*[gap[int(r), int(c)] for r, c in zip(*np.nonzero(tril),
+                                                                            strict=True)]) == 0)
         p_prev = x[k] * node_scale[k + 1]
-        opti.set_initial(x[k], guess_scaled[k + 1] / node_scale[k + 1])
+        node = guess_scaled[k + 1] / node_scale[k + 1]
+        opti.set_initial(factors[k], np.linalg.cholesky(node + 1e-12 * np.eye(6))[tril])
     j, esc = _symbolic_objective(lgm, setup, integ.unscale(p_prev))
     opti.subject_to(esc <= 1.0)
     # final orientation: the target nearest to the initial guess's final angle

@@ -1,0 +1,250 @@
+"""Rotation protocols: constraints, AOM waveforms, linear-Gaussian prediction, optimisers."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from scipy import linalg
+
+from saddlectl.errors import ConfigError
+from saddlectl.model import load_model
+from saddlectl.protocols.gaussian import (
+    ExpansionObjective,
+    LinearGaussianModel,
+    expansion_metrics,
+    transverse_escape_probability,
+)
+from saddlectl.protocols.optimal import (
+    ProblemSetup,
+    optimal_ramp,
+    optimal_switching,
+    orientation_targets,
+)
+from saddlectl.protocols.protocol import Protocol, read_waveform
+from saddlectl.protocols.verify import verify
+from saddlectl.symbolic.casadi_model import frame_transform
+from tests.conftest import MODELS
+
+SLEW = 1e12
+
+
+@pytest.fixture(scope="module")
+def feedback_model():
+    return load_model(MODELS / "paper_feedback.yaml")
+
+
+@pytest.fixture(scope="module")
+def lgm(feedback_model):
+    return LinearGaussianModel(feedback_model)
+
+
+@pytest.fixture(scope="module")
+def omega_c(feedback_model):
+    return feedback_model.omega_c_closed_form()
+
+
+def stop(omega0, hold, total, **kw):
+    return Protocol.switching([omega0, 0.0], [hold, total - hold - omega0 / SLEW], SLEW,
+                              omega_max_rad_s=2 * omega0, **kw)
+
+
+# ---------------------------------------------------------------------- protocol object
+def test_switching_knots_and_theta(omega_c):
+    w0 = 1.5 * omega_c
+    pr = stop(w0, 2e-6, 10e-6)
+    assert pr.times_s == pytest.approx([0, 2e-6, 2e-6 + w0 / SLEW, 10e-6])
+    assert pr.max_abs_domega_dt == pytest.approx(SLEW)
+    # theta(T): hold plus the triangle of the ramp
+    assert pr.final_theta_rad == pytest.approx(w0 * 2e-6 + 0.5 * w0 * w0 / SLEW, rel=1e-12)
+    assert pr.violations() == []
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(omega=[1e6, -1e3]), "< 0"),
+    (dict(omega=[1e6, 3e6]), "omega_max"),
+    (dict(omega=[1e6, 0.0], t=1e-8), "slew"),
+    (dict(windows=((0.0, 2.0),)), "feedback window"),
+])
+def test_check_names_the_violated_constraint(change, message):
+    t_end = change.get("t", 1e-5)
+    pr = Protocol(np.array([0.0, t_end]), np.array(change.get("omega", [1e6, 0.0])),
+                  omega_max_rad_s=2e6, slew_limit_rad_s2=SLEW,
+                  feedback_windows_s=change.get("windows", ()))
+    with pytest.raises(ConfigError, match=message):
+        pr.check()
+
+
+def test_waveform_export_roundtrip_and_constraints(tmp_path, omega_c):
+    pr = stop(1.5 * omega_c, 1.3e-6, 8e-6, feedback_windows_s=((0.0, 3e-6),))
+    for fmt in ("csv", "npz"):
+        wave = read_waveform(pr.export_waveform(tmp_path / f"w.{fmt}", sample_rate_hz=50e6))
+        t = wave["time_s"]
+        # the shift of l = +-2 is +-Omega/pi and the exported phase is its integral (x 2 pi)
+        assert wave["shift_l_plus2_hz"] == pytest.approx(pr.omega(t) / math.pi, rel=1e-12, abs=1e-6)
+        assert wave["shift_l_minus2_hz"] == pytest.approx(-pr.omega(t) / math.pi, rel=1e-12,
+                                                          abs=1e-6)
+        phase = 2 * math.pi * np.concatenate([[0.0], np.cumsum(
+            np.diff(t) * 0.5 * (wave["shift_l_plus2_hz"][1:] + wave["shift_l_plus2_hz"][:-1]))])
+        # trapezoids are exact on the knots and within the sampling error elsewhere
+        assert np.max(np.abs(phase - wave["phase_l_plus2_rad"])) < 1e-6
+        assert wave["phase_l_plus2_rad"][-1] == pytest.approx(2 * pr.final_theta_rad, rel=1e-9)
+        # constraints hold in the exported samples
+        slope = np.abs(np.diff(wave["omega_rad_s"]) / np.diff(t))
+        assert slope.max() <= pr.slew_limit_rad_s2 * (1 + 1e-6)
+        assert wave["omega_rad_s"].min() >= 0 and wave["omega_rad_s"].max() <= pr.omega_max_rad_s
+        # linear interpolation of the samples reproduces Omega(t) (knots included)
+        probe = np.random.default_rng(0).uniform(0, pr.duration_s, 200)
+        assert np.interp(probe, t, wave["omega_rad_s"]) == pytest.approx(pr.omega(probe), rel=1e-9)
+        assert wave["feedback_on"][t < 3e-6].all() and not wave["feedback_on"][t > 3e-6].any()
+
+
+def test_export_refuses_a_violating_protocol(tmp_path):
+    pr = Protocol(np.array([0.0, 1e-8]), np.array([1e6, 0.0]), omega_max_rad_s=2e6,
+                  slew_limit_rad_s2=SLEW)
+    with pytest.raises(ConfigError, match="slew"):
+        pr.export_waveform(tmp_path / "w.csv")
+    assert not (tmp_path / "w.csv").exists()
+
+
+# ---------------------------------------------------------------------- escape probability
+def test_escape_probability_isotropic_closed_form():
+    for s2, r in ((1.0, 2.0), (4.0, 0.5), (1e-16, 3e-8)):
+        assert transverse_escape_probability(s2, 0.0, s2, r) == pytest.approx(
+            math.exp(-r * r / (2 * s2)), rel=1e-12)
+
+
+@pytest.mark.parametrize("cov", [[[4.0, 1.9], [1.9, 1.0]], [[1.0, 0.0], [0.0, 1e-8]],
+                                 [[2.5e-15, 4e-19], [4e-19, 1e-21]]])
+def test_escape_probability_against_sampling(cov):
+    cov = np.array(cov)
+    radius = 2.0 * math.sqrt(cov[0, 0])
+    n = 1_000_000
+    x = np.random.default_rng(5).multivariate_normal([0, 0], cov, size=n)
+    frac = np.mean((x**2).sum(1) > radius**2)
+    p = transverse_escape_probability(cov[0, 0], cov[0, 1], cov[1, 1], radius)
+    sigma = math.sqrt(p * (1 - p) / n)
+    assert abs(frac - p) < 4 * sigma  # 4 sigma, fixed seed
+
+
+# ---------------------------------------------------------------------- linear-Gaussian model
+def test_inverted_axis_turns_with_the_saddle(lgm):
+    phi0 = lgm.inverted_axis_angle(0.0)
+    for theta in (0.3, 1.2, 2.9, 4.0):
+        assert math.remainder(lgm.inverted_axis_angle(theta) - theta - phi0, math.pi) == \
+            pytest.approx(0.0, abs=1e-9)
+    # the inverted rate is the square root of the negative stiffness of the field
+    k = np.linalg.eigvalsh(lgm.A(np.asarray(0.0))[3:5, :2])
+    assert lgm.inverted_rate_per_s() == pytest.approx(math.sqrt(k.max()), rel=1e-12)
+
+
+def test_propagation_at_constant_omega_equals_rotating_frame_solution(lgm, feedback_model,
+                                                                       omega_c):
+    """Lab-frame differential Lyapunov vs the exact rotating-frame solution (Van Loan)."""
+    w = 1.5 * omega_c
+    pr = Protocol(np.array([0.0, 4e-6]), np.array([w, w]), omega_max_rad_s=2 * w,
+                  slew_limit_rad_s2=SLEW, theta0_rad=0.4)
+    p0 = lgm.initial_covariance(w, 0.4)
+    times = np.array([0.0, 1.3e-6, 4e-6])
+    _, covs = lgm.propagate(pr, times, p0)
+    a, _ = feedback_model.rotating_frame_matrices(w)
+    t0 = frame_transform(0.4, w)
+    p0_rot = np.linalg.solve(t0, np.linalg.solve(t0, p0).T)
+    for t, p in zip(times, covs, strict=True):
+        theta = 0.4 + w * t
+        # rotating-frame noise: R' Q R averaged is exact only for isotropic noise, so use the
+        # time-dependent rotation through a fine Van Loan product instead of the average
+        phi = linalg.expm(a * t)
+        noise = np.zeros((6, 6))
+        grid = np.linspace(0.0, t, 401)
+        for s0, s1 in itertools.pairwise(grid):
+            s = 0.5 * (s0 + s1)
+            ts = frame_transform(0.4 + w * s, w)
+            q_rot = np.linalg.solve(ts, np.linalg.solve(ts, lgm.noise).T)
+            f = linalg.expm(a * (t - s))
+            noise += f @ q_rot @ f.T * (s1 - s0)
+        expect_rot = phi @ p0_rot @ phi.T + noise
+        tt = frame_transform(theta, w)
+        expect = tt @ expect_rot @ tt.T
+        scale = np.sqrt(np.outer(np.diag(expect), np.diag(expect)))
+        assert np.max(np.abs(p - expect) / scale) < 1e-6
+
+
+def test_propagation_at_rest_equals_matrix_exponential(lgm):
+    pr = Protocol(np.array([0.0, 6e-6]), np.array([0.0, 0.0]), omega_max_rad_s=1e6,
+                  slew_limit_rad_s2=SLEW, theta0_rad=1.1)
+    p0 = np.diag([1e-22, 2e-22, 3e-22, 1e-10, 2e-10, 1e-10])
+    _, covs = lgm.propagate(pr, [6e-6], p0)
+    a = lgm.A(np.asarray(1.1))
+    n = 6
+    big = np.zeros((2 * n, 2 * n))
+    big[:n, :n] = -a * 6e-6
+    big[:n, n:] = lgm.noise * 6e-6
+    big[n:, n:] = a.T * 6e-6
+    e = linalg.expm(big)
+    phi = e[n:, n:].T
+    expect = phi @ p0 @ phi.T + phi @ e[:n, n:]
+    scale = np.sqrt(np.outer(np.diag(expect), np.diag(expect)))
+    assert np.max(np.abs(covs[-1] - expect) / scale) < 1e-7
+
+
+def test_linear_plant_ensemble_matches_propagation_through_a_stop(lgm, omega_c):
+    """The simulator's linear plant (400 particles) against the differential Lyapunov equation."""
+    w0 = 1.5 * omega_c
+    pr = stop(w0, 1.0e-6, 6e-6)
+    p0 = lgm.initial_covariance(w0)
+    check = verify(lgm, pr, p0, lambda ts: lgm.propagate(pr, ts, p0)[1], n_particles=400,
+                   seed=11, dt_s=1e-9, plant="linear", n_snapshots=12)
+    ratio = check.std_ratio.values[1:]
+    sigma = check.std_ratio_sigma.values[1:]
+    assert np.all(np.abs(ratio - 1) < 4 * sigma)  # 4 sigma (sigma = 1/sqrt(2 (n - 1)) = 3.5 %)
+    assert math.isnan(check.attrs["linear_failure_time_s"])
+    assert check.attrs["survival_fraction"] == 1.0
+
+
+# ---------------------------------------------------------------------- optimisers
+@pytest.fixture(scope="module")
+def setup(lgm, omega_c):
+    w0 = 1.5 * omega_c
+    return ProblemSetup(w0, 12e-6, 2 * omega_c, SLEW, lgm.initial_covariance(w0),
+                        ExpansionObjective())
+
+
+def test_two_level_switching_is_the_best_oriented_stop(lgm, setup):
+    """With two levels the orientation leaves a discrete set of stops: check them all."""
+    result = optimal_switching(lgm, setup, [setup.omega0_rad_s, 0.0], grid_points=8)
+    w0 = setup.omega0_rad_s
+    ramp = w0 / SLEW
+    start = w0 * ramp / 2
+    best = math.inf
+    for target in orientation_targets(lgm, 0.0, start, start + w0 * (setup.duration_s - ramp)):
+        pr = stop(w0, (target - start) / w0, setup.duration_s)
+        _, covs = lgm.propagate(pr, [0.0, pr.duration_s], setup.covariance0)
+        m = expansion_metrics(lgm, setup.objective, setup.covariance0, covs[-1], pr.final_theta_rad)
+        if m["escape_probability"] <= setup.objective.escape_probability_max:
+            best = min(best, m["objective_J"])
+    assert result.metrics["objective_J"] == pytest.approx(best, abs=1e-6)
+    assert abs(result.metrics["orientation_error_rad"]) < 1e-8
+    # the optimiser's RK4 covariance agrees with the adaptive propagator
+    assert result.solver_objective == pytest.approx(result.metrics["objective_J"], abs=1e-4)
+    assert result.protocol.violations() == []
+
+
+def test_optimal_ramp_returns_an_admissible_protocol(lgm, setup):
+    """Whatever IPOPT's status, the returned ramp satisfies the bounds and stops at T."""
+    result = optimal_ramp(lgm, setup, intervals=8, max_iter=30)
+    pr = result.protocol
+    assert pr.violations() == []
+    assert pr.omega_rad_s[-1] == 0.0
+    assert pr.max_abs_domega_dt <= setup.slew_limit_rad_s2 * (1 + 1e-9)
+    assert result.status  # reported (convergence is not guaranteed within the budget)
+
+
+def test_bad_levels_are_config_errors(lgm, setup):
+    with pytest.raises(ConfigError, match="levels"):
+        optimal_switching(lgm, setup, [setup.omega0_rad_s, 1e5])
+    with pytest.raises(ConfigError, match="duration_s"):
+        ProblemSetup(setup.omega0_rad_s, 1e-7, 2 * setup.omega0_rad_s, SLEW, setup.covariance0,
+                     ExpansionObjective())
