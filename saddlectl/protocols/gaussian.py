@@ -248,6 +248,14 @@ def directional_variances(p, beta: float):
     return along, across, p[2, 2]
 
 
+def objective_value(objective: ExpansionObjective, covariance0, covariance_T, xp=np):
+    """J of a final covariance (numpy or CasADi ``xp``; see :class:`ExpansionObjective`)."""
+    v0 = directional_variances(covariance0, objective.direction_rad)
+    vt = directional_variances(covariance_T, objective.direction_rad)
+    return 0.5 * (-xp.log(vt[0] / v0[0]) + objective.perp_weight * xp.log(vt[1] / v0[1])
+                  + objective.axial_weight * xp.log(vt[2] / v0[2]))
+
+
 def expansion_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective,
                       covariance0: np.ndarray, covariance_T: np.ndarray,
                       final_theta_rad: float) -> dict[str, float]:
@@ -261,11 +269,16 @@ def expansion_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective,
     phi = lgm.inverted_axis_angle(final_theta_rad)
     misalign = math.remainder(phi - beta, math.pi)
     factors = [math.sqrt(b / a) for a, b in zip(v0, vt, strict=True)]
-    j = (-math.log(factors[0]) + objective.perp_weight * math.log(factors[1])
-         + objective.axial_weight * math.log(factors[2]))
+    j = float(objective_value(objective, covariance0, covariance_T))
     return {"objective_J": j, "expansion_factor": factors[0], "perp_spread_factor": factors[1],
             "axial_spread_factor": factors[2], "escape_probability": p_esc,
             "linear_radius_m": radius, "final_orientation_rad": phi,
             "orientation_error_rad": misalign,
             "std_along_m": math.sqrt(vt[0]), "std_across_m": math.sqrt(vt[1])}
 
+
+def predicted_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective, protocol,
+                      covariance0: np.ndarray, rtol: float = 1e-10) -> dict[str, float]:
+    """:func:`expansion_metrics` of a protocol's predicted covariance at its end T."""
+    _, covs = lgm.propagate(protocol, [0.0, protocol.duration_s], covariance0, rtol=rtol)
+    return expansion_metrics(lgm, objective, covariance0, covs[-1], protocol.final_theta_rad)

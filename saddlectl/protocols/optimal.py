@@ -29,9 +29,9 @@ from saddlectl.errors import ConfigError
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
     LinearGaussianModel,
-    directional_variances,
-    expansion_metrics,
+    objective_value,
     peak_separation_m,
+    predicted_metrics,
     transverse_escape_probability,
 )
 from saddlectl.protocols.protocol import Protocol
@@ -164,10 +164,7 @@ def _steps_for(duration_s: float, omega_max: float, lgm: LinearGaussianModel) ->
 def _symbolic_objective(lgm: LinearGaussianModel, setup: ProblemSetup, p_final):
     """(J, P_esc / p_max) of a final covariance in CasADi (same terms as expansion_metrics)."""
     obj = setup.objective
-    v0 = directional_variances(setup.covariance0, obj.direction_rad)
-    vt = directional_variances(p_final, obj.direction_rad)
-    j = (-0.5 * ca.log(vt[0] / v0[0]) + obj.perp_weight * 0.5 * ca.log(vt[1] / v0[1])
-         + obj.axial_weight * 0.5 * ca.log(vt[2] / v0[2]))
+    j = objective_value(obj, setup.covariance0, p_final, xp=ca)
     radius = obj.linear_fraction * peak_separation_m(lgm.model)
     p_esc = transverse_escape_probability(p_final[0, 0], p_final[0, 1], p_final[1, 1], radius,
                                           xp=ca)
@@ -195,9 +192,7 @@ def _ipopt_options(max_iter: int, verbose: bool) -> dict:
 
 def _finish(lgm, setup, protocol, solver_objective, stats, initial_protocol) -> OptimisationResult:
     def metrics(pr):
-        _, covs = lgm.propagate(pr, [0.0, pr.duration_s], setup.covariance0)
-        return expansion_metrics(lgm, setup.objective, setup.covariance0, covs[-1],
-                                 pr.final_theta_rad)
+        return predicted_metrics(lgm, setup.objective, pr, setup.covariance0)
 
     return OptimisationResult(protocol.check(), metrics(protocol), float(solver_objective),
                               str(stats.get("return_status", "")), int(stats.get("iter_count", 0)),
@@ -449,8 +444,7 @@ def _hold_then_ramp_guess(lgm, setup) -> Protocol:
         ws = np.array([w0, w0, 0.0, 0.0])
         keep = np.concatenate([[True], np.diff(ts) > 1e-15])
         pr = Protocol(ts[keep], ws[keep], **setup.protocol_kwargs("hold then ramp"))
-        _, covs = lgm.propagate(pr, [0.0, pr.duration_s], setup.covariance0, rtol=1e-7)
-        m = expansion_metrics(lgm, setup.objective, setup.covariance0, covs[-1], pr.final_theta_rad)
+        m = predicted_metrics(lgm, setup.objective, pr, setup.covariance0, rtol=1e-7)
         score = m["objective_J"] + 1e3 * max(
             0.0, m["escape_probability"] / setup.objective.escape_probability_max - 1.0)
         if best is None or score < best[0]:

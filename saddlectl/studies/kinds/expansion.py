@@ -23,7 +23,12 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
-from saddlectl.protocols.gaussian import ExpansionObjective, LinearGaussianModel, expansion_metrics
+from saddlectl.protocols.gaussian import (
+    ExpansionObjective,
+    LinearGaussianModel,
+    expansion_metrics,
+    predicted_metrics,
+)
 from saddlectl.protocols.mpc import MpcController, MpcSettings, predict_closed_loop
 from saddlectl.protocols.optimal import (
     ProblemSetup,
@@ -253,9 +258,7 @@ def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
 
 
 def _metrics(lgm, setup, protocol):
-    _, covs = lgm.propagate(protocol, [0.0, protocol.duration_s], setup.covariance0)
-    return expansion_metrics(lgm, setup.objective, setup.covariance0, covs[-1],
-                             protocol.final_theta_rad)
+    return predicted_metrics(lgm, setup.objective, protocol, setup.covariance0)
 
 
 # ---------------------------------------------------------------------- expansion_switching
