@@ -1,7 +1,8 @@
 # State expansion: stop the rotation from 1.5 Omega_c to 0 within T = 15 us so that the particle
 # (LQG-cooled in the rotating trap) expands along lab x on the inverted potential. Smooth optimal
-# ramp (CasADi Opti + IPOPT, multiple shooting on the lab-frame covariance) against a naive linear
-# ramp over T, both run on the nonlinear simulator with 500 particles.
+# ramp (CasADi Opti + IPOPT, multiple shooting on the lab-frame covariance, warm-started from the
+# optimal switching protocol through the warm-start levels) against that switching protocol and a
+# naive linear ramp over T, both run on the nonlinear simulator with 500 particles.
 name: expansion_ramp
 kind: expansion_ramp
 description: Smooth optimal stop of the rotation for state expansion, verified by Monte Carlo
@@ -19,6 +20,7 @@ params:
     linear_fraction: 0.1         # linear region: 10 % of the peak separation (120 nm)
     escape_probability_max: 0.01
   initial: {kind: lqg, input_weight: 100.0}
+  warm_start_levels_omega_ratio: [1.5, 1.05, 0.0]
   intervals: 30
   smoothing_weight: 0.1
   max_iter: 200
@@ -27,5 +29,7 @@ params:
   plant: full
   extend_s: 5.0e-6               # beyond T: where does the linear prediction fail?
 smoke:
+  duration_s: 10.0e-6
+  rk4_step: 0.4
   n_particles: 24
   extend_s: 1.0e-6

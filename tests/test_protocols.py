@@ -232,14 +232,20 @@ def test_two_level_switching_is_the_best_oriented_stop(lgm, setup):
     assert result.protocol.violations() == []
 
 
-def test_optimal_ramp_returns_an_admissible_protocol(lgm, setup):
-    """Whatever IPOPT's status, the returned ramp satisfies the bounds and stops at T."""
-    result = optimal_ramp(lgm, setup, intervals=8, max_iter=30)
+def test_optimal_ramp_from_switching_is_exact_warm_start_and_admissible(lgm, setup):
+    """The ramp grid contains the switching knots, so the warm start is the switching protocol;
+    the result satisfies the bounds, the stop and the orientation, and is no worse."""
+    switching = optimal_switching(lgm, setup, [setup.omega0_rad_s, 0.0], grid_points=8)
+    result = optimal_ramp(lgm, setup, intervals=8, initial=switching.protocol, max_iter=15,
+                          rk4_step=0.3)
+    assert result.initial_metrics["objective_J"] == pytest.approx(
+        switching.metrics["objective_J"], abs=1e-9)
     pr = result.protocol
     assert pr.violations() == []
     assert pr.omega_rad_s[-1] == 0.0
-    assert pr.max_abs_domega_dt <= setup.slew_limit_rad_s2 * (1 + 1e-9)
-    assert result.status  # reported (convergence is not guaranteed within the budget)
+    assert abs(result.metrics["orientation_error_rad"]) < 1e-6
+    assert result.metrics["escape_probability"] <= setup.objective.escape_probability_max * 1.001
+    assert result.metrics["objective_J"] <= switching.metrics["objective_J"] + 1e-6
 
 
 def test_bad_levels_are_config_errors(lgm, setup):

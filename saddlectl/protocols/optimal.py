@@ -6,7 +6,7 @@ the lab-frame covariance at T, subject to the escape-probability bound, 0 <= Ome
 
 * :func:`optimal_ramp` — dOmega/dt piecewise constant on N intervals (Omega piecewise linear, theta
   its exact integral); the covariance is a multiple-shooting state (one node per interval, scaled
-  by the growth of the initial guess so that IPOPT sees O(1) numbers);
+  by the standard deviations of the initial guess so that IPOPT sees O(1) numbers);
 * :func:`optimal_switching` — dwell at given Omega levels, switch between them at the slew limit;
   the dwell times (hence the switching times) are optimised, the covariance is integrated through
   the phases by time scaling (single shooting), from the best point of a grid search.
@@ -151,14 +151,26 @@ class CovarianceIntegrator:
         out = self.phase(n_steps)(carry, theta_a, omega_a, slope, duration / n_steps)
         return ca.reshape(out[:36], 6, 6)
 
+    def unrolled(self, n_steps: int, duration_s: float) -> ca.Function:
+        """A phase of fixed duration [s] in ``n_steps`` RK4 sub-steps, unrolled into one SX function
+        ``(vec P, theta_a, omega_a, slope) -> vec P`` (cheap exact Hessians for multiple shooting)."""
+        h = duration_s / n_steps
+        p = ca.SX.sym("p", 36)
+        theta_a, omega_a, slope = ca.SX.sym("theta_a"), ca.SX.sym("omega_a"), ca.SX.sym("slope")
+        carry = ca.vertcat(p, 0)
+        for _ in range(n_steps):
+            carry = self.step(carry, theta_a, omega_a, slope, h)
+        return ca.Function("interval", [p, theta_a, omega_a, slope], [carry[:36]])
+
     def unscale(self, p_scaled):
         d = ca.DM(np.diag(self.scale))
         return d @ p_scaled @ d
 
 
-def _steps_for(duration_s: float, omega_max: float, lgm: LinearGaussianModel) -> int:
+def _steps_for(duration_s: float, omega_max: float, lgm: LinearGaussianModel,
+               max_step: float = MAX_PHASE_STEP) -> int:
     fastest = 2.0 * omega_max + lgm.series.rate_scale_rad_s
-    return max(4, math.ceil(duration_s * fastest / MAX_PHASE_STEP))
+    return max(4, math.ceil(duration_s * fastest / max_step))
 
 
 def _symbolic_objective(lgm: LinearGaussianModel, setup: ProblemSetup, p_final):
@@ -182,12 +194,14 @@ def orientation_targets(lgm: LinearGaussianModel, direction_rad: float, lo: floa
     return base + k * math.pi
 
 
-def _ipopt_options(max_iter: int, verbose: bool) -> dict:
-    return {"ipopt.max_iter": max_iter, "ipopt.print_level": 5 if verbose else 0,
-            "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
-            "ipopt.acceptable_tol": 1e-5,
-            # exact Hessians through thousands of RK4 sub-steps cost far more than they save
-            "ipopt.hessian_approximation": "limited-memory"}
+def _ipopt_options(max_iter: int, verbose: bool, exact_hessian: bool = False) -> dict:
+    options = {"ipopt.max_iter": max_iter, "ipopt.print_level": 5 if verbose else 0,
+               "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
+               "ipopt.acceptable_tol": 1e-5}
+    if not exact_hessian:
+        # single shooting through thousands of RK4 sub-steps: exact Hessians cost more than they save
+        options["ipopt.hessian_approximation"] = "limited-memory"
+    return options
 
 
 def _finish(lgm, setup, protocol, solver_objective, stats, initial_protocol) -> OptimisationResult:
@@ -326,20 +340,24 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
 # ---------------------------------------------------------------------- smooth ramps
 def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: int = 60,
                  initial: Protocol | None = None, smoothing_weight: float = 0.1,
-                 max_iter: int = 500, verbose: bool = False) -> OptimisationResult:
+                 max_iter: int = 500, rk4_step: float = MAX_PHASE_STEP,
+                 verbose: bool = False) -> OptimisationResult:
     """Smooth optimal stop by direct multiple shooting on the covariance dynamics.
 
     Parameters
     ----------
     intervals : int
-        N, intervals of piecewise-constant dOmega/dt on [0, T].
+        About N intervals of piecewise-constant dOmega/dt on [0, T]; the grid contains the knots
+        of the initial guess, so the guess is represented exactly (and stays oriented).
     initial : Protocol, optional
-        Initial guess (e.g. the optimal switching protocol); its slopes averaged over the N
-        intervals. Default: hold Omega0, then ramp at half the slew limit, the hold chosen by a
-        grid search on J.
+        Initial guess (e.g. the optimal switching protocol). Default: hold Omega0, then ramp at
+        half the slew limit, oriented, the hold chosen by a search on J.
     smoothing_weight : float
         Weight of the mean squared change of dOmega/dt / slew between intervals, added to J:
         keeps the ramp smooth (without it the optimum chatters at the slew limit).
+    rk4_step : float
+        RK4 sub-step times the fastest rate (accuracy of the optimiser's covariance; the result
+        is re-evaluated with the adaptive propagator either way).
 
     Returns
     -------
@@ -348,20 +366,26 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     if intervals < 2:
         raise ConfigError(f"intervals: got {intervals!r}, expected at least 2")
     n = intervals
-    h = setup.duration_s / n
     slew = setup.slew_limit_rad_s2
     if initial is None:
         initial = _hold_then_ramp_guess(lgm, setup)
-    grid = np.linspace(0.0, setup.duration_s, n + 1)
+    grid = _grid_through_knots(initial.times_s, n)
+    n = grid.size - 1
+    h = np.diff(grid)
     u0 = np.clip(np.diff(initial.omega(grid)) / h, -slew, slew)
-    guess = Protocol.from_slopes(setup.omega0_rad_s, u0, setup.duration_s,
-                                 **setup.protocol_kwargs("initial guess"))
+    guess = Protocol(grid, setup.omega0_rad_s + np.concatenate([[0.0], np.cumsum(u0 * h)]),
+                     **setup.protocol_kwargs("initial guess"))
     _, guess_covs = lgm.propagate(guess, grid, setup.covariance0)
     integ = CovarianceIntegrator(lgm, setup.covariance0)
     inv = np.diag(1.0 / integ.scale)
     guess_scaled = inv @ guess_covs @ inv
-    node_scale = np.max(np.abs(guess_scaled), axis=(1, 2))
-    steps = _steps_for(h, setup.omega_max_rad_s, lgm)
+    # per-node diagonal scaling by the guess's standard deviations: every node variable is then a
+    # correlation-like matrix (unit diagonal), whatever the growth (up to 1e7 in variance) along x
+    node_scale = np.sqrt(np.einsum("kii->ki", guess_scaled))
+    intervals_fn = {}
+    for length in np.unique(np.round(h, 15)):
+        steps = _steps_for(length, setup.omega_max_rad_s, lgm, rk4_step)
+        intervals_fn[length] = integ.unrolled(steps, float(length))
 
     opti = ca.Opti()
     v = opti.variable(n)  # dOmega/dt / slew
@@ -379,19 +403,23 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     omega = [setup.omega0_rad_s]
     theta = [setup.theta0_rad]
     for k in range(n):
-        omega.append(omega[-1] + slew * v[k] * h)
-        theta.append(theta[-1] + omega[k] * h + 0.5 * slew * v[k] * h**2)
+        omega.append(omega[-1] + slew * v[k] * h[k])
+        theta.append(theta[-1] + omega[k] * h[k] + 0.5 * slew * v[k] * h[k] ** 2)
     omega_nodes = ca.vertcat(*omega[1:])
     opti.subject_to(opti.bounded(0, omega_nodes / setup.omega_max_rad_s, 1))
     opti.subject_to(omega[-1] / setup.omega_max_rad_s == 0)
     p_prev = ca.DM(guess_scaled[0])
     for k in range(n):
-        p_next = integ.advance(p_prev, theta[k], omega[k], slew * v[k], h, steps)
-        gap = p_next / node_scale[k + 1] - x[k]
+        interval = intervals_fn[np.round(h[k], 15)]
+        p_next = ca.reshape(interval(ca.reshape(p_prev, 36, 1), theta[k], omega[k], slew * v[k]),
+                            6, 6)
+        d_inv = ca.DM(np.diag(1.0 / node_scale[k + 1]))
+        gap = d_inv @ p_next @ d_inv - x[k]
         opti.subject_to(ca.vertcat(*[gap[int(r), int(c)] for r, c in zip(*np.nonzero(tril),
                                                                             strict=True)]) == 0)
-        p_prev = x[k] * node_scale[k + 1]
-        node = guess_scaled[k + 1] / node_scale[k + 1]
+        d = ca.DM(np.diag(node_scale[k + 1]))
+        p_prev = d @ x[k] @ d
+        node = guess_scaled[k + 1] / np.outer(node_scale[k + 1], node_scale[k + 1])
         opti.set_initial(factors[k], np.linalg.cholesky(node + 1e-12 * np.eye(6))[tril])
     j, esc = _symbolic_objective(lgm, setup, integ.unscale(p_prev))
     opti.subject_to(esc <= 1.0)
@@ -402,7 +430,8 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     opti.subject_to(theta[-1] - target == 0)
     opti.minimize(j + smoothing_weight * ca.sumsqr(ca.diff(v)) / n)
     opti.set_initial(v, u0 / slew)
-    opti.solver("ipopt", _ipopt_options(max_iter, verbose))
+    # multiple shooting: the unrolled SX intervals give exact Hessians cheaply, and L-BFGS stalls
+    opti.solver("ipopt", _ipopt_options(max_iter, verbose, exact_hessian=True))
     try:
         sol = opti.solve()
     except RuntimeError:
@@ -417,6 +446,15 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
         protocol = Protocol(grid, _limit_slopes(grid, protocol_omega, slew),
                             **setup.protocol_kwargs(f"smooth ramp N={n}"))
     return _finish(lgm, setup, protocol, float(sol.value(j)), opti.stats(), guess)
+
+
+def _grid_through_knots(knots: np.ndarray, n: int) -> np.ndarray:
+    """About n intervals on [0, T] that contain the knots (each knot interval split evenly)."""
+    lengths = np.diff(knots)
+    counts = np.maximum(1, np.round(n * lengths / lengths.sum()).astype(int))
+    pieces = [np.linspace(a, b, c + 1)[:-1] for a, b, c in zip(knots[:-1], knots[1:], counts,
+                                                                 strict=True)]
+    return np.concatenate([*pieces, knots[-1:]])
 
 
 def _limit_slopes(grid, omega, slew):

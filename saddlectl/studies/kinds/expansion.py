@@ -81,9 +81,12 @@ class ExpansionParams(BaseModel):
 
 
 class RampParams(ExpansionParams):
+    warm_start_levels_omega_ratio: list[float] = Field(
+        default=[1.5, 1.05, 0.0], description="levels of the switching protocol the ramp starts from")
     intervals: int = Field(default=30, ge=2)
     smoothing_weight: float = Field(default=0.1, ge=0)
     max_iter: int = Field(default=200, ge=1)
+    rk4_step: float = Field(default=0.1, gt=0, le=1, description="RK4 step x fastest rate")
 
 
 class SwitchingParams(ExpansionParams):
@@ -239,9 +242,13 @@ def _merge(parts: list[xr.Dataset], main: str, oc: float, extra: dict | None = N
 # ---------------------------------------------------------------------- expansion_ramp
 def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
     lgm, setup, oc = _setup(model, params)
+    levels = [r * oc for r in params.warm_start_levels_omega_ratio]
+    levels[0] = setup.omega0_rad_s
+    switching = optimal_switching(lgm, setup, levels, grid_points=6 if ctx.smoke else 12,
+                                  starts=1 if ctx.smoke else 4, max_iter=10 if ctx.smoke else 200)
     result = optimal_ramp(lgm, setup, intervals=6 if ctx.smoke else params.intervals,
-                          smoothing_weight=params.smoothing_weight,
-                          max_iter=15 if ctx.smoke else params.max_iter)
+                          initial=switching.protocol, smoothing_weight=params.smoothing_weight,
+                          max_iter=5 if ctx.smoke else params.max_iter, rk4_step=params.rk4_step)
     # naive: one linear ramp over the whole T (stopped exactly at T)
     naive = Protocol(np.array([0.0, setup.duration_s]), np.array([setup.omega0_rad_s, 0.0]),
                      **setup.protocol_kwargs("naive linear ramp over T")).check()
@@ -251,6 +258,8 @@ def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
              {"solver_status": result.status, "solver_iterations": result.iterations,
               "solver_objective": result.solver_objective,
               "solver_initial_objective": result.initial_metrics["objective_J"]}),
+            ("switching", switching.protocol, switching.metrics,
+             {"solver_status": switching.status, "solver_objective": switching.solver_objective}),
             ("naive", naive, _metrics(lgm, setup, naive), {})):
         check = _check(lgm, pr, setup.covariance0, params, ctx, name)
         parts.append(_protocol_dataset(name, pr, metrics, check, extra))
