@@ -151,6 +151,19 @@ def test_force_limit_is_respected(lgm, omega_c, cov0):
         ctrl.step(10 / FS, y)
 
 
+def test_runaway_state_gets_a_bounded_force(lgm, omega_c, cov0):
+    """A particle far beyond what the limit can hold (scaled QP data ~1e8 and more): the controller
+    still returns a finite force within the limit (QP solution or the clipped linear fallback)."""
+    limit = 2e-15
+    protocol = rest(omega_c, 1e-6, ((0.0, 1e-6),))
+    ctrl = mpc.MpcController(lgm, protocol, mpc.MpcSettings(force_limit_N=limit, horizon=8), 1, cov0)
+    for scale in (1e-9, 1e-6, 1e-3):
+        force = ctrl.solve(0, np.array([scale, -scale, 0.0, 0.0, 0.0, 0.0]))
+        assert np.all(np.isfinite(force)) and np.all(np.abs(force) <= limit)
+        assert np.abs(force[0]) == pytest.approx(limit, rel=1e-6)  # pushes back as hard as it can
+    assert len(ctrl.solve_times_s) == 3
+
+
 @pytest.mark.parametrize("bad", [
     {"horizon": 0}, {"sample_rate_hz": 0.0}, {"force_limit_N": -1e-15}, {"force_limit_N": math.inf},
     {"position_limit_m": 0.0},

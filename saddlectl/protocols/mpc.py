@@ -502,10 +502,10 @@ class MpcController:
     def solve(self, k: int, x0: np.ndarray) -> np.ndarray:
         """First input u_0 [N] (3,) of the horizon QP from sample k and lab state x0 [m, m/s].
 
-        Raises
-        ------
-        SolverError
-            If the solver does not return an optimal (or optimal-inaccurate) solution.
+        If the solver does not return an optimal (or optimal-inaccurate) solution — in practice
+        when a particle has run away beyond what the force limit can hold and the scaled QP data
+        reach ~1e8 — the unconstrained law -K_k x0 clipped to the force limit is applied instead
+        and counted as ``"fallback"`` in :attr:`statuses`.
         """
         t0 = time.perf_counter()
         x0_s = np.asarray(x0, float) / self._d
@@ -521,10 +521,11 @@ class MpcController:
             problem.solve(solver=self.settings.solver, warm_start=True)
         self.solve_times_s.append(time.perf_counter() - t0)
         self.statuses[problem.status] += 1
-        if problem.status not in _SOLVED or u.value is None:
-            raise SolverError(f"MPC QP at sample {k}: solver {self.settings.solver} returned "
-                              f"{problem.status}")
-        force = u.value[:, 0] * self._u0
+        if problem.status in _SOLVED and u.value is not None:
+            force = u.value[:, 0] * self._u0
+        else:
+            self.statuses["fallback"] += 1
+            force = -self.gains[min(k, self.plant.n_samples - 1)] @ np.asarray(x0, float)
         if self.force_limit_N is not None:  # interior-point solutions sit within tolerance of it
             force = np.clip(force, -self.force_limit_N, self.force_limit_N)
         return force

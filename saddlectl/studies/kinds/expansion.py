@@ -301,7 +301,9 @@ def compute_mpc(model, params: MpcParams, ctx) -> xr.Dataset:
     start = params.theta0_rad
     targets = orientation_targets(lgm, params.objective.direction_rad, start,
                                   start + w0 * params.ramp_duration_s)
-    tau = 2.0 * (targets[-1] - start) / w0 if targets.size else params.ramp_duration_s
+    durations = 2.0 * (targets - start) / w0
+    durations = durations[durations > 0]
+    tau = float(durations[np.argmin(np.abs(durations - params.ramp_duration_s))])
     expansion = params.expansion_s
     hold = 1e-6
     total = tau + hold + expansion
