@@ -308,7 +308,11 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
     dmat = np.array([c[0] for c in cands]).T
     js, escs, _ = (np.array(v).ravel() for v in evaluate.map(dmat.shape[1], "thread", 2)(dmat))
     score = np.where(escs <= 1.0, js, js + 1e3 * (escs - 1.0))
-    best = None
+    # the best grid candidate is admissible and oriented: keep it unless IPOPT improves on it
+    first = int(np.argmin(score))
+    best = (bool(escs[first] <= 1.0), float(js[first]), dmat[:, first].copy(),
+            {"return_status": "grid candidate (IPOPT did not improve it)", "iter_count": 0},
+            dmat[:, first])
     for start in np.argsort(score)[:starts]:
         opti = ca.Opti()
         d = opti.variable(len(levels))
@@ -325,10 +329,12 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
         except RuntimeError:
             sol = opti.debug
         value = float(sol.value(jd))
-        feasible = float(sol.value(escd)) <= 1.0 + 1e-6 and sol.stats()["success"]
-        if best is None or (feasible, -value) > (best[0], -best[1]):
-            best = (feasible, value, np.maximum(np.asarray(sol.value(d)).ravel(), 0.0),
-                    sol.stats(), dmat[:, start])
+        d_sol = np.asarray(sol.value(d), float).ravel()
+        valid = (sol.stats()["success"] and np.all(np.isfinite(d_sol))
+                 and np.all(d_sol >= -1e-9 * free) and math.isfinite(value))
+        feasible = valid and float(sol.value(escd)) <= 1.0 + 1e-6
+        if valid and (feasible, -value) > (best[0], -best[1]):
+            best = (feasible, value, np.maximum(d_sol, 0.0), sol.stats(), dmat[:, start])
     _, value, d_opt, stats, d0 = best
     d_opt[-1] = free - d_opt[:-1].sum()
     kwargs = setup.protocol_kwargs(f"switching through {len(levels)} levels")
@@ -436,7 +442,12 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
         sol = opti.solve()
     except RuntimeError:
         sol = opti.debug
-    slopes = np.clip(np.asarray(sol.value(v)).ravel(), -1, 1) * slew
+    slopes = np.clip(np.asarray(sol.value(v), float).ravel(), -1, 1) * slew
+    stats = opti.stats()
+    solver_j = float(sol.value(j))
+    if not (np.all(np.isfinite(slopes)) and math.isfinite(solver_j)):  # keep the warm start
+        slopes, solver_j = u0, math.nan
+        stats = {**stats, "return_status": f"{stats.get('return_status')} (kept the initial guess)"}
     # the final node must be exactly 0 and Omega >= 0: remove the solver's residual
     protocol_omega = setup.omega0_rad_s + np.concatenate([[0.0], np.cumsum(slopes * h)])
     protocol_omega = np.clip(protocol_omega, 0.0, setup.omega_max_rad_s)
@@ -445,7 +456,7 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     if protocol.max_abs_domega_dt > slew:  # clipping moved a knot: rescale the offending slope
         protocol = Protocol(grid, _limit_slopes(grid, protocol_omega, slew),
                             **setup.protocol_kwargs(f"smooth ramp N={n}"))
-    return _finish(lgm, setup, protocol, float(sol.value(j)), opti.stats(), guess)
+    return _finish(lgm, setup, protocol, solver_j, stats, guess)
 
 
 def _grid_through_knots(knots: np.ndarray, n: int) -> np.ndarray:
