@@ -12,7 +12,8 @@ params:
   ramp_duration_s: 8.0e-6
   expansion_s: 6.0e-6
   slew_limit_rad_s2: 1.0e12
-  force_limit_N: 2.0e-15
+  force_limit_N: 2.0e-15        # per lab axis
+  position_limit_m: 3.0e-10      # soft limit on |x|, |y| while the feedback is on
   sample_rate_hz: 4.0e6
   horizon: 12
   objective:
