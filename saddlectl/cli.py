@@ -1,4 +1,4 @@
-"""Command line: ``saddlectl info | validate | run``.
+"""Command line: ``saddlectl info | validate | run | export-gains``.
 
 User mistakes print one line on stderr (no traceback) and exit with code 2; numerical failures exit
 with code 1.

@@ -170,15 +170,37 @@ def test_constant_coefficients_reduce_to_care(name, tol):
     assert max(rel(x, Xref) for x in sol.X_grid) < tol
     Kref = np.linalg.solve(R, B.T @ Xref)
     assert rel(sol.K(0.61), Kref) < 10 * tol
-    # closed-loop multipliers are the eigenvalues of expm(T (A - B K)); compare their sum and
-    # product (well conditioned even for the Jordan block of CAREX 1.1)
+    # closed-loop multipliers are the eigenvalues of expm(T (A - B K)). Their sum and product (the
+    # characteristic polynomial) are well conditioned functions of the matrix; the eigenvalues
+    # themselves are not where they are (nearly) defective (the Jordan block of CAREX 1.1, whose
+    # computed eigenvalues are fixed only to ~sqrt(eps) and vary with the LAPACK build). The
+    # spectral radius is compared with the bound that follows from the polynomial's perturbation.
     Mref = sla.expm(A - B @ Kref)
     mu = sol.closed_loop_multipliers
     mtol = 1e-9 + 10 * tol
-    assert abs(np.sum(mu) - np.trace(Mref)) < mtol * np.linalg.norm(Mref)
+    delta = mtol * np.linalg.norm(Mref)  # backward error of the multiplier matrix
+    assert abs(np.sum(mu) - np.trace(Mref)) < 2 * delta
+    assert abs(np.prod(mu) - np.linalg.det(Mref)) < 2 * np.linalg.norm(Mref) * delta + delta**2
     rho = np.max(np.abs(np.linalg.eigvals(Mref)))
-    assert abs(np.max(np.abs(mu)) - rho) < mtol * rho
+    assert abs(np.max(np.abs(mu)) - rho) < _root_perturbation_2x2(Mref, delta)
     assert np.all(np.abs(mu) < 1.0)
+
+
+def _root_perturbation_2x2(M, delta):
+    """Bound on how far the eigenvalues of a 2x2 ``M`` move under a perturbation of norm ``delta``.
+
+    The eigenvalues are ``t/2 +- sqrt(t^2/4 - d)`` (trace ``t``, determinant ``d``). A perturbation
+    ``E`` with ``||E|| <= delta`` changes ``t`` by at most ``2 delta`` and ``d`` by at most
+    ``2 ||M|| delta + delta^2``; the square root of the discriminant ``s`` moves by at most
+    ``min(|ds| / sqrt|s|, sqrt|ds|)``: linearly for separated eigenvalues, as ``sqrt(delta)`` for a
+    (nearly) defective pair.
+    """
+    t, d = np.trace(M), np.linalg.det(M)
+    dt, dd = 2 * delta, 2 * np.linalg.norm(M) * delta + delta**2
+    disc = t * t / 4 - d
+    ddisc = abs(t) / 2 * dt + dt * dt / 4 + dd
+    droot = math.sqrt(ddisc) if disc == 0 else min(ddisc / math.sqrt(abs(disc)), math.sqrt(ddisc))
+    return dt / 2 + droot
 
 
 def test_badly_scaled_care_beats_or_matches_scipy():
