@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from saddlectl import load_model
-from saddlectl.protocols import mpc
+from saddlectl.control import mpc
 from saddlectl.protocols.gaussian import LinearGaussianModel
 from saddlectl.protocols.protocol import Protocol
-from saddlectl.simulate.core import simulate
+from saddlectl.simulator.core import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 FS = 10e6

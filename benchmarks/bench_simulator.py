@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from saddlectl import load_model
-from saddlectl.simulate.core import simulate
+from saddlectl.simulator.core import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,15 +1,28 @@
-"""saddlectl: design and check the control of a nanoparticle in an all-optical rotating saddle trap."""
+"""saddlectl: design and check the control of a nanoparticle in an all-optical rotating saddle trap.
+
+Public entry points: :func:`load_model`, :func:`simulate` and ``__version__``; the subpackages
+(``saddlectl.control``, ``saddlectl.stability``, ``saddlectl.protocols``, ``saddlectl.io``, ...)
+export their own public names.
+"""
 
 from saddlectl.errors import ConfigError, SaddlectlError, SolverError
+from saddlectl.io.provenance import package_version
 from saddlectl.model import TrapModel, load_model
 
-__all__ = ["ConfigError", "SaddlectlError", "SolverError", "TrapModel", "load_model", "simulate"]
+__version__ = package_version()
+
+__all__ = ["ConfigError", "SaddlectlError", "SolverError", "TrapModel", "__version__", "load_model",
+           "simulate"]
 
 
-def __getattr__(name):
-    # ``saddlectl.simulate`` (callable) is imported on first use: it loads numba
-    if name == "simulate":
-        import importlib
+def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, seed: int, **options):
+    """Simulate an ensemble of particles on the nonlinear plant (lab frame).
 
-        return importlib.import_module("saddlectl.simulate")
-    raise AttributeError(f"module 'saddlectl' has no attribute {name!r}")
+    A plain function that imports the simulator (and numba) on first use; see
+    :func:`saddlectl.simulator.core.simulate` for the keyword-only options and the returned
+    :class:`xarray.Dataset`.
+    """
+    from saddlectl.simulator.core import simulate as _simulate_impl
+
+    return _simulate_impl(model, omega=omega, duration_s=duration_s, dt_s=dt_s,
+                          n_particles=n_particles, seed=seed, **options)

@@ -2,14 +2,14 @@ import numpy as np
 import pytest
 from scipy.integrate import trapezoid
 
-from saddlectl.simulate.analysis import (
+from saddlectl.simulator.analysis import (
     lab_psd_from_rotating,
     natural_frequencies,
     stationary_covariance,
     welch_psd,
 )
-from saddlectl.simulate.core import simulate
-from saddlectl.simulate.plant import force_noise_psd
+from saddlectl.simulator.core import simulate
+from saddlectl.simulator.plant import force_noise_psd
 from saddlectl.studies.kinds.psd import peaks
 
 

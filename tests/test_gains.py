@@ -15,9 +15,9 @@ from scipy.io import loadmat
 from saddlectl import load_model
 from saddlectl.control.lqg import design_lti_lqg
 from saddlectl.errors import ConfigError
+from saddlectl.frames import frame_transform
 from saddlectl.io import gains
 from saddlectl.io.datasets import read_dataset, write_dataset
-from saddlectl.symbolic.casadi_model import frame_transform
 from tests.conftest import MODELS
 
 GCC = shutil.which("gcc")

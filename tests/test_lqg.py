@@ -11,8 +11,8 @@ from saddlectl.control.lqg import (
     rotating_measurement_noise,
 )
 from saddlectl.errors import ConfigError
-from saddlectl.simulate.core import simulate, to_rotating_frame
-from saddlectl.symbolic.casadi_model import frame_transform
+from saddlectl.frames import frame_transform
+from saddlectl.simulator.core import simulate, to_rotating_frame
 from tests.conftest import MODELS
 
 
@@ -67,7 +67,7 @@ def test_gains_match_python_control(design):
 
 
 def test_lti_design_averages_the_lab_noise_over_a_turn(feedback, design):
-    from saddlectl.simulate.plant import imprecision_psd
+    from saddlectl.simulator.plant import imprecision_psd
 
     s_lab = imprecision_psd(feedback)
     # recoil backaction differs along x and y (polarisation along x), so does the imprecision

@@ -1,4 +1,4 @@
-"""Tests of the LTV MPC of the feedback forces (:mod:`saddlectl.protocols.mpc`).
+"""Tests of the LTV MPC of the feedback forces (:mod:`saddlectl.control.mpc`).
 
 Setup: ``models/paper_feedback.yaml`` (1e-5 mbar, detection efficiencies 1 %, 1 %, 0.1 %), controller
 at 10 MHz, initial state the stationary LQG state of the rotating trap at 1.5 Omega_c. The
@@ -15,11 +15,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from saddlectl import load_model
+from saddlectl.control import mpc
 from saddlectl.errors import ConfigError
-from saddlectl.protocols import mpc
 from saddlectl.protocols.gaussian import LinearGaussianModel
 from saddlectl.protocols.protocol import Protocol
-from saddlectl.simulate.core import simulate
+from saddlectl.simulator.core import simulate
 from tests.conftest import MODELS
 
 FS = 10e6

@@ -10,6 +10,7 @@ import pytest
 from scipy import linalg
 
 from saddlectl.errors import ConfigError
+from saddlectl.frames import frame_transform
 from saddlectl.model import load_model
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
@@ -25,7 +26,6 @@ from saddlectl.protocols.optimal import (
 )
 from saddlectl.protocols.protocol import Protocol, read_waveform
 from saddlectl.protocols.verify import verify
-from saddlectl.symbolic.casadi_model import frame_transform
 from tests.conftest import MODELS
 
 SLEW = 1e12

@@ -18,9 +18,9 @@ from saddlectl import load_model
 from saddlectl.control import sampled
 from saddlectl.control.lqg import energy_weights
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.simulate.core import simulate
-from saddlectl.simulate.plant import force_noise_psd, gaussian_tweezer_frequencies
-from saddlectl.symbolic.casadi_model import frame_transform
+from saddlectl.frames import frame_transform
+from saddlectl.simulator.core import simulate
+from saddlectl.simulator.plant import force_noise_psd, gaussian_tweezer_frequencies
 from tests.conftest import MODELS
 
 FS = 10e6

@@ -4,10 +4,10 @@ from scipy import constants as sc
 
 from saddlectl import load_model
 from saddlectl.errors import ConfigError
-from saddlectl.simulate.analysis import stationary_covariance
-from saddlectl.simulate.core import simulate, to_rotating_frame
-from saddlectl.simulate.feedback import ColdDamping
-from saddlectl.simulate.plant import force_noise_psd
+from saddlectl.simulator.analysis import stationary_covariance
+from saddlectl.simulator.core import simulate, to_rotating_frame
+from saddlectl.simulator.feedback import ColdDamping
+from saddlectl.simulator.plant import force_noise_psd
 from tests.conftest import MODELS
 
 
@@ -61,7 +61,7 @@ def test_same_seed_same_trajectories_and_different_seed_differs(table1):
                   n_particles=4, save_every=100)
     import saddlectl
 
-    a = saddlectl.simulate(table1, seed=3, **kwargs)  # the package is callable
+    a = saddlectl.simulate(table1, seed=3, **kwargs)  # the plain top-level function
     b = simulate(table1, seed=3, **kwargs)
     c = simulate(table1, seed=4, **kwargs)
     np.testing.assert_array_equal(a["position"].values, b["position"].values)
@@ -105,7 +105,7 @@ def test_bad_arguments():
 
 
 def test_callable_schedule_theta_is_the_integral_far_from_zero():
-    from saddlectl.simulate.schedule import OmegaSchedule
+    from saddlectl.simulator.schedule import OmegaSchedule
 
     w0, eps, nu = 2.6e6, 0.3, 2 * np.pi * 274e3
     schedule = OmegaSchedule.from_callable(lambda t: w0 * (1 + eps * np.cos(nu * t)))

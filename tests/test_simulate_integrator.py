@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from saddlectl.simulate import kernels
+from saddlectl.simulator import kernels
 
 OMEGA2 = np.array([1.0, 2.0, 0.5])
 GAMMA = 0.3

@@ -9,8 +9,8 @@ import pytest
 from scipy import stats
 
 from saddlectl import load_model
-from saddlectl.simulate import kernels
-from saddlectl.simulate.plant import plant_function
+from saddlectl.simulator import kernels
+from saddlectl.simulator.plant import plant_function
 from saddlectl.symbolic import numba_codegen as ncg
 from tests.conftest import MODELS
 

@@ -5,9 +5,10 @@ import pytest
 import sympy as sp
 from scipy import constants as sc
 
+from saddlectl.frames import frame_transform
 from saddlectl.physics.field import BeamSpec, ModeSpec
 from saddlectl.symbolic import closed_forms as cf
-from saddlectl.symbolic.casadi_model import ForceParameters, SymbolicModel, frame_transform
+from saddlectl.symbolic.casadi_model import ForceParameters, SymbolicModel
 
 PAPER_MODES = ((0, 0, 1.0), (0, 2, 0.75), (0, -2, 0.75))
 

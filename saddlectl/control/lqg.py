@@ -1,7 +1,7 @@
 """Lab-frame detection and actuation seen from the rotating frame, and the LTI LQG design.
 
 Detectors measure lab-frame positions, y = C x_lab + m with white imprecision noise of two-sided
-PSD M = diag(S_imp) (from the detection efficiencies, :func:`saddlectl.simulate.plant.imprecision_psd`);
+PSD M = diag(S_imp) (from the detection efficiencies, :func:`saddlectl.simulator.plant.imprecision_psd`);
 electrodes apply lab-frame forces. With x_lab = T(theta) x' (T = [[R, 0], [dR/dt, R]]) the
 rotating-frame model is
 
@@ -21,13 +21,10 @@ import numpy as np
 from scipy import linalg
 
 from saddlectl.errors import ConfigError
-from saddlectl.simulate.analysis import stationary_covariance
-from saddlectl.simulate.plant import force_noise_psd, imprecision_psd
-from saddlectl.symbolic.casadi_model import frame_transform, lab_measurement_matrix
-
-
-def _rotation(theta: float) -> np.ndarray:
-    return frame_transform(theta, 0.0)[:3, :3]
+from saddlectl.frames import frame_transform, rotation
+from saddlectl.simulator.analysis import stationary_covariance
+from saddlectl.simulator.plant import force_noise_psd, imprecision_psd
+from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
 
 def rotating_measurement_matrix(theta_rad: float, omega_rad_s: float,
@@ -37,18 +34,18 @@ def rotating_measurement_matrix(theta_rad: float, omega_rad_s: float,
     ``y' = R^T y`` is the measurement expressed along the rotating axes.
     """
     c_lab = np.diag(np.asarray(calibration, float)) @ lab_measurement_matrix()
-    return _rotation(theta_rad).T @ c_lab @ frame_transform(theta_rad, omega_rad_s)
+    return rotation(theta_rad).T @ c_lab @ frame_transform(theta_rad, omega_rad_s)
 
 
 def rotating_input_matrix(model, theta_rad: float, gains=(1.0, 1.0, 1.0)) -> np.ndarray:
     """B'(theta) = B_f R(theta)^T G (6 x 3): lab-frame electrode commands acting on x'."""
     _, b_force = model.rotating_frame_matrices(0.0)
-    return b_force @ _rotation(theta_rad).T @ np.diag(np.asarray(gains, float))
+    return b_force @ rotation(theta_rad).T @ np.diag(np.asarray(gains, float))
 
 
 def rotating_measurement_noise(theta_rad: float, lab_psd) -> np.ndarray:
     """R^T M R: two-sided PSD matrix [m^2 s] of the measurement noise along the rotating axes."""
-    rot = _rotation(theta_rad)
+    rot = rotation(theta_rad)
     return rot.T @ np.diag(np.asarray(lab_psd, float)) @ rot
 
 
@@ -251,11 +248,11 @@ class RotatingLqgController:
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
         theta = self.theta0 + self.design.omega_rad_s * t
-        y_rot = np.nan_to_num(np.asarray(y, float) - self.equilibrium) @ _rotation(theta)  # R^T y
+        y_rot = np.nan_to_num(np.asarray(y, float) - self.equilibrium) @ rotation(theta)  # R^T y
         u = -self.x_hat @ self.design.K.T  # from the estimate at t
         if t < self.feedback_on_s:
             u = np.zeros_like(u)
         self.x_hat = self.x_hat @ self._phi.T + y_rot @ self._gamma_y.T + u @ self._gamma_u.T
         # the force is held for one sample while the frame turns by Omega dt: use the mid-sample
         # orientation (second-order accurate)
-        return u @ _rotation(theta + 0.5 * self.design.omega_rad_s * self.dt).T
+        return u @ rotation(theta + 0.5 * self.design.omega_rad_s * self.dt).T

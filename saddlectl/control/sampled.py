@@ -26,7 +26,7 @@ exponential of the 45 x 45 Van Loan generator of the pair (vec P, vec M) (the fo
 anisotropic in the lab - recoil - so M turns with the frame). Every exponential is taken in
 units of 1/Omega and Omega-scaled velocities, so the generators are O(1). The detectors sample
 y_k = C x_k + v_k at t_k with Var v_k = diag(S_imp) fs (two-sided imprecision PSD integrated
-over the sample, as :func:`saddlectl.simulate.simulate` draws it).
+over the sample, as :func:`saddlectl.simulator.simulate` draws it).
 
 The pattern is symmetric under (x, y) -> (-x, -y) and the transverse and axial motions decouple
 on the axis, so A_lab(theta + pi) = A_lab(theta); C, S_F and S_imp are lab-fixed. The sampled plant
@@ -94,8 +94,15 @@ from scipy import linalg, optimize
 from saddlectl.control.lqg import energy_weights
 from saddlectl.control.riccati import periodic_dare
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.simulate.plant import force_noise_psd, imprecision_psd
-from saddlectl.symbolic.casadi_model import frame_transform, lab_measurement_matrix
+from saddlectl.frames import (
+    ROTATION_GENERATOR,
+    frame_transform,
+    frame_transform_rate,
+    inverse_frame_transform,
+    rotation,
+)
+from saddlectl.simulator.plant import force_noise_psd, imprecision_psd
+from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
 __all__ = [
     "PeriodicLqgController",
@@ -116,42 +123,6 @@ __all__ = [
 COMMENSURATE_RTOL = 1e-9
 #: Largest tolerated relative defect of the rigid-rotation structure of the lab Jacobian.
 RIGIDITY_RTOL = 1e-8
-
-_J = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # R(phi) = exp(phi J)
-
-
-def _rot(theta: float) -> np.ndarray:
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rots(thetas: np.ndarray) -> np.ndarray:
-    c, s = np.cos(thetas), np.sin(thetas)
-    out = np.zeros((thetas.size, 3, 3))
-    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
-    out[:, 2, 2] = 1.0
-    return out
-
-
-def _frames(thetas: np.ndarray, omega: float) -> np.ndarray:
-    """T(theta_k) (n, 6, 6) for dtheta/dt = omega."""
-    r = _rots(thetas)
-    out = np.zeros((thetas.size, 6, 6))
-    out[:, :3, :3] = r
-    out[:, 3:, 3:] = r
-    out[:, 3:, :3] = omega * r @ _J
-    return out
-
-
-def _frames_inv(thetas: np.ndarray, omega: float) -> np.ndarray:
-    """T(theta_k)^-1 = [[R^T, 0], [-Omega J R^T, R^T]] (n, 6, 6)."""
-    rt = np.swapaxes(_rots(thetas), 1, 2)
-    out = np.zeros((thetas.size, 6, 6))
-    out[:, :3, :3] = rt
-    out[:, 3:, 3:] = rt
-    out[:, 3:, :3] = -omega * _J @ rt
-    return out
-
 
 def _sym(a: np.ndarray) -> np.ndarray:
     return 0.5 * (a + np.swapaxes(a, -1, -2))
@@ -250,7 +221,7 @@ class SampledLabPlant:
     def frames(self, k: np.ndarray | int) -> np.ndarray:
         """T(theta_k) (n, 6, 6) of sample indices k."""
         ks = np.atleast_1d(np.asarray(k, dtype=np.int64))
-        return _frames(self.theta0_rad + self.omega_rad_s * ks / self.sample_rate_hz,
+        return frame_transform(self.theta0_rad + self.omega_rad_s * ks / self.sample_rate_hz,
                        self.omega_rad_s)
 
     def rotating_discretization(self) -> dict[str, np.ndarray]:
@@ -276,14 +247,14 @@ class _LabCore:
         big = np.zeros((9, 9))
         big[:6, :6] = a_s
         big[:6, 6:] = b_s
-        big[6:, 6:] = -_J
+        big[6:, 6:] = -ROTATION_GENERATOR
         self.gamma = linalg.expm(big * tau)[:6, 6:] * d[:, None] / u0
         # Van Loan pair (vec P, vec M), column-major vec: dP = A P + P A' + B M B', dM = -J M + M J
         eye6, eye3 = np.eye(6), np.eye(3)
         gen = np.zeros((45, 45))
         gen[:36, :36] = np.kron(eye6, a_s) + np.kron(a_s, eye6)
         gen[:36, 36:] = np.kron(b_s, b_s)
-        gen[36:, 36:] = -np.kron(eye3, _J) + np.kron(_J.T, eye3)
+        gen[36:, 36:] = -np.kron(eye3, ROTATION_GENERATOR) + np.kron(ROTATION_GENERATOR.T, eye3)
         self._noise_map = linalg.expm(gen * tau)[:36, 36:]
         self._noise_scale = np.outer(d, d) * omega / u0**2  # P = D P_s D, M_s = M Omega / u0^2
         self.s_force = np.asarray(s_force, float)
@@ -291,7 +262,7 @@ class _LabCore:
     def noise_rotating(self, thetas: np.ndarray) -> np.ndarray:
         """P_h(theta_k) (n, 6, 6): noise covariance accumulated over one sample, rotating frame at
         theta_{k+1}."""
-        r = _rots(thetas)
+        r = rotation(thetas)
         m0 = np.swapaxes(r, 1, 2) @ np.diag(self.s_force) @ r  # R^T S R
         vec_m = m0.transpose(0, 2, 1).reshape(len(thetas), 9)  # column-major
         vec_p = vec_m @ self._noise_map.T
@@ -300,10 +271,10 @@ class _LabCore:
 
     def matrices(self, thetas: np.ndarray):
         thetas = np.asarray(thetas, float)
-        t0 = _frames_inv(thetas, self.omega)
-        t1 = _frames(thetas + self.omega * self.h, self.omega)
+        t0 = inverse_frame_transform(thetas, self.omega)
+        t1 = frame_transform(thetas + self.omega * self.h, self.omega)
         a_d = t1 @ self.phi @ t0
-        b_d = t1 @ self.gamma @ np.swapaxes(_rots(thetas), 1, 2)
+        b_d = t1 @ self.gamma @ np.swapaxes(rotation(thetas), 1, 2)
         w_d = _sym(t1 @ self.noise_rotating(thetas) @ np.swapaxes(t1, 1, 2))
         return a_d, b_d, w_d
 
@@ -387,22 +358,17 @@ def discretize_lab_plant(model, omega_rad_s: float, sample_rate_hz: float,
 
     a_lab0, b_lab0 = lab_a(theta0_rad)
     t_ref = frame_transform(theta0_rad, omega)
-    t_dot = np.zeros((6, 6))
-    r0 = _rot(theta0_rad)
-    t_dot[:3, :3] = t_dot[3:, 3:] = omega * r0 @ _J
-    t_dot[3:, :3] = omega**2 * r0 @ _J @ _J
-    t_inv = np.linalg.inv(t_ref)
+    t_dot = frame_transform_rate(theta0_rad, omega)
+    r0 = rotation(theta0_rad)
+    t_inv = inverse_frame_transform(theta0_rad, omega)
     a_rot = t_inv @ (a_lab0 @ t_ref - t_dot)
     b_rot = t_inv @ b_lab0 @ r0
     defect = 0.0
     for dth in (0.3, 1.1, 2.0):
         th = theta0_rad + dth
         t_th = frame_transform(th, omega)
-        r_th = _rot(th)
-        t_dot_th = np.zeros((6, 6))
-        t_dot_th[:3, :3] = t_dot_th[3:, 3:] = omega * r_th @ _J
-        t_dot_th[3:, :3] = omega**2 * r_th @ _J @ _J
-        t_th_inv = np.linalg.inv(t_th)
+        t_dot_th = frame_transform_rate(th, omega)
+        t_th_inv = inverse_frame_transform(th, omega)
         pred = t_th @ a_rot @ t_th_inv + t_dot_th @ t_th_inv
         a_th, _ = lab_a(th)
         defect = max(defect, float(np.linalg.norm(a_th - pred) / np.linalg.norm(a_th)))
@@ -540,7 +506,7 @@ def _default_weights(model, omega, Q, R):
 
 
 def _lab_weights(q_rot, plant_thetas, omega, h):
-    t_inv = _frames_inv(plant_thetas, omega)
+    t_inv = inverse_frame_transform(plant_thetas, omega)
     return _sym(np.swapaxes(t_inv, 1, 2) @ q_rot @ t_inv) * h
 
 
@@ -688,7 +654,7 @@ def closed_loop_energy(model, plant: SampledLabPlant, state_covariance) -> dict[
     """
     cov = np.asarray(state_covariance, float)
     q = energy_weights(model, plant.omega_rad_s)
-    t_inv = _frames_inv(plant.thetas_rad[: cov.shape[0]], plant.omega_rad_s)
+    t_inv = inverse_frame_transform(plant.thetas_rad[: cov.shape[0]], plant.omega_rad_s)
     rot = t_inv @ cov @ np.swapaxes(t_inv, 1, 2)
     diag = np.diagonal(rot, axis1=1, axis2=2)
     qd = np.diag(q)
@@ -842,9 +808,9 @@ def _monodromy_eigvals(mats: np.ndarray, omega: float) -> np.ndarray:
 
 def _lti_to_lab(plant, k_rot, m_rot):
     """Lab gains of a rotating-frame LTI controller: K_k = R_k K' T_k^-1, M_k = T_k M' R_k^T."""
-    rk = _rots(plant.thetas_rad)
-    t_inv = _frames_inv(plant.thetas_rad, plant.omega_rad_s)
-    t = _frames(plant.thetas_rad, plant.omega_rad_s)
+    rk = rotation(plant.thetas_rad)
+    t_inv = inverse_frame_transform(plant.thetas_rad, plant.omega_rad_s)
+    t = frame_transform(plant.thetas_rad, plant.omega_rad_s)
     return rk @ k_rot @ t_inv, t @ m_rot @ np.swapaxes(rk, 1, 2)
 
 
@@ -895,8 +861,8 @@ def _lti_design(plant: SampledLabPlant, q_rot, r, assumed_noise_m2, delay_sample
     k_rot, m_rot, p_rot, x_rot = _rotating_lti(plant, q_rot, r, v_rot)[:4]
     k_g, m_g = _lti_to_lab(plant, k_rot, m_rot)
     l_g = plant.A_d @ m_g
-    t = _frames(plant.thetas_rad, plant.omega_rad_s)
-    t_inv = _frames_inv(plant.thetas_rad, plant.omega_rad_s)
+    t = frame_transform(plant.thetas_rad, plant.omega_rad_s)
+    t_inv = inverse_frame_transform(plant.thetas_rad, plant.omega_rad_s)
     h = plant.sample_period_s
     cov, cinfo = closed_loop_covariance(plant, k_g, m_g, delay_samples=delay_samples)
     ctrl_mult = _monodromy_eigvals(plant.A_d - plant.B_d @ k_g, plant.omega_rad_s)
@@ -1069,9 +1035,9 @@ def design_finite_horizon_lqg(model, omega_rad_s: float, sample_rate_hz: float, 
         q_d = _lab_weights(q_rot, thetas, omega, h)
         sp = _scaled_problem(ext, q_d, r * h)
         d, u0, ell, cost = sp["d"], sp["u0"], sp["ell"], sp["cost"]
-        t_end = _frames_inv(thetas[-1:] + omega * h, omega)[0]
+        t_end = inverse_frame_transform(thetas[-1:] + omega * h, omega)[0]
         x_lti_end = t_end.T @ x_rot @ t_end * np.outer(d, d) / cost
-        t_start = _frames(thetas[:1], omega)[0]
+        t_start = frame_transform(thetas[:1], omega)[0]
         p_lti_start = (t_start @ p_rot @ t_start.T) / np.outer(d, d)
         (ka, kb), (xa, _) = _riccati_backward(sp["a"], sp["b"], sp["q"], sp["r"],
                                               np.stack([np.zeros((6, 6)), 10 * x_lti_end]))
@@ -1130,7 +1096,7 @@ def design_finite_horizon_lqg(model, omega_rad_s: float, sample_rate_hz: float, 
 
 
 class PeriodicLqgController:
-    """Sampled lab-frame LQG for :func:`saddlectl.simulate.simulate` (controller protocol).
+    """Sampled lab-frame LQG for :func:`saddlectl.simulator.simulate` (controller protocol).
 
     Sample k (t_k = k / fs, k = round(t fs)) uses the gains of index ``k mod N`` (periodic and
     LTI designs) or ``k`` (finite-horizon designs). The state is the lab state relative to the
@@ -1220,7 +1186,7 @@ class PeriodicLqgController:
 def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles: int,
                      duration_s: float, dt_s: float, seed: int, plant: str = "full",
                      warmup_s: float = 0.0) -> dict[str, dict[str, Any]]:
-    """Run periodic / LTI designs on :func:`saddlectl.simulate.simulate` and compare with the prediction.
+    """Run periodic / LTI designs on :func:`saddlectl.simulator.simulate` and compare with the prediction.
 
     Each design starts from its own predicted stationary distribution at sample 0
     (:meth:`SampledLqgDesign.stationary_initial_states`, drawn with ``seed``) and is simulated with
@@ -1236,7 +1202,7 @@ def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles
         ``predicted_quanta``, ``survived`` (fraction) and ``per_particle_energy_J``
         (n_particles, 3).
     """
-    from saddlectl.simulate.core import simulate
+    from saddlectl.simulator.core import simulate
 
     out: dict[str, dict[str, Any]] = {}
     for name, des in designs.items():
@@ -1255,7 +1221,7 @@ def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles
         ks = np.arange(x.shape[0])
         keep = ks >= round(warmup_s * fs)
         alive = np.asarray(ds["survived"].values, bool)
-        t_inv = _frames_inv(des.plant.theta0_rad + des.plant.omega_rad_s * ks / fs,
+        t_inv = inverse_frame_transform(des.plant.theta0_rad + des.plant.omega_rad_s * ks / fs,
                             des.plant.omega_rad_s)
         rot = np.einsum("tij,tpj->tpi", t_inv[keep], x[keep][:, alive])
         q = np.diag(energy_weights(model, des.plant.omega_rad_s))

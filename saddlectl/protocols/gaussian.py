@@ -28,10 +28,10 @@ from scipy import integrate
 
 from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.simulate.analysis import stationary_covariance
-from saddlectl.simulate.plant import force_noise_psd, gaussian_tweezer_frequencies
+from saddlectl.frames import frame_transform
+from saddlectl.simulator.analysis import stationary_covariance
+from saddlectl.simulator.plant import force_noise_psd, gaussian_tweezer_frequencies
 from saddlectl.stability.lab_frame import linearisation
-from saddlectl.symbolic.casadi_model import frame_transform
 
 #: angular quadrature points of the escape probability (periodic trapezoid rule: converges
 #: geometrically; 64 points give 1e-12 for axis ratios up to ~100)

@@ -3,7 +3,7 @@
 A protocol is piecewise linear in Omega (knots ``times_s``, ``omega_rad_s``): slew-limited
 switches, smooth ramps from the optimal-control solver (piecewise-constant dOmega/dt) and linear
 ramps are all of this form, and theta(t) is then its exact quadratic integral
-(:class:`~saddlectl.simulate.schedule.OmegaSchedule`).
+(:class:`~saddlectl.simulator.schedule.OmegaSchedule`).
 
 AOM waveform. The saddle is LG00 + a (LG0,+2 + LG0,-2). Shifting the optical frequency of the
 l = +-2 components by delta_+-2 relative to the Gaussian multiplies them by exp(-2 pi i delta t);
@@ -27,7 +27,7 @@ import numpy as np
 
 from saddlectl.errors import ConfigError
 from saddlectl.physics.field import frequency_shift_for_rotation
-from saddlectl.simulate.schedule import OmegaSchedule
+from saddlectl.simulator.schedule import OmegaSchedule
 
 #: relative tolerance of the constraint checks (knot values come from floating-point solvers)
 CHECK_RTOL = 1e-9

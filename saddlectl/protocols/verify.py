@@ -17,7 +17,7 @@ import xarray as xr
 
 from saddlectl.protocols.gaussian import LinearGaussianModel, peak_separation_m
 from saddlectl.protocols.protocol import Protocol
-from saddlectl.simulate import simulate
+from saddlectl.simulator import simulate
 
 AXES = ("x", "y", "z")
 
@@ -33,7 +33,7 @@ def verify(lgm: LinearGaussianModel, protocol: Protocol, covariance0: np.ndarray
     ----------
     predicted_cov : callable
         ``predicted_cov(times_s) -> (n, 6, 6)`` lab covariances of the linear prediction.
-    n_particles, seed, dt_s, plant : see :func:`saddlectl.simulate.simulate`
+    n_particles, seed, dt_s, plant : see :func:`saddlectl.simulator.simulate`
     extend_s : float
         Time [s] simulated beyond T (Omega held at its final value) to find where the linear
         prediction fails.
@@ -42,7 +42,7 @@ def verify(lgm: LinearGaussianModel, protocol: Protocol, covariance0: np.ndarray
     linear_fraction : float
         Radius of the linear region in units of the peak separation (for the escape fraction).
     controller, sample_rate_hz : optional
-        Feedback in the loop (see :func:`saddlectl.simulate.simulate`).
+        Feedback in the loop (see :func:`saddlectl.simulator.simulate`).
 
     Returns
     -------

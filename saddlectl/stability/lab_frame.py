@@ -64,6 +64,7 @@ import casadi as ca
 import numpy as np
 
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.frames import ROTATION_GENERATOR, block_rotation
 from saddlectl.stability.floquet import FloquetResult, floquet
 
 __all__ = [
@@ -87,7 +88,6 @@ _SERIES_RTOL = 1e-10  # relative agreement required between the series and CasAD
 STEP_NORM = 0.1  # default h ||A|| of the Magnus steps of a map point
 SUBSTEPS = 8  # Magnus steps per periodic-Schur factor
 MIN_STEPS = 16  # at least this many steps per period
-_J3 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
 
 # ------------------------------------------------------------------------------------------ drive
@@ -396,19 +396,6 @@ def linearisation(model) -> LabLinearisation:
 
 
 # --------------------------------------------------------------------------- the periodic system
-def _block_rotations(theta: np.ndarray) -> np.ndarray:
-    """diag(R(theta), R(theta)) for an array of angles, shape (m, 6, 6)."""
-    c, s = np.cos(theta), np.sin(theta)
-    out = np.zeros((theta.size, 6, 6))
-    for k in (0, 3):
-        out[:, k, k] = c
-        out[:, k, k + 1] = -s
-        out[:, k + 1, k] = s
-        out[:, k + 1, k + 1] = c
-        out[:, k + 2, k + 2] = 1.0
-    return out
-
-
 def _to_mean_frame(lab: np.ndarray, t: np.ndarray, omega) -> np.ndarray:
     """``T^-1 A T - T^-1 dT/dt`` with ``T = T(omega t)`` (:func:`frame_transform`).
 
@@ -418,9 +405,9 @@ def _to_mean_frame(lab: np.ndarray, t: np.ndarray, omega) -> np.ndarray:
     ``t`` (m,), ``omega`` a scalar or an array (m,) [rad/s].
     """
     w = np.broadcast_to(np.asarray(omega, float), t.shape)
-    rot = _block_rotations(w * t)
+    rot = block_rotation(w * t)
     turned = rot.transpose(0, 2, 1) @ lab @ rot
-    wj = w[:, None, None] * _J3
+    wj = w[:, None, None] * ROTATION_GENERATOR
     out = turned.copy()
     # C^-1 X C with C = [[I, 0], [W, I]], W = omega J: blocks [[a, b], [c, d]] ->
     # [[a + b W, b], [c + d W - W a - W b W, d - W b]]

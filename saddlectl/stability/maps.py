@@ -15,7 +15,7 @@ A point that fails (invalid setup, no common period, solver failure) gets a stat
 values instead of stopping the map.
 
 The optional Monte Carlo check runs the nonlinear stochastic simulator
-(:func:`saddlectl.simulate.core.simulate`) at a coarse sub-grid and records the fraction of
+(:func:`saddlectl.simulator.core.simulate`) at a coarse sub-grid and records the fraction of
 particles that stay within the escape radius over a given time and of those that end near the
 equilibrium (linear stability is about the latter). Rotation modulation is passed to
 the simulator as an Omega(t) schedule; ellipticity and power modulation are not (yet) options of
@@ -279,8 +279,8 @@ def monte_carlo_point(item: dict) -> dict:
         also stay bounded off-centre by nonlinear forces, e.g. on a ring or in a bright lobe);
         both NaN unless ``status == "ok"``.
     """
-    from saddlectl.simulate.core import simulate
-    from saddlectl.simulate.schedule import OmegaSchedule
+    from saddlectl.simulator.core import simulate
+    from saddlectl.simulator.schedule import OmegaSchedule
     from saddlectl.stability.lab_frame import Drive
 
     try:

@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 from scipy import constants as sc
 
+from saddlectl.frames import frame_transform, rotation_casadi
 from saddlectl.physics.field import BeamSpec, superposition_factored
 
 
@@ -41,12 +42,6 @@ class ForceParameters:
     mass_kg: float
     damping_rate_per_s: float
     scattering: bool = True
-
-
-def rotation_z(theta) -> ca.SX:
-    """R_z(theta): maps rotating-frame components to lab components (r = R r')."""
-    c, s = ca.cos(theta), ca.sin(theta)
-    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
 
 
 def _cross_z(omega, v) -> ca.SX:
@@ -124,7 +119,7 @@ class SymbolicModel:
         sp = ca.SX.sym("sp", 6)
         fp = ca.SX.sym("fp", 3)
         omega = ca.SX.sym("Omega")
-        rot = rotation_z(theta)
+        rot = rotation_casadi(theta)
         pos_p, vel_p = sp[:3], sp[3:]
         lab_state = ca.vertcat(rot @ pos_p, rot @ (vel_p + _cross_z(omega, pos_p)))
         acc_lab = self.lab_dynamics(lab_state, theta, rot @ fp)[3:]
@@ -160,14 +155,6 @@ class SymbolicModel:
 def lab_measurement_matrix() -> np.ndarray:
     """C (3 x 6): lab-frame position from the lab state [x, y, z, vx, vy, vz]."""
     return np.hstack([np.eye(3), np.zeros((3, 3))])
-
-
-def frame_transform(theta_rad: float, omega_rad_s: float) -> np.ndarray:
-    """T(theta) (6 x 6) with x_lab = T x_rot: [[R, 0], [dR/dt, R]] for dtheta/dt = Omega."""
-    c, s = np.cos(theta_rad), np.sin(theta_rad)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    drot = omega_rad_s * np.array([[-s, -c, 0.0], [c, -s, 0.0], [0.0, 0.0, 0.0]])
-    return np.block([[rot, np.zeros((3, 3))], [drot, rot]])
 
 
 def rotating_measurement_matrix(theta_rad: float, omega_rad_s: float = 0.0) -> np.ndarray:

@@ -23,13 +23,13 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
+from saddlectl.control.mpc import MpcController, MpcSettings, predict_closed_loop
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
     LinearGaussianModel,
     expansion_metrics,
     predicted_metrics,
 )
-from saddlectl.protocols.mpc import MpcController, MpcSettings, predict_closed_loop
 from saddlectl.protocols.optimal import (
     ProblemSetup,
     optimal_ramp,

@@ -16,8 +16,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy import constants as sc
 
 from saddlectl.control.lqg import RotatingLqgController, design_lti_lqg
-from saddlectl.simulate.analysis import natural_frequencies
-from saddlectl.simulate.core import simulate, to_rotating_frame
+from saddlectl.simulator.analysis import natural_frequencies
+from saddlectl.simulator.core import simulate, to_rotating_frame
 from saddlectl.studies.registry import StudyKind, register
 
 AXES = ("xp", "yp", "z")

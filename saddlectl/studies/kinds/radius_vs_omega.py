@@ -8,7 +8,7 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
-from saddlectl.simulate.core import radial_distance, simulate
+from saddlectl.simulator.core import radial_distance, simulate
 from saddlectl.studies.registry import StudyKind, register
 
 

@@ -9,7 +9,7 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
 from saddlectl.physics.field import NUMPY, intensity
-from saddlectl.simulate.core import simulate
+from saddlectl.simulator.core import simulate
 from saddlectl.studies.registry import StudyKind, register
 
 

@@ -1,7 +1,7 @@
 """Random numbers of the simulator's steppers: xoroshiro128++ streams and ziggurat normals.
 
 Compiled once per machine (numba's on-disk cache) and imported by every generated stepper module
-(:mod:`saddlectl.simulate.kernels`), which records a fingerprint of this file's text.
+(:mod:`saddlectl.simulator.kernels`), which records a fingerprint of this file's text.
 """
 
 from __future__ import annotations

@@ -9,14 +9,15 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from saddlectl.errors import ConfigError
-from saddlectl.simulate import kernels
-from saddlectl.simulate.plant import (
+from saddlectl.frames import lab_to_rotating
+from saddlectl.simulator import kernels
+from saddlectl.simulator.plant import (
     force_noise_psd,
     imprecision_psd,
     plant_function,
     thermal_initial_states,
 )
-from saddlectl.simulate.schedule import OmegaSchedule
+from saddlectl.simulator.schedule import OmegaSchedule
 
 MAX_SAVED_BYTES = 4e9
 DEFAULT_CHUNK_STEPS = 4096
@@ -48,14 +49,14 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
         Store every n-th step (the initial state is always stored).
     initial : ndarray (n_particles, 6), optional
         Lab-frame initial states [m, m/s]; default: thermal state of the Gaussian tweezer of the same
-        power at z_eq (:func:`~saddlectl.simulate.plant.thermal_initial_states`).
+        power at z_eq (:func:`~saddlectl.simulator.plant.thermal_initial_states`).
     controller : Controller, optional
         Called at ``sample_rate_hz`` with measured lab positions; returns lab forces [N].
     escape_radius_m : float, optional
         A particle farther than this from the equilibrium is flagged and no longer integrated
         (default 3 waists).
     integrator : {"sra3", "sra1"}
-        Stochastic Runge–Kutta scheme for additive noise (see :mod:`saddlectl.simulate.kernels`).
+        Stochastic Runge–Kutta scheme for additive noise (see :mod:`saddlectl.simulator.kernels`).
     recoil : bool, optional
         Add photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
     sample_rate_hz : float, optional
@@ -180,18 +181,12 @@ def to_rotating_frame(ds: xr.Dataset) -> xr.Dataset:
 
     v' = R^T v - Omega z_hat x r', with theta and Omega taken from the dataset's coordinates.
     """
-    theta = ds["theta"].values[:, None]
-    omega = ds["omega"].values[:, None]
-    c, s = np.cos(theta), np.sin(theta)
-    x, y, z = (ds["position"].isel(axis=i).values for i in range(3))
-    vx, vy, vz = (ds["velocity"].isel(axis=i).values for i in range(3))
-    xp, yp = c * x + s * y, -s * x + c * y
-    vxp = c * vx + s * vy + omega * yp
-    vyp = -s * vx + c * vy - omega * xp
+    r_rot, v_rot = lab_to_rotating(ds["position"].values, ds["velocity"].values,
+                                   ds["theta"].values[:, None], ds["omega"].values[:, None])
     out = ds.copy()
-    out["position"] = (ds["position"].dims, np.stack([xp, yp, z], axis=-1),
+    out["position"] = (ds["position"].dims, r_rot,
                        {"units": "m", "long_name": "rotating-frame position"})
-    out["velocity"] = (ds["velocity"].dims, np.stack([vxp, vyp, vz], axis=-1),
+    out["velocity"] = (ds["velocity"].dims, v_rot,
                        {"units": "m/s", "long_name": "rotating-frame velocity"})
     out["axis"] = ("axis", ["xp", "yp", "z"], {"units": "1"})
     out.attrs["frame"] = "rotating"

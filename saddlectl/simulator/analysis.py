@@ -76,7 +76,7 @@ def welch_psd(ds, axis: str, nperseg: int, frame_view=None) -> tuple[np.ndarray,
     """Ensemble-averaged one-sided Welch PSD [m^2/Hz] of one axis of a simulated dataset.
 
     Escaped particles (NaN) are left out. ``frame_view`` may transform the dataset first (e.g.
-    :func:`saddlectl.simulate.core.to_rotating_frame`).
+    :func:`saddlectl.simulator.core.to_rotating_frame`).
     """
     from scipy import signal
 

@@ -1,0 +1,12 @@
+"""Nonlinear stochastic plant simulator (the plant every design is checked on).
+
+The documented entry point is the plain function :func:`saddlectl.simulate`, which is
+:func:`saddlectl.simulator.core.simulate`.
+"""
+
+from saddlectl.simulator.core import radial_distance, simulate, to_rotating_frame
+from saddlectl.simulator.feedback import ColdDamping, Controller
+from saddlectl.simulator.schedule import OmegaSchedule
+
+__all__ = ["ColdDamping", "Controller", "OmegaSchedule", "radial_distance", "simulate",
+           "to_rotating_frame"]
