@@ -5,7 +5,8 @@ Conventions
 The saddle turns about the lab z axis by the angle ``theta(t)``, ``d theta/dt = Omega(t)``.
 Rotating-frame components (primed) map to lab components by ``r = R(theta) r'`` with
 
-    R(theta) = [[cos, -sin, 0], [sin, cos, 0], [0, 0, 1]] = exp(theta J),   J = [[0, -1, 0], [1, 0, 0], [0, 0, 0]].
+    R(theta) = [[cos, -sin, 0], [sin, cos, 0], [0, 0, 1]] = exp(theta J),
+    J = [[0, -1, 0], [1, 0, 0], [0, 0, 0]].
 
 The rotating-frame state ``x' = [r', v']`` uses the velocity seen in the rotating frame, so the lab
 state is ``x = T(theta) x'`` with ``T = [[R, 0], [Omega R J, R]]`` (``v = R v' + Omega J r``; ``J r``

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 from scipy.integrate import trapezoid
 
+from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.simulator.analysis import (
     lab_psd_from_rotating,
     natural_frequencies,
@@ -9,7 +10,6 @@ from saddlectl.simulator.analysis import (
     welch_psd,
 )
 from saddlectl.simulator.core import simulate
-from saddlectl.simulator.plant import force_noise_psd
 from saddlectl.studies.kinds.psd import peaks
 
 

@@ -67,7 +67,7 @@ def test_gains_match_python_control(design):
 
 
 def test_lti_design_averages_the_lab_noise_over_a_turn(feedback, design):
-    from saddlectl.simulator.plant import imprecision_psd
+    from saddlectl.physics.setup_noise import imprecision_psd
 
     s_lab = imprecision_psd(feedback)
     # recoil backaction differs along x and y (polarisation along x), so does the imprecision

@@ -19,8 +19,9 @@ from saddlectl.control import sampled
 from saddlectl.control.lqg import energy_weights
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
+from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.simulator.core import simulate
-from saddlectl.simulator.plant import force_noise_psd, gaussian_tweezer_frequencies
+from saddlectl.simulator.plant import gaussian_tweezer_frequencies
 from tests.conftest import MODELS
 
 FS = 10e6

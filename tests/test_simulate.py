@@ -4,10 +4,10 @@ from scipy import constants as sc
 
 from saddlectl import load_model
 from saddlectl.errors import ConfigError
+from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.simulator.analysis import stationary_covariance
 from saddlectl.simulator.core import simulate, to_rotating_frame
 from saddlectl.simulator.feedback import ColdDamping
-from saddlectl.simulator.plant import force_noise_psd
 from tests.conftest import MODELS
 
 

@@ -1,7 +1,7 @@
 """Lab-frame detection and actuation seen from the rotating frame, and the LTI LQG design.
 
 Detectors measure lab-frame positions, y = C x_lab + m with white imprecision noise of two-sided
-PSD M = diag(S_imp) (from the detection efficiencies, :func:`saddlectl.simulator.plant.imprecision_psd`);
+PSD M = diag(S_imp) (from the detection efficiencies, :func:`saddlectl.physics.setup_noise.imprecision_psd`);
 electrodes apply lab-frame forces. With x_lab = T(theta) x' (T = [[R, 0], [dR/dt, R]]) the
 rotating-frame model is
 
@@ -22,8 +22,8 @@ from scipy import linalg
 
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform, rotation
+from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from saddlectl.simulator.analysis import stationary_covariance
-from saddlectl.simulator.plant import force_noise_psd, imprecision_psd
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
 

@@ -56,7 +56,7 @@ import numpy as np
 
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.linalg.expm import expm_batch
-from saddlectl.simulator.plant import imprecision_psd
+from saddlectl.physics.setup_noise import imprecision_psd
 
 __all__ = [
     "MpcController",

@@ -101,7 +101,7 @@ from saddlectl.frames import (
     inverse_frame_transform,
     rotation,
 )
-from saddlectl.simulator.plant import force_noise_psd, imprecision_psd
+from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
 __all__ = [

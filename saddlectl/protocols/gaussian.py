@@ -29,8 +29,9 @@ from scipy import integrate
 from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
+from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.simulator.analysis import stationary_covariance
-from saddlectl.simulator.plant import force_noise_psd, gaussian_tweezer_frequencies
+from saddlectl.simulator.plant import gaussian_tweezer_frequencies
 from saddlectl.stability.lab_frame import linearisation
 
 #: angular quadrature points of the escape probability (periodic trapezoid rule: converges

@@ -10,13 +10,9 @@ from tqdm.auto import tqdm
 
 from saddlectl.errors import ConfigError
 from saddlectl.frames import lab_to_rotating
+from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from saddlectl.simulator import kernels
-from saddlectl.simulator.plant import (
-    force_noise_psd,
-    imprecision_psd,
-    plant_function,
-    thermal_initial_states,
-)
+from saddlectl.simulator.plant import plant_function, thermal_initial_states
 from saddlectl.simulator.schedule import OmegaSchedule
 
 MAX_SAVED_BYTES = 4e9

@@ -9,9 +9,9 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.signal import find_peaks
 
+from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.simulator.analysis import lab_psd_from_rotating, natural_frequencies, welch_psd
 from saddlectl.simulator.core import simulate
-from saddlectl.simulator.plant import force_noise_psd
 from saddlectl.studies.registry import StudyKind, register
 
 
