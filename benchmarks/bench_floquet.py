@@ -3,7 +3,7 @@
 Run: python benchmarks/bench_floquet.py [--n 100] [--subset 12] [--repeat 3]
 
 The map is Omega/Omega_c in [0.5, 3] against beam.ellipticity in [0, 0.3] for the paper's Table I
-(10 mbar), computed as the study kind does it (:func:`saddlectl.stability.maps.evaluate_column`,
+(10 mbar), computed as the study kind does it (:func:`saddlectl.studies.map_tasks.evaluate_column`,
 one column per ellipticity, in this process): Fourier series of the CasADi lab-frame Jacobian,
 Magnus-6 steps, periodic Schur decomposition.
 
@@ -32,7 +32,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import linear_sum_assignment
 
 from saddlectl import load_model
-from saddlectl.stability import maps
+from saddlectl.studies import map_tasks as maps
 from saddlectl.stability.lab_frame import lab_frame_system, linearisation
 
 ROOT = Path(__file__).resolve().parents[1]

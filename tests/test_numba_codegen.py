@@ -13,6 +13,7 @@ import pytest
 
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.symbolic import numba_codegen as ncg
+from saddlectl.symbolic import kernel_cache
 from saddlectl.symbolic.numba_codegen import numba_kernel, numba_source, vectorized
 
 RTOL = 1e-13
@@ -446,7 +447,7 @@ def test_source_compiles_with_plain_njit():
     x = ca.SX.sym("x", 2)
     func = ca.Function("helpers", [x], [ca.vertcat(ca.sign(x[0]), ca.fmin(x[0], x[1]))])
     src = numba_source(func, "rhs")
-    assert ncg.HELPERS_FINGERPRINT in src and "_sx_sign = _jit_helper('_sx_sign')" in src
+    assert ncg.HELPERS_FINGERPRINT in src and "_sx_sign = jit_helper('_sx_sign')" in src
     namespace: dict = {}
     exec(src, namespace)
     rhs = numba.njit(error_model="numpy")(namespace["rhs"])
@@ -572,7 +573,7 @@ def test_concurrent_writes_of_the_same_file(tmp_path):
     def write():
         try:
             for _ in range(20):
-                ncg._write_atomic(path, text)
+                kernel_cache.write_atomic(path, text)
         except Exception as err:  # pragma: no cover - reported below
             errors.append(err)
 

@@ -121,7 +121,7 @@ def _pool_context():
     methods = multiprocessing.get_all_start_methods()
     if "forkserver" in methods:
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["saddlectl.stability.maps"])
+        ctx.set_forkserver_preload(["saddlectl.studies.map_tasks"])
         return ctx
     return multiprocessing.get_context("spawn")
 

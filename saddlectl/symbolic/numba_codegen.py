@@ -26,27 +26,21 @@ so the kernels reproduce ``func(...)`` to rounding.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
-import importlib.util
 import inspect
 import keyword
 import math
-import os
 import re
-import sys
-import tempfile
 import threading
-import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import casadi
 import numpy as np
 
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.symbolic.kernel_cache import kernel_cache_dir, load_generated_module
 
 __all__ = [
     "CODEGEN_VERSION",
@@ -60,7 +54,7 @@ __all__ = [
 ]
 
 #: Version of the code generator; part of the cache key of every generated kernel file.
-CODEGEN_VERSION = "saddlectl-numba-codegen-1"
+CODEGEN_VERSION = "saddlectl-numba-codegen-2"
 
 #: Options of :func:`numba.njit` for the generated per-evaluation kernels. ``inline`` is not
 #: among them: it defaults to numba's "never" (see the ``inline`` argument of
@@ -145,7 +139,7 @@ _BINARY: dict[int, str] = {
 }
 
 # Helper functions for the operations that need a branch or several statements. The generated
-# source imports their njit versions (``_jit_helper``): compiled once per machine (numba's
+# source imports their njit versions (``jit_helper``): compiled once per machine (numba's
 # on-disk cache) and shared by every kernel, they keep the kernel body a single basic block
 # (a conditional expression in it would split it, which numba compiles markedly more slowly),
 # and LLVM inlines them. The generated source stays runnable as plain Python, numba
@@ -247,7 +241,7 @@ _HELPER_JIT: dict[str, Any] = {}
 HELPERS_FINGERPRINT = hashlib.sha256("".join(_HELPERS.values()).encode()).hexdigest()[:16]
 
 
-def _jit_helper(name: str) -> Any:
+def jit_helper(name: str) -> Any:
     """The shared njit version of helper ``name`` (imported by the generated kernel modules)."""
     with _LOCK:
         jitted = _HELPER_JIT.get(name)
@@ -260,7 +254,7 @@ def _jit_helper(name: str) -> Any:
 
 
 _RESERVED_NAME = re.compile(
-    r"^(in_\d+|out_\d+|w\d+|math|np|_numba|_n|_row|_sx_\w*|_jit_helper"
+    r"^(in_\d+|out_\d+|w\d+|math|np|_numba|_n|_row|_sx_\w*|jit_helper"
     r"|KERNEL|BATCH|SERIAL|FUNCTION)$"
 )
 
@@ -463,8 +457,8 @@ def numba_source(func: casadi.Function, name: str | None = None) -> str:
         )
     lines += ["import math", "", "import numpy as np", ""]
     if helpers:
-        lines += ["from saddlectl.symbolic.numba_codegen import _jit_helper", ""]
-        lines += [f"{h} = _jit_helper({h!r})" for h in sorted(helpers)]
+        lines += ["from saddlectl.symbolic.numba_codegen import jit_helper", ""]
+        lines += [f"{h} = jit_helper({h!r})" for h in sorted(helpers)]
     lines += ["", "", f"def {name}({', '.join(params)}):"]
     lines += [f"    {stmt}" for stmt in body]
     return "\n".join(lines) + "\n"
@@ -494,7 +488,7 @@ class StagedSource:
         Number of values each stage but the last passes on (the length of its hoisted array).
     helpers : tuple of str
         Helper functions the statements call (``_sx_sign``, ...), to bind with
-        :func:`_jit_helper`.
+        :func:`jit_helper`.
     n_instructions : tuple of int
         Arithmetic instructions (not counting input, output and constant loads) in each stage.
     """
@@ -688,22 +682,6 @@ def staged_source(
 # ---------------------------------------------------------------------------------------------
 
 
-def kernel_cache_dir() -> Path:
-    """Directory of the generated kernel modules and of numba's on-disk cache of them.
-
-    Returns
-    -------
-    pathlib.Path
-        ``$SADDLECTL_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/saddlectl/kernels`` (that is
-        ``~/.cache/saddlectl/kernels`` by default). Read at every call, not at import.
-    """
-    env = os.environ.get("SADDLECTL_CACHE_DIR")
-    if env:
-        return Path(env).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or "~/.cache"
-    return Path(base).expanduser() / "saddlectl" / "kernels"
-
-
 _MODULES: dict[str, Any] = {}
 
 
@@ -758,50 +736,6 @@ def _cache_key(func: casadi.Function, name: str | None, inline: bool) -> str:
     return digest.hexdigest()[:40]
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` unless already there, via a temp file and ``os.replace``."""
-    with contextlib.suppress(OSError):
-        if path.read_text(encoding="utf-8") == text:
-            return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0o600; let other users share the cache
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def _exec_module(modname: str, path: Path) -> Any:
-    spec = importlib.util.spec_from_file_location(modname, path)
-    if spec is None or spec.loader is None:  # pragma: no cover - only for a broken path
-        raise SolverError(f"cannot import the generated kernel module {path}")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[modname] = module
-    try:
-        spec.loader.exec_module(module)
-    except BaseException:
-        sys.modules.pop(modname, None)
-        raise
-    return module
-
-
-def _exec_in_memory(modname: str, text: str) -> Any:
-    """Fallback when the cache directory is not writable: no on-disk caching."""
-    import types
-
-    module = types.ModuleType(modname)
-    module.__file__ = f"<{modname}>"
-    code = compile(text.replace("cache=True", "cache=False"), module.__file__, "exec")
-    sys.modules[modname] = module
-    exec(code, module.__dict__)
-    return module
-
-
 def _kernel_module(func: casadi.Function, name: str | None, inline: bool = False) -> Any:
     """The imported generated module of ``func`` (in-process cache, then disk, then codegen)."""
     if name is not None:
@@ -817,20 +751,7 @@ def _kernel_module(func: casadi.Function, name: str | None, inline: bool = False
         kname = _default_name(sx) if name is None else name
         source = numba_source(sx, kname)
         text = source + _module_footer(kname, sx.n_in(), sx.n_out(), inline)
-        modname = f"_saddlectl_kernel_{key}"
-        path = kernel_cache_dir() / f"{modname}.py"
-        try:
-            _write_atomic(path, text)
-        except OSError as err:
-            warnings.warn(
-                f"cannot write the kernel cache file {path} ({err}); compiling {kname!r} "
-                f"without on-disk caching",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-            module = _exec_in_memory(modname, text)
-        else:
-            module = _exec_module(modname, path)
+        module = load_generated_module(f"_saddlectl_kernel_{key}", text, what=f"kernel {kname!r}")
         module.FUNCTION = sx
         _MODULES[key] = module
         return module

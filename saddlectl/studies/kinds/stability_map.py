@@ -33,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.config.units import to_si, unit_registry
 from saddlectl.errors import ConfigError
-from saddlectl.stability import maps
+from saddlectl.studies import map_tasks as maps
 from saddlectl.studies.executors import SerialExecutor, TaskFailure, run_tasks
 from saddlectl.studies.registry import StudyKind, register
 
