@@ -32,8 +32,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import linear_sum_assignment
 
 from saddlectl import load_model
-from saddlectl.studies import map_tasks as maps
 from saddlectl.stability.lab_frame import lab_frame_system, linearisation
+from saddlectl.studies import map_tasks as maps
 
 ROOT = Path(__file__).resolve().parents[1]
 

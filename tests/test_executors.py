@@ -8,8 +8,8 @@ import pytest
 from saddlectl.cli import main
 from saddlectl.errors import ConfigError
 from saddlectl.io.datasets import read_dataset
-from saddlectl.studies import map_tasks as maps
 from saddlectl.studies import executors
+from saddlectl.studies import map_tasks as maps
 from saddlectl.studies.executors import (
     Checkpoint,
     DaskExecutor,

@@ -8,8 +8,8 @@ from numpy.testing import assert_allclose
 
 from saddlectl.config.loading import validate
 from saddlectl.errors import ConfigError
-from saddlectl.studies import map_tasks as maps
 from saddlectl.stability.lab_frame import lab_floquet
+from saddlectl.studies import map_tasks as maps
 from saddlectl.studies.kinds import stability_map
 from saddlectl.studies.registry import StudyContext, get_kind
 

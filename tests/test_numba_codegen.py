@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.symbolic import numba_codegen as ncg
 from saddlectl.symbolic import kernel_cache
+from saddlectl.symbolic import numba_codegen as ncg
 from saddlectl.symbolic.numba_codegen import numba_kernel, numba_source, vectorized
 
 RTOL = 1e-13
