@@ -9,7 +9,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
+import threading
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 from saddlectl.errors import ConfigError, SolverError
 
@@ -52,18 +58,39 @@ def build_parser() -> argparse.ArgumentParser:
                      help="local process-pool size for batched tasks (1: in-process)")
     _add_set(run)
 
-    export = sub.add_parser("export-gains", help="write the controller of an lqg results folder")
+    export = sub.add_parser(
+        "export-gains", help="check the controller of an lqg results folder and write it",
+        description="Check the stored controller (K against the stored Riccati solution, the closed loop "
+                    "and, with --fixed-point, the quantised closed loop) and write it. Nothing is written "
+                    "if a check fails: exit 2 for bad input (bad --format/--fixed-point, no or an altered "
+                    "design, no model to check it with), exit 1 for an unstable closed loop.")
     export.add_argument("results", help="results folder of an lqg study (holds results.nc)")
     export.add_argument("--format", required=True, choices=("json", "npz", "mat", "c-header"),
                         help="output format")
     export.add_argument("--fixed-point", metavar="Qm.n", default=None,
-                        help="also quantise the gains to signed fixed point, e.g. Q3.28")
+                        help="also quantise the gains to signed fixed point Qm.n (m integer, n fractional "
+                             "bits), e.g. Q3.28; Qn means Q0.n")
+    export.add_argument("--force", action="store_true",
+                        help="write even if a check fails (one warning line on stderr)")
     return parser
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM ends a run like Ctrl-C: workers stop, results stay on disk
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"saddlectl: warning: {message}", file=file or sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    warnings.showwarning = _one_line_warning
     parser = build_parser()
     args = parser.parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    else:  # pragma: no cover - signal handlers can only be set in the main thread
+        previous = None
     try:
         return _dispatch(parser, args)
     except ConfigError as exc:
@@ -75,6 +102,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("saddlectl: interrupted; results written so far stay on disk", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -110,16 +140,122 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
-def _export_gains(args: argparse.Namespace) -> int:
-    from saddlectl.io.gains import export_gains
+@dataclass(frozen=True, eq=False)
+class GainExport:
+    """Result of :func:`export_checked_gains`.
 
-    paths = export_gains(args.results, args.format, fixed_point=args.fixed_point)
-    for path in paths:
+    Attributes
+    ----------
+    paths : tuple of Path
+        Files written (the gains file, then the fixed-point report if any).
+    check : saddlectl.control.design_check.DesignCheck
+        What was checked before writing.
+    fixed_point : saddlectl.io.fixed_point.FixedPointGains or None
+        The quantised controller, with the closed-loop checks in its report.
+    warnings : tuple of str
+        One-line warnings (a forced export, damping removed by quantisation).
+    """
+
+    paths: tuple
+    check: Any
+    fixed_point: Any
+    warnings: tuple
+
+
+def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str | None = None,
+                         force: bool = False) -> GainExport:
+    """Check the design stored in ``results_dir/results.nc`` and write it as gains (``export-gains``).
+
+    Checked, for every format: the stored ``K`` (and continuous ``L``) against the gains recomputed
+    from the stored Riccati solutions (tolerance from the conditioning), the closed loop of the design
+    and, with ``fixed_point``, the closed loop with the quantised controller
+    (:func:`saddlectl.control.design_check.check_design`). If any check fails nothing is written,
+    unless ``force``; a quantised loop whose slowest decay rate [1/s] falls below half the exact one
+    is written with a warning.
+
+    Parameters
+    ----------
+    results_dir : str or Path
+        Results folder of an ``lqg`` study (``DIR/<study name>/``).
+    fmt : {"json", "npz", "mat", "c-header"}
+        See :func:`saddlectl.io.gain_export.export_gains`.
+    fixed_point : str, optional
+        ``"Qm.n"`` (``"Qn"`` is ``Q0.n``): also quantise the controller.
+    force : bool
+        Write even if a check fails (the failure becomes a warning and is recorded in the file).
+
+    Returns
+    -------
+    GainExport
+
+    Raises
+    ------
+    ConfigError
+        Bad format or Q format, no ``results.nc``, no design, an inconsistent or altered design
+        (a gain off its Riccati solution), or a design without a model (CLI exit code 2).
+    SolverError
+        The exact or the quantised closed loop is unstable (CLI exit code 1).
+    """
+    from saddlectl.control.design import as_gain_design
+    from saddlectl.control.design_check import check_design
+    from saddlectl.io.datasets import read_dataset
+    from saddlectl.io.design_dataset import design_from_dataset
+    from saddlectl.io.fixed_point import parse_q_format, quantise_design
+    from saddlectl.io.gain_export import check_format, export_gains
+
+    check_format(fmt)
+    q = None if fixed_point is None else parse_q_format(fixed_point)
+    results_dir = Path(results_dir)
+    nc = results_dir / "results.nc"
+    if not nc.is_file():
+        raise ConfigError(f"{results_dir}: no results.nc here; expected the results folder of an lqg "
+                          "study (DIR/<study name>/)")
+    try:
+        ds = read_dataset(nc)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{nc}: cannot read the results dataset ({exc.__class__.__name__})") from None
+    fields = design_from_dataset(ds, where=str(nc))
+    try:
+        design = as_gain_design(fields)
+    except ConfigError as exc:
+        raise ConfigError(f"{nc}: stored design is inconsistent: {exc}") from None
+    fxp = label = None
+    if q is not None:
+        fxp = quantise_design(design, q)
+        zeroed = fxp.report["n_entries_zeroed"]
+        label = (f"--fixed-point {fixed_point!r} (read as {q}: {q.int_bits} integer and {q.frac_bits} "
+                 f"fractional bits" + (f", {zeroed} nonzero entries rounded to zero)" if zeroed else ")"))
+    check = check_design(design, quantised=None if fxp is None else fxp.values,
+                         **({} if label is None else {"quantised_label": label}))
+    if fxp is not None:
+        fxp = fxp.with_closed_loop(check.exact, check.quantised)
+    notes = list(check.warnings)
+    if not check.ok:
+        if not force:
+            error = ConfigError if check.bad_input else SolverError
+            raise error(f"{nc}: {check.message()}; nothing written (--force writes it anyway)")
+        notes.insert(0, f"{nc}: {check.message()}; written anyway (--force)")
+    source = {"results": str(nc), "study": results_dir.name, "study_kind": str(ds.attrs.get("kind", "")),
+              "saddlectl_version": str(ds.attrs.get("saddlectl_version", "")),
+              "git_revision": str(ds.attrs.get("git_revision", "")),
+              "created_utc": str(ds.attrs.get("created_utc", ""))}
+    verification = {**check.summary(), "forced": not check.ok}
+    paths = export_gains(design, results_dir, fmt, fixed_point=fxp, source=source,
+                         verification=verification)
+    return GainExport(tuple(paths), check, fxp, tuple(notes))
+
+
+def _export_gains(args: argparse.Namespace) -> int:
+    result = export_checked_gains(args.results, args.format, fixed_point=args.fixed_point,
+                                  force=args.force)
+    for path in result.paths:
         print(f"wrote {path}")
-    if args.fixed_point:
-        report = json.loads(paths[1].read_text())
+    if result.fixed_point is not None:
+        report = result.fixed_point.report
         print(f"  {args.fixed_point}: max relative quantisation error {report['max_rel_error']:.3g}, "
               f"closed loop with the quantised gains stable: {report['stable']}")
+    if result.warnings:  # one line, whatever the number of warnings
+        print("saddlectl: warning: " + "; ".join(result.warnings), file=sys.stderr)
     return 0
 
 

@@ -18,3 +18,7 @@ class ConfigError(SaddlectlError, ValueError):
 
 class SolverError(SaddlectlError, RuntimeError):
     """A numerical method failed to converge or met an ill-posed problem."""
+
+
+class ConfigWarning(UserWarning):
+    """A setup that runs but is near or beyond the validity of the models (names the key)."""

@@ -180,6 +180,27 @@ class TrapModel:
             lo, hi = (lo, mid) if self.max_real_eigenvalue(mid) < 0 else (mid, hi)
         return 0.5 * (lo + hi)
 
+    def require_saddle(self) -> None:
+        """Check that the focus is a saddle that rotation can stabilise (x' anti-trapping, y', z trapping).
+
+        Raises
+        ------
+        ConfigError
+            One line naming ``beam.modes`` (or ``particle.radius``) when the beam has no saddle:
+            only LG00 (a plain trap), only l = +-2 (no curvature on the axis), or a particle so
+            large that the curvatures change sign.
+        """
+        wx2, wy2, wz2 = self.focal_stiffness()
+        if wx2 > 0 and wy2 > 0 and wz2 > 0:
+            return
+        what = ("particle.radius" if self.setup.particle.radius > self.beam.waist_m
+                else "beam.modes")
+        raise ConfigError(
+            f"{what}: this setup has no saddle at the focus (omega_x^2, omega_y^2, omega_z^2 = "
+            f"{wx2:.3g}, {wy2:.3g}, {wz2:.3g} rad^2/s^2; a saddle needs all three > 0, x' "
+            "anti-trapping), so Omega_c is undefined; expected LG00 plus l = +-2 components, e.g. "
+            "amplitudes 1, 0.75, 0.75, and a particle much smaller than the waist")
+
     def omega_c_closed_form(self) -> float:
         """Omega_c [rad/s] from the sympy-derived closed form with the focal stiffnesses and gamma."""
         wx2, wy2, _ = self.focal_stiffness()

@@ -45,7 +45,7 @@ def test_info_set_overrides(capsys):
      "particle.colour: unknown key"),
     (["info", MODELS / "missing.yaml"], "missing.yaml: cannot read file"),
     (["validate", STUDIES / "quickstart.yaml", "--set", "params.n_omega=-4"],
-     "params.n_omega: got -4 (SI), expected a value >= 2"),
+     "params.n_omega: got -4, expected a value >= 2"),
     (["validate", STUDIES / "quickstart.yaml", "--set", "kind=nonsense"],
      "kind: unknown study kind 'nonsense'"),
     (["validate", STUDIES / "quickstart.yaml", "--set", "params.bogus=1"],

@@ -52,7 +52,7 @@ def test_temperature_offset_units():
     ({"particle.density": "2200 kg/m^3"}, r"particle: give exactly one of mass or density"),
     ({"detection.efficiency": {"x": 1.5, "y": 0.1, "z": 0.1}},
      r"detection\.efficiency\.x: got 1\.5 \(SI\), expected a value <= 1"),
-    ({"beam.modes.1.p": -1}, r"beam\.modes\.1\.p: got -1 \(SI\), expected a value >= 0"),
+    ({"beam.modes.1.p": -1}, r"beam\.modes\.1\.p: got -1, expected a value >= 0"),
 ])
 def test_bad_values_name_key_value_and_expectation(override, match):
     with pytest.raises(ConfigError, match=match) as info:

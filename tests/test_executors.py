@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from saddlectl.cli import main
+from saddlectl.config.loading import validate
 from saddlectl.errors import ConfigError
 from saddlectl.io.datasets import read_dataset
 from saddlectl.studies import executors
@@ -20,6 +21,7 @@ from saddlectl.studies.executors import (
     make_executor,
     run_tasks,
 )
+from saddlectl.studies.runner import Study
 from tests.conftest import STUDIES
 
 STUDY = STUDIES / "map_ellipticity.yaml"
@@ -171,8 +173,9 @@ def test_executor_choice_and_errors(monkeypatch, capsys, tmp_path):
     pool = make_executor(ExecutorSpec(kind="local", workers=3))
     assert isinstance(pool, LocalPoolExecutor) and pool.workers == 3
     assert isinstance(make_executor(None, workers=2), LocalPoolExecutor)
-    with pytest.raises(ConfigError, match=r"executor\.address: a dask executor needs"):
-        make_executor(ExecutorSpec(kind="dask"))
+    with pytest.raises(ConfigError, match=r"^executor\.address: a dask executor needs"):
+        validate(Study, {"name": "s", "kind": "stability", "model": "m.yaml",
+                         "executor": {"kind": "dask"}})
     with pytest.raises(ConfigError, match="--workers: got 0"):
         make_executor(None, workers=0)
     monkeypatch.setattr(executors, "DASK_TIMEOUT_S", 1.0)

@@ -26,7 +26,12 @@ def test_frame_transform_inverse_and_rate():
     omega = 2.3e6
     t = frames.frame_transform(THETAS, omega)
     ti = frames.inverse_frame_transform(THETAS, omega)
-    np.testing.assert_allclose(t @ ti, np.broadcast_to(np.eye(6), t.shape), atol=1e-9)
+    # T T^-1 = I up to the rounding of the stored entries (c^2 + s^2 - 1, Omega R J: <= 1.5 eps
+    # relative; R J = J R holds entrywise) and of the product, |fl(T T^-1) - T T^-1| <= gamma_6 |T| |T^-1|
+    # (~3 eps, Higham Thm 3.5): 4 eps |T| |T^-1| elementwise, ~eps Omega in the velocity rows (a bare
+    # atol of 1e-9 = 2 eps Omega was below that bound), ~eps elsewhere
+    bound = 4 * np.finfo(float).eps * (np.abs(t) @ np.abs(ti))
+    assert np.all(np.abs(t @ ti - np.eye(6)) <= bound)
     # dT/dt against a central difference in time (theta = omega t); relative error ~ (omega h)^2
     h = 1e-3 / omega
     for th in THETAS:

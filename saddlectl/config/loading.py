@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import math
+import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
@@ -15,6 +17,50 @@ from saddlectl.errors import ConfigError
 
 M = TypeVar("M", bound=BaseModel)
 
+#: YAML 1.2 floats (``1e-3``, ``2E5``, ``.5``, ``.inf``, ``.nan``): PyYAML implements YAML 1.1, which
+#: needs a dot and a signed exponent (``1.0e-3``) and reads ``1e-3`` as a string.
+_FLOAT_1_2 = re.compile(r"""^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?
+                             |[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$""", re.X)
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """Safe loader with YAML 1.2 floats that refuses duplicate keys in a mapping."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict[Any, Any] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if key in seen:
+                mark = key_node.start_mark
+                raise ConfigError(f"{self.source_name}: line {mark.line + 1}, column {mark.column + 1}: "
+                                  f"duplicate key {key!r} (first on line {seen[key] + 1})")
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
+_StrictLoader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in resolvers if tag != "tag:yaml.org,2002:float"]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_1_2, list("-+0123456789."))
+
+
+def read_text(path: str | Path) -> str:
+    """The UTF-8 text of a setup or study file.
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read or is not UTF-8 text (one line naming the file).
+    """
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                          f"{exc.start}); save the file as UTF-8") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read file ({exc.strerror})") from None
+
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping from ``path``.
@@ -22,20 +68,25 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     Raises
     ------
     ConfigError
-        If the file is missing, is not valid YAML or is not a mapping.
+        If the file is missing, is not UTF-8, is not valid YAML, repeats a key or is not a mapping.
     """
-    path = Path(path)
+    return parse_yaml(read_text(path), str(path))
+
+
+def load_yaml_value(text: str, source: str = "<string>") -> Any:
+    """Parse YAML text (YAML 1.2 floats, duplicate keys refused); ``source`` names it in errors."""
+    loader = _StrictLoader(text)
+    loader.source_name = source
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read file ({exc.strerror})") from None
-    return parse_yaml(text, str(path))
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
 
 
 def parse_yaml(text: str, source: str = "<string>") -> dict[str, Any]:
     """Parse YAML text that must hold a mapping; ``source`` names it in errors."""
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml_value(text, source)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -60,8 +111,8 @@ def parse_set_arguments(items: Iterable[str]) -> dict[str, Any]:
         if not sep or not key:
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. particle.radius='100 nm'")
         try:
-            value = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError:
+            value = load_yaml_value(raw, f"--set {key}") if raw.strip() else ""
+        except (yaml.YAMLError, ConfigError):
             value = raw
         result[key] = value
     return result
@@ -104,6 +155,8 @@ def _list_index(part: str, node: list, key: str, source: str) -> int:
     except (ValueError, IndexError):
         raise ConfigError(f"{source} {key}: expected an index 0..{len(node) - 1}, "
                           f"got {part!r}") from None
+    if index < 0:  # Python's negative indices are not list positions here
+        raise ConfigError(f"{source} {key}: expected an index 0..{len(node) - 1}, got {part!r}")
     return index
 
 
@@ -125,6 +178,24 @@ def validate(model: type[M], data: Mapping[str, Any], prefix: str = "") -> M:
         raise ConfigError(describe_validation_error(exc, model, prefix)) from None
 
 
+def check_finite(data: Any, prefix: str = "") -> None:
+    """Refuse NaN and infinite numbers anywhere in ``data`` (nested mappings and sequences).
+
+    Raises
+    ------
+    ConfigError
+        Naming the key path of the first non-finite value, e.g. ``params.omega_ratios.0``.
+    """
+    if isinstance(data, Mapping):
+        for key, value in data.items():
+            check_finite(value, f"{prefix}{key}.")
+    elif isinstance(data, list | tuple):
+        for i, value in enumerate(data):
+            check_finite(value, f"{prefix}{i}.")
+    elif isinstance(data, float) and not math.isfinite(data):
+        raise ConfigError(f"{prefix.rstrip('.')}: got {data}, expected a finite number")
+
+
 def describe_validation_error(exc: ValidationError, model: type[BaseModel], prefix: str = "") -> str:
     """One line naming the key path, the value found and what was expected (first error only)."""
     errors = exc.errors(include_url=False)
@@ -142,8 +213,11 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel], pref
         text = f"{key}: required key is missing"
     elif kind == "value_error":
         message = str(ctx.get("error", err["msg"]))
-        if message.startswith(f"{key}:"):
-            text = message
+        names_key = re.match(r"^[\w.\-]+: ", message) is not None
+        if names_key and message.startswith(key):
+            text = message  # the validator named the key (or a key below this one) itself
+        elif names_key:  # a model validator named a key relative to its model
+            text = (f"{key}.{message}" if loc else prefix + message)
         elif isinstance(value, dict):
             text = f"{key}: {message}" if loc else f"{message}"
         else:
@@ -152,19 +226,44 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel], pref
         symbol = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<",
                   "less_than_equal": "<="}[kind]
         bound = next(iter(ctx.values()))
-        shown = f"{value:.6g}" if isinstance(value, float) else repr(value)
-        text = f"{key}: got {shown} (SI), expected a value {symbol} {bound}"
+        count = _field_annotation(model, loc) is int
+        shown = show_value(value) + ("" if count or not isinstance(value, int | float) else " (SI)")
+        text = f"{key}: got {shown}, expected a value {symbol} {show_value(bound)}"
     elif kind == "literal_error":
-        text = f"{key}: got {value!r}, expected one of {ctx.get('expected')}"
+        text = f"{key}: got {show_value(value)}, expected one of {ctx.get('expected')}"
     else:
-        text = f"{key}: got {value!r}, {err['msg'][0].lower()}{err['msg'][1:]}"
+        text = f"{key}: got {show_value(value)}, {err['msg'][0].lower()}{err['msg'][1:]}"
     if len(errors) > 1:
         text += f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})"
     return text
 
 
+def show_value(value: Any) -> str:
+    """A value as a user wrote it: numpy scalars as plain numbers (no ``np.float64(...)``)."""
+    if hasattr(value, "item") and getattr(value, "ndim", None) == 0:
+        value = value.item()
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return repr(value)
+
+
 def _is_union_tag(part: Any) -> bool:
     return isinstance(part, str) and part in {"float", "tuple[float, float]", "int", "str"}
+
+
+def _field_annotation(model: type[BaseModel], loc: list[str]) -> Any:
+    """The type annotation of the field at ``loc`` (None if it cannot be followed)."""
+    current: Any = model
+    annotation = None
+    for part in loc:
+        if part.isdigit():
+            continue
+        field = getattr(current, "model_fields", {}).get(part) if current is not None else None
+        if field is None:
+            return None
+        annotation = field.annotation
+        current = _model_of(annotation)
+    return annotation
 
 
 def _allowed_keys(model: type[BaseModel], loc: list[str]) -> list[str]:

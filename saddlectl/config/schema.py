@@ -6,11 +6,23 @@ Every physical value is stored in SI. YAML may give an SI number or a string wit
 
 from __future__ import annotations
 
+import math
+import warnings
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 from saddlectl.config.units import to_si
+from saddlectl.errors import ConfigWarning
+
+#: particle.radius above this fraction of the waist is refused (the field varies across the particle)
+MAX_RADIUS_WAISTS = 0.5
+#: size parameter 2 pi a / lambda above which the Rayleigh polarisability is only approximate (warning)
+MAX_SIZE_PARAMETER = 1.0
+#: laser.power above this is refused [W]
+MAX_POWER_W = 100.0
+#: laser.power above this gives a warning [W]
+HIGH_POWER_W = 5.0
 
 
 class SIUnit(str):
@@ -182,6 +194,36 @@ class Setup(_Frozen):
     detection: Detection | None = None
     forces: Forces = Field(default_factory=Forces)
     modulation: Modulation = Field(default_factory=Modulation)
+
+    @model_validator(mode="after")
+    def _within_model_validity(self):
+        """Refuse (or warn about) setups outside what the paraxial point-dipole model describes."""
+        lam, na = self.laser.wavelength, self.laser.numerical_aperture
+        limit = lam / (math.pi * na)
+        waist = self.laser.waist if self.laser.waist is not None else limit
+        if waist < limit * (1 - 1e-12):
+            raise ValueError(f"laser.waist: got {waist:.4g} m, below the diffraction limit "
+                             f"wavelength/(pi NA) = {limit:.4g} m of laser.numerical_aperture = {na:g}; "
+                             "expected at least that (or omit laser.waist)")
+        radius = self.particle.radius
+        if radius > MAX_RADIUS_WAISTS * waist:
+            raise ValueError(f"particle.radius: got {radius:.4g} m, more than {MAX_RADIUS_WAISTS:g} "
+                             f"of the waist {waist:.4g} m; the point-dipole force model needs a "
+                             "particle much smaller than the focus")
+        size = 2 * math.pi * radius / lam
+        if size > MAX_SIZE_PARAMETER:
+            warnings.warn(f"particle.radius: size parameter 2 pi a / lambda = {size:.2f} > "
+                          f"{MAX_SIZE_PARAMETER:g}; the dipole (Rayleigh) polarisability is only "
+                          "approximate for this particle", ConfigWarning, stacklevel=2)
+        power = self.laser.power
+        if power > MAX_POWER_W:
+            raise ValueError(f"laser.power: got {power:.4g} W, expected at most {MAX_POWER_W:g} W "
+                             "(a levitation laser; absorption heating and nonlinear optics are not "
+                             "modelled)")
+        if power > HIGH_POWER_W:
+            warnings.warn(f"laser.power: {power:.4g} W is above {HIGH_POWER_W:g} W; absorption "
+                          "heating of the particle is not modelled", ConfigWarning, stacklevel=2)
+        return self
 
 
 def setup_value_unit(key: str) -> str:

@@ -56,8 +56,9 @@ def to_si(value: object, dimension: str, si_unit: str, key: str | None = None) -
         if not isinstance(quantity, pint.Quantity):
             quantity = ureg.Quantity(float(quantity), "dimensionless")
         if quantity.dimensionless and dimension != "[]":
-            raise ConfigError(prefix + f"{value!r} has no units, expected a quantity of dimension "
-                              f"{dimension} (e.g. '1.0 {si_unit}') or a plain number in {si_unit}")
+            raise ConfigError(prefix + f"{value!r} has no units: a quoted number is ambiguous; write "
+                              f"it unquoted for {si_unit} ({value.strip()}) or with units of "
+                              f"{dimension} (e.g. '1.0 {si_unit}')")
         if not quantity.check(dimension) and not (dimension == "[]" and quantity.dimensionless):
             raise ConfigError(prefix + f"{value!r} has dimension {quantity.dimensionality}, "
                               f"expected {dimension} (e.g. '1.0 {si_unit}')")
@@ -68,3 +69,4 @@ def to_si(value: object, dimension: str, si_unit: str, key: str | None = None) -
     if not math.isfinite(number):
         raise ConfigError(prefix + f"got {value!r}, expected a finite value")
     return number
+

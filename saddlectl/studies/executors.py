@@ -24,6 +24,7 @@ import hashlib
 import json
 import multiprocessing
 import os
+import re
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent import futures
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from saddlectl.errors import ConfigError
 
@@ -43,6 +44,7 @@ __all__ = [
     "LocalPoolExecutor",
     "SerialExecutor",
     "TaskFailure",
+    "check_scheduler_address",
     "fingerprint",
     "make_executor",
     "run_tasks",
@@ -64,6 +66,38 @@ class ExecutorSpec(BaseModel):
     kind: Literal["serial", "local", "dask"] = "local"
     workers: int | None = Field(default=None, ge=1, le=1024, description="local pool size")
     address: str | None = Field(default=None, description="Dask scheduler address, e.g. tcp://host:8786")
+
+    @field_validator("address")
+    @classmethod
+    def _address_form(cls, value: str | None) -> str | None:
+        if value is not None:
+            check_scheduler_address(value, "executor.address")
+        return value
+
+    @model_validator(mode="after")
+    def _dask_needs_address(self) -> ExecutorSpec:
+        if self.kind == "dask" and not self.address:
+            raise ValueError("executor.address: a dask executor needs the scheduler address, "
+                             "e.g. tcp://127.0.0.1:8786 (or pass --scheduler)")
+        return self
+
+
+_ADDRESS = re.compile(r"^(?:(?:tcp|tls|ucx|ws|wss)://)?(?:\[[0-9A-Fa-f:]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
+
+
+def check_scheduler_address(address: str, key: str = "--scheduler") -> str:
+    """Check the form of a Dask scheduler address (``[tcp://]host:port``) before connecting.
+
+    Raises
+    ------
+    ConfigError
+        One line naming ``key``, the address and the expected form.
+    """
+    match = _ADDRESS.match(str(address).strip())
+    if match is None or not 0 < int(match.group(1)) < 65536:
+        raise ConfigError(f"{key}: got {address!r}, expected a scheduler address of the form "
+                          "tcp://host:port (e.g. tcp://127.0.0.1:8786)")
+    return str(address).strip()
 
 
 @dataclass(frozen=True)
@@ -88,6 +122,10 @@ class Executor:
 
     def close(self) -> None:
         """Release the workers (idempotent)."""
+
+    def abort(self) -> None:
+        """Release the workers now, dropping queued and running tasks (after an interruption)."""
+        self.close()
 
     def __enter__(self):
         return self
@@ -115,6 +153,27 @@ class SerialExecutor(Executor):
 
     def describe(self) -> str:
         return "serial (in-process)"
+
+
+WATCHDOG_PERIOD_S = 0.5  # how often a pool worker checks that the run that started it is alive [s]
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """Pool-worker initialiser: exit as soon as the process that started the pool is gone."""
+    import threading
+    import time
+
+    def watch():
+        while True:
+            time.sleep(WATCHDOG_PERIOD_S)
+            try:
+                os.kill(parent_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:  # pragma: no cover - pid reused by another user's process
+                os._exit(1)
+
+    threading.Thread(target=watch, name="saddlectl-parent-watchdog", daemon=True).start()
 
 
 def _pool_context():
@@ -146,7 +205,9 @@ class LocalPoolExecutor(Executor):
             return
         if self._pool is None:
             self._pool = futures.ProcessPoolExecutor(max_workers=min(self.workers, len(items)),
-                                                     mp_context=_pool_context())
+                                                     mp_context=_pool_context(),
+                                                     initializer=_watch_parent,
+                                                     initargs=(os.getpid(),))
         pending = {self._pool.submit(fn, item): i for i, item in enumerate(items)}
         try:
             for future in futures.as_completed(pending):
@@ -162,6 +223,12 @@ class LocalPoolExecutor(Executor):
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def abort(self) -> None:
+        if self._pool is not None:
+            # queued tasks are cancelled; running workers exit with this process (watchdog)
+            self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = None
 
     def describe(self) -> str:
@@ -192,7 +259,7 @@ class DaskExecutor(Executor):
             from distributed import Client
         except ImportError as exc:  # pragma: no cover - distributed is a dependency
             raise ConfigError(f"executor dask needs the 'distributed' package ({exc})") from None
-        self.address = str(address)
+        self.address = check_scheduler_address(address)
         try:
             self._client = Client(self.address, set_as_default=False,
                                   timeout=DASK_TIMEOUT_S if timeout_s is None else timeout_s)
@@ -252,9 +319,6 @@ def make_executor(spec: ExecutorSpec | None = None, *, scheduler: str | None = N
     kind = spec.kind if spec is not None else default
     n = workers if workers is not None else (spec.workers if spec is not None else None)
     if kind == "dask":
-        if spec is None or not spec.address:
-            raise ConfigError("executor.address: a dask executor needs the scheduler address, "
-                              "e.g. tcp://127.0.0.1:8786 (or pass --scheduler)")
         return DaskExecutor(spec.address)
     if kind == "serial" or n == 1:
         return SerialExecutor()
@@ -318,29 +382,49 @@ class Checkpoint:
             return
         if resume and self.path.is_file():
             self._load()
-        self._header = bool(self.done)  # the file is written on the first record
-        if not self.done and self.path.is_file():
-            self.path.unlink()
         self.loaded = len(self.done)
+        self._header = bool(self.done)
+        if self.done:  # rewrite the resumed records (atomically): no line cut short stays behind
+            tmp = self.path.with_name(self.path.name + ".tmp")
+            lines = [self._header_line()] + [json.dumps({"key": k, "value": v}, default=_encode)
+                                             for k, v in self.done.items()]
+            tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+            os.replace(tmp, self.path)
+        elif self.path.is_file():
+            self.path.unlink()
+
+    def _header_line(self) -> str:
+        return json.dumps({"fingerprint": self.fingerprint, "version": CHECKPOINT_VERSION})
 
     def _load(self) -> None:
-        lines = self.path.read_text().splitlines()
         try:
-            header = json.loads(lines[0]) if lines else {}
+            lines = self.path.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"--resume: cannot read {self.path} ({exc}); run without --resume "
+                              "to start again") from None
+        if not lines:
+            return  # an empty file: nothing finished yet
+        try:
+            header = json.loads(lines[0])
         except json.JSONDecodeError:
-            header = {}
-        if header.get("fingerprint") != self.fingerprint:
+            header = None
+        if not isinstance(header, dict) or "fingerprint" not in header:
+            raise ConfigError(f"--resume: {self.path} has no checkpoint header on its first line "
+                              "(the file is damaged or not a saddlectl checkpoint); run without "
+                              "--resume to start again")
+        if header["fingerprint"] != self.fingerprint:
             raise ConfigError(
                 f"--resume: {self.path} was written for different study parameters or setup "
-                f"(fingerprint {header.get('fingerprint')!r}, this run {self.fingerprint!r}); "
+                f"(fingerprint {header['fingerprint']!r}, this run {self.fingerprint!r}); "
                 "run without --resume to start again")
         for line in lines[1:]:
             try:
                 entry = json.loads(line, object_hook=_decode)
-            except json.JSONDecodeError:
-                continue  # a line cut short by the interruption
-            if isinstance(entry, dict) and "key" in entry:
-                self.done[entry["key"]] = entry.get("value")
+                key, value = entry["key"], entry["value"]
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+                continue  # a corrupt record or a line cut short by an interruption: recomputed
+            if isinstance(key, str):
+                self.done[key] = value
 
     def record(self, key: str, value: Any) -> None:
         """Store one finished task (written to disk before returning)."""
@@ -348,12 +432,13 @@ class Checkpoint:
         if self.path is None:
             return
         line = json.dumps({"key": key, "value": value}, default=_encode)
-        if not self._header:
+        mode = "a"
+        if not self._header:  # a new file starts with its header (the run holds the folder's lock)
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            line = json.dumps({"fingerprint": self.fingerprint, "version": CHECKPOINT_VERSION}) \
-                + "\n" + line
+            line = self._header_line() + "\n" + line
             self._header = True
-        with open(self.path, "a") as fh:
+            mode = "w"
+        with open(self.path, mode, encoding="utf-8") as fh:
             fh.write(line + "\n")
             fh.flush()
             os.fsync(fh.fileno())

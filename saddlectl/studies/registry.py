@@ -37,14 +37,21 @@ class StudyContext:
         Where batched tasks run (:mod:`saddlectl.studies.executors`); default in-process.
     checkpoint : Checkpoint, optional
         Finished tasks of this run (and of the interrupted run it resumes).
+    exports : list of (str, callable)
+        Files the kind asks the runner to write into the results folder after the dataset:
+        ``(file name, write(path))`` pairs added by :meth:`export` (a kind never writes itself).
     """
 
     seed: int = 0
     smoke: bool = False
     show_progress: bool = True
-    extras: dict[str, Any] = field(default_factory=dict)
     executor: Any = None
     checkpoint: Any = None
+    exports: list[tuple[str, Callable[[Path], Any]]] = field(default_factory=list)
+
+    def export(self, name: str, write: Callable[[Path], Any]) -> None:
+        """Ask the runner to call ``write(<results folder>/name)`` once the results are written."""
+        self.exports.append((name, write))
 
     def seed_sequence(self) -> np.random.SeedSequence:
         """The study's root :class:`numpy.random.SeedSequence`."""
@@ -77,6 +84,11 @@ class StudyKind:
     compute: Callable[[Any, Any, StudyContext], xr.Dataset]
     summarize: Callable[[xr.Dataset], dict[str, Any]]
     plot: Callable[[xr.Dataset, Path], list[Path]]
+    #: the kind works in units of Omega_c: the setup must have a saddle (checked by ``validate``)
+    needs_saddle: bool = True
+    #: ``check(params, setup_data)``: what the parameter schema alone cannot see (grid values
+    #: against the setup schema...); raises ConfigError naming the ``params.`` key
+    check: Callable[[Any, dict[str, Any]], None] | None = None
 
 
 _KINDS: dict[str, StudyKind] = {}

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import json
-from collections.abc import Mapping
+import os
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -11,7 +15,14 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, Field
 
-from saddlectl.config.loading import apply_overrides, parse_yaml, read_yaml, validate
+from saddlectl.config.loading import (
+    apply_overrides,
+    check_finite,
+    parse_yaml,
+    read_text,
+    read_yaml,
+    validate,
+)
 from saddlectl.config.schema import Setup
 from saddlectl.errors import ConfigError
 from saddlectl.io.datasets import write_dataset
@@ -71,16 +82,21 @@ def prepare(path: str | Path, overrides: Mapping[str, Any] | None = None,
         One line naming the file, the key path, the bad value and what was expected.
     """
     path = Path(path)
-    text = path.read_text() if path.is_file() else None
-    if text is None:
+    if not path.is_file():
         raise ConfigError(f"{path}: study file not found")
+    text = read_text(path)
     study_over, setup_over = split_overrides(overrides)
+    # --set params.* applies after the smoke block: the command line wins
+    param_over = {k: v for k, v in study_over.items() if k.startswith("params.")}
+    study_over = {k: v for k, v in study_over.items() if not k.startswith("params.")}
     raw = apply_overrides(parse_yaml(text, str(path)), study_over, source="--set")
     try:
         study = validate(Study, raw)
         kind = get_kind(study.kind)
-        params_raw = {**study.params, **(study.smoke if smoke else {})}
+        merged = {"params": {**study.params, **(study.smoke if smoke else {})}}
+        params_raw = apply_overrides(merged, param_over, source="--set")["params"]
         params = validate(kind.params_model, params_raw, prefix="params.")
+        check_finite(params.model_dump(), prefix="params.")
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
     model_path = (path.parent / study.model).resolve()
@@ -89,6 +105,16 @@ def prepare(path: str | Path, overrides: Mapping[str, Any] | None = None,
         setup = validate(Setup, setup_data)
     except ConfigError as exc:
         raise ConfigError(f"{model_path}: {exc}") from None
+    try:
+        if kind.check is not None:
+            kind.check(params, setup_data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    if kind.needs_saddle:
+        try:
+            TrapModel(setup).require_saddle()
+        except ConfigError as exc:
+            raise ConfigError(f"{model_path}: {exc}") from None
     return PreparedStudy(study, kind, params, setup, text,
                          yaml.safe_dump(setup_data, sort_keys=False), smoke)
 
@@ -121,34 +147,105 @@ def run(prepared: PreparedStudy, out_dir: str | Path = "results", show_progress:
     Path
         The results folder ``out_dir/<study name>/``.
     """
-    # smoke runs are seconds long: a process pool would cost more than it saves
-    default = "serial" if prepared.smoke else "local"
-    executor = make_executor(prepared.study.executor, scheduler=scheduler, workers=workers,
-                             default=default)
+    # smoke runs are seconds long: a process pool would cost more than it saves (unless asked for)
+    default = "serial" if prepared.smoke and workers is None else "local"
     folder = Path(out_dir) / prepared.study.name
+    with results_folder(folder) as folder:
+        executor = make_executor(prepared.study.executor, scheduler=scheduler, workers=workers,
+                                 default=default)
+        try:
+            params_json = prepared.params.model_dump(mode="json")
+            key = fingerprint(prepared.kind.name, params_json, prepared.setup.model_dump(mode="json"),
+                              prepared.study.seed, prepared.smoke)
+            checkpoint = Checkpoint(folder / CHECKPOINT_FILE, key, resume=resume)
+            ctx = StudyContext(seed=prepared.study.seed, smoke=prepared.smoke,
+                               show_progress=show_progress, executor=executor, checkpoint=checkpoint)
+            model = TrapModel(prepared.setup)
+            ds = prepared.kind.compute(model, prepared.params, ctx)
+        except BaseException:
+            executor.abort()
+            raise
+        executor.close()
+        ds.attrs.update(provenance(prepared.text, prepared.setup_text, prepared.study.seed,
+                                   prepared.smoke, prepared.kind.name))
+        ds.attrs["executor"] = executor.describe()
+        ds.attrs["resumed_tasks"] = int(checkpoint.loaded)
+        with _writing(folder):
+            write_dataset(ds, folder / "results.nc")
+            summary = {"study": prepared.study.name, "kind": prepared.kind.name,
+                       "smoke": prepared.smoke, **prepared.kind.summarize(ds)}
+            (folder / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
+            for name, write in ctx.exports:
+                write(folder / name)
+            prepared.kind.plot(ds, folder)
+    return folder
+
+
+LOCK_FILE = ".saddlectl.lock"
+
+
+@contextlib.contextmanager
+def results_folder(folder: Path) -> Iterator[Path]:
+    """Create ``folder``, check that it is writable and hold its lock while a run writes to it.
+
+    The lock (``fcntl.flock`` on ``<folder>/.saddlectl.lock``) is released when the run ends, however
+    it ends (the operating system releases it when the process dies).
+
+    Raises
+    ------
+    ConfigError
+        One line naming ``--out``, the path and the reason: not a directory, not writable, or in use
+        by another run.
+    """
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        params_json = prepared.params.model_dump(mode="json")
-        key = fingerprint(prepared.kind.name, params_json, prepared.setup.model_dump(mode="json"),
-                          prepared.study.seed, prepared.smoke)
-        checkpoint = Checkpoint(folder / CHECKPOINT_FILE, key, resume=resume)
-    except BaseException:
-        executor.close()
-        raise
-    ctx = StudyContext(seed=prepared.study.seed, smoke=prepared.smoke, show_progress=show_progress,
-                       extras={"folder": folder}, executor=executor, checkpoint=checkpoint)
+    except FileExistsError:
+        raise ConfigError(f"--out: {_first_file(folder)} exists and is not a directory; choose "
+                          "another --out") from None
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot create {folder} ({exc.strerror})") from None
+    probe = folder / f".saddlectl-write-test-{os.getpid()}"
     try:
-        model = TrapModel(prepared.setup)
-        ds = prepared.kind.compute(model, prepared.params, ctx)
+        probe.write_bytes(b"0" * 4096)
+        probe.unlink()
+        fh = open(folder / LOCK_FILE, "a+")
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            probe.unlink()
+        raise ConfigError(f"--out: cannot write to {folder} ({exc.strerror})") from None
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise ConfigError(f"--out: cannot lock {folder} ({exc.strerror})") from None
+            fh.seek(0)
+            owner = fh.read().strip() or "unknown"
+            raise ConfigError(f"--out: {folder} is in use by another run (pid {owner}); wait for it "
+                              "to finish or choose another --out") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        yield folder
     finally:
-        executor.close()
-    ds.attrs.update(provenance(prepared.text, prepared.setup_text, prepared.study.seed,
-                               prepared.smoke, prepared.kind.name))
-    ds.attrs["executor"] = executor.describe()
-    ds.attrs["resumed_tasks"] = int(checkpoint.loaded)
-    write_dataset(ds, folder / "results.nc")
-    summary = {"study": prepared.study.name, "kind": prepared.kind.name, "smoke": prepared.smoke,
-               **prepared.kind.summarize(ds)}
-    (folder / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
-    prepared.kind.plot(ds, folder)
-    return folder
+        fh.close()
+
+
+def _first_file(path: Path) -> Path:
+    """The first component of ``path`` that exists and is not a directory (or ``path``)."""
+    for parent in reversed([path, *path.parents]):
+        if parent.exists() and not parent.is_dir():
+            return parent
+    return path
+
+
+@contextlib.contextmanager
+def _writing(folder: Path) -> Iterator[None]:
+    """Turn an OS error while writing results into one line (the checkpoint keeps the tasks)."""
+    try:
+        yield
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot write the results to {folder} ({exc.strerror}); the "
+                          "finished tasks stay in its checkpoint: free space and rerun with "
+                          "--resume") from None

@@ -16,6 +16,7 @@ waveforms (``waveform_<protocol>.csv`` and ``.npz``) next to the results.
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -133,11 +134,9 @@ def _check(lgm, protocol, p0, params, ctx, name, predicted=None, **sim):
                    extend_s=0.0 if sim else params.extend_s, n_snapshots=params.n_snapshots,
                    linear_fraction=params.objective.linear_fraction,
                    show_progress=ctx.show_progress, **sim)
-    folder = ctx.extras.get("folder")
-    if folder is not None:
-        for fmt in ("csv", "npz"):
-            protocol.export_waveform(Path(folder) / f"waveform_{name}.{fmt}",
-                                     params.waveform_sample_rate_hz)
+    for fmt in ("csv", "npz"):
+        ctx.export(f"waveform_{name}.{fmt}", functools.partial(
+            protocol.export_waveform, sample_rate_hz=params.waveform_sample_rate_hz))
     return check
 
 

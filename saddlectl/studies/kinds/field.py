@@ -108,4 +108,4 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
 
 
 register(StudyKind("field", "intensity maps at the focus and cuts along x', y', z (paper Figs. 2, 3)",
-                   FieldParams, compute, summarize, plot))
+                   FieldParams, compute, summarize, plot, needs_saddle=False))

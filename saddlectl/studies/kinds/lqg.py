@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 from scipy import constants as sc
 
 from saddlectl.control.lqg import RotatingLqgController, design_lti_lqg
@@ -28,7 +28,7 @@ class LqgParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     omega_ratio: float = Field(default=1.5, gt=0, description="Omega / Omega_c")
-    input_weights: tuple[float, ...] = Field(default=(100.0, 300.0, 1000.0), min_length=1,
+    input_weights: tuple[PositiveFloat, ...] = Field(default=(100.0, 300.0, 1000.0), min_length=1,
                                              description="input-weight factors (larger = softer)")
     sample_rate_hz: float = Field(default=50e6, gt=0)
     dt_s: float = Field(default=5e-9, gt=0)
@@ -98,9 +98,11 @@ def compute(model, params: LqgParams, ctx) -> xr.Dataset:
                "sample_rate_hz": params.sample_rate_hz, "n_particles": params.n_particles,
                "plant": params.plant},
     )
-    from saddlectl.io.gains import design_to_dataset
+    from saddlectl.control.design import as_gain_design
+    from saddlectl.io.design_dataset import design_to_dataset
 
-    stored = design_to_dataset(designs[0], equilibrium_m=tuple(float(v) for v in eq), theta0_rad=0.0)
+    stored = design_to_dataset(as_gain_design(designs[0], equilibrium_m=tuple(float(v) for v in eq),
+                                              theta0_rad=0.0))
     return xr.merge([out, stored], combine_attrs="no_conflicts")
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat
 from scipy.signal import find_peaks
 
 from saddlectl.physics.setup_noise import force_noise_psd
@@ -19,7 +19,7 @@ class PsdParams(BaseModel):
     """Parameters of a ``psd`` study."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    omega_ratios: tuple[float, ...] = Field(default=(2.0, 1.1), min_length=1)
+    omega_ratios: tuple[NonNegativeFloat, ...] = Field(default=(2.0, 1.1), min_length=1)
     plants: tuple[str, ...] = Field(default=("linear", "full"), min_length=1)
     axis: str = Field(default="x", pattern="^[xyz]$")
     n_particles: int = Field(default=200, ge=1)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat
 
 from saddlectl.simulator.core import radial_distance, simulate
 from saddlectl.studies.registry import StudyKind, register
@@ -16,7 +16,7 @@ class RadiusParams(BaseModel):
     """Parameters of a ``radius_vs_omega`` study."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    omega_ratios: tuple[float, ...] = Field(min_length=1, description="Omega / Omega_c values")
+    omega_ratios: tuple[NonNegativeFloat, ...] = Field(min_length=1, description="Omega / Omega_c values")
     plants: tuple[str, ...] = Field(default=("linear", "full"), min_length=1)
     n_runs: int = Field(default=20, ge=1, description="particles (runs) per point")
     duration_s: float = Field(default=10e-3, gt=0, description="simulated time per run [s]")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.studies.registry import StudyKind, register
 
@@ -18,6 +18,13 @@ class StabilityParams(BaseModel):
     omega_ratio_min: float = Field(default=0.0, ge=0, description="lowest Omega / Omega_c")
     omega_ratio_max: float = Field(default=3.0, gt=0, description="highest Omega / Omega_c")
     n_omega: int = Field(default=301, ge=2, le=100000, description="number of rotation rates")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.omega_ratio_min >= self.omega_ratio_max:
+            raise ValueError(f"omega_ratio_min: got {self.omega_ratio_min:g}, expected a value below "
+                             f"omega_ratio_max = {self.omega_ratio_max:g}")
+        return self
 
 
 def compute(model, params: StabilityParams, ctx) -> xr.Dataset:

@@ -31,6 +31,8 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from saddlectl.config.loading import apply_overrides, validate
+from saddlectl.config.schema import Setup
 from saddlectl.config.units import to_si, unit_registry
 from saddlectl.errors import ConfigError
 from saddlectl.studies import map_tasks as maps
@@ -382,5 +384,42 @@ def _label(param: str, units: str) -> str:
     return f"{param} [{units}]" if units != "1" else param
 
 
+def check(params: MapParams, setup_data: dict) -> None:
+    """Every grid value of a setup axis must give a valid setup (checked before computing).
+
+    Each value of one axis is validated together with the first and the last value of the other
+    (the perimeter of the grid: constraints that couple two setup keys, such as a modulation depth
+    needing a frequency, are seen too); the ends are checked first, so the error names ``start`` or
+    ``stop`` when they are the cause.
+    """
+    axes = {name: getattr(params, name) for name in ("x", "y")}
+    grids = {name: spec.axis().values for name, spec in axes.items()}
+    setup_axes = [n for n, spec in axes.items() if spec.param not in maps.STUDY_PARAMETERS]
+    for name in setup_axes:
+        spec, values = axes[name], grids[name]
+        other = next((n for n in setup_axes if n != name), None)
+        partners = [{}] if other is None else [
+            {axes[other].param: grids[other][k]} for k in dict.fromkeys([0, -1])]
+        last = len(values) - 1
+        for i in dict.fromkeys([0, last, *range(len(values))]):
+            for partner in partners:
+                try:
+                    validate(Setup, apply_overrides(setup_data, {spec.param: values[i], **partner}))
+                except ConfigError as exc:
+                    raise ConfigError(f"{_grid_key(name, spec, i, last)}: {spec.param} = "
+                                      f"{values[i]:.6g}{_partner_text(partner)} is outside the "
+                                      f"setup's allowed range ({exc})") from None
+
+
+def _grid_key(name: str, spec: AxisParams, i: int, last: int) -> str:
+    if spec.values is not None:
+        return f"params.{name}.values.{i}"
+    return f"params.{name}." + ("start" if i == 0 else "stop" if i == last else f"num (grid value {i})")
+
+
+def _partner_text(partner: dict) -> str:
+    return "".join(f" with {k} = {v:.6g}" for k, v in partner.items())
+
+
 register(StudyKind("stability_map", "Floquet stability of the lab-frame saddle over two swept "
-                   "parameters", MapParams, compute, summarize, plot))
+                   "parameters", MapParams, compute, summarize, plot, check=check))

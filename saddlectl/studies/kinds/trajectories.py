@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat
 
 from saddlectl.physics.field import NUMPY, intensity
 from saddlectl.simulator.core import simulate
@@ -17,7 +17,7 @@ class TrajectoryParams(BaseModel):
     """Parameters of a ``trajectories`` study."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    omega_ratios: tuple[float, ...] = Field(default=(0.1, 0.5, 1.0), min_length=1)
+    omega_ratios: tuple[NonNegativeFloat, ...] = Field(default=(0.1, 0.5, 1.0), min_length=1)
     plant: str = "full"
     n_particles: int = Field(default=1, ge=1)
     duration_s: float = Field(default=10e-3, gt=0)
