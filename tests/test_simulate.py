@@ -118,3 +118,19 @@ def test_callable_schedule_theta_is_the_integral_far_from_zero():
     np.testing.assert_allclose(schedule.theta(times), exact(times), rtol=1e-12)
     pw = OmegaSchedule.piecewise_linear([0.0, 1e-4, 3e-4], [w0, 0.5 * w0, 0.0])
     assert pw.theta(np.array([3e-4]))[0] == pytest.approx(w0 * 0.75e-4 + 0.5 * w0 * 1e-4, rel=1e-13)
+
+
+def test_a_drive_is_accepted_and_power_modulation_refused(table1):
+    from saddlectl.drive import Drive
+
+    omega = 1.2 * table1.omega_c_closed_form()
+    kwargs = dict(duration_s=1e-6, dt_s=2e-9, n_particles=2, seed=3, save_every=100)
+    drive = Drive(omega, 0.1, 3e5)
+    ds = simulate(table1, omega=drive, **kwargs)
+    np.testing.assert_array_equal(ds["theta"].values, drive.theta(ds["time"].values))
+    assert ds.attrs["schedule"] == drive.description
+    same = simulate(table1, omega=Drive.constant(omega), **kwargs)
+    plain = simulate(table1, omega=omega, **kwargs)
+    np.testing.assert_array_equal(same["position"].values, plain["position"].values)
+    with pytest.raises(ConfigError, match="the drive modulates the power"):
+        simulate(table1, omega=Drive(omega, power_depth=0.1, power_frequency_hz=1e5), **kwargs)

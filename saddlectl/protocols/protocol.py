@@ -2,8 +2,9 @@
 
 A protocol is piecewise linear in Omega (knots ``times_s``, ``omega_rad_s``): slew-limited
 switches, smooth ramps from the optimal-control solver (piecewise-constant dOmega/dt) and linear
-ramps are all of this form, and theta(t) is then its exact quadratic integral
-(:class:`~saddlectl.simulator.schedule.OmegaSchedule`).
+ramps are all of this form. The protocol holds them as a piecewise-linear
+:class:`~saddlectl.drive.Drive` (:attr:`Protocol.drive`), which gives Omega(t) and its exact
+quadratic integral theta(t), and which the simulator and the Floquet tools take as it is.
 
 AOM waveform. The saddle is LG00 + a (LG0,+2 + LG0,-2). Shifting the optical frequency of the
 l = +-2 components by delta_+-2 relative to the Gaussian multiplies them by exp(-2 pi i delta t);
@@ -25,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError
 from saddlectl.physics.field import frequency_shift_for_rotation
-from saddlectl.simulator.schedule import OmegaSchedule
 
 #: relative tolerance of the constraint checks (knot values come from floating-point solvers)
 CHECK_RTOL = 1e-9
@@ -65,7 +66,7 @@ class Protocol:
     feedback_windows_s: tuple[tuple[float, float], ...] = ()
     force_limit_N: float | None = None
     label: str = ""
-    _schedule: OmegaSchedule = field(init=False, repr=False)
+    _drive: Drive = field(init=False, repr=False)
 
     def __post_init__(self):
         ts = np.asarray(self.times_s, float)
@@ -79,8 +80,8 @@ class Protocol:
                               f"{ts.shape} and {ws.shape}")
         if ts[0] != 0.0 or np.any(np.diff(ts) <= 0):
             raise ConfigError("protocol: knot times must start at 0 and increase strictly")
-        object.__setattr__(self, "_schedule",
-                           OmegaSchedule.piecewise_linear(ts, ws, self.theta0_rad))
+        object.__setattr__(self, "_drive",
+                           Drive.piecewise_linear(ts, ws, theta0_rad=self.theta0_rad))
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -130,17 +131,22 @@ class Protocol:
         return float(self.times_s[-1])
 
     @property
-    def schedule(self) -> OmegaSchedule:
-        """The :class:`OmegaSchedule` the simulator takes."""
-        return self._schedule
+    def drive(self) -> Drive:
+        """The piecewise-linear :class:`~saddlectl.drive.Drive` of the knots (Omega constant beyond them)."""
+        return self._drive
+
+    @property
+    def schedule(self) -> Drive:
+        """The drive the simulator takes (:attr:`drive`, under the simulator's name)."""
+        return self._drive
 
     def omega(self, t) -> np.ndarray:
-        """Omega(t) [rad/s]."""
-        return self._schedule.omega(t)
+        """Omega(t) [rad/s] at times ``t`` [s]."""
+        return self._drive.omega(t)
 
     def theta(self, t) -> np.ndarray:
-        """theta(t) [rad], the exact integral of Omega."""
-        return self._schedule.theta(t)
+        """theta(t) [rad] at times ``t`` [s], the exact integral of Omega (plus theta0)."""
+        return self._drive.theta(t)
 
     @property
     def slopes_rad_s2(self) -> np.ndarray:

@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
 
+from saddlectl.config.loading import show_value
+from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError
 from saddlectl.frames import lab_to_rotating
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from saddlectl.simulator import kernels
 from saddlectl.simulator.plant import plant_function, thermal_initial_states
-from saddlectl.simulator.schedule import OmegaSchedule
 
 MAX_SAVED_BYTES = 4e9
 DEFAULT_CHUNK_STEPS = 4096
@@ -31,8 +33,10 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
     ----------
     model : TrapModel
         The setup (its symbolic model provides the forces).
-    omega : float, (times, values) or callable
-        Rotation rate Omega(t) [rad/s]; theta(t) is its exact integral (see :class:`OmegaSchedule`).
+    omega : float, (times, values), callable or Drive
+        Rotation rate Omega(t) [rad/s]; theta(t) is its exact integral (see
+        :class:`~saddlectl.drive.Drive`, built by :meth:`Drive.coerce`). The plant's laser power is
+        constant: a drive with power modulation is refused.
     duration_s, dt_s : float
         Simulated time and integrator step [s].
     n_particles : int
@@ -71,17 +75,35 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
     xarray.Dataset
         ``position``, ``velocity`` (time, particle, axis) [m, m/s] in the lab frame, NaN after an
         escape; ``survived`` (particle), ``escape_time`` (particle) [s], NaN if none; coordinates
-        ``time`` [s], ``theta`` [rad], ``omega`` [rad/s] on the saved times.
+        ``time`` [s], ``theta`` [rad], ``omega`` [rad/s] on the saved times; attribute
+        ``schedule`` is the drive's description.
+
+    Raises
+    ------
+    ConfigError
+        Bad sizes, steps, plant or integrator, a bad ``omega``, or a drive with power modulation.
     """
-    if dt_s <= 0 or duration_s <= 0:
-        raise ConfigError(f"dt_s and duration_s must be positive, got {dt_s!r}, {duration_s!r}")
-    if n_particles < 1 or save_every < 1:
-        raise ConfigError("n_particles and save_every must be at least 1")
+    n_particles = _count("n_particles", n_particles, minimum=1)
+    save_every = _count("save_every", save_every, minimum=1)
+    seed = _count("seed", seed, minimum=0)
+    for name, value in (("dt_s", dt_s), ("duration_s", duration_s)):
+        if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer) \
+                or not math.isfinite(value) or value <= 0:
+            raise ConfigError(f"{name}: got {show_value(value)}, expected a finite time > 0 s")
+    if duration_s < dt_s:
+        raise ConfigError(f"duration_s: got {duration_s:.6g} s, shorter than one step dt_s = "
+                          f"{dt_s:.6g} s; expected duration_s >= dt_s")
     if integrator not in kernels.TABLEAUS:
         raise ConfigError(f"integrator: got {integrator!r}, expected one of "
                           f"{', '.join(kernels.TABLEAUS)}")
     tableau = kernels.TABLEAUS[integrator]
-    schedule = OmegaSchedule.coerce(omega)
+    drive = Drive.coerce(omega)
+    if drive.power_modulated:
+        raise ConfigError(
+            f"omega: the drive modulates the power ({drive.description}), but the simulator's "
+            "plant has a constant laser power; pass a drive without power modulation "
+            "(power_depth = 0)")
+    _check_step(model, drive, dt_s, duration_s)
     n_steps = round(duration_s / dt_s)
     n_saved = n_steps // save_every + 1
     if n_saved * n_particles * 6 * 8 > MAX_SAVED_BYTES:
@@ -141,7 +163,7 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
             forces = pending.popleft()
         n = min(chunk, n_steps - step)
         times = (step + np.arange(n)[:, None] + c0[None, :]) * dt_s
-        thetas = schedule.theta(times)
+        thetas = drive.theta(times)
         run_chunk(states, alive, escape_step, step, n, dt_s, thetas, np.ascontiguousarray(forces),
                   diffusion, rng_states, center, radius**2, save_every, saved, 0, kernels.NO_NOISE)
         step += n
@@ -163,13 +185,48 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
             "time": ("time", times, {"units": "s"}),
             "particle": ("particle", np.arange(n_particles), {"units": "1"}),
             "axis": ("axis", ["x", "y", "z"], {"units": "1"}),
-            "theta": ("time", schedule.theta(times), {"units": "rad"}),
-            "omega": ("time", schedule.omega(times), {"units": "rad/s"}),
+            "theta": ("time", drive.theta(times), {"units": "rad"}),
+            "omega": ("time", drive.omega(times), {"units": "rad/s"}),
         },
         attrs={"plant": plant, "integrator": integrator, "dt_s": dt_s, "seed": int(seed),
                "escape_radius_m": radius, "z_eq_m": float(center[2]),
-               "schedule": schedule.description, "save_every": int(save_every)},
+               "schedule": drive.description, "save_every": int(save_every)},
     )
+
+
+#: at least this many integrator steps per half-turn pi/Omega of the saddle
+MIN_STEPS_PER_HALF_TURN = 8
+#: largest dt x (fastest rate of the linearised motion) the integrator is used at
+MAX_STEP_RATE = 0.5
+
+
+def _count(name: str, value, *, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ConfigError(f"{name}: got {show_value(value)}, expected an integer >= {minimum}")
+    return int(value)
+
+
+def _check_step(model, drive: Drive, dt_s: float, duration_s: float) -> None:
+    """Refuse a step that is not small against a half-turn pi/Omega and the fastest mode.
+
+    The fastest rate of the motion about the saddle is bounded by ``|Omega| + max_i |omega_i|``
+    (the focal curvatures, rotating-frame modes seen from the lab); ``|Omega|`` is the largest rate
+    of the drive over the run (sampled for a callable).
+    """
+    times = np.linspace(0.0, duration_s, 1025)
+    omega_max = float(np.max(np.abs(drive.omega(times))))
+    if not math.isfinite(omega_max):
+        raise ConfigError(f"omega: the drive gives {omega_max} rad/s, expected finite rates")
+    curvature = math.sqrt(max(abs(w2) for w2 in model.focal_stiffness()))
+    limits = [(MAX_STEP_RATE / (omega_max + curvature), "the fastest mode")]
+    if omega_max > 0:
+        limits.append((math.pi / omega_max / MIN_STEPS_PER_HALF_TURN,
+                       f"{MIN_STEPS_PER_HALF_TURN} steps per half-turn pi/Omega"))
+    limit, reason = min(limits)
+    if dt_s > limit:
+        raise ConfigError(f"dt_s: got {dt_s:.3g} s, too large for this motion (Omega up to "
+                          f"{omega_max:.3g} rad/s, focal curvature {curvature:.3g} rad/s): "
+                          f"{reason} needs dt_s <= {limit:.3g} s")
 
 
 def to_rotating_frame(ds: xr.Dataset) -> xr.Dataset:

@@ -199,7 +199,7 @@ def results_folder(folder: Path) -> Iterator[Path]:
     """
     try:
         folder.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
+    except (FileExistsError, NotADirectoryError):
         raise ConfigError(f"--out: {_first_file(folder)} exists and is not a directory; choose "
                           "another --out") from None
     except OSError as exc:
