@@ -18,7 +18,6 @@ is exact even when the shift is resampled).
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -226,44 +225,25 @@ class Protocol:
             "feedback_on": self.feedback_on(t).astype(int),
         }
 
-    def export_waveform(self, path: str | Path, sample_rate_hz: float = 100e6,
-                        fmt: str | None = None) -> Path:
-        """Write :meth:`waveform` as CSV (header row with units) or NPZ; return the path.
-
-        ``fmt`` defaults to the file suffix (``.csv`` or ``.npz``).
-        """
-        path = Path(path)
-        fmt = (fmt or path.suffix.lstrip(".")).lower()
-        if fmt not in ("csv", "npz"):
-            raise ConfigError(f"waveform format: got {fmt!r}, expected csv or npz")
-        self.check()
-        wave = self.waveform(sample_rate_hz)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        meta = {"slew_limit_rad_s2": self.slew_limit_rad_s2, "omega_max_rad_s": self.omega_max_rad_s,
+    def waveform_metadata(self) -> dict[str, float]:
+        """Constraint figures written next to the waveform (SI; NaN force limit when none)."""
+        return {"slew_limit_rad_s2": self.slew_limit_rad_s2, "omega_max_rad_s": self.omega_max_rad_s,
                 "max_abs_domega_dt": self.max_abs_domega_dt, "final_theta_rad": self.final_theta_rad,
                 "force_limit_N": np.nan if self.force_limit_N is None else self.force_limit_N}
-        if fmt == "npz":
-            np.savez(path, **wave, **{k: np.asarray(v) for k, v in meta.items()},
-                     label=np.asarray(self.label))
-        else:
-            with path.open("w", newline="") as fh:
-                fh.write(f"# saddlectl protocol {self.label}; " + "; ".join(
-                    f"{k} = {v:.12g}" for k, v in meta.items()) + "\n")
-                writer = csv.writer(fh)
-                writer.writerow(list(wave))
-                for row in zip(*wave.values(), strict=True):
-                    writer.writerow([f"{v:.15g}" for v in row])
-        return path
+
+    def export_waveform(self, path: str | Path, sample_rate_hz: float = 100e6,
+                        fmt: str | None = None) -> Path:
+        """Write :meth:`waveform` to ``path`` (CSV or NPZ).
+
+        A convenience for :func:`saddlectl.io.waveforms.write_waveform` (the writer lives in ``io``).
+        """
+        from saddlectl.io.waveforms import write_waveform
+
+        return write_waveform(self, path, sample_rate_hz=sample_rate_hz, fmt=fmt)
 
 
 def read_waveform(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a waveform written by :meth:`Protocol.export_waveform` (CSV or NPZ)."""
-    path = Path(path)
-    if path.suffix == ".npz":
-        with np.load(path) as data:
-            return {k: data[k] for k in data.files}
-    with path.open() as fh:
-        lines = [line for line in fh if not line.startswith("#")]
-    header = lines[0].strip().split(",")
-    values = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
-    return {name: values[:, i] for i, name in enumerate(header)}
+    """Read a waveform file (see :func:`saddlectl.io.waveforms.read_waveform`)."""
+    from saddlectl.io.waveforms import read_waveform as read
+
+    return read(path)

@@ -25,6 +25,7 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
 from saddlectl.control.mpc import MpcController, MpcSettings, predict_closed_loop
+from saddlectl.io.waveforms import write_waveform
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
     LinearGaussianModel,
@@ -136,7 +137,7 @@ def _check(lgm, protocol, p0, params, ctx, name, predicted=None, **sim):
                    show_progress=ctx.show_progress, **sim)
     for fmt in ("csv", "npz"):
         ctx.export(f"waveform_{name}.{fmt}", functools.partial(
-            protocol.export_waveform, sample_rate_hz=params.waveform_sample_rate_hz))
+            write_waveform, protocol, sample_rate_hz=params.waveform_sample_rate_hz))
     return check
 
 
