@@ -260,11 +260,12 @@ def _export_gains(args: argparse.Namespace) -> int:
 
 
 def _info(args: argparse.Namespace, overrides: dict) -> int:
+    from saddlectl.io.jsonable import to_json
     from saddlectl.model import DERIVED_UNITS, load_model
 
     derived = load_model(args.model, overrides).derived()
     if args.json:
-        print(json.dumps(derived, indent=2))
+        print(to_json(derived, indent=2))
         return 0
     width = max(map(len, derived))
     for key, value in derived.items():

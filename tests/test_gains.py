@@ -13,6 +13,9 @@ import xarray as xr
 from scipy.io import loadmat
 
 from saddlectl import load_model
+from saddlectl.cli import export_checked_gains
+from saddlectl.control.design import as_gain_design, lti_compensator
+from saddlectl.control.design_check import closed_loop_check
 from saddlectl.control.lqg import design_lti_lqg
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
@@ -37,7 +40,7 @@ def lqg(model):
 
 @pytest.fixture(scope="module")
 def lti(model, lqg):
-    return gains.as_gain_design(lqg, equilibrium_m=(0.0, 0.0, model.z_eq_m), theta0_rad=0.25)
+    return as_gain_design(lqg, equilibrium_m=(0.0, 0.0, model.z_eq_m), theta0_rad=0.25)
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +56,7 @@ def _results(tmp_path_factory, design, name):
     folder = tmp_path_factory.mktemp(name)
     extra = xr.Dataset({"other": (("i",), np.arange(3.0), {"units": "m"})},
                        coords={"i": ("i", np.arange(3), {"units": "1"})}, attrs={"kind": "lqg"})
-    ds = xr.merge([extra, gains.design_to_dataset(design)], combine_attrs="no_conflicts")
+    ds = xr.merge([extra, gains.design_to_dataset(as_gain_design(design))], combine_attrs="no_conflicts")
     write_dataset(ds, folder / "results.nc")
     return folder
 
@@ -82,9 +85,25 @@ def lab_frame_periodic(d, n_grid):
         c_s.append(rot @ d.C @ t_inv)
         ks.append(rot @ d.K @ t_inv)
         ls.append(big_t @ d.L @ rot.T)
-    return gains.as_gain_design({"K": np.array(ks), "L": np.array(ls), "A": np.array(a_s), "B": np.array(b_s),
+    return as_gain_design({"K": np.array(ks), "L": np.array(ls), "A": np.array(a_s), "B": np.array(b_s),
                                  "C": np.array(c_s), "t_grid": t, "omega_rad_s": omega,
                                  "theta0_rad": d.theta0_rad, "state_frame": "lab"})
+
+
+def export(folder, fmt, fixed_point=None, *, force=False):
+    """The files ``saddlectl export-gains`` writes (after its checks)."""
+    return export_checked_gains(folder, fmt, fixed_point=fixed_point, force=force).paths
+
+
+def read_back(path):
+    fields, meta = gains.read_gains(path)
+    return as_gain_design(fields), meta
+
+
+def quantise_checked(design, q_format):
+    """quantise_design with the closed-loop checks attached to its report (as export-gains does)."""
+    fxp = gains.quantise_design(design, q_format)
+    return fxp.with_closed_loop(closed_loop_check(design), closed_loop_check(design, quantised=fxp.values))
 
 
 def _assert_same(actual, expected):
@@ -107,7 +126,7 @@ def test_dataset_round_trip_and_units(tmp_path, lqg, lti):
     assert frame.startswith("rotating frame co-rotating with the saddle; x_lab = T(theta) x'")
     assert "theta0 = 0.25 rad" in ds.attrs["design_frame"]
     write_dataset(ds, tmp_path / "results.nc")
-    back = gains.design_from_dataset(read_dataset(tmp_path / "results.nc"))
+    back = as_gain_design(gains.design_from_dataset(read_dataset(tmp_path / "results.nc")))
     assert back.kind == "continuous-lti" and back.theta0_rad == 0.25
     assert back.equilibrium_m == lti.equilibrium_m
     assert back.state_labels == ("x'", "y'", "z'", "vx'", "vy'", "vz'")
@@ -119,14 +138,14 @@ def test_dataset_round_trip_and_units(tmp_path, lqg, lti):
 
 def test_design_validation_messages(lqg):
     with pytest.raises(ConfigError, match=r"design.L: shape \(4, 3\) does not match K"):
-        gains.as_gain_design({"K": lqg.K, "L": lqg.L[:4], "A": lqg.A, "B": lqg.B, "C": lqg.C,
+        as_gain_design({"K": lqg.K, "L": lqg.L[:4], "A": lqg.A, "B": lqg.B, "C": lqg.C,
                               "omega_rad_s": 1.0})
     with pytest.raises(ConfigError, match="continuous-lti design needs A, B and C"):
-        gains.as_gain_design({"K": lqg.K, "L": lqg.L, "omega_rad_s": 1.0})
+        as_gain_design({"K": lqg.K, "L": lqg.L, "omega_rad_s": 1.0})
     with pytest.raises(ConfigError, match="unknown keys Kk"):
-        gains.as_gain_design({"Kk": lqg.K, "L": lqg.L, "omega_rad_s": 1.0})
+        as_gain_design({"Kk": lqg.K, "L": lqg.L, "omega_rad_s": 1.0})
     with pytest.raises(ConfigError, match="needs A_d, B_d, C_d and sample_rate_hz"):
-        gains.as_gain_design({"K": lqg.K, "L": lqg.L, "omega_rad_s": 1.0, "sample_rate_hz": 1e6})
+        as_gain_design({"K": lqg.K, "L": lqg.L, "omega_rad_s": 1.0, "sample_rate_hz": 1e6})
 
 
 # --------------------------------------------------------------------------------------------
@@ -134,7 +153,7 @@ def test_design_validation_messages(lqg):
 # --------------------------------------------------------------------------------------------
 
 def test_json_round_trip(lti_dir, lti):
-    (path,) = gains.export_gains(lti_dir, "json")
+    (path,) = export(lti_dir, "json")
     doc = json.loads(path.read_text())
     assert doc["kind"] == "continuous-lti" and doc["dimensions"]["n_state"] == 6
     assert doc["theta_reference"]["theta0_rad"] == 0.25
@@ -146,14 +165,14 @@ def test_json_round_trip(lti_dir, lti):
     comp = doc["compensator"]["arrays"]
     _assert_same(comp["A"]["data"], lti.A - lti.B @ lti.K - lti.L @ lti.C)
     _assert_same(comp["C"]["data"], -lti.K)
-    back, meta = gains.read_gains(path)
+    back, meta = read_back(path)
     assert meta["source"]["study_kind"] == "lqg"
     for name, value in lti.arrays().items():
         np.testing.assert_array_equal(getattr(back, name), value)
 
 
 def test_npz_round_trip(lti_dir, lti):
-    (path,) = gains.export_gains(lti_dir, "npz")
+    (path,) = export(lti_dir, "npz")
     with np.load(path, allow_pickle=False) as data:
         for name, value in lti.arrays().items():
             _assert_same(data[name], value)
@@ -161,19 +180,19 @@ def test_npz_round_trip(lti_dir, lti):
         assert str(data["kind"]) == "continuous-lti"
         meta = json.loads(str(data["metadata_json"]))
     assert meta["arrays"]["L"]["units"] == lti.units_of("L")
-    back, _ = gains.read_gains(path)
+    back, _ = read_back(path)
     np.testing.assert_array_equal(back.K, lti.K)
 
 
 def test_mat_round_trip(lti_dir, lti):
-    (path,) = gains.export_gains(lti_dir, "mat")
+    (path,) = export(lti_dir, "mat")
     data = loadmat(path)
     for name, value in lti.arrays().items():
         _assert_same(data[name], value)
     assert data["omega_rad_s"].item() == lti.omega_rad_s
     assert str(data["kind"][0]) == "continuous-lti"
     assert str(data["units"]["K"][0, 0][0]) == lti.units_of("K")
-    back, _ = gains.read_gains(path)
+    back, _ = read_back(path)
     np.testing.assert_array_equal(back.L, lti.L)
 
 
@@ -211,7 +230,7 @@ def compile_and_run(folder, body, libs=()):
 
 @needs_gcc
 def test_c_header_round_trip_and_compiles(lti_dir, lti):
-    (path,) = gains.export_gains(lti_dir, "c-header")
+    (path,) = export(lti_dir, "c-header")
     text = path.read_text()
     arrays = parse_header(text)
     for name, value in lti.arrays().items():
@@ -254,7 +273,7 @@ def test_parse_q_format():
 
 def test_fixed_point_error_bound_and_stability(lti):
     q = gains.parse_q_format("Q3.28")
-    fxp = gains.quantise_design(lti, q)
+    fxp = quantise_checked(lti, q)
     rep = fxp.report
     assert rep["quantised"] == ["K", "L"]
     for name in ("K", "L"):
@@ -276,7 +295,7 @@ def test_fixed_point_error_bound_and_stability(lti):
 
 
 def test_too_coarse_fixed_point_is_reported_unstable(lti_dir):
-    paths = gains.export_gains(lti_dir, "json", fixed_point="Q0.1")
+    paths = export(lti_dir, "json", fixed_point="Q0.1", force=True)
     assert [p.name for p in paths] == ["gains.json", "gains_fixed_point.json"]
     report = json.loads(paths[1].read_text())
     assert report["closed_loop"]["exact"]["stable"] is True
@@ -286,7 +305,7 @@ def test_too_coarse_fixed_point_is_reported_unstable(lti_dir):
 
 @needs_gcc
 def test_fixed_point_header_reconstructs_the_quantised_gains(lti_dir, lti):
-    paths = gains.export_gains(lti_dir, "c-header", fixed_point="Q3.28")
+    paths = export(lti_dir, "c-header", fixed_point="Q3.28")
     text = paths[0].read_text()
     fxp = gains.quantise_design(lti, "Q3.28")
     arrays = parse_header(text)
@@ -309,7 +328,7 @@ def test_fixed_point_header_reconstructs_the_quantised_gains(lti_dir, lti):
 @needs_gcc
 def test_fixed_point_int64_header(lti_dir, lti):
     fxp = gains.quantise_design(lti, "Q2.45")
-    text = gains.export_gains(lti_dir, "c-header", fixed_point="Q2.45")[0].read_text()
+    text = export(lti_dir, "c-header", fixed_point="Q2.45")[0].read_text()
     arrays = parse_header(text)
     assert arrays["saddlectl_L_q"][0] == "int64_t" and "INT64_C(" in text
     np.testing.assert_array_equal(arrays["saddlectl_L_q"][1], fxp.integers["L"])
@@ -320,12 +339,12 @@ def test_fixed_point_int64_header(lti_dir, lti):
 
 def test_fixed_point_in_npz_and_mat(lti_dir, lti):
     fxp = gains.quantise_design(lti, "Q1.14")
-    npz, report = gains.export_gains(lti_dir, "npz", fixed_point="Q1.14")
+    npz, report = export(lti_dir, "npz", fixed_point="Q1.14")
     with np.load(npz, allow_pickle=False) as data:
         np.testing.assert_array_equal(data["K_q"], fxp.integers["K"])
         assert int(data["L_exp"]) == fxp.matrix_exponents["L"] and int(data["q_frac_bits"]) == 14
         _assert_same(data["K"], lti.K)  # the exact gains stay alongside
-    mat, _ = gains.export_gains(lti_dir, "mat", fixed_point="Q1.14")
+    mat, _ = export(lti_dir, "mat", fixed_point="Q1.14")
     data = loadmat(mat)
     np.testing.assert_array_equal(data["L_q"], fxp.integers["L"])
     np.testing.assert_array_equal(data["e_state"].ravel(), fxp.exponents["state"])
@@ -341,17 +360,17 @@ def test_bad_input_messages(tmp_path, lti_dir):
         assert "\n" not in str(exc.value)
 
     with pytest.raises(ConfigError, match=r"no results\.nc here") as exc:
-        gains.export_gains(tmp_path, "json")
+        export(tmp_path, "json")
     one_line(exc)
     ds = xr.Dataset({"x": (("i",), np.zeros(2), {"units": "m"})})
     write_dataset(ds, tmp_path / "results.nc")
     with pytest.raises(ConfigError, match="holds no controller design") as exc:
-        gains.export_gains(tmp_path, "npz")
+        export(tmp_path, "npz")
     one_line(exc)
     with pytest.raises(ConfigError, match="--format: got 'yaml', expected one of json, npz, mat, c-header"):
-        gains.export_gains(lti_dir, "yaml")
+        export(lti_dir, "yaml")
     with pytest.raises(ConfigError, match=r"--fixed-point: cannot parse 'Q3\.x'"):
-        gains.export_gains(lti_dir, "c-header", fixed_point="Q3.x")
+        export(lti_dir, "c-header", fixed_point="Q3.x")
 
 
 # --------------------------------------------------------------------------------------------
@@ -359,7 +378,7 @@ def test_bad_input_messages(tmp_path, lti_dir):
 # --------------------------------------------------------------------------------------------
 
 def test_lti_compensator_frequency_response_and_closed_loop(lqg):
-    comp = gains.lti_compensator(lqg)
+    comp = lti_compensator(lqg)
     assert isinstance(comp, control.StateSpace) and comp.dt == 0
     assert (comp.ninputs, comp.noutputs, comp.nstates) == (3, 3, 6)
     a_c = lqg.A - lqg.B @ lqg.K - lqg.L @ lqg.C
@@ -375,7 +394,7 @@ def test_lti_compensator_frequency_response_and_closed_loop(lqg):
 
 def test_periodic_design_has_no_lti_compensator(sampled):
     with pytest.raises(ConfigError, match="time-varying compensator"):
-        gains.lti_compensator(sampled[0])
+        lti_compensator(sampled[0])
 
 
 # --------------------------------------------------------------------------------------------
@@ -385,30 +404,30 @@ def test_periodic_design_has_no_lti_compensator(sampled):
 @pytest.mark.parametrize("delay", [0, 1])
 def test_sampled_periodic_design_closed_loop(sampled, delay):
     design = sampled[delay]
-    g = gains.as_gain_design(design)
+    g = as_gain_design(design)
     assert g.kind == "discrete-periodic" and g.n_samples == 8 and g.state_frame == "lab"
     assert g.estimator_form == ("current" if delay == 0 else "predictor")
     np.testing.assert_array_equal(g.L, design.M if delay == 0 else design.L)
     assert g.frame_convention().startswith("lab frame; state [x, y, z, vx, vy, vz] = x_lab - x_eq")
-    check = gains.closed_loop_check(g)
+    check = closed_loop_check(g)
     # independent: the multipliers sampled.py computes from its closed-loop covariance maps
     np.testing.assert_allclose(np.sort(np.abs(check["multipliers"])),
                                np.sort(np.abs(design.closed_loop_multipliers)), rtol=1e-9)
     assert check["stable"]
-    fxp = gains.quantise_design(g, "Q3.28")
+    fxp = quantise_checked(g, "Q3.28")
     assert fxp.report["quantised"] == ["K", "L", "A_d", "B_d", "C_d"]
     assert fxp.report["max_rel_error"] <= 2.0**-29 and fxp.report["stable"]
     assert abs(fxp.report["closed_loop"]["value_change"]) < 1e-6
 
 
 def test_sampled_periodic_design_export(tmp_path_factory, sampled):
-    g = gains.as_gain_design(sampled[0])
+    g = as_gain_design(sampled[0])
     folder = _results(tmp_path_factory, sampled[0], "sampled")
-    back = gains.design_from_dataset(read_dataset(folder / "results.nc"))
+    back = as_gain_design(gains.design_from_dataset(read_dataset(folder / "results.nc")))
     assert back.sample_rate_hz == g.sample_rate_hz and back.estimator_form == "current"
     np.testing.assert_array_equal(back.A_d, g.A_d)
     for fmt in ("json", "npz", "mat"):
-        read, meta = gains.read_gains(gains.export_gains(folder, fmt)[0])
+        read, meta = read_back(export(folder, fmt)[0])
         assert meta["sample_rate_hz"] == g.sample_rate_hz and meta["estimator_form"] == "current"
         for name, value in g.arrays().items():
             _assert_same(getattr(read, name), value)
@@ -416,7 +435,7 @@ def test_sampled_periodic_design_export(tmp_path_factory, sampled):
     assert data["K"].shape == (3, 6, 8)  # MATLAB layout: K(:, :, k + 1) is K_k
     np.testing.assert_array_equal(data["K"][:, :, 5], g.K[5])
     if GCC is not None:
-        path = gains.export_gains(folder, "c-header")[0]
+        path = export(folder, "c-header")[0]
         text = path.read_text()
         arrays = parse_header(text)
         _assert_same(arrays["saddlectl_K"][1], g.K)
@@ -432,12 +451,12 @@ def test_discrete_lti_compensator(model, lqg):
 
     omega = lqg.omega_rad_s
     for delay in (0, 1):
-        g = gains.as_gain_design(design_periodic_lqg(model, omega, omega / math.pi, delay_samples=delay))
-        comp = gains.lti_compensator(g)
+        g = as_gain_design(design_periodic_lqg(model, omega, omega / math.pi, delay_samples=delay))
+        comp = lti_compensator(g)
         assert comp.dt == pytest.approx(1 / g.sample_rate_hz, rel=1e-15)
         plant = control.ss(g.A_d[0], g.B_d[0], g.C_d, np.zeros((3, 3)), comp.dt)
         poles = control.feedback(plant, comp, sign=1).poles()
-        np.testing.assert_allclose(np.sort(np.abs(poles)), np.sort(np.abs(gains.closed_loop_check(g)
+        np.testing.assert_allclose(np.sort(np.abs(poles)), np.sort(np.abs(closed_loop_check(g)
                                                                             ["multipliers"])), rtol=1e-8)
 
 
@@ -447,14 +466,14 @@ def test_continuous_periodic_design(tmp_path_factory, lti):
     # the lab-frame loop is the rotating LTI loop seen through T(theta): multipliers exp(lambda T),
     # approached to second order in the grid step by the check's trapezoidal factors
     abscissa = np.linalg.eigvals(lti.to_lqg_design().closed_loop_matrix()).real.max()
-    check = gains.closed_loop_check(g)
+    check = closed_loop_check(g)
     assert check["checked"] and check["stable"]
     error = check["growth_rate_per_s"] / abscissa - 1
-    finer = gains.closed_loop_check(lab_frame_periodic(lti, 256))["growth_rate_per_s"] / abscissa - 1
+    finer = closed_loop_check(lab_frame_periodic(lti, 256))["growth_rate_per_s"] / abscissa - 1
     assert abs(error) < 3e-4 and 3.5 < error / finer < 4.5
     folder = _results(tmp_path_factory, g, "periodic")
-    paths = gains.export_gains(folder, "json", fixed_point="Q3.28")
-    read, meta = gains.read_gains(paths[0])
+    paths = export(folder, "json", fixed_point="Q3.28")
+    read, meta = read_back(paths[0])
     for name, value in g.arrays().items():
         _assert_same(getattr(read, name), value)
     _assert_same(read.t_grid, g.t_grid)

@@ -31,10 +31,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from saddlectl.errors import ConfigError
+from saddlectl.io.jsonable import dumps_lossless, loads_lossless
 
 __all__ = [
     "Checkpoint",
@@ -332,27 +332,6 @@ def fingerprint(*parts: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _encode(value):
-    if isinstance(value, np.ndarray):
-        if np.iscomplexobj(value):
-            return {"__complex__": [_encode(value.real), _encode(value.imag)]}
-        return {"__ndarray__": value.tolist(), "dtype": value.dtype.str}
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, complex):
-        return {"__complex__": [value.real, value.imag]}
-    raise TypeError(f"cannot checkpoint a {type(value).__name__}")
-
-
-def _decode(obj):
-    if "__ndarray__" in obj:
-        return np.array(obj["__ndarray__"], dtype=np.dtype(obj["dtype"]))
-    if "__complex__" in obj:
-        re, im = obj["__complex__"]
-        return np.asarray(re) + 1j * np.asarray(im) if isinstance(re, np.ndarray) else complex(re, im)
-    return obj
-
-
 class Checkpoint:
     """Finished task results of one study run, appended to a JSON-lines file as they complete.
 
@@ -386,7 +365,7 @@ class Checkpoint:
         self._header = bool(self.done)
         if self.done:  # rewrite the resumed records (atomically): no line cut short stays behind
             tmp = self.path.with_name(self.path.name + ".tmp")
-            lines = [self._header_line()] + [json.dumps({"key": k, "value": v}, default=_encode)
+            lines = [self._header_line()] + [dumps_lossless({"key": k, "value": v})
                                              for k, v in self.done.items()]
             tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
             os.replace(tmp, self.path)
@@ -419,7 +398,7 @@ class Checkpoint:
                 "run without --resume to start again")
         for line in lines[1:]:
             try:
-                entry = json.loads(line, object_hook=_decode)
+                entry = loads_lossless(line)
                 key, value = entry["key"], entry["value"]
             except (json.JSONDecodeError, KeyError, TypeError, ValueError):
                 continue  # a corrupt record or a line cut short by an interruption: recomputed
@@ -431,7 +410,7 @@ class Checkpoint:
         self.done[key] = value
         if self.path is None:
             return
-        line = json.dumps({"key": key, "value": value}, default=_encode)
+        line = dumps_lossless({"key": key, "value": value})
         mode = "a"
         if not self._header:  # a new file starts with its header (the run holds the folder's lock)
             self.path.parent.mkdir(parents=True, exist_ok=True)

@@ -150,35 +150,45 @@ def run(prepared: PreparedStudy, out_dir: str | Path = "results", show_progress:
     # smoke runs are seconds long: a process pool would cost more than it saves (unless asked for)
     default = "serial" if prepared.smoke and workers is None else "local"
     folder = Path(out_dir) / prepared.study.name
-    with results_folder(folder) as folder:
-        executor = make_executor(prepared.study.executor, scheduler=scheduler, workers=workers,
-                                 default=default)
-        try:
-            params_json = prepared.params.model_dump(mode="json")
-            key = fingerprint(prepared.kind.name, params_json, prepared.setup.model_dump(mode="json"),
-                              prepared.study.seed, prepared.smoke)
-            checkpoint = Checkpoint(folder / CHECKPOINT_FILE, key, resume=resume)
-            ctx = StudyContext(seed=prepared.study.seed, smoke=prepared.smoke,
-                               show_progress=show_progress, executor=executor, checkpoint=checkpoint)
-            model = TrapModel(prepared.setup)
-            ds = prepared.kind.compute(model, prepared.params, ctx)
-        except BaseException:
-            executor.abort()
-            raise
-        executor.close()
-        ds.attrs.update(provenance(prepared.text, prepared.setup_text, prepared.study.seed,
-                                   prepared.smoke, prepared.kind.name))
-        ds.attrs["executor"] = executor.describe()
-        ds.attrs["resumed_tasks"] = int(checkpoint.loaded)
-        with _writing(folder):
-            write_dataset(ds, folder / "results.nc")
-            summary = {"study": prepared.study.name, "kind": prepared.kind.name,
-                       "smoke": prepared.smoke, **prepared.kind.summarize(ds)}
-            (folder / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
-            for name, write in ctx.exports:
-                write(folder / name)
-            prepared.kind.plot(ds, folder)
+    # the executor first: an unreachable scheduler leaves no results folder behind
+    executor = make_executor(prepared.study.executor, scheduler=scheduler, workers=workers,
+                             default=default)
+    try:
+        with results_folder(folder) as folder:
+            ds, checkpoint, ctx = _compute(prepared, folder, executor, show_progress, resume)
+            ds.attrs.update(provenance(prepared.text, prepared.setup_text, prepared.study.seed,
+                                       prepared.smoke, prepared.kind.name))
+            ds.attrs["executor"] = executor.describe()
+            ds.attrs["resumed_tasks"] = int(checkpoint.loaded)
+            with _writing(folder):
+                write_dataset(ds, folder / "results.nc")
+                summary = {"study": prepared.study.name, "kind": prepared.kind.name,
+                           "smoke": prepared.smoke, **prepared.kind.summarize(ds)}
+                (folder / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2)
+                                                     + "\n")
+                for name, write in ctx.exports:
+                    write(folder / name)
+                prepared.kind.plot(ds, folder)
+    finally:
+        executor.close()  # idempotent (after an abort too)
     return folder
+
+
+def _compute(prepared: PreparedStudy, folder: Path, executor, show_progress: bool, resume: bool):
+    """Run the kind's computation with the checkpoint of ``folder``; abort the workers on failure."""
+    try:
+        params_json = prepared.params.model_dump(mode="json")
+        key = fingerprint(prepared.kind.name, params_json, prepared.setup.model_dump(mode="json"),
+                          prepared.study.seed, prepared.smoke)
+        checkpoint = Checkpoint(folder / CHECKPOINT_FILE, key, resume=resume)
+        ctx = StudyContext(seed=prepared.study.seed, smoke=prepared.smoke,
+                           show_progress=show_progress, executor=executor, checkpoint=checkpoint)
+        ds = prepared.kind.compute(TrapModel(prepared.setup), prepared.params, ctx)
+    except BaseException:
+        executor.abort()
+        raise
+    executor.close()
+    return ds, checkpoint, ctx
 
 
 LOCK_FILE = ".saddlectl.lock"

@@ -65,9 +65,11 @@ def compute(model, params: CompareParams, ctx) -> xr.Dataset:
                "paired_difference_sigma": float(diff.mean() / (diff.std(ddof=1) / math.sqrt(diff.size))),
                "plant": params.plant},
     )
-    from saddlectl.io.gains import design_to_dataset
+    from saddlectl.control.design import as_gain_design
+    from saddlectl.io.design_dataset import design_to_dataset
 
-    return xr.merge([out, design_to_dataset(designs["periodic"])], combine_attrs="no_conflicts")
+    stored = design_to_dataset(as_gain_design(designs["periodic"]))
+    return xr.merge([out, stored], combine_attrs="no_conflicts")
 
 
 def summarize(ds: xr.Dataset) -> dict:
