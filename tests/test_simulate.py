@@ -88,7 +88,11 @@ def test_cold_damping_removes_energy(table1):
     cooled = simulate(feedback, controller=ctrl, sample_rate_hz=25e6, delay_samples=1, **kwargs)
     energy_free = np.nanmean(free["velocity"].isel(time=-1).values ** 2)
     energy_cooled = np.nanmean(cooled["velocity"].isel(time=-1).values ** 2)
-    assert energy_cooled < 0.2 * energy_free
+    # cold damping at 2e5 /s for 100 us leaves the stationary share gamma_gas / Gamma_fb of the
+    # thermal energy (~1e-7; measured 3.0e-7). Each mean of 120 squared Gaussian velocities has a
+    # relative sigma of sqrt(2/120) = 13 %, so 1e-5 is far outside any fluctuation while a
+    # controller that only halved the energy (or did nothing) fails
+    assert energy_cooled < 1e-5 * energy_free
 
 
 def test_bad_arguments():
