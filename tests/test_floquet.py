@@ -1,4 +1,4 @@
-"""Tests of saddlectl.stability.floquet on literature cases with exactly known answers."""
+"""Tests of saddlectl.stability.floquet_analysis on literature cases with exactly known answers."""
 
 import math
 
@@ -11,9 +11,13 @@ from scipy.special import mathieu_a, mathieu_b
 
 from saddlectl.errors import ConfigError
 from saddlectl.linalg import PeriodicSchur
-from saddlectl.stability.floquet import (
+from saddlectl.stability import floquet as floquet_from_package
+from saddlectl.stability.floquet_analysis import (
+    FloquetBatchResult,
     FloquetResult,
+    FloquetStatus,
     floquet,
+    floquet_batch,
     lti_multipliers,
     transition_factors,
 )
@@ -119,7 +123,9 @@ def test_mathieu_at_characteristic_values_has_double_multiplier(kind, m, q):
     # well-conditioned invariants: trace(monodromy) = 2 sign, det = 1 (Liouville)
     assert abs(np.trace(r.monodromy) - 2 * sign) < 1e-9
     assert abs(np.sum(r.log_abs_multipliers)) < 1e-11
-    # the double multiplier itself is a Jordan block: only ~sqrt(eps) accurate
+    # the double multiplier itself is a Jordan block: off by the sqrt of the monodromy error (not of
+    # eps): Magnus-6 truncation (trace error <= 5e-13, deterministic) plus rounding (observed <= 1e-14,
+    # worst case K n eps ||M|| = 3e-13) give |mu - sign| ~ sqrt(5e-13) = 7e-7 (m = 1, q = 0.4)
     assert np.all(np.abs(r.multipliers - sign) < 1e-6)
     assert np.all(np.abs(r.exponents.real) < 1e-6)
     assert not r.stable  # conservative, not asymptotically stable
@@ -362,7 +368,7 @@ def test_bad_system_matrices_raise_config_error():
 
 
 def test_automatic_grouping_and_chunking_keep_results(monkeypatch):
-    import saddlectl.stability.floquet as fq
+    import saddlectl.stability.floquet_analysis as fq
 
     A = mathieu(0.0, 1.2, 0.1)
     ref = floquet(A, PI, vectorized=True)
@@ -374,3 +380,107 @@ def test_automatic_grouping_and_chunking_keep_results(monkeypatch):
     r2 = floquet(A, PI, vectorized=True, n_intervals=13, substeps=11)
     assert r2.factors.shape[0] == 13
     assert np.allclose(r2.exponents.real, ref.exponents.real, atol=1e-9)
+
+
+# --------------------------------------------------------------------------------------------
+# package interface, scale invariance, batches
+
+
+def test_package_exports_the_function():
+    import saddlectl.stability as stability
+
+    assert floquet_from_package is floquet and callable(floquet_from_package)
+    assert {"floquet", "floquet_batch", "FloquetResult", "lti_multipliers",
+            "transition_factors"} <= set(stability.__all__)
+    assert stability.lab_frame_system.__module__ == "saddlectl.stability.lab_frame"
+
+
+def scaled_mathieu(a, q, mu, c):
+    """The Mathieu system in the state y = (x, c x'): A_y = S^-1 A S with x = S y, S = diag(1, 1/c)."""
+    base = mathieu(a, q, mu)
+    factor = np.array([[1.0, 1.0 / c], [c, 1.0]])
+
+    def A(t):
+        return base(t) * factor
+
+    return A, factor
+
+
+def test_step_rule_is_invariant_under_state_scaling():
+    """The velocity in units of 1e-6: ||A|| ~ 1e6, but the multipliers (similarity-invariant) and
+    the balanced step rule do not change. Without balancing the rule asks for ~1e8 steps."""
+    ref = floquet(mathieu(0.3, 1.1, 0.05), PI, vectorized=True)
+    A, factor = scaled_mathieu(0.3, 1.1, 0.05, 1e6)
+    with pytest.raises(ConfigError, match="Magnus steps; pass n_intervals"):
+        floquet(A, PI, vectorized=True, balance=False)
+    r = floquet(A, PI, vectorized=True)
+    # D = diag(d0, d1), d1 / d0 = 2^20 ~ 1e6: D^-1 A_y D is the unscaled matrix within 5 %
+    assert r.balancing[1] / r.balancing[0] == pytest.approx(1e6, rel=0.05)
+    assert r.factors.shape[0] == pytest.approx(ref.factors.shape[0], rel=0.1)
+    # two well separated real multipliers (-4.15, -0.176; product exp(-0.1 pi)): accuracy 1e-10
+    assert np.allclose(r.multipliers, ref.multipliers, rtol=1e-10, atol=0)
+    # the factors are returned in the coordinates of A: their product is the monodromy of A_y
+    assert np.allclose(r.monodromy, ref.monodromy * factor, rtol=1e-9)
+
+
+def _family():
+    """Damped Mathieu systems time-scaled by s: A_s(t) = s A(s t), period pi / s."""
+    params = [(0.0, 0.5, 0.05, 1.0), (0.0, 1.2, 0.5, 2.0), (2.0, 0.3, 0.2, 0.5), (-0.3, 0.4, 1.0, 3.0)]
+    singles = [(lambda t, a=a, q=q, mu=mu, s=sc: s * mathieu(a, q, mu)(s * np.asarray(t)))
+               for a, q, mu, sc in params]
+
+    def A(ts):  # (B, m) -> (B, m, 2, 2)
+        return np.stack([f(t) for f, t in zip(singles, ts, strict=True)])
+
+    periods = np.array([PI / p[3] for p in params])
+    return A, singles, periods
+
+
+@pytest.mark.parametrize("method", ["direct", "periodic_schur"])
+def test_floquet_batch_equals_floquet_system_by_system(method):
+    A, singles, periods = _family()
+    batch = floquet_batch(A, periods, n_intervals=120, method=method)
+    assert isinstance(batch, FloquetBatchResult) and batch.multipliers.shape == (4, 2)
+    assert batch.n_intervals == 120 and batch.method == method
+    for b, (f, T) in enumerate(zip(singles, periods, strict=True)):
+        single = floquet(f, T, n_intervals=120, vectorized=True, method=method)
+        assert batch.status[b] is FloquetStatus.OK
+        np.testing.assert_allclose(batch.multipliers[b], single.multipliers, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(batch.exponents[b], single.exponents, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(batch.monodromy[b], single.monodromy, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(batch.balancing[b], single.balancing)
+        assert batch.growth_rate_per_s[b] == pytest.approx(single.growth_rate_per_s, rel=1e-12)
+        assert batch.stable[b] == single.stable
+        assert batch.stability_tol_per_s[b] == pytest.approx(single.stability_tol_per_s)
+
+
+def test_floquet_batch_default_discretisation_and_failing_system():
+    A, singles, periods = _family()
+
+    def with_a_bad_system(ts):
+        out = A(ts)
+        out[2] = np.nan  # system 2 is broken: it gets a status, the others are computed
+        return out
+
+    batch = floquet_batch(with_a_bad_system, periods)
+    assert [s.value for s in batch.status] == ["ok", "ok", "nonfinite", "ok"]
+    assert np.all(np.isnan(batch.multipliers[2])) and not batch.stable[2]
+    for b in (0, 1, 3):
+        single = floquet(singles[b], periods[b], vectorized=True, n_intervals=batch.n_intervals,
+                         substeps=batch.substeps)
+        np.testing.assert_allclose(batch.multipliers[b], single.multipliers, rtol=1e-12, atol=0)
+        # the common step rule is the finest of the batch: at least as fine as each system's own
+        assert batch.n_intervals * batch.substeps >= floquet(singles[b], periods[b],
+                                                             vectorized=True).factors.shape[0]
+
+
+def test_floquet_batch_bad_arguments():
+    A, _, periods = _family()
+    with pytest.raises(ConfigError, match="finite periods > 0"):
+        floquet_batch(A, [1.0, -1.0])
+    with pytest.raises(ConfigError, match=r"shape \(B, m, n, n\)"):
+        floquet_batch(lambda ts: np.zeros((ts.shape[1], 2, 2)), periods)
+    with pytest.raises(ConfigError, match="method must be one of"):
+        floquet_batch(A, periods, method="qr")
+    with pytest.raises(ConfigError, match="callable"):
+        floquet_batch(np.eye(2), periods)

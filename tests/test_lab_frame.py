@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.linalg as sla
 from numpy.testing import assert_allclose
 from scipy import constants as sc
 from scipy.integrate import solve_ivp
@@ -14,6 +15,7 @@ from saddlectl import load_model
 from saddlectl.config.loading import load_setup
 from saddlectl.errors import ConfigError
 from saddlectl.physics.field import NUMPY, superposition
+from saddlectl.stability import floquet
 from saddlectl.stability.lab_frame import (
     Drive,
     batch_floquet,
@@ -244,6 +246,40 @@ def test_batched_columns_agree_with_the_floquet_of_each_system(table1):
         assert batch.max_abs_multiplier[k] == pytest.approx(single.max_abs_multiplier, rel=1e-12)
         assert batch.stable[k] == single.stable
     assert batch.stable.tolist().count(False) >= 3  # unstable points are part of the check
+
+
+@pytest.mark.parametrize(("ratio", "ellipticity"), [(1.5, 0.1), (0.95, 0.1), (2.5, 0.0)])
+def test_floquet_of_the_si_lab_jacobian_needs_no_manual_scaling(table1, ratio, ellipticity):
+    """Issue 11: A(t) in SI (m, m/s) has ||A|| ~ omega^2 ~ 3e12 /s while the motion takes ~1 us.
+
+    Unbalanced, the step rule asked for ~1e8 Magnus steps (and refused); balanced it takes ~70, and
+    the multipliers agree with a 16x finer integration of the explicitly scaled state
+    y = [r, v / omega_s]. Tolerance: the step rule h ||A_balanced|| <= 0.05 gives the monodromy to
+    ~1e-11 relative (measured multiplier errors 4e-13 .. 4e-12); a multiplier moves by at most its
+    condition number kappa (computed here from the left/right eigenvectors, ~2-3) times that, so
+    1e-10 kappa leaves a margin of ~50 -- and is 4 orders below the error of the former workaround
+    (200 unbalanced intervals: 6e-7 .. 4e-5).
+    """
+    omega = ratio * table1.omega_c_closed_form()
+    series = linearisation(table1).series(ellipticity)
+    period = series.theta_period_rad / omega
+
+    def lab_jacobian_si(t):
+        return series(omega * np.asarray(t))  # J(theta = Omega t) [1, 1/s, 1/s^2]
+
+    assert np.linalg.norm(lab_jacobian_si(0.0), 2) > 1e12
+    with pytest.raises(ConfigError, match="Magnus steps; pass n_intervals"):
+        floquet(lab_jacobian_si, period, vectorized=True, balance=False)
+    result = floquet(lab_jacobian_si, period, vectorized=True)
+    assert result.factors.shape[0] < 200
+    system = lab_frame_system(table1, omega, ellipticity=ellipticity, frame="lab")
+    assert system.period_s == pytest.approx(period, rel=1e-14)
+    n_intervals, substeps = system.discretisation()
+    reference = system.floquet(n_intervals=16 * n_intervals, substeps=substeps)
+    _, left, right = sla.eig(reference.monodromy, left=True)
+    kappa = 1.0 / np.abs(np.sum(left.conj() * right, axis=0))
+    assert match(result.multipliers, reference.multipliers) < 1e-10 * kappa.max()
+    assert result.growth_rate_per_s == pytest.approx(reference.growth_rate_per_s, rel=1e-9)
 
 
 def test_common_period():

@@ -1,6 +1,7 @@
 import control
 import numpy as np
 import pytest
+from scipy import linalg
 
 from saddlectl import load_model
 from saddlectl.control.lqg import (
@@ -76,6 +77,34 @@ def test_lti_design_averages_the_lab_noise_over_a_turn(feedback, design):
                                               rel=1e-12)
     with pytest.raises(ConfigError, match="the lab-frame noise differs between x and y"):
         design_lti_lqg(feedback, design.omega_rad_s, check_isotropic=True)
+
+
+def test_controller_filter_is_the_exact_sampled_kalman_bucy_filter(feedback, design):
+    # the controller's discrete (predictor-form) Kalman filter against the exact discretisation of
+    # dx_hat/dt = (A - L C) x_hat + L y' + B u' with y', u' held over the sample, taken directly
+    # (scipy expm of the block [[A - L C, L, B], [0, 0, 0]] dt)
+    fs, n = 50e6, 3
+    dt = 1 / fs
+    ctrl = RotatingLqgController(design, fs, feedback.equilibrium_state[:3], n)
+    big = np.zeros((12, 12))
+    big[:6, :6] = design.A - design.L @ design.C
+    big[:6, 6:9], big[:6, 9:] = design.L, design.B
+    e = linalg.expm(big * dt)
+    phi, g_y, g_u = e[:6, :6], e[:6, 6:9], e[:6, 9:]
+    rng = np.random.default_rng(0)
+    x_ref = np.zeros((n, 6))
+    for k in range(50):
+        t = k * dt
+        y = feedback.equilibrium_state[:3] + 1e-9 * rng.standard_normal((n, 3))
+        theta = design.omega_rad_s * t
+        y_rot = (y - feedback.equilibrium_state[:3]) @ frame_transform(theta, 0.0)[:3, :3]
+        u = -x_ref @ design.K.T
+        force = ctrl.step(t, y)
+        x_ref = x_ref @ phi.T + y_rot @ g_y.T + u @ g_u.T
+        rot_mid = frame_transform(theta + 0.5 * design.omega_rad_s * dt, 0.0)[:3, :3]
+        assert np.allclose(force, u @ rot_mid.T, rtol=1e-9, atol=1e-9 * np.abs(u).max())
+    d = np.array([1.0] * 3 + [design.omega_rad_s] * 3)
+    assert np.linalg.norm((ctrl.x_hat - x_ref) / d) < 1e-10 * np.linalg.norm(x_ref / d)  # found 6e-15
 
 
 def test_closed_loop_covariance_on_the_simulator(feedback, design):

@@ -1,4 +1,5 @@
-"""Tests of the LTV MPC of the feedback forces (:mod:`saddlectl.control.mpc`).
+"""Tests of the LTV MPC of the feedback forces (:mod:`saddlectl.control.mpc`) and its sampled plant
+(:func:`saddlectl.control.discretization.sampled_lab_plant`).
 
 Setup: ``models/paper_feedback.yaml`` (1e-5 mbar, detection efficiencies 1 %, 1 %, 0.1 %), controller
 at 10 MHz, initial state the stationary LQG state of the rotating trap at 1.5 Omega_c. The
@@ -16,6 +17,7 @@ from scipy.integrate import solve_ivp
 
 from saddlectl import load_model
 from saddlectl.control import mpc
+from saddlectl.control.discretization import sampled_lab_plant
 from saddlectl.errors import ConfigError
 from saddlectl.protocols.gaussian import LinearGaussianModel
 from saddlectl.protocols.protocol import Protocol
@@ -76,11 +78,11 @@ def reference_sample(lgm, protocol, t0, h):
 
 
 def plant_errors(lgm, protocol, substeps, samples=(0, 5, 12, 19)):
-    plant = mpc.sampled_lab_plant(lgm, protocol, FS, 20, substeps)
+    plant = sampled_lab_plant(lgm, protocol, FS, 20, substeps=substeps)
     errors = []
     for k in samples:
-        ref = reference_sample(lgm, protocol, plant.times_s[k], plant.dt_s)
-        got = (plant.Ad[k], plant.Bd[k], plant.Qd[k])
+        ref = reference_sample(lgm, protocol, plant.times_s[k], plant.sample_period_s)
+        got = (plant.A_d[k], plant.B_d[k], plant.W_d[k])
         w = lgm.series.rate_scale_rad_s
         d = np.array([1.0, 1.0, 1.0, w, w, w])
         scales = (d[:, None] / d[None, :], d[:, None] * np.ones(3), np.outer(d, d))
@@ -180,7 +182,7 @@ def test_bad_controller_inputs(lgm, ramp, cov0):
     with pytest.raises(ConfigError, match="covariance0"):
         mpc.MpcController(lgm, ramp, mpc.MpcSettings(), 2, np.zeros((6, 6)))
     with pytest.raises(ConfigError, match="substeps"):
-        mpc.sampled_lab_plant(lgm, ramp, FS, 10, substeps=0)
+        sampled_lab_plant(lgm, ramp, FS, 10, substeps=0)
 
 
 def test_mpc_holds_the_inverted_axis_on_the_simulator(lgm, omega_c, cov0):

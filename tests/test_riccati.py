@@ -247,17 +247,17 @@ def _darex(name):
 def test_constant_sequences_reduce_to_dare(name, tol):
     A, B, Q, R, Xref = _darex(name)
     sol = periodic_dare([A] * 3, [B] * 3, [Q] * 3, [R] * 3)
-    assert max(rel(x, Xref) for x in sol.X) < tol
+    assert max(rel(x, Xref) for x in sol.X_grid) < tol
     assert sol.residual < max(tol, 1e-12)
     assert np.all(np.abs(sol.closed_loop_multipliers) < 1.0)
     single = periodic_dare(A, B, Q, R)  # a 2-D array is constant, N = 1
-    assert single.N == 1 and rel(single.X[0], Xref) < tol
+    assert single.N == 1 and rel(single.X(0), Xref) < tol
 
 
 def test_badly_scaled_dare_beats_scipy():
     A, B, Q, R, Xref = _darex("d2.1@1e-8")
     err_scipy = rel(sla.solve_discrete_are(A, B, Q, R), Xref)  # measured 2e-8
-    err_ours = rel(periodic_dare(A, B, Q, R).X[0], Xref)  # measured 1.4e-11
+    err_ours = rel(periodic_dare(A, B, Q, R).X(0), Xref)  # measured 1.4e-11
     assert err_ours < 1e-9 < err_scipy
 
 
@@ -374,7 +374,7 @@ def test_johansson_periodic_care_exact(method):
 
 
 def test_johansson_multipliers_against_floquet_helper():
-    pytest.importorskip("saddlectl.stability.floquet")
+    pytest.importorskip("saddlectl.stability.floquet_analysis")
     _, _, Ap, Bp, _, T = _johansson()
     sol = periodic_care(Ap, Bp, np.eye(2), np.eye(1), T)
     # independent integration of A - B K(t) (K from the Möbius interpolant) by the Floquet
@@ -464,7 +464,7 @@ def test_periodic_lyapunov_as_riccati_without_inputs():
     d = periodic_dare(As, np.zeros((3, 0)), Qs, np.zeros((0, 0)))
     Al, _, Ql, _, off = _lift(As, [np.zeros((3, 0))] * 3, Qs, [np.zeros((0, 0))] * 3)
     Xl = sla.solve_discrete_lyapunov(Al.T, Ql)
-    assert max(rel(d.X[k], Xl[off[k]:off[k + 1], off[k]:off[k + 1]]) for k in range(3)) < 1e-12
+    assert max(rel(d.X(k), Xl[off[k]:off[k + 1], off[k]:off[k + 1]]) for k in range(3)) < 1e-12
 
 
 PITTELKAU_X0 = np.array([
@@ -507,8 +507,8 @@ def test_rotating_saddle_lab_frame_lqr_and_filter():
     """The application: a particle in a saddle potential rotating at Omega, seen in the lab
     frame (period pi / Omega), one force direction; open loop unstable, closed loop stable,
     checked against an independent Floquet integration of A - B K(t)."""
-    pytest.importorskip("saddlectl.stability.floquet")
-    from saddlectl.stability.floquet import floquet
+    pytest.importorskip("saddlectl.stability.floquet_analysis")
+    from saddlectl.stability import floquet
 
     w0, Om, gam = 2 * math.pi, 2 * math.pi * 0.3, 0.01
     T = math.pi / Om
@@ -641,20 +641,20 @@ def test_periodic_dare_against_lifted_dare_random():
     Xl = sla.solve_discrete_are(Al, Bl, Ql, Rl)
     blocks = [Xl[off[k]:off[k + 1], off[k]:off[k + 1]] for k in range(N)]
     assert rel(sla.block_diag(*blocks), Xl) < 1e-12  # the lifted solution is block diagonal
-    assert max(rel(sol.X[k], blocks[k]) for k in range(N)) < 1e-10
+    assert max(rel(sol.X(k), blocks[k]) for k in range(N)) < 1e-10
     assert sol.residual < 1e-12
     # gains and closed-loop multipliers
     for k in range(N):
-        Xn = sol.X[(k + 1) % N]
+        Xn = sol.X((k + 1) % N)
         Kk = np.linalg.solve(Rs[k] + Bs[k].T @ Xn @ Bs[k], Bs[k].T @ Xn @ As[k])
-        assert rel(sol.K[k], Kk) < 1e-12
+        assert rel(sol.K(k), Kk) < 1e-12
     Pcl = np.eye(n)
     for k in range(N):
-        Pcl = (As[k] - Bs[k] @ sol.K[k]) @ Pcl
+        Pcl = (As[k] - Bs[k] @ sol.K(k)) @ Pcl
     ev = np.sort_complex(np.linalg.eigvals(Pcl))
     assert np.max(np.abs(np.sort_complex(sol.closed_loop_multipliers) - ev)) < 1e-10
     prop = periodic_dare(As, Bs, Qs, Rs, method="collapse-propagate")
-    assert max(rel(prop.X[k], blocks[k]) for k in range(N)) < 1e-10
+    assert max(rel(prop.X(k), blocks[k]) for k in range(N)) < 1e-10
 
 
 def test_pittelkau_discretised_periodic_dare():
@@ -679,7 +679,7 @@ def test_pittelkau_discretised_periodic_dare():
     s1 = periodic_dare([Ad] * K, Bs, [q] * K, [r] * K, method="collapse")
     s2 = periodic_dare([Ad] * K, Bs, [q] * K, [r] * K, method="collapse-propagate")
     assert s1.residual < 1e-12 and s2.residual < 1e-12  # measured 3e-14, 2e-15
-    assert max(rel(s1.X[k], s2.X[k]) for k in range(K)) < 1e-11  # measured 5e-14
+    assert max(rel(s1.X(k), s2.X(k)) for k in range(K)) < 1e-11  # measured 5e-14
     mu = np.abs(s1.closed_loop_multipliers)
     assert mu[0] < 1e-6 and abs(mu[0] - np.abs(s2.closed_loop_multipliers[0])) < 1e-9 * mu[0]
 
@@ -710,7 +710,7 @@ def _hench_laub():
 def test_hench_laub_example2(method):
     As, Bs, Qs, Rs = _hench_laub()
     sol = periodic_dare(As, Bs, Qs, Rs, method=method)
-    errs = [rel(sol.X[k], HENCH_LAUB_X[k]) for k in range(3)]
+    errs = [rel(sol.X(k), HENCH_LAUB_X[k]) for k in range(3)]
     assert max(errs) < 1e-10  # measured 1.9e-12 / 3.9e-12
     Al, Bl, Ql, Rl, _ = _lift(As, Bs, Qs, Rs)
     Xl = sla.solve_discrete_are(Al, Bl, Ql, Rl)
@@ -732,7 +732,7 @@ def test_scalar_periodic_dare_exact_moebius():
             P = P * mp.matrix([[qk * bk**2 + ak**2 * rk, qk * rk], [bk**2, rk]])
         c2, c1, c0 = P[1, 0], P[1, 1] - P[0, 0], -P[0, 1]
         X0 = (-c1 + mp.sqrt(c1**2 - 4 * c2 * c0)) / (2 * c2)
-    assert abs(sol.X[0][0, 0] - float(X0)) < 1e-13 * float(X0)
+    assert abs(sol.X(0)[0, 0] - float(X0)) < 1e-13 * float(X0)
 
 
 def test_periodic_dare_varying_dimensions_against_lifted():
@@ -748,9 +748,9 @@ def test_periodic_dare_varying_dimensions_against_lifted():
     Al, Bl, Ql, Rl, off = _lift(As, Bs, Qs, Rs)
     Xl = sla.solve_discrete_are(Al, Bl, Ql, Rl)
     for k in range(N):
-        assert sol.X[k].shape == (ns[k], ns[k])
-        assert rel(sol.X[k], Xl[off[k]:off[k + 1], off[k]:off[k + 1]]) < 1e-10
-    assert sol.K[0].shape == (1, 3) and sol.K[1].shape == (2, 2)
+        assert sol.X(k).shape == (ns[k], ns[k])
+        assert rel(sol.X(k), Xl[off[k]:off[k + 1], off[k]:off[k + 1]]) < 1e-10
+    assert sol.K(0).shape == (1, 3) and sol.K(1).shape == (2, 2)
     assert len(sol.closed_loop_multipliers) == ns[0]
 
 
@@ -764,22 +764,22 @@ def test_periodic_dare_filter_duality_and_recursion():
     f = periodic_dare(As, Cs, Ws, Vs, kind="filter")
     # the forward predictor recursion with P_N = P_0
     for k in range(N):
-        P = f.X[k]
+        P = f.X(k)
         S = Vs[k] + Cs[k] @ P @ Cs[k].T
         Pn = As[k] @ P @ As[k].T + Ws[k] - As[k] @ P @ Cs[k].T @ np.linalg.solve(
             S, Cs[k] @ P @ As[k].T)
-        assert rel(f.X[(k + 1) % N], Pn) < 1e-12
-        assert rel(f.L[k], As[k] @ P @ Cs[k].T @ np.linalg.inv(S)) < 1e-12
-        assert rel(f.M[k], P @ Cs[k].T @ np.linalg.inv(S)) < 1e-12
+        assert rel(f.X((k + 1) % N), Pn) < 1e-12
+        assert rel(f.L(k), As[k] @ P @ Cs[k].T @ np.linalg.inv(S)) < 1e-12
+        assert rel(f.M(k), P @ Cs[k].T @ np.linalg.inv(S)) < 1e-12
     # dual control problem on the reversed, transposed sequence
     c = periodic_dare([As[N - 1 - j].T for j in range(N)], [Cs[N - 1 - j].T for j in range(N)],
                       [Ws[N - 1 - j] for j in range(N)], [Vs[N - 1 - j] for j in range(N)])
     for k in range(N):
-        assert rel(f.X[k], c.X[(N - k) % N]) < 1e-12
-        assert rel(f.L[k], c.K[N - 1 - k].T) < 1e-12
+        assert rel(f.X(k), c.X((N - k) % N)) < 1e-12
+        assert rel(f.L(k), c.K(N - 1 - k).T) < 1e-12
     Pcl = np.eye(n)
     for k in range(N):
-        Pcl = (As[k] - f.L[k] @ Cs[k]) @ Pcl
+        Pcl = (As[k] - f.L(k) @ Cs[k]) @ Pcl
     ev = np.sort_complex(np.linalg.eigvals(Pcl))
     assert np.max(np.abs(np.sort_complex(f.closed_loop_multipliers) - ev)) < 1e-10
     assert np.all(np.abs(ev) < 1.0)
@@ -884,6 +884,33 @@ def test_result_object_is_frozen_and_vectorised():
     assert sol.K([0.1, 0.2]).shape == (2, 1, 2)
     with pytest.raises(AttributeError):
         sol.period_s = 3.0  # type: ignore[misc]
+
+
+def test_care_and_dare_solutions_are_read_the_same_way():
+    """X, K, L are callables of the time (CARE, s) or of the step (DARE), with *_grid arrays."""
+    A, B, Q, R, _ = _darex("1.1")
+    sol = periodic_dare([A, 0.5 * A, A], [B] * 3, [Q] * 3, [R] * 3)
+    assert sol.X_grid.shape == (3, 2, 2) and sol.K_grid.shape == (3, 1, 2)
+    assert np.array_equal(sol.k_grid, [0, 1, 2])
+    assert np.array_equal(sol.X(1), sol.X_grid[1]) and np.array_equal(sol.X(4), sol.X_grid[1])
+    assert np.array_equal(sol.X(-1), sol.X_grid[2])  # periodic in k
+    assert sol.X([0, 2]).shape == (2, 2, 2) and np.array_equal(sol.K(2), sol.K_grid[2])
+    assert sol.M is None and np.array_equal(sol.L(0), sol.K_grid[0])
+    with pytest.raises(ConfigError, match="integer step index"):
+        sol.X(0.5)
+    # the former list attributes keep working, with a DeprecationWarning
+    with pytest.warns(DeprecationWarning, match="X as a list is deprecated"):
+        assert np.array_equal(sol.X[1], sol.X_grid[1])
+    with pytest.warns(DeprecationWarning, match="K as a list is deprecated"):
+        assert np.array_equal(np.array(sol.K), sol.K_grid)  # as saddlectl.control.sampled reads it
+    with pytest.warns(DeprecationWarning):
+        assert len(sol.X) == 3
+    filt = periodic_dare([A.T] * 2, [B.T] * 2, [Q] * 2, [R] * 2, kind="filter")
+    assert filt.M_grid.shape == (2, 2, 1) and np.array_equal(filt.M(3), filt.M_grid[1])
+    assert filt.L_grid is filt.K_grid
+    care = periodic_care(A - np.eye(2), B, Q, R, 1.0, n_intervals=4)
+    assert care.X_grid.shape == (4, 2, 2)
+    assert np.allclose(care.X(care.t_grid[1]), care.X_grid[1], rtol=1e-12, atol=0)
 
 
 def test_runtime_budget_small_problem():

@@ -1,4 +1,5 @@
-"""Tests of the sampled-data lab-frame LQG (:mod:`saddlectl.control.sampled`).
+"""Tests of the sampled-data lab-frame LQG (:mod:`saddlectl.control.sampled`, its plant
+:mod:`saddlectl.control.discretization` and :mod:`saddlectl.control.closed_loop`).
 
 Setup: ``models/paper_feedback.yaml`` (only detection / recoil overrides, so every simulation uses the
 same compiled linear-plant kernel), Omega = pi fs / N with fs = 10 MHz and N = 12 samples per
@@ -15,7 +16,8 @@ from scipy import constants as sc
 from scipy import linalg
 
 from saddlectl import load_model
-from saddlectl.control import sampled
+from saddlectl.control import closed_loop, sampled
+from saddlectl.control.discretization import discretize_lab_plant
 from saddlectl.control.lqg import energy_weights
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
@@ -105,14 +107,14 @@ def test_lab_jacobian_is_the_rotated_rotating_frame_matrix(feedback):
         pred = t @ a_rot @ np.linalg.inv(t) + OMEGA * t_dot @ np.linalg.inv(t)
         a_lab = np.asarray(feedback.symbolic.lab_jacobians(feedback.equilibrium_state, theta)[0])
         assert rel(scaled(pred), scaled(a_lab)) < 1e-8  # central difference of T: ~1e-10
-    plant = sampled.discretize_lab_plant(feedback, OMEGA, FS)
+    plant = discretize_lab_plant(feedback, OMEGA, FS)
     assert plant.rigidity_defect < 1e-12
     assert rel(scaled(plant.A_rot), scaled(a_rot)) < 1e-12
 
 
 @pytest.mark.parametrize(("theta0", "k"), [(0.0, 0), (0.37, 5)])
 def test_discretisation_matches_fine_integration_of_the_lab_ode(feedback, theta0, k):
-    plant = sampled.discretize_lab_plant(feedback, OMEGA, FS, theta0_rad=theta0)
+    plant = discretize_lab_plant(feedback, OMEGA, FS, theta0_rad=theta0)
     assert plant.n_samples == N and plant.periodic_samples == N
     theta_k = theta0 + OMEGA * k / FS
     assert plant.thetas_rad[k] == pytest.approx(theta_k, abs=1e-15)
@@ -122,7 +124,7 @@ def test_discretisation_matches_fine_integration_of_the_lab_ode(feedback, theta0
     assert rel(plant.B_d[k] / d[:, None], gam) < 1e-13  # found 6e-16
     assert rel(plant.W_d[k] / np.outer(d, d), w) < 1e-12  # found 3e-15 (RK4 self-consistency 4e-14)
     # half-turn periodicity: A_lab(theta + pi) = A_lab(theta)
-    two = sampled.discretize_lab_plant(feedback, OMEGA, FS, n_samples=2 * N, theta0_rad=theta0)
+    two = discretize_lab_plant(feedback, OMEGA, FS, n_samples=2 * N, theta0_rad=theta0)
     for mats in (two.A_d, two.B_d, two.W_d):
         assert rel(mats[N:], mats[:N]) < 1e-12
     # the measurement noise is the simulator's: Var = S_imp / dt_sample
@@ -134,7 +136,7 @@ def test_noise_covariance_against_gauss_legendre_quadrature(feedback):
     # S_F anisotropic in the lab): W_d = int_0^h Phi(h, s) B S_F B' Phi(h, s)' ds with the exact
     # lab transition Phi(h, s) = T(theta_{k+1}) e^{A'(h - s)} T(theta(s))^-1 (40 nodes)
     assert abs(force_noise_psd(feedback)[0] / force_noise_psd(feedback)[1] - 1) > 1e-3
-    plant = sampled.discretize_lab_plant(feedback, OMEGA, FS, n_samples=3, theta0_rad=0.2, k0=7)
+    plant = discretize_lab_plant(feedback, OMEGA, FS, n_samples=3, theta0_rad=0.2, k0=7)
     h = 1.0 / FS
     a_rot = plant.A_rot
     nodes, weights = np.polynomial.legendre.leggauss(40)
@@ -165,7 +167,7 @@ def test_periodic_design_reduces_to_the_lti_discrete_design_for_isotropic_detect
     # problem is time invariant: the periodic DAREs must give the scipy solve_discrete_are design
     # transformed to the lab, K_k = R_k K' T_k^-1, M_k = T_k M' R_k^T
     iso = load_model(MODELS / "paper_feedback.yaml", ISOTROPIC)
-    s = sampled.discretize_lab_plant(iso, OMEGA, FS).imprecision_psd_m2_s
+    s = discretize_lab_plant(iso, OMEGA, FS).imprecision_psd_m2_s
     assert s[0] == pytest.approx(s[1], rel=1e-12)
     per = sampled.design_periodic_lqg(iso, OMEGA, FS)
     lti = sampled.design_sampled_lti_lqg(iso, OMEGA, FS)
@@ -201,8 +203,8 @@ def test_periodic_design_multipliers_and_rates(periodic_aniso):
     assert 1e4 < rate_filt < 1e5
     assert des.info["covariance_wrap_residual"] < 1e-10
     # the predicted covariance solves the periodic Lyapunov recursion (checked by one more period)
-    again, _ = sampled.closed_loop_covariance(des.plant, des.K, des.M, periodic=False,
-                                              initial=des.covariance[0])
+    again = closed_loop.closed_loop_covariance(des.plant, des.K, des.M, periodic=False,
+                                               initial=des.covariance[0]).covariance
     assert rel(again, des.covariance) < 1e-9
 
 
@@ -296,8 +298,7 @@ def test_controller_equations_match_the_closed_loop_maps(anisotropic, delay):
             x = x @ plant.A_d[k % N].T + pending.pop(0) @ plant.B_d[k % N].T
         return np.array(xs)
 
-    f, _ = sampled._closed_loop_maps(plant.A_d, plant.B_d, plant.W_d, plant.C_d, plant.V_d,
-                                     des.K, des.M, delay)
+    f = closed_loop.closed_loop_maps(plant, des.K, des.M, delay_samples=delay).transition
     z, ref = np.concatenate([x0, e0]), []
     for k in range(3 * N):
         ref.append(z[:6])
@@ -385,12 +386,12 @@ def test_periodic_controller_cools_from_the_thermal_state(anisotropic, periodic_
     kt_m = sc.k * anisotropic.temperature_K / anisotropic.mass_kg
     var = np.concatenate([kt_m / gaussian_tweezer_frequencies(anisotropic) ** 2, [kt_m] * 3])
     cov0 = np.kron(np.ones((2, 2)), np.diag(var))
-    long = sampled.discretize_lab_plant(anisotropic, OMEGA, FS, n_samples=n_s + 1)
+    long = discretize_lab_plant(anisotropic, OMEGA, FS, n_samples=n_s + 1)
     reps = (n_s + 1) // N + 1
-    cov, _ = sampled.closed_loop_covariance(long, np.tile(des.K, (reps, 1, 1))[: n_s + 1],
-                                            np.tile(des.M, (reps, 1, 1))[: n_s + 1],
-                                            periodic=False, initial=cov0)
-    e_pred = sampled.closed_loop_energy(anisotropic, long, cov[:, :6, :6])[
+    cov = closed_loop.closed_loop_covariance(long, np.tile(des.K, (reps, 1, 1))[: n_s + 1],
+                                             np.tile(des.M, (reps, 1, 1))[: n_s + 1],
+                                             periodic=False, initial=cov0).covariance
+    e_pred = closed_loop.closed_loop_energy(anisotropic, long, cov[:, :6, :6])[
         "energy_per_sample_J"].sum(axis=1)
     assert e_pred[0] / sc.k > 100  # K: hot start
     for t_end in range(250, n_s + 1, 250):

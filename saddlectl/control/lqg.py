@@ -20,14 +20,27 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
+from saddlectl.control.discretization import van_loan
+from saddlectl.control.kalman import KalmanFilter
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform, rotation
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from saddlectl.simulator.analysis import stationary_covariance
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
+__all__ = [
+    "LqgDesign",
+    "RotatingLqgController",
+    "design_lti_lqg",
+    "energy_weights",
+    "rotating_input_matrix",
+    "rotating_measurement_matrix",
+    "rotating_measurement_noise",
+    "rotation_averaged",
+]
 
-def rotating_measurement_matrix(theta_rad: float, omega_rad_s: float,
+
+def rotating_measurement_matrix(theta_rad: float, omega_rad_s: float, *,
                                 calibration=(1.0, 1.0, 1.0)) -> np.ndarray:
     """C'(theta) = R(theta)^T C T(theta) (3 x 6) for detectors with calibration factors C = diag(c) [I 0].
 
@@ -37,7 +50,7 @@ def rotating_measurement_matrix(theta_rad: float, omega_rad_s: float,
     return rotation(theta_rad).T @ c_lab @ frame_transform(theta_rad, omega_rad_s)
 
 
-def rotating_input_matrix(model, theta_rad: float, gains=(1.0, 1.0, 1.0)) -> np.ndarray:
+def rotating_input_matrix(model, theta_rad: float, *, gains=(1.0, 1.0, 1.0)) -> np.ndarray:
     """B'(theta) = B_f R(theta)^T G (6 x 3): lab-frame electrode commands acting on x'."""
     _, b_force = model.rotating_frame_matrices(0.0)
     return b_force @ rotation(theta_rad).T @ np.diag(np.asarray(gains, float))
@@ -99,7 +112,7 @@ class LqgDesign:
         return stationary_covariance(self.closed_loop_matrix(), noise)
 
 
-def energy_weights(model, omega_rad_s: float, position_weight: float = 1.0,
+def energy_weights(model, omega_rad_s: float, *, position_weight: float = 1.0,
                    velocity_weight: float = 1.0) -> np.ndarray:
     """State weight Q [J/m^2, J s^2/m^2] penalising the mechanical energy scale of each axis.
 
@@ -205,25 +218,35 @@ def _nondimensional_care(a, b, q, r, d, rate, u0):
 class RotatingLqgController:
     """Sampled implementation of an LTI rotating-frame LQG for the simulator's controller protocol.
 
-    At each sample k (period dt): u' = -K x_hat(t_k) is returned as the lab force
-    R(theta_k + Omega dt / 2) u', then with y' = R(theta_k)^T (y - r_eq) the Kalman–Bucy filter is
-    advanced to t_k + dt by the exact discretisation of dx_hat/dt = (A - L C) x_hat + L y' + B u'
-    (y' and u' held over the sample).
+    At each sample k (period h = 1/fs): u' = -K x_hat(t_k) is returned as the lab force
+    R(theta_k + Omega h / 2) u', then with y' = R(theta_k)^T (y - r_eq) the Kalman–Bucy filter is
+    advanced to t_k + h by the exact discretisation of dx_hat/dt = (A - L C) x_hat + L y' + B u'
+    (y' and u' held over the sample): x_hat_{k+1} = Phi x_hat_k + Gamma_y y'_k + Gamma_u u'_k
+    (zero-order hold, :func:`saddlectl.control.discretization.van_loan`). This is the discrete
+    :class:`~saddlectl.control.kalman.KalmanFilter` in predictor form,
+    x_hat_{k+1} = A_f x_hat_k + Gamma_u u'_k + Gamma_y (y'_k - C x_hat_k), with the predictor gain
+    Gamma_y and the transition A_f = Phi + Gamma_y C (= e^{A h} + O(h^2)).
 
     Parameters
     ----------
     design : LqgDesign
     sample_rate_hz : float
+        fs [Hz].
     equilibrium_m : sequence of 3 floats
-        Lab position the state is measured from (0, 0, z_eq).
-    theta0_rad : float
-        Saddle angle at t = 0 (theta = theta0 + Omega t).
+        Lab position the state is measured from (0, 0, z_eq) [m].
     n_particles : int
+    theta0_rad : float
+        Saddle angle at t = 0 [rad] (theta = theta0 + Omega t).
     feedback_on_s : float
         Time [s] from which the force is applied; before it the filter runs with u = 0.
+
+    Attributes
+    ----------
+    estimator : KalmanFilter
+        Estimates of the rotating-frame state [m, m/s] (gain form).
     """
 
-    def __init__(self, design: LqgDesign, sample_rate_hz: float, equilibrium_m, n_particles: int,
+    def __init__(self, design: LqgDesign, sample_rate_hz: float, equilibrium_m, n_particles: int, *,
                  theta0_rad: float = 0.0, feedback_on_s: float = 0.0):
         self.design = design
         self.feedback_on_s = feedback_on_s
@@ -231,28 +254,38 @@ class RotatingLqgController:
         self.equilibrium = np.asarray(equilibrium_m, float)
         self.theta0 = theta0_rad
         self.n_particles = n_particles
-        n = design.A.shape[0]
-        a_f = design.A - design.L @ design.C
-        inputs = np.hstack([design.L, design.B])
-        big = np.zeros((n + inputs.shape[1], n + inputs.shape[1]))
-        big[:n, :n] = a_f * self.dt
-        big[:n, n:] = inputs * self.dt
-        phi = linalg.expm(big)
-        self._phi = phi[:n, :n]
-        self._gamma_y = phi[:n, n:n + 3]
-        self._gamma_u = phi[:n, n + 3:]
+        # exponential in Omega-scaled velocity units, inputs normalised per column (exact rescaling)
+        d = np.array([1.0] * 3 + [design.omega_rad_s] * 3)
+        inputs = np.hstack([design.L, design.B]) / d[:, None]
+        col = np.max(np.abs(inputs), axis=0)
+        col = np.where(col > 0, col, 1.0)
+        hold = van_loan((design.A - design.L @ design.C) / d[:, None] * d[None, :], inputs / col,
+                        self.dt)
+        phi = hold.exponential * d[:, None] / d[None, :]
+        gamma = hold.integral * col * d[:, None]
+        self._gamma_y, self._gamma_u = gamma[:, :3], gamma[:, 3:]
+        self._transition = phi + self._gamma_y @ design.C
+        self.estimator = KalmanFilter(design.C, n_particles)
         self.reset()
 
+    @property
+    def x_hat(self) -> np.ndarray:
+        """Current estimates (n_particles, 6) [m, m/s] (rotating frame)."""
+        return self.estimator.x_hat
+
     def reset(self) -> None:
-        self.x_hat = np.zeros((self.n_particles, self.design.A.shape[0]))
+        """Zero estimates."""
+        self.estimator.reset()
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Lab force [N] (n_particles, 3) for the measured lab positions y [m] at time t [s]."""
         theta = self.theta0 + self.design.omega_rad_s * t
         y_rot = np.nan_to_num(np.asarray(y, float) - self.equilibrium) @ rotation(theta)  # R^T y
         u = -self.x_hat @ self.design.K.T  # from the estimate at t
         if t < self.feedback_on_s:
             u = np.zeros_like(u)
-        self.x_hat = self.x_hat @ self._phi.T + y_rot @ self._gamma_y.T + u @ self._gamma_u.T
+        self.estimator.predict_with_innovation(self._transition, y_rot, gain=self._gamma_y,
+                                               input_matrix=self._gamma_u, u=u)
         # the force is held for one sample while the frame turns by Omega dt: use the mid-sample
         # orientation (second-order accurate)
         return u @ rotation(theta + 0.5 * self.design.omega_rad_s * self.dt).T

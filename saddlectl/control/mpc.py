@@ -4,20 +4,22 @@ Plant
 -----
 About the on-axis equilibrium the lab-frame deviation obeys ds = J(theta(t)) s dt + B F dt + dW
 (:class:`~saddlectl.protocols.gaussian.LinearGaussianModel`; B = [0; I/m], E[dW dW'] = Q dt).
-The controller samples at fs and holds the force over [t_k, t_k + h], h = 1/fs. Within a sample
-theta turns by Omega h (up to ~0.3 rad at 10 MHz), so :func:`sampled_lab_plant` composes
-``substeps`` exact Van Loan exponentials, each with J frozen at the substep's midpoint angle (the
-exponential midpoint rule, second order in the substep):
+The controller samples at fs and holds the force over [t_k, t_k + h], h = 1/fs. The sampled plant
+is :func:`saddlectl.control.discretization.sampled_lab_plant`: exact where Omega is constant over
+a sample; elsewhere theta turns by Omega h within a sample (up to ~0.3 rad at 10 MHz), so it
+composes ``substeps`` exact Van Loan exponentials, each with J frozen at the substep's midpoint
+angle (the exponential midpoint rule, second order in the substep):
 
-    s_{k+1} = Ad[k] s_k + Bd[k] F_k + w_k,     Cov(w_k) = Qd[k].
+    s_{k+1} = A_d[k] s_k + B_d[k] F_k + w_k,     Cov(w_k) = W_d[k].
 
 Estimator
 ---------
-A linear time-varying Kalman filter on y_k = C s_k + v_k, C = [I 0], Cov(v_k) = diag(S_imp) fs
-(the simulator's white imprecision noise integrated over a sample). Its covariance is
-deterministic, so it is shared by the whole ensemble; only the estimates are per particle. At
-sample k (the simulator applies the returned force over [t_k, t_k + h], no delay): measurement
-update with y_k, force from the filtered estimate, prediction to k + 1 with that force.
+The :class:`~saddlectl.control.kalman.KalmanFilter` in covariance form on y_k = C s_k + v_k,
+C = [I 0], Cov(v_k) = V_d = diag(S_imp) fs (the simulator's white imprecision noise integrated
+over a sample). Its covariance is deterministic, so it is shared by the whole ensemble; only the
+estimates are per particle. At sample k (the simulator applies the returned force over
+[t_k, t_k + h], no delay): measurement update with y_k, force from the filtered estimate,
+prediction to k + 1 with that force.
 
 MPC
 ---
@@ -27,7 +29,7 @@ Cost over the horizon of N samples starting at k (energy units, joules):
     Q = diag(m w^2 a_r I, m a_v I),   R = a_u / (m w^2) I,
 
 w the trap's largest rate (``lgm.series.rate_scale_rad_s``) and a_r, a_v, a_u the weights of
-:class:`MpcSettings`; x_{j+1} = Ad[k+j] x_j + Bd[k+j] u_j, with Bd = 0 on samples outside the
+:class:`MpcSettings`; x_{j+1} = A_d[k+j] x_j + B_d[k+j] u_j, with B_d = 0 on samples outside the
 protocol's feedback windows (no force acts there), |u_j| <= F_max per lab component and the soft
 limit |x|, |y| <= r_max + sigma_j (sigma_j >= 0, penalty ``slack_weight`` times the L1 norm of
 sigma in units of the length scale). Beyond the plant's last sample its last matrices are held.
@@ -54,9 +56,10 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
+from saddlectl.control.closed_loop import closed_loop_maps
+from saddlectl.control.discretization import SampledLabPlant, sampled_lab_plant
+from saddlectl.control.kalman import KalmanFilter, kalman_recursion
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.linalg.expm import expm_batch
-from saddlectl.physics.setup_noise import imprecision_psd
 
 __all__ = [
     "MpcController",
@@ -66,6 +69,9 @@ __all__ = [
     "sampled_lab_plant",
     "unconstrained_gains",
 ]
+
+#: The MPC's former name of the sampled plant (:class:`~saddlectl.control.discretization.SampledLabPlant`).
+SampledLtvPlant = SampledLabPlant
 
 #: statuses accepted from the QP solver
 _SOLVED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
@@ -77,116 +83,6 @@ SAMPLE_RTOL = 1e-6
 
 def _sym(a: np.ndarray) -> np.ndarray:
     return 0.5 * (a + np.swapaxes(a, -1, -2))
-
-
-# ------------------------------------------------------------------------------------------------
-# the sampled plant
-# ------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class SampledLtvPlant:
-    """Zero-order-hold discretisation of the lab-frame linear plant along a protocol.
-
-    Attributes
-    ----------
-    dt_s : float
-        Sample period h [s].
-    times_s : ndarray (n,)
-        Sample start times t_k = k h [s].
-    Ad : ndarray (n, 6, 6)
-        State transitions over [t_k, t_k + h] [1, s, 1/s] (state [m, m/s], lab frame, relative to
-        the equilibrium).
-    Bd : ndarray (n, 6, 3)
-        Response to a lab force held over the sample [m/N, m/(N s)].
-    Qd : ndarray (n, 6, 6)
-        Covariance of the process noise accumulated over the sample [m^2, m^2/s, m^2/s^2].
-    """
-
-    dt_s: float
-    times_s: np.ndarray
-    Ad: np.ndarray
-    Bd: np.ndarray
-    Qd: np.ndarray
-
-    @property
-    def n_samples(self) -> int:
-        """Number of samples n."""
-        return int(self.times_s.size)
-
-
-def _rate_scale(lgm) -> float:
-    return float(lgm.series.rate_scale_rad_s)
-
-
-def sampled_lab_plant(lgm, protocol, sample_rate_hz: float, n_samples: int,
-                      substeps: int = 8) -> SampledLtvPlant:
-    """Discretise ds = J(theta(t)) s dt + B F dt + dW over the samples [k h, (k + 1) h].
-
-    Each sample is split into ``substeps`` pieces; on each, J is frozen at the angle of the
-    piece's midpoint and the state transition, force response and noise covariance are exact
-    (block exponentials of [[J, B], [0, 0]] and of the Van Loan generator [[-J, Q], [0, J']],
-    batched over all pieces, in units of 1/w and w-scaled velocities); the pieces are then
-    composed. The error is second order in h / substeps (see ``tests/test_mpc.py``).
-
-    Parameters
-    ----------
-    lgm : LinearGaussianModel
-        The lab-frame linear model (J(theta), B, Q).
-    protocol : Protocol
-        Supplies theta(t) [rad] (beyond its end Omega keeps its last value).
-    sample_rate_hz : float
-        fs = 1/h [Hz].
-    n_samples : int
-        Number of samples n (from t = 0).
-    substeps : int
-        Pieces per sample.
-
-    Returns
-    -------
-    SampledLtvPlant
-    """
-    if not sample_rate_hz > 0 or not math.isfinite(sample_rate_hz):
-        raise ConfigError(f"sample_rate_hz: got {sample_rate_hz!r}, expected a positive rate")
-    if n_samples < 1 or substeps < 1:
-        raise ConfigError(f"sampled plant: n_samples and substeps must be >= 1, got {n_samples!r}, "
-                          f"{substeps!r}")
-    h = 1.0 / sample_rate_hz
-    w = _rate_scale(lgm)
-    d = np.array([1.0, 1.0, 1.0, w, w, w])  # state unit: 1 m, w m/s
-    u0 = lgm.mass_kg * w**2  # force unit: 1 m at the time unit 1/w
-    times = np.arange(n_samples) * h
-    mids = times[:, None] + (np.arange(substeps) + 0.5)[None, :] * (h / substeps)
-    jac = lgm.A(protocol.theta(mids)).reshape(-1, 6, 6) * (1.0 / d)[:, None] * d[None, :] / w
-    b_s = lgm.input_matrix * (1.0 / d)[:, None] * (u0 / w)
-    q_s = lgm.noise / np.outer(d, d) / w
-    q_norm = float(np.max(np.abs(q_s))) or 1.0
-    tau = w * h / substeps
-    n_piece = jac.shape[0]
-    zoh = np.zeros((n_piece, 9, 9))
-    zoh[:, :6, :6] = jac
-    zoh[:, :6, 6:] = b_s
-    e_zoh = expm_batch(zoh * tau)
-    loan = np.zeros((n_piece, 12, 12))
-    loan[:, :6, :6] = -jac
-    loan[:, :6, 6:] = q_s / q_norm
-    loan[:, 6:, 6:] = np.swapaxes(jac, 1, 2)
-    e_loan = expm_batch(loan * tau)
-    phi = e_zoh[:, :6, :6].reshape(n_samples, substeps, 6, 6)
-    gamma = e_zoh[:, :6, 6:].reshape(n_samples, substeps, 6, 3)
-    noise = (phi.reshape(-1, 6, 6) @ e_loan[:, :6, 6:]).reshape(n_samples, substeps, 6, 6) * q_norm
-    a_tot = phi[:, 0]
-    b_tot = gamma[:, 0]
-    q_tot = noise[:, 0]
-    for j in range(1, substeps):
-        a_tot = phi[:, j] @ a_tot
-        b_tot = phi[:, j] @ b_tot + gamma[:, j]
-        q_tot = phi[:, j] @ q_tot @ np.swapaxes(phi[:, j], 1, 2) + noise[:, j]
-    return SampledLtvPlant(
-        dt_s=h, times_s=times,
-        Ad=a_tot * d[None, :, None] / d[None, None, :],
-        Bd=b_tot * d[None, :, None] / u0,
-        Qd=_sym(q_tot) * np.outer(d, d)[None])
 
 
 # ------------------------------------------------------------------------------------------------
@@ -262,16 +158,20 @@ def _horizon_indices(n_plant: int, horizon: int) -> np.ndarray:
     return np.minimum(np.arange(n_plant)[:, None] + np.arange(horizon)[None, :], n_plant - 1)
 
 
-def _scaled_matrices(lgm, protocol, plant: SampledLtvPlant, length_m: float):
-    """Ad, Bd in scaled units (positions / ell, velocities / (ell w), forces / (m w^2 ell)), Bd
+def _rate_scale(lgm) -> float:
+    return float(lgm.series.rate_scale_rad_s)
+
+
+def _scaled_matrices(lgm, protocol, plant: SampledLabPlant, length_m: float):
+    """A_d, B_d in scaled units (positions / ell, velocities / (ell w), forces / (m w^2 ell)), B_d
     set to zero on the samples outside the feedback windows; and the state scale (6,) and force
     scale [N]."""
     w = _rate_scale(lgm)
     d = length_m * np.array([1.0, 1.0, 1.0, w, w, w])
     u0 = lgm.mass_kg * w**2 * length_m
     on = protocol.feedback_on(plant.times_s)
-    a_s = plant.Ad * (1.0 / d)[None, :, None] * d[None, None, :]
-    b_s = plant.Bd * (1.0 / d)[None, :, None] * u0 * on[:, None, None]
+    a_s = plant.A_d * (1.0 / d)[None, :, None] * d[None, None, :]
+    b_s = plant.B_d * (1.0 / d)[None, :, None] * u0 * on[:, None, None]
     return a_s, b_s, d, u0
 
 
@@ -281,12 +181,21 @@ def _stage_weights(settings: MpcSettings) -> tuple[np.ndarray, float]:
     return q, settings.input_weight
 
 
-def unconstrained_gains(lgm, protocol, plant: SampledLtvPlant, settings: MpcSettings) -> np.ndarray:
+def unconstrained_gains(lgm, protocol, plant: SampledLabPlant, settings: MpcSettings) -> np.ndarray:
     """Receding-horizon gains K_k [N/m, N s/m] of the MPC without active constraints.
 
     For each start sample k, the backward Riccati recursion of the MPC cost over samples
-    k .. k + N - 1 (terminal weight Q, the plant's last matrices held beyond its end, Bd = 0
+    k .. k + N - 1 (terminal weight Q, the plant's last matrices held beyond its end, B_d = 0
     outside the feedback windows) gives the first-stage gain: u_k = -K_k x_hat_{k|k}.
+
+    Parameters
+    ----------
+    lgm : LinearGaussianModel
+    protocol : Protocol
+        Supplies the feedback windows.
+    plant : SampledLabPlant
+        From :func:`~saddlectl.control.discretization.sampled_lab_plant`.
+    settings : MpcSettings
 
     Returns
     -------
@@ -306,22 +215,11 @@ def unconstrained_gains(lgm, protocol, plant: SampledLtvPlant, settings: MpcSett
     return gain * u0 / d[None, None, :]
 
 
-def _measurement_update(cov: np.ndarray, meas_cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Kalman gain M (6, 3) for y = [I 0] s + v and the updated covariance (Joseph form)."""
-    s = cov[:3, :3] + meas_cov
-    gain = np.linalg.solve(s, cov[:3, :]).T
-    i_mc = np.eye(6)
-    i_mc[:, :3] -= gain
-    return gain, _sym(i_mc @ cov @ i_mc.T + gain @ meas_cov @ gain.T)
-
-
-def _measurement_covariance(lgm, measurement_psd, sample_rate_hz: float) -> np.ndarray:
-    psd = imprecision_psd(lgm.model) if measurement_psd is None else np.broadcast_to(
-        np.asarray(measurement_psd, float), (3,))
-    if np.any(~(psd > 0)):
-        raise ConfigError(f"measurement_psd: got {np.asarray(psd).tolist()!r}, expected positive "
-                          "PSDs [m^2 s]")
-    return np.diag(psd) * sample_rate_hz
+def _measurement_covariance(plant: SampledLabPlant) -> np.ndarray:
+    if plant.V_d is None:
+        raise ConfigError("detection: the setup has no detection section (efficiency x, y, z); give "
+                          "measurement_psd")
+    return plant.V_d
 
 
 def _check_covariance(covariance0) -> np.ndarray:
@@ -348,11 +246,13 @@ def predict_closed_loop(lgm, protocol, settings: MpcSettings, covariance0: np.nd
 
     The state x and the prior estimation error e = x - x_hat_{k|k-1} evolve as
 
-        x_{k+1} = (Ad - Bd K) x + Bd K (I - M C) e - Bd K M v + w,
-        e_{k+1} = Ad (I - M C) e - Ad M v + w,
+        x_{k+1} = (A_d - B_d K) x + B_d K (I - M C) e - B_d K M v + w,
+        e_{k+1} = A_d (I - M C) e - A_d M v + w,
 
-    with K = K_k of :func:`unconstrained_gains` inside the feedback windows and 0 outside, M the
-    Kalman gain, v ~ N(0, diag(S_imp) fs), w ~ N(0, Qd); x_0 ~ N(0, covariance0), x_hat_{0|-1} = 0.
+    (:func:`~saddlectl.control.closed_loop.closed_loop_maps`, delay 0) with K = K_k of
+    :func:`unconstrained_gains` inside the feedback windows and 0 outside, M the Kalman gain
+    (:func:`~saddlectl.control.kalman.kalman_recursion`, Joseph form), v ~ N(0, diag(S_imp) fs),
+    w ~ N(0, W_d); x_0 ~ N(0, covariance0), x_hat_{0|-1} = 0.
 
     Parameters
     ----------
@@ -366,7 +266,7 @@ def predict_closed_loop(lgm, protocol, settings: MpcSettings, covariance0: np.nd
     measurement_psd : array_like (3,), optional
         Two-sided imprecision PSD per lab axis [m^2 s] (default: the model's detection).
     substeps : int
-        Pieces per sample of :func:`sampled_lab_plant`.
+        Pieces per sample of :func:`~saddlectl.control.discretization.sampled_lab_plant`.
 
     Returns
     -------
@@ -374,24 +274,18 @@ def predict_closed_loop(lgm, protocol, settings: MpcSettings, covariance0: np.nd
         Cov(x_k) at t_k = k / fs, k = 0 .. n_samples [m^2, m^2/s, m^2/s^2].
     """
     cov0 = _check_covariance(covariance0)
-    plant = sampled_lab_plant(lgm, protocol, settings.sample_rate_hz,
-                              n_samples + settings.horizon, substeps)
+    plant = sampled_lab_plant(lgm, protocol, settings.sample_rate_hz, n_samples + settings.horizon,
+                              substeps=substeps, measurement_psd=measurement_psd)
     gains = unconstrained_gains(lgm, protocol, plant, settings)
-    meas = _measurement_covariance(lgm, measurement_psd, settings.sample_rate_hz)
+    head = plant.window(0, n_samples)
+    filt = kalman_recursion(head.A_d, head.C_d, head.W_d, _measurement_covariance(plant), cov0)
+    maps = closed_loop_maps(head, gains[:n_samples], filt.gains, delay_samples=0)
     joint = np.block([[cov0, cov0], [cov0, cov0]])
-    filt = cov0
     out = np.empty((n_samples + 1, 6, 6))
     out[0] = cov0
-    c = np.hstack([np.eye(3), np.zeros((3, 3))])
     for k in range(n_samples):
-        a, b, kk = plant.Ad[k], plant.Bd[k], gains[k]
-        m, filt_post = _measurement_update(filt, meas)
-        i_mc = np.eye(6) - m @ c
-        f = np.block([[a - b @ kk, b @ kk @ i_mc], [np.zeros((6, 6)), a @ i_mc]])
-        g = np.vstack([-b @ kk @ m, -a @ m])
-        qd = plant.Qd[k]
-        joint = _sym(f @ joint @ f.T + g @ meas @ g.T + np.block([[qd, qd], [qd, qd]]))
-        filt = _sym(a @ filt_post @ a.T + qd)
+        f = maps.transition[k]
+        joint = _sym(f @ joint @ f.T + maps.noise_covariance[k])
         out[k + 1] = joint[:6, :6]
     return out
 
@@ -428,8 +322,10 @@ class MpcController:
 
     Attributes
     ----------
-    plant : SampledLtvPlant
+    plant : SampledLabPlant
         The sampled plant over the protocol plus one horizon.
+    estimator : KalmanFilter
+        The filter (covariance form) of the ensemble.
     gains : ndarray (n, 3, 6)
         :func:`unconstrained_gains` of the plant [N/m, N s/m].
     solve_times_s : list of float
@@ -438,6 +334,8 @@ class MpcController:
         Solver statuses.
     x_hat : ndarray (n_particles, 6)
         Current estimates (prior for the next sample) [m, m/s].
+    filter_covariance : ndarray (6, 6)
+        The filter's current covariance [m^2, m^2/s, m^2/s^2].
     """
 
     def __init__(self, lgm, protocol, settings: MpcSettings, n_particles: int, covariance0, *,
@@ -454,8 +352,12 @@ class MpcController:
         self.force_limit_N = settings.effective_force_limit(protocol)
         self.fs = settings.sample_rate_hz
         self.equilibrium = np.asarray(lgm.equilibrium[:3], float)
-        self.meas_cov = _measurement_covariance(lgm, measurement_psd, self.fs)
-        self.plant = sampled_lab_plant(lgm, protocol, self.fs, _plant_samples(protocol, settings))
+        self.plant = sampled_lab_plant(lgm, protocol, self.fs, _plant_samples(protocol, settings),
+                                       measurement_psd=measurement_psd)
+        self.meas_cov = _measurement_covariance(self.plant)
+        self.estimator = KalmanFilter(self.plant.C_d, self.n_particles,
+                                      initial_covariance=self.covariance0,
+                                      measurement_covariance=self.meas_cov)
         self.gains = unconstrained_gains(lgm, protocol, self.plant, settings)
         self.length_m = math.sqrt(float(np.mean(np.diag(self.covariance0)[:3])))
         self._a_s, self._b_s, self._d, self._u0 = _scaled_matrices(lgm, protocol, self.plant,
@@ -533,14 +435,23 @@ class MpcController:
     # -------------------------------------------------------------- controller protocol
     def reset(self) -> None:
         """Restart at sample 0: zero estimates, prior covariance ``covariance0``, empty records."""
-        self.x_hat = np.zeros((self.n_particles, 6))
-        self.filter_covariance = self.covariance0.copy()
+        self.estimator.reset()
         self.solve_times_s: list[float] = []
         self.statuses: Counter = Counter()
         self._n_applied = 0
         self._n_active = 0
         self._last_k = -1
         self._horizon_k = -1
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        """Current estimates (n_particles, 6) [m, m/s]."""
+        return self.estimator.x_hat
+
+    @property
+    def filter_covariance(self) -> np.ndarray:
+        """The filter's current covariance (6, 6) [m^2, m^2/s, m^2/s^2]."""
+        return self.estimator.covariance
 
     @property
     def active_force_fraction(self) -> float:
@@ -559,9 +470,7 @@ class MpcController:
         i = min(k, self.plant.n_samples - 1)
         y = np.asarray(y, float)
         alive = np.all(np.isfinite(y), axis=1)
-        gain, post = _measurement_update(self.filter_covariance, self.meas_cov)
-        innov = np.where(alive[:, None], y - self.equilibrium - self.x_hat[:, :3], 0.0)
-        x_f = self.x_hat + innov @ gain.T
+        x_f = self.estimator.update(y - self.equilibrium, valid=alive)
         force = np.zeros((self.n_particles, 3))
         if self.protocol.feedback_on(k / self.fs):
             for p in np.flatnonzero(alive):
@@ -571,7 +480,6 @@ class MpcController:
                                   axis=1)
                 self._n_active += int(np.sum(at_limit))
             self._n_applied += int(np.sum(alive))
-        a, b = self.plant.Ad[i], self.plant.Bd[i]
-        self.x_hat = x_f @ a.T + force @ b.T
-        self.filter_covariance = _sym(a @ post @ a.T + self.plant.Qd[i])
+        self.estimator.predict(self.plant.A_d[i], input_matrix=self.plant.B_d[i], u=force,
+                               noise_covariance=self.plant.W_d[i])
         return force

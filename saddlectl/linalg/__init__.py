@@ -1,4 +1,10 @@
-"""Structured dense linear algebra for saddlectl (periodic Schur form of matrix products).
+"""Structured dense linear algebra for saddlectl.
+
+* :mod:`~saddlectl.linalg.periodic_schur`: periodic Schur form of matrix products;
+* :mod:`~saddlectl.linalg.magnus`: the (one) batched Magnus-6 transition step;
+* :mod:`~saddlectl.linalg.expm`: batched Padé-13 matrix exponential;
+* :mod:`~saddlectl.linalg.balance`: diagonal balancing by powers of 2;
+* :mod:`~saddlectl.linalg.pencils`: collapsed products of matrix pencils.
 
 The function ``periodic_schur`` is deliberately *not* re-exported here: the name
 ``saddlectl.linalg.periodic_schur`` must stay the submodule (``import
@@ -6,6 +12,13 @@ saddlectl.linalg.periodic_schur as ps`` would otherwise give the function). Use
 ``from saddlectl.linalg.periodic_schur import periodic_schur``.
 """
 
+from saddlectl.linalg.balance import balancing_scales
+from saddlectl.linalg.magnus import (
+    magnus6_exponent,
+    magnus6_nodes,
+    magnus6_step,
+    transition_product,
+)
 from saddlectl.linalg.periodic_schur import (
     PeriodicSchur,
     invariant_subspace,
@@ -16,8 +29,13 @@ from saddlectl.linalg.periodic_schur import (
 
 __all__ = [
     "PeriodicSchur",
+    "balancing_scales",
     "invariant_subspace",
+    "magnus6_exponent",
+    "magnus6_nodes",
+    "magnus6_step",
     "periodic_eigvals",
     "periodic_hessenberg",
     "reorder_periodic_schur",
+    "transition_product",
 ]

@@ -55,7 +55,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.linalg import _periodic_kernels as _kern
+from saddlectl.linalg import periodic_kernels as _kern
 
 __all__ = [
     "PeriodicSchur",

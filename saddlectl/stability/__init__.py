@@ -1,0 +1,57 @@
+"""Stability of the linearised trap: Floquet analysis of periodic linear systems and the lab-frame
+periodic model of the saddle.
+
+``from saddlectl.stability import floquet`` gives the function :func:`floquet`; the module that
+holds it is :mod:`saddlectl.stability.floquet_analysis`. The lab-frame model lives in
+:mod:`saddlectl.stability.lab_frame` (imported on first use of one of its names, since building
+it needs CasADi).
+"""
+
+from saddlectl.stability.floquet_analysis import (
+    FloquetBatchResult,
+    FloquetResult,
+    FloquetStatus,
+    floquet,
+    floquet_batch,
+    lti_multipliers,
+    transition_factors,
+)
+
+_LAB_FRAME = (
+    "BatchFloquet",
+    "JacobianSeries",
+    "LabLinearisation",
+    "PeriodicLinearModel",
+    "batch_floquet",
+    "lab_floquet",
+    "lab_frame_system",
+    "linearisation",
+    "modified_lab_dynamics",
+)
+
+__all__ = [
+    "BatchFloquet",
+    "FloquetBatchResult",
+    "FloquetResult",
+    "FloquetStatus",
+    "JacobianSeries",
+    "LabLinearisation",
+    "PeriodicLinearModel",
+    "batch_floquet",
+    "floquet",
+    "floquet_batch",
+    "lab_floquet",
+    "lab_frame_system",
+    "linearisation",
+    "lti_multipliers",
+    "modified_lab_dynamics",
+    "transition_factors",
+]
+
+
+def __getattr__(name: str):
+    if name in _LAB_FRAME:
+        from saddlectl.stability import lab_frame
+
+        return getattr(lab_frame, name)
+    raise AttributeError(f"module 'saddlectl.stability' has no attribute {name!r}")

@@ -2,7 +2,7 @@
 
 The ideal rotating saddle has a rotating-frame shortcut: in the frame turning with the pattern the
 linearisation is constant. The setup options below have none, and their stability needs Floquet
-theory (:func:`saddlectl.stability.floquet.floquet`):
+theory (:func:`saddlectl.stability.floquet_analysis.floquet`):
 
 * **Lab-fixed ellipticity** of the focal spot, ``beam.ellipticity`` = ``e`` =
   ``(w0x - w0y) / (w0x + w0y)`` at constant area ``w0x w0y = w0^2``: the whole beam (all LG
@@ -49,7 +49,9 @@ the axial ones ``+exp(lambda pi / Omega0)``, ``lambda`` the rotating-frame eigen
 
 Numerics: the Floquet problem is solved for the scaled state ``y = [r, v / omega_s]``
 (``omega_s`` the largest trap rate), which leaves multipliers unchanged and makes the Magnus step
-rule of :func:`~saddlectl.stability.floquet.floquet` meaningful (SI states mix ``1`` and ``1e12``).
+rule ``h ||A|| <= step_norm`` meaningful (SI states mix ``1`` and ``1e12``). It is the balancing
+:func:`~saddlectl.stability.floquet_analysis.floquet` would otherwise choose itself (its
+``balance`` option, switched off here so that results describe ``y`` exactly).
 """
 
 from __future__ import annotations
@@ -57,15 +59,20 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from fractions import Fraction
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from saddlectl.drive import Drive, common_period
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import ROTATION_GENERATOR, block_rotation
-from saddlectl.stability.floquet import FloquetResult, floquet
+from saddlectl.stability.floquet_analysis import (
+    FloquetResult,
+    FloquetStatus,
+    floquet,
+    floquet_batch,
+)
 
 __all__ = [
     "FRAMES",
@@ -91,122 +98,8 @@ MIN_STEPS = 16  # at least this many steps per period
 
 
 # ------------------------------------------------------------------------------------------ drive
-@dataclass(frozen=True)
-class Drive:
-    """Time dependence of the trap: mean rotation rate and the two modulations.
-
-    Attributes
-    ----------
-    omega_rad_s : float
-        Mean rotation rate Omega0 [rad/s], >= 0.
-    rotation_depth : float
-        ``eps`` in ``Omega(t) = Omega0 (1 + eps cos(2 pi f t))`` (dimensionless).
-    rotation_frequency_hz : float
-        ``f`` [Hz] (cyclic), > 0 when ``rotation_depth != 0``.
-    power_depth : float
-        ``eta`` in ``P(t) = P (1 + eta cos(2 pi f_P t))`` (dimensionless).
-    power_frequency_hz : float
-        ``f_P`` [Hz] (cyclic), > 0 when ``power_depth != 0``.
-    """
-
-    omega_rad_s: float
-    rotation_depth: float = 0.0
-    rotation_frequency_hz: float = 0.0
-    power_depth: float = 0.0
-    power_frequency_hz: float = 0.0
-
-    def __post_init__(self):
-        for name in ("omega_rad_s", "rotation_depth", "rotation_frequency_hz", "power_depth",
-                     "power_frequency_hz"):
-            value = getattr(self, name)
-            if not isinstance(value, int | float | np.floating | np.integer) or not math.isfinite(value):
-                raise ConfigError(f"{name}: got {value!r}, expected a finite number")
-        if self.omega_rad_s < 0:
-            raise ConfigError(f"omega_rad_s: got {self.omega_rad_s!r}, expected a rate >= 0 rad/s")
-        for depth, freq in (("rotation_depth", "rotation_frequency_hz"),
-                            ("power_depth", "power_frequency_hz")):
-            if getattr(self, depth) != 0 and getattr(self, freq) <= 0:
-                raise ConfigError(f"{freq}: got {getattr(self, freq)!r}; a modulation with "
-                                  f"{depth} = {getattr(self, depth)!r} needs a frequency > 0 Hz")
-
-    @classmethod
-    def from_setup(cls, setup, omega_rad_s: float) -> Drive:
-        """The drive of a validated setup's ``modulation`` section at mean rate ``omega_rad_s``."""
-        mod = getattr(setup, "modulation", None)
-        if mod is None:
-            return cls(float(omega_rad_s))
-        return cls(float(omega_rad_s), mod.rotation_depth, mod.rotation_frequency,
-                   mod.power_depth, mod.power_frequency)
-
-    @property
-    def rotation_modulated(self) -> bool:
-        """True when the rotation rate is modulated (and the rotation is not zero)."""
-        return self.rotation_depth != 0 and self.omega_rad_s > 0
-
-    @property
-    def power_modulated(self) -> bool:
-        """True when the power is modulated."""
-        return self.power_depth != 0
-
-    def wobble(self, t) -> np.ndarray:
-        """``phi(t) = theta(t) - Omega0 t`` [rad], the pattern's angle in the mean-rate frame."""
-        t = np.asarray(t, float)
-        if not self.rotation_modulated:
-            return np.zeros_like(t)
-        nu = 2 * math.pi * self.rotation_frequency_hz
-        return (self.rotation_depth * self.omega_rad_s / nu) * np.sin(nu * t)
-
-    def theta(self, t) -> np.ndarray:
-        """Saddle angle ``theta(t)`` [rad] (exact integral of Omega(t), theta(0) = 0)."""
-        t = np.asarray(t, float)
-        return self.omega_rad_s * t + self.wobble(t)
-
-    def omega(self, t) -> np.ndarray:
-        """Rotation rate ``Omega(t)`` [rad/s]."""
-        t = np.asarray(t, float)
-        nu = 2 * math.pi * self.rotation_frequency_hz
-        return self.omega_rad_s * (1.0 + self.rotation_depth * np.cos(nu * t))
-
-    def power_scale(self, t) -> np.ndarray:
-        """``P(t) / P`` (dimensionless)."""
-        t = np.asarray(t, float)
-        if not self.power_modulated:
-            return np.ones_like(t)
-        return 1.0 + self.power_depth * np.cos(2 * math.pi * self.power_frequency_hz * t)
-
-
-def common_period(periods, *, max_multiple: int = 64, rtol: float = 1e-9) -> float | None:
-    """Least common multiple of periods [s], or ``None`` if they are not (practically) commensurate.
-
-    Parameters
-    ----------
-    periods : sequence of float
-        Positive periods [s] (at least one).
-    max_multiple : int
-        Largest accepted ``T / max(periods)``; ratios are matched by fractions with denominators
-        up to this value.
-    rtol : float
-        Relative tolerance on the ratios.
-
-    Returns
-    -------
-    float or None
-        The common period [s].
-    """
-    values = [float(p) for p in periods]
-    if not values or any(not math.isfinite(p) or p <= 0 for p in values):
-        raise ConfigError(f"periods: got {periods!r}, expected positive finite values (s)")
-    longest = max(values)
-    multiple = 1
-    for p in values:
-        ratio = longest / p
-        frac = Fraction(ratio).limit_denominator(max_multiple)
-        if abs(float(frac) - ratio) > rtol * ratio:
-            return None
-        multiple = math.lcm(multiple, frac.denominator)
-        if multiple > max_multiple:
-            return None
-    return longest * multiple
+# The drive (mean rotation rate, rotation and power modulation) is :class:`saddlectl.drive.Drive`,
+# the one Omega(t) / p(t) description; ``Drive`` and ``common_period`` are re-exported here.
 
 
 # ------------------------------------------------------------------------------- symbolic pieces
@@ -499,6 +392,9 @@ class PeriodicLinearModel:
             options["stability_tol_per_s"] = 1e-3 * 0.5 * self.series_damping()
         if "n_intervals" not in options and "substeps" not in options:
             options["n_intervals"], options["substeps"] = self.discretisation()
+        # the scaled state y = [r, v / omega_s] is this system's balancing (see the module
+        # docstring); :func:`batch_floquet` integrates exactly the same way
+        options.setdefault("balance", False)
         return floquet(self.scaled_A, self.period_s, vectorized=True, **options)
 
     def series_damping(self) -> float:
@@ -671,11 +567,12 @@ def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBS
     (:meth:`PeriodicLinearModel.discretisation`: Magnus-6 steps with ``h ||A|| <= step_norm``) --
     each system integrated over its own period in the time ``tau = t / T``, a constant system (the
     ideal trap in the rotating frame) taken from the eigenvalues of its matrix -- but vectorised
-    over the systems: the Magnus exponents and their exponentials (the Pade-13 exponential of
-    :mod:`saddlectl.stability.floquet`) are computed for all systems in a few array operations, and
-    the largest multiplier is the dominant eigenvalue of each monodromy, which is accurate
-    whatever the spread of the others (a monodromy that overflows falls back to the periodic Schur
-    decomposition of its factors). Systems sharing a :class:`JacobianSeries` are batched together.
+    over the systems with :func:`~saddlectl.stability.floquet_analysis.floquet_batch` (in the time
+    ``tau`` every system has period 1; those needing the same number of Magnus steps are
+    integrated together), and the largest multiplier is the dominant eigenvalue of each
+    monodromy, which is accurate whatever the spread of the others (a monodromy that overflows
+    falls back to the periodic Schur decomposition of its factors). Systems sharing a
+    :class:`JacobianSeries` are batched together.
 
     Parameters
     ----------
@@ -686,10 +583,13 @@ def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBS
     Returns
     -------
     BatchFloquet
-    """
-    from saddlectl.linalg.periodic_schur import periodic_schur
-    from saddlectl.stability.floquet import _NODES, _expm_batch, _magnus_exponents
 
+    Raises
+    ------
+    SolverError
+        A system's matrix is not finite or its periodic QR iteration failed (a map then
+        analyses its points one by one).
+    """
     systems = list(systems)
     n = len(systems)
     growth = np.full(n, np.nan)
@@ -705,7 +605,6 @@ def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBS
     for i, sy in enumerate(systems):
         if not sy.lti:
             groups.setdefault(id(sy.series), []).append(i)
-    nodes = _NODES["magnus6"]
     for members in groups.values():
         group = [systems[i] for i in members]
         sample = _stacked_A(group, (np.arange(8) + 0.5) / 8)
@@ -714,30 +613,20 @@ def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBS
         for k in np.unique(intervals):
             subset = [members[j] for j in np.nonzero(intervals == k)[0]]
             chunk = [systems[i] for i in subset]
-            steps = int(k) * substeps
-            h = 1.0 / steps
-            tau = ((np.arange(steps)[:, None] + nodes[None, :]) * h).ravel()
-            av = _stacked_A(chunk, tau).reshape(len(chunk) * steps, nodes.size, 6, 6)
-            step = _expm_batch(_magnus_exponents(av, h, "magnus6")).reshape(len(chunk), steps, 6, 6)
-            factors = step[:, 0::substeps].copy()
-            for j in range(1, substeps):
-                factors = step[:, j::substeps] @ factors
-            with np.errstate(over="ignore", invalid="ignore"):
-                mono = factors[:, 0]
-                for q in range(1, int(k)):
-                    mono = factors[:, q] @ mono
-            finite = np.all(np.isfinite(mono), axis=(1, 2))
-            logs = np.full(len(chunk), np.nan)
-            if finite.any():
-                eig = np.linalg.eigvals(mono[finite])
-                with np.errstate(divide="ignore"):
-                    logs[finite] = np.log(np.abs(eig)).max(axis=1)
-            for j in np.nonzero(~finite)[0]:
-                logs[j] = float(np.max(periodic_schur(factors[j]).log_abs))
+            # every row of tau is the same (all periods are 1 in the time tau)
+            batch = floquet_batch(lambda tau, chunk=chunk: _stacked_A(chunk, tau[0]),
+                                  np.ones(len(chunk)), n_intervals=int(k), substeps=substeps,
+                                  balance=False)
+            failed = [j for j, st in enumerate(batch.status) if st is not FloquetStatus.OK]
+            if failed:
+                sy = chunk[failed[0]]
+                raise SolverError(
+                    f"batch Floquet analysis failed ({batch.status[failed[0]].value}) for the "
+                    f"system with period {sy.period_s:.6g} s in the {sy.frame} frame")
             for j, i in enumerate(subset):
-                log_max[i] = logs[j]
-                growth[i] = logs[j] / systems[i].period_s
-                n_steps[i] = steps
+                log_max[i] = batch.log_abs_multipliers[j, 0]
+                growth[i] = log_max[i] / systems[i].period_s
+                n_steps[i] = int(k) * substeps
     damping = np.array([sy.series_damping() for sy in systems])
     with np.errstate(over="ignore"):
         max_abs = np.exp(log_max)

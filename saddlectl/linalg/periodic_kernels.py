@@ -1,4 +1,4 @@
-"""numba kernels for the periodic Schur decomposition (private).
+"""numba kernels of the periodic Schur decomposition (used by :mod:`saddlectl.linalg.periodic_schur`).
 
 Entry points (compiled lazily on first call, cached on disk): ``periodic_hessenberg_inplace``,
 ``periodic_qr_inplace``, ``block_product``, ``standardize_2x2``. They expect C-contiguous float64
