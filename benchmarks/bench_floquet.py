@@ -32,7 +32,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import linear_sum_assignment
 
 from saddlectl import load_model
-from saddlectl.stability.lab_frame import lab_frame_system, linearisation
+from saddlectl.stability.lab_frame import lab_frame_system, linearization
 from saddlectl.studies import map_tasks as maps
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,7 +46,7 @@ def match(a, b) -> float:
 
 def baseline_multipliers(model, omega, ellipticity, rtol):
     """solve_ivp of the 36-dimensional variational equation over one period."""
-    lin = linearisation(model)
+    lin = linearization(model)
     series = lin.series(ellipticity)
     omega_s = series.rate_scale_rad_s
     s = np.array([1.0, 1.0, 1.0, omega_s, omega_s, omega_s])
@@ -97,7 +97,7 @@ def main():
     for i, j in index:
         e, r = float(ellipticities[i]), float(ratios[j])
         system = lab_frame_system(model, r * oc, ellipticity=e, frame="lab")
-        n_int, sub = system.discretisation()
+        n_int, sub = system.discretization()
         reference.append(system.floquet(n_intervals=16 * n_int, substeps=sub).multipliers)
         ref_max = np.max(np.abs(reference[-1]))
         fast_err = max(fast_err, abs(max_abs[i, j] - ref_max))

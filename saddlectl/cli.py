@@ -200,7 +200,7 @@ def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str 
     from saddlectl.control.design_check import check_design
     from saddlectl.io.datasets import read_dataset
     from saddlectl.io.design_dataset import design_from_dataset
-    from saddlectl.io.fixed_point import parse_q_format, quantise_design
+    from saddlectl.io.fixed_point import parse_q_format, quantize_design
     from saddlectl.io.gain_export import check_format, export_gains
 
     check_format(fmt)
@@ -221,14 +221,14 @@ def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str 
         raise ConfigError(f"{nc}: stored design is inconsistent: {exc}") from None
     fxp = label = None
     if q is not None:
-        fxp = quantise_design(design, q)
+        fxp = quantize_design(design, q)
         zeroed = fxp.report["n_entries_zeroed"]
         label = (f"--fixed-point {fixed_point!r} (read as {q}: {q.int_bits} integer and {q.frac_bits} "
                  f"fractional bits" + (f", {zeroed} nonzero entries rounded to zero)" if zeroed else ")"))
-    check = check_design(design, quantised=None if fxp is None else fxp.values,
-                         **({} if label is None else {"quantised_label": label}))
+    check = check_design(design, quantized=None if fxp is None else fxp.values,
+                         **({} if label is None else {"quantized_label": label}))
     if fxp is not None:
-        fxp = fxp.with_closed_loop(check.exact, check.quantised)
+        fxp = fxp.with_closed_loop(check.exact, check.quantized)
     notes = list(check.warnings)
     if not check.ok:
         if not force:

@@ -320,8 +320,10 @@ class Drive:
     def theta(self, t) -> np.ndarray:
         """Saddle angle ``theta(t) = theta0 + integral_0^t Omega`` [rad] at times ``t`` [s]."""
         t = np.asarray(t, float)
-        if self.kind in ("constant", "modulated"):
-            return self.theta0_rad + self.omega_rad_s * t + self.wobble(t)
+        if self.kind == "constant":
+            return self.theta0_rad + self.omega_rad_s * t
+        if self.kind == "modulated":
+            return self.theta0_rad + self.omega_rad_s * t + self._modulation_angle(t)
         if self.kind == "piecewise_linear":
             return self._piecewise_theta(t)
         if self._antiderivative is not None:
@@ -342,6 +344,10 @@ class Drive:
         self._require_periodic("wobble")
         if not self.rotation_modulated:
             return np.zeros_like(t)
+        return self._modulation_angle(t)
+
+    def _modulation_angle(self, t: np.ndarray) -> np.ndarray:
+        """(eps Omega0 / nu) sin(nu t) [rad], the modulated part of theta."""
         nu = 2 * math.pi * self.rotation_frequency_hz
         return (self.rotation_depth * self.omega_rad_s / nu) * np.sin(nu * t)
 

@@ -164,14 +164,14 @@ class TrapModel:
         return float(np.max(np.linalg.eigvals(self.rotating_frame_matrices(omega_rad_s)[0]).real))
 
     def omega_c_numerical(self, tolerance: float = 1e-12) -> float:
-        """Stability boundary [rad/s] of the full linearisation, by bisection on the eigenvalues.
+        """Stability boundary [rad/s] of the full linearization, by bisection on the eigenvalues.
 
         Independent of the closed form: bisects Omega between 0 and a rate where the largest real
         part of the eigenvalues of A(Omega) is negative.
         """
         hi = 10.0 * math.sqrt(abs(self.focal_stiffness()[1])) + 1.0
         if self.max_real_eigenvalue(hi) >= 0:
-            raise SolverError(f"the linearisation is unstable even at Omega = {hi:.3g} rad/s")
+            raise SolverError(f"the linearization is unstable even at Omega = {hi:.3g} rad/s")
         lo = 0.0
         if self.max_real_eigenvalue(lo) < 0:
             return 0.0

@@ -142,14 +142,14 @@ def test_damping_warning_and_quantised_instability(lqg):
     rate = decay_rate_per_s(closed_loop_check(lqg))
     # K scaled towards zero keeps the loop stable but slows it down (open loop marginal): warn;
     # beyond, unstable: a problem
-    weak = check_design(lqg, quantised={"K": lqg.K * 1e-3}, quantised_label="the weak K")
+    weak = check_design(lqg, quantized={"K": lqg.K * 1e-3}, quantized_label="the weak K")
     assert weak.ok and len(weak.warnings) == 1
-    assert weak.quantised_decay_rate_per_s < rate / DAMPING_FACTOR
+    assert weak.quantized_decay_rate_per_s < rate / DAMPING_FACTOR
     assert weak.warnings[0].startswith("the weak K removes most of the damping")
-    bad = check_design(lqg, quantised={"K": -lqg.K}, quantised_label="the bad K")
-    assert [s for s, _ in bad.problems] == [CheckStatus.QUANTISED_UNSTABLE] and not bad.bad_input
+    bad = check_design(lqg, quantized={"K": -lqg.K}, quantized_label="the bad K")
+    assert [s for s, _ in bad.problems] == [CheckStatus.QUANTIZED_UNSTABLE] and not bad.bad_input
     assert "the bad K is unstable" in bad.message()
-    assert check_design(lqg, quantised={"K": lqg.K}).warnings == ()
+    assert check_design(lqg, quantized={"K": lqg.K}).warnings == ()
     with pytest.raises(ConfigError, match="damping_factor: got 1, expected a number > 1"):
         check_design(lqg, damping_factor=1)
 
@@ -189,7 +189,7 @@ def test_force_writes_with_one_warning(capsys, results, fmt):
     if fmt == "json":
         verification = json.loads((results / "gains.json").read_text())["verification"]
         assert verification["forced"] is True and not verification["ok"]
-        assert [p["status"] for p in verification["problems"]] == ["quantised-unstable"]
+        assert [p["status"] for p in verification["problems"]] == ["quantized-unstable"]
     else:
         assert " * WARNING: written with --force although the closed loop with" in \
             (results / "gains.h").read_text()

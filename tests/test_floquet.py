@@ -246,7 +246,7 @@ def test_stiff_rotating_frame_periodic_schur_beats_direct():
     assert abs(d.exponents.real[0] - 1.0) < 1e-9  # the dominant one is fine ...
     rel = np.abs(np.sort(d.exponents.real)[:2] - np.array([-2e3, -1e3])) / np.array([2e3, 1e3])
     assert np.all(rel > 0.5)  # ... the damped ones are lost in the rounding of the product
-    # the same discretisation with a stable dominant mode
+    # the same discretization with a stable dominant mode
     Ds = np.array([-0.5, -1e3, -2e3])
     rs = floquet(rotating_frame(Ds, 1.0), 1.0, **kw)
     assert rs.stable and np.allclose(rs.exponents.real, Ds, rtol=1e-8, atol=0)

@@ -101,9 +101,9 @@ def read_back(path):
 
 
 def quantise_checked(design, q_format):
-    """quantise_design with the closed-loop checks attached to its report (as export-gains does)."""
-    fxp = gains.quantise_design(design, q_format)
-    return fxp.with_closed_loop(closed_loop_check(design), closed_loop_check(design, quantised=fxp.values))
+    """quantize_design with the closed-loop checks attached to its report (as export-gains does)."""
+    fxp = gains.quantize_design(design, q_format)
+    return fxp.with_closed_loop(closed_loop_check(design), closed_loop_check(design, quantized=fxp.values))
 
 
 def _assert_same(actual, expected):
@@ -307,7 +307,7 @@ def test_too_coarse_fixed_point_is_reported_unstable(lti_dir):
 def test_fixed_point_header_reconstructs_the_quantised_gains(lti_dir, lti):
     paths = export(lti_dir, "c-header", fixed_point="Q3.28")
     text = paths[0].read_text()
-    fxp = gains.quantise_design(lti, "Q3.28")
+    fxp = gains.quantize_design(lti, "Q3.28")
     arrays = parse_header(text)
     assert arrays["saddlectl_K_q"][0] == "int32_t" and "saddlectl_K" not in arrays
     np.testing.assert_array_equal(arrays["saddlectl_K_q"][1], fxp.integers["K"])
@@ -327,7 +327,7 @@ def test_fixed_point_header_reconstructs_the_quantised_gains(lti_dir, lti):
 
 @needs_gcc
 def test_fixed_point_int64_header(lti_dir, lti):
-    fxp = gains.quantise_design(lti, "Q2.45")
+    fxp = gains.quantize_design(lti, "Q2.45")
     text = export(lti_dir, "c-header", fixed_point="Q2.45")[0].read_text()
     arrays = parse_header(text)
     assert arrays["saddlectl_L_q"][0] == "int64_t" and "INT64_C(" in text
@@ -338,7 +338,7 @@ def test_fixed_point_int64_header(lti_dir, lti):
 
 
 def test_fixed_point_in_npz_and_mat(lti_dir, lti):
-    fxp = gains.quantise_design(lti, "Q1.14")
+    fxp = gains.quantize_design(lti, "Q1.14")
     npz, report = export(lti_dir, "npz", fixed_point="Q1.14")
     with np.load(npz, allow_pickle=False) as data:
         np.testing.assert_array_equal(data["K_q"], fxp.integers["K"])

@@ -22,7 +22,7 @@ from saddlectl.stability.lab_frame import (
     common_period,
     lab_floquet,
     lab_frame_system,
-    linearisation,
+    linearization,
     modified_lab_dynamics,
 )
 from tests.conftest import MODELS
@@ -40,7 +40,7 @@ def match(a, b):
 
 def test_lab_jacobian_series_and_rotating_frame_agree_with_the_casadi_model(table1):
     oc = table1.omega_c_closed_form()
-    series = linearisation(table1).series(0.0)
+    series = linearization(table1).series(0.0)
     assert series.harmonics.tolist() == [0.0, 2.0]
     assert series.theta_period_rad == pytest.approx(math.pi, rel=1e-15)
     s_eq = table1.equilibrium_state
@@ -261,7 +261,7 @@ def test_floquet_of_the_si_lab_jacobian_needs_no_manual_scaling(table1, ratio, e
     (200 unbalanced intervals: 6e-7 .. 4e-5).
     """
     omega = ratio * table1.omega_c_closed_form()
-    series = linearisation(table1).series(ellipticity)
+    series = linearization(table1).series(ellipticity)
     period = series.theta_period_rad / omega
 
     def lab_jacobian_si(t):
@@ -274,7 +274,7 @@ def test_floquet_of_the_si_lab_jacobian_needs_no_manual_scaling(table1, ratio, e
     assert result.factors.shape[0] < 200
     system = lab_frame_system(table1, omega, ellipticity=ellipticity, frame="lab")
     assert system.period_s == pytest.approx(period, rel=1e-14)
-    n_intervals, substeps = system.discretisation()
+    n_intervals, substeps = system.discretization()
     reference = system.floquet(n_intervals=16 * n_intervals, substeps=substeps)
     _, left, right = sla.eig(reference.monodromy, left=True)
     kappa = 1.0 / np.abs(np.sum(left.conj() * right, axis=0))

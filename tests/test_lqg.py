@@ -80,7 +80,7 @@ def test_lti_design_averages_the_lab_noise_over_a_turn(feedback, design):
 
 
 def test_controller_filter_is_the_exact_sampled_kalman_bucy_filter(feedback, design):
-    # the controller's discrete (predictor-form) Kalman filter against the exact discretisation of
+    # the controller's discrete (predictor-form) Kalman filter against the exact discretization of
     # dx_hat/dt = (A - L C) x_hat + L y' + B u' with y', u' held over the sample, taken directly
     # (scipy expm of the block [[A - L C, L, B], [0, 0, 0]] dt)
     fs, n = 50e6, 3

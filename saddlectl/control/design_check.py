@@ -1,7 +1,7 @@
 """Checks of a stored controller design before it is used: closed loop, gains against Riccati solutions.
 
 * :func:`closed_loop_check`: stability of plant + compensator of a :class:`~saddlectl.control.design.
-  GainDesign`, optionally with replaced (quantised) controller matrices;
+  GainDesign`, optionally with replaced (quantized) controller matrices;
 * :func:`gain_consistency`: the stored ``K`` (and, for continuous designs, ``L``) against the gain
   recomputed from the stored Riccati solution ``X`` (``P``), with a tolerance from the componentwise
   conditioning of that computation: a gain edited after the design shows here;
@@ -123,11 +123,11 @@ def _estimator_matrices(g: GainDesign) -> dict[str, np.ndarray] | None:
     return {"K": g.K, "L": g.L, **{x: getattr(g, x) for x in names}}
 
 
-def closed_loop_check(design: Any, *, quantised: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
-    """Stability of the closed loop plant + compensator, optionally with replaced (quantised) matrices.
+def closed_loop_check(design: Any, *, quantized: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
+    """Stability of the closed loop plant + compensator, optionally with replaced (quantized) matrices.
 
     The plant is always the design's own model; the controller uses ``K``, ``L`` and the estimator's
-    copy of the model, any of which ``quantised`` may replace.
+    copy of the model, any of which ``quantized`` may replace.
 
     * continuous LTI: eigenvalues of ``[[A, -B K], [L C, A - B K - L C]]`` (2n x 2n), stable if
       every real part is < 0 (``value`` = spectral abscissa [1/s]);
@@ -141,7 +141,7 @@ def closed_loop_check(design: Any, *, quantised: Mapping[str, np.ndarray] | None
     Parameters
     ----------
     design : GainDesign or anything :func:`~saddlectl.control.design.as_gain_design` accepts
-    quantised : mapping of str to ndarray, optional
+    quantized : mapping of str to ndarray, optional
         Replacements for ``K``, ``L``, ``A``/``B``/``C`` or ``A_d``/``B_d``/``C_d`` in the controller
         (SI, the units of the design's matrices).
 
@@ -157,7 +157,7 @@ def closed_loop_check(design: Any, *, quantised: Mapping[str, np.ndarray] | None
     if est is None:
         return {"checked": False, "stable": None,
                 "reason": "the design carries no model (A, B, C), so the closed loop cannot be formed"}
-    est.update(dict(quantised or {}))
+    est.update(dict(quantized or {}))
     return {"checked": True, **_spectrum(g, est)}
 
 
@@ -350,7 +350,7 @@ class CheckStatus(enum.Enum):
     #: the closed loop of the design itself is unstable (numerical failure)
     UNSTABLE = "unstable"
     #: the closed loop with the quantised controller is unstable (numerical failure)
-    QUANTISED_UNSTABLE = "quantised-unstable"
+    QUANTIZED_UNSTABLE = "quantized-unstable"
 
     @property
     def bad_input(self) -> bool:
@@ -368,9 +368,9 @@ class DesignCheck:
         The stored gains against their Riccati solutions.
     exact : dict
         :func:`closed_loop_check` of the design.
-    quantised : dict or None
+    quantized : dict or None
         :func:`closed_loop_check` with the quantised controller (None without one).
-    exact_decay_rate_per_s, quantised_decay_rate_per_s : float or None
+    exact_decay_rate_per_s, quantized_decay_rate_per_s : float or None
         Slowest closed-loop decay rates [1/s] (:func:`decay_rate_per_s`).
     problems : tuple of (CheckStatus, str)
         Every reason not to use the design, with a one-line message; empty if there is none.
@@ -380,9 +380,9 @@ class DesignCheck:
 
     gains: tuple
     exact: dict
-    quantised: dict | None
+    quantized: dict | None
     exact_decay_rate_per_s: float | None
-    quantised_decay_rate_per_s: float | None
+    quantized_decay_rate_per_s: float | None
     problems: tuple
     warnings: tuple
 
@@ -412,23 +412,23 @@ class DesignCheck:
                  "max_rel_deviation": c.max_rel_deviation} for c in self.gains],
             "closed_loop_stable": self.exact.get("stable"),
             "decay_rate_per_s": self.exact_decay_rate_per_s,
-            "quantised_closed_loop_stable": None if self.quantised is None else self.quantised.get("stable"),
-            "quantised_decay_rate_per_s": self.quantised_decay_rate_per_s,
+            "quantized_closed_loop_stable": None if self.quantized is None else self.quantized.get("stable"),
+            "quantized_decay_rate_per_s": self.quantized_decay_rate_per_s,
         }
 
 
-def check_design(design: Any, *, quantised: Mapping[str, np.ndarray] | None = None,
-                 quantised_label: str = "the quantised controller",
+def check_design(design: Any, *, quantized: Mapping[str, np.ndarray] | None = None,
+                 quantized_label: str = "the quantised controller",
                  damping_factor: float = DAMPING_FACTOR) -> DesignCheck:
     """Everything that must hold before a design is exported: consistent gains, stable loops.
 
     Parameters
     ----------
     design : GainDesign or anything :func:`~saddlectl.control.design.as_gain_design` accepts
-    quantised : mapping of str to ndarray, optional
+    quantized : mapping of str to ndarray, optional
         Quantised controller matrices (``FixedPointGains.values`` of :mod:`saddlectl.io.fixed_point`),
         SI.
-    quantised_label : str
+    quantized_label : str
         How messages name the quantised controller, e.g. ``"--fixed-point 'Q3' (Q0.3)"``.
     damping_factor : float
         Warn when the quantised loop's slowest decay rate is below ``1 / damping_factor`` of the
@@ -439,7 +439,7 @@ def check_design(design: Any, *, quantised: Mapping[str, np.ndarray] | None = No
     DesignCheck
         ``problems``: :attr:`CheckStatus.ALTERED` (a gain off its Riccati solution beyond the
         rounding tolerance), :attr:`CheckStatus.NOT_CHECKABLE` (no model),
-        :attr:`CheckStatus.UNSTABLE`, :attr:`CheckStatus.QUANTISED_UNSTABLE`.
+        :attr:`CheckStatus.UNSTABLE`, :attr:`CheckStatus.QUANTIZED_UNSTABLE`.
     """
     if not damping_factor > 1:
         raise ConfigError(f"damping_factor: got {damping_factor!r}, expected a number > 1")
@@ -449,7 +449,7 @@ def check_design(design: Any, *, quantised: Mapping[str, np.ndarray] | None = No
     gains = gain_consistency(g)
     problems += [(CheckStatus.ALTERED, c.message()) for c in gains if not c.consistent]
     exact = closed_loop_check(g)
-    quant = None if quantised is None else closed_loop_check(g, quantised=quantised)
+    quant = None if quantized is None else closed_loop_check(g, quantized=quantized)
     rate, rate_q = decay_rate_per_s(exact), None if quant is None else decay_rate_per_s(quant)
     if not exact["checked"]:
         problems.append((CheckStatus.NOT_CHECKABLE, exact["reason"] + "; nothing verifies this controller"))
@@ -458,13 +458,13 @@ def check_design(design: Any, *, quantised: Mapping[str, np.ndarray] | None = No
                                                f"({_describe(exact)})"))
     if quant is not None and quant["checked"]:
         if not quant["stable"]:
-            problems.append((CheckStatus.QUANTISED_UNSTABLE,
-                             f"the closed loop with {quantised_label} is unstable ({_describe(quant)}; "
+            problems.append((CheckStatus.QUANTIZED_UNSTABLE,
+                             f"the closed loop with {quantized_label} is unstable ({_describe(quant)}; "
                              f"exact design: {_describe(exact)}); use more fractional bits"))
         elif exact["stable"] and rate_q < rate / damping_factor:
-            warnings.append(f"{quantised_label} removes most of the damping: the slowest closed-loop "
+            warnings.append(f"{quantized_label} removes most of the damping: the slowest closed-loop "
                             f"decay rate drops from {rate:.3g} /s to {rate_q:.3g} /s (by more than a "
                             f"factor {damping_factor:g}); use more fractional bits")
-    return DesignCheck(gains=gains, exact=exact, quantised=quant, exact_decay_rate_per_s=rate,
-                       quantised_decay_rate_per_s=rate_q, problems=tuple(problems),
+    return DesignCheck(gains=gains, exact=exact, quantized=quant, exact_decay_rate_per_s=rate,
+                       quantized_decay_rate_per_s=rate_q, problems=tuple(problems),
                        warnings=tuple(warnings))

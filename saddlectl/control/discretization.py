@@ -1,4 +1,4 @@
-"""The sampled lab-frame plant: zero-order hold and Van Loan discretisation (one plant, one routine).
+"""The sampled lab-frame plant: zero-order hold and Van Loan discretization (one plant, one routine).
 
 Plant
 -----
@@ -289,7 +289,7 @@ def _rotating_model(lab_jacobian: Callable[[float], np.ndarray], b_lab, theta_re
         defect = max(defect, float(np.linalg.norm(a_th - pred) / np.linalg.norm(a_th)))
     if defect > RIGIDITY_RTOL:
         raise SolverError(f"the lab Jacobian does not rotate rigidly with the pattern (relative "
-                          f"defect {defect:.2e}); the exact rotating-frame discretisation needs it")
+                          f"defect {defect:.2e}); the exact rotating-frame discretization needs it")
     return a_rot, b_rot, defect
 
 
@@ -319,7 +319,7 @@ class PlantScales:
 
 @dataclass(frozen=True, eq=False)
 class SampledLabPlant:
-    """Exact zero-order-hold discretisation of the lab-frame linear plant (module docstring).
+    """Exact zero-order-hold discretization of the lab-frame linear plant (module docstring).
 
     Attributes
     ----------
@@ -508,7 +508,7 @@ def commensurate_period(omega_rad_s: float, sample_rate_hz: float) -> int | None
 def discretize_lab_plant(model, omega_rad_s: float, sample_rate_hz: float, *,
                          n_samples: int | None = None, theta0_rad: float = 0.0,
                          k0: int = 0) -> SampledLabPlant:
-    """Exact ZOH discretisation of the lab-frame linear plant about the equilibrium, constant Omega.
+    """Exact ZOH discretization of the lab-frame linear plant about the equilibrium, constant Omega.
 
     Parameters
     ----------

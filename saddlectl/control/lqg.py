@@ -8,7 +8,7 @@ rotating-frame model is
     dx'/dt = A' x' + B'(theta) u + w',    y'(t) = R(theta)^T y = C'(theta) x' + R^T m,
 
 C'(theta) = R^T C T(theta) and B'(theta) = B_f R(theta)^T G, B_f the force-input matrix of the
-rotating-frame linearisation (from the symbolic model) and G the electrode gains. With isotropic
+rotating-frame linearization (from the symbolic model) and G the electrode gains. With isotropic
 transverse detection and actuation, C' = [I 0], R^T M R = M and the problem is time invariant:
 :func:`design_lti_lqg` solves it with the algebraic Riccati equations.
 """
@@ -220,7 +220,7 @@ class RotatingLqgController:
 
     At each sample k (period h = 1/fs): u' = -K x_hat(t_k) is returned as the lab force
     R(theta_k + Omega h / 2) u', then with y' = R(theta_k)^T (y - r_eq) the Kalman–Bucy filter is
-    advanced to t_k + h by the exact discretisation of dx_hat/dt = (A - L C) x_hat + L y' + B u'
+    advanced to t_k + h by the exact discretization of dx_hat/dt = (A - L C) x_hat + L y' + B u'
     (y' and u' held over the sample): x_hat_{k+1} = Phi x_hat_k + Gamma_y y'_k + Gamma_u u'_k
     (zero-order hold, :func:`saddlectl.control.discretization.van_loan`). This is the discrete
     :class:`~saddlectl.control.kalman.KalmanFilter` in predictor form,

@@ -1,6 +1,6 @@
 """Sampled-data LQG in the lab frame: what an FPGA running at a fixed sample rate executes.
 
-The plant is the exact zero-order-hold discretisation of the lab-frame linear plant at constant
+The plant is the exact zero-order-hold discretization of the lab-frame linear plant at constant
 Omega, :func:`saddlectl.control.discretization.discretize_lab_plant` (N-periodic when the half-turn
 pi/Omega is N samples); the estimator is the discrete Kalman filter of
 :mod:`saddlectl.control.kalman`; closed-loop covariances and energies come from

@@ -14,7 +14,7 @@ signals leaves every scaled matrix unchanged; the firmware picks it for its sign
 
 The design is a ``GainDesign`` of the control layer (read through its attributes, not imported).
 Whether the quantised controller still stabilises the loop is checked there
-(``control.design_check.check_design`` with ``quantised=fixed_point.values``), and the result is
+(``control.design_check.check_design`` with ``quantized=fixed_point.values``), and the result is
 attached to the report with :meth:`FixedPointGains.with_closed_loop`.
 """
 
@@ -28,11 +28,12 @@ from typing import Any
 
 import numpy as np
 
+from saddlectl.deprecation import renamed_names
 from saddlectl.errors import ConfigError
 from saddlectl.io.design_dataset import require_gain_design
 from saddlectl.io.jsonable import to_jsonable
 
-__all__ = ["FixedPointGains", "QFormat", "parse_q_format", "quantise_design"]
+__all__ = ["FixedPointGains", "QFormat", "parse_q_format", "quantize_design"]
 
 
 @dataclass(frozen=True)
@@ -145,12 +146,12 @@ class FixedPointGains:
         row, col = self.signals[name]
         return np.ldexp(1.0, self.exponents[row][:, None] - self.exponents[col][None, :])
 
-    def with_closed_loop(self, exact: dict, quantised: dict) -> FixedPointGains:
+    def with_closed_loop(self, exact: dict, quantized: dict) -> FixedPointGains:
         """A copy whose report carries the closed-loop checks of the exact and the quantised controller.
 
         Parameters
         ----------
-        exact, quantised : dict
+        exact, quantized : dict
             ``closed_loop_check`` results of the control layer (``checked``, ``stable``, ``value``,
             eigenvalues or multipliers): the design's own loop and the loop with :attr:`values`.
 
@@ -162,10 +163,10 @@ class FixedPointGains:
             ``report["stable"]`` = the quantised loop's ``stable``.
         """
         closed = {"exact": to_jsonable(dict(exact), nonfinite="string"),
-                  "quantised": to_jsonable(dict(quantised), nonfinite="string")}
-        if exact.get("checked") and quantised.get("checked"):
-            closed["value_change"] = float(quantised["value"] - exact["value"])
-        report = {**self.report, "closed_loop": closed, "stable": quantised.get("stable")}
+                  "quantised": to_jsonable(dict(quantized), nonfinite="string")}
+        if exact.get("checked") and quantized.get("checked"):
+            closed["value_change"] = float(quantized["value"] - exact["value"])
+        report = {**self.report, "closed_loop": closed, "stable": quantized.get("stable")}
         return dataclasses.replace(self, report=report)
 def _log2_magnitudes(stack: np.ndarray) -> np.ndarray:
     mag = np.abs(stack).max(axis=0) if stack.ndim == 3 else np.abs(stack)
@@ -245,7 +246,7 @@ def _error_stats(exact: np.ndarray, quant: np.ndarray, unit_scale: np.ndarray, s
     }
 
 
-def quantise_design(design: Any, q_format: str | QFormat) -> FixedPointGains:
+def quantize_design(design: Any, q_format: str | QFormat) -> FixedPointGains:
     """Quantise the controller of a design to Qm.n.
 
     Quantised are the matrices the controller runs with: ``K`` and ``L`` (all kinds) and, for a
@@ -282,7 +283,7 @@ def quantise_design(design: Any, q_format: str | QFormat) -> FixedPointGains:
     TypeError
         ``design`` is not a GainDesign.
     """
-    g = require_gain_design(design, where="quantise_design")
+    g = require_gain_design(design, where="quantize_design")
     q = parse_q_format(q_format)
     exponents = _balance_exponents(g)
     names = ["K", "L"] + (["A_d", "B_d", "C_d"] if g.is_discrete else [])
@@ -311,3 +312,5 @@ def quantise_design(design: Any, q_format: str | QFormat) -> FixedPointGains:
         "stable": None,
     }
     return FixedPointGains(q, exponents, integers, mexp, values, report, signals)
+
+__getattr__ = renamed_names({"quantise_design": "quantize_design"}, globals(), __name__)

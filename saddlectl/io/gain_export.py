@@ -348,10 +348,10 @@ def export_gains(design: Any, folder: str | Path, fmt: str, *, fixed_point: Fixe
         ``metadata_json`` string), ``gains.mat`` (MATLAB; stacked arrays rows x cols x N),
         ``gains.h`` (static const arrays and ``#define``s for firmware).
     fixed_point : FixedPointGains, optional
-        Quantised controller (:func:`saddlectl.io.fixed_point.quantise_design`, with the closed-loop
+        Quantised controller (:func:`saddlectl.io.fixed_point.quantize_design`, with the closed-loop
         checks attached by :meth:`~saddlectl.io.fixed_point.FixedPointGains.with_closed_loop`): the
         file carries the integers, the exponents and the report, and ``gains_fixed_point.json`` (the
-        report: quantisation errors, closed loop exact vs quantised) is written too.
+        report: quantisation errors, closed loop exact vs quantized) is written too.
     source : mapping, optional
         Provenance of the design (``results``, ``study``, ``study_kind``, ``saddlectl_version``,
         ``git_revision``, ``created_utc``), stored as ``source``.

@@ -7,8 +7,9 @@ results datasets), :mod:`saddlectl.io.fixed_point` (Qm.n quantisation) and
 check is ``control.design_check``.
 """
 
+from saddlectl.deprecation import renamed_names
 from saddlectl.io.design_dataset import design_from_dataset, design_to_dataset, has_design
-from saddlectl.io.fixed_point import FixedPointGains, QFormat, parse_q_format, quantise_design
+from saddlectl.io.fixed_point import FixedPointGains, QFormat, parse_q_format, quantize_design
 from saddlectl.io.gain_export import FIXED_POINT_REPORT, FORMATS, export_gains, read_gains
 
 __all__ = [
@@ -21,6 +22,8 @@ __all__ = [
     "export_gains",
     "has_design",
     "parse_q_format",
-    "quantise_design",
+    "quantize_design",
     "read_gains",
 ]
+
+__getattr__ = renamed_names({"quantise_design": "quantize_design"}, globals(), __name__)

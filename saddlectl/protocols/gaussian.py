@@ -32,7 +32,7 @@ from saddlectl.frames import frame_transform
 from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.simulator.analysis import stationary_covariance
 from saddlectl.simulator.plant import gaussian_tweezer_frequencies
-from saddlectl.stability.lab_frame import linearisation
+from saddlectl.stability.lab_frame import linearization
 
 #: angular quadrature points of the escape probability (periodic trapezoid rule: converges
 #: geometrically; 64 points give 1e-12 for axis ratios up to ~100)
@@ -54,7 +54,7 @@ class LinearGaussianModel:
             raise ConfigError("beam.ellipticity: protocols assume the ideal (round) saddle; got "
                               f"{model.setup.beam.ellipticity!r}, expected 0")
         self.model = model
-        self.series = linearisation(model).series(0.0)
+        self.series = linearization(model).series(0.0)
         self.mass_kg = model.mass_kg
         self.equilibrium = np.asarray(model.equilibrium_state, float)
         self.force_psd = force_noise_psd(model, recoil) * np.ones(3)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from saddlectl.deprecation import renamed_names
 from saddlectl.errors import ConfigError
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
@@ -83,7 +84,7 @@ class ProblemSetup:
 
 
 @dataclass(frozen=True)
-class OptimisationResult:
+class OptimizationResult:
     """An optimised protocol with its predicted metrics.
 
     Attributes
@@ -204,11 +205,11 @@ def _ipopt_options(max_iter: int, verbose: bool, exact_hessian: bool = False) ->
     return options
 
 
-def _finish(lgm, setup, protocol, solver_objective, stats, initial_protocol) -> OptimisationResult:
+def _finish(lgm, setup, protocol, solver_objective, stats, initial_protocol) -> OptimizationResult:
     def metrics(pr):
         return predicted_metrics(lgm, setup.objective, pr, setup.covariance0)
 
-    return OptimisationResult(protocol.check(), metrics(protocol), float(solver_objective),
+    return OptimizationResult(protocol.check(), metrics(protocol), float(solver_objective),
                               str(stats.get("return_status", "")), int(stats.get("iter_count", 0)),
                               metrics(initial_protocol))
 
@@ -264,7 +265,7 @@ def _oriented_candidates(levels, free, targets, theta_of, grid_points):
 
 def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_s, *,
                       grid_points: int = 24, starts: int = 4, max_iter: int = 200,
-                      verbose: bool = False) -> OptimisationResult:
+                      verbose: bool = False) -> OptimizationResult:
     """Optimal dwell (switching) times of a bang-bang sequence through ``levels_rad_s``.
 
     The orientation constraint theta(T) = target is linear in the dwell times; candidates on it
@@ -283,7 +284,7 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
 
     Returns
     -------
-    OptimisationResult
+    OptimizationResult
     """
     levels = [float(v) for v in levels_rad_s]
     if len(levels) < 2 or not math.isclose(levels[0], setup.omega0_rad_s, rel_tol=1e-12) \
@@ -347,7 +348,7 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
 def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: int = 60,
                  initial: Protocol | None = None, smoothing_weight: float = 0.1,
                  max_iter: int = 500, rk4_step: float = MAX_PHASE_STEP,
-                 verbose: bool = False) -> OptimisationResult:
+                 verbose: bool = False) -> OptimizationResult:
     """Smooth optimal stop by direct multiple shooting on the covariance dynamics.
 
     Parameters
@@ -367,7 +368,7 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
 
     Returns
     -------
-    OptimisationResult
+    OptimizationResult
     """
     if intervals < 2:
         raise ConfigError(f"intervals: got {intervals!r}, expected at least 2")
@@ -501,3 +502,5 @@ def _hold_then_ramp_guess(lgm, setup) -> Protocol:
     if best is None:
         raise ConfigError("duration_s: too short to reach the required final orientation")
     return best[1]
+
+__getattr__ = renamed_names({"OptimisationResult": "OptimizationResult"}, globals(), __name__)

@@ -44,7 +44,7 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
     seed : int
         Root seed; particle i uses the i-th spawned child, independent of thread count.
     plant : {"full", "linear"}
-        Full nonlinear optical force, or its linearisation about the equilibrium.
+        Full nonlinear optical force, or its linearization about the equilibrium.
     save_every : int
         Store every n-th step (the initial state is always stored).
     initial : ndarray (n_particles, 6), optional

@@ -20,13 +20,15 @@ from saddlectl.stability.floquet_analysis import (
 _LAB_FRAME = (
     "BatchFloquet",
     "JacobianSeries",
-    "LabLinearisation",
+    "LabLinearization",
     "PeriodicLinearModel",
     "batch_floquet",
     "lab_floquet",
     "lab_frame_system",
-    "linearisation",
+    "linearization",
     "modified_lab_dynamics",
+    "LabLinearisation",  # deprecated spellings, served with a warning by lab_frame
+    "linearisation",
 )
 
 __all__ = [
@@ -35,14 +37,14 @@ __all__ = [
     "FloquetResult",
     "FloquetStatus",
     "JacobianSeries",
-    "LabLinearisation",
+    "LabLinearization",
     "PeriodicLinearModel",
     "batch_floquet",
     "floquet",
     "floquet_batch",
     "lab_floquet",
     "lab_frame_system",
-    "linearisation",
+    "linearization",
     "lti_multipliers",
     "modified_lab_dynamics",
     "transition_factors",

@@ -220,7 +220,7 @@ def _mark_bad(vals: np.ndarray, bad: np.ndarray) -> np.ndarray:
     return np.where(finite.reshape(-1, *([1] * (vals.ndim - 1))), vals, 0.0)
 
 
-# ------------------------------------------------------------------------------ discretisation
+# ------------------------------------------------------------------------------ discretization
 def _norms(samples: np.ndarray) -> np.ndarray:
     """``max_i ||samples[..., i, :, :]||_2`` over the sample axis -2 of a (B, m, n, n) stack."""
     return np.max(np.linalg.norm(samples, ord=2, axis=(-2, -1)), axis=-1)
@@ -306,7 +306,7 @@ def _single(f: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray], np.
 
 def _prepare(A: Callable, T: np.ndarray, t0: float, n_intervals, substeps, balance: bool,
              bad: np.ndarray) -> tuple[np.ndarray | None, int, int]:
-    """Balancing scales (``None``: not sampled) and the discretisation common to all systems."""
+    """Balancing scales (``None``: not sampled) and the discretization common to all systems."""
     d = None
     norms = np.zeros(T.shape)
     if n_intervals is None or balance:

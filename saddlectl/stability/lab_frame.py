@@ -1,7 +1,7 @@
 """The saddle trap as a periodic linear system in the lab frame (or in the frame rotating at the mean rate).
 
 The ideal rotating saddle has a rotating-frame shortcut: in the frame turning with the pattern the
-linearisation is constant. The setup options below have none, and their stability needs Floquet
+linearization is constant. The setup options below have none, and their stability needs Floquet
 theory (:func:`saddlectl.stability.floquet_analysis.floquet`):
 
 * **Lab-fixed ellipticity** of the focal spot, ``beam.ellipticity`` = ``e`` =
@@ -58,34 +58,33 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from saddlectl.deprecation import renamed_names
 from saddlectl.drive import Drive, common_period
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import ROTATION_GENERATOR, block_rotation
-from saddlectl.stability.floquet_analysis import (
-    FloquetResult,
-    FloquetStatus,
-    floquet,
-    floquet_batch,
-)
+from saddlectl.linalg.magnus import MAGNUS6_NODES, magnus6_nodes, magnus6_step, transition_product
+from saddlectl.linalg.periodic_schur import periodic_schur
+from saddlectl.stability.floquet_analysis import FloquetResult, floquet
 
 __all__ = [
     "FRAMES",
     "BatchFloquet",
     "Drive",
     "JacobianSeries",
-    "LabLinearisation",
+    "LabLinearization",
     "PeriodicLinearModel",
     "batch_floquet",
     "common_period",
     "lab_floquet",
     "lab_frame_system",
-    "linearisation",
+    "linearization",
     "modified_lab_dynamics",
 ]
 
@@ -190,8 +189,8 @@ class JacobianSeries:
 
 
 
-class LabLinearisation:
-    """Lab-frame linearisation of one :class:`~saddlectl.model.TrapModel` at its on-axis equilibrium.
+class LabLinearization:
+    """Lab-frame linearization of one :class:`~saddlectl.model.TrapModel` at its on-axis equilibrium.
 
     Builds the CasADi Jacobian ``(theta, power_scale, ellipticity) -> d(ds/dt)/ds`` of
     :func:`modified_lab_dynamics` once, and caches a :class:`JacobianSeries` per ellipticity.
@@ -279,13 +278,13 @@ class LabLinearisation:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_linearisation(model) -> LabLinearisation:
-    return LabLinearisation(model)
+def _cached_linearization(model) -> LabLinearization:
+    return LabLinearization(model)
 
 
-def linearisation(model) -> LabLinearisation:
-    """The (cached) :class:`LabLinearisation` of a model."""
-    return _cached_linearisation(model)
+def linearization(model) -> LabLinearization:
+    """The (cached) :class:`LabLinearization` of a model."""
+    return _cached_linearization(model)
 
 
 # --------------------------------------------------------------------------- the periodic system
@@ -362,7 +361,7 @@ class PeriodicLinearModel:
         s = self.scale
         return self.A(t) * (s[None, :] / s[:, None])
 
-    def discretisation(self, step_norm: float = STEP_NORM, substeps: int = SUBSTEPS,
+    def discretization(self, step_norm: float = STEP_NORM, substeps: int = SUBSTEPS,
                        min_steps: int = MIN_STEPS) -> tuple[int, int]:
         """``(n_intervals, substeps)`` for :func:`floquet`: Magnus steps with ``h ||A|| <= step_norm``.
 
@@ -376,10 +375,16 @@ class PeriodicLinearModel:
         norm = float(np.max(_norm_bound(self.scaled_A(ts))))
         return _steps(T * norm, step_norm, substeps, min_steps)
 
+
+    def discretisation(self, *args, **kwargs):
+        """Deprecated (US spelling): :meth:`discretization`."""
+        warnings.warn("PeriodicLinearModel.discretisation is deprecated; use discretization",
+                      DeprecationWarning, stacklevel=2)
+        return self.discretization(*args, **kwargs)
     def floquet(self, **options: Any) -> FloquetResult:
         """Floquet multipliers over :attr:`period_s` (``options`` go to :func:`floquet`).
 
-        Defaults: the discretisation of :meth:`discretisation` (Magnus-6, ``h ||A|| <= 0.1``,
+        Defaults: the discretization of :meth:`discretization` (Magnus-6, ``h ||A|| <= 0.1``,
         multipliers to about 1e-9) and ``stability_tol_per_s = 1e-3 gamma / 2``: the multipliers of
         a lightly damped trap sit at ``exp(-gamma T / 2)``, and that margin separates decay from
         neutral stability far above the integration error, down to 1e-6 mbar.
@@ -391,7 +396,7 @@ class PeriodicLinearModel:
         if "stability_tol_per_s" not in options:
             options["stability_tol_per_s"] = 1e-3 * 0.5 * self.series_damping()
         if "n_intervals" not in options and "substeps" not in options:
-            options["n_intervals"], options["substeps"] = self.discretisation()
+            options["n_intervals"], options["substeps"] = self.discretization()
         # the scaled state y = [r, v / omega_s] is this system's balancing (see the module
         # docstring); :func:`batch_floquet` integrates exactly the same way
         options.setdefault("balance", False)
@@ -475,7 +480,7 @@ def lab_frame_system(model, omega_rad_s: float, *, ellipticity: float | None = N
     else:
         drive = Drive(float(omega_rad_s), modulation.rotation_depth, modulation.rotation_frequency_hz,
                       modulation.power_depth, modulation.power_frequency_hz)
-    series = linearisation(model).series(ellipticity)
+    series = linearization(model).series(ellipticity)
     omega_s = series.rate_scale_rad_s
     candidates = {}
     for name in ("lab", "rotating"):
@@ -559,15 +564,44 @@ def _stacked_A(systems: list[PeriodicLinearModel], tau: np.ndarray) -> np.ndarra
     return out * (scale[None, :] / scale[:, None]) * periods[:, None, None, None]
 
 
+def _largest_log_multipliers(chunk: list, n_intervals: int, substeps: int) -> np.ndarray:
+    """log of the largest multiplier of each system of ``chunk`` (Magnus-6 steps in tau = t / T).
+
+    The lean path of a map column (what :func:`floquet_batch` does, without its per-call
+    generality): the dominant eigenvalue of each explicit monodromy; a monodromy that overflows
+    falls back to the periodic Schur form of its interval factors.
+    """
+    steps = n_intervals * substeps
+    h = 1.0 / steps
+    tau = magnus6_nodes(np.arange(steps) * h, h).ravel()
+    av = _stacked_A(chunk, tau).reshape(len(chunk), steps, MAGNUS6_NODES.size, 6, 6)
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = magnus6_step(av, h)
+        factors = transition_product(step.reshape(len(chunk), n_intervals, substeps, 6, 6))
+        mono = transition_product(factors)
+    if not np.all(np.isfinite(av)):
+        bad = int(np.nonzero(~np.all(np.isfinite(av), axis=(1, 2, 3, 4)))[0][0])
+        raise SolverError(f"batch Floquet analysis failed (non-finite A) for the system with "
+                          f"period {chunk[bad].period_s:.6g} s in the {chunk[bad].frame} frame")
+    finite = np.all(np.isfinite(mono), axis=(1, 2))
+    logs = np.full(len(chunk), np.nan)
+    if finite.any():
+        with np.errstate(divide="ignore"):
+            logs[finite] = np.log(np.abs(np.linalg.eigvals(mono[finite]))).max(axis=1)
+    for j in np.nonzero(~finite)[0]:
+        logs[j] = float(np.max(periodic_schur(factors[j]).log_abs))
+    return logs
+
+
 def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBSTEPS,
                   min_steps: int = MIN_STEPS) -> BatchFloquet:
     """Largest Floquet multipliers of many systems at once (a column of a stability map).
 
-    The same method as :meth:`PeriodicLinearModel.floquet` with its default discretisation
-    (:meth:`PeriodicLinearModel.discretisation`: Magnus-6 steps with ``h ||A|| <= step_norm``) --
+    The same method as :meth:`PeriodicLinearModel.floquet` with its default discretization
+    (:meth:`PeriodicLinearModel.discretization`: Magnus-6 steps with ``h ||A|| <= step_norm``) --
     each system integrated over its own period in the time ``tau = t / T``, a constant system (the
     ideal trap in the rotating frame) taken from the eigenvalues of its matrix -- but vectorised
-    over the systems with :func:`~saddlectl.stability.floquet_analysis.floquet_batch` (in the time
+    over the systems with the public Magnus-6 steps of :mod:`saddlectl.linalg.magnus` (in the time
     ``tau`` every system has period 1; those needing the same number of Magnus steps are
     integrated together), and the largest multiplier is the dominant eigenvalue of each
     monodromy, which is accurate whatever the spread of the others (a monodromy that overflows
@@ -578,7 +612,7 @@ def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBS
     ----------
     systems : sequence of PeriodicLinearModel
     step_norm, substeps, min_steps
-        See :meth:`PeriodicLinearModel.discretisation`.
+        See :meth:`PeriodicLinearModel.discretization`.
 
     Returns
     -------
@@ -613,18 +647,10 @@ def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBS
         for k in np.unique(intervals):
             subset = [members[j] for j in np.nonzero(intervals == k)[0]]
             chunk = [systems[i] for i in subset]
-            # every row of tau is the same (all periods are 1 in the time tau)
-            batch = floquet_batch(lambda tau, chunk=chunk: _stacked_A(chunk, tau[0]),
-                                  np.ones(len(chunk)), n_intervals=int(k), substeps=substeps,
-                                  balance=False)
-            failed = [j for j, st in enumerate(batch.status) if st is not FloquetStatus.OK]
-            if failed:
-                sy = chunk[failed[0]]
-                raise SolverError(
-                    f"batch Floquet analysis failed ({batch.status[failed[0]].value}) for the "
-                    f"system with period {sy.period_s:.6g} s in the {sy.frame} frame")
+            # all periods are 1 in the time tau: one set of Magnus nodes serves the whole chunk
+            logs = _largest_log_multipliers(chunk, int(k), substeps)
             for j, i in enumerate(subset):
-                log_max[i] = batch.log_abs_multipliers[j, 0]
+                log_max[i] = logs[j]
                 growth[i] = log_max[i] / systems[i].period_s
                 n_steps[i] = int(k) * substeps
     damping = np.array([sy.series_damping() for sy in systems])
@@ -643,3 +669,6 @@ def lab_floquet(model, omega_rad_s: float, *, ellipticity: float | None = None,
     system = lab_frame_system(model, omega_rad_s, ellipticity=ellipticity, modulation=modulation,
                               frame=frame)
     return system.floquet(**options)
+
+__getattr__ = renamed_names({"LabLinearisation": "LabLinearization", "linearisation": "linearization"},
+                            globals(), __name__)

@@ -166,7 +166,7 @@ def evaluate_column(item: dict) -> dict:
         (mean rotation when no parameter is a rotation rate), ``frame``, ``max_multiple`` and
         ``floquet`` (options of :func:`~saddlectl.stability.floquet.floquet`; when empty, the
         column is computed at once by :func:`~saddlectl.stability.lab_frame.batch_floquet`, with
-        the same default discretisation).
+        the same default discretization).
 
     Returns
     -------
@@ -244,7 +244,7 @@ def reference_point(item: dict) -> dict:
     -------
     dict
         ``omega_c_closed_form_rad_s`` (closed form, focal stiffnesses and gamma),
-        ``omega_c_linearised_rad_s`` (rotating-frame eigenvalues of the full linearisation at z_eq),
+        ``omega_c_linearised_rad_s`` (rotating-frame eigenvalues of the full linearization at z_eq),
         both of the setup without ellipticity and modulation [rad/s] (NaN on failure), and
         ``ideal`` (the setup has neither).
     """

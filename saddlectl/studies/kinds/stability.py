@@ -73,7 +73,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     ax.axhline(0, color="k", lw=0.8)
     ax.axvline(1, color="C3", ls="--", label="closed-form Omega_c (focal plane)")
     ax.axvline(ds.attrs["omega_c_linearised_rad_s"] / ds.attrs["omega_c_rad_s"], color="C2",
-               ls=":", label="boundary of the linearisation at z_eq")
+               ls=":", label="boundary of the linearization at z_eq")
     ax.set_yscale("symlog", linthresh=max(ds.attrs["damping_rate_per_s"], 1.0))
     ax.set_xlabel("Omega / Omega_c")
     ax.set_ylabel("Re(lambda) [1/s]")

@@ -14,7 +14,7 @@ The dataset has ``max_abs_multiplier``, ``growth_rate_per_s``, ``stable``, ``per
 ``omega_rad_s``, ``frame`` and ``status`` on dims named after the parameters (dots become
 underscores: ``gas_pressure``, ``omega_ratio``), the ideal-trap boundaries along the other axis
 when one axis is a rotation rate (``omega_c_closed_form_rad_s``: closed form at the focus;
-``omega_c_linearised_rad_s``: rotating-frame eigenvalues of the full linearisation at z_eq), and the
+``omega_c_linearised_rad_s``: rotating-frame eigenvalues of the full linearization at z_eq), and the
 Monte Carlo ``mc_survival_fraction`` (within 3 w0) and ``mc_center_fraction`` (within
 ``center_radius_waists`` of the equilibrium) on the sub-grid dims ``<dim>_mc``. Grid columns (one value of
 ``x``) are the tasks of the executor and of the checkpoint, so put the parameter that changes the
@@ -207,7 +207,7 @@ def compute(model, params: MapParams, ctx) -> xr.Dataset:
             "units": "rad/s", "long_name": "closed-form Omega_c (focal stiffnesses, gamma), ideal trap"})
         data["omega_c_linearised_rad_s"] = ((other.dim,), linear, {
             "units": "rad/s",
-            "long_name": "boundary of the rotating-frame linearisation at z_eq, ideal trap"})
+            "long_name": "boundary of the rotating-frame linearization at z_eq, ideal trap"})
         data["ideal_trap"] = ((other.dim,), ideal, {
             "units": "1", "long_name": "no ellipticity and no modulation: the closed form applies"})
 
