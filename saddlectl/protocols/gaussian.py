@@ -179,7 +179,7 @@ class LinearGaussianModel:
 
 
 # ---------------------------------------------------------------------- objectives
-def transverse_escape_probability(sxx, sxy, syy, radius_m, xp=np):
+def transverse_escape_probability(sxx, sxy, syy, radius_m, *, xp=np):
     """P(x^2 + y^2 > R^2) for a zero-mean 2-D Gaussian of covariance [[sxx, sxy], [sxy, syy]].
 
     Exact: with the Cholesky factor L (Sigma = L L') write (x, y) = rho L e_psi, where psi is
@@ -249,7 +249,7 @@ def directional_variances(p, beta: float):
     return along, across, p[2, 2]
 
 
-def objective_value(objective: ExpansionObjective, covariance0, covariance_T, xp=np):
+def objective_value(objective: ExpansionObjective, covariance0, covariance_T, *, xp=np):
     """J of a final covariance (numpy or CasADi ``xp``; see :class:`ExpansionObjective`)."""
     v0 = directional_variances(covariance0, objective.direction_rad)
     vt = directional_variances(covariance_T, objective.direction_rad)
@@ -279,7 +279,7 @@ def expansion_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective,
 
 
 def predicted_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective, protocol,
-                      covariance0: np.ndarray, rtol: float = 1e-10) -> dict[str, float]:
+                      covariance0: np.ndarray, *, rtol: float = 1e-10) -> dict[str, float]:
     """:func:`expansion_metrics` of a protocol's predicted covariance at its end T."""
     _, covs = lgm.propagate(protocol, [0.0, protocol.duration_s], covariance0, rtol=rtol)
     return expansion_metrics(lgm, objective, covariance0, covs[-1], protocol.final_theta_rad)
