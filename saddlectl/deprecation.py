@@ -29,3 +29,14 @@ def renamed_names(renames: Mapping[str, str], namespace: dict[str, Any],
         raise AttributeError(f"module {module!r} has no attribute {name!r}")
 
     return __getattr__
+
+
+def renamed_keyword(new_value: Any, old_value: Any, *, old: str, new: str, default: Any) -> Any:
+    """The value of a keyword renamed from ``old`` to ``new`` (``old_value`` None: not given)."""
+    if old_value is None:
+        return new_value
+    if new_value != default:
+        raise TypeError(f"give {new} only (the deprecated {old} was given too)")
+    warnings.warn(f"the keyword {old} is deprecated (units in names); use {new}",
+                  DeprecationWarning, stacklevel=3)
+    return old_value

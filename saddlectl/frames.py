@@ -32,9 +32,9 @@ def rotation(theta_rad) -> np.ndarray:
     return out
 
 
-def rotation_casadi(theta) -> ca.SX:
-    """R(theta) as a CasADi expression (SX or MX ``theta`` [rad])."""
-    c, s = ca.cos(theta), ca.sin(theta)
+def rotation_casadi(theta_rad) -> ca.SX:
+    """R(theta_rad) as a CasADi expression (SX or MX ``theta_rad`` [rad])."""
+    c, s = ca.cos(theta_rad), ca.sin(theta_rad)
     return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
 
 

@@ -303,7 +303,7 @@ def test_constant_system_matches_lti_multipliers():
 
 
 def test_result_fields_are_consistent():
-    r = floquet(mathieu(0.0, 1.2, 0.1), PI, vectorized=True, t0=0.3)
+    r = floquet(mathieu(0.0, 1.2, 0.1), PI, vectorized=True, t0_s=0.3)
     assert isinstance(r, FloquetResult)
     with pytest.raises(AttributeError):
         r.stable = True  # type: ignore[misc]
@@ -340,7 +340,7 @@ def test_result_fields_are_consistent():
         dict(n_intervals=0),
         dict(n_intervals=2.5),
         dict(substeps=0),
-        dict(t0=float("nan")),
+        dict(t0_s=float("nan")),
         dict(stability_tol_per_s=-1.0),
     ],
 )

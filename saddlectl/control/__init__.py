@@ -6,7 +6,7 @@ the sampled lab-frame plant, the Kalman filter, MPC, and exportable gain designs
 
 from __future__ import annotations
 
-import importlib
+from saddlectl.lazy import lazy_exports
 
 #: public name -> module that defines it (imported on first use: some pull in cvxpy or numba)
 _WHERE = {
@@ -144,14 +144,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'saddlectl.control' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())

@@ -132,16 +132,16 @@ class VanLoanBlocks:
     integral: np.ndarray
 
 
-def van_loan(a, b, tau: float, *, s=None) -> VanLoanBlocks:
+def van_loan(a, b, tau_s: float, *, s=None) -> VanLoanBlocks:
     """Exponential and hold integral of one constant block-triangular generator, batched.
 
     Parameters
     ----------
     a : array_like (..., n, n)
-        Generator A [1/time unit of ``tau``].
+        Generator A [1/time unit of ``tau_s``].
     b : array_like (..., n, m)
-        Coupling B (any units; the integral has those of B times ``tau``).
-    tau : float
+        Coupling B (any units; the integral has those of B times ``tau_s``).
+    tau_s : float
         Duration [the time unit of ``a``].
     s : array_like (..., m, m), optional
         Generator S of the coupled part (default 0: the zero-order hold of an input held constant).
@@ -149,7 +149,7 @@ def van_loan(a, b, tau: float, *, s=None) -> VanLoanBlocks:
     Returns
     -------
     VanLoanBlocks
-        e^{A tau} and int_0^tau e^{A (tau - s)} B e^{S s} ds, with the broadcast batch shape.
+        e^{A tau_s} and int_0^tau_s e^{A (tau_s - s)} B e^{S s} ds, with the broadcast batch shape.
     """
     a, b = np.asarray(a, float), np.asarray(b, float)
     n, m = a.shape[-1], b.shape[-1]
@@ -162,7 +162,7 @@ def van_loan(a, b, tau: float, *, s=None) -> VanLoanBlocks:
     big[..., :n, n:] = b
     if s is not None:
         big[..., n:, n:] = s
-    e = expm_batch((big * tau).reshape(-1, n + m, n + m)).reshape(*batch, n + m, n + m)
+    e = expm_batch((big * tau_s).reshape(-1, n + m, n + m)).reshape(*batch, n + m, n + m)
     return VanLoanBlocks(exponential=e[..., :n, :n], integral=e[..., :n, n:])
 
 

@@ -4,7 +4,7 @@ trip, fixed-point formats and the gain and waveform writers. Imports nothing fro
 
 from __future__ import annotations
 
-import importlib
+from saddlectl.lazy import lazy_exports
 
 #: public name -> module that defines it (imported on first use)
 _WHERE = {
@@ -66,14 +66,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'saddlectl.io' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())

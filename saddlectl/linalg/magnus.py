@@ -109,27 +109,27 @@ def magnus6_nodes(t_start_s=0.0, h_s=1.0) -> np.ndarray:
     return t[..., None] + h[..., None] * MAGNUS6_NODES
 
 
-def magnus6_exponent(A_at_nodes, h) -> np.ndarray:
+def magnus6_exponent(A_at_nodes, h_s) -> np.ndarray:
     """Sixth-order Magnus exponent ``Omega`` of a stack of steps (commutator form).
 
     Parameters
     ----------
     A_at_nodes : array_like, shape (..., 3, n, n)
         ``A`` (1/s) at the nodes :func:`magnus6_nodes` of each step, in node order.
-    h : float or array_like
+    h_s : float or array_like
         Step length (s), a scalar or an array broadcasting against the leading axes ``...``.
 
     Returns
     -------
     ndarray, shape (..., n, n)
-        ``Omega`` (dimensionless), ``Phi(t + h, t) = exp(Omega) + O((h ||A||)^7)``.
+        ``Omega`` (dimensionless), ``Phi(t + h_s, t) = exp(Omega) + O((h_s ||A||)^7)``.
 
     Raises
     ------
     ConfigError
-        ``A_at_nodes`` not of shape ``(..., 3, n, n)`` or ``h`` not broadcasting.
+        ``A_at_nodes`` not of shape ``(..., 3, n, n)`` or ``h_s`` not broadcasting.
     """
-    Av, hh, shape = _flatten(_check_nodes(A_at_nodes, 3, "magnus6_exponent"), h)
+    Av, hh, shape = _flatten(_check_nodes(A_at_nodes, 3, "magnus6_exponent"), h_s)
     A1, A2, A3 = Av[:, 0], Av[:, 1], Av[:, 2]
     a1 = hh * A2
     a2 = (_SQ15 / 3.0) * hh * (A3 - A1)
@@ -140,44 +140,44 @@ def magnus6_exponent(A_at_nodes, h) -> np.ndarray:
     return Om.reshape(shape)
 
 
-def magnus4_exponent(A_at_nodes, h) -> np.ndarray:
+def magnus4_exponent(A_at_nodes, h_s) -> np.ndarray:
     """Fourth-order Magnus exponent from ``A`` at the two nodes :data:`MAGNUS4_NODES`.
 
     Parameters
     ----------
     A_at_nodes : array_like, shape (..., 2, n, n)
-        ``A`` (1/s) at ``t + c_j h``, ``c = 1/2 -+ sqrt(3)/6``.
-    h : float or array_like
+        ``A`` (1/s) at ``t + c_j h_s``, ``c = 1/2 -+ sqrt(3)/6``.
+    h_s : float or array_like
         Step length (s), broadcasting against the leading axes.
 
     Returns
     -------
     ndarray, shape (..., n, n)
-        ``Omega`` (dimensionless), local error ``O((h ||A||)^5)``.
+        ``Omega`` (dimensionless), local error ``O((h_s ||A||)^5)``.
     """
-    Av, hh, shape = _flatten(_check_nodes(A_at_nodes, 2, "magnus4_exponent"), h)
+    Av, hh, shape = _flatten(_check_nodes(A_at_nodes, 2, "magnus4_exponent"), h_s)
     A1, A2 = Av[:, 0], Av[:, 1]
     Om = 0.5 * hh * (A1 + A2) + (math.sqrt(3.0) / 12.0) * hh * hh * _comm(A2, A1)
     return Om.reshape(shape)
 
 
-def magnus6_step(A_at_nodes, h) -> np.ndarray:
+def magnus6_step(A_at_nodes, h_s) -> np.ndarray:
     """Transition matrices ``exp(Omega)`` of a stack of Magnus-6 steps.
 
     Parameters
     ----------
     A_at_nodes : array_like, shape (..., 3, n, n)
         ``A`` (1/s) at the nodes :func:`magnus6_nodes` of each step.
-    h : float or array_like
+    h_s : float or array_like
         Step length (s), broadcasting against the leading axes.
 
     Returns
     -------
     ndarray, shape (..., n, n)
-        ``Phi(t + h, t)`` (dimensionless) of each step; for a constant ``A`` exactly
-        ``expm(h A)`` (to the accuracy of the Padé-13 exponential).
+        ``Phi(t + h_s, t)`` (dimensionless) of each step; for a constant ``A`` exactly
+        ``expm(h_s A)`` (to the accuracy of the Padé-13 exponential).
     """
-    Om = magnus6_exponent(A_at_nodes, h)
+    Om = magnus6_exponent(A_at_nodes, h_s)
     n = Om.shape[-1]
     return expm_batch(Om.reshape(-1, n, n)).reshape(Om.shape)
 

@@ -63,15 +63,15 @@ class LinearGaussianModel:
         self.input_matrix = np.vstack([np.zeros((3, 3)), np.eye(3) / self.mass_kg])
 
     # ------------------------------------------------------------------ dynamics
-    def A(self, theta) -> np.ndarray:
-        """J(theta), shape ``(*theta.shape, 6, 6)`` [1/s, 1/s^2]."""
-        return self.series(theta)
+    def A(self, theta_rad) -> np.ndarray:
+        """J(theta_rad), shape ``(*theta_rad.shape, 6, 6)`` [1/s, 1/s^2]."""
+        return self.series(theta_rad)
 
-    def casadi_A(self, theta):
-        """J(theta) as a CasADi expression of a symbolic angle (same Fourier series)."""
+    def casadi_A(self, theta_rad):
+        """J(theta_rad) as a CasADi expression of a symbolic angle (same Fourier series)."""
         out = ca.DM(self.series.base)
         for m, c, s in zip(self.series.harmonics, self.series.cos, self.series.sin, strict=True):
-            out = out + ca.DM(c) * ca.cos(m * theta) + ca.DM(s) * ca.sin(m * theta)
+            out = out + ca.DM(c) * ca.cos(m * theta_rad) + ca.DM(s) * ca.sin(m * theta_rad)
         return out
 
     def inverted_axis_angle(self, theta_rad: float) -> float:

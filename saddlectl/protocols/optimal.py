@@ -146,10 +146,10 @@ class CovarianceIntegrator:
             self._folds[n_steps] = self.step.fold(n_steps)
         return self._folds[n_steps]
 
-    def advance(self, p_scaled, theta_a, omega_a, slope, duration, n_steps: int):
-        """Scaled covariance after a phase of given duration (numbers or CasADi expressions)."""
+    def advance(self, p_scaled, theta_a, omega_a, slope, duration_s, n_steps: int):
+        """Scaled covariance after a phase of given duration_s (numbers or CasADi expressions)."""
         carry = ca.vertcat(ca.reshape(p_scaled, 36, 1), 0)
-        out = self.phase(n_steps)(carry, theta_a, omega_a, slope, duration / n_steps)
+        out = self.phase(n_steps)(carry, theta_a, omega_a, slope, duration_s / n_steps)
         return ca.reshape(out[:36], 6, 6)
 
     def unrolled(self, n_steps: int, duration_s: float) -> ca.Function:

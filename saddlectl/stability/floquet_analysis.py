@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from saddlectl.deprecation import renamed_keyword
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.linalg.balance import balancing_scales
 from saddlectl.linalg.expm import expm_batch
@@ -467,7 +468,8 @@ def transition_factors(
     n_intervals: int | None = None,
     substeps: int | None = None,
     integrator: str = "magnus6",
-    t0: float = 0.0,
+    t0_s: float = 0.0,
+    t0: float | None = None,
     vectorized: bool = False,
     balance: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -494,7 +496,7 @@ def transition_factors(
         the periodic Schur accuracy).
     integrator : {"magnus6", "magnus4"}
         Sixth-order (3 Gauss nodes) or fourth-order (2 Gauss nodes) Magnus method.
-    t0 : float
+    t0_s : float
         Start time (s).
     vectorized : bool
         If true, ``A`` is called once with a 1-D array of times and must return shape
@@ -510,6 +512,7 @@ def transition_factors(
     times_s : ndarray, shape (K + 1,)
         Interval boundaries (s).
     """
+    t0 = renamed_keyword(t0_s, t0, old="t0", new="t0_s", default=0.0)
     factors, times, d = _single_factors(A, period_s, n_intervals, substeps, integrator, t0,
                                         vectorized, balance)
     return _unbalance(factors[None], d[None])[0], times
@@ -543,7 +546,8 @@ def floquet(
     substeps: int | None = None,
     method: str = "periodic_schur",
     integrator: str = "magnus6",
-    t0: float = 0.0,
+    t0_s: float = 0.0,
+    t0: float | None = None,
     vectorized: bool = False,
     balance: bool = True,
     stability_tol_per_s: float | None = None,
@@ -557,7 +561,7 @@ def floquet(
         :func:`transition_factors`.
     period_s : float
         Period ``T`` (s), finite and > 0 (for the rotating saddle trap, ``pi / Omega``).
-    n_intervals, substeps, integrator, t0, vectorized, balance
+    n_intervals, substeps, integrator, t0_s, vectorized, balance
         Discretisation, see :func:`transition_factors`.
     method : {"periodic_schur", "direct"}
         ``"periodic_schur"`` (default): eigenvalues from the periodic Schur form of the interval
@@ -583,6 +587,7 @@ def floquet(
     if method not in _METHODS:
         raise ConfigError(f"method must be one of {_METHODS}, got {method!r}")
     tol = float(_check_tolerance(stability_tol_per_s, np.array([T]))[0])
+    t0 = renamed_keyword(t0_s, t0, old="t0", new="t0_s", default=0.0)
     balanced, times, d = _single_factors(A, T, n_intervals, substeps, integrator, t0, vectorized,
                                          balance)
     factors = _unbalance(balanced[None], d[None])[0]
@@ -618,7 +623,8 @@ def floquet_batch(
     substeps: int | None = None,
     method: str = "direct",
     integrator: str = "magnus6",
-    t0: float = 0.0,
+    t0_s: float = 0.0,
+    t0: float | None = None,
     balance: bool = True,
     stability_tol_per_s: float | None = None,
 ) -> FloquetBatchResult:
@@ -646,8 +652,8 @@ def floquet_batch(
         monodromy that overflows falls back to the periodic Schur form of its factors.
         ``"periodic_schur"``: every system from the periodic Schur form (all multipliers
         accurate, slower).
-    integrator, t0, balance
-        See :func:`transition_factors` (``t0`` in s, common to all systems).
+    integrator, t0_s, balance
+        See :func:`transition_factors` (``t0_s`` in s, common to all systems).
     stability_tol_per_s : float, optional
         Margin for :attr:`FloquetBatchResult.stable` (1/s); default ``1e-8 / T_b``.
 
@@ -673,6 +679,7 @@ def floquet_batch(
         raise ConfigError(f"method must be one of {_METHODS}, got {method!r}")
     if not callable(A):
         raise ConfigError(f"A must be a callable t (B, m) -> (B, m, n, n), got {A!r}")
+    t0 = renamed_keyword(t0_s, t0, old="t0", new="t0_s", default=0.0)
     substeps, t0 = _check_common(integrator, substeps, t0)
     tol = _check_tolerance(stability_tol_per_s, T)
     B = T.size

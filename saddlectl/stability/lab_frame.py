@@ -174,10 +174,10 @@ class JacobianSeries:
     theta_period_rad: float
     rate_scale_rad_s: float = math.nan
 
-    def optical(self, theta) -> np.ndarray:
-        """``dJ(theta)`` for an array of angles [rad], shape ``(*theta.shape, 6, 6)``."""
-        theta = np.asarray(theta, float)
-        angles = theta[..., None] * self.harmonics
+    def optical(self, theta_rad) -> np.ndarray:
+        """``dJ(theta_rad)`` for an array of angles [rad], shape ``(*theta_rad.shape, 6, 6)``."""
+        theta_rad = np.asarray(theta_rad, float)
+        angles = theta_rad[..., None] * self.harmonics
         return (np.einsum("...h,hij->...ij", np.cos(angles), self.cos)
                 + np.einsum("...h,hij->...ij", np.sin(angles), self.sin))
 

@@ -40,6 +40,7 @@ from saddlectl.protocols.optimal import (
 )
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.protocols.verify import verify
+from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
 
@@ -227,10 +228,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     axes[2].axhline(1.0, color="k", lw=0.5)
     axes[2].set(xlabel="time [us]", ylabel="simulated / predicted std", ylim=(0, 2))
     axes[2].legend(fontsize=7)
-    path = out / "expansion.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "expansion.png")]
 
 
 def _merge(parts: list[xr.Dataset], main: str, oc: float, extra: dict | None = None) -> xr.Dataset:

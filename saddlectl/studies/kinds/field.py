@@ -10,6 +10,7 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
 from saddlectl.physics.field import NUMPY, intensity
+from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
 
@@ -87,9 +88,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
         ax.set_xlabel("x / x_peak")
     axes[0][0].set_ylabel("y / x_peak")
     fig.colorbar(im, ax=axes[0].tolist(), label="|E|^2 / max")
-    first = out / "fig2_intensity_focus.png"
-    fig.savefig(first, dpi=120)
-    plt.close(fig)
+    first = save_figure(fig, out / "fig2_intensity_focus.png")
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4), constrained_layout=True)
     w0, zr = ds.attrs["waist_m"], ds.attrs["rayleigh_range_m"]
@@ -101,9 +100,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     a2.plot(ds["z"] / zr, ds["intensity_z"] / top)
     a2.set_xlabel("z / z_R")
     a2.set_title("on the axis")
-    second = out / "fig3_intensity_cuts.png"
-    fig.savefig(second, dpi=120)
-    plt.close(fig)
+    second = save_figure(fig, out / "fig3_intensity_cuts.png")
     return [first, second]
 
 

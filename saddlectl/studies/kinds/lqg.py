@@ -18,6 +18,7 @@ from scipy import constants as sc
 from saddlectl.control.lqg import RotatingLqgController, design_lti_lqg
 from saddlectl.simulator.analysis import natural_frequencies
 from saddlectl.simulator.core import simulate, to_rotating_frame
+from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
 AXES = ("xp", "yp", "z")
@@ -133,9 +134,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
         ax.set_ylabel(f"{name} - eq [nm]")
     axes[-1].set_xlabel("time [us]")
     axes[0].set_title("LQG feedback switched on at the dashed line (lab frame)")
-    path_a = out / "fig9a_traces.png"
-    fig.savefig(path_a, dpi=120)
-    plt.close(fig)
+    path_a = save_figure(fig, out / "fig9a_traces.png")
 
     fig, ax = plt.subplots(figsize=(4.5, 4.5), constrained_layout=True)
     late = ds["time"] >= ds["time"].values[-1] * 0.7
@@ -146,9 +145,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     ax.set_xlabel("x [nm]")
     ax.set_ylabel("y [nm]")
     ax.legend(fontsize=7)
-    path_b = out / "fig9b_transverse.png"
-    fig.savefig(path_b, dpi=120)
-    plt.close(fig)
+    path_b = save_figure(fig, out / "fig9b_transverse.png")
     return [path_a, path_b]
 
 

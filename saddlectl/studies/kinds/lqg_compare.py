@@ -17,6 +17,7 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
 from saddlectl.control import sampled
+from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
 AXES = ("xp", "yp", "z")
@@ -107,10 +108,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     ax.set_xticks(x, ["x'", "y'", "z"])
     ax.set_ylabel("energy / k_B [mK]")
     ax.legend(fontsize=8)
-    path = out / "lqg_periodic_vs_lti.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "lqg_periodic_vs_lti.png")]
 
 
 register(StudyKind("lqg_compare", "sampled periodic LQG against the best LTI design on the "

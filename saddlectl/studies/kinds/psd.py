@@ -12,6 +12,7 @@ from scipy.signal import find_peaks
 from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.simulator.analysis import lab_psd_from_rotating, natural_frequencies, welch_psd
 from saddlectl.simulator.core import simulate
+from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
 
@@ -119,10 +120,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
         ax.set_ylabel(f"S_{ds.attrs['axis']}{ds.attrs['axis']} [m^2/Hz]")
         ax.legend(fontsize=8)
     axes[-1, 0].set_xlabel("frequency [kHz]")
-    path = out / "fig7_psd.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "fig7_psd.png")]
 
 
 register(StudyKind("psd", "lab-frame PSD: simulated ensemble against the analytic linear PSD "

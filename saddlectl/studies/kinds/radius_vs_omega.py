@@ -9,6 +9,7 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat
 
 from saddlectl.simulator.core import radial_distance, simulate
+from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
 
@@ -83,10 +84,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     a1.legend(fontsize=8)
     a2.set_ylabel("survival fraction")
     a2.set_xlabel("Omega / Omega_c")
-    path = out / "fig5_radius_vs_omega.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "fig5_radius_vs_omega.png")]
 
 
 register(StudyKind("radius_vs_omega", "mean radial position and survival against Omega/Omega_c "

@@ -8,6 +8,7 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
 
@@ -78,10 +79,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     ax.set_xlabel("Omega / Omega_c")
     ax.set_ylabel("Re(lambda) [1/s]")
     ax.legend(fontsize=8)
-    path = out / "eigenvalues_vs_omega.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "eigenvalues_vs_omega.png")]
 
 
 register(StudyKind("stability", "Omega_c and eigenvalue real parts against Omega / Omega_c",

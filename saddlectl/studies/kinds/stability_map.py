@@ -37,6 +37,7 @@ from saddlectl.config.units import to_si, unit_registry
 from saddlectl.errors import ConfigError
 from saddlectl.studies import map_tasks as maps
 from saddlectl.studies.executors import SerialExecutor, TaskFailure, run_tasks
+from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
 
@@ -370,10 +371,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     handles, _ = ax.get_legend_handles_labels()
     if handles:
         ax.legend(fontsize=7, loc="best")
-    path = out / "stability_map.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "stability_map.png", dpi=130)]
 
 
 def _label(param: str, units: str) -> str:

@@ -10,6 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat
 
 from saddlectl.physics.field import NUMPY, intensity
 from saddlectl.simulator.core import simulate
+from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
 
@@ -95,10 +96,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
         ax.set_aspect("equal")
         ax.set_xlabel("x / w0")
     axes[0][0].set_ylabel("y / w0")
-    path = out / "fig4_regimes.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, out / "fig4_regimes.png")]
 
 
 register(StudyKind("trajectories", "lab-frame trajectories over the intensity map (paper Fig. 4)",
