@@ -47,29 +47,27 @@ def assert_one_line_error(code, err, *needles, exit_code=2):
 
 
 # ------------------------------------------------------------------ 1. one run per results folder
-def test_second_run_into_a_busy_folder_refuses(tmp_path):
+def test_second_run_into_a_busy_folder_refuses(tmp_path, capsys):
     study = STUDIES / "map_ellipticity.yaml"
-    env = {**os.environ, "MPLBACKEND": "Agg"}
-    first = subprocess.Popen([sys.executable, "-m", "saddlectl.cli", "run", str(study), "--smoke",
-                              "--no-progress", "--out", str(tmp_path), "--set", "params.x.num=12",
-                              "--set", "params.y.num=40"], cwd=ROOT, env=env,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        lock = tmp_path / "map_ellipticity" / runner.LOCK_FILE
-        deadline = time.monotonic() + 60
-        while not (lock.is_file() and lock.read_text().strip()) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        code, _, err = cli("run", study, "--smoke", "--no-progress", "--out", tmp_path)
-        assert_one_line_error(code, err, "--out:", "is in use by another run",
-                              f"pid {first.pid}")
-    finally:
-        _out, err_first = first.communicate(timeout=300)
-    assert first.returncode == 0, err_first
-    ck = (tmp_path / "map_ellipticity" / runner.CHECKPOINT_FILE).read_text().splitlines()
-    assert '"fingerprint"' in ck[0] and all('"key"' in line for line in ck[1:])
+    args = ["run", str(study), "--smoke", "--no-progress", "--out", str(tmp_path),
+            "--set", "params.x.num=4"]
+    assert main(args) == 0
+    ck = tmp_path / "map_ellipticity" / runner.CHECKPOINT_FILE
+    before = ck.read_text()
+    # another run holds the folder (the lock a run takes, held here by this process)
+    with runner.results_folder(tmp_path / "map_ellipticity"):
+        code, _, err = cli(*args)
+        assert_one_line_error(code, err, "--out:", "is in use by another run", f"pid {os.getpid()}")
+    assert ck.read_text() == before  # the refused run touched nothing
+    lines = before.splitlines()
+    assert '"fingerprint"' in lines[0] and all('"key"' in line for line in lines[1:])
     # the folder is free again: --resume reuses every column of the finished run
-    assert main(["run", str(study), "--smoke", "--no-progress", "--out", str(tmp_path),
-                 "--set", "params.x.num=12", "--set", "params.y.num=40", "--resume"]) == 0
+    capsys.readouterr()
+    assert main([*args, "--resume"]) == 0
+    from saddlectl.io.datasets import read_dataset
+
+    resumed = read_dataset(tmp_path / "map_ellipticity" / "results.nc").attrs["resumed_tasks"]
+    assert resumed == len(lines) - 1 > 0
 
 
 def test_checkpoint_header_and_corrupt_records(tmp_path):

@@ -26,6 +26,7 @@ from scipy import linalg
 from saddlectl.control.design import GainDesign, as_gain_design
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.linalg.expm import expm_batch
+from saddlectl.results import MappingResult
 
 __all__ = [
     "DAMPING_FACTOR",
@@ -123,7 +124,45 @@ def _estimator_matrices(g: GainDesign) -> dict[str, np.ndarray] | None:
     return {"K": g.K, "L": g.L, **{x: getattr(g, x) for x in names}}
 
 
-def closed_loop_check(design: Any, *, quantized: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
+@dataclass(frozen=True)
+class ClosedLoopStability(MappingResult):
+    """Stability of a closed loop (plant + compensator), from :func:`closed_loop_check`.
+
+    Attributes
+    ----------
+    checked : bool
+        False if the loop could not be formed (see ``reason``).
+    stable : bool or None
+        Every eigenvalue in the left half plane (continuous LTI) or every multiplier inside the
+        unit circle (periodic, discrete); None when not checked.
+    reason : str or None
+        Why the loop was not checked.
+    measure : str or None
+        ``"spectral_abscissa_per_s"`` or ``"log_spectral_radius_of_monodromy"``.
+    value : float or None
+        The measure: spectral abscissa [1/s] or log spectral radius (dimensionless).
+    eigenvalues : ndarray or None
+        Closed-loop eigenvalues [1/s] (continuous LTI).
+    multipliers, log_abs_multipliers : ndarray or None
+        Floquet multipliers and their log moduli (periodic and discrete loops).
+    growth_rate_per_s : float or None
+        log spectral radius / period [1/s] (periodic and discrete loops).
+    """
+
+    _ALWAYS = ("checked", "stable")
+    checked: bool
+    stable: bool | None = None
+    reason: str | None = None
+    measure: str | None = None
+    value: float | None = None
+    eigenvalues: np.ndarray | None = None
+    multipliers: np.ndarray | None = None
+    log_abs_multipliers: np.ndarray | None = None
+    growth_rate_per_s: float | None = None
+
+
+def closed_loop_check(design: Any, *,
+                      quantized: Mapping[str, np.ndarray] | None = None) -> ClosedLoopStability:
     """Stability of the closed loop plant + compensator, optionally with replaced (quantized) matrices.
 
     The plant is always the design's own model; the controller uses ``K``, ``L`` and the estimator's
@@ -147,18 +186,17 @@ def closed_loop_check(design: Any, *, quantized: Mapping[str, np.ndarray] | None
 
     Returns
     -------
-    dict
-        ``checked`` (bool), ``reason`` (if not checked), ``measure``, ``value``, ``stable`` and the
-        eigenvalues (``eigenvalues`` [1/s], or ``multipliers``, ``log_abs_multipliers`` and
-        ``growth_rate_per_s`` [1/s]).
+    ClosedLoopStability
+        Also readable as the former dict (``check["stable"]``, ``dict(check)``).
     """
     g = as_gain_design(design)
     est = _estimator_matrices(g)
     if est is None:
-        return {"checked": False, "stable": None,
-                "reason": "the design carries no model (A, B, C), so the closed loop cannot be formed"}
+        return ClosedLoopStability(
+            checked=False, reason="the design carries no model (A, B, C), so the closed loop cannot "
+                                  "be formed")
     est.update(dict(quantized or {}))
-    return {"checked": True, **_spectrum(g, est)}
+    return ClosedLoopStability(checked=True, **_spectrum(g, est))
 
 
 def decay_rate_per_s(check: Mapping[str, Any]) -> float | None:

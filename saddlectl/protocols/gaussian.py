@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -30,6 +31,7 @@ from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
 from saddlectl.physics.setup_noise import force_noise_psd
+from saddlectl.results import MappingResult
 from saddlectl.simulator.analysis import stationary_covariance
 from saddlectl.simulator.plant import gaussian_tweezer_frequencies
 from saddlectl.stability.lab_frame import linearization
@@ -37,6 +39,15 @@ from saddlectl.stability.lab_frame import linearization
 #: angular quadrature points of the escape probability (periodic trapezoid rule: converges
 #: geometrically; 64 points give 1e-12 for axis ratios up to ~100)
 ESCAPE_QUADRATURE = 64
+
+
+class Propagation(NamedTuple):
+    """Lab-frame means and covariances of the linear-Gaussian state at the requested times."""
+
+    #: means (n_times, 6) [m, m/s]
+    means: np.ndarray
+    #: symmetrised covariances (n_times, 6, 6) [m^2, m^2/s, m^2/s^2]
+    covariances: np.ndarray
 
 
 class LinearGaussianModel:
@@ -137,7 +148,7 @@ class LinearGaussianModel:
 
     # ------------------------------------------------------------------ propagation
     def propagate(self, protocol, times_s, covariance0: np.ndarray, mean0=None, *,
-                  rtol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+                  rtol: float = 1e-10) -> Propagation:
         """Mean and covariance of the lab-frame deviation at ``times_s`` (sorted, within [0, T']).
 
         Beyond the protocol's end, Omega stays at its last value (0 for a stopping ramp).
@@ -175,7 +186,7 @@ class LinearGaussianModel:
             sol_y = sol.y
         means = sol_y[:6].T * scale
         covs = sol_y[6:].T.reshape(-1, 6, 6) * scale[None, :, None] * scale[None, None, :]
-        return means, 0.5 * (covs + covs.transpose(0, 2, 1))
+        return Propagation(means, 0.5 * (covs + covs.transpose(0, 2, 1)))
 
 
 # ---------------------------------------------------------------------- objectives
@@ -257,9 +268,41 @@ def objective_value(objective: ExpansionObjective, covariance0, covariance_T, *,
                   + objective.axial_weight * xp.log(vt[2] / v0[2]))
 
 
+@dataclass(frozen=True)
+class ExpansionMetrics(MappingResult):
+    """The terms of the expansion objective for a predicted final covariance (lab frame).
+
+    Attributes
+    ----------
+    objective_J : float
+        The objective (dimensionless; smaller is better).
+    expansion_factor, perp_spread_factor, axial_spread_factor : float
+        Final / initial standard deviation along the chosen direction, across it, and along z.
+    escape_probability : float
+        Probability that the transverse displacement exceeds ``linear_radius_m``.
+    linear_radius_m : float
+        Radius [m] within which the potential is treated as quadratic.
+    final_orientation_rad, orientation_error_rad : float
+        Lab angle [rad] of the inverted axis at the end, and its distance to the direction (mod pi).
+    std_along_m, std_across_m : float
+        Final standard deviations [m] along and across the direction.
+    """
+
+    objective_J: float
+    expansion_factor: float
+    perp_spread_factor: float
+    axial_spread_factor: float
+    escape_probability: float
+    linear_radius_m: float
+    final_orientation_rad: float
+    orientation_error_rad: float
+    std_along_m: float
+    std_across_m: float
+
+
 def expansion_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective,
                       covariance0: np.ndarray, covariance_T: np.ndarray,
-                      final_theta_rad: float) -> dict[str, float]:
+                      final_theta_rad: float) -> ExpansionMetrics:
     """The objective's terms for a predicted final covariance (see :class:`ExpansionObjective`)."""
     beta = objective.direction_rad
     v0 = directional_variances(covariance0, beta)
@@ -271,15 +314,15 @@ def expansion_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective,
     misalign = math.remainder(phi - beta, math.pi)
     factors = [math.sqrt(b / a) for a, b in zip(v0, vt, strict=True)]
     j = float(objective_value(objective, covariance0, covariance_T))
-    return {"objective_J": j, "expansion_factor": factors[0], "perp_spread_factor": factors[1],
-            "axial_spread_factor": factors[2], "escape_probability": p_esc,
-            "linear_radius_m": radius, "final_orientation_rad": phi,
-            "orientation_error_rad": misalign,
-            "std_along_m": math.sqrt(vt[0]), "std_across_m": math.sqrt(vt[1])}
+    return ExpansionMetrics(objective_J=j, expansion_factor=factors[0], perp_spread_factor=factors[1],
+                            axial_spread_factor=factors[2], escape_probability=p_esc,
+                            linear_radius_m=radius, final_orientation_rad=phi,
+                            orientation_error_rad=misalign, std_along_m=math.sqrt(vt[0]),
+                            std_across_m=math.sqrt(vt[1]))
 
 
 def predicted_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective, protocol,
-                      covariance0: np.ndarray, *, rtol: float = 1e-10) -> dict[str, float]:
+                      covariance0: np.ndarray, *, rtol: float = 1e-10) -> ExpansionMetrics:
     """:func:`expansion_metrics` of a protocol's predicted covariance at its end T."""
     _, covs = lgm.propagate(protocol, [0.0, protocol.duration_s], covariance0, rtol=rtol)
     return expansion_metrics(lgm, objective, covariance0, covs[-1], protocol.final_theta_rad)

@@ -37,7 +37,7 @@ import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -461,6 +461,15 @@ def _single_factors(A, period_s, n_intervals, substeps, integrator, t0, vectoriz
     return factors[0], times, d[0]
 
 
+class TransitionFactors(NamedTuple):
+    """Interval transition matrices of one period and the interval boundaries."""
+
+    #: ``Phi(t_{k+1}, t_k)`` (n_intervals, n, n), dimensionless, in the coordinates of ``A``
+    factors: np.ndarray
+    #: interval boundaries ``t_k`` (n_intervals + 1,) [s]
+    times_s: np.ndarray
+
+
 def transition_factors(
     A: Callable[[float], Any] | Any,
     period_s: float,
@@ -472,7 +481,7 @@ def transition_factors(
     t0: float | None = None,
     vectorized: bool = False,
     balance: bool = True,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> TransitionFactors:
     """Transition matrices of ``x' = A(t) x`` over ``n_intervals`` equal intervals of one period.
 
     Parameters
@@ -515,7 +524,7 @@ def transition_factors(
     t0 = renamed_keyword(t0_s, t0, old="t0", new="t0_s", default=0.0)
     factors, times, d = _single_factors(A, period_s, n_intervals, substeps, integrator, t0,
                                         vectorized, balance)
-    return _unbalance(factors[None], d[None])[0], times
+    return TransitionFactors(_unbalance(factors[None], d[None])[0], times)
 
 
 def _spectrum(factors: np.ndarray, method: str):

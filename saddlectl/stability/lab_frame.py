@@ -60,7 +60,7 @@ import functools
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -94,6 +94,13 @@ _SERIES_RTOL = 1e-10  # relative agreement required between the series and CasAD
 STEP_NORM = 0.1  # default h ||A|| of the Magnus steps of a map point
 SUBSTEPS = 8  # Magnus steps per periodic-Schur factor
 MIN_STEPS = 16  # at least this many steps per period
+
+
+class Discretization(NamedTuple):
+    """Magnus-6 discretisation of one period: ``n_intervals`` periodic-Schur factors of ``substeps`` steps."""
+
+    n_intervals: int
+    substeps: int
 
 
 # ------------------------------------------------------------------------------------------ drive
@@ -362,7 +369,7 @@ class PeriodicLinearModel:
         return self.A(t) * (s[None, :] / s[:, None])
 
     def discretization(self, step_norm: float = STEP_NORM, substeps: int = SUBSTEPS,
-                       min_steps: int = MIN_STEPS) -> tuple[int, int]:
+                       min_steps: int = MIN_STEPS) -> Discretization:
         """``(n_intervals, substeps)`` for :func:`floquet`: Magnus steps with ``h ||A|| <= step_norm``.
 
         ``||A||`` is the largest ``sqrt(||A||_1 ||A||_inf)`` (an upper bound of the 2-norm) of the
@@ -373,7 +380,7 @@ class PeriodicLinearModel:
         T = self.period_s
         ts = (np.arange(8) + 0.5) * (T / 8)
         norm = float(np.max(_norm_bound(self.scaled_A(ts))))
-        return _steps(T * norm, step_norm, substeps, min_steps)
+        return Discretization(*_steps(T * norm, step_norm, substeps, min_steps))
 
 
     def discretisation(self, *args, **kwargs):
@@ -381,6 +388,7 @@ class PeriodicLinearModel:
         warnings.warn("PeriodicLinearModel.discretisation is deprecated; use discretization",
                       DeprecationWarning, stacklevel=2)
         return self.discretization(*args, **kwargs)
+
     def floquet(self, **options: Any) -> FloquetResult:
         """Floquet multipliers over :attr:`period_s` (``options`` go to :func:`floquet`).
 
