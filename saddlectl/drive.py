@@ -40,6 +40,7 @@ from fractions import Fraction
 import numpy as np
 from scipy import integrate
 
+from saddlectl.config.loading import show_value
 from saddlectl.errors import ConfigError
 
 __all__ = ["KINDS", "Drive", "common_period"]
@@ -63,14 +64,15 @@ def _gauss_legendre(func, a: np.ndarray, b: np.ndarray, *, absolute: bool = Fals
 
 def _number(name: str, value) -> float:
     if not isinstance(value, int | float | np.floating | np.integer) or not math.isfinite(value):
-        raise ConfigError(f"{name}: got {value!r}, expected a finite number")
+        raise ConfigError(f"{name}: got {show_value(value)}, expected a finite number")
     return float(value)
 
 
 def _modulation(depth_name: str, depth, freq_name: str, freq) -> tuple[float, float]:
     depth, freq = _number(depth_name, depth), _number(freq_name, freq)
     if depth != 0 and freq <= 0:
-        raise ConfigError(f"{freq_name}: got {freq!r}; a modulation with {depth_name} = {depth!r} "
+        raise ConfigError(f"{freq_name}: got {show_value(freq)}; a modulation with {depth_name} = "
+                          f"{show_value(depth)} "
                           f"needs a frequency > 0 Hz")
     return depth, freq
 
@@ -133,7 +135,7 @@ class Drive:
         eps, f = _modulation("rotation_depth", rotation_depth, "rotation_frequency_hz",
                              rotation_frequency_hz)
         if w < 0:
-            raise ConfigError(f"omega_rad_s: got {omega_rad_s!r}, expected a rate >= 0 rad/s")
+            raise ConfigError(f"omega_rad_s: got {show_value(omega_rad_s)}, expected a rate >= 0 rad/s")
         kind = "modulated" if eps != 0 and w > 0 else "constant"
         self._fill(kind, w, eps, f, power_depth, power_frequency_hz, theta0_rad)
 
@@ -258,7 +260,7 @@ class Drive:
         if antiderivative is not None:
             start = float(np.asarray(antiderivative(np.zeros(1)), float).ravel()[0])
             if not abs(start) <= _ANTIDERIVATIVE_ATOL_RAD:
-                raise ConfigError(f"antiderivative: its value at t = 0 is {start!r} rad, expected "
+                raise ConfigError(f"antiderivative: its value at t = 0 is {show_value(start)} rad, expected "
                                   "0; give the angle at t = 0 as theta0_rad")
         return cls._new("callable", math.nan, theta0_rad=theta0_rad, power_depth=power_depth,
                         power_frequency_hz=power_frequency_hz, func=func,

@@ -61,6 +61,9 @@ LAYERS = {  # a package may not import from the packages listed for it
     "saddlectl.stability": ("saddlectl.studies", "saddlectl.cli", "saddlectl.control",
                             "saddlectl.protocols"),
     "saddlectl.protocols": ("saddlectl.studies", "saddlectl.cli"),
+    "saddlectl.quantum": ("saddlectl.studies", "saddlectl.cli", "saddlectl.control",
+                          "saddlectl.protocols", "saddlectl.stability", "saddlectl.simulator",
+                          "saddlectl.io"),
     "saddlectl.simulator": ("saddlectl.studies", "saddlectl.cli", "saddlectl.control",
                             "saddlectl.protocols", "saddlectl.stability"),
 }

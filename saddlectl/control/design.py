@@ -48,6 +48,7 @@ import numpy as np
 import pint
 from pint.util import to_units_container
 
+from saddlectl.config.loading import show_value
 from saddlectl.config.units import unit_registry
 from saddlectl.errors import ConfigError
 
@@ -398,7 +399,8 @@ def _validate(g: GainDesign) -> None:
         if getattr(g, attr) is None:
             put(attr, g.state_frame)
         if getattr(g, attr) not in FRAMES:
-            raise ConfigError(f"design.{attr}: got {getattr(g, attr)!r}, expected 'rotating' or 'lab'")
+            raise ConfigError(f"design.{attr}: got {show_value(getattr(g, attr))}, expected "
+                              "'rotating' or 'lab'")
     for which, size in (("state", n), ("input", m), ("output", p)):
         labels, units = _DEFAULT_LABELS[g.state_frame if which == "state" else
                                         getattr(g, which + "_frame")][which]
@@ -459,7 +461,7 @@ def _validate(g: GainDesign) -> None:
                               f"(missing: {', '.join(missing)})")
         rate = _finite_float(g.sample_rate_hz, "sample_rate_hz")
         if rate <= 0:
-            raise ConfigError(f"design.sample_rate_hz: got {rate!r}, expected > 0 Hz")
+            raise ConfigError(f"design.sample_rate_hz: got {show_value(rate)}, expected > 0 Hz")
         put("sample_rate_hz", rate)
         counts = set(stacks.values())
         if len(counts) > 1:
@@ -469,7 +471,8 @@ def _validate(g: GainDesign) -> None:
             put("t_grid", np.arange(n_samples) / rate)
         period = n_samples / rate
         if g.period_s is not None and not math.isclose(float(g.period_s), period, rel_tol=1e-9):
-            raise ConfigError(f"design.period_s: got {g.period_s!r} s, but N / sample_rate_hz = {period!r} s")
+            raise ConfigError(f"design.period_s: got {show_value(g.period_s)} s, but N / sample_rate_hz "
+                              f"= {show_value(period)} s")
         put("period_s", period)
         _time_grid(g, n_samples)
         dt = np.diff(g.t_grid)
@@ -499,7 +502,8 @@ def _time_grid(g: GainDesign, n_samples: int) -> int:
         object.__setattr__(g, "period_s", float(t.size * dt[0]))
     period = _finite_float(g.period_s, "period_s")
     if period <= 0 or t[-1] - t[0] >= period * (1 + 1e-12):
-        raise ConfigError(f"design.period_s: got {period!r} s, expected > 0 and longer than the span "
+        raise ConfigError(f"design.period_s: got {show_value(period)} s, expected > 0 and longer than "
+                          "the span "
                           f"of t_grid ({t[-1] - t[0]!r} s)")
     object.__setattr__(g, "period_s", period)
     return n_samples
@@ -515,9 +519,9 @@ def _finite_float(value, name: str) -> float:
     try:
         out = float(np.asarray(value, float).reshape(()))
     except (TypeError, ValueError):
-        raise ConfigError(f"design.{name}: expected a finite number, got {value!r}") from None
+        raise ConfigError(f"design.{name}: expected a finite number, got {show_value(value)}") from None
     if not math.isfinite(out):
-        raise ConfigError(f"design.{name}: expected a finite number, got {value!r}")
+        raise ConfigError(f"design.{name}: expected a finite number, got {show_value(value)}")
     return out
 
 

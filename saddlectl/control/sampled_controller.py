@@ -20,6 +20,7 @@ from saddlectl.control.kalman import KalmanFilter
 from saddlectl.control.lqg import energy_weights
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import inverse_frame_transform
+from saddlectl.quantum.normal_modes import normal_modes
 
 if TYPE_CHECKING:
     from saddlectl.control.sampled import SampledLqgDesign
@@ -135,10 +136,12 @@ class DesignSimulation:
         per-particle time average / sqrt(n)).
     predicted_energy_J : ndarray (3,)
         Predicted energy at the same samples [J].
-    simulated_temperature_K, simulated_temperature_sigma_K, predicted_temperature_K : ndarray (3,)
-        The same / k_B [K].
-    simulated_quanta, predicted_quanta : ndarray (3,)
-        The same / (hbar omega_i).
+    simulated_mode_occupations, predicted_mode_occupations : ndarray (3,)
+        Occupations of the normal modes of the rotating-frame Hamiltonian (slow transverse, fast
+        transverse, axial; :mod:`saddlectl.quantum.normal_modes`), from the pooled simulated
+        covariance and from the predicted covariance averaged over the samples of a half-turn.
+    simulated_kinetic_temperature_K_lab, predicted_kinetic_temperature_K_lab : ndarray (3,)
+        Lab-frame kinetic temperatures ``m <v_i^2> / k_B`` (x, y, z) [K] at the sample instants.
     survived : float
         Fraction of the particles that stayed trapped.
     per_particle_energy_J : ndarray (n_alive, 3)
@@ -148,11 +151,10 @@ class DesignSimulation:
     simulated_energy_J: np.ndarray
     simulated_energy_sigma_J: np.ndarray
     predicted_energy_J: np.ndarray
-    simulated_temperature_K: np.ndarray
-    simulated_temperature_sigma_K: np.ndarray
-    predicted_temperature_K: np.ndarray
-    simulated_quanta: np.ndarray
-    predicted_quanta: np.ndarray
+    simulated_mode_occupations: np.ndarray
+    predicted_mode_occupations: np.ndarray
+    simulated_kinetic_temperature_K_lab: np.ndarray
+    predicted_kinetic_temperature_K_lab: np.ndarray
     survived: float
     per_particle_energy_J: np.ndarray
 
@@ -220,11 +222,20 @@ def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles
         pred = per[idx].mean(axis=0)
         sim = e.mean(axis=0)
         sig = e.std(axis=0, ddof=1) / math.sqrt(e.shape[0])
-        freq = pred_all.frequencies_rad_s
+        modes = normal_modes(model, des.plant.omega_rad_s)
+        pooled = rot.reshape(-1, 6)
+        pooled = pooled[np.all(np.isfinite(pooled), axis=1)]
+        lab_cov = des.state_covariance  # one half-turn of samples: the turn average
+        t_inv_pred = inverse_frame_transform(des.plant.theta0_rad + des.plant.omega_rad_s
+                                             * np.arange(lab_cov.shape[0]) / fs, des.plant.omega_rad_s)
+        rot_pred = (t_inv_pred @ lab_cov @ np.swapaxes(t_inv_pred, 1, 2)).mean(axis=0)
+        lab_v = x[keep][:, alive][..., 3:]
         out[name] = DesignSimulation(
             simulated_energy_J=sim, simulated_energy_sigma_J=sig, predicted_energy_J=pred,
-            simulated_temperature_K=sim / sc.k, simulated_temperature_sigma_K=sig / sc.k,
-            predicted_temperature_K=pred / sc.k, simulated_quanta=sim / (sc.hbar * freq),
-            predicted_quanta=pred / (sc.hbar * freq), survived=float(alive.mean()),
-            per_particle_energy_J=e)
+            simulated_mode_occupations=modes.occupations(pooled.T @ pooled / max(len(pooled), 1)),
+            predicted_mode_occupations=modes.occupations(rot_pred),
+            simulated_kinetic_temperature_K_lab=model.mass_kg * np.mean(lab_v**2, axis=(0, 1)) / sc.k,
+            predicted_kinetic_temperature_K_lab=model.mass_kg * np.diagonal(
+                lab_cov, axis1=1, axis2=2)[:, 3:].mean(axis=0) / sc.k,
+            survived=float(alive.mean()), per_particle_energy_J=e)
     return out

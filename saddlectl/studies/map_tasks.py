@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from saddlectl.config.loading import apply_overrides, validate
+from saddlectl.config.loading import apply_overrides, show_value, validate
 from saddlectl.config.schema import Setup, setup_value_unit
 from saddlectl.errors import ConfigError, SaddlectlError
 
@@ -326,7 +326,8 @@ def grid_values(start: float, stop: float, num: int, scale: str) -> np.ndarray:
     """``num`` values from ``start`` to ``stop`` (SI), evenly spaced (``linear``) or in ratio (``log``)."""
     if scale == "log":
         if start <= 0 or stop <= 0:
-            raise ConfigError(f"a log grid needs positive ends, got {start!r} and {stop!r}")
+            raise ConfigError(f"a log grid needs positive ends, got {show_value(start)} and "
+                              f"{show_value(stop)}")
         return np.geomspace(start, stop, num)
     return np.linspace(start, stop, num)
 

@@ -2,7 +2,10 @@
 
 Designs the rotating-frame LTI LQG (isotropic transverse detection) for a few gain settings, runs
 the simulator with feedback switched on at ``feedback_on_s`` and compares the stationary
-covariance predicted by the linear design (Lyapunov) with the simulated ensemble. The design of
+covariance predicted by the linear design (Lyapunov) with the simulated ensemble. Cooling is
+reported as lab-frame kinetic temperatures (``*_lab``, averaged over whole turns) and as the
+occupations of the normal modes of the rotating-frame Hamiltonian
+(:mod:`saddlectl.quantum.normal_modes`: slow transverse, fast transverse, axial). The design of
 the first gain setting is stored in the dataset for ``saddlectl export-gains``.
 """
 
@@ -16,7 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 from scipy import constants as sc
 
 from saddlectl.control.lqg import RotatingLqgController, design_lti_lqg
-from saddlectl.simulator.analysis import natural_frequencies
+from saddlectl.frames import frame_transform
+from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.simulator.core import simulate, to_rotating_frame
 from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
@@ -44,9 +48,10 @@ class LqgParams(BaseModel):
 def compute(model, params: LqgParams, ctx) -> xr.Dataset:
     omega = params.omega_ratio * model.omega_c_closed_form()
     eq = model.equilibrium_state[:3]
+    modes = normal_modes(model, omega)
     seeds = ctx.seed_sequence().spawn(len(params.input_weights))
     predicted, simulated, traces, settle = [], [], [], []
-    velocity_var = []
+    occ_pred, occ_sim, t_lab_pred, t_lab_sim = [], [], [], []
     designs = []
     for j, weight in enumerate(ctx.progress(params.input_weights, "LQG designs")):
         design = design_lti_lqg(model, omega, input_weight=weight)
@@ -59,38 +64,46 @@ def compute(model, params: LqgParams, ctx) -> xr.Dataset:
                       save_every=params.save_every)
         rot = to_rotating_frame(ds)
         rel = rot["position"].values - eq
-        late = ds["time"].values >= params.stationary_after_s
+        late = whole_turns(ds["time"].values, params.stationary_after_s, omega)
         simulated.append(np.nanmean(rel[late] ** 2, axis=(0, 1)))
-        velocity_var.append(np.nanmean(rot["velocity"].values[late] ** 2, axis=(0, 1)))
-        cov = design.closed_loop_covariance()
+        cov = design.closed_loop_covariance()[:6, :6]  # rotating-frame state x' about z_eq
         predicted.append(np.diag(cov)[:3])
+        occ_pred.append(modes.occupations(cov))
+        states = np.concatenate([rel[late], rot["velocity"].values[late]], axis=-1).reshape(-1, 6)
+        states = states[np.all(np.isfinite(states), axis=1)]
+        occ_sim.append(modes.occupations(states.T @ states / max(len(states), 1)))
+        t_lab_pred.append(lab_kinetic_temperature(model, cov, omega))
+        lab_v = ds["velocity"].values[late]
+        t_lab_sim.append(model.mass_kg * np.nanmean(lab_v**2, axis=(0, 1)) / sc.k)
         energy = np.nansum(np.nanmean(rel**2, axis=1), axis=1)
         target = 1.1 * np.trace(cov[:3, :3])
         after = np.nonzero((ds["time"].values >= params.feedback_on_s) & (energy <= target))[0]
         settle.append(ds["time"].values[after[0]] - params.feedback_on_s if after.size else np.nan)
         traces.append(ds["position"].values[:, : min(3, params.n_particles)] - eq)
-    a, _ = model.rotating_frame_matrices(omega)
-    nu = natural_frequencies(a, omega)["rotating"]
-    mode_omega = np.array([nu[0], nu[1], np.sqrt(-a[5, 2])])
-    kinetic_t = model.mass_kg * np.array(velocity_var) / sc.k
-    occupation = sc.k * kinetic_t / (sc.hbar * mode_omega) - 0.5
     time = ds["time"].values
     out = xr.Dataset(
         {
             "predicted_variance_m2": (("input_weight", "rot_axis"), np.array(predicted),
-                                      {"units": "m^2"}),
+                                      {"units": "m^2", "long_name": "rotating-frame position variance"}),
             "simulated_variance_m2": (("input_weight", "rot_axis"), np.array(simulated),
-                                      {"units": "m^2"}),
-            "kinetic_temperature_K": (("input_weight", "rot_axis"), kinetic_t, {"units": "K"}),
-            "occupation": (("input_weight", "rot_axis"), occupation, {"units": "1",
-                           "long_name": "k_B T / (hbar omega) - 1/2 with the mode frequencies"}),
+                                      {"units": "m^2", "long_name": "rotating-frame position variance"}),
+            "mode_occupation_predicted": (("input_weight", "mode"), np.array(occ_pred), {
+                "units": "1", "long_name": "<b^dagger b> per normal mode of H' (linear design)"}),
+            "mode_occupation_simulated": (("input_weight", "mode"), np.array(occ_sim), {
+                "units": "1", "long_name": "<b^dagger b> per normal mode of H' (simulated ensemble)"}),
+            "kinetic_temperature_K_lab_predicted": (("input_weight", "axis"), np.array(t_lab_pred), {
+                "units": "K", "long_name": "m <v_i^2> / k_B, lab frame, averaged over a turn"}),
+            "kinetic_temperature_K_lab_simulated": (("input_weight", "axis"), np.array(t_lab_sim), {
+                "units": "K", "long_name": "m <v_i^2> / k_B, lab frame, whole turns of the ensemble"}),
+            "mode_frequency_hz": (("mode",), modes.frequencies_hz, {"units": "Hz"}),
+            "mode_krein_sign": (("mode",), modes.krein_signs, {"units": "1"}),
             "settling_time_s": (("input_weight",), np.array(settle), {"units": "s"}),
             "trace_position_m": (("input_weight", "time", "sample_particle", "axis"),
                                  np.array(traces), {"units": "m", "long_name": "lab x, y, z - eq"}),
-            "mode_frequency_rad_s": (("rot_axis",), mode_omega, {"units": "rad/s"}),
         },
         coords={"input_weight": ("input_weight", np.asarray(params.input_weights), {"units": "1"}),
                 "rot_axis": ("rot_axis", list(AXES), {"units": "1"}),
+                "mode": ("mode", list(MODE_NAMES), {"units": "1"}),
                 "time": ("time", time, {"units": "s"}),
                 "sample_particle": ("sample_particle", np.arange(traces[0].shape[1]),
                                     {"units": "1"}),
@@ -107,8 +120,38 @@ def compute(model, params: LqgParams, ctx) -> xr.Dataset:
     return xr.merge([out, stored], combine_attrs="no_conflicts")
 
 
+def whole_turns(times_s: np.ndarray, start_s: float, omega_rad_s: float) -> np.ndarray:
+    """Mask of the saved times from ``start_s`` on, cut to a whole number of half-turns pi/Omega.
+
+    The lab-frame statistics of the trapped state repeat with the pattern (period pi/Omega):
+    averages over whole periods are the turn averages the linear prediction gives.
+    """
+    period = np.pi / abs(omega_rad_s)
+    span = times_s[-1] - start_s
+    end = start_s + period * np.floor(span / period + 1e-9) if span >= period else times_s[-1]
+    return (times_s >= start_s) & (times_s <= end + 1e-12 * period)
+
+
+def lab_kinetic_temperature(model, covariance: np.ndarray, omega_rad_s: float,
+                            *, n_angles: int = 64) -> np.ndarray:
+    """Lab-frame kinetic temperatures ``m <v_i^2> / k_B`` [K] (x, y, z), averaged over a turn.
+
+    ``covariance`` is the stationary covariance of the rotating-frame state ``x' = (r', v')``;
+    the lab state at angle theta is ``T(theta) x'`` (:func:`saddlectl.frames.frame_transform`).
+    """
+    thetas = np.linspace(0.0, np.pi, n_angles, endpoint=False)
+    t = frame_transform(thetas, omega_rad_s)
+    lab = t @ covariance @ np.swapaxes(t, 1, 2)
+    return model.mass_kg * np.diagonal(lab, axis1=1, axis2=2)[:, 3:].mean(axis=0) / sc.k
+
+
 def summarize(ds: xr.Dataset) -> dict:
     ratio = (ds["simulated_variance_m2"] / ds["predicted_variance_m2"]).values
+    first = {"input_weight": 0}
+
+    def per_axis(name):
+        return dict(zip(("x", "y", "z"), ds[name].isel(first).values.tolist(), strict=True))
+
     return {
         "omega_rad_s": ds.attrs["omega_rad_s"],
         "input_weights": ds["input_weight"].values.tolist(),
@@ -117,8 +160,17 @@ def summarize(ds: xr.Dataset) -> dict:
             for w, r in zip(ds["input_weight"].values, ratio, strict=True)},
         "max_relative_covariance_error": float(np.max(np.abs(ratio - 1))),
         "settling_time_s": ds["settling_time_s"].values.tolist(),
-        "kinetic_temperature_K": ds["kinetic_temperature_K"].values.tolist(),
-        "occupation": ds["occupation"].values.tolist(),
+        "mode_names": list(MODE_NAMES),
+        "mode_frequencies_hz": ds["mode_frequency_hz"].values.tolist(),
+        "mode_krein_signs": [int(s) for s in ds["mode_krein_sign"].values],
+        "mode_occupations_predicted": ds["mode_occupation_predicted"].isel(first).values.tolist(),
+        "mode_occupations_simulated": ds["mode_occupation_simulated"].isel(first).values.tolist(),
+        "kinetic_temperature_K_lab_predicted": per_axis("kinetic_temperature_K_lab_predicted"),
+        "kinetic_temperature_K_lab_simulated": per_axis("kinetic_temperature_K_lab_simulated"),
+        "mode_occupations_by_input_weight": {
+            f"{w:g}": {"predicted": p.tolist(), "simulated": q.tolist()}
+            for w, p, q in zip(ds["input_weight"].values, ds["mode_occupation_predicted"].values,
+                               ds["mode_occupation_simulated"].values, strict=True)},
     }
 
 

@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
+from scipy import constants as sc
 
 from saddlectl.control import sampled
+from saddlectl.quantum.normal_modes import MODE_NAMES
 from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
@@ -50,16 +52,25 @@ def compute(model, params: CompareParams, ctx) -> xr.Dataset:
     diff = (res["best_lti"]["per_particle_energy_J"][:, :2].sum(1)
             - res["periodic"]["per_particle_energy_J"][:, :2].sum(1))
     out = xr.Dataset(
-        {"predicted_temperature_K": (("design", "rot_axis"), table("predicted_temperature_K"),
-                                     {"units": "K", "long_name": "energy / k_B per axis"}),
-         "simulated_temperature_K": (("design", "rot_axis"), table("simulated_temperature_K"),
-                                     {"units": "K"}),
-         "simulated_temperature_sigma_K": (("design", "rot_axis"),
-                                           table("simulated_temperature_sigma_K"), {"units": "K"}),
-         "predicted_quanta": (("design", "rot_axis"), table("predicted_quanta"), {"units": "1"}),
-         "simulated_quanta": (("design", "rot_axis"), table("simulated_quanta"), {"units": "1"})},
+        {"predicted_energy_J": (("design", "rot_axis"), table("predicted_energy_J"), {
+            "units": "J", "long_name": "rotating-frame energy per axis (the LQG cost's weights)"}),
+         "simulated_energy_J": (("design", "rot_axis"), table("simulated_energy_J"), {"units": "J"}),
+         "simulated_energy_sigma_J": (("design", "rot_axis"), table("simulated_energy_sigma_J"),
+                                      {"units": "J"}),
+         "predicted_mode_occupation": (("design", "mode"), table("predicted_mode_occupations"),
+                                       {"units": "1", "long_name": "<b^dagger b> per normal mode"}),
+         "simulated_mode_occupation": (("design", "mode"), table("simulated_mode_occupations"),
+                                       {"units": "1", "long_name": "<b^dagger b> per normal mode"}),
+         "predicted_kinetic_temperature_K_lab": (("design", "axis"),
+                                                 table("predicted_kinetic_temperature_K_lab"),
+                                                 {"units": "K", "long_name": "m <v_i^2> / k_B, lab"}),
+         "simulated_kinetic_temperature_K_lab": (("design", "axis"),
+                                                 table("simulated_kinetic_temperature_K_lab"),
+                                                 {"units": "K", "long_name": "m <v_i^2> / k_B, lab"})},
         coords={"design": ("design", list(DESIGNS), {"units": "1"}),
-                "rot_axis": ("rot_axis", list(AXES), {"units": "1"})},
+                "rot_axis": ("rot_axis", list(AXES), {"units": "1"}),
+                "mode": ("mode", list(MODE_NAMES), {"units": "1"}),
+                "axis": ("axis", ["x", "y", "z"], {"units": "1"})},
         attrs={"omega_rad_s": omega, "omega_ratio": omega / model.omega_c_closed_form(),
                "sample_rate_hz": params.sample_rate_hz,
                "samples_per_half_turn": params.samples_per_half_turn,
@@ -80,17 +91,22 @@ def summarize(ds: xr.Dataset) -> dict:
     return {
         "omega_rad_s": ds.attrs["omega_rad_s"], "omega_ratio": ds.attrs["omega_ratio"],
         "transverse_energy_ratio_lti_over_periodic": {
-            "predicted": transverse("predicted_temperature_K", "best_lti")
-            / transverse("predicted_temperature_K", "periodic"),
-            "simulated": transverse("simulated_temperature_K", "best_lti")
-            / transverse("simulated_temperature_K", "periodic")},
+            "predicted": transverse("predicted_energy_J", "best_lti")
+            / transverse("predicted_energy_J", "periodic"),
+            "simulated": transverse("simulated_energy_J", "best_lti")
+            / transverse("simulated_energy_J", "periodic")},
         "paired_difference_sigma": ds.attrs["paired_difference_sigma"],
-        "temperature_K": {d: {"predicted": ds["predicted_temperature_K"].sel(design=d).values.tolist(),
-                              "simulated": ds["simulated_temperature_K"].sel(design=d).values.tolist()}
-                          for d in DESIGNS},
-        "quanta": {d: {"predicted": ds["predicted_quanta"].sel(design=d).values.tolist(),
-                       "simulated": ds["simulated_quanta"].sel(design=d).values.tolist()}
-                   for d in DESIGNS},
+        "mode_names": list(MODE_NAMES),
+        "mode_occupations": {d: {
+            "predicted": ds["predicted_mode_occupation"].sel(design=d).values.tolist(),
+            "simulated": ds["simulated_mode_occupation"].sel(design=d).values.tolist()}
+            for d in DESIGNS},
+        "kinetic_temperature_K_lab": {d: {
+            "predicted": dict(zip("xyz", ds["predicted_kinetic_temperature_K_lab"].sel(design=d)
+                                  .values.tolist(), strict=True)),
+            "simulated": dict(zip("xyz", ds["simulated_kinetic_temperature_K_lab"].sel(design=d)
+                                  .values.tolist(), strict=True))}
+            for d in DESIGNS},
     }
 
 
@@ -100,10 +116,10 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(6, 3.8), constrained_layout=True)
     x = np.arange(len(AXES))
     for i, design in enumerate(DESIGNS):
-        ax.bar(x + 0.4 * i - 0.2, ds["simulated_temperature_K"].sel(design=design) * 1e3, 0.38,
-               yerr=ds["simulated_temperature_sigma_K"].sel(design=design) * 1e3,
+        ax.bar(x + 0.4 * i - 0.2, ds["simulated_energy_J"].sel(design=design) / sc.k * 1e3, 0.38,
+               yerr=ds["simulated_energy_sigma_J"].sel(design=design) / sc.k * 1e3,
                label=f"{design} (simulated)")
-        ax.plot(x + 0.4 * i - 0.2, ds["predicted_temperature_K"].sel(design=design) * 1e3, "k_",
+        ax.plot(x + 0.4 * i - 0.2, ds["predicted_energy_J"].sel(design=design) / sc.k * 1e3, "k_",
                 ms=20, label="predicted" if i == 0 else None)
     ax.set_xticks(x, ["x'", "y'", "z"])
     ax.set_ylabel("energy / k_B [mK]")
