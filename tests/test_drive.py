@@ -129,7 +129,7 @@ def test_power_scale():
         np.testing.assert_allclose(drive.power_scale(t), 1 + 0.2 * np.cos(2 * math.pi * fp * t),
                                    rtol=1e-15)
         assert drive.description.endswith("; power (1 + 0.2 cos(2 pi 170000 Hz t))")
-    with pytest.raises(ConfigError, match=r"power_frequency_hz: got 0\.0; a modulation with "
+    with pytest.raises(ConfigError, match=r"power_frequency_hz: got 0; a modulation with "
                                           r"power_depth = 0\.2 needs a frequency > 0 Hz"):
         Drive.constant(W0, power_depth=0.2)
 
@@ -144,7 +144,7 @@ def test_coerce_and_descriptions():
     assert drive.description == "1e+06 rad/s (1 + 0.1 cos(2 pi 200000 Hz t))"
     with pytest.raises(ConfigError, match=r"expected a rate in rad/s, a \(times, values\) pair"):
         Drive.coerce("fast")
-    with pytest.raises(ConfigError, match=r"omega_rad_s: got -1\.0, expected a rate >= 0 rad/s"):
+    with pytest.raises(ConfigError, match=r"omega_rad_s: got -1, expected a rate >= 0 rad/s"):
         Drive(-1.0)
     with pytest.raises(ConfigError, match="theta0_rad: got nan, expected a finite number"):
         Drive.constant(1.0, theta0_rad=math.nan)
