@@ -37,6 +37,7 @@ from saddlectl.control.discretization import SampledLabPlant
 from saddlectl.control.lqg import energy_weights
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import inverse_frame_transform
+from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
     "ClosedLoopCovariance",
@@ -46,10 +47,6 @@ __all__ = [
     "closed_loop_energy",
     "closed_loop_maps",
 ]
-
-
-def _sym(a: np.ndarray) -> np.ndarray:
-    return 0.5 * (a + np.swapaxes(a, -1, -2))
 
 
 @dataclass(frozen=True)
@@ -123,7 +120,7 @@ def _stein_doubling(phi: np.ndarray, acc: np.ndarray, max_iter: int = 64) -> np.
     S <- S + Phi S Phi', Phi <- Phi^2 until ||Phi^(2^j)|| < 1e-17 (quadratic convergence)."""
     s, f = acc.copy(), phi.copy()
     for _ in range(max_iter):
-        s = _sym(s + f @ s @ f.T)
+        s = symmetrize(s + f @ s @ f.T)
         f = f @ f
         if np.linalg.norm(f, 2) < 1e-17:
             return s
@@ -207,7 +204,7 @@ def closed_loop_covariance(plant: SampledLabPlant, K, M, *, delay_samples: int =
     start = cur
     for k in range(n):
         cov[k] = cur
-        cur = _sym(f_s[k] @ cur @ f_s[k].T + s_s[k])
+        cur = symmetrize(f_s[k] @ cur @ f_s[k].T + s_s[k])
     if periodic:
         wrap = float(np.linalg.norm(cur - start) / np.linalg.norm(start))
     return ClosedLoopCovariance(covariance=cov * np.outer(dd, dd)[None], multipliers=mult,

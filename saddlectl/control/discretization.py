@@ -75,6 +75,7 @@ from saddlectl.frames import (
     rotation,
 )
 from saddlectl.linalg.expm import expm_batch
+from saddlectl.linalg.symmetric import symmetrize
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
@@ -99,10 +100,6 @@ __all__ = [
 COMMENSURATE_RTOL = 1e-9
 #: Largest tolerated relative defect of the rigid-rotation structure of the lab Jacobian.
 RIGIDITY_RTOL = 1e-8
-
-
-def _sym(a: np.ndarray) -> np.ndarray:
-    return 0.5 * (a + np.swapaxes(a, -1, -2))
 
 
 def state_scale(length_m: float, rate_rad_s: float) -> np.ndarray:
@@ -255,12 +252,12 @@ class RotatingFrameSampler:
         vec_m = m0.transpose(0, 2, 1).reshape(len(thetas), 9)  # column-major
         vec_p = vec_m @ self._noise_map.T
         p = vec_p.reshape(len(thetas), 6, 6).transpose(0, 2, 1)
-        return _sym(p * self._noise_scale)
+        return symmetrize(p * self._noise_scale)
 
     def averaged_noise_covariance(self) -> np.ndarray:
         """P_h averaged over theta_k (uniformly; exact with 4 angles, the noise has harmonics 0 and
         2 theta) (6, 6) [m^2, m^2/s, m^2/s^2]."""
-        return _sym(self.noise_covariance(np.linspace(0.0, math.pi, 4, endpoint=False)).mean(axis=0))
+        return symmetrize(self.noise_covariance(np.linspace(0.0, math.pi, 4, endpoint=False)).mean(axis=0))
 
     def lab_matrices(self, thetas_rad) -> SampleMatrices:
         """Lab-frame (A_d, B_d, W_d) of the samples starting at the angles ``thetas_rad`` [rad]."""
@@ -269,7 +266,7 @@ class RotatingFrameSampler:
         t1 = frame_transform(thetas + self.omega * self.h, self.omega)
         a_d = t1 @ self.transition @ t0
         b_d = t1 @ self.input_response @ np.swapaxes(rotation(thetas), 1, 2)
-        w_d = _sym(t1 @ self.noise_covariance(thetas) @ np.swapaxes(t1, 1, 2))
+        w_d = symmetrize(t1 @ self.noise_covariance(thetas) @ np.swapaxes(t1, 1, 2))
         return SampleMatrices(A_d=a_d, B_d=b_d, W_d=w_d)
 
 
@@ -612,7 +609,7 @@ def _midpoint_pieces(lgm, protocol, starts: np.ndarray, h: float, substeps: int,
         b_tot = phi[:, j] @ b_tot + gamma[:, j]
         q_tot = phi[:, j] @ q_tot @ np.swapaxes(phi[:, j], 1, 2) + noise[:, j]
     return (a_tot * d[None, :, None] / d[None, None, :], b_tot * d[None, :, None] / u0,
-            _sym(q_tot) * np.outer(d, d)[None])
+            symmetrize(q_tot) * np.outer(d, d)[None])
 
 
 def sampled_lab_plant(lgm, protocol, sample_rate_hz: float, n_samples: int, *, substeps: int = 8,

@@ -48,6 +48,7 @@ import numpy as np
 from scipy import linalg
 
 from saddlectl.errors import ConfigError
+from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
     "KalmanFilter",
@@ -59,10 +60,6 @@ __all__ = [
     "stationary_kalman",
     "time_update",
 ]
-
-
-def _sym(a: np.ndarray) -> np.ndarray:
-    return 0.5 * (a + np.swapaxes(a, -1, -2))
 
 
 @dataclass(frozen=True)
@@ -104,7 +101,7 @@ def measurement_update(covariance, measurement_matrix, measurement_covariance, *
     c = np.asarray(measurement_matrix, float)
     v = np.asarray(measurement_covariance, float)
     gain, post = _update(p, c, v, joseph)
-    return MeasurementUpdate(gain=gain, covariance=_sym(post))
+    return MeasurementUpdate(gain=gain, covariance=symmetrize(post))
 
 
 def _update(p, c, v, joseph):
@@ -135,7 +132,7 @@ def time_update(covariance, transition, noise_covariance) -> np.ndarray:
         P_{k+1|k}.
     """
     a = np.asarray(transition, float)
-    return _sym(a @ np.asarray(covariance, float) @ np.swapaxes(a, -1, -2)
+    return symmetrize(a @ np.asarray(covariance, float) @ np.swapaxes(a, -1, -2)
                 + np.asarray(noise_covariance, float))
 
 
@@ -259,7 +256,7 @@ def stationary_kalman(transition, measurement_matrix, noise_covariance, measurem
     cost = float(np.linalg.norm(w_s, 2)) or 1.0
     p_s = linalg.solve_discrete_are(a.T * d[:, None] * di[None, :], c.T * d[:, None] / output_scale,
                                     w_s / cost, v / output_scale**2 / cost)
-    p = _sym(cost * p_s * np.outer(d, d))
+    p = symmetrize(cost * p_s * np.outer(d, d))
     gain = measurement_update(p, c, v).gain
     return StationaryKalman(gain=gain, predictor_gain=a @ gain, covariance=p)
 
@@ -302,7 +299,7 @@ class KalmanFilter:
             raise ConfigError(f"initial_estimate: expected shape ({self.n_particles}, {n}), got "
                               f"{self.initial_estimate.shape}")
         self.initial_covariance = (None if initial_covariance is None
-                                   else _sym(np.asarray(initial_covariance, float)))
+                                   else symmetrize(np.asarray(initial_covariance, float)))
         self.V = None if measurement_covariance is None else np.asarray(measurement_covariance, float)
         if self.initial_covariance is not None and self.V is None:
             raise ConfigError("measurement_covariance: the covariance form needs V")

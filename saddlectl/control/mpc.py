@@ -60,6 +60,7 @@ from saddlectl.control.closed_loop import closed_loop_maps
 from saddlectl.control.discretization import SampledLabPlant, sampled_lab_plant
 from saddlectl.control.kalman import KalmanFilter, kalman_recursion
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
     "MpcController",
@@ -79,10 +80,6 @@ _SOLVED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 ACTIVE_RTOL = 1e-6
 #: relative tolerance on the sample index t fs being an integer
 SAMPLE_RTOL = 1e-6
-
-
-def _sym(a: np.ndarray) -> np.ndarray:
-    return 0.5 * (a + np.swapaxes(a, -1, -2))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -211,7 +208,7 @@ def unconstrained_gains(lgm, protocol, plant: SampledLabPlant, settings: MpcSett
         a, b = a_s[idx[:, j]], b_s[idx[:, j]]
         bt_p = np.swapaxes(b, 1, 2) @ p
         gain = np.linalg.solve(r * np.eye(3) + bt_p @ b, bt_p @ a)
-        p = _sym(np.diag(q) + np.swapaxes(a, 1, 2) @ p @ (a - b @ gain))
+        p = symmetrize(np.diag(q) + np.swapaxes(a, 1, 2) @ p @ (a - b @ gain))
     return gain * u0 / d[None, None, :]
 
 
@@ -227,7 +224,7 @@ def _check_covariance(covariance0) -> np.ndarray:
     if cov.shape != (6, 6) or not np.all(np.isfinite(cov)) or np.any(np.diag(cov)[:3] <= 0):
         raise ConfigError("covariance0: expected a finite 6 x 6 covariance with positive position "
                           "variances")
-    return _sym(cov)
+    return symmetrize(cov)
 
 
 def _plant_samples(protocol, settings: MpcSettings) -> int:
@@ -285,7 +282,7 @@ def predict_closed_loop(lgm, protocol, settings: MpcSettings, covariance0: np.nd
     out[0] = cov0
     for k in range(n_samples):
         f = maps.transition[k]
-        joint = _sym(f @ joint @ f.T + maps.noise_covariance[k])
+        joint = symmetrize(f @ joint @ f.T + maps.noise_covariance[k])
         out[k + 1] = joint[:6, :6]
     return out
 

@@ -17,6 +17,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
     "EPS",
@@ -75,9 +76,7 @@ def fnorm(a: np.ndarray, axis: tuple[int, int] = (-2, -1)) -> np.ndarray:
     return np.sqrt(np.sum(np.abs(a) ** 2, axis=axis))
 
 
-def sym(a: np.ndarray) -> np.ndarray:
-    """Symmetric part ``(a + a') / 2`` of a (stack of) square matrices."""
-    return 0.5 * (a + np.swapaxes(a, -1, -2))
+sym = symmetrize  # the name the Riccati modules use
 
 
 def stable_subspace(

@@ -79,6 +79,7 @@ from saddlectl.control.sampled_controller import (
 )
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform, inverse_frame_transform, rotation
+from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
     "DesignSimulation",
@@ -96,10 +97,6 @@ __all__ = [
     "discretize_lab_plant",
     "simulate_designs",
 ]
-
-
-def _sym(a: np.ndarray) -> np.ndarray:
-    return 0.5 * (a + np.swapaxes(a, -1, -2))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -213,7 +210,7 @@ class SampledLqgDesign:
         cov = self.covariance[0]
         scale = np.sqrt(np.maximum(np.diag(cov), 1e-300))
         corr = cov / np.outer(scale, scale)
-        w, v = np.linalg.eigh(_sym(corr))
+        w, v = np.linalg.eigh(symmetrize(corr))
         root = v * np.sqrt(np.clip(w, 0.0, None))
         z = (rng.standard_normal((n_particles, 12)) @ root.T) * scale
         x, e = z[:, :6], z[:, 6:]
@@ -239,7 +236,7 @@ def _default_weights(model, omega, Q, R):
 
 def _lab_weights(q_rot, plant_thetas, omega, h):
     t_inv = inverse_frame_transform(plant_thetas, omega)
-    return _sym(np.swapaxes(t_inv, 1, 2) @ q_rot @ t_inv) * h
+    return symmetrize(np.swapaxes(t_inv, 1, 2) @ q_rot @ t_inv) * h
 
 
 # ------------------------------------------------------------------------------------------------
