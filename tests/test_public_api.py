@@ -6,7 +6,7 @@ import inspect
 import pytest
 
 PACKAGES = ["saddlectl", "saddlectl.control", "saddlectl.stability", "saddlectl.protocols",
-            "saddlectl.io", "saddlectl.linalg", "saddlectl.simulator"]
+            "saddlectl.io", "saddlectl.linalg", "saddlectl.simulator", "saddlectl.quantum"]
 
 
 def test_documented_interfaces():

@@ -31,6 +31,8 @@ from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
 from saddlectl.physics.setup_noise import force_noise_psd
+from saddlectl.quantum.gaussian_states import ground_state
+from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.results import MappingResult
 from saddlectl.simulator.analysis import stationary_covariance
 from saddlectl.simulator.plant import gaussian_tweezer_frequencies
@@ -112,7 +114,9 @@ class LinearGaussianModel:
         ----------
         omega_rad_s, theta_rad : float
             Rotation rate and saddle angle at t = 0.
-        kind : {"lqg", "thermal", "tweezer"}
+        kind : {"lqg", "thermal", "tweezer", "ground"}
+            ``ground``: the ground state of every normal mode of the rotating-frame Hamiltonian
+            (:func:`saddlectl.quantum.gaussian_states.ground_state`, symmetrised covariance);
             ``lqg``: stationary state of the rotating trap under the LTI LQG feedback of
             :func:`~saddlectl.control.lqg.design_lti_lqg` (switched off at t = 0);
             ``thermal``: stationary state of the free rotating trap coupled to a bath at
@@ -123,6 +127,9 @@ class LinearGaussianModel:
             kt_m = sc.k * self.model.temperature_K / self.mass_kg
             sigma = np.sqrt(kt_m) / gaussian_tweezer_frequencies(self.model)
             return np.diag(np.concatenate([sigma**2, [kt_m] * 3]))
+        if kind == "ground":
+            modes = normal_modes(self.model, omega_rad_s)
+            return ground_state(modes, theta_rad=theta_rad).state_covariance(frame="lab")
         if kind == "lqg":
             design = design_lti_lqg(self.model, omega_rad_s, input_weight=input_weight)
             p_rot = design.closed_loop_covariance()[:6, :6]
@@ -135,7 +142,7 @@ class LinearGaussianModel:
             w = b @ np.diag(rotation_averaged(gas)) @ b.T
             p_rot = stationary_covariance(a, w) * temperature_K / self.model.temperature_K
         else:
-            raise ConfigError(f"initial.kind: got {kind!r}, expected lqg, thermal or tweezer")
+            raise ConfigError(f"initial.kind: got {kind!r}, expected lqg, thermal, tweezer or ground")
         t = frame_transform(theta_rad, omega_rad_s)
         return t @ p_rot @ t.T
 

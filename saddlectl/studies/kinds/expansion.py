@@ -59,7 +59,7 @@ class InitialParams(BaseModel):
     """The state at t = 0 (see :meth:`LinearGaussianModel.initial_covariance`)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    kind: str = Field(default="lqg", pattern="^(lqg|thermal|tweezer)$")
+    kind: str = Field(default="lqg", pattern="^(lqg|thermal|tweezer|ground)$")
     input_weight: float = Field(default=100.0, gt=0)
     temperature_K: float | None = Field(default=None, gt=0)
 
