@@ -197,7 +197,11 @@ def test_force_writes_with_one_warning(capsys, results, fmt):
 
 @pytest.mark.parametrize("fmt", list(FORMATS))
 def test_altered_design_is_refused(capsys, results, fmt):
-    alter(results, K=lambda k: k * np.array([1, 1, 1, 1.02, 1, 1]))  # still a stable loop
+    def one_entry(k):  # only K[0, 3] changes, so the reported entry does not depend on rounding
+        k[..., 0, 3] *= 1.02
+        return k
+
+    alter(results, K=one_entry)  # still a stable loop
     code, out, err = run_cli(capsys, "export-gains", results, "--format", fmt)
     assert code == 2 and out == ""
     one_line(err, "saddlectl: error: ")
