@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, ConfigWarning, SolverError
 
 EXIT_BAD_INPUT = 2
 EXIT_SOLVER = 1
@@ -84,9 +84,26 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 
 def main(argv: list[str] | None = None) -> int:
-    warnings.showwarning = _one_line_warning
     parser = build_parser()
     args = parser.parse_args(argv)
+    with warnings.catch_warnings():
+        _user_warnings()
+        return _main(parser, args)
+
+
+def _user_warnings() -> None:
+    """Show saddlectl's own warnings on one line; third-party deprecation chatter stays hidden.
+
+    ``python -W ...`` or ``PYTHONWARNINGS`` (``sys.warnoptions``) keep their say.
+    """
+    warnings.showwarning = _one_line_warning
+    if not sys.warnoptions:
+        warnings.simplefilter("ignore")
+        warnings.filterwarnings("default", module=r"saddlectl(\.|$)")
+        warnings.filterwarnings("default", category=ConfigWarning)
+
+
+def _main(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
     else:  # pragma: no cover - signal handlers can only be set in the main thread

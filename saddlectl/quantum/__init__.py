@@ -1,6 +1,20 @@
 """Quantum figures of merit: normal modes of the rotating-frame Hamiltonian, occupations, Gaussian
 states."""
 
+from saddlectl.quantum.force_sensitivity import (
+    FORCE_NOISE_SOURCES,
+    HARMONICS,
+    ForceNoiseMinimum,
+    ForceNoiseSources,
+    ForceSensitivity,
+    LabHarmonicResponse,
+    force_noise_sources,
+    force_sensitivity,
+    lab_harmonic_response,
+    minimum_force_noise,
+    standard_quantum_limit_N2_per_hz,
+    tone_steady_state,
+)
 from saddlectl.quantum.gaussian_states import (
     FRAMES,
     LAB_AXES,
@@ -16,6 +30,18 @@ from saddlectl.quantum.gaussian_states import (
     symplectic_eigenvalues,
     thermal_state,
 )
+from saddlectl.quantum.heating import (
+    ConditionalOccupations,
+    RecoilComparison,
+    backaction_limited_occupation,
+    conditional_occupations,
+    measurement_rates,
+    mode_diffusion,
+    mode_heating_rates,
+    occupation_weight,
+    oscillator_heating_rate,
+    recoil_comparison,
+)
 from saddlectl.quantum.normal_modes import (
     MODE_NAMES,
     NormalModes,
@@ -26,23 +52,45 @@ from saddlectl.quantum.normal_modes import (
 )
 
 __all__ = [
+    "FORCE_NOISE_SOURCES",
     "FRAMES",
+    "HARMONICS",
     "LAB_AXES",
     "MODE_NAMES",
     "MODE_PAIRS",
+    "ConditionalOccupations",
+    "ForceNoiseMinimum",
+    "ForceNoiseSources",
+    "ForceSensitivity",
     "GaussianFigures",
     "GaussianState",
+    "LabHarmonicResponse",
     "NormalModes",
+    "RecoilComparison",
     "UncertaintyCheck",
     "UncertaintyStatus",
+    "backaction_limited_occupation",
     "canonical_from_state",
+    "conditional_occupations",
     "figures_of_merit",
+    "force_noise_sources",
+    "force_sensitivity",
     "ground_state",
+    "lab_harmonic_response",
     "logarithmic_negativity",
+    "measurement_rates",
+    "minimum_force_noise",
+    "mode_diffusion",
+    "mode_heating_rates",
     "normal_modes",
     "normal_modes_of",
+    "occupation_weight",
+    "oscillator_heating_rate",
+    "recoil_comparison",
     "rotating_hamiltonian",
     "sample_wigner",
+    "standard_quantum_limit_N2_per_hz",
     "symplectic_eigenvalues",
     "thermal_state",
+    "tone_steady_state",
 ]

@@ -3,6 +3,8 @@
 from saddlectl.studies.kinds import (  # noqa: F401
     expansion,
     field,
+    force_sensitivity,
+    ground_state,
     lqg,
     lqg_compare,
     psd,
