@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 from scipy import constants as sc
+from scipy.integrate import trapezoid
 
 from saddlectl import load_model
 from saddlectl.control.lqg import design_lti_lqg
@@ -185,7 +186,7 @@ def test_time_averaged_psd_integrates_to_the_periodic_lyapunov_variance():
     f = np.linspace(1.0, 3e6, 100001)
     psd = lab_harmonic_response(a, b, POSITIONS, omega_rad_s=omega,
                                 frequency_hz=f).time_averaged_psd(s)[:, 0]
-    integral = np.trapezoid(psd, f)
+    integral = trapezoid(psd, f)
     assert integral == pytest.approx(var.real, rel=2e-3)
     assert abs(var.imag) < 1e-9 * abs(var.real)
 
