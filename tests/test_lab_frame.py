@@ -338,3 +338,13 @@ def test_theta_of_the_modulated_rotation_is_the_integral_of_omega():
     integral = np.concatenate([[0.0], np.cumsum(0.5 * (drive.omega(t[1:]) + drive.omega(t[:-1]))
                                                 * np.diff(t))])
     assert_allclose(theta, integral, atol=1e-5)
+
+
+def test_lab_frame_system_refuses_a_non_periodic_drive(table1):
+    from saddlectl.drive import Drive
+    from saddlectl.errors import ConfigError
+    from saddlectl.stability.lab_frame import lab_frame_system
+
+    ramp = Drive.piecewise_linear([0.0, 1e-6], [1e6, 2e6])
+    with pytest.raises(ConfigError, match="modulation: got a piecewise_linear drive"):
+        lab_frame_system(table1, 1.5e6, modulation=ramp)

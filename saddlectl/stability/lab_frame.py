@@ -486,6 +486,10 @@ def lab_frame_system(model, omega_rad_s: float, *, ellipticity: float | None = N
     if modulation is None:
         drive = Drive.from_setup(model.setup, omega_rad_s)
     else:
+        if not modulation.periodic:
+            raise ConfigError(f"modulation: got a {modulation.kind} drive ({modulation.description}); "
+                              "the lab-frame periodic model takes a constant or sinusoidally "
+                              "modulated drive")
         drive = Drive(float(omega_rad_s), modulation.rotation_depth, modulation.rotation_frequency_hz,
                       modulation.power_depth, modulation.power_frequency_hz)
     series = linearization(model).series(ellipticity)
