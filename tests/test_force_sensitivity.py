@@ -136,9 +136,24 @@ def test_time_averaged_psd_reduces_to_rotating_shortcut_for_isotropic_noise(uhv)
     two_sided = np.array([3.0, 3.0, 5.0]) * 1e-40
     mine = lab_harmonic_response(a, b, POSITIONS, omega_rad_s=omega,
                                  frequency_hz=f).time_averaged_psd(2 * two_sided)
-    ref = lab_psd_from_rotating(a, b, two_sided, omega, f)
-    for i, axis in enumerate("xyz"):
-        np.testing.assert_allclose(mine[:, i], ref[axis], rtol=1e-9)
+    # independent reference, the rotating-frame shortcut for isotropic transverse noise (the
+    # replaced App. D of the paper): zeta = x + i y = e^{i Omega t} zeta', and the time-averaged
+    # S_xx(w) = [S_zeta'(w - Omega) + S_zeta'(-w - Omega)] / 4, z unchanged (two-sided -> x2)
+    def spectra(w):
+        h = np.linalg.solve(1j * w[:, None, None] * np.eye(6) - a, np.broadcast_to(b, (w.size, 6, 3)))[:, :3]
+        return h @ np.diag(two_sided) @ np.conj(np.swapaxes(h, 1, 2))
+
+    def zeta(s):
+        return (s[:, 0, 0] + s[:, 1, 1] + 1j * (s[:, 1, 0] - s[:, 0, 1])).real
+
+    w = 2 * np.pi * f
+    s_xx = 2 * 0.25 * (zeta(spectra(w - omega)) + zeta(spectra(-w - omega)))
+    s_zz = 2 * spectra(w)[:, 2, 2].real
+    for i, ref in enumerate((s_xx, s_xx, s_zz)):
+        np.testing.assert_allclose(mine[:, i], ref, rtol=1e-9)
+    # the simulator's analysis function is the same computation
+    via = lab_psd_from_rotating(a, b, two_sided, omega, f)
+    np.testing.assert_allclose(via["x"], mine[:, 0], rtol=1e-12)
 
 
 def test_time_averaged_psd_integrates_to_the_periodic_lyapunov_variance():

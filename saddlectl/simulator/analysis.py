@@ -30,46 +30,26 @@ def stationary_covariance(a: np.ndarray, q: np.ndarray) -> np.ndarray:
     return 0.5 * (p + p.T)
 
 
-def rotating_position_spectra(a: np.ndarray, b: np.ndarray, force_psd: np.ndarray,
-                              omega: np.ndarray) -> np.ndarray:
-    """Two-sided cross-spectral matrix S'(w) [m^2 s] of the rotating-frame positions.
-
-    For dx'/dt = A x' + B F with white F of two-sided PSD diag(force_psd) [N^2 s]:
-    S'(w) = H(w) S_F H(w)^H with the susceptibility H(w) = C (i w - A)^-1 B, C selecting positions.
-
-    Returns
-    -------
-    ndarray (n_omega, 3, 3), complex
-    """
-    n = a.shape[0]
-    out = np.empty((omega.size, 3, 3), complex)
-    s_f = np.diag(np.broadcast_to(force_psd, (b.shape[1],)))
-    for k, w in enumerate(omega):
-        h = np.linalg.solve(1j * w * np.eye(n) - a, b)[:3]
-        out[k] = h @ s_f @ h.conj().T
-    return out
-
-
 def lab_psd_from_rotating(a: np.ndarray, b: np.ndarray, force_psd, omega_rad_s: float,
                           freqs_hz: np.ndarray) -> dict[str, np.ndarray]:
     """One-sided, time-averaged lab-frame position PSDs [m^2/Hz] of the linear rotating-frame model.
 
-    Derivation (replacing the paper's App. D): with zeta = x + i y = e^{i Omega t} zeta' and
-    zeta' = x' + i y', S_zeta(w) = S_zeta'(w - Omega), S_zeta' = S'_x'x' + S'_y'y' + i (S'_y'x' - S'_x'y').
-    Since x = (zeta + zeta*)/2 and <zeta zeta> oscillates at 2 Omega (cyclostationary), the
-    time-averaged S_xx(w) = [S_zeta'(w - Omega) + S_zeta'(-w - Omega)] / 4 = S_yy(w); z is unchanged.
-    The one-sided PSD is 2 S(2 pi f).
+    ``dx'/dt = A x' + B F'`` with a white lab-frame force of two-sided PSD ``force_psd`` [N^2 s]
+    per lab axis (uncorrelated axes, anisotropic allowed). The lab system is periodic; its
+    time-averaged PSD is the sum over the harmonic transfer functions of
+    :func:`saddlectl.quantum.force_sensitivity.lab_harmonic_response`,
+    ``S_i(f) = sum_k |T_k,ij(f)|^2 S_j`` (exact also for anisotropic noise such as the recoil of a
+    linearly polarised beam). For isotropic transverse noise this is the paper's App. D result
+    (replaced): with zeta = x + i y = e^{i Omega t} zeta',
+    ``S_xx(w) = [S_zeta'(w - Omega) + S_zeta'(-w - Omega)] / 4 = S_yy(w)``; z is unchanged.
     """
-    w = 2 * np.pi * np.asarray(freqs_hz, float)
-    minus = rotating_position_spectra(a, b, force_psd, w - omega_rad_s)
-    plus = rotating_position_spectra(a, b, force_psd, -w - omega_rad_s)
+    from saddlectl.quantum.force_sensitivity import lab_harmonic_response
 
-    def zeta(s):
-        return (s[:, 0, 0] + s[:, 1, 1] + 1j * (s[:, 1, 0] - s[:, 0, 1])).real
-
-    s_xx = 0.25 * (zeta(minus) + zeta(plus))
-    s_zz = rotating_position_spectra(a, b, force_psd, w)[:, 2, 2].real
-    return {"x": 2 * s_xx, "y": 2 * s_xx, "z": 2 * s_zz}
+    c = np.hstack([np.eye(3), np.zeros((3, a.shape[0] - 3))])
+    response = lab_harmonic_response(a, b, c, omega_rad_s=omega_rad_s, frequency_hz=freqs_hz)
+    one_sided = 2.0 * np.broadcast_to(np.asarray(force_psd, float), (3,))
+    psd = response.time_averaged_psd(one_sided)
+    return {"x": psd[:, 0], "y": psd[:, 1], "z": psd[:, 2]}
 
 
 def welch_psd(ds, axis: str, nperseg: int, frame_view=None) -> tuple[np.ndarray, np.ndarray]:
