@@ -486,10 +486,14 @@ def summarize(ds: xr.Dataset) -> dict:
     return {
         "omega_rad_s": ds.attrs["omega_rad_s"],
         "thermal_force_asd_N_per_sqrt_hz": by_axis(thermal),
-        "min_total_force_asd_N_per_sqrt_hz": {
+        # per lab axis: the trapped particle without feedback; both cases in the *_by_case keys
+        "min_total_force_asd_N_per_sqrt_hz": by_axis(
+            ds["min_total_force_asd_N_per_sqrt_hz"].sel(case="free").values),
+        "frequency_at_min_hz": by_axis(ds["frequency_at_min_hz"].sel(case="free").values),
+        "min_total_force_asd_N_per_sqrt_hz_by_case": {
             c: by_axis(ds["min_total_force_asd_N_per_sqrt_hz"].sel(case=c).values) for c in CASES},
-        "frequency_at_min_hz": {c: by_axis(ds["frequency_at_min_hz"].sel(case=c).values)
-                                for c in CASES},
+        "frequency_at_min_hz_by_case": {c: by_axis(ds["frequency_at_min_hz"].sel(case=c).values)
+                                        for c in CASES},
         "min_force_asd_by_source_N_per_sqrt_hz": {
             c: {src: by_axis(ds["min_force_asd_by_source_N_per_sqrt_hz"].sel(case=c, source=src))
                 for src in ds["source"].values} for c in CASES},

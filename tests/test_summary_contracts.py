@@ -1,0 +1,44 @@
+"""Summary keys the issues name are contracts: read them exactly as the issues write them."""
+
+import json
+
+from saddlectl.cli import main
+from tests.conftest import STUDIES
+
+
+def smoke_summary(tmp_path, study):
+    assert main(["run", str(STUDIES / f"{study}.yaml"), "--smoke", "--no-progress",
+                 "--out", str(tmp_path)]) == 0
+    return json.loads((tmp_path / study / "summary.json").read_text())
+
+
+def test_fig9_lab_temperatures_and_mode_occupations(tmp_path):
+    s = smoke_summary(tmp_path, "paper_fig9_lqg_cooling")
+    assert s["input_weights"][0] == 100.0
+    assert len(s["mode_frequencies_hz"]) == 3 and s["mode_krein_signs"] == [-1, 1, 1]
+    for key in ("mode_occupations_predicted", "mode_occupations_simulated"):
+        assert len(s[key]) == 3 and all(n > 0 for n in s[key])
+    for key in ("kinetic_temperature_K_lab_predicted", "kinetic_temperature_K_lab_simulated"):
+        assert set(s[key]) == {"x", "y", "z"} and all(t > 0 for t in s[key].values())
+    assert "occupation" not in s and "kinetic_temperature_K" not in s  # the per-axis figures are gone
+
+
+def test_force_sensitivity_keys_per_lab_axis(tmp_path):
+    s = smoke_summary(tmp_path, "force_sensitivity")
+    for key in ("thermal_force_asd_N_per_sqrt_hz", "min_total_force_asd_N_per_sqrt_hz",
+                "frequency_at_min_hz"):
+        assert set(s[key]) == {"x", "y", "z"}, key
+    # at 1e-9 mbar: zepto-newton per sqrt(Hz), the total above the gas term
+    for axis in "xyz":
+        assert 1e-22 < s["thermal_force_asd_N_per_sqrt_hz"][axis] < 1e-20
+        total = s["min_total_force_asd_N_per_sqrt_hz"][axis]
+        assert s["thermal_force_asd_N_per_sqrt_hz"][axis] < total < 1e-18
+
+
+def test_ground_state_feasibility_keys(tmp_path):
+    s = smoke_summary(tmp_path, "ground_state_feasibility")
+    assert set(s["min_occupation_per_mode"]) == {"slow_transverse", "fast_transverse", "axial"}
+    for mode in s["min_occupation_per_mode"].values():
+        assert {"occupation", "pressure_Pa", "efficiency"} <= set(mode)
+    for source in ("saddle", "tweezer_same_power", "tweezer_same_frequency"):
+        assert len(s["recoil_heating_quanta_per_s"][source]) == 3
