@@ -1,0 +1,674 @@
+"""Technical noise on the linearised trap: stationary covariance, per-mode heating, mean-square stability.
+
+The sources are those of a setup's ``noise:`` section (:mod:`saddlectl.physics.technical_noise`),
+each a one-sided PSD per Hz; white noise of one-sided PSD ``S`` has delta-correlation ``S / 2``.
+About the equilibrium, with the lab-frame Jacobian ``A(t) = J0 + p(t) dJ(theta(t))``
+(:class:`~saddlectl.stability.lab_frame.JacobianSeries`; ``p(t)`` the power modulation):
+
+* **relative intensity** ``eps(t) = dP/P`` [1/Hz]: the optical force scales with ``1 + eps``, so
+  ``A -> A + eps M_I`` with ``M_I(t) = p(t) dJ(theta(t))`` (multiplicative, parametric noise);
+* **rotation phase** ``phi(t)`` [rad^2/Hz]: the saddle stands at ``theta + phi``, so
+  ``A -> A + phi M_phi`` with ``M_phi(t) = p(t) d dJ / d theta`` (multiplicative);
+* **pointing** ``delta(t) = (dx, dy)`` [m^2/Hz per axis]: the beam is displaced as a whole, the force
+  is ``F(r - delta)``, an additive input ``G(t) delta`` with ``G = -p(t) dJ(theta)[:, :2]``.
+
+Gas and photon recoil add the white force noise of :func:`~saddlectl.physics.setup_noise.force_noise_psd`.
+These are the terms the simulator's plant applies (:mod:`saddlectl.simulator.plant`), linearised.
+
+White noise (exact)
+    The second moments ``P = <x x^T>`` about the equilibrium obey the generalised Lyapunov equation
+
+        dP/dt = A P + P A^T + (S_I / 2) M_I P M_I^T + (S_phi / 2) M_phi P M_phi^T
+                + sum_a (S_a / 2) G_a G_a^T + Q0,
+
+    Itô and Stratonovich readings agreeing because ``M^2 = 0`` (each ``M`` maps positions to
+    accelerations only). It is a linear periodic ODE for ``vec P`` (period of the drive, ``pi / Omega``
+    for the ideal trap, any ellipticity and commensurate modulation included): one period of
+    Magnus-6 steps (:func:`~saddlectl.linalg.magnus.magnus6_step`) of the affine system gives the
+    monodromy ``Phi`` of the second moments and the periodic stationary covariance
+    ``vec P(0) = (I - Phi)^-1 q``. The second moments are mean-square stable iff the spectral
+    radius of ``Phi`` is below 1; :func:`ms_stability_limit` finds the white level where it reaches 1.
+
+Coloured noise (second order in the noise)
+    For the ideal trap in the rotating frame ``A'``, ``M'`` and the pointing input are constant.
+    The second-order cumulant (Bourret / van Kampen) expansion of ``dP/dt = (L0 + eps(t) L1) P``,
+    ``L0 P = A'P + PA'^T``, ``L1 P = M'P + PM'^T``, gives
+
+        dP/dt = L0 P + L2 P,    L2 = int_0^inf C(tau) L1 exp(L0 tau) L1 exp(-L0 tau) dtau,
+
+    which in the eigenbasis of ``L0`` (eigenvalues ``Lambda_ab = lambda_a + lambda_b`` of ``A'``)
+    needs ``C^(s) = int_0^inf C(tau) exp(s tau) dtau`` at the differences ``s = Lambda - Lambda'``:
+    the noise spectrum at the transition frequencies ``Im s / 2 pi`` (sums and differences of the
+    mode frequencies), broadened by the damping ``|Re s|``. With ``C^(s) = int S(f) K(f; s) df``,
+    ``K = -s / (s^2 + 4 pi^2 f^2)``, this module takes the dissipative part,
+    ``int S(f) Re K(f; -|Re s| + i Im s) df`` (integrated exactly over log-spaced bins of the
+    spectrum); the principal parts, which shift the mode frequencies at second order, are left out.
+    For white noise this is exactly ``S / 4`` and ``L2 P = (S/2) M'PM'^T``: the white result above.
+    Pointing noise is additive, for which the stationary injection
+    ``D = Y + Y^T``, ``Y = int_0^inf exp(A' tau) G' <delta'(t - tau) delta'(t)^T> G'^T dtau``, is exact;
+    a lab-fixed axis seen from the rotating frame has ``<delta'(t - tau) delta'(t)^T> = C(tau)
+    R(Omega tau) / 2`` averaged over a turn, so its spectrum enters at the mode frequencies shifted
+    by ``+-Omega``. Photon recoil is averaged over a turn here (as in :mod:`saddlectl.quantum.heating`).
+
+Heating rates
+    Per normal mode of the rotating-frame Hamiltonian (:mod:`saddlectl.quantum.normal_modes`),
+    ``dn_k/dt`` [quanta/s] of the noise term alone, evaluated at a reference covariance (by default
+    the stationary state without technical noise, gas and recoil only) and averaged over a period;
+    multiplicative noise heats in proportion to the state's energy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from saddlectl.errors import ConfigError
+from saddlectl.frames import frame_transform, inverse_frame_transform
+from saddlectl.linalg.magnus import magnus6_nodes, magnus6_step, transition_product
+from saddlectl.physics.setup_noise import force_noise_psd
+from saddlectl.quantum.normal_modes import NormalModes, normal_modes
+from saddlectl.stability.lab_frame import PeriodicLinearModel, lab_frame_system
+
+__all__ = [
+    "MULTIPLICATIVE",
+    "SOURCES",
+    "NoiseLevels",
+    "NoiseResponse",
+    "band_kernel",
+    "coloured_response",
+    "heating_kernel",
+    "ms_stability_limit",
+    "optical_derivative",
+    "white_response",
+]
+
+#: noise sources, in the order of :class:`NoiseLevels`
+SOURCES = ("relative_intensity", "rotation_phase", "pointing")
+#: the sources that multiply the state (parametric noise)
+MULTIPLICATIVE = ("relative_intensity", "rotation_phase")
+#: at least this many Magnus steps per period, and h ||L|| <= _STEP_NORM for the second moments
+_MIN_STEPS = 96
+_STEP_NORM = 0.05
+
+
+@dataclass(frozen=True)
+class NoiseLevels:
+    """White one-sided PSD levels of the technical-noise sources.
+
+    Attributes
+    ----------
+    relative_intensity : float
+        One-sided PSD of ``dP/P`` [1/Hz].
+    rotation_phase : float
+        One-sided PSD of the rotation angle's phase noise [rad^2/Hz].
+    pointing : tuple of 2 floats
+        One-sided PSD of the beam position along lab x and y [m^2/Hz], each axis independent.
+    """
+
+    relative_intensity: float = 0.0
+    rotation_phase: float = 0.0
+    pointing: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self):
+        values = (self.relative_intensity, self.rotation_phase, *self.pointing)
+        if len(self.pointing) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
+            raise ConfigError(f"noise levels: got {self}, expected finite PSDs >= 0 "
+                              "(pointing as two values, x and y)")
+
+    @classmethod
+    def only(cls, source: str, level: float) -> NoiseLevels:
+        """One source at ``level`` (pointing: on both transverse axes), the others off."""
+        if source not in SOURCES:
+            raise ConfigError(f"source: got {source!r}, expected one of {', '.join(SOURCES)}")
+        if source == "pointing":
+            return cls(pointing=(float(level), float(level)))
+        return cls(**{source: float(level)})
+
+
+@dataclass(frozen=True, eq=False)
+class NoiseResponse:
+    """Stationary response of the linearised trap to technical noise.
+
+    Attributes
+    ----------
+    method : str
+        How it was computed (white exact or coloured second order).
+    omega_rad_s : float
+        Mean rotation rate [rad/s].
+    modes : NormalModes
+        The rotating-frame normal modes the occupations and rates refer to.
+    ms_stable : bool
+        Whether the second moments stay bounded (mean-square stability).
+    growth_rate_per_s : float
+        Largest growth rate of the second moments [1/s] (negative when stable).
+    covariance_lab : ndarray (6, 6)
+        Stationary lab-frame covariance about the equilibrium, averaged over a period [m^2, m^2/s,
+        m^2/s^2]; NaN when not mean-square stable.
+    covariance_rotating : ndarray (6, 6)
+        The same in the rotating frame (state ``[r', v']``), averaged over a period.
+    occupations : ndarray (3,)
+        Stationary occupation per normal mode (period average); NaN when unstable.
+    reference_occupations : ndarray (3,)
+        Occupations of the reference state the heating rates are evaluated at.
+    heating_rates_quanta_per_s : dict of str to ndarray (3,)
+        ``dn_k/dt`` [quanta/s] of each technical-noise source alone at the reference state.
+    """
+
+    method: str
+    omega_rad_s: float
+    modes: NormalModes
+    ms_stable: bool
+    growth_rate_per_s: float
+    covariance_lab: np.ndarray
+    covariance_rotating: np.ndarray
+    occupations: np.ndarray
+    reference_occupations: np.ndarray
+    heating_rates_quanta_per_s: dict = field(default_factory=dict)
+
+    @property
+    def position_variance_m2(self) -> np.ndarray:
+        """Stationary lab-frame ``<x^2>, <y^2>, <z^2>`` [m^2] (period average)."""
+        return np.diag(self.covariance_lab)[:3].copy()
+
+
+# ------------------------------------------------------------------------------- the noise terms
+def optical_derivative(series, theta_rad) -> np.ndarray:
+    """``d dJ / d theta`` (..., 6, 6) [1/s^2 per rad] of a :class:`JacobianSeries` at angles ``theta_rad``."""
+    theta_rad = np.asarray(theta_rad, float)
+    m = series.harmonics
+    angles = theta_rad[..., None] * m
+    return (np.einsum("...h,hij->...ij", -m * np.sin(angles), series.cos)
+            + np.einsum("...h,hij->...ij", m * np.cos(angles), series.sin))
+
+
+def _noise_terms(system: PeriodicLinearModel, t: np.ndarray):
+    """``A, M_I, M_phi, G`` (lab frame, SI) at times ``t``: see the module docstring."""
+    d = system.drive
+    theta, power = d.theta(t), d.power_scale(t)
+    optical = system.series.optical(theta)
+    a = system.series.base + power[..., None, None] * optical
+    m_rin = power[..., None, None] * optical
+    m_phase = power[..., None, None] * optical_derivative(system.series, theta)
+    g = -m_rin[..., :, :2]
+    return a, m_rin, m_phase, g
+
+
+def _additive_diffusion(model, recoil: bool | None) -> np.ndarray:
+    """``Q0 = diag(0, 0, 0, S_F / m^2)``: gas and recoil force noise of the state [m^2/s^3]."""
+    q = np.zeros((6, 6))
+    q[3:, 3:] = np.diag(np.broadcast_to(force_noise_psd(model, recoil), (3,))) / model.mass_kg**2
+    return q
+
+
+def _require_trapping(model, omega_rad_s: float) -> None:
+    """Refuse a rotation rate at which the ideal saddle's rotating-frame motion is not stable."""
+    if model.max_real_eigenvalue(float(omega_rad_s)) >= 0:
+        raise ConfigError(f"omega_rad_s: {omega_rad_s:.6g} rad/s does not trap (Omega_c = "
+                          f"{model.omega_c_numerical():.6g} rad/s); expected a rotation rate above "
+                          "Omega_c")
+
+
+def _system(model, omega_rad_s: float) -> PeriodicLinearModel:
+    omega_rad_s = float(omega_rad_s)
+    if not math.isfinite(omega_rad_s) or omega_rad_s <= 0:
+        raise ConfigError(f"omega_rad_s: got {omega_rad_s!r}, expected a rotation rate > 0 rad/s")
+    return lab_frame_system(model, omega_rad_s, frame="lab")
+
+
+# ----------------------------------------------------------------------------- white, exact
+class _SecondMoments:
+    """One period of the affine second-moment ODE of the scaled state, at fixed white levels."""
+
+    def __init__(self, model, system: PeriodicLinearModel, levels: NoiseLevels, recoil: bool | None):
+        self.system = system
+        self.scale = system.scale
+        period = system.period_s
+        a_mid, *_ = _noise_terms(system, np.array([0.0]))
+        norm = 2.0 * np.linalg.norm(a_mid[0] * (self.scale[None, :] / self.scale[:, None]), 2)
+        self.n_steps = max(_MIN_STEPS, math.ceil(period * norm / _STEP_NORM))
+        self.h = period / self.n_steps
+        self.times = np.arange(self.n_steps) * self.h
+        self.levels = levels
+        self.q0 = _additive_diffusion(model, recoil)
+
+    def _scaled(self, t):
+        s = self.scale
+        a, m_rin, m_phase, g = _noise_terms(self.system, t)
+        sim = s[None, :] / s[:, None]
+        return a * sim, m_rin * sim, m_phase * sim, g / s[:, None]
+
+    def injection(self, t, covariance_scaled, *, source: str) -> np.ndarray:
+        """Noise injection ``dP/dt`` of one source at times ``t`` (scaled state), given ``P``."""
+        _, m_rin, m_phase, g = self._scaled(t)
+        lv = self.levels
+        if source == "relative_intensity":
+            return 0.5 * lv.relative_intensity * m_rin @ covariance_scaled @ np.swapaxes(m_rin, -1, -2)
+        if source == "rotation_phase":
+            return 0.5 * lv.rotation_phase * m_phase @ covariance_scaled @ np.swapaxes(m_phase, -1, -2)
+        weights = 0.5 * np.asarray(lv.pointing)
+        return np.einsum("a,...ia,...ja->...ij", weights, g, g)
+
+    def generator(self, t) -> np.ndarray:
+        """(..., 37, 37) generator of ``[vec P, 1]`` at times ``t`` (row-major vec)."""
+        a, m_rin, m_phase, g = self._scaled(t)
+        eye = np.eye(6)
+        lv = self.levels
+        op = (np.einsum("...ij,kl->...ikjl", a, eye) + np.einsum("ij,...kl->...ikjl", eye, a)
+              + 0.5 * lv.relative_intensity * np.einsum("...ij,...kl->...ikjl", m_rin, m_rin)
+              + 0.5 * lv.rotation_phase * np.einsum("...ij,...kl->...ikjl", m_phase, m_phase))
+        shape = a.shape[:-2]
+        out = np.zeros((*shape, 37, 37))
+        out[..., :36, :36] = op.reshape(*shape, 36, 36)
+        s = self.scale
+        q = self.q0 / (s[:, None] * s[None, :])
+        q = q + np.einsum("a,...ia,...ja->...ij", 0.5 * np.asarray(lv.pointing), g, g)
+        out[..., :36, 36] = q.reshape(*shape, 36)
+        return out
+
+    def steps(self) -> np.ndarray:
+        nodes = magnus6_nodes(self.times, self.h)  # (n, 3)
+        return magnus6_step(self.generator(nodes), self.h)
+
+    def solve(self):
+        """(spectral radius of the monodromy, covariances at the step times (n, 6, 6) scaled or None)."""
+        steps = self.steps()
+        full = transition_product(steps)
+        phi, q = full[:36, :36], full[:36, 36]
+        radius = float(np.max(np.abs(np.linalg.eigvals(phi))))
+        if radius >= 1.0:
+            return radius, None
+        p0 = np.linalg.solve(np.eye(36) - phi, q)
+        states = np.empty((self.n_steps, 37))
+        z = np.append(p0, 1.0)
+        for n in range(self.n_steps):
+            states[n] = z
+            z = steps[n] @ z
+        cov = states[:, :36].reshape(-1, 6, 6)
+        return radius, 0.5 * (cov + np.swapaxes(cov, -1, -2))
+
+
+def _to_si(scale, cov_scaled):
+    return cov_scaled * (scale[:, None] * scale[None, :])
+
+
+def _rotating(system, t, cov_si):
+    d = system.drive
+    tinv = inverse_frame_transform(d.theta(t), d.omega(t))
+    return tinv @ cov_si @ np.swapaxes(tinv, -1, -2)
+
+
+def white_response(model, omega_rad_s: float, levels: NoiseLevels, *, recoil: bool | None = None,
+                   reference_covariance=None) -> NoiseResponse:
+    """Stationary covariance, per-mode heating and mean-square stability with white technical noise.
+
+    Exact for the linearised trap (module docstring), for any ellipticity and commensurate
+    modulation of the setup.
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Mean rotation rate [rad/s].
+    levels : NoiseLevels
+        White one-sided PSDs of the sources.
+    recoil : bool, optional
+        Include photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
+    reference_covariance : ndarray (6, 6), optional
+        Rotating-frame covariance ``[r', v']`` [SI] at which the heating rates are evaluated
+        (default: the stationary state without technical noise).
+
+    Returns
+    -------
+    NoiseResponse
+    """
+    system = _system(model, omega_rad_s)
+    _require_trapping(model, omega_rad_s)
+    modes = normal_modes(model, omega_rad_s)
+    solver = _SecondMoments(model, system, levels, recoil)
+    radius, cov = solver.solve()
+    growth = math.log(radius) / system.period_s if radius > 0 else -math.inf
+    if reference_covariance is None:
+        _, ref_scaled = _SecondMoments(model, system, NoiseLevels(), recoil).solve()
+        if ref_scaled is None:
+            raise ConfigError(f"omega_rad_s: {omega_rad_s:.6g} rad/s: the second moments grow "
+                              "without technical noise; expected a setup that traps")
+    else:
+        ref_rot = np.asarray(reference_covariance, float)
+        if ref_rot.shape != (6, 6):
+            raise ConfigError(f"reference_covariance: expected shape (6, 6), got {ref_rot.shape}")
+        d = system.drive
+        tr = frame_transform(d.theta(solver.times), d.omega(solver.times))
+        ref_si = tr @ ref_rot @ np.swapaxes(tr, -1, -2)
+        ref_scaled = ref_si / (solver.scale[:, None] * solver.scale[None, :])
+    reference_rot = _rotating(system, solver.times, _to_si(solver.scale, ref_scaled))
+    rates = {}
+    for source in SOURCES:
+        inj = _to_si(solver.scale, solver.injection(solver.times, ref_scaled, source=source))
+        inj_rot = _rotating(system, solver.times, inj)
+        rates[source] = modes.occupations(inj_rot.mean(axis=0)) + 0.5
+    if cov is None:
+        nan = np.full((6, 6), np.nan)
+        cov_lab, cov_rot, occ = nan, nan, np.full(3, np.nan)
+    else:
+        cov_si = _to_si(solver.scale, cov)
+        cov_lab = cov_si.mean(axis=0)
+        cov_rot = _rotating(system, solver.times, cov_si).mean(axis=0)
+        occ = modes.occupations(cov_rot)
+    return NoiseResponse(
+        method="white noise: periodic generalised Lyapunov equation (exact, linear plant)",
+        omega_rad_s=float(omega_rad_s), modes=modes, ms_stable=cov is not None,
+        growth_rate_per_s=growth, covariance_lab=cov_lab, covariance_rotating=cov_rot,
+        occupations=occ, reference_occupations=modes.occupations(reference_rot.mean(axis=0)),
+        heating_rates_quanta_per_s=rates)
+
+
+def ms_stability_limit(model, omega_rad_s: float, *, source: str = "relative_intensity",
+                       recoil: bool | None = None, rtol: float = 1e-6) -> float:
+    """White one-sided PSD of one multiplicative source at which mean-square stability is lost.
+
+    Bisection (in log) on the spectral radius of the second-moment monodromy (module docstring).
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Mean rotation rate [rad/s].
+    source : {"relative_intensity", "rotation_phase"}
+        The noise source; the limit is in 1/Hz or rad^2/Hz.
+    recoil : bool, optional
+        As for :func:`white_response` (additive noise does not move the limit).
+    rtol : float
+        Relative accuracy of the limit.
+
+    Returns
+    -------
+    float
+        The limit (``inf`` if none below 1e6 of the source's unit).
+    """
+    if source not in MULTIPLICATIVE:
+        raise ConfigError(f"source: got {source!r}, expected one of {', '.join(MULTIPLICATIVE)} "
+                          "(additive pointing noise cannot destabilise the second moments)")
+    system = _system(model, omega_rad_s)
+
+    def radius(level: float) -> float:
+        solver = _SecondMoments(model, system, NoiseLevels.only(source, level), recoil)
+        full = transition_product(solver.steps())
+        return float(np.max(np.abs(np.linalg.eigvals(full[:36, :36]))))
+
+    if radius(0.0) >= 1.0:
+        _require_trapping(model, omega_rad_s)
+        raise ConfigError(f"omega_rad_s: {omega_rad_s:.6g} rad/s: the second moments grow "
+                          "without technical noise; expected a setup that traps")
+    lo, hi = 0.0, 1e-20
+    while radius(hi) < 1.0:
+        lo, hi = hi, hi * 10.0
+        if hi > 1e6:
+            return math.inf
+    while hi - lo > rtol * hi:
+        mid = math.sqrt(lo * hi) if lo > 0 else hi / 10.0
+        if radius(mid) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+        if hi < 1e-30:
+            return 0.0
+    return 0.5 * (lo + hi)
+
+
+# ------------------------------------------------------------------------ coloured, 2nd order
+def band_kernel(s, f_low_hz, f_high_hz) -> np.ndarray:
+    """``int_{f_low}^{f_high} Re K(f; u) df`` with ``K = -u / (u^2 + 4 pi^2 f^2)``, ``u = -|Re s| + i Im s``.
+
+    The share of ``C^(s) = int_0^inf C(tau) exp(s tau) dtau`` that a one-sided PSD of 1 per Hz
+    over the band contributes (dissipative part; the whole positive axis gives 1/4). Broadcasts
+    ``s`` [1/s] against the band edges [Hz].
+    """
+    s = np.asarray(s, complex)
+    re = -np.maximum(np.abs(s.real), 1e-12 * np.abs(s) + 1e-300)
+    u = re + 1j * s.imag
+    two_pi = 2.0 * math.pi
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        upper = np.arctan(two_pi * np.asarray(f_high_hz, float) / u)
+        lower = np.arctan(two_pi * np.asarray(f_low_hz, float) / u)
+    return (-(upper - lower) / two_pi).real
+
+
+@dataclass(frozen=True)
+class _Bins:
+    edges: np.ndarray
+
+    @classmethod
+    def log(cls, f_low_hz: float, f_high_hz: float, per_decade: int) -> _Bins:
+        if not (0 < f_low_hz < f_high_hz) or per_decade < 1:
+            raise ConfigError(f"frequency range: got {f_low_hz!r} to {f_high_hz!r} Hz with "
+                              f"{per_decade!r} bins per decade, expected 0 < f_low < f_high")
+        n = max(1, math.ceil(per_decade * math.log10(f_high_hz / f_low_hz)))
+        return cls(np.geomspace(f_low_hz, f_high_hz, n + 1))
+
+    @property
+    def centers(self) -> np.ndarray:
+        return np.sqrt(self.edges[:-1] * self.edges[1:])
+
+    def weights(self, s) -> np.ndarray:
+        """(n_bins, *s.shape): :func:`band_kernel` of every bin."""
+        s = np.asarray(s, complex)
+        lo = self.edges[:-1].reshape(-1, *([1] * s.ndim))
+        hi = self.edges[1:].reshape(-1, *([1] * s.ndim))
+        return band_kernel(s[None], lo, hi)
+
+
+class _RotatingSystem:
+    """The ideal trap in the rotating frame (scaled state): ``A'``, the noise terms, the eigenbasis."""
+
+    def __init__(self, model, omega_rad_s: float, recoil: bool | None):
+        system = _system(model, omega_rad_s)
+        _require_trapping(model, omega_rad_s)
+        setup = model.setup
+        if system.series.ellipticity != 0 or system.drive.rotation_modulated \
+                or system.drive.power_modulated:
+            raise ConfigError("noise: the coloured-noise prediction needs the ideal rotating saddle "
+                              f"(beam.ellipticity = 0 and no modulation), got ellipticity "
+                              f"{setup.beam.ellipticity:g} and {system.drive.description}; use white "
+                              "levels (exact for any setup)")
+        self.omega = float(omega_rad_s)
+        self.modes = normal_modes(model, self.omega)
+        self.scale = s = system.scale
+        sim = s[None, :] / s[:, None]
+        a = np.asarray(model.rotating_frame_matrices(self.omega)[0])
+        self.a = a * sim
+        optical = system.series.optical(np.array(0.0))
+        self.m = {"relative_intensity": optical * sim,
+                  "rotation_phase": optical_derivative(system.series, np.array(0.0)) * sim}
+        self.g = -(optical[:, :2]) / s[:, None]
+        q = _additive_diffusion(model, recoil)
+        transverse = 0.5 * (q[3, 3] + q[4, 4])
+        q[3, 3] = q[4, 4] = transverse  # recoil averaged over a turn
+        self.q0 = q / (s[:, None] * s[None, :])
+        self.lam, self.v = np.linalg.eig(self.a)
+        self.v_inv = np.linalg.inv(self.v)
+        eye = np.eye(6)
+        self.l0 = np.kron(self.a, eye) + np.kron(eye, self.a)
+        self.big_v = np.kron(self.v, self.v)
+        self.big_v_inv = np.kron(self.v_inv, self.v_inv)
+        lam2 = (self.lam[:, None] + self.lam[None, :]).ravel()
+        self.differences = lam2[:, None] - lam2[None, :]
+
+    def l1_tilde(self, source: str) -> np.ndarray:
+        mt = self.v_inv @ self.m[source] @ self.v
+        eye = np.eye(6)
+        return np.kron(mt, eye) + np.kron(eye, mt)
+
+    def l2(self, source: str, weights: np.ndarray) -> np.ndarray:
+        """Cumulant operator (36 x 36) for the kernel weights ``C^`` at :attr:`differences`."""
+        lt = self.l1_tilde(source)
+        return (self.big_v @ (lt @ (lt * weights)) @ self.big_v_inv).real
+
+    def pointing_injection(self, weights_plus: np.ndarray, weights_minus: np.ndarray) -> np.ndarray:
+        """``Y + Y^T`` (6 x 6) for one lab axis, ``C^(lambda_j +- i Omega)`` given per eigenvalue."""
+        jm = np.array([[0.0, -1.0], [1.0, 0.0]])
+        gg = {+1: self.g @ (np.eye(2) - 1j * jm) @ self.g.T, -1: self.g @ (np.eye(2) + 1j * jm) @ self.g.T}
+        y = sum(0.5 * self.v @ np.diag(w) @ self.v_inv @ gg[sign]
+                for sign, w in ((+1, weights_plus), (-1, weights_minus)))
+        return (y + y.T).real
+
+    def to_si(self, p_scaled: np.ndarray) -> np.ndarray:
+        return p_scaled * (self.scale[:, None] * self.scale[None, :])
+
+    def from_si(self, p_si: np.ndarray) -> np.ndarray:
+        return p_si / (self.scale[:, None] * self.scale[None, :])
+
+
+def _channel_spectra(spectra) -> dict:
+    known = ("relative_intensity", "rotation_phase", "pointing_x", "pointing_y")
+    out = {}
+    for name, spectrum in dict(spectra).items():
+        if name not in known:
+            raise ConfigError(f"spectra: got channel {name!r}, expected one of {', '.join(known)}")
+        if spectrum is not None:
+            out[name] = spectrum
+    return out
+
+
+def _psd_values(spectrum, frequencies_hz: np.ndarray) -> np.ndarray:
+    if callable(getattr(spectrum, "psd", None)):
+        return np.asarray(spectrum.psd(frequencies_hz), float)
+    if callable(spectrum):
+        return np.asarray(spectrum(frequencies_hz), float) * np.ones_like(frequencies_hz)
+    return np.full_like(frequencies_hz, float(spectrum))
+
+
+def coloured_response(model, omega_rad_s: float, spectra, *, recoil: bool | None = None,
+                      f_low_hz: float = 1.0, f_high_hz: float = 1e9, bins_per_decade: int = 200,
+                      reference_covariance=None) -> NoiseResponse:
+    """Stationary covariance, per-mode heating and mean-square stability with coloured technical noise.
+
+    Second order in the noise (the cumulant expansion of the module docstring), for the ideal
+    rotating saddle; the spectra are integrated over log-spaced bins between ``f_low_hz`` and
+    ``f_high_hz`` (constant within a bin; frequencies below ``f_low_hz`` only shift the modes slowly).
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Rotation rate [rad/s].
+    spectra : mapping
+        By channel (``relative_intensity``, ``rotation_phase``, ``pointing_x``, ``pointing_y``): an
+        object with ``psd(f)`` (one-sided PSD per Hz, e.g. a
+        :class:`~saddlectl.physics.technical_noise.Spectrum`), a callable, or a white level.
+    recoil : bool, optional
+        Include photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
+    f_low_hz, f_high_hz : float
+        Frequency range of the spectra [Hz].
+    bins_per_decade : int
+        Resolution of the spectra.
+    reference_covariance : ndarray (6, 6), optional
+        Rotating-frame covariance [SI] for the heating rates (default: stationary without
+        technical noise).
+
+    Returns
+    -------
+    NoiseResponse
+    """
+    spectra = _channel_spectra(spectra)
+    rot = _RotatingSystem(model, omega_rad_s, recoil)
+    bins = _Bins.log(f_low_hz, f_high_hz, bins_per_decade)
+    centers = bins.centers
+    l2 = {}
+    for source in MULTIPLICATIVE:
+        if source in spectra:
+            s_c = _psd_values(spectra[source], centers)
+            weights = np.tensordot(s_c, bins.weights(rot.differences), axes=1)
+            l2[source] = rot.l2(source, weights)
+    d_point = np.zeros((6, 6))
+    for axis in ("pointing_x", "pointing_y"):
+        if axis in spectra:
+            s_c = _psd_values(spectra[axis], centers)
+            wp = np.tensordot(s_c, bins.weights(rot.lam + 1j * rot.omega), axes=1)
+            wm = np.tensordot(s_c, bins.weights(rot.lam - 1j * rot.omega), axes=1)
+            d_point += 0.5 * rot.pointing_injection(wp, wm)
+    base = rot.l0
+    p_ref = np.linalg.solve(base, -rot.q0.ravel()).reshape(6, 6)
+    if reference_covariance is not None:
+        p_ref = rot.from_si(np.asarray(reference_covariance, float))
+    total = base + sum(l2.values(), np.zeros((36, 36)))
+    growth_rot = float(np.max(np.linalg.eigvals(total).real))
+    stable = growth_rot < 0
+    modes = rot.modes
+    if stable:
+        cov = np.linalg.solve(total, -(rot.q0 + d_point).ravel()).reshape(6, 6)
+        cov_rot = rot.to_si(0.5 * (cov + cov.T))
+        occ = modes.occupations(cov_rot)
+    else:
+        cov_rot, occ = np.full((6, 6), np.nan), np.full(3, np.nan)
+    rates = {"pointing": modes.occupations(rot.to_si(d_point)) + 0.5}
+    for source in MULTIPLICATIVE:
+        inj = (l2[source] @ p_ref.ravel()).reshape(6, 6) if source in l2 else np.zeros((6, 6))
+        rates[source] = modes.occupations(rot.to_si(inj)) + 0.5
+    return NoiseResponse(
+        method=("coloured noise: second-order cumulant (spectra at the transition frequencies, "
+                "damping-broadened; principal parts neglected), ideal trap, recoil turn-averaged"),
+        omega_rad_s=rot.omega, modes=modes, ms_stable=stable, growth_rate_per_s=growth_rot,
+        covariance_lab=_lab_average(cov_rot, rot.omega),
+        covariance_rotating=cov_rot, occupations=occ,
+        reference_occupations=modes.occupations(rot.to_si(p_ref)), heating_rates_quanta_per_s=rates)
+
+
+def _lab_average(cov_rot: np.ndarray, omega_rad_s: float) -> np.ndarray:
+    """Lab-frame covariance averaged over a turn from a constant rotating-frame one."""
+    thetas = np.linspace(0.0, math.pi, 64, endpoint=False)
+    t = frame_transform(thetas, omega_rad_s)
+    return (t @ cov_rot @ np.swapaxes(t, -1, -2)).mean(axis=0)
+
+
+def heating_kernel(model, omega_rad_s: float, *, source: str, edges_hz, recoil: bool | None = None,
+                   reference_covariance=None) -> np.ndarray:
+    """Per-mode heating per unit PSD in each frequency band: ``dn_k/dt = sum_b S_b kernel[b, k]``.
+
+    For a spectrum constant (``S_b``, one-sided per Hz) over each band ``[edges[b], edges[b+1]]``,
+    the heating rate of mode k (second order, :func:`coloured_response`) is
+    ``sum_b S_b kernel[b, k]`` [quanta/s]; a narrow band of level ``S`` around ``f`` heats at
+    ``S kernel[b, k]``. ``source`` ``"pointing"`` is per transverse axis (one axis's spectrum).
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Rotation rate [rad/s].
+    source : {"relative_intensity", "rotation_phase", "pointing"}
+        The noise source.
+    edges_hz : array of floats
+        Increasing band edges [Hz].
+    recoil, reference_covariance
+        As for :func:`coloured_response`.
+
+    Returns
+    -------
+    ndarray (n_bands, 3)
+        [quanta/s per (unit/Hz)], unit 1, rad^2 or m^2.
+    """
+    if source not in SOURCES:
+        raise ConfigError(f"source: got {source!r}, expected one of {', '.join(SOURCES)}")
+    edges = np.asarray(edges_hz, float)
+    if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0) or edges[0] < 0:
+        raise ConfigError("edges_hz: expected increasing band edges >= 0 Hz")
+    bins = _Bins(edges)
+    rot = _RotatingSystem(model, omega_rad_s, recoil)
+    p_ref = np.linalg.solve(rot.l0, -rot.q0.ravel())
+    if reference_covariance is not None:
+        p_ref = rot.from_si(np.asarray(reference_covariance, float)).ravel()
+    out = np.empty((edges.size - 1, 3))
+    if source == "pointing":
+        wp = bins.weights(rot.lam + 1j * rot.omega)
+        wm = bins.weights(rot.lam - 1j * rot.omega)
+        for b in range(out.shape[0]):
+            out[b] = rot.modes.occupations(rot.to_si(0.5 * rot.pointing_injection(wp[b], wm[b]))) + 0.5
+        return out
+    lt = rot.l1_tilde(source)
+    weights = bins.weights(rot.differences)
+    right = rot.big_v_inv @ p_ref
+    for b in range(out.shape[0]):
+        inj = (rot.big_v @ (lt @ ((lt * weights[b]) @ right))).real.reshape(6, 6)
+        out[b] = rot.modes.occupations(rot.to_si(inj)) + 0.5
+    return out
