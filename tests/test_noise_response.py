@@ -8,6 +8,7 @@ import pytest
 
 from saddlectl import load_model
 from saddlectl.errors import ConfigError
+from saddlectl.stability import coloured_noise as cn
 from saddlectl.stability import noise_response as nr
 from tests.conftest import MODELS
 
@@ -50,7 +51,7 @@ def test_coloured_method_with_a_white_spectrum_is_the_exact_white_result(table1,
     exact = nr.white_response(model, omega, nr.NoiseLevels.only(source, level))
     spectra = ({"pointing_x": level, "pointing_y": level} if source == "pointing"
                else {source: level})
-    coloured = nr.coloured_response(model, omega, spectra)
+    coloured = cn.coloured_response(model, omega, spectra)
     np.testing.assert_allclose(coloured.position_variance_m2, exact.position_variance_m2, rtol=1e-4)
     np.testing.assert_allclose(coloured.occupations, exact.occupations, rtol=1e-4)
     np.testing.assert_allclose(coloured.heating_rates_quanta_per_s[source],
@@ -70,7 +71,7 @@ def test_axial_parametric_heating_is_the_oscillator_closed_form(low_pressure):
     assert r.heating_rates_quanta_per_s["relative_intensity"][2] == pytest.approx(expected, rel=1e-5)
     # the kernel puts it in the band around 2 nu_z (and its total is the white rate)
     edges = np.geomspace(1e3, 1e8, 501)
-    kernel = nr.heating_kernel(model, omega, source="relative_intensity", edges_hz=edges)
+    kernel = cn.heating_kernel(model, omega, source="relative_intensity", edges_hz=edges)
     assert s * kernel.sum(axis=0)[2] == pytest.approx(expected, rel=1e-4)
     band = np.searchsorted(edges, 2 * nu) - 1
     assert kernel[band, 2] / kernel[:, 2].sum() > 0.999
@@ -110,7 +111,7 @@ def test_coloured_spectrum_only_acts_at_the_transition_frequencies(low_pressure)
     def spectrum(f):
         return np.where((f > band[0]) & (f < band[1]), 1e-8, 0.0)
 
-    r = nr.coloured_response(model, omega, {"relative_intensity": spectrum})
+    r = cn.coloured_response(model, omega, {"relative_intensity": spectrum})
     white = nr.white_response(model, omega, nr.NoiseLevels(relative_intensity=1e-8))
     assert np.all(r.heating_rates_quanta_per_s["relative_intensity"]
                   < 1e-6 * white.heating_rates_quanta_per_s["relative_intensity"])
@@ -129,7 +130,7 @@ def test_white_response_takes_ellipticity_and_modulation():
         np.testing.assert_allclose(r.position_variance_m2, ideal.position_variance_m2, rtol=0.2)
         assert not np.allclose(r.position_variance_m2, ideal.position_variance_m2, rtol=1e-3, atol=0)
         with pytest.raises(ConfigError, match="ideal rotating saddle"):
-            nr.coloured_response(model, omega, {"relative_intensity": 1e-9})
+            cn.coloured_response(model, omega, {"relative_intensity": 1e-9})
 
 
 def test_bad_input(table1):
@@ -143,4 +144,40 @@ def test_bad_input(table1):
     with pytest.raises(ConfigError, match="source"):
         nr.ms_stability_limit(model, omega, source="pointing")
     with pytest.raises(ConfigError, match="channel"):
-        nr.coloured_response(model, omega, {"rin": 1e-9})
+        cn.coloured_response(model, omega, {"rin": 1e-9})
+
+
+def test_band_limits_of_a_white_spectrum_are_the_exact_white_limit(table1):
+    """Rotating-frame cumulant eigenvalue problem against the lab-frame monodromy bisection."""
+    model, omega = table1
+    for source in nr.MULTIPLICATIVE:
+        exact = nr.ms_stability_limit(model, omega, source=source, rtol=1e-8)
+        whole = cn.band_ms_stability_limits(model, omega, np.array([1.0, 1e9]), source=source)[0]
+        assert whole == pytest.approx(exact, rel=1e-4)
+
+
+def test_heating_rate_is_the_initial_slope_of_the_occupations(low_pressure):
+    """The rate of white_response against the transient of second_moments (same equation, other use).
+
+    Multiplicative noise makes n(t) grow as n0 (1 + Gamma t + ...): the secant slope over t is
+    rate (1 + Gamma t / 2 + ...), so the Richardson combination 2 s(t) - s(2 t) of 10 and 20 drive
+    periods recovers the initial rate up to O((Gamma t)^2) ~ 1e-6 (Gamma ~ 400 /s, t = 12 us).
+    """
+    from saddlectl.frames import inverse_frame_transform
+
+    model, omega = low_pressure
+    levels = nr.NoiseLevels(relative_intensity=1e-10, rotation_phase=1e-10, pointing=(1e-24, 1e-24))
+    r = nr.white_response(model, omega, levels)
+    start = nr.white_response(model, omega, nr.NoiseLevels()).covariance_lab_t0
+
+    def secant(t):
+        moments = nr.second_moments(model, omega, levels, start, [0.0, t])
+        quiet = nr.second_moments(model, omega, nr.NoiseLevels(), start, [0.0, t])
+        tinv = inverse_frame_transform(np.array([0.0, omega * t]), omega)
+        n = r.modes.occupations(tinv @ moments @ np.swapaxes(tinv, 1, 2))
+        n0 = r.modes.occupations(tinv @ quiet @ np.swapaxes(tinv, 1, 2))
+        return ((n[1] - n0[1]) - (n[0] - n0[0])) / t
+
+    t = 10 * math.pi / omega
+    slope = 2 * secant(t) - secant(2 * t)
+    np.testing.assert_allclose(slope, sum(r.heating_rates_quanta_per_s.values()), rtol=1e-4)

@@ -76,11 +76,14 @@ __all__ = [
     "SOURCES",
     "NoiseLevels",
     "NoiseResponse",
-    "band_kernel",
-    "coloured_response",
-    "heating_kernel",
+    "additive_diffusion",
     "ms_stability_limit",
     "optical_derivative",
+    "require_trapping",
+    "second_moments",
+    "setup_noise_response",
+    "trapping_system",
+    "white_level",
     "white_response",
 ]
 
@@ -148,6 +151,9 @@ class NoiseResponse:
         m^2/s^2]; NaN when not mean-square stable.
     covariance_rotating : ndarray (6, 6)
         The same in the rotating frame (state ``[r', v']``), averaged over a period.
+    covariance_lab_t0 : ndarray (6, 6)
+        Stationary lab-frame covariance at t = 0 of the drive (phase 0 of the period) [SI], the
+        state to start a stationary ensemble from; NaN when unstable.
     occupations : ndarray (3,)
         Stationary occupation per normal mode (period average); NaN when unstable.
     reference_occupations : ndarray (3,)
@@ -165,6 +171,7 @@ class NoiseResponse:
     covariance_rotating: np.ndarray
     occupations: np.ndarray
     reference_occupations: np.ndarray
+    covariance_lab_t0: np.ndarray
     heating_rates_quanta_per_s: dict = field(default_factory=dict)
 
     @property
@@ -195,22 +202,30 @@ def _noise_terms(system: PeriodicLinearModel, t: np.ndarray):
     return a, m_rin, m_phase, g
 
 
-def _additive_diffusion(model, recoil: bool | None) -> np.ndarray:
-    """``Q0 = diag(0, 0, 0, S_F / m^2)``: gas and recoil force noise of the state [m^2/s^3]."""
+def additive_diffusion(model, recoil: bool | None) -> np.ndarray:
+    """``Q0 = diag(0, 0, 0, S_F / m^2)`` (6 x 6): gas and recoil force noise of the lab state [m^2/s^3].
+
+    Parameters
+    ----------
+    model : TrapModel
+    recoil : bool or None
+        Include photon recoil (None: the setup's ``forces.photon_recoil``).
+    """
     q = np.zeros((6, 6))
     q[3:, 3:] = np.diag(np.broadcast_to(force_noise_psd(model, recoil), (3,))) / model.mass_kg**2
     return q
 
 
-def _require_trapping(model, omega_rad_s: float) -> None:
-    """Refuse a rotation rate at which the ideal saddle's rotating-frame motion is not stable."""
+def require_trapping(model, omega_rad_s: float) -> None:
+    """Refuse (ConfigError) a rate [rad/s] at which the ideal saddle's rotating-frame motion is unstable."""
     if model.max_real_eigenvalue(float(omega_rad_s)) >= 0:
         raise ConfigError(f"omega_rad_s: {omega_rad_s:.6g} rad/s does not trap (Omega_c = "
                           f"{model.omega_c_numerical():.6g} rad/s); expected a rotation rate above "
                           "Omega_c")
 
 
-def _system(model, omega_rad_s: float) -> PeriodicLinearModel:
+def trapping_system(model, omega_rad_s: float) -> PeriodicLinearModel:
+    """The lab-frame periodic linear model at mean rate ``omega_rad_s`` [rad/s] (> 0, checked)."""
     omega_rad_s = float(omega_rad_s)
     if not math.isfinite(omega_rad_s) or omega_rad_s <= 0:
         raise ConfigError(f"omega_rad_s: got {omega_rad_s!r}, expected a rotation rate > 0 rad/s")
@@ -231,7 +246,7 @@ class _SecondMoments:
         self.h = period / self.n_steps
         self.times = np.arange(self.n_steps) * self.h
         self.levels = levels
-        self.q0 = _additive_diffusion(model, recoil)
+        self.q0 = additive_diffusion(model, recoil)
 
     def _scaled(self, t):
         s = self.scale
@@ -323,8 +338,8 @@ def white_response(model, omega_rad_s: float, levels: NoiseLevels, *, recoil: bo
     -------
     NoiseResponse
     """
-    system = _system(model, omega_rad_s)
-    _require_trapping(model, omega_rad_s)
+    system = trapping_system(model, omega_rad_s)
+    require_trapping(model, omega_rad_s)
     modes = normal_modes(model, omega_rad_s)
     solver = _SecondMoments(model, system, levels, recoil)
     radius, cov = solver.solve()
@@ -350,10 +365,10 @@ def white_response(model, omega_rad_s: float, levels: NoiseLevels, *, recoil: bo
         rates[source] = modes.occupations(inj_rot.mean(axis=0)) + 0.5
     if cov is None:
         nan = np.full((6, 6), np.nan)
-        cov_lab, cov_rot, occ = nan, nan, np.full(3, np.nan)
+        cov_lab, cov_rot, cov_t0, occ = nan, nan, nan, np.full(3, np.nan)
     else:
         cov_si = _to_si(solver.scale, cov)
-        cov_lab = cov_si.mean(axis=0)
+        cov_lab, cov_t0 = cov_si.mean(axis=0), cov_si[0]
         cov_rot = _rotating(system, solver.times, cov_si).mean(axis=0)
         occ = modes.occupations(cov_rot)
     return NoiseResponse(
@@ -361,7 +376,7 @@ def white_response(model, omega_rad_s: float, levels: NoiseLevels, *, recoil: bo
         omega_rad_s=float(omega_rad_s), modes=modes, ms_stable=cov is not None,
         growth_rate_per_s=growth, covariance_lab=cov_lab, covariance_rotating=cov_rot,
         occupations=occ, reference_occupations=modes.occupations(reference_rot.mean(axis=0)),
-        heating_rates_quanta_per_s=rates)
+        covariance_lab_t0=cov_t0, heating_rates_quanta_per_s=rates)
 
 
 def ms_stability_limit(model, omega_rad_s: float, *, source: str = "relative_intensity",
@@ -390,7 +405,7 @@ def ms_stability_limit(model, omega_rad_s: float, *, source: str = "relative_int
     if source not in MULTIPLICATIVE:
         raise ConfigError(f"source: got {source!r}, expected one of {', '.join(MULTIPLICATIVE)} "
                           "(additive pointing noise cannot destabilise the second moments)")
-    system = _system(model, omega_rad_s)
+    system = trapping_system(model, omega_rad_s)
 
     def radius(level: float) -> float:
         solver = _SecondMoments(model, system, NoiseLevels.only(source, level), recoil)
@@ -398,7 +413,7 @@ def ms_stability_limit(model, omega_rad_s: float, *, source: str = "relative_int
         return float(np.max(np.abs(np.linalg.eigvals(full[:36, :36]))))
 
     if radius(0.0) >= 1.0:
-        _require_trapping(model, omega_rad_s)
+        require_trapping(model, omega_rad_s)
         raise ConfigError(f"omega_rad_s: {omega_rad_s:.6g} rad/s: the second moments grow "
                           "without technical noise; expected a setup that traps")
     lo, hi = 0.0, 1e-20
@@ -417,258 +432,97 @@ def ms_stability_limit(model, omega_rad_s: float, *, source: str = "relative_int
     return 0.5 * (lo + hi)
 
 
-# ------------------------------------------------------------------------ coloured, 2nd order
-def band_kernel(s, f_low_hz, f_high_hz) -> np.ndarray:
-    """``int_{f_low}^{f_high} Re K(f; u) df`` with ``K = -u / (u^2 + 4 pi^2 f^2)``, ``u = -|Re s| + i Im s``.
+def second_moments(model, omega_rad_s: float, levels: NoiseLevels, covariance_lab, times_s, *,
+                   recoil: bool | None = None) -> np.ndarray:
+    """Lab-frame second moments ``<x x^T>`` about the equilibrium at ``times_s`` from those at 0.
 
-    The share of ``C^(s) = int_0^inf C(tau) exp(s tau) dtau`` that a one-sided PSD of 1 per Hz
-    over the band contributes (dissipative part; the whole positive axis gives 1/4). Broadcasts
-    ``s`` [1/s] against the band edges [Hz].
-    """
-    s = np.asarray(s, complex)
-    re = -np.maximum(np.abs(s.real), 1e-12 * np.abs(s) + 1e-300)
-    u = re + 1j * s.imag
-    two_pi = 2.0 * math.pi
-    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        upper = np.arctan(two_pi * np.asarray(f_high_hz, float) / u)
-        lower = np.arctan(two_pi * np.asarray(f_low_hz, float) / u)
-    return (-(upper - lower) / two_pi).real
-
-
-@dataclass(frozen=True)
-class _Bins:
-    edges: np.ndarray
-
-    @classmethod
-    def log(cls, f_low_hz: float, f_high_hz: float, per_decade: int) -> _Bins:
-        if not (0 < f_low_hz < f_high_hz) or per_decade < 1:
-            raise ConfigError(f"frequency range: got {f_low_hz!r} to {f_high_hz!r} Hz with "
-                              f"{per_decade!r} bins per decade, expected 0 < f_low < f_high")
-        n = max(1, math.ceil(per_decade * math.log10(f_high_hz / f_low_hz)))
-        return cls(np.geomspace(f_low_hz, f_high_hz, n + 1))
-
-    @property
-    def centers(self) -> np.ndarray:
-        return np.sqrt(self.edges[:-1] * self.edges[1:])
-
-    def weights(self, s) -> np.ndarray:
-        """(n_bins, *s.shape): :func:`band_kernel` of every bin."""
-        s = np.asarray(s, complex)
-        lo = self.edges[:-1].reshape(-1, *([1] * s.ndim))
-        hi = self.edges[1:].reshape(-1, *([1] * s.ndim))
-        return band_kernel(s[None], lo, hi)
-
-
-class _RotatingSystem:
-    """The ideal trap in the rotating frame (scaled state): ``A'``, the noise terms, the eigenbasis."""
-
-    def __init__(self, model, omega_rad_s: float, recoil: bool | None):
-        system = _system(model, omega_rad_s)
-        _require_trapping(model, omega_rad_s)
-        setup = model.setup
-        if system.series.ellipticity != 0 or system.drive.rotation_modulated \
-                or system.drive.power_modulated:
-            raise ConfigError("noise: the coloured-noise prediction needs the ideal rotating saddle "
-                              f"(beam.ellipticity = 0 and no modulation), got ellipticity "
-                              f"{setup.beam.ellipticity:g} and {system.drive.description}; use white "
-                              "levels (exact for any setup)")
-        self.omega = float(omega_rad_s)
-        self.modes = normal_modes(model, self.omega)
-        self.scale = s = system.scale
-        sim = s[None, :] / s[:, None]
-        a = np.asarray(model.rotating_frame_matrices(self.omega)[0])
-        self.a = a * sim
-        optical = system.series.optical(np.array(0.0))
-        self.m = {"relative_intensity": optical * sim,
-                  "rotation_phase": optical_derivative(system.series, np.array(0.0)) * sim}
-        self.g = -(optical[:, :2]) / s[:, None]
-        q = _additive_diffusion(model, recoil)
-        transverse = 0.5 * (q[3, 3] + q[4, 4])
-        q[3, 3] = q[4, 4] = transverse  # recoil averaged over a turn
-        self.q0 = q / (s[:, None] * s[None, :])
-        self.lam, self.v = np.linalg.eig(self.a)
-        self.v_inv = np.linalg.inv(self.v)
-        eye = np.eye(6)
-        self.l0 = np.kron(self.a, eye) + np.kron(eye, self.a)
-        self.big_v = np.kron(self.v, self.v)
-        self.big_v_inv = np.kron(self.v_inv, self.v_inv)
-        lam2 = (self.lam[:, None] + self.lam[None, :]).ravel()
-        self.differences = lam2[:, None] - lam2[None, :]
-
-    def l1_tilde(self, source: str) -> np.ndarray:
-        mt = self.v_inv @ self.m[source] @ self.v
-        eye = np.eye(6)
-        return np.kron(mt, eye) + np.kron(eye, mt)
-
-    def l2(self, source: str, weights: np.ndarray) -> np.ndarray:
-        """Cumulant operator (36 x 36) for the kernel weights ``C^`` at :attr:`differences`."""
-        lt = self.l1_tilde(source)
-        return (self.big_v @ (lt @ (lt * weights)) @ self.big_v_inv).real
-
-    def pointing_injection(self, weights_plus: np.ndarray, weights_minus: np.ndarray) -> np.ndarray:
-        """``Y + Y^T`` (6 x 6) for one lab axis, ``C^(lambda_j +- i Omega)`` given per eigenvalue."""
-        jm = np.array([[0.0, -1.0], [1.0, 0.0]])
-        gg = {+1: self.g @ (np.eye(2) - 1j * jm) @ self.g.T, -1: self.g @ (np.eye(2) + 1j * jm) @ self.g.T}
-        y = sum(0.5 * self.v @ np.diag(w) @ self.v_inv @ gg[sign]
-                for sign, w in ((+1, weights_plus), (-1, weights_minus)))
-        return (y + y.T).real
-
-    def to_si(self, p_scaled: np.ndarray) -> np.ndarray:
-        return p_scaled * (self.scale[:, None] * self.scale[None, :])
-
-    def from_si(self, p_si: np.ndarray) -> np.ndarray:
-        return p_si / (self.scale[:, None] * self.scale[None, :])
-
-
-def _channel_spectra(spectra) -> dict:
-    known = ("relative_intensity", "rotation_phase", "pointing_x", "pointing_y")
-    out = {}
-    for name, spectrum in dict(spectra).items():
-        if name not in known:
-            raise ConfigError(f"spectra: got channel {name!r}, expected one of {', '.join(known)}")
-        if spectrum is not None:
-            out[name] = spectrum
-    return out
-
-
-def _psd_values(spectrum, frequencies_hz: np.ndarray) -> np.ndarray:
-    if callable(getattr(spectrum, "psd", None)):
-        return np.asarray(spectrum.psd(frequencies_hz), float)
-    if callable(spectrum):
-        return np.asarray(spectrum(frequencies_hz), float) * np.ones_like(frequencies_hz)
-    return np.full_like(frequencies_hz, float(spectrum))
-
-
-def coloured_response(model, omega_rad_s: float, spectra, *, recoil: bool | None = None,
-                      f_low_hz: float = 1.0, f_high_hz: float = 1e9, bins_per_decade: int = 200,
-                      reference_covariance=None) -> NoiseResponse:
-    """Stationary covariance, per-mode heating and mean-square stability with coloured technical noise.
-
-    Second order in the noise (the cumulant expansion of the module docstring), for the ideal
-    rotating saddle; the spectra are integrated over log-spaced bins between ``f_low_hz`` and
-    ``f_high_hz`` (constant within a bin; frequencies below ``f_low_hz`` only shift the modes slowly).
+    The white-noise equation of the module docstring integrated exactly (Magnus-6 steps of the
+    periodic system; the step times are those of one period, repeated), for transients such as
+    the heating of a prepared state.
 
     Parameters
     ----------
     model : TrapModel
     omega_rad_s : float
-        Rotation rate [rad/s].
-    spectra : mapping
-        By channel (``relative_intensity``, ``rotation_phase``, ``pointing_x``, ``pointing_y``): an
-        object with ``psd(f)`` (one-sided PSD per Hz, e.g. a
-        :class:`~saddlectl.physics.technical_noise.Spectrum`), a callable, or a white level.
+        Mean rotation rate [rad/s].
+    levels : NoiseLevels
+        White one-sided PSDs of the sources.
+    covariance_lab : ndarray (6, 6)
+        Lab-frame second moments at t = 0 [SI].
+    times_s : array of floats
+        Non-negative output times [s].
     recoil : bool, optional
-        Include photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
-    f_low_hz, f_high_hz : float
-        Frequency range of the spectra [Hz].
-    bins_per_decade : int
-        Resolution of the spectra.
+        As for :func:`white_response`.
+
+    Returns
+    -------
+    ndarray (n_times, 6, 6)
+    """
+    system = trapping_system(model, omega_rad_s)
+    solver = _SecondMoments(model, system, levels, recoil)
+    times = np.asarray(times_s, float)
+    if times.ndim != 1 or np.any(times < 0) or not np.all(np.isfinite(times)):
+        raise ConfigError("times_s: expected a 1-d array of finite times >= 0 s")
+    steps = solver.steps()
+    full = transition_product(steps)
+    p0 = np.asarray(covariance_lab, float) / (solver.scale[:, None] * solver.scale[None, :])
+    out = np.empty((times.size, 6, 6))
+    for i, t in enumerate(times):
+        periods, rest = divmod(t, system.period_s)
+        z = np.linalg.matrix_power(full, int(periods)) @ np.append(p0.ravel(), 1.0)
+        n_full, frac = divmod(rest / solver.h, 1.0)
+        for n in range(int(n_full)):
+            z = steps[n] @ z
+        if frac > 1e-12:
+            part = magnus6_step(solver.generator(magnus6_nodes(np.array([int(n_full) * solver.h]),
+                                                               frac * solver.h)), frac * solver.h)
+            z = part[0] @ z
+        out[i] = _to_si(solver.scale, z[:36].reshape(6, 6))
+    return 0.5 * (out + np.swapaxes(out, -1, -2))
+
+
+def white_level(spectrum) -> float | None:
+    """The level [unit/Hz] of a flat, unbanded power law (a white spectrum), else None."""
+    if spectrum.is_table or spectrum.exponent != 0 or spectrum.band_hz is not None:
+        return None
+    return float(spectrum.level)
+
+
+def setup_noise_response(model, omega_rad_s: float, *, reference_covariance=None,
+                         recoil: bool | None = None) -> NoiseResponse | None:
+    """The response to the setup's own ``noise:`` section (None if it has none).
+
+    White spectra: :func:`white_response` (exact, any setup); otherwise :func:`coloured_response`
+    (:mod:`saddlectl.stability.coloured_noise`, second order, the ideal trap only).
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Mean rotation rate [rad/s].
     reference_covariance : ndarray (6, 6), optional
         Rotating-frame covariance [SI] for the heating rates (default: stationary without
         technical noise).
+    recoil : bool, optional
+        Include photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
 
-    Returns
-    -------
-    NoiseResponse
+    Raises
+    ------
+    ConfigError
+        Coloured spectra on a setup with ellipticity or modulation.
     """
-    spectra = _channel_spectra(spectra)
-    rot = _RotatingSystem(model, omega_rad_s, recoil)
-    bins = _Bins.log(f_low_hz, f_high_hz, bins_per_decade)
-    centers = bins.centers
-    l2 = {}
-    for source in MULTIPLICATIVE:
-        if source in spectra:
-            s_c = _psd_values(spectra[source], centers)
-            weights = np.tensordot(s_c, bins.weights(rot.differences), axes=1)
-            l2[source] = rot.l2(source, weights)
-    d_point = np.zeros((6, 6))
-    for axis in ("pointing_x", "pointing_y"):
-        if axis in spectra:
-            s_c = _psd_values(spectra[axis], centers)
-            wp = np.tensordot(s_c, bins.weights(rot.lam + 1j * rot.omega), axes=1)
-            wm = np.tensordot(s_c, bins.weights(rot.lam - 1j * rot.omega), axes=1)
-            d_point += 0.5 * rot.pointing_injection(wp, wm)
-    base = rot.l0
-    p_ref = np.linalg.solve(base, -rot.q0.ravel()).reshape(6, 6)
-    if reference_covariance is not None:
-        p_ref = rot.from_si(np.asarray(reference_covariance, float))
-    total = base + sum(l2.values(), np.zeros((36, 36)))
-    growth_rot = float(np.max(np.linalg.eigvals(total).real))
-    stable = growth_rot < 0
-    modes = rot.modes
-    if stable:
-        cov = np.linalg.solve(total, -(rot.q0 + d_point).ravel()).reshape(6, 6)
-        cov_rot = rot.to_si(0.5 * (cov + cov.T))
-        occ = modes.occupations(cov_rot)
-    else:
-        cov_rot, occ = np.full((6, 6), np.nan), np.full(3, np.nan)
-    rates = {"pointing": modes.occupations(rot.to_si(d_point)) + 0.5}
-    for source in MULTIPLICATIVE:
-        inj = (l2[source] @ p_ref.ravel()).reshape(6, 6) if source in l2 else np.zeros((6, 6))
-        rates[source] = modes.occupations(rot.to_si(inj)) + 0.5
-    return NoiseResponse(
-        method=("coloured noise: second-order cumulant (spectra at the transition frequencies, "
-                "damping-broadened; principal parts neglected), ideal trap, recoil turn-averaged"),
-        omega_rad_s=rot.omega, modes=modes, ms_stable=stable, growth_rate_per_s=growth_rot,
-        covariance_lab=_lab_average(cov_rot, rot.omega),
-        covariance_rotating=cov_rot, occupations=occ,
-        reference_occupations=modes.occupations(rot.to_si(p_ref)), heating_rates_quanta_per_s=rates)
+    from saddlectl.physics.technical_noise import technical_noise
+    from saddlectl.stability.coloured_noise import coloured_response
 
-
-def _lab_average(cov_rot: np.ndarray, omega_rad_s: float) -> np.ndarray:
-    """Lab-frame covariance averaged over a turn from a constant rotating-frame one."""
-    thetas = np.linspace(0.0, math.pi, 64, endpoint=False)
-    t = frame_transform(thetas, omega_rad_s)
-    return (t @ cov_rot @ np.swapaxes(t, -1, -2)).mean(axis=0)
-
-
-def heating_kernel(model, omega_rad_s: float, *, source: str, edges_hz, recoil: bool | None = None,
-                   reference_covariance=None) -> np.ndarray:
-    """Per-mode heating per unit PSD in each frequency band: ``dn_k/dt = sum_b S_b kernel[b, k]``.
-
-    For a spectrum constant (``S_b``, one-sided per Hz) over each band ``[edges[b], edges[b+1]]``,
-    the heating rate of mode k (second order, :func:`coloured_response`) is
-    ``sum_b S_b kernel[b, k]`` [quanta/s]; a narrow band of level ``S`` around ``f`` heats at
-    ``S kernel[b, k]``. ``source`` ``"pointing"`` is per transverse axis (one axis's spectrum).
-
-    Parameters
-    ----------
-    model : TrapModel
-    omega_rad_s : float
-        Rotation rate [rad/s].
-    source : {"relative_intensity", "rotation_phase", "pointing"}
-        The noise source.
-    edges_hz : array of floats
-        Increasing band edges [Hz].
-    recoil, reference_covariance
-        As for :func:`coloured_response`.
-
-    Returns
-    -------
-    ndarray (n_bands, 3)
-        [quanta/s per (unit/Hz)], unit 1, rad^2 or m^2.
-    """
-    if source not in SOURCES:
-        raise ConfigError(f"source: got {source!r}, expected one of {', '.join(SOURCES)}")
-    edges = np.asarray(edges_hz, float)
-    if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0) or edges[0] < 0:
-        raise ConfigError("edges_hz: expected increasing band edges >= 0 Hz")
-    bins = _Bins(edges)
-    rot = _RotatingSystem(model, omega_rad_s, recoil)
-    p_ref = np.linalg.solve(rot.l0, -rot.q0.ravel())
-    if reference_covariance is not None:
-        p_ref = rot.from_si(np.asarray(reference_covariance, float)).ravel()
-    out = np.empty((edges.size - 1, 3))
-    if source == "pointing":
-        wp = bins.weights(rot.lam + 1j * rot.omega)
-        wm = bins.weights(rot.lam - 1j * rot.omega)
-        for b in range(out.shape[0]):
-            out[b] = rot.modes.occupations(rot.to_si(0.5 * rot.pointing_injection(wp[b], wm[b]))) + 0.5
-        return out
-    lt = rot.l1_tilde(source)
-    weights = bins.weights(rot.differences)
-    right = rot.big_v_inv @ p_ref
-    for b in range(out.shape[0]):
-        inj = (rot.big_v @ (lt @ ((lt * weights[b]) @ right))).real.reshape(6, 6)
-        out[b] = rot.modes.occupations(rot.to_si(inj)) + 0.5
-    return out
+    spectra = technical_noise(model.setup).spectra
+    if not spectra:
+        return None
+    levels = {channel: white_level(s) for channel, s in spectra.items()}
+    if all(level is not None for level in levels.values()):
+        return white_response(model, omega_rad_s, NoiseLevels(
+            relative_intensity=levels.get("relative_intensity", 0.0),
+            rotation_phase=levels.get("rotation_phase", 0.0),
+            pointing=(levels.get("pointing_x", 0.0), levels.get("pointing_y", 0.0))),
+            recoil=recoil, reference_covariance=reference_covariance)
+    return coloured_response(model, omega_rad_s, spectra, recoil=recoil,
+                             reference_covariance=reference_covariance)
