@@ -37,6 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="derived quantities of a setup")
     info.add_argument("model", help="setup YAML file (models/*.yaml)")
     info.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
+    info.add_argument("--omega-ratio", type=float, default=None, metavar="R",
+                      help="also report the heating each technical-noise source of the setup causes "
+                           "at Omega = R Omega_c (closed form), per normal mode")
     _add_set(info)
 
     validate = sub.add_parser("validate", help="check a study file and its setup")
@@ -280,16 +283,49 @@ def _info(args: argparse.Namespace, overrides: dict) -> int:
     from saddlectl.io.jsonable import to_json
     from saddlectl.model import DERIVED_UNITS, load_model
 
-    derived = load_model(args.model, overrides).derived()
+    if args.omega_ratio is not None and not (math.isfinite(args.omega_ratio) and args.omega_ratio > 1):
+        raise ConfigError(f"--omega-ratio: got {args.omega_ratio!r}, expected Omega / Omega_c > 1 "
+                          "(a rotation rate that traps)")
+    model = load_model(args.model, overrides)
+    derived = model.derived()
+    imperfections = model.imperfections()
+    heating = None if args.omega_ratio is None else _noise_heating(model, args.omega_ratio)
     if args.json:
-        print(to_json(derived, indent=2))
+        out = {**derived, "imperfections": imperfections}
+        if heating is not None:
+            out["noise_heating"] = heating
+        print(to_json(out, indent=2))
         return 0
     width = max(map(len, derived))
     for key, value in derived.items():
         unit = DERIVED_UNITS.get(key, "")
         shown = f"{value:.6g}" if isinstance(value, float) and math.isfinite(value) else value
         print(f"{key:<{width}}  {shown} {unit}")
+    print("imperfections and noise:")
+    for key, value in imperfections.items():
+        print(f"  {key}: {value}")
+    if heating is not None:
+        print(f"technical-noise heating at {args.omega_ratio:g} Omega_c ({heating['method']}):")
+        for key, value in heating.items():
+            if key != "method":
+                print(f"  {key}: {value}")
     return 0
+
+
+def _noise_heating(model, omega_ratio: float) -> dict:
+    """Heating per source and normal mode of the setup's noise at ``omega_ratio`` x Omega_c."""
+    from saddlectl.quantum.normal_modes import MODE_NAMES
+    from saddlectl.stability.noise_response import setup_noise_response
+
+    response = setup_noise_response(model, omega_ratio * model.omega_c_closed_form())
+    if response is None:
+        return {"method": "the setup has no noise section"}
+    rates = {source: dict(zip(MODE_NAMES, (float(r) for r in rate), strict=True))
+             for source, rate in response.heating_rates_quanta_per_s.items()}
+    return {"method": response.method, "heating_quanta_per_s": rates,
+            "mode_frequency_hz": dict(zip(MODE_NAMES, response.modes.frequencies_hz.tolist(), strict=True)),
+            "mean_square_stable": bool(response.ms_stable),
+            "position_variance_m2_lab": response.position_variance_m2.tolist()}
 
 
 if __name__ == "__main__":

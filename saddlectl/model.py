@@ -271,6 +271,41 @@ class TrapModel:
         }
 
 
+    def imperfections(self) -> dict[str, Any]:
+        """The setup's departures from the ideal beam, its modulation and its technical noise.
+
+        Keys: ``beam_ellipticity`` (lab-fixed, dimensionless), ``modes`` (per LG component: p, l,
+        amplitude ``[re, im]``, ``power_fraction`` of the beam, ``phase_rad``),
+        ``l_pm2_power_imbalance`` ((P_+2 - P_-2) / (P_+2 + P_-2) of the l = +-2 pair, when both are
+        present), ``modulation`` (depths and frequencies [Hz]) and ``noise`` (one line per
+        technical-noise channel, one-sided PSDs; empty without a ``noise:`` section).
+        """
+        from saddlectl.physics.technical_noise import technical_noise
+
+        setup = self.setup
+        powers: dict[tuple[int, int], complex] = {}
+        for mode in setup.beam.modes:
+            key = (mode.p, mode.l)
+            powers[key] = powers.get(key, 0) + mode.complex_amplitude
+        total = sum(abs(a) ** 2 for a in powers.values())
+        modes = [{"p": m.p, "l": m.l, "amplitude": [m.complex_amplitude.real, m.complex_amplitude.imag],
+                  "power_fraction": abs(m.complex_amplitude) ** 2 / total,
+                  "phase_rad": math.atan2(m.complex_amplitude.imag, m.complex_amplitude.real)}
+                 for m in setup.beam.modes]
+        out: dict[str, Any] = {"beam_ellipticity": setup.beam.ellipticity, "modes": modes}
+        plus = sum(abs(a) ** 2 for (_, l), a in powers.items() if l == 2)
+        minus = sum(abs(a) ** 2 for (_, l), a in powers.items() if l == -2)
+        if plus > 0 and minus > 0:
+            out["l_pm2_power_imbalance"] = (plus - minus) / (plus + minus)
+        mod = setup.modulation
+        out["modulation"] = {"rotation_depth": mod.rotation_depth,
+                             "rotation_frequency_hz": mod.rotation_frequency,
+                             "power_depth": mod.power_depth, "power_frequency_hz": mod.power_frequency}
+        out["noise"] = {channel: spectrum.description
+                        for channel, spectrum in technical_noise(setup).spectra.items()}
+        return out
+
+
 def load_model(path: str | Path, overrides: Mapping[str, Any] | None = None) -> TrapModel:
     """Load a setup YAML file (with dotted-key overrides) and build its :class:`TrapModel`."""
     return TrapModel(load_setup(path, overrides))

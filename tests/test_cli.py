@@ -5,6 +5,7 @@ import sys
 
 import pytest
 
+from saddlectl import load_model
 from saddlectl.cli import main
 from saddlectl.io.datasets import read_dataset
 from tests.conftest import MODELS, STUDIES
@@ -28,7 +29,37 @@ def test_info_json_has_the_documented_keys(capsys, table1):
     assert INFO_KEYS <= set(data)
     assert data["waist_m"] == pytest.approx(1550e-9 / (math.pi * 0.6), rel=1e-12)
     assert data["omega_c_rad_s"] / (2 * math.pi) == pytest.approx(280e3, rel=0.01)
+    imperfections = data.pop("imperfections")
     assert data == pytest.approx(table1.derived())
+    assert imperfections["beam_ellipticity"] == 0.0 and imperfections["noise"] == {}
+    assert [m["power_fraction"] for m in imperfections["modes"]] == pytest.approx([16 / 34, 9 / 34, 9 / 34])
+    assert imperfections["l_pm2_power_imbalance"] == 0.0
+
+
+def test_info_reports_imperfections_noise_and_heating(capsys, table1):
+    """Issue 14 item 5: the setup's imperfections and noise, and with --omega-ratio the heating
+    per source and mode (the exact white result of saddlectl.stability.noise_response)."""
+    from saddlectl.stability.noise_response import NoiseLevels, white_response
+
+    args = ("info", MODELS / "paper_table1.yaml", "--set", "noise.relative_intensity.psd=1e-9 1/Hz",
+            "--set", "beam.modes.1.amplitude=0.8", "--omega-ratio", "1.5")
+    code, out, _ = run_cli(capsys, *args, "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["imperfections"]["noise"] == {"relative_intensity": "white, 1e-09 1/Hz"}
+    assert data["imperfections"]["l_pm2_power_imbalance"] == pytest.approx(
+        (0.8**2 - 0.75**2) / (0.8**2 + 0.75**2), rel=1e-12)
+    heating = data["noise_heating"]["heating_quanta_per_s"]["relative_intensity"]
+    expected = white_response(load_model(MODELS / "paper_table1.yaml", {
+        "noise.relative_intensity.psd": 1e-9, "beam.modes.1.amplitude": 0.8}),
+        1.5 * load_model(MODELS / "paper_table1.yaml", {"beam.modes.1.amplitude": 0.8})
+        .omega_c_closed_form(), NoiseLevels(relative_intensity=1e-9))
+    assert list(heating.values()) == pytest.approx(
+        expected.heating_rates_quanta_per_s["relative_intensity"].tolist(), rel=1e-9)
+    code, out, _ = run_cli(capsys, *args)
+    assert code == 0 and "technical-noise heating at 1.5 Omega_c" in out
+    code, _, err = run_cli(capsys, "info", MODELS / "paper_table1.yaml", "--omega-ratio", "0.5")
+    assert code == 2 and err.count("\n") == 1 and "--omega-ratio: got 0.5" in err
 
 
 def test_info_set_overrides(capsys):

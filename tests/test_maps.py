@@ -114,16 +114,17 @@ def test_a_bad_point_gets_a_status_and_the_rest_of_the_map_is_computed(table1):
     assert summary["n_failed"] == 1 and summary["first_failure"].startswith("failed: gas.pressure")
 
 
-@pytest.mark.parametrize(("key", "value", "what"), [("modulation.power_depth", 0.1, "power modulation"),
-                                                ("beam.ellipticity", 0.1, "ellipticity")])
-def test_options_the_simulator_lacks_are_reported_unsupported(table1, key, value, what):
+@pytest.mark.parametrize(("key", "value"), [("modulation.power_depth", 0.1),
+                                            ("beam.ellipticity", 0.1)])
+def test_power_modulation_and_ellipticity_run_in_the_monte_carlo_check(table1, key, value):
     item = {"base_setup": table1.setup.model_dump_json(), "x_param": key, "x_value": value,
             "y_param": "modulation.power_frequency", "y_value": 1e5, "omega_c_ref_rad_s": 1.0,
             "omega_rad_s": 1e6, "n_particles": 2, "duration_s": 1e-6, "dt_s": 1e-8,
             "plant": "full", "seed": 1}
     out = maps.monte_carlo_point(item)
-    assert out["status"] == f"unsupported: {what} not in the simulator"
-    assert math.isnan(out["survival_fraction"]) and math.isnan(out["center_fraction"])
+    assert out == {"survival_fraction": 1.0, "center_fraction": out["center_fraction"],
+                   "status": "ok"}
+    assert 0.0 <= out["center_fraction"] <= 1.0
 
 
 @pytest.mark.slow

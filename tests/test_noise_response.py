@@ -43,19 +43,25 @@ def test_issue_estimate_of_rin_on_table1(table1):
 def test_coloured_method_with_a_white_spectrum_is_the_exact_white_result(table1, source):
     """Two code paths (lab-frame periodic Lyapunov / rotating-frame cumulant in the eigenbasis).
 
-    They differ only by the spectrum's cut below 1 Hz and above 1 GHz, whose share of the kernel
-    is below 1e-4 for these lines (damping 5.5e4 /s, frequencies 1e5-1e6 rad/s).
+    They differ only by the spectrum's cut below 1 Hz and above 1 GHz (phase: 100 MHz), whose
+    share of the kernel is below 1e-4 for these lines (damping 5.5e4 /s, frequencies 1e5-1e6 rad/s).
     """
     model, omega = table1
-    level = {"relative_intensity": 1e-8, "rotation_phase": 1e-8, "pointing": 1e-22}[source]
-    exact = nr.white_response(model, omega, nr.NoiseLevels.only(source, level))
+    level = {"relative_intensity": 1e-8, "rotation_phase": 1e-10, "pointing": 1e-22}[source]
+    f_high = 1e8 if source == "rotation_phase" else 1e9
+    levels = nr.NoiseLevels.only(source, level)
+    if source == "rotation_phase":  # the band's phase variance, 0.01 rad^2, enters both alike
+        levels = nr.NoiseLevels(rotation_phase=level, phase_variance_rad2=level * (f_high - 1.0))
+    exact = nr.white_response(model, omega, levels)
     spectra = ({"pointing_x": level, "pointing_y": level} if source == "pointing"
                else {source: level})
-    coloured = cn.coloured_response(model, omega, spectra)
+    coloured = cn.coloured_response(model, omega, spectra, f_high_hz=f_high)
     np.testing.assert_allclose(coloured.position_variance_m2, exact.position_variance_m2, rtol=1e-4)
     np.testing.assert_allclose(coloured.occupations, exact.occupations, rtol=1e-4)
-    np.testing.assert_allclose(coloured.heating_rates_quanta_per_s[source],
-                               exact.heating_rates_quanta_per_s[source], rtol=1e-4, atol=1e-300)
+    rates = exact.heating_rates_quanta_per_s[source]
+    # a mode the source does not reach (axial, for phase and pointing) gets rounding only
+    np.testing.assert_allclose(coloured.heating_rates_quanta_per_s[source], rates, rtol=1e-4,
+                               atol=1e-12 * np.max(rates))
 
 
 def test_axial_parametric_heating_is_the_oscillator_closed_form(low_pressure):
@@ -181,3 +187,27 @@ def test_heating_rate_is_the_initial_slope_of_the_occupations(low_pressure):
     t = 10 * math.pi / omega
     slope = 2 * secant(t) - secant(2 * t)
     np.testing.assert_allclose(slope, sum(r.heating_rates_quanta_per_s.values()), rtol=1e-4)
+
+
+def test_closed_loop_response():
+    """Without noise it is the design's Lyapunov covariance; with the loop opened (K = L = 0) the
+    plant block is the rotating-frame open-loop result of the cumulant path (another code path:
+    6-dim eigenbasis against the 12-dim Kronecker system); RIN heats the cooled modes."""
+    import dataclasses
+
+    from saddlectl.control.lqg import design_lti_lqg
+
+    model = load_model(MODELS / "paper_feedback.yaml")
+    omega = 1.5 * model.omega_c_closed_form()
+    design = design_lti_lqg(model, omega, input_weight=100.0)
+    quiet = nr.closed_loop_response(model, design, nr.NoiseLevels())
+    np.testing.assert_allclose(quiet.covariance, design.closed_loop_covariance(), rtol=1e-9,
+                               atol=1e-9 * np.max(np.abs(quiet.covariance)))
+    noisy = nr.closed_loop_response(model, design, nr.NoiseLevels(relative_intensity=1e-8))
+    assert noisy.ms_stable and np.all(noisy.occupations[:2] > 1.1 * quiet.occupations[:2])
+    opened = dataclasses.replace(design, K=np.zeros_like(design.K), L=np.zeros_like(design.L))
+    level = 1e-14  # below the open loop's MS limit at 1e-5 mbar (2.5e-14 /Hz)
+    loop = nr.closed_loop_response(model, opened, nr.NoiseLevels(relative_intensity=level))
+    direct = cn.coloured_response(model, omega, {"relative_intensity": level})
+    np.testing.assert_allclose(np.diag(loop.plant_covariance), np.diag(direct.covariance_rotating),
+                               rtol=1e-6)

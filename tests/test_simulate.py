@@ -124,7 +124,7 @@ def test_callable_schedule_theta_is_the_integral_far_from_zero():
     assert pw.theta(np.array([3e-4]))[0] == pytest.approx(w0 * 0.75e-4 + 0.5 * w0 * 1e-4, rel=1e-13)
 
 
-def test_a_drive_is_accepted_and_power_modulation_refused(table1):
+def test_a_drive_is_accepted_with_or_without_power_modulation(table1):
     from saddlectl.drive import Drive
 
     omega = 1.2 * table1.omega_c_closed_form()
@@ -136,5 +136,7 @@ def test_a_drive_is_accepted_and_power_modulation_refused(table1):
     same = simulate(table1, omega=Drive.constant(omega), **kwargs)
     plain = simulate(table1, omega=omega, **kwargs)
     np.testing.assert_array_equal(same["position"].values, plain["position"].values)
-    with pytest.raises(ConfigError, match="the drive modulates the power"):
-        simulate(table1, omega=Drive(omega, power_depth=0.1, power_frequency_hz=1e5), **kwargs)
+    modulated = Drive(omega, power_depth=0.1, power_frequency_hz=1e5)
+    ds = simulate(table1, omega=modulated, **kwargs)  # the power factor scales the force
+    assert ds.attrs["schedule"] == modulated.description and "power" in modulated.description
+    assert not np.array_equal(ds["position"].values, plain["position"].values)

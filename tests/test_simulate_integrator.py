@@ -95,9 +95,9 @@ def integrate(tableau, x0, dw, i10, h):
     states = np.tile(x0, (n_paths, 1))
     thetas = NU * h * (np.arange(n_steps)[:, None] + np.asarray(tableau.c0)[None, :])
     saved = np.zeros((1, n_paths, 6))
-    run(states, np.ones(n_paths, np.bool_), np.full(n_paths, -1, np.int64), 0, n_steps, h, thetas,
-        np.zeros((n_paths, 3)), SIGMA.copy(), np.zeros((n_paths, 2), np.uint64), np.zeros(3), 1e300,
-        n_steps + 1, saved, 0, noise)
+    run(states, np.ones(n_paths, np.bool_), np.full(n_paths, -1, np.int64), 0, n_steps, h,
+        kernels.drive_inputs(thetas), np.zeros((n_paths, 3)), SIGMA.copy(),
+        np.zeros((n_paths, 2), np.uint64), np.zeros(3), 1e300, n_steps + 1, saved, 0, brownian=noise)
     return states
 
 

@@ -110,7 +110,7 @@ def test_one_compiled_stepper_serves_setups_with_other_numbers(table1, table1_st
     assert stepper.module is table1_stepper.module
     np.testing.assert_array_equal(plant.parameters[[0, 6]], [0.3, other.damping_rate_per_s])
     s = np.array([2e-7, -1e-7, 3e-7, 1e-3, -2e-3, 5e-4])
-    np.testing.assert_allclose(np.asarray(plant(s, 0.7, [1e-15, 0, 0])).ravel(),
+    np.testing.assert_allclose(np.asarray(plant(s, [0.7, 1, 0, 0], [1e-15, 0, 0])).ravel(),
                                np.asarray(other.symbolic.lab_dynamics(s, 0.7, [1e-15, 0, 0])).ravel(),
                                rtol=1e-14)
 
@@ -124,7 +124,8 @@ def test_blocks_do_not_depend_on_the_split(table1, table1_stepper):
     thetas = 2e6 * h * (np.arange(steps)[:, None] + np.array(kernels.SRA3.c0))
     ht = np.empty((steps, 3, table1_stepper._n1))
     module = table1_stepper.module
-    module.stage1(0, steps, thetas, table1_stepper._hp, ht)
+    drives = kernels.drive_inputs(thetas)
+    module.stage1(0, steps, drives, table1_stepper._hp, ht)
     results = []
     for bounds in ([0, n], [0, 3, 4, 11]):
         states = init.copy()
@@ -132,9 +133,10 @@ def test_blocks_do_not_depend_on_the_split(table1, table1_stepper):
         saved = np.full((3, n, 6), np.nan)
         for lo, hi in itertools.pairwise(bounds):
             module.blocks(lo, hi, states, np.ones(n, np.bool_), np.full(n, -1), 0, steps, h,
-                          table1_stepper._hp, ht, np.zeros((n, 3)), np.full(3, 5e3), rng_states,
+                          table1_stepper._hp, ht, drives, kernels.NO_TECHNICAL_NOISE,
+                          np.zeros((n, 3)), np.full(3, 5e3), rng_states,
                           table1.equilibrium_state[:3].copy(), 1e-10, 100, saved, 0,
-                          kernels.NO_NOISE)
+                          kernels.NO_REPLAY)
         results.append((states, rng_states, saved))
     for a, b in zip(*results, strict=True):
         np.testing.assert_array_equal(a, b)

@@ -290,15 +290,34 @@ def _model_of(annotation: Any) -> type[BaseModel] | None:
     return None
 
 
+def resolve_table_paths(data: Mapping[str, Any], base_dir: str | Path) -> dict[str, Any]:
+    """A copy of setup ``data`` whose relative ``noise.<source>.table`` file paths start at ``base_dir``.
+
+    Call it on the mapping read from a setup file, with the file's folder, before applying
+    command-line overrides: a table path in the file is then relative to the file, one given with
+    ``--set`` relative to the current folder. Anything that is not a relative path is left alone.
+    """
+    result = copy.deepcopy(dict(data))
+    noise = result.get("noise")
+    if isinstance(noise, dict):
+        for section in noise.values():
+            table = section.get("table") if isinstance(section, dict) else None
+            if isinstance(table, str) and table.strip() and not Path(table).expanduser().is_absolute():
+                section["table"] = str(Path(base_dir) / table)
+    return result
+
+
 def load_setup(path: str | Path, overrides: Mapping[str, Any] | None = None) -> Setup:
     """Read a setup YAML file, apply dotted-key overrides and validate it.
+
+    Relative noise-table paths in the file are relative to its folder (:func:`resolve_table_paths`).
 
     Raises
     ------
     ConfigError
         With one line naming the file, the key path, the value and what was expected.
     """
-    data = read_yaml(path)
+    data = resolve_table_paths(read_yaml(path), Path(path).parent)
     data = apply_overrides(data, overrides)
     try:
         return validate(Setup, data)

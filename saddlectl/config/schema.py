@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Annotated, Literal
+from pathlib import Path
+from typing import Annotated, ClassVar, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
 
 from saddlectl.config.units import to_si
 from saddlectl.errors import ConfigWarning
@@ -44,6 +45,10 @@ Pressure = Annotated[float, _quantity("[pressure]", "Pa"), SIUnit("Pa")]
 Temperature = Annotated[float, _quantity("[temperature]", "K"), SIUnit("K")]
 Frequency = Annotated[float, _quantity("1/[time]", "Hz"), SIUnit("Hz")]
 Fraction = Annotated[float, _quantity("[]", "dimensionless"), SIUnit("1")]
+#: one-sided PSDs per Hz of the technical-noise sources (pint: rad is dimensionless, 1/Hz is [time])
+RelativeIntensityPSD = Annotated[float, _quantity("[time]", "1/Hz"), SIUnit("1/Hz")]
+PhasePSD = Annotated[float, _quantity("[time]", "rad^2/Hz"), SIUnit("rad^2/Hz")]
+PositionPSD = Annotated[float, _quantity("[length]**2*[time]", "m^2/Hz"), SIUnit("m^2/Hz")]
 
 
 class _Frozen(BaseModel):
@@ -182,6 +187,182 @@ class Forces(_Frozen):
     photon_recoil: bool = Field(default=False, description="photon-recoil force noise")
 
 
+#: a power law's exponent is limited to what sums of Lorentzians and of their high-pass complements
+#: represent (saddlectl.physics.technical_noise.process_model)
+MAX_NOISE_EXPONENT = 2.0
+#: at least this many rows in a noise table
+MIN_TABLE_ROWS = 2
+
+
+def _read_table(path: str) -> tuple[tuple[float, float], ...]:
+    """Rows (frequency [Hz], PSD) of a two-column CSV file; an optional header line is skipped."""
+    file = Path(path).expanduser()
+    shown = repr(str(file if file.is_absolute() else Path.cwd() / file))
+    try:
+        text = file.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"file {shown} is not UTF-8 text; expected a CSV file of two columns "
+                         "(frequency [Hz], PSD)") from None
+    except OSError as exc:
+        raise ValueError(f"cannot read file {shown} ({exc.strerror}); expected a CSV file of two "
+                         "columns (frequency [Hz], PSD); a relative path in a setup file is relative "
+                         "to that file's folder, on the command line to the current folder") from None
+    rows, labels, header_allowed = [], [], True
+    for number, line in enumerate(text.splitlines(), start=1):
+        line = line.split("#")[0].strip()
+        if not line:
+            continue
+        cells = [c.strip() for c in line.replace(";", ",").split(",")] if "," in line or ";" in line \
+            else line.split()
+        try:
+            values = tuple(float(c) for c in cells)
+        except ValueError:
+            if header_allowed:  # one header line before the first row
+                header_allowed = False
+                continue
+            raise ValueError(f"file {shown}, line {number}: got {line!r}, expected two numbers "
+                             "(frequency [Hz], PSD) separated by a comma or spaces") from None
+        header_allowed = False
+        if len(values) != 2:
+            raise ValueError(f"file {shown}, line {number}: got {len(values)} columns, expected two "
+                             "(frequency [Hz], PSD)")
+        rows.append(values)
+        labels.append(f"file {shown}, line {number}")
+    _check_table(rows, labels, f"file {shown}: ")
+    return tuple(rows)
+
+
+def _check_table(rows, labels, source: str) -> None:
+    """Refuse tables that are not a sampled one-sided PSD (``labels`` name each row, ``source`` the table)."""
+    if len(rows) < MIN_TABLE_ROWS:
+        raise ValueError(f"{source}got {len(rows)} row{'s' if len(rows) != 1 else ''}, expected at "
+                         f"least {MIN_TABLE_ROWS} rows of (frequency [Hz], PSD)")
+    for i, ((f, s), label) in enumerate(zip(rows, labels, strict=True)):
+        if not (math.isfinite(f) and f > 0):
+            raise ValueError(f"{label}: got frequency {f:g} Hz, expected a finite frequency > 0 Hz")
+        if not (math.isfinite(s) and s >= 0):
+            raise ValueError(f"{label}: got PSD {s:g}, expected a finite value >= 0")
+        if i and f <= rows[i - 1][0]:
+            raise ValueError(f"{label}: got frequency {f:g} Hz after {rows[i - 1][0]:g} Hz, expected "
+                             "strictly increasing frequencies")
+    if not any(s > 0 for _, s in rows):
+        raise ValueError(f"{source}every PSD value is 0; expected some > 0 (or omit the section)")
+
+
+class NoiseSpectrum(_Frozen):
+    """One-sided PSD S(f) [unit/Hz] of one technical-noise source, for f >= 0.
+
+    Either a power law ``S(f) = psd (f / reference_frequency)^exponent`` (white for exponent 0) or a
+    ``table``; zero outside ``band`` if given. A table is a CSV file of two columns, frequency [Hz]
+    and PSD in the section's SI unit (one optional header line, ``#`` comments), or the list of
+    rows itself; it is read when the setup is validated and the validated setup holds its rows
+    (nothing downstream reads files). The PSD is interpolated linearly in log f - log S between
+    rows (linearly in f on an interval that ends on a zero row) and is zero outside the table's
+    frequency range. A relative path is relative to the setup file's folder
+    (:func:`saddlectl.config.loading.load_setup`) and, for a path given with ``--set`` or a setup
+    validated from a mapping, to the current folder.
+    """
+
+    #: SI unit of the PSD values (the subclasses set it; ``psd`` carries it in its annotation)
+    psd_unit: ClassVar[str] = "1/Hz"
+
+    psd: float | None = Field(default=None, ge=0, description="white level, or the level at "
+                              "reference_frequency of a power law [unit/Hz]; give psd or table")
+    exponent: float = Field(default=0.0, ge=-MAX_NOISE_EXPONENT, le=MAX_NOISE_EXPONENT,
+                            allow_inf_nan=False, description="power-law exponent of S(f) (0: white)")
+    reference_frequency: Frequency = Field(default=1.0, gt=0,
+                                           description="frequency at which S = psd [Hz]")
+    band: tuple[Frequency, Frequency] | None = Field(
+        default=None, description="[f_low, f_high] [Hz]; S(f) = 0 outside")
+    table: tuple[tuple[float, float], ...] | None = Field(
+        default=None, description="CSV path or rows (frequency [Hz], PSD [unit/Hz]); give psd or table")
+
+    @field_validator("table", mode="before")
+    @classmethod
+    def _load_table(cls, value):
+        if value is None:
+            return None
+        if isinstance(value, str | Path):
+            return _read_table(str(value))
+        if not isinstance(value, list | tuple):
+            raise ValueError(f"got {value!r}, expected the path of a CSV file of two columns "
+                             "(frequency [Hz], PSD) or a list of [frequency, PSD] rows")
+        rows = []
+        for i, row in enumerate(value):
+            try:
+                f, s = (float(v) for v in row)
+            except (TypeError, ValueError):
+                raise ValueError(f"row {i}: got {row!r}, expected [frequency [Hz], PSD] "
+                                 "(two numbers)") from None
+            rows.append((f, s))
+        _check_table(rows, [f"row {i}" for i in range(len(rows))], "")
+        return tuple(rows)
+
+    @model_validator(mode="after")
+    def _one_description(self):
+        if (self.psd is None) == (self.table is None):
+            found = "both" if self.psd is not None else "neither"
+            raise ValueError(f"got {found} of psd and table, expected exactly one: psd (e.g. "
+                             f"'1e-8 {self.psd_unit}', with optional exponent and reference_frequency) "
+                             f"or table (a CSV file of frequency [Hz], PSD [{self.psd_unit}])")
+        if self.table is not None and (self.exponent != 0.0 or self.reference_frequency != 1.0):
+            raise ValueError(f"exponent: got {self.exponent:g} with reference_frequency "
+                             f"{self.reference_frequency:g} Hz and a table; expected the defaults "
+                             "(0 and 1 Hz): exponent and reference_frequency describe psd, not a table")
+        if self.band is not None:
+            low, high = self.band
+            if not 0 < low < high:
+                raise ValueError(f"band: got [{low:g}, {high:g}] Hz, expected 0 < f_low < f_high")
+        return self
+
+
+class RelativeIntensityNoise(NoiseSpectrum):
+    """Relative intensity noise dP/P of the trapping laser: one-sided PSD [1/Hz]."""
+
+    psd_unit: ClassVar[str] = "1/Hz"
+    psd: RelativeIntensityPSD | None = Field(
+        default=None, ge=0, description="white level or level at reference_frequency [1/Hz]")
+
+
+class RotationPhaseNoise(NoiseSpectrum):
+    """Phase noise of the rotation angle theta: one-sided PSD [rad^2/Hz]."""
+
+    psd_unit: ClassVar[str] = "rad^2/Hz"
+    psd: PhasePSD | None = Field(
+        default=None, ge=0, description="white level or level at reference_frequency [rad^2/Hz]")
+
+
+class PointingNoise(NoiseSpectrum):
+    """Transverse beam-pointing noise: one-sided PSD [m^2/Hz] of each listed lab axis.
+
+    Each axis in ``axes`` gets an independent process with this PSD.
+    """
+
+    psd_unit: ClassVar[str] = "m^2/Hz"
+    psd: PositionPSD | None = Field(
+        default=None, ge=0, description="white level or level at reference_frequency [m^2/Hz] per axis")
+    axes: tuple[Literal["x", "y"], ...] = Field(default=("x", "y"), min_length=1, max_length=2,
+                                                description="lab axes that jitter")
+
+    @field_validator("axes")
+    @classmethod
+    def _distinct(cls, axes):
+        if len(set(axes)) != len(axes):
+            raise ValueError(f"got {list(axes)}, expected distinct axes among x, y")
+        return axes
+
+
+class Noise(_Frozen):
+    """Technical noise of the setup; every source is absent unless its section is given."""
+
+    relative_intensity: RelativeIntensityNoise | None = Field(
+        default=None, description="relative intensity noise dP/P, one-sided PSD [1/Hz]")
+    rotation_phase: RotationPhaseNoise | None = Field(
+        default=None, description="phase noise of the rotation angle theta, one-sided PSD [rad^2/Hz]")
+    pointing: PointingNoise | None = Field(
+        default=None, description="transverse beam position per axis, one-sided PSD [m^2/Hz]")
+
+
 class Setup(_Frozen):
     """A complete physical setup: particle, laser, beam, gas, detection and force options."""
 
@@ -194,6 +375,7 @@ class Setup(_Frozen):
     detection: Detection | None = None
     forces: Forces = Field(default_factory=Forces)
     modulation: Modulation = Field(default_factory=Modulation)
+    noise: Noise = Field(default_factory=Noise)
 
     @model_validator(mode="after")
     def _within_model_validity(self):
@@ -244,9 +426,10 @@ def setup_value_unit(key: str) -> str:
         info = fields[part]
         annotation = info.annotation
         if depth < len(parts) - 1:
-            if not (isinstance(annotation, type) and issubclass(annotation, BaseModel)):
+            section = _section_model(annotation)
+            if section is None:
                 raise KeyError(f"{'.'.join(parts[:depth + 1])} is not a section with keys")
-            node = annotation
+            node = section
             continue
         units = [m for m in info.metadata if isinstance(m, SIUnit)]
         args = getattr(annotation, "__args__", ()) or ()
@@ -260,3 +443,13 @@ def setup_value_unit(key: str) -> str:
                 return str(extra[0])
         raise KeyError(f"{key}: not a numeric setup value")
     raise KeyError(f"{key}: not a numeric setup value")
+
+
+def _section_model(annotation) -> type[BaseModel] | None:
+    """The pydantic model of a section annotation ``X`` or ``X | None`` (None if not a section)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    args = [a for a in getattr(annotation, "__args__", ()) or () if a is not type(None)]
+    if len(args) == 1 and isinstance(args[0], type) and issubclass(args[0], BaseModel):
+        return args[0]
+    return None

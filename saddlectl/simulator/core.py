@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections import deque
 
 import numpy as np
@@ -11,14 +12,17 @@ from tqdm.auto import tqdm
 
 from saddlectl.config.loading import show_value
 from saddlectl.drive import Drive
-from saddlectl.errors import ConfigError
+from saddlectl.errors import ConfigError, ConfigWarning
 from saddlectl.frames import lab_to_rotating
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
+from saddlectl.physics.technical_noise import technical_noise as setup_technical_noise
 from saddlectl.simulator import kernels
-from saddlectl.simulator.plant import plant_function, thermal_initial_states
+from saddlectl.simulator.plant import PARAMETERS, plant_function, thermal_initial_states
 
 MAX_SAVED_BYTES = 4e9
 DEFAULT_CHUNK_STEPS = 4096
+#: At most this many technical-noise values (4 per particle and step) are drawn at a time.
+MAX_NOISE_VALUES = 2**21
 
 
 def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, seed: int,
@@ -26,6 +30,7 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
              escape_radius_m: float | None = None, integrator: str = "sra3",
              recoil: bool | None = None, sample_rate_hz: float | None = None,
              delay_samples: int = 0, force_limit_N=None, measurement_noise: bool = True,
+             ellipticity: float | None = None, technical_noise=True,
              show_progress: bool = False) -> xr.Dataset:
     """Simulate an ensemble of independent particles in the lab frame.
 
@@ -35,8 +40,8 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
         The setup (its symbolic model provides the forces).
     omega : float, (times, values), callable or Drive
         Rotation rate Omega(t) [rad/s]; theta(t) is its exact integral (see
-        :class:`~saddlectl.drive.Drive`, built by :meth:`Drive.coerce`). The plant's laser power is
-        constant: a drive with power modulation is refused.
+        :class:`~saddlectl.drive.Drive`, built by :meth:`Drive.coerce`); a drive's power factor
+        p(t) = P(t) / P (:meth:`Drive.power_scale`) scales the optical force.
     duration_s, dt_s : float
         Simulated time and integrator step [s].
     n_particles : int
@@ -67,6 +72,21 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
         Clip the controller's force per axis to +-limit [N].
     measurement_noise : bool
         Add white imprecision noise (from the setup's detection efficiencies) to y.
+    ellipticity : float, optional
+        Lab-fixed ellipticity e = (w0x - w0y) / (w0x + w0y) of the focal spot [1], in (-1, 1)
+        (default: the setup's ``beam.ellipticity``); the force is that of
+        :func:`~saddlectl.symbolic.casadi_model.perturbed_optical_force`.
+    technical_noise : bool or TechnicalNoise
+        Per-particle laser phase noise, relative intensity noise and pointing (beam offsets):
+        ``True`` applies the setup's (:func:`saddlectl.physics.technical_noise.technical_noise`)
+        when it is active, ``False`` none; or an object with ``active`` and
+        ``generator(dt_s=, duration_s=, seed_sequences=)`` whose ``draw(n_steps)`` returns
+        (n_steps, n_particles, 4) values per step: phase [rad] added to theta, relative intensity
+        eps [1] (power factor p(t) (1 + eps)), dx, dy [m]. Its streams are seeded from
+        ``n_particles`` further children of the root seed (spawned after those of the particles,
+        so the other random numbers do not change). With technical noise the stepper evaluates
+        the time-dependent part of the force per particle (slower; see
+        :mod:`saddlectl.simulator.kernels`).
     show_progress : bool
         Draw a progress bar.
 
@@ -75,13 +95,15 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
     xarray.Dataset
         ``position``, ``velocity`` (time, particle, axis) [m, m/s] in the lab frame, NaN after an
         escape; ``survived`` (particle), ``escape_time`` (particle) [s], NaN if none; coordinates
-        ``time`` [s], ``theta`` [rad], ``omega`` [rad/s] on the saved times; attribute
-        ``schedule`` is the drive's description.
+        ``time`` [s], ``theta`` [rad], ``omega`` [rad/s], ``power_scale`` [1] on the saved times;
+        attributes ``schedule`` (the drive's description, power modulation included),
+        ``ellipticity`` and ``technical_noise`` (its description, or ``"none"``).
 
     Raises
     ------
     ConfigError
-        Bad sizes, steps, plant or integrator, a bad ``omega``, or a drive with power modulation.
+        Bad sizes, steps, plant, integrator or ellipticity, a bad ``omega``, or a technical-noise
+        source that is not one or draws arrays of the wrong shape.
     """
     n_particles = _count("n_particles", n_particles, minimum=1)
     save_every = _count("save_every", save_every, minimum=1)
@@ -98,21 +120,28 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
                           f"{', '.join(kernels.TABLEAUS)}")
     tableau = kernels.TABLEAUS[integrator]
     drive = Drive.coerce(omega)
-    if drive.power_modulated:
-        raise ConfigError(
-            f"omega: the drive modulates the power ({drive.description}), but the simulator's "
-            "plant has a constant laser power; pass a drive without power modulation "
-            "(power_depth = 0)")
+    noise_source = _technical_noise_source(model, technical_noise)
+    if noise_source is not None:
+        _warn_noise(noise_source, dt_s, duration_s)
     _check_step(model, drive, dt_s, duration_s)
     n_steps = round(duration_s / dt_s)
     n_saved = n_steps // save_every + 1
     if n_saved * n_particles * 6 * 8 > MAX_SAVED_BYTES:
         raise ConfigError(f"save_every: storing {n_saved} x {n_particles} states needs more than "
                           f"{MAX_SAVED_BYTES / 1e9:.0f} GB; increase save_every")
-    run_chunk = kernels.stepper(plant_function(model, plant), tableau)
+    e = model.setup.beam.ellipticity if ellipticity is None else ellipticity
+    plant_rhs = plant_function(model, plant, ellipticity=e)
+    e = float(plant_rhs.parameters[PARAMETERS.index("ellipticity")])
+    run_chunk = kernels.stepper(plant_rhs, tableau, per_particle=noise_source is not None)
 
     root = np.random.SeedSequence(seed)
     children = root.spawn(n_particles + 2)
+    if noise_source is not None:
+        noise_stream = noise_source.generator(dt_s=dt_s, duration_s=duration_s,
+                                              seed_sequences=root.spawn(n_particles))
+        max_run = max(1, MAX_NOISE_VALUES // (kernels.N_INPUTS * n_particles))
+    else:
+        max_run = n_steps
     if initial is None:
         states = thermal_initial_states(model, np.random.default_rng(children[-1]), n_particles)
     else:
@@ -162,10 +191,15 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
             pending.append(command)
             forces = pending.popleft()
         n = min(chunk, n_steps - step)
-        times = (step + np.arange(n)[:, None] + c0[None, :]) * dt_s
-        thetas = drive.theta(times)
-        run_chunk(states, alive, escape_step, step, n, dt_s, thetas, np.ascontiguousarray(forces),
-                  diffusion, rng_states, center, radius**2, save_every, saved, 0, kernels.NO_NOISE)
+        applied = np.ascontiguousarray(forces)
+        for lo in range(0, n, max_run):
+            m = min(max_run, n - lo)
+            times = (step + lo + np.arange(m)[:, None] + c0[None, :]) * dt_s
+            drives = kernels.drive_inputs(drive.theta(times), drive.power_scale(times))
+            extra = {} if noise_source is None else {
+                "technical_noise": _draw(noise_stream, m, n_particles)}
+            run_chunk(states, alive, escape_step, step + lo, m, dt_s, drives, applied, diffusion,
+                      rng_states, center, radius**2, save_every, saved, 0, **extra)
         step += n
         bar.update(n)
     bar.close()
@@ -187,10 +221,12 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
             "axis": ("axis", ["x", "y", "z"], {"units": "1"}),
             "theta": ("time", drive.theta(times), {"units": "rad"}),
             "omega": ("time", drive.omega(times), {"units": "rad/s"}),
+            "power_scale": ("time", drive.power_scale(times), {"units": "1"}),
         },
         attrs={"plant": plant, "integrator": integrator, "dt_s": dt_s, "seed": int(seed),
                "escape_radius_m": radius, "z_eq_m": float(center[2]),
-               "schedule": drive.description, "save_every": int(save_every)},
+               "schedule": drive.description, "save_every": int(save_every),
+               "ellipticity": e, "technical_noise": _describe(noise_source)},
     )
 
 
@@ -204,6 +240,82 @@ def _count(name: str, value, *, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
         raise ConfigError(f"{name}: got {show_value(value)}, expected an integer >= {minimum}")
     return int(value)
+
+
+def _technical_noise_source(model, technical_noise):
+    """The active technical-noise source of a run, or None (see ``simulate(technical_noise=)``)."""
+    if technical_noise is False or technical_noise is None:
+        return None
+    if technical_noise is True:
+        technical_noise = setup_technical_noise(model.setup)
+    if isinstance(technical_noise, bool | int | float | str) or not hasattr(technical_noise, "active") \
+            or not callable(getattr(technical_noise, "generator", None)):
+        raise ConfigError(f"technical_noise: got {show_value(technical_noise)}, expected True, "
+                          "False or a TechnicalNoise (with .active and .generator(...))")
+    return technical_noise if technical_noise.active else None
+
+
+#: warn when the rotation-phase noise's variance over the simulated band exceeds this [rad^2]
+PHASE_VARIANCE_WARNING_RAD2 = 0.025
+
+
+#: warn when a drawn noise process misses its spectrum by more than this (relative) below 0.05 / dt
+NOISE_SPECTRUM_WARNING = 0.05
+
+
+def _warn_noise(noise_source, dt_s: float, duration_s: float) -> None:
+    """One warning line per problem of the drawn technical noise (see ``_warn_phase_variance``)."""
+    errors = getattr(noise_source, "discretization_errors", None)
+    if callable(errors):
+        for channel, error in errors(dt_s=dt_s, duration_s=duration_s).items():
+            if error > NOISE_SPECTRUM_WARNING:
+                warnings.warn(
+                    f"technical_noise: the drawn {channel} noise misses its spectrum by up to "
+                    f"{100 * error:.0f} % below {0.05 / dt_s:.3g} Hz (a spectrum rising up to "
+                    "1/(2 dt_s) aliases into the steps, or a sharp feature); reduce dt_s or give "
+                    "the spectrum a band", ConfigWarning, stacklevel=3)
+    _warn_phase_variance(noise_source, dt_s, duration_s)
+
+
+def _warn_phase_variance(noise_source, dt_s: float, duration_s: float) -> None:
+    """One warning line when phase noise averages the saddle over angle (dt-dependent if white)."""
+    spectrum = getattr(noise_source, "spectra", {}).get("rotation_phase")
+    if spectrum is None:
+        return
+    low, high = 1.0 / duration_s, 0.5 / dt_s
+    variance = float(spectrum.band_power(low, high))
+    if variance > PHASE_VARIANCE_WARNING_RAD2:
+        warnings.warn(
+            f"technical_noise: the rotation-phase noise has a variance of {variance:.3g} rad^2 over "
+            f"the simulated band [{low:.3g}, {high:.3g}] Hz; it averages the saddle over angle "
+            f"(harmonic 2 by exp(-2 sigma^2) = {math.exp(-2 * variance):.3g}) and, for a spectrum "
+            "that extends to the band's upper edge 1/(2 dt_s), depends on dt_s; give "
+            "noise.rotation_phase a band (linear predictions need (2 sigma)^2 << 1)",
+            ConfigWarning, stacklevel=4)
+
+
+def _draw(stream, n_steps: int, n_particles: int) -> np.ndarray:
+    """The next ``n_steps`` technical-noise values of every particle, checked."""
+    values = np.ascontiguousarray(np.asarray(stream.draw(n_steps), dtype=float))
+    expected = (n_steps, n_particles, kernels.N_INPUTS)
+    if values.shape != expected:
+        raise ConfigError(f"technical_noise: draw({n_steps}) returned shape {values.shape}, "
+                          f"expected {expected} (phase, rin, dx, dy per step and particle)")
+    if not np.all(np.isfinite(values)):
+        raise ConfigError("technical_noise: draw returned non-finite values")
+    return values
+
+
+def _describe(noise_source) -> str:
+    """One line naming the technical noise applied (its channels' spectra), or ``"none"``."""
+    if noise_source is None:
+        return "none"
+    text = getattr(noise_source, "description", None)
+    spectra = getattr(noise_source, "spectra", None)
+    if text is None and isinstance(spectra, dict):
+        text = "; ".join(f"{name}: {getattr(spectrum, 'description', spectrum)}"
+                         for name, spectrum in spectra.items())
+    return str(text or type(noise_source).__name__)
 
 
 def _check_step(model, drive: Drive, dt_s: float, duration_s: float) -> None:

@@ -1,22 +1,40 @@
 """Compiled ensemble steppers generated from a CasADi plant function.
 
-The plant's right-hand side ``f(s, theta, force) -> ds/dt`` (a CasADi SX Function; for the
-simulator's plants its parametric form ``(s, theta, force, p)`` with every number of the setup in
-``p``, see :class:`~saddlectl.simulator.plant.PlantFunction`) is translated to numba source by
-:func:`saddlectl.symbolic.numba_codegen.staged_source`, split by what each instruction depends on:
-the parameters (evaluated once per chunk), the saddle angle (once per step and stage, shared by all
-particles) and the particle's state. This module appends a stochastic Runge–Kutta stepper for
-additive noise that advances the particles as one block per thread in structure-of-arrays layout,
-so that LLVM vectorises the right-hand side over particles, and caches the compiled module on
-disk, keyed by a hash of the generated text. That text holds no number of the setup, so one
-compiled stepper serves every setup with the same plant kind, mode indices and scattering switch.
+The plant's right-hand side ``f(s, u, force) -> ds/dt`` (a CasADi SX Function; for the
+simulator's plants its parametric form ``(s, u, force, p)`` with every number of the setup in
+``p``, see :class:`~saddlectl.simulator.plant.PlantFunction`), ``u`` = (theta [rad], power scale
+[1], beam offset dx, dy [m]) the time inputs, is translated to numba source by
+:func:`saddlectl.symbolic.numba_codegen.staged_source`, split by what each instruction depends on.
+This module appends a stochastic Runge–Kutta stepper for additive noise that advances the
+particles as one block per thread in structure-of-arrays layout, so that LLVM vectorises the
+right-hand side over particles, and caches the compiled module on disk, keyed by a hash of the
+generated text. That text holds no number of the setup, so one compiled stepper serves every setup
+with the same plant kind, mode indices and scattering switch. (A plant ``(s, theta, force)`` with
+a scalar angle is accepted too; it sees ``u[0]``.)
+
+Two variants, two generated modules (:func:`stepper`, ``per_particle``):
+
+* **shared** (the default): the time inputs are the same for all particles, ``drives`` of shape
+  (n_steps, stages, 4) holding ``u`` at each step's stage times. The right-hand side is split in
+  three stages: the parameters (``stage0``, once per :class:`Stepper`), the time inputs and the
+  parameters (``stage1``, once per step and stage, shared by all particles: the trigonometric
+  functions of theta, the Jacobian of the linear plant...) and the particle's state
+  (``_particle_part``).
+* **per particle** (technical noise): ``u`` differs per particle. Besides ``drives``, an array
+  ``technical_noise`` (n_steps, n_particles, 4), constant over each step, holds per particle the
+  phase noise [rad], the relative intensity noise eps [1] and the pointing offsets dx, dy [m]; lane
+  l of stage i of step n uses ``theta = drives[n, i, 0] + noise[n, p, 0]``, ``power =
+  drives[n, i, 1] * (1 + noise[n, p, 1])``, ``dx = drives[n, i, 2] + noise[n, p, 2]``, ``dy =
+  drives[n, i, 3] + noise[n, p, 3]``. Only the parameters' part is hoisted (``stage0``);
+  everything else, the trigonometric functions of theta included, is evaluated per lane.
 
 Layout and speed (see ``benchmarks/bench_simulator.py``): the right-hand side loops over the
-particles of a block; exp is the only transcendental function left per particle (the field is
-factored so that trigonometric functions depend on theta alone), and it is not vectorised (no
-SVML), so LLVM calls it per lane; divisions by hoisted values are multiplications by their
-hoisted reciprocals. Fast-math stays off: results are IEEE operations in a fixed order, the same
-for any thread count, block split or vector width.
+particles of a block; in the shared variant exp is the only transcendental function left per
+particle (the field is factored so that trigonometric functions depend on theta alone), and it is
+not vectorised (no SVML), so LLVM calls it per lane; divisions by hoisted values are
+multiplications by their hoisted reciprocals. Fast-math stays off: results are IEEE operations in
+a fixed order, the same for any thread count, block split or vector width. (The two variants stage
+the divisions differently, so with zero technical noise they agree to rounding, not bit for bit.)
 
 Integrator: Rößler's SRA schemes for additive noise (A. Rößler, SIAM J. Numer. Anal. 48, 922
 (2010)), here for dv = a(t, r, v) dt + b dW with a constant diffusion b per axis:
@@ -30,10 +48,10 @@ weak order for additive noise is 3 in Rößler's analysis, but on the linear tes
 ``tests/test_simulate_integrator.py`` the second moments converge at order 2 (with a ten times
 smaller constant than SRA1), which is what :attr:`Tableau.weak_order` records.
 
-``run_chunk(..., noise)`` replays given standard normals instead, shape (n_steps, particles, 2, 3)
-holding (dW / sqrt h, sqrt 3 (2 chi / sqrt h - dW / sqrt h)) per axis, so that one Brownian path can
-be integrated at several step sizes (convergence tests); an empty array selects the internal
-generator.
+``run_chunk(..., brownian=normals)`` replays given standard normals instead of the internal
+generator, shape (n_steps, particles, 2, 3) holding (dW / sqrt h, sqrt 3 (2 chi / sqrt h - dW /
+sqrt h)) per axis, so that one Brownian path can be integrated at several step sizes (convergence
+tests, noise-free runs with zeros).
 
 Random numbers: a xoroshiro128++ generator per particle (state seeded from a spawned
 :class:`numpy.random.SeedSequence`), normals by Marsaglia & Tsang's ziggurat (numpy's 256-layer,
@@ -75,8 +93,13 @@ SRA3 = Tableau("sra3", (0.0, 1.0, 0.5), ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.25
                (0.0, 0.0, 1.5), (1 / 6, 1 / 6, 2 / 3), 1.5, 2.0)
 TABLEAUS = {t.name: t for t in (SRA1, SRA3)}
 
-STEPPER_VERSION = "saddlectl-sra-stepper-5"
-NO_NOISE = np.empty((0, 0, 2, 3))
+STEPPER_VERSION = "saddlectl-sra-stepper-6"
+#: ``brownian`` of :meth:`Stepper.__call__` / ``blocks`` meaning "use the internal generator".
+NO_REPLAY = np.empty((0, 0, 2, 3))
+#: ``technical_noise`` of ``blocks`` in the shared variant (unused there).
+NO_TECHNICAL_NOISE = np.empty((0, 0, 4))
+#: Number of time inputs u of a plant (theta, power scale, dx, dy).
+N_INPUTS = 4
 
 
 #: Fingerprint of the random-number module the steppers import (part of their text, so that
@@ -103,47 +126,30 @@ from saddlectl.simulator.rng import normals as _normals  # rng {rng}
 _S = {stages}
 _N0 = {n0}
 _N1 = {n1}
+PER_PARTICLE = {per_particle}
 
 
 @_nb.njit(**_OPTS)
 def stage0(pp, hp):
     # the parameters' part of the right-hand side, once per Stepper
 {body0}
-
-
-@_nb.njit(**_OPTS)
-def stage1(n_lo, n_hi, thetas, hp, ht):
-    # the saddle angle's part of the right-hand side, per step and stage (all particles share it)
-{loads1}
-    for n in range(n_lo, n_hi):
-        for i in range(_S):
-            th = thetas[n, i]
-            h1 = ht[n, i]
-{body1}
-
+{variant}
 
 @_nb.njit(**_OPTS)
-def _particle_part(st, f, hp, h1, k):
-    # the rest of the right-hand side for every lane of a block: a loop that LLVM vectorises
-{loads2}
-    for l in range(st.shape[1]):
-{body2}
-
-
-@_nb.njit(**_OPTS)
-def blocks(lo, hi, states, alive, escape_step, step0, n_steps, h, hp, ht, forces, diffusion,
-           rng, center, escape_r2, save_every, saved, save_index0, noise):
+def blocks(lo, hi, states, alive, escape_step, step0, n_steps, h, hp, ht, drives, technical,
+           forces, diffusion, rng, center, escape_r2, save_every, saved, save_index0, brownian):
     # Particles lo..hi-1 as one block in structure-of-arrays layout (lane l = particle lo + l),
     # so that LLVM vectorises the loops over lanes; lanes are independent and every operation is
     # IEEE (no fast-math), so each particle's numbers do not depend on the block bounds or on
     # which thread runs it. Unused and escaped lanes sit at `center` and are not stored.
     nl = hi - lo
-    external = noise.shape[0] > 0
+    external = brownian.shape[0] > 0
     sqrt_h = math.sqrt(h)
     x = np.empty((6, nl))
     st = np.empty((6, nl))
     k = np.empty((_S, 6, nl))
     f = np.empty((3, nl))
+    u = np.zeros((4, nl))
     dw = np.zeros((3, nl))
     chi = np.zeros((3, nl))
     active = np.empty(nl, dtype=np.bool_)
@@ -178,8 +184,8 @@ def blocks(lo, hi, states, alive, escape_step, step0, n_steps, h, hp, ht, forces
             for l in range(nl):
                 if active[l]:
                     for a in range(3):
-                        g[2 * a, l] = noise[n, lo + l, 0, a]
-                        g[2 * a + 1, l] = noise[n, lo + l, 1, a]
+                        g[2 * a, l] = brownian[n, lo + l, 0, a]
+                        g[2 * a + 1, l] = brownian[n, lo + l, 1, a]
         else:
             _normals(r0, r1, g, raw, bad)
         for a in range(3):
@@ -218,16 +224,55 @@ def blocks(lo, hi, states, alive, escape_step, step0, n_steps, h, hp, ht, forces
                     states[lo + l, q] = x[q, l]
 """
 
+_SHARED = """
+
+@_nb.njit(**_OPTS)
+def stage1(n_lo, n_hi, drives, hp, ht):
+    # the time inputs' part of the right-hand side, per step and stage (all particles share it)
+{loads1}
+    for n in range(n_lo, n_hi):
+        for i in range(_S):
+            h1 = ht[n, i]
+{body1}
+
+
+@_nb.njit(**_OPTS)
+def _particle_part(st, f, hp, h1, k):
+    # the rest of the right-hand side for every lane of a block: a loop that LLVM vectorises
+{loads2}
+    for l in range(st.shape[1]):
+{body2}
+"""
+
+_PER_PARTICLE = """
+
+@_nb.njit(**_OPTS)
+def stage1(n_lo, n_hi, drives, hp, ht):
+    # nothing is shared by the particles: their time inputs differ
+    pass
+
+
+@_nb.njit(**_OPTS)
+def _particle_part(st, u, f, hp, k):
+    # the right-hand side but its parameters' part, for every lane of a block (lane l's time
+    # inputs in u[:, l])
+{loads1}
+    for l in range(st.shape[1]):
+{body1}
+"""
+
 
 def _indent(lines, depth: int) -> str:
     return "\n".join(" " * (4 * depth) + line for line in lines)
 
 
-def _step_code(tableau: Tableau) -> tuple[list[str], list[str]]:
+def _step_code(tableau: Tableau, per_particle: bool) -> tuple[list[str], list[str]]:
     """Per-call coefficient lines and the unrolled stages and update of one SRA step.
 
     The same operations, in the same order, as ``H_i = X + sum_j (h A0_ij) k_j + (B0_i b) chi``
-    and ``X += h sum_i alpha_i k_i; V += b dW``, with the vanishing terms left out.
+    and ``X += h sum_i alpha_i k_i; V += b dW``, with the vanishing terms left out. In the
+    per-particle variant each stage first combines each lane's time inputs ``u`` (see the module
+    docstring).
     """
     coefficients: list[str] = []
     lines: list[str] = []
@@ -242,7 +287,14 @@ def _step_code(tableau: Tableau) -> tuple[list[str], list[str]]:
             if tableau.b0[i] != 0.0 and q >= 3:
                 expr += f" + bd{i}{q - 3} * chi[{q - 3}, l]"
             lines.append(f"    st[{q}, l] = {expr}")
-        lines.append(f"_particle_part(st, f, hp, ht[n, {i}], k[{i}])")
+        if per_particle:
+            lines += [f"    u[0, l] = drives[n, {i}, 0] + technical[n, lo + l, 0]",
+                      f"    u[1, l] = drives[n, {i}, 1] * (1.0 + technical[n, lo + l, 1])",
+                      f"    u[2, l] = drives[n, {i}, 2] + technical[n, lo + l, 2]",
+                      f"    u[3, l] = drives[n, {i}, 3] + technical[n, lo + l, 3]",
+                      f"_particle_part(st, u, f, hp, k[{i}])"]
+        else:
+            lines.append(f"_particle_part(st, f, hp, ht[n, {i}], k[{i}])")
     weights = [(i, a) for i, a in enumerate(tableau.alpha) if a != 0.0]
     lines.append("for l in range(nl):")
     for q in range(6):
@@ -253,30 +305,62 @@ def _step_code(tableau: Tableau) -> tuple[list[str], list[str]]:
 
 
 def _parametric(plant: ca.Function) -> tuple[ca.Function, np.ndarray]:
-    """(s, theta, f, p) -> ds/dt and p: the plant's parametric form, or the plant with no p."""
+    """(s, u, f, p) -> ds/dt and p: the plant's parametric form, or the plant with no p.
+
+    A plant whose second input is a scalar angle (``(s, theta, f)``) is wrapped to take ``u``
+    and use ``u[0]``.
+    """
     parametric = getattr(plant, "parametric", None)
-    if parametric is not None:
-        return parametric, np.asarray(plant.parameters, dtype=float)
-    return plant, np.zeros(0)
+    func, values = ((parametric, np.asarray(plant.parameters, dtype=float))
+                    if parametric is not None else (plant, np.zeros(0)))
+    n_u = func.numel_in(1)
+    if n_u == N_INPUTS:
+        return func, values
+    if n_u != 1:
+        raise ValueError(f"plant {func.name()!r}: input 1 has {n_u} entries, expected the angle "
+                         f"theta (1) or the time inputs u ({N_INPUTS})")
+    args = [ca.SX.sym(func.name_in(i), func.sparsity_in(i)) for i in range(func.n_in())]
+    u = ca.SX.sym("u", N_INPUTS)
+    out = func.call([args[0], u[0], *args[2:]])
+    return ca.Function(func.name(), [args[0], u, *args[2:]], out,
+                       [func.name_in(0), "u", *(func.name_in(i) for i in range(2, func.n_in()))],
+                       [func.name_out(j) for j in range(func.n_out())]), values
 
 
-def stepper_source(plant: ca.Function, tableau: Tableau) -> tuple[str, int, int]:
+def stepper_source(plant: ca.Function, tableau: Tableau, *,
+                   per_particle: bool = False) -> tuple[str, int, int]:
     """Source of the stepper module for ``plant``, and its hoisted-array lengths (stages 0, 1).
 
-    ``plant`` is ``(s, theta, f) -> ds/dt``, or ``(s, theta, f, p) -> ds/dt`` with numbers ``p``
-    (the ``parametric`` form of a :class:`~saddlectl.simulator.plant.PlantFunction`). Its
-    instructions are split by :func:`~saddlectl.symbolic.numba_codegen.staged_source` into those
-    of the parameters alone (``stage0``, once per :class:`Stepper`), of theta and the parameters
-    (``stage1``, once per step and stage for all particles) and the rest (``_particle_part``,
-    called by ``blocks``, the SRA steps of a block of particles).
+    ``plant`` is ``(s, u, f) -> ds/dt``, or ``(s, u, f, p) -> ds/dt`` with numbers ``p`` (the
+    ``parametric`` form of a :class:`~saddlectl.simulator.plant.PlantFunction`). Its instructions
+    are split by :func:`~saddlectl.symbolic.numba_codegen.staged_source` into those of the
+    parameters alone (``stage0``, once per :class:`Stepper`) and, in the shared variant, of the
+    time inputs ``u`` and the parameters (``stage1``, once per step and stage for all particles)
+    and the rest (``_particle_part``, called by ``blocks``, the SRA steps of a block of particles);
+    with ``per_particle`` (see the module docstring) ``_particle_part`` does all but ``stage0``.
     """
     func, _ = _parametric(plant)
     has_p = func.n_in() == 4
-    staged = numba_codegen.staged_source(
-        func, [[3] if has_p else [], [1], [0, 2]],
-        ["st[{}, l]", "th", "f[{}, l]"] + (["pp[{}]"] if has_p else []),
-        ["hp[{}]", "h1[{}]"], ["k[{}, l]"], reciprocals=RECIPROCALS)
-    n0, n1 = (max(1, n) for n in staged.n_hoisted)
+    params = [["pp[{}]"] if has_p else []]
+    if per_particle:
+        staged = numba_codegen.staged_source(
+            func, [[3] if has_p else [], [0, 1, 2]], ["st[{}, l]", "u[{}, l]", "f[{}, l]"] + params[0],
+            ["hp[{}]"], ["k[{}, l]"], reciprocals=RECIPROCALS)
+        n0, n1 = max(1, staged.n_hoisted[0]), 1
+        variant = _PER_PARTICLE.format(loads1=_indent(staged.loads[1], 1),
+                                       body1=_indent(staged.bodies[1], 2))
+        kinds = "parameters, particle"
+    else:
+        staged = numba_codegen.staged_source(
+            func, [[3] if has_p else [], [1], [0, 2]],
+            ["st[{}, l]", "drives[n, i, {}]", "f[{}, l]"] + params[0],
+            ["hp[{}]", "h1[{}]"], ["k[{}, l]"], reciprocals=RECIPROCALS)
+        n0, n1 = (max(1, n) for n in staged.n_hoisted)
+        variant = _SHARED.format(loads1=_indent(staged.loads[1], 1),
+                                 body1=_indent(staged.bodies[1], 3),
+                                 loads2=_indent(staged.loads[2], 1),
+                                 body2=_indent(staged.bodies[2], 2))
+        kinds = "parameters, time inputs, particle"
     head = (f"# Generated by saddlectl.simulator.kernels ({numba_codegen.CODEGEN_VERSION}; helpers "
             f"{numba_codegen.HELPERS_FINGERPRINT}).\nimport math\n\nimport numpy as np\n\n")
     if staged.helpers:
@@ -284,15 +368,37 @@ def stepper_source(plant: ca.Function, tableau: Tableau) -> tuple[str, int, int]
         head += "".join(f"{h} = jit_helper({h!r})\n" for h in staged.helpers)
     counts = ", ".join(str(c) for c in staged.n_instructions)
     head = (f"# Stepper of {func.name()!r}: {func.n_instructions()} instructions; per stage "
-            f"(parameters, theta, particle): {counts}; hoisted {staged.n_hoisted}.\n" + head)
-    coefficients, step_lines = _step_code(tableau)
+            f"({kinds}): {counts}; hoisted {staged.n_hoisted}.\n" + head)
+    coefficients, step_lines = _step_code(tableau, per_particle)
+    name = "per-particle inputs" if per_particle else "shared inputs"
     text = head + _TEMPLATE.format(
         coefficients=_indent(coefficients, 1), stages_code=_indent(step_lines, 2),
-        version=f"{STEPPER_VERSION}, {tableau.name}", stages=len(tableau.c0), n0=n0, n1=n1,
-        rng=RNG_FINGERPRINT, body0=_indent(staged.bodies[0], 1),
-        loads1=_indent(staged.loads[1], 1), body1=_indent(staged.bodies[1], 3),
-        loads2=_indent(staged.loads[2], 1), body2=_indent(staged.bodies[2], 2))
+        version=f"{STEPPER_VERSION}, {tableau.name}, {name}", stages=len(tableau.c0), n0=n0,
+        n1=n1, per_particle=bool(per_particle), rng=RNG_FINGERPRINT,
+        body0=_indent(staged.bodies[0], 1), variant=variant)
     return text, n0, n1
+
+
+def drive_inputs(theta_rad, power_scale=1.0) -> np.ndarray:
+    """``drives`` of :meth:`Stepper.__call__`: (n_steps, stages, 4) time inputs shared by all particles.
+
+    Parameters
+    ----------
+    theta_rad : array (n_steps, stages)
+        Saddle angle [rad] at each step's stage times.
+    power_scale : float or array (n_steps, stages)
+        Power factor P(t) / P [1] at the same times.
+
+    Returns
+    -------
+    ndarray (n_steps, stages, 4)
+        Columns theta [rad], power scale [1], beam offsets dx, dy [m] (zero).
+    """
+    theta_rad = np.asarray(theta_rad, dtype=float)
+    drives = np.zeros((*theta_rad.shape, N_INPUTS))
+    drives[..., 0] = theta_rad
+    drives[..., 1] = power_scale
+    return drives
 
 
 def _threads() -> int:
@@ -336,51 +442,76 @@ def _run_split(func, n_items: int, args: tuple, threads: int) -> None:
 class Stepper:
     """``run_chunk(...)``: advance every live particle by ``n_steps`` (see the module docstring).
 
-    Signature ``(states, alive, escape_step, step0, n_steps, h, thetas, forces, diffusion, rng,
-    center, escape_r2, save_every, saved, save_index0, noise)``; ``thetas`` (n_steps, stages)
-    holds the saddle angle at each step's stage times. Evaluates the parameters' part of the
-    right-hand side once, its theta part once per step and stage (all particles share it), then
-    the blocks of particles, on numba's number of threads (Python threads running the nogil
-    compiled code; the numbers do not depend on the thread count).
+    Signature ``(states, alive, escape_step, step0, n_steps, h, drives, forces, diffusion, rng,
+    center, escape_r2, save_every, saved, save_index0, *, brownian=None, technical_noise=None)``;
+    ``drives`` (n_steps, stages, 4) holds the time inputs u (theta [rad], power scale [1], dx, dy
+    [m]) at each step's stage times (:func:`drive_inputs`); ``brownian`` replays standard normals
+    (``None``: the particles' own generators); ``technical_noise`` (n_steps, n_particles, 4) is
+    required by a per-particle stepper and refused by a shared one (:attr:`per_particle`). Evaluates
+    the parameters' part of the right-hand side once, in the shared variant its time-input part
+    once per step and stage (all particles share it), then the blocks of particles, on numba's
+    number of threads (Python threads running the nogil compiled code; the numbers do not depend
+    on the thread count).
     """
 
     def __init__(self, module, parameters: np.ndarray, n1: int, stages: int):
         self.module = module
         self.parameters = parameters
+        self.per_particle = bool(module.PER_PARTICLE)
         self._hp = np.empty(module._N0)
         module.stage0(parameters, self._hp)
         self._n1 = n1
         self._stages = stages
 
-    def __call__(self, states, alive, escape_step, step0, n_steps, h, thetas, forces, diffusion,
-                 rng, center, escape_r2, save_every, saved, save_index0, noise):
+    def __call__(self, states, alive, escape_step, step0, n_steps, h, drives, forces, diffusion,
+                 rng, center, escape_r2, save_every, saved, save_index0, *, brownian=None,
+                 technical_noise=None):
         n_steps = int(n_steps)
-        thetas = np.ascontiguousarray(np.asarray(thetas, dtype=float)[:n_steps])
-        if thetas.shape != (n_steps, self._stages):
-            raise ValueError(f"thetas: expected shape ({n_steps}, {self._stages}), got "
-                             f"{thetas.shape}")
         n_particles = states.shape[0]
+        drives = np.ascontiguousarray(np.asarray(drives, dtype=float)[:n_steps])
+        if drives.shape != (n_steps, self._stages, N_INPUTS):
+            raise ValueError(f"drives: expected shape ({n_steps}, {self._stages}, {N_INPUTS}), "
+                             f"got {drives.shape}")
+        brownian = NO_REPLAY if brownian is None else brownian
+        if self.per_particle:
+            if technical_noise is None:
+                raise ValueError("technical_noise: a per-particle stepper needs an array "
+                                 f"({n_steps}, {n_particles}, {N_INPUTS})")
+            technical = np.ascontiguousarray(np.asarray(technical_noise, dtype=float)[:n_steps])
+            if technical.shape != (n_steps, n_particles, N_INPUTS):
+                raise ValueError(f"technical_noise: expected shape ({n_steps}, {n_particles}, "
+                                 f"{N_INPUTS}), got {technical.shape}")
+        elif technical_noise is not None:
+            raise ValueError("technical_noise: this stepper shares its time inputs between the "
+                             "particles; build it with stepper(..., per_particle=True)")
+        else:
+            technical = NO_TECHNICAL_NOISE
         threads = _threads() if n_steps * n_particles >= MIN_PARALLEL_WORK else 1
-        ht = np.empty((n_steps, self._stages, self._n1))
-        _run_split(self.module.stage1, n_steps, (thetas, self._hp, ht), threads)
+        if self.per_particle:
+            ht = np.empty((0, self._stages, self._n1))
+        else:
+            ht = np.empty((n_steps, self._stages, self._n1))
+            _run_split(self.module.stage1, n_steps, (drives, self._hp, ht), threads)
         _run_split(self.module.blocks, n_particles,
                    (states, alive, escape_step, int(step0), n_steps, float(h), self._hp, ht,
-                    forces, diffusion, rng, center, float(escape_r2), int(save_every), saved,
-                    int(save_index0), noise), threads)
+                    drives, technical, forces, diffusion, rng, center, float(escape_r2),
+                    int(save_every), saved, int(save_index0), brownian), threads)
 
 
 _MODULES: dict[str, tuple[object, int]] = {}
 
 
-def stepper(plant: ca.Function, tableau: Tableau) -> Stepper:
+def stepper(plant: ca.Function, tableau: Tableau, *, per_particle: bool = False) -> Stepper:
     """Compiled stepper for a plant function (compiled module cached in-process and on disk).
 
     A :class:`~saddlectl.simulator.plant.PlantFunction` is compiled in its parametric form, so the
     compiled code (keyed by a hash of the generated text) is shared by every setup with the same
     plant kind, mode indices and scattering switch; its numbers are passed at run time.
+    ``per_particle`` selects the variant whose time inputs differ per particle (technical noise;
+    a separate module, see the module docstring).
     """
     _, parameters = _parametric(plant)
-    text, _, n1 = stepper_source(plant, tableau)
+    text, _, n1 = stepper_source(plant, tableau, per_particle=per_particle)
     key = hashlib.sha256((STEPPER_VERSION + text).encode()).hexdigest()[:32]
     if key not in _MODULES:
         module = load_generated_module(f"_saddlectl_stepper_{key}", text, what="stepper")

@@ -42,55 +42,86 @@ class _ParametricBeam(BeamSpec):
 #: Scalar parameters of a parametric plant, in the order of its parameter vector; then the real
 #: and imaginary part of each mode's amplitude, and (linear plant) the 6 entries of s_eq.
 PARAMETERS = ("power_W", "waist_m", "wavelength_m", "re_alpha", "sigma_ext", "mass_kg",
-              "damping_rate_per_s")
+              "damping_rate_per_s", "ellipticity")
+
+#: The time inputs ``u`` of a plant, in order: saddle angle [rad], power scale P(t) / P [1],
+#: transverse beam offset (pointing) dx, dy [m] in the lab frame.
+INPUTS = ("theta_rad", "power_scale", "dx_m", "dy_m")
 
 
 class PlantFunction(ca.Function):
-    """A plant right-hand side ``(s, theta, f) -> ds/dt`` with the setup's numbers as constants.
+    """A plant right-hand side ``(s, u, f) -> ds/dt`` with the setup's numbers as constants.
 
-    It also carries :attr:`parametric`, the same right-hand side ``(s, theta, f, p) -> ds/dt`` with
-    every number of the setup in the vector ``p`` (:data:`PARAMETERS`, the mode amplitudes,
-    s_eq for the linear plant), and :attr:`parameters`, this setup's ``p``. The parametric function
-    depends only on the plant kind, the (p, l) of the modes and whether the scattering force is on,
-    so one compiled stepper serves every setup that shares those.
+    ``u`` holds the time inputs :data:`INPUTS` (theta [rad], power scale [1], beam offset dx, dy
+    [m]). It also carries :attr:`parametric`, the same right-hand side ``(s, u, f, p) -> ds/dt``
+    with every number of the setup in the vector ``p`` (:data:`PARAMETERS` including the
+    ellipticity, the mode amplitudes, s_eq for the linear plant), and :attr:`parameters`, this
+    setup's ``p``. The parametric function depends only on the plant kind, the (p, l) of the modes
+    and whether the scattering force is on, so one compiled stepper serves every setup that
+    shares those.
     """
 
     parametric: ca.Function
     parameters: np.ndarray
 
 
+def _input_symbols() -> ca.SX:
+    return ca.vertcat(*(ca.SX.sym(name) for name in INPUTS))
+
+
 @functools.cache
 def parametric_plant_function(plant: str, modes: tuple[tuple[int, int], ...],
                               scattering: bool) -> ca.Function:
-    """``(s, theta, f, p) -> ds/dt`` of a plant kind for modes (p, l), numbers in ``p``.
+    """``(s, u, f, p) -> ds/dt`` of a plant kind for modes (p, l), numbers in ``p``.
 
-    Built from the one field expression with symbolic numbers (see :class:`PlantFunction`);
-    ``cse`` on (common-subexpression elimination shortens the generated kernels).
+    Built from the one field expression with symbolic numbers (see :class:`PlantFunction`), the
+    optical force perturbed by the power scale, the ellipticity (``p``) and the beam offset
+    (:func:`~saddlectl.symbolic.casadi_model.perturbed_optical_force`). The linear plant is the
+    first-order expansion about s_eq and zero offset, exact in theta and the power scale:
+    ``J_s(theta, P, e) (s - s_eq) + J_d(theta, P, e) (dx, dy) + B f``. ``cse`` on
+    (common-subexpression elimination shortens the generated kernels).
     """
-    n_par = len(PARAMETERS) + 2 * len(modes) + (6 if plant == "linear" else 0)
+    n_scalar = len(PARAMETERS)
+    n_par = n_scalar + 2 * len(modes) + (6 if plant == "linear" else 0)
     par = ca.SX.sym("p", n_par)
-    power, waist, wavelength, re_alpha, sigma_ext, mass, gamma = (par[i] for i in range(7))
-    amps = [_Amplitude(par[7 + 2 * i], par[8 + 2 * i]) for i in range(len(modes))]
+    power, waist, wavelength, re_alpha, sigma_ext, mass, gamma, ellipticity = (
+        par[i] for i in range(n_scalar))
+    amps = [_Amplitude(par[n_scalar + 2 * i], par[n_scalar + 1 + 2 * i]) for i in range(len(modes))]
     beam = _ParametricBeam(tuple(ModeSpec(p, l, a) for (p, l), a in zip(modes, amps, strict=True)),
                            waist_m=waist, wavelength_m=wavelength, power_W=power)
     params = ForceParameters(re_alpha, sigma_ext, mass, gamma, scattering)
     s = ca.SX.sym("s", 6)
-    theta = ca.SX.sym("theta")
+    u = _input_symbols()
     f = ca.SX.sym("f", 3)
-    rhs = lab_dynamics_expression(beam, params, s, theta, f)
+    offset = u[2:4]
+    rhs = lab_dynamics_expression(beam, params, s, u[0], f, power_scale=u[1],
+                                  ellipticity=ellipticity, offset_m=(offset[0], offset[1]))
     if plant == "linear":
         s_eq = par[n_par - 6:]
-        jac = ca.substitute(ca.jacobian(rhs, s), ca.vertcat(s, f), ca.vertcat(s_eq, ca.DM.zeros(3)))
-        rhs = jac @ (s - s_eq) + ca.jacobian(rhs, f) @ f
-    return ca.Function(f"{plant}_lab_dynamics_parametric", [s, theta, f, par], [rhs],
-                       ["s", "theta", "f", "p"], ["ds"], {"cse": True})
+        at_eq = (ca.vertcat(s, offset, f), ca.vertcat(s_eq, ca.DM.zeros(5)))
+        jac_s = ca.substitute(ca.jacobian(rhs, s), *at_eq)
+        jac_d = ca.substitute(ca.jacobian(rhs, offset), *at_eq)
+        rhs = jac_s @ (s - s_eq) + jac_d @ offset + ca.jacobian(rhs, f) @ f
+    return ca.Function(f"{plant}_lab_dynamics_parametric", [s, u, f, par], [rhs],
+                       ["s", "u", "f", "p"], ["ds"], {"cse": True})
 
 
-def plant_parameters(model, plant: str) -> np.ndarray:
-    """The parameter vector ``p`` of :func:`parametric_plant_function` for ``model``."""
+def _ellipticity(model, ellipticity) -> float:
+    value = model.setup.beam.ellipticity if ellipticity is None else ellipticity
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating) \
+            or not math.isfinite(value) or abs(value) >= 1:
+        raise ConfigError(f"ellipticity: got {value!r}, expected a number in (-1, 1)")
+    return float(value)
+
+
+def plant_parameters(model, plant: str, *, ellipticity: float | None = None) -> np.ndarray:
+    """The parameter vector ``p`` of :func:`parametric_plant_function` for ``model``.
+
+    ``ellipticity`` [1] overrides the setup's ``beam.ellipticity`` (``None``: the setup's).
+    """
     beam, fp = model.beam, model.force_parameters
     values = [beam.power_W, beam.waist_m, beam.wavelength_m, fp.re_alpha, fp.sigma_ext,
-              fp.mass_kg, fp.damping_rate_per_s]
+              fp.mass_kg, fp.damping_rate_per_s, _ellipticity(model, ellipticity)]
     for mode in beam.modes:
         values += [complex(mode.amplitude).real, complex(mode.amplitude).imag]
     if plant == "linear":
@@ -98,24 +129,30 @@ def plant_parameters(model, plant: str) -> np.ndarray:
     return np.array(values, dtype=float)
 
 
-def plant_function(model, plant: str) -> PlantFunction:
-    """Lab-frame right-hand side ``(s, theta, force) -> ds/dt`` of the chosen plant.
+def plant_function(model, plant: str, *, ellipticity: float | None = None) -> PlantFunction:
+    """Lab-frame right-hand side ``(s, u, force) -> ds/dt`` of the chosen plant.
 
-    ``"full"``: the complete nonlinear optical force (gradient + scattering), gas drag.
-    ``"linear"``: the same dynamics linearised about the equilibrium (0, 0, z_eq) for every saddle
-    angle theta, J(theta) (s - s_eq) + B force, differentiated from the full model.
+    ``u = (theta [rad], power scale [1], dx [m], dy [m])`` (:data:`INPUTS`).
+    ``"full"``: the complete nonlinear optical force (gradient + scattering) with the power
+    scale, the lab-fixed ellipticity and the beam offset
+    (:func:`~saddlectl.symbolic.casadi_model.perturbed_optical_force`), gas drag.
+    ``"linear"``: the same dynamics expanded to first order about the equilibrium (0, 0, z_eq) and
+    zero offset for every saddle angle and power scale, J_s (s - s_eq) + J_d (dx, dy) + B force,
+    differentiated from the full model (the equilibrium does not move with the power scale or the
+    ellipticity: the force vanishes there and is linear in the power).
+    ``ellipticity`` [1] overrides the setup's ``beam.ellipticity`` (``None``: the setup's).
     The returned :class:`PlantFunction` also carries the parametric form used by the simulator.
     """
     if plant not in PLANTS:
         raise ConfigError(f"plant: got {plant!r}, expected one of {', '.join(PLANTS)}")
     modes = tuple((m.p, m.l) for m in model.beam.modes)
     parametric = parametric_plant_function(plant, modes, bool(model.force_parameters.scattering))
-    values = plant_parameters(model, plant)
+    values = plant_parameters(model, plant, ellipticity=ellipticity)
     s = ca.SX.sym("s", 6)
-    theta = ca.SX.sym("theta")
+    u = _input_symbols()
     f = ca.SX.sym("f", 3)
-    func = PlantFunction(f"{plant}_lab_dynamics", [s, theta, f],
-                         [parametric(s, theta, f, ca.DM(values))], ["s", "theta", "f"], ["ds"],
+    func = PlantFunction(f"{plant}_lab_dynamics", [s, u, f],
+                         [parametric(s, u, f, ca.DM(values))], ["s", "u", "f"], ["ds"],
                          {"cse": True})
     func.parametric = parametric
     func.parameters = values

@@ -21,7 +21,9 @@ from saddlectl.stability.noise_response import (
     SOURCES,
     NoiseResponse,
     additive_diffusion,
+    occupation_rates,
     optical_derivative,
+    optical_part,
     require_trapping,
     trapping_system,
 )
@@ -78,7 +80,7 @@ class _Bins:
 class _RotatingSystem:
     """The ideal trap in the rotating frame (scaled state): ``A'``, the noise terms, the eigenbasis."""
 
-    def __init__(self, model, omega_rad_s: float, recoil: bool | None):
+    def __init__(self, model, omega_rad_s: float, recoil: bool | None, phase_variance_rad2: float = 0.0):
         system = trapping_system(model, omega_rad_s)
         require_trapping(model, omega_rad_s)
         setup = model.setup
@@ -92,11 +94,16 @@ class _RotatingSystem:
         self.modes = normal_modes(model, self.omega)
         self.scale = s = system.scale
         sim = s[None, :] / s[:, None]
-        a = np.asarray(model.rotating_frame_matrices(self.omega)[0])
+        # at theta = 0 the rotating axes are the lab axes: the rotating-frame optical part is dJ(0),
+        # here averaged over the phase jitter (noise_response.optical_part)
+        zero = np.array(0.0)
+        optical = optical_part(system.series, zero, phase_variance_rad2=phase_variance_rad2)
+        quiet = np.asarray(model.rotating_frame_matrices(self.omega)[0])
+        a = quiet + optical - system.series.optical(zero)
         self.a = a * sim
-        optical = system.series.optical(np.array(0.0))
         self.m = {"relative_intensity": optical * sim,
-                  "rotation_phase": optical_derivative(system.series, np.array(0.0)) * sim}
+                  "rotation_phase": optical_derivative(system.series, zero,
+                                                       phase_variance_rad2=phase_variance_rad2) * sim}
         self.g = -(optical[:, :2]) / s[:, None]
         q = additive_diffusion(model, recoil)
         transverse = 0.5 * (q[3, 3] + q[4, 4])
@@ -106,6 +113,8 @@ class _RotatingSystem:
         self.v_inv = np.linalg.inv(self.v)
         eye = np.eye(6)
         self.l0 = np.kron(self.a, eye) + np.kron(eye, self.a)
+        # without technical noise (the default reference state of the heating rates)
+        self.l0_quiet = np.kron(quiet * sim, eye) + np.kron(eye, quiet * sim)
         self.big_v = np.kron(self.v, self.v)
         self.big_v_inv = np.kron(self.v_inv, self.v_inv)
         lam2 = (self.lam[:, None] + self.lam[None, :]).ravel()
@@ -163,6 +172,9 @@ def coloured_response(model, omega_rad_s: float, spectra, *, recoil: bool | None
     Second order in the noise (the cumulant expansion of the module docstring), for the ideal
     rotating saddle; the spectra are integrated over log-spaced bins between ``f_low_hz`` and
     ``f_high_hz`` (constant within a bin; frequencies below ``f_low_hz`` only shift the modes slowly).
+    The phase noise's variance over the range, ``sigma^2``, averages the saddle over angle
+    (:func:`~saddlectl.stability.noise_response.optical_part`); its fluctuations are first order
+    in phi, valid for ``(2 sigma)^2 << 1``.
 
     Parameters
     ----------
@@ -188,9 +200,12 @@ def coloured_response(model, omega_rad_s: float, spectra, *, recoil: bool | None
     NoiseResponse
     """
     spectra = _channel_spectra(spectra)
-    rot = _RotatingSystem(model, omega_rad_s, recoil)
     bins = _Bins.log(f_low_hz, f_high_hz, bins_per_decade)
     centers = bins.centers
+    variance = 0.0
+    if "rotation_phase" in spectra:
+        variance = float(np.sum(_psd_values(spectra["rotation_phase"], centers) * np.diff(bins.edges)))
+    rot = _RotatingSystem(model, omega_rad_s, recoil, variance)
     l2 = {}
     for source in MULTIPLICATIVE:
         if source in spectra:
@@ -205,7 +220,7 @@ def coloured_response(model, omega_rad_s: float, spectra, *, recoil: bool | None
             wm = np.tensordot(s_c, bins.weights(rot.lam - 1j * rot.omega), axes=1)
             d_point += 0.5 * rot.pointing_injection(wp, wm)
     base = rot.l0
-    p_ref = np.linalg.solve(base, -rot.q0.ravel()).reshape(6, 6)
+    p_ref = np.linalg.solve(rot.l0_quiet, -rot.q0.ravel()).reshape(6, 6)
     if reference_covariance is not None:
         p_ref = rot.from_si(np.asarray(reference_covariance, float))
     total = base + sum(l2.values(), np.zeros((36, 36)))
@@ -218,10 +233,10 @@ def coloured_response(model, omega_rad_s: float, spectra, *, recoil: bool | None
         occ = modes.occupations(cov_rot)
     else:
         cov_rot, occ = np.full((6, 6), np.nan), np.full(3, np.nan)
-    rates = {"pointing": modes.occupations(rot.to_si(d_point)) + 0.5}
+    rates = {"pointing": occupation_rates(modes, rot.to_si(d_point))}
     for source in MULTIPLICATIVE:
         inj = (l2[source] @ p_ref.ravel()).reshape(6, 6) if source in l2 else np.zeros((6, 6))
-        rates[source] = modes.occupations(rot.to_si(inj)) + 0.5
+        rates[source] = occupation_rates(modes, rot.to_si(inj))
     return NoiseResponse(
         method=("coloured noise: second-order cumulant (spectra at the transition frequencies, "
                 "damping-broadened; principal parts neglected), ideal trap, recoil turn-averaged"),
@@ -273,7 +288,7 @@ def heating_kernel(model, omega_rad_s: float, *, source: str, edges_hz, recoil: 
         raise ConfigError("edges_hz: expected increasing band edges >= 0 Hz")
     bins = _Bins(edges)
     rot = _RotatingSystem(model, omega_rad_s, recoil)
-    p_ref = np.linalg.solve(rot.l0, -rot.q0.ravel())
+    p_ref = np.linalg.solve(rot.l0_quiet, -rot.q0.ravel())
     if reference_covariance is not None:
         p_ref = rot.from_si(np.asarray(reference_covariance, float)).ravel()
     out = np.empty((edges.size - 1, 3))
@@ -281,14 +296,14 @@ def heating_kernel(model, omega_rad_s: float, *, source: str, edges_hz, recoil: 
         wp = bins.weights(rot.lam + 1j * rot.omega)
         wm = bins.weights(rot.lam - 1j * rot.omega)
         for b in range(out.shape[0]):
-            out[b] = rot.modes.occupations(rot.to_si(0.5 * rot.pointing_injection(wp[b], wm[b]))) + 0.5
+            out[b] = occupation_rates(rot.modes, rot.to_si(0.5 * rot.pointing_injection(wp[b], wm[b])))
         return out
     lt = rot.l1_tilde(source)
     weights = bins.weights(rot.differences)
     right = rot.big_v_inv @ p_ref
     for b in range(out.shape[0]):
         inj = (rot.big_v @ (lt @ ((lt * weights[b]) @ right))).real.reshape(6, 6)
-        out[b] = rot.modes.occupations(rot.to_si(inj)) + 0.5
+        out[b] = occupation_rates(rot.modes, rot.to_si(inj))
     return out
 
 

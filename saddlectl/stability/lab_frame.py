@@ -72,6 +72,7 @@ from saddlectl.frames import ROTATION_GENERATOR, block_rotation
 from saddlectl.linalg.magnus import MAGNUS6_NODES, magnus6_nodes, magnus6_step, transition_product
 from saddlectl.linalg.periodic_schur import periodic_schur
 from saddlectl.stability.floquet_analysis import FloquetResult, floquet
+from saddlectl.symbolic.casadi_model import perturbed_optical_force
 
 __all__ = [
     "FRAMES",
@@ -109,18 +110,13 @@ class Discretization(NamedTuple):
 
 
 # ------------------------------------------------------------------------------- symbolic pieces
-def _ellipse_scales(e):
-    """(s_x, s_y) of ellipticity e = (w0x - w0y) / (w0x + w0y) at constant area (s_x s_y = 1)."""
-    sx = ca.sqrt((1 + e) / (1 - e)) if isinstance(e, ca.SX) else math.sqrt((1 + e) / (1 - e))
-    return sx, 1 / sx
-
-
 def modified_lab_dynamics(model) -> ca.Function:
     """Lab-frame dynamics with a lab-fixed ellipticity and a power scale, from the model's functions.
 
     ``(s, theta, f, power_scale, ellipticity) -> ds/dt``: the model's ``lab_dynamics`` with the
     optical force replaced by ``power_scale * D^-1 F(D^-1 r, theta) / (s_x s_y)`` (see the module
-    docstring), i.e. ``lab_dynamics(s, theta, f + F_e - F)``; identical to ``lab_dynamics`` at
+    docstring; the one formula is :func:`saddlectl.symbolic.casadi_model.perturbed_optical_force`),
+    i.e. ``lab_dynamics(s, theta, f + F_e - F)``; identical to ``lab_dynamics`` at
     ``power_scale = 1, ellipticity = 0``.
 
     Parameters
@@ -143,11 +139,9 @@ def _modified_lab_dynamics(symbolic) -> ca.Function:
     f = ca.SX.sym("f", 3)
     p = ca.SX.sym("power_scale")
     e = ca.SX.sym("ellipticity")
-    sx, sy = _ellipse_scales(e)
     r = s[:3]
     force = symbolic.optical_force(r, theta)
-    stretched = symbolic.optical_force(ca.vertcat(r[0] / sx, r[1] / sy, r[2]), theta)
-    force_e = p * ca.vertcat(stretched[0] / sx, stretched[1] / sy, stretched[2]) / (sx * sy)
+    force_e = perturbed_optical_force(symbolic.optical_force, r, theta, power_scale=p, ellipticity=e)
     rhs = symbolic.lab_dynamics(s, theta, f + force_e - force)
     return ca.Function("modified_lab_dynamics", [s, theta, f, p, e], [rhs],
                        ["s", "theta", "f", "power_scale", "ellipticity"], ["ds"])

@@ -63,6 +63,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import constants as sc
 
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform, inverse_frame_transform
@@ -74,16 +75,21 @@ from saddlectl.stability.lab_frame import PeriodicLinearModel, lab_frame_system
 __all__ = [
     "MULTIPLICATIVE",
     "SOURCES",
+    "ClosedLoopNoiseResponse",
     "NoiseLevels",
     "NoiseResponse",
     "additive_diffusion",
+    "closed_loop_response",
     "ms_stability_limit",
+    "occupation_rates",
     "optical_derivative",
+    "optical_part",
     "require_trapping",
     "second_moments",
     "setup_noise_response",
     "trapping_system",
     "white_level",
+    "white_levels",
     "white_response",
 ]
 
@@ -108,14 +114,20 @@ class NoiseLevels:
         One-sided PSD of the rotation angle's phase noise [rad^2/Hz].
     pointing : tuple of 2 floats
         One-sided PSD of the beam position along lab x and y [m^2/Hz], each axis independent.
+    phase_variance_rad2 : float
+        Variance of the phase noise over its whole band [rad^2] (white noise of level S up to a
+        frequency f_max has S f_max): it averages the saddle over angle, ``<dJ(theta + phi)>``
+        (:func:`optical_part`), a deterministic second-order effect. The fluctuations are treated
+        to first order in phi, valid for ``(2 sigma)^2 << 1``.
     """
 
     relative_intensity: float = 0.0
     rotation_phase: float = 0.0
     pointing: tuple[float, float] = (0.0, 0.0)
+    phase_variance_rad2: float = 0.0
 
     def __post_init__(self):
-        values = (self.relative_intensity, self.rotation_phase, *self.pointing)
+        values = (self.relative_intensity, self.rotation_phase, *self.pointing, self.phase_variance_rad2)
         if len(self.pointing) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
             raise ConfigError(f"noise levels: got {self}, expected finite PSDs >= 0 "
                               "(pointing as two values, x and y)")
@@ -181,25 +193,65 @@ class NoiseResponse:
 
 
 # ------------------------------------------------------------------------------- the noise terms
-def optical_derivative(series, theta_rad) -> np.ndarray:
-    """``d dJ / d theta`` (..., 6, 6) [1/s^2 per rad] of a :class:`JacobianSeries` at angles ``theta_rad``."""
+def optical_part(series, theta_rad, *, phase_variance_rad2: float = 0.0) -> np.ndarray:
+    """``dJ`` (..., 6, 6) of a :class:`JacobianSeries` averaged over a Gaussian phase jitter.
+
+    ``<dJ(theta + phi)>`` for ``phi ~ N(0, sigma^2)``: harmonic ``m`` scaled by
+    ``exp(-m^2 sigma^2 / 2)`` (exact); ``sigma^2 = 0`` gives ``dJ(theta)``.
+
+    Parameters
+    ----------
+    series : JacobianSeries
+    theta_rad : float or ndarray
+        Saddle angles [rad].
+    phase_variance_rad2 : float
+        ``sigma^2`` [rad^2], the phase noise's variance over its whole band.
+    """
     theta_rad = np.asarray(theta_rad, float)
     m = series.harmonics
     angles = theta_rad[..., None] * m
-    return (np.einsum("...h,hij->...ij", -m * np.sin(angles), series.cos)
-            + np.einsum("...h,hij->...ij", m * np.cos(angles), series.sin))
+    w = np.exp(-0.5 * m**2 * phase_variance_rad2)
+    return (np.einsum("...h,hij->...ij", w * np.cos(angles), series.cos)
+            + np.einsum("...h,hij->...ij", w * np.sin(angles), series.sin))
 
 
-def _noise_terms(system: PeriodicLinearModel, t: np.ndarray):
+def optical_derivative(series, theta_rad, *, phase_variance_rad2: float = 0.0) -> np.ndarray:
+    """``d dJ / d theta`` (..., 6, 6) [1/s^2 per rad] of :func:`optical_part` at ``theta_rad`` [rad]."""
+    theta_rad = np.asarray(theta_rad, float)
+    m = series.harmonics
+    angles = theta_rad[..., None] * m
+    w = m * np.exp(-0.5 * m**2 * phase_variance_rad2)
+    return (np.einsum("...h,hij->...ij", -w * np.sin(angles), series.cos)
+            + np.einsum("...h,hij->...ij", w * np.cos(angles), series.sin))
+
+
+def _noise_terms(system: PeriodicLinearModel, t: np.ndarray, phase_variance_rad2: float = 0.0):
     """``A, M_I, M_phi, G`` (lab frame, SI) at times ``t``: see the module docstring."""
     d = system.drive
     theta, power = d.theta(t), d.power_scale(t)
-    optical = system.series.optical(theta)
+    optical = optical_part(system.series, theta, phase_variance_rad2=phase_variance_rad2)
     a = system.series.base + power[..., None, None] * optical
     m_rin = power[..., None, None] * optical
-    m_phase = power[..., None, None] * optical_derivative(system.series, theta)
+    m_phase = power[..., None, None] * optical_derivative(system.series, theta,
+                                                          phase_variance_rad2=phase_variance_rad2)
     g = -m_rin[..., :, :2]
     return a, m_rin, m_phase, g
+
+
+def occupation_rates(modes: NormalModes, rate_rotating) -> np.ndarray:
+    """``dn_k/dt`` [quanta/s] (3,) of a rate of change of the rotating-frame state covariance.
+
+    The linear part of :meth:`NormalModes.occupations` (without its ``-1/2``, which would swamp a
+    small rate in rounding): ``(D_zeta[X_k, X_k] + D_zeta[P_k, P_k]) / (2 hbar)``.
+
+    Parameters
+    ----------
+    modes : NormalModes
+    rate_rotating : ndarray (6, 6)
+        ``dC'/dt`` of the rotating-frame state ``[r', v']`` [m^2/s, m^2/s^2, m^2/s^3].
+    """
+    d = np.diagonal(modes.mode_covariance(rate_rotating))
+    return (d[:3] + d[3:]) / (2.0 * sc.hbar)
 
 
 def additive_diffusion(model, recoil: bool | None) -> np.ndarray:
@@ -240,7 +292,7 @@ class _SecondMoments:
         self.system = system
         self.scale = system.scale
         period = system.period_s
-        a_mid, *_ = _noise_terms(system, np.array([0.0]))
+        a_mid, *_ = _noise_terms(system, np.array([0.0]), levels.phase_variance_rad2)
         norm = 2.0 * np.linalg.norm(a_mid[0] * (self.scale[None, :] / self.scale[:, None]), 2)
         self.n_steps = max(_MIN_STEPS, math.ceil(period * norm / _STEP_NORM))
         self.h = period / self.n_steps
@@ -250,7 +302,7 @@ class _SecondMoments:
 
     def _scaled(self, t):
         s = self.scale
-        a, m_rin, m_phase, g = _noise_terms(self.system, t)
+        a, m_rin, m_phase, g = _noise_terms(self.system, t, self.levels.phase_variance_rad2)
         sim = s[None, :] / s[:, None]
         return a * sim, m_rin * sim, m_phase * sim, g / s[:, None]
 
@@ -362,7 +414,7 @@ def white_response(model, omega_rad_s: float, levels: NoiseLevels, *, recoil: bo
     for source in SOURCES:
         inj = _to_si(solver.scale, solver.injection(solver.times, ref_scaled, source=source))
         inj_rot = _rotating(system, solver.times, inj)
-        rates[source] = modes.occupations(inj_rot.mean(axis=0)) + 0.5
+        rates[source] = occupation_rates(modes, inj_rot.mean(axis=0))
     if cov is None:
         nan = np.full((6, 6), np.nan)
         cov_lab, cov_rot, cov_t0, occ = nan, nan, nan, np.full(3, np.nan)
@@ -488,11 +540,32 @@ def white_level(spectrum) -> float | None:
     return float(spectrum.level)
 
 
+def white_levels(spectra, *, bandwidth_hz: float) -> NoiseLevels | None:
+    """:class:`NoiseLevels` of technical-noise spectra that are all white (else None).
+
+    Parameters
+    ----------
+    spectra : mapping
+        By channel (:attr:`TechnicalNoise.spectra <saddlectl.physics.technical_noise.TechnicalNoise>`).
+    bandwidth_hz : float
+        Upper edge of the white phase noise [Hz] (the simulator's ``1 / (2 dt_s)``): its variance
+        ``S bandwidth`` goes into ``phase_variance_rad2``.
+    """
+    levels = {channel: white_level(s) for channel, s in dict(spectra).items()}
+    if any(level is None for level in levels.values()):
+        return None
+    phase = levels.get("rotation_phase", 0.0)
+    return NoiseLevels(relative_intensity=levels.get("relative_intensity", 0.0), rotation_phase=phase,
+                       pointing=(levels.get("pointing_x", 0.0), levels.get("pointing_y", 0.0)),
+                       phase_variance_rad2=phase * float(bandwidth_hz))
+
+
 def setup_noise_response(model, omega_rad_s: float, *, reference_covariance=None,
                          recoil: bool | None = None) -> NoiseResponse | None:
     """The response to the setup's own ``noise:`` section (None if it has none).
 
-    White spectra: :func:`white_response` (exact, any setup); otherwise :func:`coloured_response`
+    White spectra: :func:`white_response` (exact, any setup; the phase noise's averaging of the
+    saddle, which needs its bandwidth, is left out); otherwise :func:`coloured_response`
     (:mod:`saddlectl.stability.coloured_noise`, second order, the ideal trap only).
 
     Parameters
@@ -517,12 +590,92 @@ def setup_noise_response(model, omega_rad_s: float, *, reference_covariance=None
     spectra = technical_noise(model.setup).spectra
     if not spectra:
         return None
-    levels = {channel: white_level(s) for channel, s in spectra.items()}
-    if all(level is not None for level in levels.values()):
-        return white_response(model, omega_rad_s, NoiseLevels(
-            relative_intensity=levels.get("relative_intensity", 0.0),
-            rotation_phase=levels.get("rotation_phase", 0.0),
-            pointing=(levels.get("pointing_x", 0.0), levels.get("pointing_y", 0.0))),
-            recoil=recoil, reference_covariance=reference_covariance)
+    levels = white_levels(spectra, bandwidth_hz=0.0)
+    if levels is not None:
+        return white_response(model, omega_rad_s, levels, recoil=recoil,
+                              reference_covariance=reference_covariance)
     return coloured_response(model, omega_rad_s, spectra, recoil=recoil,
                              reference_covariance=reference_covariance)
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoopNoiseResponse:
+    """Stationary state of a rotating-frame LTI feedback loop with white technical noise.
+
+    Attributes
+    ----------
+    covariance : ndarray (12, 12)
+        Covariance of ``[x'; x_hat']`` (rotating frame, about the equilibrium) [SI]; NaN when
+        not mean-square stable.
+    plant_covariance : ndarray (6, 6)
+        Its plant block ``<x' x'^T>``.
+    occupations : ndarray (3,)
+        Occupation per normal mode of the plant state.
+    ms_stable : bool
+        Mean-square stability of the loop with the noise.
+    growth_rate_per_s : float
+        Largest real part of the second-moment operator [1/s].
+    """
+
+    covariance: np.ndarray
+    plant_covariance: np.ndarray
+    occupations: np.ndarray
+    ms_stable: bool
+    growth_rate_per_s: float
+
+
+def closed_loop_response(model, design, levels: NoiseLevels) -> ClosedLoopNoiseResponse:
+    """White technical noise on a rotating-frame LTI LQG loop (the design's Lyapunov model, extended).
+
+    The loop ``[x'; x_hat']`` of :meth:`design.closed_loop_matrix` (an
+    :class:`~saddlectl.control.lqg.LqgDesign`, whose noise model is rotation-averaged) with the
+    noise acting on the plant only: RIN and phase noise multiply the plant's optical part
+    (``M' = dJ(0)`` and ``d dJ / d theta`` at theta = 0, the rotating axes), pointing adds
+    ``G' delta'`` with the lab-fixed pointing PSD averaged over a turn; the phase noise's variance
+    averages the plant's saddle over angle (:func:`optical_part`), not the estimator's model. The
+    generalised Lyapunov equation ``(A (x) I + I (x) A + sum (S/2) M (x) M) vec P + vec Q = 0`` is
+    exact for white noise (``M^2 = 0``).
+
+    Parameters
+    ----------
+    model : TrapModel
+        The setup the design is for.
+    design : LqgDesign
+        The loop (``A, B, C, K, L, W, V``, ``omega_rad_s``).
+    levels : NoiseLevels
+        White one-sided PSDs of the sources.
+
+    Returns
+    -------
+    ClosedLoopNoiseResponse
+    """
+    omega = float(design.omega_rad_s)
+    series = trapping_system(model, omega).series
+    zero = np.array(0.0)
+    optical = optical_part(series, zero, phase_variance_rad2=levels.phase_variance_rad2)
+    derivative = optical_derivative(series, zero, phase_variance_rad2=levels.phase_variance_rad2)
+    a_cl = np.array(design.closed_loop_matrix(), float)
+    a_cl[:6, :6] += optical - series.optical(zero)
+    n = a_cl.shape[0]
+    m_rin, m_phase, g = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, 2))
+    m_rin[:6, :6], m_phase[:6, :6], g[:6] = optical, derivative, -optical[:, :2]
+    q = np.zeros((n, n))
+    q[:6, :6] = design.W
+    q[6:, 6:] = design.L @ design.V @ design.L.T
+    q += 0.25 * (levels.pointing[0] + levels.pointing[1]) * g @ g.T  # lab axes turn-averaged
+    # the scaled state [r, v / omega_s] of both blocks keeps the Kronecker system well conditioned
+    scale = np.tile(np.array([1.0, 1.0, 1.0, *([series.rate_scale_rad_s] * 3)]), n // 6)
+    sim = scale[None, :] / scale[:, None]
+    a_s, mr_s, mp_s = a_cl * sim, m_rin * sim, m_phase * sim
+    q_s = q / (scale[:, None] * scale[None, :])
+    eye = np.eye(n)
+    op = (np.kron(a_s, eye) + np.kron(eye, a_s) + 0.5 * levels.relative_intensity * np.kron(mr_s, mr_s)
+          + 0.5 * levels.rotation_phase * np.kron(mp_s, mp_s))
+    growth = float(np.max(np.linalg.eigvals(op).real))
+    modes = normal_modes(model, omega)
+    if growth >= 0:
+        nan = np.full((n, n), np.nan)
+        return ClosedLoopNoiseResponse(nan, nan[:6, :6], np.full(3, np.nan), False, growth)
+    p = np.linalg.solve(op, -q_s.ravel()).reshape(n, n) * (scale[:, None] * scale[None, :])
+    p = 0.5 * (p + p.T)
+    return ClosedLoopNoiseResponse(p, p[:6, :6], modes.occupations(p[:6, :6]), True, growth)

@@ -17,9 +17,10 @@ values instead of stopping the map.
 The optional Monte Carlo check runs the nonlinear stochastic simulator
 (:func:`saddlectl.simulator.core.simulate`) at a coarse sub-grid and records the fraction of
 particles that stay within the escape radius over a given time and of those that end near the
-equilibrium (linear stability is about the latter). Rotation modulation is passed to
-the simulator as an Omega(t) schedule; ellipticity and power modulation are not (yet) options of
-the simulator's plant, so those points get the status ``unsupported``.
+equilibrium (linear stability is about the latter). The point's drive (rotation and power
+modulation, :meth:`~saddlectl.drive.Drive.from_setup`, the exact theta(t) of the Floquet analysis)
+and its ellipticity are passed to the simulator, whose plant has both; the setup's technical noise
+(if any) is applied too.
 """
 
 from __future__ import annotations
@@ -277,33 +278,27 @@ def monte_carlo_point(item: dict) -> dict:
         end; ``center_fraction``: particles within ``center_radius_waists * w0`` of the
         equilibrium at the end (what linear stability of the equilibrium predicts; a particle can
         also stay bounded off-centre by nonlinear forces, e.g. on a ring or in a bright lobe);
-        both NaN unless ``status == "ok"``.
+        both NaN unless ``status == "ok"`` (otherwise ``"failed: ..."``).
+
+    Notes
+    -----
+    The simulation has the point's whole drive -- rotation modulation with its exact theta(t),
+    power modulation -- and its lab-fixed ellipticity (``simulate(..., omega=drive,
+    ellipticity=e)``), on the :class:`~saddlectl.model.TrapModel` of the structural setup; like
+    the Floquet analysis it compares with, it has no technical noise (``technical_noise=False``).
     """
+    from saddlectl.drive import Drive
     from saddlectl.simulator.core import simulate
-    from saddlectl.simulator.schedule import OmegaSchedule
-    from saddlectl.stability.lab_frame import Drive
 
     try:
         setup, omega = _point(item, item["y_value"])
-        mod = setup.modulation
-        missing = [name for name, value in (("power modulation", mod.power_depth),
-                                            ("ellipticity", setup.beam.ellipticity)) if value != 0]
-        if missing:
-            return {"survival_fraction": math.nan, "center_fraction": math.nan,
-                    "status": f"unsupported: {' and '.join(missing)} not in the simulator"}
+        # the model is the structural part: the drive and the ellipticity are given here
         model = trap_model(setup)
-        drive = Drive.from_setup(setup, omega)
-        if drive.rotation_modulated:
-            # the exact theta(t) of the Floquet analysis (a callable schedule would integrate it)
-            omega_schedule = OmegaSchedule(drive.omega, drive.theta,
-                                           f"{omega:.6g} rad/s (1 + {drive.rotation_depth:g} cos"
-                                           f"(2 pi {drive.rotation_frequency_hz:.6g} Hz t))")
-        else:
-            omega_schedule = omega
         n_steps = max(1, round(item["duration_s"] / item["dt_s"]))
-        ds = simulate(model, omega=omega_schedule, duration_s=item["duration_s"], dt_s=item["dt_s"],
-                      n_particles=item["n_particles"], seed=item["seed"], plant=item["plant"],
-                      save_every=n_steps)
+        ds = simulate(model, omega=Drive.from_setup(setup, omega), duration_s=item["duration_s"],
+                      dt_s=item["dt_s"], n_particles=item["n_particles"], seed=item["seed"],
+                      plant=item["plant"], save_every=n_steps,
+                      ellipticity=setup.beam.ellipticity, technical_noise=False)
         final = ds["position"].values[-1] - model.equilibrium_state[:3]
         distance = np.sqrt(np.sum(final**2, axis=1))  # NaN for escaped particles
         radius = item.get("center_radius_waists", 0.1) * model.beam.waist_m

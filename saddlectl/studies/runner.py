@@ -21,6 +21,7 @@ from saddlectl.config.loading import (
     parse_yaml,
     read_text,
     read_yaml,
+    resolve_table_paths,
     validate,
 )
 from saddlectl.config.schema import Setup
@@ -100,7 +101,8 @@ def prepare(path: str | Path, overrides: Mapping[str, Any] | None = None,
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
     model_path = (path.parent / study.model).resolve()
-    setup_data = apply_overrides(read_yaml(model_path), {**study.set, **setup_over})
+    setup_data = apply_overrides(resolve_table_paths(read_yaml(model_path), model_path.parent),
+                                 {**study.set, **setup_over})
     try:
         setup = validate(Setup, setup_data)
     except ConfigError as exc:

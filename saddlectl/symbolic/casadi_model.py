@@ -9,6 +9,7 @@ differentiating those.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -73,14 +74,93 @@ def optical_expressions(beam: BeamSpec, params: ForceParameters, r, theta) -> tu
     return intensity, poynting, force
 
 
-def lab_dynamics_expression(beam: BeamSpec, params: ForceParameters, s, theta, f) -> ca.SX:
+def ellipse_scales(ellipticity) -> tuple:
+    """(s_x, s_y) of a lab-fixed ellipticity e = (w0x - w0y) / (w0x + w0y) at constant area.
+
+    ``s_x = sqrt((1 + e) / (1 - e))`` and ``s_y = 1 / s_x`` (dimensionless); ``e`` a number in
+    (-1, 1) or an SX expression.
+    """
+    if isinstance(ellipticity, ca.SX | ca.MX):
+        sx = ca.sqrt((1 + ellipticity) / (1 - ellipticity))
+    else:
+        sx = math.sqrt((1 + ellipticity) / (1 - ellipticity))
+    return sx, 1 / sx
+
+
+def _is_number(value, number: float) -> bool:
+    """Whether ``value`` is a plain number equal to ``number`` (then an operation is left out)."""
+    return isinstance(value, int | float | np.integer | np.floating) and value == number
+
+
+def perturbed_optical_force(force, r, theta, *, power_scale=1.0, ellipticity=0.0,
+                            offset_m=(0.0, 0.0)):
+    """Optical force of the beam with a power scale, a lab-fixed ellipticity and a pointing offset.
+
+    The one formula of these setup imperfections (used by the lab-frame stability analysis and by
+    the simulator's plant)::
+
+        F_pert(r, theta) = p D^-1 F(D^-1 (r - d), theta) / (s_x s_y),   d = (dx, dy, 0),
+
+    ``D = diag(s_x, s_y, 1)`` with ``(s_x, s_y)`` from :func:`ellipse_scales`. The power scale
+    ``p = P(t) / P`` multiplies the force (it is linear in the power); the ellipticity stretches
+    the whole beam along the lab axes at constant area, which transforms the paraxial gradient
+    *and* scattering forces exactly this way (see :mod:`saddlectl.stability.lab_frame`); the
+    offset displaces the beam as a whole, transversally. Arguments that are plain numbers with
+    their neutral values (1, 0, 0) leave their operation out, so ``F_pert`` is then ``F`` itself.
+
+    Parameters
+    ----------
+    force : callable
+        ``force(r, theta) -> F`` [N], a 3-vector, called once with an SX position (an expression of
+        ``r`` and the offset): a CasADi Function such as :attr:`SymbolicModel.optical_force`, or a
+        function that substitutes it into an expression.
+    r : SX (3)
+        Lab-frame position [m].
+    theta : SX or float
+        Saddle angle [rad].
+    power_scale : SX or float
+        ``p`` [1].
+    ellipticity : SX or float
+        ``e`` in (-1, 1) [1].
+    offset_m : two SX or floats
+        Transverse beam offset ``(dx, dy)`` [m] in the lab frame.
+
+    Returns
+    -------
+    SX (3)
+        The lab-frame force [N].
+    """
+    dx, dy = offset_m
+    x = r[0] if _is_number(dx, 0.0) else r[0] - dx
+    y = r[1] if _is_number(dy, 0.0) else r[1] - dy
+    if _is_number(ellipticity, 0.0):
+        base = force(ca.vertcat(x, y, r[2]), theta)
+        return base if _is_number(power_scale, 1.0) else power_scale * base
+    sx, sy = ellipse_scales(ellipticity)
+    base = force(ca.vertcat(x / sx, y / sy, r[2]), theta)
+    gain = power_scale / (sx * sy)
+    return ca.vertcat(base[0] * (gain / sx), base[1] * (gain / sy), base[2] * gain)
+
+
+def lab_dynamics_expression(beam: BeamSpec, params: ForceParameters, s, theta, f, *,
+                            power_scale=1.0, ellipticity=0.0, offset_m=(0.0, 0.0)) -> ca.SX:
     """ds/dt of the lab state s = [r, v]: (v, F(r, theta) / m - gamma v + f / m) (SX).
 
     ``f`` is the external lab-frame force [N]; the beam's and the parameters' numbers may be SX
-    symbols (see :func:`optical_expressions`).
+    symbols (see :func:`optical_expressions`). ``power_scale`` [1], ``ellipticity`` [1] and the
+    transverse beam offset ``offset_m`` [m] replace F by the force of
+    :func:`perturbed_optical_force` (numbers or SX; the defaults leave F unchanged).
     """
     pos, vel = s[:3], s[3:]
-    force = optical_expressions(beam, params, pos, theta)[2]
+
+    point = ca.SX.sym("r", 3)  # the field's gradients need a symbolic position
+    force_at_point = optical_expressions(beam, params, point, theta)[2]
+
+    def optical_force(r, th):
+        return ca.substitute(force_at_point, point, r)
+
+    force = perturbed_optical_force(optical_force, pos, theta, power_scale=power_scale,
+                                    ellipticity=ellipticity, offset_m=offset_m)
     acc = force / params.mass_kg - params.damping_rate_per_s * vel + f / params.mass_kg
     return ca.vertcat(vel, acc)
 

@@ -7,6 +7,7 @@ from saddlectl.studies.kinds import (  # noqa: F401
     ground_state,
     lqg,
     lqg_compare,
+    noise_tolerance,
     psd,
     radius_vs_omega,
     stability,

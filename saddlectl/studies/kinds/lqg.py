@@ -20,8 +20,10 @@ from scipy import constants as sc
 
 from saddlectl.control.lqg import RotatingLqgController, design_lti_lqg
 from saddlectl.frames import frame_transform
+from saddlectl.physics.technical_noise import technical_noise
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.simulator.core import simulate, to_rotating_frame
+from saddlectl.stability.noise_response import NoiseLevels, closed_loop_response, white_levels
 from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
@@ -45,11 +47,24 @@ class LqgParams(BaseModel):
     save_every: int = Field(default=20, ge=1)
 
 
+def _predicted_covariance(model, design, levels) -> np.ndarray:
+    """Stationary rotating-frame plant covariance of the loop: with the setup's white technical
+    noise (:func:`~saddlectl.stability.noise_response.closed_loop_response`), NaN for coloured noise
+    (not predicted) or a loop the noise destabilises."""
+    if levels is None:
+        return np.full((6, 6), np.nan)
+    if levels == NoiseLevels():
+        return design.closed_loop_covariance()[:6, :6]
+    return closed_loop_response(model, design, levels).plant_covariance
+
+
 def compute(model, params: LqgParams, ctx) -> xr.Dataset:
     omega = params.omega_ratio * model.omega_c_closed_form()
     eq = model.equilibrium_state[:3]
     modes = normal_modes(model, omega)
     seeds = ctx.seed_sequence().spawn(len(params.input_weights))
+    spectra = technical_noise(model.setup).spectra
+    noise_levels = white_levels(spectra, bandwidth_hz=0.5 / params.dt_s) if spectra else NoiseLevels()
     predicted, simulated, traces, settle = [], [], [], []
     occ_pred, occ_sim, t_lab_pred, t_lab_sim = [], [], [], []
     designs = []
@@ -66,7 +81,7 @@ def compute(model, params: LqgParams, ctx) -> xr.Dataset:
         rel = rot["position"].values - eq
         late = whole_turns(ds["time"].values, params.stationary_after_s, omega)
         simulated.append(np.nanmean(rel[late] ** 2, axis=(0, 1)))
-        cov = design.closed_loop_covariance()[:6, :6]  # rotating-frame state x' about z_eq
+        cov = _predicted_covariance(model, design, noise_levels)  # rotating frame, about z_eq
         predicted.append(np.diag(cov)[:3])
         occ_pred.append(modes.occupations(cov))
         states = np.concatenate([rel[late], rot["velocity"].values[late]], axis=-1).reshape(-1, 6)
@@ -110,7 +125,12 @@ def compute(model, params: LqgParams, ctx) -> xr.Dataset:
                 "axis": ("axis", ["x", "y", "z"], {"units": "1"})},
         attrs={"omega_rad_s": omega, "feedback_on_s": params.feedback_on_s,
                "sample_rate_hz": params.sample_rate_hz, "n_particles": params.n_particles,
-               "plant": params.plant},
+               "plant": params.plant,
+               "technical_noise": ("; ".join(f"{c}: {sp.description}" for c, sp in spectra.items())
+                                   or "none"),
+               "technical_noise_predicted": ("not predicted (coloured spectra)" if noise_levels is None
+                                             else "white, exact (closed-loop generalised Lyapunov)"
+                                             if spectra else "none")},
     )
     from saddlectl.control.design import as_gain_design
     from saddlectl.io.design_dataset import design_to_dataset
@@ -154,6 +174,8 @@ def summarize(ds: xr.Dataset) -> dict:
 
     return {
         "omega_rad_s": ds.attrs["omega_rad_s"],
+        "technical_noise": ds.attrs.get("technical_noise", "none"),
+        "technical_noise_predicted": ds.attrs.get("technical_noise_predicted", "none"),
         "input_weights": ds["input_weight"].values.tolist(),
         "variance_ratio_simulated_over_predicted": {
             f"{w:g}": dict(zip(AXES, r.tolist(), strict=True))
