@@ -287,7 +287,7 @@ def _info(args: argparse.Namespace, overrides: dict) -> int:
         raise ConfigError(f"--omega-ratio: got {args.omega_ratio!r}, expected Omega / Omega_c > 1 "
                           "(a rotation rate that traps)")
     model = load_model(args.model, overrides)
-    derived = model.derived()
+    derived = {**model.derived(), **_focusing_info(model)}
     imperfections = model.imperfections()
     heating = None if args.omega_ratio is None else _noise_heating(model, args.omega_ratio)
     if args.json:
@@ -310,6 +310,21 @@ def _info(args: argparse.Namespace, overrides: dict) -> int:
             if key != "method":
                 print(f"  {key}: {value}")
     return 0
+
+
+def _focusing_info(model) -> dict:
+    """The focusing model, and for a vectorial lens its transmission, saddle and Floquet threshold."""
+    from saddlectl.physics.focusing import is_vectorial
+    from saddlectl.stability.threshold import omega_c_floquet
+
+    if not is_vectorial(model.beam):
+        return {"focusing_model": "paraxial"}
+    saddle = model.omega_c_closed_form() > 0
+    out = {"focusing_model": "vectorial", "aperture_transmission": model.beam.transmission,
+           "saddle": ("yes" if saddle else "no: no anti-trapping direction in the focal plane, so "
+                      "rotation cannot make a saddle trap (it can open instability bands)"),
+           "omega_c_floquet_rad_s": omega_c_floquet(model) if saddle else math.nan}
+    return out
 
 
 def _noise_heating(model, omega_ratio: float) -> dict:

@@ -16,8 +16,10 @@ from scipy import optimize
 from saddlectl.config.loading import load_setup
 from saddlectl.config.schema import Setup
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.frames import rotation
 from saddlectl.physics import gas, noise, particle
-from saddlectl.physics.field import BeamSpec, beam_spec
+from saddlectl.physics.field import BeamSpec
+from saddlectl.physics.focusing import focused_beam, is_vectorial
 from saddlectl.symbolic.casadi_model import ForceParameters, SymbolicModel
 from saddlectl.symbolic.closed_forms import omega_c_function
 
@@ -30,7 +32,13 @@ DERIVED_UNITS = {
     "omega_c_rad_s": "rad/s", "omega_c_hz": "Hz", "omega_c_linearised_rad_s": "rad/s",
     "z_eq_m": "m", "omega_z_eq_rad_s": "rad/s", "peak_separation_x_m": "m",
     "peak_separation_y_m": "m", "thermal_velocity_m_s": "m/s", "thermal_force_psd_N2_s": "N^2 s",
+    "aperture_transmission": "1", "omega_c_floquet_rad_s": "rad/s",
 }
+
+
+#: saddle angles over the period pi of a focus that changes shape as it turns (averages over them are
+#: exact for its harmonics 0, 2, ..., 30)
+_HALF_TURN = np.pi * np.arange(16) / 16
 
 
 class TrapModel:
@@ -54,7 +62,7 @@ class TrapModel:
     def __init__(self, setup: Setup):
         self.setup = setup
         p, laser = setup.particle, setup.laser
-        self.beam: BeamSpec = beam_spec(setup)
+        self.beam: BeamSpec = focused_beam(setup)
         volume = particle.sphere_volume(p.radius)
         self.mass_kg = p.mass if p.mass is not None else p.density * volume
         self.density_kg_m3 = self.mass_kg / volume
@@ -100,7 +108,9 @@ class TrapModel:
         """Axial equilibrium on the beam axis [m]: F_z(0, 0, z) = 0 with negative slope.
 
         The stable root nearest the focus of the full optical force (gradient + scattering),
-        bracketed on a grid over [-3 z_R, 3 z_R] and refined with Brent's method.
+        bracketed on a grid over [-3 z_R, 3 z_R] and refined with Brent's method. For a focus that
+        changes shape as it turns (not :attr:`rigid`) the axial force is averaged over the saddle
+        angle; the remainder drives a small axial oscillation at 2 Omega that the linear models omit.
         """
         zr = self.beam.rayleigh_range_m
         fz = self._axial_force
@@ -118,7 +128,15 @@ class TrapModel:
         return float(optimize.brentq(fz, grid[i], grid[i + 1], xtol=1e-16, rtol=1e-14))
 
     def _axial_force(self, z: float) -> float:
-        return float(self.symbolic.force([0.0, 0.0, z])[2])
+        if self.rigid:
+            return float(self.symbolic.force([0.0, 0.0, z])[2])
+        # a focus that changes shape as it turns: the axial force averaged over the saddle angle
+        return float(np.mean([self.symbolic.force([0.0, 0.0, z], theta)[2] for theta in _HALF_TURN]))
+
+    @property
+    def rigid(self) -> bool:
+        """Whether the focus rotates rigidly with the saddle angle (paraxial, or circular polarisation)."""
+        return not is_vectorial(self.beam) or self.beam.rigid
 
     @functools.cached_property
     def equilibrium_state(self) -> np.ndarray:
@@ -129,13 +147,25 @@ class TrapModel:
         """(omega_x^2, omega_y^2, omega_z^2) [rad^2/s^2] of the gradient force at the focus.
 
         From the Hessian of the intensity (CasADi, automatic differentiation) at the origin with the
-        saddle at theta = 0; omega_x^2 > 0 is anti-trapping along x' (paper's convention).
+        saddle at theta = 0; omega_x^2 > 0 is anti-trapping along x' (paper's convention). A
+        vectorial focus with a linear polarisation does not rotate rigidly (:attr:`rigid`): its
+        rotating-frame Hessian R(theta)^T H(theta) R(theta) is averaged over theta (16 angles over
+        the period pi: the orientation-averaged shape).
         """
-        hessian = np.asarray(self.symbolic.intensity_hessian([0.0, 0.0, 0.0], 0.0))
+        hessian = self._focal_hessian()
         scale = self.alpha.real / (2 * sc.c * sc.epsilon_0 * self.mass_kg)
         if abs(hessian[0, 1]) > 1e-9 * abs(hessian[0, 0]):
             raise ConfigError("beam.modes: the saddle's principal axes are not x, y at theta = 0")
         return (scale * hessian[0, 0], -scale * hessian[1, 1], -scale * hessian[2, 2])
+
+    def _focal_hessian(self) -> np.ndarray:
+        if self.rigid:
+            return np.asarray(self.symbolic.intensity_hessian([0.0, 0.0, 0.0], 0.0))
+        total = np.zeros((3, 3))
+        for theta in _HALF_TURN:
+            rot = rotation(theta)
+            total += rot.T @ np.asarray(self.symbolic.intensity_hessian([0.0, 0.0, 0.0], theta)) @ rot
+        return total / _HALF_TURN.size
 
     # ---------------------------------------------------------------- linear models
     def rotating_frame_matrices(self, omega_rad_s: float, theta_rad: float = 0.0
@@ -239,7 +269,10 @@ class TrapModel:
         """Derived quantities in SI units (the keys of ``saddlectl info --json``)."""
         wx2, wy2, wz2 = self.focal_stiffness()
         omega_c = self.omega_c_closed_form()
-        px, py = self.peak_positions()
+        try:
+            px, py = self.peak_positions()
+        except SolverError:  # no bright peak off the axis (e.g. a focus without a saddle)
+            px = py = math.nan
         a_eq = self.rotating_frame_matrices(0.0)[0]
         return {
             "name": self.setup.name,
@@ -260,7 +293,9 @@ class TrapModel:
             "omega_z_rad_s": math.sqrt(abs(wz2)),
             "omega_c_rad_s": omega_c,
             "omega_c_hz": omega_c / (2 * math.pi),
-            "omega_c_linearised_rad_s": self.omega_c_numerical(),
+            # the rotating-frame eigenvalues describe a rigidly turning focus only (otherwise:
+            # the Floquet threshold, saddlectl.stability.threshold.omega_c_floquet)
+            "omega_c_linearised_rad_s": self.omega_c_numerical() if self.rigid else math.nan,
             "z_eq_m": self.z_eq_m,
             "omega_z_eq_rad_s": math.sqrt(max(-a_eq[5, 2], 0.0)),
             "peak_separation_x_m": 2 * px,

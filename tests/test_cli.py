@@ -30,6 +30,7 @@ def test_info_json_has_the_documented_keys(capsys, table1):
     assert data["waist_m"] == pytest.approx(1550e-9 / (math.pi * 0.6), rel=1e-12)
     assert data["omega_c_rad_s"] / (2 * math.pi) == pytest.approx(280e3, rel=0.01)
     imperfections = data.pop("imperfections")
+    assert data.pop("focusing_model") == "paraxial"
     assert data == pytest.approx(table1.derived())
     assert imperfections["beam_ellipticity"] == 0.0 and imperfections["noise"] == {}
     assert [m["power_fraction"] for m in imperfections["modes"]] == pytest.approx([16 / 34, 9 / 34, 9 / 34])

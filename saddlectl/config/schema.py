@@ -72,6 +72,22 @@ class Particle(_Frozen):
         return self
 
 
+def _polarization(value):
+    if isinstance(value, str) and value.strip() in ("x", "y", "circular"):
+        return value.strip()
+    if isinstance(value, bool):
+        raise ValueError(f"got {value!r}, expected 'x', 'y', 'circular' or an angle")
+    try:
+        return to_si(value, "[]", "rad", key=None)
+    except ValueError as exc:
+        raise ValueError(f"got {value!r}, expected 'x', 'y', 'circular' or an angle of the linear "
+                         f"polarisation from x (a number in rad or e.g. '45 deg'): {exc}") from None
+
+
+#: a linear polarisation along lab x or y, circular, or linear at an angle from x [rad]
+Polarization = Annotated[Literal["x", "y", "circular"] | float, BeforeValidator(_polarization)]
+
+
 class Laser(_Frozen):
     """Trapping laser. The focal waist defaults to w0 = wavelength / (pi NA)."""
 
@@ -79,7 +95,10 @@ class Laser(_Frozen):
     power: Power = Field(gt=0, description="total power in the beam [W]")
     numerical_aperture: float = Field(gt=0, lt=1, description="NA of the focusing lens")
     waist: Length | None = Field(default=None, gt=0, description="w0 [m], default lambda/(pi NA)")
-    polarization: Literal["x", "y"] = Field(default="x", description="lab axis of the linear polarisation")
+    polarization: Polarization = Field(
+        default="x", description="polarisation of the pupil field: 'x', 'y' (linear along a lab axis), "
+                                 "'circular', or the angle of a linear polarisation from x [rad] "
+                                 "(e.g. '45 deg')")
 
 
 class Mode(_Frozen):
@@ -104,10 +123,27 @@ def _default_modes() -> tuple[Mode, ...]:
             Mode(p=0, l=-2, amplitude=0.75))
 
 
+class Focusing(_Frozen):
+    """How the beam is focused: the paraxial LG model (the paper's) or a vectorial lens.
+
+    ``vectorial``: Richards–Wolf focusing by an aplanatic lens of ``laser.numerical_aperture`` of
+    the pupil field (the LG modes with one common pupil waist w_p = filling_factor f NA), with the
+    polarisation ``laser.polarization``; ``laser.power`` is the power reaching the focus.
+    """
+
+    model: Literal["paraxial", "vectorial"] = Field(default="paraxial",
+                                                    description="paraxial LG modes or a vectorial lens")
+    filling_factor: float = Field(default=1.0, gt=0, le=10.0, allow_inf_nan=False,
+                                  description="f0 = w_pupil / (f NA), vectorial model only")
+    aperture: bool = Field(default=True, description="clip at laser.numerical_aperture (False: an "
+                                                     "unclipped high-NA lens), vectorial model only")
+
+
 class Beam(_Frozen):
     """Superposition of LG modes, normalised so that its intensity integrates to the laser power."""
 
     modes: tuple[Mode, ...] = Field(default_factory=_default_modes, min_length=1)
+    focusing: Focusing = Field(default_factory=Focusing)
     ellipticity: Fraction = Field(
         default=0.0, gt=-0.9, lt=0.9,
         description="lab-fixed ellipticity of the focal spot e = (w0x - w0y) / (w0x + w0y) at constant "

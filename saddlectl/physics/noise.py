@@ -21,17 +21,28 @@ def thermal_velocity(mass_kg: float, temperature_K: float) -> float:
     return math.sqrt(sc.k * temperature_K / mass_kg)
 
 
-def recoil_axis_weights(polarization: str) -> tuple[float, float, float]:
+def recoil_axis_weights(polarization) -> tuple[float, float, float]:
     """Share of (hbar k)^2 per scattered photon in the momentum variance along x, y, z.
 
-    A dipole oscillating along the polarisation axis p emits with the sin^2 pattern, for which
-    <n_p^2> = 1/5 and <n_q^2> = 2/5 for the two perpendicular axes; the absorbed photon adds a kick
-    of hbar k along the propagation axis z with Poisson statistics (variance (hbar k)^2 per photon).
-    Hence (1/5, 2/5, 2/5 + 1) for polarisation along x (Jain et al., PRL 116, 243601 (2016);
-    Seberson & Robicheaux, PRA 102, 033505 (2020)).
+    A dipole oscillating along the unit vector p emits with the sin^2 pattern, for which
+    ``<n n^T> = (2 I - p p^T) / 5``: 1/5 along p and 2/5 for the two perpendicular axes; the
+    absorbed photon adds a kick of hbar k along the propagation axis z with Poisson statistics
+    (variance (hbar k)^2 per photon). Hence (1/5, 2/5, 2/5 + 1) for polarisation along x (Jain et
+    al., PRL 116, 243601 (2016); Seberson & Robicheaux, PRA 102, 033505 (2020)); a linear
+    polarisation at angle psi from x has ``p = (cos psi, sin psi, 0)``; circular polarisation is
+    the average of two perpendicular linear ones, (3/10, 3/10, 2/5 + 1).
+
+    Parameters
+    ----------
+    polarization : {"x", "y", "circular"} or float
+        Lab axis, circular, or the angle psi of a linear polarisation from x [rad].
     """
-    emission = {"x": (0.2, 0.4, 0.4), "y": (0.4, 0.2, 0.4)}[polarization]
-    return (emission[0], emission[1], emission[2] + 1.0)
+    if polarization == "circular":
+        return (0.3, 0.3, 0.4 + 1.0)
+    psi = {"x": 0.0, "y": math.pi / 2}.get(polarization, polarization)
+    psi = float(psi)
+    c2, s2 = math.cos(psi) ** 2, math.sin(psi) ** 2
+    return ((2.0 - c2) / 5.0, (2.0 - s2) / 5.0, 0.4 + 1.0)
 
 
 def recoil_force_psd(scattered_power_W: float, wavelength_m: float,

@@ -11,6 +11,7 @@ from scipy import constants as sc
 
 from saddlectl.errors import ConfigError
 from saddlectl.physics.field import BeamSpec, ModeSpec
+from saddlectl.physics.focusing import is_vectorial
 from saddlectl.symbolic.casadi_model import (
     ForceParameters,
     SymbolicModel,
@@ -143,6 +144,10 @@ def plant_function(model, plant: str, *, ellipticity: float | None = None) -> Pl
     ``ellipticity`` [1] overrides the setup's ``beam.ellipticity`` (``None``: the setup's).
     The returned :class:`PlantFunction` also carries the parametric form used by the simulator.
     """
+    if is_vectorial(model.beam):
+        raise ConfigError("beam.focusing.model: the simulator has no plant of the vectorial field yet "
+                          "(its surrogate is pending); simulate the paraxial model, or analyse the "
+                          "vectorial one (Floquet, closed forms, info)")
     if plant not in PLANTS:
         raise ConfigError(f"plant: got {plant!r}, expected one of {', '.join(PLANTS)}")
     modes = tuple((m.p, m.l) for m in model.beam.modes)

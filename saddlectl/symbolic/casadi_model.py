@@ -17,7 +17,9 @@ import numpy as np
 from scipy import constants as sc
 
 from saddlectl.frames import frame_transform, rotation_casadi
+from saddlectl.physics import vectorial_field
 from saddlectl.physics.field import BeamSpec, superposition_factored
+from saddlectl.physics.focusing import is_vectorial
 
 
 @dataclass(frozen=True)
@@ -51,7 +53,10 @@ def _cross_z(omega, v) -> ca.SX:
 
 
 def optical_expressions(beam: BeamSpec, params: ForceParameters, r, theta) -> tuple:
-    """SX expressions (I, S, F) of intensity, paraxial Poynting vector and optical force at r.
+    """SX expressions (I, S, F) of intensity, Poynting vector and optical force at r.
+
+    A :class:`~saddlectl.physics.focusing.FocusedBeam` (the vectorial model) gives
+    :func:`vectorial_expressions`; otherwise the paraxial expressions below.
 
     From :func:`~saddlectl.physics.field.superposition_factored`, U = V exp(i Phi): I = P |V|^2,
     S_perp = (P / k) Im(U* grad_perp U) = (P / k) (|V|^2 grad Phi + Im(V* grad V)), S_z = I
@@ -59,6 +64,8 @@ def optical_expressions(beam: BeamSpec, params: ForceParameters, r, theta) -> tu
     (Re V grad Re V + Im V grad Im V). All gradients come from one Jacobian of (Re V, Im V, Phi)
     (automatic differentiation). The beam's and the parameters' numbers may be SX symbols.
     """
+    if is_vectorial(beam):
+        return vectorial_expressions(beam, params, r, theta)
     (re_v, im_v), phase = superposition_factored(beam, r[0], r[1], r[2], theta, ca)
     jac = ca.jacobian(ca.vertcat(re_v, im_v, phase), r)
     grad_re, grad_im, grad_phase = jac[0, :].T, jac[1, :].T, jac[2, :].T
@@ -69,6 +76,23 @@ def optical_expressions(beam: BeamSpec, params: ForceParameters, r, theta) -> tu
                                             - im_v * grad_re)
     poynting = ca.vertcat(flow[0], flow[1], intensity)
     force = params.re_alpha / (sc.c * sc.epsilon_0) * power * (re_v * grad_re + im_v * grad_im)
+    if params.scattering:
+        force = force + params.sigma_ext / sc.c * poynting
+    return intensity, poynting, force
+
+
+def vectorial_expressions(beam, params: ForceParameters, r, theta) -> tuple:
+    """SX expressions (I, S, F) of a vectorial focus (:class:`~saddlectl.physics.focusing.FocusedBeam`).
+
+    ``I = (c eps0 / 2) |E|^2`` [W/m^2] and ``S = Re(E x H*) / 2`` [W/m^2] from the same plane
+    waves (:mod:`saddlectl.physics.vectorial_field`), ``F = Re(alpha) / (2 c eps0) grad I +
+    sigma_ext / c S`` (the dipole's gradient force and the radiation pressure of the Poynting
+    vector; the spin-curl part of the scattering force is not included).
+    """
+    waves = beam.waves
+    intensity = vectorial_field.intensity_W_m2(r[0], r[1], r[2], theta, waves, ca)
+    poynting = ca.vertcat(*vectorial_field.poynting(r[0], r[1], r[2], theta, waves, ca))
+    force = params.re_alpha / (2 * sc.c * sc.epsilon_0) * ca.jacobian(intensity, r).T
     if params.scattering:
         force = force + params.sigma_ext / sc.c * poynting
     return intensity, poynting, force
