@@ -5,6 +5,7 @@ from saddlectl.studies.kinds import (  # noqa: F401
     field,
     force_sensitivity,
     ground_state,
+    lens_vs_paraxial,
     lqg,
     lqg_compare,
     noise_tolerance,

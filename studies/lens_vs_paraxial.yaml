@@ -1,0 +1,21 @@
+# The real lens (issue 15): a vectorial Richards-Wolf focus of the Table I beam against the paraxial
+# LG model, against the filling factor f0 = w_pupil / (f NA), behind the NA 0.6 aperture and
+# unclipped, in x and circular polarisation: aperture transmission, orientation-averaged focal
+# frequencies, Omega_c of the average shape, the exact Floquet threshold and the Floquet growth map
+# for linear polarisation; gradient force only (the reference numbers of the issue).
+# Run it on two cores with --workers 2.
+name: lens_vs_paraxial
+kind: lens_vs_paraxial
+description: Vectorial lens against the paraxial model (frequencies, Omega_c, Floquet threshold)
+model: ../models/paper_table1.yaml
+seed: 15
+params:
+  filling_factors: [0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 1.0, 1.5, 2.0]
+  apertures: [true, false]
+  polarizations: [x, circular]
+  scattering: false
+  floquet: true
+smoke:
+  filling_factors: [0.6]
+  apertures: [true]
+  map_omega_ratios: [0.9, 1.0, 1.1]
