@@ -168,7 +168,7 @@ class TrapModel:
         return total / _HALF_TURN.size
 
     # ---------------------------------------------------------------- linear models
-    def rotating_frame_matrices(self, omega_rad_s: float, theta_rad: float = 0.0
+    def rotating_frame_matrices(self, omega_rad_s: float, theta_rad: float | None = None
                                 ) -> tuple[np.ndarray, np.ndarray]:
         """(A, B) of the rotating-frame dynamics linearised at the equilibrium.
 
@@ -176,8 +176,15 @@ class TrapModel:
         ----------
         omega_rad_s : float
             Rotation rate Omega [rad/s].
-        theta_rad : float
-            Current saddle angle (irrelevant for an ideal rotating pattern).
+        theta_rad : float, optional
+            Current saddle angle [rad] (irrelevant for a rigidly rotating focus; default 0). A
+            focus that changes shape as it turns (not :attr:`rigid`) needs it given: its rotating
+            frame is periodic, and constant-coefficient tools (LTI LQG, normal modes) do not apply.
+
+        Raises
+        ------
+        ConfigError
+            ``theta_rad`` not given for a focus that is not rigid.
 
         Returns
         -------
@@ -186,6 +193,14 @@ class TrapModel:
         B : ndarray (6, 3)
             Input matrix [1/kg] for an external force in rotating-frame components [N].
         """
+        if theta_rad is None:
+            if not self.rigid:
+                raise ConfigError(
+                    "laser.polarization: a linearly polarised vectorial focus changes shape as it "
+                    "turns, so its rotating-frame linearisation is periodic, not constant; use "
+                    "circular polarisation for the rotating-frame (LTI) tools, or the lab-frame "
+                    "Floquet analysis")
+            theta_rad = 0.0
         a, b = self.symbolic.rotating_jacobians(self.equilibrium_state, theta_rad, omega_rad_s)
         return np.asarray(a), np.asarray(b)
 
@@ -273,7 +288,8 @@ class TrapModel:
             px, py = self.peak_positions()
         except SolverError:  # no bright peak off the axis (e.g. a focus without a saddle)
             px = py = math.nan
-        a_eq = self.rotating_frame_matrices(0.0)[0]
+        angles = (0.0,) if self.rigid else _HALF_TURN  # a focus that changes shape: averaged
+        a_eq = np.mean([self.rotating_frame_matrices(0.0, theta)[0] for theta in angles], axis=0)
         return {
             "name": self.setup.name,
             "wavelength_m": self.beam.wavelength_m,

@@ -86,3 +86,11 @@ def test_info_reports_the_lens(capsys):
     assert data["omega_y_rad_s"] / KHZ == pytest.approx(75.0, abs=0.06)
     assert data["omega_c_floquet_rad_s"] > data["omega_c_rad_s"]
     assert data["omega_c_linearised_rad_s"] is None  # NaN (JSON null): not rigid, see the Floquet threshold
+
+
+def test_constant_rotating_frame_tools_refuse_a_focus_that_changes_shape(linear_06):
+    """LTI designs and normal modes need a constant rotating-frame system: refused, with the way out."""
+    with pytest.raises(ConfigError, match=r"laser\.polarization: a linearly polarised vectorial focus"):
+        linear_06.rotating_frame_matrices(1.5 * linear_06.omega_c_closed_form())
+    a, _ = linear_06.rotating_frame_matrices(1.5 * linear_06.omega_c_closed_form(), 0.3)
+    assert a.shape == (6, 6)
