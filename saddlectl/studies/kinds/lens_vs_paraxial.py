@@ -202,7 +202,8 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
                 axes[0].plot(f0s, sel["omega_rad_s"].values[:, k] / KHZ, styles[bool(a)], marker=".",
                              color=f"C{k}", alpha=1.0 if j == 0 else 0.5,
                              label=f"{name}: {label}" if j == 0 or k == 0 else None)
-            axes[1].plot(f0s, sel["omega_c_rad_s"].values / KHZ, styles[bool(a)], marker=".",
+            closed = np.where(sel["omega_c_rad_s"].values > 0, sel["omega_c_rad_s"].values, np.nan)
+            axes[1].plot(f0s, closed / KHZ, styles[bool(a)], marker=".",
                          color=f"C{j}", label=f"closed form, {label}")
             if p != "circular":
                 axes[1].plot(f0s, sel["omega_c_floquet_rad_s"].values / KHZ, styles[bool(a)],
@@ -214,7 +215,8 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     axes[0].axhline(0, color="k", lw=0.6)
     axes[0].set(xlabel="filling factor f0", ylabel="orientation-averaged frequency [kHz]",
                 title="focal frequencies (dotted: paraxial)")
-    axes[1].set(xlabel="filling factor f0", ylabel="Omega_c / 2 pi [kHz]", title="rotation threshold")
+    axes[1].set(xlabel="filling factor f0", ylabel="Omega_c / 2 pi [kHz]",
+                title="rotation threshold (none: no saddle)")
     axes[0].legend(fontsize=6)
     axes[1].legend(fontsize=6)
     linear = [p for p in ds["polarization"].values if p != "circular"]
