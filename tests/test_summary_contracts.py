@@ -42,3 +42,14 @@ def test_ground_state_feasibility_keys(tmp_path):
         assert {"occupation", "pressure_Pa", "efficiency"} <= set(mode)
     for source in ("saddle", "tweezer_same_power", "tweezer_same_frequency"):
         assert len(s["recoil_heating_quanta_per_s"][source]) == 3
+
+
+def test_noise_tolerance_keys(tmp_path):
+    """Issue 14: the white tolerances and the RIN mean-square stability limit, in their units."""
+    s = smoke_summary(tmp_path, "noise_tolerance")
+    for key in ("rin_tolerance_per_hz", "phase_noise_tolerance_rad2_per_hz",
+                "pointing_tolerance_m2_per_hz", "rin_ms_stability_limit_per_hz"):
+        assert isinstance(s[key], float) and s[key] > 0, key
+    # a tolerance never exceeds the mean-square stability limit it is capped by
+    assert s["rin_tolerance_per_hz"] <= s["rin_ms_stability_limit_per_hz"]
+    assert 1e-9 < s["rin_ms_stability_limit_per_hz"] < 1e-7  # Table I at 10 mbar: 2.5e-8 /Hz
