@@ -18,6 +18,7 @@ so there is no Monte Carlo check (reported as such).
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -26,7 +27,11 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
 from saddlectl.errors import SaddlectlError
+from saddlectl.model import TrapModel
+from saddlectl.stability.lab_frame import lab_frame_system
+from saddlectl.stability.threshold import omega_c_floquet
 from saddlectl.studies.figures import save_figure
+from saddlectl.studies.map_tasks import point_setup
 from saddlectl.studies.registry import StudyKind, register
 
 KHZ = 2 * math.pi * 1e3
@@ -51,10 +56,6 @@ class LensParams(BaseModel):
 
 def lens_point(item: dict) -> dict:
     """One (aperture, polarisation, f0) point (a task function): shape, thresholds, map row."""
-    from saddlectl.model import TrapModel
-    from saddlectl.stability.lab_frame import lab_frame_system
-    from saddlectl.stability.threshold import omega_c_floquet
-    from saddlectl.studies.map_tasks import point_setup
 
     nan3 = [math.nan] * 3
     ratios = item["map_omega_ratios"]
@@ -85,8 +86,6 @@ def compute(model, params: LensParams, ctx) -> xr.Dataset:
     base_data = model.setup.model_dump(mode="json")
     base_data["forces"]["scattering"] = params.scattering
     base_data["beam"]["focusing"]["model"] = "vectorial"
-    import json
-
     base = json.dumps(base_data)
     f0s, aps, pols = params.filling_factors, params.apertures, params.polarizations
     tasks = {}
@@ -145,8 +144,6 @@ def compute(model, params: LensParams, ctx) -> xr.Dataset:
 
 
 def _paraxial_reference(model, scattering: bool) -> tuple[list[float], float]:
-    from saddlectl.model import TrapModel
-    from saddlectl.studies.map_tasks import point_setup
 
     setup = point_setup(model.setup.model_dump_json(), {"forces.scattering": scattering,
                                                         "beam.focusing.model": "paraxial"})

@@ -35,8 +35,10 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.errors import ConfigError
+from saddlectl.physics.technical_noise import Spectrum, TechnicalNoise, technical_noise
 from saddlectl.quantum.gaussian_states import thermal_state
 from saddlectl.quantum.normal_modes import MODE_NAMES
+from saddlectl.simulator.core import simulate
 from saddlectl.stability import coloured_noise as cn
 from saddlectl.stability import noise_response as nr
 from saddlectl.studies.figures import save_figure
@@ -198,9 +200,6 @@ def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: d
     times after ``settle_s`` and over particles; its sigma is the spread of the per-particle
     time averages / sqrt(n_particles).
     """
-    from saddlectl.physics.technical_noise import Spectrum, TechnicalNoise
-    from saddlectl.simulator.core import simulate
-
     levels = check_levels(model, omega, white, params.check_fraction)
     phase_cut = 2.5 * 2.0 * float(np.max(nr.normal_modes(model, omega).frequencies_hz))
     duration = params.settle_s + params.sample_s
@@ -259,8 +258,6 @@ def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: d
 
 def _setup_noise(model, omega: float, ds: xr.Dataset, reference) -> None:
     """The setup's own spectra on the band grid and the heating they cause (if any)."""
-    from saddlectl.physics.technical_noise import technical_noise
-
     tn = technical_noise(model.setup)
     if not tn.active:
         return
