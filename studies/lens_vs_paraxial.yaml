@@ -2,7 +2,9 @@
 # LG model, against the filling factor f0 = w_pupil / (f NA), behind the NA 0.6 aperture and
 # unclipped, in x and circular polarisation: aperture transmission, orientation-averaged focal
 # frequencies, Omega_c of the average shape, the exact Floquet threshold and the Floquet growth map
-# for linear polarisation; gradient force only (the reference numbers of the issue).
+# for linear polarisation; gradient force only (the reference numbers of the issue). A Monte Carlo
+# check on the nonlinear plant with the vectorial field (its polynomial force surrogate) at four
+# cases, one of them between the average-shape and the Floquet threshold of x polarisation.
 # Run it on two cores with --workers 2.
 name: lens_vs_paraxial
 kind: lens_vs_paraxial
@@ -19,3 +21,6 @@ smoke:
   filling_factors: [0.6]
   apertures: [true]
   map_omega_ratios: [0.9, 1.0, 1.1]
+  monte_carlo:
+    n_particles: 40
+    duration_s: 5.0e-5

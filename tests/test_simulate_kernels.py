@@ -135,7 +135,7 @@ def test_blocks_do_not_depend_on_the_split(table1, table1_stepper):
             module.blocks(lo, hi, states, np.ones(n, np.bool_), np.full(n, -1), 0, steps, h,
                           table1_stepper._hp, ht, drives, kernels.NO_TECHNICAL_NOISE,
                           np.zeros((n, 3)), np.full(3, 5e3), rng_states,
-                          table1.equilibrium_state[:3].copy(), 1e-10, 100, saved, 0,
+                          table1.equilibrium_state[:3].copy(), np.ones(3), 1e-10, 100, saved, 0,
                           kernels.NO_REPLAY)
         results.append((states, rng_states, saved))
     for a, b in zip(*results, strict=True):

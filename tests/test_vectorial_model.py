@@ -16,7 +16,6 @@ import pytest
 from saddlectl import load_model
 from saddlectl.cli import main
 from saddlectl.errors import ConfigError
-from saddlectl.simulator.core import simulate
 from saddlectl.stability.threshold import omega_c_floquet
 from tests.conftest import MODELS
 
@@ -68,12 +67,6 @@ def test_a_focus_without_saddle_is_reported():
     assert model.focal_stiffness()[0] < 0 and model.omega_c_closed_form() == 0.0
     with pytest.raises(ConfigError, match="no saddle"):
         omega_c_floquet(model)
-
-
-def test_simulator_refuses_the_vectorial_model_until_it_has_a_surrogate(linear_06):
-    with pytest.raises(ConfigError, match=r"beam\.focusing\.model: the simulator has no plant"):
-        simulate(linear_06, omega=1.5 * linear_06.omega_c_closed_form(), duration_s=1e-6,
-                 dt_s=1e-9, n_particles=1, seed=0)
 
 
 def test_info_reports_the_lens(capsys):

@@ -17,7 +17,7 @@ from saddlectl.frames import lab_to_rotating
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from saddlectl.physics.technical_noise import technical_noise as setup_technical_noise
 from saddlectl.simulator import kernels
-from saddlectl.simulator.plant import PARAMETERS, plant_function, thermal_initial_states
+from saddlectl.simulator.plant import plant_function, thermal_initial_states
 
 MAX_SAVED_BYTES = 4e9
 DEFAULT_CHUNK_STEPS = 4096
@@ -30,7 +30,7 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
              escape_radius_m: float | None = None, integrator: str = "sra3",
              recoil: bool | None = None, sample_rate_hz: float | None = None,
              delay_samples: int = 0, force_limit_N=None, measurement_noise: bool = True,
-             ellipticity: float | None = None, technical_noise=True,
+             ellipticity: float | None = None, technical_noise=True, surrogate=None,
              show_progress: bool = False) -> xr.Dataset:
     """Simulate an ensemble of independent particles in the lab frame.
 
@@ -59,7 +59,9 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
         Called at ``sample_rate_hz`` with measured lab positions; returns lab forces [N].
     escape_radius_m : float, optional
         A particle farther than this from the equilibrium is flagged and no longer integrated
-        (default 3 waists).
+        (default 3 waists). With the vectorial field a particle also escapes when it leaves the
+        region of the force surrogate (an ellipsoid; with ``escape_radius_m`` its semi-axes are
+        capped at that radius).
     integrator : {"sra3", "sra1"}
         Stochastic Runge–Kutta scheme for additive noise (see :mod:`saddlectl.simulator.kernels`).
     recoil : bool, optional
@@ -87,6 +89,11 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
         so the other random numbers do not change). With technical noise the stepper evaluates
         the time-dependent part of the force per particle (slower; see
         :mod:`saddlectl.simulator.kernels`).
+    surrogate : ForceSurrogate, optional
+        For the vectorial field (``beam.focusing.model: vectorial``): the polynomial surrogate of
+        its force the full plant integrates (default: degree 8 in the default region, see
+        :mod:`saddlectl.simulator.force_surrogate`); the linear plant uses the exact first-order
+        expansion in the same region.
     show_progress : bool
         Draw a progress bar.
 
@@ -97,7 +104,10 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
         escape; ``survived`` (particle), ``escape_time`` (particle) [s], NaN if none; coordinates
         ``time`` [s], ``theta`` [rad], ``omega`` [rad/s], ``power_scale`` [1] on the saved times;
         attributes ``schedule`` (the drive's description, power modulation included),
-        ``ellipticity`` and ``technical_noise`` (its description, or ``"none"``).
+        ``ellipticity``, ``technical_noise`` (its description, or ``"none"``), ``force_model``
+        (the exact field, or the surrogate's description with its stated error) and
+        ``escape_semi_axes_m`` (the escape region: a sphere's radius three times, or the
+        surrogate's ellipsoid).
 
     Raises
     ------
@@ -130,8 +140,8 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
         raise ConfigError(f"save_every: storing {n_saved} x {n_particles} states needs more than "
                           f"{MAX_SAVED_BYTES / 1e9:.0f} GB; increase save_every")
     e = model.setup.beam.ellipticity if ellipticity is None else ellipticity
-    plant_rhs = plant_function(model, plant, ellipticity=e)
-    e = float(plant_rhs.parameters[PARAMETERS.index("ellipticity")])
+    plant_rhs = plant_function(model, plant, ellipticity=e, surrogate=surrogate)
+    e = plant_rhs.ellipticity
     run_chunk = kernels.stepper(plant_rhs, tableau, per_particle=noise_source is not None)
 
     root = np.random.SeedSequence(seed)
@@ -154,6 +164,15 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
     diffusion = np.sqrt(force_noise_psd(model, recoil)) / model.mass_kg * np.ones(3)
     center = model.equilibrium_state[:3].copy()
     radius = 3.0 * model.beam.waist_m if escape_radius_m is None else float(escape_radius_m)
+    semi_axes = np.full(3, radius)
+    escape = {"escape_r2": radius**2, "escape_scale": None}  # a sphere
+    if plant_rhs.surrogate is not None:
+        semi_axes = plant_rhs.surrogate.semi_axes_m if escape_radius_m is None else np.minimum(
+            plant_rhs.surrogate.semi_axes_m, radius)
+        force_model = f"vectorial field: {plant_rhs.surrogate.describe()}"
+        escape = {"escape_r2": 1.0, "escape_scale": 1.0 / semi_axes}  # the surrogate's ellipsoid
+    else:
+        force_model = "exact (paraxial field)"
     saved = np.full((n_saved, n_particles, 6), np.nan)
     saved[0] = states
     alive = np.ones(n_particles, dtype=np.bool_)
@@ -199,7 +218,8 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
             extra = {} if noise_source is None else {
                 "technical_noise": _draw(noise_stream, m, n_particles)}
             run_chunk(states, alive, escape_step, step + lo, m, dt_s, drives, applied, diffusion,
-                      rng_states, center, radius**2, save_every, saved, 0, **extra)
+                      rng_states, center, escape["escape_r2"], save_every, saved, 0,
+                      escape_scale=escape["escape_scale"], **extra)
         step += n
         bar.update(n)
     bar.close()
@@ -224,7 +244,8 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
             "power_scale": ("time", drive.power_scale(times), {"units": "1"}),
         },
         attrs={"plant": plant, "integrator": integrator, "dt_s": dt_s, "seed": int(seed),
-               "escape_radius_m": radius, "z_eq_m": float(center[2]),
+               "escape_radius_m": float(semi_axes.min()), "escape_semi_axes_m": semi_axes.tolist(),
+               "force_model": force_model, "z_eq_m": float(center[2]),
                "schedule": drive.description, "save_every": int(save_every),
                "ellipticity": e, "technical_noise": _describe(noise_source)},
     )

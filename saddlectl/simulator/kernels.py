@@ -71,6 +71,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from saddlectl.simulator.surrogate_kernels import surrogate_parts
 from saddlectl.symbolic import numba_codegen
 from saddlectl.symbolic.kernel_cache import load_generated_module
 
@@ -93,7 +94,7 @@ SRA3 = Tableau("sra3", (0.0, 1.0, 0.5), ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.25
                (0.0, 0.0, 1.5), (1 / 6, 1 / 6, 2 / 3), 1.5, 2.0)
 TABLEAUS = {t.name: t for t in (SRA1, SRA3)}
 
-STEPPER_VERSION = "saddlectl-sra-stepper-6"
+STEPPER_VERSION = "saddlectl-sra-stepper-7"
 #: ``brownian`` of :meth:`Stepper.__call__` / ``blocks`` meaning "use the internal generator".
 NO_REPLAY = np.empty((0, 0, 2, 3))
 #: ``technical_noise`` of ``blocks`` in the shared variant (unused there).
@@ -137,7 +138,8 @@ def stage0(pp, hp):
 
 @_nb.njit(**_OPTS)
 def blocks(lo, hi, states, alive, escape_step, step0, n_steps, h, hp, ht, drives, technical,
-           forces, diffusion, rng, center, escape_r2, save_every, saved, save_index0, brownian):
+           forces, diffusion, rng, center, escape_scale, escape_r2, save_every, saved, save_index0,
+           brownian):
     # Particles lo..hi-1 as one block in structure-of-arrays layout (lane l = particle lo + l),
     # so that LLVM vectorises the loops over lanes; lanes are independent and every operation is
     # IEEE (no fast-math), so each particle's numbers do not depend on the block bounds or on
@@ -198,7 +200,7 @@ def blocks(lo, hi, states, alive, escape_step, step0, n_steps, h, hp, ht, drives
             if active[l]:
                 r2 = 0.0
                 for a in range(3):
-                    d = x[a, l] - center[a]
+                    d = (x[a, l] - center[a]) * escape_scale[a]
                     r2 += d * d
                 if not (r2 <= escape_r2):
                     active[l] = False
@@ -338,10 +340,18 @@ def stepper_source(plant: ca.Function, tableau: Tableau, *,
     time inputs ``u`` and the parameters (``stage1``, once per step and stage for all particles)
     and the rest (``_particle_part``, called by ``blocks``, the SRA steps of a block of particles);
     with ``per_particle`` (see the module docstring) ``_particle_part`` does all but ``stage0``.
+    A plant of the vectorial field's force surrogate (its :attr:`surrogate` set) gets the same
+    arithmetic as compact loops instead (:mod:`saddlectl.simulator.surrogate_kernels`).
     """
     func, _ = _parametric(plant)
     has_p = func.n_in() == 4
     params = [["pp[{}]"] if has_p else []]
+    surrogate = getattr(plant, "surrogate", None)
+    if surrogate is not None:
+        body0, variant, n0, n1 = surrogate_parts(surrogate.degree, per_particle=per_particle)
+        head = (f"# Stepper of {func.name()!r} (loops of saddlectl.simulator.surrogate_kernels).\n"
+                "import math\n\nimport numpy as np\n\n")
+        return _module_text(head, tableau, per_particle, body0, variant, n0, n1), n0, n1
     if per_particle:
         staged = numba_codegen.staged_source(
             func, [[3] if has_p else [], [0, 1, 2]], ["st[{}, l]", "u[{}, l]", "f[{}, l]"] + params[0],
@@ -369,14 +379,19 @@ def stepper_source(plant: ca.Function, tableau: Tableau, *,
     counts = ", ".join(str(c) for c in staged.n_instructions)
     head = (f"# Stepper of {func.name()!r}: {func.n_instructions()} instructions; per stage "
             f"({kinds}): {counts}; hoisted {staged.n_hoisted}.\n" + head)
+    text = _module_text(head, tableau, per_particle, _indent(staged.bodies[0], 1), variant, n0, n1)
+    return text, n0, n1
+
+
+def _module_text(head: str, tableau: Tableau, per_particle: bool, body0: str, variant: str,
+                 n0: int, n1: int) -> str:
+    """The stepper module: ``head``, the template with ``stage0``'s body and the variant's functions."""
     coefficients, step_lines = _step_code(tableau, per_particle)
     name = "per-particle inputs" if per_particle else "shared inputs"
-    text = head + _TEMPLATE.format(
+    return head + _TEMPLATE.format(
         coefficients=_indent(coefficients, 1), stages_code=_indent(step_lines, 2),
         version=f"{STEPPER_VERSION}, {tableau.name}, {name}", stages=len(tableau.c0), n0=n0,
-        n1=n1, per_particle=bool(per_particle), rng=RNG_FINGERPRINT,
-        body0=_indent(staged.bodies[0], 1), variant=variant)
-    return text, n0, n1
+        n1=n1, per_particle=bool(per_particle), rng=RNG_FINGERPRINT, body0=body0, variant=variant)
 
 
 def drive_inputs(theta_rad, power_scale=1.0) -> np.ndarray:
@@ -443,11 +458,15 @@ class Stepper:
     """``run_chunk(...)``: advance every live particle by ``n_steps`` (see the module docstring).
 
     Signature ``(states, alive, escape_step, step0, n_steps, h, drives, forces, diffusion, rng,
-    center, escape_r2, save_every, saved, save_index0, *, brownian=None, technical_noise=None)``;
+    center, escape_r2, save_every, saved, save_index0, *, brownian=None, technical_noise=None,
+    escape_scale=None)``;
     ``drives`` (n_steps, stages, 4) holds the time inputs u (theta [rad], power scale [1], dx, dy
     [m]) at each step's stage times (:func:`drive_inputs`); ``brownian`` replays standard normals
     (``None``: the particles' own generators); ``technical_noise`` (n_steps, n_particles, 4) is
-    required by a per-particle stepper and refused by a shared one (:attr:`per_particle`). Evaluates
+    required by a per-particle stepper and refused by a shared one (:attr:`per_particle`); a
+    particle escapes when sum_a ((x_a - center_a) escape_scale_a)^2 > escape_r2 (``escape_scale``
+    (3,), default ones: a sphere of radius sqrt(escape_r2); 1 / semi-axes with escape_r2 = 1: an
+    ellipsoid). Evaluates
     the parameters' part of the right-hand side once, in the shared variant its time-input part
     once per step and stage (all particles share it), then the blocks of particles, on numba's
     number of threads (Python threads running the nogil compiled code; the numbers do not depend
@@ -465,7 +484,7 @@ class Stepper:
 
     def __call__(self, states, alive, escape_step, step0, n_steps, h, drives, forces, diffusion,
                  rng, center, escape_r2, save_every, saved, save_index0, *, brownian=None,
-                 technical_noise=None):
+                 technical_noise=None, escape_scale=None):
         n_steps = int(n_steps)
         n_particles = states.shape[0]
         drives = np.ascontiguousarray(np.asarray(drives, dtype=float)[:n_steps])
@@ -486,6 +505,7 @@ class Stepper:
                              "particles; build it with stepper(..., per_particle=True)")
         else:
             technical = NO_TECHNICAL_NOISE
+        scale = np.ones(3) if escape_scale is None else np.asarray(escape_scale, dtype=float)
         threads = _threads() if n_steps * n_particles >= MIN_PARALLEL_WORK else 1
         if self.per_particle:
             ht = np.empty((0, self._stages, self._n1))
@@ -494,7 +514,7 @@ class Stepper:
             _run_split(self.module.stage1, n_steps, (drives, self._hp, ht), threads)
         _run_split(self.module.blocks, n_particles,
                    (states, alive, escape_step, int(step0), n_steps, float(h), self._hp, ht,
-                    drives, technical, forces, diffusion, rng, center, float(escape_r2),
+                    drives, technical, forces, diffusion, rng, center, scale, float(escape_r2),
                     int(save_every), saved, int(save_index0), brownian), threads)
 
 

@@ -11,11 +11,20 @@ from scipy import constants as sc
 
 from saddlectl.errors import ConfigError
 from saddlectl.physics.field import BeamSpec, ModeSpec
-from saddlectl.physics.focusing import is_vectorial
+from saddlectl.physics.focusing import FocusedBeam, is_vectorial
+from saddlectl.physics.vectorial_field import plane_waves
+from saddlectl.simulator.force_surrogate import (
+    ForceSurrogate,
+    fit_force_surrogate,
+    linear_force_surrogate,
+    monomial_exponents,
+    surrogate_force_expression,
+)
 from saddlectl.symbolic.casadi_model import (
     ForceParameters,
     SymbolicModel,
     lab_dynamics_expression,
+    perturbed_optical_force,
 )
 
 PLANTS = ("full", "linear")
@@ -64,6 +73,10 @@ class PlantFunction(ca.Function):
 
     parametric: ca.Function
     parameters: np.ndarray
+    #: the lab-fixed ellipticity [1] in ``parameters``
+    ellipticity: float
+    #: the vectorial field's force surrogate (:mod:`~saddlectl.simulator.force_surrogate`), or None
+    surrogate: ForceSurrogate | None
 
 
 def _input_symbols() -> ca.SX:
@@ -130,7 +143,8 @@ def plant_parameters(model, plant: str, *, ellipticity: float | None = None) -> 
     return np.array(values, dtype=float)
 
 
-def plant_function(model, plant: str, *, ellipticity: float | None = None) -> PlantFunction:
+def plant_function(model, plant: str, *, ellipticity: float | None = None,
+                   surrogate: ForceSurrogate | None = None) -> PlantFunction:
     """Lab-frame right-hand side ``(s, u, force) -> ds/dt`` of the chosen plant.
 
     ``u = (theta [rad], power scale [1], dx [m], dy [m])`` (:data:`INPUTS`).
@@ -143,16 +157,35 @@ def plant_function(model, plant: str, *, ellipticity: float | None = None) -> Pl
     ellipticity: the force vanishes there and is linear in the power).
     ``ellipticity`` [1] overrides the setup's ``beam.ellipticity`` (``None``: the setup's).
     The returned :class:`PlantFunction` also carries the parametric form used by the simulator.
+
+    The vectorial field (``beam.focusing.model: vectorial``, ~2000 plane waves) is simulated
+    through a polynomial surrogate of its force, exact in theta
+    (:mod:`~saddlectl.simulator.force_surrogate`): ``"full"`` uses ``surrogate`` (default
+    :func:`~saddlectl.simulator.force_surrogate.fit_force_surrogate` of the model, degree 8 in
+    the default region), ``"linear"`` the exact first-order expansion at z_eq (in the region of
+    ``surrogate`` if given); the plant's :attr:`~PlantFunction.surrogate` holds it (its region is
+    the simulator's escape test).
     """
-    if is_vectorial(model.beam):
-        raise ConfigError("beam.focusing.model: the simulator has no plant of the vectorial field yet "
-                          "(its surrogate is pending); simulate the paraxial model, or analyse the "
-                          "vectorial one (Floquet, closed forms, info)")
     if plant not in PLANTS:
         raise ConfigError(f"plant: got {plant!r}, expected one of {', '.join(PLANTS)}")
-    modes = tuple((m.p, m.l) for m in model.beam.modes)
-    parametric = parametric_plant_function(plant, modes, bool(model.force_parameters.scattering))
-    values = plant_parameters(model, plant, ellipticity=ellipticity)
+    e = _ellipticity(model, ellipticity)
+    if is_vectorial(model.beam):
+        region = None if surrogate is None else surrogate.semi_axes_m
+        if plant == "linear":
+            surrogate = linear_force_surrogate(model, semi_axes_m=region)
+        elif surrogate is None:
+            surrogate = fit_force_surrogate(model)
+        degree = surrogate.degree
+        parametric = parametric_surrogate_function(degree)
+        fp = model.force_parameters
+        values = np.concatenate([[fp.mass_kg, fp.damping_rate_per_s, e], surrogate.parameters()])
+    else:
+        if surrogate is not None:
+            raise ConfigError("surrogate: only the vectorial field (beam.focusing.model: vectorial) "
+                              "is simulated through a surrogate")
+        modes = tuple((m.p, m.l) for m in model.beam.modes)
+        parametric = parametric_plant_function(plant, modes, bool(model.force_parameters.scattering))
+        values = plant_parameters(model, plant, ellipticity=e)
     s = ca.SX.sym("s", 6)
     u = _input_symbols()
     f = ca.SX.sym("f", 3)
@@ -161,21 +194,63 @@ def plant_function(model, plant: str, *, ellipticity: float | None = None) -> Pl
                          {"cse": True})
     func.parametric = parametric
     func.parameters = values
+    func.ellipticity = e
+    func.surrogate = surrogate
     return func
 
 
+#: Scalar parameters of a surrogate plant, in the order of its parameter vector; then the
+#: surrogate's own numbers (:meth:`~saddlectl.simulator.force_surrogate.ForceSurrogate.parameters`).
+SURROGATE_PARAMETERS = ("mass_kg", "damping_rate_per_s", "ellipticity")
+
+
+@functools.cache
+def parametric_surrogate_function(degree: int) -> ca.Function:
+    """``(s, u, f, p) -> ds/dt`` with the polynomial force surrogate of ``degree`` (numbers in ``p``).
+
+    ``p`` = (mass [kg], damping rate [1/s], ellipticity [1], the surrogate's numbers); the force
+    is the surrogate's, perturbed by the power scale, the ellipticity and the beam offset exactly as
+    the exact force is (:func:`~saddlectl.symbolic.casadi_model.perturbed_optical_force`).
+    """
+    exponents = monomial_exponents(degree)
+    n_par = len(SURROGATE_PARAMETERS) + 6 + 15 * exponents.shape[0]
+    par = ca.SX.sym("p", n_par)
+    mass, gamma, ellipticity = par[0], par[1], par[2]
+    numbers = par[len(SURROGATE_PARAMETERS):]
+    s = ca.SX.sym("s", 6)
+    u = _input_symbols()
+    f = ca.SX.sym("f", 3)
+
+    def force(r, theta):
+        return surrogate_force_expression(r, theta, numbers, exponents)
+
+    optical = perturbed_optical_force(force, s[:3], u[0], power_scale=u[1], ellipticity=ellipticity,
+                                      offset_m=(u[2], u[3]))
+    rhs = ca.vertcat(s[3:], optical / mass - gamma * s[3:] + f / mass)
+    return ca.Function(f"surrogate{degree}_lab_dynamics_parametric", [s, u, f, par], [rhs],
+                       ["s", "u", "f", "p"], ["ds"], {"cse": True})
+
+
+@functools.lru_cache(maxsize=32)
 def gaussian_tweezer_frequencies(model) -> np.ndarray:
     """(omega_x, omega_y, omega_z) [rad/s] of a Gaussian (LG00) tweezer of the same power and waist.
 
-    From the Hessian of the LG00 intensity at the focus (same symbolic model), as used for the
+    From the Hessian of the LG00 intensity at the focus (same symbolic model; for the vectorial
+    field the LG00 focus of the same lens, filling factor and polarisation), as used for the
     paper's appendix initial conditions.
     """
-    gaussian = BeamSpec((ModeSpec(0, 0, 1.0),), model.beam.waist_m, model.beam.wavelength_m,
-                        model.beam.power_W)
+    beam = model.beam
+    gaussian = BeamSpec((ModeSpec(0, 0, 1.0),), beam.waist_m, beam.wavelength_m, beam.power_W)
+    if is_vectorial(beam):  # the LG00 focus of the same lens
+        gaussian = FocusedBeam(modes=gaussian.modes, waist_m=beam.waist_m,
+                               wavelength_m=beam.wavelength_m, power_W=beam.power_W, lens=beam.lens,
+                               waves=plane_waves(gaussian, beam.lens))
     hessian = np.asarray(SymbolicModel(gaussian, model.force_parameters).intensity_hessian(
         [0.0, 0.0, 0.0], 0.0))
     stiffness = -model.alpha.real / (2 * sc.c * sc.epsilon_0 * model.mass_kg) * np.diag(hessian)
-    return np.sqrt(stiffness)
+    frequencies = np.sqrt(stiffness)
+    frequencies.flags.writeable = False
+    return frequencies
 
 
 def thermal_initial_states(model, rng: np.random.Generator, n: int) -> np.ndarray:

@@ -431,6 +431,44 @@ def white_response(model, omega_rad_s: float, levels: NoiseLevels, *, recoil: bo
         covariance_lab_t0=cov_t0, heating_rates_quanta_per_s=rates)
 
 
+def periodic_stationary_covariance(model, omega_rad_s: float, *, levels: NoiseLevels | None = None,
+                                   recoil: bool | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """Lab-frame stationary covariance of the periodic linearisation, for any focus.
+
+    The same periodic generalised Lyapunov solution as :func:`white_response`, without its normal
+    modes (which a focus that changes shape as it turns, a linearly polarised vectorial one, does
+    not have): only the second moments.
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Rotation rate [rad/s].
+    levels : NoiseLevels, optional
+        White technical noise (default none: gas and recoil only).
+    recoil : bool, optional
+        Include photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
+
+    Returns
+    -------
+    covariance_mean : ndarray (6, 6)
+        Lab covariance of [r, v] [SI] averaged over the period (NaN if not mean-square stable).
+    covariance_t0 : ndarray (6, 6)
+        The periodic covariance at theta = 0 (NaN likewise).
+    growth_rate_per_s : float
+        log(spectral radius of the second-moment monodromy) / period [1/s] (< 0: stable).
+    """
+    system = trapping_system(model, omega_rad_s)
+    solver = _SecondMoments(model, system, NoiseLevels() if levels is None else levels, recoil)
+    radius, cov = solver.solve()
+    growth = math.log(radius) / system.period_s if radius > 0 else -math.inf
+    if cov is None:
+        nan = np.full((6, 6), np.nan)
+        return nan, nan, growth
+    cov_si = _to_si(solver.scale, cov)
+    return cov_si.mean(axis=0), cov_si[0], growth
+
+
 def ms_stability_limit(model, omega_rad_s: float, *, source: str = "relative_intensity",
                        recoil: bool | None = None, rtol: float = 1e-6) -> float:
     """White one-sided PSD of one multiplicative source at which mean-square stability is lost.

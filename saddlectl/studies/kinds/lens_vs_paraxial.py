@@ -12,8 +12,17 @@ the saddle exists while omega_x^2 > 0, and the study reports the filling factor 
 
 Forces: the gradient force only by default (``scattering: false``, as the issue's reference
 numbers), so that the equilibrium is the focus; with the scattering force a weakly focusing lens
-may not hold the particle axially at all. The simulator has no plant of the vectorial field yet,
-so there is no Monte Carlo check (reported as such).
+may not hold the particle axially at all.
+
+Monte Carlo check (``monte_carlo``): at a few (aperture, f0, polarisation, Omega / Omega_c)
+cases the nonlinear plant with the vectorial field (its polynomial force surrogate, error stated
+per case; :mod:`saddlectl.simulator.force_surrogate`) runs an ensemble started in the predicted
+periodic state at theta = 0, and its lab variances are compared with the periodic Lyapunov
+solution (:func:`~saddlectl.stability.noise_response.periodic_stationary_covariance`; sigma from
+the spread of per-particle time averages), and its survival with the predicted mean-square growth
+rate. The default cases include a rotation rate between the average-shape threshold and the
+Floquet threshold of linear polarisation (unclipped paper beam): there x loses the particle and
+circular keeps it.
 """
 
 from __future__ import annotations
@@ -28,6 +37,9 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from saddlectl.errors import SaddlectlError
 from saddlectl.model import TrapModel
+from saddlectl.simulator.core import simulate
+from saddlectl.simulator.force_surrogate import fit_force_surrogate
+from saddlectl.stability.noise_response import periodic_stationary_covariance
 from saddlectl.stability.lab_frame import lab_frame_system
 from saddlectl.stability.threshold import omega_c_floquet
 from saddlectl.studies.figures import save_figure
@@ -35,6 +47,31 @@ from saddlectl.studies.map_tasks import point_setup
 from saddlectl.studies.registry import StudyKind, register
 
 KHZ = 2 * math.pi * 1e3
+
+
+class MonteCarloCase(BaseModel):
+    """One Monte Carlo point of the nonlinear plant with the vectorial field."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    aperture: bool
+    filling_factor: float = Field(gt=0)
+    polarization: str
+    omega_ratio: float = Field(gt=0, description="Omega / Omega_c of the average shape (closed form)")
+
+
+class MonteCarloParams(BaseModel):
+    """The Monte Carlo check: cases, ensemble, duration and step."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    cases: tuple[MonteCarloCase, ...] = (
+        MonteCarloCase(aperture=False, filling_factor=1.0, polarization="x", omega_ratio=1.5),
+        MonteCarloCase(aperture=False, filling_factor=1.0, polarization="x", omega_ratio=1.075),
+        MonteCarloCase(aperture=False, filling_factor=1.0, polarization="circular", omega_ratio=1.075),
+        MonteCarloCase(aperture=True, filling_factor=0.6, polarization="x", omega_ratio=1.5))
+    n_particles: int = Field(default=300, ge=2)
+    duration_s: float = Field(default=3e-4, gt=0)
+    dt_s: float = Field(default=5e-9, gt=0)
+    save_every: int = Field(default=20, ge=1)
 
 
 class LensParams(BaseModel):
@@ -52,6 +89,48 @@ class LensParams(BaseModel):
     map_omega_ratios: tuple[float, ...] = Field(
         default=tuple(np.round(np.linspace(0.6, 2.0, 29), 4).tolist()),
         description="Omega / Omega_c (average shape) of the Floquet map")
+    monte_carlo: MonteCarloParams | None = Field(
+        default=MonteCarloParams(), description="the check on the nonlinear plant (null: none)")
+
+
+def _case_label(case: dict) -> str:
+    return (f"{'aperture' if case['aperture'] else 'unclipped'}/{case['polarization']}/"
+            f"f0={case['filling_factor']:g}/{case['omega_ratio']:g}")
+
+
+def monte_carlo_point(item: dict) -> dict:
+    """One Monte Carlo case (a task function): simulated and predicted lab variances, survival."""
+    case, mc = item["case"], item["monte_carlo"]
+    nan3 = [math.nan] * 3
+    out = {"omega_rad_s": math.nan, "predicted_growth_per_s": math.nan, "survival": math.nan,
+           "simulated_var_m2": nan3, "sigma_var_m2": nan3, "predicted_var_m2": nan3,
+           "surrogate_error": math.nan, "surrogate": "", "status": "ok"}
+    try:
+        model = TrapModel(point_setup(item["base_setup"], {
+            "beam.focusing.filling_factor": case["filling_factor"],
+            "beam.focusing.aperture": case["aperture"], "laser.polarization": case["polarization"]}))
+        omega = case["omega_ratio"] * model.omega_c_closed_form()
+        surrogate = fit_force_surrogate(model)
+        mean, start, growth = periodic_stationary_covariance(model, omega)
+        out.update(omega_rad_s=omega, predicted_growth_per_s=growth, predicted_var_m2=np.diag(
+            mean)[:3].tolist(), surrogate_error=surrogate.max_error, surrogate=surrogate.describe())
+        n = mc["n_particles"]
+        rng = np.random.default_rng(item["seed"])
+        initial = (rng.multivariate_normal(model.equilibrium_state, start, size=n)
+                   if np.all(np.isfinite(start)) else None)  # unstable: the default thermal start
+        ds = simulate(model, omega=omega, duration_s=mc["duration_s"], dt_s=mc["dt_s"],
+                      n_particles=n, seed=item["seed"], save_every=mc["save_every"], initial=initial,
+                      surrogate=surrogate)
+        out["survival"] = float(ds.survived.mean())
+        kept = ds.survived.values
+        if kept.sum() >= 2:
+            d = ds.position.values[:, kept] - model.equilibrium_state[:3]
+            per_particle = (d**2).mean(axis=0)
+            out["simulated_var_m2"] = per_particle.mean(axis=0).tolist()
+            out["sigma_var_m2"] = (per_particle.std(axis=0, ddof=1) / math.sqrt(kept.sum())).tolist()
+    except (SaddlectlError, ArithmeticError) as exc:
+        out["status"] = f"failed: {str(exc).splitlines()[0]}"
+    return out
 
 
 def lens_point(item: dict) -> dict:
@@ -118,6 +197,7 @@ def compute(model, params: LensParams, ctx) -> xr.Dataset:
                 status[i, j, k] = r["status"]
     paraxial = _paraxial_reference(model, params.scattering)
     dims = ("aperture", "polarization", "filling_factor")
+    mc_vars, mc_coords = _monte_carlo(params, base, ctx)
     return xr.Dataset(
         {
             "transmission": (dims, trans, {"units": "1", "long_name": "power at the focus / pupil"}),
@@ -130,17 +210,59 @@ def compute(model, params: LensParams, ctx) -> xr.Dataset:
             "growth_per_s": ((*dims, "omega_ratio"), growth, {
                 "units": "1/s", "long_name": "Floquet growth rate (linear polarisation)"}),
             "status": (dims, status.astype(str), {"units": "1"}),
+            **mc_vars,
         },
         coords={"aperture": ("aperture", np.array(aps, dtype=bool), {"units": "1"}),
                 "polarization": ("polarization", list(pols), {"units": "1"}),
                 "filling_factor": ("filling_factor", np.array(f0s, float), {"units": "1"}),
                 "axis": ("axis", ["x", "y", "z"], {"units": "1"}),
-                "omega_ratio": ("omega_ratio", np.array(params.map_omega_ratios), {"units": "1"})},
+                "omega_ratio": ("omega_ratio", np.array(params.map_omega_ratios), {"units": "1"}),
+                **mc_coords},
         attrs={"numerical_aperture": model.setup.laser.numerical_aperture,
                "scattering": int(params.scattering),
                "paraxial_omega_rad_s": paraxial[0], "paraxial_omega_c_rad_s": paraxial[1],
-               "monte_carlo": "not available: the simulator has no plant of the vectorial field yet"},
+               "monte_carlo": "none" if params.monte_carlo is None else (
+                   f"{params.monte_carlo.n_particles} particles, {params.monte_carlo.duration_s:g} s, "
+                   f"dt {params.monte_carlo.dt_s:g} s, full plant with the vectorial force surrogate, "
+                   "started in the predicted state; variances averaged over the run")},
     )
+
+
+def _monte_carlo(params: LensParams, base: str, ctx) -> tuple[dict, dict]:
+    """The Monte Carlo cases' data variables and coordinate (empty without ``monte_carlo``)."""
+    mc = params.monte_carlo
+    if mc is None:
+        return {}, {}
+    tasks = {_case_label(c.model_dump()): {"base_setup": base, "case": c.model_dump(),
+                                           "monte_carlo": mc.model_dump(), "seed": 1500 + i}
+             for i, c in enumerate(mc.cases)}
+    results = ctx.map(monte_carlo_point, tasks, desc="Monte Carlo cases")
+    labels = list(tasks)
+    ok = [r if isinstance(r, dict) else None for r in (results[k] for k in labels)]
+
+    def column(key):
+        return np.array([r[key] if r is not None else np.nan for r in ok], float)
+
+    def rows(key):
+        return np.array([r[key] if r is not None else [np.nan] * 3 for r in ok], float)
+
+    dim = ("mc_case",)
+    axis = ("mc_case", "axis")
+    data = {
+        "mc_omega_rad_s": (dim, column("omega_rad_s"), {"units": "rad/s"}),
+        "mc_predicted_growth_per_s": (dim, column("predicted_growth_per_s"), {
+            "units": "1/s", "long_name": "mean-square growth rate of the periodic linearisation"}),
+        "mc_survival": (dim, column("survival"), {"units": "1"}),
+        "mc_simulated_var_m2": (axis, rows("simulated_var_m2"), {"units": "m^2"}),
+        "mc_sigma_var_m2": (axis, rows("sigma_var_m2"), {"units": "m^2"}),
+        "mc_predicted_var_m2": (axis, rows("predicted_var_m2"), {"units": "m^2"}),
+        "mc_surrogate_error": (dim, column("surrogate_error"), {
+            "units": "1", "long_name": "largest surrogate force error / largest force in its region"}),
+        "mc_surrogate": (dim, [r["surrogate"] if r is not None else "" for r in ok], {"units": "1"}),
+        "mc_status": (dim, [r["status"] if r is not None else f"failed: {results[k]}"
+                            for r, k in zip(ok, labels, strict=True)], {"units": "1"}),
+    }
+    return data, {"mc_case": ("mc_case", labels, {"units": "1"})}
 
 
 def _paraxial_reference(model, scattering: bool) -> tuple[list[float], float]:
@@ -166,7 +288,8 @@ def summarize(ds: xr.Dataset) -> dict:
     out = {"numerical_aperture": ds.attrs["numerical_aperture"],
            "paraxial": {"omega_hz": [w / (2 * math.pi) for w in ds.attrs["paraxial_omega_rad_s"]],
                         "omega_c_hz": ds.attrs["paraxial_omega_c_rad_s"] / (2 * math.pi)},
-           "monte_carlo": ds.attrs["monte_carlo"], "cases": {}}
+           "monte_carlo": {"method": ds.attrs["monte_carlo"], "cases": _monte_carlo_summary(ds)},
+           "cases": {}}
     f0s = ds["filling_factor"].values
     for a in ds["aperture"].values:
         for p in ds["polarization"].values:
@@ -185,11 +308,34 @@ def summarize(ds: xr.Dataset) -> dict:
     return out
 
 
+def _monte_carlo_summary(ds: xr.Dataset) -> dict:
+    """Per Monte Carlo case: survival against the predicted growth, simulated / predicted variances."""
+    if "mc_case" not in ds.coords:
+        return {}
+    out = {}
+    for label in ds["mc_case"].values:
+        sel = ds.sel(mc_case=label)
+        pred, sim = sel["mc_predicted_var_m2"].values, sel["mc_simulated_var_m2"].values
+        growth = float(sel["mc_predicted_growth_per_s"])
+        out[str(label)] = {
+            "omega_hz": float(sel["mc_omega_rad_s"]) / (2 * math.pi),
+            "predicted_growth_per_s": growth,
+            "predicted_stable": bool(growth < 0),
+            "survival_fraction": float(sel["mc_survival"]),
+            "simulated_variance_m2": sim.tolist(), "predicted_variance_m2": pred.tolist(),
+            "simulated_over_predicted": (sim / pred).tolist(),
+            "sigma_of_ratio": (sel["mc_sigma_var_m2"].values / pred).tolist(),
+            "surrogate_error": float(sel["mc_surrogate_error"]),
+            "status": str(sel["mc_status"].values)}
+    return out
+
+
 def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     f0s = ds["filling_factor"].values
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
+    n_panels = 4 if "mc_case" in ds.coords else 3
+    fig, axes = plt.subplots(1, n_panels, figsize=(4.7 * n_panels, 4.2), constrained_layout=True)
     styles = {True: "-", False: "--"}
     for a in ds["aperture"].values:
         for j, p in enumerate(ds["polarization"].values):
@@ -225,7 +371,26 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
         fig.colorbar(mesh, ax=axes[2], label="sign x log10(1 + |growth| s)")
         axes[2].set(xlabel="filling factor f0", ylabel="Omega / Omega_c (average shape)",
                     title=f"Floquet growth, polarisation {linear[0]}")
+    if n_panels == 4:
+        _plot_monte_carlo(axes[3], ds)
     return [save_figure(fig, out / "lens_vs_paraxial.png")]
+
+
+def _plot_monte_carlo(ax, ds: xr.Dataset) -> None:
+    """Simulated / predicted lab variances per case (with sigma), survival and predicted stability."""
+    labels = [str(v) for v in ds["mc_case"].values]
+    ratio = ds["mc_simulated_var_m2"].values / ds["mc_predicted_var_m2"].values
+    sigma = ds["mc_sigma_var_m2"].values / ds["mc_predicted_var_m2"].values
+    for k, name in enumerate("xyz"):
+        ax.errorbar(np.arange(len(labels)) + 0.1 * (k - 1), ratio[:, k], yerr=sigma[:, k], fmt="o",
+                    color=f"C{k}", label=f"<{name}^2>")
+    ax.axhline(1.0, color="k", lw=0.6)
+    ticks = [f"{label}\nsurvival {s:.2f}, {'stable' if g < 0 else 'unstable'}" for label, s, g in zip(
+        labels, ds["mc_survival"].values, ds["mc_predicted_growth_per_s"].values, strict=True)]
+    ax.set_xticks(np.arange(len(labels)), ticks, fontsize=5.5, rotation=20, ha="right")
+    ax.set(ylabel="simulated / predicted variance", ylim=(0.8, 1.2),
+           title="nonlinear plant (vectorial field) vs periodic theory")
+    ax.legend(fontsize=7)
 
 
 register(StudyKind("lens_vs_paraxial", "vectorial lens (Richards-Wolf) against the paraxial model: "
