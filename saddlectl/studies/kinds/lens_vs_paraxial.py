@@ -39,8 +39,8 @@ from saddlectl.errors import SaddlectlError
 from saddlectl.model import TrapModel
 from saddlectl.simulator.core import simulate
 from saddlectl.simulator.force_surrogate import fit_force_surrogate
-from saddlectl.stability.noise_response import periodic_stationary_covariance
 from saddlectl.stability.lab_frame import lab_frame_system
+from saddlectl.stability.noise_response import periodic_stationary_covariance
 from saddlectl.stability.threshold import omega_c_floquet
 from saddlectl.studies.figures import save_figure
 from saddlectl.studies.map_tasks import point_setup
