@@ -77,6 +77,7 @@ from saddlectl.frames import (
 from saddlectl.linalg.expm import expm_batch
 from saddlectl.linalg.symmetric import symmetrize
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
+from saddlectl.stability.lab_frame import linearization
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
 __all__ = [
@@ -451,11 +452,21 @@ class SampledLabPlant:
     def frames(self, k) -> np.ndarray:
         """T(theta_k) (n, 6, 6) of sample indices k (constant-Omega plants, any integers)."""
         ks = np.atleast_1d(np.asarray(k, dtype=np.int64))
-        omega = self._constant("frames").omega
+        if self.omega_rad_s is None:
+            raise ConfigError("frames: the plant has a time-varying Omega; only constant-Omega plants "
+                              "(discretize_lab_plant) have it")
+        omega = self.omega_rad_s
         return frame_transform(self.theta0_rad + omega * ks / self.sample_rate_hz, omega)
 
     def span(self, k0: int, n_samples: int) -> SampledLabPlant:
         """The same constant-Omega plant over samples k0 .. k0 + n_samples - 1 (any integers)."""
+        if self.rotating is None and self.omega_rad_s is not None and self.periodic_samples \
+                and self.n_samples >= self.periodic_samples:  # a periodic plant without a sampler
+            ks = int(k0) + np.arange(int(n_samples))
+            idx = (ks - self.k0) % self.periodic_samples
+            return replace(self, A_d=self.A_d[idx], B_d=self.B_d[idx], W_d=self.W_d[idx],
+                           thetas_rad=self.theta0_rad + self.omega_rad_s * ks / self.sample_rate_hz,
+                           k0=int(k0))
         sampler = self._constant("span")
         ks = int(k0) + np.arange(int(n_samples))
         thetas = self.theta0_rad + sampler.omega * ks / self.sample_rate_hz
@@ -556,6 +567,9 @@ def discretize_lab_plant(model, omega_rad_s: float, sample_rate_hz: float, *,
     def lab_jacobian(theta):
         return np.asarray(model.symbolic.lab_jacobians(eq, theta)[0])
 
+    if not model.rigid:
+        return _shape_changing_plant(model, omega, fs, int(k0), int(n_samples), float(theta0_rad),
+                                     b_lab, s_force, s_imp, period)
     a_rot, b_rot, defect = _rotating_model(lab_jacobian, b_lab, float(theta0_rad), omega)
     sampler = RotatingFrameSampler(a_rot, b_rot, s_force, omega, 1.0 / fs, mass_kg=model.mass_kg,
                                    rigidity_defect=defect)
@@ -567,6 +581,40 @@ def discretize_lab_plant(model, omega_rad_s: float, sample_rate_hz: float, *,
         force_psd_N2_s=s_force, imprecision_psd_m2_s=s_imp, rate_scale_rad_s=omega,
         periodic_samples=period, rotating=sampler)
     return base.span(int(k0), int(n_samples))
+
+
+#: Pieces per sample of the plant of a focus that changes shape as it turns (measured relative
+#: change of A_d, B_d, W_d against 4x more pieces: 2.1e-7 for the x-polarised unclipped paper beam at
+#: 1.5 Omega_c and 10 MHz; tests/test_vectorial_control.py).
+SHAPE_CHANGING_SUBSTEPS = 256
+
+
+def _shape_changing_plant(model, omega: float, fs: float, k0: int, n_samples: int, theta0: float,
+                          b_lab, s_force, s_imp, period) -> SampledLabPlant:
+    """The sampled plant of a focus that changes shape as it turns (a linearly polarised vectorial one).
+
+    Its lab Jacobian J(theta) is periodic but not a rotated constant, so there is no exact
+    rotating-frame route: each sample composes :data:`SHAPE_CHANGING_SUBSTEPS` exact exponentials
+    with J frozen at the pieces' midpoints (the route of :func:`sampled_lab_plant` for a varying
+    Omega), from the same Fourier series of J as the Floquet analysis
+    (:func:`~saddlectl.stability.lab_frame.linearization`). Constant Omega, no rotating sampler:
+    the plant has no constant rotating-frame model (LTI designs refuse it), but it is periodic.
+    """
+    series = linearization(model).series(0.0)
+    noise = np.zeros((6, 6))
+    noise[3:, 3:] = np.diag(s_force) / model.mass_kg**2
+    h = 1.0 / fs
+    starts = (k0 + np.arange(n_samples)) * h
+    a_d, b_d, w_d = _midpoint_pieces(series, np.asarray(b_lab, float), noise, float(model.mass_kg),
+                                     lambda t: theta0 + omega * t, starts, h,
+                                     SHAPE_CHANGING_SUBSTEPS, omega)
+    eq = np.asarray(model.equilibrium_state, float)
+    return SampledLabPlant(
+        A_d=a_d, B_d=b_d, W_d=w_d, C_d=lab_measurement_matrix(),
+        V_d=measurement_noise_covariance(s_imp, fs), sample_rate_hz=fs,
+        thetas_rad=theta0 + omega * starts, k0=k0, theta0_rad=theta0, omega_rad_s=omega,
+        equilibrium_m=eq[:3].copy(), mass_kg=float(model.mass_kg), force_psd_N2_s=s_force,
+        imprecision_psd_m2_s=s_imp, rate_scale_rad_s=omega, periodic_samples=period)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -586,16 +634,18 @@ def _constant_omega_samples(protocol, starts: np.ndarray, h: float) -> np.ndarra
     return const
 
 
-def _midpoint_pieces(lgm, protocol, starts: np.ndarray, h: float, substeps: int, w: float):
+def _midpoint_pieces(jacobian: Callable, input_matrix, noise, mass_kg: float, theta: Callable,
+                     starts: np.ndarray, h: float, substeps: int, w: float):
     """(A_d, B_d, W_d) of the samples starting at ``starts`` by composing ``substeps`` exact
-    exponentials with the lab Jacobian frozen at each piece's midpoint angle."""
+    exponentials with the lab Jacobian ``jacobian(theta)`` frozen at each piece's midpoint angle
+    ``theta(t)``; force input ``input_matrix`` [1/kg], noise intensity ``noise`` [SI]."""
     n = starts.size
     d = np.array([1.0, 1.0, 1.0, w, w, w])  # state unit: 1 m, w m/s
-    u0 = lgm.mass_kg * w**2  # force unit: 1 m at the time unit 1/w
+    u0 = mass_kg * w**2  # force unit: 1 m at the time unit 1/w
     mids = starts[:, None] + (np.arange(substeps) + 0.5)[None, :] * (h / substeps)
-    jac = lgm.A(protocol.theta(mids)).reshape(-1, 6, 6) * (1.0 / d)[:, None] * d[None, :] / w
-    b_s = lgm.input_matrix * (1.0 / d)[:, None] * (u0 / w)
-    q_s = lgm.noise / np.outer(d, d) / w
+    jac = jacobian(theta(mids)).reshape(-1, 6, 6) * (1.0 / d)[:, None] * d[None, :] / w
+    b_s = input_matrix * (1.0 / d)[:, None] * (u0 / w)
+    q_s = noise / np.outer(d, d) / w
     q_norm = float(np.max(np.abs(q_s))) or 1.0
     tau = w * h / substeps
     hold = van_loan(jac, b_s, tau)
@@ -661,8 +711,9 @@ def sampled_lab_plant(lgm, protocol, sample_rate_hz: float, n_samples: int, *, s
              else np.zeros(n_samples, bool))
     varying = ~const
     if np.any(varying):
-        a_d[varying], b_d[varying], w_d[varying] = _midpoint_pieces(lgm, protocol, times[varying], h,
-                                                                    int(substeps), w)
+        a_d[varying], b_d[varying], w_d[varying] = _midpoint_pieces(
+            lgm.A, lgm.input_matrix, lgm.noise, lgm.mass_kg, protocol.theta, times[varying], h,
+            int(substeps), w)
     omegas = protocol.omega(times)
     thetas = protocol.theta(times)
 

@@ -117,9 +117,15 @@ def energy_weights(model, omega_rad_s: float, *, position_weight: float = 1.0,
     """State weight Q [J/m^2, J s^2/m^2] penalising the mechanical energy scale of each axis.
 
     Q = diag(q_r m omega_i^2 ... , q_v m ...) / 2 with omega_i^2 = |A'[3+i, i]| (rotating-frame
-    stiffness magnitudes including the centrifugal term), so both weights are in joules.
+    stiffness magnitudes including the centrifugal term), so both weights are in joules. For a
+    focus that changes shape as it turns (a linearly polarised vectorial one, not ``model.rigid``)
+    A' is averaged over 16 saddle angles of the half-turn (the orientation-averaged shape).
     """
-    a, _ = model.rotating_frame_matrices(omega_rad_s)
+    if model.rigid:
+        a, _ = model.rotating_frame_matrices(omega_rad_s)
+    else:
+        a = np.mean([model.rotating_frame_matrices(omega_rad_s, theta_rad=t)[0]
+                     for t in np.pi * np.arange(16) / 16], axis=0)
     stiffness = np.abs(np.diag(a[3:, :3]))
     m = model.mass_kg
     return np.diag(np.concatenate([position_weight * m * stiffness,

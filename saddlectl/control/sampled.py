@@ -359,6 +359,10 @@ def _rotating_lti(plant: SampledLabPlant, q_rot, r, v_rot):
     (:class:`~saddlectl.control.discretization.RotatingFrameSampler`).
     """
     sampler = plant.rotating
+    if sampler is None:
+        raise ConfigError("laser.polarization: an LTI rotating-frame design needs a focus that rotates "
+                          "rigidly (paraxial, or circular polarisation); this one changes shape as it "
+                          "turns: use design_periodic_lqg")
     phi, gam = sampler.transition, sampler.input_response
     h = plant.sample_period_s
     units = plant.scales()

@@ -139,7 +139,8 @@ class DesignSimulation:
     simulated_mode_occupations, predicted_mode_occupations : ndarray (3,)
         Occupations of the normal modes of the rotating-frame Hamiltonian (slow transverse, fast
         transverse, axial; :mod:`saddlectl.quantum.normal_modes`), from the pooled simulated
-        covariance and from the predicted covariance averaged over the samples of a half-turn.
+        covariance and from the predicted covariance averaged over the samples of a half-turn;
+        NaN for a focus that changes shape as it turns (no constant normal modes).
     simulated_kinetic_temperature_K_lab, predicted_kinetic_temperature_K_lab : ndarray (3,)
         Lab-frame kinetic temperatures ``m <v_i^2> / k_B`` (x, y, z) [K] at the sample instants.
     survived : float
@@ -222,7 +223,6 @@ def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles
         pred = per[idx].mean(axis=0)
         sim = e.mean(axis=0)
         sig = e.std(axis=0, ddof=1) / math.sqrt(e.shape[0])
-        modes = normal_modes(model, des.plant.omega_rad_s)
         pooled = rot.reshape(-1, 6)
         pooled = pooled[np.all(np.isfinite(pooled), axis=1)]
         lab_cov = des.state_covariance  # one half-turn of samples: the turn average
@@ -230,10 +230,15 @@ def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles
                                              * np.arange(lab_cov.shape[0]) / fs, des.plant.omega_rad_s)
         rot_pred = (t_inv_pred @ lab_cov @ np.swapaxes(t_inv_pred, 1, 2)).mean(axis=0)
         lab_v = x[keep][:, alive][..., 3:]
+        if model.rigid:
+            modes = normal_modes(model, des.plant.omega_rad_s)
+            occupations = (modes.occupations(pooled.T @ pooled / max(len(pooled), 1)),
+                           modes.occupations(rot_pred))
+        else:  # a focus that changes shape as it turns has no constant normal modes
+            occupations = (np.full(3, np.nan), np.full(3, np.nan))
         out[name] = DesignSimulation(
             simulated_energy_J=sim, simulated_energy_sigma_J=sig, predicted_energy_J=pred,
-            simulated_mode_occupations=modes.occupations(pooled.T @ pooled / max(len(pooled), 1)),
-            predicted_mode_occupations=modes.occupations(rot_pred),
+            simulated_mode_occupations=occupations[0], predicted_mode_occupations=occupations[1],
             simulated_kinetic_temperature_K_lab=model.mass_kg * np.mean(lab_v**2, axis=(0, 1)) / sc.k,
             predicted_kinetic_temperature_K_lab=model.mass_kg * np.diagonal(
                 lab_cov, axis1=1, axis2=2)[:, 3:].mean(axis=0) / sc.k,
