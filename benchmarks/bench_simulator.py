@@ -7,7 +7,9 @@ threads (both cores by default) and on one thread, the CPU time per particle-ste
 machine distorts less than the wall clock), and the ratio against a single-trajectory RK4 loop
 written the usual way: a Python loop calling the model's CasADi function `lab_dynamics` (numpy
 arrays) four times per step. The machine's load average is printed with each figure: on a
-shared machine, wall-clock rates scale with the CPU share the benchmark gets.
+shared machine, wall-clock rates scale with the CPU share the benchmark gets. Then the same for the
+vectorial field (unclipped paper beam, x polarisation): the simulator's full plant integrates its
+polynomial force surrogate; the baseline loop calls the exact plane-wave model.
 """
 
 from __future__ import annotations
@@ -81,6 +83,29 @@ def main():
                   f"{rate:.3g} particle-steps/s = {rate / base:.0f} x baseline; "
                   f"CPU {cpu * 1e9:.0f} ns/particle-step ({load()})")
         numba.set_num_threads(threads)
+    vectorial(args, dt, threads)
+
+
+def vectorial(args, dt, threads):
+    """The vectorial field: surrogate plant against an RK4 loop over the exact plane-wave model."""
+    model = load_model(ROOT / "models" / "paper_table1.yaml", {
+        "beam.focusing.model": "vectorial", "beam.focusing.filling_factor": 1.0,
+        "beam.focusing.aperture": False, "forces.scattering": False})
+    omega = 1.5 * model.omega_c_closed_form()
+    base = baseline_rk4(model, omega, dt, 100)
+    print(f"vectorial baseline (exact plane waves, RK4, 1 trajectory): {base:.3g} particle-steps/s "
+          f"({load()})")
+    t0 = time.perf_counter()
+    simulate(model, omega=omega, duration_s=10 * dt, dt_s=dt, n_particles=2, seed=0)
+    print(f"vectorial full plant: surrogate fitted and stepper compiled or loaded in "
+          f"{time.perf_counter() - t0:.1f} s")
+    for n in (threads, 1):
+        numba.set_num_threads(n)
+        rate, cpu = measure(model, "full", omega, dt, args.particles, args.steps, args.repeat)
+        print(f"vectorial full plant (force surrogate), {args.particles} particles, SRA3, {n} "
+              f"thread(s): {rate:.3g} particle-steps/s = {rate / base:.0f} x baseline; "
+              f"CPU {cpu * 1e9:.0f} ns/particle-step ({load()})")
+    numba.set_num_threads(threads)
 
 
 if __name__ == "__main__":
