@@ -9,6 +9,7 @@ closed-loop test holds the saddle at rest (Omega = 0: the lab x axis is inverted
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -132,7 +133,12 @@ def test_unconstrained_qp_is_the_riccati_law(lgm, ramp, cov0):
         worst = max(worst, np.linalg.norm(u - expected) / np.linalg.norm(expected))
     print(f"QP first input vs -K_k x0: {worst:.1e} relative")
     assert worst < 1e-6
-    assert ctrl.statuses["optimal"] == 6
+    assert ctrl.statuses["certified"] == 6  # the condensed path: the unconstrained optimum is feasible
+    reference = mpc.MpcController(lgm, ramp, dataclasses.replace(settings, qp="cvxpy"), 1, cov0)
+    for k in (0, 14, 24):
+        x0 = chol @ rng.normal(size=6)
+        np.testing.assert_allclose(reference.solve(k, x0), -ctrl.gains[k] @ x0, rtol=1e-6)
+    assert reference.statuses["optimal"] == 3
     assert np.all(ctrl.gains[ramp.feedback_on(ctrl.plant.times_s) == 0] == 0)
 
 
@@ -208,7 +214,7 @@ def test_mpc_holds_the_inverted_axis_on_the_simulator(lgm, omega_c, cov0):
     print(f"MC / predicted std (x, y, z): closed loop {std_mpc / pred_std[-1]}, open loop "
           f"{std_open / free_std} (sigma {sigma:.3f}); x std: closed {std_mpc[0]:.3g} m, open "
           f"{std_open[0]:.3g} m; median solve {np.median(ctrl.solve_times_s) * 1e3:.2f} ms")
-    assert ctrl.statuses["optimal"] == n * n_samples
+    assert ctrl.statuses["certified"] == n * n_samples  # no constraint active: certified optima
     assert ctrl.active_force_fraction == 0.0  # the prediction is the unconstrained law
     assert np.all(np.abs(std_mpc / pred_std[-1] - 1) < 4 * sigma)
     assert np.all(np.abs(std_open / free_std - 1) < 4 * sigma)
@@ -228,5 +234,26 @@ def test_mpc_holds_the_inverted_axis_on_the_simulator(lgm, omega_c, cov0):
 def test_benchmark_core_smoke():
     from benchmarks.bench_mpc import run
 
-    result = run(n_particles=2, duration_s=3e-7, rebuild=False)
-    assert result["solves"] == 6 and result["median_solve_s"] > 0
+    result = run(n_particles=2, duration_s=3e-7)
+    assert result["solves"] == 6 and result["median_solve_s"] > 0 and len(result["solved"]) == 6
+
+
+def test_condensed_path_equals_the_cvxpy_path_with_active_constraints(lgm, omega_c, cov0):
+    """Force limit and soft position limit active: the ensemble's condensed solve (certificates and
+    Clarabel on the uncondensed QP) gives the cvxpy formulation's first inputs to 1e-6 (both at
+    Clarabel tolerances 1e-10; at the default 1e-8 these heavily constrained states' inputs differ
+    by up to 6e-5)."""
+    protocol = rest(omega_c, 1e-6, ((0.0, 1e-6),))
+    settings = mpc.MpcSettings(force_limit_N=2e-16, position_limit_m=2e-10, horizon=8, tolerance=1e-10)
+    fast = mpc.MpcController(lgm, protocol, settings, 12, cov0)
+    slow = mpc.MpcController(lgm, protocol, dataclasses.replace(settings, qp="cvxpy"), 1, cov0)
+    chol = np.linalg.cholesky(cov0)
+    rng = np.random.default_rng(7)
+    for k in (0, 3, 7):
+        x0 = (chol @ rng.normal(size=(6, 12))).T * np.linspace(0.1, 3.0, 12)[:, None]
+        forces = fast.solve_batch(k, x0)
+        expected = np.array([slow.solve(k, x) for x in x0])
+        scale = np.max(np.abs(expected), axis=1, keepdims=True)
+        assert np.max(np.abs(forces - expected) / scale) < 1e-6
+    assert fast.statuses["certified"] > 0 and fast.statuses["Solved"] > 0
+    assert sum(fast.statuses.values()) == 36 and len(fast.solve_times_s) == 36

@@ -59,6 +59,8 @@ import numpy as np
 from saddlectl.control.closed_loop import closed_loop_maps
 from saddlectl.control.discretization import SampledLabPlant, sampled_lab_plant
 from saddlectl.control.kalman import KalmanFilter, kalman_recursion
+from saddlectl.control.mpc_condensed import SOLVED as CONDENSED_SOLVED
+from saddlectl.control.mpc_condensed import CondensedMpc
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.linalg.symmetric import symmetrize
 
@@ -75,7 +77,9 @@ __all__ = [
 SampledLtvPlant = SampledLabPlant
 
 #: statuses accepted from the QP solver
-_SOLVED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+_SOLVED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE, "certified", *CONDENSED_SOLVED)
+#: the ways of solving the horizon QPs (:attr:`MpcSettings.qp`)
+QP_PATHS = ("condensed", "cvxpy")
 #: relative distance to the force limit at which an applied input counts as saturated
 ACTIVE_RTOL = 1e-6
 #: relative tolerance on the sample index t fs being an integer
@@ -109,7 +113,15 @@ class MpcSettings:
     slack_weight : float
         Penalty per unit of position-limit violation, in units of the length scale (> 0).
     solver : str
-        cvxpy solver name.
+        cvxpy solver name (the ``"cvxpy"`` QP path).
+    tolerance : float
+        Clarabel's gap and feasibility tolerances (``tol_gap_abs``, ``tol_gap_rel``, ``tol_feas``)
+        on either path (default 1e-8, Clarabel's own).
+    qp : {"condensed", "cvxpy"}
+        How the horizon QPs are solved: ``"condensed"`` (default) condensed onto the inputs for
+        the whole ensemble at once, certified unconstrained optima and Clarabel for the rest
+        (:mod:`saddlectl.control.mpc_condensed`); ``"cvxpy"`` one parametrised cvxpy problem
+        solved per particle with ``solver``.
     """
 
     sample_rate_hz: float = 10e6
@@ -121,6 +133,8 @@ class MpcSettings:
     position_limit_m: float | None = None
     slack_weight: float = 1e3
     solver: str = "CLARABEL"
+    tolerance: float = 1e-8
+    qp: str = "condensed"
 
     def __post_init__(self):
         if not self.sample_rate_hz > 0 or not math.isfinite(self.sample_rate_hz):
@@ -136,6 +150,10 @@ class MpcSettings:
             value = getattr(self, name)
             if not value > 0 or not math.isfinite(value):
                 raise ConfigError(f"mpc.{name}: got {value!r}, expected a positive weight")
+        if not 0 < self.tolerance < 1:
+            raise ConfigError(f"mpc.tolerance: got {self.tolerance!r}, expected a number in (0, 1)")
+        if self.qp not in QP_PATHS:
+            raise ConfigError(f"mpc.qp: got {self.qp!r}, expected one of {', '.join(QP_PATHS)}")
         for name in ("force_limit_N", "position_limit_m"):
             value = getattr(self, name)
             if value is not None and not (value > 0 and math.isfinite(value)):
@@ -360,7 +378,16 @@ class MpcController:
         self._a_s, self._b_s, self._d, self._u0 = _scaled_matrices(lgm, protocol, self.plant,
                                                                    self.length_m)
         self._idx = _horizon_indices(self.plant.n_samples, settings.horizon)
-        if not self.rebuild:
+        self._condensed = None
+        if settings.qp == "condensed" and not self.rebuild:
+            q, r = _stage_weights(settings)
+            self._condensed = CondensedMpc(
+                self._stage_matrices, q, r, settings.horizon,
+                force_bound=None if self.force_limit_N is None else self.force_limit_N / self._u0,
+                position_bound=(None if settings.position_limit_m is None
+                                else settings.position_limit_m / self.length_m),
+                slack_weight=settings.slack_weight, tolerance=settings.tolerance)
+        elif not self.rebuild:
             n = settings.horizon
             self._x0 = cp.Parameter(6, name="x0")
             self._a_par = [cp.Parameter((6, 6), name=f"A{j}") for j in range(n)]
@@ -391,6 +418,16 @@ class MpcController:
             cost = cost + self.settings.slack_weight * cp.sum(slack)
         return cp.Problem(cp.Minimize(cost), cons), u
 
+    def _solver_options(self) -> dict:
+        if self.settings.solver != "CLARABEL":
+            return {}
+        tol = self.settings.tolerance
+        return {"tol_gap_abs": tol, "tol_gap_rel": tol, "tol_feas": tol}
+
+    def _stage_matrices(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        idx = self._idx[np.minimum(ks, self.plant.n_samples - 1)]
+        return self._a_s[idx], self._b_s[idx]
+
     def _set_horizon(self, k: int) -> None:
         idx = self._idx[min(k, self.plant.n_samples - 1)]
         for j, i in enumerate(idx):
@@ -406,28 +443,53 @@ class MpcController:
         reach ~1e8 — the unconstrained law -K_k x0 clipped to the force limit is applied instead
         and counted as ``"fallback"`` in :attr:`statuses`.
         """
+        return self.solve_batch(k, np.asarray(x0, float)[None, :])[0]
+
+    def solve_batch(self, k: int, x0: np.ndarray) -> np.ndarray:
+        """First inputs [N] (n, 3) of the horizon QPs from sample k for lab states x0 (n, 6).
+
+        The condensed path (:attr:`MpcSettings.qp`) solves them together; the cvxpy path one by one
+        (:meth:`solve`'s fallback and clipping apply to each).
+        """
+        x0 = np.atleast_2d(np.asarray(x0, float))
+        if self._condensed is None:
+            return np.array([self._solve_cvxpy(k, x) for x in x0]).reshape(-1, 3)
+        u, statuses, times = self._condensed.solve(k, x0 / self._d)
+        self.solve_times_s.extend(times.tolist())
+        forces = np.empty((len(x0), 3))
+        for p, status in enumerate(statuses):
+            self.statuses[status] += 1
+            forces[p] = self._accept(k, x0[p], u[p] if status in _SOLVED else None)
+        return forces
+
+    def _accept(self, k: int, x0: np.ndarray, u_scaled) -> np.ndarray:
+        """The force [N] from a solved first input (scaled), else the clipped linear fallback."""
+        if u_scaled is not None:
+            force = u_scaled * self._u0
+        else:
+            self.statuses["fallback"] += 1
+            force = -self.gains[min(k, self.plant.n_samples - 1)] @ x0
+        if self.force_limit_N is not None:  # interior-point solutions sit within tolerance of it
+            force = np.clip(force, -self.force_limit_N, self.force_limit_N)
+        return force
+
+    def _solve_cvxpy(self, k: int, x0: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         x0_s = np.asarray(x0, float) / self._d
         if self.rebuild:
             idx = self._idx[min(k, self.plant.n_samples - 1)]
             problem, u = self._build(x0_s, list(self._a_s[idx]), list(self._b_s[idx]))
-            problem.solve(solver=self.settings.solver)
+            problem.solve(solver=self.settings.solver, **self._solver_options())
         else:
             if self._horizon_k != k:
                 self._set_horizon(k)
             self._x0.value = x0_s
             problem, u = self._problem, self._u
-            problem.solve(solver=self.settings.solver, warm_start=True)
+            problem.solve(solver=self.settings.solver, warm_start=True, **self._solver_options())
         self.solve_times_s.append(time.perf_counter() - t0)
         self.statuses[problem.status] += 1
-        if problem.status in _SOLVED and u.value is not None:
-            force = u.value[:, 0] * self._u0
-        else:
-            self.statuses["fallback"] += 1
-            force = -self.gains[min(k, self.plant.n_samples - 1)] @ np.asarray(x0, float)
-        if self.force_limit_N is not None:  # interior-point solutions sit within tolerance of it
-            force = np.clip(force, -self.force_limit_N, self.force_limit_N)
-        return force
+        solved = problem.status in _SOLVED and u.value is not None
+        return self._accept(k, x0, u.value[:, 0] if solved else None)
 
     # -------------------------------------------------------------- controller protocol
     def reset(self) -> None:
@@ -469,9 +531,8 @@ class MpcController:
         alive = np.all(np.isfinite(y), axis=1)
         x_f = self.estimator.update(y - self.equilibrium, valid=alive)
         force = np.zeros((self.n_particles, 3))
-        if self.protocol.feedback_on(k / self.fs):
-            for p in np.flatnonzero(alive):
-                force[p] = self.solve(k, x_f[p])
+        if self.protocol.feedback_on(k / self.fs) and alive.any():
+            force[alive] = self.solve_batch(k, x_f[alive])
             if self.force_limit_N is not None:
                 at_limit = np.any(np.abs(force[alive]) >= (1 - ACTIVE_RTOL) * self.force_limit_N,
                                   axis=1)
