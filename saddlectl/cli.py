@@ -1,4 +1,4 @@
-"""Command line: ``saddlectl info | validate | run | export-gains``.
+"""Command line: ``saddlectl info | validate | run | export-gains | export-mpc``.
 
 User mistakes print one line on stderr (no traceback) and exit with code 2; numerical failures exit
 with code 1.
@@ -75,6 +75,13 @@ def build_parser() -> argparse.ArgumentParser:
                              "bits), e.g. Q3.28; Qn means Q0.n")
     export.add_argument("--force", action="store_true",
                         help="write even if a check fails (one warning line on stderr)")
+    mpc = sub.add_parser(
+        "export-mpc", help="write the C solver of an expansion_mpc study's MPC",
+        description="Rebuild the MPC of an expansion_mpc results folder and write it as a "
+                    "self-contained C solver (saddlectl_mpc.c/.h, a main that reads 'k x y z vx vy vz' "
+                    "and prints the force, a Makefile, manifest.json).")
+    mpc.add_argument("results", help="results folder of an expansion_mpc study (holds results.nc)")
+    mpc.add_argument("--out", required=True, help="folder to write the C files to")
     return parser
 
 
@@ -140,6 +147,12 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     if args.command == "export-gains":
         return _export_gains(args)
+    if args.command == "export-mpc":
+        from saddlectl.studies.export_mpc import export_mpc
+
+        for path in export_mpc(args.results, args.out):
+            print(f"wrote {path}")
+        return 0
     overrides = parse_set_arguments(args.overrides)
     if args.command == "info":
         return _info(args, overrides)

@@ -60,7 +60,7 @@ from saddlectl.control.closed_loop import closed_loop_maps
 from saddlectl.control.discretization import SampledLabPlant, sampled_lab_plant
 from saddlectl.control.kalman import KalmanFilter, kalman_recursion
 from saddlectl.control.mpc_condensed import SOLVED as CONDENSED_SOLVED
-from saddlectl.control.mpc_condensed import CondensedMpc
+from saddlectl.control.mpc_condensed import CondensedMpc, condensed_horizons
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.linalg.symmetric import symmetrize
 
@@ -490,6 +490,28 @@ class MpcController:
         self.statuses[problem.status] += 1
         solved = problem.status in _SOLVED and u.value is not None
         return self._accept(k, x0, u.value[:, 0] if solved else None)
+
+    def condensed_problems(self) -> dict:
+        """The condensed horizon QPs of every plant sample and their scales (for ``export-mpc``).
+
+        Returns
+        -------
+        dict
+            ``feedback`` (n,) bool, ``H``, ``F``, ``K``, ``S``, ``S_x`` (n, ...) of
+            :func:`~saddlectl.control.mpc_condensed.condensed_horizons` (scaled units),
+            ``state_scale`` (6,) [m, m/s], ``force_scale_N``, ``force_bound`` and
+            ``position_bound`` (scaled, or None), ``slack_weight``, ``sample_rate_hz``.
+        """
+        q, r = _stage_weights(self.settings)
+        ks = np.arange(self.plant.n_samples)
+        hz = condensed_horizons(*self._stage_matrices(ks), q, r)
+        return {"feedback": self.protocol.feedback_on(self.plant.times_s).astype(bool),
+                "H": hz.H, "F": hz.F, "K": hz.K, "S": hz.S, "S_x": hz.S_x,
+                "state_scale": self._d.copy(), "force_scale_N": float(self._u0),
+                "force_bound": None if self.force_limit_N is None else self.force_limit_N / self._u0,
+                "position_bound": (None if self.settings.position_limit_m is None
+                                   else self.settings.position_limit_m / self.length_m),
+                "slack_weight": float(self.settings.slack_weight), "sample_rate_hz": float(self.fs)}
 
     # -------------------------------------------------------------- controller protocol
     def reset(self) -> None:

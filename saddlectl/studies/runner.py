@@ -160,6 +160,7 @@ def run(prepared: PreparedStudy, out_dir: str | Path = "results", show_progress:
             ds, checkpoint, ctx = _compute(prepared, folder, executor, show_progress, resume)
             ds.attrs.update(provenance(prepared.text, prepared.setup_text, prepared.study.seed,
                                        prepared.smoke, prepared.kind.name))
+            ds.attrs["params_json"] = prepared.params.model_dump_json()  # after smoke and --set
             ds.attrs["executor"] = executor.describe()
             ds.attrs["resumed_tasks"] = int(checkpoint.loaded)
             with _writing(folder):

@@ -109,6 +109,8 @@ class MpcParams(ExpansionParams):
     horizon: int = Field(default=12, ge=1)
     input_weight: float = Field(default=1.0, gt=0)
     position_limit_m: float | None = Field(default=None, gt=0)
+    qp: str = Field(default="condensed", pattern="^(condensed|cvxpy)$",
+                    description="how the horizon QPs are solved (MpcSettings.qp)")
 
 
 # ---------------------------------------------------------------------- shared pieces
@@ -292,7 +294,13 @@ def compute_switching(model, params: SwitchingParams, ctx) -> xr.Dataset:
 
 
 # ---------------------------------------------------------------------- expansion_mpc
-def compute_mpc(model, params: MpcParams, ctx) -> xr.Dataset:
+def mpc_problem(model, params: MpcParams):
+    """(lgm, setup, Omega_c, the protocol with MPC, the same without feedback, MpcSettings, T).
+
+    The slow linear ramp omega0 -> 0 (its duration snapped to the orientation target), held by the
+    MPC until a microsecond after Omega reaches 0, then released; shared by the study and by
+    ``saddlectl export-mpc``.
+    """
     lgm, setup, oc = _setup(model, params)
     w0 = setup.omega0_rad_s
     # a linear ramp omega0 -> 0 over tau turns the saddle by omega0 tau / 2: snap tau to orientation
@@ -302,9 +310,8 @@ def compute_mpc(model, params: MpcParams, ctx) -> xr.Dataset:
     durations = 2.0 * (targets - start) / w0
     durations = durations[durations > 0]
     tau = float(durations[np.argmin(np.abs(durations - params.ramp_duration_s))])
-    expansion = params.expansion_s
     hold = 1e-6
-    total = tau + hold + expansion
+    total = tau + hold + params.expansion_s
     kwargs = {"omega_max_rad_s": setup.omega_max_rad_s,
               "slew_limit_rad_s2": max(params.slew_limit_rad_s2, w0 / tau),
               "theta0_rad": params.theta0_rad}
@@ -316,7 +323,12 @@ def compute_mpc(model, params: MpcParams, ctx) -> xr.Dataset:
     without = Protocol(knots_t, knots_w, label="slow ramp, no feedback", **kwargs).check()
     settings = MpcSettings(sample_rate_hz=params.sample_rate_hz, horizon=params.horizon,
                            input_weight=params.input_weight, force_limit_N=params.force_limit_N,
-                           position_limit_m=params.position_limit_m)
+                           position_limit_m=params.position_limit_m, qp=params.qp)
+    return lgm, setup, oc, with_fb, without, settings, total
+
+
+def compute_mpc(model, params: MpcParams, ctx) -> xr.Dataset:
+    lgm, setup, oc, with_fb, without, settings, total = mpc_problem(model, params)
     p0 = setup.covariance0
     n_fb = math.ceil(total * params.sample_rate_hz) + 1
     closed = predict_closed_loop(lgm, with_fb, settings, p0, n_fb)
