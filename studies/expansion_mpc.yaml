@@ -1,7 +1,8 @@
 # State expansion through a slow stop: with a slow AOM (ramp 1.5 Omega_c -> 0 in ~8 us) the particle
-# spends microseconds in the unstable band. LTV MPC of the feedback forces (cvxpy + Clarabel,
-# parametrised QP re-solved at every sample, force limit) holds it until it is released at Omega = 0
-# for 6 us of free expansion; the same protocol without feedback for comparison.
+# spends microseconds in the unstable band. LTV MPC of the feedback forces (the horizon QPs of the
+# ensemble condensed and solved at every sample, Clarabel where constraints are active; force limit)
+# holds it until it is released at Omega = 0 for 6 us of free expansion; the same protocol without
+# feedback for comparison. params.qp: cvxpy solves the parametrised cvxpy problem per particle.
 name: expansion_mpc
 kind: expansion_mpc
 description: Slow stop held by LTV MPC, released for state expansion, verified on the simulator

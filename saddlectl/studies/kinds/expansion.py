@@ -10,8 +10,8 @@ waveforms (``waveform_<protocol>.csv`` and ``.npz``) next to the results.
   a naive linear ramp at the same T;
 * ``expansion_switching``: optimal switching times for bang-bang sequences through given levels;
 * ``expansion_mpc``: a slow (slew-limited) ramp through the unstable band held by LTV MPC of the
-  feedback forces (cvxpy + Clarabel), released for the free expansion, against the same ramp
-  without feedback.
+  feedback forces (condensed ensemble QPs, Clarabel for the constrained ones), released for the
+  free expansion, against the same ramp without feedback.
 """
 
 from __future__ import annotations
@@ -361,6 +361,6 @@ register(StudyKind("expansion_ramp", "smooth optimal stop of the rotation (CasAD
 register(StudyKind("expansion_switching", "optimal switching times of bang-bang Omega sequences "
                    "for state expansion, verified by Monte Carlo", SwitchingParams,
                    compute_switching, summarize, plot))
-register(StudyKind("expansion_mpc", "slow stop held by LTV MPC of the feedback forces (cvxpy + "
-                   "Clarabel), released for expansion, verified on the simulator", MpcParams,
+register(StudyKind("expansion_mpc", "slow stop held by LTV MPC of the feedback forces (condensed "
+                   "QPs, Clarabel), released for expansion, verified on the simulator", MpcParams,
                    compute_mpc, summarize, plot))
