@@ -1,6 +1,6 @@
 # State expansion: stop the rotation from 1.5 Omega_c to 0 within T = 15 us so that the particle
 # (LQG-cooled in the rotating trap) expands along lab x on the inverted potential. Smooth optimal
-# ramp (CasADi Opti + IPOPT, multiple shooting on the lab-frame covariance, warm-started from the
+# ramp (CasADi Opti + IPOPT, single shooting on the lab-frame covariance, warm-started from the
 # optimal switching protocol through the warm-start levels) against that switching protocol and a
 # naive linear ramp over T, both run on the nonlinear simulator with 500 particles.
 name: expansion_ramp

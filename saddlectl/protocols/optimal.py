@@ -1,12 +1,13 @@
-"""Optimal stopping protocols: smooth ramps (direct multiple shooting) and optimal switching times.
+"""Optimal stopping protocols: smooth ramps (direct single shooting) and optimal switching times.
 
 Both optimisers minimise the same :class:`~saddlectl.protocols.gaussian.ExpansionObjective` of
 the lab-frame covariance at T, subject to the escape-probability bound, 0 <= Omega <= Omega_max,
 |dOmega/dt| <= slew and Omega(T) = 0, with CasADi Opti and IPOPT:
 
 * :func:`optimal_ramp` — dOmega/dt piecewise constant on N intervals (Omega piecewise linear, theta
-  its exact integral); the covariance is a multiple-shooting state (one node per interval, scaled
-  by the standard deviations of the initial guess so that IPOPT sees O(1) numbers);
+  its exact integral); the covariance is chained through the intervals (single shooting, in units
+  of the initial standard deviations), IPOPT with exact Hessians of the expanded (SX) problem to
+  :data:`RAMP_TOLERANCE`;
 * :func:`optimal_switching` — dwell at given Omega levels, switch between them at the slew limit;
   the dwell times (hence the switching times) are optimised, the covariance is integrated through
   the phases by time scaling (single shooting), from the best point of a grid search.
@@ -39,6 +40,10 @@ from saddlectl.protocols.protocol import Protocol
 
 #: largest |rate| x RK4 sub-step (the Jacobian turns at 2 Omega; 0.1 keeps the RK4 error ~1e-6)
 MAX_PHASE_STEP = 0.1
+#: IPOPT's tolerance for :func:`optimal_ramp`: the covariance grows by up to 1e7 in variance through
+#: ~1000 RK4 steps, and the rounding of the gradient then floors the scaled dual infeasibility at
+#: ~2e-7 (measured: the line search stalls there at tol 1e-8); 1e-6 is met reliably above it.
+RAMP_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -99,6 +104,9 @@ class OptimizationResult:
     iterations : int
     initial_metrics : dict
         Metrics of the initial guess.
+    kkt_residual : float
+        IPOPT's final primal and dual infeasibility, the larger (its scaled NLP, as it prints them;
+        NaN if it ran no iteration).
     """
 
     protocol: Protocol
@@ -107,6 +115,7 @@ class OptimizationResult:
     status: str
     iterations: int
     initial_metrics: dict
+    kkt_residual: float = math.nan
 
 
 class CovarianceIntegrator:
@@ -154,7 +163,7 @@ class CovarianceIntegrator:
 
     def unrolled(self, n_steps: int, duration_s: float) -> ca.Function:
         """A phase of fixed duration [s] in ``n_steps`` RK4 sub-steps, unrolled into one SX function
-        ``(vec P, theta_a, omega_a, slope) -> vec P`` (cheap exact Hessians for multiple shooting)."""
+        ``(vec P, theta_a, omega_a, slope) -> vec P`` (cheap exact Hessians of the chained intervals)."""
         h = duration_s / n_steps
         p = ca.SX.sym("p", 36)
         theta_a, omega_a, slope = ca.SX.sym("theta_a"), ca.SX.sym("omega_a"), ca.SX.sym("slope")
@@ -195,9 +204,10 @@ def orientation_targets(lgm: LinearGaussianModel, direction_rad: float, lo: floa
     return base + k * math.pi
 
 
-def _ipopt_options(max_iter: int, verbose: bool, exact_hessian: bool = False) -> dict:
+def _ipopt_options(max_iter: int, verbose: bool, exact_hessian: bool = False,
+                   tol: float = 1e-8) -> dict:
     options = {"ipopt.max_iter": max_iter, "ipopt.print_level": 5 if verbose else 0,
-               "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
+               "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
                "ipopt.acceptable_tol": 1e-5}
     if not exact_hessian:
         # single shooting through thousands of RK4 sub-steps: exact Hessians cost more than they save
@@ -209,9 +219,12 @@ def _finish(lgm, setup, protocol, solver_objective, stats, initial_protocol) -> 
     def metrics(pr):
         return predicted_metrics(lgm, setup.objective, pr, setup.covariance0)
 
+    history = stats.get("iterations") or {}
+    residuals = [history[key][-1] for key in ("inf_pr", "inf_du") if history.get(key)]
     return OptimizationResult(protocol.check(), metrics(protocol), float(solver_objective),
                               str(stats.get("return_status", "")), int(stats.get("iter_count", 0)),
-                              metrics(initial_protocol))
+                              metrics(initial_protocol),
+                              float(max(residuals)) if residuals else math.nan)
 
 
 # ---------------------------------------------------------------------- optimal switching
@@ -349,7 +362,7 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
                  initial: Protocol | None = None, smoothing_weight: float = 0.1,
                  max_iter: int = 500, rk4_step: float = MAX_PHASE_STEP,
                  verbose: bool = False) -> OptimizationResult:
-    """Smooth optimal stop by direct multiple shooting on the covariance dynamics.
+    """Smooth optimal stop by direct single shooting on the covariance dynamics.
 
     Parameters
     ----------
@@ -382,13 +395,7 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     u0 = np.clip(np.diff(initial.omega(grid)) / h, -slew, slew)
     guess = Protocol(grid, setup.omega0_rad_s + np.concatenate([[0.0], np.cumsum(u0 * h)]),
                      **setup.protocol_kwargs("initial guess"))
-    _, guess_covs = lgm.propagate(guess, grid, setup.covariance0)
     integ = CovarianceIntegrator(lgm, setup.covariance0)
-    inv = np.diag(1.0 / integ.scale)
-    guess_scaled = inv @ guess_covs @ inv
-    # per-node diagonal scaling by the guess's standard deviations: every node variable is then a
-    # correlation-like matrix (unit diagonal), whatever the growth (up to 1e7 in variance) along x
-    node_scale = np.sqrt(np.einsum("kii->ki", guess_scaled))
     intervals_fn = {}
     for length in np.unique(np.round(h, 15)):
         steps = _steps_for(length, setup.omega_max_rad_s, lgm, rk4_step)
@@ -396,16 +403,6 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
 
     opti = ca.Opti()
     v = opti.variable(n)  # dOmega/dt / slew
-    # node covariances (scaled, / node scale) as L L' with L lower triangular: positive
-    # semidefinite at every iterate, so the log-variances and the escape probability stay defined
-    tril = np.tril(np.ones((6, 6), bool))
-    factors = [opti.variable(21) for _ in range(n)]
-    x = []
-    for f in factors:
-        low = ca.MX.zeros(6, 6)
-        for idx, (r, c) in enumerate(zip(*np.nonzero(tril), strict=True)):
-            low[int(r), int(c)] = f[idx]
-        x.append(low @ low.T)
     opti.subject_to(opti.bounded(-1, v, 1))
     omega = [setup.omega0_rad_s]
     theta = [setup.theta0_rad]
@@ -415,20 +412,16 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     omega_nodes = ca.vertcat(*omega[1:])
     opti.subject_to(opti.bounded(0, omega_nodes / setup.omega_max_rad_s, 1))
     opti.subject_to(omega[-1] / setup.omega_max_rad_s == 0)
-    p_prev = ca.DM(guess_scaled[0])
+    # single shooting: the covariance chained through the unrolled RK4 intervals (a smooth function
+    # of the n slopes alone; node covariances as variables, even as Cholesky factors, made the
+    # Hessian singular where the covariance is nearly so and IPOPT crawled)
+    inv = np.diag(1.0 / integ.scale)
+    p_scaled = ca.DM(inv @ setup.covariance0 @ inv)
     for k in range(n):
         interval = intervals_fn[np.round(h[k], 15)]
-        p_next = ca.reshape(interval(ca.reshape(p_prev, 36, 1), theta[k], omega[k], slew * v[k]),
-                            6, 6)
-        d_inv = ca.DM(np.diag(1.0 / node_scale[k + 1]))
-        gap = d_inv @ p_next @ d_inv - x[k]
-        opti.subject_to(ca.vertcat(*[gap[int(r), int(c)] for r, c in zip(*np.nonzero(tril),
-                                                                            strict=True)]) == 0)
-        d = ca.DM(np.diag(node_scale[k + 1]))
-        p_prev = d @ x[k] @ d
-        node = guess_scaled[k + 1] / np.outer(node_scale[k + 1], node_scale[k + 1])
-        opti.set_initial(factors[k], np.linalg.cholesky(node + 1e-12 * np.eye(6))[tril])
-    j, esc = _symbolic_objective(lgm, setup, integ.unscale(p_prev))
+        p_scaled = interval(ca.reshape(p_scaled, 36, 1), theta[k], omega[k], slew * v[k])
+    p_scaled = ca.reshape(p_scaled, 6, 6)
+    j, esc = _symbolic_objective(lgm, setup, integ.unscale(0.5 * (p_scaled + p_scaled.T)))
     opti.subject_to(esc <= 1.0)
     # final orientation: the target nearest to the initial guess's final angle
     target = orientation_targets(lgm, setup.objective.direction_rad,
@@ -437,8 +430,9 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     opti.subject_to(theta[-1] - target == 0)
     opti.minimize(j + smoothing_weight * ca.sumsqr(ca.diff(v)) / n)
     opti.set_initial(v, u0 / slew)
-    # multiple shooting: the unrolled SX intervals give exact Hessians cheaply, and L-BFGS stalls
-    opti.solver("ipopt", _ipopt_options(max_iter, verbose, exact_hessian=True))
+    options = _ipopt_options(max_iter, verbose, exact_hessian=True, tol=RAMP_TOLERANCE)
+    options["expand"] = True  # SX: the exact Hessian of the chained intervals is cheap to evaluate
+    opti.solver("ipopt", options)
     try:
         sol = opti.solve()
     except RuntimeError:

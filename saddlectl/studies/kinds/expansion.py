@@ -6,7 +6,7 @@ predicts the lab-frame covariance at T (linear-Gaussian model), runs every proto
 nonlinear simulator (Monte Carlo, :func:`saddlectl.protocols.verify.verify`) and writes the AOM
 waveforms (``waveform_<protocol>.csv`` and ``.npz``) next to the results.
 
-* ``expansion_ramp``: smooth optimal ramp (CasADi Opti + IPOPT, multiple shooting), compared with
+* ``expansion_ramp``: smooth optimal ramp (CasADi Opti + IPOPT, single shooting), compared with
   a naive linear ramp at the same T;
 * ``expansion_switching``: optimal switching times for bang-bang sequences through given levels;
 * ``expansion_mpc``: a slow (slew-limited) ramp through the unstable band held by LTV MPC of the
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -246,9 +247,11 @@ def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
     levels[0] = setup.omega0_rad_s
     switching = optimal_switching(lgm, setup, levels, grid_points=6 if ctx.smoke else 12,
                                   starts=1 if ctx.smoke else 4, max_iter=10 if ctx.smoke else 200)
+    started = time.perf_counter()
     result = optimal_ramp(lgm, setup, intervals=6 if ctx.smoke else params.intervals,
                           initial=switching.protocol, smoothing_weight=params.smoothing_weight,
                           max_iter=5 if ctx.smoke else params.max_iter, rk4_step=params.rk4_step)
+    solve_time = time.perf_counter() - started
     # naive: one linear ramp over the whole T (stopped exactly at T)
     naive = Protocol(np.array([0.0, setup.duration_s]), np.array([setup.omega0_rad_s, 0.0]),
                      **setup.protocol_kwargs("naive linear ramp over T")).check()
@@ -256,6 +259,7 @@ def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
     for name, pr, metrics, extra in (
             ("smooth", result.protocol, result.metrics,
              {"solver_status": result.status, "solver_iterations": result.iterations,
+              "solver_kkt_residual": result.kkt_residual, "solver_time_s": solve_time,
               "solver_objective": result.solver_objective,
               "solver_initial_objective": result.initial_metrics["objective_J"]}),
             ("switching", switching.protocol, switching.metrics,
