@@ -13,5 +13,6 @@ from saddlectl.studies.kinds import (  # noqa: F401
     radius_vs_omega,
     stability,
     stability_map,
+    step_convergence,
     trajectories,
 )

@@ -1,0 +1,201 @@
+"""Study kind ``step_convergence``: is the simulator's step small enough for the paper's regimes?
+
+For each rotation rate (by default one per regime of the paper's Fig. 5: the side lobe at
+0.1 Omega_c, escape at 0.5 Omega_c, dynamic trapping at 1.6 Omega_c) the same ensemble is simulated
+at a ladder of integrator steps (independent noise per step: the comparison is statistical), and
+three observables are compared with the finest step:
+
+* the survival fraction (sigma sqrt(p (1 - p) / n) per step);
+* the mean escape time of the particles that escape, and of the survivors the time-averaged
+  <r^2> = <x^2 + y^2> over the second half of the run (sigma from the spread over particles; the
+  comparison with the finest step is paired, particle by particle: every step starts from the same
+  initial states with the same seeds, so the difference has a much smaller sigma than either);
+* for trapped ensembles, the frequency of the highest peak of the lab x PSD (Welch), against the
+  finest step's (resolution: the Welch bin).
+
+A step is *verified* when every observable agrees with the finest step's within the tolerance
+(relative for <r^2> and the escape time, absolute for survival, one bin for the peak) and the
+statistical sigma of that comparison is itself below the tolerance (else: inconclusive). The
+summary gives, per regime, the largest verified step (``verified_dt_s``) and the step the study
+recommends: the smallest of them over the regimes.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
+
+from saddlectl.errors import ConfigError
+from saddlectl.simulator.analysis import welch_psd
+from saddlectl.simulator.core import simulate
+from saddlectl.studies.figures import save_figure
+from saddlectl.studies.registry import StudyKind, register
+
+OBSERVABLES = ("survival", "escape_time_s", "r2_m2", "peak_hz")
+
+
+class StepParams(BaseModel):
+    """Parameters of a ``step_convergence`` study."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    omega_ratios: tuple[PositiveFloat, ...] = Field(default=(0.1, 0.5, 1.6), min_length=1,
+                                                    description="Omega / Omega_c, one per regime")
+    dts_s: tuple[PositiveFloat, ...] = Field(default=(20e-9, 10e-9, 5e-9, 2.5e-9, 1.25e-9),
+                                             min_length=2, description="integrator steps [s]")
+    duration_s: float = Field(default=1e-3, gt=0)
+    n_particles: int = Field(default=400, ge=2)
+    plant: str = Field(default="full", pattern="^(full|linear)$")
+    tolerance: float = Field(default=0.02, gt=0, description="relative (absolute for survival)")
+    save_every_s: float = Field(default=20e-9, gt=0, description="saved-state interval [s]")
+
+
+def _check(params: StepParams, setup_data) -> None:
+    for dt in params.dts_s:
+        ratio = params.save_every_s / dt
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError(f"params.save_every_s: {params.save_every_s:g} s is not a multiple of "
+                              f"the step {dt:g} s; expected a common multiple of every dts_s")
+
+
+def _observables(ds: xr.Dataset, equilibrium) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(values, sigmas) of :data:`OBSERVABLES` for one run (NaN where not defined), and per particle
+    (2, n) its escape time [s] (NaN if it survived) and time-averaged r^2 [m^2] (NaN if it escaped)."""
+    n = ds.sizes["particle"]
+    survived = ds["survived"].values
+    p = survived.mean()
+    values = np.full(4, np.nan)
+    sigmas = np.full(4, np.nan)
+    values[0], sigmas[0] = p, math.sqrt(max(p * (1 - p), 1.0 / n) / n)
+    per = np.full((2, n), np.nan)
+    per[0] = ds["escape_time"].values
+    escaped = ds["escape_time"].values[~survived]
+    if escaped.size >= 2:
+        values[1] = escaped.mean()
+        sigmas[1] = escaped.std(ddof=1) / math.sqrt(escaped.size)
+    if survived.sum() >= 2:
+        half = ds.sizes["time"] // 2
+        pos = ds["position"].values[half:, survived] - np.asarray(equilibrium[:3])
+        per_particle = (pos[..., 0] ** 2 + pos[..., 1] ** 2).mean(axis=0)
+        per[1, survived] = per_particle
+        values[2] = per_particle.mean()
+        sigmas[2] = per_particle.std(ddof=1) / math.sqrt(per_particle.size)
+        if p == 1.0:
+            freqs, psd = welch_psd(ds.isel(time=slice(half, None)), "x",
+                                   nperseg=min(4096, ds.sizes["time"] - half))
+            band = freqs > 1e4
+            values[3] = freqs[band][np.argmax(psd[band])]
+            sigmas[3] = freqs[1] - freqs[0]  # the bin
+    return values, sigmas, per
+
+
+def compute(model, params: StepParams, ctx) -> xr.Dataset:
+    omega_c = model.omega_c_closed_form()
+    dts = np.sort(np.asarray(params.dts_s))[::-1]
+    duration = 0.25 * params.duration_s if ctx.smoke else params.duration_s
+    shape = (len(params.omega_ratios), dts.size, len(OBSERVABLES))
+    values, sigmas = np.full(shape, np.nan), np.full(shape, np.nan)
+    per_particle = np.full((*shape[:2], 2, params.n_particles), np.nan)
+    points = [(i, j) for i in range(len(params.omega_ratios)) for j in range(dts.size)]
+    for i, j in ctx.progress(points, "steps"):
+        ds = simulate(model, omega=params.omega_ratios[i] * omega_c, duration_s=duration,
+                      dt_s=float(dts[j]), n_particles=params.n_particles, seed=ctx.seed + i,
+                      plant=params.plant, save_every=round(params.save_every_s / dts[j]))
+        values[i, j], sigmas[i, j], per_particle[i, j] = _observables(ds, model.equilibrium_state)
+    dims = ("omega_ratio", "dt", "observable")
+    return xr.Dataset(
+        {"value": (dims, values, {"units": "1, s, m^2, Hz (by observable)",
+                                  "long_name": "survival, escape time, <r^2>, x PSD peak"}),
+         "sigma": (dims, sigmas, {"units": "1, s, m^2, Hz (by observable)",
+                                  "long_name": "statistical sigma (the bin for the peak)"}),
+         "per_particle": (("omega_ratio", "dt", "quantity", "particle"), per_particle, {
+             "units": "s, m^2 (by quantity)",
+             "long_name": "escape time (NaN: survived) and time-averaged r^2 (NaN: escaped)"})},
+        coords={"omega_ratio": ("omega_ratio", np.asarray(params.omega_ratios), {"units": "1"}),
+                "dt": ("dt", dts, {"units": "s"}),
+                "observable": ("observable", list(OBSERVABLES), {"units": "1"}),
+                "quantity": ("quantity", ["escape_time_s", "r2_m2"], {"units": "1"}),
+                "particle": ("particle", np.arange(params.n_particles), {"units": "1"})},
+        attrs={"omega_c_rad_s": omega_c, "tolerance": params.tolerance, "plant": params.plant,
+               "duration_s": duration, "n_particles": params.n_particles},
+    )
+
+
+def _verdicts(ds: xr.Dataset) -> dict:
+    """Per regime and step: ``verified``, ``failed`` or ``inconclusive`` against the finest step."""
+    tol = float(ds.attrs["tolerance"])
+    out = {}
+    for ratio in ds["omega_ratio"].values:
+        v = ds["value"].sel(omega_ratio=ratio).values
+        s = ds["sigma"].sel(omega_ratio=ratio).values
+        per = ds["per_particle"].sel(omega_ratio=ratio).values  # (dt, quantity, particle)
+        ref, ref_s = v[-1], s[-1]
+        rows = {}
+        for j, dt in enumerate(ds["dt"].values[:-1]):
+            verdict = "verified"
+            for k, name in enumerate(OBSERVABLES):
+                if not (np.isfinite(v[j, k]) and np.isfinite(ref[k])):
+                    if np.isfinite(v[j, k]) != np.isfinite(ref[k]):
+                        verdict = "failed"
+                    continue
+                scale = 1.0 if name == "survival" else abs(ref[k]) or 1.0
+                diff = abs(v[j, k] - ref[k]) / scale
+                sigma = math.hypot(s[j, k], ref_s[k]) / scale
+                if name in ("escape_time_s", "r2_m2"):  # paired: the same particles at both steps
+                    q = 0 if name == "escape_time_s" else 1
+                    d = per[j, q] - per[-1, q]
+                    d = d[np.isfinite(d)]
+                    if d.size >= 2:
+                        sigma = min(sigma, float(d.std(ddof=1) / math.sqrt(d.size)) / scale)
+                allowed = 1.5 * s[j, k] / scale if name == "peak_hz" else tol
+                if diff > allowed + 2 * sigma:
+                    verdict = "failed"
+                elif name != "peak_hz" and sigma > tol and verdict == "verified":
+                    verdict = "inconclusive"
+            rows[float(dt)] = verdict
+        out[float(ratio)] = rows
+    return out
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    verdicts = _verdicts(ds)
+    finest = float(ds["dt"].values[-1])
+    largest = {}
+    for ratio, rows in verdicts.items():
+        good = finest
+        for dt in sorted(rows, reverse=False):  # from fine to coarse: stop at the first failure
+            if rows[dt] != "verified":
+                break
+            good = dt
+        largest[ratio] = good
+    return {"omega_c_rad_s": ds.attrs["omega_c_rad_s"], "tolerance": ds.attrs["tolerance"],
+            "finest_dt_s": finest, "verdicts": {str(r): {f"{dt:g}": v for dt, v in rows.items()}
+                                                for r, rows in verdicts.items()},
+            "verified_dt_s": {str(r): dt for r, dt in largest.items()},
+            "recommended_dt_s": min(largest.values())}
+
+
+def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), constrained_layout=True)
+    dts = ds["dt"].values * 1e9
+    for k, name in enumerate(OBSERVABLES):
+        ax = axes[k]
+        for ratio in ds["omega_ratio"].values:
+            v = ds["value"].sel(omega_ratio=ratio, observable=name).values
+            s = ds["sigma"].sel(omega_ratio=ratio, observable=name).values
+            if np.all(np.isnan(v)):
+                continue
+            ax.errorbar(dts, v, yerr=s, fmt="o-", label=f"Omega/Omega_c = {ratio:g}")
+        ax.set(xscale="log", xlabel="dt [ns]", title=name)
+        ax.legend(fontsize=7)
+    return [save_figure(fig, out / "step_convergence.png")]
+
+
+register(StudyKind("step_convergence", "simulator step against accuracy in the paper's regimes "
+                   "(survival, escape time, <r^2>, PSD peak vs dt)", StepParams, compute, summarize,
+                   plot, check=_check))
