@@ -9,7 +9,12 @@ written the usual way: a Python loop calling the model's CasADi function `lab_dy
 arrays) four times per step. The machine's load average is printed with each figure: on a
 shared machine, wall-clock rates scale with the CPU share the benchmark gets. Then the same for the
 vectorial field (unclipped paper beam, x polarisation): the simulator's full plant integrates its
-polynomial force surrogate; the baseline loop calls the exact plane-wave model.
+polynomial force surrogate; the baseline loop calls the exact plane-wave model. Last, the
+time-to-solution of a Fig. 5 sweep (Table I, full plant, 20 runs per rate, the rates of
+``studies/paper_fig5_radius_vs_omega.yaml``, ``--fig5-duration`` per run) with ``dt_s="auto"``
+against the same sweep at 1 ns, in this process, with the survival fractions and mean radii of
+both (matched accuracy: the auto step is the one ``studies/step_convergence.yaml`` verifies); the
+last line is ``time-to-solution ratio: <1 ns time / auto time>x``.
 """
 
 from __future__ import annotations
@@ -21,9 +26,10 @@ from pathlib import Path
 
 import numba
 import numpy as np
+import yaml
 
 from saddlectl import load_model
-from saddlectl.simulator.core import simulate
+from saddlectl.simulator.core import auto_step, radial_distance, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -64,6 +70,7 @@ def main():
     parser.add_argument("--particles", type=int, default=200)
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--fig5-duration", type=float, default=1e-3, help="seconds per run")
     args = parser.parse_args()
     model = load_model(ROOT / "models" / "paper_table1.yaml")
     omega = 1.5 * model.omega_c_closed_form()
@@ -84,6 +91,7 @@ def main():
                   f"CPU {cpu * 1e9:.0f} ns/particle-step ({load()})")
         numba.set_num_threads(threads)
     vectorial(args, dt, threads)
+    fig5_time_to_solution(args.fig5_duration)
 
 
 def vectorial(args, dt, threads):
@@ -106,6 +114,40 @@ def vectorial(args, dt, threads):
               f"thread(s): {rate:.3g} particle-steps/s = {rate / base:.0f} x baseline; "
               f"CPU {cpu * 1e9:.0f} ns/particle-step ({load()})")
     numba.set_num_threads(threads)
+
+
+def fig5_sweep(model, duration_s: float, dt_s) -> tuple[float, np.ndarray, np.ndarray]:
+    """(wall time [s], survival fraction, mean radius of the survivors over the last 10 % [m])."""
+    ratios = yaml.safe_load((ROOT / "studies" / "paper_fig5_radius_vs_omega.yaml").read_text())[
+        "params"]["omega_ratios"]
+    omega_c = model.omega_c_closed_form()
+    survival, radius = np.zeros(len(ratios)), np.full(len(ratios), np.nan)
+    t0 = time.perf_counter()
+    for k, ratio in enumerate(ratios):
+        step = auto_step(model, ratio * omega_c, duration_s) if dt_s == "auto" else dt_s
+        ds = simulate(model, omega=ratio * omega_c, duration_s=duration_s, dt_s=dt_s,
+                      n_particles=20, seed=5 + k, save_every=max(1, round(1e-7 / step)))
+        kept = ds["survived"].values
+        survival[k] = kept.mean()
+        if kept.any():
+            window = radial_distance(ds).sel(time=slice(0.9 * duration_s, None))
+            radius[k] = float(window.isel(particle=np.flatnonzero(kept)).mean())
+    return time.perf_counter() - t0, survival, radius
+
+
+def fig5_time_to_solution(duration_s: float):
+    """The Fig. 5 sweep at 1 ns against dt_s="auto" (module docstring); prints the ratio last."""
+    model = load_model(ROOT / "models" / "paper_table1.yaml")
+    simulate(model, omega=model.omega_c_closed_form(), duration_s=1e-8, dt_s=1e-9, n_particles=2,
+             seed=0)  # compiled
+    fine = fig5_sweep(model, duration_s, 1e-9)
+    auto = fig5_sweep(model, duration_s, "auto")
+    print(f"Fig. 5 sweep ({duration_s * 1e3:g} ms per run, 20 runs per rate, full plant): 1 ns "
+          f"{fine[0]:.1f} s, dt auto {auto[0]:.1f} s ({load()})")
+    print(f"  survival 1 ns:   {np.array2string(fine[1], precision=2)}")
+    print(f"  survival auto:   {np.array2string(auto[1], precision=2)}")
+    print(f"  <r> / <r>(1 ns): {np.array2string(auto[2] / fine[2], precision=4)}")
+    print(f"time-to-solution ratio: {fine[0] / auto[0]:.1f}x")
 
 
 if __name__ == "__main__":

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 from scipy import constants as sc
@@ -140,3 +142,21 @@ def test_a_drive_is_accepted_with_or_without_power_modulation(table1):
     ds = simulate(table1, omega=modulated, **kwargs)  # the power factor scales the force
     assert ds.attrs["schedule"] == modulated.description and "power" in modulated.description
     assert not np.array_equal(ds["position"].values, plain["position"].values)
+
+
+def test_auto_step_is_the_stated_rule_and_divides_the_run(table1):
+    from saddlectl.simulator.core import AUTO_STEP_RATE, auto_step
+
+    omega = 1.6 * table1.omega_c_closed_form()
+    curvature = math.sqrt(max(abs(w2) for w2 in table1.focal_stiffness()))
+    rule = AUTO_STEP_RATE / (omega + curvature)
+    step = auto_step(table1, omega, 1e-6)
+    assert step <= rule and step > 0.9 * rule and 1e-6 / step == pytest.approx(round(1e-6 / step))
+    assert 19e-9 < step < 21e-9  # Table I at 1.6 Omega_c: 20 ns (verified by step_convergence)
+    with_controller = auto_step(table1, omega, 1e-6, sample_rate_hz=10e6)
+    assert with_controller <= rule and (1 / (10e6 * with_controller)) == pytest.approx(
+        round(1 / (10e6 * with_controller)), abs=1e-9)
+    ds = simulate(table1, omega=omega, duration_s=1e-6, dt_s="auto", n_particles=2, seed=0)
+    assert ds.attrs["dt_s"] == step
+    with pytest.raises(ConfigError, match=r'dt_s: got .fast., expected a finite time > 0 s or "auto"'):
+        simulate(table1, omega=omega, duration_s=1e-6, dt_s="fast", n_particles=2, seed=0)

@@ -24,13 +24,14 @@ def _dataset(r2, r2_sigma, per_particle_noise):
          "per_particle": (("omega_ratio", "dt", "quantity", "particle"), per)},
         coords={"omega_ratio": [1.6], "dt": dts, "observable": list(OBSERVABLES),
                 "quantity": ["escape_time_s", "r2_m2"], "particle": np.arange(n)},
-        attrs={"omega_c_rad_s": 1.0, "tolerance": 0.02})
+        attrs={"omega_c_rad_s": 1.0, "tolerance": 0.02, "auto_dt_s": [1.5e-8]})
 
 
 def test_a_step_off_by_more_than_the_tolerance_fails_and_caps_the_verified_step():
     summary = summarize(_dataset(np.array([1.10, 1.005, 1.0]), np.full(3, 0.005), 0.01))
     assert summary["verdicts"]["1.6"] == {"2e-08": "failed", "1e-08": "verified"}
     assert summary["verified_dt_s"]["1.6"] == 1e-8 and summary["recommended_dt_s"] == 1e-8
+    assert summary["auto_step_verified"] is False  # 15 ns > the verified 10 ns
 
 
 def test_too_few_statistics_is_inconclusive_not_verified():
@@ -44,4 +45,4 @@ def test_a_paired_comparison_resolves_what_the_spread_alone_cannot():
     # the same 3 % spread per value, but the particles agree step to step to 1 %: verified
     summary = summarize(_dataset(np.array([1.004, 1.002, 1.0]), np.full(3, 0.03), 0.01))
     assert set(summary["verdicts"]["1.6"].values()) == {"verified"}
-    assert summary["verified_dt_s"]["1.6"] == 2e-8
+    assert summary["verified_dt_s"]["1.6"] == 2e-8 and summary["auto_step_verified"] is True

@@ -25,7 +25,7 @@ DEFAULT_CHUNK_STEPS = 4096
 MAX_NOISE_VALUES = 2**21
 
 
-def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, seed: int,
+def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles: int, seed: int,
              plant: str = "full", save_every: int = 1, initial=None, controller=None,
              escape_radius_m: float | None = None, integrator: str = "sra3",
              recoil: bool | None = None, sample_rate_hz: float | None = None,
@@ -42,8 +42,13 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
         Rotation rate Omega(t) [rad/s]; theta(t) is its exact integral (see
         :class:`~saddlectl.drive.Drive`, built by :meth:`Drive.coerce`); a drive's power factor
         p(t) = P(t) / P (:meth:`Drive.power_scale`) scales the optical force.
-    duration_s, dt_s : float
-        Simulated time and integrator step [s].
+    duration_s : float
+        Simulated time [s].
+    dt_s : float or "auto"
+        Integrator step [s]; ``"auto"``: the largest step of :func:`auto_step` (verified by the
+        ``step_convergence`` study to reproduce survival, escape times and second moments within
+        2 % in the paper's regimes), rounded so that it divides the run (and the controller's
+        sample period).
     n_particles : int
         Ensemble size.
     seed : int
@@ -118,10 +123,14 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
     n_particles = _count("n_particles", n_particles, minimum=1)
     save_every = _count("save_every", save_every, minimum=1)
     seed = _count("seed", seed, minimum=0)
+    drive = Drive.coerce(omega)
+    if isinstance(dt_s, str) and dt_s == "auto":
+        dt_s = auto_step(model, drive, duration_s, sample_rate_hz=sample_rate_hz)
     for name, value in (("dt_s", dt_s), ("duration_s", duration_s)):
         if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer) \
                 or not math.isfinite(value) or value <= 0:
-            raise ConfigError(f"{name}: got {show_value(value)}, expected a finite time > 0 s")
+            also = ' or "auto"' if name == "dt_s" else ""
+            raise ConfigError(f"{name}: got {show_value(value)}, expected a finite time > 0 s{also}")
     if duration_s < dt_s:
         raise ConfigError(f"duration_s: got {duration_s:.6g} s, shorter than one step dt_s = "
                           f"{dt_s:.6g} s; expected duration_s >= dt_s")
@@ -129,7 +138,6 @@ def simulate(model, *, omega, duration_s: float, dt_s: float, n_particles: int, 
         raise ConfigError(f"integrator: got {integrator!r}, expected one of "
                           f"{', '.join(kernels.TABLEAUS)}")
     tableau = kernels.TABLEAUS[integrator]
-    drive = Drive.coerce(omega)
     noise_source = _technical_noise_source(model, technical_noise)
     if noise_source is not None:
         _warn_noise(noise_source, dt_s, duration_s)
@@ -339,6 +347,38 @@ def _describe(noise_source) -> str:
     return str(text or type(noise_source).__name__)
 
 
+#: ``dt_s="auto"``: step x (largest drive rate + largest focal curvature): 20 ns for Table I at
+#: 1.6 Omega_c, 46 ns at 0.1 Omega_c; the ``step_convergence`` study verifies these steps (2 %).
+AUTO_STEP_RATE = 0.09
+
+
+def _fastest_rates(model, drive: Drive, duration_s: float) -> tuple[float, float]:
+    """(largest |Omega| of the drive over the run, largest focal curvature) [rad/s]."""
+    times = np.linspace(0.0, float(duration_s), 1025)
+    omega_max = float(np.max(np.abs(drive.omega(times))))
+    if not math.isfinite(omega_max):
+        raise ConfigError(f"omega: the drive gives {omega_max} rad/s, expected finite rates")
+    return omega_max, math.sqrt(max(abs(w2) for w2 in model.focal_stiffness()))
+
+
+def auto_step(model, drive, duration_s: float, *, sample_rate_hz: float | None = None) -> float:
+    """The step ``dt_s="auto"`` [s]: :data:`AUTO_STEP_RATE` / (max |Omega| + max curvature).
+
+    Also at most 1/16 of a half-turn pi/Omega; then shortened so that an integer number of steps
+    fills ``duration_s`` and, with a controller at ``sample_rate_hz``, its sample period.
+    """
+    if isinstance(duration_s, bool) or not isinstance(duration_s, int | float | np.floating) \
+            or not math.isfinite(duration_s) or duration_s <= 0:
+        raise ConfigError(f"duration_s: got {show_value(duration_s)}, expected a finite time > 0 s")
+    omega_max, curvature = _fastest_rates(model, Drive.coerce(drive), duration_s)
+    step = AUTO_STEP_RATE / (omega_max + curvature)
+    if omega_max > 0:
+        step = min(step, math.pi / omega_max / (2 * MIN_STEPS_PER_HALF_TURN))
+    if sample_rate_hz:
+        return 1.0 / (sample_rate_hz * math.ceil(1.0 / (sample_rate_hz * step)))
+    return duration_s / math.ceil(duration_s / step)
+
+
 def _check_step(model, drive: Drive, dt_s: float, duration_s: float) -> None:
     """Refuse a step that is not small against a half-turn pi/Omega and the fastest mode.
 
@@ -346,11 +386,7 @@ def _check_step(model, drive: Drive, dt_s: float, duration_s: float) -> None:
     (the focal curvatures, rotating-frame modes seen from the lab); ``|Omega|`` is the largest rate
     of the drive over the run (sampled for a callable).
     """
-    times = np.linspace(0.0, duration_s, 1025)
-    omega_max = float(np.max(np.abs(drive.omega(times))))
-    if not math.isfinite(omega_max):
-        raise ConfigError(f"omega: the drive gives {omega_max} rad/s, expected finite rates")
-    curvature = math.sqrt(max(abs(w2) for w2 in model.focal_stiffness()))
+    omega_max, curvature = _fastest_rates(model, drive, duration_s)
     limits = [(MAX_STEP_RATE / (omega_max + curvature), "the fastest mode")]
     if omega_max > 0:
         limits.append((math.pi / omega_max / MIN_STEPS_PER_HALF_TURN,

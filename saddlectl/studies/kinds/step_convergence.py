@@ -17,7 +17,9 @@ A step is *verified* when every observable agrees with the finest step's within 
 (relative for <r^2> and the escape time, absolute for survival, one bin for the peak) and the
 statistical sigma of that comparison is itself below the tolerance (else: inconclusive). The
 summary gives, per regime, the largest verified step (``verified_dt_s``) and the step the study
-recommends: the smallest of them over the regimes.
+recommends: the smallest of them over the regimes; and whether the simulator's ``dt_s="auto"``
+step (:func:`~saddlectl.simulator.core.auto_step`) is within the verified one in every regime
+(``auto_step_verified``).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
 from saddlectl.errors import ConfigError
 from saddlectl.simulator.analysis import welch_psd
-from saddlectl.simulator.core import simulate
+from saddlectl.simulator.core import auto_step, simulate
 from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 
@@ -44,13 +46,13 @@ class StepParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     omega_ratios: tuple[PositiveFloat, ...] = Field(default=(0.1, 0.5, 1.6), min_length=1,
                                                     description="Omega / Omega_c, one per regime")
-    dts_s: tuple[PositiveFloat, ...] = Field(default=(20e-9, 10e-9, 5e-9, 2.5e-9, 1.25e-9),
+    dts_s: tuple[PositiveFloat, ...] = Field(default=(50e-9, 20e-9, 10e-9, 5e-9, 2.5e-9, 1.25e-9),
                                              min_length=2, description="integrator steps [s]")
     duration_s: float = Field(default=1e-3, gt=0)
     n_particles: int = Field(default=400, ge=2)
     plant: str = Field(default="full", pattern="^(full|linear)$")
     tolerance: float = Field(default=0.02, gt=0, description="relative (absolute for survival)")
-    save_every_s: float = Field(default=20e-9, gt=0, description="saved-state interval [s]")
+    save_every_s: float = Field(default=100e-9, gt=0, description="saved-state interval [s]")
 
 
 def _check(params: StepParams, setup_data) -> None:
@@ -120,7 +122,8 @@ def compute(model, params: StepParams, ctx) -> xr.Dataset:
                 "quantity": ("quantity", ["escape_time_s", "r2_m2"], {"units": "1"}),
                 "particle": ("particle", np.arange(params.n_particles), {"units": "1"})},
         attrs={"omega_c_rad_s": omega_c, "tolerance": params.tolerance, "plant": params.plant,
-               "duration_s": duration, "n_particles": params.n_particles},
+               "duration_s": duration, "n_particles": params.n_particles,
+               "auto_dt_s": [auto_step(model, r * omega_c, duration) for r in params.omega_ratios]},
     )
 
 
@@ -171,11 +174,14 @@ def summarize(ds: xr.Dataset) -> dict:
                 break
             good = dt
         largest[ratio] = good
+    auto = dict(zip(largest, np.atleast_1d(ds.attrs["auto_dt_s"]).tolist(), strict=True))
     return {"omega_c_rad_s": ds.attrs["omega_c_rad_s"], "tolerance": ds.attrs["tolerance"],
             "finest_dt_s": finest, "verdicts": {str(r): {f"{dt:g}": v for dt, v in rows.items()}
                                                 for r, rows in verdicts.items()},
             "verified_dt_s": {str(r): dt for r, dt in largest.items()},
-            "recommended_dt_s": min(largest.values())}
+            "recommended_dt_s": min(largest.values()),
+            "auto_dt_s": {str(r): dt for r, dt in auto.items()},
+            "auto_step_verified": bool(all(auto[r] <= largest[r] for r in largest))}
 
 
 def plot(ds: xr.Dataset, out: Path) -> list[Path]:
