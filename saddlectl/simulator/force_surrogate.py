@@ -43,8 +43,8 @@ from saddlectl.errors import ConfigError, ConfigWarning
 N_ANGLES = 8
 #: Harmonic functions of theta of the five fields G_q, in order.
 HARMONICS = ("1", "cos 2theta", "sin 2theta", "cos 4theta", "sin 4theta")
-#: Default polynomial degree (measured: 2e-7 of the largest force in the default region of the
-#: Table I lens at f0 = 0.6, degree 6: 3e-5, degree 10: 8e-10).
+#: Default polynomial degree (measured, default region: 1.2e-6 of the largest force for the Table I
+#: lens at NA 0.6, f0 = 0.6, 1.4e-7 unclipped at f0 = 1).
 DEFAULT_DEGREE = 8
 #: Default region: this fraction of the trap's own scales (:func:`default_semi_axes`).
 DEFAULT_REGION_FRACTION = 0.5
@@ -165,8 +165,9 @@ def default_semi_axes(model) -> np.ndarray:
     Transverse (x, y): half the distance of the bright peaks along x' (the saddle's open axis,
     beyond which no particle is held); axial: half the distance from z_eq to the largest
     angle-averaged restoring force on the axis (the edge of the axial well's harmonic part). For
-    the Table I lens at f0 = 0.6 that is (0.50, 0.50, 1.72) um, about 12 and 9 standard deviations
-    of the room-temperature cloud at 10 mbar and 1.5 Omega_c; unclipped f0 = 1: (0.20, 0.20, 0.36) um.
+    the Table I lens at f0 = 0.6 (x polarisation) that is (0.50, 0.50, 1.74) um, about 12 and 9
+    standard deviations of the room-temperature cloud at 10 mbar and 1.5 Omega_c; unclipped f0 = 1:
+    (0.20, 0.20, 0.40) um.
     """
     x_peak = model.peak_positions()[0]
     z_eq = model.z_eq_m
