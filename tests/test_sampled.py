@@ -438,3 +438,37 @@ def test_simulated_covariance_and_anisotropic_comparison(anisotropic, periodic_a
     assert diff.mean() > 5 * sigma
     assert results["lti"][0].mean() > 1.1 * results["periodic"][0].mean()  # predicted ratio 1.20
     assert abs(diff.mean() - pred_diff) < 4 * sigma, (diff.mean(), pred_diff, sigma)
+
+
+def test_exact_linear_paths_have_the_exact_covariance_and_match_the_simulator():
+    """Table I at 1.5 Omega_c, 10 mbar, from the thermal tweezer state: 4000 exact paths at 2 MHz
+    (one Van Loan step per 0.5 us) reproduce the exact covariance recursion P' = A P A' + W (4
+    sigma, sigma = sqrt(2/n) per variance), and the SRA simulator's linear plant at 2 ns gives the
+    same variances at 20 us (4 sigma of the difference)."""
+    from saddlectl.control.discretization import sampled_lab_plant
+    from saddlectl.control.exact_sampling import exact_linear_paths
+    from saddlectl.protocols.gaussian import LinearGaussianModel
+    from saddlectl.protocols.protocol import Protocol
+    from saddlectl.simulator.core import simulate
+    from saddlectl.simulator.plant import thermal_initial_states
+
+    model = load_model(MODELS / "paper_table1.yaml")
+    lgm = LinearGaussianModel(model)
+    omega = 1.5 * model.omega_c_closed_form()
+    protocol = Protocol(np.array([0.0, 1e-3]), np.array([omega, omega]), omega_max_rad_s=2 * omega,
+                        slew_limit_rad_s2=1e12)
+    fs, n_samples, n = 2e6, 40, 4000
+    initial = thermal_initial_states(model, np.random.default_rng(1), n)
+    times, paths = exact_linear_paths(lgm, protocol, fs, n_samples, initial, seed=2)
+    assert times[-1] == pytest.approx(20e-6)
+    plant = sampled_lab_plant(lgm, protocol, fs, n_samples, measurement_psd=np.ones(3))
+    p = np.cov((initial - lgm.equilibrium).T)
+    for k in range(n_samples):
+        p = plant.A_d[k] @ p @ plant.A_d[k].T + plant.W_d[k]
+    exact_var = np.diag(p)
+    sampled_var = (paths[-1] - lgm.equilibrium).var(axis=0)
+    assert np.all(np.abs(sampled_var / exact_var - 1) < 4 * np.sqrt(2 / n))
+    ds = simulate(model, omega=omega, duration_s=20e-6, dt_s=2e-9, n_particles=n, seed=3,
+                  plant="linear", initial=initial, save_every=10000)
+    simulated_var = (ds["position"].values[-1] - lgm.equilibrium[:3]).var(axis=0)
+    assert np.all(np.abs(simulated_var / sampled_var[:3] - 1) < 4 * np.sqrt(4 / n))
