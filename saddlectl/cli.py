@@ -231,7 +231,7 @@ def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str 
     """
     from saddlectl.control.design import as_gain_design
     from saddlectl.control.design_check import check_design
-    from saddlectl.io.datasets import read_dataset
+    from saddlectl.io.datasets import read_results_folder
     from saddlectl.io.design_dataset import design_from_dataset
     from saddlectl.io.fixed_point import parse_q_format, quantize_design
     from saddlectl.io.gain_export import check_format, export_gains
@@ -239,14 +239,7 @@ def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str 
     check_format(fmt)
     q = None if fixed_point is None else parse_q_format(fixed_point)
     results_dir = Path(results_dir)
-    nc = results_dir / "results.nc"
-    if not nc.is_file():
-        raise ConfigError(f"{results_dir}: no results.nc here; expected the results folder of an lqg "
-                          "study (DIR/<study name>/)")
-    try:
-        ds = read_dataset(nc)
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{nc}: cannot read the results dataset ({exc.__class__.__name__})") from None
+    nc, ds = read_results_folder(results_dir, expected="an lqg study")
     fields = design_from_dataset(ds, where=str(nc))
     try:
         design = as_gain_design(fields)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from saddlectl.errors import SaddlectlError
+from saddlectl.errors import ConfigError, SaddlectlError
 
 
 def write_dataset(ds: xr.Dataset, path: str | Path) -> Path:
@@ -41,3 +41,23 @@ def read_dataset(path: str | Path) -> xr.Dataset:
             ds[name] = ds[name].astype(bool)
             ds[name].attrs.update(attrs)
     return ds
+
+
+def read_results_folder(results_dir: str | Path, *, expected: str) -> tuple[Path, xr.Dataset]:
+    """(path of ``results.nc``, its dataset) of a results folder.
+
+    Raises
+    ------
+    ConfigError
+        No ``results.nc`` in ``results_dir``, or an unreadable one; the message says that a results
+        folder of ``expected`` (e.g. "an lqg study") was expected.
+    """
+    results_dir = Path(results_dir)
+    nc = results_dir / "results.nc"
+    if not nc.is_file():
+        raise ConfigError(f"{results_dir}: no results.nc here; expected the results folder of "
+                          f"{expected} (DIR/<study name>/)")
+    try:
+        return nc, read_dataset(nc)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{nc}: cannot read the results dataset ({exc.__class__.__name__})") from None

@@ -366,6 +366,15 @@ def _rotating(system, t, cov_si):
     return tinv @ cov_si @ np.swapaxes(tinv, -1, -2)
 
 
+def _stationary(model, omega_rad_s: float, levels: NoiseLevels, recoil):
+    """(system, solver, scaled periodic covariance or None, mean-square growth rate [1/s])."""
+    system = trapping_system(model, omega_rad_s)
+    solver = _SecondMoments(model, system, levels, recoil)
+    radius, cov = solver.solve()
+    growth = math.log(radius) / system.period_s if radius > 0 else -math.inf
+    return system, solver, cov, growth
+
+
 def white_response(model, omega_rad_s: float, levels: NoiseLevels, *, recoil: bool | None = None,
                    reference_covariance=None) -> NoiseResponse:
     """Stationary covariance, per-mode heating and mean-square stability with white technical noise.
@@ -390,12 +399,9 @@ def white_response(model, omega_rad_s: float, levels: NoiseLevels, *, recoil: bo
     -------
     NoiseResponse
     """
-    system = trapping_system(model, omega_rad_s)
     require_trapping(model, omega_rad_s)
     modes = normal_modes(model, omega_rad_s)
-    solver = _SecondMoments(model, system, levels, recoil)
-    radius, cov = solver.solve()
-    growth = math.log(radius) / system.period_s if radius > 0 else -math.inf
+    system, solver, cov, growth = _stationary(model, omega_rad_s, levels, recoil)
     if reference_covariance is None:
         _, ref_scaled = _SecondMoments(model, system, NoiseLevels(), recoil).solve()
         if ref_scaled is None:
@@ -458,10 +464,8 @@ def periodic_stationary_covariance(model, omega_rad_s: float, *, levels: NoiseLe
     growth_rate_per_s : float
         log(spectral radius of the second-moment monodromy) / period [1/s] (< 0: stable).
     """
-    system = trapping_system(model, omega_rad_s)
-    solver = _SecondMoments(model, system, NoiseLevels() if levels is None else levels, recoil)
-    radius, cov = solver.solve()
-    growth = math.log(radius) / system.period_s if radius > 0 else -math.inf
+    _, solver, cov, growth = _stationary(model, omega_rad_s,
+                                         NoiseLevels() if levels is None else levels, recoil)
     if cov is None:
         nan = np.full((6, 6), np.nan)
         return nan, nan, growth

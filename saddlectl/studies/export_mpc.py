@@ -16,7 +16,7 @@ from saddlectl.config.loading import validate
 from saddlectl.config.schema import Setup
 from saddlectl.control.mpc import MpcController
 from saddlectl.errors import ConfigError
-from saddlectl.io.datasets import read_dataset
+from saddlectl.io.datasets import read_results_folder
 from saddlectl.io.mpc_c_export import write_mpc_c
 from saddlectl.model import TrapModel
 from saddlectl.studies.kinds.expansion import MpcParams, mpc_problem
@@ -31,14 +31,7 @@ def export_mpc(results_dir: str | Path, out_dir: str | Path) -> list[Path]:
         No ``results.nc``, not an ``expansion_mpc`` study, or no recorded parameters.
     """
     results_dir = Path(results_dir)
-    nc = results_dir / "results.nc"
-    if not nc.is_file():
-        raise ConfigError(f"{results_dir}: no results.nc here; expected the results folder of an "
-                          "expansion_mpc study (DIR/<study name>/)")
-    try:
-        ds = read_dataset(nc)
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{nc}: cannot read the results dataset ({exc.__class__.__name__})") from None
+    nc, ds = read_results_folder(results_dir, expected="an expansion_mpc study")
     kind = str(ds.attrs.get("kind", ""))
     if kind != "expansion_mpc":
         raise ConfigError(f"{nc}: kind {kind!r}; export-mpc expects an expansion_mpc study")
