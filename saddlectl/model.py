@@ -39,6 +39,9 @@ DERIVED_UNITS = {
 #: saddle angles over the period pi of a focus that changes shape as it turns (averages over them are
 #: exact for its harmonics 0, 2, ..., 30)
 _HALF_TURN = np.pi * np.arange(16) / 16
+#: Saddle angles of the axial-force average: the force at a fixed point holds the theta harmonics
+#: 0, 2 and 4 only (the modes' l are 0 and +-2), so 8 angles over the half-turn average it exactly.
+_AXIAL_ANGLES = np.pi * np.arange(8) / 8
 
 
 class TrapModel:
@@ -116,8 +119,10 @@ class TrapModel:
         fz = self._axial_force
         if fz(0.0) == 0.0:
             return 0.0
-        grid = np.linspace(0.0, 3 * zr, 601) * np.sign(fz(0.0))
-        values = np.array([fz(z) for z in grid])
+        # a bracket of the first sign change (Brent refines it); a shape-changing focus costs 8 angles
+        # of its plane-wave sum per point, so its grid is coarser
+        grid = np.linspace(0.0, 3 * zr, 601 if self.rigid else 121) * np.sign(fz(0.0))
+        values = self._axial_forces(grid)
         crossing = np.nonzero(np.sign(values[:-1]) != np.sign(values[1:]))[0]
         if crossing.size == 0:
             raise SolverError(
@@ -127,11 +132,20 @@ class TrapModel:
         i = crossing[0]
         return float(optimize.brentq(fz, grid[i], grid[i + 1], xtol=1e-16, rtol=1e-14))
 
+    def _axial_forces(self, zs: np.ndarray) -> np.ndarray:
+        """:meth:`_axial_force` on an array of z [m] in one mapped evaluation (angles included)."""
+        thetas = np.zeros(1) if self.rigid else _AXIAL_ANGLES
+        z = np.repeat(np.asarray(zs, float), thetas.size)
+        points = np.vstack([np.zeros_like(z), np.zeros_like(z), z])
+        mapped = self.symbolic.optical_force.map(z.size, "thread", 2)
+        forces = np.asarray(mapped(points, np.tile(thetas, len(zs))[None, :]))[2]
+        return forces.reshape(len(zs), thetas.size).mean(axis=1)
+
     def _axial_force(self, z: float) -> float:
         if self.rigid:
             return float(self.symbolic.force([0.0, 0.0, z])[2])
         # a focus that changes shape as it turns: the axial force averaged over the saddle angle
-        return float(np.mean([self.symbolic.force([0.0, 0.0, z], theta)[2] for theta in _HALF_TURN]))
+        return float(np.mean([self.symbolic.force([0.0, 0.0, z], theta)[2] for theta in _AXIAL_ANGLES]))
 
     @property
     def rigid(self) -> bool:

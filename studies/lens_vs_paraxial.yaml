@@ -22,5 +22,8 @@ smoke:
   apertures: [true]
   map_omega_ratios: [0.9, 1.0, 1.1]
   monte_carlo:
-    n_particles: 40
-    duration_s: 5.0e-5
+    cases:
+      - {aperture: false, filling_factor: 1.0, polarization: x, omega_ratio: 1.5}
+      - {aperture: false, filling_factor: 1.0, polarization: x, omega_ratio: 1.075}
+    n_particles: 24
+    duration_s: 3.0e-5

@@ -27,6 +27,7 @@ circular keeps it.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from pathlib import Path
@@ -98,6 +99,15 @@ def _case_label(case: dict) -> str:
             f"f0={case['filling_factor']:g}/{case['omega_ratio']:g}")
 
 
+@functools.lru_cache(maxsize=4)
+def _case_model(base_setup: str, filling_factor: float, aperture: bool, polarization: str) -> TrapModel:
+    """The model of a Monte Carlo case (cases at other rates of the same lens share it, and with it
+    the force surrogate's fit)."""
+    return TrapModel(point_setup(base_setup, {"beam.focusing.filling_factor": filling_factor,
+                                              "beam.focusing.aperture": aperture,
+                                              "laser.polarization": polarization}))
+
+
 def monte_carlo_point(item: dict) -> dict:
     """One Monte Carlo case (a task function): simulated and predicted lab variances, survival."""
     case, mc = item["case"], item["monte_carlo"]
@@ -106,9 +116,8 @@ def monte_carlo_point(item: dict) -> dict:
            "simulated_var_m2": nan3, "sigma_var_m2": nan3, "predicted_var_m2": nan3,
            "surrogate_error": math.nan, "surrogate": "", "status": "ok"}
     try:
-        model = TrapModel(point_setup(item["base_setup"], {
-            "beam.focusing.filling_factor": case["filling_factor"],
-            "beam.focusing.aperture": case["aperture"], "laser.polarization": case["polarization"]}))
+        model = _case_model(item["base_setup"], case["filling_factor"], case["aperture"],
+                            case["polarization"])
         omega = case["omega_ratio"] * model.omega_c_closed_form()
         surrogate = fit_force_surrogate(model)
         mean, start, growth = periodic_stationary_covariance(model, omega)
