@@ -246,13 +246,16 @@ def _particle_part(st, f, hp, h1, k):
 {body2}
 """
 
-_PER_PARTICLE = """
+#: ``stage1`` of the per-particle variant (also of the surrogate's loop kernels)
+_NO_SHARED_STAGE = """
 
 @_nb.njit(**_OPTS)
 def stage1(n_lo, n_hi, drives, hp, ht):
     # nothing is shared by the particles: their time inputs differ
     pass
+"""
 
+_PER_PARTICLE = _NO_SHARED_STAGE + """
 
 @_nb.njit(**_OPTS)
 def _particle_part(st, u, f, hp, k):
@@ -349,6 +352,8 @@ def stepper_source(plant: ca.Function, tableau: Tableau, *,
     surrogate = getattr(plant, "surrogate", None)
     if surrogate is not None:
         body0, variant, n0, n1 = surrogate_parts(surrogate.degree, per_particle=per_particle)
+        if per_particle:
+            variant = _NO_SHARED_STAGE + variant
         head = (f"# Stepper of {func.name()!r} (loops of saddlectl.simulator.surrogate_kernels).\n"
                 "import math\n\nimport numpy as np\n\n")
         return _module_text(head, tableau, per_particle, body0, variant, n0, n1), n0, n1

@@ -109,12 +109,6 @@ def _particle_part(st, f, hp, h1, k):
 _PER_PARTICLE = """
 
 @_nb.njit(**_OPTS)
-def stage1(n_lo, n_hi, drives, hp, ht):
-    # nothing is shared by the particles: their time inputs differ
-    pass
-
-
-@_nb.njit(**_OPTS)
 def _particle_part(st, u, f, hp, k):
     nl = st.shape[1]
     xi = np.empty((3, nl))
@@ -159,8 +153,9 @@ def _particle_part(st, u, f, hp, k):
 def surrogate_parts(degree: int, *, per_particle: bool) -> tuple[str, str, int, int]:
     """(stage0 body, the variant's functions, hoisted lengths n0, n1) for a surrogate of ``degree``.
 
-    ``stage0`` copies the parameters (n0 = their number); the shared variant's per-step numbers are
-    alpha, beta (3 each) and W (3 M), n1 = 6 + 3 M.
+    The per-particle variant's functions leave out its (empty) ``stage1``, which the stepper
+    template adds. ``stage0`` copies the parameters (n0 = their number); the shared variant's
+    per-step numbers are alpha, beta (3 each) and W (3 M), n1 = 6 + 3 M.
     """
     exponents = monomial_exponents(degree)
     m = exponents.shape[0]
