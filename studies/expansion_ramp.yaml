@@ -1,8 +1,8 @@
 # State expansion: stop the rotation from 1.5 Omega_c to 0 within T = 15 us so that the particle
 # (LQG-cooled in the rotating trap) expands along lab x on the inverted potential. Smooth optimal
-# ramp (CasADi Opti + IPOPT, single shooting on the lab-frame covariance, warm-started from the
-# optimal switching protocol through the warm-start levels) against that switching protocol and a
-# naive linear ramp over T, both run on the nonlinear simulator with 500 particles.
+# ramp (CasADi Opti + IPOPT with L-BFGS, single shooting on the lab-frame covariance, warm-started
+# from the optimal switching protocol through the warm-start levels) against that switching
+# protocol and a naive linear ramp over T, all run on the nonlinear simulator with 500 particles.
 name: expansion_ramp
 kind: expansion_ramp
 description: Smooth optimal stop of the rotation for state expansion, verified by Monte Carlo
@@ -23,7 +23,7 @@ params:
   warm_start_levels_omega_ratio: [1.5, 1.05, 0.0]
   intervals: 30
   smoothing_weight: 0.1
-  max_iter: 200
+  max_iter: 500
   n_particles: 500
   dt_s: 1.0e-9
   plant: full

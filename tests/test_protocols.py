@@ -16,9 +16,13 @@ from saddlectl.protocols.gaussian import (
     ExpansionObjective,
     LinearGaussianModel,
     expansion_metrics,
+    objective_value,
     transverse_escape_probability,
 )
 from saddlectl.protocols.optimal import (
+    MAX_PHASE_STEP,
+    RAMP_TOLERANCE,
+    CovarianceIntegrator,
     ProblemSetup,
     optimal_ramp,
     optimal_switching,
@@ -254,3 +258,40 @@ def test_bad_levels_are_config_errors(lgm, setup):
     with pytest.raises(ConfigError, match="duration_s"):
         ProblemSetup(setup.omega0_rad_s, 1e-7, 2 * setup.omega0_rad_s, SLEW, setup.covariance0,
                      ExpansionObjective())
+
+
+@pytest.mark.parametrize("exact_hessian", [False, True])
+def test_optimal_ramp_meets_ipopt_tolerance(lgm, setup, exact_hessian):
+    """Quasi-Newton and exact Hessians both certify a KKT point to RAMP_TOLERANCE from the
+    switching warm start (a small, coarse problem; the study solves the same one, finer)."""
+    switching = optimal_switching(lgm, setup, [setup.omega0_rad_s, 0.0], grid_points=8)
+    result = optimal_ramp(lgm, setup, intervals=8, initial=switching.protocol, max_iter=500,
+                          rk4_step=0.3, exact_hessian=exact_hessian)
+    assert result.status == "Solve_Succeeded"
+    assert result.kkt_residual <= RAMP_TOLERANCE
+    assert result.protocol.violations() == []
+    assert result.metrics["objective_J"] <= switching.metrics["objective_J"] + 1e-6
+
+
+def test_optimiser_covariance_is_fourth_order(lgm, setup):
+    """The optimisers' RK4 covariance converges at fourth order to the adaptive propagator; at
+    the default sub-step (MAX_PHASE_STEP) J is off by a few 1e-3 (measured 3.4e-3 here)."""
+    pr = stop(setup.omega0_rad_s, 3e-6, setup.duration_s)
+    integ = CovarianceIntegrator(lgm, setup.covariance0)
+    inv = np.diag(1.0 / integ.scale)
+    _, covs = lgm.propagate(pr, [0.0, pr.duration_s], setup.covariance0, rtol=1e-12)
+    exact = objective_value(setup.objective, setup.covariance0, covs[-1])
+    errors = []
+    for step in (MAX_PHASE_STEP, MAX_PHASE_STEP / 2):
+        p, theta = inv @ setup.covariance0 @ inv, 0.0
+        for k in range(pr.times_s.size - 1):
+            h = pr.times_s[k + 1] - pr.times_s[k]
+            a, b = pr.omega_rad_s[k], pr.omega_rad_s[k + 1]
+            n = math.ceil(h * (2 * setup.omega_max_rad_s + lgm.series.rate_scale_rad_s) / step)
+            p = integ.advance(p, theta, a, (b - a) / h, h, max(n, 4))
+            theta += 0.5 * h * (a + b)
+        final = np.array(integ.unscale(p))
+        errors.append(abs(objective_value(setup.objective, setup.covariance0,
+                                          0.5 * (final + final.T)) - exact))
+    assert errors[0] < 1e-2
+    assert 16 / 1.5 < errors[0] / errors[1] < 16 * 1.5

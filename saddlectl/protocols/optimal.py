@@ -6,8 +6,8 @@ the lab-frame covariance at T, subject to the escape-probability bound, 0 <= Ome
 
 * :func:`optimal_ramp` — dOmega/dt piecewise constant on N intervals (Omega piecewise linear, theta
   its exact integral); the covariance is chained through the intervals (single shooting, in units
-  of the initial standard deviations), IPOPT with exact Hessians of the expanded (SX) problem to
-  :data:`RAMP_TOLERANCE`;
+  of the initial standard deviations), the node values of Omega are the variables, IPOPT
+  (quasi-Newton or exact Hessians of the expanded SX problem) solves to :data:`RAMP_TOLERANCE`;
 * :func:`optimal_switching` — dwell at given Omega levels, switch between them at the slew limit;
   the dwell times (hence the switching times) are optimised, the covariance is integrated through
   the phases by time scaling (single shooting), from the best point of a grid search.
@@ -38,12 +38,17 @@ from saddlectl.protocols.gaussian import (
 )
 from saddlectl.protocols.protocol import Protocol
 
-#: largest |rate| x RK4 sub-step (the Jacobian turns at 2 Omega; 0.1 keeps the RK4 error ~1e-6)
+#: largest |rate| x RK4 sub-step (the Jacobian turns at 2 Omega); fourth order: at 0.1 the optimisers'
+#: J is off by ~3e-3 from the adaptive propagator (measured; 2e-4 at 0.05), which reports every result
 MAX_PHASE_STEP = 0.1
 #: IPOPT's tolerance for :func:`optimal_ramp`: the covariance grows by up to 1e7 in variance through
 #: ~1000 RK4 steps, and the rounding of the gradient then floors the scaled dual infeasibility at
 #: ~2e-7 (measured: the line search stalls there at tol 1e-8); 1e-6 is met reliably above it.
 RAMP_TOLERANCE = 1e-6
+#: L-BFGS pairs kept by IPOPT in :func:`optimal_ramp` (more than its ~30 variables: a full-rank
+#: quasi-Newton Hessian; with the default 6 pairs an earlier formulation did not converge in 500
+#: iterations)
+LBFGS_HISTORY = 40
 
 
 @dataclass(frozen=True)
@@ -361,7 +366,7 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
 def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: int = 60,
                  initial: Protocol | None = None, smoothing_weight: float = 0.1,
                  max_iter: int = 500, rk4_step: float = MAX_PHASE_STEP,
-                 verbose: bool = False) -> OptimizationResult:
+                 exact_hessian: bool = False, verbose: bool = False) -> OptimizationResult:
     """Smooth optimal stop by direct single shooting on the covariance dynamics.
 
     Parameters
@@ -378,6 +383,11 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     rk4_step : float
         RK4 sub-step times the fastest rate (accuracy of the optimiser's covariance; the result
         is re-evaluated with the adaptive propagator either way).
+    exact_hessian : bool
+        IPOPT with the exact Hessian of the expanded problem instead of quasi-Newton (L-BFGS with
+        :data:`LBFGS_HISTORY` pairs). Both meet :data:`RAMP_TOLERANCE`; the exact Hessian costs
+        ~0.3 s per iteration and its symbolic construction ~40 s for the ``expansion_ramp`` study,
+        against ~15 s in all for quasi-Newton, and may reach a different local optimum.
 
     Returns
     -------
@@ -402,19 +412,20 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
         intervals_fn[length] = integ.unrolled(steps, float(length))
 
     opti = ca.Opti()
-    v = opti.variable(n)  # dOmega/dt / slew
+    # the variables are Omega at the interior nodes / Omega_max (simple bounds); the slopes are
+    # linear in them with two entries per row, so IPOPT's constraint Jacobian takes a few reverse
+    # sweeps through the covariance instead of one forward sweep per variable
+    w = opti.variable(n - 1)
+    opti.subject_to(opti.bounded(0, w, 1))
+    omega = ca.vertcat(setup.omega0_rad_s, setup.omega_max_rad_s * w, 0)
+    v = (omega[1:] - omega[:-1]) / (slew * h)  # dOmega/dt / slew
     opti.subject_to(opti.bounded(-1, v, 1))
-    omega = [setup.omega0_rad_s]
     theta = [setup.theta0_rad]
-    for k in range(n):
-        omega.append(omega[-1] + slew * v[k] * h[k])
-        theta.append(theta[-1] + omega[k] * h[k] + 0.5 * slew * v[k] * h[k] ** 2)
-    omega_nodes = ca.vertcat(*omega[1:])
-    opti.subject_to(opti.bounded(0, omega_nodes / setup.omega_max_rad_s, 1))
-    opti.subject_to(omega[-1] / setup.omega_max_rad_s == 0)
+    for k in range(n):  # Omega is linear on each interval: theta is its exact integral
+        theta.append(theta[-1] + 0.5 * h[k] * (omega[k] + omega[k + 1]))
     # single shooting: the covariance chained through the unrolled RK4 intervals (a smooth function
-    # of the n slopes alone; node covariances as variables, even as Cholesky factors, made the
-    # Hessian singular where the covariance is nearly so and IPOPT crawled)
+    # of the n - 1 node values alone; node covariances as variables, even as Cholesky factors, made
+    # the Hessian singular where the covariance is nearly so and IPOPT crawled)
     inv = np.diag(1.0 / integ.scale)
     p_scaled = ca.DM(inv @ setup.covariance0 @ inv)
     for k in range(n):
@@ -429,24 +440,24 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
                                  guess.final_theta_rad + math.pi / 2)[0]
     opti.subject_to(theta[-1] - target == 0)
     opti.minimize(j + smoothing_weight * ca.sumsqr(ca.diff(v)) / n)
-    opti.set_initial(v, u0 / slew)
-    options = _ipopt_options(max_iter, verbose, exact_hessian=True, tol=RAMP_TOLERANCE)
-    options["expand"] = True  # SX: the exact Hessian of the chained intervals is cheap to evaluate
+    opti.set_initial(w, guess.omega_rad_s[1:-1] / setup.omega_max_rad_s)
+    options = _ipopt_options(max_iter, verbose, exact_hessian=exact_hessian, tol=RAMP_TOLERANCE)
+    options["expand"] = True  # SX: cheap evaluations of the chained intervals and their derivatives
+    if not exact_hessian:
+        options["ipopt.limited_memory_max_history"] = LBFGS_HISTORY
     opti.solver("ipopt", options)
     try:
         sol = opti.solve()
     except RuntimeError:
         sol = opti.debug
-    slopes = np.clip(np.asarray(sol.value(v), float).ravel(), -1, 1) * slew
+    nodes = np.asarray(sol.value(omega), float).ravel()
     stats = opti.stats()
     solver_j = float(sol.value(j))
-    if not (np.all(np.isfinite(slopes)) and math.isfinite(solver_j)):  # keep the warm start
-        slopes, solver_j = u0, math.nan
+    if not (np.all(np.isfinite(nodes)) and math.isfinite(solver_j)):  # keep the warm start
+        nodes, solver_j = guess.omega_rad_s, math.nan
         stats = {**stats, "return_status": f"{stats.get('return_status')} (kept the initial guess)"}
-    # the final node must be exactly 0 and Omega >= 0: remove the solver's residual
-    protocol_omega = setup.omega0_rad_s + np.concatenate([[0.0], np.cumsum(slopes * h)])
-    protocol_omega = np.clip(protocol_omega, 0.0, setup.omega_max_rad_s)
-    protocol_omega[-1] = 0.0
+    # 0 <= Omega <= Omega_max exactly: remove the solver's bound residual (~1e-9 of the bound)
+    protocol_omega = np.clip(nodes, 0.0, setup.omega_max_rad_s)
     protocol = Protocol(grid, protocol_omega, **setup.protocol_kwargs(f"smooth ramp N={n}"))
     if protocol.max_abs_domega_dt > slew:  # clipping moved a knot: rescale the offending slope
         protocol = Protocol(grid, _limit_slopes(grid, protocol_omega, slew),

@@ -89,8 +89,10 @@ class RampParams(ExpansionParams):
         default=[1.5, 1.05, 0.0], description="levels of the switching protocol the ramp starts from")
     intervals: int = Field(default=30, ge=2)
     smoothing_weight: float = Field(default=0.1, ge=0)
-    max_iter: int = Field(default=200, ge=1)
+    max_iter: int = Field(default=500, ge=1)
     rk4_step: float = Field(default=0.1, gt=0, le=1, description="RK4 step x fastest rate")
+    exact_hessian: bool = Field(default=False, description="IPOPT with exact Hessians instead of L-BFGS "
+                                "(optimal_ramp's exact_hessian: slower, may find another local optimum)")
 
 
 class SwitchingParams(ExpansionParams):
@@ -250,7 +252,8 @@ def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
     started = time.perf_counter()
     result = optimal_ramp(lgm, setup, intervals=6 if ctx.smoke else params.intervals,
                           initial=switching.protocol, smoothing_weight=params.smoothing_weight,
-                          max_iter=5 if ctx.smoke else params.max_iter, rk4_step=params.rk4_step)
+                          max_iter=5 if ctx.smoke else params.max_iter, rk4_step=params.rk4_step,
+                          exact_hessian=params.exact_hessian)
     solve_time = time.perf_counter() - started
     # naive: one linear ramp over the whole T (stopped exactly at T)
     naive = Protocol(np.array([0.0, setup.duration_s]), np.array([setup.omega0_rad_s, 0.0]),
@@ -259,6 +262,7 @@ def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
     for name, pr, metrics, extra in (
             ("smooth", result.protocol, result.metrics,
              {"solver_status": result.status, "solver_iterations": result.iterations,
+              "solver_hessian": "exact" if params.exact_hessian else "L-BFGS",
               "solver_kkt_residual": result.kkt_residual, "solver_time_s": solve_time,
               "solver_objective": result.solver_objective,
               "solver_initial_objective": result.initial_metrics["objective_J"]}),
