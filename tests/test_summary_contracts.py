@@ -53,3 +53,22 @@ def test_noise_tolerance_keys(tmp_path):
     # a tolerance never exceeds the mean-square stability limit it is capped by
     assert s["rin_tolerance_per_hz"] <= s["rin_ms_stability_limit_per_hz"]
     assert 1e-9 < s["rin_ms_stability_limit_per_hz"] < 1e-7  # Table I at 10 mbar: 2.5e-8 /Hz
+
+
+def test_quantum_expansion_keys(tmp_path):
+    """Issue 17: coherence length and purity of the expanded state, both baselines, the Monte Carlo."""
+    s = smoke_summary(tmp_path, "quantum_expansion")
+    xi = s["coherence_length_m"]
+    assert 1e-13 < xi["initial"] < xi["final"] < 1e-6
+    assert s["coherence_length_gain"] == xi["final"] / xi["initial"]
+    assert 0 < s["purity_final"] <= s["initial_purity"] <= 1
+    for key in ("free_expansion_coherence_gain", "tweezer_coherence_gain"):
+        assert s[key] > 1, key
+    for key in ("simulated_position_std_m", "predicted_position_std_m"):
+        assert set(s[key]) == {"x", "y", "z"}, key
+    assert 0 <= s["survival_fraction"] <= 1
+    assert set(s["protocols"]) == {"switching", "smooth"}
+    # the expanded axis on the nonlinear plant (24 particles, sigma of the ratio in the summary)
+    ratio = s["simulated_position_std_m"]["x"] / s["predicted_position_std_m"]["x"]
+    assert abs(ratio - 1) < 4 * s["simulated_std_ratio_sigma"]
+    assert all(n < 1 for n in s["initial_occupations"].values())  # the quantum start

@@ -10,6 +10,7 @@ from saddlectl.studies.kinds import (  # noqa: F401
     lqg_compare,
     noise_tolerance,
     psd,
+    quantum_expansion,
     radius_vs_omega,
     stability,
     stability_map,

@@ -1,0 +1,270 @@
+"""Study kind ``quantum_expansion``: state expansion in quantum units, against the alternatives.
+
+From the feedback-cooled state of the rotating saddle (the LTI LQG closed loop, switched off at
+t = 0; its normal-mode occupations are reported), the expansion protocols stop the rotation so
+that the state expands along a lab axis on the inverted potential:
+
+* ``switching``: optimal switching through the warm-start levels (:func:`optimal_switching`);
+* ``smooth``: the optimal ramp warm-started from it (:func:`optimal_ramp`).
+
+Both are optimised for the spread objective of :class:`ExpansionObjective` (escape bound and final
+orientation included) and judged here in quantum units: the coherence length xi along the axis
+and the purity of the three-axis state, propagated without cancellation by
+:func:`saddlectl.protocols.coherence.propagate_coherence`. At equal T they are compared with
+
+* free expansion: the light switched off at t = 0 (gas damping and gas noise only), where xi
+  grows linearly in t once t exceeds the inverse frequency;
+* a Gaussian tweezer of the same power whose frequencies are lowered as fast as the slew allows
+  (dw/dt = slew) to ``tweezer_final_ratio`` of their initial values and held, starting with the
+  saddle state's reduced purity on each axis (recoil noise scaled with the power, ~w^2).
+
+Decoherence: each protocol's xi at T is recomputed with the gas noise only, the recoil only and
+no noise; the ratios say which limits it. Non-linearity: every protocol runs on the nonlinear
+simulator from Gaussian samples of the initial covariance (the Wigner function of a Gaussian state
+is the Gaussian of its symmetrised covariance) and the simulated position spread is compared with
+the prediction (``linear_failure_time_s``: where they part, :func:`saddlectl.protocols.verify.verify`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import scipy.constants as sc
+import xarray as xr
+from pydantic import Field
+
+from saddlectl.config.loading import apply_overrides, validate
+from saddlectl.config.schema import Setup
+from saddlectl.errors import ConfigError
+from saddlectl.physics.setup_noise import force_noise_psd, recoil_force_psd
+from saddlectl.protocols.coherence import (
+    LAB_AXES,
+    axis_occupations,
+    free_jacobian,
+    lowered_frequency_ratio,
+    oscillator_jacobian,
+    propagate_coherence,
+    velocity_noise,
+)
+from saddlectl.protocols.optimal import optimal_ramp, optimal_switching
+from saddlectl.quantum.gaussian_states import GaussianState
+from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
+from saddlectl.simulator.plant import gaussian_tweezer_frequencies
+from saddlectl.studies.figures import save_figure
+from saddlectl.studies.kinds.expansion import RampParams, _check, _setup
+from saddlectl.studies.registry import StudyKind, register
+
+PROTOCOLS = ("switching", "smooth")
+BASELINES = ("free", "tweezer")
+NOISES = ("gas", "recoil", "none")
+LG00 = [{"p": 0, "l": 0, "amplitude": 1.0}]
+
+
+class QuantumExpansionParams(RampParams):
+    axis: Literal["x", "y"] = Field(default="x", description="lab axis of the expansion")
+    tweezer_final_ratio: float = Field(default=0.2, gt=0, le=1,
+                                       description="tweezer frequency at the end / at the start")
+    n_times: int = Field(default=121, ge=3, description="times of the predicted curves on [0, T]")
+
+
+def _check_params(params: QuantumExpansionParams, setup_data: dict) -> None:
+    direction = params.objective.direction_rad
+    expected = 0.0 if params.axis == "x" else math.pi / 2
+    if abs(math.remainder(direction - expected, math.pi)) > 1e-12:
+        raise ConfigError(f"params.objective.direction_rad: got {direction!r}, expected {expected:.6g} "
+                          f"(the direction of params.axis = {params.axis!r})")
+
+
+def _tweezer_model(model):
+    from saddlectl.model import TrapModel
+
+    base = model.setup.model_dump(mode="json")
+    return TrapModel(validate(Setup, apply_overrides(base, {"beam.modes": LG00})))
+
+
+def _saddle_curves(lgm, protocol, p0, times, noise):
+    series_rate = lgm.series.rate_scale_rad_s
+    fastest = 2 * float(np.max(protocol.omega_rad_s)) + series_rate
+    return propagate_coherence(lambda t: lgm.A(protocol.theta(t)), times, p0, mass_kg=lgm.mass_kg,
+                               noise=noise, fastest_rate_rad_s=fastest)
+
+
+def _noise_options(lgm):
+    gas = force_noise_psd(lgm.model, recoil=False)
+    recoil = recoil_force_psd(lgm.model) if lgm.model.setup.forces.photon_recoil else np.zeros(3)
+    m = lgm.mass_kg
+    return {"gas": velocity_noise(gas, m), "recoil": velocity_noise(recoil, m),
+            "none": np.zeros((6, 6))}
+
+
+def _tweezer_curves(model, p_saddle0, params, times):
+    """The tweezer baseline: thermal start with the saddle's per-axis purity, frequencies lowered."""
+    tweezer = _tweezer_model(model)
+    w0 = np.asarray(gaussian_tweezer_frequencies(model), float)
+    m, gamma = model.mass_kg, model.damping_rate_per_s
+    gas = force_noise_psd(model, recoil=False)
+    recoil = recoil_force_psd(tweezer) if model.setup.forces.photon_recoil else np.zeros(3)
+    rate = params.slew_limit_rad_s2 / float(np.max(w0))  # the fastest axis sets the ramp
+
+    def ratio(t):
+        return float(lowered_frequency_ratio(t, final_ratio=params.tweezer_final_ratio, rate_per_s=rate))
+
+    occupation = axis_occupations(p_saddle0, mass_kg=m)  # the same reduced purity per axis
+    p0 = np.diag(np.concatenate([(2 * occupation + 1) * sc.hbar / (2 * m * w0),
+                                 (2 * occupation + 1) * sc.hbar * w0 / (2 * m)]))
+    curves = propagate_coherence(
+        lambda t: oscillator_jacobian(w0 * ratio(t), gamma), times, p0, mass_kg=m,
+        noise=lambda t: velocity_noise(gas + recoil * ratio(t) ** 2, m),
+        fastest_rate_rad_s=float(np.max(w0)))
+    return curves, {"tweezer_frequencies_hz": (w0 / (2 * math.pi)).tolist(),
+                    "tweezer_ramp_time_s": (1 - params.tweezer_final_ratio) / rate,
+                    "tweezer_initial_occupation": occupation.tolist()}
+
+
+def _free_curves(model, p0, times):
+    m, gamma = model.mass_kg, model.damping_rate_per_s
+    return propagate_coherence(lambda t: free_jacobian(gamma), times, p0, mass_kg=m,
+                               noise=velocity_noise(force_noise_psd(model, recoil=False), m),
+                               fastest_rate_rad_s=1.0 / max(float(times[-1]), 1e-12))
+
+
+def _curve_vars(name: str, curves, k: int) -> dict:
+    dim = ("time",)
+    return {f"{name}__coherence_length": (dim, curves.coherence_length_m()[:, k], {"units": "m"}),
+            f"{name}__purity": (dim, curves.purity(), {"units": "1"}),
+            f"{name}__predicted_position_std": (("time", "axis"), curves.position_std_m(),
+                                                {"units": "m"})}
+
+
+def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
+    lgm, setup, oc = _setup(model, params)
+    k = LAB_AXES.index(params.axis)
+    p0 = setup.covariance0
+    state0 = GaussianState.from_lab(p0, theta_rad=params.theta0_rad, omega_rad_s=setup.omega0_rad_s,
+                                    mass_kg=lgm.mass_kg)
+    occupations0 = state0.occupations(normal_modes(model, setup.omega0_rad_s))
+    levels = [r * oc for r in params.warm_start_levels_omega_ratio]
+    levels[0] = setup.omega0_rad_s
+    started = time.perf_counter()
+    switching = optimal_switching(lgm, setup, levels, grid_points=6 if ctx.smoke else 12,
+                                  starts=1 if ctx.smoke else 4, max_iter=10 if ctx.smoke else 200)
+    ramp = optimal_ramp(lgm, setup, intervals=6 if ctx.smoke else params.intervals,
+                        initial=switching.protocol, smoothing_weight=params.smoothing_weight,
+                        max_iter=5 if ctx.smoke else params.max_iter, rk4_step=params.rk4_step,
+                        exact_hessian=params.exact_hessian)
+    solve_time = time.perf_counter() - started
+    times = np.linspace(0.0, params.duration_s, params.n_times)
+    noises = _noise_options(lgm)
+    full_noise = lgm.noise
+    data, attrs = {}, {"axis": params.axis, "omega_c_rad_s": oc,
+                       "initial_occupations": occupations0.tolist(),
+                       "initial_purity": state0.purity(),
+                       "solver_status": ramp.status, "solver_iterations": ramp.iterations,
+                       "solver_time_s": solve_time, "switching_solver_status": switching.status}
+    for name, result in (("switching", switching), ("smooth", ramp)):
+        pr = result.protocol
+        curves = _saddle_curves(lgm, pr, p0, times, full_noise)
+        data.update(_curve_vars(name, curves, k))
+        data[f"{name}__knot_time"] = ((f"{name}__knot",), pr.times_s, {"units": "s"})
+        data[f"{name}__knot_omega"] = ((f"{name}__knot",), pr.omega_rad_s, {"units": "rad/s"})
+        xi_t = float(curves.coherence_length_m()[-1, k])
+        attrs[f"{name}__label"] = pr.label
+        attrs[f"{name}__escape_probability"] = result.metrics["escape_probability"]
+        for noise_name in NOISES:
+            only = _saddle_curves(lgm, pr, p0, [0.0, params.duration_s], noises[noise_name])
+            attrs[f"{name}__coherence_length_{noise_name}_only_m"] = float(
+                only.coherence_length_m()[-1, k])
+        attrs[f"{name}__decoherence_factor"] = xi_t / attrs[f"{name}__coherence_length_none_only_m"]
+        check = _check(lgm, pr, p0, params, ctx, name)
+        i_t = check.attrs["index_at_T"]
+        attrs[f"{name}__simulated_position_std_m"] = check.simulated_std.isel(time=i_t).values.tolist()
+        attrs[f"{name}__mc_predicted_position_std_m"] = check.predicted_std.isel(time=i_t).values.tolist()
+        attrs[f"{name}__std_ratio_sigma"] = float(check.std_ratio_sigma.isel(time=i_t).max())
+        attrs[f"{name}__survival_fraction"] = check.attrs["survival_fraction"]
+        attrs[f"{name}__linear_failure_time_s"] = check.attrs["linear_failure_time_s"]
+        attrs[f"{name}__n_particles"] = check.attrs["n_particles"]
+    free = _free_curves(model, p0, times)
+    data.update(_curve_vars("free", free, k))
+    tweezer, tweezer_attrs = _tweezer_curves(model, p0, params, times)
+    data.update(_curve_vars("tweezer", tweezer, k))
+    attrs.update({f"tweezer__{key}": v for key, v in tweezer_attrs.items()})
+    ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s"}),
+                                  "axis": ("axis", list(LAB_AXES), {"units": "1"})})
+    for v in ds.coords:
+        ds[v].attrs.setdefault("units", "1")
+    ds.attrs = attrs
+    return ds
+
+
+def _gain(ds, name):
+    xi = ds[f"{name}__coherence_length"].values
+    return float(xi[-1] / xi[0])
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    """The main protocol (the smooth ramp) at top level, every protocol and baseline below."""
+    at = ds.attrs
+    per = {}
+    for name in PROTOCOLS:
+        xi = ds[f"{name}__coherence_length"].values
+        per[name] = {
+            "label": at[f"{name}__label"],
+            "coherence_length_m": {"initial": float(xi[0]), "final": float(xi[-1])},
+            "coherence_length_gain": _gain(ds, name),
+            "purity_final": float(ds[f"{name}__purity"].values[-1]),
+            "decoherence": {f"{n}_only_m": at[f"{name}__coherence_length_{n}_only_m"] for n in NOISES}
+            | {"factor": at[f"{name}__decoherence_factor"]},
+            "predicted_position_std_m": dict(zip(LAB_AXES, ds[f"{name}__predicted_position_std"]
+                                                 .values[-1].tolist(), strict=True)),
+            "simulated_position_std_m": dict(zip(LAB_AXES, at[f"{name}__simulated_position_std_m"],
+                                                 strict=True)),
+            "simulated_std_ratio_sigma": at[f"{name}__std_ratio_sigma"],
+            "survival_fraction": at[f"{name}__survival_fraction"],
+            "linear_failure_time_s": at[f"{name}__linear_failure_time_s"],
+            "escape_probability": at[f"{name}__escape_probability"],
+        }
+    main = per["smooth"]
+    return {**main, "main_protocol": "smooth", "protocols": per,
+            "axis": at["axis"],
+            "free_expansion_coherence_gain": _gain(ds, "free"),
+            "tweezer_coherence_gain": _gain(ds, "tweezer"),
+            "free_expansion_purity_final": float(ds["free__purity"].values[-1]),
+            "tweezer_purity_final": float(ds["tweezer__purity"].values[-1]),
+            "tweezer": {k.split("__", 1)[1]: v for k, v in at.items() if k.startswith("tweezer__")},
+            "initial_occupations": dict(zip(MODE_NAMES, at["initial_occupations"], strict=True)),
+            "initial_purity": at["initial_purity"],
+            "solver_status": at["solver_status"], "solver_iterations": at["solver_iterations"],
+            "solver_time_s": at["solver_time_s"],
+            "omega_c_rad_s": at["omega_c_rad_s"]}
+
+
+def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
+    t = ds.time.values * 1e6
+    oc = ds.attrs["omega_c_rad_s"]
+    for i, name in enumerate((*PROTOCOLS, *BASELINES)):
+        c = f"C{i}"
+        if name in PROTOCOLS:
+            axes[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
+                         label=ds.attrs[f"{name}__label"])
+        xi = ds[f"{name}__coherence_length"].values
+        axes[1].semilogy(t, xi / xi[0], color=c, label=name)
+        axes[2].semilogy(t, ds[f"{name}__purity"], color=c, label=name)
+    axes[0].set(xlabel="time [us]", ylabel="Omega / Omega_c", title="protocols")
+    axes[0].legend(fontsize=7)
+    axes[1].set(xlabel="time [us]", ylabel=f"coherence length / initial (lab {ds.attrs['axis']})",
+                title="coherence length")
+    axes[1].legend(fontsize=7)
+    axes[2].set(xlabel="time [us]", ylabel="purity", title="purity of the three-axis state")
+    return [save_figure(fig, out / "quantum_expansion.png")]
+
+
+register(StudyKind("quantum_expansion", "state expansion in quantum units (coherence length, purity) "
+                   "against free expansion and a lowered tweezer, verified by Monte Carlo",
+                   QuantumExpansionParams, compute, summarize, plot, check=_check_params))

@@ -1,0 +1,40 @@
+# State expansion in quantum units (issue 17, item 1): from the feedback-cooled state of the
+# quantum setup (1e-9 mbar, 500 mW, detection efficiency 0.7; every normal mode below one quantum),
+# stop the rotation from 1.5 Omega_c within T = 15 us so that the state expands along lab x. The
+# optimal switching protocol and the optimal ramp (spread objective with the escape bound) are
+# judged by the coherence length along x and the purity at T (propagated without cancellation),
+# against free expansion (light off at t = 0) and a Gaussian tweezer of the same power lowered to
+# 0.2 of its frequency as fast as the slew allows; each protocol runs on the nonlinear simulator
+# (500 particles from the Gaussian Wigner function of the initial state).
+name: quantum_expansion
+kind: quantum_expansion
+description: Coherence length and purity of the expanded state against free expansion and a lowered tweezer
+model: ../models/quantum_uhv.yaml
+seed: 71
+params:
+  axis: x
+  omega0_ratio: 1.5
+  omega_max_ratio: 2.0
+  duration_s: 15.0e-6
+  slew_limit_rad_s2: 1.0e12
+  objective:
+    direction_rad: 0.0
+    perp_weight: 1.0
+    axial_weight: 0.5
+    linear_fraction: 0.1
+    escape_probability_max: 0.01
+  initial: {kind: lqg, input_weight: 0.1}   # LTI LQG: n = 0.23, 0.17, 0.95 (slow, fast transverse, axial)
+  warm_start_levels_omega_ratio: [1.5, 1.05, 0.0]
+  intervals: 30
+  smoothing_weight: 0.1
+  max_iter: 500
+  tweezer_final_ratio: 0.2
+  n_particles: 500
+  dt_s: 1.0e-9
+  plant: full
+  extend_s: 0.0
+smoke:
+  duration_s: 10.0e-6
+  rk4_step: 0.4
+  n_particles: 24
+  n_times: 21
