@@ -38,3 +38,4 @@ smoke:
   rk4_step: 0.4
   n_particles: 24
   n_times: 21
+  n_release: 4

@@ -73,6 +73,21 @@ def test_momentum_diffusion_against_the_closed_form():
         expected = det0 + q * integrate.quad(cxx, 0.0, t, epsabs=0, epsrel=1e-12, limit=200)[0]
         assert r.marginal_determinants[i, 0] == pytest.approx(expected, rel=1e-8)
     assert r.position_std_m()[-1, 0] == pytest.approx(math.sqrt(cxx(ts[-1])), rel=1e-8)
+    # kappa T = 12.6: xi has saturated at 2 hbar sqrt(kappa / S_F), independent of the start
+    assert r.coherence_length_m()[-1, 0] == pytest.approx(2 * sc.hbar * math.sqrt(KAPPA / force_psd),
+                                                          rel=1e-4)
+
+
+def test_breaks_carry_the_state_over():
+    """Restarting the integration at a break changes nothing when A and Q are continuous."""
+    a, p0 = _inverted()
+    ts = np.linspace(0.0, 20e-6, 6)
+    kw = dict(mass_kg=MASS, noise=velocity_noise(1e-40, MASS), fastest_rate_rad_s=W_Y)
+    whole = propagate_coherence(lambda t: a, ts, p0, **kw)
+    split = propagate_coherence(lambda t: a, ts, p0, breaks_s=[7e-6, 12e-6], **kw)
+    np.testing.assert_allclose(split.marginal_determinants, whole.marginal_determinants, rtol=1e-8)
+    np.testing.assert_allclose(split.coherence_length_m(), whole.coherence_length_m(), rtol=1e-8)
+    np.testing.assert_allclose(split.log_determinant, whole.log_determinant, rtol=1e-8)
 
 
 def test_free_expansion_grows_linearly():

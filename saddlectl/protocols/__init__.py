@@ -1,5 +1,6 @@
 """Rotation protocols for state expansion: the protocol object, its linear-Gaussian prediction, optimal
-ramps and switching (CasADi + IPOPT) and Monte Carlo verification on the nonlinear simulator.
+ramps and switching (CasADi + IPOPT), Monte Carlo verification on the nonlinear simulator, and the
+coherence length and purity of the expanded state (:mod:`saddlectl.protocols.coherence`).
 
 MPC of the feedback forces is a controller: :mod:`saddlectl.control.mpc`.
 """
@@ -27,25 +28,39 @@ _WHERE = {
     "optimal_switching": "saddlectl.protocols.optimal",
     "orientation_targets": "saddlectl.protocols.optimal",
     "verify": "saddlectl.protocols.verify",
+    "CoherencePropagation": "saddlectl.protocols.coherence",
+    "axis_occupations": "saddlectl.protocols.coherence",
+    "free_jacobian": "saddlectl.protocols.coherence",
+    "lowered_frequency_ratio": "saddlectl.protocols.coherence",
+    "oscillator_jacobian": "saddlectl.protocols.coherence",
+    "propagate_coherence": "saddlectl.protocols.coherence",
+    "velocity_noise": "saddlectl.protocols.coherence",
 }
 
 __all__ = [
+    "CoherencePropagation",
     "CovarianceIntegrator",
     "ExpansionObjective",
     "LinearGaussianModel",
     "OptimizationResult",
     "ProblemSetup",
     "Protocol",
+    "axis_occupations",
     "directional_variances",
     "expansion_metrics",
+    "free_jacobian",
+    "lowered_frequency_ratio",
     "objective_value",
     "optimal_ramp",
     "optimal_switching",
     "orientation_targets",
+    "oscillator_jacobian",
     "peak_separation_m",
     "predicted_metrics",
+    "propagate_coherence",
     "read_waveform",
     "transverse_escape_probability",
+    "velocity_noise",
     "verify",
 ]
 

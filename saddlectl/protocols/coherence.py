@@ -27,6 +27,7 @@ free expansion and a tweezer whose frequency is lowered are all such A(t).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -108,7 +109,8 @@ def axis_occupations(covariance: np.ndarray, *, mass_kg: float) -> np.ndarray:
 
 def propagate_coherence(jacobian: Callable[[float], np.ndarray], times_s, covariance0: np.ndarray, *,
                         mass_kg: float, noise: Callable[[float], np.ndarray] | np.ndarray,
-                        fastest_rate_rad_s: float, rtol: float = 1e-10) -> CoherencePropagation:
+                        fastest_rate_rad_s: float, breaks_s=(), rtol: float = 1e-10
+                        ) -> CoherencePropagation:
     """Propagate P, the marginal determinants, P^-1 and ln det P of a linear Gaussian system.
 
     Parameters
@@ -125,6 +127,9 @@ def propagate_coherence(jacobian: Callable[[float], np.ndarray], times_s, covari
         Q(t) of dP/dt = A P + P A' + Q [m^2/s^3 in the velocity block].
     fastest_rate_rad_s : float
         Fastest rate of A(t) [rad/s] (the step is at most 1/that).
+    breaks_s : sequence of floats
+        Times [s] where A(t) or Q(t) jumps (the light switched off, say): the integration restarts
+        there from the state just before.
     rtol : float
         Relative tolerance of the integrator (per component: each determinant is its own state).
 
@@ -174,14 +179,22 @@ def propagate_coherence(jacobian: Callable[[float], np.ndarray], times_s, covari
 
     y0 = np.concatenate([(inv[:, None] * p0 * inv[None, :]).ravel(), np.ones(3),
                          (scale[:, None] * np.linalg.inv(p0) * scale[None, :]).ravel(), [0.0]])
-    if times[-1] == 0.0:
-        ys = np.repeat(y0[:, None], times.size, axis=1)
-    else:
-        sol = integrate.solve_ivp(rhs, (0.0, times[-1]), y0, method="DOP853", t_eval=times,
+    # one integration per segment between breaks (A or Q may jump there), the state carried over
+    edges = [0.0, *sorted(b for b in breaks_s if 0.0 < b < times[-1]), float(times[-1])]
+    ys, y = np.empty((y0.size, times.size)), y0
+    ys[:, times == 0.0] = y0[:, None]
+    for a, b in itertools.pairwise(edges):
+        if b <= a:
+            continue
+        inside = (times > a) & (times < b)
+        t_eval = np.r_[times[inside], b]
+        sol = integrate.solve_ivp(rhs, (a, b), y, method="DOP853", t_eval=t_eval,
                                   rtol=rtol, atol=rtol * 1e-3, max_step=1.0 / fastest_rate_rad_s)
         if not sol.success:
             raise SolverError(f"coherence propagation failed: {sol.message}")
-        ys = sol.y
+        ys[:, inside] = sol.y[:, :-1]
+        ys[:, times == b] = sol.y[:, -1:]
+        y = sol.y[:, -1]
     covs = ys[:36].T.reshape(-1, 6, 6) * scale[None, :, None] * scale[None, None, :]
     # ln det of the scaled P is the propagated value; the scales add 2 sum ln s
     return CoherencePropagation(times, 0.5 * (covs + covs.transpose(0, 2, 1)),

@@ -117,7 +117,8 @@ class MpcParams(ExpansionParams):
 
 
 # ---------------------------------------------------------------------- shared pieces
-def _setup(model, params: ExpansionParams):
+def setup_problem(model, params: ExpansionParams):
+    """(LinearGaussianModel, ProblemSetup, Omega_c [rad/s]) of the expansion parameters."""
     lgm = LinearGaussianModel(model)
     oc = model.omega_c_closed_form()
     omega0 = params.omega0_ratio * oc
@@ -134,7 +135,8 @@ def _open_loop(lgm, protocol, p0):
     return lambda ts: lgm.propagate(protocol, ts, p0)[1]
 
 
-def _check(lgm, protocol, p0, params, ctx, name, predicted=None, **sim):
+def monte_carlo_check(lgm, protocol, p0, params, ctx, name, predicted=None, **sim):
+    """:func:`verify` of a protocol with the study's settings; writes its waveforms (CSV, NPZ)."""
     n = min(params.n_particles, 24) if ctx.smoke else params.n_particles
     check = verify(lgm, protocol, p0, predicted or _open_loop(lgm, protocol, p0), n_particles=n,
                    seed=ctx.seed, dt_s=params.dt_s, plant=params.plant,
@@ -244,7 +246,7 @@ def _merge(parts: list[xr.Dataset], main: str, oc: float, extra: dict | None = N
 
 # ---------------------------------------------------------------------- expansion_ramp
 def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
-    lgm, setup, oc = _setup(model, params)
+    lgm, setup, oc = setup_problem(model, params)
     levels = [r * oc for r in params.warm_start_levels_omega_ratio]
     levels[0] = setup.omega0_rad_s
     switching = optimal_switching(lgm, setup, levels, grid_points=6 if ctx.smoke else 12,
@@ -269,7 +271,7 @@ def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
             ("switching", switching.protocol, switching.metrics,
              {"solver_status": switching.status, "solver_objective": switching.solver_objective}),
             ("naive", naive, _metrics(lgm, setup, naive), {})):
-        check = _check(lgm, pr, setup.covariance0, params, ctx, name)
+        check = monte_carlo_check(lgm, pr, setup.covariance0, params, ctx, name)
         parts.append(_protocol_dataset(name, pr, metrics, check, extra))
     return _merge(parts, "smooth", oc)
 
@@ -280,7 +282,7 @@ def _metrics(lgm, setup, protocol):
 
 # ---------------------------------------------------------------------- expansion_switching
 def compute_switching(model, params: SwitchingParams, ctx) -> xr.Dataset:
-    lgm, setup, oc = _setup(model, params)
+    lgm, setup, oc = setup_problem(model, params)
     parts, best = [], None
     for i, ratios in enumerate(params.levels_omega_ratio):
         levels = [r * oc for r in ratios]
@@ -290,7 +292,7 @@ def compute_switching(model, params: SwitchingParams, ctx) -> xr.Dataset:
                                    starts=1 if ctx.smoke else 4,
                                    max_iter=10 if ctx.smoke else params.max_iter)
         name = f"switching{i}"
-        check = _check(lgm, result.protocol, setup.covariance0, params, ctx, name)
+        check = monte_carlo_check(lgm, result.protocol, setup.covariance0, params, ctx, name)
         parts.append(_protocol_dataset(
             name, result.protocol, result.metrics, check,
             {"solver_status": result.status, "solver_iterations": result.iterations,
@@ -309,7 +311,7 @@ def mpc_problem(model, params: MpcParams):
     MPC until a microsecond after Omega reaches 0, then released; shared by the study and by
     ``saddlectl export-mpc``.
     """
-    lgm, setup, oc = _setup(model, params)
+    lgm, setup, oc = setup_problem(model, params)
     w0 = setup.omega0_rad_s
     # a linear ramp omega0 -> 0 over tau turns the saddle by omega0 tau / 2: snap tau to orientation
     start = params.theta0_rad
@@ -346,7 +348,7 @@ def compute_mpc(model, params: MpcParams, ctx) -> xr.Dataset:
 
     n = min(params.n_particles, 12) if ctx.smoke else params.n_particles
     controller = MpcController(lgm, with_fb, settings, n, p0)
-    check = _check(lgm, with_fb, p0, params.model_copy(update={"n_particles": n}), ctx, "mpc",
+    check = monte_carlo_check(lgm, with_fb, p0, params.model_copy(update={"n_particles": n}), ctx, "mpc",
                    predicted=predicted, controller=controller,
                    sample_rate_hz=params.sample_rate_hz)
     times = np.asarray(controller.solve_times_s)
@@ -358,7 +360,7 @@ def compute_mpc(model, params: MpcParams, ctx) -> xr.Dataset:
                  "mpc_sample_rate_hz": params.sample_rate_hz}
     metrics_fb = expansion_metrics(lgm, setup.objective, p0, closed[-1], with_fb.final_theta_rad)
     parts = [_protocol_dataset("mpc", with_fb, metrics_fb, check, mpc_attrs)]
-    check_free = _check(lgm, without, p0, params.model_copy(update={"extend_s": 0.0}), ctx, "free")
+    check_free = monte_carlo_check(lgm, without, p0, params.model_copy(update={"extend_s": 0.0}), ctx, "free")
     parts.append(_protocol_dataset("free", without, _metrics(lgm, setup, without), check_free))
     return _merge(parts, "mpc", oc)
 

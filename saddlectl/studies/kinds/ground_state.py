@@ -341,7 +341,8 @@ def _crossover_pressure_Pa(model, modes, recoil_rates) -> np.ndarray:
     return out
 
 
-def _tweezer(model):
+def tweezer_model(model):
+    """The same setup with the Gaussian (LG00) beam alone: a tweezer of the same power and waist."""
     from saddlectl.model import TrapModel
 
     base = model.setup.model_dump(mode="json")
@@ -385,7 +386,7 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
 
     recoil = setup_noise.recoil_force_psd(model)
     recoil_rates = mode_heating_rates(modes, recoil)
-    tweezer = _tweezer(model)
+    tweezer = tweezer_model(model)
     a_tw, _ = tweezer.rotating_frame_matrices(0.0)
     tw_freq = np.sqrt(-np.diag(a_tw[3:, :3]))
     comparison = recoil_comparison(modes, saddle_recoil_psd_N2_s=recoil,

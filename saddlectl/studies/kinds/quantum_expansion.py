@@ -37,9 +37,7 @@ import scipy.constants as sc
 import xarray as xr
 from pydantic import Field
 
-from saddlectl.config.loading import apply_overrides, validate
-from saddlectl.config.schema import Setup
-from saddlectl.errors import ConfigError
+from saddlectl.errors import ConfigError, SaddlectlError
 from saddlectl.physics.setup_noise import force_noise_psd, recoil_force_psd
 from saddlectl.protocols.coherence import (
     LAB_AXES,
@@ -50,18 +48,19 @@ from saddlectl.protocols.coherence import (
     propagate_coherence,
     velocity_noise,
 )
+from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_ramp, optimal_switching
 from saddlectl.quantum.gaussian_states import GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.simulator.plant import gaussian_tweezer_frequencies
 from saddlectl.studies.figures import save_figure
-from saddlectl.studies.kinds.expansion import RampParams, _check, _setup
+from saddlectl.studies.kinds.expansion import RampParams, monte_carlo_check, setup_problem
+from saddlectl.studies.kinds.ground_state import tweezer_model
 from saddlectl.studies.registry import StudyKind, register
 
 PROTOCOLS = ("switching", "smooth")
 BASELINES = ("free", "tweezer")
 NOISES = ("gas", "recoil", "none")
-LG00 = [{"p": 0, "l": 0, "amplitude": 1.0}]
 
 
 class QuantumExpansionParams(RampParams):
@@ -69,6 +68,9 @@ class QuantumExpansionParams(RampParams):
     tweezer_final_ratio: float = Field(default=0.2, gt=0, le=1,
                                        description="tweezer frequency at the end / at the start")
     n_times: int = Field(default=121, ge=3, description="times of the predicted curves on [0, T]")
+    n_release: int = Field(default=24, ge=2, description="release times tried between the stop and T")
+    purity_floor: float = Field(default=0.0, ge=0, lt=1,
+                                description="least purity of the three-axis state at T for a release")
 
 
 def _check_params(params: QuantumExpansionParams, setup_data: dict) -> None:
@@ -79,18 +81,38 @@ def _check_params(params: QuantumExpansionParams, setup_data: dict) -> None:
                           f"(the direction of params.axis = {params.axis!r})")
 
 
-def _tweezer_model(model):
-    from saddlectl.model import TrapModel
+def _saddle_curves(lgm, protocol, p0, times, noise, release_s: float | None = None):
+    """The protocol's prediction; with ``release_s`` the light goes off then (free flight, gas only)."""
+    fastest = 2 * float(np.max(protocol.omega_rad_s)) + lgm.series.rate_scale_rad_s
+    if release_s is None:
+        return propagate_coherence(lambda t: lgm.A(protocol.theta(t)), times, p0,
+                                   mass_kg=lgm.mass_kg, noise=noise, fastest_rate_rad_s=fastest)
+    free = free_jacobian(lgm.model.damping_rate_per_s)
+    gas = velocity_noise(force_noise_psd(lgm.model, recoil=False), lgm.mass_kg)
+    return propagate_coherence(
+        lambda t: lgm.A(protocol.theta(t)) if t < release_s else free, times, p0,
+        mass_kg=lgm.mass_kg, noise=lambda t: noise if t < release_s else gas,
+        fastest_rate_rad_s=fastest, breaks_s=[release_s])
 
-    base = model.setup.model_dump(mode="json")
-    return TrapModel(validate(Setup, apply_overrides(base, {"beam.modes": LG00})))
 
+def _best_release(lgm, protocol, p0, params, k: int):
+    """Release time in [stop, T] with the largest xi(T), its purity at T >= ``purity_floor`` and
+    the escape probability at T within the bound (light off once Omega has reached 0).
 
-def _saddle_curves(lgm, protocol, p0, times, noise):
-    series_rate = lgm.series.rate_scale_rad_s
-    fastest = 2 * float(np.max(protocol.omega_rad_s)) + series_rate
-    return propagate_coherence(lambda t: lgm.A(protocol.theta(t)), times, p0, mass_kg=lgm.mass_kg,
-                               noise=noise, fastest_rate_rad_s=fastest)
+    Returns (release time or NaN when no grid point is admissible, stop time) [s].
+    """
+    moving = np.nonzero(protocol.omega_rad_s > 0)[0]
+    stop = float(protocol.times_s[min(moving[-1] + 1, protocol.times_s.size - 1)]) if moving.size else 0.0
+    radius = params.objective.linear_fraction * peak_separation_m(lgm.model)
+    best, best_xi = math.nan, -math.inf
+    for t_off in np.linspace(stop, params.duration_s, params.n_release):
+        end = _saddle_curves(lgm, protocol, p0, [0.0, params.duration_s], lgm.noise, float(t_off))
+        c = end.covariances[-1]
+        admissible = (end.purity()[-1] >= params.purity_floor and transverse_escape_probability(
+            c[0, 0], c[0, 1], c[1, 1], radius) <= params.objective.escape_probability_max)
+        if admissible and end.coherence_length_m()[-1, k] > best_xi:
+            best, best_xi = float(t_off), float(end.coherence_length_m()[-1, k])
+    return best, stop
 
 
 def _noise_options(lgm):
@@ -103,7 +125,7 @@ def _noise_options(lgm):
 
 def _tweezer_curves(model, p_saddle0, params, times):
     """The tweezer baseline: thermal start with the saddle's per-axis purity, frequencies lowered."""
-    tweezer = _tweezer_model(model)
+    tweezer = tweezer_model(model)
     w0 = np.asarray(gaussian_tweezer_frequencies(model), float)
     m, gamma = model.mass_kg, model.damping_rate_per_s
     gas = force_noise_psd(model, recoil=False)
@@ -141,7 +163,7 @@ def _curve_vars(name: str, curves, k: int) -> dict:
 
 
 def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
-    lgm, setup, oc = _setup(model, params)
+    lgm, setup, oc = setup_problem(model, params)
     k = LAB_AXES.index(params.axis)
     p0 = setup.covariance0
     state0 = GaussianState.from_lab(p0, theta_rad=params.theta0_rad, omega_rad_s=setup.omega0_rad_s,
@@ -179,7 +201,15 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
             attrs[f"{name}__coherence_length_{noise_name}_only_m"] = float(
                 only.coherence_length_m()[-1, k])
         attrs[f"{name}__decoherence_factor"] = xi_t / attrs[f"{name}__coherence_length_none_only_m"]
-        check = _check(lgm, pr, p0, params, ctx, name)
+        release, stop = _best_release(lgm, pr, p0, params, k)
+        if math.isnan(release):
+            raise SaddlectlError(f"{name}: no release time between the stop and T keeps the purity "
+                                 f">= params.purity_floor = {params.purity_floor} and the escape bound")
+        released = _saddle_curves(lgm, pr, p0, times, full_noise, release)
+        data.update(_curve_vars(f"{name}_release", released, k))
+        attrs[f"{name}_release__time_s"] = release
+        attrs[f"{name}__stop_time_s"] = stop
+        check = monte_carlo_check(lgm, pr, p0, params, ctx, name)
         i_t = check.attrs["index_at_T"]
         attrs[f"{name}__simulated_position_std_m"] = check.simulated_std.isel(time=i_t).values.tolist()
         attrs[f"{name}__mc_predicted_position_std_m"] = check.predicted_std.isel(time=i_t).values.tolist()
@@ -226,6 +256,11 @@ def summarize(ds: xr.Dataset) -> dict:
             "survival_fraction": at[f"{name}__survival_fraction"],
             "linear_failure_time_s": at[f"{name}__linear_failure_time_s"],
             "escape_probability": at[f"{name}__escape_probability"],
+            "release": {"time_s": at[f"{name}_release__time_s"], "stop_time_s": at[f"{name}__stop_time_s"],
+                        "coherence_length_gain": _gain(ds, f"{name}_release"),
+                        "purity_final": float(ds[f"{name}_release__purity"].values[-1]),
+                        "position_std_m": float(ds[f"{name}_release__predicted_position_std"]
+                                                .values[-1, LAB_AXES.index(at["axis"])])},
         }
     main = per["smooth"]
     return {**main, "main_protocol": "smooth", "protocols": per,
@@ -248,7 +283,7 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
     t = ds.time.values * 1e6
     oc = ds.attrs["omega_c_rad_s"]
-    for i, name in enumerate((*PROTOCOLS, *BASELINES)):
+    for i, name in enumerate((*PROTOCOLS, *(f"{p}_release" for p in PROTOCOLS), *BASELINES)):
         c = f"C{i}"
         if name in PROTOCOLS:
             axes[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
