@@ -27,7 +27,7 @@ params:
   warm_start_levels_omega_ratio: [1.5, 1.05, 0.0]
   intervals: 30
   smoothing_weight: 0.1
-  max_iter: 500
+  max_iter: 200
   tweezer_final_ratio: 0.2
   n_particles: 500
   dt_s: 1.0e-9

@@ -295,3 +295,4 @@ def test_optimiser_covariance_is_fourth_order(lgm, setup):
                                           0.5 * (final + final.T)) - exact))
     assert errors[0] < 1e-2
     assert 16 / 1.5 < errors[0] / errors[1] < 16 * 1.5
+

@@ -72,3 +72,17 @@ def test_quantum_expansion_keys(tmp_path):
     ratio = s["simulated_position_std_m"]["x"] / s["predicted_position_std_m"]["x"]
     assert abs(ratio - 1) < 4 * s["simulated_std_ratio_sigma"]
     assert all(n < 1 for n in s["initial_occupations"].values())  # the quantum start
+
+
+def test_recovery_keys(tmp_path):
+    """Issue 17: recapture (simulated with sigma, predicted), re-cooling time and cycle time."""
+    s = smoke_summary(tmp_path, "recovery")
+    for key in ("recapture_fraction", "predicted_recapture", "naive_recapture_fraction"):
+        assert 0 <= s[key] <= 1, key
+    assert s["recapture_sigma"] >= 0
+    assert set(s["recoveries"]) == {"optimised", "naive"}
+    for rec in s["recoveries"].values():
+        assert rec["settle_time_s"] > 0
+        # re-cooled within the run, or None (NaN) when the window was too short: never negative
+        assert rec["time_to_recool_s"] is None or rec["time_to_recool_s"] >= 0
+    assert s["recoveries"]["optimised"]["predicted_recapture"] >= s["naive_predicted_recapture"]

@@ -12,6 +12,7 @@ from saddlectl.studies.kinds import (  # noqa: F401
     psd,
     quantum_expansion,
     radius_vs_omega,
+    recovery,
     stability,
     stability_map,
     step_convergence,
