@@ -213,7 +213,10 @@ def _ipopt_options(max_iter: int, verbose: bool, exact_hessian: bool = False,
                    tol: float = 1e-8) -> dict:
     options = {"ipopt.max_iter": max_iter, "ipopt.print_level": 5 if verbose else 0,
                "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
-               "ipopt.acceptable_tol": 1e-5}
+               "ipopt.acceptable_tol": 1e-5,
+               # IPOPT backtracks from trial points where the covariance is not finite (a
+               # negative dwell, say); CasADi's warning for each of them is noise to a user
+               "show_eval_warnings": False}
     if not exact_hessian:
         # single shooting through thousands of RK4 sub-steps: exact Hessians cost more than they save
         options["ipopt.hessian_approximation"] = "limited-memory"

@@ -15,9 +15,10 @@ by :class:`~saddlectl.control.lqg.RotatingLqgController`) is switched on when Om
 
 Reported per recovery: ``recapture_fraction`` (alive and inside the linear region at the end of
 the cooling window) with its binomial sigma, ``predicted_recapture``, ``time_to_recool_s`` (from
-feedback on until every normal-mode occupation of the recaptured ensemble, at omega0, stays within
-``recool_tolerance`` of the initial occupation, the tolerance widened by three sigma of the
-ensemble estimate) and ``cycle_time_s`` (expansion start to re-cooled: the repetition period).
+feedback on until every normal-mode occupation of the recaptured ensemble, at omega0, is first
+within ``recool_tolerance`` of the initial occupation, the tolerance widened by three sigma of the
+ensemble estimate; NaN if not within the cooling window) and ``cycle_time_s`` (expansion start
+to re-cooled: the repetition period).
 """
 
 from __future__ import annotations
@@ -164,10 +165,8 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
         times = ds.time.values
         captured = counts[-1] / n
         allowed = (1 + params.recool_tolerance) * n0 * (1 + 3 * math.sqrt(2 / max(counts[-1], 1)))
-        cold = np.all(occ <= allowed, axis=1) & (times >= settle)
-        above = np.nonzero((times >= settle) & ~cold)[0]
-        last_hot = above[-1] if above.size else np.nonzero(times >= settle)[0][0] - 1
-        recool = (float(times[last_hot + 1] - settle) if last_hot + 1 < times.size else math.nan)
+        cold = np.nonzero(np.all(occ <= allowed, axis=1) & (times >= settle))[0]
+        recool = float(times[cold[0]] - settle) if cold.size else math.nan  # first crossing
         data[f"{name}__time"] = ((f"{name}__time",), times, {"units": "s"})
         data[f"{name}__occupation"] = ((f"{name}__time", "mode"), occ, {"units": "1"})
         data[f"{name}__inside_fraction"] = ((f"{name}__time",), counts / n, {"units": "1"})
