@@ -64,6 +64,8 @@ NOISES = ("gas", "recoil", "none")
 
 
 class QuantumExpansionParams(RampParams):
+    """Parameters of ``quantum_expansion``: those of ``expansion_ramp`` and the comparisons."""
+
     axis: Literal["x", "y"] = Field(default="x", description="lab axis of the expansion")
     tweezer_final_ratio: float = Field(default=0.2, gt=0, le=1,
                                        description="tweezer frequency at the end / at the start")
@@ -163,6 +165,7 @@ def _curve_vars(name: str, curves, k: int) -> dict:
 
 
 def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
+    """Protocols, their quantum figures (with the decoherence split and the release), baselines."""
     lgm, setup, oc = setup_problem(model, params)
     k = LAB_AXES.index(params.axis)
     p0 = setup.covariance0
@@ -278,6 +281,7 @@ def summarize(ds: xr.Dataset) -> dict:
 
 
 def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    """``quantum_expansion.png``: the protocols, the coherence length and the purity against time."""
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)

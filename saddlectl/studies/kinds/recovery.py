@@ -14,10 +14,11 @@ by :class:`~saddlectl.control.lqg.RotatingLqgController`) is switched on when Om
   objective): a stiffer trap during the recapture against a longer spin-up.
 
 Reported per recovery: ``recapture_fraction`` (alive and inside the linear region at the end of
-the cooling window) with its binomial sigma, ``predicted_recapture``, ``time_to_recool_s`` (from
-feedback on until every normal-mode occupation of the recaptured ensemble, at omega0, is first
-within ``recool_tolerance`` of the initial occupation, the tolerance widened by three sigma of the
-ensemble estimate; NaN if not within the cooling window) and ``cycle_time_s`` (expansion start
+the cooling window) with its binomial sigma and one-sided 95 % lower bound,
+``predicted_recapture``, ``time_to_recool_s`` (from feedback on until every normal-mode
+occupation of the recaptured ensemble, at omega0, is first within ``recool_tolerance`` of the
+initial occupation, the tolerance widened by three sigma of the ensemble estimate; NaN if not
+within the cooling window) and ``cycle_time_s`` (expansion start
 to re-cooled: the repetition period).
 """
 
@@ -29,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 from pydantic import Field
+from scipy import stats
 
 from saddlectl.control.lqg import RotatingLqgController, design_lti_lqg
 from saddlectl.errors import ConfigError
@@ -48,6 +50,8 @@ RECOVERIES = ("optimised", "naive")
 
 
 class RecoveryParams(ExpansionParams):
+    """Parameters of ``recovery``: the expansion (as the expansion kinds) and the recovery."""
+
     levels_omega_ratio: list[float] = Field(default=[1.5, 1.05, 0.0],
                                             description="levels of the expansion's switching protocol")
     grid_points: int = Field(default=12, ge=2)
@@ -116,7 +120,13 @@ def _occupation_trace(model, ds, modes, omega0: float, eq: np.ndarray, radius: f
     return occ, counts
 
 
+def _lower_bound_95(k: int, n: int) -> float:
+    """One-sided 95 % Clopper-Pearson lower bound of a fraction k / n (1 - 3/n-like for k = n)."""
+    return float(stats.beta.ppf(0.05, k, n - k + 1)) if k > 0 else 0.0
+
+
 def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
+    """Expansion, the spin-up candidates' predicted recapture, both recoveries on the simulator."""
     lgm, setup, oc = setup_problem(model, params)
     w0 = setup.omega0_rad_s
     levels = [r * oc for r in params.levels_omega_ratio]
@@ -175,6 +185,7 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
         attrs.update({f"{name}__label": pr.label, f"{name}__settle_time_s": settle,
                       f"{name}__recapture_fraction": float(captured),
                       f"{name}__recapture_sigma": float(math.sqrt(max(captured * (1 - captured), 0) / n)),
+                      f"{name}__recapture_lower_95": _lower_bound_95(int(counts[-1]), n),
                       f"{name}__predicted_recapture": pred,
                       f"{name}__time_to_recool_s": recool,
                       f"{name}__cycle_time_s": settle + recool,
@@ -193,7 +204,8 @@ def summarize(ds: xr.Dataset) -> dict:
     """The optimised recovery at top level, both below, with the naive one's figures."""
     at = ds.attrs
     per = {name: {key: at[f"{name}__{key}"] for key in (
-        "label", "recapture_fraction", "recapture_sigma", "predicted_recapture", "time_to_recool_s",
+        "label", "recapture_fraction", "recapture_sigma", "recapture_lower_95", "predicted_recapture",
+        "time_to_recool_s",
         "cycle_time_s", "settle_time_s", "final_occupations")} for name in RECOVERIES}
     return {**per["optimised"], "recoveries": per,
             "naive_recapture_fraction": per["naive"]["recapture_fraction"],
@@ -205,6 +217,7 @@ def summarize(ds: xr.Dataset) -> dict:
 
 
 def plot(ds: xr.Dataset, out: Path) -> list[Path]:
+    """``recovery.png``: Omega(t), the fraction inside the linear region, the occupations."""
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
