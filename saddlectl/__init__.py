@@ -9,6 +9,7 @@ from saddlectl.errors import ConfigError, SaddlectlError, SolverError
 from saddlectl.io.provenance import package_version
 from saddlectl.model import TrapModel, load_model
 
+#: version of the installed package (from its metadata)
 __version__ = package_version()
 
 __all__ = ["ConfigError", "SaddlectlError", "SolverError", "TrapModel", "__version__", "load_model",

@@ -1,0 +1,1 @@
+"""Setups: the pydantic schema, the pint units and YAML loading with ``--set`` overrides."""

@@ -199,6 +199,7 @@ class AxisValues(_Frozen):
     z: Fraction
 
     def as_tuple(self) -> tuple[float, float, float]:
+        """The values as ``(x, y, z)``."""
         return (self.x, self.y, self.z)
 
 

@@ -65,10 +65,14 @@ __all__ = [
     "lti_compensator",
 ]
 
+#: the kinds of design (``GainDesign.kind``)
 KINDS = ("continuous-lti", "continuous-periodic", "discrete-periodic")
+#: the forms of a discrete estimator: one-step predictor or current estimator
 ESTIMATOR_FORMS = ("predictor", "current")
+#: the frames a design's state can be given in
 FRAMES = ("rotating", "lab")
 
+#: the definition of the saddle angle theta stated in every export
 THETA_DEFINITION = ("theta is the saddle angle: the l = +-2 modes carry exp(-i l theta), which turns the "
                     "intensity pattern by +theta about z (x' = x cos theta + y sin theta); theta = 0 is "
                     "the pattern of the setup file; theta(t) = theta0 + Omega t")
@@ -271,6 +275,7 @@ class GainDesign:
 
     @property
     def is_discrete(self) -> bool:
+        """True for a ``"discrete-periodic"`` design (sampled gains), False for a continuous one."""
         return self.kind == "discrete-periodic"
 
     def arrays(self) -> dict[str, np.ndarray]:

@@ -33,6 +33,7 @@ __all__ = [
     "x_from_subspace",
 ]
 
+#: machine epsilon of float64 (tolerances are multiples of it)
 EPS = float(np.finfo(float).eps)
 #: the ``method`` values of :func:`~saddlectl.control.riccati.periodic_care` and ``periodic_dare``
 METHODS = ("auto", "collapse", "collapse-propagate")

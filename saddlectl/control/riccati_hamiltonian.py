@@ -48,9 +48,11 @@ class Coefficient:
 
     @property
     def is_const(self) -> bool:
+        """True for a constant matrix, False for a callable."""
         return self.fun is None
 
     def raw(self, t: float) -> np.ndarray:
+        """The matrix at time ``t`` [s] as given (shape and type checked, not scaled)."""
         if self.fun is None:
             return self.const
         try:
@@ -126,6 +128,8 @@ class CareProblem:
 
     # -- user-form evaluation with validation ---------------------------------------------------
     def user(self, tau: float):
+        """The user's coefficients ``(A, B, Q, R)`` (filter: ``(A, C, W, V)``) at user time ``tau`` [s],
+        shapes checked."""
         n, m = self.n, self.m
         _, nB, nQ, nR = self.names
         a = self.cA.raw(tau)
@@ -198,6 +202,7 @@ class CareProblem:
 
     # -- control-form evaluation ----------------------------------------------------------------
     def tau(self, s: float) -> float:
+        """User time of control-form time ``s``: ``s`` (control) or ``(-s) mod T`` (filter)."""
         if self.kind == "control":
             return s
         return float(np.mod(-s, self.T))
@@ -273,6 +278,8 @@ class CareProblem:
         return self._ham_batch(np.array([s]))[0]
 
     def ham(self, ss: np.ndarray) -> np.ndarray:
+        """Hamiltonian matrices ``[[A, -S], [-Q, -A']]`` (scaled) at control-form times ``ss``, shape
+        ``ss.shape + (2n, 2n)``."""
         ss = np.asarray(ss, dtype=float)
         d = 2 * self.n
         if self._H0 is not None:

@@ -28,6 +28,7 @@ __all__ = ["FORMAT_VERSION", "PREFIX", "design_from_dataset", "design_to_dataset
 
 #: version of the stored design and of the gain files written from it
 FORMAT_VERSION = 1
+#: prefix of the design's variables and attributes in a results dataset
 PREFIX = "design_"
 
 

@@ -48,26 +48,32 @@ class QFormat:
 
     @property
     def bits(self) -> int:
+        """Total number of bits, 1 + m + n (sign, integer and fractional bits)."""
         return 1 + self.int_bits + self.frac_bits
 
     @property
     def word_bits(self) -> int:
+        """Bits of the storage word: 32 if the format fits in 32 bits, else 64."""
         return 32 if self.bits <= 32 else 64
 
     @property
     def dtype(self):
+        """numpy type of the stored integers (``int32`` or ``int64``)."""
         return np.int32 if self.word_bits == 32 else np.int64
 
     @property
     def c_type(self) -> str:
+        """C type of the stored integers (``int32_t`` or ``int64_t``)."""
         return f"int{self.word_bits}_t"
 
     @property
     def q_max(self) -> int:
+        """Largest stored integer, 2^(m + n) - 1."""
         return (1 << (self.int_bits + self.frac_bits)) - 1
 
     @property
     def q_min(self) -> int:
+        """Smallest stored integer, -2^(m + n)."""
         return -(1 << (self.int_bits + self.frac_bits))
 
     def __str__(self) -> str:

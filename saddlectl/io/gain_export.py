@@ -26,6 +26,7 @@ __all__ = ["FIXED_POINT_REPORT", "FORMATS", "check_format", "export_gains", "rea
 
 #: export format -> file name written into the results folder
 FORMATS = {"json": "gains.json", "npz": "gains.npz", "mat": "gains.mat", "c-header": "gains.h"}
+#: file name of the quantisation report written with a fixed-point export
 FIXED_POINT_REPORT = "gains_fixed_point.json"
 
 
@@ -346,7 +347,7 @@ def export_gains(design: Any, folder: str | Path, fmt: str, *, fixed_point: Fixe
     fmt : {"json", "npz", "mat", "c-header"}
         ``gains.json`` (numbers, units, conventions, metadata), ``gains.npz`` (arrays + a
         ``metadata_json`` string), ``gains.mat`` (MATLAB; stacked arrays rows x cols x N),
-        ``gains.h`` (static const arrays and ``#define``s for firmware).
+        ``gains.h`` (static const arrays and ``#define`` lines for firmware).
     fixed_point : FixedPointGains, optional
         Quantised controller (:func:`saddlectl.io.fixed_point.quantize_design`, with the closed-loop
         checks attached by :meth:`~saddlectl.io.fixed_point.FixedPointGains.with_closed_loop`): the

@@ -101,7 +101,7 @@ def magnus6_nodes(t_start_s=0.0, h_s=1.0) -> np.ndarray:
 
     Returns
     -------
-    ndarray, shape (*broadcast(t_start_s, h_s).shape, 3)
+    ndarray, shape ``(*broadcast(t_start_s, h_s).shape, 3)``
         ``t_start + c_j h`` (s); with the defaults, the nodes ``c_j`` on ``[0, 1]``.
     """
     t = np.asarray(t_start_s, dtype=float)

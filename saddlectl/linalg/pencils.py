@@ -83,6 +83,8 @@ def collapse_pencils(E: Sequence[np.ndarray], F: Sequence[np.ndarray], start: in
 
 
 def pencil_eigvals(Fc: np.ndarray, Ec: np.ndarray) -> np.ndarray:
+    """Eigenvalues ``lambda`` of the pencil, ``Fc v = lambda Ec v``, by decreasing modulus (``inf`` where
+    ``Ec`` is singular along ``v``): the eigenvalues of ``Ec^-1 Fc``."""
     alpha, beta = sla.eigvals(Fc, Ec, homogeneous_eigvals=True)
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = alpha / beta

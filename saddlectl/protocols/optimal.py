@@ -83,6 +83,8 @@ class ProblemSetup:
                               f"{self.omega0_rad_s / self.slew_limit_rad_s2:.6g} s")
 
     def protocol_kwargs(self, label: str) -> dict:
+        """Keyword arguments of :class:`~saddlectl.protocols.protocol.Protocol`: this problem's bounds
+        and start angle, and ``label``."""
         return {"omega_max_rad_s": self.omega_max_rad_s,
                 "slew_limit_rad_s2": self.slew_limit_rad_s2, "theta0_rad": self.theta0_rad,
                 "label": label}
@@ -173,6 +175,7 @@ class CovarianceIntegrator:
         return ca.Function("interval", [p, theta_a, omega_a, slope], [carry[:36]])
 
     def unscale(self, p_scaled):
+        """The covariance in SI from the scaled one: ``D p_scaled D``, ``D = diag(scale)`` (CasADi)."""
         d = ca.DM(np.diag(self.scale))
         return d @ p_scaled @ d
 

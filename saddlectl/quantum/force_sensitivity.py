@@ -22,7 +22,7 @@ its own frequency and is turned back by ``R(theta)``, so the lab response is per
 with ``(M_a, s_a)`` in ``{(M_+, 1), (M_-, -1), (P_0, 0)}``, ``(N_b, s_b)`` in ``{(M_-, 1), (M_+, -1),
 (P_0, 0)}`` and ``k`` in ``-2..2`` (``k = +-1`` only if z couples to x', y'). In circular
 components (``zeta = e^{i Omega t} zeta'``, as in
-:func:`saddlectl.simulator.analysis.lab_psd_from_rotating`) the response at the drive frequency is
+:func:`saddlectl.simulator.analysis.lab_psd_from_rotating`) the response at the drive frequency is::
 
     H_0(w) = M_+ G'(w - Omega) M_+ + M_- G'(w + Omega) M_- + P_0 G'(w) P_0,
     H_0,xx(w) = H_0,yy(w) = [g_+(w - Omega) + g_+(-w - Omega)^*] / 2,   H_0,zz(w) = G'_zz(w),

@@ -17,9 +17,13 @@ class Controller(Protocol):
     held constant until the next sample (zero-order hold).
     """
 
-    def reset(self) -> None: ...
+    def reset(self) -> None:
+        """Prepare for a new run (called once before the first sample)."""
+        ...
 
-    def step(self, t: float, y: np.ndarray) -> np.ndarray: ...
+    def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Lab-frame forces [N] (n_particles, 3) from the measured lab positions ``y`` [m] at ``t`` [s]."""
+        ...
 
 
 class ColdDamping:
@@ -44,9 +48,12 @@ class ColdDamping:
         self._last: np.ndarray | None = None
 
     def reset(self) -> None:
+        """Forget the previous sample (called before a run)."""
         self._last = None
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Forces ``-m gamma_fb v_est`` [N] from the positions ``y`` [m] (NaN read as 0); zero at the
+        first sample."""
         y = np.nan_to_num(np.asarray(y, float))
         if self._last is None:
             self._last = y.copy()

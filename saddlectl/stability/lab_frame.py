@@ -89,6 +89,7 @@ __all__ = [
     "modified_lab_dynamics",
 ]
 
+#: the ``frame`` values of :func:`lab_frame_system` (the frame the Floquet problem is solved in)
 FRAMES = ("auto", "lab", "rotating")
 _N_THETA = 16  # angles sampled for the Fourier series of dJ(theta)
 _SERIES_RTOL = 1e-10  # relative agreement required between the series and CasADi

@@ -118,6 +118,8 @@ class Executor:
     workers = 1
 
     def run(self, fn: Callable[[Any], Any], items: list[Any]) -> Iterator[tuple[int, Any]]:
+        """Yield ``(index, fn(items[index]))`` as tasks finish, in any order; a task that raised
+        yields its exception as the result."""
         raise NotImplementedError
 
     def close(self) -> None:

@@ -83,10 +83,12 @@ class MapAxis:
 
     @property
     def is_omega(self) -> bool:
+        """True if the axis sweeps the rotation rate (``omega_ratio`` or ``omega``)."""
         return self.param in STUDY_PARAMETERS
 
     @property
     def is_setup(self) -> bool:
+        """True if the axis sweeps a setup value (a dotted key)."""
         return not self.is_omega
 
 
