@@ -1,0 +1,93 @@
+"""Sphinx configuration of the saddlectl documentation site.
+
+Build: ``pip install ".[docs]" && python -m sphinx -b html docs docs/_build/html`` (CI adds ``-W
+--keep-going``). Pages generated at build time (API pages, study-kind reference) go to
+``docs/_generated/``, autosummary stubs to ``docs/_generated/api/stubs/`` and the example gallery to
+``docs/auto_examples/``; all three are gitignored.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "_ext"))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import saddlectl  # noqa: E402
+
+project = "saddlectl"
+author = "the saddlectl developers"
+copyright = "the saddlectl developers, MIT licence"  # noqa: A001
+release = saddlectl.__version__
+version = release
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "numpydoc",
+    "myst_parser",
+    "sphinxarg.ext",
+    "sphinx_gallery.gen_gallery",
+    "saddlectl_docs",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+root_doc = "index"
+exclude_patterns = ["_build", "_generated/study_kinds.rst", "Thumbs.db", ".DS_Store", "figures/README*",
+                    "auto_examples/*.ipynb", "auto_examples/*.py", "auto_examples/*.zip"]
+templates_path = ["_templates"]
+
+# --- autodoc / autosummary / numpydoc --------------------------------------------------------
+autosummary_generate = True
+autosummary_generate_overwrite = True
+autosummary_imported_members = False
+autodoc_default_options = {"members": False}
+autodoc_typehints = "signature"
+autodoc_member_order = "bysource"
+autodoc_inherit_docstrings = True  # an override shows its base method's docstring
+numpydoc_show_class_members = False  # the class template lists members with autodoc
+numpydoc_class_members_toctree = False
+numpydoc_attributes_as_param_list = True
+numpydoc_xref_param_type = False
+# validation: only "the object has no docstring" (GL08); the extension checks methods too
+numpydoc_validation_checks = {"GL08"}
+numpydoc_validation_exclude = {r"\.__init__$", r"\.__call__$"}
+
+# --- MyST (architecture.md, paper-notes.md) --------------------------------------------------
+myst_enable_extensions = ["dollarmath", "colon_fence"]
+myst_heading_anchors = 3
+suppress_warnings = ["myst.xref_missing"]  # links to repository files outside docs/ (code paths)
+
+
+# --- example gallery -------------------------------------------------------------------------
+sphinx_gallery_conf = {
+    "examples_dirs": "../examples",
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": r"/plot_",  # every example runs: a failing one fails the build
+    "ignore_pattern": r"__init__\.py",
+    "within_subsection_order": "FileNameSortKey",
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "image_scrapers": ("matplotlib",),
+    "reset_modules": ("matplotlib",),
+    "abort_on_example_error": False,  # run them all, then fail the build listing every failure
+    "only_warn_on_example_error": False,
+    "show_memory": False,
+    "plot_gallery": os.environ.get("SADDLECTL_DOCS_RUN_EXAMPLES", "1") != "0",
+    "default_thumb_file": None,
+}
+
+# --- HTML ------------------------------------------------------------------------------------
+html_theme = "pydata_sphinx_theme"
+html_title = f"saddlectl {release}"
+html_static_path = []
+html_theme_options = {
+    "navigation_depth": 3,
+    "show_toc_level": 2,
+    "secondary_sidebar_items": ["page-toc"],
+}
+html_show_sourcelink = False
