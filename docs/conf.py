@@ -20,7 +20,7 @@ import saddlectl  # noqa: E402
 
 project = "saddlectl"
 author = "the saddlectl developers"
-copyright = "the saddlectl developers, MIT licence"  # noqa: A001
+copyright = "the saddlectl developers, MIT licence"
 release = saddlectl.__version__
 version = release
 

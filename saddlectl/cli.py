@@ -30,7 +30,7 @@ def _add_set(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``saddlectl``: ``--version`` and the subcommands named in the module docstring."""
+    """The argument parser of ``saddlectl``: ``--version`` and the subcommands of the module docstring."""
     parser = argparse.ArgumentParser(prog="saddlectl", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command")

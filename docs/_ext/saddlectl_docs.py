@@ -71,7 +71,7 @@ class ModuleInfo:
 def _kind(obj) -> str | None:
     if inspect.isclass(obj):
         return "class"
-    if inspect.isfunction(obj) or inspect.isbuiltin(obj) or callable(obj) and hasattr(obj, "__wrapped__"):
+    if inspect.isfunction(obj) or inspect.isbuiltin(obj) or (callable(obj) and hasattr(obj, "__wrapped__")):
         return "function"
     if inspect.ismodule(obj):
         return None
@@ -174,7 +174,7 @@ def data_comment(entry: Entry) -> list[str]:
         return []
     try:
         docs = ModuleAnalyzer.for_module(entry.doc_module).find_attr_docs()
-    except Exception:  # noqa: BLE001 (a module without source: no comment)
+    except Exception:  # a module without source: no comment
         return []
     lines = list(docs.get(("", entry.name), []))
     return lines if any(line.strip() for line in lines) else []
@@ -348,7 +348,7 @@ def _model_table(model, title: str) -> tuple[list[str], list]:
                   f"     - {_default_text(info)}", f"     - {description}"]
         for sub in _nested_models(info.annotation):
             nested.append((f"{title}.{name}", sub))
-    return lines + [""], nested
+    return [*lines, ""], nested
 
 
 def study_kinds_page() -> str:
@@ -389,9 +389,9 @@ _INLINE_LITERAL = re.compile(r"(``.+?``)")
 
 
 def _literal(part: str) -> str:
-    # autosummary ends a summary at the first ". ": inside a literal (``A[K-1] @ ... @ A[0]``) a
-    # no-break space keeps the sentence whole and renders the same
-    return part.replace(". ", ".\u00a0")
+    # autosummary ends a summary at the first "." followed by whitespace: inside a literal
+    # (``A[K-1] @ ... @ A[0]``) a zero-width space after the period keeps the sentence whole
+    return part.replace(". ", ".\u200b ")
 
 
 def escape_bars(lines: list[str]) -> list[str]:
@@ -401,7 +401,7 @@ def escape_bars(lines: list[str]) -> list[str]:
     would read ``|x|`` as a substitution reference (there are no substitutions, tables or line
     blocks in the docstrings). Literal blocks (after a line ending in ``::``) are left alone.
     """
-    out, block_indent, pending = [], None, False
+    out, block_indent, pending, pending_indent = [], None, False, 0
     for line in lines:
         stripped = line.strip()
         indent = len(line) - len(line.lstrip())
