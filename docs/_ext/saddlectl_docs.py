@@ -4,7 +4,8 @@
   they are reached through the registry, see below) with autosummary tables of its public names,
   which autosummary turns into one stub page per name (``_generated/api/stubs/``);
 * ``_generated/study_kinds.rst``: every registered study kind with the fields of its
-  ``params_model`` (type, default, constraints, description), nested models included;
+  ``params_model`` (type, default, constraints, description), nested models included, and
+  ``_generated/setup_schema.rst``: the same for the sections of a setup file;
 * a check that every public name has a docstring (a warning, so ``-W`` fails the build).
 
 Public names (decided from the packages):
@@ -448,6 +449,24 @@ def cli_parser():
     return parser
 
 
+def setup_schema_page() -> str:
+    """Every section of a setup file (:class:`saddlectl.config.schema.Setup`), nested models included."""
+    from saddlectl.config.schema import Setup
+
+    lines, queue, seen = [], [("setup", Setup)], set()
+    while queue:
+        title, model = queue.pop(0)
+        if model in seen:
+            continue
+        seen.add(model)
+        doc = inspect.getdoc(model) or ""
+        lines += [f"**{title}** (``{model.__name__}``): {_escape(doc.split(chr(10) * 2)[0])}", ""]
+        table, nested = _model_table(model, title)
+        lines += table
+        queue += [(t.replace("setup.", "", 1), m) for t, m in nested]
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------------------------- the hooks
 def _write(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -465,6 +484,7 @@ def generate(app, config) -> None:
         if stale.name not in pages:
             stale.unlink()
     _write(out / "study_kinds.rst", study_kinds_page())
+    _write(out / "setup_schema.rst", setup_schema_page())
     n_entries = sum(len(i.entries) for i in infos.values())
     n_members = sum(len(class_members(e.obj)) for i in infos.values() for e in i.entries
                     if e.kind == "class")
