@@ -37,7 +37,8 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "_generated/study_kinds.rst", "_generated/setup_schema.rst", "Thumbs.db", ".DS_Store", "figures/README*",
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store",
+                    "_generated/study_kinds.rst", "_generated/setup_schema.rst",  # included by pages
                     "auto_examples/*.ipynb", "auto_examples/*.py", "auto_examples/*.zip"]
 templates_path = ["_templates"]
 

@@ -22,7 +22,8 @@ import numpy as np
 import saddlectl
 from saddlectl.stability import batch_floquet, lab_frame_system
 
-ROOT = Path(__file__).resolve().parent.parent
+# the repository (this script is in examples/, where the gallery runs it without __file__)
+ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent
 SETUP = ROOT / "models" / "paper_table1.yaml"
 
 model = saddlectl.load_model(SETUP)

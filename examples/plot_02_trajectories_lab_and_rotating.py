@@ -18,7 +18,8 @@ import numpy as np
 import saddlectl
 from saddlectl.simulator import radial_distance, to_rotating_frame
 
-ROOT = Path(__file__).resolve().parent.parent
+# the repository (this script is in examples/, where the gallery runs it without __file__)
+ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent
 model = saddlectl.load_model(ROOT / "models" / "paper_table1.yaml")
 omega_c = model.omega_c_closed_form()
 w0 = model.beam.waist_m

@@ -24,7 +24,8 @@ import saddlectl
 from saddlectl.control import as_gain_design, check_design, design_periodic_lqg, simulate_designs
 from saddlectl.io import export_gains, quantize_design
 
-ROOT = Path(__file__).resolve().parent.parent
+# the repository (this script is in examples/, where the gallery runs it without __file__)
+ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent
 model = saddlectl.load_model(ROOT / "models" / "paper_feedback.yaml")  # has a `detection` section
 omega = 1.5 * model.omega_c_closed_form()
 

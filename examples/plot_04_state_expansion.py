@@ -7,7 +7,7 @@ along lab x and its state expands there. The plan: the optimal switching times o
 Omega sequence (:func:`saddlectl.protocols.optimal_switching`, CasADi + IPOPT) for the
 linear-Gaussian model of the lab-frame motion
 (:class:`saddlectl.protocols.LinearGaussianModel`). The check: a small Monte Carlo of the same
-protocol on the nonlinear simulator (:func:`saddlectl.protocols.verify`).
+protocol on the nonlinear simulator (:func:`saddlectl.protocols.verify.verify`).
 
 The sizes here (a coarse grid, 10 IPOPT iterations, 24 particles) are those of the
 ``expansion_switching`` study's smoke mode; the study itself
@@ -21,15 +21,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import saddlectl
-from saddlectl.protocols import (
-    ExpansionObjective,
-    LinearGaussianModel,
-    ProblemSetup,
-    optimal_switching,
-    verify,
-)
+from saddlectl.protocols import ExpansionObjective, LinearGaussianModel, ProblemSetup, optimal_switching
 
-ROOT = Path(__file__).resolve().parent.parent
+# ``from saddlectl.protocols import verify`` gives the module saddlectl.protocols.verify once that has
+# been imported (the study kinds import it), so import the function from its module:
+from saddlectl.protocols.verify import verify
+
+# the repository (this script is in examples/, where the gallery runs it without __file__)
+ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent
 model = saddlectl.load_model(ROOT / "models" / "paper_feedback.yaml")
 omega_c = model.omega_c_closed_form()
 omega0 = 1.5 * omega_c
@@ -38,7 +37,7 @@ omega0 = 1.5 * omega_c
 # The problem
 # -----------
 # Start: the LQG-cooled state at 1.5 Omega_c (input weight 100, as in the study files). Stop
-# within T = 15 us with |dOmega/dt| <= 1e12 rad/s^2 and Omega <= 2 Omega_c; the objective
+# within T = 15 us with ``|dOmega/dt| <= 1e12 rad/s^2`` and Omega <= 2 Omega_c; the objective
 # (:class:`~saddlectl.protocols.ExpansionObjective`, defaults) rewards the spread along lab x and
 # penalises the spread across it and along z.
 lgm = LinearGaussianModel(model)

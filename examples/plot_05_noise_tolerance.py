@@ -24,7 +24,8 @@ from saddlectl.quantum import MODE_NAMES, normal_modes, thermal_state
 from saddlectl.stability import coloured_noise
 from saddlectl.stability import noise_response as nr
 
-ROOT = Path(__file__).resolve().parent.parent
+# the repository (this script is in examples/, where the gallery runs it without __file__)
+ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent
 SETUP = ROOT / "models" / "paper_table1.yaml"
 model = saddlectl.load_model(SETUP)
 omega = 1.5 * model.omega_c_closed_form()

@@ -26,7 +26,8 @@ from saddlectl.frames import inverse_frame_transform
 from saddlectl.physics import setup_noise
 from saddlectl.quantum import MODE_NAMES, conditional_occupations, normal_modes, occupation_weight
 
-ROOT = Path(__file__).resolve().parent.parent
+# the repository (this script is in examples/, where the gallery runs it without __file__)
+ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent
 SETUP = ROOT / "models" / "paper_feedback.yaml"
 base = saddlectl.load_model(SETUP)
 omega = 1.5 * base.omega_c_closed_form()

@@ -19,7 +19,8 @@ import matplotlib.pyplot as plt
 from saddlectl.io import read_dataset
 from saddlectl.studies.runner import prepare, run
 
-ROOT = Path(__file__).resolve().parent.parent
+# the repository (this script is in examples/, where the gallery runs it without __file__)
+ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent
 
 with tempfile.TemporaryDirectory() as out:
     prepared = prepare(ROOT / "studies" / "quickstart.yaml", smoke=True)  # n_omega: 31

@@ -42,6 +42,8 @@ ROOT_PACKAGE = "saddlectl"
 #: modules left out of the API reference: study kinds are plug-ins of the registry, documented
 #: on the study-kind reference page from their parameter models
 EXCLUDED_PREFIXES = ("saddlectl.studies.kinds",)
+#: (package, name, object) of lazy exports that their submodule of the same name shadows
+SHADOWED: list[tuple[str, str, object]] = []
 
 
 # ----------------------------------------------------------------------------------- inventory
@@ -105,6 +107,7 @@ def _assigns(module_name: str, name: str) -> bool:
 def inventory() -> dict[str, ModuleInfo]:
     """Every documented module with its entries (each public object documented once)."""
     infos: dict[str, ModuleInfo] = {}
+    SHADOWED.clear()
     for name in module_names():
         module = importlib.import_module(name)
         infos[name] = ModuleInfo(name, module, hasattr(module, "__path__"))
@@ -117,8 +120,14 @@ def inventory() -> dict[str, ModuleInfo]:
     for name in sorted((n for n, i in infos.items() if i.is_package and hasattr(i.module, "__all__")),
                        key=lambda n: n.count(".")):
         info = infos[name]
+        where = getattr(info.module, "_WHERE", {})
         for public in info.module.__all__:
             obj = getattr(info.module, public)
+            if inspect.ismodule(obj) and public in where:
+                # a lazy export shadowed by its own submodule of the same name (importing
+                # ``pkg.verify`` sets ``pkg.verify`` to the module): documented at its module
+                SHADOWED.append((name, public, getattr(importlib.import_module(where[public]), public)))
+                continue
             kind = _kind(obj)
             if kind is None or key(public, obj) in documented:
                 if kind is not None:
@@ -150,6 +159,9 @@ def inventory() -> dict[str, ModuleInfo]:
                 entry = Entry(public, name, obj, kind)
                 info.entries.append(entry)
                 documented[key(public, obj)] = entry.path
+    for package, public, obj in SHADOWED:
+        if key(public, obj) in documented:
+            infos[package].elsewhere.append((public, documented[key(public, obj)]))
     # the source of every data entry's ``#:`` comment
     for info in infos.values():
         for entry in info.entries:
@@ -490,6 +502,9 @@ def generate(app, config) -> None:
                     if e.kind == "class")
     logger.info(f"saddlectl_docs: {len(infos)} module pages, {n_entries} public names "
                 f"({n_members} public methods/properties)")
+    for package, public, obj in SHADOWED:
+        logger.info(f"saddlectl_docs: {package}.{public} is shadowed by the submodule of the same name "
+                    f"once that is imported; documented as {obj.__module__}.{public}")
     for name in missing_docstrings(infos):
         logger.warning(f"public name without a docstring: {name}", type="saddlectl", subtype="docstring")
 
