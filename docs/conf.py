@@ -46,7 +46,6 @@ templates_path = ["_templates"]
 autosummary_generate = True
 autosummary_generate_overwrite = True
 autosummary_imported_members = False
-autodoc_default_options = {"members": False}
 autodoc_typehints = "signature"
 autodoc_member_order = "bysource"
 autodoc_inherit_docstrings = True  # an override shows its base method's docstring

@@ -341,7 +341,7 @@ class TrapModel:
 
         Keys: ``beam_ellipticity`` (lab-fixed, dimensionless), ``modes`` (per LG component: p, l,
         amplitude ``[re, im]``, ``power_fraction`` of the beam, ``phase_rad``),
-        ``l_pm2_power_imbalance`` ((P_+2 - P_-2) / (P_+2 + P_-2) of the l = +-2 pair, when both are
+        ``l_pm2_power_imbalance`` (``(P_+2 - P_-2) / (P_+2 + P_-2)`` of the l = +-2 pair, when both are
         present), ``modulation`` (depths and frequencies [Hz]) and ``noise`` (one line per
         technical-noise channel, one-sided PSDs; empty without a ``noise:`` section).
         """

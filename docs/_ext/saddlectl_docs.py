@@ -445,8 +445,7 @@ def cli_parser():
     def escape(text):
         return None if text is None else text.replace("*", "\\*").replace("|", "\\|")
 
-    def walk(parser):
-        parser.description = escape(parser.description)
+    def walk(parser):  # help texts are parsed as reST, descriptions are shown as they are
         for action in parser._actions:
             if action.help not in (None, argparse.SUPPRESS):
                 action.help = escape(action.help)
@@ -505,11 +504,27 @@ def generate(app, config) -> None:
     for package, public, obj in SHADOWED:
         logger.info(f"saddlectl_docs: {package}.{public} is shadowed by the submodule of the same name "
                     f"once that is imported; documented as {obj.__module__}.{public}")
+    # numpydoc's GL08 ("no docstring") sees an object's own __doc__ only: leave out what is
+    # documented otherwise -- a method or property override whose docstring autodoc takes from
+    # the base class, and class attributes documented by a ``#:`` comment
+    exclude = set(config.numpydoc_validation_exclude)
+    for info in infos.values():
+        for entry in info.entries:
+            if entry.kind != "class":
+                continue
+            for attr, member in class_members(entry.obj):
+                if member is not None and own_doc(member) is None:
+                    exclude.add(f"^{re.escape(entry.path + '.' + attr)}$")
+            for attr, value in vars(entry.obj).items():
+                if not attr.startswith("_") and not callable(value) and not isinstance(
+                        value, property | staticmethod | classmethod):
+                    exclude.add(f"^{re.escape(entry.path + '.' + attr)}$")
+    config.numpydoc_validation_exclude = exclude
     for name in missing_docstrings(infos):
         logger.warning(f"public name without a docstring: {name}", type="saddlectl", subtype="docstring")
 
 
 def setup(app):
-    app.connect("config-inited", generate)
+    app.connect("config-inited", generate, priority=400)  # before numpydoc reads its exclusions
     app.connect("autodoc-process-docstring", process_docstring, priority=600)  # after numpydoc
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
