@@ -57,6 +57,25 @@ numpydoc_xref_param_type = False
 numpydoc_validation_checks = {"GL08"}
 numpydoc_validation_exclude = {r"\.__init__$", r"\.__call__$"}
 
+# every reference into saddlectl must resolve (the extension resolves the names a docstring uses
+# for an object documented at its package path); references to other libraries cannot (the build
+# has no network for intersphinx) and neither can names of private bases
+nitpicky = True
+nitpick_ignore_regex = [
+    ("py:.*", r"(?!saddlectl\.).*"),  # not a saddlectl name: other libraries, short attribute names
+    ("py:.*", r".*\._.*"),  # private names (a base class shown by show-inheritance)
+]
+# saddlectl names that docstrings or signatures use but that are not public (not in their module's
+# ``__all__``): add a name to its ``__all__`` (it then gets a page) or here
+nitpick_ignore = [
+    ("py:class", "saddlectl.config.loading.M"),  # a TypeVar
+    ("py:class", "saddlectl.control.design_check.ClosedLoopStability"),  # closed_loop_check's result
+    ("py:class", "saddlectl.stability.lab_frame.Discretization"),  # PeriodicLinearModel.discretization
+    ("py:class", "saddlectl.stability.floquet_analysis.TransitionFactors"),  # transition_factors
+    ("py:data", "saddlectl.physics.field.NUMPY"),
+    ("py:func", "saddlectl.stability.noise_response.periodic_stationary_covariance"),
+]
+
 # --- MyST (architecture.md, paper-notes.md) --------------------------------------------------
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3

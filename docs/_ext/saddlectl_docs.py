@@ -74,7 +74,7 @@ class ModuleInfo:
 def _kind(obj) -> str | None:
     if inspect.isclass(obj):
         return "class"
-    if inspect.isfunction(obj) or inspect.isbuiltin(obj) or (callable(obj) and hasattr(obj, "__wrapped__")):
+    if inspect.isfunction(obj) or inspect.isbuiltin(obj) or _is_wrapped_function(obj):
         return "function"
     if inspect.ismodule(obj):
         return None
@@ -92,8 +92,13 @@ def declared_names(module: types.ModuleType) -> list[str]:
     if hasattr(module, "__all__"):
         return list(module.__all__)
     return [n for n, o in vars(module).items()
-            if not n.startswith("_") and (inspect.isfunction(o) or inspect.isclass(o))
-            and getattr(o, "__module__", None) == module.__name__]
+            if not n.startswith("_") and getattr(o, "__module__", None) == module.__name__
+            and (inspect.isfunction(o) or inspect.isclass(o) or _is_wrapped_function(o))]
+
+
+def _is_wrapped_function(obj) -> bool:
+    """A function behind ``functools.cache`` / ``lru_cache`` / ``wraps``."""
+    return callable(obj) and inspect.isfunction(inspect.unwrap(obj)) and not inspect.isclass(obj)
 
 
 def _assigns(module_name: str, name: str) -> bool:
@@ -140,7 +145,7 @@ def inventory() -> dict[str, ModuleInfo]:
     plain = [n for n, i in infos.items() if not (i.is_package and hasattr(i.module, "__all__"))]
 
     def defined_here(mod_name, public, obj):
-        if inspect.isclass(obj) or inspect.isfunction(obj):
+        if inspect.isclass(obj) or inspect.isfunction(obj) or _is_wrapped_function(obj):
             return getattr(obj, "__module__", None) == mod_name
         return _assigns(mod_name, public)
 
@@ -478,6 +483,76 @@ def setup_schema_page() -> str:
     return "\n".join(lines)
 
 
+# ------------------------------------------------------------------------- cross-references
+#: every other name of a documented object -> the path it is documented at
+ALIASES: dict[str, str] = {}
+#: last component of a documented path -> the documented paths that end with it
+SHORT: dict[str, set[str]] = {}
+
+
+def build_aliases(infos: dict[str, ModuleInfo]) -> None:
+    """Each object is documented once (at the path users import it from); docstrings name it by
+    its defining module (``saddlectl.control.lqg.energy_weights``) or by a short name within a
+    module (``:func:`design_lti_lqg```): both resolve through these tables."""
+    ALIASES.clear()
+    SHORT.clear()
+    for info in infos.values():
+        for entry in info.entries:
+            ALIASES[entry.path] = entry.path
+            qualname = getattr(entry.obj, "__qualname__", None)
+            module = getattr(entry.obj, "__module__", None) if entry.kind != "data" else entry.doc_module
+            if entry.kind == "data" and module:
+                ALIASES.setdefault(f"{module}.{entry.name}", entry.path)
+            elif module and qualname and "<" not in qualname:
+                ALIASES.setdefault(f"{module}.{qualname}", entry.path)
+            SHORT.setdefault(entry.name, set()).add(entry.path)
+        for name, path in info.elsewhere:
+            ALIASES.setdefault(f"{info.name}.{name}", path)
+    documented = {id(e.obj): e.path for i in infos.values() for e in i.entries if e.kind != "data"}
+    for info in infos.values():  # a module that imports a documented function or class
+        for name, obj in vars(info.module).items():
+            if not name.startswith("_") and id(obj) in documented:
+                ALIASES.setdefault(f"{info.name}.{name}", documented[id(obj)])
+
+
+def _resolve_alias(target: str) -> str | None:
+    if target in ALIASES:
+        return ALIASES[target]
+    head, _, tail = target.rpartition(".")  # a member of a documented class
+    while head:
+        if head in ALIASES:
+            return f"{ALIASES[head]}.{tail}" if tail else ALIASES[head]
+        head, _, last = head.rpartition(".")
+        tail = f"{last}.{tail}"
+    return None
+
+
+def missing_reference(app, env, node, contnode):
+    """Resolve a Python reference by the other names of the documented object (see ALIASES)."""
+    if node.get("refdomain") != "py":
+        return None
+    target = node["reftarget"]
+    module, cls = node.get("py:module"), node.get("py:class")
+    candidates = [target]
+    if module:
+        parts = module.split(".")
+        candidates += [".".join([*parts[:i], target]) for i in range(len(parts), 0, -1)]
+        if cls:
+            candidates.insert(1, f"{module}.{cls}.{target}")
+    domain = env.domains["py"]
+    for candidate in candidates:
+        resolved = _resolve_alias(candidate)
+        if resolved is not None and resolved != target:
+            ref = domain.resolve_xref(env, node["refdoc"], app.builder, "obj", resolved, node, contnode)
+            if ref is not None:
+                return ref
+    short = SHORT.get(target.rpartition(".")[2], set()) if "." not in target else set()
+    if len(short) == 1:  # a short name that only one documented object has
+        return domain.resolve_xref(env, node["refdoc"], app.builder, "obj", next(iter(short)), node,
+                                   contnode)
+    return None
+
+
 # --------------------------------------------------------------------------------- the hooks
 def _write(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -494,6 +569,7 @@ def generate(app, config) -> None:
     for stale in (out / "api").glob("*.rst"):  # a module that was removed or renamed
         if stale.name not in pages:
             stale.unlink()
+    build_aliases(infos)
     _write(out / "study_kinds.rst", study_kinds_page())
     _write(out / "setup_schema.rst", setup_schema_page())
     n_entries = sum(len(i.entries) for i in infos.values())
@@ -527,4 +603,5 @@ def generate(app, config) -> None:
 def setup(app):
     app.connect("config-inited", generate, priority=400)  # before numpydoc reads its exclusions
     app.connect("autodoc-process-docstring", process_docstring, priority=600)  # after numpydoc
+    app.connect("missing-reference", missing_reference)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}

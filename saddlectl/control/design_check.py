@@ -1,7 +1,7 @@
 """Checks of a stored controller design before it is used: closed loop, gains against Riccati solutions.
 
-* :func:`closed_loop_check`: stability of plant + compensator of a :class:`~saddlectl.control.design.
-  GainDesign`, optionally with replaced (quantized) controller matrices;
+* :func:`closed_loop_check`: stability of plant + compensator of a
+  :class:`~saddlectl.control.design.GainDesign`, optionally with replaced (quantized) controller matrices;
 * :func:`gain_consistency`: the stored ``K`` (and, for continuous designs, ``L``) against the gain
   recomputed from the stored Riccati solution ``X`` (``P``), with a tolerance from the componentwise
   conditioning of that computation: a gain edited after the design shows here;

@@ -115,9 +115,11 @@ def _normal(s0, s1):
 
 @numba.njit(**_OPTS)
 def normals(r0, r1, g, raw, bad):
-    # Six standard normals per lane, g[d, l], from lane l's xoroshiro128++ stream: the
-    # ziggurat's fast path for all lanes and draws at once (a loop LLVM vectorises), then the
-    # rare rejected draws (0.7 % each) finished one by one from the same lane's stream.
+    """Six standard normals per lane, g[d, l], from lane l's xoroshiro128++ stream.
+
+    The ziggurat's fast path for all lanes and draws at once (a loop LLVM vectorises), then the
+    rare rejected draws (0.7 % each) finished one by one from the same lane's stream.
+    """
     nl = r0.shape[0]
     for l in range(nl):
         bad[l] = 0

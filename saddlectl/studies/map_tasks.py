@@ -167,7 +167,7 @@ def evaluate_column(item: dict) -> dict:
         ``base_setup`` (JSON of the reference Setup), ``x_param``, ``x_value``, ``y_param``,
         ``y_values`` (SI), ``omega_c_ref_rad_s`` (reference Omega_c [rad/s]), ``omega_rad_s``
         (mean rotation when no parameter is a rotation rate), ``frame``, ``max_multiple`` and
-        ``floquet`` (options of :func:`~saddlectl.stability.floquet.floquet`; when empty, the
+        ``floquet`` (options of :func:`~saddlectl.stability.floquet`; when empty, the
         column is computed at once by :func:`~saddlectl.stability.lab_frame.batch_floquet`, with
         the same default discretization).
 
