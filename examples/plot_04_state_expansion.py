@@ -7,7 +7,7 @@ along lab x and its state expands there. The plan: the optimal switching times o
 Omega sequence (:func:`saddlectl.protocols.optimal_switching`, CasADi + IPOPT) for the
 linear-Gaussian model of the lab-frame motion
 (:class:`saddlectl.protocols.LinearGaussianModel`). The check: a small Monte Carlo of the same
-protocol on the nonlinear simulator (:func:`saddlectl.protocols.verify.verify`).
+protocol on the nonlinear simulator (:func:`saddlectl.protocols.monte_carlo.verify`).
 
 The sizes here (a coarse grid, 10 IPOPT iterations, 24 particles) are those of the
 ``expansion_switching`` study's smoke mode; the study itself
@@ -21,11 +21,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import saddlectl
-from saddlectl.protocols import ExpansionObjective, LinearGaussianModel, ProblemSetup, optimal_switching
-
-# ``from saddlectl.protocols import verify`` gives the module saddlectl.protocols.verify once that has
-# been imported (the study kinds import it), so import the function from its module:
-from saddlectl.protocols.verify import verify
+from saddlectl.protocols import (
+    ExpansionObjective,
+    LinearGaussianModel,
+    ProblemSetup,
+    optimal_switching,
+    verify,
+)
 
 # the repository (this script is in examples/, where the gallery runs it without __file__)
 ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent

@@ -6,7 +6,7 @@ export their own public names.
 """
 
 from saddlectl.errors import ConfigError, SaddlectlError, SolverError
-from saddlectl.io.provenance import package_version
+from saddlectl.io.run_record import package_version
 from saddlectl.model import TrapModel, load_model
 
 #: version of the installed package (from its metadata)

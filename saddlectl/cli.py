@@ -140,7 +140,7 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from saddlectl.config.loading import parse_set_arguments
 
     if args.version:
-        from saddlectl.io.provenance import package_version
+        from saddlectl.io.run_record import package_version
 
         print(package_version())
         return 0

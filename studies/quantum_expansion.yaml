@@ -29,6 +29,7 @@ params:
   smoothing_weight: 0.1
   max_iter: 200
   tweezer_final_ratio: 0.2
+  purity_floor: 1.0e-3             # the release: purity of the three-axis state at T (initial 0.19)
   n_particles: 500
   dt_s: 1.0e-9
   plant: full

@@ -19,6 +19,7 @@ from saddlectl.protocols.gaussian import (
     objective_value,
     transverse_escape_probability,
 )
+from saddlectl.protocols.monte_carlo import verify
 from saddlectl.protocols.optimal import (
     MAX_PHASE_STEP,
     RAMP_TOLERANCE,
@@ -29,7 +30,6 @@ from saddlectl.protocols.optimal import (
     orientation_targets,
 )
 from saddlectl.protocols.protocol import Protocol, read_waveform
-from saddlectl.protocols.verify import verify
 from tests.conftest import MODELS
 
 SLEW = 1e12

@@ -42,8 +42,6 @@ ROOT_PACKAGE = "saddlectl"
 #: modules left out of the API reference: study kinds are plug-ins of the registry, documented
 #: on the study-kind reference page from their parameter models
 EXCLUDED_PREFIXES = ("saddlectl.studies.kinds",)
-#: (package, name, object) of lazy exports that their submodule of the same name shadows
-SHADOWED: list[tuple[str, str, object]] = []
 
 
 # ----------------------------------------------------------------------------------- inventory
@@ -112,7 +110,6 @@ def _assigns(module_name: str, name: str) -> bool:
 def inventory() -> dict[str, ModuleInfo]:
     """Every documented module with its entries (each public object documented once)."""
     infos: dict[str, ModuleInfo] = {}
-    SHADOWED.clear()
     for name in module_names():
         module = importlib.import_module(name)
         infos[name] = ModuleInfo(name, module, hasattr(module, "__path__"))
@@ -129,9 +126,10 @@ def inventory() -> dict[str, ModuleInfo]:
         for public in info.module.__all__:
             obj = getattr(info.module, public)
             if inspect.ismodule(obj) and public in where:
-                # a lazy export shadowed by its own submodule of the same name (importing
-                # ``pkg.verify`` sets ``pkg.verify`` to the module): documented at its module
-                SHADOWED.append((name, public, getattr(importlib.import_module(where[public]), public)))
+                # a lazy export shadowed by a submodule of the same name (importing ``pkg.name``
+                # sets ``pkg.name`` to the module): ``from pkg import name`` breaks; a build error
+                logger.warning(f"saddlectl_docs: {name}.{public} is shadowed by the submodule of the "
+                               "same name once that is imported; rename the module")
                 continue
             kind = _kind(obj)
             if kind is None or key(public, obj) in documented:
@@ -164,9 +162,6 @@ def inventory() -> dict[str, ModuleInfo]:
                 entry = Entry(public, name, obj, kind)
                 info.entries.append(entry)
                 documented[key(public, obj)] = entry.path
-    for package, public, obj in SHADOWED:
-        if key(public, obj) in documented:
-            infos[package].elsewhere.append((public, documented[key(public, obj)]))
     # the source of every data entry's ``#:`` comment
     for info in infos.values():
         for entry in info.entries:
@@ -577,9 +572,6 @@ def generate(app, config) -> None:
                     if e.kind == "class")
     logger.info(f"saddlectl_docs: {len(infos)} module pages, {n_entries} public names "
                 f"({n_members} public methods/properties)")
-    for package, public, obj in SHADOWED:
-        logger.info(f"saddlectl_docs: {package}.{public} is shadowed by the submodule of the same name "
-                    f"once that is imported; documented as {obj.__module__}.{public}")
     # numpydoc's GL08 ("no docstring") sees an object's own __doc__ only: leave out what is
     # documented otherwise -- a method or property override whose docstring autodoc takes from
     # the base class, and class attributes documented by a ``#:`` comment

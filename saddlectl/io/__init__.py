@@ -10,9 +10,9 @@ from saddlectl.lazy import lazy_exports
 _WHERE = {
     "read_dataset": "saddlectl.io.datasets",
     "write_dataset": "saddlectl.io.datasets",
-    "git_revision": "saddlectl.io.provenance",
-    "package_version": "saddlectl.io.provenance",
-    "provenance": "saddlectl.io.provenance",
+    "git_revision": "saddlectl.io.run_record",
+    "package_version": "saddlectl.io.run_record",
+    "provenance": "saddlectl.io.run_record",
     "dumps_lossless": "saddlectl.io.jsonable",
     "loads_lossless": "saddlectl.io.jsonable",
     "to_json": "saddlectl.io.jsonable",

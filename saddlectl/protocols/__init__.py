@@ -27,7 +27,7 @@ _WHERE = {
     "optimal_ramp": "saddlectl.protocols.optimal",
     "optimal_switching": "saddlectl.protocols.optimal",
     "orientation_targets": "saddlectl.protocols.optimal",
-    "verify": "saddlectl.protocols.verify",
+    "verify": "saddlectl.protocols.monte_carlo",
     "CoherencePropagation": "saddlectl.protocols.coherence",
     "axis_occupations": "saddlectl.protocols.coherence",
     "free_jacobian": "saddlectl.protocols.coherence",

@@ -28,7 +28,7 @@ from saddlectl.config.schema import Setup
 from saddlectl.errors import ConfigError
 from saddlectl.io.datasets import write_dataset
 from saddlectl.io.jsonable import to_jsonable
-from saddlectl.io.provenance import provenance
+from saddlectl.io.run_record import provenance
 from saddlectl.model import TrapModel
 from saddlectl.studies.executors import Checkpoint, ExecutorSpec, fingerprint, make_executor
 from saddlectl.studies.registry import StudyContext, StudyKind, get_kind

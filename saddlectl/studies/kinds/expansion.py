@@ -3,7 +3,7 @@
 Each kind designs protocols that bring Omega from omega0 (the rotating trap the particle was
 cooled in) to 0, so that the particle ends on the inverted potential along a chosen lab direction,
 predicts the lab-frame covariance at T (linear-Gaussian model), runs every protocol on the
-nonlinear simulator (Monte Carlo, :func:`saddlectl.protocols.verify.verify`) and writes the AOM
+nonlinear simulator (Monte Carlo, :func:`saddlectl.protocols.monte_carlo.verify`) and writes the AOM
 waveforms (``waveform_<protocol>.csv`` and ``.npz``) next to the results.
 
 * ``expansion_ramp``: smooth optimal ramp (CasADi Opti + IPOPT, single shooting), compared with
@@ -33,6 +33,7 @@ from saddlectl.protocols.gaussian import (
     expansion_metrics,
     predicted_metrics,
 )
+from saddlectl.protocols.monte_carlo import verify
 from saddlectl.protocols.optimal import (
     ProblemSetup,
     optimal_ramp,
@@ -40,7 +41,6 @@ from saddlectl.protocols.optimal import (
     orientation_targets,
 )
 from saddlectl.protocols.protocol import Protocol
-from saddlectl.protocols.verify import verify
 from saddlectl.studies.figures import save_figure
 from saddlectl.studies.registry import StudyKind, register
 

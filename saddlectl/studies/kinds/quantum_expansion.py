@@ -22,7 +22,7 @@ Decoherence: each protocol's xi at T is recomputed with the gas noise only, the 
 no noise; the ratios say which limits it. Non-linearity: every protocol runs on the nonlinear
 simulator from Gaussian samples of the initial covariance (the Wigner function of a Gaussian state
 is the Gaussian of its symmetrised covariance) and the simulated position spread is compared with
-the prediction (``linear_failure_time_s``: where they part, :func:`saddlectl.protocols.verify.verify`).
+the prediction (``linear_failure_time_s``: where they part, :func:`saddlectl.protocols.monte_carlo.verify`).
 """
 
 from __future__ import annotations
@@ -239,7 +239,7 @@ def _gain(ds, name):
 
 
 def summarize(ds: xr.Dataset) -> dict:
-    """The main protocol (the smooth ramp) at top level, every protocol and baseline below."""
+    """The protocol with the larger coherence gain at top level, every protocol and baseline below."""
     at = ds.attrs
     per = {}
     for name in PROTOCOLS:
@@ -265,8 +265,8 @@ def summarize(ds: xr.Dataset) -> dict:
                         "position_std_m": float(ds[f"{name}_release__predicted_position_std"]
                                                 .values[-1, LAB_AXES.index(at["axis"])])},
         }
-    main = per["smooth"]
-    return {**main, "main_protocol": "smooth", "protocols": per,
+    main = max(PROTOCOLS, key=lambda n: per[n]["coherence_length_gain"])
+    return {**per[main], "main_protocol": main, "protocols": per,
             "axis": at["axis"],
             "free_expansion_coherence_gain": _gain(ds, "free"),
             "tweezer_coherence_gain": _gain(ds, "tweezer"),
