@@ -37,7 +37,7 @@ import scipy.constants as sc
 import xarray as xr
 from pydantic import Field
 
-from saddlectl.errors import ConfigError, SaddlectlError
+from saddlectl.errors import ConfigError
 from saddlectl.physics.setup_noise import force_noise_psd, recoil_force_psd
 from saddlectl.protocols.coherence import (
     LAB_AXES,
@@ -101,7 +101,8 @@ def _best_release(lgm, protocol, p0, params, k: int):
     """Release time in [stop, T] with the largest xi(T), its purity at T >= ``purity_floor`` and
     the escape probability at T within the bound (light off once Omega has reached 0).
 
-    Returns (release time or NaN when no grid point is admissible, stop time) [s].
+    Returns (release time or NaN when no grid point is admissible, stop time) [s]; without an
+    admissible release the study reports the light-on curves as the release (``admissible``).
     """
     moving = np.nonzero(protocol.omega_rad_s > 0)[0]
     stop = float(protocol.times_s[min(moving[-1] + 1, protocol.times_s.size - 1)]) if moving.size else 0.0
@@ -205,10 +206,9 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                 only.coherence_length_m()[-1, k])
         attrs[f"{name}__decoherence_factor"] = xi_t / attrs[f"{name}__coherence_length_none_only_m"]
         release, stop = _best_release(lgm, pr, p0, params, k)
-        if math.isnan(release):
-            raise SaddlectlError(f"{name}: no release time between the stop and T keeps the purity "
-                                 f">= params.purity_floor = {params.purity_floor} and the escape bound")
-        released = _saddle_curves(lgm, pr, p0, times, full_noise, release)
+        # no admissible release time (purity floor or escape bound): the light stays on
+        released = curves if math.isnan(release) else _saddle_curves(lgm, pr, p0, times, full_noise,
+                                                                      release)
         data.update(_curve_vars(f"{name}_release", released, k))
         attrs[f"{name}_release__time_s"] = release
         attrs[f"{name}__stop_time_s"] = stop
@@ -260,6 +260,7 @@ def summarize(ds: xr.Dataset) -> dict:
             "linear_failure_time_s": at[f"{name}__linear_failure_time_s"],
             "escape_probability": at[f"{name}__escape_probability"],
             "release": {"time_s": at[f"{name}_release__time_s"], "stop_time_s": at[f"{name}__stop_time_s"],
+                        "admissible": not math.isnan(at[f"{name}_release__time_s"]),
                         "coherence_length_gain": _gain(ds, f"{name}_release"),
                         "purity_final": float(ds[f"{name}_release__purity"].values[-1]),
                         "position_std_m": float(ds[f"{name}_release__predicted_position_std"]
