@@ -67,7 +67,7 @@ def test_quantum_expansion_keys(tmp_path):
     for key in ("simulated_position_std_m", "predicted_position_std_m"):
         assert set(s[key]) == {"x", "y", "z"}, key
     assert 0 <= s["survival_fraction"] <= 1
-    assert set(s["protocols"]) == {"switching", "smooth"}
+    assert set(s["protocols"]) == {"switching", "smooth", "mpc"}
     # the expanded axis on the nonlinear plant (24 particles, sigma of the ratio in the summary)
     ratio = s["simulated_position_std_m"]["x"] / s["predicted_position_std_m"]["x"]
     assert abs(ratio - 1) < 4 * s["simulated_std_ratio_sigma"]

@@ -29,18 +29,22 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 import scipy.constants as sc
 import xarray as xr
-from pydantic import Field
+from pydantic import BaseModel, ConfigDict, Field
 
+from saddlectl.control.mpc import MpcController, predict_closed_loop
 from saddlectl.errors import ConfigError
 from saddlectl.physics.setup_noise import force_noise_psd, recoil_force_psd
 from saddlectl.protocols.coherence import (
     LAB_AXES,
+    CoherencePropagation,
     axis_occupations,
     free_jacobian,
     lowered_frequency_ratio,
@@ -50,17 +54,38 @@ from saddlectl.protocols.coherence import (
 )
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_ramp, optimal_switching
+from saddlectl.protocols.protocol import Protocol
 from saddlectl.quantum.gaussian_states import GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.simulator.plant import gaussian_tweezer_frequencies
 from saddlectl.studies.figures import save_figure
-from saddlectl.studies.kinds.expansion import RampParams, monte_carlo_check, setup_problem
+from saddlectl.studies.kinds.expansion import (
+    ExpansionParams,
+    MpcParams,
+    RampParams,
+    monte_carlo_check,
+    mpc_problem,
+    setup_problem,
+)
 from saddlectl.studies.kinds.ground_state import tweezer_model
 from saddlectl.studies.registry import StudyKind, register
 
-PROTOCOLS = ("switching", "smooth")
 BASELINES = ("free", "tweezer")
 NOISES = ("gas", "recoil", "none")
+
+
+class MpcOptions(BaseModel):
+    """The MPC method: a slow stop held by LTV MPC, released for the rest of T (``expansion_mpc``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    enabled: bool = True
+    ramp_duration_s: float = Field(default=8e-6, gt=0,
+                                   description="linear ramp omega0 -> 0 (snapped to the orientation)")
+    force_limit_N: float = Field(default=2e-15, gt=0)
+    sample_rate_hz: float = Field(default=4e6, gt=0)
+    horizon: int = Field(default=12, ge=1)
+    input_weight: float = Field(default=1.0, gt=0)
+    position_limit_m: float | None = Field(default=None, gt=0)
 
 
 class QuantumExpansionParams(RampParams):
@@ -73,6 +98,7 @@ class QuantumExpansionParams(RampParams):
     n_release: int = Field(default=24, ge=2, description="release times tried between the stop and T")
     purity_floor: float = Field(default=0.0, ge=0, lt=1,
                                 description="least purity of the three-axis state at T for a release")
+    mpc: MpcOptions = MpcOptions()
 
 
 def _check_params(params: QuantumExpansionParams, setup_data: dict) -> None:
@@ -157,6 +183,92 @@ def _free_curves(model, p0, times):
                                fastest_rate_rad_s=1.0 / max(float(times[-1]), 1e-12))
 
 
+def _mpc_protocol(model, params: QuantumExpansionParams):
+    """The MPC protocol of ``expansion_mpc`` with its free expansion filling T exactly."""
+    base = {key: getattr(params, key) for key in ExpansionParams.model_fields}
+    options = params.mpc.model_dump(exclude={"enabled"})
+    hold = 1e-6  # mpc_problem holds the MPC for 1 us after Omega reaches 0
+    expansion = params.duration_s - options["ramp_duration_s"] - hold
+    for _ in range(2):  # the ramp is snapped to the orientation: correct the expansion once
+        if expansion <= 0:
+            raise ConfigError(f"params.mpc.ramp_duration_s: got {options['ramp_duration_s']!r}, expected "
+                              f"less than duration_s - 1 us = {params.duration_s - hold:.6g} s")
+        problem = mpc_problem(model, MpcParams(**base, **options, expansion_s=expansion))
+        expansion += params.duration_s - problem[-1]
+    return problem
+
+
+def _compact_figures(times, covs, mass_kg: float) -> CoherencePropagation:
+    """Figures of states that have not expanded (determinants taken from the covariances)."""
+    dets = np.array([[c[a, a] * c[3 + a, 3 + a] - c[a, 3 + a] ** 2 for a in range(3)] for c in covs])
+    return CoherencePropagation(np.asarray(times, float), np.asarray(covs), dets,
+                                np.array([np.linalg.slogdet(c)[1] for c in covs]), mass_kg)
+
+
+def _mpc_curves(lgm, protocol, closed, release_s: float, fs: float, times, noise):
+    """MPC closed loop up to the release (compact), then the open saddle from that state."""
+    k_rel = round(release_s * fs)
+    t_rel = k_rel / fs  # the sample at (or next to) the release: the closed loop's last state
+    before = times[times <= t_rel]
+    head = _compact_figures(before, closed[np.rint(before * fs).astype(int)], lgm.mass_kg)
+    after_t = np.r_[0.0, times[times > t_rel] - t_rel]
+    tail = propagate_coherence(lambda s: lgm.A(protocol.theta(t_rel + s)), after_t, closed[k_rel],
+                               mass_kg=lgm.mass_kg, noise=noise,
+                               fastest_rate_rad_s=lgm.series.rate_scale_rad_s)
+    return CoherencePropagation(
+        np.asarray(times, float), np.concatenate([head.covariances, tail.covariances[1:]]),
+        np.concatenate([head.marginal_determinants, tail.marginal_determinants[1:]]),
+        np.concatenate([head.log_determinant, tail.log_determinant[1:]]), lgm.mass_kg)
+
+
+@dataclass(frozen=True)
+class _Method:
+    """One expansion method: its protocol, prediction, release search and Monte Carlo check."""
+
+    name: str
+    protocol: Protocol
+    escape_probability: float
+    curves: Callable  # (times [s], noise Q) -> CoherencePropagation
+    release: Callable  # () -> (release time or NaN, stop time) [s]
+    check: Callable  # () -> verify dataset
+    extra_attrs: Callable = dict
+
+
+def _open_method(name, protocol, escape_probability, lgm, p0, params, ctx) -> _Method:
+    """A stopping protocol without feedback (switching, smooth ramp)."""
+    return _Method(name, protocol, escape_probability,
+                   curves=lambda times, noise: _saddle_curves(lgm, protocol, p0, times, noise),
+                   release=lambda: _best_release(lgm, protocol, p0, params,
+                                                 LAB_AXES.index(params.axis)),
+                   check=lambda: monte_carlo_check(lgm, protocol, p0, params, ctx, name))
+
+
+def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
+    """The slow stop held by MPC: predicted by the unconstrained closed loop up to the release, then
+    by the open saddle from that (still compact) state; no light-off release is searched."""
+    *_, with_fb, _, settings, total = _mpc_protocol(model, params)
+    fs = settings.sample_rate_hz
+    closed = predict_closed_loop(lgm, with_fb, settings, p0, math.ceil(total * fs) + 1)
+    release_s = with_fb.feedback_windows_s[0][1]
+    c_t = closed[min(round(params.duration_s * fs), closed.shape[0] - 1)]
+    radius = params.objective.linear_fraction * peak_separation_m(model)
+    escape = float(transverse_escape_probability(c_t[0, 0], c_t[0, 1], c_t[1, 1], radius))
+    n_mc = min(params.n_particles, 12) if ctx.smoke else params.n_particles
+    controller = MpcController(lgm, with_fb, settings, n_mc, p0)
+
+    def predicted(ts):
+        return closed[np.clip(np.rint(np.asarray(ts) * fs).astype(int), 0, closed.shape[0] - 1)]
+
+    return _Method(
+        "mpc", with_fb, escape,
+        curves=lambda times, noise: _mpc_curves(lgm, with_fb, closed, release_s, fs, times, noise),
+        release=lambda: (math.nan, release_s),
+        check=lambda: monte_carlo_check(lgm, with_fb, p0, params.model_copy(update={"n_particles": n_mc}),
+                                        ctx, "mpc", predicted=predicted, controller=controller,
+                                        sample_rate_hz=fs),
+        extra_attrs=lambda: {"active_force_fraction": float(controller.active_force_fraction)})
+
+
 def _curve_vars(name: str, curves, k: int) -> dict:
     dim = ("time",)
     return {f"{name}__coherence_length": (dim, curves.coherence_length_m()[:, k], {"units": "m"}),
@@ -191,28 +303,34 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                        "initial_purity": state0.purity(),
                        "solver_status": ramp.status, "solver_iterations": ramp.iterations,
                        "solver_time_s": solve_time, "switching_solver_status": switching.status}
-    for name, result in (("switching", switching), ("smooth", ramp)):
-        pr = result.protocol
-        curves = _saddle_curves(lgm, pr, p0, times, full_noise)
+    methods = [_open_method(name, result.protocol, result.metrics["escape_probability"], lgm, p0,
+                            params, ctx) for name, result in (("switching", switching), ("smooth", ramp))]
+    if params.mpc.enabled:
+        methods.append(_mpc_method(model, lgm, p0, params, ctx))
+    attrs["protocols"] = ",".join(m.name for m in methods)
+    for m in methods:
+        name, pr = m.name, m.protocol
+        curves = m.curves(times, full_noise)
         data.update(_curve_vars(name, curves, k))
         data[f"{name}__knot_time"] = ((f"{name}__knot",), pr.times_s, {"units": "s"})
         data[f"{name}__knot_omega"] = ((f"{name}__knot",), pr.omega_rad_s, {"units": "rad/s"})
         xi_t = float(curves.coherence_length_m()[-1, k])
         attrs[f"{name}__label"] = pr.label
-        attrs[f"{name}__escape_probability"] = result.metrics["escape_probability"]
+        attrs[f"{name}__escape_probability"] = m.escape_probability
         for noise_name in NOISES:
-            only = _saddle_curves(lgm, pr, p0, [0.0, params.duration_s], noises[noise_name])
+            only = m.curves(np.array([0.0, params.duration_s]), noises[noise_name])
             attrs[f"{name}__coherence_length_{noise_name}_only_m"] = float(
                 only.coherence_length_m()[-1, k])
         attrs[f"{name}__decoherence_factor"] = xi_t / attrs[f"{name}__coherence_length_none_only_m"]
-        release, stop = _best_release(lgm, pr, p0, params, k)
+        release, stop = m.release()
         # no admissible release time (purity floor or escape bound): the light stays on
         released = curves if math.isnan(release) else _saddle_curves(lgm, pr, p0, times, full_noise,
                                                                       release)
         data.update(_curve_vars(f"{name}_release", released, k))
         attrs[f"{name}_release__time_s"] = release
         attrs[f"{name}__stop_time_s"] = stop
-        check = monte_carlo_check(lgm, pr, p0, params, ctx, name)
+        check = m.check()
+        attrs.update({f"{name}__{key}": v for key, v in m.extra_attrs().items()})
         i_t = check.attrs["index_at_T"]
         attrs[f"{name}__simulated_position_std_m"] = check.simulated_std.isel(time=i_t).values.tolist()
         attrs[f"{name}__mc_predicted_position_std_m"] = check.predicted_std.isel(time=i_t).values.tolist()
@@ -242,7 +360,8 @@ def summarize(ds: xr.Dataset) -> dict:
     """The protocol with the larger coherence gain at top level, every protocol and baseline below."""
     at = ds.attrs
     per = {}
-    for name in PROTOCOLS:
+    names = at["protocols"].split(",")
+    for name in names:
         xi = ds[f"{name}__coherence_length"].values
         per[name] = {
             "label": at[f"{name}__label"],
@@ -266,7 +385,7 @@ def summarize(ds: xr.Dataset) -> dict:
                         "position_std_m": float(ds[f"{name}_release__predicted_position_std"]
                                                 .values[-1, LAB_AXES.index(at["axis"])])},
         }
-    main = max(PROTOCOLS, key=lambda n: per[n]["coherence_length_gain"])
+    main = max(names, key=lambda n: per[n]["coherence_length_gain"])
     return {**per[main], "main_protocol": main, "protocols": per,
             "axis": at["axis"],
             "free_expansion_coherence_gain": _gain(ds, "free"),
@@ -288,9 +407,11 @@ def plot(ds: xr.Dataset, out: Path) -> list[Path]:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
     t = ds.time.values * 1e6
     oc = ds.attrs["omega_c_rad_s"]
-    for i, name in enumerate((*PROTOCOLS, *(f"{p}_release" for p in PROTOCOLS), *BASELINES)):
+    names = ds.attrs["protocols"].split(",")
+    releases = [f"{p}_release" for p in names if not math.isnan(ds.attrs[f"{p}_release__time_s"])]
+    for i, name in enumerate((*names, *releases, *BASELINES)):
         c = f"C{i}"
-        if name in PROTOCOLS:
+        if name in names:
             axes[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
                          label=ds.attrs[f"{name}__label"])
         xi = ds[f"{name}__coherence_length"].values
