@@ -37,6 +37,7 @@ import scipy.constants as sc
 from scipy import integrate
 
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.quantum.gaussian_states import coherence_length_from_moments
 
 LAB_AXES = ("x", "y", "z")
 
@@ -63,6 +64,13 @@ class CoherencePropagation:
     log_determinant: np.ndarray
     mass_kg: float
 
+    @classmethod
+    def from_covariances(cls, times_s, covariances, *, mass_kg: float) -> CoherencePropagation:
+        """Figures of compact states, the determinants taken from the covariances directly."""
+        covs = np.asarray(covariances, float)
+        return cls(np.asarray(times_s, float), covs, marginal_determinants(covs),
+                   np.linalg.slogdet(covs)[1], float(mass_kg))
+
     def position_std_m(self) -> np.ndarray:
         """(n, 3) position standard deviations [m] along lab x, y, z."""
         return np.sqrt(np.diagonal(self.covariances, axis1=1, axis2=2)[:, :3])
@@ -73,8 +81,8 @@ class CoherencePropagation:
         xi_a = sqrt(2) hbar s_a / sqrt(m^2 det C_a): the 1/e width of |rho(x, x')| in x - x'
         (:meth:`saddlectl.quantum.gaussian_states.GaussianState.coherence_length_m`).
         """
-        det = self.mass_kg**2 * self.marginal_determinants
-        return math.sqrt(2.0) * sc.hbar * self.position_std_m() / np.sqrt(det)
+        return coherence_length_from_moments(self.position_std_m() ** 2,
+                                             self.mass_kg**2 * self.marginal_determinants)
 
     def purity(self) -> np.ndarray:
         """(n,) purity Tr rho^2 = (hbar / 2m)^3 / sqrt(det P) of the three-axis state."""
@@ -90,10 +98,14 @@ def _blocks(axis: int) -> tuple[list[int], list[int]]:
     return own, [k for k in range(6) if k not in own]
 
 
-def _marginal_determinant(p: np.ndarray, axis: int) -> float:
-    own, _ = _blocks(axis)
-    c = p[np.ix_(own, own)]
-    return float(c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0])
+def marginal_determinants(covariance) -> np.ndarray:
+    """(..., 3) det of the (x_a, v_a) block of lab covariances (..., 6, 6), taken directly.
+
+    Accurate for compact states only: after a large expansion use :func:`propagate_coherence`.
+    """
+    c = np.asarray(covariance, float)
+    a = np.arange(3)
+    return c[..., a, a] * c[..., a + 3, a + 3] - c[..., a, a + 3] * c[..., a + 3, a]
 
 
 def axis_occupations(covariance: np.ndarray, *, mass_kg: float) -> np.ndarray:
@@ -103,8 +115,7 @@ def axis_occupations(covariance: np.ndarray, *, mass_kg: float) -> np.ndarray:
     [m^2, m^2/s, m^2/s^2] computed directly (accurate near the minimum uncertainty, not after a
     large expansion: use :func:`propagate_coherence` there).
     """
-    dets = np.array([_marginal_determinant(np.asarray(covariance, float), a) for a in range(3)])
-    return 0.5 * (mass_kg * np.sqrt(dets) / (0.5 * sc.hbar) - 1.0)
+    return 0.5 * (mass_kg * np.sqrt(marginal_determinants(covariance)) / (0.5 * sc.hbar) - 1.0)
 
 
 def propagate_coherence(jacobian: Callable[[float], np.ndarray], times_s, covariance0: np.ndarray, *,
@@ -153,7 +164,7 @@ def propagate_coherence(jacobian: Callable[[float], np.ndarray], times_s, covari
             return constant_q
     scale = np.sqrt(np.diag(p0))
     inv = 1.0 / scale
-    det_scale = np.array([_marginal_determinant(p0, a) for a in range(3)])
+    det_scale = marginal_determinants(p0)
     blocks = [_blocks(a) for a in range(3)]
 
     def rhs(t, y):

@@ -497,10 +497,24 @@ class GaussianState:
             raise ConfigError(f"axis: got {axis!r}, expected one of {', '.join(LAB_AXES)} or 0-2")
         v = self.canonical_covariance(frame=frame)
         sx2, sp2, c = v[axis, axis], v[3 + axis, 3 + axis], v[axis, 3 + axis]
-        det = sx2 * sp2 - c * c
-        if det <= 0:
-            return math.inf
-        return float(math.sqrt(2.0) * sc.hbar * math.sqrt(sx2) / math.sqrt(det))
+        return float(coherence_length_from_moments(sx2, sx2 * sp2 - c * c))
+
+
+def coherence_length_from_moments(position_variance_m2, determinant):
+    """xi = sqrt(2) hbar s_x / sqrt(det) [m] (see :meth:`GaussianState.coherence_length_m`).
+
+    Parameters
+    ----------
+    position_variance_m2 : float or ndarray
+        s_x^2 [m^2] of the axis.
+    determinant : float or ndarray
+        det of the axis's (x, p) covariance, p the canonical momentum [m^2 kg^2 m^2/s^2]; inf
+        where it is <= 0 (an unphysical, perfectly coherent covariance).
+    """
+    det = np.asarray(determinant, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xi = math.sqrt(2.0) * sc.hbar * np.sqrt(position_variance_m2) / np.sqrt(det)
+    return np.where(det > 0, xi, np.inf)
 
 
 # ---------------------------------------------------------------------- states of the modes

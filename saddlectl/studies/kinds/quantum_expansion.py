@@ -198,19 +198,13 @@ def _mpc_protocol(model, params: QuantumExpansionParams):
     return problem
 
 
-def _compact_figures(times, covs, mass_kg: float) -> CoherencePropagation:
-    """Figures of states that have not expanded (determinants taken from the covariances)."""
-    dets = np.array([[c[a, a] * c[3 + a, 3 + a] - c[a, 3 + a] ** 2 for a in range(3)] for c in covs])
-    return CoherencePropagation(np.asarray(times, float), np.asarray(covs), dets,
-                                np.array([np.linalg.slogdet(c)[1] for c in covs]), mass_kg)
-
-
 def _mpc_curves(lgm, protocol, closed, release_s: float, fs: float, times, noise):
     """MPC closed loop up to the release (compact), then the open saddle from that state."""
     k_rel = round(release_s * fs)
     t_rel = k_rel / fs  # the sample at (or next to) the release: the closed loop's last state
     before = times[times <= t_rel]
-    head = _compact_figures(before, closed[np.rint(before * fs).astype(int)], lgm.mass_kg)
+    head = CoherencePropagation.from_covariances(before, closed[np.rint(before * fs).astype(int)],
+                                                 mass_kg=lgm.mass_kg)
     after_t = np.r_[0.0, times[times > t_rel] - t_rel]
     tail = propagate_coherence(lambda s: lgm.A(protocol.theta(t_rel + s)), after_t, closed[k_rel],
                                mass_kg=lgm.mass_kg, noise=noise,
