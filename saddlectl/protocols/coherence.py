@@ -39,8 +39,6 @@ from scipy import integrate
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.quantum.gaussian_states import coherence_length_from_moments
 
-LAB_AXES = ("x", "y", "z")
-
 
 @dataclass(frozen=True)
 class CoherencePropagation:

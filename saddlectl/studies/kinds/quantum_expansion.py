@@ -43,7 +43,6 @@ from saddlectl.control.mpc import MpcController, predict_closed_loop
 from saddlectl.errors import ConfigError
 from saddlectl.physics.setup_noise import force_noise_psd, recoil_force_psd
 from saddlectl.protocols.coherence import (
-    LAB_AXES,
     CoherencePropagation,
     axis_occupations,
     free_jacobian,
@@ -55,7 +54,7 @@ from saddlectl.protocols.coherence import (
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_ramp, optimal_switching
 from saddlectl.protocols.protocol import Protocol
-from saddlectl.quantum.gaussian_states import GaussianState
+from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.simulator.plant import gaussian_tweezer_frequencies
 from saddlectl.studies.figures import save_figure
@@ -116,7 +115,7 @@ def _saddle_curves(lgm, protocol, p0, times, noise, release_s: float | None = No
         return propagate_coherence(lambda t: lgm.A(protocol.theta(t)), times, p0,
                                    mass_kg=lgm.mass_kg, noise=noise, fastest_rate_rad_s=fastest)
     free = free_jacobian(lgm.model.damping_rate_per_s)
-    gas = velocity_noise(force_noise_psd(lgm.model, recoil=False), lgm.mass_kg)
+    gas = _gas_noise(lgm.model)
     return propagate_coherence(
         lambda t: lgm.A(protocol.theta(t)) if t < release_s else free, times, p0,
         mass_kg=lgm.mass_kg, noise=lambda t: noise if t < release_s else gas,
@@ -144,11 +143,14 @@ def _best_release(lgm, protocol, p0, params, k: int):
     return best, stop
 
 
+def _gas_noise(model) -> np.ndarray:
+    """Q of the gas alone (the light off) [m^2/s^3]."""
+    return velocity_noise(force_noise_psd(model, recoil=False), model.mass_kg)
+
+
 def _noise_options(lgm):
-    gas = force_noise_psd(lgm.model, recoil=False)
     recoil = recoil_force_psd(lgm.model) if lgm.model.setup.forces.photon_recoil else np.zeros(3)
-    m = lgm.mass_kg
-    return {"gas": velocity_noise(gas, m), "recoil": velocity_noise(recoil, m),
+    return {"gas": _gas_noise(lgm.model), "recoil": velocity_noise(recoil, lgm.mass_kg),
             "none": np.zeros((6, 6))}
 
 
@@ -179,7 +181,7 @@ def _tweezer_curves(model, p_saddle0, params, times):
 def _free_curves(model, p0, times):
     m, gamma = model.mass_kg, model.damping_rate_per_s
     return propagate_coherence(lambda t: free_jacobian(gamma), times, p0, mass_kg=m,
-                               noise=velocity_noise(force_noise_psd(model, recoil=False), m),
+                               noise=_gas_noise(model),
                                fastest_rate_rad_s=1.0 / max(float(times[-1]), 1e-12))
 
 

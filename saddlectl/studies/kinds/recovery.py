@@ -105,7 +105,7 @@ def predicted_recapture(lgm, protocol: Protocol, covariance0, *, start_s: float,
     return float(1.0 - max(p_esc))
 
 
-def _occupation_trace(model, ds, modes, omega0: float, eq: np.ndarray, radius: float):
+def _occupation_trace(ds, modes, eq: np.ndarray, radius: float):
     """(n_times, 3) normal-mode occupations of the particles inside the region, and their count."""
     rot = to_rotating_frame(ds)
     rel = rot["position"].values - eq
@@ -171,7 +171,7 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
                       seed=ctx.seed, plant=params.plant, save_every=max(1, n_steps // params.n_snapshots),
                       initial=initial, controller=ctrl, sample_rate_hz=params.sample_rate_hz,
                       show_progress=ctx.show_progress)
-        occ, counts = _occupation_trace(model, ds, modes, w0, eq, radius)
+        occ, counts = _occupation_trace(ds, modes, eq, radius)
         times = ds.time.values
         captured = counts[-1] / n
         allowed = (1 + params.recool_tolerance) * n0 * (1 + 3 * math.sqrt(2 / max(counts[-1], 1)))
