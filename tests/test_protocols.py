@@ -278,21 +278,19 @@ def test_optimiser_covariance_is_fourth_order(lgm, setup):
     the default sub-step (MAX_PHASE_STEP) J is off by a few 1e-3 (measured 3.4e-3 here)."""
     pr = stop(setup.omega0_rad_s, 3e-6, setup.duration_s)
     integ = CovarianceIntegrator(lgm, setup.covariance0)
-    inv = np.diag(1.0 / integ.scale)
     _, covs = lgm.propagate(pr, [0.0, pr.duration_s], setup.covariance0, rtol=1e-12)
     exact = objective_value(setup.objective, setup.covariance0, covs[-1])
     errors = []
     for step in (MAX_PHASE_STEP, MAX_PHASE_STEP / 2):
-        p, theta = inv @ setup.covariance0 @ inv, 0.0
+        state, theta = integ.initial_state(), 0.0
         for k in range(pr.times_s.size - 1):
             h = pr.times_s[k + 1] - pr.times_s[k]
             a, b = pr.omega_rad_s[k], pr.omega_rad_s[k + 1]
             n = math.ceil(h * (2 * setup.omega_max_rad_s + lgm.series.rate_scale_rad_s) / step)
-            p = integ.advance(p, theta, a, (b - a) / h, h, max(n, 4))
+            state = integ.advance(state, theta, a, (b - a) / h, h, max(n, 4))
             theta += 0.5 * h * (a + b)
-        final = np.array(integ.unscale(p))
-        errors.append(abs(objective_value(setup.objective, setup.covariance0,
-                                          0.5 * (final + final.T)) - exact))
+        final = np.array(integ.covariance(state))
+        errors.append(abs(objective_value(setup.objective, setup.covariance0, final) - exact))
     assert errors[0] < 1e-2
     assert 16 / 1.5 < errors[0] / errors[1] < 16 * 1.5
 

@@ -37,6 +37,7 @@ import scipy.constants as sc
 from scipy import integrate
 
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.quantum.gaussian_states import coherence_length_from_moments
 
 
@@ -209,6 +210,50 @@ def propagate_coherence(jacobian: Callable[[float], np.ndarray], times_s, covari
     return CoherencePropagation(times, 0.5 * (covs + covs.transpose(0, 2, 1)),
                                 ys[36:39].T * det_scale[None, :],
                                 ys[75] + logdet0, float(mass_kg))
+
+
+def protocol_coherence(lgm, protocol, times_s, covariance0: np.ndarray, *, noise=None,
+                       rtol: float = 1e-10) -> CoherencePropagation:
+    """:func:`propagate_coherence` of a protocol's linear-Gaussian prediction (lab frame).
+
+    Parameters
+    ----------
+    lgm : LinearGaussianModel
+        The lab-frame model (:class:`saddlectl.protocols.gaussian.LinearGaussianModel`).
+    protocol : Protocol
+        Its theta(t) sets the Jacobian; with ``light_off_s`` set the light goes off then: free
+        flight with gas damping and gas noise only (:func:`free_jacobian`, :func:`gas_velocity_noise`).
+    times_s : sequence of floats
+        Output times [s], sorted, from 0.
+    covariance0 : ndarray (6, 6)
+        Lab covariance at t = 0 [m^2, m^2/s, m^2/s^2].
+    noise : ndarray (6, 6), optional
+        Q [m^2/s^3] while the light is on (default ``lgm.noise``: gas and recoil).
+    rtol : float
+        Relative tolerance of the integrator.
+
+    Returns
+    -------
+    CoherencePropagation
+    """
+    q_on = lgm.noise if noise is None else np.asarray(noise, float)
+    fastest = 2 * float(np.max(protocol.omega_rad_s)) + lgm.series.rate_scale_rad_s
+    release = getattr(protocol, "light_off_s", None)
+    if release is None:
+        return propagate_coherence(lambda t: lgm.A(protocol.theta(t)), times_s, covariance0,
+                                   mass_kg=lgm.mass_kg, noise=q_on, fastest_rate_rad_s=fastest,
+                                   rtol=rtol)
+    free = free_jacobian(lgm.model.damping_rate_per_s)
+    gas = gas_velocity_noise(lgm.model)
+    return propagate_coherence(
+        lambda t: lgm.A(protocol.theta(t)) if t < release else free, times_s, covariance0,
+        mass_kg=lgm.mass_kg, noise=lambda t: q_on if t < release else gas,
+        fastest_rate_rad_s=fastest, breaks_s=[release], rtol=rtol)
+
+
+def gas_velocity_noise(model) -> np.ndarray:
+    """Q [m^2/s^3] of the gas alone (the light off), for a :class:`~saddlectl.model.TrapModel`."""
+    return velocity_noise(force_noise_psd(model, recoil=False), model.mass_kg)
 
 
 def free_jacobian(damping_rate_per_s: float) -> np.ndarray:

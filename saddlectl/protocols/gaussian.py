@@ -31,6 +31,7 @@ from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
 from saddlectl.physics.setup_noise import force_noise_psd
+from saddlectl.protocols.coherence import protocol_coherence
 from saddlectl.quantum.gaussian_states import ground_state
 from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.results import MappingResult
@@ -223,28 +224,42 @@ def transverse_escape_probability(sxx, sxy, syy, radius_m, *, xp=np):
     return total / ESCAPE_QUADRATURE
 
 
+#: what an expansion objective maximises along the chosen direction (:class:`ExpansionObjective`)
+QUANTITIES = ("spread", "coherence")
+
+
 @dataclass(frozen=True)
 class ExpansionObjective:
     """What an expansion protocol is judged by (all optimisers minimise the same J).
 
-    J = -ln(s_beta(T)/s_beta(0)) + w_perp ln(s_perp(T)/s_perp(0)) + w_z ln(s_z(T)/s_z(0))
-    subject to P(|r_perp(T)| > f l_peak) <= p_max and to the final orientation: the inverted axis
-    at rest points along beta (theta(T) = beta - phi_inv(0) mod pi). s are the position standard
-    deviations along the lab direction beta, across it and along z, l_peak the separation of the
-    bright peaks (2 x' of the peak). Without the orientation constraint a misalignment delta
-    projects the expanding axis onto the perpendicular one, which then grows by delta times the
-    expansion factor: at an expansion of 10^3 the saddle must stop within ~1 mrad.
+    J = -ln(g_beta) + w_perp ln(s_perp(T)/s_perp(0)) + w_z ln(s_z(T)/s_z(0))
+    subject to P(|r_perp(T)| > f l_peak) <= p_max, to the purity floor and to the final
+    orientation: the inverted axis at rest points along beta (theta(T) = beta - phi_inv(0) mod pi).
+    g_beta is the gain of the maximised quantity: the position standard deviation along the lab
+    direction beta, s_beta(T)/s_beta(0) (``quantity="spread"``), or the coherence length along it,
+    xi_beta(T)/xi_beta(0) with xi = sqrt(2) hbar s_beta / sqrt(m^2 det C_beta), C_beta the
+    covariance of (x_beta, v_beta) (``quantity="coherence"``;
+    :meth:`saddlectl.quantum.gaussian_states.GaussianState.coherence_length_m`). s are the position
+    standard deviations along beta, across it and along z, l_peak the separation of the bright
+    peaks (2 x' of the peak). Without the orientation constraint a misalignment delta projects the
+    expanding axis onto the perpendicular one, which then grows by delta times the expansion
+    factor: at an expansion of 10^3 the saddle must stop within ~1 mrad.
 
     Attributes
     ----------
     direction_rad : float
-        beta [rad], the lab direction the state should expand along.
+        beta [rad], the lab direction the state should expand along (lab x or y, 0 or pi/2 mod
+        pi, for the coherence objective or a purity floor).
     perp_weight, axial_weight : float
         w_perp, w_z (dimensionless).
     linear_fraction : float
         f, radius of the linear region in units of the peak separation.
     escape_probability_max : float
         p_max.
+    quantity : {"spread", "coherence"}
+        What is maximised along beta.
+    purity_floor : float
+        Least purity Tr rho^2 of the three-axis state at T (0: no constraint).
     """
 
     direction_rad: float = 0.0
@@ -252,6 +267,31 @@ class ExpansionObjective:
     axial_weight: float = 0.5
     linear_fraction: float = 0.1
     escape_probability_max: float = 0.01
+    quantity: str = "spread"
+    purity_floor: float = 0.0
+
+    def __post_init__(self):
+        if self.quantity not in QUANTITIES:
+            raise ConfigError(f"objective.quantity: got {self.quantity!r}, expected one of "
+                              f"{', '.join(QUANTITIES)}")
+        if not 0.0 <= self.purity_floor < 1.0:
+            raise ConfigError(f"objective.purity_floor: got {self.purity_floor!r}, expected within [0, 1)")
+        if self.quantum and self.lab_axis is None:
+            raise ConfigError(f"objective.direction_rad: got {self.direction_rad!r}, expected lab x or y "
+                              "(0 or pi/2 mod pi) for the coherence objective or a purity floor")
+
+    @property
+    def quantum(self) -> bool:
+        """True when J or a constraint needs the coherence states (determinants, purity)."""
+        return self.quantity == "coherence" or self.purity_floor > 0.0
+
+    @property
+    def lab_axis(self) -> int | None:
+        """0 (x) or 1 (y) when beta lies along a lab axis (mod pi, within 1e-12 rad), else None."""
+        for axis in (0, 1):
+            if abs(math.remainder(self.direction_rad - axis * math.pi / 2, math.pi)) <= 1e-12:
+                return axis
+        return None
 
 
 def peak_separation_m(model) -> float:
@@ -267,11 +307,22 @@ def directional_variances(p, beta: float):
     return along, across, p[2, 2]
 
 
-def objective_value(objective: ExpansionObjective, covariance0, covariance_T, *, xp=np):
-    """J of a final covariance (numpy or CasADi ``xp``; see :class:`ExpansionObjective`)."""
+def objective_value(objective: ExpansionObjective, covariance0, covariance_T, *,
+                    det_ratio=None, xp=np):
+    """J of a final covariance (numpy or CasADi ``xp``; see :class:`ExpansionObjective`).
+
+    ``det_ratio`` is det C_beta(T) / det C_beta(0) of the (x_beta, v_beta) block, needed by the
+    coherence objective (propagated without cancellation: :func:`~saddlectl.protocols.coherence.
+    propagate_coherence` or :class:`~saddlectl.protocols.optimal.CovarianceIntegrator`).
+    """
     v0 = directional_variances(covariance0, objective.direction_rad)
     vt = directional_variances(covariance_T, objective.direction_rad)
-    return 0.5 * (-xp.log(vt[0] / v0[0]) + objective.perp_weight * xp.log(vt[1] / v0[1])
+    lead = -xp.log(vt[0] / v0[0])
+    if objective.quantity == "coherence":  # ln xi = ln s_beta - ln det C_beta / 2 + const
+        if det_ratio is None:
+            raise ConfigError("objective_value: the coherence objective needs det_ratio")
+        lead = lead + xp.log(det_ratio)
+    return 0.5 * (lead + objective.perp_weight * xp.log(vt[1] / v0[1])
                   + objective.axial_weight * xp.log(vt[2] / v0[2]))
 
 
@@ -293,6 +344,9 @@ class ExpansionMetrics(MappingResult):
         Lab angle [rad] of the inverted axis at the end, and its distance to the direction (mod pi).
     std_along_m, std_across_m : float
         Final standard deviations [m] along and across the direction.
+    coherence_gain, purity_final : float, optional
+        xi_beta(T) / xi_beta(0) and the purity of the three-axis state at T (present when the
+        objective needs them, :attr:`ExpansionObjective.quantum`).
     """
 
     objective_J: float
@@ -305,12 +359,21 @@ class ExpansionMetrics(MappingResult):
     orientation_error_rad: float
     std_along_m: float
     std_across_m: float
+    coherence_gain: float | None = None
+    purity_final: float | None = None
 
 
 def expansion_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective,
                       covariance0: np.ndarray, covariance_T: np.ndarray,
-                      final_theta_rad: float) -> ExpansionMetrics:
-    """The objective's terms for a predicted final covariance (see :class:`ExpansionObjective`)."""
+                      final_theta_rad: float, *, coherence=None) -> ExpansionMetrics:
+    """The objective's terms for a predicted final covariance (see :class:`ExpansionObjective`).
+
+    ``coherence`` is the :class:`~saddlectl.protocols.coherence.CoherencePropagation` from 0 to T
+    (first and last times), needed when the objective is quantum (:attr:`ExpansionObjective.quantum`).
+    """
+    if objective.quantum and coherence is None:
+        raise ConfigError("expansion_metrics: the coherence objective and the purity floor need the "
+                          "propagated coherence")
     beta = objective.direction_rad
     v0 = directional_variances(covariance0, beta)
     vt = directional_variances(covariance_T, beta)
@@ -320,16 +383,34 @@ def expansion_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective,
     phi = lgm.inverted_axis_angle(final_theta_rad)
     misalign = math.remainder(phi - beta, math.pi)
     factors = [math.sqrt(b / a) for a, b in zip(v0, vt, strict=True)]
-    j = float(objective_value(objective, covariance0, covariance_T))
+    quantum = {}
+    if coherence is not None and objective.lab_axis is not None:
+        k = objective.lab_axis
+        xi = coherence.coherence_length_m()[:, k]
+        dets = coherence.marginal_determinants[:, k]
+        quantum = {"coherence_gain": float(xi[-1] / xi[0]),
+                   "purity_final": float(coherence.purity()[-1]), "det_ratio": dets[-1] / dets[0]}
+    j = float(objective_value(objective, covariance0, covariance_T,
+                              det_ratio=quantum.pop("det_ratio", None)))
     return ExpansionMetrics(objective_J=j, expansion_factor=factors[0], perp_spread_factor=factors[1],
                             axial_spread_factor=factors[2], escape_probability=p_esc,
                             linear_radius_m=radius, final_orientation_rad=phi,
                             orientation_error_rad=misalign, std_along_m=math.sqrt(vt[0]),
-                            std_across_m=math.sqrt(vt[1]))
+                            std_across_m=math.sqrt(vt[1]), **quantum)
 
 
 def predicted_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective, protocol,
                       covariance0: np.ndarray, *, rtol: float = 1e-10) -> ExpansionMetrics:
-    """:func:`expansion_metrics` of a protocol's predicted covariance at its end T."""
-    _, covs = lgm.propagate(protocol, [0.0, protocol.duration_s], covariance0, rtol=rtol)
+    """:func:`expansion_metrics` of a protocol's predicted covariance at its end T.
+
+    With a quantum objective the state is propagated with its determinants
+    (:func:`~saddlectl.protocols.coherence.protocol_coherence`), else by
+    :meth:`LinearGaussianModel.propagate`.
+    """
+    times = [0.0, protocol.duration_s]
+    if objective.quantum:
+        coherence = protocol_coherence(lgm, protocol, times, covariance0, rtol=rtol)
+        return expansion_metrics(lgm, objective, covariance0, coherence.covariances[-1],
+                                 protocol.final_theta_rad, coherence=coherence)
+    _, covs = lgm.propagate(protocol, times, covariance0, rtol=rtol)
     return expansion_metrics(lgm, objective, covariance0, covs[-1], protocol.final_theta_rad)

@@ -28,6 +28,7 @@ import numpy as np
 
 from saddlectl.deprecation import renamed_names
 from saddlectl.errors import ConfigError
+from saddlectl.protocols.coherence import CoherencePropagation, free_jacobian, gas_velocity_noise
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
     LinearGaussianModel,
@@ -126,63 +127,145 @@ class OptimizationResult:
 
 
 class CovarianceIntegrator:
-    """RK4 sub-steps of dP/dt = J P + P J' + Q in units of the initial standard deviations.
+    """RK4 sub-steps of the covariance dynamics in units of the initial standard deviations.
 
-    ``step(carry, theta_a, omega_a, slope, h)`` advances ``carry = [vec P (36), tau]`` by h,
-    tau being the time since the phase start where theta = theta_a + omega_a tau + slope tau^2 / 2.
+    The state is vec P_s (36 entries), P_s = D^-1 P D^-1 with D the initial standard deviations,
+    and dP/dt = J P + P J' + Q. With ``quantum=True`` it also carries, as
+    :func:`~saddlectl.protocols.coherence.propagate_coherence` does (and for the same reason: at a
+    large expansion they cannot be taken from P), the determinant of the (x_a, v_a) block of lab
+    axis ``axis`` over its initial value (1 entry), vec P_s^-1 (36) and ln det P_s - ln det P_s(0)
+    (1): the coherence length along the axis and the purity without cancellation.
+
+    ``step(carry, theta_a, omega_a, slope, h)`` advances ``carry = [state, tau]`` by h in the
+    saddle, tau being the time since the phase start where theta = theta_a + omega_a tau +
+    slope tau^2 / 2; ``free_step(state, h)`` advances the state with the light off (free flight:
+    gas damping and gas noise only).
+
+    Parameters
+    ----------
+    lgm : LinearGaussianModel
+    covariance0 : ndarray (6, 6)
+        Lab covariance at t = 0 [m^2, m^2/s, m^2/s^2].
+    quantum : bool
+        Carry the determinant, P^-1 and ln det P states.
+    axis : int
+        Lab axis (0: x, 1: y, 2: z) of the determinant.
     """
 
-    def __init__(self, lgm: LinearGaussianModel, covariance0: np.ndarray):
+    def __init__(self, lgm: LinearGaussianModel, covariance0: np.ndarray, *, quantum: bool = False,
+                 axis: int = 0):
         self.lgm = lgm
-        self.scale = np.sqrt(np.diag(covariance0))
+        self.quantum = quantum
+        self.covariance0 = np.asarray(covariance0, float)
+        self.scale = np.sqrt(np.diag(self.covariance0))
+        self.n_state = 74 if quantum else 36
         d, d_inv = ca.DM(np.diag(self.scale)), ca.DM(np.diag(1.0 / self.scale))
-        carry = ca.SX.sym("carry", 37)
-        theta_a, omega_a, slope, h = (ca.SX.sym(n) for n in ("theta_a", "omega_a", "slope", "h"))
-        q = d_inv @ ca.DM(lgm.noise) @ d_inv
+        own = [axis, 3 + axis]
+        other = [k for k in range(6) if k not in own]
+        # det C_a in SI = det of the scaled block x (s_x s_v)^2; the state is it over det C_a(0)
+        c0 = self.covariance0[np.ix_(own, own)]
+        unit = float((self.scale[own[0]] * self.scale[own[1]]) ** 2 / np.linalg.det(c0))
 
-        def rhs(tau, p):
-            a = d_inv @ lgm.casadi_A(theta_a + omega_a * tau + 0.5 * slope * tau**2) @ d
+        def rhs(a, q, x):
+            p = ca.reshape(x[:36], 6, 6)
             ap = a @ p
-            return ap + ap.T + q
+            parts = [ca.reshape(ap + ap.T + q, 36, 1)]
+            if quantum:
+                c = p[own, own]
+                coupling = a[own, other] @ p[other, own]
+                r = coupling + coupling.T + q[own, own]
+                adj_r = c[1, 1] * r[0, 0] - c[0, 1] * r[1, 0] - c[1, 0] * r[0, 1] + c[0, 0] * r[1, 1]
+                w = ca.reshape(x[37:73], 6, 6)
+                wa = w @ a
+                parts += [2.0 * ca.trace(a[own, own]) * x[36] + unit * adj_r,
+                          ca.reshape(-(wa + wa.T) - w @ q @ w, 36, 1),
+                          2.0 * ca.trace(a) + ca.sum1(ca.sum2(w * q))]
+            return ca.vertcat(*parts)
 
-        p = ca.reshape(carry[:36], 6, 6)
-        tau = carry[36]
-        k1 = rhs(tau, p)
-        k2 = rhs(tau + h / 2, p + h / 2 * k1)
-        k3 = rhs(tau + h / 2, p + h / 2 * k2)
-        k4 = rhs(tau + h, p + h * k3)
-        p_next = p + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        def rk4(f, x, h):
+            k1 = f(0.0, x)
+            k2 = f(h / 2, x + h / 2 * k1)
+            k3 = f(h / 2, x + h / 2 * k2)
+            k4 = f(h, x + h * k3)
+            return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+        carry = ca.SX.sym("carry", self.n_state + 1)
+        theta_a, omega_a, slope, h = (ca.SX.sym(n) for n in ("theta_a", "omega_a", "slope", "h"))
+        q_on = d_inv @ ca.DM(lgm.noise) @ d_inv
+        tau0 = carry[-1]
+
+        def saddle(dtau, x):
+            tau = tau0 + dtau
+            a = d_inv @ lgm.casadi_A(theta_a + omega_a * tau + 0.5 * slope * tau**2) @ d
+            return rhs(a, q_on, x)
+
         self.step = ca.Function("rk4_covariance", [carry, theta_a, omega_a, slope, h],
-                                [ca.vertcat(ca.reshape(p_next, 36, 1), tau + h)])
-        self._folds: dict[int, ca.Function] = {}
+                                [ca.vertcat(rk4(saddle, carry[:-1], h), tau0 + h)])
+        state = ca.SX.sym("state", self.n_state)
+        a_free = d_inv @ ca.DM(free_jacobian(lgm.model.damping_rate_per_s)) @ d
+        q_gas = d_inv @ ca.DM(gas_velocity_noise(lgm.model)) @ d_inv
+        self.free_step = ca.Function("rk4_free_covariance", [state, h],
+                                     [rk4(lambda _, x: rhs(a_free, q_gas, x), state, h)])
+        self._folds: dict[tuple[str, int], ca.Function] = {}
 
-    def phase(self, n_steps: int) -> ca.Function:
-        """``n_steps`` sub-steps of equal length h as one CasADi function (cached)."""
-        if n_steps not in self._folds:
-            self._folds[n_steps] = self.step.fold(n_steps)
-        return self._folds[n_steps]
+    def initial_state(self) -> ca.DM:
+        """The state at t = 0: unit-diagonal P_s (and det ratio 1, P_s^-1, log-det change 0)."""
+        inv = np.diag(1.0 / self.scale)
+        p_s = inv @ self.covariance0 @ inv
+        parts = [p_s.ravel(order="F")]
+        if self.quantum:
+            parts += [[1.0], np.linalg.inv(p_s).ravel(order="F"), [0.0]]
+        return ca.DM(np.concatenate(parts))
 
-    def advance(self, p_scaled, theta_a, omega_a, slope, duration_s, n_steps: int):
-        """Scaled covariance after a phase of given duration_s (numbers or CasADi expressions)."""
-        carry = ca.vertcat(ca.reshape(p_scaled, 36, 1), 0)
-        out = self.phase(n_steps)(carry, theta_a, omega_a, slope, duration_s / n_steps)
-        return ca.reshape(out[:36], 6, 6)
+    def _fold(self, kind: str, n_steps: int) -> ca.Function:
+        key = (kind, n_steps)
+        if key not in self._folds:
+            self._folds[key] = (self.step if kind == "saddle" else self.free_step).fold(n_steps)
+        return self._folds[key]
+
+    def advance(self, state, theta_a, omega_a, slope, duration_s, n_steps: int):
+        """The state after a saddle phase of ``duration_s`` [s] (numbers or CasADi expressions)."""
+        carry = ca.vertcat(state, 0)
+        return self._fold("saddle", n_steps)(carry, theta_a, omega_a, slope,
+                                             duration_s / n_steps)[:-1]
+
+    def advance_free(self, state, duration_s, n_steps: int):
+        """The state after ``duration_s`` [s] with the light off (numbers or CasADi expressions)."""
+        return self._fold("free", n_steps)(state, duration_s / n_steps)
 
     def unrolled(self, n_steps: int, duration_s: float) -> ca.Function:
-        """A phase of fixed duration [s] in ``n_steps`` RK4 sub-steps, unrolled into one SX function
-        ``(vec P, theta_a, omega_a, slope) -> vec P`` (cheap exact Hessians of the chained intervals)."""
+        """A saddle phase of fixed duration [s] in ``n_steps`` RK4 sub-steps, unrolled into one SX
+        function ``(state, theta_a, omega_a, slope) -> state`` (cheap exact Hessians of the chained
+        intervals)."""
         h = duration_s / n_steps
-        p = ca.SX.sym("p", 36)
+        x = ca.SX.sym("x", self.n_state)
         theta_a, omega_a, slope = ca.SX.sym("theta_a"), ca.SX.sym("omega_a"), ca.SX.sym("slope")
-        carry = ca.vertcat(p, 0)
+        carry = ca.vertcat(x, 0)
         for _ in range(n_steps):
             carry = self.step(carry, theta_a, omega_a, slope, h)
-        return ca.Function("interval", [p, theta_a, omega_a, slope], [carry[:36]])
+        return ca.Function("interval", [x, theta_a, omega_a, slope], [carry[:-1]])
 
-    def unscale(self, p_scaled):
-        """The covariance in SI from the scaled one: ``D p_scaled D``, ``D = diag(scale)`` (CasADi)."""
+    def unrolled_free(self, n_steps: int, duration_s: float) -> ca.Function:
+        """Free flight of fixed duration [s] in ``n_steps`` RK4 sub-steps: ``state -> state`` (SX)."""
+        x = ca.SX.sym("x", self.n_state)
+        out = x
+        for _ in range(n_steps):
+            out = self.free_step(out, duration_s / n_steps)
+        return ca.Function("free_flight", [x], [out])
+
+    def covariance(self, state):
+        """The lab covariance in SI, ``D P_s D`` symmetrised, of a state (CasADi)."""
         d = ca.DM(np.diag(self.scale))
-        return d @ p_scaled @ d
+        p_s = ca.reshape(state[:36], 6, 6)
+        return d @ (0.5 * (p_s + p_s.T)) @ d
+
+    def det_ratio(self, state):
+        """det C_a / det C_a(0) of the axis's (x_a, v_a) block (``quantum`` states only)."""
+        return state[36]
+
+    def log_det_change(self, state):
+        """ln det P - ln det P(0) (``quantum`` states only)."""
+        return state[73]
 
 
 def _steps_for(duration_s: float, omega_max: float, lgm: LinearGaussianModel,
@@ -191,14 +274,40 @@ def _steps_for(duration_s: float, omega_max: float, lgm: LinearGaussianModel,
     return max(4, math.ceil(duration_s * fastest / max_step))
 
 
-def _symbolic_objective(lgm: LinearGaussianModel, setup: ProblemSetup, p_final):
-    """(J, P_esc / p_max) of a final covariance in CasADi (same terms as expansion_metrics)."""
+def _integrator(lgm: LinearGaussianModel, setup: ProblemSetup) -> CovarianceIntegrator:
+    """The RK4 integrator of the problem, with the quantum states when the objective needs them."""
     obj = setup.objective
-    j = objective_value(obj, setup.covariance0, p_final, xp=ca)
+    if obj.purity_floor > 0 and obj.purity_floor >= _initial_purity(lgm, setup):
+        raise ConfigError(f"objective.purity_floor: got {obj.purity_floor!r}, expected below the "
+                          f"initial purity {_initial_purity(lgm, setup):.6g}")
+    return CovarianceIntegrator(lgm, setup.covariance0, quantum=obj.quantum, axis=obj.lab_axis or 0)
+
+
+def _initial_purity(lgm: LinearGaussianModel, setup: ProblemSetup) -> float:
+    """Purity Tr rho^2 of the three-axis state at t = 0."""
+    return float(CoherencePropagation.from_covariances(
+        [0.0], [setup.covariance0], mass_kg=lgm.mass_kg).purity()[0])
+
+
+def _symbolic_objective(lgm: LinearGaussianModel, setup: ProblemSetup, integ: CovarianceIntegrator,
+                        state):
+    """(J, constraints g <= 1) of a final state in CasADi (the terms of expansion_metrics).
+
+    g holds P_esc / p_max and, with a purity floor, ln(purity(0) / purity(T)) / ln(purity(0) /
+    floor) (the purity is (hbar / 2m)^3 / sqrt(det P)).
+    """
+    obj = setup.objective
+    p_final = integ.covariance(state)
+    j = objective_value(obj, setup.covariance0, p_final, xp=ca,
+                        det_ratio=integ.det_ratio(state) if obj.quantity == "coherence" else None)
     radius = obj.linear_fraction * peak_separation_m(lgm.model)
     p_esc = transverse_escape_probability(p_final[0, 0], p_final[0, 1], p_final[1, 1], radius,
                                           xp=ca)
-    return j, p_esc / obj.escape_probability_max
+    g = [p_esc / obj.escape_probability_max]
+    if obj.purity_floor > 0:
+        g.append(0.5 * integ.log_det_change(state)
+                 / math.log(_initial_purity(lgm, setup) / obj.purity_floor))
+    return j, ca.vertcat(*g)
 
 
 def orientation_targets(lgm: LinearGaussianModel, direction_rad: float, lo: float, hi: float):
@@ -219,7 +328,11 @@ def _ipopt_options(max_iter: int, verbose: bool, exact_hessian: bool = False,
                "ipopt.acceptable_tol": 1e-5,
                # IPOPT backtracks from trial points where the covariance is not finite (a
                # negative dwell, say); CasADi's warning for each of them is noise to a user
-               "show_eval_warnings": False}
+               "show_eval_warnings": False,
+               # bounds on single variables (dwell times >= 0, 0 <= Omega <= Omega_max) become
+               # IPOPT bounds, which its iterates honour: a negative dwell integrates backwards
+               # through the inverted potential and its covariance overflows
+               "detect_simple_bounds": True}
     if not exact_hessian:
         # single shooting through thousands of RK4 sub-steps: exact Hessians cost more than they save
         options["ipopt.hessian_approximation"] = "limited-memory"
@@ -239,31 +352,36 @@ def _finish(lgm, setup, protocol, solver_objective, stats, initial_protocol) -> 
 
 
 # ---------------------------------------------------------------------- optimal switching
-def _switching_problem(lgm, setup, levels):
-    """Symbolic J(dwell), P_esc/p_max (dwell) and theta(T)(dwell) for the given levels."""
-    integ = CovarianceIntegrator(lgm, setup.covariance0)
+def _switching_problem(lgm, setup, levels, release: bool):
+    """Symbolic J(d), constraints g(d) <= 1 and theta(T)(d) for the given levels.
+
+    d holds the dwell times at the levels and, with ``release``, last the free flight after the
+    light goes off (from a time at rest, Omega = 0, up to T).
+    """
+    integ = _integrator(lgm, setup)
     slew = setup.slew_limit_rad_s2
     switch_durations = np.abs(np.diff(levels)) / slew
     free = setup.duration_s - switch_durations.sum()
     if free <= 0:
         raise ConfigError(f"levels: the switches alone take {switch_durations.sum():.6g} s, more "
                           f"than duration_s = {setup.duration_s:.6g} s")
-    dwell = ca.MX.sym("dwell", len(levels))
+    dwell = ca.MX.sym("dwell", len(levels) + int(release))
     n_dwell = _steps_for(free, max(levels), lgm)
-    inv = np.diag(1.0 / integ.scale)
-    p = ca.DM(inv @ setup.covariance0 @ inv)
+    state = integ.initial_state()
     theta = setup.theta0_rad
     for i, level in enumerate(levels):
         if i > 0:
             slope = math.copysign(slew, level - levels[i - 1])
             tau = switch_durations[i - 1]
-            p = integ.advance(p, theta, levels[i - 1], slope, tau,
-                              _steps_for(tau, max(levels), lgm))
+            state = integ.advance(state, theta, levels[i - 1], slope, tau,
+                                  _steps_for(tau, max(levels), lgm))
             theta = theta + levels[i - 1] * tau + 0.5 * slope * tau**2
-        p = integ.advance(p, theta, level, 0.0, dwell[i], n_dwell)
+        state = integ.advance(state, theta, level, 0.0, dwell[i], n_dwell)
         theta = theta + level * dwell[i]
-    j, esc = _symbolic_objective(lgm, setup, integ.unscale(p))
-    return ca.Function("switching", [dwell], [j, esc, theta]), free
+    if release:
+        state = integ.advance_free(state, dwell[-1], _steps_for(free, 0.0, lgm))
+    j, g = _symbolic_objective(lgm, setup, integ, state)
+    return ca.Function("switching", [dwell], [j, g, theta]), free
 
 
 def _oriented_candidates(levels, free, targets, theta_of, grid_points):
@@ -288,19 +406,22 @@ def _oriented_candidates(levels, free, targets, theta_of, grid_points):
 
 
 def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_s, *,
-                      grid_points: int = 24, starts: int = 4, max_iter: int = 200,
-                      verbose: bool = False) -> OptimizationResult:
+                      release: bool = False, grid_points: int = 24, starts: int = 4,
+                      max_iter: int = 200, verbose: bool = False) -> OptimizationResult:
     """Optimal dwell (switching) times of a bang-bang sequence through ``levels_rad_s``.
 
     The orientation constraint theta(T) = target is linear in the dwell times; candidates on it
-    from a grid over the dwell simplex are ranked by J (plus a penalty above p_max) and the best
-    ``starts`` are refined with IPOPT.
+    from a grid over the dwell simplex are ranked by J (plus a penalty above the constraint
+    bounds) and the best ``starts`` are refined with IPOPT.
 
     Parameters
     ----------
     levels_rad_s : sequence of floats
         Omega levels [rad/s]: the first must be ``omega0``, the last 0. Between levels Omega
         changes at the slew limit.
+    release : bool
+        Optimise a light-off time as well: once at rest (the last level, 0) the light may be
+        switched off for a free flight to T (gas only; the protocol's ``light_off_s``).
     grid_points : int
         Resolution of the grid over the dwell simplex (per free dimension).
     starts : int
@@ -317,37 +438,43 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
                           "first, 0 last and at least two levels")
     if any(not 0 <= v <= setup.omega_max_rad_s for v in levels):
         raise ConfigError(f"levels: got {levels}, expected values within [0, omega_max]")
-    evaluate, free = _switching_problem(lgm, setup, levels)
+    evaluate, free = _switching_problem(lgm, setup, levels, release)
     theta_fn = ca.Function("theta_T", [evaluate.mx_in(0)], [evaluate(evaluate.mx_in(0))[2]])
 
     def theta_of(d):
         return float(theta_fn(d))
 
-    zeros = np.zeros(len(levels) - 1)
+    n_var = len(levels) + int(release)
+    zeros = np.zeros(n_var - 1)
     lo, hi = theta_of(np.r_[zeros, free]), theta_of(np.r_[free, zeros])
     targets = orientation_targets(lgm, setup.objective.direction_rad, lo, hi)
     if targets.size == 0:
         raise ConfigError("levels: no dwell times reach the required final orientation; "
                           "lengthen duration_s")
-    cands = _oriented_candidates(levels, free, targets, theta_of, grid_points)
+    cands = _oriented_candidates([*levels, 0.0] if release else levels, free, targets, theta_of,
+                                 grid_points)
     dmat = np.array([c[0] for c in cands]).T
-    js, escs, _ = (np.array(v).ravel() for v in evaluate.map(dmat.shape[1], "thread", 2)(dmat))
-    score = np.where(escs <= 1.0, js, js + 1e3 * (escs - 1.0))
-    # the best grid candidate is admissible and oriented: keep it unless IPOPT improves on it
+    js, gs, _ = (np.array(v) for v in evaluate.map(dmat.shape[1], "thread", 2)(dmat))
+    js = js.ravel()
+    excess = np.sum(np.maximum(gs - 1.0, 0.0), axis=0)
+    score = np.where(excess == 0.0, js, js + 1e3 * excess)
+    # the best grid candidate is oriented (and admissible when any is): keep it unless IPOPT
+    # improves on it
     first = int(np.argmin(score))
-    best = (bool(escs[first] <= 1.0), float(js[first]), dmat[:, first].copy(),
+    best = (bool(excess[first] == 0.0), float(js[first]), dmat[:, first].copy(),
             {"return_status": "grid candidate (IPOPT did not improve it)", "iter_count": 0},
             dmat[:, first])
     for start in np.argsort(score)[:starts]:
         opti = ca.Opti()
-        d = opti.variable(len(levels))
-        opti.subject_to(d >= 0)
-        opti.subject_to(ca.sum1(d) == free)
-        jd, escd, thetad = evaluate(d)
-        opti.subject_to(escd <= 1.0)
+        x = opti.variable(n_var)  # the dwell times in units of the free time (IPOPT's scale)
+        d = free * x
+        opti.subject_to(x >= 0)
+        opti.subject_to(ca.sum1(x) == 1)
+        jd, gd, thetad = evaluate(d)
+        opti.subject_to(gd <= 1.0)
         opti.subject_to(thetad - cands[start][1] == 0)
         opti.minimize(jd)
-        opti.set_initial(d, dmat[:, start])
+        opti.set_initial(x, dmat[:, start] / free)
         opti.solver("ipopt", _ipopt_options(max_iter, verbose))
         try:
             sol = opti.solve()
@@ -357,15 +484,28 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
         d_sol = np.asarray(sol.value(d), float).ravel()
         valid = (sol.stats()["success"] and np.all(np.isfinite(d_sol))
                  and np.all(d_sol >= -1e-9 * free) and math.isfinite(value))
-        feasible = valid and float(sol.value(escd)) <= 1.0 + 1e-6
-        if valid and (feasible, -value) > (best[0], -best[1]):
+        feasible = valid and bool(np.all(np.asarray(sol.value(gd)) <= 1.0 + 1e-6))
+        # a certified point at the grid candidate's value (rounding apart) replaces it
+        slack = 0.0 if best[3]["iter_count"] else 1e-9 * (1.0 + abs(best[1]))
+        if valid and (feasible, -value) > (best[0], -(best[1] + slack)):
             best = (feasible, value, np.maximum(d_sol, 0.0), sol.stats(), dmat[:, start])
     _, value, d_opt, stats, d0 = best
     d_opt[-1] = free - d_opt[:-1].sum()
-    kwargs = setup.protocol_kwargs(f"switching through {len(levels)} levels")
-    protocol = Protocol.switching(levels, d_opt, **kwargs)
-    initial = Protocol.switching(levels, d0, **kwargs)
+    label = f"switching through {len(levels)} levels" + (", released" if release else "")
+    kwargs = setup.protocol_kwargs(label)
+    protocol = _switching_protocol(levels, d_opt, release, setup, kwargs)
+    initial = _switching_protocol(levels, d0, release, setup, kwargs)
     return _finish(lgm, setup, protocol, value, stats, initial)
+
+
+def _switching_protocol(levels, d, release: bool, setup: ProblemSetup, kwargs) -> Protocol:
+    """The protocol of dwell times d (with ``release``, d[-1] is the free flight to T)."""
+    if not release:
+        return Protocol.switching(levels, d, **kwargs)
+    dwell = np.array(d[:len(levels)], float)
+    dwell[-1] += d[-1]  # at rest up to T; the light goes off d[-1] before T
+    light_off = setup.duration_s - float(d[-1]) if d[-1] > 0 else None
+    return Protocol.switching(levels, dwell, light_off_s=light_off, **kwargs)
 
 
 # ---------------------------------------------------------------------- smooth ramps
@@ -405,13 +545,17 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     slew = setup.slew_limit_rad_s2
     if initial is None:
         initial = _hold_then_ramp_guess(lgm, setup)
-    grid = _grid_through_knots(initial.times_s, n)
+    # with a light-off time in the warm start the ramp stops the rotation by then (free flight after)
+    light_off = getattr(initial, "light_off_s", None)
+    t_ramp = setup.duration_s if light_off is None else float(light_off)
+    knots = initial.times_s[initial.times_s < t_ramp]
+    grid = _grid_through_knots(np.r_[knots, t_ramp], n)
     n = grid.size - 1
     h = np.diff(grid)
     u0 = np.clip(np.diff(initial.omega(grid)) / h, -slew, slew)
-    guess = Protocol(grid, setup.omega0_rad_s + np.concatenate([[0.0], np.cumsum(u0 * h)]),
-                     **setup.protocol_kwargs("initial guess"))
-    integ = CovarianceIntegrator(lgm, setup.covariance0)
+    guess_omega = setup.omega0_rad_s + np.concatenate([[0.0], np.cumsum(u0 * h)])
+    guess = _ramp_protocol(grid, guess_omega, setup, light_off, "initial guess")
+    integ = _integrator(lgm, setup)
     intervals_fn = {}
     for length in np.unique(np.round(h, 15)):
         steps = _steps_for(length, setup.omega_max_rad_s, lgm, rk4_step)
@@ -432,21 +576,22 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     # single shooting: the covariance chained through the unrolled RK4 intervals (a smooth function
     # of the n - 1 node values alone; node covariances as variables, even as Cholesky factors, made
     # the Hessian singular where the covariance is nearly so and IPOPT crawled)
-    inv = np.diag(1.0 / integ.scale)
-    p_scaled = ca.DM(inv @ setup.covariance0 @ inv)
+    state = integ.initial_state()
     for k in range(n):
         interval = intervals_fn[np.round(h[k], 15)]
-        p_scaled = interval(ca.reshape(p_scaled, 36, 1), theta[k], omega[k], slew * v[k])
-    p_scaled = ca.reshape(p_scaled, 6, 6)
-    j, esc = _symbolic_objective(lgm, setup, integ.unscale(0.5 * (p_scaled + p_scaled.T)))
-    opti.subject_to(esc <= 1.0)
+        state = interval(state, theta[k], omega[k], slew * v[k])
+    if light_off is not None and setup.duration_s > t_ramp:
+        flight = setup.duration_s - t_ramp
+        state = integ.unrolled_free(_steps_for(flight, 0.0, lgm, rk4_step), flight)(state)
+    j, g = _symbolic_objective(lgm, setup, integ, state)
+    opti.subject_to(g <= 1.0)
     # final orientation: the target nearest to the initial guess's final angle
     target = orientation_targets(lgm, setup.objective.direction_rad,
                                  guess.final_theta_rad - math.pi / 2,
                                  guess.final_theta_rad + math.pi / 2)[0]
     opti.subject_to(theta[-1] - target == 0)
     opti.minimize(j + smoothing_weight * ca.sumsqr(ca.diff(v)) / n)
-    opti.set_initial(w, guess.omega_rad_s[1:-1] / setup.omega_max_rad_s)
+    opti.set_initial(w, guess_omega[1:-1] / setup.omega_max_rad_s)
     options = _ipopt_options(max_iter, verbose, exact_hessian=exact_hessian, tol=RAMP_TOLERANCE)
     options["expand"] = True  # SX: cheap evaluations of the chained intervals and their derivatives
     if not exact_hessian:
@@ -460,15 +605,23 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
     stats = opti.stats()
     solver_j = float(sol.value(j))
     if not (np.all(np.isfinite(nodes)) and math.isfinite(solver_j)):  # keep the warm start
-        nodes, solver_j = guess.omega_rad_s, math.nan
+        nodes, solver_j = guess_omega, math.nan
         stats = {**stats, "return_status": f"{stats.get('return_status')} (kept the initial guess)"}
     # 0 <= Omega <= Omega_max exactly: remove the solver's bound residual (~1e-9 of the bound)
     protocol_omega = np.clip(nodes, 0.0, setup.omega_max_rad_s)
-    protocol = Protocol(grid, protocol_omega, **setup.protocol_kwargs(f"smooth ramp N={n}"))
-    if protocol.max_abs_domega_dt > slew:  # clipping moved a knot: rescale the offending slope
-        protocol = Protocol(grid, _limit_slopes(grid, protocol_omega, slew),
-                            **setup.protocol_kwargs(f"smooth ramp N={n}"))
+    label = f"smooth ramp N={n}" + ("" if light_off is None else ", released")
+    if np.max(np.abs(np.diff(protocol_omega) / h)) > slew:  # clipping moved a knot: rescale
+        protocol_omega = _limit_slopes(grid, protocol_omega, slew)
+    protocol = _ramp_protocol(grid, protocol_omega, setup, light_off, label)
     return _finish(lgm, setup, protocol, solver_j, stats, guess)
+
+
+def _ramp_protocol(grid, omega, setup: ProblemSetup, light_off, label: str) -> Protocol:
+    """Omega on the ramp grid, at rest from its end to T, the light off at ``light_off`` [s]."""
+    if grid[-1] < setup.duration_s:
+        grid, omega = np.r_[grid, setup.duration_s], np.r_[omega, 0.0]
+    extra = {} if light_off is None else {"light_off_s": float(light_off)}
+    return Protocol(grid, omega, **setup.protocol_kwargs(label), **extra)
 
 
 def _grid_through_knots(knots: np.ndarray, n: int) -> np.ndarray:
