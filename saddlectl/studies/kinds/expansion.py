@@ -20,6 +20,7 @@ import functools
 import math
 import time
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import xarray as xr
@@ -54,6 +55,11 @@ class ObjectiveParams(BaseModel):
     axial_weight: float = Field(default=0.5, ge=0)
     linear_fraction: float = Field(default=0.1, gt=0, le=1)
     escape_probability_max: float = Field(default=0.01, gt=0, lt=1)
+    quantity: Literal["spread", "coherence"] = Field(
+        default="spread", description="maximised along direction_rad: the position spread or the "
+        "coherence length (lab x or y)")
+    purity_floor: float = Field(default=0.0, ge=0, lt=1,
+                                description="least purity of the three-axis state at T (0: none)")
 
 
 class InitialParams(BaseModel):
