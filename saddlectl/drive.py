@@ -21,11 +21,14 @@ take. It holds
   from the rule on the whole interval by more than 1e-13 of the integral of ``|Omega|`` (times
   far apart compared with the time scale of Omega(t));
 
-* the power factor ``p(t) = P(t) / P`` (dimensionless): 1, or ``1 + eta cos(2 pi f_P t)``.
+* the power factor ``p(t) = P(t) / P`` (dimensionless): 1, or ``1 + eta cos(2 pi f_P t)``; a
+  piecewise-linear or callable drive may also switch the light off (a "release") at
+  ``power_off_s``: ``p(t) = 0`` for ``t >= power_off_s`` (no optical force from then on).
 
 Both cosines start at ``t = 0``; ``theta(0) = theta0`` (0 unless given). Constant and modulated
-drives are periodic (:attr:`Drive.periodic`) and offer the period helpers the Floquet analysis
-needs (:meth:`Drive.periods_s`, :meth:`Drive.common_period_s`, :func:`common_period`).
+drives (which have no light-off time) are periodic (:attr:`Drive.periodic`) and offer the period
+helpers the Floquet analysis needs (:meth:`Drive.periods_s`, :meth:`Drive.common_period_s`,
+:func:`common_period`).
 
 A drive is immutable; two drives compare equal when they have the same form and numbers (callables
 compare by identity).
@@ -65,6 +68,17 @@ def _gauss_legendre(func, a: np.ndarray, b: np.ndarray, *, absolute: bool = Fals
 def _number(name: str, value) -> float:
     if not isinstance(value, int | float | np.floating | np.integer) or not math.isfinite(value):
         raise ConfigError(f"{name}: got {show_value(value)}, expected a finite number")
+    return float(value)
+
+
+def _light_off(value) -> float | None:
+    """The light-off time [s] (None: never), checked to be a finite time >= 0."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer) \
+            or not math.isfinite(value) or value < 0:
+        raise ConfigError(f"power_off_s: got {show_value(value)}, expected a finite time >= 0 s "
+                          "(or None: the light stays on)")
     return float(value)
 
 
@@ -116,6 +130,9 @@ class Drive:
         theta(0) [rad].
     knot_times_s, knot_omegas_rad_s : ndarray or None
         Knots [s] and knot values [rad/s] of a piecewise-linear drive, else None.
+    power_off_s : float or None
+        Light-off time [s]: ``p(t) = 0`` for ``t >= power_off_s``; None (the default) when the
+        light stays on (only piecewise-linear and callable drives take one).
 
     Raises
     ------
@@ -126,7 +143,8 @@ class Drive:
 
     __slots__ = ("_antiderivative", "_at_knots", "_func", "_label", "_slopes", "kind",
                  "knot_omegas_rad_s", "knot_times_s", "omega_rad_s", "power_depth",
-                 "power_frequency_hz", "rotation_depth", "rotation_frequency_hz", "theta0_rad")
+                 "power_frequency_hz", "power_off_s", "rotation_depth", "rotation_frequency_hz",
+                 "theta0_rad")
 
     def __init__(self, omega_rad_s: float, rotation_depth: float = 0.0,
                  rotation_frequency_hz: float = 0.0, power_depth: float = 0.0,
@@ -142,8 +160,9 @@ class Drive:
     # ------------------------------------------------------------------ construction
     def _fill(self, kind, omega_rad_s, rotation_depth, rotation_frequency_hz, power_depth,
               power_frequency_hz, theta0_rad, *, times=None, values=None, func=None,
-              antiderivative=None, label=""):
+              antiderivative=None, label="", power_off_s=None):
         eta, fp = _modulation("power_depth", power_depth, "power_frequency_hz", power_frequency_hz)
+        off = _light_off(power_off_s)
         put = object.__setattr__
         put(self, "kind", kind)
         put(self, "omega_rad_s", float(omega_rad_s))
@@ -152,6 +171,7 @@ class Drive:
         put(self, "power_depth", eta)
         put(self, "power_frequency_hz", fp)
         put(self, "theta0_rad", _number("theta0_rad", theta0_rad))
+        put(self, "power_off_s", off)
         put(self, "knot_times_s", times)
         put(self, "knot_omegas_rad_s", values)
         at_knots = slopes = None
@@ -192,7 +212,8 @@ class Drive:
     @classmethod
     def piecewise_linear(cls, times_s: Sequence[float], omegas_rad_s: Sequence[float], *,
                          theta0_rad: float = 0.0, power_depth: float = 0.0,
-                         power_frequency_hz: float = 0.0) -> Drive:
+                         power_frequency_hz: float = 0.0,
+                         power_off_s: float | None = None) -> Drive:
         """Linear interpolation between (time, Omega) knots, constant beyond the ends.
 
         theta(t) is the exact integral: quadratic on each knot interval, linear outside.
@@ -207,11 +228,15 @@ class Drive:
             theta(0) [rad] (the integral runs from t = 0, also when the first knot is later).
         power_depth, power_frequency_hz : float
             Power modulation ``eta`` (dimensionless) and ``f_P`` [Hz].
+        power_off_s : float, optional
+            Light-off time [s], finite and >= 0: ``p(t) = 0`` for ``t >= power_off_s``; None
+            keeps the light on.
 
         Raises
         ------
         ConfigError
-            Shapes differ, are not 1-D or empty; times not strictly increasing; values not finite.
+            Shapes differ, are not 1-D or empty; times not strictly increasing; values not finite;
+            ``power_off_s`` not a finite time >= 0.
         """
         ts = np.array(times_s, float)
         ws = np.array(omegas_rad_s, float)
@@ -226,13 +251,15 @@ class Drive:
         ws.setflags(write=False)
         return cls._new("piecewise_linear", math.nan, theta0_rad=theta0_rad,
                         power_depth=power_depth, power_frequency_hz=power_frequency_hz,
-                        times=ts, values=ws, label=f"piecewise linear over {ts.size} knots")
+                        times=ts, values=ws, label=f"piecewise linear over {ts.size} knots",
+                        power_off_s=power_off_s)
 
     @classmethod
     def from_callable(cls, func: Callable[[np.ndarray], np.ndarray], *,
                       antiderivative: Callable[[np.ndarray], np.ndarray] | None = None,
                       theta0_rad: float = 0.0, description: str = "callable",
-                      power_depth: float = 0.0, power_frequency_hz: float = 0.0) -> Drive:
+                      power_depth: float = 0.0, power_frequency_hz: float = 0.0,
+                      power_off_s: float | None = None) -> Drive:
         """Any vectorised callable Omega(t).
 
         Parameters
@@ -248,11 +275,14 @@ class Drive:
             Text for :attr:`description`.
         power_depth, power_frequency_hz : float
             Power modulation ``eta`` (dimensionless) and ``f_P`` [Hz].
+        power_off_s : float, optional
+            Light-off time [s], finite and >= 0 (see :meth:`piecewise_linear`).
 
         Raises
         ------
         ConfigError
-            ``func`` or ``antiderivative`` is not callable, or ``antiderivative(0)`` is not 0.
+            ``func`` or ``antiderivative`` is not callable, ``antiderivative(0)`` is not 0, or
+            ``power_off_s`` is not a finite time >= 0.
         """
         if not callable(func) or (antiderivative is not None and not callable(antiderivative)):
             raise ConfigError(f"omega: got {func!r} and antiderivative {antiderivative!r}, "
@@ -264,7 +294,8 @@ class Drive:
                                   "0; give the angle at t = 0 as theta0_rad")
         return cls._new("callable", math.nan, theta0_rad=theta0_rad, power_depth=power_depth,
                         power_frequency_hz=power_frequency_hz, func=func,
-                        antiderivative=antiderivative, label=str(description))
+                        antiderivative=antiderivative, label=str(description),
+                        power_off_s=power_off_s)
 
     @classmethod
     def from_setup(cls, setup, omega_rad_s: float) -> Drive:
@@ -305,6 +336,32 @@ class Drive:
             return cls.piecewise_linear(omega[0], omega[1])
         raise ConfigError(f"omega: got {omega!r}, expected a rate in rad/s, a (times, values) "
                           "pair or a callable")
+
+    def with_power_off(self, power_off_s: float | None) -> Drive:
+        """The same drive with another light-off time (the drive itself is immutable).
+
+        Parameters
+        ----------
+        power_off_s : float or None
+            Light-off time [s], finite and >= 0 (``p(t) = 0`` for ``t >= power_off_s``), or None
+            for the light on throughout.
+
+        Raises
+        ------
+        ConfigError
+            ``power_off_s`` is not a finite time >= 0, or is given for a constant or modulated
+            (periodic) drive.
+        """
+        off = _light_off(power_off_s)
+        if off is not None and self.periodic:
+            raise ConfigError(f"power_off_s: got {show_value(power_off_s)} for a {self.kind} drive "
+                              f"({self.description}), expected None; a light-off time needs a "
+                              "piecewise-linear or callable drive (periodic drives stay lit)")
+        obj = object.__new__(Drive)
+        for name in self.__slots__:
+            object.__setattr__(obj, name, getattr(self, name))
+        object.__setattr__(obj, "power_off_s", off)
+        return obj
 
     # ------------------------------------------------------------------ evaluation
     def omega(self, t) -> np.ndarray:
@@ -354,11 +411,19 @@ class Drive:
         return (self.rotation_depth * self.omega_rad_s / nu) * np.sin(nu * t)
 
     def power_scale(self, t) -> np.ndarray:
-        """Power factor ``p(t) = P(t) / P`` (dimensionless) at times ``t`` [s]."""
+        """Power factor ``p(t) = P(t) / P`` (dimensionless) at times ``t`` [s].
+
+        1 or the modulation ``1 + eta cos(2 pi f_P t)`` while the light is on, exactly 0 for
+        ``t >= power_off_s``.
+        """
         t = np.asarray(t, float)
         if not self.power_modulated:
-            return np.ones_like(t)
-        return 1.0 + self.power_depth * np.cos(2 * math.pi * self.power_frequency_hz * t)
+            scale = np.ones_like(t)
+        else:
+            scale = 1.0 + self.power_depth * np.cos(2 * math.pi * self.power_frequency_hz * t)
+        if self.power_off_s is not None:
+            scale = np.where(t >= self.power_off_s, 0.0, scale)
+        return scale
 
     def _piecewise_theta(self, t: np.ndarray) -> np.ndarray:
         ts, ws = self.knot_times_s, self.knot_omegas_rad_s
@@ -402,7 +467,7 @@ class Drive:
 
     @property
     def power_modulated(self) -> bool:
-        """True when the power is modulated (``p(t)`` is not 1)."""
+        """True when the power is sinusoidally modulated (``eta != 0``; a light-off is not one)."""
         return self.power_depth != 0
 
     @property
@@ -423,6 +488,8 @@ class Drive:
         if self.power_modulated:
             text += (f"; power (1 + {self.power_depth:g} cos"
                      f"(2 pi {self.power_frequency_hz:.6g} Hz t))")
+        if self.power_off_s is not None:
+            text += f"; light off at t >= {self.power_off_s:.9g} s"
         return text
 
     def _require_periodic(self, what: str) -> None:
@@ -489,8 +556,8 @@ class Drive:
                   (self.knot_times_s.tobytes(), self.knot_omegas_rad_s.tobytes()))
         rate = self.omega_rad_s if self.periodic else None  # NaN would never compare equal
         return (self.kind, rate, self.rotation_depth, self.rotation_frequency_hz, self.power_depth,
-                self.power_frequency_hz, self.theta0_rad, arrays, self._func, self._antiderivative,
-                self._label)
+                self.power_frequency_hz, self.power_off_s, self.theta0_rad, arrays, self._func,
+                self._antiderivative, self._label)
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, Drive):

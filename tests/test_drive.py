@@ -204,3 +204,48 @@ def test_the_three_users_share_the_drive():
     assert pr.drive is pr.schedule and pr.drive == Drive.piecewise_linear(
         [0.0, 1e-6, 3e-6], [W0, W0, 0.0], theta0_rad=0.4)
     assert pr.final_theta_rad == pytest.approx(0.4 + W0 * 2e-6, rel=1e-15)
+
+
+def test_light_off_zeroes_the_power_from_then_on():
+    """A release: p(t) = 0 for t >= power_off_s (times the modulation before), in the description,
+    the value semantics and the validation."""
+    t = np.linspace(0.0, 1e-5, 101)
+    off = 4.3e-6
+    fp = 1.7e5
+    for drive in (Drive.piecewise_linear([0.0, 1e-5], [W0, 0.0], power_off_s=off),
+                  Drive.from_callable(_modulated_rate, power_off_s=off)):
+        assert drive.power_off_s == off and not drive.power_modulated
+        np.testing.assert_array_equal(drive.power_scale(t), np.where(t >= off, 0.0, 1.0))
+        assert drive.power_scale(off) == 0.0 and drive.power_scale(np.nextafter(off, 0)) == 1.0
+        assert drive.description.endswith("; light off at t >= 4.3e-06 s")
+    modulated = Drive.piecewise_linear([0.0, 1e-5], [W0, 0.0], power_depth=0.2,
+                                       power_frequency_hz=fp, power_off_s=off)
+    np.testing.assert_allclose(modulated.power_scale(t), np.where(
+        t >= off, 0.0, 1 + 0.2 * np.cos(2 * math.pi * fp * t)), rtol=1e-15, atol=0)
+    assert modulated.description.endswith("Hz t)); light off at t >= 4.3e-06 s")
+    # theta and Omega do not see the light; the light-off time is part of the value
+    lit = Drive.piecewise_linear([0.0, 1e-5], [W0, 0.0])
+    dark = lit.with_power_off(off)
+    np.testing.assert_array_equal(dark.theta(t), lit.theta(t))
+    assert dark == Drive.piecewise_linear([0.0, 1e-5], [W0, 0.0], power_off_s=off)
+    assert dark != lit and hash(dark) != hash(lit) and dark.with_power_off(None) == lit
+    assert lit.power_off_s is None and Drive.piecewise_linear([0.0], [1.0], power_off_s=0).power_off_s == 0
+    assert pickle.loads(pickle.dumps(dark)) == dark and copy.deepcopy(dark).power_off_s == off
+    with pytest.raises(AttributeError, match="immutable"):
+        dark.power_off_s = 1.0
+
+
+@pytest.mark.parametrize("bad", [-1e-9, math.nan, math.inf, "1 us", True])
+def test_light_off_time_is_validated(bad):
+    with pytest.raises(ConfigError, match=r"power_off_s: got .*, expected a finite time >= 0 s"):
+        Drive.piecewise_linear([0.0, 1.0], [1.0, 2.0], power_off_s=bad)
+    with pytest.raises(ConfigError, match=r"power_off_s: got .*, expected a finite time >= 0 s"):
+        Drive.from_callable(np.cos, power_off_s=bad)
+
+
+def test_periodic_drives_keep_the_light_on():
+    assert Drive.constant(W0).with_power_off(None) == Drive.constant(W0)
+    for drive in (Drive.constant(W0), Drive(W0, EPS, 1e5)):
+        with pytest.raises(ConfigError, match=r"power_off_s: got 1e-06 for a (constant|modulated) "
+                                              r"drive .*expected None"):
+            drive.with_power_off(1e-6)

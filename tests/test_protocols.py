@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -11,7 +12,9 @@ from scipy import linalg
 
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
+from saddlectl.io.waveforms import read_waveform_metadata
 from saddlectl.model import load_model
+from saddlectl.protocols.coherence import free_jacobian, propagate_coherence
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
     LinearGaussianModel,
@@ -113,6 +116,53 @@ def test_export_refuses_a_violating_protocol(tmp_path):
     assert not (tmp_path / "w.csv").exists()
 
 
+def test_light_off_reaches_the_drive_and_the_constraints(omega_c):
+    pr = stop(1.5 * omega_c, 1.3e-6, 8e-6, light_off_s=5.25e-6)
+    assert pr.drive.power_off_s == 5.25e-6 and pr.violations() == []
+    t = np.array([0.0, 5.2e-6, np.nextafter(5.25e-6, 0), 5.25e-6, 7e-6, 9e-6])
+    np.testing.assert_array_equal(pr.power_scale(t), [1, 1, 1, 0, 0, 0])
+    assert "light off at t >= 5.25e-06 s" in pr.drive.description
+    assert stop(1.5 * omega_c, 1.3e-6, 8e-6).drive.power_off_s is None
+    for bad in (-1e-7, 8.1e-6):
+        with pytest.raises(ConfigError, match=r"light-off time light_off_s = .* is not inside \[0, T\]"):
+            dataclasses.replace(pr, light_off_s=bad).check()
+    for bad in (math.nan, "5 us", True):
+        with pytest.raises(ConfigError, match=r"light_off_s: got .*, expected a finite time in \[0, T\]"):
+            dataclasses.replace(pr, light_off_s=bad)
+    # light off at t = 0 and at T are admissible
+    assert dataclasses.replace(pr, light_off_s=0).violations() == []
+    assert dataclasses.replace(pr, light_off_s=8e-6).violations() == []
+
+
+def test_waveform_power_column_steps_at_the_light_off(tmp_path, omega_c):
+    """The AOM amplitude: 1 up to t_off, 0 from t_off on, the step included (CSV and NPZ)."""
+    off = 5.2537e-6  # between two samples of the 50 MHz grid
+    pr = stop(1.5 * omega_c, 1.3e-6, 8e-6, light_off_s=off)
+    lit = stop(1.5 * omega_c, 1.3e-6, 8e-6)
+    assert np.all(lit.waveform(50e6)["power_scale"] == 1.0)
+    assert math.isnan(lit.waveform_metadata()["light_off_s"])
+    probe = np.sort(np.r_[np.random.default_rng(1).uniform(0, pr.duration_s, 400), off,
+                          off - 1e-10, off + 1e-12])
+    for fmt in ("csv", "npz"):
+        path = pr.export_waveform(tmp_path / f"w.{fmt}", sample_rate_hz=50e6)
+        wave = read_waveform(path)
+        t, power = wave["time_s"], wave["power_scale"]
+        assert np.all(np.diff(t) > 0)
+        i = int(np.searchsorted(t, off))
+        assert t[i] == pytest.approx(off, rel=1e-14) and power[i] == 0.0 and power[i - 1] == 1.0
+        assert off - t[i - 1] == pytest.approx(1e-3 / 50e6, rel=1e-6)  # the step: 1/1000 sample
+        assert np.all(power[:i] == 1.0) and np.all(power[i:] == 0.0)
+        # linear interpolation reproduces the switch-off (outside the 20 ps of the step)
+        np.testing.assert_array_equal(np.interp(probe, t, power), pr.power_scale(probe))
+        assert np.interp(probe, t, wave["omega_rad_s"]) == pytest.approx(pr.omega(probe), rel=1e-9)
+        meta = read_waveform_metadata(path)
+        assert meta["light_off_s"] == pytest.approx(off, rel=1e-12)
+        assert meta["final_theta_rad"] == pytest.approx(pr.final_theta_rad, rel=1e-11)
+        assert math.isnan(meta["force_limit_N"])
+    meta = read_waveform_metadata(lit.export_waveform(tmp_path / "lit.csv", sample_rate_hz=50e6))
+    assert math.isnan(meta["light_off_s"])
+
+
 # ---------------------------------------------------------------------- escape probability
 def test_escape_probability_isotropic_closed_form():
     for s2, r in ((1.0, 2.0), (4.0, 0.5), (1e-16, 3e-8)):
@@ -192,6 +242,70 @@ def test_propagation_at_rest_equals_matrix_exponential(lgm):
     expect = phi @ p0 @ phi.T + phi @ e[:n, n:]
     scale = np.sqrt(np.outer(np.diag(expect), np.diag(expect)))
     assert np.max(np.abs(covs[-1] - expect) / scale) < 1e-7
+
+
+def test_released_propagation_matches_the_coherence_propagation_with_a_break(lgm, omega_c):
+    """propagate of a released protocol (two pieces) against propagate_coherence with the same
+    Jacobian, noise and break: the same covariances to 1e-8 of sqrt(P_ii P_jj)."""
+    w0 = 1.5 * omega_c
+    off = 3.7e-6
+    pr = stop(w0, 1.0e-6, 8e-6, light_off_s=off)
+    p0 = lgm.initial_covariance(w0)
+    times = np.linspace(0.0, 9e-6, 19)  # beyond T too
+    covs = lgm.propagate(pr, times, p0).covariances
+    free = free_jacobian(lgm.model.damping_rate_per_s)
+    ref = propagate_coherence(lambda t: lgm.A(pr.theta(t)) if t < off else free, times, p0,
+                              mass_kg=lgm.mass_kg, noise=lambda t: lgm.noise if t < off else lgm.gas_noise,
+                              fastest_rate_rad_s=2 * w0 + lgm.series.rate_scale_rad_s, breaks_s=[off])
+    d = np.sqrt(np.einsum("tii->ti", ref.covariances))
+    assert np.max(np.abs(covs - ref.covariances) / (d[:, :, None] * d[:, None, :])) < 1e-8
+    # the release matters: with the light on the covariance at T differs at order 1
+    lit = lgm.propagate(stop(w0, 1.0e-6, 8e-6), times, p0).covariances
+    assert np.max(np.abs(lit[-1] - covs[-1]) / (d[-1][:, None] * d[-1][None, :])) > 0.1
+
+
+def test_light_off_from_the_start_is_free_flight(lgm):
+    """Light off at t = 0: the exact free-particle solution (Van Loan), gas noise only."""
+    pr = Protocol(np.array([0.0, 6e-6]), np.array([1e6, 0.0]), omega_max_rad_s=1e6,
+                  slew_limit_rad_s2=SLEW, light_off_s=0.0)
+    p0 = np.diag([1e-22, 2e-22, 3e-22, 1e-10, 2e-10, 1e-10])
+    t = 6e-6
+    _, covs = lgm.propagate(pr, [0.0, t], p0)
+    a = free_jacobian(lgm.model.damping_rate_per_s)
+    n = 6
+    big = np.zeros((2 * n, 2 * n))
+    big[:n, :n] = -a * t
+    big[:n, n:] = lgm.gas_noise * t
+    big[n:, n:] = a.T * t
+    e = linalg.expm(big)
+    phi = e[n:, n:].T
+    expect = phi @ p0 @ phi.T + phi @ e[:n, n:]
+    scale = np.sqrt(np.outer(np.diag(expect), np.diag(expect)))
+    assert np.max(np.abs(covs[-1] - expect) / scale) < 1e-8
+    # the recoil is gone (here 2 to 13 % of the force noise: the result differs by more than 1e-8)
+    assert np.all(np.diag(lgm.gas_noise)[3:] < 0.99 * np.diag(lgm.noise)[3:])
+
+
+def test_released_ensemble_flies_as_predicted(lgm, omega_c):
+    """Full plant, 400 particles in the trap at 1.5 Omega_c, the light off at 1 us: free flight to
+    5 us. The position spreads follow propagate of the released protocol at every snapshot within
+    4 sigma (sigma = 1/sqrt(2 (n - 1)) = 3.5 %; measured 1.75 sigma at worst, std ratio at T 1.014,
+    0.938, 0.999 in x, y, z); with the light on they would be 4 (x, y) and 1.7 (z) times smaller
+    at T."""
+    w = 1.5 * omega_c
+    pr = Protocol(np.array([0.0, 5e-6]), np.array([w, w]), omega_max_rad_s=2 * w,
+                  slew_limit_rad_s2=SLEW, light_off_s=1e-6)
+    p0 = lgm.initial_covariance(w)
+    check = verify(lgm, pr, p0, lambda ts: lgm.propagate(pr, ts, p0)[1], n_particles=400,
+                   seed=3, dt_s=1e-9, plant="full", n_snapshots=10)
+    ratio = check.std_ratio.values[1:]
+    sigma = check.std_ratio_sigma.values[1:]
+    assert np.all(np.abs(ratio - 1) < 4 * sigma)
+    assert check.attrs["survival_fraction"] == 1.0
+    lit = dataclasses.replace(pr, light_off_s=None)
+    lit_std = np.sqrt(np.diag(lgm.propagate(lit, [5e-6], p0).covariances[0])[:3])
+    final = check.simulated_std.values[-1]
+    assert np.all(final / lit_std > 1 + 10 * sigma[-1])  # the test can tell the release apart
 
 
 def test_linear_plant_ensemble_matches_propagation_through_a_stop(lgm, omega_c):

@@ -5,11 +5,13 @@ import pytest
 from scipy import constants as sc
 
 from saddlectl import load_model
+from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError
 from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.simulator.analysis import stationary_covariance
 from saddlectl.simulator.core import simulate, to_rotating_frame
 from saddlectl.simulator.feedback import ColdDamping
+from saddlectl.simulator.plant import plant_function
 from tests.conftest import MODELS
 
 
@@ -160,3 +162,81 @@ def test_auto_step_is_the_stated_rule_and_divides_the_run(table1):
     assert ds.attrs["dt_s"] == step
     with pytest.raises(ConfigError, match=r'dt_s: got .fast., expected a finite time > 0 s or "auto"'):
         simulate(table1, omega=omega, duration_s=1e-6, dt_s="fast", n_particles=2, seed=0)
+
+
+@pytest.fixture(scope="module")
+def quantum():
+    return load_model(MODELS / "quantum_uhv.yaml")  # 1e-9 mbar: the recoil is 200-1400 x the gas
+
+
+def test_light_off_leaves_free_flight_with_gas_noise_only(quantum):
+    """Light off from t = 0 (saddle turning at 1.5 Omega_c), 2000 particles at rest at the
+    equilibrium: no force, so v is the gas's Ornstein-Uhlenbeck process, <v^2> = (S_gas / m^2)
+    (1 - exp(-2 gamma t)) / (2 gamma) (the stepper adds diffusion dW with diffusion^2 = S / m^2,
+    two-sided S), and <(x - x0)^2> = (S_gas / m^2) t^3 / 3 (gamma t = 3e-11). Full plant; sigma of
+    a variance sqrt(2 / n) = 3.2 %, allowed 4 sigma (measured within 1.3 sigma). With the recoil the
+    variances would be 200 to 1400 times larger."""
+    n, duration, dt = 2000, 10e-6, 1e-8
+    m, gamma = quantum.mass_kg, quantum.damping_rate_per_s
+    rest = np.tile(quantum.equilibrium_state, (n, 1))
+    drive = Drive.piecewise_linear([0.0], [1.5 * quantum.omega_c_closed_form()], power_off_s=0.0)
+    ds = simulate(quantum, omega=drive, duration_s=duration, dt_s=dt, n_particles=n, seed=4,
+                  plant="full", save_every=250, initial=rest)
+    assert ds.attrs["light_off_s"] == 0.0 and np.all(ds["power_scale"].values == 0.0)
+    t = ds.time.values[1:, None]
+    d_gas = force_noise_psd(quantum, recoil=False) / m**2
+    v2 = np.mean(ds["velocity"].values[1:] ** 2, axis=1)
+    x2 = np.mean((ds["position"].values[1:] - quantum.equilibrium_state[:3]) ** 2, axis=1)
+    sigma = math.sqrt(2 / n)
+    assert np.all(np.abs(v2 / (d_gas * -np.expm1(-2 * gamma * t) / (2 * gamma)) - 1) < 4 * sigma)
+    assert np.all(np.abs(x2 / (d_gas * t**3 / 3) - 1) < 4 * sigma)
+    with_recoil = force_noise_psd(quantum, recoil=True) / force_noise_psd(quantum, recoil=False)
+    assert np.all(with_recoil > 1 + 10 * sigma)  # the test would see the recoil
+
+
+class _ZeroForce:
+    """A controller that never pushes (the run with it splits into controller samples)."""
+
+    def reset(self):
+        pass
+
+    def step(self, t_s, y):
+        return np.zeros_like(y)
+
+
+def test_light_off_is_rounded_to_the_step_grid_with_and_without_a_controller(quantum):
+    """t_off = 3.4567 us at dt = 10 ns is step 346: the steps before it are lit throughout, the
+    steps from it on are dark, in a run split into 7-step controller samples (the light-off falls
+    inside one) exactly as in one without a controller."""
+    omega = 1.5 * quantum.omega_c_closed_form()
+    kwargs = dict(duration_s=6e-6, dt_s=1e-8, n_particles=20, seed=8, plant="full")
+    dark = Drive.piecewise_linear([0.0], [omega], power_off_s=3.4567e-6)
+    a = simulate(quantum, omega=dark, **kwargs)
+    b = simulate(quantum, omega=dark, controller=_ZeroForce(), sample_rate_hz=1 / 7e-8, **kwargs)
+    lit = simulate(quantum, omega=dark.with_power_off(None), **kwargs)
+    assert a.attrs["light_off_s"] == pytest.approx(3.46e-6, rel=1e-12)
+    assert a.attrs["schedule"].endswith("light off at t >= 3.46e-06 s")
+    assert math.isnan(lit.attrs["light_off_s"])
+    np.testing.assert_array_equal(a["power_scale"].values, np.where(np.arange(601) >= 346, 0.0, 1.0))
+    np.testing.assert_array_equal(a["position"].values, b["position"].values)
+    np.testing.assert_array_equal(a["velocity"].values, b["velocity"].values)
+    # identical to the lit run up to the state at step 346, different from the next step on
+    np.testing.assert_array_equal(a["velocity"].values[:347], lit["velocity"].values[:347])
+    assert np.all(a["velocity"].values[347:] != lit["velocity"].values[347:])
+
+
+@pytest.mark.parametrize("plant", ["full", "linear"])
+def test_dark_plants_have_no_optical_force(table1, plant):
+    """Power scale 0: both plants are free flight, ds/dt = (v, -gamma v) (the linear plant's
+    J_s(theta, P) is linear in P, so it keeps no optical stiffness); at power 1 they are not."""
+    func = plant_function(table1, plant)
+    rng = np.random.default_rng(2)
+    gamma = table1.damping_rate_per_s
+    for _ in range(4):
+        s = table1.equilibrium_state + np.r_[rng.normal(size=3) * 1e-7, rng.normal(size=3) * 1e-2]
+        theta = rng.uniform(0, 2 * math.pi)
+        free = np.r_[s[3:], -gamma * s[3:]]
+        np.testing.assert_array_equal(np.asarray(func(s, [theta, 0.0, 0.0, 0.0], np.zeros(3))).ravel(),
+                                      free)
+        lit = np.asarray(func(s, [theta, 1.0, 0.0, 0.0], np.zeros(3))).ravel()
+        assert np.max(np.abs(lit - free)[3:]) > 1e3  # m/s^2: the optical force, when lit

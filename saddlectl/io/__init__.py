@@ -33,6 +33,7 @@ _WHERE = {
     "export_gains": "saddlectl.io.gain_export",
     "read_gains": "saddlectl.io.gain_export",
     "read_waveform": "saddlectl.io.waveforms",
+    "read_waveform_metadata": "saddlectl.io.waveforms",
     "write_waveform": "saddlectl.io.waveforms",
 }
 
@@ -58,6 +59,7 @@ __all__ = [
     "read_dataset",
     "read_gains",
     "read_waveform",
+    "read_waveform_metadata",
     "require_gain_design",
     "to_json",
     "to_jsonable",

@@ -1,8 +1,16 @@
-"""Writing and reading the AOM waveforms of rotation protocols (CSV with a header row, or NPZ)."""
+"""Writing and reading the AOM waveforms of rotation protocols (CSV with a header row, or NPZ).
+
+The columns are those of :meth:`saddlectl.protocols.protocol.Protocol.waveform` (times, Omega,
+theta, the l = +-2 shifts and phases, ``feedback_on`` and ``power_scale``, the light's amplitude);
+the constraint figures of :meth:`~saddlectl.protocols.protocol.Protocol.waveform_metadata`
+(``light_off_s`` among them, NaN when the light stays on) are the CSV's first, commented line
+(12 significant digits) or scalar entries of the NPZ; :func:`read_waveform_metadata` reads them back.
+"""
 
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import numpy as np
@@ -58,3 +66,39 @@ def read_waveform(path: str | Path) -> dict[str, np.ndarray]:
     header = lines[0].strip().split(",")
     values = np.loadtxt(lines[1:], delimiter=",", ndmin=2)
     return {name: values[:, i] for i, name in enumerate(header)}
+
+
+_META_ITEM = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*) = (\S+)\s*$")
+
+
+def read_waveform_metadata(path: str | Path) -> dict[str, float]:
+    """The constraint figures written with a waveform (SI units: s, rad/s, rad/s^2, rad, N).
+
+    Parameters
+    ----------
+    path : str or Path
+        A file written by :func:`write_waveform` (CSV or NPZ).
+
+    Returns
+    -------
+    dict of float
+        ``waveform_metadata()`` of the protocol: ``slew_limit_rad_s2``, ``omega_max_rad_s``,
+        ``max_abs_domega_dt``, ``final_theta_rad``, ``force_limit_N`` and ``light_off_s`` [s]
+        (NaN when none); from a CSV to its 12 significant digits.
+    """
+    path = Path(path)
+    if path.suffix == ".npz":
+        with np.load(path) as data:
+            return {k: float(data[k]) for k in data.files
+                    if data[k].ndim == 0 and data[k].dtype.kind == "f"}
+    with path.open() as fh:
+        first = fh.readline()
+    if not first.startswith("# saddlectl protocol"):
+        raise ConfigError(f"waveform {path}: expected a first line '# saddlectl protocol ...', got "
+                          f"{first.strip()[:60]!r}")
+    out = {}
+    for item in first[1:].split(";"):  # the label (first item) may hold anything
+        match = _META_ITEM.match(item)
+        if match:
+            out[match.group(1)] = float(match.group(2))
+    return out

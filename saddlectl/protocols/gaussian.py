@@ -9,6 +9,10 @@ axis: gas and photon recoil). Mean and covariance obey
     dm/dt = J m,    dP/dt = J P + P J' + Q     (differential Lyapunov equation),
 
 integrated here with an adaptive Dormand–Prince 8(5,3) scheme on the exact theta(t) of the protocol.
+A released protocol (``light_off_s`` = t_off, the light switched off) is integrated in two pieces,
+restarted at t_off from the state there: from then on the particle flies freely, J = the
+free-particle Jacobian (:func:`saddlectl.protocols.coherence.free_jacobian`, gas damping only) and
+Q the gas noise alone (no photon recoil).
 
 Objectives (:func:`expansion_metrics`): the position spread along a lab direction beta at T and
 across it, the axial spread, the probability that the transverse radius exceeds a stated fraction
@@ -18,6 +22,7 @@ orientation of the inverted axis once the rotation has stopped.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -31,6 +36,7 @@ from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
 from saddlectl.physics.setup_noise import force_noise_psd
+from saddlectl.protocols.coherence import free_jacobian, velocity_noise
 from saddlectl.quantum.gaussian_states import ground_state
 from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.results import MappingResult
@@ -60,6 +66,13 @@ class LinearGaussianModel:
     model : TrapModel
     recoil : bool, optional
         Include photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
+
+    Attributes
+    ----------
+    noise : ndarray (6, 6)
+        Q [m^2/s^3] with the light on (gas, and recoil per ``recoil``).
+    gas_noise : ndarray (6, 6)
+        Q [m^2/s^3] of the gas alone (the light off).
     """
 
     def __init__(self, model, recoil: bool | None = None):
@@ -73,6 +86,7 @@ class LinearGaussianModel:
         self.force_psd = force_noise_psd(model, recoil) * np.ones(3)
         self.noise = np.zeros((6, 6))
         self.noise[3:, 3:] = np.diag(self.force_psd) / self.mass_kg**2
+        self.gas_noise = velocity_noise(force_noise_psd(model, recoil=False), self.mass_kg)
         self.input_matrix = np.vstack([np.zeros((3, 3)), np.eye(3) / self.mass_kg])
 
     # ------------------------------------------------------------------ dynamics
@@ -158,12 +172,18 @@ class LinearGaussianModel:
                   rtol: float = 1e-10) -> Propagation:
         """Mean and covariance of the lab-frame deviation at ``times_s`` (sorted, within [0, T']).
 
-        Beyond the protocol's end, Omega stays at its last value (0 for a stopping ramp).
+        Beyond the protocol's end, Omega stays at its last value (0 for a stopping ramp). When
+        the protocol has a light-off time (``light_off_s``, t_off), the integration stops at t_off
+        and restarts there from the state reached, with the free-particle Jacobian
+        (:func:`~saddlectl.protocols.coherence.free_jacobian` of the gas damping) and the gas noise
+        :attr:`gas_noise` (no recoil); the same tolerances on both pieces.
 
         Returns
         -------
         means : ndarray (n, 6)
+            [m, m/s].
         covariances : ndarray (n, 6, 6)
+            [m^2, m^2/s, m^2/s^2].
         """
         times = np.asarray(times_s, float)
         if times.ndim != 1 or np.any(np.diff(times) < 0) or times[0] < 0:
@@ -171,26 +191,41 @@ class LinearGaussianModel:
         m0 = np.zeros(6) if mean0 is None else np.asarray(mean0, float)
         scale = np.sqrt(np.maximum(np.diag(covariance0), 1e-300))
         inv = 1.0 / scale
-        a_scaled = lambda t: inv[:, None] * self.A(protocol.theta(t)) * scale[None, :]  # noqa: E731
-        q_scaled = inv[:, None] * self.noise * inv[None, :]
 
-        def rhs(t, y):
-            a = a_scaled(t)
-            p = y[6:].reshape(6, 6)
-            ap = a @ p
-            return np.concatenate([a @ y[:6], (ap + ap.T + q_scaled).ravel()])
+        def rhs_of(a_scaled, q_scaled):
+            def rhs(t, y):
+                a = a_scaled(t)
+                p = y[6:].reshape(6, 6)
+                ap = a @ p
+                return np.concatenate([a @ y[:6], (ap + ap.T + q_scaled).ravel()])
+            return rhs
+
+        lit = rhs_of(lambda t: inv[:, None] * self.A(protocol.theta(t)) * scale[None, :],
+                     inv[:, None] * self.noise * inv[None, :])
+        free_scaled = inv[:, None] * free_jacobian(self.model.damping_rate_per_s) * scale[None, :]
+        dark = rhs_of(lambda t: free_scaled, inv[:, None] * self.gas_noise * inv[None, :])
+        off = getattr(protocol, "light_off_s", None)
+        off = math.inf if off is None else max(float(off), 0.0)
 
         y0 = np.concatenate([m0 * inv, (inv[:, None] * covariance0 * inv[None, :]).ravel()])
-        if times[-1] == 0.0:
-            sol_y = np.repeat(y0[:, None], times.size, axis=1)
-        else:
-            # the Jacobian turns at 2 Omega: bound the step by a fraction of the fastest rate
-            fastest = 2 * float(np.max(protocol.omega_rad_s)) + self.series.rate_scale_rad_s
-            sol = integrate.solve_ivp(rhs, (0.0, times[-1]), y0, method="DOP853", t_eval=times,
-                                      rtol=rtol, atol=rtol * 1e-3, max_step=1.0 / fastest)
+        sol_y = np.repeat(y0[:, None], times.size, axis=1)
+        # the Jacobian turns at 2 Omega: bound the step by a fraction of the fastest rate
+        fastest = 2 * float(np.max(protocol.omega_rad_s)) + self.series.rate_scale_rad_s
+        # one integration per piece (light on, then off), restarted from the state at the break
+        edges = [0.0, *([off] if 0.0 < off < times[-1] else []), float(times[-1])]
+        y = y0
+        for a, b in itertools.pairwise(edges):
+            if b <= a:
+                continue
+            inside = (times > a) & (times < b)
+            sol = integrate.solve_ivp(lit if a < off else dark, (a, b), y, method="DOP853",
+                                      t_eval=np.r_[times[inside], b], rtol=rtol,
+                                      atol=rtol * 1e-3, max_step=1.0 / fastest)
             if not sol.success:
                 raise SolverError(f"covariance propagation failed: {sol.message}")
-            sol_y = sol.y
+            sol_y[:, inside] = sol.y[:, :-1]
+            sol_y[:, times == b] = sol.y[:, -1:]
+            y = sol.y[:, -1]
         means = sol_y[:6].T * scale
         covs = sol_y[6:].T.reshape(-1, 6, 6) * scale[None, :, None] * scale[None, None, :]
         return Propagation(means, 0.5 * (covs + covs.transpose(0, 2, 1)))

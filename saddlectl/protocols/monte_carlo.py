@@ -5,7 +5,10 @@ optionally an extension at its final Omega) and is compared with the predicted l
 spreads at every snapshot. The standard deviation of a Gaussian sample of n has a relative
 standard error of 1/sqrt(2 (n - 1)); the linear prediction is declared to fail at the first
 snapshot where a lab axis deviates by more than ``sigmas`` of that error (and 5 %, so that
-sub-percent nonlinear corrections of very large ensembles are not flagged).
+sub-percent nonlinear corrections of very large ensembles are not flagged). A released protocol
+(``light_off_s``) is simulated with the light off from then on (its drive carries the light-off
+time; see :func:`saddlectl.simulator.simulate`); pass its prediction from
+:meth:`~saddlectl.protocols.gaussian.LinearGaussianModel.propagate`, which releases it too.
 """
 
 from __future__ import annotations

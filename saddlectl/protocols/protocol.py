@@ -14,6 +14,13 @@ delta_+-2(t) = +-2 Omega(t) / (2 pi) = +-Omega(t) / pi
 (:func:`saddlectl.physics.field.frequency_shift_for_rotation`). The exported waveform gives the
 shifts and the phases +-2 theta(t) (the phase a DDS must accumulate, so that the final orientation
 is exact even when the shift is resampled).
+
+Release. A protocol may switch the trapping light off at ``light_off_s`` (t_off): from then on
+there is no optical force and no photon-recoil noise, only gas damping and gas noise (free
+flight). The drive carries it as its light-off time (:attr:`Drive.power_off_s`, power factor 0
+for t >= t_off), so the simulator runs the release as it is, and
+:meth:`~saddlectl.protocols.gaussian.LinearGaussianModel.propagate` predicts it; the waveform has
+a ``power_scale`` column (the AOM amplitude of all beam components: 1, then 0 from t_off).
 """
 
 from __future__ import annotations
@@ -25,12 +32,16 @@ from pathlib import Path
 
 import numpy as np
 
+from saddlectl.config.loading import show_value
 from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError
 from saddlectl.physics.field import frequency_shift_for_rotation
 
 #: relative tolerance of the constraint checks (knot values come from floating-point solvers)
 CHECK_RTOL = 1e-9
+#: the waveform's last light-on sample precedes the light-off time by this fraction of a sample
+#: period (a step, resolved by the 15 significant digits of the CSV times)
+STEP_FRACTION = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +66,9 @@ class Protocol:
         Bound on each lab component of the feedback force [N].
     label : str
         Short description (method and parameters).
+    light_off_s : float, optional
+        Light-off (release) time t_off [s]: no optical force and no recoil from then on (power
+        factor 0); None keeps the light on. Admissible within [0, T] (:meth:`violations`).
     """
 
     times_s: np.ndarray
@@ -65,6 +79,7 @@ class Protocol:
     feedback_windows_s: tuple[tuple[float, float], ...] = ()
     force_limit_N: float | None = None
     label: str = ""
+    light_off_s: float | None = None
     _drive: Drive = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -79,8 +94,17 @@ class Protocol:
                               f"{ts.shape} and {ws.shape}")
         if ts[0] != 0.0 or np.any(np.diff(ts) <= 0):
             raise ConfigError("protocol: knot times must start at 0 and increase strictly")
-        object.__setattr__(self, "_drive",
-                           Drive.piecewise_linear(ts, ws, theta0_rad=self.theta0_rad))
+        off = self.light_off_s
+        if off is not None:
+            if isinstance(off, bool) or not isinstance(off, int | float | np.floating | np.integer) \
+                    or not math.isfinite(off):
+                raise ConfigError(f"protocol light_off_s: got {show_value(off)}, expected a finite "
+                                  f"time in [0, T] = [0, {ts[-1]:.6g}] s (or None: light on)")
+            off = float(off)
+            object.__setattr__(self, "light_off_s", off)
+        # a light-off before t = 0 (reported by violations) is the light off throughout
+        object.__setattr__(self, "_drive", Drive.piecewise_linear(
+            ts, ws, theta0_rad=self.theta0_rad, power_off_s=None if off is None else max(off, 0.0)))
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -131,7 +155,10 @@ class Protocol:
 
     @property
     def drive(self) -> Drive:
-        """The piecewise-linear :class:`~saddlectl.drive.Drive` of the knots (Omega constant beyond them)."""
+        """The piecewise-linear :class:`~saddlectl.drive.Drive` of the knots (Omega constant beyond them).
+
+        Its light-off time :attr:`~saddlectl.drive.Drive.power_off_s` is :attr:`light_off_s`.
+        """
         return self._drive
 
     @property
@@ -146,6 +173,10 @@ class Protocol:
     def theta(self, t) -> np.ndarray:
         """theta(t) [rad] at times ``t`` [s], the exact integral of Omega (plus theta0)."""
         return self._drive.theta(t)
+
+    def power_scale(self, t) -> np.ndarray:
+        """Power factor (dimensionless) at times ``t`` [s]: 1, and 0 from :attr:`light_off_s` on."""
+        return self._drive.power_scale(t)
 
     @property
     def slopes_rad_s2(self) -> np.ndarray:
@@ -185,6 +216,10 @@ class Protocol:
         for start, stop in self.feedback_windows_s:
             if not 0.0 <= start < stop <= self.duration_s * (1 + CHECK_RTOL):
                 out.append(f"feedback window ({start:.6g}, {stop:.6g}) s is not inside [0, T]")
+        off = self.light_off_s
+        if off is not None and not 0.0 <= off <= self.duration_s * (1 + CHECK_RTOL):
+            out.append(f"light-off time light_off_s = {off:.6g} s is not inside [0, T] = "
+                       f"[0, {self.duration_s:.6g}] s")
         return out
 
     def check(self) -> Protocol:
@@ -204,14 +239,20 @@ class Protocol:
             ``time_s``; ``omega_rad_s``; ``theta_rad``; ``shift_l_plus2_hz`` and
             ``shift_l_minus2_hz``, the optical frequency shifts of the l = +2 and l = -2 components
             relative to the Gaussian (+-Omega/pi) [Hz]; ``phase_l_plus2_rad`` and
-            ``phase_l_minus2_rad`` (+-2 theta) [rad]; ``feedback_on`` (0/1). The knots are
-            included so that the piecewise-linear shift is reproduced exactly by linear
-            interpolation.
+            ``phase_l_minus2_rad`` (+-2 theta) [rad]; ``feedback_on`` (0/1); ``power_scale``, the
+            AOM amplitude of all beam components (1 while the light is on, 0 from
+            :attr:`light_off_s` on). The knots are included so that the piecewise-linear shift is
+            reproduced exactly by linear interpolation; with a light-off time t_off > 0 so are
+            t_off (power 0) and t_off - :data:`STEP_FRACTION` / ``sample_rate_hz`` (power 1),
+            the step of the switch-off.
         """
         if sample_rate_hz <= 0:
             raise ConfigError(f"sample_rate_hz: got {sample_rate_hz!r}, expected a positive rate")
         n = max(2, math.ceil(self.duration_s * sample_rate_hz) + 1)
         t = np.union1d(np.linspace(0.0, self.duration_s, n), self.times_s)
+        off = self.light_off_s
+        if off is not None and 0.0 < off <= self.duration_s:
+            t = np.union1d(t, [max(off - STEP_FRACTION / sample_rate_hz, 0.0), off])
         omega = self.omega(t)
         theta = self.theta(t)
         return {
@@ -223,13 +264,16 @@ class Protocol:
             "phase_l_plus2_rad": 2.0 * theta,
             "phase_l_minus2_rad": -2.0 * theta,
             "feedback_on": self.feedback_on(t).astype(int),
+            "power_scale": self.power_scale(t),
         }
 
     def waveform_metadata(self) -> dict[str, float]:
-        """Constraint figures written next to the waveform (SI; NaN force limit when none)."""
+        """Constraint figures written next to the waveform (SI; NaN force limit and light-off time
+        [s] when none)."""
         return {"slew_limit_rad_s2": self.slew_limit_rad_s2, "omega_max_rad_s": self.omega_max_rad_s,
                 "max_abs_domega_dt": self.max_abs_domega_dt, "final_theta_rad": self.final_theta_rad,
-                "force_limit_N": np.nan if self.force_limit_N is None else self.force_limit_N}
+                "force_limit_N": np.nan if self.force_limit_N is None else self.force_limit_N,
+                "light_off_s": np.nan if self.light_off_s is None else self.light_off_s}
 
     def export_waveform(self, path: str | Path, sample_rate_hz: float = 100e6,
                         fmt: str | None = None) -> Path:

@@ -1,4 +1,13 @@
-"""The nonlinear stochastic plant simulator: ensembles, Omega(t) schedules, feedback in the loop."""
+"""The nonlinear stochastic plant simulator: ensembles, Omega(t) schedules, feedback in the loop.
+
+Release. A drive with a light-off time (:attr:`saddlectl.drive.Drive.power_off_s`, e.g. a
+:class:`~saddlectl.protocols.protocol.Protocol` with ``light_off_s``) is simulated as free flight
+from then on: the power factor, which scales the optical force of every plant (full, linear,
+vectorial surrogate), is 0, and the force noise is the gas's alone (no photon recoil). The
+light-off time is rounded to the integrator's step grid: the steps from ``round(t_off / dt_s)`` on
+are dark at every stage, the integration is split there (the diffusion is constant per call of
+the stepper) and the gas-only diffusion is used after it.
+"""
 
 from __future__ import annotations
 
@@ -41,7 +50,11 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
     omega : float, (times, values), callable or Drive
         Rotation rate Omega(t) [rad/s]; theta(t) is its exact integral (see
         :class:`~saddlectl.drive.Drive`, built by :meth:`Drive.coerce`); a drive's power factor
-        p(t) = P(t) / P (:meth:`Drive.power_scale`) scales the optical force.
+        p(t) = P(t) / P (:meth:`Drive.power_scale`) scales the optical force. A drive's light-off
+        time ``power_off_s`` is rounded to the step grid, ``k_off = round(power_off_s / dt_s)``:
+        the steps from k_off on have no optical force (p = 0 at every stage) and no recoil noise
+        (gas noise only); the steps before it are lit throughout. (A power modulation scales the
+        optical force only: the recoil noise stays that of the mean power while the light is on.)
     duration_s : float
         Simulated time [s].
     dt_s : float or "auto"
@@ -70,7 +83,8 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
     integrator : {"sra3", "sra1"}
         Stochastic Runge–Kutta scheme for additive noise (see :mod:`saddlectl.simulator.kernels`).
     recoil : bool, optional
-        Add photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
+        Add photon-recoil force noise while the light is on (default: the setup's
+        ``forces.photon_recoil``).
     sample_rate_hz : float, optional
         Controller rate [Hz]; rounded to an integer number of integrator steps.
     delay_samples : int
@@ -107,8 +121,10 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
     xarray.Dataset
         ``position``, ``velocity`` (time, particle, axis) [m, m/s] in the lab frame, NaN after an
         escape; ``survived`` (particle), ``escape_time`` (particle) [s], NaN if none; coordinates
-        ``time`` [s], ``theta`` [rad], ``omega`` [rad/s], ``power_scale`` [1] on the saved times;
-        attributes ``schedule`` (the drive's description, power modulation included),
+        ``time`` [s], ``theta`` [rad], ``omega`` [rad/s], ``power_scale`` [1] on the saved times
+        (0 from the rounded light-off time on); attributes ``schedule`` (the drive's description,
+        power modulation and rounded light-off time included), ``light_off_s`` (the light-off time
+        on the step grid [s], NaN when the light stays on),
         ``ellipticity``, ``technical_noise`` (its description, or ``"none"``), ``force_model``
         (the exact field, or the surrogate's description with its stated error) and
         ``escape_semi_axes_m`` (the escape region: a sphere's radius three times, or the
@@ -143,6 +159,11 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
         _warn_noise(noise_source, dt_s, duration_s)
     _check_step(model, drive, dt_s, duration_s)
     n_steps = round(duration_s / dt_s)
+    # the light-off time on the step grid: steps >= off_step are dark (no force, no recoil)
+    off_step = None if drive.power_off_s is None else round(drive.power_off_s / dt_s)
+    lit = drive.with_power_off(None)  # the power factor while the light is on
+    if off_step is not None:
+        drive = drive.with_power_off(off_step * dt_s)
     n_saved = n_steps // save_every + 1
     if n_saved * n_particles * 6 * 8 > MAX_SAVED_BYTES:
         raise ConfigError(f"save_every: storing {n_saved} x {n_particles} states needs more than "
@@ -170,6 +191,7 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
     measure_rng = np.random.default_rng(children[-2])
 
     diffusion = np.sqrt(force_noise_psd(model, recoil)) / model.mass_kg * np.ones(3)
+    dark_diffusion = np.sqrt(force_noise_psd(model, recoil=False)) / model.mass_kg * np.ones(3)
     center = model.equilibrium_state[:3].copy()
     radius = 3.0 * model.beam.waist_m if escape_radius_m is None else float(escape_radius_m)
     semi_axes = np.full(3, radius)
@@ -219,14 +241,17 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
             forces = pending.popleft()
         n = min(chunk, n_steps - step)
         applied = np.ascontiguousarray(forces)
-        for lo in range(0, n, max_run):
-            m = min(max_run, n - lo)
-            times = (step + lo + np.arange(m)[:, None] + c0[None, :]) * dt_s
-            drives = kernels.drive_inputs(drive.theta(times), drive.power_scale(times))
+        for lo, m in _pieces(n, max_run, None if off_step is None else off_step - step):
+            k = step + lo + np.arange(m)  # the steps of this piece: all lit or all dark
+            times = (k[:, None] + c0[None, :]) * dt_s
+            dark = off_step is not None and k[0] >= off_step
+            power = np.zeros_like(times) if dark else lit.power_scale(times)
+            drives = kernels.drive_inputs(drive.theta(times), power)
             extra = {} if noise_source is None else {
                 "technical_noise": _draw(noise_stream, m, n_particles)}
-            run_chunk(states, alive, escape_step, step + lo, m, dt_s, drives, applied, diffusion,
-                      rng_states, center, escape["escape_r2"], save_every, saved, 0,
+            run_chunk(states, alive, escape_step, step + lo, m, dt_s, drives, applied,
+                      dark_diffusion if dark else diffusion, rng_states, center,
+                      escape["escape_r2"], save_every, saved, 0,
                       escape_scale=escape["escape_scale"], **extra)
         step += n
         bar.update(n)
@@ -255,6 +280,7 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
                "escape_radius_m": float(semi_axes.min()), "escape_semi_axes_m": semi_axes.tolist(),
                "force_model": force_model, "z_eq_m": float(center[2]),
                "schedule": drive.description, "save_every": int(save_every),
+               "light_off_s": math.nan if off_step is None else off_step * dt_s,
                "ellipticity": e, "technical_noise": _describe(noise_source)},
     )
 
@@ -263,6 +289,16 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
 MIN_STEPS_PER_HALF_TURN = 8
 #: largest dt x (fastest rate of the linearised motion) the integrator is used at
 MAX_STEP_RATE = 0.5
+
+
+def _pieces(n: int, max_run: int, split: int | None):
+    """(offset, length) of the stepper calls over ``n`` steps: at most ``max_run`` long, and split
+    at step ``split`` of the chunk (the light-off) when it falls inside."""
+    edges = set(range(0, n, max_run)) | {n}
+    if split is not None and 0 < split < n:
+        edges.add(split)
+    edges = sorted(edges)
+    return list(zip(edges[:-1], np.diff(edges).tolist(), strict=True))
 
 
 def _count(name: str, value, *, minimum: int) -> int:

@@ -18,15 +18,26 @@ and the purity of the three-axis state, propagated without cancellation by
   (dw/dt = slew) to ``tweezer_final_ratio`` of their initial values and held, starting with the
   saddle state's reduced purity on each axis (recoil noise scaled with the power, ~w^2).
 
+Release: for each open protocol (switching, smooth) the light-off time in [stop, T] with the
+largest xi(T) (purity floor and escape bound at T) gives the released protocol, the same knots
+with ``light_off_s`` (:class:`~saddlectl.protocols.protocol.Protocol`): free flight from then on,
+gas damping and gas noise only; its xi and purity come from :func:`propagate_coherence` with the
+light-off as a break.
+
 Decoherence: each protocol's xi at T is recomputed with the gas noise only, the recoil only and
-no noise; the ratios say which limits it. Non-linearity: every protocol runs on the nonlinear
+no noise; the ratios say which limits it. Non-linearity: every protocol, and the released protocol
+of each open method when a release is admissible (check ``<name>_release``, waveform
+``waveform_<name>_release.csv``: the simulator switches the light off too), runs on the nonlinear
 simulator from Gaussian samples of the initial covariance (the Wigner function of a Gaussian state
 is the Gaussian of its symmetrised covariance) and the simulated position spread is compared with
-the prediction (``linear_failure_time_s``: where they part, :func:`saddlectl.protocols.monte_carlo.verify`).
+the prediction (``linear_failure_time_s``: where they part, :func:`saddlectl.protocols.monte_carlo.verify`;
+a released protocol's prediction is :meth:`~saddlectl.protocols.gaussian.LinearGaussianModel.propagate`,
+which flies freely after the light-off).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -108,18 +119,25 @@ def _check_params(params: QuantumExpansionParams, setup_data: dict) -> None:
                           f"(the direction of params.axis = {params.axis!r})")
 
 
-def _saddle_curves(lgm, protocol, p0, times, noise, release_s: float | None = None):
-    """The protocol's prediction; with ``release_s`` the light goes off then (free flight, gas only)."""
+def _released(protocol: Protocol, release_s: float) -> Protocol:
+    """The same knots with the light switched off at ``release_s`` [s]."""
+    return dataclasses.replace(protocol, light_off_s=float(release_s),
+                               label=f"{protocol.label}, light off at {release_s * 1e6:.4g} us")
+
+
+def _saddle_curves(lgm, protocol, p0, times, noise):
+    """The protocol's prediction with light-on noise Q ``noise``; a released protocol
+    (``light_off_s``) flies freely from then on (free Jacobian, gas noise only)."""
     fastest = 2 * float(np.max(protocol.omega_rad_s)) + lgm.series.rate_scale_rad_s
-    if release_s is None:
+    off = protocol.light_off_s
+    if off is None:
         return propagate_coherence(lambda t: lgm.A(protocol.theta(t)), times, p0,
                                    mass_kg=lgm.mass_kg, noise=noise, fastest_rate_rad_s=fastest)
     free = free_jacobian(lgm.model.damping_rate_per_s)
-    gas = _gas_noise(lgm.model)
     return propagate_coherence(
-        lambda t: lgm.A(protocol.theta(t)) if t < release_s else free, times, p0,
-        mass_kg=lgm.mass_kg, noise=lambda t: noise if t < release_s else gas,
-        fastest_rate_rad_s=fastest, breaks_s=[release_s])
+        lambda t: lgm.A(protocol.theta(t)) if t < off else free, times, p0,
+        mass_kg=lgm.mass_kg, noise=lambda t: noise if t < off else lgm.gas_noise,
+        fastest_rate_rad_s=fastest, breaks_s=[off])
 
 
 def _best_release(lgm, protocol, p0, params, k: int):
@@ -134,7 +152,8 @@ def _best_release(lgm, protocol, p0, params, k: int):
     radius = params.objective.linear_fraction * peak_separation_m(lgm.model)
     best, best_xi = math.nan, -math.inf
     for t_off in np.linspace(stop, params.duration_s, params.n_release):
-        end = _saddle_curves(lgm, protocol, p0, [0.0, params.duration_s], lgm.noise, float(t_off))
+        end = _saddle_curves(lgm, _released(protocol, t_off), p0, [0.0, params.duration_s],
+                             lgm.noise)
         c = end.covariances[-1]
         admissible = (end.purity()[-1] >= params.purity_floor and transverse_escape_probability(
             c[0, 0], c[0, 1], c[1, 1], radius) <= params.objective.escape_probability_max)
@@ -143,14 +162,9 @@ def _best_release(lgm, protocol, p0, params, k: int):
     return best, stop
 
 
-def _gas_noise(model) -> np.ndarray:
-    """Q of the gas alone (the light off) [m^2/s^3]."""
-    return velocity_noise(force_noise_psd(model, recoil=False), model.mass_kg)
-
-
 def _noise_options(lgm):
     recoil = recoil_force_psd(lgm.model) if lgm.model.setup.forces.photon_recoil else np.zeros(3)
-    return {"gas": _gas_noise(lgm.model), "recoil": velocity_noise(recoil, lgm.mass_kg),
+    return {"gas": lgm.gas_noise, "recoil": velocity_noise(recoil, lgm.mass_kg),
             "none": np.zeros((6, 6))}
 
 
@@ -178,10 +192,10 @@ def _tweezer_curves(model, p_saddle0, params, times):
                     "tweezer_initial_occupation": occupation.tolist()}
 
 
-def _free_curves(model, p0, times):
-    m, gamma = model.mass_kg, model.damping_rate_per_s
+def _free_curves(lgm, p0, times):
+    m, gamma = lgm.mass_kg, lgm.model.damping_rate_per_s
     return propagate_coherence(lambda t: free_jacobian(gamma), times, p0, mass_kg=m,
-                               noise=_gas_noise(model),
+                               noise=lgm.gas_noise,
                                fastest_rate_rad_s=1.0 / max(float(times[-1]), 1e-12))
 
 
@@ -228,6 +242,7 @@ class _Method:
     release: Callable  # () -> (release time or NaN, stop time) [s]
     check: Callable  # () -> verify dataset
     extra_attrs: Callable = dict
+    release_check: Callable = lambda release_s: None  # release time -> verify dataset or None
 
 
 def _open_method(name, protocol, escape_probability, lgm, p0, params, ctx) -> _Method:
@@ -236,7 +251,9 @@ def _open_method(name, protocol, escape_probability, lgm, p0, params, ctx) -> _M
                    curves=lambda times, noise: _saddle_curves(lgm, protocol, p0, times, noise),
                    release=lambda: _best_release(lgm, protocol, p0, params,
                                                  LAB_AXES.index(params.axis)),
-                   check=lambda: monte_carlo_check(lgm, protocol, p0, params, ctx, name))
+                   check=lambda: monte_carlo_check(lgm, protocol, p0, params, ctx, name),
+                   release_check=lambda release_s: monte_carlo_check(
+                       lgm, _released(protocol, release_s), p0, params, ctx, f"{name}_release"))
 
 
 def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
@@ -263,6 +280,21 @@ def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
                                         ctx, "mpc", predicted=predicted, controller=controller,
                                         sample_rate_hz=fs),
         extra_attrs=lambda: {"active_force_fraction": float(controller.active_force_fraction)})
+
+
+def _check_attrs(name: str, check) -> dict:
+    """The Monte Carlo figures at T of a :func:`verify` dataset (NaN without a check)."""
+    if check is None:
+        nan3 = [math.nan] * 3
+        return {f"{name}__simulated_position_std_m": nan3, f"{name}__mc_predicted_position_std_m": nan3,
+                f"{name}__std_ratio_sigma": math.nan, f"{name}__survival_fraction": math.nan,
+                f"{name}__linear_failure_time_s": math.nan}
+    i_t = check.attrs["index_at_T"]
+    return {f"{name}__simulated_position_std_m": check.simulated_std.isel(time=i_t).values.tolist(),
+            f"{name}__mc_predicted_position_std_m": check.predicted_std.isel(time=i_t).values.tolist(),
+            f"{name}__std_ratio_sigma": float(check.std_ratio_sigma.isel(time=i_t).max()),
+            f"{name}__survival_fraction": check.attrs["survival_fraction"],
+            f"{name}__linear_failure_time_s": check.attrs["linear_failure_time_s"]}
 
 
 def _curve_vars(name: str, curves, k: int) -> dict:
@@ -320,21 +352,19 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
         attrs[f"{name}__decoherence_factor"] = xi_t / attrs[f"{name}__coherence_length_none_only_m"]
         release, stop = m.release()
         # no admissible release time (purity floor or escape bound): the light stays on
-        released = curves if math.isnan(release) else _saddle_curves(lgm, pr, p0, times, full_noise,
-                                                                      release)
+        released = curves if math.isnan(release) else _saddle_curves(
+            lgm, _released(pr, release), p0, times, full_noise)
         data.update(_curve_vars(f"{name}_release", released, k))
         attrs[f"{name}_release__time_s"] = release
         attrs[f"{name}__stop_time_s"] = stop
         check = m.check()
         attrs.update({f"{name}__{key}": v for key, v in m.extra_attrs().items()})
-        i_t = check.attrs["index_at_T"]
-        attrs[f"{name}__simulated_position_std_m"] = check.simulated_std.isel(time=i_t).values.tolist()
-        attrs[f"{name}__mc_predicted_position_std_m"] = check.predicted_std.isel(time=i_t).values.tolist()
-        attrs[f"{name}__std_ratio_sigma"] = float(check.std_ratio_sigma.isel(time=i_t).max())
-        attrs[f"{name}__survival_fraction"] = check.attrs["survival_fraction"]
-        attrs[f"{name}__linear_failure_time_s"] = check.attrs["linear_failure_time_s"]
+        attrs.update(_check_attrs(name, check))
         attrs[f"{name}__n_particles"] = check.attrs["n_particles"]
-    free = _free_curves(model, p0, times)
+        # the released protocol on the simulator (the light off there too), when there is one
+        attrs.update(_check_attrs(f"{name}_release",
+                                  None if math.isnan(release) else m.release_check(release)))
+    free = _free_curves(lgm, p0, times)
     data.update(_curve_vars("free", free, k))
     tweezer, tweezer_attrs = _tweezer_curves(model, p0, params, times)
     data.update(_curve_vars("tweezer", tweezer, k))
@@ -350,6 +380,17 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
 def _gain(ds, name):
     xi = ds[f"{name}__coherence_length"].values
     return float(xi[-1] / xi[0])
+
+
+def _release_check_summary(at: dict, key: str) -> dict:
+    """The released protocol's Monte Carlo figures at T (NaN when none was simulated)."""
+    return {"simulated_position_std_m": dict(zip(LAB_AXES, at[f"{key}__simulated_position_std_m"],
+                                                 strict=True)),
+            "predicted_position_std_m": dict(zip(LAB_AXES, at[f"{key}__mc_predicted_position_std_m"],
+                                                 strict=True)),
+            "simulated_std_ratio_sigma": at[f"{key}__std_ratio_sigma"],
+            "survival_fraction": at[f"{key}__survival_fraction"],
+            "linear_failure_time_s": at[f"{key}__linear_failure_time_s"]}
 
 
 def summarize(ds: xr.Dataset) -> dict:
@@ -379,7 +420,8 @@ def summarize(ds: xr.Dataset) -> dict:
                         "coherence_length_gain": _gain(ds, f"{name}_release"),
                         "purity_final": float(ds[f"{name}_release__purity"].values[-1]),
                         "position_std_m": float(ds[f"{name}_release__predicted_position_std"]
-                                                .values[-1, LAB_AXES.index(at["axis"])])},
+                                                .values[-1, LAB_AXES.index(at["axis"])]),
+                        **_release_check_summary(at, f"{name}_release")},
         }
     main = max(names, key=lambda n: per[n]["coherence_length_gain"])
     return {**per[main], "main_protocol": main, "protocols": per,
