@@ -37,7 +37,6 @@ import scipy.constants as sc
 from scipy import integrate
 
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.quantum.gaussian_states import coherence_length_from_moments
 
 
@@ -222,7 +221,7 @@ def protocol_coherence(lgm, protocol, times_s, covariance0: np.ndarray, *, noise
         The lab-frame model (:class:`saddlectl.protocols.gaussian.LinearGaussianModel`).
     protocol : Protocol
         Its theta(t) sets the Jacobian; with ``light_off_s`` set the light goes off then: free
-        flight with gas damping and gas noise only (:func:`free_jacobian`, :func:`gas_velocity_noise`).
+        flight with gas damping and gas noise only (:func:`free_jacobian`, ``lgm.gas_noise``).
     times_s : sequence of floats
         Output times [s], sorted, from 0.
     covariance0 : ndarray (6, 6)
@@ -244,16 +243,11 @@ def protocol_coherence(lgm, protocol, times_s, covariance0: np.ndarray, *, noise
                                    mass_kg=lgm.mass_kg, noise=q_on, fastest_rate_rad_s=fastest,
                                    rtol=rtol)
     free = free_jacobian(lgm.model.damping_rate_per_s)
-    gas = gas_velocity_noise(lgm.model)
+    gas = lgm.gas_noise
     return propagate_coherence(
         lambda t: lgm.A(protocol.theta(t)) if t < release else free, times_s, covariance0,
         mass_kg=lgm.mass_kg, noise=lambda t: q_on if t < release else gas,
         fastest_rate_rad_s=fastest, breaks_s=[release], rtol=rtol)
-
-
-def gas_velocity_noise(model) -> np.ndarray:
-    """Q [m^2/s^3] of the gas alone (the light off), for a :class:`~saddlectl.model.TrapModel`."""
-    return velocity_noise(force_noise_psd(model, recoil=False), model.mass_kg)
 
 
 def free_jacobian(damping_rate_per_s: float) -> np.ndarray:

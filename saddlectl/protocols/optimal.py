@@ -28,7 +28,7 @@ import numpy as np
 
 from saddlectl.deprecation import renamed_names
 from saddlectl.errors import ConfigError
-from saddlectl.protocols.coherence import CoherencePropagation, free_jacobian, gas_velocity_noise
+from saddlectl.protocols.coherence import CoherencePropagation, free_jacobian
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
     LinearGaussianModel,
@@ -203,7 +203,7 @@ class CovarianceIntegrator:
                                 [ca.vertcat(rk4(saddle, carry[:-1], h), tau0 + h)])
         state = ca.SX.sym("state", self.n_state)
         a_free = d_inv @ ca.DM(free_jacobian(lgm.model.damping_rate_per_s)) @ d
-        q_gas = d_inv @ ca.DM(gas_velocity_noise(lgm.model)) @ d_inv
+        q_gas = d_inv @ ca.DM(lgm.gas_noise) @ d_inv
         self.free_step = ca.Function("rk4_free_covariance", [state, h],
                                      [rk4(lambda _, x: rhs(a_free, q_gas, x), state, h)])
         self._folds: dict[tuple[str, int], ca.Function] = {}
