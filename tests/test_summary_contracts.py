@@ -86,3 +86,20 @@ def test_recovery_keys(tmp_path):
         # re-cooled within the run, or None (NaN) when the window was too short: never negative
         assert rec["time_to_recool_s"] is None or rec["time_to_recool_s"] >= 0
     assert s["recoveries"]["optimised"]["predicted_recapture"] >= s["naive_predicted_recapture"]
+    # one event, predicted and simulated; the former linear-region figure kept as a bound
+    assert 0 < s["linear_radius_m"] < s["capture_radius_m"]
+    assert s["scan_largest_survivor_excursion_m"] < s["capture_radius_m"]
+    for rec in s["recoveries"].values():
+        for key in ("linear_region_bound", "predicted_spin_up_pass", "predicted_inside_at_end"):
+            assert 0 <= rec[key] <= 1, key
+        assert rec["linear_region_bound"] <= rec["predicted_spin_up_pass"]  # R_lin < R_cap
+        assert rec["predicted_recapture"] == rec["predicted_spin_up_pass"] * rec["predicted_inside_at_end"]
+        assert rec["predicted_time_to_recool_s"] is None or rec["predicted_time_to_recool_s"] >= 0
+        assert "recool_time_ratio" in rec and len(rec["max_excursion_quantiles_m"]) == 4
+    # the decision rule: best predicted cycle among the candidates within the tolerance of the best
+    cands, chosen = s["candidates"], s["chosen"]
+    best = max(c["predicted_recapture"] for c in cands)
+    assert chosen["predicted_recapture"] >= best - 1e-3
+    cycle = [c["predicted_cycle_time_s"] for c in cands if c["predicted_recapture"] >= best - 1e-3
+             and c["predicted_cycle_time_s"] is not None]
+    assert chosen["predicted_cycle_time_s"] is None or chosen["predicted_cycle_time_s"] == min(cycle)

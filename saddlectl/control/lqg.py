@@ -31,6 +31,8 @@ from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 __all__ = [
     "LqgDesign",
     "RotatingLqgController",
+    "ScheduledLqgController",
+    "closed_loop_transient",
     "design_lti_lqg",
     "energy_weights",
     "rotating_input_matrix",
@@ -74,7 +76,8 @@ class LqgDesign:
         Rotating-frame model (6x6 [1/s, 1/s^2]; 6x3 [1/kg], input = force along x', y', z' [N];
         3x6).
     W, V : ndarray
-        Process-noise intensity B S_F B' [m^2/s^3 per ...] and measurement-noise PSD [m^2 s].
+        Process-noise intensity B S_F B' [m^2/s^3 per ...] and measurement-noise PSD [m^2 s]
+        of the plant (the filter is designed for ``filter_noise_factor * W``).
     Q, R : ndarray
         State and input weights of the cost integral of x'Qx + u'Ru.
     K : ndarray (3, 6)
@@ -83,6 +86,10 @@ class LqgDesign:
         Kalman–Bucy gain [1/s, 1/s^2].
     X, P : ndarray (6, 6)
         Control and filter Riccati solutions.
+    filter_noise_factor : float
+        The Kalman–Bucy gain L is the optimal one for the process noise ``filter_noise_factor * W``
+        [1] (1: the optimal filter; > 1: a faster filter that trusts the measurement more, for a
+        large initial estimation error); :meth:`closed_loop_covariance` uses the true W.
     """
 
     omega_rad_s: float
@@ -97,6 +104,7 @@ class LqgDesign:
     L: np.ndarray
     X: np.ndarray
     P: np.ndarray
+    filter_noise_factor: float = 1.0
 
     def closed_loop_matrix(self) -> np.ndarray:
         """(12 x 12) matrix of [x'; x_hat'] with u = -K x_hat and the Kalman–Bucy filter."""
@@ -140,7 +148,7 @@ def rotation_averaged(lab_diagonal) -> np.ndarray:
 
 
 def design_lti_lqg(model, omega_rad_s: float, *, Q=None, R=None, input_weight=None,
-                   check_isotropic: bool = False) -> LqgDesign:
+                   filter_noise_factor: float = 1.0, check_isotropic: bool = False) -> LqgDesign:
     """LTI LQG in the rotating frame, with the lab-frame noise averaged over a turn.
 
     The lab-frame force noise (thermal + photon recoil, whose x and y strengths differ with the
@@ -164,6 +172,10 @@ def design_lti_lqg(model, omega_rad_s: float, *, Q=None, R=None, input_weight=No
         Dimensionless factor of the default R (default 100: regulator poles below ~4e5 /s for the
         paper's feedback setup, slow against a 50 MHz sample rate; 1 gives poles at ~2.6e6 /s,
         where a sampled implementation departs from the continuous prediction by ~15 %).
+    filter_noise_factor : float
+        Design the Kalman–Bucy filter for ``filter_noise_factor`` times the process noise [1]
+        (default 1, the optimal filter); a larger factor gives a faster, noisier filter (see
+        :class:`LqgDesign`).
     check_isotropic : bool
         Raise :class:`ConfigError` unless the lab-frame noise is isotropic in x, y (the case where
         this design is exact).
@@ -173,6 +185,10 @@ def design_lti_lqg(model, omega_rad_s: float, *, Q=None, R=None, input_weight=No
     Gains come from :func:`scipy.linalg.solve_continuous_are` (control: A, B, Q, R; filter by
     duality: A', C', W, V).
     """
+    if not (isinstance(filter_noise_factor, int | float) and np.isfinite(filter_noise_factor)
+            and filter_noise_factor > 0):
+        raise ConfigError(f"filter_noise_factor: got {filter_noise_factor!r}, expected a finite "
+                          "number > 0")
     s_imp_lab = imprecision_psd(model)
     s_force_lab = force_noise_psd(model) * np.ones(3)
     if check_isotropic and not (np.isclose(s_imp_lab[0], s_imp_lab[1], rtol=1e-9, atol=0.0)
@@ -199,9 +215,10 @@ def design_lti_lqg(model, omega_rad_s: float, *, Q=None, R=None, input_weight=No
     x = _nondimensional_care(a, b, q, r, d, omega_rad_s, u0)
     k = np.linalg.solve(r, b.T @ x)
     # filter by duality: A -> A', B -> C' (output scale ell), Q -> W, R -> V
-    p = _nondimensional_care(a.T, c.T, w, v, np.linalg.inv(d), omega_rad_s, 1.0 / ell_m)
+    p = _nondimensional_care(a.T, c.T, filter_noise_factor * w, v, np.linalg.inv(d), omega_rad_s,
+                             1.0 / ell_m)
     ell = p @ c.T @ np.linalg.inv(v)
-    return LqgDesign(omega_rad_s, a, b, c, w, v, q, r, k, ell, x, p)
+    return LqgDesign(omega_rad_s, a, b, c, w, v, q, r, k, ell, x, p, float(filter_noise_factor))
 
 
 def _nondimensional_care(a, b, q, r, d, rate, u0):
@@ -295,3 +312,135 @@ class RotatingLqgController:
         # the force is held for one sample while the frame turns by Omega dt: use the mid-sample
         # orientation (second-order accurate)
         return u @ rotation(theta + 0.5 * self.design.omega_rad_s * self.dt).T
+
+
+def _check_stages(stages) -> list:
+    """Sorted (start [s], item) pairs with the first start at 0 and distinct starts."""
+    stages = list(stages)
+    if not stages:
+        raise ConfigError("stages: got an empty sequence, expected at least one (start_s, design)")
+    starts = [float(s) for s, _ in stages]
+    if starts[0] != 0.0 or np.any(np.diff(starts) <= 0):
+        raise ConfigError(f"stages: got starts {starts!r} [s], expected 0 first, then increasing")
+    return stages
+
+
+def closed_loop_transient(stages, covariance0, times_s) -> np.ndarray:
+    """Covariance of [x'; x_hat'] under a schedule of LTI LQG designs (continuous closed loop).
+
+    Stage i applies ``design_i`` (u = -K_i x_hat, Kalman–Bucy gain L_i) from ``start_i`` on; the
+    estimate carries over when the design changes. Within a stage, with M = the design's
+    :meth:`LqgDesign.closed_loop_matrix` and S its :meth:`LqgDesign.closed_loop_covariance`
+    (true process noise W, filter noise L V L'), the covariance obeys dSigma/dt = M Sigma +
+    Sigma M' + N, whose solution is Sigma(t) = S + e^{M t} (Sigma(0) - S) e^{M' t} (exact;
+    evaluated in the eigenbasis of M, where S is -N~_ij / (lambda_i + lambda_j)).
+    All designs must share the plant (A, B, C, W, V at the same Omega).
+
+    Parameters
+    ----------
+    stages : sequence of (float, LqgDesign)
+        (start [s], design), the first start 0 (the time ``covariance0`` refers to), increasing.
+    covariance0 : ndarray (6, 6) or (12, 12)
+        Rotating-frame covariance at t = 0 [m^2, m^2/s, m^2/s^2]: of x' alone (the estimate then
+        starts at zero, as :class:`RotatingLqgController` after ``reset``) or of [x'; x_hat'].
+    times_s : array_like
+        Sorted times >= 0 [s].
+
+    Returns
+    -------
+    ndarray (n_times, 12, 12)
+        Symmetrised covariances [m^2, m^2/s, m^2/s^2].
+    """
+    stages = _check_stages(stages)
+    base = stages[0][1]
+    for _, design in stages[1:]:
+        if not all(np.allclose(getattr(design, k), getattr(base, k), rtol=1e-9, atol=0.0)
+                   for k in ("A", "B", "C", "W", "V")):
+            raise ConfigError("stages: the designs differ in the plant (A, B, C, W or V); expected "
+                              "designs at one rotation rate for one setup")
+    cov = np.asarray(covariance0, float)
+    if cov.shape == (6, 6):
+        cov = np.pad(cov, ((0, 6), (0, 6)))
+    elif cov.shape != (12, 12):
+        raise ConfigError(f"covariance0: expected shape (6, 6) or (12, 12), got {cov.shape}")
+    times = np.asarray(times_s, float)
+    if times.ndim != 1 or times.size == 0 or times[0] < 0 or np.any(np.diff(times) < 0):
+        raise ConfigError("times_s: expected a non-empty sorted 1-D array of times >= 0 s")
+    out = np.empty((times.size, 12, 12))
+    bounds = [float(s) for s, _ in stages[1:]] + [np.inf]
+    t0 = 0.0
+    for (_, design), t1 in zip(stages, bounds, strict=True):
+        values, vectors = np.linalg.eig(design.closed_loop_matrix())
+        inv = np.linalg.inv(vectors)
+        rate = values[:, None] + values[None, :]
+        noise = np.zeros((12, 12))
+        noise[:6, :6], noise[6:, 6:] = design.W, design.L @ design.V @ design.L.T
+        # in the eigenbasis the Lyapunov equation is diagonal: S~_ij = -N~_ij / (l_i + l_j), and
+        # the deviation from S decays as e^{(l_i + l_j) t}
+        s_tilde = -(inv @ noise @ inv.T) / rate
+        dev = inv @ cov @ inv.T - s_tilde
+
+        def at(tau, dev=dev, rate=rate, vectors=vectors, s_tilde=s_tilde):
+            d = s_tilde + dev * np.exp(rate * np.asarray(tau)[..., None, None])
+            return (vectors @ d @ vectors.T).real
+
+        sel = (times >= t0) & (times < t1)
+        if sel.any():
+            out[sel] = at(times[sel] - t0)
+        if np.isfinite(t1):
+            cov = at(t1 - t0)
+        t0 = t1
+    return 0.5 * (out + out.transpose(0, 2, 1))
+
+
+class ScheduledLqgController:
+    """A schedule of :class:`RotatingLqgController` stages with one estimate, for the simulator.
+
+    Before ``on_s`` the controller returns zero force and leaves the estimate at zero; from
+    ``on_s + start_i`` stage i runs (its own gains and filter discretization), starting from the
+    estimate the previous stage left. All stages must use the same rotating frame (theta0, Omega)
+    so the estimate means the same in each. :func:`closed_loop_transient` predicts it.
+
+    Parameters
+    ----------
+    stages : sequence of (float, RotatingLqgController)
+        (start after ``on_s`` [s], controller), the first start 0, increasing; each controller's
+        own ``feedback_on_s`` should be 0.
+    on_s : float
+        Time [s] the schedule (filter and force) starts.
+    """
+
+    def __init__(self, stages, *, on_s: float):
+        self.stages = _check_stages(stages)
+        ref = self.stages[0][1]
+        for _, ctrl in self.stages[1:]:
+            if ctrl.theta0 != ref.theta0 or ctrl.design.omega_rad_s != ref.design.omega_rad_s \
+                    or ctrl.dt != ref.dt or ctrl.n_particles != ref.n_particles:
+                raise ConfigError("stages: expected controllers with one theta0, Omega, sample rate "
+                                  "and particle count")
+        self.on_s = float(on_s)
+        self.starts = np.array([self.on_s + float(s) for s, _ in self.stages])
+        self.reset()
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        """Current estimates (n_particles, 6) [m, m/s] (rotating frame)."""
+        return self.stages[self.active][1].x_hat
+
+    def reset(self) -> None:
+        """Zero estimates, first stage active."""
+        for _, ctrl in self.stages:
+            ctrl.reset()
+        self.active = 0
+
+    def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Lab force [N] (n_particles, 3) for the measured lab positions y [m] at time t [s]."""
+        if t < self.on_s:
+            return np.zeros((self.stages[0][1].n_particles, 3))
+        # the sample at t belongs to the last stage started at or before it (half a sample of slack)
+        index = int(np.searchsorted(self.starts, t + 0.5 * self.stages[0][1].dt, side="right")) - 1
+        if index != self.active:
+            estimate = self.x_hat.copy()
+            self.active = index
+            self.stages[index][1].estimator.x_hat = estimate
+        return self.stages[index][1].step(t, y)

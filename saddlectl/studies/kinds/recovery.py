@@ -3,23 +3,42 @@
 One cycle on the nonlinear simulator: the particle, feedback-cooled in the rotating saddle at
 omega0, is expanded by the optimal switching protocol (rotation stopped at T, see
 :func:`~saddlectl.protocols.optimal.optimal_switching`); from T the rotation is spun up at the
-slew limit to a peak rate, then brought to omega0 at the slew limit and held, and the LQG feedback
-of the initial state (designed at omega0, :func:`~saddlectl.control.lqg.design_lti_lqg`, sampled
-by :class:`~saddlectl.control.lqg.RotatingLqgController`) is switched on when Omega has settled.
+slew limit to a peak rate, then brought to omega0 at the slew limit and held. When Omega has
+settled the feedback starts (:class:`~saddlectl.control.lqg.ScheduledLqgController`, estimate
+zero then): a recapture LQG design (input weight, filter noise factor, see
+:func:`~saddlectl.control.lqg.design_lti_lqg`) for a while, then the initial state's design.
 
-* the **naive** recovery jumps back to omega0 (peak = omega0);
-* the **optimised** one takes the peak among ``peak_omega_ratios`` with the highest predicted
-  recapture probability, ``1 - max_t P(|r_perp(t)| > f l_peak)`` over the recovery (the linear
-  Gaussian prediction from the expanded state; f l_peak the linear region of the expansion
-  objective): a stiffer trap during the recapture against a longer spin-up.
+**Recaptured** (simulated and predicted alike): alive and inside the linear region
+(|r_perp| < f l_peak, f the expansion objective's ``linear_fraction``) at the end of the cooling
+window. On the nonlinear plant what decides it is the largest |r_perp| during the spin-up: the
+free trap at omega0 brings back every particle whose excursion stays below the capture radius
+R_cap and loses those beyond it. R_cap is measured here (a capture scan: particles from rest in
+the rotating frame at radii ``capture_scan_radii_m``, no feedback; R_cap = the smallest
+excursion, within ``capture_window_s``, of a particle that is lost within
+``capture_scan_duration_s``), and the simulated ensemble's excursions are reported against it.
+The prediction is the product of
 
-Reported per recovery: ``recapture_fraction`` (alive and inside the linear region at the end of
-the cooling window) with its binomial sigma and one-sided 95 % lower bound,
-``predicted_recapture``, ``time_to_recool_s`` (from feedback on until every normal-mode
-occupation of the recaptured ensemble, at omega0, is first within ``recool_tolerance`` of the
-initial occupation, the tolerance widened by three sigma of the ensemble estimate; NaN if not
-within the cooling window) and ``cycle_time_s`` (expansion start
-to re-cooled: the repetition period).
+* P(max over [T, settle] of |r_perp| < R_cap) from the linear Gaussian model of the spin-up,
+  taken as ``1 - max_t P(|r_perp(t)| > R_cap)``: exact when the expanded state is rank one (it
+  is, to the extent that the predicted and simulated excursion distributions agree, both stored),
+  an upper bound otherwise;
+* P(|r_perp| < f l_peak) at the end, from the closed-loop (plant + estimator) linear covariance
+  propagated from the predicted state at settle (:func:`~saddlectl.control.lqg.closed_loop_transient`).
+
+``linear_region_bound`` is the former prediction, ``1 - max_t P(|r_perp| > f l_peak)`` over the
+spin-up: a lower bound of recapture (the particles that never leave the linear region).
+
+**Re-cooled**: every normal-mode occupation (rotating frame at omega0) within ``recool_tolerance``
+of the initial one; ``time_to_recool_s`` from feedback on to the first such snapshot of the
+recaptured ensemble (tolerance widened by three sigma of the ensemble estimate),
+``predicted_time_to_recool_s`` the same for the closed-loop covariance (exact tolerance).
+
+**Optimised**: every candidate (peak in ``peak_omega_ratios``, recapture input weight in
+``recapture_input_weights``, filter noise factor in ``recapture_filter_noise_factors``, stage
+length in ``switch_after_s``) is predicted; among those whose predicted recapture is within
+``recapture_tolerance`` of the best, the one with the shortest predicted cycle (settle +
+predicted time to recool) wins. The **naive** recovery jumps back to omega0 with the initial
+design throughout. ``cycle_time_s`` = settle + time to recool (the repetition period).
 """
 
 from __future__ import annotations
@@ -32,8 +51,14 @@ import xarray as xr
 from pydantic import Field
 from scipy import stats
 
-from saddlectl.control.lqg import RotatingLqgController, design_lti_lqg
+from saddlectl.control.lqg import (
+    RotatingLqgController,
+    ScheduledLqgController,
+    closed_loop_transient,
+    design_lti_lqg,
+)
 from saddlectl.errors import ConfigError
+from saddlectl.frames import frame_transform
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_switching
@@ -47,6 +72,8 @@ from saddlectl.studies.kinds.expansion import ExpansionParams, setup_problem
 from saddlectl.studies.registry import StudyKind, register
 
 RECOVERIES = ("optimised", "naive")
+#: radii of the stored excursion distributions, in units of the capture radius
+_EXCURSION_GRID = np.linspace(0.0, 1.2, 121)
 
 
 class RecoveryParams(ExpansionParams):
@@ -59,10 +86,27 @@ class RecoveryParams(ExpansionParams):
     peak_omega_ratios: list[float] = Field(
         default=[1.5, 1.75, 2.0], min_length=1,
         description="peak Omega / Omega_c of the spin-up candidates (omega0_ratio is the naive one)")
+    recapture_input_weights: list[float] = Field(
+        default=[0.1], min_length=1, description="input weights of the recapture design's candidates")
+    recapture_filter_noise_factors: list[float] = Field(
+        default=[1.0], min_length=1,
+        description="filter noise factors of the recapture design's candidates (1: optimal filter)")
+    switch_after_s: list[float] = Field(
+        default=[10e-6], min_length=1,
+        description="candidate durations [s] of the recapture design before the initial one")
+    recapture_tolerance: float = Field(default=1e-3, ge=0, lt=1,
+                                       description="eligible: predicted recapture >= best - this")
     sample_rate_hz: float = Field(default=10e6, gt=0, description="LQG sample rate")
     cooling_s: float = Field(default=60e-6, gt=0, description="feedback window after Omega settles")
     recool_tolerance: float = Field(default=0.1, gt=0, description="re-cooled: occupations <= (1 + tol) n0")
-    n_predicted: int = Field(default=60, ge=2, description="times of the predicted escape probability")
+    n_predicted: int = Field(default=200, ge=2, description="times of the predicted spin-up")
+    prediction_step_s: float = Field(default=0.25e-6, gt=0, description="step of the predicted cooling")
+    capture_scan_radii_m: list[float] = Field(
+        default=[1.0e-7, 1.2e-7, 1.4e-7, 1.6e-7, 1.8e-7, 2.0e-7], min_length=2,
+        description="start radii [m] of the capture scan (at rest in the rotating frame)")
+    capture_scan_directions: int = Field(default=24, ge=1)
+    capture_window_s: float = Field(default=3e-6, gt=0, description="excursion window of the scan")
+    capture_scan_duration_s: float = Field(default=20e-6, gt=0, description="survival window of the scan")
 
 
 def _check_params(params: RecoveryParams, setup_data: dict) -> None:
@@ -71,6 +115,14 @@ def _check_params(params: RecoveryParams, setup_data: dict) -> None:
             raise ConfigError(f"params.peak_omega_ratios.{i}: got {r!r}, expected within "
                               f"[omega0_ratio = {params.omega0_ratio}, omega_max_ratio = "
                               f"{params.omega_max_ratio}]")
+    for key in ("recapture_input_weights", "recapture_filter_noise_factors", "switch_after_s",
+                "capture_scan_radii_m"):
+        for i, v in enumerate(getattr(params, key)):
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"params.{key}.{i}: got {v!r}, expected a finite number > 0")
+    if params.capture_window_s > params.capture_scan_duration_s:
+        raise ConfigError(f"params.capture_window_s: got {params.capture_window_s!r}, expected at most "
+                          f"capture_scan_duration_s = {params.capture_scan_duration_s!r}")
     if params.duration_s * params.sample_rate_hz < 1:
         raise ConfigError(f"params.sample_rate_hz: got {params.sample_rate_hz!r}, expected at least "
                           "one sample per expansion")
@@ -96,13 +148,71 @@ def recovery_protocol(expansion: Protocol, *, peak_rad_s: float, omega0_rad_s: f
     return pr, settle
 
 
+def exceedance(covariances, radii_m) -> np.ndarray:
+    """max over the times of P(|r_perp| > radius) [1] for each radius (lab covariances (n, 6, 6))."""
+    c = np.asarray(covariances, float)
+    return np.array([float(np.max(transverse_escape_probability(c[:, 0, 0], c[:, 0, 1], c[:, 1, 1], r)))
+                     if r > 0 else 1.0 for r in np.atleast_1d(radii_m)])
+
+
 def predicted_recapture(lgm, protocol: Protocol, covariance0, *, start_s: float, settle_s: float,
                         radius_m: float, n: int) -> float:
-    """1 - the largest predicted P(|r_perp| > radius) on [start, settle] (linear Gaussian model)."""
+    """1 - the largest predicted P(|r_perp| > radius) on [start, settle] (linear Gaussian model).
+
+    With the linear radius this is the ``linear_region_bound``; with the capture radius the
+    spin-up factor of the predicted recapture.
+    """
     times = np.linspace(start_s, settle_s, n)
     _, covs = lgm.propagate(protocol, np.r_[0.0, times], covariance0)
-    p_esc = [transverse_escape_probability(c[0, 0], c[0, 1], c[1, 1], radius_m) for c in covs[1:]]
-    return float(1.0 - max(p_esc))
+    return float(1.0 - exceedance(covs[1:], radius_m)[0])
+
+
+def capture_scan(model, params: RecoveryParams, *, omega_rad_s: float, seed: int) -> dict:
+    """Capture radius of the free trap at omega0, measured on the nonlinear plant.
+
+    Particles start at rest in the rotating frame at each radius of ``capture_scan_radii_m`` and
+    ``capture_scan_directions`` angles; their excursion is the largest |r_perp| [m] within
+    ``capture_window_s``, survival over ``capture_scan_duration_s``. R_cap = the smallest
+    excursion of a lost particle (every scanned particle with a smaller excursion survived).
+    """
+    eq = np.asarray(model.equilibrium_state, float)
+    angles = np.pi * np.arange(params.capture_scan_directions) / params.capture_scan_directions
+    radii = np.repeat(np.asarray(params.capture_scan_radii_m, float), angles.size)
+    phi = np.tile(angles, len(params.capture_scan_radii_m))
+    rot = np.zeros((radii.size, 6))
+    rot[:, 0], rot[:, 1] = radii * np.cos(phi), radii * np.sin(phi)
+    initial = eq + rot @ frame_transform(0.0, omega_rad_s).T
+    save = max(1, round(10e-9 / params.dt_s))
+    ds = simulate(model, omega=omega_rad_s, duration_s=params.capture_scan_duration_s, dt_s=params.dt_s,
+                  n_particles=radii.size, seed=seed, initial=initial, save_every=save, plant=params.plant)
+    window = ds.time.values <= params.capture_window_s
+    r = np.hypot(ds["position"].values[window, :, 0], ds["position"].values[window, :, 1])
+    excursion = np.nanmax(np.where(np.isfinite(r), r, np.inf), axis=0)
+    survived = ds["survived"].values
+    if survived.all():
+        raise ConfigError(f"params.capture_scan_radii_m: got {params.capture_scan_radii_m!r}, expected "
+                          "radii reaching beyond the capture region (no scanned particle was lost)")
+    return {"start_radius_m": radii, "excursion_m": excursion, "survived": survived,
+            "capture_radius_m": float(np.min(excursion[~survived])),
+            "largest_survivor_excursion_m": float(np.max(excursion[survived], initial=0.0))}
+
+
+class _ExcursionRecorder:
+    """Wraps a controller; keeps each particle's largest measured |r_perp| [m] on a time window."""
+
+    def __init__(self, inner, equilibrium_m, n: int, *, start_s: float, stop_s: float):
+        self.inner, self.eq, self.start, self.stop = inner, np.asarray(equilibrium_m, float), start_s, stop_s
+        self.max_r = np.zeros(n)
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.max_r[:] = 0.0
+
+    def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        if self.start <= t <= self.stop:
+            r = np.hypot(y[:, 0] - self.eq[0], y[:, 1] - self.eq[1])
+            self.max_r = np.fmax(self.max_r, np.where(np.isfinite(r), r, np.inf))
+        return self.inner.step(t, y)
 
 
 def _occupation_trace(ds, modes, eq: np.ndarray, radius: float):
@@ -125,8 +235,38 @@ def _lower_bound_95(k: int, n: int) -> float:
     return float(stats.beta.ppf(0.05, k, n - k + 1)) if k > 0 else 0.0
 
 
+def _first_crossing(times, occ, allowed) -> float:
+    """First time [s] all occupations are <= allowed (NaN if never)."""
+    ok = np.nonzero(np.all(occ <= allowed, axis=1))[0]
+    return float(times[ok[0]]) if ok.size else math.nan
+
+
+def _spin_up(lgm, setup, pr, settle, params, radii):
+    """(lab covariances on [T, settle], rotating covariance at settle, spin-up pass probabilities)."""
+    times = np.linspace(setup.duration_s, settle, params.n_predicted)
+    _, covs = lgm.propagate(pr, np.r_[0.0, times], setup.covariance0)
+    t = frame_transform(float(pr.theta(settle)), setup.omega0_rad_s)
+    t_inv = np.linalg.inv(t)
+    return covs[1:], t_inv @ covs[-1] @ t_inv.T, 1.0 - exceedance(covs[1:], radii)
+
+
+def _cooling_prediction(stages, p_settle, modes, allowed, times, radius):
+    """(occupations (n, 3), time to recool [s], P(inside the linear region) at the end)."""
+    cov = closed_loop_transient(stages, p_settle, times)
+    occ = modes.occupations(cov[:, :6, :6])
+    end = cov[-1]
+    inside = 1.0 - float(transverse_escape_probability(end[0, 0], end[0, 1], end[1, 1], radius))
+    return occ, _first_crossing(times, occ, allowed), inside
+
+
+def _describe_stages(stages, energy_scale: float) -> str:
+    """'from 0 us: input weight 0.1, filter noise x1; ...' (input weight = R m Omega^2)."""
+    return "; ".join(f"from {s * 1e6:g} us: input weight {d.R[0, 0] * energy_scale:.3g}, filter noise "
+                     f"x{d.filter_noise_factor:g}" for s, d in stages)
+
+
 def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
-    """Expansion, the spin-up candidates' predicted recapture, both recoveries on the simulator."""
+    """Expansion, capture scan, every candidate predicted, both recoveries on the simulator."""
     lgm, setup, oc = setup_problem(model, params)
     w0 = setup.omega0_rad_s
     levels = [r * oc for r in params.levels_omega_ratio]
@@ -135,38 +275,75 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
                                   starts=1 if ctx.smoke else 4,
                                   max_iter=10 if ctx.smoke else params.max_iter).protocol
     radius = params.objective.linear_fraction * peak_separation_m(model)
-    candidates = []
-    for ratio in params.peak_omega_ratios:
-        pr, settle = recovery_protocol(expansion, peak_rad_s=ratio * oc, omega0_rad_s=w0,
-                                       cooling_s=params.cooling_s, label=f"peak {ratio:g} Omega_c")
-        pred = predicted_recapture(lgm, pr, setup.covariance0, start_s=setup.duration_s,
-                                   settle_s=settle, radius_m=radius, n=params.n_predicted)
-        candidates.append((pred, -settle, ratio, pr, settle))
-    best = max(candidates)
-    naive = recovery_protocol(expansion, peak_rad_s=w0, omega0_rad_s=w0, cooling_s=params.cooling_s,
-                              label="naive: back to omega0")
-    naive_pred = predicted_recapture(lgm, naive[0], setup.covariance0, start_s=setup.duration_s,
-                                     settle_s=naive[1], radius_m=radius, n=params.n_predicted)
+    scan = capture_scan(model, params, omega_rad_s=w0, seed=ctx.seed)
+    r_cap = scan["capture_radius_m"]
     modes = normal_modes(model, w0)
     n0 = GaussianState.from_lab(setup.covariance0, theta_rad=params.theta0_rad, omega_rad_s=w0,
                                 mass_kg=lgm.mass_kg).occupations(modes)
-    design = design_lti_lqg(model, w0, input_weight=params.initial.input_weight)
+    allowed = (1 + params.recool_tolerance) * n0
+    nominal = design_lti_lqg(model, w0, input_weight=params.initial.input_weight)
+    pred_times = np.arange(0.0, params.cooling_s + 0.5 * params.prediction_step_s, params.prediction_step_s)
+    designs = {(iw, f): design_lti_lqg(model, w0, input_weight=iw, filter_noise_factor=f)
+               for iw in params.recapture_input_weights for f in params.recapture_filter_noise_factors}
+
+    def predict(ratio, label):
+        pr, settle = recovery_protocol(expansion, peak_rad_s=ratio * oc, omega0_rad_s=w0,
+                                       cooling_s=params.cooling_s, label=label)
+        covs, p_settle, passes = _spin_up(lgm, setup, pr, settle, params, [radius, r_cap])
+        return pr, settle, p_settle, passes, covs
+
+    candidates, spins = [], {}
+    for ratio in params.peak_omega_ratios:
+        spins[ratio] = predict(ratio, f"peak {ratio:g} Omega_c")
+        pr, settle, p_settle, (bound, spin_pass), _ = spins[ratio]
+        for (iw, f), design in designs.items():
+            same = iw == params.initial.input_weight and f == 1.0
+            for switch in [params.cooling_s] if same else params.switch_after_s:
+                stages = [(0.0, design)] + ([(switch, nominal)] if switch < params.cooling_s else [])
+                _, recool, inside = _cooling_prediction(stages, p_settle, modes, allowed, pred_times,
+                                                        radius)
+                candidates.append({"peak_omega_ratio": ratio, "input_weight": iw, "filter_noise_factor": f,
+                                   "switch_after_s": switch, "settle_time_s": settle,
+                                   "predicted_recapture": spin_pass * inside, "linear_region_bound": bound,
+                                   "predicted_time_to_recool_s": recool,
+                                   "predicted_cycle_time_s": settle + recool})
+    best_p = max(c["predicted_recapture"] for c in candidates)
+    eligible = [c for c in candidates if c["predicted_recapture"] >= best_p - params.recapture_tolerance]
+    chosen = min(eligible, key=lambda c: c["predicted_cycle_time_s"] if math.isfinite(
+        c["predicted_cycle_time_s"]) else math.inf)
+    spins["naive"] = predict(params.omega0_ratio, "naive: back to omega0")
     n = min(params.n_particles, 24) if ctx.smoke else params.n_particles
     eq = np.asarray(model.equilibrium_state[:3], float)
-    data, attrs = {}, {"omega_c_rad_s": oc, "initial_occupations": n0.tolist(),
-                       "candidates_peak_omega_ratio": [c[2] for c in candidates],
-                       "candidates_predicted_recapture": [c[0] for c in candidates],
-                       "expansion_duration_s": setup.duration_s, "n_particles": n,
-                       "linear_radius_m": radius}
-    for name, (pr, settle), pred in (("optimised", (best[3], best[4]), best[0]),
-                                     ("naive", naive, naive_pred)):
-        theta_settle = float(pr.theta(settle))
-        ctrl = RotatingLqgController(design, params.sample_rate_hz, eq, n,
-                                     theta0_rad=theta_settle - w0 * settle, feedback_on_s=settle)
+    data = {"scan_start_radius": (("scan",), scan["start_radius_m"], {"units": "m"}),
+            "scan_excursion": (("scan",), scan["excursion_m"], {"units": "m"}),
+            "scan_survived": (("scan",), scan["survived"].astype(float), {"units": "1"}),
+            "excursion_radius": (("excursion_radius",), _EXCURSION_GRID * r_cap, {"units": "m"})}
+    for key in candidates[0]:
+        data[f"candidate__{key}"] = (("candidate",), np.array([c[key] for c in candidates], float),
+                                     {"units": "s" if key.endswith("_s") else "1"})
+    attrs = {"omega_c_rad_s": oc, "initial_occupations": n0.tolist(),
+             "expansion_duration_s": setup.duration_s, "n_particles": n,
+             "linear_radius_m": radius, "capture_radius_m": r_cap,
+             "scan_largest_survivor_excursion_m": scan["largest_survivor_excursion_m"],
+             "recapture_tolerance": params.recapture_tolerance,
+             **{f"chosen__{k}": v for k, v in chosen.items()}}
+    plans = {"optimised": (spins[chosen["peak_omega_ratio"]],
+                           [(0.0, designs[(chosen["input_weight"], chosen["filter_noise_factor"])])]
+                           + ([(chosen["switch_after_s"], nominal)]
+                              if chosen["switch_after_s"] < params.cooling_s else [])),
+             "naive": (spins["naive"], [(0.0, nominal)])}
+    seeds = np.random.SeedSequence(ctx.seed).spawn(1)[0]
+    for name, ((pr, settle, p_settle, (bound, spin_pass), covs), stages) in plans.items():
+        pred_occ, pred_recool, inside = _cooling_prediction(stages, p_settle, modes, allowed, pred_times,
+                                                            radius)
+        theta0 = float(pr.theta(settle)) - w0 * settle
+        sched = ScheduledLqgController(
+            [(s, RotatingLqgController(d, params.sample_rate_hz, eq, n, theta0_rad=theta0))
+             for s, d in stages], on_s=settle)
+        ctrl = _ExcursionRecorder(sched, eq, n, start_s=setup.duration_s, stop_s=settle)
         total = pr.duration_s
         n_steps = round(total / params.dt_s)
-        initial = lgm.sample_initial_states(setup.covariance0, n,
-                                            np.random.SeedSequence(ctx.seed).spawn(1)[0])
+        initial = lgm.sample_initial_states(setup.covariance0, n, seeds)
         ds = simulate(model, omega=pr.schedule, duration_s=total, dt_s=params.dt_s, n_particles=n,
                       seed=ctx.seed, plant=params.plant, save_every=max(1, n_steps // params.n_snapshots),
                       initial=initial, controller=ctrl, sample_rate_hz=params.sample_rate_hz,
@@ -174,22 +351,42 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
         occ, counts = _occupation_trace(ds, modes, eq, radius)
         times = ds.time.values
         captured = counts[-1] / n
-        allowed = (1 + params.recool_tolerance) * n0 * (1 + 3 * math.sqrt(2 / max(counts[-1], 1)))
-        cold = np.nonzero(np.all(occ <= allowed, axis=1) & (times >= settle))[0]
-        recool = float(times[cold[0]] - settle) if cold.size else math.nan  # first crossing
+        after = times >= settle
+        widened = allowed * (1 + 3 * math.sqrt(2 / max(counts[-1], 1)))
+        recool = _first_crossing(times[after] - settle, occ[after], widened)
+        excursion = ctrl.max_r
         data[f"{name}__time"] = ((f"{name}__time",), times, {"units": "s"})
         data[f"{name}__occupation"] = ((f"{name}__time", "mode"), occ, {"units": "1"})
         data[f"{name}__inside_fraction"] = ((f"{name}__time",), counts / n, {"units": "1"})
+        data[f"{name}__predicted_time"] = ((f"{name}__predicted_time",), settle + pred_times, {"units": "s"})
+        data[f"{name}__predicted_occupation"] = ((f"{name}__predicted_time", "mode"), pred_occ,
+                                                 {"units": "1"})
         data[f"{name}__knot_time"] = ((f"{name}__knot",), pr.times_s, {"units": "s"})
         data[f"{name}__knot_omega"] = ((f"{name}__knot",), pr.omega_rad_s, {"units": "rad/s"})
+        data[f"{name}__max_excursion"] = ((f"{name}__particle",), excursion, {"units": "m"})
+        data[f"{name}__simulated_exceedance"] = (("excursion_radius",), np.mean(
+            excursion[None, :] > _EXCURSION_GRID[:, None] * r_cap, axis=1), {"units": "1"})
+        data[f"{name}__predicted_exceedance"] = (("excursion_radius",), exceedance(
+            covs, _EXCURSION_GRID * r_cap), {"units": "1"})
         attrs.update({f"{name}__label": pr.label, f"{name}__settle_time_s": settle,
                       f"{name}__recapture_fraction": float(captured),
                       f"{name}__recapture_sigma": float(math.sqrt(max(captured * (1 - captured), 0) / n)),
                       f"{name}__recapture_lower_95": _lower_bound_95(int(counts[-1]), n),
-                      f"{name}__predicted_recapture": pred,
+                      f"{name}__predicted_recapture": spin_pass * inside,
+                      f"{name}__predicted_spin_up_pass": spin_pass,
+                      f"{name}__predicted_inside_at_end": inside,
+                      f"{name}__linear_region_bound": bound,
+                      f"{name}__simulated_outside_linear_fraction": float(np.mean(excursion > radius)),
+                      f"{name}__simulated_beyond_capture_fraction": float(np.mean(excursion > r_cap)),
+                      f"{name}__max_excursion_quantiles_m": np.quantile(
+                          excursion, [0.5, 0.9, 0.99, 1.0]).tolist(),
                       f"{name}__time_to_recool_s": recool,
+                      f"{name}__predicted_time_to_recool_s": pred_recool,
+                      f"{name}__recool_time_ratio": pred_recool / recool if recool > 0 else math.nan,
                       f"{name}__cycle_time_s": settle + recool,
-                      f"{name}__final_occupations": occ[-1].tolist()})
+                      f"{name}__predicted_cycle_time_s": settle + pred_recool,
+                      f"{name}__final_occupations": occ[-1].tolist(),
+                      f"{name}__stages": _describe_stages(stages, model.mass_kg * w0**2)})
         for fmt in ("csv", "npz"):
             ctx.export(f"waveform_{name}.{fmt}", lambda path, pr=pr: write_waveform(
                 pr, path, sample_rate_hz=params.waveform_sample_rate_hz))
@@ -200,50 +397,79 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     return ds_out
 
 
+_PER_RECOVERY = ("label", "recapture_fraction", "recapture_sigma", "recapture_lower_95",
+                 "predicted_recapture", "predicted_spin_up_pass", "predicted_inside_at_end",
+                 "linear_region_bound", "simulated_outside_linear_fraction",
+                 "simulated_beyond_capture_fraction", "max_excursion_quantiles_m", "time_to_recool_s",
+                 "predicted_time_to_recool_s", "recool_time_ratio", "cycle_time_s",
+                 "predicted_cycle_time_s", "settle_time_s", "final_occupations", "stages")
+
+
 def summarize(ds: xr.Dataset) -> dict:
     """The optimised recovery at top level, both below, with the naive one's figures."""
     at = ds.attrs
-    per = {name: {key: at[f"{name}__{key}"] for key in (
-        "label", "recapture_fraction", "recapture_sigma", "recapture_lower_95", "predicted_recapture",
-        "time_to_recool_s",
-        "cycle_time_s", "settle_time_s", "final_occupations")} for name in RECOVERIES}
+    per = {name: {key: at[f"{name}__{key}"] for key in _PER_RECOVERY} for name in RECOVERIES}
+    n_cand = ds.sizes["candidate"]
+    keys = [v.split("__", 1)[1] for v in ds.data_vars if v.startswith("candidate__")]
     return {**per["optimised"], "recoveries": per,
             "naive_recapture_fraction": per["naive"]["recapture_fraction"],
             "naive_predicted_recapture": per["naive"]["predicted_recapture"],
             "initial_occupations": dict(zip(MODE_NAMES, at["initial_occupations"], strict=True)),
-            "candidates": dict(zip(map(str, at["candidates_peak_omega_ratio"]),
-                                   at["candidates_predicted_recapture"], strict=True)),
+            "linear_radius_m": at["linear_radius_m"], "capture_radius_m": at["capture_radius_m"],
+            "scan_largest_survivor_excursion_m": at["scan_largest_survivor_excursion_m"],
+            "chosen": {k.split("__", 1)[1]: v for k, v in at.items() if k.startswith("chosen__")},
+            "candidates": [{k: float(ds[f"candidate__{k}"].values[i]) for k in keys} for i in range(n_cand)],
             "n_particles": at["n_particles"], "omega_c_rad_s": at["omega_c_rad_s"]}
 
 
 def plot(ds: xr.Dataset, out: Path) -> list[Path]:
-    """``recovery.png``: Omega(t), the fraction inside the linear region, the occupations."""
+    """``recovery.png``: Omega(t), excursions vs the capture radius, recapture, occupations."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
-    oc = ds.attrs["omega_c_rad_s"]
+    fig, axes = plt.subplots(2, 3, figsize=(14, 8), constrained_layout=True)
+    ax = axes.ravel()
+    oc, r_cap = ds.attrs["omega_c_rad_s"], ds.attrs["capture_radius_m"]
+    radii = ds["excursion_radius"].values * 1e6
     for i, name in enumerate(RECOVERIES):
         c = f"C{i}"
         t = ds[f"{name}__time"].values * 1e6
-        axes[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
-                     label=ds.attrs[f"{name}__label"])
-        axes[1].plot(t, ds[f"{name}__inside_fraction"], color=c, label=name)
+        ax[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
+                   label=ds.attrs[f"{name}__label"])
+        ax[1].semilogy(radii, ds[f"{name}__simulated_exceedance"], color=c, label=f"{name} simulated")
+        ax[1].semilogy(radii, ds[f"{name}__predicted_exceedance"], "--", color=c, label=f"{name} linear")
+        ax[2].plot(t, ds[f"{name}__inside_fraction"], color=c, label=name)
+        tp = ds[f"{name}__predicted_time"].values * 1e6
         for k, ls in enumerate(("-", "--", ":")):
-            axes[2].semilogy(t, ds[f"{name}__occupation"].isel(mode=k), ls, color=c,
-                             label=f"{name} {MODE_NAMES[k]}")
-        axes[2].axvline(ds.attrs[f"{name}__settle_time_s"] * 1e6, color=c, lw=0.5)
-    for k, n0 in enumerate(ds.attrs["initial_occupations"]):
-        axes[2].axhline(n0, color="k", lw=0.5, ls=("-", "--", ":")[k])
-    axes[0].set(xlabel="time [us]", ylabel="Omega / Omega_c", title="expansion + recovery")
-    axes[0].legend(fontsize=7)
-    axes[1].set(xlabel="time [us]", ylabel="fraction inside the linear region", ylim=(0, 1.05),
-                title="recapture (nonlinear plant)")
-    axes[2].set(xlabel="time [us]", ylabel="normal-mode occupation (inside)",
-                title="re-cooling (black: initial)")
-    axes[2].legend(fontsize=6)
+            ax[3 + i].semilogy(t, ds[f"{name}__occupation"].isel(mode=k), "o", ms=2, color=f"C{k}")
+            ax[3 + i].semilogy(tp, ds[f"{name}__predicted_occupation"].isel(mode=k), ls, color=f"C{k}",
+                               label=f"{MODE_NAMES[k]}")
+            ax[3 + i].axhline(ds.attrs["initial_occupations"][k], color=f"C{k}", lw=0.5)
+        ax[3 + i].axvline(ds.attrs[f"{name}__settle_time_s"] * 1e6, color="k", lw=0.5)
+        ax[3 + i].set(xlabel="time [us]", ylabel="normal-mode occupation",
+                      title=f"{name}: simulated (dots), predicted (lines)")
+        ax[3 + i].legend(fontsize=7)
+    ok = ds["scan_survived"].values > 0.5
+    ax[5].plot(ds["scan_start_radius"].values[ok] * 1e6, ds["scan_excursion"].values[ok] * 1e6, "o",
+               color="C2", ms=3, label="survived")
+    ax[5].plot(ds["scan_start_radius"].values[~ok] * 1e6,
+               np.minimum(ds["scan_excursion"].values[~ok], 2 * r_cap) * 1e6, "x", color="C3", ms=4,
+               label="lost")
+    for a in (ax[1], ax[5]):
+        a.axhline(r_cap * 1e6, color="k", lw=0.5) if a is ax[5] else a.axvline(r_cap * 1e6, color="k", lw=0.5)
+    ax[1].axvline(ds.attrs["linear_radius_m"] * 1e6, color="k", lw=0.5, ls=":")
+    ax[0].set(xlabel="time [us]", ylabel="Omega / Omega_c", title="expansion + recovery")
+    ax[0].legend(fontsize=7)
+    ax[1].set(xlabel="radius [um]", ylabel="P(max |r_perp| over the spin-up > radius)", ylim=(1e-3, 1.1),
+              title="spin-up excursions (lines: linear, capture radius)")
+    ax[1].legend(fontsize=7)
+    ax[2].set(xlabel="time [us]", ylabel="fraction inside the linear region", ylim=(0, 1.05),
+              title="recapture (nonlinear plant)")
+    ax[5].set(xlabel="start radius [um] (at rest, rotating frame)", ylabel="excursion [um]",
+              title="capture scan at omega0, no feedback")
+    ax[5].legend(fontsize=7)
     return [save_figure(fig, out / "recovery.png")]
 
 
-register(StudyKind("recovery", "recapture and re-cooling after a state expansion (spin-up, LQG on), "
+register(StudyKind("recovery", "recapture and re-cooling after a state expansion (spin-up, staged LQG), "
                    "optimised against the naive jump back, on the nonlinear plant", RecoveryParams,
                    compute, summarize, plot, check=_check_params))
