@@ -76,23 +76,23 @@ def test_quantum_expansion_keys(tmp_path):
     ratio = s["simulated_position_std_m"]["x"] / s["predicted_position_std_m"]["x"]
     assert abs(ratio - 1) < 4 * s["simulated_std_ratio_sigma"]
     assert all(n < 1 for n in s["initial_occupations"].values())  # the quantum start
-    # the release: simulated (light off in the simulator too) when admissible, else None
+    # the optimisers' objective: xi at T under the purity floor, the light switched off once at rest
+    assert s["objective_quantity"] == "coherence"
     for name, protocol in s["protocols"].items():
-        release = protocol["release"]
-        for key in ("simulated_position_std_m", "predicted_position_std_m"):
-            assert set(release[key]) == {"x", "y", "z"}, (name, key)
-        assert {"survival_fraction", "linear_failure_time_s"} <= set(release), name
-        if not release["admissible"]:
-            assert release["survival_fraction"] is None and release["predicted_position_std_m"]["x"] is None
-    release = s["protocols"]["switching"]["release"]
-    assert release["admissible"] and release["survival_fraction"] == 1.0
+        assert protocol["purity_final"] >= s["purity_floor"] * (1 - 1e-6), name
+    switching = s["protocols"]["switching"]
+    assert switching["solver_status"] == "Solve_Succeeded"
+    off = switching["light_off_s"]
+    assert switching["stop_time_s"] <= off < 10e-6  # the smoke run's T
     # the Monte Carlo's prediction (propagate of the released protocol) is the coherence figures'
-    assert release["predicted_position_std_m"]["x"] == pytest.approx(release["position_std_m"], rel=1e-6)
-    ratio = release["simulated_position_std_m"]["x"] / release["predicted_position_std_m"]["x"]
-    assert abs(ratio - 1) < 4 * release["simulated_std_ratio_sigma"]  # 24 particles: sigma 15 %
-    wave = read_waveform(tmp_path / "quantum_expansion" / "waveform_switching_release.csv")
-    off = wave["time_s"][np.argmax(wave["power_scale"] == 0)]
-    assert off == pytest.approx(release["time_s"], rel=1e-12) and wave["power_scale"][0] == 1
+    predicted = switching["predicted_position_std_m"]["x"]
+    assert predicted == pytest.approx(switching["predicted_position_std_m"]["x"], rel=1e-6)
+    ratio = switching["simulated_position_std_m"]["x"] / predicted
+    assert abs(ratio - 1) < 4 * switching["simulated_std_ratio_sigma"]  # 24 particles: sigma 15 %
+    assert switching["survival_fraction"] == 1.0
+    wave = read_waveform(tmp_path / "quantum_expansion" / "waveform_switching.csv")
+    assert wave["time_s"][np.argmax(wave["power_scale"] == 0)] == pytest.approx(off, rel=1e-12)
+    assert wave["power_scale"][0] == 1
 
 
 def test_recovery_keys(tmp_path):

@@ -212,7 +212,7 @@ def propagate_coherence(jacobian: Callable[[float], np.ndarray], times_s, covari
 
 
 def protocol_coherence(lgm, protocol, times_s, covariance0: np.ndarray, *, noise=None,
-                       rtol: float = 1e-10) -> CoherencePropagation:
+                       noise_off=None, rtol: float = 1e-10) -> CoherencePropagation:
     """:func:`propagate_coherence` of a protocol's linear-Gaussian prediction (lab frame).
 
     Parameters
@@ -228,6 +228,8 @@ def protocol_coherence(lgm, protocol, times_s, covariance0: np.ndarray, *, noise
         Lab covariance at t = 0 [m^2, m^2/s, m^2/s^2].
     noise : ndarray (6, 6), optional
         Q [m^2/s^3] while the light is on (default ``lgm.noise``: gas and recoil).
+    noise_off : ndarray (6, 6), optional
+        Q [m^2/s^3] once the light is off (default ``lgm.gas_noise``).
     rtol : float
         Relative tolerance of the integrator.
 
@@ -243,10 +245,10 @@ def protocol_coherence(lgm, protocol, times_s, covariance0: np.ndarray, *, noise
                                    mass_kg=lgm.mass_kg, noise=q_on, fastest_rate_rad_s=fastest,
                                    rtol=rtol)
     free = free_jacobian(lgm.model.damping_rate_per_s)
-    gas = lgm.gas_noise
+    q_off = lgm.gas_noise if noise_off is None else np.asarray(noise_off, float)
     return propagate_coherence(
         lambda t: lgm.A(protocol.theta(t)) if t < release else free, times_s, covariance0,
-        mass_kg=lgm.mass_kg, noise=lambda t: q_on if t < release else gas,
+        mass_kg=lgm.mass_kg, noise=lambda t: q_on if t < release else q_off,
         fastest_rate_rad_s=fastest, breaks_s=[release], rtol=rtol)
 
 

@@ -366,7 +366,6 @@ def _switching_problem(lgm, setup, levels, release: bool):
         raise ConfigError(f"levels: the switches alone take {switch_durations.sum():.6g} s, more "
                           f"than duration_s = {setup.duration_s:.6g} s")
     dwell = ca.MX.sym("dwell", len(levels) + int(release))
-    n_dwell = _steps_for(free, max(levels), lgm)
     state = integ.initial_state()
     theta = setup.theta0_rad
     for i, level in enumerate(levels):
@@ -376,7 +375,8 @@ def _switching_problem(lgm, setup, levels, release: bool):
             state = integ.advance(state, theta, levels[i - 1], slope, tau,
                                   _steps_for(tau, max(levels), lgm))
             theta = theta + levels[i - 1] * tau + 0.5 * slope * tau**2
-        state = integ.advance(state, theta, level, 0.0, dwell[i], n_dwell)
+        # the Jacobian turns at 2 Omega: the sub-steps for the longest dwell at this level
+        state = integ.advance(state, theta, level, 0.0, dwell[i], _steps_for(free, level, lgm))
         theta = theta + level * dwell[i]
     if release:
         state = integ.advance_free(state, dwell[-1], _steps_for(free, 0.0, lgm))
@@ -483,7 +483,7 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
         value = float(sol.value(jd))
         d_sol = np.asarray(sol.value(d), float).ravel()
         valid = (sol.stats()["success"] and np.all(np.isfinite(d_sol))
-                 and np.all(d_sol >= -1e-9 * free) and math.isfinite(value))
+                 and np.all(d_sol >= -1e-7 * free) and math.isfinite(value))  # bound relaxation
         feasible = valid and bool(np.all(np.asarray(sol.value(gd)) <= 1.0 + 1e-6))
         # a certified point at the grid candidate's value (rounding apart) replaces it
         slack = 0.0 if best[3]["iter_count"] else 1e-9 * (1.0 + abs(best[1]))

@@ -2,15 +2,23 @@
 
 From the feedback-cooled state of the rotating saddle (the LTI LQG closed loop, switched off at
 t = 0; its normal-mode occupations are reported), the expansion protocols stop the rotation so
-that the state expands along a lab axis on the inverted potential:
+that the state expands along a lab axis on the inverted potential. They maximise the coherence
+length xi along the axis at T (the objective's ``quantity``, default ``coherence``) subject to the
+purity floor of the three-axis state at T and the escape bound, and, with ``release``, switch the
+light off once the rotation has stopped (a free flight to T: gas only, no recoil):
 
-* ``switching``: optimal switching through the warm-start levels (:func:`optimal_switching`);
-* ``smooth``: the optimal ramp warm-started from it (:func:`optimal_ramp`).
+* ``switching``: optimal switching through the levels, the light-off time optimised with the
+  dwell times (:func:`~saddlectl.protocols.optimal.optimal_switching`, ``release=True``);
+* ``smooth``: the optimal ramp warm-started from it, with its light-off time
+  (:func:`~saddlectl.protocols.optimal.optimal_ramp`);
+* ``mpc``: the slow stop of ``expansion_mpc`` held by LTV MPC, its free expansion filling T; the
+  light-off time is the best of ``n_release`` times after the feedback window (and light on to T)
+  under the same constraints. Predicted by the unconstrained closed loop up to the end of the
+  feedback window and by the open saddle (then free flight) from that still compact state.
 
-Both are optimised for the spread objective of :class:`ExpansionObjective` (escape bound and final
-orientation included) and judged here in quantum units: the coherence length xi along the axis
-and the purity of the three-axis state, propagated without cancellation by
-:func:`saddlectl.protocols.coherence.propagate_coherence`. At equal T they are compared with
+The optimisers carry the determinants and ln det P as states (:class:`~saddlectl.protocols.
+optimal.CovarianceIntegrator`); every reported figure comes from the adaptive propagation of
+:func:`~saddlectl.protocols.coherence.propagate_coherence`. At equal T the protocols are compared with
 
 * free expansion: the light switched off at t = 0 (gas damping and gas noise only), where xi
   grows linearly in t once t exceeds the inverse frequency;
@@ -18,21 +26,13 @@ and the purity of the three-axis state, propagated without cancellation by
   (dw/dt = slew) to ``tweezer_final_ratio`` of their initial values and held, starting with the
   saddle state's reduced purity on each axis (recoil noise scaled with the power, ~w^2).
 
-Release: for each open protocol (switching, smooth) the light-off time in [stop, T] with the
-largest xi(T) (purity floor and escape bound at T) gives the released protocol, the same knots
-with ``light_off_s`` (:class:`~saddlectl.protocols.protocol.Protocol`): free flight from then on,
-gas damping and gas noise only; its xi and purity come from :func:`propagate_coherence` with the
-light-off as a break.
-
-Decoherence: each protocol's xi at T is recomputed with the gas noise only, the recoil only and
-no noise; the ratios say which limits it. Non-linearity: every protocol, and the released protocol
-of each open method when a release is admissible (check ``<name>_release``, waveform
-``waveform_<name>_release.csv``: the simulator switches the light off too), runs on the nonlinear
-simulator from Gaussian samples of the initial covariance (the Wigner function of a Gaussian state
-is the Gaussian of its symmetrised covariance) and the simulated position spread is compared with
-the prediction (``linear_failure_time_s``: where they part, :func:`saddlectl.protocols.monte_carlo.verify`;
-a released protocol's prediction is :meth:`~saddlectl.protocols.gaussian.LinearGaussianModel.propagate`,
-which flies freely after the light-off).
+Decoherence: each protocol's xi at T is recomputed with the gas noise only, the recoil only (no
+noise after the light-off) and no noise; the ratios say which limits it, and the same knots with
+the light on to T say what the release gains. Non-linearity: every protocol runs on the nonlinear
+simulator (the light switched off there too) from Gaussian samples of the initial covariance (the
+Wigner function of a Gaussian state is the Gaussian of its symmetrised covariance) and the
+simulated position spread is compared with the prediction (``linear_failure_time_s``: where they
+part, :func:`saddlectl.protocols.monte_carlo.verify`).
 """
 
 from __future__ import annotations
@@ -60,6 +60,7 @@ from saddlectl.protocols.coherence import (
     lowered_frequency_ratio,
     oscillator_jacobian,
     propagate_coherence,
+    protocol_coherence,
     velocity_noise,
 )
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
@@ -72,6 +73,7 @@ from saddlectl.studies.figures import save_figure
 from saddlectl.studies.kinds.expansion import (
     ExpansionParams,
     MpcParams,
+    ObjectiveParams,
     RampParams,
     monte_carlo_check,
     mpc_problem,
@@ -102,12 +104,14 @@ class QuantumExpansionParams(RampParams):
     """Parameters of ``quantum_expansion``: those of ``expansion_ramp`` and the comparisons."""
 
     axis: Literal["x", "y"] = Field(default="x", description="lab axis of the expansion")
+    objective: ObjectiveParams = ObjectiveParams(quantity="coherence", perp_weight=0.0,
+                                                 axial_weight=0.0, purity_floor=1e-3)
+    release: bool = Field(default=True, description="the protocols may switch the light off once "
+                          "the rotation has stopped (free flight to T)")
     tweezer_final_ratio: float = Field(default=0.2, gt=0, le=1,
                                        description="tweezer frequency at the end / at the start")
     n_times: int = Field(default=121, ge=3, description="times of the predicted curves on [0, T]")
-    n_release: int = Field(default=24, ge=2, description="release times tried between the stop and T")
-    purity_floor: float = Field(default=0.0, ge=0, lt=1,
-                                description="least purity of the three-axis state at T for a release")
+    n_release: int = Field(default=24, ge=2, description="light-off times tried for the MPC method")
     mpc: MpcOptions = MpcOptions()
 
 
@@ -119,53 +123,20 @@ def _check_params(params: QuantumExpansionParams, setup_data: dict) -> None:
                           f"(the direction of params.axis = {params.axis!r})")
 
 
-def _released(protocol: Protocol, release_s: float) -> Protocol:
-    """The same knots with the light switched off at ``release_s`` [s]."""
-    return dataclasses.replace(protocol, light_off_s=float(release_s),
-                               label=f"{protocol.label}, light off at {release_s * 1e6:.4g} us")
-
-
-def _saddle_curves(lgm, protocol, p0, times, noise):
-    """The protocol's prediction with light-on noise Q ``noise``; a released protocol
-    (``light_off_s``) flies freely from then on (free Jacobian, gas noise only)."""
-    fastest = 2 * float(np.max(protocol.omega_rad_s)) + lgm.series.rate_scale_rad_s
-    off = protocol.light_off_s
-    if off is None:
-        return propagate_coherence(lambda t: lgm.A(protocol.theta(t)), times, p0,
-                                   mass_kg=lgm.mass_kg, noise=noise, fastest_rate_rad_s=fastest)
-    free = free_jacobian(lgm.model.damping_rate_per_s)
-    return propagate_coherence(
-        lambda t: lgm.A(protocol.theta(t)) if t < off else free, times, p0,
-        mass_kg=lgm.mass_kg, noise=lambda t: noise if t < off else lgm.gas_noise,
-        fastest_rate_rad_s=fastest, breaks_s=[off])
-
-
-def _best_release(lgm, protocol, p0, params, k: int):
-    """Release time in [stop, T] with the largest xi(T), its purity at T >= ``purity_floor`` and
-    the escape probability at T within the bound (light off once Omega has reached 0).
-
-    Returns (release time or NaN when no grid point is admissible, stop time) [s]; without an
-    admissible release the study reports the light-on curves as the release (``admissible``).
-    """
-    moving = np.nonzero(protocol.omega_rad_s > 0)[0]
-    stop = float(protocol.times_s[min(moving[-1] + 1, protocol.times_s.size - 1)]) if moving.size else 0.0
-    radius = params.objective.linear_fraction * peak_separation_m(lgm.model)
-    best, best_xi = math.nan, -math.inf
-    for t_off in np.linspace(stop, params.duration_s, params.n_release):
-        end = _saddle_curves(lgm, _released(protocol, t_off), p0, [0.0, params.duration_s],
-                             lgm.noise)
-        c = end.covariances[-1]
-        admissible = (end.purity()[-1] >= params.purity_floor and transverse_escape_probability(
-            c[0, 0], c[0, 1], c[1, 1], radius) <= params.objective.escape_probability_max)
-        if admissible and end.coherence_length_m()[-1, k] > best_xi:
-            best, best_xi = float(t_off), float(end.coherence_length_m()[-1, k])
-    return best, stop
-
-
-def _noise_options(lgm):
+def _noise_options(lgm) -> dict:
+    """(Q with the light on, Q once it is off) [m^2/s^3] of each decoherence channel alone."""
     recoil = recoil_force_psd(lgm.model) if lgm.model.setup.forces.photon_recoil else np.zeros(3)
-    return {"gas": lgm.gas_noise, "recoil": velocity_noise(recoil, lgm.mass_kg),
-            "none": np.zeros((6, 6))}
+    zero = np.zeros((6, 6))
+    return {"gas": (lgm.gas_noise, lgm.gas_noise),
+            "recoil": (velocity_noise(recoil, lgm.mass_kg), zero), "none": (zero, zero)}
+
+
+def _stop_time(protocol: Protocol) -> float:
+    """The time [s] the rotation reaches 0 for good (its last knot with Omega > 0, the next one)."""
+    moving = np.nonzero(protocol.omega_rad_s > 0)[0]
+    if not moving.size:
+        return 0.0
+    return float(protocol.times_s[min(moving[-1] + 1, protocol.times_s.size - 1)])
 
 
 def _tweezer_curves(model, p_saddle0, params, times):
@@ -214,87 +185,112 @@ def _mpc_protocol(model, params: QuantumExpansionParams):
     return problem
 
 
-def _mpc_curves(lgm, protocol, closed, release_s: float, fs: float, times, noise):
-    """MPC closed loop up to the release (compact), then the open saddle from that state."""
-    k_rel = round(release_s * fs)
-    t_rel = k_rel / fs  # the sample at (or next to) the release: the closed loop's last state
-    before = times[times <= t_rel]
+def _mpc_curves(lgm, protocol, closed, feedback_end_s: float, fs: float, times, noise=(None, None)):
+    """MPC closed loop up to the end of its window (compact), then the open saddle from that state;
+    with ``light_off_s`` the light goes off then (free flight, ``noise[1]``)."""
+    k_end = round(feedback_end_s * fs)
+    t_end = k_end / fs  # the sample at (or next to) the window's end: the closed loop's last state
+    times = np.asarray(times, float)
+    before = times[times <= t_end]
     head = CoherencePropagation.from_covariances(before, closed[np.rint(before * fs).astype(int)],
                                                  mass_kg=lgm.mass_kg)
-    after_t = np.r_[0.0, times[times > t_rel] - t_rel]
-    tail = propagate_coherence(lambda s: lgm.A(protocol.theta(t_rel + s)), after_t, closed[k_rel],
-                               mass_kg=lgm.mass_kg, noise=noise,
-                               fastest_rate_rad_s=lgm.series.rate_scale_rad_s)
+    after_t = np.r_[0.0, times[times > t_end] - t_end]
+    q_on = lgm.noise if noise[0] is None else noise[0]
+    q_off = lgm.gas_noise if noise[1] is None else noise[1]
+    off = math.inf if protocol.light_off_s is None else protocol.light_off_s - t_end
+    free = free_jacobian(lgm.model.damping_rate_per_s)
+    tail = propagate_coherence(lambda s: lgm.A(protocol.theta(t_end + s)) if s < off else free,
+                               after_t, closed[k_end], mass_kg=lgm.mass_kg,
+                               noise=lambda s: q_on if s < off else q_off,
+                               fastest_rate_rad_s=lgm.series.rate_scale_rad_s,
+                               breaks_s=[off] if math.isfinite(off) else ())
     return CoherencePropagation(
-        np.asarray(times, float), np.concatenate([head.covariances, tail.covariances[1:]]),
+        times, np.concatenate([head.covariances, tail.covariances[1:]]),
         np.concatenate([head.marginal_determinants, tail.marginal_determinants[1:]]),
         np.concatenate([head.log_determinant, tail.log_determinant[1:]]), lgm.mass_kg)
 
 
 @dataclass(frozen=True)
 class _Method:
-    """One expansion method: its protocol, prediction, release search and Monte Carlo check."""
+    """One expansion method: its protocol, prediction and Monte Carlo check."""
 
     name: str
     protocol: Protocol
-    escape_probability: float
-    curves: Callable  # (times [s], noise Q) -> CoherencePropagation
-    release: Callable  # () -> (release time or NaN, stop time) [s]
+    curves: Callable  # (times [s], (Q on, Q off), lit=False) -> CoherencePropagation
     check: Callable  # () -> verify dataset
-    extra_attrs: Callable = dict
-    release_check: Callable = lambda release_s: None  # release time -> verify dataset or None
+    extra_attrs: dict = dataclasses.field(default_factory=dict)
 
 
-def _open_method(name, protocol, escape_probability, lgm, p0, params, ctx) -> _Method:
-    """A stopping protocol without feedback (switching, smooth ramp)."""
-    return _Method(name, protocol, escape_probability,
-                   curves=lambda times, noise: _saddle_curves(lgm, protocol, p0, times, noise),
-                   release=lambda: _best_release(lgm, protocol, p0, params,
-                                                 LAB_AXES.index(params.axis)),
-                   check=lambda: monte_carlo_check(lgm, protocol, p0, params, ctx, name),
-                   release_check=lambda release_s: monte_carlo_check(
-                       lgm, _released(protocol, release_s), p0, params, ctx, f"{name}_release"))
+def _admissible(curves: CoherencePropagation, params, radius: float) -> bool:
+    """Purity at T above the floor and the escape probability at T within the bound."""
+    c = curves.covariances[-1]
+    return bool(curves.purity()[-1] >= params.objective.purity_floor and transverse_escape_probability(
+        c[0, 0], c[0, 1], c[1, 1], radius) <= params.objective.escape_probability_max)
+
+
+def _open_method(name, result, lgm, p0, params, ctx, solve_time_s: float) -> _Method:
+    """An optimised stopping protocol without feedback (switching, smooth ramp)."""
+    pr = result.protocol
+
+    def curves(times, noise=(None, None), lit=False):  # lit: the light on to T
+        return protocol_coherence(lgm, dataclasses.replace(pr, light_off_s=None) if lit else pr,
+                                  times, p0, noise=noise[0], noise_off=noise[1])
+
+    return _Method(name, pr, curves=curves,
+                   check=lambda: monte_carlo_check(lgm, pr, p0, params, ctx, name),
+                   extra_attrs={"solver_status": result.status, "solver_iterations": result.iterations,
+                                "solver_time_s": solve_time_s,
+                                "solver_kkt_residual": result.kkt_residual})
 
 
 def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
-    """The slow stop held by MPC: predicted by the unconstrained closed loop up to the release, then
-    by the open saddle from that (still compact) state; no light-off release is searched."""
+    """The slow stop held by MPC, with the best admissible light-off time after its window."""
     *_, with_fb, _, settings, total = _mpc_protocol(model, params)
     fs = settings.sample_rate_hz
     closed = predict_closed_loop(lgm, with_fb, settings, p0, math.ceil(total * fs) + 1)
-    release_s = with_fb.feedback_windows_s[0][1]
-    c_t = closed[min(round(params.duration_s * fs), closed.shape[0] - 1)]
+    fb_end = with_fb.feedback_windows_s[0][1]
     radius = params.objective.linear_fraction * peak_separation_m(model)
-    escape = float(transverse_escape_probability(c_t[0, 0], c_t[0, 1], c_t[1, 1], radius))
+    k = LAB_AXES.index(params.axis)
+    options = [None] + (list(np.linspace(fb_end, params.duration_s, params.n_release)[:-1])
+                        if params.release else [])
+    best, best_xi = with_fb, -math.inf
+    for off in options:
+        pr = dataclasses.replace(with_fb, light_off_s=off)
+        end = _mpc_curves(lgm, pr, closed, fb_end, fs, [0.0, params.duration_s])
+        xi = float(end.coherence_length_m()[-1, k])
+        if _admissible(end, params, radius) and xi > best_xi:
+            best, best_xi = pr, xi
+    if best.light_off_s is not None:
+        best = dataclasses.replace(best, label=f"{best.label}, light off at "
+                                               f"{best.light_off_s * 1e6:.4g} us")
     n_mc = min(params.n_particles, 12) if ctx.smoke else params.n_particles
-    controller = MpcController(lgm, with_fb, settings, n_mc, p0)
+    controller = MpcController(lgm, best, settings, n_mc, p0)
 
     def predicted(ts):
-        return closed[np.clip(np.rint(np.asarray(ts) * fs).astype(int), 0, closed.shape[0] - 1)]
+        return _mpc_curves(lgm, best, closed, fb_end, fs, np.asarray(ts, float)).covariances
 
-    return _Method(
-        "mpc", with_fb, escape,
-        curves=lambda times, noise: _mpc_curves(lgm, with_fb, closed, release_s, fs, times, noise),
-        release=lambda: (math.nan, release_s),
-        check=lambda: monte_carlo_check(lgm, with_fb, p0, params.model_copy(update={"n_particles": n_mc}),
-                                        ctx, "mpc", predicted=predicted, controller=controller,
-                                        sample_rate_hz=fs),
-        extra_attrs=lambda: {"active_force_fraction": float(controller.active_force_fraction)})
+    def check():
+        return monte_carlo_check(lgm, best, p0, params.model_copy(update={"n_particles": n_mc}), ctx,
+                                 "mpc", predicted=predicted, controller=controller, sample_rate_hz=fs)
+
+    def curves(times, noise=(None, None), lit=False):  # lit: the light on to T
+        return _mpc_curves(lgm, dataclasses.replace(best, light_off_s=None) if lit else best, closed,
+                           fb_end, fs, times, noise)
+
+    return _Method("mpc", best, curves=curves,
+                   check=check, extra_attrs={"release_admissible": int(math.isfinite(best_xi)),
+                                             "controller": controller})
 
 
 def _check_attrs(name: str, check) -> dict:
-    """The Monte Carlo figures at T of a :func:`verify` dataset (NaN without a check)."""
-    if check is None:
-        nan3 = [math.nan] * 3
-        return {f"{name}__simulated_position_std_m": nan3, f"{name}__mc_predicted_position_std_m": nan3,
-                f"{name}__std_ratio_sigma": math.nan, f"{name}__survival_fraction": math.nan,
-                f"{name}__linear_failure_time_s": math.nan}
+    """The Monte Carlo figures at T of a :func:`verify` dataset."""
     i_t = check.attrs["index_at_T"]
     return {f"{name}__simulated_position_std_m": check.simulated_std.isel(time=i_t).values.tolist(),
             f"{name}__mc_predicted_position_std_m": check.predicted_std.isel(time=i_t).values.tolist(),
             f"{name}__std_ratio_sigma": float(check.std_ratio_sigma.isel(time=i_t).max()),
             f"{name}__survival_fraction": check.attrs["survival_fraction"],
-            f"{name}__linear_failure_time_s": check.attrs["linear_failure_time_s"]}
+            f"{name}__linear_failure_time_s": check.attrs["linear_failure_time_s"],
+            f"{name}__n_particles": check.attrs["n_particles"]}
 
 
 def _curve_vars(name: str, curves, k: int) -> dict:
@@ -305,8 +301,12 @@ def _curve_vars(name: str, curves, k: int) -> dict:
                                                 {"units": "m"})}
 
 
+def _nan_if_none(value):
+    return math.nan if value is None else float(value)
+
+
 def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
-    """Protocols, their quantum figures (with the decoherence split and the release), baselines."""
+    """Protocols, their quantum figures (with the decoherence split and the light on), baselines."""
     lgm, setup, oc = setup_problem(model, params)
     k = LAB_AXES.index(params.axis)
     p0 = setup.covariance0
@@ -316,54 +316,57 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     levels = [r * oc for r in params.warm_start_levels_omega_ratio]
     levels[0] = setup.omega0_rad_s
     started = time.perf_counter()
-    switching = optimal_switching(lgm, setup, levels, grid_points=6 if ctx.smoke else 12,
-                                  starts=1 if ctx.smoke else 4, max_iter=10 if ctx.smoke else 200)
+    switching = optimal_switching(lgm, setup, levels, release=params.release,
+                                  grid_points=4 if ctx.smoke else 8, starts=1 if ctx.smoke else 2,
+                                  max_iter=10 if ctx.smoke else 200)
+    switching_time = time.perf_counter() - started
+    started = time.perf_counter()
     ramp = optimal_ramp(lgm, setup, intervals=6 if ctx.smoke else params.intervals,
                         initial=switching.protocol, smoothing_weight=params.smoothing_weight,
                         max_iter=5 if ctx.smoke else params.max_iter, rk4_step=params.rk4_step,
                         exact_hessian=params.exact_hessian)
-    solve_time = time.perf_counter() - started
+    ramp_time = time.perf_counter() - started
     times = np.linspace(0.0, params.duration_s, params.n_times)
     noises = _noise_options(lgm)
-    full_noise = lgm.noise
+    radius = params.objective.linear_fraction * peak_separation_m(model)
     data, attrs = {}, {"axis": params.axis, "omega_c_rad_s": oc,
                        "initial_occupations": occupations0.tolist(),
-                       "initial_purity": state0.purity(),
-                       "solver_status": ramp.status, "solver_iterations": ramp.iterations,
-                       "solver_time_s": solve_time, "switching_solver_status": switching.status}
-    methods = [_open_method(name, result.protocol, result.metrics["escape_probability"], lgm, p0,
-                            params, ctx) for name, result in (("switching", switching), ("smooth", ramp))]
+                       "initial_purity": state0.purity(), "purity_floor": params.objective.purity_floor,
+                       "objective_quantity": params.objective.quantity}
+    methods = [_open_method("switching", switching, lgm, p0, params, ctx, switching_time),
+               _open_method("smooth", ramp, lgm, p0, params, ctx, ramp_time)]
     if params.mpc.enabled:
         methods.append(_mpc_method(model, lgm, p0, params, ctx))
     attrs["protocols"] = ",".join(m.name for m in methods)
     for m in methods:
         name, pr = m.name, m.protocol
-        curves = m.curves(times, full_noise)
+        curves = m.curves(times)
         data.update(_curve_vars(name, curves, k))
         data[f"{name}__knot_time"] = ((f"{name}__knot",), pr.times_s, {"units": "s"})
         data[f"{name}__knot_omega"] = ((f"{name}__knot",), pr.omega_rad_s, {"units": "rad/s"})
         xi_t = float(curves.coherence_length_m()[-1, k])
+        c_t = curves.covariances[-1]
         attrs[f"{name}__label"] = pr.label
-        attrs[f"{name}__escape_probability"] = m.escape_probability
+        attrs[f"{name}__escape_probability"] = float(transverse_escape_probability(
+            c_t[0, 0], c_t[0, 1], c_t[1, 1], radius))
+        attrs[f"{name}__light_off_s"] = _nan_if_none(pr.light_off_s)
+        attrs[f"{name}__stop_time_s"] = _stop_time(pr)
         for noise_name in NOISES:
             only = m.curves(np.array([0.0, params.duration_s]), noises[noise_name])
             attrs[f"{name}__coherence_length_{noise_name}_only_m"] = float(
                 only.coherence_length_m()[-1, k])
         attrs[f"{name}__decoherence_factor"] = xi_t / attrs[f"{name}__coherence_length_none_only_m"]
-        release, stop = m.release()
-        # no admissible release time (purity floor or escape bound): the light stays on
-        released = curves if math.isnan(release) else _saddle_curves(
-            lgm, _released(pr, release), p0, times, full_noise)
-        data.update(_curve_vars(f"{name}_release", released, k))
-        attrs[f"{name}_release__time_s"] = release
-        attrs[f"{name}__stop_time_s"] = stop
+        lit_curves = m.curves(np.array([0.0, params.duration_s]), lit=True)
+        xi_lit = lit_curves.coherence_length_m()[:, k]
+        attrs[f"{name}__light_on_coherence_length_gain"] = float(xi_lit[-1] / xi_lit[0])
+        attrs[f"{name}__light_on_purity_final"] = float(lit_curves.purity()[-1])
         check = m.check()
-        attrs.update({f"{name}__{key}": v for key, v in m.extra_attrs().items()})
         attrs.update(_check_attrs(name, check))
-        attrs[f"{name}__n_particles"] = check.attrs["n_particles"]
-        # the released protocol on the simulator (the light off there too), when there is one
-        attrs.update(_check_attrs(f"{name}_release",
-                                  None if math.isnan(release) else m.release_check(release)))
+        for key, value in m.extra_attrs.items():
+            if key == "controller":
+                attrs[f"{name}__active_force_fraction"] = float(value.active_force_fraction)
+            else:
+                attrs[f"{name}__{key}"] = value
     free = _free_curves(lgm, p0, times)
     data.update(_curve_vars("free", free, k))
     tweezer, tweezer_attrs = _tweezer_curves(model, p0, params, times)
@@ -382,29 +385,29 @@ def _gain(ds, name):
     return float(xi[-1] / xi[0])
 
 
-def _release_check_summary(at: dict, key: str) -> dict:
-    """The released protocol's Monte Carlo figures at T (NaN when none was simulated)."""
-    return {"simulated_position_std_m": dict(zip(LAB_AXES, at[f"{key}__simulated_position_std_m"],
-                                                 strict=True)),
-            "predicted_position_std_m": dict(zip(LAB_AXES, at[f"{key}__mc_predicted_position_std_m"],
-                                                 strict=True)),
-            "simulated_std_ratio_sigma": at[f"{key}__std_ratio_sigma"],
-            "survival_fraction": at[f"{key}__survival_fraction"],
-            "linear_failure_time_s": at[f"{key}__linear_failure_time_s"]}
+def _none_if_nan(value):
+    return None if value is None or (isinstance(value, float) and math.isnan(value)) else value
 
 
 def summarize(ds: xr.Dataset) -> dict:
-    """The protocol with the larger coherence gain at top level, every protocol and baseline below."""
+    """The protocol with the largest coherence gain at top level, every protocol and baseline below."""
     at = ds.attrs
     per = {}
     names = at["protocols"].split(",")
     for name in names:
         xi = ds[f"{name}__coherence_length"].values
+        solver = {key: at[f"{name}__{key}"] for key in (
+            "solver_status", "solver_iterations", "solver_time_s", "solver_kkt_residual")
+            if f"{name}__{key}" in at}
         per[name] = {
             "label": at[f"{name}__label"],
             "coherence_length_m": {"initial": float(xi[0]), "final": float(xi[-1])},
             "coherence_length_gain": _gain(ds, name),
             "purity_final": float(ds[f"{name}__purity"].values[-1]),
+            "light_off_s": _none_if_nan(at[f"{name}__light_off_s"]),
+            "stop_time_s": at[f"{name}__stop_time_s"],
+            "light_on": {"coherence_length_gain": at[f"{name}__light_on_coherence_length_gain"],
+                         "purity_final": at[f"{name}__light_on_purity_final"]},
             "decoherence": {f"{n}_only_m": at[f"{name}__coherence_length_{n}_only_m"] for n in NOISES}
             | {"factor": at[f"{name}__decoherence_factor"]},
             "predicted_position_std_m": dict(zip(LAB_AXES, ds[f"{name}__predicted_position_std"]
@@ -415,17 +418,13 @@ def summarize(ds: xr.Dataset) -> dict:
             "survival_fraction": at[f"{name}__survival_fraction"],
             "linear_failure_time_s": at[f"{name}__linear_failure_time_s"],
             "escape_probability": at[f"{name}__escape_probability"],
-            "release": {"time_s": at[f"{name}_release__time_s"], "stop_time_s": at[f"{name}__stop_time_s"],
-                        "admissible": not math.isnan(at[f"{name}_release__time_s"]),
-                        "coherence_length_gain": _gain(ds, f"{name}_release"),
-                        "purity_final": float(ds[f"{name}_release__purity"].values[-1]),
-                        "position_std_m": float(ds[f"{name}_release__predicted_position_std"]
-                                                .values[-1, LAB_AXES.index(at["axis"])]),
-                        **_release_check_summary(at, f"{name}_release")},
+            "n_particles": at[f"{name}__n_particles"],
+            **solver,
         }
     main = max(names, key=lambda n: per[n]["coherence_length_gain"])
     return {**per[main], "main_protocol": main, "protocols": per,
-            "axis": at["axis"],
+            "axis": at["axis"], "purity_floor": at["purity_floor"],
+            "objective_quantity": at["objective_quantity"],
             "free_expansion_coherence_gain": _gain(ds, "free"),
             "tweezer_coherence_gain": _gain(ds, "tweezer"),
             "free_expansion_purity_final": float(ds["free__purity"].values[-1]),
@@ -433,34 +432,39 @@ def summarize(ds: xr.Dataset) -> dict:
             "tweezer": {k.split("__", 1)[1]: v for k, v in at.items() if k.startswith("tweezer__")},
             "initial_occupations": dict(zip(MODE_NAMES, at["initial_occupations"], strict=True)),
             "initial_purity": at["initial_purity"],
-            "solver_status": at["solver_status"], "solver_iterations": at["solver_iterations"],
-            "solver_time_s": at["solver_time_s"],
             "omega_c_rad_s": at["omega_c_rad_s"]}
 
 
 def plot(ds: xr.Dataset, out: Path) -> list[Path]:
-    """``quantum_expansion.png``: the protocols, the coherence length and the purity against time."""
+    """``quantum_expansion.png``: the protocols (light-off dotted), coherence length and purity."""
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
     t = ds.time.values * 1e6
     oc = ds.attrs["omega_c_rad_s"]
     names = ds.attrs["protocols"].split(",")
-    releases = [f"{p}_release" for p in names if not math.isnan(ds.attrs[f"{p}_release__time_s"])]
-    for i, name in enumerate((*names, *releases, *BASELINES)):
+    for i, name in enumerate((*names, *BASELINES)):
         c = f"C{i}"
         if name in names:
             axes[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
                          label=ds.attrs[f"{name}__label"])
+            off = ds.attrs[f"{name}__light_off_s"]
+            if not math.isnan(off):
+                for ax in axes:
+                    ax.axvline(off * 1e6, color=c, ls=":", lw=1)
         xi = ds[f"{name}__coherence_length"].values
         axes[1].semilogy(t, xi / xi[0], color=c, label=name)
         axes[2].semilogy(t, ds[f"{name}__purity"], color=c, label=name)
-    axes[0].set(xlabel="time [us]", ylabel="Omega / Omega_c", title="protocols")
+    floor = ds.attrs["purity_floor"]
+    if floor > 0:
+        axes[2].axhline(floor, color="k", lw=0.5, ls="--", label="purity floor")
+    axes[0].set(xlabel="time [us]", ylabel="Omega / Omega_c", title="protocols (dotted: light off)")
     axes[0].legend(fontsize=7)
     axes[1].set(xlabel="time [us]", ylabel=f"coherence length / initial (lab {ds.attrs['axis']})",
                 title="coherence length")
     axes[1].legend(fontsize=7)
     axes[2].set(xlabel="time [us]", ylabel="purity", title="purity of the three-axis state")
+    axes[2].legend(fontsize=7)
     return [save_figure(fig, out / "quantum_expansion.png")]
 
 
