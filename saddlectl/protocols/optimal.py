@@ -491,7 +491,7 @@ def optimal_switching(lgm: LinearGaussianModel, setup: ProblemSetup, levels_rad_
             best = (feasible, value, np.maximum(d_sol, 0.0), sol.stats(), dmat[:, start])
     _, value, d_opt, stats, d0 = best
     d_opt[-1] = free - d_opt[:-1].sum()
-    label = f"switching through {len(levels)} levels" + (", released" if release else "")
+    label = f"switching through {len(levels)} levels"
     kwargs = setup.protocol_kwargs(label)
     protocol = _switching_protocol(levels, d_opt, release, setup, kwargs)
     initial = _switching_protocol(levels, d0, release, setup, kwargs)
@@ -504,7 +504,10 @@ def _switching_protocol(levels, d, release: bool, setup: ProblemSetup, kwargs) -
         return Protocol.switching(levels, d, **kwargs)
     dwell = np.array(d[:len(levels)], float)
     dwell[-1] += d[-1]  # at rest up to T; the light goes off d[-1] before T
-    light_off = setup.duration_s - float(d[-1]) if d[-1] > 0 else None
+    if d[-1] <= 0:
+        return Protocol.switching(levels, dwell, **kwargs)
+    light_off = setup.duration_s - float(d[-1])
+    kwargs = {**kwargs, "label": f"{kwargs['label']}, light off at {light_off * 1e6:.4g} us"}
     return Protocol.switching(levels, dwell, light_off_s=light_off, **kwargs)
 
 
@@ -609,7 +612,8 @@ def optimal_ramp(lgm: LinearGaussianModel, setup: ProblemSetup, *, intervals: in
         stats = {**stats, "return_status": f"{stats.get('return_status')} (kept the initial guess)"}
     # 0 <= Omega <= Omega_max exactly: remove the solver's bound residual (~1e-9 of the bound)
     protocol_omega = np.clip(nodes, 0.0, setup.omega_max_rad_s)
-    label = f"smooth ramp N={n}" + ("" if light_off is None else ", released")
+    label = f"smooth ramp N={n}" + ("" if light_off is None else
+                                    f", light off at {light_off * 1e6:.4g} us")
     if np.max(np.abs(np.diff(protocol_omega) / h)) > slew:  # clipping moved a knot: rescale
         protocol_omega = _limit_slopes(grid, protocol_omega, slew)
     protocol = _ramp_protocol(grid, protocol_omega, setup, light_off, label)

@@ -334,7 +334,7 @@ def mpc_problem(model, params: MpcParams):
     knots_t = np.array([0.0, tau, total])
     knots_w = np.array([w0, 0.0, 0.0])
     with_fb = Protocol(knots_t, knots_w, feedback_windows_s=((0.0, tau + hold),),
-                       force_limit_N=params.force_limit_N, label="slow ramp + MPC, released",
+                       force_limit_N=params.force_limit_N, label="slow ramp held by MPC, feedback off after",
                        **kwargs).check()
     without = Protocol(knots_t, knots_w, label="slow ramp, no feedback", **kwargs).check()
     settings = MpcSettings(sample_rate_hz=params.sample_rate_hz, horizon=params.horizon,

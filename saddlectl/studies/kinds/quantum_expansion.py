@@ -219,6 +219,7 @@ class _Method:
     curves: Callable  # (times [s], (Q on, Q off), lit=False) -> CoherencePropagation
     check: Callable  # () -> verify dataset
     extra_attrs: dict = dataclasses.field(default_factory=dict)
+    lit_check: Callable | None = None  # () -> verify dataset of the same knots with the light on
 
 
 def _admissible(curves: CoherencePropagation, params, radius: float) -> bool:
@@ -236,8 +237,11 @@ def _open_method(name, result, lgm, p0, params, ctx, solve_time_s: float) -> _Me
         return protocol_coherence(lgm, dataclasses.replace(pr, light_off_s=None) if lit else pr,
                                   times, p0, noise=noise[0], noise_off=noise[1])
 
+    lit = dataclasses.replace(pr, light_off_s=None, label=f"{pr.label.split(', light off')[0]}, light on")
     return _Method(name, pr, curves=curves,
                    check=lambda: monte_carlo_check(lgm, pr, p0, params, ctx, name),
+                   lit_check=None if pr.light_off_s is None else lambda: monte_carlo_check(
+                       lgm, lit, p0, params, ctx, f"{name}_light_on"),
                    extra_attrs={"solver_status": result.status, "solver_iterations": result.iterations,
                                 "solver_time_s": solve_time_s,
                                 "solver_kkt_residual": result.kkt_residual})
@@ -362,6 +366,8 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
         attrs[f"{name}__light_on_purity_final"] = float(lit_curves.purity()[-1])
         check = m.check()
         attrs.update(_check_attrs(name, check))
+        if m.lit_check is not None:  # where the light-on expansion leaves the linear region
+            attrs.update(_check_attrs(f"{name}_light_on", m.lit_check()))
         for key, value in m.extra_attrs.items():
             if key == "controller":
                 attrs[f"{name}__active_force_fraction"] = float(value.active_force_fraction)
@@ -389,6 +395,19 @@ def _none_if_nan(value):
     return None if value is None or (isinstance(value, float) and math.isnan(value)) else value
 
 
+def _check_summary(at: dict, key: str) -> dict:
+    """The Monte Carlo figures at T of check ``key`` (empty when it was not run)."""
+    if f"{key}__survival_fraction" not in at:
+        return {}
+    return {"simulated_position_std_m": dict(zip(LAB_AXES, at[f"{key}__simulated_position_std_m"],
+                                                 strict=True)),
+            "mc_predicted_position_std_m": dict(zip(LAB_AXES, at[f"{key}__mc_predicted_position_std_m"],
+                                                    strict=True)),
+            "simulated_std_ratio_sigma": at[f"{key}__std_ratio_sigma"],
+            "survival_fraction": at[f"{key}__survival_fraction"],
+            "linear_failure_time_s": at[f"{key}__linear_failure_time_s"]}
+
+
 def summarize(ds: xr.Dataset) -> dict:
     """The protocol with the largest coherence gain at top level, every protocol and baseline below."""
     at = ds.attrs
@@ -407,7 +426,8 @@ def summarize(ds: xr.Dataset) -> dict:
             "light_off_s": _none_if_nan(at[f"{name}__light_off_s"]),
             "stop_time_s": at[f"{name}__stop_time_s"],
             "light_on": {"coherence_length_gain": at[f"{name}__light_on_coherence_length_gain"],
-                         "purity_final": at[f"{name}__light_on_purity_final"]},
+                         "purity_final": at[f"{name}__light_on_purity_final"],
+                         **_check_summary(at, f"{name}_light_on")},
             "decoherence": {f"{n}_only_m": at[f"{name}__coherence_length_{n}_only_m"] for n in NOISES}
             | {"factor": at[f"{name}__decoherence_factor"]},
             "predicted_position_std_m": dict(zip(LAB_AXES, ds[f"{name}__predicted_position_std"]
