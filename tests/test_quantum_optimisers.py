@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -104,3 +105,42 @@ def test_switching_for_coherence_is_certified_by_ipopt(lgm, omega_c, covariance0
     assert result.status == "Solve_Succeeded"
     assert result.metrics["objective_J"] <= result.initial_metrics["objective_J"] + 1e-9
     assert result.metrics["coherence_gain"] > 1.0
+
+
+def test_free_flight_states_match_the_adaptive_propagation(lgm, omega_c, covariance0):
+    """After a light-off the integrator's free-flight steps (free Jacobian, gas noise) continue the
+    saddle phases as propagate_coherence does with the break (measured: covariance 1.7e-9 of
+    sqrt(P_ii P_jj), determinant 2e-8, ln det P 2.5e-9)."""
+    w0 = 1.5 * omega_c
+    lit = Protocol.switching([w0, 0.0], [2e-6, 4e-6 - w0 / SLEW], SLEW, omega_max_rad_s=2 * w0)
+    assert lit.duration_s == pytest.approx(6e-6, rel=1e-12)
+    released = Protocol(np.r_[lit.times_s, 10e-6], np.r_[lit.omega_rad_s, 0.0],
+                        omega_max_rad_s=2 * w0, slew_limit_rad_s2=SLEW, light_off_s=6e-6)
+    integ = CovarianceIntegrator(lgm, covariance0, quantum=True, axis=0)
+    state = integ.advance_free(_rk4_state(integ, lit, 2 * w0, lgm, MAX_PHASE_STEP), 4e-6, 40)
+    state = np.asarray(state, float).ravel()
+    exact = protocol_coherence(lgm, released, [0.0, 10e-6], covariance0)
+    p, ref = np.asarray(integ.covariance(state)), exact.covariances[-1]
+    scale = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
+    assert np.max(np.abs(p - ref) / scale) < 1e-6
+    det_exact = exact.marginal_determinants[-1, 0] / exact.marginal_determinants[0, 0]
+    assert state[36] == pytest.approx(det_exact, rel=1e-6)
+    assert state[73] == pytest.approx(exact.log_determinant[-1] - exact.log_determinant[0], abs=1e-6)
+
+
+def test_release_beats_the_recoil_limit_under_the_purity_floor(lgm, omega_c, covariance0):
+    """With the light-off time as a variable the optimum switches the light off after the stop
+    and ends with a larger coherence length than any light-on protocol (recoil-capped), its purity
+    above the floor."""
+    w0 = 1.5 * omega_c
+    objective = ExpansionObjective(quantity="coherence", perp_weight=0.0, axial_weight=0.0,
+                                   purity_floor=1e-3)
+    setup = ProblemSetup(w0, 10e-6, 2 * omega_c, SLEW, covariance0, objective)
+    released = optimal_switching(lgm, setup, [w0, 0.0], release=True, grid_points=6, starts=1)
+    lit = optimal_switching(lgm, dataclasses.replace(setup, objective=COHERENCE), [w0, 0.0],
+                            grid_points=6, starts=1)
+    pr = released.protocol
+    assert released.status == "Solve_Succeeded"
+    assert pr.light_off_s is not None and pr.times_s[-2] <= pr.light_off_s < pr.duration_s
+    assert released.metrics["purity_final"] >= 1e-3 * (1 - 1e-6)
+    assert released.metrics["coherence_gain"] > 2 * lit.metrics["coherence_gain"]
