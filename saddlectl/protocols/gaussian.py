@@ -346,8 +346,9 @@ def objective_value(objective: ExpansionObjective, covariance0, covariance_T, *,
     """J of a final covariance (numpy or CasADi ``xp``; see :class:`ExpansionObjective`).
 
     ``det_ratio`` is det C_beta(T) / det C_beta(0) of the (x_beta, v_beta) block, needed by the
-    coherence objective (propagated without cancellation: :func:`~saddlectl.protocols.coherence.
-    propagate_coherence` or :class:`~saddlectl.protocols.optimal.CovarianceIntegrator`).
+    coherence objective (propagated without cancellation:
+    :func:`~saddlectl.protocols.coherence.propagate_coherence` or
+    :class:`~saddlectl.protocols.optimal.CovarianceIntegrator`).
     """
     v0 = directional_variances(covariance0, objective.direction_rad)
     vt = directional_variances(covariance_T, objective.direction_rad)

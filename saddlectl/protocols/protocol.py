@@ -17,7 +17,7 @@ is exact even when the shift is resampled).
 
 Release. A protocol may switch the trapping light off at ``light_off_s`` (t_off): from then on
 there is no optical force and no photon-recoil noise, only gas damping and gas noise (free
-flight). The drive carries it as its light-off time (:attr:`Drive.power_off_s`, power factor 0
+flight). The drive carries it as its light-off time (``Drive.power_off_s``, power factor 0
 for t >= t_off), so the simulator runs the release as it is, and
 :meth:`~saddlectl.protocols.gaussian.LinearGaussianModel.propagate` predicts it; the waveform has
 a ``power_scale`` column (the AOM amplitude of all beam components: 1, then 0 from t_off).
@@ -157,7 +157,7 @@ class Protocol:
     def drive(self) -> Drive:
         """The piecewise-linear :class:`~saddlectl.drive.Drive` of the knots (Omega constant beyond them).
 
-        Its light-off time :attr:`~saddlectl.drive.Drive.power_off_s` is :attr:`light_off_s`.
+        Its light-off time ``power_off_s`` is :attr:`light_off_s`.
         """
         return self._drive
 

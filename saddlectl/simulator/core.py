@@ -1,6 +1,6 @@
 """The nonlinear stochastic plant simulator: ensembles, Omega(t) schedules, feedback in the loop.
 
-Release. A drive with a light-off time (:attr:`saddlectl.drive.Drive.power_off_s`, e.g. a
+Release. A drive with a light-off time (``Drive.power_off_s``, e.g. a
 :class:`~saddlectl.protocols.protocol.Protocol` with ``light_off_s``) is simulated as free flight
 from then on: the power factor, which scales the optical force of every plant (full, linear,
 vectorial surrogate), is 0, and the force noise is the gas's alone (no photon recoil). The

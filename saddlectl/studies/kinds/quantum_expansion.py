@@ -16,8 +16,9 @@ light off once the rotation has stopped (a free flight to T: gas only, no recoil
   under the same constraints. Predicted by the unconstrained closed loop up to the end of the
   feedback window and by the open saddle (then free flight) from that still compact state.
 
-The optimisers carry the determinants and ln det P as states (:class:`~saddlectl.protocols.
-optimal.CovarianceIntegrator`); every reported figure comes from the adaptive propagation of
+The optimisers carry the determinants and ln det P as states
+(:class:`~saddlectl.protocols.optimal.CovarianceIntegrator`); every reported figure comes from the
+adaptive propagation of
 :func:`~saddlectl.protocols.coherence.propagate_coherence`. At equal T the protocols are compared with
 
 * free expansion: the light switched off at t = 0 (gas damping and gas noise only), where xi
