@@ -34,6 +34,7 @@ params:
   max_iter: 200
   rk4_step: 0.05                   # the optimisers' RK4 sub-step x fastest rate (J to ~1e-8 here)
   tweezer_final_ratio: 0.2
+  mpc: {ramp_duration_s: [3.0e-6, 4.0e-6, 6.0e-6, 8.0e-6]}   # MPC-held stop: the best of these ramps
   n_particles: 500
   dt_s: 1.0e-9
   plant: full
@@ -44,3 +45,4 @@ smoke:
   n_particles: 24
   n_times: 21
   n_release: 4
+  mpc: {ramp_duration_s: [3.0e-6, 8.0e-6]}

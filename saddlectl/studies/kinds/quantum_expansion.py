@@ -92,8 +92,10 @@ class MpcOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     enabled: bool = True
-    ramp_duration_s: float = Field(default=8e-6, gt=0,
-                                   description="linear ramp omega0 -> 0 (snapped to the orientation)")
+    ramp_duration_s: list[float] = Field(
+        default=[3e-6, 4e-6, 6e-6, 8e-6], min_length=1,
+        description="candidate durations [s] of the linear ramp omega0 -> 0 (each snapped to the "
+        "orientation); the one with the largest admissible coherence length at T is taken")
     force_limit_N: float = Field(default=2e-15, gt=0)
     sample_rate_hz: float = Field(default=4e6, gt=0)
     horizon: int = Field(default=12, ge=1)
@@ -140,13 +142,14 @@ def _stop_time(protocol: Protocol) -> float:
     return float(protocol.times_s[min(moving[-1] + 1, protocol.times_s.size - 1)])
 
 
-def _tweezer_curves(model, p_saddle0, params, times):
-    """The tweezer baseline: thermal start with the saddle's per-axis purity, frequencies lowered."""
+def _tweezer_curves(model, p_saddle0, params, times, *, gas_noise: bool = True, recoil_noise: bool = True):
+    """The tweezer baseline: thermal start with the saddle's per-axis purity, frequencies lowered
+    (``gas_noise``, ``recoil_noise``: which decoherence acts)."""
     tweezer = tweezer_model(model)
     w0 = np.asarray(gaussian_tweezer_frequencies(model), float)
     m, gamma = model.mass_kg, model.damping_rate_per_s
-    gas = force_noise_psd(model, recoil=False)
-    recoil = recoil_force_psd(tweezer) if model.setup.forces.photon_recoil else np.zeros(3)
+    gas = force_noise_psd(model, recoil=False) * gas_noise
+    recoil = recoil_force_psd(tweezer) * recoil_noise if model.setup.forces.photon_recoil else np.zeros(3)
     rate = params.slew_limit_rad_s2 / float(np.max(w0))  # the fastest axis sets the ramp
 
     def ratio(t):
@@ -164,24 +167,26 @@ def _tweezer_curves(model, p_saddle0, params, times):
                     "tweezer_initial_occupation": occupation.tolist()}
 
 
-def _free_curves(lgm, p0, times):
+def _free_curves(lgm, p0, times, *, gas_noise: bool = True):
+    """Free expansion from t = 0: the light off, gas damping and (``gas_noise``) the gas noise."""
     m, gamma = lgm.mass_kg, lgm.model.damping_rate_per_s
     return propagate_coherence(lambda t: free_jacobian(gamma), times, p0, mass_kg=m,
-                               noise=lgm.gas_noise,
+                               noise=lgm.gas_noise * gas_noise,
                                fastest_rate_rad_s=1.0 / max(float(times[-1]), 1e-12))
 
 
-def _mpc_protocol(model, params: QuantumExpansionParams):
+def _mpc_protocol(model, params: QuantumExpansionParams, ramp_duration_s: float):
     """The MPC protocol of ``expansion_mpc`` with its free expansion filling T exactly."""
     base = {key: getattr(params, key) for key in ExpansionParams.model_fields}
-    options = params.mpc.model_dump(exclude={"enabled"})
+    options = params.mpc.model_dump(exclude={"enabled", "ramp_duration_s"})
     hold = 1e-6  # mpc_problem holds the MPC for 1 us after Omega reaches 0
-    expansion = params.duration_s - options["ramp_duration_s"] - hold
+    expansion = params.duration_s - ramp_duration_s - hold
     for _ in range(2):  # the ramp is snapped to the orientation: correct the expansion once
         if expansion <= 0:
-            raise ConfigError(f"params.mpc.ramp_duration_s: got {options['ramp_duration_s']!r}, expected "
+            raise ConfigError(f"params.mpc.ramp_duration_s: got {ramp_duration_s!r}, expected "
                               f"less than duration_s - 1 us = {params.duration_s - hold:.6g} s")
-        problem = mpc_problem(model, MpcParams(**base, **options, expansion_s=expansion))
+        problem = mpc_problem(model, MpcParams(**base, **options, ramp_duration_s=ramp_duration_s,
+                                               expansion_s=expansion))
         expansion += params.duration_s - problem[-1]
     return problem
 
@@ -249,22 +254,28 @@ def _open_method(name, result, lgm, p0, params, ctx, solve_time_s: float) -> _Me
 
 
 def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
-    """The slow stop held by MPC, with the best admissible light-off time after its window."""
-    *_, with_fb, _, settings, total = _mpc_protocol(model, params)
-    fs = settings.sample_rate_hz
-    closed = predict_closed_loop(lgm, with_fb, settings, p0, math.ceil(total * fs) + 1)
-    fb_end = with_fb.feedback_windows_s[0][1]
+    """The slow stop held by MPC: the ramp duration and light-off time (after the feedback window,
+    or none) with the largest admissible coherence length at T (closed-loop prediction)."""
     radius = params.objective.linear_fraction * peak_separation_m(model)
     k = LAB_AXES.index(params.axis)
-    options = [None] + (list(np.linspace(fb_end, params.duration_s, params.n_release)[:-1])
-                        if params.release else [])
-    best, best_xi = with_fb, -math.inf
-    for off in options:
-        pr = dataclasses.replace(with_fb, light_off_s=off)
-        end = _mpc_curves(lgm, pr, closed, fb_end, fs, [0.0, params.duration_s])
-        xi = float(end.coherence_length_m()[-1, k])
-        if _admissible(end, params, radius) and xi > best_xi:
-            best, best_xi = pr, xi
+    best, best_xi, searched = None, -math.inf, {}
+    for tau in params.mpc.ramp_duration_s:
+        *_, with_fb, _, settings, total = _mpc_protocol(model, params, tau)
+        fs = settings.sample_rate_hz
+        closed = predict_closed_loop(lgm, with_fb, settings, p0, math.ceil(total * fs) + 1)
+        fb_end = with_fb.feedback_windows_s[0][1]
+        offs = [None] + (list(np.linspace(fb_end, params.duration_s, params.n_release)[:-1])
+                         if params.release else [])
+        for off in offs:
+            pr = dataclasses.replace(with_fb, light_off_s=off)
+            end = _mpc_curves(lgm, pr, closed, fb_end, fs, [0.0, params.duration_s])
+            xi = float(end.coherence_length_m()[-1, k])
+            admissible = _admissible(end, params, radius)
+            searched[tau] = max(searched.get(tau, -math.inf), xi if admissible else -math.inf)
+            if best is None or (admissible and xi > best_xi):
+                best, best_xi = (pr, closed, fb_end, settings), (xi if admissible else -math.inf)
+    best, closed, fb_end, settings = best
+    fs = settings.sample_rate_hz
     if best.light_off_s is not None:
         best = dataclasses.replace(best, label=f"{best.label}, light off at "
                                                f"{best.light_off_s * 1e6:.4g} us")
@@ -282,8 +293,13 @@ def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
         return _mpc_curves(lgm, dataclasses.replace(best, light_off_s=None) if lit else best, closed,
                            fb_end, fs, times, noise)
 
+    xi0 = float(_mpc_curves(lgm, best, closed, fb_end, fs, [0.0]).coherence_length_m()[0, k])
     return _Method("mpc", best, curves=curves,
-                   check=check, extra_attrs={"release_admissible": int(math.isfinite(best_xi)),
+                   check=check, extra_attrs={"admissible": int(math.isfinite(best_xi)),
+                                             "ramp_duration_s": float(best.times_s[1]),
+                                             "searched_ramp_duration_s": list(searched),
+                                             "searched_coherence_length_gain": [
+                                                 v / xi0 for v in searched.values()],
                                              "controller": controller})
 
 
@@ -379,6 +395,13 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     tweezer, tweezer_attrs = _tweezer_curves(model, p0, params, times)
     data.update(_curve_vars("tweezer", tweezer, k))
     attrs.update({f"tweezer__{key}": v for key, v in tweezer_attrs.items()})
+    end = np.array([0.0, params.duration_s])  # the baselines' decoherence split, as the protocols'
+    for noise_name, (gas, recoil) in zip(NOISES, ((True, False), (False, True), (False, False)),
+                                         strict=True):
+        attrs[f"tweezer__coherence_length_{noise_name}_only_m"] = float(_tweezer_curves(
+            model, p0, params, end, gas_noise=gas, recoil_noise=recoil)[0].coherence_length_m()[-1, k])
+        attrs[f"free__coherence_length_{noise_name}_only_m"] = float(
+            _free_curves(lgm, p0, end, gas_noise=gas).coherence_length_m()[-1, k])
     ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s"}),
                                   "axis": ("axis", list(LAB_AXES), {"units": "1"})})
     for v in ds.coords:
@@ -417,8 +440,9 @@ def summarize(ds: xr.Dataset) -> dict:
     for name in names:
         xi = ds[f"{name}__coherence_length"].values
         solver = {key: at[f"{name}__{key}"] for key in (
-            "solver_status", "solver_iterations", "solver_time_s", "solver_kkt_residual")
-            if f"{name}__{key}" in at}
+            "solver_status", "solver_iterations", "solver_time_s", "solver_kkt_residual",
+            "admissible", "ramp_duration_s", "searched_ramp_duration_s",
+            "searched_coherence_length_gain", "active_force_fraction") if f"{name}__{key}" in at}
         per[name] = {
             "label": at[f"{name}__label"],
             "coherence_length_m": {"initial": float(xi[0]), "final": float(xi[-1])},
@@ -449,6 +473,8 @@ def summarize(ds: xr.Dataset) -> dict:
             "free_expansion_coherence_gain": _gain(ds, "free"),
             "tweezer_coherence_gain": _gain(ds, "tweezer"),
             "free_expansion_purity_final": float(ds["free__purity"].values[-1]),
+            "free_expansion_decoherence": {f"{n}_only_m": at[f"free__coherence_length_{n}_only_m"]
+                                           for n in NOISES},
             "tweezer_purity_final": float(ds["tweezer__purity"].values[-1]),
             "tweezer": {k.split("__", 1)[1]: v for k, v in at.items() if k.startswith("tweezer__")},
             "initial_occupations": dict(zip(MODE_NAMES, at["initial_occupations"], strict=True)),
