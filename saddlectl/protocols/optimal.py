@@ -1,8 +1,11 @@
 """Optimal stopping protocols: smooth ramps (direct single shooting) and optimal switching times.
 
 Both optimisers minimise the same :class:`~saddlectl.protocols.gaussian.ExpansionObjective` of
-the lab-frame covariance at T, subject to the escape-probability bound, 0 <= Omega <= Omega_max,
-|dOmega/dt| <= slew and Omega(T) = 0, with CasADi Opti and IPOPT:
+the lab-frame state at T (the spread or the coherence length along the direction), subject to the
+escape-probability bound, the purity floor, 0 <= Omega <= Omega_max, |dOmega/dt| <= slew and
+Omega(T) = 0, with CasADi Opti and IPOPT; a light-off time (the release: free flight to T, gas
+only) is optimised by :func:`optimal_switching` with ``release=True`` and kept by
+:func:`optimal_ramp` from its warm start:
 
 * :func:`optimal_ramp` — dOmega/dt piecewise constant on N intervals (Omega piecewise linear, theta
   its exact integral); the covariance is chained through the intervals (single shooting, in units
@@ -13,8 +16,12 @@ the lab-frame covariance at T, subject to the escape-probability bound, 0 <= Ome
   the phases by time scaling (single shooting), from the best point of a grid search.
 
 The covariance dynamics use the same lab-frame Jacobian series as
-:meth:`LinearGaussianModel.propagate`, integrated by RK4 at the exact theta(t) of each sub-step;
-every result is re-evaluated with the adaptive propagator and reported with that value.
+:meth:`LinearGaussianModel.propagate`, integrated by RK4 at the exact theta(t) of each sub-step
+(:class:`CovarianceIntegrator`, with the determinant and purity states for a quantum objective);
+every result is re-evaluated with the adaptive propagator and reported with that value. Dwell
+times are IPOPT variables in units of the free time and every single-variable bound is an IPOPT
+bound (``detect_simple_bounds``): IPOPT's iterates then never integrate a negative dwell through the
+inverted potential.
 """
 
 from __future__ import annotations
