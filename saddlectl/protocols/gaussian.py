@@ -84,8 +84,7 @@ class LinearGaussianModel:
         self.mass_kg = model.mass_kg
         self.equilibrium = np.asarray(model.equilibrium_state, float)
         self.force_psd = force_noise_psd(model, recoil) * np.ones(3)
-        self.noise = np.zeros((6, 6))
-        self.noise[3:, 3:] = np.diag(self.force_psd) / self.mass_kg**2
+        self.noise = velocity_noise(self.force_psd, self.mass_kg)
         self.gas_noise = velocity_noise(force_noise_psd(model, recoil=False), self.mass_kg)
         self.input_matrix = np.vstack([np.zeros((3, 3)), np.eye(3) / self.mass_kg])
 

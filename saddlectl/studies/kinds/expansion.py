@@ -251,18 +251,23 @@ def _merge(parts: list[xr.Dataset], main: str, oc: float, extra: dict | None = N
 
 
 # ---------------------------------------------------------------------- expansion_ramp
+def study_ramp(lgm, setup, params: RampParams, initial: Protocol, ctx):
+    """(:func:`optimal_ramp` from ``initial`` with the study's settings, its solve time [s])."""
+    started = time.perf_counter()
+    result = optimal_ramp(lgm, setup, intervals=6 if ctx.smoke else params.intervals,
+                          initial=initial, smoothing_weight=params.smoothing_weight,
+                          max_iter=5 if ctx.smoke else params.max_iter, rk4_step=params.rk4_step,
+                          exact_hessian=params.exact_hessian)
+    return result, time.perf_counter() - started
+
+
 def compute_ramp(model, params: RampParams, ctx) -> xr.Dataset:
     lgm, setup, oc = setup_problem(model, params)
     levels = [r * oc for r in params.warm_start_levels_omega_ratio]
     levels[0] = setup.omega0_rad_s
     switching = optimal_switching(lgm, setup, levels, grid_points=6 if ctx.smoke else 12,
                                   starts=1 if ctx.smoke else 4, max_iter=10 if ctx.smoke else 200)
-    started = time.perf_counter()
-    result = optimal_ramp(lgm, setup, intervals=6 if ctx.smoke else params.intervals,
-                          initial=switching.protocol, smoothing_weight=params.smoothing_weight,
-                          max_iter=5 if ctx.smoke else params.max_iter, rk4_step=params.rk4_step,
-                          exact_hessian=params.exact_hessian)
-    solve_time = time.perf_counter() - started
+    result, solve_time = study_ramp(lgm, setup, params, switching.protocol, ctx)
     # naive: one linear ramp over the whole T (stopped exactly at T)
     naive = Protocol(np.array([0.0, setup.duration_s]), np.array([setup.omega0_rad_s, 0.0]),
                      **setup.protocol_kwargs("naive linear ramp over T")).check()

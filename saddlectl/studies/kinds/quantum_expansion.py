@@ -65,7 +65,7 @@ from saddlectl.protocols.coherence import (
     velocity_noise,
 )
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
-from saddlectl.protocols.optimal import optimal_ramp, optimal_switching
+from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
@@ -79,6 +79,7 @@ from saddlectl.studies.kinds.expansion import (
     monte_carlo_check,
     mpc_problem,
     setup_problem,
+    study_ramp,
 )
 from saddlectl.studies.kinds.ground_state import tweezer_model
 from saddlectl.studies.registry import StudyKind, register
@@ -341,12 +342,7 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                                   grid_points=4 if ctx.smoke else 8, starts=1 if ctx.smoke else 2,
                                   max_iter=10 if ctx.smoke else 200)
     switching_time = time.perf_counter() - started
-    started = time.perf_counter()
-    ramp = optimal_ramp(lgm, setup, intervals=6 if ctx.smoke else params.intervals,
-                        initial=switching.protocol, smoothing_weight=params.smoothing_weight,
-                        max_iter=5 if ctx.smoke else params.max_iter, rk4_step=params.rk4_step,
-                        exact_hessian=params.exact_hessian)
-    ramp_time = time.perf_counter() - started
+    ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol, ctx)
     times = np.linspace(0.0, params.duration_s, params.n_times)
     noises = _noise_options(lgm)
     radius = params.objective.linear_fraction * peak_separation_m(model)
