@@ -531,7 +531,7 @@ def _floquet_threshold(model) -> dict:
 
 def _mode_heating(model, omega_ratio: float) -> dict:
     """Gas and photon-recoil heating [quanta/s] per normal mode at ``omega_ratio`` x Omega_c."""
-    from saddlectl.physics import noise, setup_noise
+    from saddlectl.physics import noise
     from saddlectl.quantum.heating import mode_heating_rates
     from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 
@@ -539,7 +539,7 @@ def _mode_heating(model, omega_ratio: float) -> dict:
     modes = normal_modes(model, omega)
     gas = noise.thermal_force_psd(model.mass_kg, model.damping_rate_per_s, model.temperature_K)
     rates = {"gas": mode_heating_rates(modes, gas),
-             "photon_recoil": mode_heating_rates(modes, setup_noise.recoil_force_psd(model))}
+             "photon_recoil": mode_heating_rates(modes, model.recoil_force_psd_two_sided)}
     return {"omega_rad_s": omega, "omega_hz": omega / (2 * math.pi),
             "mode_frequency_hz": dict(zip(MODE_NAMES, modes.frequencies_hz.tolist(), strict=True)),
             "krein_sign": dict(zip(MODE_NAMES, modes.krein_signs.tolist(), strict=True)),

@@ -15,13 +15,14 @@ from scipy import constants as sc
 from scipy import optimize
 
 from saddlectl.checks import finite_number
-from saddlectl.config.loading import load_setup
+from saddlectl.config.loading import apply_overrides, load_setup, validate
 from saddlectl.config.schema import Setup
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import rotation
 from saddlectl.physics import gas, noise, particle
-from saddlectl.physics.field import BeamSpec
-from saddlectl.physics.focusing import focused_beam, is_vectorial
+from saddlectl.physics.field import BeamSpec, ModeSpec
+from saddlectl.physics.focusing import FocusedBeam, focused_beam, is_vectorial
+from saddlectl.physics.vectorial_field import plane_waves
 from saddlectl.symbolic.casadi_model import ForceParameters, SymbolicModel
 from saddlectl.symbolic.closed_form_cache import omega_c_function
 
@@ -47,6 +48,9 @@ info`` adds for a vectorial focus); ``""`` for text. Every angular frequency ``*
 
 #: the anti-trapping axis of a saddle in the paper's convention (omega_x^2 > 0 along x')
 ANTI_TRAPPING_AXIS = "x' (rotating frame, along the bright peaks)"
+
+#: the beam of :meth:`TrapModel.tweezer`: the Gaussian (LG00) mode alone
+LG00_MODES = ({"p": 0, "l": 0, "amplitude": 1.0},)
 
 
 @dataclass(frozen=True)
@@ -166,6 +170,130 @@ class TrapModel:
     def functions(self):
         """All named CasADi functions of the model (see :class:`SymbolicModel`)."""
         return self.symbolic.functions()
+
+    # ---------------------------------------------------------------- noise strengths
+    # White noise of the setup at its equilibrium, per lab axis x, y, z (shape (3,), read-only).
+    # Two-sided: <F_i(t) F_j(t')> = S_i delta_ij delta(t - t') [N^2 s, m^2 s]; one-sided per Hz:
+    # twice that [N^2/Hz, m^2/Hz] (white one-sided S has delta-correlation S/2).
+    @functools.cached_property
+    def equilibrium_intensity_W_m2(self) -> float:
+        """Intensity [W/m^2] at the equilibrium point (saddle angle 0)."""
+        return float(self.symbolic.intensity(self.equilibrium_state[:3], 0.0))
+
+    @functools.cached_property
+    def gas_force_psd_two_sided(self) -> np.ndarray:
+        """Two-sided white gas (thermal) force PSD S_F = 2 m gamma k_B T [N^2 s] per lab axis, (3,).
+
+        Fluctuation-dissipation (:func:`saddlectl.physics.noise.thermal_force_psd`), the same on
+        every axis; the one-sided PSD is :attr:`gas_force_psd_one_sided` (2x).
+        """
+        thermal = noise.thermal_force_psd(self.mass_kg, self.damping_rate_per_s, self.temperature_K)
+        return _frozen(np.full(3, thermal))
+
+    @functools.cached_property
+    def recoil_force_psd_two_sided(self) -> np.ndarray:
+        """Two-sided white photon-recoil force PSD [N^2 s] per lab axis at the equilibrium intensity, (3,).
+
+        :func:`saddlectl.physics.noise.recoil_force_psd` of the power scattered at
+        :attr:`equilibrium_intensity_W_m2` (the particle stays near it when trapped), with the
+        laser's polarisation; computed whether or not the setup's ``forces.photon_recoil`` is on.
+        The one-sided PSD is :attr:`recoil_force_psd_one_sided` (2x).
+        """
+        scattered = self.sigma_scat_m2 * self.equilibrium_intensity_W_m2
+        return _frozen(np.array(noise.recoil_force_psd(scattered, self.beam.wavelength_m,
+                                                       self.setup.laser.polarization)))
+
+    @functools.cached_property
+    def force_psd_two_sided(self) -> np.ndarray:
+        """Two-sided white force PSD [N^2 s] per lab axis, (3,): gas, plus recoil if the setup has it.
+
+        :attr:`gas_force_psd_two_sided` + :attr:`recoil_force_psd_two_sided` when the setup's
+        ``forces.photon_recoil`` is true, else the gas alone. The one-sided PSD is
+        :attr:`force_psd_one_sided` (2x).
+        """
+        if self.setup.forces.photon_recoil:
+            return _frozen(self.gas_force_psd_two_sided + self.recoil_force_psd_two_sided)
+        return self.gas_force_psd_two_sided
+
+    @functools.cached_property
+    def imprecision_psd_two_sided(self) -> np.ndarray:
+        """Two-sided position imprecision PSD [m^2 s] per lab axis from the detection efficiencies, (3,).
+
+        :func:`saddlectl.physics.noise.imprecision_psd` of the detection efficiencies eta_i and the
+        photon-recoil backaction :attr:`recoil_force_psd_two_sided`. The one-sided PSD is
+        :attr:`imprecision_psd_one_sided` (2x).
+
+        Raises
+        ------
+        ConfigError
+            The setup has no ``detection`` section.
+        """
+        detection = self.setup.detection
+        if detection is None:
+            raise ConfigError("detection: the setup has no detection section (efficiency x, y, z)")
+        return _frozen(noise.imprecision_psd(self.recoil_force_psd_two_sided,
+                                             detection.efficiency.as_tuple()))
+
+    @property
+    def gas_force_psd_one_sided(self) -> np.ndarray:
+        """One-sided gas force PSD [N^2/Hz] per lab axis, (3,): 2x :attr:`gas_force_psd_two_sided`."""
+        return _frozen(2.0 * self.gas_force_psd_two_sided)
+
+    @property
+    def recoil_force_psd_one_sided(self) -> np.ndarray:
+        """One-sided photon-recoil force PSD [N^2/Hz] per lab axis, (3,): 2x
+        :attr:`recoil_force_psd_two_sided`."""
+        return _frozen(2.0 * self.recoil_force_psd_two_sided)
+
+    @property
+    def force_psd_one_sided(self) -> np.ndarray:
+        """One-sided force PSD [N^2/Hz] per lab axis, (3,): 2x :attr:`force_psd_two_sided`."""
+        return _frozen(2.0 * self.force_psd_two_sided)
+
+    @property
+    def imprecision_psd_one_sided(self) -> np.ndarray:
+        """One-sided imprecision PSD [m^2/Hz] per lab axis, (3,): 2x :attr:`imprecision_psd_two_sided`.
+
+        Raises
+        ------
+        ConfigError
+            The setup has no ``detection`` section.
+        """
+        return _frozen(2.0 * self.imprecision_psd_two_sided)
+
+    # ---------------------------------------------------------------- the Gaussian tweezer
+    def tweezer(self) -> TrapModel:
+        """The same setup with the Gaussian (LG00) beam alone: a tweezer of the same power and waist.
+
+        The same-power comparison of the saddle (recoil heating, expansion baselines): every key of
+        the setup is kept except ``beam.modes``, which becomes LG00 with amplitude 1. Built once
+        per model (cached).
+        """
+        return self._tweezer
+
+    @functools.cached_property
+    def _tweezer(self) -> TrapModel:
+        base = self.setup.model_dump(mode="json")
+        return TrapModel(validate(Setup, apply_overrides(base, {"beam.modes": list(LG00_MODES)})))
+
+    @functools.cached_property
+    def gaussian_tweezer_frequencies_rad_s(self) -> np.ndarray:
+        """(omega_x, omega_y, omega_z) [rad/s] of a Gaussian (LG00) tweezer of the same power and waist.
+
+        From the Hessian of the LG00 intensity at the focus (same symbolic model; for the vectorial
+        field the LG00 focus of the same lens, filling factor and polarisation), as used for the
+        paper's appendix initial conditions. Read-only, shape (3,).
+        """
+        beam = self.beam
+        gaussian = BeamSpec((ModeSpec(0, 0, 1.0),), beam.waist_m, beam.wavelength_m, beam.power_W)
+        if is_vectorial(beam):  # the LG00 focus of the same lens
+            gaussian = FocusedBeam(modes=gaussian.modes, waist_m=beam.waist_m,
+                                   wavelength_m=beam.wavelength_m, power_W=beam.power_W, lens=beam.lens,
+                                   waves=plane_waves(gaussian, beam.lens))
+        hessian = np.asarray(SymbolicModel(gaussian, self.force_parameters).intensity_hessian(
+            [0.0, 0.0, 0.0], 0.0))
+        stiffness = -self.alpha.real / (2 * sc.c * sc.epsilon_0 * self.mass_kg) * np.diag(hessian)
+        return _frozen(np.sqrt(stiffness))
 
     # ---------------------------------------------------------------- equilibrium and stiffness
     @functools.cached_property
@@ -534,6 +662,12 @@ class TrapModel:
         out["noise"] = {channel: spectrum.description
                         for channel, spectrum in technical_noise(setup).spectra.items()}
         return out
+
+
+def _frozen(values: np.ndarray) -> np.ndarray:
+    """``values`` made read-only (a cached array of a model is shared by every caller)."""
+    values.flags.writeable = False
+    return values
 
 
 def load_model(path: str | Path, overrides: Mapping[str, Any] | None = None) -> TrapModel:

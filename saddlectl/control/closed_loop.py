@@ -3,7 +3,7 @@
 Closed loop
 -----------
 With the estimation error e_k = x_k - xhat_{k|k-1}, the state and the error of a sampled plant
-(:class:`~saddlectl.control.discretization.SampledLabPlant`) under u_k = -K_k xhat and the filter
+(:class:`~saddlectl.linear.sampled.SampledLabPlant`) under u_k = -K_k xhat and the filter
 gains M_k (:mod:`saddlectl.control.kalman`) evolve as z_{k+1} = F_k z_k + G_k [w_k; v_k],
 z = [x; e] (:func:`closed_loop_maps`), for the two controller forms of
 :mod:`saddlectl.control.sampled`:
@@ -33,11 +33,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy import constants as sc
 
-from saddlectl.control.discretization import SampledLabPlant
 from saddlectl.control.lqg import energy_weights
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import inverse_frame_transform
 from saddlectl.linalg.symmetric import symmetrize
+from saddlectl.linear.sampled import SampledLabPlant
 
 __all__ = [
     "ClosedLoopCovariance",

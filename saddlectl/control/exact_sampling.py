@@ -2,7 +2,7 @@
 
 The linear plant (the simulator's ``plant="linear"``: ds = J(theta(t)) s dt + B F dt + dW, lab
 frame, about the equilibrium) has the exact sampled form of
-:func:`~saddlectl.control.discretization.sampled_lab_plant`, s_{k+1} = A_d[k] s_k + B_d[k] F_k +
+:func:`~saddlectl.linear.sampled.sampled_lab_plant`, s_{k+1} = A_d[k] s_k + B_d[k] F_k +
 w_k with Cov(w_k) = W_d[k] (exact on samples where Omega is constant: the rotating-frame Van Loan
 blocks; composed exact pieces elsewhere). Drawing w_k gives sample paths with the exact
 distribution at the sample times, whatever the sample period: no integrator step to choose.
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from saddlectl.control.discretization import sampled_lab_plant
 from saddlectl.errors import ConfigError
+from saddlectl.linear.sampled import sampled_lab_plant
 
 
 def _noise_factors(w_d: np.ndarray) -> np.ndarray:
@@ -60,7 +60,7 @@ def exact_linear_paths(lgm, protocol, sample_rate_hz: float, n_samples: int, ini
         forces = np.asarray(forces, float)
         if forces.shape != (n_samples, n, 3):
             raise ConfigError(f"forces: expected shape ({n_samples}, {n}, 3), got {forces.shape}")
-    plant = sampled_lab_plant(lgm, protocol, sample_rate_hz, n_samples,
+    plant = sampled_lab_plant(lgm, protocol.drive, sample_rate_hz, n_samples,
                               measurement_psd=np.ones(3))  # V_d unused here
     roots = _noise_factors(plant.W_d)
     rng = np.random.default_rng(seed)

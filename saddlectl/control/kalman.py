@@ -6,7 +6,7 @@ Model
     y_k     = C x_k + v_k,               Cov(v_k) = V,
 
 for the controllers the lab state relative to the equilibrium [m, m/s], the lab force [N] and the
-measured lab positions [m] (:class:`~saddlectl.control.discretization.SampledLabPlant`); the
+measured lab positions [m] (:class:`~saddlectl.linear.sampled.SampledLabPlant`); the
 functions themselves work in any consistent units.
 
 Covariance form

@@ -1,7 +1,8 @@
 """Lab-frame detection and actuation seen from the rotating frame, and the LTI LQG design.
 
 Detectors measure lab-frame positions, y = C x_lab + m with white imprecision noise of two-sided
-PSD M = diag(S_imp) (from the detection efficiencies, :func:`saddlectl.physics.setup_noise.imprecision_psd`);
+PSD M = diag(S_imp) (from the detection efficiencies,
+:attr:`saddlectl.model.TrapModel.imprecision_psd_two_sided`);
 electrodes apply lab-frame forces. With x_lab = T(theta) x' (T = [[R, 0], [dR/dt, R]]) the
 rotating-frame model is
 
@@ -21,12 +22,11 @@ import numpy as np
 from scipy import linalg
 
 from saddlectl.checks import count, finite_array, finite_number, positive_number
-from saddlectl.control.discretization import van_loan
 from saddlectl.control.kalman import KalmanFilter
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform, rotation
-from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
-from saddlectl.simulator.analysis import stationary_covariance
+from saddlectl.linalg.lyapunov import stationary_covariance
+from saddlectl.linear.sampled import van_loan
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
 #: most particles a :class:`RotatingLqgController` estimates (6 floats each)
@@ -204,8 +204,8 @@ def design_lti_lqg(model, omega_rad_s: float, *, Q=None, R=None, input_weight=No
     factor = 100.0 if input_weight is None else positive_number("input_weight", input_weight)
     q_given = None if Q is None else _weight("Q", Q, 6, definite=False)
     r_given = None if R is None else _weight("R", R, 3, definite=True)
-    s_imp_lab = imprecision_psd(model)
-    s_force_lab = force_noise_psd(model) * np.ones(3)
+    s_imp_lab = model.imprecision_psd_two_sided
+    s_force_lab = model.force_psd_two_sided
     if check_isotropic and not (np.isclose(s_imp_lab[0], s_imp_lab[1], rtol=1e-9, atol=0.0)
                                 and np.isclose(s_force_lab[0], s_force_lab[1], rtol=1e-9, atol=0.0)):
         raise ConfigError("detection: the lab-frame noise differs between x and y, so the "
@@ -278,7 +278,7 @@ class RotatingLqgController:
     R(theta_k + Omega h / 2) u', then with y' = R(theta_k)^T (y - r_eq) the Kalman–Bucy filter is
     advanced to t_k + h by the exact discretization of dx_hat/dt = (A - L C) x_hat + L y' + B u'
     (y' and u' held over the sample): x_hat_{k+1} = Phi x_hat_k + Gamma_y y'_k + Gamma_u u'_k
-    (zero-order hold, :func:`saddlectl.control.discretization.van_loan`). This is the discrete
+    (zero-order hold, :func:`saddlectl.linear.sampled.van_loan`). This is the discrete
     :class:`~saddlectl.control.kalman.KalmanFilter` in predictor form,
     x_hat_{k+1} = A_f x_hat_k + Gamma_u u'_k + Gamma_y (y'_k - C x_hat_k), with the predictor gain
     Gamma_y and the transition A_f = Phi + Gamma_y C (= e^{A h} + O(h^2)).

@@ -5,7 +5,7 @@ Plant
 About the on-axis equilibrium the lab-frame deviation obeys ds = J(theta(t)) s dt + B F dt + dW
 (:class:`~saddlectl.protocols.gaussian.LinearGaussianModel`; B = [0; I/m], E[dW dW'] = Q dt).
 The controller samples at fs and holds the force over [t_k, t_k + h], h = 1/fs. The sampled plant
-is :func:`saddlectl.control.discretization.sampled_lab_plant`: exact where Omega is constant over
+is :func:`saddlectl.linear.sampled.sampled_lab_plant`: exact where Omega is constant over
 a sample; elsewhere theta turns by Omega h within a sample (up to ~0.3 rad at 10 MHz), so it
 composes ``substeps`` exact Van Loan exponentials, each with J frozen at the substep's midpoint
 angle (the exponential midpoint rule, second order in the substep):
@@ -57,12 +57,12 @@ import cvxpy as cp
 import numpy as np
 
 from saddlectl.control.closed_loop import closed_loop_maps
-from saddlectl.control.discretization import SampledLabPlant, sampled_lab_plant
 from saddlectl.control.kalman import KalmanFilter, kalman_recursion
 from saddlectl.control.mpc_condensed import SOLVED as CONDENSED_SOLVED
 from saddlectl.control.mpc_condensed import CondensedMpc, condensed_horizons
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.linalg.symmetric import symmetrize
+from saddlectl.linear.sampled import SampledLabPlant, sampled_lab_plant
 
 __all__ = [
     "MpcController",
@@ -73,7 +73,7 @@ __all__ = [
     "unconstrained_gains",
 ]
 
-#: The MPC's former name of the sampled plant (:class:`~saddlectl.control.discretization.SampledLabPlant`).
+#: The MPC's former name of the sampled plant (:class:`~saddlectl.linear.sampled.SampledLabPlant`).
 SampledLtvPlant = SampledLabPlant
 
 #: statuses accepted from the QP solver
@@ -209,7 +209,7 @@ def unconstrained_gains(lgm, protocol, plant: SampledLabPlant, settings: MpcSett
     protocol : Protocol
         Supplies the feedback windows.
     plant : SampledLabPlant
-        From :func:`~saddlectl.control.discretization.sampled_lab_plant`.
+        From :func:`~saddlectl.linear.sampled.sampled_lab_plant`.
     settings : MpcSettings
 
     Returns
@@ -281,7 +281,7 @@ def predict_closed_loop(lgm, protocol, settings: MpcSettings, covariance0: np.nd
     measurement_psd : array_like (3,), optional
         Two-sided imprecision PSD per lab axis [m^2 s] (default: the model's detection).
     substeps : int
-        Pieces per sample of :func:`~saddlectl.control.discretization.sampled_lab_plant`.
+        Pieces per sample of :func:`~saddlectl.linear.sampled.sampled_lab_plant`.
 
     Returns
     -------
@@ -289,7 +289,7 @@ def predict_closed_loop(lgm, protocol, settings: MpcSettings, covariance0: np.nd
         Cov(x_k) at t_k = k / fs, k = 0 .. n_samples [m^2, m^2/s, m^2/s^2].
     """
     cov0 = _check_covariance(covariance0)
-    plant = sampled_lab_plant(lgm, protocol, settings.sample_rate_hz, n_samples + settings.horizon,
+    plant = sampled_lab_plant(lgm, protocol.drive, settings.sample_rate_hz, n_samples + settings.horizon,
                               substeps=substeps, measurement_psd=measurement_psd)
     gains = unconstrained_gains(lgm, protocol, plant, settings)
     head = plant.window(0, n_samples)
@@ -367,7 +367,7 @@ class MpcController:
         self.force_limit_N = settings.effective_force_limit(protocol)
         self.fs = settings.sample_rate_hz
         self.equilibrium = np.asarray(lgm.equilibrium[:3], float)
-        self.plant = sampled_lab_plant(lgm, protocol, self.fs, _plant_samples(protocol, settings),
+        self.plant = sampled_lab_plant(lgm, protocol.drive, self.fs, _plant_samples(protocol, settings),
                                        measurement_psd=measurement_psd)
         self.meas_cov = _measurement_covariance(self.plant)
         self.estimator = KalmanFilter(self.plant.C_d, self.n_particles,

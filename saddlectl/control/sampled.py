@@ -1,7 +1,7 @@
 """Sampled-data LQG in the lab frame: what an FPGA running at a fixed sample rate executes.
 
 The plant is the exact zero-order-hold discretization of the lab-frame linear plant at constant
-Omega, :func:`saddlectl.control.discretization.discretize_lab_plant` (N-periodic when the half-turn
+Omega, :func:`saddlectl.linear.sampled.discretize_lab_plant` (N-periodic when the half-turn
 pi/Omega is N samples); the estimator is the discrete Kalman filter of
 :mod:`saddlectl.control.kalman`; closed-loop covariances and energies come from
 :mod:`saddlectl.control.closed_loop`.
@@ -61,15 +61,6 @@ from saddlectl.control.closed_loop import (
     closed_loop_energy,
     closed_loop_maps,
 )
-from saddlectl.control.discretization import (
-    COMMENSURATE_RTOL,
-    SampledLabPlant,
-    check_sampled_design,
-    commensurate_period,
-    commensurate_sample_rates,
-    discretize_lab_plant,
-    state_scale,
-)
 from saddlectl.control.kalman import kalman_recursion, stationary_kalman
 from saddlectl.control.lqg import energy_weights
 from saddlectl.control.riccati import periodic_dare
@@ -81,6 +72,15 @@ from saddlectl.control.sampled_controller import (
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform, inverse_frame_transform, rotation
 from saddlectl.linalg.symmetric import symmetrize
+from saddlectl.linear.sampled import (
+    COMMENSURATE_RTOL,
+    SampledLabPlant,
+    check_sampled_design,
+    commensurate_period,
+    commensurate_sample_rates,
+    discretize_lab_plant,
+    state_scale,
+)
 
 __all__ = [
     "DesignSimulation",
@@ -297,7 +297,7 @@ def design_periodic_lqg(model, omega_rad_s: float, sample_rate_hz: float, *, Q=N
     Raises
     ------
     ConfigError
-        Arguments refused by :func:`~saddlectl.control.discretization.check_sampled_design`, or
+        Arguments refused by :func:`~saddlectl.linear.sampled.check_sampled_design`, or
         pi fs / Omega is not an integer (the message gives the nearest compatible rates; use
         :func:`design_finite_horizon_lqg` otherwise).
     """
@@ -360,7 +360,7 @@ def _rotating_lti(plant: SampledLabPlant, q_rot, r, v_rot):
 
     Returns K' (u' = -K' xhat'), M' (filter gain), P' (a priori covariance), X', Phi', Gamma', C.
     The noise W' is the rotation average of the true one
-    (:class:`~saddlectl.control.discretization.RotatingFrameSampler`).
+    (:class:`~saddlectl.linear.sampled.RotatingFrameSampler`).
     """
     sampler = plant.rotating
     if sampler is None:

@@ -1,9 +1,15 @@
-"""Force-noise strengths: thermal (fluctuation–dissipation) and photon recoil."""
+"""Noise strengths of numbers: thermal force (fluctuation–dissipation), photon recoil, detection imprecision.
+
+The PSDs here are two-sided white intensities (``<F(t) F(t')> = S delta(t - t')``, units N^2 s and
+m^2 s); a one-sided PSD per Hz is twice these. The strengths of a setup at its equilibrium are
+cached properties of :class:`~saddlectl.model.TrapModel` (``force_psd_two_sided``, ...).
+"""
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from scipy import constants as sc
 
 
@@ -56,3 +62,28 @@ def recoil_force_psd(scattered_power_W: float, wavelength_m: float,
     photon_energy = sc.hbar * sc.c * k
     rate = scattered_power_W / photon_energy
     return tuple(w * (sc.hbar * k) ** 2 * rate for w in recoil_axis_weights(polarization))
+
+
+def imprecision_psd(backaction_psd_N2_s, efficiency) -> np.ndarray:
+    """Two-sided position imprecision PSDs [m^2 s] of detectors of given efficiencies, per axis.
+
+    S_imp,i = hbar^2 / (4 eta_i S_ba,i): a detector of efficiency eta_i sits a factor 1/eta_i above
+    the Heisenberg limit S_imp S_ba = hbar^2/4 of a continuous position measurement (two-sided
+    PSDs; Clerk et al., Rev. Mod. Phys. 82, 1155 (2010), Sec. IV; Tebbenjohanns et al., PRL 124,
+    013603 (2020)), the backaction S_ba,i being the photon-recoil force PSD along i
+    (:func:`recoil_force_psd`).
+
+    Parameters
+    ----------
+    backaction_psd_N2_s : array_like
+        Two-sided backaction (photon-recoil) force PSDs S_ba,i [N^2 s], > 0.
+    efficiency : array_like
+        Detection efficiencies eta_i (dimensionless), in (0, 1], broadcast against the PSDs.
+
+    Returns
+    -------
+    ndarray
+        S_imp,i [m^2 s].
+    """
+    eta = np.asarray(efficiency, float)
+    return sc.hbar**2 / (4.0 * eta * np.asarray(backaction_psd_N2_s, float))

@@ -14,7 +14,8 @@ _WHERE = {
     "Protocol": "saddlectl.protocols.protocol",
     "read_waveform": "saddlectl.protocols.protocol",
     "ExpansionObjective": "saddlectl.protocols.gaussian",
-    "LinearGaussianModel": "saddlectl.protocols.gaussian",
+    "LinearGaussianModel": "saddlectl.linear.gaussian",
+    "initial_covariance": "saddlectl.protocols.gaussian",
     "directional_variances": "saddlectl.protocols.gaussian",
     "expansion_metrics": "saddlectl.protocols.gaussian",
     "objective_value": "saddlectl.protocols.gaussian",
@@ -30,12 +31,12 @@ _WHERE = {
     "verify": "saddlectl.protocols.monte_carlo",
     "CoherencePropagation": "saddlectl.protocols.coherence",
     "axis_occupations": "saddlectl.protocols.coherence",
-    "free_jacobian": "saddlectl.protocols.coherence",
+    "free_jacobian": "saddlectl.linear.gaussian",
     "lowered_frequency_ratio": "saddlectl.protocols.coherence",
     "marginal_determinants": "saddlectl.protocols.coherence",
-    "oscillator_jacobian": "saddlectl.protocols.coherence",
+    "oscillator_jacobian": "saddlectl.linear.gaussian",
     "propagate_coherence": "saddlectl.protocols.coherence",
-    "velocity_noise": "saddlectl.protocols.coherence",
+    "velocity_noise": "saddlectl.linear.gaussian",
 }
 
 __all__ = [
@@ -50,6 +51,7 @@ __all__ = [
     "directional_variances",
     "expansion_metrics",
     "free_jacobian",
+    "initial_covariance",
     "lowered_frequency_ratio",
     "marginal_determinants",
     "objective_value",

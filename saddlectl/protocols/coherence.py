@@ -37,6 +37,7 @@ import scipy.constants as sc
 from scipy import integrate
 
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.linear.gaussian import free_jacobian
 from saddlectl.quantum.gaussian_states import coherence_length_from_moments
 
 
@@ -250,28 +251,6 @@ def protocol_coherence(lgm, protocol, times_s, covariance0: np.ndarray, *, noise
         lambda t: lgm.A(protocol.theta(t)) if t < release else free, times_s, covariance0,
         mass_kg=lgm.mass_kg, noise=lambda t: q_on if t < release else q_off,
         fastest_rate_rad_s=fastest, breaks_s=[release], rtol=rtol)
-
-
-def free_jacobian(damping_rate_per_s: float) -> np.ndarray:
-    """A of a free particle with gas damping gamma [1/s]: dr/dt = v, dv/dt = -gamma v."""
-    a = np.zeros((6, 6))
-    a[:3, 3:] = np.eye(3)
-    a[3:, 3:] = -damping_rate_per_s * np.eye(3)
-    return a
-
-
-def oscillator_jacobian(frequencies_rad_s, damping_rate_per_s: float) -> np.ndarray:
-    """A of three independent harmonic oscillators (a tweezer) with frequencies [rad/s], damping."""
-    a = free_jacobian(damping_rate_per_s)
-    a[3:, :3] = -np.diag(np.asarray(frequencies_rad_s, float) ** 2)
-    return a
-
-
-def velocity_noise(force_psd_N2_s, mass_kg: float) -> np.ndarray:
-    """Q [m^2/s^3] of white force noise with two-sided PSD [N^2 s] per lab axis."""
-    q = np.zeros((6, 6))
-    q[3:, 3:] = np.diag(np.broadcast_to(np.asarray(force_psd_N2_s, float), (3,))) / mass_kg**2
-    return q
 
 
 def lowered_frequency_ratio(t, *, final_ratio: float, rate_per_s: float):

@@ -1,233 +1,80 @@
-"""Linear-Gaussian prediction of a rotation protocol in the lab frame.
+"""Linear-Gaussian prediction of a rotation protocol in the lab frame: its initial states and objectives.
 
-About the on-axis equilibrium s_eq = (0, 0, z_eq, 0, 0, 0) (an equilibrium for every saddle angle),
-the lab-frame deviation obeys ds = J(theta(t)) s dt + dW with the Jacobian J(theta) of the CasADi
-lab dynamics (:class:`saddlectl.stability.lab_frame.JacobianSeries`, exact in cos/sin 2 theta) and
-white velocity noise of intensity Q = diag(0, 0, 0, S_F / m^2) (two-sided force PSD S_F per lab
-axis: gas and photon recoil). Mean and covariance obey
-
-    dm/dt = J m,    dP/dt = J P + P J' + Q     (differential Lyapunov equation),
-
-integrated here with an adaptive Dormand–Prince 8(5,3) scheme on the exact theta(t) of the protocol.
-A released protocol (``light_off_s`` = t_off, the light switched off) is integrated in two pieces,
-restarted at t_off from the state there: from then on the particle flies freely, J = the
-free-particle Jacobian (:func:`saddlectl.protocols.coherence.free_jacobian`, gas damping only) and
-Q the gas noise alone (no photon recoil).
-
-Objectives (:func:`expansion_metrics`): the position spread along a lab direction beta at T and
-across it, the axial spread, the probability that the transverse radius exceeds a stated fraction
-of the peak separation (exact for a 2-D Gaussian, :func:`transverse_escape_probability`) and the
-orientation of the inverted axis once the rotation has stopped.
+The model and its propagation (the lab-frame Jacobian J(theta), the force noise Q, the moments
+integrated on the exact theta(t) of the protocol's drive) are
+:class:`saddlectl.linear.gaussian.LinearGaussianModel`. Here: the states a protocol starts from
+(:func:`initial_covariance`), and the objectives (:func:`expansion_metrics`): the position spread
+along a lab direction beta at T and across it, the axial spread, the probability that the
+transverse radius exceeds a stated fraction of the peak separation (exact for a 2-D Gaussian,
+:func:`transverse_escape_probability`) and the orientation of the inverted axis once the rotation
+has stopped.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
-import casadi as ca
 import numpy as np
 import scipy.constants as sc
-from scipy import integrate
 
 from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
-from saddlectl.physics.setup_noise import force_noise_psd
-from saddlectl.protocols.coherence import free_jacobian, protocol_coherence, velocity_noise
+from saddlectl.linalg.lyapunov import stationary_covariance
+from saddlectl.linear.gaussian import LinearGaussianModel
+from saddlectl.protocols.coherence import protocol_coherence
 from saddlectl.quantum.gaussian_states import ground_state
 from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.results import MappingResult
-from saddlectl.simulator.analysis import stationary_covariance
-from saddlectl.simulator.plant import gaussian_tweezer_frequencies
-from saddlectl.stability.lab_frame import linearization
 
 #: angular quadrature points of the escape probability (periodic trapezoid rule: converges
 #: geometrically; 64 points give 1e-12 for axis ratios up to ~100)
 ESCAPE_QUADRATURE = 64
 
 
-class Propagation(NamedTuple):
-    """Lab-frame means and covariances of the linear-Gaussian state at the requested times."""
-
-    #: means (n_times, 6) [m, m/s]
-    means: np.ndarray
-    #: symmetrised covariances (n_times, 6, 6) [m^2, m^2/s, m^2/s^2]
-    covariances: np.ndarray
-
-
-class LinearGaussianModel:
-    """The lab-frame linear-Gaussian model of one :class:`~saddlectl.model.TrapModel`.
+# ---------------------------------------------------------------------- initial states
+def initial_covariance(lgm: LinearGaussianModel, omega_rad_s: float, theta_rad: float = 0.0, *,
+                       kind: str = "lqg", temperature_K: float | None = None,
+                       input_weight: float = 100.0) -> np.ndarray:
+    """Lab-frame covariance (6 x 6) [m^2, m^2/s, m^2/s^2] of the state the protocol starts from.
 
     Parameters
     ----------
-    model : TrapModel
-    recoil : bool, optional
-        Include photon-recoil force noise (default: the setup's ``forces.photon_recoil``).
-
-    Attributes
-    ----------
-    noise : ndarray (6, 6)
-        Q [m^2/s^3] with the light on (gas, and recoil per ``recoil``).
-    gas_noise : ndarray (6, 6)
-        Q [m^2/s^3] of the gas alone (the light off).
+    lgm : LinearGaussianModel
+        The lab-frame linear-Gaussian model of the setup.
+    omega_rad_s, theta_rad : float
+        Rotation rate and saddle angle at t = 0.
+    kind : {"lqg", "thermal", "tweezer", "ground"}
+        ``ground``: the ground state of every normal mode of the rotating-frame Hamiltonian
+        (:func:`saddlectl.quantum.gaussian_states.ground_state`, symmetrised covariance);
+        ``lqg``: stationary state of the rotating trap under the LTI LQG feedback of
+        :func:`~saddlectl.control.lqg.design_lti_lqg` (switched off at t = 0);
+        ``thermal``: stationary state of the free rotating trap coupled to a bath at
+        ``temperature_K`` (gas noise scaled by temperature_K / T_gas);
+        ``tweezer``: the simulator's default, the thermal state of the Gaussian tweezer.
     """
-
-    def __init__(self, model, recoil: bool | None = None):
-        if model.setup.beam.ellipticity:
-            raise ConfigError("beam.ellipticity: protocols assume the ideal (round) saddle; got "
-                              f"{model.setup.beam.ellipticity!r}, expected 0")
-        self.model = model
-        self.series = linearization(model).series(0.0)
-        self.mass_kg = model.mass_kg
-        self.equilibrium = np.asarray(model.equilibrium_state, float)
-        self.force_psd = force_noise_psd(model, recoil) * np.ones(3)
-        self.noise = velocity_noise(self.force_psd, self.mass_kg)
-        self.gas_noise = velocity_noise(force_noise_psd(model, recoil=False), self.mass_kg)
-        self.input_matrix = np.vstack([np.zeros((3, 3)), np.eye(3) / self.mass_kg])
-
-    # ------------------------------------------------------------------ dynamics
-    def A(self, theta_rad) -> np.ndarray:
-        """J(theta_rad), shape ``(*theta_rad.shape, 6, 6)`` [1/s, 1/s^2]."""
-        return self.series(theta_rad)
-
-    def casadi_A(self, theta_rad):
-        """J(theta_rad) as a CasADi expression of a symbolic angle (same Fourier series)."""
-        out = ca.DM(self.series.base)
-        for m, c, s in zip(self.series.harmonics, self.series.cos, self.series.sin, strict=True):
-            out = out + ca.DM(c) * ca.cos(m * theta_rad) + ca.DM(s) * ca.sin(m * theta_rad)
-        return out
-
-    def inverted_axis_angle(self, theta_rad: float) -> float:
-        """Lab angle [rad, in [0, pi)] of the expanding (negative-stiffness) transverse axis at rest.
-
-        From the eigenvectors of the transverse stiffness block of J(theta) (Omega = 0).
-        """
-        block = self.A(np.asarray(theta_rad, float))[3:5, :2]
-        values, vectors = np.linalg.eigh(0.5 * (block + block.T))
-        if values[-1] <= 0:
-            raise SolverError("the saddle has no inverted transverse axis at rest")
-        v = vectors[:, -1]
-        return float(math.atan2(v[1], v[0]) % math.pi)
-
-    def inverted_rate_per_s(self) -> float:
-        """Growth rate kappa [1/s] of the position along the inverted axis at Omega = 0 (undamped)."""
-        block = self.A(np.asarray(0.0))[3:5, :2]
-        return float(math.sqrt(np.max(np.linalg.eigvalsh(0.5 * (block + block.T)))))
-
-    # ------------------------------------------------------------------ initial states
-    def initial_covariance(self, omega_rad_s: float, theta_rad: float = 0.0, *,
-                           kind: str = "lqg", temperature_K: float | None = None,
-                           input_weight: float = 100.0) -> np.ndarray:
-        """Lab-frame covariance (6 x 6) [m^2, m^2/s, m^2/s^2] of the state the protocol starts from.
-
-        Parameters
-        ----------
-        omega_rad_s, theta_rad : float
-            Rotation rate and saddle angle at t = 0.
-        kind : {"lqg", "thermal", "tweezer", "ground"}
-            ``ground``: the ground state of every normal mode of the rotating-frame Hamiltonian
-            (:func:`saddlectl.quantum.gaussian_states.ground_state`, symmetrised covariance);
-            ``lqg``: stationary state of the rotating trap under the LTI LQG feedback of
-            :func:`~saddlectl.control.lqg.design_lti_lqg` (switched off at t = 0);
-            ``thermal``: stationary state of the free rotating trap coupled to a bath at
-            ``temperature_K`` (gas noise scaled by temperature_K / T_gas);
-            ``tweezer``: the simulator's default, the thermal state of the Gaussian tweezer.
-        """
-        if kind == "tweezer":
-            kt_m = sc.k * self.model.temperature_K / self.mass_kg
-            sigma = np.sqrt(kt_m) / gaussian_tweezer_frequencies(self.model)
-            return np.diag(np.concatenate([sigma**2, [kt_m] * 3]))
-        if kind == "ground":
-            modes = normal_modes(self.model, omega_rad_s)
-            return ground_state(modes, theta_rad=theta_rad).state_covariance(frame="lab")
-        if kind == "lqg":
-            design = design_lti_lqg(self.model, omega_rad_s, input_weight=input_weight)
-            p_rot = design.closed_loop_covariance()[:6, :6]
-        elif kind == "thermal":
-            if temperature_K is None or temperature_K <= 0:
-                raise ConfigError(f"initial.temperature_K: got {temperature_K!r}, expected a "
-                                  "positive temperature for kind 'thermal'")
-            a, b = self.model.rotating_frame_matrices(omega_rad_s)
-            gas = force_noise_psd(self.model, recoil=False) * np.ones(3)
-            w = b @ np.diag(rotation_averaged(gas)) @ b.T
-            p_rot = stationary_covariance(a, w) * temperature_K / self.model.temperature_K
-        else:
-            raise ConfigError(f"initial.kind: got {kind!r}, expected lqg, thermal, tweezer or ground")
-        t = frame_transform(theta_rad, omega_rad_s)
-        return t @ p_rot @ t.T
-
-    def sample_initial_states(self, covariance: np.ndarray, n: int, seed) -> np.ndarray:
-        """(n, 6) lab states about the equilibrium drawn from N(0, covariance)."""
-        rng = np.random.default_rng(seed)
-        chol = np.linalg.cholesky(0.5 * (covariance + covariance.T) + 1e-30 * np.eye(6)
-                                  * np.max(np.diag(covariance)))
-        return self.equilibrium + rng.normal(size=(n, 6)) @ chol.T
-
-    # ------------------------------------------------------------------ propagation
-    def propagate(self, protocol, times_s, covariance0: np.ndarray, mean0=None, *,
-                  rtol: float = 1e-10) -> Propagation:
-        """Mean and covariance of the lab-frame deviation at ``times_s`` (sorted, within [0, T']).
-
-        Beyond the protocol's end, Omega stays at its last value (0 for a stopping ramp). When
-        the protocol has a light-off time (``light_off_s``, t_off), the integration stops at t_off
-        and restarts there from the state reached, with the free-particle Jacobian
-        (:func:`~saddlectl.protocols.coherence.free_jacobian` of the gas damping) and the gas noise
-        :attr:`gas_noise` (no recoil); the same tolerances on both pieces.
-
-        Returns
-        -------
-        means : ndarray (n, 6)
-            [m, m/s].
-        covariances : ndarray (n, 6, 6)
-            [m^2, m^2/s, m^2/s^2].
-        """
-        times = np.asarray(times_s, float)
-        if times.ndim != 1 or np.any(np.diff(times) < 0) or times[0] < 0:
-            raise ConfigError("propagate: times must be sorted and non-negative")
-        m0 = np.zeros(6) if mean0 is None else np.asarray(mean0, float)
-        scale = np.sqrt(np.maximum(np.diag(covariance0), 1e-300))
-        inv = 1.0 / scale
-
-        def rhs_of(a_scaled, q_scaled):
-            def rhs(t, y):
-                a = a_scaled(t)
-                p = y[6:].reshape(6, 6)
-                ap = a @ p
-                return np.concatenate([a @ y[:6], (ap + ap.T + q_scaled).ravel()])
-            return rhs
-
-        lit = rhs_of(lambda t: inv[:, None] * self.A(protocol.theta(t)) * scale[None, :],
-                     inv[:, None] * self.noise * inv[None, :])
-        free_scaled = inv[:, None] * free_jacobian(self.model.damping_rate_per_s) * scale[None, :]
-        dark = rhs_of(lambda t: free_scaled, inv[:, None] * self.gas_noise * inv[None, :])
-        off = getattr(protocol, "light_off_s", None)
-        off = math.inf if off is None else max(float(off), 0.0)
-
-        y0 = np.concatenate([m0 * inv, (inv[:, None] * covariance0 * inv[None, :]).ravel()])
-        sol_y = np.repeat(y0[:, None], times.size, axis=1)
-        # the Jacobian turns at 2 Omega: bound the step by a fraction of the fastest rate
-        fastest = 2 * float(np.max(protocol.omega_rad_s)) + self.series.rate_scale_rad_s
-        # one integration per piece (light on, then off), restarted from the state at the break
-        edges = [0.0, *([off] if 0.0 < off < times[-1] else []), float(times[-1])]
-        y = y0
-        for a, b in itertools.pairwise(edges):
-            if b <= a:
-                continue
-            inside = (times > a) & (times < b)
-            sol = integrate.solve_ivp(lit if a < off else dark, (a, b), y, method="DOP853",
-                                      t_eval=np.r_[times[inside], b], rtol=rtol,
-                                      atol=rtol * 1e-3, max_step=1.0 / fastest)
-            if not sol.success:
-                raise SolverError(f"covariance propagation failed: {sol.message}")
-            sol_y[:, inside] = sol.y[:, :-1]
-            sol_y[:, times == b] = sol.y[:, -1:]
-            y = sol.y[:, -1]
-        means = sol_y[:6].T * scale
-        covs = sol_y[6:].T.reshape(-1, 6, 6) * scale[None, :, None] * scale[None, None, :]
-        return Propagation(means, 0.5 * (covs + covs.transpose(0, 2, 1)))
+    if kind == "tweezer":
+        kt_m = sc.k * lgm.model.temperature_K / lgm.mass_kg
+        sigma = np.sqrt(kt_m) / lgm.model.gaussian_tweezer_frequencies_rad_s
+        return np.diag(np.concatenate([sigma**2, [kt_m] * 3]))
+    if kind == "ground":
+        modes = normal_modes(lgm.model, omega_rad_s)
+        return ground_state(modes, theta_rad=theta_rad).state_covariance(frame="lab")
+    if kind == "lqg":
+        design = design_lti_lqg(lgm.model, omega_rad_s, input_weight=input_weight)
+        p_rot = design.closed_loop_covariance()[:6, :6]
+    elif kind == "thermal":
+        if temperature_K is None or temperature_K <= 0:
+            raise ConfigError(f"initial.temperature_K: got {temperature_K!r}, expected a "
+                              "positive temperature for kind 'thermal'")
+        a, b = lgm.model.rotating_frame_matrices(omega_rad_s)
+        w = b @ np.diag(rotation_averaged(lgm.model.gas_force_psd_two_sided)) @ b.T
+        p_rot = stationary_covariance(a, w) * temperature_K / lgm.model.temperature_K
+    else:
+        raise ConfigError(f"initial.kind: got {kind!r}, expected lqg, thermal, tweezer or ground")
+    t = frame_transform(theta_rad, omega_rad_s)
+    return t @ p_rot @ t.T
 
 
 # ---------------------------------------------------------------------- objectives
@@ -446,5 +293,5 @@ def predicted_metrics(lgm: LinearGaussianModel, objective: ExpansionObjective, p
         coherence = protocol_coherence(lgm, protocol, times, covariance0, rtol=rtol)
         return expansion_metrics(lgm, objective, covariance0, coherence.covariances[-1],
                                  protocol.final_theta_rad, coherence=coherence)
-    _, covs = lgm.propagate(protocol, times, covariance0, rtol=rtol)
+    _, covs = lgm.propagate(protocol.drive, times, covariance0, rtol=rtol)
     return expansion_metrics(lgm, objective, covariance0, covs[-1], protocol.final_theta_rad)

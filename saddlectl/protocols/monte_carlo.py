@@ -18,7 +18,8 @@ import math
 import numpy as np
 import xarray as xr
 
-from saddlectl.protocols.gaussian import LinearGaussianModel, peak_separation_m
+from saddlectl.linear.gaussian import LinearGaussianModel
+from saddlectl.protocols.gaussian import peak_separation_m
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.simulator import simulate
 

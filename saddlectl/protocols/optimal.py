@@ -35,10 +35,10 @@ import numpy as np
 
 from saddlectl.deprecation import renamed_names
 from saddlectl.errors import ConfigError
-from saddlectl.protocols.coherence import CoherencePropagation, free_jacobian
+from saddlectl.linear.gaussian import LinearGaussianModel, free_jacobian
+from saddlectl.protocols.coherence import CoherencePropagation
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
-    LinearGaussianModel,
     objective_value,
     peak_separation_m,
     predicted_metrics,

@@ -3,7 +3,8 @@
 Conventions: lab axes x, y, z; rotating axes x', y' turned by theta = Omega t (theta(0) = 0, the
 result does not depend on it); every PSD here is one-sided per Hz (force [N^2/Hz], position
 [m^2/Hz]), a white noise of one-sided PSD S having the delta-correlation S/2. The setup's strengths
-of :mod:`saddlectl.physics.setup_noise` are two-sided and are doubled at the boundary.
+of :class:`~saddlectl.model.TrapModel` are two-sided; the one-sided ones (2x) are its
+``*_one_sided`` properties.
 
 Lab-frame response of a rotating system
 ---------------------------------------
@@ -59,7 +60,7 @@ split into its sources (each through its own path, summed to the total):
   What is reported is that referred contribution; the input ``4 m gamma k_B T`` is
   :attr:`ForceNoiseSources.thermal_N2_per_hz`.
 * ``backaction`` and ``recoil``: the photon-recoil force ``S_rec,i`` (one-sided
-  ``2 x`` :func:`~saddlectl.physics.setup_noise.recoil_force_psd`) split by the detection
+  :attr:`~saddlectl.model.TrapModel.recoil_force_psd_one_sided`) split by the detection
   efficiency eta_i: ``backaction = eta_i S_rec,i`` is the recoil of the photons that carry the
   detected information, conjugate to the imprecision ``S_imp,i = hbar^2 / (eta_i S_rec,i)``
   (one-sided) so that ``S_imp S_ba = hbar^2`` (one-sided; ``hbar^2/4`` two-sided): the
@@ -91,7 +92,6 @@ from scipy import constants as sc
 from scipy import optimize
 
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd, recoil_force_psd
 
 __all__ = [
     "FORCE_NOISE_SOURCES",
@@ -312,16 +312,16 @@ def force_noise_sources(model) -> ForceNoiseSources:
     -------
     ForceNoiseSources
     """
-    thermal = 2.0 * (force_noise_psd(model, recoil=False) * np.ones(3))
+    thermal = model.gas_force_psd_one_sided
     recoil_on = model.setup.forces.photon_recoil
-    recoil = 2.0 * np.asarray(recoil_force_psd(model)) if recoil_on else np.zeros(3)
+    recoil = model.recoil_force_psd_one_sided if recoil_on else np.zeros(3)
     detection = model.setup.detection
     if detection is None:
         eta = np.zeros(3)
         imprecision = np.zeros(3)
     else:
         eta = np.array(detection.efficiency.as_tuple(), float)
-        imprecision = 2.0 * imprecision_psd(model)
+        imprecision = model.imprecision_psd_one_sided
     return ForceNoiseSources(thermal_N2_per_hz=thermal, recoil_N2_per_hz=(1.0 - eta) * recoil,
                              backaction_N2_per_hz=eta * recoil,
                              imprecision_m2_per_hz=imprecision, detection_efficiency=eta)

@@ -4,7 +4,7 @@ Conventions are those of :mod:`saddlectl.quantum.normal_modes`: canonical coordi
 ``z = (q, p)`` (``q = r'`` [m], ``p`` the lab momentum in rotating components [kg m/s]), normal
 coordinates ``zeta = S^-1 z = (X_1..X_3, P_1..P_3)`` [sqrt(J s)], occupations
 ``n_k = (C_zeta[X_k, X_k] + C_zeta[P_k, P_k]) / (2 hbar) - 1/2``. Noise strengths are the
-two-sided white intensities of :mod:`saddlectl.physics.setup_noise`
+two-sided white intensities of :class:`~saddlectl.model.TrapModel` (``force_psd_two_sided``, ...)
 (``<F_i(t) F_j(t')> = S_i delta_ij delta(t - t')`` [N^2 s], imprecision [m^2 s]).
 
 Heating

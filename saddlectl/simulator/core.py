@@ -23,7 +23,7 @@ from saddlectl.checks import count, finite_array, positive_number
 from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError, ConfigWarning, show_value
 from saddlectl.frames import lab_to_rotating
-from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
+from saddlectl.linear.gaussian import white_force_psd
 from saddlectl.physics.technical_noise import technical_noise as setup_technical_noise
 from saddlectl.simulator import kernels
 from saddlectl.simulator.plant import plant_function, thermal_initial_states
@@ -213,8 +213,8 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
     rng_states = kernels.seed_rng_states(children[:n_particles])
     measure_rng = np.random.default_rng(children[-2])
 
-    diffusion = np.sqrt(force_noise_psd(model, recoil)) / model.mass_kg * np.ones(3)
-    dark_diffusion = np.sqrt(force_noise_psd(model, recoil=False)) / model.mass_kg * np.ones(3)
+    diffusion = np.sqrt(white_force_psd(model, recoil=recoil)) / model.mass_kg
+    dark_diffusion = np.sqrt(model.gas_force_psd_two_sided) / model.mass_kg
     center = model.equilibrium_state[:3].copy()
     radius = 3.0 * model.beam.waist_m if escape_radius_m is None else escape_radius_m
     semi_axes = np.full(3, radius)
@@ -238,7 +238,7 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
             raise ConfigError("sample_rate_hz: got None, a controller needs a sample rate > 0 Hz")
         chunk = round(1.0 / (sample_rate_hz * dt_s))
         sample_dt = chunk * dt_s
-        noise_std = (np.sqrt(imprecision_psd(model) / sample_dt) if measurement_noise
+        noise_std = (np.sqrt(model.imprecision_psd_two_sided / sample_dt) if measurement_noise
                      and model.setup.detection is not None else np.zeros(3))
         pending: deque[np.ndarray] = deque([np.zeros((n_particles, 3))] * delay_samples)
         controller.reset()

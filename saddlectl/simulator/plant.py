@@ -11,8 +11,7 @@ from scipy import constants as sc
 
 from saddlectl.errors import ConfigError
 from saddlectl.physics.field import BeamSpec, ModeSpec
-from saddlectl.physics.focusing import FocusedBeam, is_vectorial
-from saddlectl.physics.vectorial_field import plane_waves
+from saddlectl.physics.focusing import is_vectorial
 from saddlectl.simulator.force_surrogate import (
     ForceSurrogate,
     fit_force_surrogate,
@@ -22,7 +21,6 @@ from saddlectl.simulator.force_surrogate import (
 )
 from saddlectl.symbolic.casadi_model import (
     ForceParameters,
-    SymbolicModel,
     lab_dynamics_expression,
     perturbed_optical_force,
 )
@@ -231,28 +229,6 @@ def parametric_surrogate_function(degree: int) -> ca.Function:
                        ["s", "u", "f", "p"], ["ds"], {"cse": True})
 
 
-@functools.lru_cache(maxsize=32)
-def gaussian_tweezer_frequencies(model) -> np.ndarray:
-    """(omega_x, omega_y, omega_z) [rad/s] of a Gaussian (LG00) tweezer of the same power and waist.
-
-    From the Hessian of the LG00 intensity at the focus (same symbolic model; for the vectorial
-    field the LG00 focus of the same lens, filling factor and polarisation), as used for the
-    paper's appendix initial conditions.
-    """
-    beam = model.beam
-    gaussian = BeamSpec((ModeSpec(0, 0, 1.0),), beam.waist_m, beam.wavelength_m, beam.power_W)
-    if is_vectorial(beam):  # the LG00 focus of the same lens
-        gaussian = FocusedBeam(modes=gaussian.modes, waist_m=beam.waist_m,
-                               wavelength_m=beam.wavelength_m, power_W=beam.power_W, lens=beam.lens,
-                               waves=plane_waves(gaussian, beam.lens))
-    hessian = np.asarray(SymbolicModel(gaussian, model.force_parameters).intensity_hessian(
-        [0.0, 0.0, 0.0], 0.0))
-    stiffness = -model.alpha.real / (2 * sc.c * sc.epsilon_0 * model.mass_kg) * np.diag(hessian)
-    frequencies = np.sqrt(stiffness)
-    frequencies.flags.writeable = False
-    return frequencies
-
-
 def thermal_initial_states(model, rng: np.random.Generator, n: int) -> np.ndarray:
     """(n, 6) lab states: thermal state of the Gaussian tweezer of the same power, centred at z_eq.
 
@@ -260,7 +236,7 @@ def thermal_initial_states(model, rng: np.random.Generator, n: int) -> np.ndarra
     ~ N(0, k_B T / m) (the paper's appendix uses one standard deviation of this state).
     """
     kt_m = sc.k * model.temperature_K / model.mass_kg
-    sigma_r = np.sqrt(kt_m) / gaussian_tweezer_frequencies(model)
+    sigma_r = np.sqrt(kt_m) / model.gaussian_tweezer_frequencies_rad_s
     states = np.empty((n, 6))
     states[:, :3] = model.equilibrium_state[:3] + rng.normal(size=(n, 3)) * sigma_r
     states[:, 3:] = rng.normal(size=(n, 3)) * math.sqrt(kt_m)

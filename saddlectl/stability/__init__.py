@@ -3,8 +3,8 @@ periodic model of the saddle.
 
 ``from saddlectl.stability import floquet`` gives the function :func:`floquet`; the module that
 holds it is :mod:`saddlectl.stability.floquet_analysis`. The lab-frame model lives in
-:mod:`saddlectl.stability.lab_frame` (imported on first use of one of its names, since building
-it needs CasADi).
+:mod:`saddlectl.stability.lab_frame` and its Jacobian series in :mod:`saddlectl.linear.lab`
+(imported on first use of one of their names, since building them needs CasADi).
 """
 
 from saddlectl.stability.floquet_analysis import (
@@ -19,15 +19,17 @@ from saddlectl.stability.floquet_analysis import (
 
 _LAB_FRAME = (
     "BatchFloquet",
-    "JacobianSeries",
-    "LabLinearization",
     "PeriodicLinearModel",
     "batch_floquet",
     "lab_floquet",
     "lab_frame_system",
+)
+_LINEAR = (
+    "JacobianSeries",
+    "LabLinearization",
     "linearization",
     "modified_lab_dynamics",
-    "LabLinearisation",  # deprecated spellings, served with a warning by lab_frame
+    "LabLinearisation",  # deprecated spellings, served with a warning by linear.lab
     "linearisation",
 )
 
@@ -56,4 +58,8 @@ def __getattr__(name: str):
         from saddlectl.stability import lab_frame
 
         return getattr(lab_frame, name)
+    if name in _LINEAR:
+        from saddlectl.linear import lab
+
+        return getattr(lab, name)
     raise AttributeError(f"module 'saddlectl.stability' has no attribute {name!r}")

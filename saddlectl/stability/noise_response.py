@@ -12,7 +12,7 @@ About the equilibrium, with the lab-frame Jacobian ``A(t) = J0 + p(t) dJ(theta(t
 * **pointing** ``delta(t) = (dx, dy)`` [m^2/Hz per axis]: the beam is displaced as a whole, the force
   is ``F(r - delta)``, an additive input ``G(t) delta`` with ``G = -p(t) dJ(theta)[:, :2]``.
 
-Gas and photon recoil add the white force noise of :func:`~saddlectl.physics.setup_noise.force_noise_psd`.
+Gas and photon recoil add the white force noise of :attr:`~saddlectl.model.TrapModel.force_psd_two_sided`.
 These are the terms the simulator's plant applies (:mod:`saddlectl.simulator.plant`), linearised.
 
 White noise (exact)
@@ -68,7 +68,7 @@ from scipy import constants as sc
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform, inverse_frame_transform
 from saddlectl.linalg.magnus import magnus6_nodes, magnus6_step, transition_product
-from saddlectl.physics.setup_noise import force_noise_psd
+from saddlectl.linear.gaussian import white_force_psd
 from saddlectl.quantum.normal_modes import NormalModes, normal_modes
 from saddlectl.stability.lab_frame import PeriodicLinearModel, lab_frame_system
 
@@ -264,7 +264,7 @@ def additive_diffusion(model, recoil: bool | None) -> np.ndarray:
         Include photon recoil (None: the setup's ``forces.photon_recoil``).
     """
     q = np.zeros((6, 6))
-    q[3:, 3:] = np.diag(np.broadcast_to(force_noise_psd(model, recoil), (3,))) / model.mass_kg**2
+    q[3:, 3:] = np.diag(white_force_psd(model, recoil=recoil)) / model.mass_kg**2
     return q
 
 

@@ -31,6 +31,7 @@ from saddlectl.protocols.gaussian import (
     ExpansionObjective,
     LinearGaussianModel,
     expansion_metrics,
+    initial_covariance,
     predicted_metrics,
 )
 from saddlectl.protocols.monte_carlo import verify
@@ -174,8 +175,8 @@ def setup_problem(model, params: ExpansionParams):
     oc = model.omega_c_closed_form()
     omega0 = params.omega0_ratio * oc
     ini = params.initial
-    p0 = lgm.initial_covariance(omega0, params.theta0_rad, kind=ini.kind,
-                                temperature_K=ini.temperature_K, input_weight=ini.input_weight)
+    p0 = initial_covariance(lgm, omega0, params.theta0_rad, kind=ini.kind,
+                            temperature_K=ini.temperature_K, input_weight=ini.input_weight)
     objective = ExpansionObjective(**params.objective.model_dump())
     setup = ProblemSetup(omega0, params.duration_s, params.omega_max_ratio * oc,
                          params.slew_limit_rad_s2, p0, objective, params.theta0_rad)

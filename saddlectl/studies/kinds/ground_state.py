@@ -74,7 +74,6 @@ STATE_WEIGHTS = ("occupation", "energy")
 SOURCES = ("saddle", "tweezer_same_power", "tweezer_same_frequency")
 #: occupation below which a mode counts as "in the ground state"
 N_TARGET = 1.0
-LG00 = [{"p": 0, "l": 0, "amplitude": 1.0}]
 
 
 class MonteCarloParams(BaseModel):
@@ -220,7 +219,7 @@ def evaluate_column(item: dict) -> dict:
         ``weak_floor`` (mode), ``weak_parameter`` (mode), ``status``; ``gas_heating`` (mode).
     """
     from saddlectl.model import TrapModel
-    from saddlectl.physics import noise, setup_noise
+    from saddlectl.physics import noise
 
     omega, fs = item["omega_rad_s"], item["sample_rate_hz"]
     nan3 = [math.nan] * 3
@@ -236,8 +235,8 @@ def evaluate_column(item: dict) -> dict:
                 out["gas_heating"] = mode_heating_rates(modes, thermal).tolist()
             a, _ = model.rotating_frame_matrices(omega)
             floor = conditional_occupations(
-                modes, force_psd_N2_s=setup_noise.force_noise_psd(model),
-                imprecision_psd_m2_s=setup_noise.imprecision_psd(model), state_matrix=a)
+                modes, force_psd_N2_s=model.force_psd_two_sided,
+                imprecision_psd_m2_s=model.imprecision_psd_two_sided, state_matrix=a)
         except (SaddlectlError, ArithmeticError, np.linalg.LinAlgError) as exc:
             out["occupation"].append([nan3] * len(item["designs"]))
             for key in ("floor", "weak_floor", "weak_parameter"):
@@ -341,18 +340,7 @@ def _crossover_pressure_Pa(model, modes, recoil_rates) -> np.ndarray:
     return out
 
 
-def tweezer_model(model):
-    """The same setup with the Gaussian (LG00) beam alone: a tweezer of the same power and waist."""
-    from saddlectl.model import TrapModel
-
-    base = model.setup.model_dump(mode="json")
-    return TrapModel(validate(Setup, apply_overrides(base, {"beam.modes": LG00})))
-
-
 def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
-    from saddlectl.physics import setup_noise
-    from saddlectl.simulator.plant import gaussian_tweezer_frequencies
-
     omega = params.omega_ratio * model.omega_c_closed_form()
     fs = params.samples_per_half_turn * omega / math.pi
     modes = normal_modes(model, omega)
@@ -384,14 +372,14 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
             occ, best_idx[:, :, None, :], axis=2)[:, :, 0, :], np.nan)
     best_name = np.where(finite.any(axis=2), np.array(names, dtype=object)[best_idx], "")
 
-    recoil = setup_noise.recoil_force_psd(model)
+    recoil = model.recoil_force_psd_two_sided
     recoil_rates = mode_heating_rates(modes, recoil)
-    tweezer = tweezer_model(model)
+    tweezer = model.tweezer()
     a_tw, _ = tweezer.rotating_frame_matrices(0.0)
     tw_freq = np.sqrt(-np.diag(a_tw[3:, :3]))
     comparison = recoil_comparison(modes, saddle_recoil_psd_N2_s=recoil,
                                    tweezer_frequencies_rad_s=tw_freq,
-                                   tweezer_recoil_psd_N2_s=setup_noise.recoil_force_psd(tweezer))
+                                   tweezer_recoil_psd_N2_s=tweezer.recoil_force_psd_two_sided)
     ideal_imp = sc.hbar**2 / (4.0 * recoil)  # eta = 1 on every axis
     recoil_floor = conditional_occupations(modes, force_psd_N2_s=recoil,
                                            imprecision_psd_m2_s=ideal_imp)
@@ -428,7 +416,7 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
             "units": "1", "long_name": "power of the same-frequency tweezer / setup power"}),
         "tweezer_frequency_rad_s": (("axis",), comparison.tweezer_frequencies_rad_s, {
             "units": "rad/s", "long_name": "Gaussian tweezer of the same power, at its equilibrium"}),
-        "tweezer_focus_frequency_rad_s": (("axis",), gaussian_tweezer_frequencies(model), {
+        "tweezer_focus_frequency_rad_s": (("axis",), model.gaussian_tweezer_frequencies_rad_s, {
             "units": "rad/s", "long_name": "the same tweezer, curvature at the focus"}),
         "tweezer_axis_heating_rate_quanta_per_s": (("axis",), comparison.tweezer_axis_quanta_per_s,
                                                    {"units": "1/s"}),

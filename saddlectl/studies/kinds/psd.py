@@ -7,7 +7,6 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy.signal import find_peaks
 
-from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.simulator.analysis import lab_psd_from_rotating, natural_frequencies, welch_psd
 from saddlectl.simulator.core import simulate
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, new_figure
@@ -72,7 +71,7 @@ def compute(model, params: PsdParams, ctx) -> xr.Dataset:
     natural = np.empty((len(params.omega_ratios), 4))
     for j, ratio in enumerate(params.omega_ratios):
         a, b = model.rotating_frame_matrices(ratio * omega_c)
-        analytic[j] = lab_psd_from_rotating(a, b, force_noise_psd(model), ratio * omega_c,
+        analytic[j] = lab_psd_from_rotating(a, b, model.force_psd_two_sided, ratio * omega_c,
                                             freqs)[params.axis]
         natural[j] = natural_frequencies(a, ratio * omega_c)["lab"] / (2 * np.pi)
     keep = freqs <= params.max_frequency_hz

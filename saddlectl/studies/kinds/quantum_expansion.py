@@ -52,23 +52,19 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.control.mpc import MpcController, predict_closed_loop
 from saddlectl.errors import ConfigError
-from saddlectl.physics.setup_noise import force_noise_psd, recoil_force_psd
+from saddlectl.linear.gaussian import free_jacobian, oscillator_jacobian, velocity_noise
 from saddlectl.protocols.coherence import (
     CoherencePropagation,
     axis_occupations,
-    free_jacobian,
     lowered_frequency_ratio,
-    oscillator_jacobian,
     propagate_coherence,
     protocol_coherence,
-    velocity_noise,
 )
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
-from saddlectl.simulator.plant import gaussian_tweezer_frequencies
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.kinds.expansion import (
     ExpansionParams,
@@ -80,7 +76,6 @@ from saddlectl.studies.kinds.expansion import (
     setup_problem,
     study_ramp,
 )
-from saddlectl.studies.kinds.ground_state import tweezer_model
 from saddlectl.studies.param_checks import (
     check_before,
     check_rate,
@@ -151,7 +146,7 @@ def _check_params(params: QuantumExpansionParams, setup_data: dict) -> None:
 
 def _noise_options(lgm) -> dict:
     """(Q with the light on, Q once it is off) [m^2/s^3] of each decoherence channel alone."""
-    recoil = recoil_force_psd(lgm.model) if lgm.model.setup.forces.photon_recoil else np.zeros(3)
+    recoil = lgm.model.recoil_force_psd_two_sided if lgm.model.setup.forces.photon_recoil else np.zeros(3)
     zero = np.zeros((6, 6))
     return {"gas": (lgm.gas_noise, lgm.gas_noise),
             "recoil": (velocity_noise(recoil, lgm.mass_kg), zero), "none": (zero, zero)}
@@ -168,11 +163,12 @@ def _stop_time(protocol: Protocol) -> float:
 def _tweezer_curves(model, p_saddle0, params, times, *, gas_noise: bool = True, recoil_noise: bool = True):
     """The tweezer baseline: thermal start with the saddle's per-axis purity, frequencies lowered
     (``gas_noise``, ``recoil_noise``: which decoherence acts)."""
-    tweezer = tweezer_model(model)
-    w0 = np.asarray(gaussian_tweezer_frequencies(model), float)
+    tweezer = model.tweezer()
+    w0 = np.asarray(model.gaussian_tweezer_frequencies_rad_s, float)
     m, gamma = model.mass_kg, model.damping_rate_per_s
-    gas = force_noise_psd(model, recoil=False) * gas_noise
-    recoil = recoil_force_psd(tweezer) * recoil_noise if model.setup.forces.photon_recoil else np.zeros(3)
+    gas = model.gas_force_psd_two_sided * gas_noise
+    recoil = (tweezer.recoil_force_psd_two_sided * recoil_noise if model.setup.forces.photon_recoil
+              else np.zeros(3))
     rate = params.slew_limit_rad_s2 / float(np.max(w0))  # the fastest axis sets the ramp
 
     def ratio(t):

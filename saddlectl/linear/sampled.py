@@ -9,7 +9,7 @@ About the on-axis equilibrium (0, 0, z_eq) the lab-frame deviation x = [x, y, z,
 
 u the electrode force [N] held constant over each sample [t_k, t_k + h], h = 1/fs (zero-order hold,
 as the simulator applies it), xi the white force noise of two-sided PSD S_F [N^2 s] per lab axis
-(thermal + recoil, :func:`saddlectl.physics.setup_noise.force_noise_psd`). Over one sample
+(gas + recoil, :attr:`saddlectl.model.TrapModel.force_psd_two_sided`). Over one sample
 
     x_{k+1} = A_d[k] x_k + B_d[k] u_k + w_k,   Cov(w_k) = W_d[k],   y_k = C_d x_k + v_k,
 
@@ -34,7 +34,8 @@ integrated over a sample, as :func:`saddlectl.simulator.simulate` draws it). One
   :class:`RotatingFrameSampler`. The pattern is symmetric under (x, y) -> (-x, -y), so
   A_lab(theta + pi) = A_lab(theta) and the plant is N-periodic when the half-turn pi/Omega is N
   samples.
-* :func:`sampled_lab_plant`: Omega(t) from a :class:`~saddlectl.protocols.protocol.Protocol`.
+* :func:`sampled_lab_plant`: Omega(t) from a :class:`~saddlectl.drive.Drive` (constant or
+  piecewise linear, e.g. a protocol's ``drive``, or modulated or callable).
   Samples over which Omega is constant take the exact rotating-frame route above; on the others each
   sample is split into ``substeps`` pieces with A_lab frozen at the piece's midpoint angle (the
   exponential midpoint rule, second order in h / substeps), exact on each piece, and the pieces are
@@ -67,6 +68,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from saddlectl.checks import finite_number, positive_number
+from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError, SolverError, show_value
 from saddlectl.frames import (
     ROTATION_GENERATOR,
@@ -77,8 +79,7 @@ from saddlectl.frames import (
 )
 from saddlectl.linalg.expm import expm_batch
 from saddlectl.linalg.symmetric import symmetrize
-from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
-from saddlectl.stability.lab_frame import linearization
+from saddlectl.linear.lab import linearization
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
 __all__ = [
@@ -586,8 +587,8 @@ def discretize_lab_plant(model, omega_rad_s: float, sample_rate_hz: float, *,
         n_samples = period
     if int(n_samples) < 1:
         raise ConfigError(f"n_samples must be at least 1, got {n_samples!r}")
-    s_imp = imprecision_psd(model)
-    s_force = np.broadcast_to(np.asarray(force_noise_psd(model), float), (3,)).copy()
+    s_imp = model.imprecision_psd_two_sided.copy()
+    s_force = model.force_psd_two_sided.copy()
     eq = np.asarray(model.equilibrium_state, float)
     b_lab = np.asarray(model.symbolic.lab_jacobians(eq, theta0_rad)[1])
 
@@ -624,7 +625,7 @@ def _shape_changing_plant(model, omega: float, fs: float, k0: int, n_samples: in
     rotating-frame route: each sample composes :data:`SHAPE_CHANGING_SUBSTEPS` exact exponentials
     with J frozen at the pieces' midpoints (the route of :func:`sampled_lab_plant` for a varying
     Omega), from the same Fourier series of J as the Floquet analysis
-    (:func:`~saddlectl.stability.lab_frame.linearization`). Constant Omega, no rotating sampler:
+    (:func:`~saddlectl.linear.lab.linearization`). Constant Omega, no rotating sampler:
     the plant has no constant rotating-frame model (LTI designs refuse it), but it is periodic.
     """
     series = linearization(model).series(0.0)
@@ -645,19 +646,27 @@ def _shape_changing_plant(model, omega: float, fs: float, k0: int, n_samples: in
 
 
 # ------------------------------------------------------------------------------------------------
-# Omega(t) from a protocol
+# Omega(t) from a drive
 # ------------------------------------------------------------------------------------------------
 
 
-def _constant_omega_samples(protocol, starts: np.ndarray, h: float) -> np.ndarray:
-    """True for the samples [t, t + h] over which the piecewise-linear Omega(t) is constant."""
-    w0, w1 = protocol.omega(starts), protocol.omega(starts + h)
+def _constant_omega_samples(drive: Drive, starts: np.ndarray, h: float) -> np.ndarray:
+    """True for the samples [t, t + h] over which Omega(t) is constant.
+
+    Every sample of a constant drive; for a piecewise-linear one, those with equal rates at both
+    ends and at every knot inside; none of a modulated or callable drive.
+    """
+    if drive.kind == "constant":
+        return np.ones(starts.size, bool)
+    if drive.kind != "piecewise_linear":
+        return np.zeros(starts.size, bool)
+    w0, w1 = drive.omega(starts), drive.omega(starts + h)
     const = w0 == w1
-    knots = np.asarray(protocol.times_s, float)
+    knots = np.asarray(drive.knot_times_s, float)
     first = np.searchsorted(knots, starts, side="right")
     last = np.searchsorted(knots, starts + h, side="left")
     for k in np.flatnonzero(const & (last > first)):
-        const[k] = bool(np.all(protocol.omega(knots[first[k]:last[k]]) == w0[k]))
+        const[k] = bool(np.all(drive.omega(knots[first[k]:last[k]]) == w0[k]))
     return const
 
 
@@ -689,9 +698,9 @@ def _midpoint_pieces(jacobian: Callable, input_matrix, noise, mass_kg: float, th
             symmetrize(q_tot) * np.outer(d, d)[None])
 
 
-def sampled_lab_plant(lgm, protocol, sample_rate_hz: float, n_samples: int, *, substeps: int = 8,
+def sampled_lab_plant(lgm, drive: Drive, sample_rate_hz: float, n_samples: int, *, substeps: int = 8,
                       measurement_psd=None, exact_constant_omega: bool = True) -> SampledLabPlant:
-    """Discretise ds = J(theta(t)) s dt + B F dt + dW over the samples [k h, (k + 1) h] of a protocol.
+    """Discretise ds = J(theta(t)) s dt + B F dt + dW over the samples [k h, (k + 1) h] of a drive.
 
     On samples over which Omega is constant (no knot with another value inside) the plant is the
     exact rotating-frame one of :func:`discretize_lab_plant`. Elsewhere each sample is split into
@@ -704,9 +713,12 @@ def sampled_lab_plant(lgm, protocol, sample_rate_hz: float, n_samples: int, *, s
     Parameters
     ----------
     lgm : LinearGaussianModel
-        The lab-frame linear model (J(theta) [1/s, 1/s^2], B [1/kg], Q [m^2/s^3]).
-    protocol : Protocol
-        Supplies Omega(t) [rad/s] and theta(t) [rad] (beyond its end Omega keeps its last value).
+        The lab-frame linear model (:class:`saddlectl.linear.gaussian.LinearGaussianModel`:
+        J(theta) [1/s, 1/s^2], B [1/kg], Q [m^2/s^3]).
+    drive : Drive
+        Omega(t) [rad/s] and its exact theta(t) [rad] (:class:`saddlectl.drive.Drive`; for a
+        protocol, its ``drive``: beyond the last knot Omega keeps its last value). Its power factor
+        is not applied (the light is on throughout).
     sample_rate_hz : float
         fs = 1/h [Hz].
     n_samples : int
@@ -723,7 +735,16 @@ def sampled_lab_plant(lgm, protocol, sample_rate_hz: float, n_samples: int, *, s
     -------
     SampledLabPlant
         ``omega_rad_s`` None, ``rate_scale_rad_s`` the trap's rate scale w.
+
+    Raises
+    ------
+    ConfigError
+        ``drive`` not a :class:`~saddlectl.drive.Drive`, a non-positive sample rate, fewer than
+        one sample or substep.
     """
+    if not isinstance(drive, Drive):
+        raise ConfigError(f"drive: got a {type(drive).__name__}, expected a saddlectl.drive.Drive "
+                          "(for a Protocol, pass protocol.drive)")
     if not sample_rate_hz > 0 or not math.isfinite(sample_rate_hz):
         raise ConfigError(f"sample_rate_hz: got {sample_rate_hz!r}, expected a positive rate")
     if n_samples < 1 or substeps < 1:
@@ -734,15 +755,15 @@ def sampled_lab_plant(lgm, protocol, sample_rate_hz: float, n_samples: int, *, s
     w = float(lgm.series.rate_scale_rad_s)
     times = np.arange(n_samples) * h
     a_d, b_d, w_d = np.empty((n_samples, 6, 6)), np.empty((n_samples, 6, 3)), np.empty((n_samples, 6, 6))
-    const = (_constant_omega_samples(protocol, times, h) if exact_constant_omega
+    const = (_constant_omega_samples(drive, times, h) if exact_constant_omega
              else np.zeros(n_samples, bool))
     varying = ~const
     if np.any(varying):
         a_d[varying], b_d[varying], w_d[varying] = _midpoint_pieces(
-            lgm.A, lgm.input_matrix, lgm.noise, lgm.mass_kg, protocol.theta, times[varying], h,
+            lgm.A, lgm.input_matrix, lgm.noise, lgm.mass_kg, drive.theta, times[varying], h,
             int(substeps), w)
-    omegas = protocol.omega(times)
-    thetas = protocol.theta(times)
+    omegas = drive.omega(times)
+    thetas = drive.theta(times)
 
     def lab_jacobian(theta):
         return lgm.A(np.asarray(theta, float))
@@ -759,13 +780,13 @@ def sampled_lab_plant(lgm, protocol, sample_rate_hz: float, n_samples: int, *, s
     if measurement_psd is not None:
         s_imp = np.broadcast_to(np.asarray(measurement_psd, float), (3,)).copy()
     elif lgm.model.setup.detection is not None:
-        s_imp = imprecision_psd(lgm.model)
+        s_imp = lgm.model.imprecision_psd_two_sided.copy()
     else:
         s_imp = None
     return SampledLabPlant(
         A_d=a_d, B_d=b_d, W_d=w_d, C_d=lab_measurement_matrix(),
         V_d=None if s_imp is None else measurement_noise_covariance(s_imp, fs),
-        sample_rate_hz=fs, thetas_rad=thetas, k0=0, theta0_rad=float(protocol.theta(0.0)),
+        sample_rate_hz=fs, thetas_rad=thetas, k0=0, theta0_rad=float(drive.theta(0.0)),
         omega_rad_s=None, equilibrium_m=np.asarray(lgm.equilibrium[:3], float).copy(),
         mass_kg=float(lgm.mass_kg), force_psd_N2_s=np.asarray(lgm.force_psd, float).copy(),
         imprecision_psd_m2_s=s_imp, rate_scale_rad_s=w)
