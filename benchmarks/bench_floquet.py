@@ -32,7 +32,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import linear_sum_assignment
 
 from saddlectl import load_model
-from saddlectl.stability.lab_frame import lab_frame_system, linearization
+from saddlectl.linear.lab import linearization
+from saddlectl.stability.lab_frame import lab_frame_system
 from saddlectl.studies import map_tasks as maps
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -27,7 +27,8 @@ import numpy as np
 
 from saddlectl import load_model
 from saddlectl.control import mpc
-from saddlectl.protocols.gaussian import LinearGaussianModel
+from saddlectl.linear.gaussian import LinearGaussianModel
+from saddlectl.protocols.gaussian import initial_covariance
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.simulator.core import simulate
 
@@ -44,7 +45,7 @@ def setup(duration_s: float, horizon: int, qp: str):
     protocol = Protocol(np.array([0.0, duration_s]), np.array([omega0, 0.0]),
                         omega_max_rad_s=2 * omega0, slew_limit_rad_s2=omega0 / duration_s,
                         feedback_windows_s=((0.0, duration_s),))
-    cov0 = lgm.initial_covariance(omega0, kind="lqg")
+    cov0 = initial_covariance(lgm, omega0, kind="lqg")
     settings = mpc.MpcSettings(sample_rate_hz=FS, horizon=horizon, force_limit_N=FORCE_LIMIT_N,
                                position_limit_m=1e-9, qp=qp)
     return lgm, protocol, settings, cov0

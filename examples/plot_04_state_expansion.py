@@ -25,6 +25,7 @@ from saddlectl.protocols import (
     ExpansionObjective,
     LinearGaussianModel,
     ProblemSetup,
+    initial_covariance,
     optimal_switching,
     verify,
 )
@@ -43,7 +44,7 @@ omega0 = 1.5 * omega_c
 # (:class:`~saddlectl.protocols.ExpansionObjective`, defaults) rewards the spread along lab x and
 # penalises the spread across it and along z.
 lgm = LinearGaussianModel(model)
-p0 = lgm.initial_covariance(omega0, 0.0, kind="lqg", input_weight=100.0)
+p0 = initial_covariance(lgm, omega0, theta_rad=0.0, kind="lqg", input_weight=100.0)
 problem = ProblemSetup(omega0, 15e-6, 2.0 * omega_c, 1e12, p0, ExpansionObjective(), 0.0)
 
 # %%

@@ -23,7 +23,6 @@ from scipy import constants
 import saddlectl
 from saddlectl.control import design_periodic_lqg
 from saddlectl.frames import inverse_frame_transform
-from saddlectl.physics import setup_noise
 from saddlectl.quantum import MODE_NAMES, conditional_occupations, normal_modes, occupation_weight
 
 # the repository (this script is in examples/, where the gallery runs it without __file__)
@@ -49,8 +48,8 @@ def occupations(pressure_mbar, eta):
     t_inv = inverse_frame_transform(design.plant.thetas_rad, design.plant.omega_rad_s)
     covariance = (t_inv @ design.state_covariance @ np.swapaxes(t_inv, 1, 2)).mean(axis=0)
     a, _ = model.rotating_frame_matrices(omega)
-    floor = conditional_occupations(modes, force_psd_N2_s=setup_noise.force_noise_psd(model),
-                                    imprecision_psd_m2_s=setup_noise.imprecision_psd(model),
+    floor = conditional_occupations(modes, force_psd_N2_s=model.force_psd_two_sided,
+                                    imprecision_psd_m2_s=model.imprecision_psd_two_sided,
                                     state_matrix=a)
     return modes.occupations(covariance), floor.occupations
 

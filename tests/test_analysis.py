@@ -2,11 +2,10 @@ import numpy as np
 import pytest
 from scipy.integrate import trapezoid
 
-from saddlectl.physics.setup_noise import force_noise_psd
+from saddlectl.linalg.lyapunov import stationary_covariance
 from saddlectl.simulator.analysis import (
     lab_psd_from_rotating,
     natural_frequencies,
-    stationary_covariance,
     welch_psd,
 )
 from saddlectl.simulator.core import simulate
@@ -17,7 +16,7 @@ from saddlectl.studies.kinds.psd import peaks
 def test_analytic_lab_psd_integrates_to_lyapunov_variance(table1, ratio):
     omega = ratio * table1.omega_c_closed_form()
     a, b = table1.rotating_frame_matrices(omega)
-    s_f = force_noise_psd(table1)
+    s_f = table1.force_psd_two_sided
     p = stationary_covariance(a, b @ np.diag(s_f * np.ones(3)) @ b.T)
     f = np.linspace(0.0, 4e6, 400001)
     psd = lab_psd_from_rotating(a, b, s_f, omega, f)
@@ -31,7 +30,7 @@ def test_analytic_psd_peaks_are_the_natural_frequencies(table1, ratio):
     omega = ratio * table1.omega_c_closed_form()
     a, b = table1.rotating_frame_matrices(omega)
     f = np.linspace(1e3, 1.5e6, 60000)
-    psd = lab_psd_from_rotating(a, b, force_noise_psd(table1), omega, f)["x"]
+    psd = lab_psd_from_rotating(a, b, table1.force_psd_two_sided, omega, f)["x"]
     found = np.array(peaks(f, psd, psd)["analytic"])
     natural = natural_frequencies(a, omega)["lab"] / (2 * np.pi)
     # every analytic peak sits on a natural frequency (the two slow ones merge at 2 Omega_c,
@@ -50,7 +49,7 @@ def test_simulated_linear_psd_matches_analytic(table1):
                   plant="linear", save_every=10)
     freqs, sim = welch_psd(ds.sel(time=slice(0.2e-3, None)), "x", nperseg=25000)
     a, b = table1.rotating_frame_matrices(omega)
-    analytic = lab_psd_from_rotating(a, b, force_noise_psd(table1), omega, freqs)["x"]
+    analytic = lab_psd_from_rotating(a, b, table1.force_psd_two_sided, omega, freqs)["x"]
     band = (freqs > 50e3) & (freqs < 1.5e6)
     assert trapezoid(sim[band], freqs[band]) / trapezoid(analytic[band], freqs[band]) == \
         pytest.approx(1.0, abs=3 * 0.09)

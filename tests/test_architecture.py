@@ -48,24 +48,36 @@ def test_modules_are_small(path):
     assert n <= MAX_LINES, f"{path.relative_to(ROOT)} has {n} lines (at most {MAX_LINES})"
 
 
+#: the simulator and the layers above it: stability, control, protocols, quantum and linear import none
+_SIMULATOR_AND_UP = ("saddlectl.simulator", "saddlectl.verification", "saddlectl.studies", "saddlectl.cli")
+
 LAYERS = {  # a package may not import from the packages listed for it
     "saddlectl.io": ("saddlectl.control", "saddlectl.protocols", "saddlectl.studies",
                      "saddlectl.stability", "saddlectl.simulator", "saddlectl.cli"),
     "saddlectl.physics": ("saddlectl.control", "saddlectl.protocols", "saddlectl.studies",
                           "saddlectl.stability", "saddlectl.simulator", "saddlectl.symbolic",
-                          "saddlectl.io", "saddlectl.cli"),
+                          "saddlectl.io", "saddlectl.cli", "saddlectl.model", "saddlectl.linear"),
     "saddlectl.linalg": ("saddlectl.control", "saddlectl.protocols", "saddlectl.studies",
                          "saddlectl.stability", "saddlectl.simulator", "saddlectl.io",
-                         "saddlectl.cli"),
-    "saddlectl.control": ("saddlectl.studies", "saddlectl.cli", "saddlectl.io"),
-    "saddlectl.stability": ("saddlectl.studies", "saddlectl.cli", "saddlectl.control",
-                            "saddlectl.protocols"),
-    "saddlectl.protocols": ("saddlectl.studies", "saddlectl.cli"),
-    "saddlectl.quantum": ("saddlectl.studies", "saddlectl.cli", "saddlectl.control",
-                          "saddlectl.protocols", "saddlectl.stability", "saddlectl.simulator",
-                          "saddlectl.io"),
+                         "saddlectl.cli", "saddlectl.linear"),
+    # the linearised plant: above model and symbolic, below its users
+    "saddlectl.linear": ("saddlectl.stability", "saddlectl.control", "saddlectl.protocols",
+                         "saddlectl.quantum", "saddlectl.calibration", "saddlectl.io",
+                         *_SIMULATOR_AND_UP),
+    "saddlectl.control": ("saddlectl.io", *_SIMULATOR_AND_UP),
+    "saddlectl.stability": ("saddlectl.control", "saddlectl.protocols", *_SIMULATOR_AND_UP),
+    "saddlectl.protocols": _SIMULATOR_AND_UP,
+    "saddlectl.quantum": ("saddlectl.control", "saddlectl.protocols", "saddlectl.stability",
+                          "saddlectl.io", *_SIMULATOR_AND_UP),
     "saddlectl.simulator": ("saddlectl.studies", "saddlectl.cli", "saddlectl.control",
                             "saddlectl.protocols", "saddlectl.stability"),
+}
+
+#: module -> packages it may import despite its layer's rule
+KNOWN_EXCEPTIONS = {
+    # moved to verification/ by v27-verify/v27-kinds
+    "saddlectl.control.sampled_controller": ("saddlectl.simulator",),
+    "saddlectl.protocols.monte_carlo": ("saddlectl.simulator",),
 }
 
 
@@ -73,8 +85,11 @@ LAYERS = {  # a package may not import from the packages listed for it
 def test_layers_point_one_way(path):
     own = _module_name(path)
     forbidden = next((bad for pkg, bad in LAYERS.items() if own == pkg or own.startswith(pkg + ".")), ())
+    allowed = KNOWN_EXCEPTIONS.get(own, ())
+    forbidden = tuple(bad for bad in forbidden if bad not in allowed)
     for module, _ in _imports(path):
-        assert not module.startswith(forbidden), f"{own} imports {module} (layer rule)"
+        assert not (module in forbidden or module.startswith(tuple(f"{bad}." for bad in forbidden))), \
+            f"{own} imports {module} (layer rule)"
 
 
 def test_nothing_below_the_runner_writes_files():

@@ -142,7 +142,7 @@ def test_info_omega_ratio_refuses_a_focus_that_changes_shape(capsys):
 
 def test_info_omega_ratio_reports_gas_and_recoil_heating_per_mode(capsys, table1):
     """Without a noise section: gas and photon-recoil heating per normal mode, no technical noise."""
-    from saddlectl.physics import noise, setup_noise
+    from saddlectl.physics import noise
     from saddlectl.quantum.heating import mode_heating_rates
     from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 
@@ -156,7 +156,7 @@ def test_info_omega_ratio_reports_gas_and_recoil_heating_per_mode(capsys, table1
     modes = normal_modes(table1, omega)
     gas = mode_heating_rates(modes, noise.thermal_force_psd(table1.mass_kg, table1.damping_rate_per_s,
                                                              table1.temperature_K))
-    recoil = mode_heating_rates(modes, setup_noise.recoil_force_psd(table1))
+    recoil = mode_heating_rates(modes, table1.recoil_force_psd_two_sided)
     rates = heating["heating_quanta_per_s"]
     assert list(rates["gas"]) == list(MODE_NAMES)
     assert list(rates["gas"].values()) == pytest.approx(gas.tolist(), rel=1e-9)

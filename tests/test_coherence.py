@@ -15,15 +15,15 @@ import pytest
 import scipy.constants as sc
 from scipy import integrate
 
-from saddlectl.model import load_model
-from saddlectl.protocols.coherence import (
-    axis_occupations,
+from saddlectl.linear.gaussian import (
+    LinearGaussianModel,
     free_jacobian,
     oscillator_jacobian,
-    propagate_coherence,
     velocity_noise,
 )
-from saddlectl.protocols.gaussian import LinearGaussianModel
+from saddlectl.model import load_model
+from saddlectl.protocols.coherence import axis_occupations, propagate_coherence
+from saddlectl.protocols.gaussian import initial_covariance
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.quantum.gaussian_states import GaussianState
 from tests.conftest import MODELS
@@ -109,7 +109,7 @@ def test_coupled_saddle_agrees_with_the_direct_gaussian_state():
     w0 = 1.5 * model.omega_c_closed_form()
     pr = Protocol(np.array([0.0, 1e-6, 3e-6]), np.array([w0, w0, 0.0]), omega_max_rad_s=2 * w0,
                   slew_limit_rad_s2=1e13)
-    p0 = lgm.initial_covariance(w0, kind="ground")
+    p0 = initial_covariance(lgm, w0, kind="ground")
     ts = np.linspace(0.0, 3e-6, 4)
     r = propagate_coherence(lambda t: lgm.A(pr.theta(t)), ts, p0, mass_kg=lgm.mass_kg,
                             noise=lgm.noise, fastest_rate_rad_s=2 * w0 + lgm.series.rate_scale_rad_s)

@@ -14,7 +14,6 @@ from saddlectl.control.lqg import design_lti_lqg
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import rotation
 from saddlectl.linalg.magnus import magnus6_nodes, magnus6_step
-from saddlectl.physics.setup_noise import recoil_force_psd
 from saddlectl.quantum.force_sensitivity import (
     force_noise_sources,
     force_sensitivity,
@@ -213,7 +212,7 @@ def test_noise_sources_split_the_recoil_by_detection_efficiency(uhv):
     np.testing.assert_allclose(src.thermal_N2_per_hz, 4 * model.mass_kg * model.damping_rate_per_s
                                * sc.k * model.temperature_K, rtol=1e-12)
     np.testing.assert_allclose(src.recoil_N2_per_hz + src.backaction_N2_per_hz,
-                               2 * np.asarray(recoil_force_psd(model)), rtol=1e-12)
+                               2 * model.recoil_force_psd_two_sided, rtol=1e-12)
     # the detected light's backaction and the imprecision are a Heisenberg pair (one-sided hbar^2)
     np.testing.assert_allclose(src.backaction_N2_per_hz * src.imprecision_m2_per_hz, sc.hbar**2,
                                rtol=1e-12)

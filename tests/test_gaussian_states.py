@@ -234,7 +234,7 @@ def test_wigner_samples_reproduce_the_predicted_moments_on_the_linear_plant(sadd
     """Ground state of the normal modes -> Wigner samples -> linear plant vs the linear-Gaussian
     prediction (recoil heating included): every covariance entry within 4 sigma,
     sigma_ij = sqrt((P_ii P_jj + P_ij^2) / (N - 1)) (sqrt(2 / N) relative on the diagonal)."""
-    from saddlectl.protocols.gaussian import LinearGaussianModel
+    from saddlectl.linear.gaussian import LinearGaussianModel
     from saddlectl.protocols.protocol import Protocol
 
     model, omega, modes = saddle

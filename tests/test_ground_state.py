@@ -11,7 +11,6 @@ from saddlectl import load_model
 from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
 from saddlectl.errors import ConfigError
 from saddlectl.io.datasets import read_dataset
-from saddlectl.physics import setup_noise
 from saddlectl.quantum.heating import (
     backaction_limited_occupation,
     conditional_occupations,
@@ -80,7 +79,7 @@ def test_heating_and_measurement_rates_of_static_oscillators(static_modes):
 
 def test_saddle_heating_rates_turn_average_and_energy_balance(saddle):
     model, _, modes = saddle
-    s = setup_noise.recoil_force_psd(model)  # S_x != S_y (polarisation)
+    s = model.recoil_force_psd_two_sided  # S_x != S_y (polarisation)
     rates = mode_heating_rates(modes, s)
     np.testing.assert_allclose(rates, mode_heating_rates(modes, rotation_averaged(s), rotating=False),
                                rtol=1e-12)
@@ -122,7 +121,7 @@ def test_conditional_occupation_is_the_lti_kalman_floor(saddle):
     model, omega, modes = saddle
     design = design_lti_lqg(model, omega)
     a, _ = model.rotating_frame_matrices(omega)
-    force, imp = setup_noise.force_noise_psd(model), setup_noise.imprecision_psd(model)
+    force, imp = model.force_psd_two_sided, model.imprecision_psd_two_sided
     lti = conditional_occupations(modes, force_psd_N2_s=rotation_averaged(force),
                                   imprecision_psd_m2_s=rotation_averaged(imp), state_matrix=a,
                                   rotating=False)
@@ -142,7 +141,7 @@ def test_conditional_occupation_is_the_lti_kalman_floor(saddle):
                                rtol=3e-3)
     # the axial mode heats by recoil faster than it oscillates: with ideal detection (eta = 1)
     # the weak-measurement formula says n = 0, the conditional state is squeezed and n ~ 0.33
-    recoil = setup_noise.recoil_force_psd(model)
+    recoil = model.recoil_force_psd_two_sided
     ideal = conditional_occupations(modes, force_psd_N2_s=recoil,
                                     imprecision_psd_m2_s=sc.hbar**2 / (4 * recoil))
     assert ideal.heating_rates_quanta_per_s[2] > modes.frequencies_rad_s[2]
@@ -178,7 +177,7 @@ def test_recoil_comparison_hand_formulas(saddle):
                                                                           "amplitude": 1.0}]})
     a_tw, _ = tweezer.rotating_frame_matrices(0.0)
     w_tw = np.sqrt(-np.diag(a_tw[3:, :3]))
-    s_tw, s_sd = setup_noise.recoil_force_psd(tweezer), setup_noise.recoil_force_psd(model)
+    s_tw, s_sd = tweezer.recoil_force_psd_two_sided, model.recoil_force_psd_two_sided
     # on the axis only LG00 carries intensity: 1 / (1 + 2 * 0.75^2) of the normalised power
     np.testing.assert_allclose(s_sd / s_tw, 1 / (1 + 2 * 0.75**2), rtol=1e-9)
     cmp = recoil_comparison(modes, saddle_recoil_psd_N2_s=s_sd, tweezer_frequencies_rad_s=w_tw,

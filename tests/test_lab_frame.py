@@ -14,6 +14,7 @@ from scipy.optimize import brentq, linear_sum_assignment
 from saddlectl import load_model
 from saddlectl.config.loading import load_setup
 from saddlectl.errors import ConfigError
+from saddlectl.linear.lab import linearization, modified_lab_dynamics
 from saddlectl.physics.field import NUMPY, superposition
 from saddlectl.stability import floquet
 from saddlectl.stability.lab_frame import (
@@ -22,8 +23,6 @@ from saddlectl.stability.lab_frame import (
     common_period,
     lab_floquet,
     lab_frame_system,
-    linearization,
-    modified_lab_dynamics,
 )
 from tests.conftest import MODELS
 

@@ -68,9 +68,7 @@ def test_gains_match_python_control(design):
 
 
 def test_lti_design_averages_the_lab_noise_over_a_turn(feedback, design):
-    from saddlectl.physics.setup_noise import imprecision_psd
-
-    s_lab = imprecision_psd(feedback)
+    s_lab = feedback.imprecision_psd_two_sided
     # recoil backaction differs along x and y (polarisation along x), so does the imprecision
     assert s_lab[1] == pytest.approx(s_lab[0] / 2, rel=1e-12)
     assert np.diag(design.V) == pytest.approx([0.75 * s_lab[0], 0.75 * s_lab[0], s_lab[2]],

@@ -1,5 +1,5 @@
 """Tests of the LTV MPC of the feedback forces (:mod:`saddlectl.control.mpc`) and its sampled plant
-(:func:`saddlectl.control.discretization.sampled_lab_plant`).
+(:func:`saddlectl.linear.sampled.sampled_lab_plant`).
 
 Setup: ``models/paper_feedback.yaml`` (1e-5 mbar, detection efficiencies 1 %, 1 %, 0.1 %), controller
 at 10 MHz, initial state the stationary LQG state of the rotating trap at 1.5 Omega_c. The
@@ -18,9 +18,10 @@ from scipy.integrate import solve_ivp
 
 from saddlectl import load_model
 from saddlectl.control import mpc
-from saddlectl.control.discretization import sampled_lab_plant
 from saddlectl.errors import ConfigError
-from saddlectl.protocols.gaussian import LinearGaussianModel
+from saddlectl.linear.gaussian import LinearGaussianModel
+from saddlectl.linear.sampled import sampled_lab_plant
+from saddlectl.protocols.gaussian import initial_covariance
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.simulator.core import simulate
 from tests.conftest import MODELS
@@ -41,7 +42,7 @@ def omega_c(lgm):
 
 @pytest.fixture(scope="module")
 def cov0(lgm, omega_c):
-    return lgm.initial_covariance(1.5 * omega_c, kind="lqg")
+    return initial_covariance(lgm, 1.5 * omega_c, kind="lqg")
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +80,7 @@ def reference_sample(lgm, protocol, t0, h):
 
 
 def plant_errors(lgm, protocol, substeps, samples=(0, 5, 12, 19)):
-    plant = sampled_lab_plant(lgm, protocol, FS, 20, substeps=substeps)
+    plant = sampled_lab_plant(lgm, protocol.drive, FS, 20, substeps=substeps)
     errors = []
     for k in samples:
         ref = reference_sample(lgm, protocol, plant.times_s[k], plant.sample_period_s)
@@ -188,7 +189,7 @@ def test_bad_controller_inputs(lgm, ramp, cov0):
     with pytest.raises(ConfigError, match="covariance0"):
         mpc.MpcController(lgm, ramp, mpc.MpcSettings(), 2, np.zeros((6, 6)))
     with pytest.raises(ConfigError, match="substeps"):
-        sampled_lab_plant(lgm, ramp, FS, 10, substeps=0)
+        sampled_lab_plant(lgm, ramp.drive, FS, 10, substeps=0)
 
 
 def test_mpc_holds_the_inverted_axis_on_the_simulator(lgm, omega_c, cov0):

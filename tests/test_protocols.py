@@ -13,12 +13,13 @@ from scipy import linalg
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
 from saddlectl.io.waveforms import read_waveform_metadata
+from saddlectl.linear.gaussian import LinearGaussianModel, free_jacobian
 from saddlectl.model import load_model
-from saddlectl.protocols.coherence import free_jacobian, propagate_coherence
+from saddlectl.protocols.coherence import propagate_coherence
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
-    LinearGaussianModel,
     expansion_metrics,
+    initial_covariance,
     objective_value,
     transverse_escape_probability,
 )
@@ -206,7 +207,7 @@ def test_propagation_at_constant_omega_equals_rotating_frame_solution(lgm, feedb
     w = 1.5 * omega_c
     pr = Protocol(np.array([0.0, 4e-6]), np.array([w, w]), omega_max_rad_s=2 * w,
                   slew_limit_rad_s2=SLEW, theta0_rad=0.4)
-    p0 = lgm.initial_covariance(w, 0.4)
+    p0 = initial_covariance(lgm, w, theta_rad=0.4)
     times = np.array([0.0, 1.3e-6, 4e-6])
     _, covs = lgm.propagate(pr, times, p0)
     a, _ = feedback_model.rotating_frame_matrices(w)
@@ -256,7 +257,7 @@ def test_released_propagation_matches_the_coherence_propagation_with_a_break(lgm
     w0 = 1.5 * omega_c
     off = 3.7e-6
     pr = stop(w0, 1.0e-6, 8e-6, light_off_s=off)
-    p0 = lgm.initial_covariance(w0)
+    p0 = initial_covariance(lgm, w0)
     times = np.linspace(0.0, 9e-6, 19)  # beyond T too
     covs = lgm.propagate(pr, times, p0).covariances
     free = free_jacobian(lgm.model.damping_rate_per_s)
@@ -301,7 +302,7 @@ def test_released_ensemble_flies_as_predicted(lgm, omega_c):
     w = 1.5 * omega_c
     pr = Protocol(np.array([0.0, 5e-6]), np.array([w, w]), omega_max_rad_s=2 * w,
                   slew_limit_rad_s2=SLEW, light_off_s=1e-6)
-    p0 = lgm.initial_covariance(w)
+    p0 = initial_covariance(lgm, w)
     check = verify(lgm, pr, p0, lambda ts: lgm.propagate(pr, ts, p0)[1], n_particles=400,
                    seed=3, dt_s=1e-9, plant="full", n_snapshots=10)
     ratio = check.std_ratio.values[1:]
@@ -318,7 +319,7 @@ def test_linear_plant_ensemble_matches_propagation_through_a_stop(lgm, omega_c):
     """The simulator's linear plant (400 particles) against the differential Lyapunov equation."""
     w0 = 1.5 * omega_c
     pr = stop(w0, 1.0e-6, 6e-6)
-    p0 = lgm.initial_covariance(w0)
+    p0 = initial_covariance(lgm, w0)
     check = verify(lgm, pr, p0, lambda ts: lgm.propagate(pr, ts, p0)[1], n_particles=400,
                    seed=11, dt_s=1e-9, plant="linear", n_snapshots=12)
     ratio = check.std_ratio.values[1:]
@@ -332,7 +333,7 @@ def test_linear_plant_ensemble_matches_propagation_through_a_stop(lgm, omega_c):
 @pytest.fixture(scope="module")
 def setup(lgm, omega_c):
     w0 = 1.5 * omega_c
-    return ProblemSetup(w0, 12e-6, 2 * omega_c, SLEW, lgm.initial_covariance(w0),
+    return ProblemSetup(w0, 12e-6, 2 * omega_c, SLEW, initial_covariance(lgm, w0),
                         ExpansionObjective())
 
 

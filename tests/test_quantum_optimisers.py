@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from saddlectl.errors import ConfigError
+from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.model import load_model
 from saddlectl.protocols.coherence import protocol_coherence
-from saddlectl.protocols.gaussian import ExpansionObjective, LinearGaussianModel, predicted_metrics
+from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance, predicted_metrics
 from saddlectl.protocols.optimal import (
     MAX_PHASE_STEP,
     CovarianceIntegrator,
@@ -37,7 +38,7 @@ def omega_c(lgm):
 
 @pytest.fixture(scope="module")
 def covariance0(lgm, omega_c):
-    return lgm.initial_covariance(1.5 * omega_c, 0.0, kind="lqg", input_weight=0.1)
+    return initial_covariance(lgm, 1.5 * omega_c, theta_rad=0.0, kind="lqg", input_weight=0.1)
 
 
 def _rk4_state(integ, protocol, omega_max, lgm, step):

@@ -14,10 +14,11 @@ from saddlectl.control.lqg import (
 )
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
+from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.model import load_model
 from saddlectl.protocols.gaussian import (
     ExpansionObjective,
-    LinearGaussianModel,
+    initial_covariance,
     peak_separation_m,
     transverse_escape_probability,
 )
@@ -35,7 +36,7 @@ def problem():
     model = load_model(MODELS / "paper_feedback.yaml")
     lgm = LinearGaussianModel(model)
     w0 = 1.5 * model.omega_c_closed_form()
-    setup = ProblemSetup(w0, 12e-6, 2 * model.omega_c_closed_form(), SLEW, lgm.initial_covariance(w0),
+    setup = ProblemSetup(w0, 12e-6, 2 * model.omega_c_closed_form(), SLEW, initial_covariance(lgm, w0),
                          ExpansionObjective())
     return lgm, setup, optimal_switching(lgm, setup, [w0, 0.0], grid_points=8).protocol
 

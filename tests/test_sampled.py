@@ -1,5 +1,5 @@
 """Tests of the sampled-data lab-frame LQG (:mod:`saddlectl.control.sampled`, its plant
-:mod:`saddlectl.control.discretization` and :mod:`saddlectl.control.closed_loop`).
+:mod:`saddlectl.linear.sampled` and :mod:`saddlectl.control.closed_loop`).
 
 Setup: ``models/paper_feedback.yaml`` (only detection / recoil overrides, so every simulation uses the
 same compiled linear-plant kernel), Omega = pi fs / N with fs = 10 MHz and N = 12 samples per
@@ -17,13 +17,11 @@ from scipy import linalg
 
 from saddlectl import load_model
 from saddlectl.control import closed_loop, sampled
-from saddlectl.control.discretization import discretize_lab_plant
 from saddlectl.control.lqg import energy_weights
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
-from saddlectl.physics.setup_noise import force_noise_psd
+from saddlectl.linear.sampled import discretize_lab_plant
 from saddlectl.simulator.core import simulate
-from saddlectl.simulator.plant import gaussian_tweezer_frequencies
 from tests.conftest import MODELS
 
 FS = 10e6
@@ -81,7 +79,7 @@ def _reference_sample(model, omega, fs, theta_k, n_sub=400):
     jac = [model.symbolic.lab_jacobians(eq, th) for th in thetas]
     a_s = [np.asarray(a) / d[:, None] * d[None, :] for a, _ in jac]
     b_s = np.asarray(jac[0][1]) / d[:, None]
-    noise = b_s @ np.diag(force_noise_psd(model)) @ b_s.T
+    noise = b_s @ np.diag(model.force_psd_two_sided) @ b_s.T
 
     def rhs(i, y):
         a = a_s[i]
@@ -135,13 +133,13 @@ def test_noise_covariance_against_gauss_legendre_quadrature(feedback):
     # independent check of the 45 x 45 Van Loan exponential with the rotating noise (recoil makes
     # S_F anisotropic in the lab): W_d = int_0^h Phi(h, s) B S_F B' Phi(h, s)' ds with the exact
     # lab transition Phi(h, s) = T(theta_{k+1}) e^{A'(h - s)} T(theta(s))^-1 (40 nodes)
-    assert abs(force_noise_psd(feedback)[0] / force_noise_psd(feedback)[1] - 1) > 1e-3
+    assert abs(feedback.force_psd_two_sided[0] / feedback.force_psd_two_sided[1] - 1) > 1e-3
     plant = discretize_lab_plant(feedback, OMEGA, FS, n_samples=3, theta0_rad=0.2, k0=7)
     h = 1.0 / FS
     a_rot = plant.A_rot
     nodes, weights = np.polynomial.legendre.leggauss(40)
     b_lab = np.vstack([np.zeros((3, 3)), np.eye(3) / feedback.mass_kg])
-    s_f = np.diag(force_noise_psd(feedback))
+    s_f = np.diag(feedback.force_psd_two_sided)
     for j in range(3):
         theta_k = plant.thetas_rad[j]
         t1 = frame_transform(theta_k + OMEGA * h, OMEGA)
@@ -384,7 +382,7 @@ def test_periodic_controller_cools_from_the_thermal_state(anisotropic, periodic_
     assert bool(ds["survived"].all())
     e_sim = _energies(anisotropic, des, x).sum(axis=2)  # (sample, particle)
     kt_m = sc.k * anisotropic.temperature_K / anisotropic.mass_kg
-    var = np.concatenate([kt_m / gaussian_tweezer_frequencies(anisotropic) ** 2, [kt_m] * 3])
+    var = np.concatenate([kt_m / anisotropic.gaussian_tweezer_frequencies_rad_s ** 2, [kt_m] * 3])
     cov0 = np.kron(np.ones((2, 2)), np.diag(var))
     long = discretize_lab_plant(anisotropic, OMEGA, FS, n_samples=n_s + 1)
     reps = (n_s + 1) // N + 1
@@ -445,9 +443,9 @@ def test_exact_linear_paths_have_the_exact_covariance_and_match_the_simulator():
     (one Van Loan step per 0.5 us) reproduce the exact covariance recursion P' = A P A' + W (4
     sigma, sigma = sqrt(2/n) per variance), and the SRA simulator's linear plant at 2 ns gives the
     same variances at 20 us (4 sigma of the difference)."""
-    from saddlectl.control.discretization import sampled_lab_plant
     from saddlectl.control.exact_sampling import exact_linear_paths
-    from saddlectl.protocols.gaussian import LinearGaussianModel
+    from saddlectl.linear.gaussian import LinearGaussianModel
+    from saddlectl.linear.sampled import sampled_lab_plant
     from saddlectl.protocols.protocol import Protocol
     from saddlectl.simulator.core import simulate
     from saddlectl.simulator.plant import thermal_initial_states
@@ -461,7 +459,7 @@ def test_exact_linear_paths_have_the_exact_covariance_and_match_the_simulator():
     initial = thermal_initial_states(model, np.random.default_rng(1), n)
     times, paths = exact_linear_paths(lgm, protocol, fs, n_samples, initial, seed=2)
     assert times[-1] == pytest.approx(20e-6)
-    plant = sampled_lab_plant(lgm, protocol, fs, n_samples, measurement_psd=np.ones(3))
+    plant = sampled_lab_plant(lgm, protocol.drive, fs, n_samples, measurement_psd=np.ones(3))
     p = np.cov((initial - lgm.equilibrium).T)
     for k in range(n_samples):
         p = plant.A_d[k] @ p @ plant.A_d[k].T + plant.W_d[k]

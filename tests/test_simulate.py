@@ -7,8 +7,7 @@ from scipy import constants as sc
 from saddlectl import load_model
 from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError
-from saddlectl.physics.setup_noise import force_noise_psd
-from saddlectl.simulator.analysis import stationary_covariance
+from saddlectl.linalg.lyapunov import stationary_covariance
 from saddlectl.simulator.core import simulate, to_rotating_frame
 from saddlectl.simulator.feedback import ColdDamping
 from saddlectl.simulator.plant import plant_function
@@ -51,7 +50,7 @@ def test_linear_plant_stationary_covariance_matches_lyapunov(table1):
                   plant="linear", save_every=2500)
     assert bool(ds["survived"].all())
     a, b = table1.rotating_frame_matrices(omega)
-    q = b @ np.diag(force_noise_psd(table1) * np.ones(3)) @ b.T
+    q = b @ np.diag(table1.force_psd_two_sided) @ b.T
     p = stationary_covariance(a, q)
     rot = to_rotating_frame(ds).sel(time=slice(150e-6, None))
     pos = rot["position"].values - table1.equilibrium_state[:3]
@@ -184,13 +183,13 @@ def test_light_off_leaves_free_flight_with_gas_noise_only(quantum):
                   plant="full", save_every=250, initial=rest)
     assert ds.attrs["light_off_s"] == 0.0 and np.all(ds["power_scale"].values == 0.0)
     t = ds.time.values[1:, None]
-    d_gas = force_noise_psd(quantum, recoil=False) / m**2
+    d_gas = quantum.gas_force_psd_two_sided / m**2
     v2 = np.mean(ds["velocity"].values[1:] ** 2, axis=1)
     x2 = np.mean((ds["position"].values[1:] - quantum.equilibrium_state[:3]) ** 2, axis=1)
     sigma = math.sqrt(2 / n)
     assert np.all(np.abs(v2 / (d_gas * -np.expm1(-2 * gamma * t) / (2 * gamma)) - 1) < 4 * sigma)
     assert np.all(np.abs(x2 / (d_gas * t**3 / 3) - 1) < 4 * sigma)
-    with_recoil = force_noise_psd(quantum, recoil=True) / force_noise_psd(quantum, recoil=False)
+    with_recoil = 1 + quantum.recoil_force_psd_two_sided / quantum.gas_force_psd_two_sided
     assert np.all(with_recoil > 1 + 10 * sigma)  # the test would see the recoil
 
 

@@ -19,10 +19,10 @@ from scipy.integrate import solve_ivp
 from saddlectl import load_model
 from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError
+from saddlectl.linear.lab import modified_lab_dynamics
 from saddlectl.simulator import core
 from saddlectl.simulator.core import simulate
 from saddlectl.simulator.plant import INPUTS, PARAMETERS, plant_function
-from saddlectl.stability.lab_frame import modified_lab_dynamics
 from saddlectl.studies import map_tasks as maps
 from saddlectl.symbolic.casadi_model import ellipse_scales, perturbed_optical_force
 from tests.conftest import MODELS
@@ -188,8 +188,8 @@ def _reference(model, drive, e, initial, times, technical=(0.0, 0.0, 0.0, 0.0)):
 
 
 def _noise_free(monkeypatch):
-    """No force noise in simulate (its diffusion from force_noise_psd)."""
-    monkeypatch.setattr(core, "force_noise_psd", lambda model, recoil: 0.0)
+    """No force noise in simulate (its diffusion from white_force_psd)."""
+    monkeypatch.setattr(core, "white_force_psd", lambda model, recoil: 0.0)
 
 
 @pytest.mark.parametrize("plant", ["full", "linear"])

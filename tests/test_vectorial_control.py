@@ -2,7 +2,7 @@
 
 A linearly polarised vectorial focus changes shape as it turns, so the exact rotating-frame
 discretisation does not apply; its sampled plant composes exact exponentials of the periodic lab
-Jacobian (saddlectl.control.discretization). Checked against the exact route where both apply
+Jacobian (saddlectl.linear.sampled). Checked against the exact route where both apply
 (circular polarisation), for convergence in the number of pieces, and by simulating the periodic
 LQG designed on it on the nonlinear plant with the vectorial field (its force surrogate).
 """
@@ -19,9 +19,8 @@ from saddlectl.control import (
     design_sampled_lti_lqg,
     simulate_designs,
 )
-from saddlectl.control import discretization as disc
 from saddlectl.errors import ConfigError
-from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
+from saddlectl.linear import sampled as disc
 from tests.conftest import MODELS
 
 UNCLIPPED = {"beam.focusing.model": "vectorial", "forces.scattering": False,
@@ -35,9 +34,9 @@ def _model(polarization):
 def _pieces_plant(model, omega, fs, n):
     eq = model.equilibrium_state
     b_lab = np.asarray(model.symbolic.lab_jacobians(eq, 0.0)[1])
-    s_force = np.broadcast_to(np.asarray(force_noise_psd(model), float), (3,)).copy()
+    s_force = model.force_psd_two_sided.copy()
     return disc._shape_changing_plant(model, omega, fs, 0, n, 0.0, b_lab, s_force,
-                                      imprecision_psd(model), n)
+                                      model.imprecision_psd_two_sided, n)
 
 
 def _relative(a, b):

@@ -34,7 +34,7 @@ ESCAPE_QUADRATURE = 64
 
 
 # ---------------------------------------------------------------------- initial states
-def initial_covariance(lgm: LinearGaussianModel, omega_rad_s: float, theta_rad: float = 0.0, *,
+def initial_covariance(lgm: LinearGaussianModel, omega_rad_s: float, *, theta_rad: float = 0.0,
                        kind: str = "lqg", temperature_K: float | None = None,
                        input_weight: float = 100.0) -> np.ndarray:
     """Lab-frame covariance (6 x 6) [m^2, m^2/s, m^2/s^2] of the state the protocol starts from.

@@ -214,7 +214,7 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
     measure_rng = np.random.default_rng(children[-2])
 
     diffusion = np.sqrt(white_force_psd(model, recoil=recoil)) / model.mass_kg
-    dark_diffusion = np.sqrt(model.gas_force_psd_two_sided) / model.mass_kg
+    dark_diffusion = np.sqrt(white_force_psd(model, recoil=False)) / model.mass_kg
     center = model.equilibrium_state[:3].copy()
     radius = 3.0 * model.beam.waist_m if escape_radius_m is None else escape_radius_m
     semi_axes = np.full(3, radius)

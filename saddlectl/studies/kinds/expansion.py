@@ -175,7 +175,7 @@ def setup_problem(model, params: ExpansionParams):
     oc = model.omega_c_closed_form()
     omega0 = params.omega0_ratio * oc
     ini = params.initial
-    p0 = initial_covariance(lgm, omega0, params.theta0_rad, kind=ini.kind,
+    p0 = initial_covariance(lgm, omega0, theta_rad=params.theta0_rad, kind=ini.kind,
                             temperature_K=ini.temperature_K, input_weight=ini.input_weight)
     objective = ExpansionObjective(**params.objective.model_dump())
     setup = ProblemSetup(omega0, params.duration_s, params.omega_max_ratio * oc,

@@ -1,4 +1,4 @@
-"""Tests of the sampled lab-frame plant and the Van Loan routine (:mod:`saddlectl.control.discretization`).
+"""Tests of the sampled lab-frame plant and the Van Loan routine (:mod:`saddlectl.linear.sampled`).
 
 Setup: ``models/paper_feedback.yaml``, fs = 10 MHz, Omega = pi fs / 12 (12 samples per half-turn,
 1.49 Omega_c). Matrices are compared in units where they are O(1): positions in m, velocities in
@@ -9,24 +9,28 @@ a few hundred roundings of the exponentials and compositions.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import linalg, signal
 
 from saddlectl import load_model
-from saddlectl.control import discretization, mpc, sampled
-from saddlectl.control.discretization import (
+from saddlectl.control import mpc, sampled
+from saddlectl.drive import Drive
+from saddlectl.errors import ConfigError
+from saddlectl.frames import ROTATION_GENERATOR
+from saddlectl.linear import sampled as discretization
+from saddlectl.linear.gaussian import LinearGaussianModel
+from saddlectl.linear.sampled import (
     SampledLabPlant,
     discretize_lab_plant,
     sampled_lab_plant,
     van_loan,
 )
-from saddlectl.errors import ConfigError
-from saddlectl.frames import ROTATION_GENERATOR
-from saddlectl.protocols.gaussian import LinearGaussianModel
 from saddlectl.protocols.protocol import Protocol
-from tests.conftest import MODELS
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
 
 FS = 10e6
 N = 12
@@ -130,7 +134,7 @@ def test_plant_at_rest_is_the_zero_order_hold_of_the_lab_jacobian(lgm, exact):
     theta0 = 0.4
     rest = Protocol.switching([0.0], [2e-6], slew_limit_rad_s2=SLEW, omega_max_rad_s=1e7,
                               theta0_rad=theta0)
-    plant = sampled_lab_plant(lgm, rest, FS, 3, substeps=1, exact_constant_omega=exact)
+    plant = sampled_lab_plant(lgm, rest.drive, FS, 3, substeps=1, exact_constant_omega=exact)
     w = lgm.series.rate_scale_rad_s
     d = np.array([1.0] * 3 + [w] * 3)
     jac = lgm.A(np.asarray(theta0))
@@ -163,7 +167,7 @@ def test_protocol_plant_at_constant_omega_is_the_periodic_plant(lgm, constant):
     # lab Jacobian) against discretize_lab_plant (from the symbolic lab Jacobian): the two
     # Jacobians agree to ~2e-16, the rest is rounding
     protocol, periodic = constant
-    plant = sampled_lab_plant(lgm, protocol, FS, 2 * N)
+    plant = sampled_lab_plant(lgm, protocol.drive, FS, 2 * N)
     for got, ref in zip(scaled(plant, OMEGA), scaled(periodic, OMEGA), strict=True):
         assert rel(got, ref) < 1e-12  # found 3e-16
     assert plant.thetas_rad == pytest.approx(periodic.thetas_rad, abs=1e-14)
@@ -175,7 +179,7 @@ def test_midpoint_substeps_converge_to_the_periodic_plant_at_second_order(lgm, c
     protocol, periodic = constant
     errors = []
     for substeps in (4, 8, 16):
-        plant = sampled_lab_plant(lgm, protocol, FS, N, substeps=substeps, exact_constant_omega=False)
+        plant = sampled_lab_plant(lgm, protocol.drive, FS, N, substeps=substeps, exact_constant_omega=False)
         errors.append([rel(got, ref) for got, ref in zip(scaled(plant, OMEGA),
                                                          scaled(periodic.window(0, N), OMEGA),
                                                          strict=True)])
@@ -192,8 +196,8 @@ def test_only_constant_samples_take_the_exact_route(lgm):
     w0 = 2.0 * lgm.model.omega_c_closed_form()
     ramp = Protocol(np.array([0.0, 1e-6, 3e-6]), np.array([w0, w0, 0.0]), omega_max_rad_s=3 * w0,
                     slew_limit_rad_s2=SLEW)
-    fast = sampled_lab_plant(lgm, ramp, FS, 40)
-    slow = sampled_lab_plant(lgm, ramp, FS, 40, exact_constant_omega=False)
+    fast = sampled_lab_plant(lgm, ramp.drive, FS, 40)
+    slow = sampled_lab_plant(lgm, ramp.drive, FS, 40, exact_constant_omega=False)
     varying = slice(10, 30)  # [1 us, 3 us]
     assert np.array_equal(fast.A_d[varying], slow.A_d[varying])
     assert np.array_equal(fast.W_d[varying], slow.W_d[varying])
@@ -230,7 +234,7 @@ def test_plant_methods_and_former_names(model, lgm, constant):
     assert np.array_equal(periodic.window(5, 9).thetas_rad, periodic.thetas_rad[5:9])
     assert periodic.periodic_samples == N and periodic.rigidity_defect < 1e-12
     # a protocol plant has no rotating-frame part
-    ltv = sampled_lab_plant(lgm, protocol, FS, 3)
+    ltv = sampled_lab_plant(lgm, protocol.drive, FS, 3)
     with pytest.raises(ConfigError, match="time-varying Omega"):
         ltv.span(0, 2)
     with pytest.raises(ConfigError, match="time-varying Omega"):
@@ -244,6 +248,25 @@ def test_bad_inputs(model, lgm, constant):
     with pytest.raises(ConfigError, match="positive"):
         discretize_lab_plant(model, -OMEGA, FS)
     with pytest.raises(ConfigError, match="measurement_psd"):
-        sampled_lab_plant(lgm, protocol, FS, 3, measurement_psd=[1e-30, 0.0, 1e-30])
+        sampled_lab_plant(lgm, protocol.drive, FS, 3, measurement_psd=[1e-30, 0.0, 1e-30])
     assert discretization.commensurate_period(OMEGA, FS) == N
     assert discretization.commensurate_period(OMEGA, 10.3e6) is None
+
+
+def test_sampled_lab_plant_takes_a_drive_not_a_protocol(lgm):
+    protocol = Protocol(np.array([0.0, 1e-6]), np.array([OMEGA, OMEGA]), omega_max_rad_s=2 * OMEGA,
+                        slew_limit_rad_s2=SLEW)
+    with pytest.raises(ConfigError, match=r"^drive: got a Protocol, expected a saddlectl.drive.Drive "
+                                          r"\(for a Protocol, pass protocol.drive\)"):
+        sampled_lab_plant(lgm, protocol, FS, 3)
+
+
+def test_sampled_plant_of_a_constant_drive_is_the_exact_constant_rate_plant(model, lgm):
+    """A constant Drive takes the exact rotating-frame route on every sample: the plant of
+    discretize_lab_plant up to the Fourier series of J (built to 1e-10 relative)."""
+    plant = sampled_lab_plant(lgm, Drive.constant(OMEGA, theta0_rad=0.3), FS, N)
+    exact = discretize_lab_plant(model, OMEGA, FS, n_samples=N, theta0_rad=0.3)
+    np.testing.assert_allclose(plant.thetas_rad, exact.thetas_rad, rtol=1e-15)
+    for got, want in zip(scaled(plant, OMEGA), scaled(exact, OMEGA), strict=True):
+        assert rel(got, want) < 1e-9
+    np.testing.assert_array_equal(plant.V_d, exact.V_d)
