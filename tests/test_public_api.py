@@ -6,7 +6,8 @@ import inspect
 import pytest
 
 PACKAGES = ["saddlectl", "saddlectl.control", "saddlectl.stability", "saddlectl.protocols",
-            "saddlectl.io", "saddlectl.linalg", "saddlectl.simulator", "saddlectl.quantum"]
+            "saddlectl.io", "saddlectl.linalg", "saddlectl.linear", "saddlectl.simulator",
+            "saddlectl.quantum"]
 
 
 def test_documented_interfaces():
