@@ -189,7 +189,7 @@ def _reference(model, drive, e, initial, times, technical=(0.0, 0.0, 0.0, 0.0)):
 
 def _noise_free(monkeypatch):
     """No force noise in simulate (its diffusion from white_force_psd)."""
-    monkeypatch.setattr(core, "white_force_psd", lambda model, recoil: 0.0)
+    monkeypatch.setattr(core, "white_force_psd", lambda model, recoil: np.zeros(3))
 
 
 @pytest.mark.parametrize("plant", ["full", "linear"])

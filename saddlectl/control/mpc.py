@@ -3,7 +3,7 @@
 Plant
 -----
 About the on-axis equilibrium the lab-frame deviation obeys ds = J(theta(t)) s dt + B F dt + dW
-(:class:`~saddlectl.protocols.gaussian.LinearGaussianModel`; B = [0; I/m], E[dW dW'] = Q dt).
+(:class:`~saddlectl.linear.gaussian.LinearGaussianModel`; B = [0; I/m], E[dW dW'] = Q dt).
 The controller samples at fs and holds the force over [t_k, t_k + h], h = 1/fs. The sampled plant
 is :func:`saddlectl.linear.sampled.sampled_lab_plant`: exact where Omega is constant over
 a sample; elsewhere theta turns by Omega h within a sample (up to ~0.3 rad at 10 MHz), so it

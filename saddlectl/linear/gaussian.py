@@ -235,7 +235,7 @@ def fastest_rate_rad_s(drive: Drive) -> float:
         A callable drive (its peak rate is not known).
     """
     if drive.knot_omegas_rad_s is not None:
-        return float(np.max(drive.knot_omegas_rad_s))
+        return float(np.max(np.abs(drive.knot_omegas_rad_s)))
     if drive.kind == "callable":
         raise ConfigError(f"drive: a {drive.kind} drive ({drive.description}) has no known peak "
                           "rate; give a constant, modulated or piecewise-linear drive")

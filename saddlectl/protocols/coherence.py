@@ -219,10 +219,11 @@ def protocol_coherence(lgm, protocol, times_s, covariance0: np.ndarray, *, noise
     Parameters
     ----------
     lgm : LinearGaussianModel
-        The lab-frame model (:class:`saddlectl.protocols.gaussian.LinearGaussianModel`).
+        The lab-frame model (:class:`saddlectl.linear.gaussian.LinearGaussianModel`).
     protocol : Protocol
         Its theta(t) sets the Jacobian; with ``light_off_s`` set the light goes off then: free
-        flight with gas damping and gas noise only (:func:`free_jacobian`, ``lgm.gas_noise``).
+        flight with gas damping and gas noise only
+        (:func:`~saddlectl.linear.gaussian.free_jacobian`, ``lgm.gas_noise``).
     times_s : sequence of floats
         Output times [s], sorted, from 0.
     covariance0 : ndarray (6, 6)

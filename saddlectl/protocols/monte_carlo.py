@@ -8,7 +8,7 @@ snapshot where a lab axis deviates by more than ``sigmas`` of that error (and 5 
 sub-percent nonlinear corrections of very large ensembles are not flagged). A released protocol
 (``light_off_s``) is simulated with the light off from then on (its drive carries the light-off
 time; see :func:`saddlectl.simulator.simulate`); pass its prediction from
-:meth:`~saddlectl.protocols.gaussian.LinearGaussianModel.propagate`, which releases it too.
+:meth:`~saddlectl.linear.gaussian.LinearGaussianModel.propagate`, which releases it too.
 """
 
 from __future__ import annotations

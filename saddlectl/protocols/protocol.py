@@ -19,7 +19,7 @@ Release. A protocol may switch the trapping light off at ``light_off_s`` (t_off)
 there is no optical force and no photon-recoil noise, only gas damping and gas noise (free
 flight). The drive carries it as its light-off time (``Drive.power_off_s``, power factor 0
 for t >= t_off), so the simulator runs the release as it is, and
-:meth:`~saddlectl.protocols.gaussian.LinearGaussianModel.propagate` predicts it; the waveform has
+:meth:`~saddlectl.linear.gaussian.LinearGaussianModel.propagate` predicts it; the waveform has
 a ``power_scale`` column (the AOM amplitude of all beam components: 1, then 0 from t_off).
 """
 

@@ -3,7 +3,7 @@
 The sources are those of a setup's ``noise:`` section (:mod:`saddlectl.physics.technical_noise`),
 each a one-sided PSD per Hz; white noise of one-sided PSD ``S`` has delta-correlation ``S / 2``.
 About the equilibrium, with the lab-frame Jacobian ``A(t) = J0 + p(t) dJ(theta(t))``
-(:class:`~saddlectl.stability.lab_frame.JacobianSeries`; ``p(t)`` the power modulation):
+(:class:`~saddlectl.linear.lab.JacobianSeries`; ``p(t)`` the power modulation):
 
 * **relative intensity** ``eps(t) = dP/P`` [1/Hz]: the optical force scales with ``1 + eps``, so
   ``A -> A + eps M_I`` with ``M_I(t) = p(t) dJ(theta(t))`` (multiplicative, parametric noise);
