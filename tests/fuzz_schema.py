@@ -269,3 +269,27 @@ def yaml_text(value: Any) -> str:
 def set_item(key: str, value: Any) -> str:
     """The ``--set KEY=VALUE`` argument that sets ``key`` to ``value``."""
     return f"{key}={yaml_text(value)}"
+
+
+# --- what a refusal must look like (the fuzzed CLI contract) ---
+def key_names(change: dict) -> set[str]:
+    """What a refusal of ``change`` may name: a changed key or its field name."""
+    names = set()
+    for key in change:
+        parts = key.removeprefix("params.").split(".")
+        names |= {key, *(p for p in parts if not p.isdigit())}
+    return names
+
+
+def assert_one_line(err: str, prefix: str) -> str:
+    """The one ``saddlectl: <prefix>`` line of ``err`` (other lines: one-line warnings only)."""
+    lines = err.strip().splitlines()
+    assert lines and all(line.startswith("saddlectl: ") for line in lines), err
+    hits = [line for line in lines if line.startswith(f"saddlectl: {prefix}")]
+    assert len(hits) == 1, err
+    return hits[0]
+
+
+def assert_names_a_key(line: str, change: dict) -> None:
+    named = {name for name in key_names(change) if re.search(rf"(?<![\w]){re.escape(name)}(?![\w])", line)}
+    assert named, f"{line!r} names none of {sorted(change)}"

@@ -7,11 +7,11 @@ import sys
 import pytest
 from matplotlib.figure import Figure
 from matplotlib.text import Text
+from testkit import MODELS, STUDIES
 
 from saddlectl import load_model, open_results
 from saddlectl.cli import main
 from saddlectl.io.datasets import read_dataset
-from tests.conftest import MODELS, STUDIES
 
 INFO_KEYS = {"waist_m", "rayleigh_range_m", "mass_kg", "polarizability_re", "polarizability_im",
              "extinction_cross_section_m2", "damping_rate_per_s", "omega_x_rad_s", "omega_y_rad_s",

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 from scipy import linalg, signal
+from testkit import MODELS
 
 from saddlectl import load_model
 from saddlectl.control import discretization, mpc, sampled
@@ -26,7 +27,6 @@ from saddlectl.errors import ConfigError
 from saddlectl.frames import ROTATION_GENERATOR
 from saddlectl.protocols.gaussian import LinearGaussianModel
 from saddlectl.protocols.protocol import Protocol
-from tests.conftest import MODELS
 
 FS = 10e6
 N = 12

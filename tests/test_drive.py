@@ -7,11 +7,11 @@ import pickle
 import numpy as np
 import pytest
 from scipy import integrate
+from testkit import MODELS
 
 from saddlectl.config.loading import load_setup
 from saddlectl.drive import KINDS, Drive, common_period
 from saddlectl.errors import ConfigError
-from tests.conftest import MODELS
 
 W0, EPS, NU = 2.6e6, 0.3, 2 * math.pi * 274e3  # rad/s, 1, rad/s (the paper's Omega scale)
 

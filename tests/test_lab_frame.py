@@ -10,6 +10,7 @@ from scipy import constants as sc
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from scipy.optimize import brentq, linear_sum_assignment
+from testkit import MODELS
 
 from saddlectl import load_model
 from saddlectl.config.loading import load_setup
@@ -25,7 +26,6 @@ from saddlectl.stability.lab_frame import (
     linearization,
     modified_lab_dynamics,
 )
-from tests.conftest import MODELS
 
 TABLE1 = MODELS / "paper_table1.yaml"
 HALF_TURN_SIGNS = np.array([-1.0, -1.0, 1.0, -1.0, -1.0, 1.0])  # diag(R(pi), R(pi))
