@@ -9,11 +9,11 @@ a few hundred roundings of the exponentials and compositions.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import linalg, signal
+from testkit import MODELS
 
 from saddlectl import load_model
 from saddlectl.control import mpc, sampled
@@ -29,8 +29,6 @@ from saddlectl.linear.sampled import (
     van_loan,
 )
 from saddlectl.protocols.protocol import Protocol
-
-MODELS = Path(__file__).resolve().parents[2] / "models"
 
 FS = 10e6
 N = 12
