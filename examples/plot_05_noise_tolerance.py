@@ -22,6 +22,7 @@ import numpy as np
 import saddlectl
 from saddlectl.quantum import MODE_NAMES, normal_modes, thermal_state
 from saddlectl.stability import coloured_noise
+from saddlectl.stability import noise_model as nm
 from saddlectl.stability import noise_response as nr
 
 # the repository (this script is in examples/, where the gallery runs it without __file__)
@@ -45,11 +46,11 @@ print("mode frequencies [kHz]:", np.round(modes.frequencies_hz / 1e3, 1), "Krein
 # ----------------
 units = {"relative_intensity": "1/Hz", "rotation_phase": "rad^2/Hz", "pointing": "m^2/Hz"}
 heating_per_unit = {}
-for source in nr.SOURCES:
-    unit = nr.white_response(model, omega, nr.NoiseLevels.only(source, 1.0), reference_covariance=ground)
+for source in nm.SOURCES:
+    unit = nr.white_response(model, omega, nm.NoiseLevels.only(source, 1.0), reference_covariance=ground)
     heating_per_unit[source] = unit.heating_rates_quanta_per_s[source]  # linear in the level
     tolerance = target / heating_per_unit[source].max()
-    limit = nr.ms_stability_limit(model, omega, source=source) if source in nr.MULTIPLICATIVE else np.inf
+    limit = nr.ms_stability_limit(model, omega, source=source) if source in nm.MULTIPLICATIVE else np.inf
     print(f"{source:20s} tolerance {tolerance:.2g} {units[source]}, mean-square stability limit "
           f"{limit:.3g} {units[source]}")
 
@@ -78,7 +79,7 @@ print("heating by this laser's RIN [quanta/s]:", np.round(rates, 3))
 # ----------
 fig, axes = plt.subplots(1, 2, figsize=(12, 4), constrained_layout=True)
 x = np.arange(3)
-for i, source in enumerate(nr.SOURCES):
+for i, source in enumerate(nm.SOURCES):
     with np.errstate(divide="ignore"):
         per_mode = np.where(heating_per_unit[source] > 0, target / heating_per_unit[source], np.nan)
     axes[0].bar(x + (i - 1) * 0.27, per_mode / np.nanmin(per_mode), 0.27,

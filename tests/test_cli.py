@@ -48,7 +48,8 @@ def test_info_json_has_the_documented_keys(capsys, table1):
 def test_info_reports_imperfections_noise_and_heating(capsys, table1):
     """Issue 14 item 5: the setup's imperfections and noise, and with --omega-ratio the heating
     per source and mode (the exact white result of saddlectl.stability.noise_response)."""
-    from saddlectl.stability.noise_response import NoiseLevels, white_response
+    from saddlectl.stability.noise_model import NoiseLevels
+    from saddlectl.stability.noise_response import white_response
 
     args = ("info", MODELS / "paper_table1.yaml", "--set", "noise.relative_intensity.psd=1e-9 1/Hz",
             "--set", "beam.modes.1.amplitude=0.8", "--omega-ratio", "1.5")

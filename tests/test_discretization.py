@@ -15,15 +15,15 @@ import pytest
 from scipy import linalg, signal
 
 from saddlectl import load_model
-from saddlectl.control import discretization, mpc, sampled
+from saddlectl.control import discretization
 from saddlectl.control.discretization import (
     SampledLabPlant,
     discretize_lab_plant,
     sampled_lab_plant,
-    van_loan,
 )
 from saddlectl.errors import ConfigError
 from saddlectl.frames import ROTATION_GENERATOR
+from saddlectl.linalg.van_loan import van_loan
 from saddlectl.protocols.gaussian import LinearGaussianModel
 from saddlectl.protocols.protocol import Protocol
 from tests.conftest import MODELS
@@ -216,11 +216,6 @@ def test_averaged_noise_is_the_rotation_average(model):
 
 def test_plant_methods_and_former_names(model, lgm, constant):
     protocol, periodic = constant
-    # one plant type under the former names
-    assert mpc.SampledLtvPlant is SampledLabPlant and sampled.SampledLabPlant is SampledLabPlant
-    assert mpc.sampled_lab_plant is sampled_lab_plant
-    assert sampled.discretize_lab_plant is discretize_lab_plant
-    assert sampled.commensurate_sample_rates is discretization.commensurate_sample_rates
     assert periodic.Ad is periodic.A_d and periodic.Bd is periodic.B_d and periodic.Qd is periodic.W_d
     assert periodic.dt_s == periodic.sample_period_s == 1 / FS
     # span: the same samples computed again; window: a slice of the stored ones

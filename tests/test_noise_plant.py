@@ -13,8 +13,10 @@ import pytest
 from saddlectl import load_model
 from saddlectl.frames import inverse_frame_transform
 from saddlectl.physics.technical_noise import Spectrum, TechnicalNoise
+from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.simulator.core import simulate
 from saddlectl.stability import coloured_noise as cn
+from saddlectl.stability import noise_model as nm
 from saddlectl.stability import noise_response as nr
 from tests.conftest import MODELS
 
@@ -62,14 +64,14 @@ def test_stationary_variance_with_white_noise(table1, source, fraction):
     doubles <x^2>. (White phase noise up to the simulator's 1/(2 dt) has a dt-dependent variance
     S / (2 dt); see the band-limited test below.)"""
     model, omega = table1
-    base = nr.white_response(model, omega, nr.NoiseLevels())
+    base = nr.white_response(model, omega, nm.NoiseLevels())
     if source == "pointing":
-        unit = nr.white_response(model, omega, nr.NoiseLevels.only("pointing", 1e-24))
+        unit = nr.white_response(model, omega, nm.NoiseLevels.only("pointing", 1e-24))
         level = fraction * 1e-24 * base.position_variance_m2[0] / (
             unit.position_variance_m2[0] - base.position_variance_m2[0])
     else:
         level = fraction * nr.ms_stability_limit(model, omega, source=source)
-    response = nr.white_response(model, omega, nr.NoiseLevels.only(source, level))
+    response = nr.white_response(model, omega, nm.NoiseLevels.only(source, level))
     assert response.position_variance_m2[0] > 1.8 * base.position_variance_m2[0]
     ratio, sigma = _stationary_check(model, omega, _noise(source, Spectrum(unit=UNITS[source], level=level)),
                                      response.position_variance_m2, response.covariance_lab_t0)
@@ -86,7 +88,7 @@ def test_stationary_variance_with_band_limited_white_phase_noise(table1):
     level = 0.6 * nr.ms_stability_limit(model, omega, source="rotation_phase")
     spectrum = Spectrum(unit="rad^2/Hz", level=level, band_hz=(1e3, 3e6))
     response = cn.coloured_response(model, omega, {"rotation_phase": spectrum})
-    base = nr.white_response(model, omega, nr.NoiseLevels())
+    base = nr.white_response(model, omega, nm.NoiseLevels())
     assert response.position_variance_m2[0] > 1.6 * base.position_variance_m2[0]
     ratio, sigma = _stationary_check(model, omega, _noise("rotation_phase", spectrum),
                                      response.position_variance_m2, response.covariance_lab_t0, seed=5)
@@ -98,7 +100,7 @@ def test_stationary_variance_with_white_rin_on_the_full_plant(table1):
     the optical nonlinearity changes the variances by ~0.1 %, far below sigma."""
     model, omega = table1
     level = 0.6 * nr.ms_stability_limit(model, omega)
-    response = nr.white_response(model, omega, nr.NoiseLevels(relative_intensity=level))
+    response = nr.white_response(model, omega, nm.NoiseLevels(relative_intensity=level))
     noise = _noise("relative_intensity", Spectrum(unit="1/Hz", level=level))
     ratio, sigma = _stationary_check(model, omega, noise, response.position_variance_m2,
                                      response.covariance_lab_t0, plant="full", seed=7)
@@ -117,7 +119,7 @@ def test_stationary_variance_with_coloured_rin(table1):
     assert TechnicalNoise(spectra={"relative_intensity": spectrum}).discretization_errors(
         dt_s=10e-9, duration_s=2.2e-4, f_max_hz=1.5e6)["relative_intensity"] < 0.01
     response = cn.coloured_response(model, omega, {"relative_intensity": spectrum})
-    base = nr.white_response(model, omega, nr.NoiseLevels())
+    base = nr.white_response(model, omega, nm.NoiseLevels())
     assert response.ms_stable and response.position_variance_m2[0] > 1.3 * base.position_variance_m2[0]
     ratio, sigma = _stationary_check(model, omega, _noise("relative_intensity", spectrum),
                                      response.position_variance_m2, response.covariance_lab_t0, seed=3)
@@ -141,14 +143,14 @@ def test_heating_rates_at_low_pressure(source, level, duration, target_growth):
     model = load_model(MODELS / "paper_feedback.yaml", overrides={"forces.photon_recoil": False})
     omega = 1.5 * model.omega_c_closed_form()
     n, dt = 400, 10e-9
-    levels = nr.NoiseLevels.only(source, level)
+    levels = nm.NoiseLevels.only(source, level)
     if source == "rotation_phase":
-        levels = nr.NoiseLevels(rotation_phase=level, phase_variance_rad2=level / (2 * dt))
-    start = nr.white_response(model, omega, nr.NoiseLevels()).covariance_lab_t0
+        levels = nm.NoiseLevels(rotation_phase=level, phase_variance_rad2=level / (2 * dt))
+    start = nr.white_response(model, omega, nm.NoiseLevels()).covariance_lab_t0
     ds = simulate(model, omega=omega, duration_s=duration, dt_s=dt, n_particles=n, seed=11,
                   plant="linear", save_every=round(duration / 10e-9), initial=_start(model, start, n, 5),
                   technical_noise=_noise(source, Spectrum(unit=UNITS[source], level=level)))
-    modes = nr.normal_modes(model, omega)
+    modes = normal_modes(model, omega)
     states = np.concatenate([ds["position"].values, ds["velocity"].values], axis=-1)
     states = states - model.equilibrium_state
     tinv = inverse_frame_transform(ds["theta"].values, omega)  # (time, 6, 6)

@@ -19,6 +19,7 @@ from saddlectl import load_model
 from saddlectl.control import closed_loop, sampled
 from saddlectl.control.discretization import discretize_lab_plant
 from saddlectl.control.lqg import energy_weights
+from saddlectl.control.sampled_controller import PeriodicLqgController
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
 from saddlectl.physics.setup_noise import force_noise_psd
@@ -248,7 +249,7 @@ def test_finite_horizon_at_an_incommensurate_rate(feedback):
     e_bracket = [sampled.design_periodic_lqg(feedback, omega, n * omega / math.pi)
                  .energy(feedback)["total_energy_J"] for n in (12, 13)]
     assert min(e_bracket) * (1 - 2e-3) < e_fin < max(e_bracket) * (1 + 2e-3), (e_fin, e_bracket)
-    ctrl = sampled.PeriodicLqgController(fin, 2)
+    ctrl = PeriodicLqgController(fin, 2)
     ctrl.reset()
     for k in range(n_steps):
         ctrl.step(k / FS, np.zeros((2, 3)) + fin.plant.equilibrium_m)
@@ -285,7 +286,7 @@ def test_controller_equations_match_the_closed_loop_maps(anisotropic, delay):
     x0, e0 = rng.standard_normal(6) * d, rng.standard_normal(6) * d
 
     def loop(design, loop_delay, n_s=3 * N):
-        ctrl = sampled.PeriodicLqgController(design, 1, initial_estimate=(x0 - e0)[None])
+        ctrl = PeriodicLqgController(design, 1, initial_estimate=(x0 - e0)[None])
         ctrl.reset()
         pending = [np.zeros((1, 3))] * loop_delay
         if loop_delay:
@@ -321,7 +322,7 @@ def test_controller_and_predicted_covariance_on_the_exact_discrete_plant(anisotr
     rng = np.random.default_rng(3)
     x, xhat0 = des.stationary_initial_states(rng, n_p)
     x = x - np.concatenate([plant.equilibrium_m, np.zeros(3)])
-    ctrl = sampled.PeriodicLqgController(des, n_p, initial_estimate=xhat0)
+    ctrl = PeriodicLqgController(des, n_p, initial_estimate=xhat0)
     ctrl.reset()
     pending = [np.zeros((n_p, 3))] * delay
     if delay:  # stationary start: the command in flight is the one the loop would have computed
@@ -357,7 +358,7 @@ def _run(model, design, n_particles, duration_s, seed, stationary=True):
         states, estimates = design.stationary_initial_states(rng, n_particles)
     else:
         states, estimates = None, None
-    ctrl = sampled.PeriodicLqgController(design, n_particles, initial_estimate=estimates)
+    ctrl = PeriodicLqgController(design, n_particles, initial_estimate=estimates)
     ds = simulate(model, omega=OMEGA, duration_s=duration_s, dt_s=DT, n_particles=n_particles,
                   seed=seed, plant="linear", controller=ctrl, sample_rate_hz=FS,
                   initial=states, save_every=round(1 / (FS * DT)))

@@ -75,8 +75,9 @@ from saddlectl.frames import (
     inverse_frame_transform,
     rotation,
 )
-from saddlectl.linalg.expm import expm_batch
+from saddlectl.linalg.scaling import state_scale
 from saddlectl.linalg.symmetric import symmetrize
+from saddlectl.linalg.van_loan import van_loan
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from saddlectl.stability.lab_frame import linearization
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
@@ -88,15 +89,12 @@ __all__ = [
     "RotatingFrameSampler",
     "SampleMatrices",
     "SampledLabPlant",
-    "VanLoanBlocks",
     "check_sampled_design",
     "commensurate_period",
     "commensurate_sample_rates",
     "discretize_lab_plant",
     "measurement_noise_covariance",
     "sampled_lab_plant",
-    "state_scale",
-    "van_loan",
 ]
 
 #: Relative tolerance on pi fs / Omega being an integer.
@@ -105,67 +103,6 @@ COMMENSURATE_RTOL = 1e-9
 MAX_HALF_TURN_SAMPLES = 10_000
 #: Largest tolerated relative defect of the rigid-rotation structure of the lab Jacobian.
 RIGIDITY_RTOL = 1e-8
-
-
-def state_scale(length_m: float, rate_rad_s: float) -> np.ndarray:
-    """Scale (6,) of the state [m, m/s]: positions in units of ``length_m``, velocities in
-    ``length_m * rate_rad_s``."""
-    return np.array([length_m] * 3 + [length_m * rate_rad_s] * 3)
-
-
-# ------------------------------------------------------------------------------------------------
-# the one Van Loan routine
-# ------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class VanLoanBlocks:
-    """Blocks of exp([[A, B], [0, S]] tau) (see :func:`van_loan`).
-
-    Attributes
-    ----------
-    exponential : ndarray (..., n, n)
-        e^{A tau}.
-    integral : ndarray (..., n, m)
-        int_0^tau e^{A (tau - s)} B e^{S s} ds.
-    """
-
-    exponential: np.ndarray
-    integral: np.ndarray
-
-
-def van_loan(a, b, tau_s: float, *, s=None) -> VanLoanBlocks:
-    """Exponential and hold integral of one constant block-triangular generator, batched.
-
-    Parameters
-    ----------
-    a : array_like (..., n, n)
-        Generator A [1/time unit of ``tau_s``].
-    b : array_like (..., n, m)
-        Coupling B (any units; the integral has those of B times ``tau_s``).
-    tau_s : float
-        Duration [the time unit of ``a``].
-    s : array_like (..., m, m), optional
-        Generator S of the coupled part (default 0: the zero-order hold of an input held constant).
-
-    Returns
-    -------
-    VanLoanBlocks
-        e^{A tau_s} and int_0^tau_s e^{A (tau_s - s)} B e^{S s} ds, with the broadcast batch shape.
-    """
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    n, m = a.shape[-1], b.shape[-1]
-    if a.shape[-2] != n or b.shape[-2] != n:
-        raise ConfigError(f"van_loan: a must be (..., n, n) and b (..., n, m), got {a.shape}, {b.shape}")
-    batch = np.broadcast_shapes(a.shape[:-2], b.shape[:-2],
-                                () if s is None else np.shape(s)[:-2])
-    big = np.zeros((*batch, n + m, n + m))
-    big[..., :n, :n] = a
-    big[..., :n, n:] = b
-    if s is not None:
-        big[..., n:, n:] = s
-    e = expm_batch((big * tau_s).reshape(-1, n + m, n + m)).reshape(*batch, n + m, n + m)
-    return VanLoanBlocks(exponential=e[..., :n, :n], integral=e[..., :n, n:])
 
 
 # ------------------------------------------------------------------------------------------------

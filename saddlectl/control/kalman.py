@@ -34,7 +34,7 @@ gain L_k = A_k M_k,
 :class:`KalmanFilter` holds one estimate per particle of an ensemble and runs either form: with an
 ``initial_covariance`` it tracks the (shared) covariance and computes M_k itself, otherwise each
 step is given its gain. It is the estimator of
-:class:`~saddlectl.control.sampled.PeriodicLqgController` (gain form, periodic / finite-horizon /
+:class:`~saddlectl.control.sampled_controller.PeriodicLqgController` (gain form, periodic / finite-horizon /
 LTI gains), :class:`~saddlectl.control.mpc.MpcController` (covariance form) and
 :class:`~saddlectl.control.lqg.RotatingLqgController` (gain form: the exact sampled Kalman–Bucy
 filter written in predictor form).

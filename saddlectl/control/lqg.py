@@ -21,10 +21,10 @@ import numpy as np
 from scipy import linalg
 
 from saddlectl.checks import count, finite_array, finite_number, positive_number
-from saddlectl.control.discretization import van_loan
 from saddlectl.control.kalman import KalmanFilter
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform, rotation
+from saddlectl.linalg.van_loan import van_loan
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from saddlectl.simulator.analysis import stationary_covariance
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
@@ -278,7 +278,7 @@ class RotatingLqgController:
     R(theta_k + Omega h / 2) u', then with y' = R(theta_k)^T (y - r_eq) the Kalman–Bucy filter is
     advanced to t_k + h by the exact discretization of dx_hat/dt = (A - L C) x_hat + L y' + B u'
     (y' and u' held over the sample): x_hat_{k+1} = Phi x_hat_k + Gamma_y y'_k + Gamma_u u'_k
-    (zero-order hold, :func:`saddlectl.control.discretization.van_loan`). This is the discrete
+    (zero-order hold, :func:`saddlectl.linalg.van_loan.van_loan`). This is the discrete
     :class:`~saddlectl.control.kalman.KalmanFilter` in predictor form,
     x_hat_{k+1} = A_f x_hat_k + Gamma_u u'_k + Gamma_y (y'_k - C x_hat_k), with the predictor gain
     Gamma_y and the transition A_f = Phi + Gamma_y C (= e^{A h} + O(h^2)).

@@ -19,7 +19,8 @@ Designs
   assume a rotation-invariant (isotropic in x'y') noise, and "best LTI" is the one whose assumed
   transverse noise minimises the true closed-loop energy (it lands at the rotation average
   (V_x + V_y)/2 to within 2 % in v and 1e-5 in energy for ``models/paper_feedback.yaml``).
-* :class:`PeriodicLqgController`: the simulator's controller protocol.
+* :class:`~saddlectl.control.sampled_controller.PeriodicLqgController` runs a design as the
+  simulator's controller (:mod:`saddlectl.control.sampled_controller`).
 
 Controller forms (``delay_samples``)
 ------------------------------------
@@ -68,35 +69,22 @@ from saddlectl.control.discretization import (
     commensurate_period,
     commensurate_sample_rates,
     discretize_lab_plant,
-    state_scale,
 )
 from saddlectl.control.kalman import kalman_recursion, stationary_kalman
 from saddlectl.control.lqg import energy_weights
 from saddlectl.control.riccati import periodic_dare
-from saddlectl.control.sampled_controller import (
-    DesignSimulation,
-    PeriodicLqgController,
-    simulate_designs,
-)
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform, inverse_frame_transform, rotation
+from saddlectl.linalg.scaling import state_scale
 from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
-    "DesignSimulation",
     "InitialStates",
-    "PeriodicLqgController",
-    "SampledLabPlant",
     "SampledLqgDesign",
     "best_lti_lqg",
-    "closed_loop_covariance",
-    "closed_loop_energy",
-    "commensurate_sample_rates",
     "design_finite_horizon_lqg",
     "design_periodic_lqg",
     "design_sampled_lti_lqg",
-    "discretize_lab_plant",
-    "simulate_designs",
 ]
 
 

@@ -11,19 +11,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import constants as sc
 
 from saddlectl.control.kalman import KalmanFilter
 from saddlectl.control.lqg import energy_weights
+from saddlectl.control.sampled import SampledLqgDesign
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import inverse_frame_transform
 from saddlectl.quantum.normal_modes import normal_modes
-
-if TYPE_CHECKING:
-    from saddlectl.control.sampled import SampledLqgDesign
 
 __all__ = ["DesignSimulation", "PeriodicLqgController", "simulate_designs"]
 

@@ -1,6 +1,6 @@
 """C source of an MPC controller's horizon QPs: a self-contained solver for hardware (``export-mpc``).
 
-Input: the condensed QPs of every sample of the protocol (:mod:`saddlectl.control.mpc_condensed`,
+Input: the condensed QPs of every sample of the protocol (:mod:`saddlectl.control.mpc.condensed`,
 scaled units) and the scales. Output, in one folder:
 
 * ``saddlectl_mpc.h`` / ``saddlectl_mpc.c``: ``int saddlectl_mpc_force(int k, const double x[6],

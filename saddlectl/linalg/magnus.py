@@ -3,7 +3,7 @@
 This is the one implementation of the Magnus integrator in saddlectl; the Floquet analysis
 (:mod:`saddlectl.stability.floquet_analysis`), the lab-frame stability maps
 (:mod:`saddlectl.stability.lab_frame`) and the periodic Riccati solvers
-(:mod:`saddlectl.control.riccati_care`) all build their transition matrices from it.
+(:mod:`saddlectl.control.riccati.care`) all build their transition matrices from it.
 
 Sixth order (the default everywhere): ``A`` is sampled at the three Gauss–Legendre nodes
 ``t_n + c_j h``, ``c = 1/2 - sqrt(15)/10, 1/2, 1/2 + sqrt(15)/10`` (:func:`magnus6_nodes`), and

@@ -1,9 +1,29 @@
 """Coloured technical noise on the ideal rotating saddle, to second order in the noise.
 
-See :mod:`saddlectl.stability.noise_response` (section *Coloured noise*) for the method: the
-second-order cumulant expansion in the eigenbasis of the constant rotating-frame system, the
-spectrum entering at the transition frequencies through :func:`band_kernel`, and the exact
-stationary injection of additive pointing noise.
+The noise model (sources, levels, the result) is :mod:`saddlectl.stability.noise_model`; white levels
+are solved exactly by :mod:`saddlectl.stability.noise_response`, whose
+:func:`~saddlectl.stability.noise_response.noise_response` dispatches between the two.
+
+Coloured noise (second order in the noise)
+    For the ideal trap in the rotating frame ``A'``, ``M'`` and the pointing input are constant.
+    The second-order cumulant (Bourret / van Kampen) expansion of ``dP/dt = (L0 + eps(t) L1) P``,
+    ``L0 P = A'P + PA'^T``, ``L1 P = M'P + PM'^T``, gives
+
+        dP/dt = L0 P + L2 P,    L2 = int_0^inf C(tau) L1 exp(L0 tau) L1 exp(-L0 tau) dtau,
+
+    which in the eigenbasis of ``L0`` (eigenvalues ``Lambda_ab = lambda_a + lambda_b`` of ``A'``)
+    needs ``C^(s) = int_0^inf C(tau) exp(s tau) dtau`` at the differences ``s = Lambda - Lambda'``:
+    the noise spectrum at the transition frequencies ``Im s / 2 pi`` (sums and differences of the
+    mode frequencies), broadened by the damping ``|Re s|``. With ``C^(s) = int S(f) K(f; s) df``,
+    ``K = -s / (s^2 + 4 pi^2 f^2)``, this module takes the dissipative part,
+    ``int S(f) Re K(f; -|Re s| + i Im s) df`` (integrated exactly over log-spaced bins of the
+    spectrum); the principal parts, which shift the mode frequencies at second order, are left out.
+    For white noise this is exactly ``S / 4`` and ``L2 P = (S/2) M'PM'^T``: the white result above.
+    Pointing noise is additive, for which the stationary injection
+    ``D = Y + Y^T``, ``Y = int_0^inf exp(A' tau) G' <delta'(t - tau) delta'(t)^T> G'^T dtau``, is exact;
+    a lab-fixed axis seen from the rotating frame has ``<delta'(t - tau) delta'(t)^T> = C(tau)
+    R(Omega tau) / 2`` averaged over a turn, so its spectrum enters at the mode frequencies shifted
+    by ``+-Omega``. Photon recoil is averaged over a turn here (as in :mod:`saddlectl.quantum.heating`).
 """
 
 from __future__ import annotations
@@ -16,7 +36,7 @@ import numpy as np
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
 from saddlectl.quantum.normal_modes import normal_modes
-from saddlectl.stability.noise_response import (
+from saddlectl.stability.noise_model import (
     MULTIPLICATIVE,
     SOURCES,
     NoiseResponse,
@@ -95,7 +115,7 @@ class _RotatingSystem:
         self.scale = s = system.scale
         sim = s[None, :] / s[:, None]
         # at theta = 0 the rotating axes are the lab axes: the rotating-frame optical part is dJ(0),
-        # here averaged over the phase jitter (noise_response.optical_part)
+        # here averaged over the phase jitter (noise_model.optical_part)
         zero = np.array(0.0)
         optical = optical_part(system.series, zero, phase_variance_rad2=phase_variance_rad2)
         quiet = np.asarray(model.rotating_frame_matrices(self.omega)[0])
@@ -173,7 +193,7 @@ def coloured_response(model, omega_rad_s: float, spectra, *, recoil: bool | None
     rotating saddle; the spectra are integrated over log-spaced bins between ``f_low_hz`` and
     ``f_high_hz`` (constant within a bin; frequencies below ``f_low_hz`` only shift the modes slowly).
     The phase noise's variance over the range, ``sigma^2``, averages the saddle over angle
-    (:func:`~saddlectl.stability.noise_response.optical_part`); its fluctuations are first order
+    (:func:`~saddlectl.stability.noise_model.optical_part`); its fluctuations are first order
     in phi, valid for ``(2 sigma)^2 << 1``.
 
     Parameters

@@ -55,6 +55,7 @@ from scipy import optimize
 from saddlectl.config.loading import apply_overrides, validate
 from saddlectl.config.schema import Fraction, Pressure, Setup
 from saddlectl.control import sampled
+from saddlectl.control.sampled_controller import PeriodicLqgController
 from saddlectl.errors import ConfigError, SaddlectlError
 from saddlectl.quantum.heating import (
     backaction_limited_occupation,
@@ -270,7 +271,7 @@ def monte_carlo_point(item: dict) -> dict:
 
     The design starts from its predicted stationary distribution
     (:meth:`~saddlectl.control.sampled.SampledLqgDesign.stationary_initial_states`) and runs in
-    :class:`~saddlectl.control.sampled.PeriodicLqgController` on
+    :class:`~saddlectl.control.sampled_controller.PeriodicLqgController` on
     :func:`saddlectl.simulator.core.simulate`. Each particle's rotating-frame state at the sample
     instants after ``warmup_s`` gives its time-averaged occupation per mode,
     ``<x' W_k x'> - 1/2`` (:func:`occupation_weight`); the particles are independent, so the
@@ -294,7 +295,7 @@ def monte_carlo_point(item: dict) -> dict:
     des = _design(model, modes, omega, fs, item["design"])
     n, sub = item["n_particles"], item["substeps"]
     states, estimates = des.stationary_initial_states(np.random.default_rng(item["seed"]), n)
-    ctrl = sampled.PeriodicLqgController(des, n, initial_estimate=estimates)
+    ctrl = PeriodicLqgController(des, n, initial_estimate=estimates)
     ds = simulate(model, omega=omega, duration_s=item["duration_s"], dt_s=1.0 / (fs * sub),
                   n_particles=n, seed=item["seed"], plant=item["plant"], controller=ctrl,
                   sample_rate_hz=fs, delay_samples=des.delay_samples, initial=states,

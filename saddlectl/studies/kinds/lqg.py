@@ -21,7 +21,8 @@ from saddlectl.frames import frame_transform
 from saddlectl.physics.technical_noise import technical_noise
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.simulator.core import simulate, to_rotating_frame
-from saddlectl.stability.noise_response import NoiseLevels, closed_loop_response, white_levels
+from saddlectl.stability.noise_model import NoiseLevels, white_levels
+from saddlectl.stability.noise_response import closed_loop_response
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.param_checks import (
     OmegaRatio,

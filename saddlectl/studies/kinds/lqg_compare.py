@@ -16,7 +16,7 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy import constants as sc
 
-from saddlectl.control import sampled
+from saddlectl.control import sampled, sampled_controller
 from saddlectl.quantum.normal_modes import MODE_NAMES
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.param_checks import Plant, check_rate, check_steps
@@ -50,7 +50,7 @@ def compute(model, params: CompareParams, ctx) -> xr.Dataset:
     omega = math.pi * params.sample_rate_hz / params.samples_per_half_turn
     designs = {"periodic": sampled.design_periodic_lqg(model, omega, params.sample_rate_hz),
                "best_lti": sampled.best_lti_lqg(model, omega, params.sample_rate_hz)}
-    res = sampled.simulate_designs(model, designs, n_particles=params.n_particles,
+    res = sampled_controller.simulate_designs(model, designs, n_particles=params.n_particles,
                                    duration_s=params.duration_s, dt_s=params.dt_s,
                                    seed=ctx.seed, plant=params.plant)
 

@@ -36,9 +36,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from saddlectl.errors import ConfigError
 from saddlectl.physics.technical_noise import Spectrum, TechnicalNoise, technical_noise
 from saddlectl.quantum.gaussian_states import thermal_state
-from saddlectl.quantum.normal_modes import MODE_NAMES
+from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.simulator.core import simulate
 from saddlectl.stability import coloured_noise as cn
+from saddlectl.stability import noise_model as nm
 from saddlectl.stability import noise_response as nr
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, Plant
@@ -90,20 +91,20 @@ class NoiseToleranceParams(BaseModel):
 def _reference(model, omega: float, occupation: float | None):
     if occupation is None:
         return None
-    modes = nr.normal_modes(model, omega)
+    modes = normal_modes(model, omega)
     return thermal_state(modes, occupations=np.full(3, occupation)).state_covariance(frame="rotating")
 
 
 def white_tolerances(model, omega: float, *, target: float, reference) -> dict:
     """Per source: unit-level heating per mode, the heating tolerance, the MS limit and the tolerance."""
     out = {}
-    for source in nr.SOURCES:
-        unit = nr.white_response(model, omega, nr.NoiseLevels.only(source, 1.0),
+    for source in nm.SOURCES:
+        unit = nr.white_response(model, omega, nm.NoiseLevels.only(source, 1.0),
                                  reference_covariance=reference)
         per_unit = unit.heating_rates_quanta_per_s[source]  # linear in the level
         with np.errstate(divide="ignore"):
             per_mode = np.where(per_unit > 0, target / per_unit, np.inf)
-        limit = (nr.ms_stability_limit(model, omega, source=source) if source in nr.MULTIPLICATIVE
+        limit = (nr.ms_stability_limit(model, omega, source=source) if source in nm.MULTIPLICATIVE
                  else math.inf)
         out[source] = {"heating_per_unit_psd": per_unit, "per_mode": per_mode,
                        "ms_limit": limit, "tolerance": float(min(np.min(per_mode), limit)),
@@ -115,7 +116,7 @@ def white_tolerances(model, omega: float, *, target: float, reference) -> dict:
 def band_tolerances(model, omega: float, edges: np.ndarray, *, target: float, reference) -> dict:
     """Per source: kernel (bands, modes), heating tolerance per band, MS limit per band."""
     out = {}
-    for source in nr.SOURCES:
+    for source in nm.SOURCES:
         kernel = cn.heating_kernel(model, omega, source=source, edges_hz=edges,
                                    reference_covariance=reference)
         # a mode the source does not reach (axial for phase and pointing) gets rounding only
@@ -127,7 +128,7 @@ def band_tolerances(model, omega: float, edges: np.ndarray, *, target: float, re
             per_mode = per_mode / 2.0
         out[source] = {"kernel": kernel, "per_mode": per_mode,
                        "ms_limit": (cn.band_ms_stability_limits(model, omega, edges, source=source)
-                                    if source in nr.MULTIPLICATIVE else np.full(edges.size - 1, np.inf))}
+                                    if source in nm.MULTIPLICATIVE else np.full(edges.size - 1, np.inf))}
     return out
 
 
@@ -142,10 +143,10 @@ def compute(model, params: NoiseToleranceParams, ctx) -> xr.Dataset:
     ideal = (model.setup.beam.ellipticity == 0 and model.setup.modulation.rotation_depth == 0
              and model.setup.modulation.power_depth == 0)
     bands = band_tolerances(model, omega, edges, target=target, reference=reference) if ideal else None
-    base = nr.white_response(model, omega, nr.NoiseLevels(), reference_covariance=reference)
+    base = nr.white_response(model, omega, nm.NoiseLevels(), reference_covariance=reference)
     centers = np.sqrt(edges[:-1] * edges[1:])
     data = {}
-    for source in nr.SOURCES:
+    for source in nm.SOURCES:
         w = white[source]
         data[f"{source}_white_heating_per_unit_psd"] = (
             ("mode",), w["heating_per_unit_psd"],
@@ -164,7 +165,7 @@ def compute(model, params: NoiseToleranceParams, ctx) -> xr.Dataset:
              "reference": ("stationary without technical noise" if reference is None
                            else f"{params.reference_occupation:g} quanta per mode"),
              "band_method": "second-order cumulant (noise_response.heating_kernel)"}
-    for source in nr.SOURCES:
+    for source in nm.SOURCES:
         attrs[f"{source}_tolerance"] = white[source]["tolerance"]
         attrs[f"{source}_ms_limit"] = white[source]["ms_limit"]
         attrs[f"{source}_limited_by"] = white[source]["limited_by"]
@@ -184,9 +185,9 @@ def compute(model, params: NoiseToleranceParams, ctx) -> xr.Dataset:
 def check_levels(model, omega: float, white: dict, fraction: float) -> dict[str, float]:
     """White levels of the plant check: ``fraction`` of the MS limit (RIN, phase) or of the
     pointing level that doubles the transverse position variance."""
-    base = nr.white_response(model, omega, nr.NoiseLevels()).position_variance_m2[0]
+    base = nr.white_response(model, omega, nm.NoiseLevels()).position_variance_m2[0]
     probe = 1e-24
-    added = nr.white_response(model, omega, nr.NoiseLevels.only("pointing", probe)).position_variance_m2[0]
+    added = nr.white_response(model, omega, nm.NoiseLevels.only("pointing", probe)).position_variance_m2[0]
     return {"relative_intensity": fraction * white["relative_intensity"]["ms_limit"],
             "rotation_phase": fraction * white["rotation_phase"]["ms_limit"],
             "pointing": fraction * base * probe / (added - base)}
@@ -201,11 +202,11 @@ def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: d
     time averages / sqrt(n_particles).
     """
     levels = check_levels(model, omega, white, params.check_fraction)
-    phase_cut = 2.5 * 2.0 * float(np.max(nr.normal_modes(model, omega).frequencies_hz))
+    phase_cut = 2.5 * 2.0 * float(np.max(normal_modes(model, omega).frequencies_hz))
     duration = params.settle_s + params.sample_s
     save_every = max(1, round(params.sample_s / params.n_samples / params.dt_s))
-    children = ctx.seed_sequence().spawn(len(nr.SOURCES) * len(params.check_plants) + 1)
-    sources, plants = list(nr.SOURCES), list(params.check_plants)
+    children = ctx.seed_sequence().spawn(len(nm.SOURCES) * len(params.check_plants) + 1)
+    sources, plants = list(nm.SOURCES), list(params.check_plants)
     predicted = np.empty((len(sources), 3))
     simulated = np.full((len(plants), len(sources), 3), np.nan)
     sigma = np.full_like(simulated, np.nan)
@@ -220,7 +221,7 @@ def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: d
             response = cn.coloured_response(model, omega, {source: spectrum})
         else:
             spectrum = Spectrum(unit=UNITS[source], level=levels[source])
-            response = nr.white_response(model, omega, nr.NoiseLevels.only(source, levels[source]))
+            response = nr.white_response(model, omega, nm.NoiseLevels.only(source, levels[source]))
         channels = ({"pointing_x": spectrum, "pointing_y": spectrum} if source == "pointing"
                     else {source: spectrum})
         predicted[j] = response.position_variance_m2
@@ -264,7 +265,7 @@ def _setup_noise(model, omega: float, ds: xr.Dataset, reference) -> None:
     centers = ds["band_center_hz"].values
     for channel, spectrum in tn.spectra.items():
         ds[f"setup_psd_{channel}"] = (("band",), spectrum.psd(centers), {"units": spectrum.unit})
-    if not ds.attrs["ideal"] and any(nr.white_level(s) is None for s in tn.spectra.values()):
+    if not ds.attrs["ideal"] and any(nm.white_level(s) is None for s in tn.spectra.values()):
         ds.attrs["setup_noise_method"] = "not computed: coloured noise on a non-ideal trap"
         return
     response = nr.setup_noise_response(model, omega, reference_covariance=reference)
@@ -280,17 +281,17 @@ def summarize(ds: xr.Dataset) -> dict:
     out = {key: ds.attrs[f"{source}_tolerance"] for source, key in SUMMARY_KEYS.items()}
     out["rin_ms_stability_limit_per_hz"] = ds.attrs["relative_intensity_ms_limit"]
     out["phase_noise_ms_stability_limit_rad2_per_hz"] = ds.attrs["rotation_phase_ms_limit"]
-    out["limited_by"] = {source: ds.attrs[f"{source}_limited_by"] for source in nr.SOURCES}
+    out["limited_by"] = {source: ds.attrs[f"{source}_limited_by"] for source in nm.SOURCES}
     out["target_heating_quanta_per_s"] = ds.attrs["target_heating_quanta_per_s"]
     out["reference"] = ds.attrs["reference"]
     out["reference_occupations"] = dict(zip(MODE_NAMES, ds["reference_occupation"].values.tolist(),
                                             strict=True))
     out["white_heating_per_unit_psd"] = {
         source: dict(zip(MODE_NAMES, ds[f"{source}_white_heating_per_unit_psd"].values.tolist(),
-                         strict=True)) for source in nr.SOURCES}
+                         strict=True)) for source in nm.SOURCES}
     if ds.attrs["ideal"]:
         out["narrow_band_minimum_tolerance"] = {}
-        for source in nr.SOURCES:
+        for source in nm.SOURCES:
             tol = np.minimum(ds[f"{source}_band_tolerance"].values.min(axis=1),
                              ds[f"{source}_band_ms_limit"].values)
             b = int(np.argmin(tol))
@@ -301,7 +302,7 @@ def summarize(ds: xr.Dataset) -> dict:
             "method": ds.attrs["setup_noise_method"], "ms_stable": bool(ds.attrs["setup_noise_ms_stable"]),
             "heating_quanta_per_s": {source: dict(zip(MODE_NAMES, ds[f"setup_heating_{source}"].values
                                                       .tolist(), strict=True))
-                                     for source in nr.SOURCES},
+                                     for source in nm.SOURCES},
             "position_variance_m2": ds["setup_position_variance_m2"].values.tolist()}
     if "check_plant" in ds.coords:
         out["check"] = _check_summary(ds)
@@ -329,7 +330,7 @@ def plot(ds: xr.Dataset) -> Figures:
     f = ds["band_center_hz"].values / 1e3
     channels = {"relative_intensity": ("relative_intensity",), "rotation_phase": ("rotation_phase",),
                 "pointing": ("pointing_x", "pointing_y")}
-    for ax, source in zip(axes, nr.SOURCES, strict=True):
+    for ax, source in zip(axes, nm.SOURCES, strict=True):
         if ds.attrs["ideal"]:
             for k, mode in enumerate(MODE_NAMES):
                 ax.loglog(f, ds[f"{source}_band_tolerance"].values[:, k], lw=1,

@@ -22,7 +22,7 @@ Multiple shooting on the Hamiltonian system ``dz/dt = H(t) z``, ``H = [[A, -S], 
 forwards and backwards to the midpoint, so no factor carries more than half an interval of
 growth). The factors come from the sixth-order Magnus integrator on Gauss–Legendre nodes of
 :mod:`saddlectl.linalg.magnus` (Blanes, Casas & Ros, BIT 40 (2000) 434–450; exactly symplectic up
-to round-off; :mod:`saddlectl.control.riccati_hamiltonian`) whose step count is refined until a
+to round-off; :mod:`saddlectl.control.riccati.hamiltonian`) whose step count is refined until a
 Richardson estimate of the relative error is below ``rtol``. Unless ``n_intervals`` is given,
 ``N`` starts from the logarithmic-norm bound and is refined until no half-interval factor has
 ``ln ||Phi||_2 > growth_target``.
@@ -79,7 +79,7 @@ from typing import Any
 
 import numpy as np
 
-from saddlectl.control.riccati_common import (
+from saddlectl.control.riccati.common import (
     METHODS,
     check_options,
     fnorm,
@@ -87,7 +87,7 @@ from saddlectl.control.riccati_common import (
     node_solution,
     sym,
 )
-from saddlectl.control.riccati_hamiltonian import CareProblem, adaptive_transitions, magnus_transition
+from saddlectl.control.riccati.hamiltonian import CareProblem, adaptive_transitions, magnus_transition
 from saddlectl.errors import ConfigError
 from saddlectl.linalg.pencils import collapse_all_starts, collapse_pencils, pencil_eigvals
 
@@ -116,7 +116,7 @@ _FD6 = ((1, 45.0), (2, -9.0), (3, 1.0))  # f'(0) ~ sum_j w_j (f(j) - f(-j)) / 60
 class PeriodicCareSolution:
     """Periodic stabilising solution of a continuous-time Riccati differential equation.
 
-    Read like :class:`~saddlectl.control.riccati_dare.PeriodicDareSolution`: callables of the time
+    Read like :class:`~saddlectl.control.riccati.dare.PeriodicDareSolution`: callables of the time
     ``X(t)``, ``K(t)`` (``L(t)``) plus the node arrays ``X_grid``, ``K_grid`` (``L_grid``).
 
     Attributes

@@ -59,22 +59,17 @@ import numpy as np
 from saddlectl.control.closed_loop import closed_loop_maps
 from saddlectl.control.discretization import SampledLabPlant, sampled_lab_plant
 from saddlectl.control.kalman import KalmanFilter, kalman_recursion
-from saddlectl.control.mpc_condensed import SOLVED as CONDENSED_SOLVED
-from saddlectl.control.mpc_condensed import CondensedMpc, condensed_horizons
+from saddlectl.control.mpc.condensed import SOLVED as CONDENSED_SOLVED
+from saddlectl.control.mpc.condensed import CondensedMpc, condensed_horizons
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
     "MpcController",
     "MpcSettings",
-    "SampledLtvPlant",
     "predict_closed_loop",
-    "sampled_lab_plant",
     "unconstrained_gains",
 ]
-
-#: The MPC's former name of the sampled plant (:class:`~saddlectl.control.discretization.SampledLabPlant`).
-SampledLtvPlant = SampledLabPlant
 
 #: statuses accepted from the QP solver
 _SOLVED = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE, "certified", *CONDENSED_SOLVED)
@@ -120,7 +115,7 @@ class MpcSettings:
     qp : {"condensed", "cvxpy"}
         How the horizon QPs are solved: ``"condensed"`` (default) condensed onto the inputs for
         the whole ensemble at once, certified unconstrained optima and Clarabel for the rest
-        (:mod:`saddlectl.control.mpc_condensed`); ``"cvxpy"`` one parametrised cvxpy problem
+        (:mod:`saddlectl.control.mpc.condensed`); ``"cvxpy"`` one parametrised cvxpy problem
         solved per particle with ``solver``.
     """
 
@@ -498,7 +493,7 @@ class MpcController:
         -------
         dict
             ``feedback`` (n,) bool, ``H``, ``F``, ``K``, ``S``, ``S_x`` (n, ...) of
-            :func:`~saddlectl.control.mpc_condensed.condensed_horizons` (scaled units),
+            :func:`~saddlectl.control.mpc.condensed.condensed_horizons` (scaled units),
             ``state_scale`` (6,) [m, m/s], ``force_scale_N``, ``force_bound`` and
             ``position_bound`` (scaled, or None), ``slack_weight``, ``sample_rate_hz``.
         """

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from saddlectl.control.riccati_common import as_matrix, fnorm, match_text, sym
+from saddlectl.control.riccati.common import as_matrix, fnorm, match_text, sym
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.linalg.balance import balancing_scales
 from saddlectl.linalg.magnus import magnus6_nodes, magnus6_step, transition_product

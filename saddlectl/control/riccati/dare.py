@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from saddlectl.control.riccati_common import (
+from saddlectl.control.riccati.common import (
     EPS,
     METHODS,
     as_matrix,
@@ -125,7 +125,7 @@ class PeriodicSequence:
 class PeriodicDareSolution:
     """Periodic stabilising solution of a discrete-time periodic Riccati equation.
 
-    The solution, like :class:`~saddlectl.control.riccati_care.PeriodicCareSolution`, is a
+    The solution, like :class:`~saddlectl.control.riccati.care.PeriodicCareSolution`, is a
     callable of the time (here the step index ``k``, any integer, read modulo ``N``) plus node
     arrays: ``X(k)``, ``K(k)`` (``L(k)``), ``M(k)`` and ``X_grid``, ``K_grid``, ``M_grid``.
 
