@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import saddlectl
-from saddlectl.stability import batch_floquet, lab_frame_system
+from saddlectl.stability import floquet_batch, lab_frame_system
 
 # the repository (this script is in examples/, where the gallery runs it without __file__)
 ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent
@@ -48,7 +48,7 @@ growth = np.array([model.max_real_eigenvalue(r * omega_c) for r in ratios])
 # ----------------------------------------------------------
 # A lab-fixed ellipticity makes the problem periodic in the lab frame (period pi / Omega): the
 # Floquet multipliers of :func:`~saddlectl.stability.lab_frame_system` decide. One column of the
-# map is one call of :func:`~saddlectl.stability.batch_floquet`. ``stability_map`` studies
+# map is one call of :func:`~saddlectl.stability.floquet_batch`. ``stability_map`` studies
 # (``studies/map_ellipticity.yaml``) do the same on a process pool or a Dask cluster.
 omega_ratios = np.linspace(0.8, 1.5, 36)
 ellipticities = np.linspace(0.0, 0.5, 11)
@@ -58,7 +58,7 @@ for pressure in ("10 mbar", "1e-5 mbar"):
     growth_map = np.empty((ellipticities.size, omega_ratios.size))
     for i, e in enumerate(ellipticities):
         systems = [lab_frame_system(m, r * omega_c, ellipticity=e) for r in omega_ratios]
-        growth_map[i] = batch_floquet(systems).growth_rate_per_s
+        growth_map[i] = floquet_batch(systems).growth_rate_per_s
     maps[pressure] = growth_map
 
 # %%

@@ -21,7 +21,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import saddlectl
-from saddlectl.control import as_gain_design, check_design, design_periodic_lqg, simulate_designs
+from saddlectl.control import as_gain_design, check_design, design_periodic_lqg
+from saddlectl.control.sampled_controller import simulate_designs
 from saddlectl.io import export_gains, quantize_design
 
 # the repository (this script is in examples/, where the gallery runs it without __file__)

@@ -13,10 +13,14 @@ with ``-q`` / ``-v``.
 """
 
 import logging
+from typing import TYPE_CHECKING
 
 from saddlectl.errors import ConfigError, SaddlectlError, SolverError
 from saddlectl.io.run_record import package_version
-from saddlectl.lazy import lazy_exports
+
+if TYPE_CHECKING:
+    from saddlectl.model import TrapModel, load_model
+    from saddlectl.studies.results import Results
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
@@ -79,6 +83,7 @@ def init_project(path):
     return _init_project_impl(path)
 
 
-__getattr__, __dir__ = lazy_exports(
-    __name__, {"TrapModel": "saddlectl.model", "load_model": "saddlectl.model",
-               "Results": "saddlectl.studies.results"}, globals())
+if not TYPE_CHECKING:
+    from saddlectl.lazy import lazy_exports
+
+    __getattr__, __dir__ = lazy_exports(__name__, globals())

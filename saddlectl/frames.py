@@ -18,6 +18,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+#: The frames a quantity is given in: the lab frame and the frame turning with the saddle.
+FRAMES = ("lab", "rotating")
+
 #: Generator of rotations about z: ``R(phi) = exp(phi J)``, ``J v = z_hat x v``.
 ROTATION_GENERATOR = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 

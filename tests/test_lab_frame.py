@@ -15,10 +15,9 @@ from saddlectl import load_model
 from saddlectl.config.loading import load_setup
 from saddlectl.errors import ConfigError
 from saddlectl.physics.field import NUMPY, superposition
-from saddlectl.stability import floquet
+from saddlectl.stability import floquet, floquet_batch
 from saddlectl.stability.lab_frame import (
     Drive,
-    batch_floquet,
     common_period,
     lab_floquet,
     lab_frame_system,
@@ -229,7 +228,7 @@ def test_rotation_modulation_resonates_at_twice_a_rotating_frame_mode(table1):
 
 
 def test_batched_columns_agree_with_the_floquet_of_each_system(table1):
-    """batch_floquet (a map column at once) = PeriodicLinearModel.floquet point by point."""
+    """floquet_batch of systems (a map column at once) = PeriodicLinearModel.floquet point by point."""
     oc = table1.omega_c_closed_form()
     systems = [lab_frame_system(table1, r * oc, ellipticity=e) for e in (0.0, 0.15)
                for r in (0.4, 0.93, 1.7)]
@@ -238,7 +237,7 @@ def test_batched_columns_agree_with_the_floquet_of_each_system(table1):
     systems += [lab_frame_system(table1, 1.5 * oc, modulation=Drive(1.5 * oc, power_depth=0.3,
                                                                    power_frequency_hz=1.2e5))]
     assert {s.frame for s in systems} == {"lab", "rotating"} and any(s.lti for s in systems)
-    batch = batch_floquet(systems)
+    batch = floquet_batch(systems)
     for k, system in enumerate(systems):
         single = system.floquet()
         assert batch.growth_rate_per_s[k] == pytest.approx(single.growth_rate_per_s, rel=1e-9,

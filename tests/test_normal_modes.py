@@ -6,7 +6,8 @@ from scipy import constants as sc
 
 from saddlectl import load_model
 from saddlectl.errors import SolverError
-from saddlectl.quantum import MODE_NAMES, canonical_from_state, normal_modes, normal_modes_of
+from saddlectl.quantum import MODE_NAMES, normal_modes, normal_modes_of
+from saddlectl.quantum.normal_modes import canonical_from_state
 from saddlectl.studies.kinds.lqg import lab_kinetic_temperature
 from tests.conftest import MODELS
 

@@ -12,7 +12,7 @@ from scipy import linalg
 
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
-from saddlectl.io.waveforms import read_waveform_metadata
+from saddlectl.io.waveforms import read_waveform, read_waveform_metadata
 from saddlectl.model import load_model
 from saddlectl.protocols.coherence import free_jacobian, propagate_coherence
 from saddlectl.protocols.gaussian import (
@@ -32,7 +32,7 @@ from saddlectl.protocols.optimal import (
     optimal_switching,
     orientation_targets,
 )
-from saddlectl.protocols.protocol import Protocol, read_waveform
+from saddlectl.protocols.protocol import Protocol
 from tests.conftest import MODELS
 
 SLEW = 1e12

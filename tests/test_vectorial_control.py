@@ -13,13 +13,10 @@ import numpy as np
 import pytest
 
 from saddlectl import load_model
-from saddlectl.control import (
-    commensurate_sample_rates,
-    design_periodic_lqg,
-    design_sampled_lti_lqg,
-    simulate_designs,
-)
+from saddlectl.control import design_periodic_lqg, design_sampled_lti_lqg
 from saddlectl.control import discretization as disc
+from saddlectl.control.discretization import commensurate_sample_rates
+from saddlectl.control.sampled_controller import simulate_designs
 from saddlectl.errors import ConfigError
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
 from tests.conftest import MODELS

@@ -1,157 +1,73 @@
 """Controller design and closed-loop analysis: periodic Riccati equations, LTI and sampled periodic LQG,
-the sampled lab-frame plant, the Kalman filter, MPC, and exportable gain designs with their checks.
+the Kalman filter, closed-loop covariances, MPC, and exportable gain designs with their checks.
 
-``from saddlectl.control import periodic_care`` works; the modules are imported on first use.
+``from saddlectl.control import periodic_care`` works; the modules are imported on first use (some
+pull in cvxpy or numba). The names below are what a user calls; everything else stays importable
+from its module (:mod:`saddlectl.control.riccati`, :mod:`~saddlectl.control.lqg`,
+:mod:`~saddlectl.control.sampled`, :mod:`~saddlectl.control.sampled_controller`,
+:mod:`~saddlectl.control.kalman`, :mod:`~saddlectl.control.closed_loop`,
+:mod:`saddlectl.control.mpc`, :mod:`~saddlectl.control.design`,
+:mod:`~saddlectl.control.design_check`, :mod:`~saddlectl.control.exact_sampling`).
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING
 
-from saddlectl.lazy import lazy_exports
-
-#: public name -> module that defines it (imported on first use: some pull in cvxpy or numba)
-_WHERE = {
-    "PeriodicCareSolution": "saddlectl.control.riccati",
-    "PeriodicDareSolution": "saddlectl.control.riccati",
-    "periodic_care": "saddlectl.control.riccati",
-    "periodic_dare": "saddlectl.control.riccati",
-    "LqgDesign": "saddlectl.control.lqg",
-    "RotatingLqgController": "saddlectl.control.lqg",
-    "ScheduledLqgController": "saddlectl.control.lqg",
-    "closed_loop_transient": "saddlectl.control.lqg",
-    "design_lti_lqg": "saddlectl.control.lqg",
-    "energy_weights": "saddlectl.control.lqg",
-    "rotation_averaged": "saddlectl.control.lqg",
-    "rotating_input_matrix": "saddlectl.control.lqg",
-    "rotating_measurement_matrix": "saddlectl.control.lqg",
-    "rotating_measurement_noise": "saddlectl.control.lqg",
-    "PlantScales": "saddlectl.control.discretization",
-    "RotatingFrameSampler": "saddlectl.control.discretization",
-    "SampleMatrices": "saddlectl.control.discretization",
-    "SampledLabPlant": "saddlectl.control.discretization",
-    "VanLoanBlocks": "saddlectl.control.discretization",
-    "commensurate_period": "saddlectl.control.discretization",
-    "commensurate_sample_rates": "saddlectl.control.discretization",
-    "discretize_lab_plant": "saddlectl.control.discretization",
-    "measurement_noise_covariance": "saddlectl.control.discretization",
-    "sampled_lab_plant": "saddlectl.control.discretization",
-    "state_scale": "saddlectl.control.discretization",
-    "van_loan": "saddlectl.control.discretization",
-    "exact_linear_paths": "saddlectl.control.exact_sampling",
-    "KalmanFilter": "saddlectl.control.kalman",
-    "KalmanRecursion": "saddlectl.control.kalman",
-    "MeasurementUpdate": "saddlectl.control.kalman",
-    "StationaryKalman": "saddlectl.control.kalman",
-    "kalman_recursion": "saddlectl.control.kalman",
-    "measurement_update": "saddlectl.control.kalman",
-    "stationary_kalman": "saddlectl.control.kalman",
-    "time_update": "saddlectl.control.kalman",
-    "ClosedLoopCovariance": "saddlectl.control.closed_loop",
-    "ClosedLoopEnergy": "saddlectl.control.closed_loop",
-    "ClosedLoopMaps": "saddlectl.control.closed_loop",
-    "closed_loop_covariance": "saddlectl.control.closed_loop",
-    "closed_loop_energy": "saddlectl.control.closed_loop",
-    "closed_loop_maps": "saddlectl.control.closed_loop",
-    "InitialStates": "saddlectl.control.sampled",
-    "SampledLqgDesign": "saddlectl.control.sampled",
-    "best_lti_lqg": "saddlectl.control.sampled",
-    "design_finite_horizon_lqg": "saddlectl.control.sampled",
-    "design_periodic_lqg": "saddlectl.control.sampled",
-    "design_sampled_lti_lqg": "saddlectl.control.sampled",
-    "DesignSimulation": "saddlectl.control.sampled_controller",
-    "PeriodicLqgController": "saddlectl.control.sampled_controller",
-    "simulate_designs": "saddlectl.control.sampled_controller",
-    "MpcController": "saddlectl.control.mpc",
-    "MpcSettings": "saddlectl.control.mpc",
-    "predict_closed_loop": "saddlectl.control.mpc",
-    "unconstrained_gains": "saddlectl.control.mpc",
-    "CompensatorMatrices": "saddlectl.control.design",
-    "GainDesign": "saddlectl.control.design",
-    "MatrixInfo": "saddlectl.control.design",
-    "as_gain_design": "saddlectl.control.design",
-    "format_unit": "saddlectl.control.design",
-    "lti_compensator": "saddlectl.control.design",
-    "CheckStatus": "saddlectl.control.design_check",
-    "DesignCheck": "saddlectl.control.design_check",
-    "GainConsistency": "saddlectl.control.design_check",
-    "check_design": "saddlectl.control.design_check",
-    "closed_loop_check": "saddlectl.control.design_check",
-    "decay_rate_per_s": "saddlectl.control.design_check",
-    "gain_consistency": "saddlectl.control.design_check",
-    "RiccatiResidual": "saddlectl.control.design_check",
-    "riccati_residual": "saddlectl.control.design_check",
-}
+if TYPE_CHECKING:
+    from saddlectl.control.closed_loop import closed_loop_covariance, closed_loop_energy
+    from saddlectl.control.design import GainDesign, as_gain_design
+    from saddlectl.control.design_check import CheckStatus, DesignCheck, check_design
+    from saddlectl.control.kalman import KalmanFilter, stationary_kalman
+    from saddlectl.control.lqg import (
+        LqgDesign,
+        RotatingLqgController,
+        ScheduledLqgController,
+        design_lti_lqg,
+    )
+    from saddlectl.control.mpc import MpcController, MpcSettings
+    from saddlectl.control.riccati import (
+        PeriodicCareSolution,
+        PeriodicDareSolution,
+        periodic_care,
+        periodic_dare,
+    )
+    from saddlectl.control.sampled import (
+        SampledLqgDesign,
+        best_lti_lqg,
+        design_finite_horizon_lqg,
+        design_periodic_lqg,
+        design_sampled_lti_lqg,
+    )
+    from saddlectl.control.sampled_controller import PeriodicLqgController
 
 __all__ = [
     "CheckStatus",
-    "ClosedLoopCovariance",
-    "ClosedLoopEnergy",
-    "ClosedLoopMaps",
-    "CompensatorMatrices",
     "DesignCheck",
-    "DesignSimulation",
-    "GainConsistency",
     "GainDesign",
-    "InitialStates",
     "KalmanFilter",
-    "KalmanRecursion",
     "LqgDesign",
-    "MatrixInfo",
-    "MeasurementUpdate",
     "MpcController",
     "MpcSettings",
     "PeriodicCareSolution",
     "PeriodicDareSolution",
     "PeriodicLqgController",
-    "PlantScales",
-    "RiccatiResidual",
-    "RotatingFrameSampler",
     "RotatingLqgController",
-    "SampleMatrices",
-    "SampledLabPlant",
     "SampledLqgDesign",
     "ScheduledLqgController",
-    "StationaryKalman",
-    "VanLoanBlocks",
     "as_gain_design",
     "best_lti_lqg",
     "check_design",
-    "closed_loop_check",
     "closed_loop_covariance",
     "closed_loop_energy",
-    "closed_loop_maps",
-    "closed_loop_transient",
-    "commensurate_period",
-    "commensurate_sample_rates",
-    "decay_rate_per_s",
     "design_finite_horizon_lqg",
     "design_lti_lqg",
     "design_periodic_lqg",
     "design_sampled_lti_lqg",
-    "discretize_lab_plant",
-    "energy_weights",
-    "exact_linear_paths",
-    "format_unit",
-    "gain_consistency",
-    "kalman_recursion",
-    "lti_compensator",
-    "measurement_noise_covariance",
-    "measurement_update",
     "periodic_care",
     "periodic_dare",
-    "predict_closed_loop",
-    "riccati_residual",
-    "rotating_input_matrix",
-    "rotating_measurement_matrix",
-    "rotating_measurement_noise",
-    "rotation_averaged",
-    "sampled_lab_plant",
-    "simulate_designs",
-    "state_scale",
     "stationary_kalman",
-    "time_update",
-    "unconstrained_gains",
-    "van_loan",
 ]
 
+if not TYPE_CHECKING:
+    from saddlectl.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())
+    __getattr__, __dir__ = lazy_exports(__name__, globals())

@@ -50,10 +50,10 @@ from pint.util import to_units_container
 
 from saddlectl.config.units import unit_registry
 from saddlectl.errors import ConfigError, show_value
+from saddlectl.frames import FRAMES
 
 __all__ = [
     "ESTIMATOR_FORMS",
-    "FRAMES",
     "KINDS",
     "THETA_DEFINITION",
     "CompensatorMatrices",
@@ -68,8 +68,6 @@ __all__ = [
 KINDS = ("continuous-lti", "continuous-periodic", "discrete-periodic")
 #: the forms of a discrete estimator: one-step predictor or current estimator
 ESTIMATOR_FORMS = ("predictor", "current")
-#: the frames a design's state can be given in
-FRAMES = ("rotating", "lab")
 
 #: the definition of the saddle angle theta stated in every export
 THETA_DEFINITION = ("theta is the saddle angle: the l = +-2 modes carry exp(-i l theta), which turns the "

@@ -2,69 +2,53 @@
 ramps and switching (CasADi + IPOPT), Monte Carlo verification on the nonlinear simulator, and the
 coherence length and purity of the expanded state (:mod:`saddlectl.protocols.coherence`).
 
-MPC of the feedback forces is a controller: :mod:`saddlectl.control.mpc`.
+MPC of the feedback forces is a controller: :mod:`saddlectl.control.mpc`. The names below are
+imported on first use (some pull in CasADi or numba); everything else stays importable from its
+module (:mod:`~saddlectl.protocols.protocol`, :mod:`~saddlectl.protocols.gaussian`,
+:mod:`~saddlectl.protocols.optimal`, :mod:`~saddlectl.protocols.monte_carlo`,
+:mod:`~saddlectl.protocols.coherence`).
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING
 
-from saddlectl.lazy import lazy_exports
-
-#: public name -> module that defines it (imported on first use: some pull in cvxpy or numba)
-_WHERE = {
-    "Protocol": "saddlectl.protocols.protocol",
-    "read_waveform": "saddlectl.protocols.protocol",
-    "ExpansionObjective": "saddlectl.protocols.gaussian",
-    "LinearGaussianModel": "saddlectl.protocols.gaussian",
-    "directional_variances": "saddlectl.protocols.gaussian",
-    "expansion_metrics": "saddlectl.protocols.gaussian",
-    "objective_value": "saddlectl.protocols.gaussian",
-    "peak_separation_m": "saddlectl.protocols.gaussian",
-    "predicted_metrics": "saddlectl.protocols.gaussian",
-    "transverse_escape_probability": "saddlectl.protocols.gaussian",
-    "CovarianceIntegrator": "saddlectl.protocols.optimal",
-    "OptimizationResult": "saddlectl.protocols.optimal",
-    "ProblemSetup": "saddlectl.protocols.optimal",
-    "optimal_ramp": "saddlectl.protocols.optimal",
-    "optimal_switching": "saddlectl.protocols.optimal",
-    "orientation_targets": "saddlectl.protocols.optimal",
-    "verify": "saddlectl.protocols.monte_carlo",
-    "CoherencePropagation": "saddlectl.protocols.coherence",
-    "axis_occupations": "saddlectl.protocols.coherence",
-    "free_jacobian": "saddlectl.protocols.coherence",
-    "lowered_frequency_ratio": "saddlectl.protocols.coherence",
-    "marginal_determinants": "saddlectl.protocols.coherence",
-    "oscillator_jacobian": "saddlectl.protocols.coherence",
-    "propagate_coherence": "saddlectl.protocols.coherence",
-    "velocity_noise": "saddlectl.protocols.coherence",
-}
+if TYPE_CHECKING:
+    from saddlectl.protocols.coherence import (
+        CoherencePropagation,
+        propagate_coherence,
+        protocol_coherence,
+    )
+    from saddlectl.protocols.gaussian import (
+        ExpansionObjective,
+        LinearGaussianModel,
+        expansion_metrics,
+        predicted_metrics,
+    )
+    from saddlectl.protocols.monte_carlo import verify
+    from saddlectl.protocols.optimal import (
+        OptimizationResult,
+        ProblemSetup,
+        optimal_ramp,
+        optimal_switching,
+    )
+    from saddlectl.protocols.protocol import Protocol
 
 __all__ = [
     "CoherencePropagation",
-    "CovarianceIntegrator",
     "ExpansionObjective",
     "LinearGaussianModel",
     "OptimizationResult",
     "ProblemSetup",
     "Protocol",
-    "axis_occupations",
-    "directional_variances",
     "expansion_metrics",
-    "free_jacobian",
-    "lowered_frequency_ratio",
-    "marginal_determinants",
-    "objective_value",
     "optimal_ramp",
     "optimal_switching",
-    "orientation_targets",
-    "oscillator_jacobian",
-    "peak_separation_m",
     "predicted_metrics",
     "propagate_coherence",
-    "read_waveform",
-    "transverse_escape_probability",
-    "velocity_noise",
+    "protocol_coherence",
     "verify",
 ]
 
+if not TYPE_CHECKING:
+    from saddlectl.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())
+    __getattr__, __dir__ = lazy_exports(__name__, globals())

@@ -295,9 +295,3 @@ class Protocol:
 
         return write_waveform(self, path, sample_rate_hz=sample_rate_hz, fmt=fmt)
 
-
-def read_waveform(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a waveform file (see :func:`saddlectl.io.waveforms.read_waveform`)."""
-    from saddlectl.io.waveforms import read_waveform as read
-
-    return read(path)

@@ -1,98 +1,52 @@
 """Quantum figures of merit: normal modes of the rotating-frame Hamiltonian, occupations, Gaussian
-states."""
+states, heating and force sensitivity.
+
+The names below are what a user calls; everything else stays importable
+from its module (:mod:`~saddlectl.quantum.normal_modes`, :mod:`~saddlectl.quantum.gaussian_states`,
+:mod:`~saddlectl.quantum.heating`, :mod:`~saddlectl.quantum.force_sensitivity`).
+"""
 
 from saddlectl.quantum.force_sensitivity import (
-    FORCE_NOISE_SOURCES,
-    HARMONICS,
-    ForceNoiseMinimum,
-    ForceNoiseSources,
     ForceSensitivity,
-    LabHarmonicResponse,
-    force_noise_sources,
     force_sensitivity,
-    lab_harmonic_response,
     minimum_force_noise,
     standard_quantum_limit_N2_per_hz,
-    tone_steady_state,
 )
 from saddlectl.quantum.gaussian_states import (
-    FRAMES,
-    LAB_AXES,
-    MODE_PAIRS,
     GaussianFigures,
     GaussianState,
-    UncertaintyCheck,
-    UncertaintyStatus,
-    coherence_length_from_moments,
     figures_of_merit,
     ground_state,
-    logarithmic_negativity,
     sample_wigner,
-    symplectic_eigenvalues,
     thermal_state,
 )
 from saddlectl.quantum.heating import (
     ConditionalOccupations,
-    RecoilComparison,
-    backaction_limited_occupation,
     conditional_occupations,
-    measurement_rates,
-    mode_diffusion,
     mode_heating_rates,
     occupation_weight,
-    oscillator_heating_rate,
     recoil_comparison,
 )
-from saddlectl.quantum.normal_modes import (
-    MODE_NAMES,
-    NormalModes,
-    canonical_from_state,
-    normal_modes,
-    normal_modes_of,
-    rotating_hamiltonian,
-)
+from saddlectl.quantum.normal_modes import MODE_NAMES, NormalModes, normal_modes, normal_modes_of
 
 __all__ = [
-    "FORCE_NOISE_SOURCES",
-    "FRAMES",
-    "HARMONICS",
-    "LAB_AXES",
     "MODE_NAMES",
-    "MODE_PAIRS",
     "ConditionalOccupations",
-    "ForceNoiseMinimum",
-    "ForceNoiseSources",
     "ForceSensitivity",
     "GaussianFigures",
     "GaussianState",
-    "LabHarmonicResponse",
     "NormalModes",
-    "RecoilComparison",
-    "UncertaintyCheck",
-    "UncertaintyStatus",
-    "backaction_limited_occupation",
-    "canonical_from_state",
-    "coherence_length_from_moments",
     "conditional_occupations",
     "figures_of_merit",
-    "force_noise_sources",
     "force_sensitivity",
     "ground_state",
-    "lab_harmonic_response",
-    "logarithmic_negativity",
-    "measurement_rates",
     "minimum_force_noise",
-    "mode_diffusion",
     "mode_heating_rates",
     "normal_modes",
     "normal_modes_of",
     "occupation_weight",
-    "oscillator_heating_rate",
     "recoil_comparison",
-    "rotating_hamiltonian",
     "sample_wigner",
     "standard_quantum_limit_N2_per_hz",
-    "symplectic_eigenvalues",
     "thermal_state",
-    "tone_steady_state",
 ]

@@ -50,11 +50,10 @@ import numpy as np
 from scipy import constants as sc
 
 from saddlectl.errors import ConfigError
-from saddlectl.frames import frame_transform, inverse_frame_transform
+from saddlectl.frames import FRAMES, frame_transform, inverse_frame_transform
 from saddlectl.quantum.normal_modes import MODE_NAMES, NormalModes, canonical_from_state
 
 __all__ = [
-    "FRAMES",
     "LAB_AXES",
     "MODE_PAIRS",
     "GaussianFigures",
@@ -69,8 +68,6 @@ __all__ = [
     "thermal_state",
 ]
 
-#: the frames a state's covariance can be given in
-FRAMES = ("lab", "rotating")
 #: the axes of :meth:`GaussianState.coherence_length_m` (lab x, y, z or rotating x', y', z)
 LAB_AXES = ("x", "y", "z")
 #: the mode pairs of :attr:`GaussianFigures.log_negativity`, indices into ``MODE_NAMES``

@@ -1,59 +1,57 @@
-"""Stability of the linearised trap: Floquet analysis of periodic linear systems and the lab-frame
-periodic model of the saddle.
+"""Stability of the linearised trap: Floquet analysis of periodic linear systems (one single and one
+batched API), the lab-frame periodic model of the saddle, and its response to technical noise.
 
 ``from saddlectl.stability import floquet`` gives the function :func:`floquet`; the module that
-holds it is :mod:`saddlectl.stability.floquet_analysis`. The lab-frame model lives in
-:mod:`saddlectl.stability.lab_frame` (imported on first use of one of its names, since building
-it needs CasADi).
+holds it is :mod:`saddlectl.stability.floquet_analysis`. The names below are imported on first use
+(the lab-frame model needs CasADi); everything else stays importable from its module
+(:mod:`~saddlectl.stability.floquet_analysis`, :mod:`~saddlectl.stability.lab_frame`,
+:mod:`~saddlectl.stability.noise_model`, :mod:`~saddlectl.stability.noise_response`,
+:mod:`~saddlectl.stability.coloured_noise`, :mod:`~saddlectl.stability.threshold`).
 """
 
-from saddlectl.stability.floquet_analysis import (
-    FloquetBatchResult,
-    FloquetResult,
-    FloquetStatus,
-    floquet,
-    floquet_batch,
-    lti_multipliers,
-    transition_factors,
-)
+from typing import TYPE_CHECKING
 
-_LAB_FRAME = (
-    "BatchFloquet",
-    "JacobianSeries",
-    "LabLinearization",
-    "PeriodicLinearModel",
-    "batch_floquet",
-    "lab_floquet",
-    "lab_frame_system",
-    "linearization",
-    "modified_lab_dynamics",
-    "LabLinearisation",  # deprecated spellings, served with a warning by lab_frame
-    "linearisation",
-)
+if TYPE_CHECKING:
+    from saddlectl.stability.coloured_noise import coloured_response
+    from saddlectl.stability.floquet_analysis import (
+        FloquetBatchResult,
+        FloquetResult,
+        FloquetStatus,
+        floquet,
+        floquet_batch,
+        lti_multipliers,
+        transition_factors,
+    )
+    from saddlectl.stability.lab_frame import PeriodicLinearModel, lab_floquet, lab_frame_system
+    from saddlectl.stability.noise_model import NoiseLevels, NoiseResponse
+    from saddlectl.stability.noise_response import (
+        ms_stability_limit,
+        setup_noise_response,
+        technical_noise_response,
+        white_response,
+    )
 
 __all__ = [
-    "BatchFloquet",
     "FloquetBatchResult",
     "FloquetResult",
     "FloquetStatus",
-    "JacobianSeries",
-    "LabLinearization",
+    "NoiseLevels",
+    "NoiseResponse",
     "PeriodicLinearModel",
-    "batch_floquet",
+    "coloured_response",
     "floquet",
     "floquet_batch",
     "lab_floquet",
     "lab_frame_system",
-    "linearization",
     "lti_multipliers",
-    "modified_lab_dynamics",
+    "ms_stability_limit",
+    "setup_noise_response",
+    "technical_noise_response",
     "transition_factors",
+    "white_response",
 ]
 
+if not TYPE_CHECKING:
+    from saddlectl.lazy import lazy_exports
 
-def __getattr__(name: str):
-    if name in _LAB_FRAME:
-        from saddlectl.stability import lab_frame
-
-        return getattr(lab_frame, name)
-    raise AttributeError(f"module 'saddlectl.stability' has no attribute {name!r}")
+    __getattr__, __dir__ = lazy_exports(__name__, globals())

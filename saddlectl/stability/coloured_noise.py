@@ -2,7 +2,7 @@
 
 The noise model (sources, levels, the result) is :mod:`saddlectl.stability.noise_model`; white levels
 are solved exactly by :mod:`saddlectl.stability.noise_response`, whose
-:func:`~saddlectl.stability.noise_response.noise_response` dispatches between the two.
+:func:`~saddlectl.stability.noise_response.technical_noise_response` dispatches between the two.
 
 Coloured noise (second order in the noise)
     For the ideal trap in the rotating frame ``A'``, ``M'`` and the pointing input are constant.

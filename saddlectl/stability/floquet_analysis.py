@@ -35,14 +35,13 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from saddlectl.deprecation import renamed_keyword
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, show_value
 from saddlectl.linalg.balance import balancing_scales
 from saddlectl.linalg.expm import expm_batch
 from saddlectl.linalg.magnus import (
@@ -61,6 +60,7 @@ __all__ = [
     "floquet",
     "floquet_batch",
     "lti_multipliers",
+    "register_system_batch",
     "transition_factors",
 ]
 
@@ -114,9 +114,9 @@ def _check_t0(t0: Any) -> float:
     try:
         t0 = float(t0)
     except (TypeError, ValueError):
-        raise ConfigError(f"t0 must be a number (s), got {t0!r}") from None
+        raise ConfigError(f"t0_s must be a number (s), got {t0!r}") from None
     if not math.isfinite(t0):
-        raise ConfigError(f"t0 must be finite, got {t0!r}")
+        raise ConfigError(f"t0_s must be finite, got {t0!r}")
     return t0
 
 
@@ -419,9 +419,13 @@ class FloquetBatchResult:
     status : ndarray of FloquetStatus, shape (B,)
         Per-system outcome.
     n_intervals, substeps : int
-        Discretisation shared by all systems (``n_intervals * substeps`` Magnus steps a period).
+        Discretisation shared by all systems (``n_intervals * substeps`` Magnus steps a period); for
+        a sequence of systems, each integrated with its own step count, the finest of them.
     method : str
         ``"direct"`` or ``"periodic_schur"``.
+    n_steps : ndarray of int, shape (B,)
+        Magnus steps per period used for each system (0 for a constant system taken from the
+        eigenvalues of its matrix).
     """
 
     period_s: np.ndarray
@@ -438,6 +442,46 @@ class FloquetBatchResult:
     n_intervals: int
     substeps: int
     method: str
+    n_steps: np.ndarray
+
+
+#: batched analyses of system objects by their type (:func:`register_system_batch`)
+_SYSTEM_BATCHES: dict[type, Callable[[list], FloquetBatchResult]] = {}
+
+
+def register_system_batch(system_type: type, batch: Callable[[list], FloquetBatchResult]) -> None:
+    """Let :func:`floquet_batch` analyse a sequence of ``system_type`` objects with ``batch``.
+
+    The module that defines a system type registers how many of them are analysed at once (the
+    lab-frame :class:`~saddlectl.stability.lab_frame.PeriodicLinearModel` does), so that
+    ``floquet_batch(systems)`` is the one batched entry for callables and systems alike.
+
+    Parameters
+    ----------
+    system_type : type
+        The class of the systems.
+    batch : callable
+        ``batch(systems: list) -> FloquetBatchResult``, the systems in their given order.
+    """
+    _SYSTEM_BATCHES[system_type] = batch
+
+
+def _systems_batch(systems, options: dict) -> FloquetBatchResult:
+    """:func:`floquet_batch` of a sequence of registered system objects."""
+    try:
+        systems = list(systems)
+    except TypeError:
+        raise ConfigError(f"A must be a callable t (B, m) -> (B, m, n, n) or a sequence of "
+                          f"periodic systems, got {systems!r}") from None
+    batch = _SYSTEM_BATCHES.get(type(systems[0])) if systems else None
+    if batch is None or any(type(sy) is not type(systems[0]) for sy in systems):
+        kinds = ", ".join(t.__name__ for t in _SYSTEM_BATCHES) or "none registered"
+        raise ConfigError(f"systems: expected a non-empty sequence of one registered system type "
+                          f"({kinds}), got {show_value(systems)}")
+    if options:
+        raise ConfigError(f"floquet_batch of systems takes no options (each system sets its own "
+                          f"discretization), got {', '.join(sorted(options))}")
+    return batch(systems)
 
 
 # -------------------------------------------------------------------------------- public entry
@@ -478,7 +522,6 @@ def transition_factors(
     substeps: int | None = None,
     integrator: str = "magnus6",
     t0_s: float = 0.0,
-    t0: float | None = None,
     vectorized: bool = False,
     balance: bool = True,
 ) -> TransitionFactors:
@@ -521,8 +564,7 @@ def transition_factors(
     times_s : ndarray, shape (K + 1,)
         Interval boundaries (s).
     """
-    t0 = renamed_keyword(t0_s, t0, old="t0", new="t0_s", default=0.0)
-    factors, times, d = _single_factors(A, period_s, n_intervals, substeps, integrator, t0,
+    factors, times, d = _single_factors(A, period_s, n_intervals, substeps, integrator, t0_s,
                                         vectorized, balance)
     return TransitionFactors(_unbalance(factors[None], d[None])[0], times)
 
@@ -556,7 +598,6 @@ def floquet(
     method: str = "periodic_schur",
     integrator: str = "magnus6",
     t0_s: float = 0.0,
-    t0: float | None = None,
     vectorized: bool = False,
     balance: bool = True,
     stability_tol_per_s: float | None = None,
@@ -596,8 +637,7 @@ def floquet(
     if method not in _METHODS:
         raise ConfigError(f"method must be one of {_METHODS}, got {method!r}")
     tol = float(_check_tolerance(stability_tol_per_s, np.array([T]))[0])
-    t0 = renamed_keyword(t0_s, t0, old="t0", new="t0_s", default=0.0)
-    balanced, times, d = _single_factors(A, T, n_intervals, substeps, integrator, t0, vectorized,
+    balanced, times, d = _single_factors(A, T, n_intervals, substeps, integrator, t0_s, vectorized,
                                          balance)
     factors = _unbalance(balanced[None], d[None])[0]
     monodromy = transition_product(factors)
@@ -625,15 +665,14 @@ def floquet(
 
 
 def floquet_batch(
-    A: Callable[[np.ndarray], Any],
-    period_s,
+    A: Callable[[np.ndarray], Any] | Sequence[Any],
+    period_s=None,
     *,
     n_intervals: int | None = None,
     substeps: int | None = None,
     method: str = "direct",
     integrator: str = "magnus6",
     t0_s: float = 0.0,
-    t0: float | None = None,
     balance: bool = True,
     stability_tol_per_s: float | None = None,
 ) -> FloquetBatchResult:
@@ -645,13 +684,19 @@ def floquet_batch(
     of steps. A system whose ``A`` is not finite, or whose periodic QR iteration fails, gets a
     :class:`FloquetStatus` instead of aborting the batch.
 
+    ``floquet_batch(systems)`` analyses a sequence of system objects of a registered type
+    (:func:`register_system_batch`), e.g. the lab-frame
+    :class:`~saddlectl.stability.lab_frame.PeriodicLinearModel` of a column of a stability map: each
+    with its own period and discretization, the same result type.
+
     Parameters
     ----------
-    A : callable
+    A : callable or sequence of systems
         ``A(t)`` with ``t`` an array of times of shape ``(B, m)`` (s; row ``b`` for system ``b``),
-        returning the system matrices (1/s), shape ``(B, m, n, n)``.
+        returning the system matrices (1/s), shape ``(B, m, n, n)``; or a sequence of systems (then
+        without ``period_s`` and options).
     period_s : array_like, shape (B,)
-        Periods ``T_b`` (s), finite and > 0.
+        Periods ``T_b`` (s), finite and > 0 (for a callable ``A``).
     n_intervals, substeps : int, optional
         Discretisation shared by all systems (see :func:`transition_factors`); the automatic
         step rule uses the largest ``T_b max_t ||D_b^-1 A_b(t) D_b||_2`` of the batch.
@@ -676,6 +721,15 @@ def floquet_batch(
         Bad periods or options, or ``A`` returning the wrong shape (a per-system problem --
         non-finite values -- is a status, not an error).
     """
+    if period_s is None and not callable(A):
+        given = {"n_intervals": n_intervals, "substeps": substeps,
+                 "stability_tol_per_s": stability_tol_per_s}
+        options = {k for k, v in given.items() if v is not None}
+        options |= {k for k, v, d in (("method", method, "direct"), ("integrator", integrator, "magnus6"),
+                                      ("t0_s", t0_s, 0.0), ("balance", balance, True)) if v != d}
+        return _systems_batch(A, dict.fromkeys(options))
+    if period_s is None:
+        raise ConfigError("period_s: expected the periods (s) of the systems of a callable A")
     try:
         T = np.atleast_1d(np.asarray(period_s, dtype=float))
     except (TypeError, ValueError):
@@ -688,8 +742,7 @@ def floquet_batch(
         raise ConfigError(f"method must be one of {_METHODS}, got {method!r}")
     if not callable(A):
         raise ConfigError(f"A must be a callable t (B, m) -> (B, m, n, n), got {A!r}")
-    t0 = renamed_keyword(t0_s, t0, old="t0", new="t0_s", default=0.0)
-    substeps, t0 = _check_common(integrator, substeps, t0)
+    substeps, t0 = _check_common(integrator, substeps, t0_s)
     tol = _check_tolerance(stability_tol_per_s, T)
     B = T.size
     bad = np.zeros(B, dtype=bool)
@@ -736,7 +789,8 @@ def floquet_batch(
         exponents=(log_abs + 1j * arg) / T[:, None], growth_rate_per_s=growth,
         max_abs_multiplier=max_abs, stable=~failed & (growth < -tol), stability_tol_per_s=tol,
         monodromy=_unbalance(mono_balanced[:, None], d)[:, 0], balancing=d, status=status,
-        n_intervals=n_intervals, substeps=substeps, method=method)
+        n_intervals=n_intervals, substeps=substeps, method=method,
+        n_steps=np.full(B, n_intervals * substeps))
 
 
 def lti_multipliers(A: Any, period_s: float) -> np.ndarray:

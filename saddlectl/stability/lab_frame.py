@@ -68,20 +68,23 @@ import numpy as np
 from saddlectl.deprecation import renamed_names
 from saddlectl.drive import Drive, common_period
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.frames import ROTATION_GENERATOR, block_rotation
-from saddlectl.linalg.magnus import MAGNUS6_NODES, magnus6_nodes, magnus6_step, transition_product
-from saddlectl.linalg.periodic_schur import periodic_schur
-from saddlectl.stability.floquet_analysis import FloquetResult, floquet
+from saddlectl.frames import FRAMES, ROTATION_GENERATOR, block_rotation
+from saddlectl.linalg.expm import expm_batch
+from saddlectl.stability.floquet_analysis import (
+    FloquetBatchResult,
+    FloquetResult,
+    FloquetStatus,
+    floquet,
+    floquet_batch,
+    register_system_batch,
+)
 from saddlectl.symbolic.casadi_model import perturbed_optical_force
 
 __all__ = [
-    "FRAMES",
-    "BatchFloquet",
     "Drive",
     "JacobianSeries",
     "LabLinearization",
     "PeriodicLinearModel",
-    "batch_floquet",
     "common_period",
     "lab_floquet",
     "lab_frame_system",
@@ -89,8 +92,6 @@ __all__ = [
     "modified_lab_dynamics",
 ]
 
-#: the ``frame`` values of :func:`lab_frame_system` (the frame the Floquet problem is solved in)
-FRAMES = ("auto", "lab", "rotating")
 _N_THETA = 16  # angles sampled for the Fourier series of dJ(theta)
 _SERIES_RTOL = 1e-10  # relative agreement required between the series and CasADi
 STEP_NORM = 0.1  # default h ||A|| of the Magnus steps of a map point
@@ -405,7 +406,7 @@ class PeriodicLinearModel:
         if "n_intervals" not in options and "substeps" not in options:
             options["n_intervals"], options["substeps"] = self.discretization()
         # the scaled state y = [r, v / omega_s] is this system's balancing (see the module
-        # docstring); :func:`batch_floquet` integrates exactly the same way
+        # docstring); :func:`~saddlectl.stability.floquet_batch` of systems integrates exactly the same way
         options.setdefault("balance", False)
         return floquet(self.scaled_A, self.period_s, vectorized=True, **options)
 
@@ -478,8 +479,8 @@ def lab_frame_system(model, omega_rad_s: float, *, ellipticity: float | None = N
         Bad frame, or the active periods are not commensurate in the requested frame (in any
         frame for ``"auto"``).
     """
-    if frame not in FRAMES:
-        raise ConfigError(f"frame: got {frame!r}, expected one of {', '.join(FRAMES)}")
+    if frame not in ("auto", *FRAMES):
+        raise ConfigError(f"frame: got {frame!r}, expected one of auto, {', '.join(FRAMES)}")
     if ellipticity is None:
         ellipticity = float(getattr(model.setup.beam, "ellipticity", 0.0))
     if modulation is None:
@@ -531,28 +532,6 @@ def lab_frame_system(model, omega_rad_s: float, *, ellipticity: float | None = N
                                rate_scale_rad_s=omega_s, lti=constant)
 
 
-@dataclass(frozen=True, eq=False)
-class BatchFloquet:
-    """Largest Floquet multiplier of many :class:`PeriodicLinearModel` systems (see :func:`batch_floquet`).
-
-    Attributes
-    ----------
-    growth_rate_per_s : ndarray (N,)
-        Largest real part of the Floquet exponents [1/s].
-    max_abs_multiplier : ndarray (N,)
-        ``exp(growth_rate_per_s * period_s)`` (dimensionless).
-    stable : ndarray of bool (N,)
-        ``growth_rate_per_s < -1e-3 gamma / 2`` (the default of :meth:`PeriodicLinearModel.floquet`).
-    n_steps : ndarray of int (N,)
-        Magnus steps per period used for each system (0 for a constant system).
-    """
-
-    growth_rate_per_s: np.ndarray
-    max_abs_multiplier: np.ndarray
-    stable: np.ndarray
-    n_steps: np.ndarray
-
-
 def _stacked_A(systems: list[PeriodicLinearModel], tau: np.ndarray) -> np.ndarray:
     """``T_i S^-1 A_i(T_i tau) S``: the scaled matrices in the time ``tau = t / T_i`` (N, m, 6, 6).
 
@@ -575,59 +554,21 @@ def _stacked_A(systems: list[PeriodicLinearModel], tau: np.ndarray) -> np.ndarra
     return out * (scale[None, :] / scale[:, None]) * periods[:, None, None, None]
 
 
-def _largest_log_multipliers(chunk: list, n_intervals: int, substeps: int) -> np.ndarray:
-    """log of the largest multiplier of each system of ``chunk`` (Magnus-6 steps in tau = t / T).
-
-    The lean path of a map column (what :func:`floquet_batch` does, without its per-call
-    generality): the dominant eigenvalue of each explicit monodromy; a monodromy that overflows
-    falls back to the periodic Schur form of its interval factors.
-    """
-    steps = n_intervals * substeps
-    h = 1.0 / steps
-    tau = magnus6_nodes(np.arange(steps) * h, h).ravel()
-    av = _stacked_A(chunk, tau).reshape(len(chunk), steps, MAGNUS6_NODES.size, 6, 6)
-    with np.errstate(over="ignore", invalid="ignore"):
-        step = magnus6_step(av, h)
-        factors = transition_product(step.reshape(len(chunk), n_intervals, substeps, 6, 6))
-        mono = transition_product(factors)
-    if not np.all(np.isfinite(av)):
-        bad = int(np.nonzero(~np.all(np.isfinite(av), axis=(1, 2, 3, 4)))[0][0])
-        raise SolverError(f"batch Floquet analysis failed (non-finite A) for the system with "
-                          f"period {chunk[bad].period_s:.6g} s in the {chunk[bad].frame} frame")
-    finite = np.all(np.isfinite(mono), axis=(1, 2))
-    logs = np.full(len(chunk), np.nan)
-    if finite.any():
-        with np.errstate(divide="ignore"):
-            logs[finite] = np.log(np.abs(np.linalg.eigvals(mono[finite]))).max(axis=1)
-    for j in np.nonzero(~finite)[0]:
-        logs[j] = float(np.max(periodic_schur(factors[j]).log_abs))
-    return logs
-
-
-def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBSTEPS,
-                  min_steps: int = MIN_STEPS) -> BatchFloquet:
-    """Largest Floquet multipliers of many systems at once (a column of a stability map).
+def _column_floquet(systems: list[PeriodicLinearModel]) -> FloquetBatchResult:
+    """:func:`~saddlectl.stability.floquet_batch` of many systems (a column of a stability map).
 
     The same method as :meth:`PeriodicLinearModel.floquet` with its default discretization
-    (:meth:`PeriodicLinearModel.discretization`: Magnus-6 steps with ``h ||A|| <= step_norm``) --
+    (:meth:`PeriodicLinearModel.discretization`: Magnus-6 steps with ``h ||A|| <= STEP_NORM``) --
     each system integrated over its own period in the time ``tau = t / T``, a constant system (the
     ideal trap in the rotating frame) taken from the eigenvalues of its matrix -- but vectorised
-    over the systems with the public Magnus-6 steps of :mod:`saddlectl.linalg.magnus` (in the time
-    ``tau`` every system has period 1; those needing the same number of Magnus steps are
-    integrated together), and the largest multiplier is the dominant eigenvalue of each
-    monodromy, which is accurate whatever the spread of the others (a monodromy that overflows
-    falls back to the periodic Schur decomposition of its factors). Systems sharing a
-    :class:`JacobianSeries` are batched together.
-
-    Parameters
-    ----------
-    systems : sequence of PeriodicLinearModel
-    step_norm, substeps, min_steps
-        See :meth:`PeriodicLinearModel.discretization`.
-
-    Returns
-    -------
-    BatchFloquet
+    over the systems: in the time ``tau`` every system has period 1, and those sharing a
+    :class:`JacobianSeries` and needing the same number of Magnus steps go through one call of the
+    callable form of :func:`~saddlectl.stability.floquet_batch` (``method="direct"``: the largest
+    multiplier is the dominant eigenvalue of each monodromy, accurate whatever the spread of the
+    others; a monodromy that overflows falls back to the periodic Schur form of its factors).
+    Multipliers and exponents are those of the SI state, the monodromy that of the SI state
+    (``S M S^-1``, :attr:`PeriodicLinearModel.scale` in ``balancing``), the stability margin that of
+    :meth:`PeriodicLinearModel.floquet` (``1e-3 gamma / 2``).
 
     Raises
     ------
@@ -635,40 +576,67 @@ def batch_floquet(systems, *, step_norm: float = STEP_NORM, substeps: int = SUBS
         A system's matrix is not finite or its periodic QR iteration failed (a map then
         analyses its points one by one).
     """
-    systems = list(systems)
     n = len(systems)
-    growth = np.full(n, np.nan)
-    log_max = np.full(n, np.nan)
+    periods = np.array([sy.period_s for sy in systems])
+    mult = np.full((n, 6), np.nan, dtype=complex)
+    log_abs, arg = np.full((n, 6), np.nan), np.full((n, 6), np.nan)
+    growth, monodromy = np.full(n, np.nan), np.full((n, 6, 6), np.nan)
     n_steps = np.zeros(n, dtype=int)
-    groups: dict[int, list[int]] = {}
     constant = [i for i, sy in enumerate(systems) if sy.lti]
     if constant:  # A constant: the multipliers are exp(eig(A) T), no integration needed
         a0 = np.stack([systems[i].scaled_A(np.zeros(1))[0] for i in constant])
-        rates = np.linalg.eigvals(a0).real.max(axis=1)
-        for i, rate in zip(constant, rates, strict=True):
-            growth[i], log_max[i] = rate, rate * systems[i].period_s
+        eig = np.linalg.eigvals(a0)
+        lam = eig * periods[constant, None]
+        order = np.lexsort((-lam.imag, -lam.real), axis=-1)
+        lam = np.take_along_axis(lam, order, axis=-1)
+        growth[constant] = eig.real.max(axis=1)
+        log_abs[constant], arg[constant] = lam.real, np.angle(np.exp(1j * lam.imag))
+        with np.errstate(over="ignore", under="ignore"):
+            mult[constant] = np.exp(lam)
+            monodromy[constant] = expm_batch(a0 * periods[constant, None, None])
+    groups: dict[int, list[int]] = {}
     for i, sy in enumerate(systems):
         if not sy.lti:
             groups.setdefault(id(sy.series), []).append(i)
+    finest = 0
     for members in groups.values():
         group = [systems[i] for i in members]
         sample = _stacked_A(group, (np.arange(8) + 0.5) / 8)
         norms = _norm_bound(sample).max(axis=1)
-        intervals = np.array([_steps(v, step_norm, substeps, min_steps)[0] for v in norms])
+        intervals = np.array([_steps(v, STEP_NORM, SUBSTEPS, MIN_STEPS)[0] for v in norms])
         for k in np.unique(intervals):
             subset = [members[j] for j in np.nonzero(intervals == k)[0]]
             chunk = [systems[i] for i in subset]
-            # all periods are 1 in the time tau: one set of Magnus nodes serves the whole chunk
-            logs = _largest_log_multipliers(chunk, int(k), substeps)
-            for j, i in enumerate(subset):
-                log_max[i] = logs[j]
-                growth[i] = log_max[i] / systems[i].period_s
-                n_steps[i] = int(k) * substeps
-    damping = np.array([sy.series_damping() for sy in systems])
+            # all periods are 1 in the time tau: every row of the times is the same
+            result = floquet_batch(lambda ts, chunk=chunk: _stacked_A(chunk, ts[0]),
+                                   np.ones(len(chunk)), n_intervals=int(k), substeps=SUBSTEPS,
+                                   method="direct", balance=False)
+            failed = [(sy, st) for sy, st in zip(chunk, result.status, strict=True)
+                      if st is not FloquetStatus.OK]
+            if failed:
+                system, status = failed[0]
+                raise SolverError(f"batch Floquet analysis failed ({status.value}) for the system "
+                                  f"with period {system.period_s:.6g} s in the {system.frame} frame")
+            mult[subset], log_abs[subset] = result.multipliers, result.log_abs_multipliers
+            arg[subset] = np.angle(result.multipliers)
+            growth[subset] = result.log_abs_multipliers[:, 0] / periods[subset]
+            monodromy[subset] = result.monodromy
+            n_steps[subset] = int(k) * SUBSTEPS
+            finest = max(finest, int(k))
+    scale = np.stack([sy.scale for sy in systems])
+    monodromy = monodromy * (scale[:, :, None] / scale[:, None, :])
+    tol = np.array([1e-3 * 0.5 * sy.series_damping() for sy in systems])
     with np.errstate(over="ignore"):
-        max_abs = np.exp(log_max)
-    return BatchFloquet(growth_rate_per_s=growth, max_abs_multiplier=max_abs,
-                        stable=growth < -1e-3 * 0.5 * damping, n_steps=n_steps)
+        max_abs = np.exp(log_abs[:, 0])
+    return FloquetBatchResult(
+        period_s=periods, multipliers=mult, log_abs_multipliers=log_abs,
+        exponents=(log_abs + 1j * arg) / periods[:, None], growth_rate_per_s=growth,
+        max_abs_multiplier=max_abs, stable=growth < -tol, stability_tol_per_s=tol,
+        monodromy=monodromy, balancing=scale, status=np.full(n, FloquetStatus.OK, dtype=object),
+        n_intervals=finest, substeps=SUBSTEPS, method="direct", n_steps=n_steps)
+
+
+register_system_batch(PeriodicLinearModel, _column_floquet)
 
 
 def lab_floquet(model, omega_rad_s: float, *, ellipticity: float | None = None,

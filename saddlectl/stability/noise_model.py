@@ -22,7 +22,7 @@ Heating rates
     multiplicative noise heats in proportion to the state's energy.
 
 The responses: white levels exactly (:mod:`saddlectl.stability.noise_response`, which also holds
-the one dispatch, :func:`~saddlectl.stability.noise_response.noise_response`), coloured spectra to
+the one dispatch, :func:`~saddlectl.stability.noise_response.technical_noise_response`), coloured spectra to
 second order (:mod:`saddlectl.stability.coloured_noise`); both return a :class:`NoiseResponse`.
 """
 

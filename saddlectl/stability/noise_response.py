@@ -2,8 +2,9 @@
 
 The noise model (sources, levels, the result :class:`~saddlectl.stability.noise_model.NoiseResponse`)
 is :mod:`saddlectl.stability.noise_model`; coloured spectra are :mod:`saddlectl.stability.coloured_noise`.
-:func:`noise_response` sends a set of spectra to the one or the other (white spectra: exact here;
-otherwise second order), :func:`setup_noise_response` does so for the setup's own ``noise:`` section.
+:func:`technical_noise_response` sends a set of spectra to the one or the other (white spectra:
+exact here; otherwise second order); :func:`setup_noise_response` does so for the setup's own
+``noise:`` section.
 
 White noise (exact)
     The second moments ``P = <x x^T>`` about the equilibrium obey the generalised Lyapunov equation
@@ -52,10 +53,10 @@ __all__ = [
     "ClosedLoopNoiseResponse",
     "closed_loop_response",
     "ms_stability_limit",
-    "noise_response",
     "periodic_stationary_covariance",
     "second_moments",
     "setup_noise_response",
+    "technical_noise_response",
     "white_response",
 ]
 
@@ -369,8 +370,8 @@ def second_moments(model, omega_rad_s: float, levels: NoiseLevels, covariance_la
     return 0.5 * (out + np.swapaxes(out, -1, -2))
 
 
-def noise_response(model, omega_rad_s: float, spectra, *, bandwidth_hz: float = 0.0,
-                   recoil: bool | None = None, reference_covariance=None) -> NoiseResponse:
+def technical_noise_response(model, omega_rad_s: float, spectra, *, bandwidth_hz: float = 0.0,
+                             recoil: bool | None = None, reference_covariance=None) -> NoiseResponse:
     """The stationary response to technical-noise spectra: the one dispatch of white and coloured noise.
 
     Spectra that are all white (flat, unbanded: :func:`~saddlectl.stability.noise_model.white_levels`)
@@ -413,7 +414,7 @@ def noise_response(model, omega_rad_s: float, spectra, *, bandwidth_hz: float = 
 
 def setup_noise_response(model, omega_rad_s: float, *, reference_covariance=None,
                          recoil: bool | None = None) -> NoiseResponse | None:
-    """:func:`noise_response` to the setup's own ``noise:`` section (None if it has none).
+    """:func:`technical_noise_response` to the setup's own ``noise:`` section (None if it has none).
 
     The phase noise's averaging of the saddle, which needs its bandwidth, is left out of white spectra.
 
@@ -436,7 +437,7 @@ def setup_noise_response(model, omega_rad_s: float, *, reference_covariance=None
     spectra = technical_noise(model.setup).spectra
     if not spectra:
         return None
-    return noise_response(model, omega_rad_s, spectra, recoil=recoil,
+    return technical_noise_response(model, omega_rad_s, spectra, recoil=recoil,
                           reference_covariance=reference_covariance)
 
 

@@ -167,7 +167,7 @@ def evaluate_column(item: dict) -> dict:
         ``y_values`` (SI), ``omega_c_ref_rad_s`` (reference Omega_c [rad/s]), ``omega_rad_s``
         (mean rotation when no parameter is a rotation rate), ``frame``, ``max_multiple`` and
         ``floquet`` (options of :func:`~saddlectl.stability.floquet`; when empty, the
-        column is computed at once by :func:`~saddlectl.stability.lab_frame.batch_floquet`, with
+        column is computed at once by :func:`~saddlectl.stability.floquet_batch`, with
         the same default discretization).
 
     Returns
@@ -176,7 +176,8 @@ def evaluate_column(item: dict) -> dict:
         Lists over ``y_values``: ``growth_rate_per_s``, ``max_abs_multiplier``, ``stable``,
         ``period_s``, ``omega_rad_s``, ``frame``, ``status`` (``"ok"`` or the error).
     """
-    from saddlectl.stability.lab_frame import Drive, batch_floquet, lab_frame_system
+    from saddlectl.stability.floquet_analysis import floquet_batch
+    from saddlectl.stability.lab_frame import Drive, lab_frame_system
 
     n = len(item["y_values"])
     growth, max_abs = np.full(n, math.nan), np.full(n, math.nan)
@@ -202,7 +203,7 @@ def evaluate_column(item: dict) -> dict:
     options = dict(item.get("floquet") or {})
     if systems and not options:
         try:
-            batch = batch_floquet(list(systems.values()))
+            batch = floquet_batch(list(systems.values()))
             for j, (g, a, st) in zip(systems, zip(batch.growth_rate_per_s, batch.max_abs_multiplier,
                                                   batch.stable, strict=True), strict=True):
                 growth[j], max_abs[j], stable[j] = g, a, st

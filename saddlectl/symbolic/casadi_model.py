@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 from scipy import constants as sc
 
-from saddlectl.frames import frame_transform, rotation_casadi
+from saddlectl.frames import rotation_casadi
 from saddlectl.physics import vectorial_field
 from saddlectl.physics.field import BeamSpec, superposition_factored
 from saddlectl.physics.focusing import is_vectorial
@@ -261,6 +261,3 @@ def lab_measurement_matrix() -> np.ndarray:
     return np.hstack([np.eye(3), np.zeros((3, 3))])
 
 
-def rotating_measurement_matrix(theta_rad: float, omega_rad_s: float = 0.0) -> np.ndarray:
-    """C'(theta) = C T(theta) (3 x 6): lab-frame position from the rotating-frame state."""
-    return lab_measurement_matrix() @ frame_transform(theta_rad, omega_rad_s)
