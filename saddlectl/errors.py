@@ -2,9 +2,12 @@
 
 User mistakes (bad configuration, bad study parameters) raise :class:`ConfigError`; the CLI prints its
 one-line message and exits with code 2. A file that cannot be written raises :class:`OutputError` (a
-:class:`ConfigError`: one line, exit 2). Numerical failures raise :class:`SolverError`.
+:class:`ConfigError`: one line, exit 2). Numerical failures raise :class:`SolverError`, whose
+:attr:`~SolverError.status` (a :class:`SolverStatus`) says what kind of failure it was. A point of a
+grid that could not be computed records a :class:`PointStatus` instead of aborting the grid.
 """
 
+import enum
 import reprlib
 from typing import Any
 
@@ -40,8 +43,79 @@ class OutputError(ConfigError):
         self.reason = reason
 
 
+class SolverStatus(enum.StrEnum):
+    """What kind of numerical failure a :class:`SolverError` reports (its :attr:`~SolverError.status`).
+
+    ``not converged``: an iteration did not reach its tolerance (step refinement, doubling, QR
+    sweeps); ``ill posed``: the problem has no (unique, stabilising) solution (a singular pencil, an
+    eigenvalue on the unit circle, an unstabilisable pair, a non-definite weight); ``unstable``: the
+    dynamics or the loop is not stable, so the requested stationary quantity does not exist;
+    ``nonfinite``: a value overflowed or is not finite; ``failed``: any other failure.
+    """
+
+    NOT_CONVERGED = "not converged"
+    ILL_POSED = "ill posed"
+    UNSTABLE = "unstable"
+    NONFINITE = "nonfinite"
+    FAILED = "failed"
+
+
 class SolverError(SaddlectlError, RuntimeError):
-    """A numerical method failed to converge or met an ill-posed problem."""
+    """A numerical method failed to converge or met an ill-posed problem.
+
+    Parameters
+    ----------
+    message : str
+        One line: what failed and how to go on.
+    status : SolverStatus or str
+        The kind of failure (default ``failed``); a string is read as a :class:`SolverStatus` value.
+
+    Attributes
+    ----------
+    status : SolverStatus
+    """
+
+    def __init__(self, message: str = "", *, status: SolverStatus | str = SolverStatus.FAILED):
+        super().__init__(message)
+        self.status = SolverStatus(status)
+
+    def __reduce__(self):  # keep the status through pickling (process pools, Dask)
+        return _rebuild_solver_error, (type(self), str(self), self.status.value)
+
+
+def _rebuild_solver_error(cls, message: str, status: str) -> "SolverError":
+    return cls(message, status=status)
+
+
+class PointStatus(enum.StrEnum):
+    """Outcome of one point of a grid (a column of a map, a pressure of a scan), stored by its value.
+
+    A failed point keeps the grid going: its status reads ``"<value>: <one-line reason>"``
+    (:meth:`describe`), e.g. ``failed: gas.pressure: got -1 ...``; :meth:`of` gives the enumeration
+    back from a stored text. Members compare equal to their value (``PointStatus.OK == "ok"``).
+
+    ``ok``: computed; ``failed``: the computation raised (the reason follows); ``no design``: the
+    point had nothing to check (e.g. no controller design at that pressure).
+    """
+
+    OK = "ok"
+    FAILED = "failed"
+    NO_DESIGN = "no design"
+
+    def describe(self, reason: str = "") -> str:
+        """The stored text: the value, then ``": " + reason`` when a reason is given (<= 300 characters)."""
+        return f"{self.value}: {reason}"[:300] if reason else self.value
+
+    @classmethod
+    def of(cls, text: str) -> "PointStatus":
+        """The status of a stored text (``"failed: ..."`` is :attr:`FAILED`)."""
+        head = str(text).split(":", 1)[0].strip()
+        try:
+            return cls(head)
+        except ValueError:
+            raise ConfigError(f"status: got {show_value(text)}, expected one of "
+                              f"{', '.join(m.value for m in cls)} (optionally followed by ': reason')"
+                              ) from None
 
 
 class ConfigWarning(UserWarning):

@@ -100,10 +100,10 @@ def test_protocol_refuses_omega_above_its_own_omega_max():
 
 
 def test_cold_damping_checks_its_arguments():
-    refused("^mass_kg: got -1 kg", ColdDamping, mass_kg=-1, gains=[math.nan] * 3, sample_rate_hz=-1)
-    with pytest.warns(DeprecationWarning, match="use gains_per_s"):
-        refused(r"^gains_per_s\[0\]: got nan", ColdDamping, mass_kg=1e-17, gains=[math.nan] * 3,
-                sample_rate_hz=-1)
+    refused("^mass_kg: got -1 kg", ColdDamping, mass_kg=-1, gains_per_s=[math.nan] * 3,
+            sample_rate_hz=-1)
+    refused(r"^gains_per_s\[0\]: got nan", ColdDamping, mass_kg=1e-17, gains_per_s=[math.nan] * 3,
+            sample_rate_hz=-1)
     refused("^sample_rate_hz: got -1 Hz", ColdDamping, mass_kg=1e-17, gains_per_s=[1.0] * 3,
             sample_rate_hz=-1)
     refused(r"^gains_per_s: expected shape \(3,\)", ColdDamping, 1e-17, [1.0, 1.0], 1e6)

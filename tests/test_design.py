@@ -70,7 +70,7 @@ def test_compensator_matrices():
 
 
 def test_io_does_not_import_control():
-    code = ("import sys, saddlectl.io.gains, saddlectl.io.gain_export, saddlectl.io.fixed_point, "
+    code = ("import sys, saddlectl.io.gain_export, saddlectl.io.fixed_point, "
             "saddlectl.io.design_dataset\n"
             "print(sorted(m for m in sys.modules if m.startswith('saddlectl.control')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

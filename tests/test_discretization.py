@@ -216,8 +216,9 @@ def test_averaged_noise_is_the_rotation_average(model):
 
 def test_plant_methods_and_former_names(model, lgm, constant):
     protocol, periodic = constant
-    assert periodic.Ad is periodic.A_d and periodic.Bd is periodic.B_d and periodic.Qd is periodic.W_d
-    assert periodic.dt_s == periodic.sample_period_s == 1 / FS
+    # the MPC's former names (Ad, Bd, Qd, dt_s) were removed before 1.0 (CHANGELOG)
+    assert not any(hasattr(periodic, old) for old in ("Ad", "Bd", "Qd", "dt_s"))
+    assert periodic.sample_period_s == 1 / FS
     # span: the same samples computed again; window: a slice of the stored ones
     again = periodic.span(5, 4)
     assert np.allclose(again.A_d, periodic.A_d[5:9], rtol=1e-14, atol=0)

@@ -12,6 +12,7 @@ import pytest
 import xarray as xr
 from scipy.io import loadmat
 
+from saddlectl import io as gains  # the io face (saddlectl.io.gains, a pre-1.0 shim, is gone)
 from saddlectl import load_model
 from saddlectl.cli import export_checked_gains
 from saddlectl.control.design import as_gain_design, lti_compensator
@@ -19,7 +20,6 @@ from saddlectl.control.design_check import closed_loop_check
 from saddlectl.control.lqg import design_lti_lqg
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
-from saddlectl.io import gains
 from saddlectl.io.datasets import read_dataset, write_dataset
 from tests.conftest import MODELS
 

@@ -898,13 +898,11 @@ def test_care_and_dare_solutions_are_read_the_same_way():
     assert sol.M is None and np.array_equal(sol.L(0), sol.K_grid[0])
     with pytest.raises(ConfigError, match="integer step index"):
         sol.X(0.5)
-    # the former list attributes keep working, with a DeprecationWarning
-    with pytest.warns(DeprecationWarning, match="X as a list is deprecated"):
-        assert np.array_equal(sol.X[1], sol.X_grid[1])
-    with pytest.warns(DeprecationWarning, match="K as a list is deprecated"):
-        assert np.array_equal(np.array(sol.K), sol.K_grid)  # as saddlectl.control.sampled reads it
-    with pytest.warns(DeprecationWarning):
-        assert len(sol.X) == 3
+    # the former list interface was removed before 1.0 (CHANGELOG): call X(k) or read X_grid
+    with pytest.raises(TypeError):
+        sol.X[1]
+    with pytest.raises(TypeError):
+        len(sol.X)
     filt = periodic_dare([A.T] * 2, [B.T] * 2, [Q] * 2, [R] * 2, kind="filter")
     assert filt.M_grid.shape == (2, 2, 1) and np.array_equal(filt.M(3), filt.M_grid[1])
     assert filt.L_grid is filt.K_grid

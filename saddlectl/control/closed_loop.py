@@ -35,7 +35,7 @@ from scipy import constants as sc
 
 from saddlectl.control.discretization import SampledLabPlant
 from saddlectl.control.lqg import energy_weights
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.frames import inverse_frame_transform
 from saddlectl.linalg.symmetric import symmetrize
 
@@ -125,7 +125,7 @@ def _stein_doubling(phi: np.ndarray, acc: np.ndarray, max_iter: int = 64) -> np.
         if np.linalg.norm(f, 2) < 1e-17:
             return s
     raise SolverError("periodic closed-loop covariance: the doubling iteration did not converge "
-                      "(multiplier too close to the unit circle)")
+                      "(multiplier too close to the unit circle)", status=SolverStatus.NOT_CONVERGED)
 
 
 @dataclass(frozen=True)
@@ -196,7 +196,7 @@ def closed_loop_covariance(plant: SampledLabPlant, K, M, *, delay_samples: int =
         mult = mult[np.argsort(-np.abs(mult))]
         if np.max(np.abs(mult)) >= 1.0:
             raise SolverError(f"the sampled closed loop is unstable (largest multiplier modulus "
-                              f"{np.max(np.abs(mult)):.6g})")
+                              f"{np.max(np.abs(mult)):.6g})", status=SolverStatus.UNSTABLE)
         cur = _stein_doubling(phi, acc)
     else:
         cur = (np.zeros((12, 12)) if initial is None

@@ -339,27 +339,6 @@ class SampledLabPlant:
         """Sample times t_k = k h of the stored samples [s]."""
         return (self.k0 + np.arange(self.n_samples)) * self.sample_period_s
 
-    # the MPC's former names (SampledLtvPlant)
-    @property
-    def dt_s(self) -> float:
-        """Alias of :attr:`sample_period_s` [s]."""
-        return self.sample_period_s
-
-    @property
-    def Ad(self) -> np.ndarray:
-        """Alias of :attr:`A_d`."""
-        return self.A_d
-
-    @property
-    def Bd(self) -> np.ndarray:
-        """Alias of :attr:`B_d`."""
-        return self.B_d
-
-    @property
-    def Qd(self) -> np.ndarray:
-        """Alias of :attr:`W_d`."""
-        return self.W_d
-
     @property
     def A_rot(self) -> np.ndarray:
         """Rotating-frame A' (6, 6) [1/s, 1/s^2] of a constant-Omega plant."""

@@ -22,7 +22,7 @@ from scipy import linalg
 
 from saddlectl.checks import count, finite_array, finite_number, positive_number
 from saddlectl.control.kalman import KalmanFilter
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.frames import frame_transform, rotation
 from saddlectl.linalg.van_loan import van_loan
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
@@ -264,10 +264,12 @@ def _nondimensional_care(a, b, q, r, d, rate, u0):
         x_scaled = linalg.solve_continuous_are(d_inv @ a @ d / rate, d_inv @ b * (u0 / rate),
                                                q_s / cost, r_s / cost)
     except (np.linalg.LinAlgError, ValueError) as exc:  # scipy's "no stabilising solution" forms
-        raise SolverError(f"LQG design: the Riccati equation has no stabilising solution ({exc})") from None
+        raise SolverError(f"LQG design: the Riccati equation has no stabilising solution ({exc})",
+                          status=SolverStatus.ILL_POSED) from None
     x = cost * (d_inv @ x_scaled @ d_inv)
     if not np.all(np.isfinite(x)):
-        raise SolverError("LQG design: the Riccati solution is not finite (weights too far apart)")
+        raise SolverError("LQG design: the Riccati solution is not finite (weights too far apart)",
+                          status=SolverStatus.NONFINITE)
     return x
 
 

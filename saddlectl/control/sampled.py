@@ -73,7 +73,7 @@ from saddlectl.control.discretization import (
 from saddlectl.control.kalman import kalman_recursion, stationary_kalman
 from saddlectl.control.lqg import energy_weights
 from saddlectl.control.riccati import periodic_dare
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.frames import frame_transform, inverse_frame_transform, rotation
 from saddlectl.linalg.scaling import state_scale
 from saddlectl.linalg.symmetric import symmetrize
@@ -610,7 +610,8 @@ def design_finite_horizon_lqg(model, omega_rad_s: float, sample_rate_hz: float, 
             n_head = min(max_burn_in, 2 * n_head)
     if ctrl_res > tol or filt_res > tol:
         raise SolverError(f"finite-horizon design: residuals {ctrl_res:.2e} (control), "
-                          f"{filt_res:.2e} (filter) above tol = {tol:g} within max_burn_in")
+                          f"{filt_res:.2e} (filter) above tol = {tol:g} within max_burn_in",
+                          status=SolverStatus.NOT_CONVERGED)
     k_all = ka * u0 / d[None, None, :]
     m_all = ma * d[None, :, None] / ell
     # covariance through the closed loop from zero at -n_head and (second of the batch) at -n_head/2

@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 
-from saddlectl.deprecation import renamed_names
 from saddlectl.errors import ConfigError
 from saddlectl.io.design_dataset import require_gain_design
 from saddlectl.io.jsonable import to_jsonable
@@ -319,4 +318,3 @@ def quantize_design(design: Any, q_format: str | QFormat) -> FixedPointGains:
     }
     return FixedPointGains(q, exponents, integers, mexp, values, report, signals)
 
-__getattr__ = renamed_names({"quantise_design": "quantize_design"}, globals(), __name__)

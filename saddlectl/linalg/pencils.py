@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.linalg as sla
 
-from saddlectl.errors import SolverError
+from saddlectl.errors import SolverError, SolverStatus
 
 __all__ = ["collapse_all_starts", "collapse_pencils", "orthonormalize_rows", "pencil_eigvals"]
 
@@ -72,7 +72,8 @@ def collapse_pencils(E: Sequence[np.ndarray], F: Sequence[np.ndarray], start: in
         S = np.vstack([accE, F[i]])
         d = S.shape[1]
         if S.shape[0] <= d:
-            raise SolverError("pencil product collapse: too few equations (singular pencil)")
+            raise SolverError("pencil product collapse: too few equations (singular pencil)",
+                              status=SolverStatus.ILL_POSED)
         Qf, _ = np.linalg.qr(S, mode="complete")
         Nl = Qf[:, d:].T
         r = accE.shape[0]

@@ -54,7 +54,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.linalg import periodic_kernels as _kern
 
 __all__ = [
@@ -343,7 +343,8 @@ def periodic_schur(
     status, sizes = _kern.periodic_qr_inplace(T, Q, int(max_sweeps_per_eig) * n)
     if status != 0:
         raise SolverError(
-            f"periodic QR did not converge in {max_sweeps_per_eig * n} sweeps (K={K}, n={n})"
+            f"periodic QR did not converge in {max_sweeps_per_eig * n} sweeps (K={K}, n={n})",
+            status=SolverStatus.NOT_CONVERGED
         )
     starts, bsz = _blocks_from_sizes(sizes)
     la, ar = _eigs_from_form(T, starts, bsz)
@@ -409,9 +410,11 @@ def _swap(T: np.ndarray, Q: np.ndarray, r: int, p: int, q: int) -> None:
         lu = spla.splu(Msys, permc_spec="NATURAL", diag_pivot_thresh=1.0)
         xs = lu.solve(rhs)
     except RuntimeError as exc:  # exactly singular: common eigenvalue
-        raise SolverError(f"block swap at row {r}: periodic Sylvester equation singular") from exc
+        raise SolverError(f"block swap at row {r}: periodic Sylvester equation singular",
+                          status=SolverStatus.ILL_POSED) from exc
     if not np.all(np.isfinite(xs)):
-        raise SolverError(f"block swap at row {r}: periodic Sylvester solution not finite")
+        raise SolverError(f"block swap at row {r}: periodic Sylvester solution not finite",
+                          status=SolverStatus.NONFINITE)
     X = xs.reshape(K, q, p).transpose(0, 2, 1)  # (K, p, q)
     Y = np.concatenate([X, np.broadcast_to(Iq, (K, q, q))], axis=1)  # (K, m, q)
     Z, _ = np.linalg.qr(Y, mode="complete")  # (K, m, m)
@@ -427,7 +430,8 @@ def _swap(T: np.ndarray, Q: np.ndarray, r: int, p: int, q: int) -> None:
     if not worst <= _SWAP_TOL:
         raise SolverError(
             f"block swap at row {r} rejected: relative residual {worst:.2e} > {_SWAP_TOL:.1e} "
-            "(eigenvalues of the two blocks too close for a reliable reordering)"
+            "(eigenvalues of the two blocks too close for a reliable reordering)",
+            status=SolverStatus.ILL_POSED
         )
     Tn[:, r + q : r + m, r : r + q] = 0.0
     Qn = Q.copy()
@@ -450,7 +454,8 @@ def _swap(T: np.ndarray, Q: np.ndarray, r: int, p: int, q: int) -> None:
     la_tol = 1e-10 * np.maximum(1.0, np.abs(ref)) + 10.0 * _SWAP_TOL * sens
     if not np.all(np.abs(new_la - ref) <= la_tol):
         raise SolverError(
-            f"block swap at row {r} rejected: eigenvalue log-moduli changed from {ref} to {new_la}"
+            f"block swap at row {r} rejected: eigenvalue log-moduli changed from {ref} to {new_la}",
+            status=SolverStatus.ILL_POSED
         )
     T[...] = Tn
     Q[...] = Qn
@@ -535,7 +540,7 @@ def reorder_periodic_schur(schur: PeriodicSchur, select: Selector) -> PeriodicSc
         sel_row[r : r + q] = True
         sel_row[r + q : r + p + q] = False
     else:  # pragma: no cover - the loop always terminates well before
-        raise SolverError("reordering did not terminate")
+        raise SolverError("reordering did not terminate", status=SolverStatus.NOT_CONVERGED)
     starts, sizes = _blocks_of(T)
     la, ar = _eigs_from_form(T, starts, sizes)
     la = la + float(np.sum(e)) * np.log(2.0)

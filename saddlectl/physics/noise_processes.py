@@ -57,10 +57,10 @@ BLOCK_BYTES = 32 * 2**20
 
 
 def check_frequencies(frequency_hz) -> np.ndarray:
-    """``frequency_hz`` as a float array, refused (ValueError) if any is negative or NaN [Hz]."""
+    """``frequency_hz`` as a float array, refused (ConfigError) if any is negative or NaN [Hz]."""
     f = np.asarray(frequency_hz, dtype=float)
     if np.any(~(f >= 0)):
-        raise ValueError("frequency_hz: expected frequencies >= 0 Hz (a one-sided PSD), got "
+        raise ConfigError("frequency_hz: expected frequencies >= 0 Hz (a one-sided PSD), got "
                          f"{f[~(f >= 0)].ravel()[0]:g}")
     return f
 
@@ -159,24 +159,25 @@ class ProcessModel:
         variances = np.array(self.variances, dtype=float).reshape(-1)
         if rates.shape != variances.shape or not np.all((rates > 0) & np.isfinite(rates)) \
                 or not np.all(np.isfinite(variances)):
-            raise ValueError("ProcessModel: expected as many rates_per_s (> 0, finite) as variances (finite)")
+            raise ConfigError("ProcessModel: expected as many rates_per_s (> 0, finite) as variances "
+                              "(finite)")
         kappa = np.array(self.resonance_rates_per_s, dtype=complex).reshape(-1)
         amp = np.array(self.resonance_variances, dtype=complex).reshape(-1)
         margin = kappa.real * amp.real - kappa.imag * np.abs(amp.imag)
         if kappa.shape != amp.shape or not np.all((kappa.real > 0) & (kappa.imag > 0)) \
                 or not np.all(np.isfinite(kappa) & np.isfinite(amp)) \
                 or np.any(margin < -1e-9 * np.abs(kappa * amp)):
-            raise ValueError("ProcessModel: expected resonance rates gamma + i Omega (both > 0) and as many "
+            raise ConfigError("ProcessModel: expected resonance rates gamma + i Omega (both > 0) and as many "
                              "amplitudes v with gamma Re(v) >= Omega |Im(v)| (a PSD >= 0)")
         if not (self.white_psd >= 0 and math.isfinite(self.white_psd)):
-            raise ValueError(f"ProcessModel: white_psd must be finite and >= 0, got {self.white_psd}")
+            raise ConfigError(f"ProcessModel: white_psd must be finite and >= 0, got {self.white_psd}")
         negative = variances < 0
         shares = float(np.sum(-4.0 * variances[negative] / rates[negative]))
         independent = (self.white_psd - shares if self.independent_white_psd is None
                        else float(self.independent_white_psd))
         if independent < -1e-9 * self.white_psd or abs(independent + shares - self.white_psd) > \
                 1e-9 * self.white_psd:
-            raise ValueError("ProcessModel: white_psd must be independent_white_psd (>= 0) plus the white "
+            raise ConfigError("ProcessModel: white_psd must be independent_white_psd (>= 0) plus the white "
                              "share -4 variance / rate of each high-pass component (negative variance)")
         for name, value in (("rates_per_s", rates), ("variances", variances),
                             ("resonance_rates_per_s", kappa), ("resonance_variances", amp)):
@@ -408,7 +409,7 @@ def process_model(spectrum, *, f_low_hz: float, f_high_hz: float) -> ProcessMode
     """
     f_low_hz, f_high_hz = float(f_low_hz), float(f_high_hz)
     if not (0 < f_low_hz < f_high_hz < math.inf):
-        raise ValueError(f"process_model: expected 0 < f_low_hz < f_high_hz < inf, got [{f_low_hz:g}, "
+        raise ConfigError(f"process_model: expected 0 < f_low_hz < f_high_hz < inf, got [{f_low_hz:g}, "
                          f"{f_high_hz:g}] Hz")
     band, unit = (f_low_hz, f_high_hz), spectrum.unit
     check = _log_grid(f_low_hz, f_high_hz, CHECK_POINTS_PER_DECADE)
@@ -611,7 +612,7 @@ class NoiseGenerator:
     def __init__(self, models: dict[str, ProcessModel], *, dt_s: float, seed_sequences):
         unknown = sorted(set(models) - set(CHANNELS))
         if unknown:
-            raise ValueError(f"NoiseGenerator: unknown channels {unknown}; expected some of {CHANNELS}")
+            raise ConfigError(f"NoiseGenerator: unknown channels {unknown}; expected some of {CHANNELS}")
         self.dt_s = dt = float(dt_s)
         if not (dt > 0 and math.isfinite(dt)):
             raise ConfigError(f"dt_s: got {dt:g} s, expected a finite step > 0 s")
@@ -666,7 +667,7 @@ class NoiseGenerator:
         """
         n_steps = int(n_steps)
         if n_steps < 0:
-            raise ValueError(f"n_steps: got {n_steps}, expected >= 0")
+            raise ConfigError(f"n_steps: got {n_steps}, expected >= 0")
         out = np.zeros((n_steps, self.n_particles, len(CHANNELS)))
         if n_steps == 0 or self._n_normals == 0 or self.n_particles == 0:
             return out

@@ -84,22 +84,22 @@ class Spectrum:
 
     def __post_init__(self):
         if (self.level is None) == (self.table_frequency_hz is None):
-            raise ValueError("Spectrum: give exactly one of level or table_frequency_hz/table_psd")
+            raise ConfigError("Spectrum: give exactly one of level or table_frequency_hz/table_psd")
         if self.level is not None and not (math.isfinite(self.level) and self.level >= 0
                                            and math.isfinite(self.exponent)
                                            and self.reference_frequency_hz > 0):
-            raise ValueError(f"Spectrum: expected a finite level >= 0, a finite exponent and a "
+            raise ConfigError(f"Spectrum: expected a finite level >= 0, a finite exponent and a "
                              f"reference frequency > 0 Hz, got {self.level!r}, {self.exponent!r}, "
                              f"{self.reference_frequency_hz!r}")
         if self.band_hz is not None and not 0 <= self.band_hz[0] < self.band_hz[1]:
-            raise ValueError(f"Spectrum: expected band_hz (f_low, f_high) with 0 <= f_low < f_high, got "
+            raise ConfigError(f"Spectrum: expected band_hz (f_low, f_high) with 0 <= f_low < f_high, got "
                              f"{self.band_hz!r}")
         if self.table_frequency_hz is not None:
             f = np.array(self.table_frequency_hz, dtype=float)
             s = np.array(self.table_psd, dtype=float)
             if f.ndim != 1 or f.shape != s.shape or f.size < 2 or np.any(np.diff(f) <= 0) or f[0] <= 0 \
                     or np.any(~(s >= 0)) or not np.all(np.isfinite(s)):
-                raise ValueError("Spectrum: expected a table of >= 2 rows with strictly increasing "
+                raise ConfigError("Spectrum: expected a table of >= 2 rows with strictly increasing "
                                  "frequencies > 0 Hz and finite PSD values >= 0")
             f.setflags(write=False)
             s.setflags(write=False)
@@ -162,7 +162,7 @@ class Spectrum:
         """
         f_low_hz, f_high_hz = float(f_low_hz), float(f_high_hz)
         if not (0 <= f_low_hz <= f_high_hz) or math.isnan(f_high_hz):
-            raise ValueError(f"band_power: expected 0 <= f_low_hz <= f_high_hz, got [{f_low_hz:g}, "
+            raise ConfigError(f"band_power: expected 0 <= f_low_hz <= f_high_hz, got [{f_low_hz:g}, "
                              f"{f_high_hz:g}] Hz")
         low, high = self.support_hz
         a, b = max(f_low_hz, low), min(f_high_hz, high)

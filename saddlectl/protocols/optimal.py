@@ -33,7 +33,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from saddlectl.deprecation import renamed_names
 from saddlectl.errors import ConfigError
 from saddlectl.protocols.coherence import CoherencePropagation, free_jacobian
 from saddlectl.protocols.gaussian import (
@@ -681,4 +680,3 @@ def _hold_then_ramp_guess(lgm, setup) -> Protocol:
         raise ConfigError("duration_s: too short to reach the required final orientation")
     return best[1]
 
-__getattr__ = renamed_names({"OptimisationResult": "OptimizationResult"}, globals(), __name__)

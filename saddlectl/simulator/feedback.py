@@ -7,7 +7,6 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from saddlectl.checks import finite_array, positive_number
-from saddlectl.deprecation import renamed_keyword
 from saddlectl.errors import ConfigError
 
 
@@ -38,8 +37,7 @@ class ColdDamping:
     mass_kg : float
         Particle mass [kg], finite and > 0.
     gains_per_s : sequence of 3 floats
-        Feedback damping rates gamma_fb per lab axis [1/s], finite and >= 0 (``gains`` is an
-        accepted spelling, deprecated: units in names).
+        Feedback damping rates gamma_fb per lab axis [1/s], finite and >= 0.
     sample_rate_hz : float
         Rate at which :meth:`step` is called [Hz], finite and > 0.
 
@@ -50,11 +48,9 @@ class ColdDamping:
         rates >= 0.
     """
 
-    def __init__(self, mass_kg: float, gains_per_s=None, sample_rate_hz: float | None = None, *,
-                 gains=None):
+    def __init__(self, mass_kg: float, gains_per_s, sample_rate_hz: float):
         self.mass_kg = positive_number("mass_kg", mass_kg, unit="kg")
-        rates = renamed_keyword(gains_per_s, gains, old="gains", new="gains_per_s", default=None)
-        self.gains = finite_array("gains_per_s", rates, shape=(3,), unit="1/s")
+        self.gains = finite_array("gains_per_s", gains_per_s, shape=(3,), unit="1/s")
         if np.any(self.gains < 0):
             raise ConfigError(f"gains_per_s: got {self.gains.tolist()} 1/s, expected damping rates "
                               ">= 0 1/s (a negative rate heats)")

@@ -58,16 +58,14 @@ from __future__ import annotations
 
 import functools
 import math
-import warnings
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
 
-from saddlectl.deprecation import renamed_names
 from saddlectl.drive import Drive, common_period
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.frames import FRAMES, ROTATION_GENERATOR, block_rotation
 from saddlectl.linalg.expm import expm_batch
 from saddlectl.stability.floquet_analysis import (
@@ -383,12 +381,6 @@ class PeriodicLinearModel:
         return Discretization(*_steps(T * norm, step_norm, substeps, min_steps))
 
 
-    def discretisation(self, *args, **kwargs):
-        """Deprecated (US spelling): :meth:`discretization`."""
-        warnings.warn("PeriodicLinearModel.discretisation is deprecated; use discretization",
-                      DeprecationWarning, stacklevel=2)
-        return self.discretization(*args, **kwargs)
-
     def floquet(self, **options: Any) -> FloquetResult:
         """Floquet multipliers over :attr:`period_s` (``options`` go to :func:`floquet`).
 
@@ -616,7 +608,9 @@ def _column_floquet(systems: list[PeriodicLinearModel]) -> FloquetBatchResult:
             if failed:
                 system, status = failed[0]
                 raise SolverError(f"batch Floquet analysis failed ({status.value}) for the system "
-                                  f"with period {system.period_s:.6g} s in the {system.frame} frame")
+                                  f"with period {system.period_s:.6g} s in the {system.frame} frame",
+                                  status=SolverStatus.NONFINITE if status is FloquetStatus.NONFINITE
+                                  else SolverStatus.NOT_CONVERGED)
             mult[subset], log_abs[subset] = result.multipliers, result.log_abs_multipliers
             arg[subset] = np.angle(result.multipliers)
             growth[subset] = result.log_abs_multipliers[:, 0] / periods[subset]
@@ -649,5 +643,3 @@ def lab_floquet(model, omega_rad_s: float, *, ellipticity: float | None = None,
                               frame=frame)
     return system.floquet(**options)
 
-__getattr__ = renamed_names({"LabLinearisation": "LabLinearization", "linearisation": "linearization"},
-                            globals(), __name__)

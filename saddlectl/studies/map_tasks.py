@@ -35,7 +35,7 @@ import numpy as np
 
 from saddlectl.config.loading import validate_setup
 from saddlectl.config.schema import Setup, setup_value_unit
-from saddlectl.errors import ConfigError, SaddlectlError, show_value
+from saddlectl.errors import ConfigError, PointStatus, SaddlectlError, show_value
 
 __all__ = [
     "DYNAMIC_KEYS",
@@ -174,7 +174,8 @@ def evaluate_column(item: dict) -> dict:
     -------
     dict
         Lists over ``y_values``: ``growth_rate_per_s``, ``max_abs_multiplier``, ``stable``,
-        ``period_s``, ``omega_rad_s``, ``frame``, ``status`` (``"ok"`` or the error).
+        ``period_s``, ``omega_rad_s``, ``frame``, ``status`` (a :class:`~saddlectl.errors.PointStatus`
+        text: ``"ok"`` or ``"failed: <error>"``).
     """
     from saddlectl.stability.floquet_analysis import floquet_batch
     from saddlectl.stability.lab_frame import Drive, lab_frame_system
@@ -183,7 +184,7 @@ def evaluate_column(item: dict) -> dict:
     growth, max_abs = np.full(n, math.nan), np.full(n, math.nan)
     stable = np.zeros(n, dtype=bool)
     period, omegas = np.full(n, math.nan), np.full(n, math.nan)
-    frames, status = [""] * n, ["ok"] * n
+    frames, status = [""] * n, [PointStatus.OK.describe()] * n
     systems: dict[int, Any] = {}
     models: dict[int, Any] = {}  # per setup object of this column (point_setup caches them)
     for j, value_y in enumerate(item["y_values"]):
@@ -217,13 +218,13 @@ def evaluate_column(item: dict) -> dict:
             stable[j] = result.stable
         except _POINT_ERRORS as exc:
             status[j] = _failure(exc)
-    failed = np.array([s != "ok" for s in status], dtype=bool)
+    failed = np.array([PointStatus.of(s) is not PointStatus.OK for s in status], dtype=bool)
     for array in (growth, max_abs, period, omegas):
         array[failed] = math.nan
     stable[failed] = False
     return {"growth_rate_per_s": growth.tolist(), "max_abs_multiplier": max_abs.tolist(),
             "stable": stable.tolist(), "period_s": period.tolist(), "omega_rad_s": omegas.tolist(),
-            "frame": [f if s == "ok" else "" for f, s in zip(frames, status, strict=True)],
+            "frame": [f if not fail else "" for f, fail in zip(frames, failed, strict=True)],
             "status": status}
 
 
@@ -232,7 +233,7 @@ _POINT_ERRORS = (SaddlectlError, np.linalg.LinAlgError, ArithmeticError)
 
 def _failure(exc: BaseException) -> str:
     message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-    return f"failed: {message}"[:300]
+    return PointStatus.FAILED.describe(message)
 
 
 def reference_point(item: dict) -> dict:
@@ -280,7 +281,8 @@ def monte_carlo_point(item: dict) -> dict:
         end; ``center_fraction``: particles within ``center_radius_waists * w0`` of the
         equilibrium at the end (what linear stability of the equilibrium predicts; a particle can
         also stay bounded off-centre by nonlinear forces, e.g. on a ring or in a bright lobe);
-        both NaN unless ``status == "ok"`` (otherwise ``"failed: ..."``).
+        both NaN unless ``status == "ok"`` (otherwise ``"failed: ..."``, a
+        :class:`~saddlectl.errors.PointStatus` text).
 
     Notes
     -----
@@ -307,7 +309,7 @@ def monte_carlo_point(item: dict) -> dict:
         with np.errstate(invalid="ignore"):
             centred = np.where(np.isfinite(distance), distance < radius, False)
         return {"survival_fraction": float(np.mean(ds["survived"].values)),
-                "center_fraction": float(np.mean(centred)), "status": "ok"}
+                "center_fraction": float(np.mean(centred)), "status": PointStatus.OK.describe()}
     except (SaddlectlError, ArithmeticError) as exc:
         return {"survival_fraction": math.nan, "center_fraction": math.nan, "status": _failure(exc)}
 
@@ -335,8 +337,9 @@ def as_sequence(values: Sequence[float]) -> tuple[float, ...]:
 
 
 def summarize_status(status: np.ndarray) -> dict[str, Any]:
-    """Counts of ok and failed points, with the first failure message."""
+    """Counts of ok and failed points (:class:`~saddlectl.errors.PointStatus` texts), with the first
+    failure message."""
     flat = np.asarray(status, dtype=object).ravel()
-    failed = [s for s in flat if s != "ok"]
+    failed = [s for s in flat if PointStatus.of(s) is not PointStatus.OK]
     return {"n_points": int(flat.size), "n_failed": len(failed),
             "first_failure": failed[0] if failed else None}

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
@@ -95,14 +95,16 @@ def stable_subspace(
         _, _, alpha, beta, _, Z = sla.ordqz(Fc, Ec, sort=inside, output="real")
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise SolverError(
-            f"QZ decomposition of the collapsed pencil at {where} failed: {exc}"
+            f"QZ decomposition of the collapsed pencil at {where} failed: {exc}",
+            status=SolverStatus.NOT_CONVERGED
         ) from exc
     mod_a = np.abs(alpha)
     mod_b = np.abs(beta)
     if np.any((mod_a == 0) & (mod_b == 0)) or not np.all(np.isfinite(mod_a + mod_b)):
         raise SolverError(
             f"the collapsed monodromy pencil at {where} is singular (an eigenvalue 0/0): the "
-            "Riccati equation is ill-posed"
+            "Riccati equation is ill-posed",
+            status=SolverStatus.ILL_POSED
         )
     with np.errstate(divide="ignore"):
         lam = np.where(mod_b == 0, np.inf, alpha / np.where(mod_b == 0, 1.0, beta))
@@ -115,13 +117,15 @@ def stable_subspace(
             f"{int(np.sum(close))} eigenvalue(s) on the unit circle (|ln|mu|| = {worst:.2e} "
             f"<= boundary_tol = {boundary_tol:g}); a mode on the stability boundary is "
             "uncontrollable from B or unobservable through Q (not stabilisable / not "
-            "detectable on the boundary)"
+            "detectable on the boundary)",
+            status=SolverStatus.ILL_POSED
         )
     n_stable = int(np.sum(mod_a < mod_b))
     if n_stable != n:
         raise SolverError(
             f"no stabilising solution: the monodromy pencil at {where} has {n_stable} stable "
-            f"eigenvalues, expected {n}"
+            f"eigenvalues, expected {n}",
+            status=SolverStatus.ILL_POSED
         )
     return Z[:, :n], lam
 
@@ -169,7 +173,8 @@ def node_solution(Fc: np.ndarray, Ec: np.ndarray, n: int, where: str, boundary_t
             f"no stabilising solution: (A, B) is not stabilisable — the stable invariant "
             f"subspace of the Hamiltonian/symplectic monodromy at {where} does not project onto "
             f"the state space (cond(U1) = {c:.2e} > cond_max = {cond_max:.1e}); an unstable "
-            "mode is uncontrollable (or nearly so)"
+            "mode is uncontrollable (or nearly so)",
+            status=SolverStatus.ILL_POSED
         )
     return X, c, asym, lam
 

@@ -25,7 +25,6 @@ unit.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,7 +39,7 @@ from saddlectl.control.riccati.common import (
     node_solution,
     sym,
 )
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.linalg.balance import balancing_scales
 from saddlectl.linalg.pencils import collapse_all_starts, collapse_pencils, pencil_eigvals
 
@@ -66,9 +65,8 @@ class PeriodicSequence:
     """The values ``X_0 .. X_{N-1}`` of an ``N``-periodic matrix sequence, called with a step index.
 
     ``seq(k)`` is ``X_{k mod N}`` for any integer ``k`` (an integer array gives the stacked
-    values when all steps have one shape). Indexing, ``len`` and iteration (the list interface of
-    the attributes before they became callables) still work but are deprecated: use ``seq(k)``
-    or the ``*_grid`` attribute of the solution.
+    values when all steps have one shape); the node array is the ``*_grid`` attribute of the
+    solution.
 
     Parameters
     ----------
@@ -95,27 +93,6 @@ class PeriodicSequence:
         if isinstance(self.grid, np.ndarray):
             return self.grid[ks]
         return tuple(self.grid[int(i)] for i in ks.ravel())
-
-    def _deprecated(self) -> None:
-        warnings.warn(f"PeriodicDareSolution.{self.name} as a list is deprecated; call "
-                      f"{self.name}(k) or use {self.name}_grid", DeprecationWarning, stacklevel=3)
-
-    def __getitem__(self, k):
-        self._deprecated()
-        return self.grid[k]
-
-    def __len__(self) -> int:
-        self._deprecated()
-        return len(self.grid)
-
-    def __iter__(self):
-        self._deprecated()
-        return iter(self.grid)
-
-    def __array__(self, dtype=None, copy=None):
-        self._deprecated()
-        out = np.asarray(self.grid if isinstance(self.grid, np.ndarray) else np.stack(self.grid))
-        return out if dtype is None else out.astype(dtype)
 
     def __repr__(self) -> str:
         return f"PeriodicSequence({self.name}, N={len(self.grid)})"
@@ -301,7 +278,8 @@ def _dare_pencil(a, b, q, r):
         if dr.size and dr.min() <= 1e3 * EPS * max(dr.max(), np.finfo(float).tiny):
             raise SolverError(
                 "the input matrix [-B; R] is rank deficient at some step (R singular on a "
-                "direction that B does not reach): the Riccati equation is ill-posed"
+                "direction that B does not reach): the Riccati equation is ill-posed",
+                status=SolverStatus.ILL_POSED
             )
         Nn = Qf[:, m:]
         return Nn.T @ Ef, Nn.T @ Ff
@@ -482,7 +460,8 @@ def periodic_dare(
             if ev.min() <= 1e2 * EPS * max(ev.max(), np.finfo(float).tiny):
                 raise SolverError(
                     f"R_k + B_k' X_(k+1) B_k is not positive definite at k = {k} (min "
-                    f"eigenvalue {ev.min():.2e}): the optimal gain is not defined"
+                    f"eigenvalue {ev.min():.2e}): the optimal gain is not defined",
+                    status=SolverStatus.ILL_POSED
                 )
         defect = max(defect, float(np.linalg.norm(Xk - Xs[k])
                                    / max(np.linalg.norm(Xs[k]), 1e-300)))

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from saddlectl.control.riccati.common import as_matrix, fnorm, match_text, sym
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.linalg.balance import balancing_scales
 from saddlectl.linalg.magnus import magnus6_nodes, magnus6_step, transition_product
 
@@ -395,7 +395,8 @@ def adaptive_transitions(problem: CareProblem, ta: np.ndarray, tb: np.ndarray,
             raise SolverError(
                 f"Hamiltonian transition matrices did not converge to rtol = {rtol:g} with "
                 f"{max_substeps} Magnus steps per half interval; increase n_intervals or "
-                "max_substeps, or check the coefficients for discontinuities inside intervals"
+                "max_substeps, or check the coefficients for discontinuities inside intervals",
+                status=SolverStatus.NOT_CONVERGED
             )
         Pn = _magnus_fixed(problem, ta[idx], tb[idx], Mn)
         Pa[idx], Ma[idx] = Pb[idx], Mb[idx]

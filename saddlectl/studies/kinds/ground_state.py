@@ -56,7 +56,7 @@ from saddlectl.config.loading import apply_overrides, validate
 from saddlectl.config.schema import Fraction, Pressure, Setup
 from saddlectl.control import sampled
 from saddlectl.control.sampled_controller import PeriodicLqgController
-from saddlectl.errors import ConfigError, SaddlectlError
+from saddlectl.errors import ConfigError, PointStatus, SaddlectlError
 from saddlectl.quantum.heating import (
     backaction_limited_occupation,
     conditional_occupations,
@@ -243,7 +243,7 @@ def evaluate_column(item: dict) -> dict:
             out["occupation"].append([nan3] * len(item["designs"]))
             for key in ("floor", "weak_floor", "weak_parameter"):
                 out[key].append(nan3)
-            out["status"].append(_failure(exc))
+            out["status"].append(PointStatus.FAILED.describe(_failure(exc)))
             continue
         occ, failed = [], []
         for name in item["designs"]:
@@ -257,7 +257,8 @@ def evaluate_column(item: dict) -> dict:
         out["floor"].append(floor.occupations.tolist())
         out["weak_floor"].append(floor.weak_measurement_occupations.tolist())
         out["weak_parameter"].append(floor.weak_measurement_parameter.tolist())
-        out["status"].append("ok" if not failed else "designs failed: " + "; ".join(failed))
+        out["status"].append(PointStatus.FAILED.describe("designs " + "; ".join(failed)) if failed
+                             else PointStatus.OK.describe())
     return out
 
 
@@ -374,7 +375,7 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     for i, key in enumerate(tasks):
         col = columns[key]
         if isinstance(col, TaskFailure):
-            status[i, :] = f"failed: task {col.message}"
+            status[i, :] = PointStatus.FAILED.describe(f"task {col.message}")
             continue
         occ[i], floor[i], weak[i] = col["occupation"], col["floor"], col["weak_floor"]
         weak_par[i], gas_heat[i], status[i, :] = col["weak_parameter"], col["gas_heating"], col["status"]
@@ -487,12 +488,12 @@ def _monte_carlo(params, mc, common, pressures, etas, effs, occ, names, ctx) -> 
     for j in range(n):
         r = results.get(f"mc/{j}")
         if r is None:
-            status.append("no design")
+            status.append(PointStatus.NO_DESIGN.describe())
         elif isinstance(r, TaskFailure):
-            status.append(f"failed: task {r.message}")
+            status.append(PointStatus.FAILED.describe(f"task {r.message}"))
         else:
             pred[j], sim[j], sig[j], surv[j] = r["predicted"], r["simulated"], r["sigma"], r["survived"]
-            status.append("ok")
+            status.append(PointStatus.OK.describe())
     pt = ("mc_point",)
     with np.errstate(invalid="ignore", divide="ignore"):
         deviation = (sim - pred) / sig
@@ -562,7 +563,7 @@ def summarize(ds: xr.Dataset) -> dict:
         "gas_recoil_crossover_pressure_Pa": ds["gas_recoil_crossover_pressure_Pa"].values.tolist(),
         "recoil_limited_occupation": ds["recoil_limited_occupation"].values.tolist(),
         "backaction_efficiency_for_n1": ds.attrs["backaction_efficiency_for_n1"],
-        "status_ok_fraction": float(np.mean(ds["status"].values == "ok")),
+        "status_ok_fraction": float(np.mean(ds["status"].values == PointStatus.OK.value)),
     }
     if "mc_point" in ds.coords:
         dev = ds["mc_deviation_sigma"].values

@@ -36,7 +36,7 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.errors import SaddlectlError
+from saddlectl.errors import PointStatus, SaddlectlError
 from saddlectl.model import TrapModel
 from saddlectl.simulator.core import simulate
 from saddlectl.simulator.force_surrogate import fit_force_surrogate
@@ -142,7 +142,7 @@ def monte_carlo_point(item: dict) -> dict:
     nan3 = [math.nan] * 3
     out = {"omega_rad_s": math.nan, "predicted_growth_per_s": math.nan, "survival": math.nan,
            "simulated_var_m2": nan3, "sigma_var_m2": nan3, "predicted_var_m2": nan3,
-           "surrogate_error": math.nan, "surrogate": "", "status": "ok"}
+           "surrogate_error": math.nan, "surrogate": "", "status": PointStatus.OK.describe()}
     try:
         model = _case_model(item["base_setup"], case["filling_factor"], case["aperture"],
                             case["polarization"])
@@ -166,7 +166,7 @@ def monte_carlo_point(item: dict) -> dict:
             out["simulated_var_m2"] = per_particle.mean(axis=0).tolist()
             out["sigma_var_m2"] = (per_particle.std(axis=0, ddof=1) / math.sqrt(kept.sum())).tolist()
     except (SaddlectlError, ArithmeticError) as exc:
-        out["status"] = f"failed: {str(exc).splitlines()[0]}"
+        out["status"] = PointStatus.FAILED.describe(str(exc).splitlines()[0])
     return out
 
 
@@ -177,7 +177,7 @@ def lens_point(item: dict) -> dict:
     ratios = item["map_omega_ratios"]
     out = {"transmission": math.nan, "omega_rad_s": nan3, "omega_x2": math.nan,
            "omega_c_rad_s": math.nan, "omega_c_floquet_rad_s": math.nan,
-           "growth_per_s": [math.nan] * len(ratios), "status": "ok"}
+           "growth_per_s": [math.nan] * len(ratios), "status": PointStatus.OK.describe()}
     try:
         model = TrapModel(point_setup(item["base_setup"], item["overrides"]))
         stiffness = model.focal_stiffness()
@@ -194,7 +194,7 @@ def lens_point(item: dict) -> dict:
         elif omega_c > 0:
             out["omega_c_floquet_rad_s"] = omega_c  # rigid (circular): the same shape at every angle
     except (SaddlectlError, ArithmeticError) as exc:
-        out["status"] = f"failed: {str(exc).splitlines()[0]}"
+        out["status"] = PointStatus.FAILED.describe(str(exc).splitlines()[0])
     return out
 
 
@@ -225,7 +225,7 @@ def compute(model, params: LensParams, ctx) -> xr.Dataset:
             for k, f in enumerate(f0s):
                 r = results[f"{int(a)}/{p}/{f:g}"]
                 if isinstance(r, TaskFailure):
-                    status[i, j, k] = f"failed: task {r.message}"
+                    status[i, j, k] = PointStatus.FAILED.describe(f"task {r.message}")
                     continue
                 trans[i, j, k], wx2[i, j, k] = r["transmission"], r["omega_x2"]
                 omega[i, j, k] = r["omega_rad_s"]
@@ -296,7 +296,8 @@ def _monte_carlo(params: LensParams, base: str, ctx) -> tuple[dict, dict]:
         "mc_surrogate_error": (dim, column("surrogate_error"), {
             "units": "1", "long_name": "largest surrogate force error / largest force in its region"}),
         "mc_surrogate": (dim, [r["surrogate"] if r is not None else "" for r in ok], {"units": "1"}),
-        "mc_status": (dim, [r["status"] if r is not None else f"failed: task {results[k].message}"
+        "mc_status": (dim, [r["status"] if r is not None
+                            else PointStatus.FAILED.describe(f"task {results[k].message}")
                             for r, k in zip(ok, labels, strict=True)], {"units": "1"}),
     }
     return data, {"mc_case": ("mc_case", labels, {"units": "1"})}

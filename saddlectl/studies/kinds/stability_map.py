@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.config.loading import validate_setup
 from saddlectl.config.units import to_si, unit_registry
-from saddlectl.errors import ConfigError, show_value
+from saddlectl.errors import ConfigError, PointStatus, show_value
 from saddlectl.model import TrapModel
 from saddlectl.studies import map_tasks as maps
 from saddlectl.studies.executors import SerialExecutor, TaskFailure
@@ -171,7 +171,7 @@ def compute(model, params: MapParams, ctx) -> xr.Dataset:
     for i, key in enumerate(tasks):
         column = columns[key]
         if isinstance(column, TaskFailure):
-            fields["status"][i, :] = f"failed: task {column.message}"
+            fields["status"][i, :] = PointStatus.FAILED.describe(f"task {column.message}")
             continue
         for name, array in fields.items():
             array[i, :] = column[name]
@@ -242,7 +242,7 @@ def compute(model, params: MapParams, ctx) -> xr.Dataset:
             for b, j in enumerate(iy):
                 r = results[f"mc/{i},{j}"]
                 if isinstance(r, TaskFailure):
-                    status[a, b] = f"failed: task {r.message}"
+                    status[a, b] = PointStatus.FAILED.describe(f"task {r.message}")
                 else:
                     survival[a, b], centre[a, b] = r["survival_fraction"], r["center_fraction"]
                     status[a, b] = r["status"]
@@ -277,7 +277,7 @@ def summarize(ds: xr.Dataset) -> dict:
     x, y = ds.attrs["x_parameter"], ds.attrs["y_parameter"]
     xd, yd = x.replace(".", "_"), y.replace(".", "_")
     stable = ds["stable"].values
-    ok = ds["status"].values == "ok"
+    ok = ds["status"].values == PointStatus.OK.value
     out = {"x_parameter": x, "y_parameter": y, **maps.summarize_status(ds["status"].values),
            "stable_fraction": float(stable[ok].mean()) if ok.any() else None,
            "omega_c_ref_rad_s": ds.attrs["omega_c_ref_rad_s"],
@@ -332,7 +332,7 @@ def plot(ds: xr.Dataset) -> Figures:
             stable = ds["stable"].transpose(yd, xd).values.astype(float)
             if 0 < stable.mean() < 1:
                 ax.contour(xv, yv, stable, levels=[0.5], colors="k", linewidths=0.8)
-    failed = ds["status"].transpose(yd, xd).values != "ok"
+    failed = ds["status"].transpose(yd, xd).values != PointStatus.OK.value
     if failed.any():
         gx, gy = np.meshgrid(xv, yv)
         ax.plot(gx[failed], gy[failed], "x", color="0.4", ms=3, label="failed point")
