@@ -419,13 +419,12 @@ class FloquetBatchResult:
     status : ndarray of FloquetStatus, shape (B,)
         Per-system outcome.
     n_intervals, substeps : int
-        Discretisation shared by all systems (``n_intervals * substeps`` Magnus steps a period); for
-        a sequence of systems, each integrated with its own step count, the finest of them.
+        Discretisation shared by all systems (``n_intervals * substeps`` Magnus steps a period).
     method : str
         ``"direct"`` or ``"periodic_schur"``.
     n_steps : ndarray of int, shape (B,)
-        Magnus steps per period used for each system (0 for a constant system taken from the
-        eigenvalues of its matrix).
+        Magnus steps per period of each system (systems: their own, 0 for a constant one; the
+        finest is ``n_intervals * substeps``).
     """
 
     period_s: np.ndarray
@@ -450,37 +449,21 @@ _SYSTEM_BATCHES: dict[type, Callable[[list], FloquetBatchResult]] = {}
 
 
 def register_system_batch(system_type: type, batch: Callable[[list], FloquetBatchResult]) -> None:
-    """Let :func:`floquet_batch` analyse a sequence of ``system_type`` objects with ``batch``.
-
-    The module that defines a system type registers how many of them are analysed at once (the
-    lab-frame :class:`~saddlectl.stability.lab_frame.PeriodicLinearModel` does), so that
-    ``floquet_batch(systems)`` is the one batched entry for callables and systems alike.
-
-    Parameters
-    ----------
-    system_type : type
-        The class of the systems.
-    batch : callable
-        ``batch(systems: list) -> FloquetBatchResult``, the systems in their given order.
-    """
+    """Let :func:`floquet_batch` analyse a sequence of ``system_type`` objects with ``batch(systems)``
+    (a :class:`FloquetBatchResult` in their order); the lab-frame ``PeriodicLinearModel`` registers."""
     _SYSTEM_BATCHES[system_type] = batch
 
 
-def _systems_batch(systems, options: dict) -> FloquetBatchResult:
-    """:func:`floquet_batch` of a sequence of registered system objects."""
-    try:
-        systems = list(systems)
-    except TypeError:
-        raise ConfigError(f"A must be a callable t (B, m) -> (B, m, n, n) or a sequence of "
-                          f"periodic systems, got {systems!r}") from None
+def _systems_batch(systems, options: list[str]) -> FloquetBatchResult:
+    """:func:`floquet_batch` of a sequence of registered system objects (no options)."""
+    systems = list(systems) if isinstance(systems, Sequence) else []
     batch = _SYSTEM_BATCHES.get(type(systems[0])) if systems else None
     if batch is None or any(type(sy) is not type(systems[0]) for sy in systems):
-        kinds = ", ".join(t.__name__ for t in _SYSTEM_BATCHES) or "none registered"
         raise ConfigError(f"systems: expected a non-empty sequence of one registered system type "
-                          f"({kinds}), got {show_value(systems)}")
+                          f"({', '.join(t.__name__ for t in _SYSTEM_BATCHES)}), got {show_value(systems)}")
     if options:
         raise ConfigError(f"floquet_batch of systems takes no options (each system sets its own "
-                          f"discretization), got {', '.join(sorted(options))}")
+                          f"discretization), got {', '.join(options)}")
     return batch(systems)
 
 
@@ -684,10 +667,8 @@ def floquet_batch(
     of steps. A system whose ``A`` is not finite, or whose periodic QR iteration fails, gets a
     :class:`FloquetStatus` instead of aborting the batch.
 
-    ``floquet_batch(systems)`` analyses a sequence of system objects of a registered type
-    (:func:`register_system_batch`), e.g. the lab-frame
-    :class:`~saddlectl.stability.lab_frame.PeriodicLinearModel` of a column of a stability map: each
-    with its own period and discretization, the same result type.
+    ``floquet_batch(systems)`` analyses system objects of a registered type (:func:`register_system_batch`:
+    the lab-frame ``PeriodicLinearModel`` of a map column), each with its own period and steps.
 
     Parameters
     ----------
@@ -722,14 +703,11 @@ def floquet_batch(
         non-finite values -- is a status, not an error).
     """
     if period_s is None and not callable(A):
-        given = {"n_intervals": n_intervals, "substeps": substeps,
-                 "stability_tol_per_s": stability_tol_per_s}
-        options = {k for k, v in given.items() if v is not None}
-        options |= {k for k, v, d in (("method", method, "direct"), ("integrator", integrator, "magnus6"),
-                                      ("t0_s", t0_s, 0.0), ("balance", balance, True)) if v != d}
-        return _systems_batch(A, dict.fromkeys(options))
-    if period_s is None:
-        raise ConfigError("period_s: expected the periods (s) of the systems of a callable A")
+        defaults = {"n_intervals": None, "substeps": None, "method": "direct", "integrator": "magnus6",
+                    "t0_s": 0.0, "balance": True, "stability_tol_per_s": None}
+        given = dict(zip(defaults, (n_intervals, substeps, method, integrator, t0_s, balance,
+                                    stability_tol_per_s), strict=True))
+        return _systems_batch(A, [k for k, v in given.items() if v != defaults[k]])
     try:
         T = np.atleast_1d(np.asarray(period_s, dtype=float))
     except (TypeError, ValueError):
