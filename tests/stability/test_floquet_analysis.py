@@ -48,5 +48,5 @@ def test_systems_take_no_options_and_must_be_registered(systems):
         floquet_batch(systems, n_intervals=10)
     with pytest.raises(ConfigError, match=r"^systems: expected a non-empty sequence of one registered"):
         floquet_batch([object()])
-    with pytest.raises(ConfigError, match=r"^period_s must be a non-empty 1-D array of finite periods > 0 \(s\), got None"):
+    with pytest.raises(ConfigError, match=r"^period_s must be a non-empty 1-D array .*, got None$"):
         floquet_batch(lambda ts: np.zeros((*ts.shape, 2, 2)))
