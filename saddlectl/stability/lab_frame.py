@@ -34,7 +34,7 @@ Frames and periods
 the angular period of the pattern, ``pi`` for ``l = 0, +-2``), ``2 pi / nu`` (rotation modulation),
 ``2 pi / nu_P`` (power modulation) -- is commensurate; the period is their least common multiple.
 ``frame="rotating"``: the frame turning at the *mean* rate, ``x_lab = T(Omega0 t) x'``
-(:func:`saddlectl.symbolic.casadi_model.frame_transform`), ``A' = T^-1 A T - T^-1 dT/dt``. There the
+(:func:`saddlectl.frames.frame_transform`), ``A' = T^-1 A T - T^-1 dT/dt``. There the
 ideal saddle is constant, a rotation modulation is a wobble ``phi(t)`` of the pattern (period
 ``2 pi / nu`` whatever ``Omega0``), a lab-fixed ellipse turns backwards (period ``pi / Omega0``).
 ``frame="auto"`` takes the frame with the shorter common period (the lab frame on a tie), so an
