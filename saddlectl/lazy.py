@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import ast
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +40,7 @@ def typed_imports(source: str) -> dict[str, str]:
     Returns
     -------
     dict of str to str
-        In the order of the block (``import name as alias`` maps the alias).
+        In the order of the block; ``from M import name as alias`` maps ``alias`` to ``"M:name"``.
     """
     where: dict[str, str] = {}
     for node in ast.parse(source).body:
@@ -48,34 +48,49 @@ def typed_imports(source: str) -> dict[str, str]:
             for statement in node.body:
                 if isinstance(statement, ast.ImportFrom) and statement.module and statement.level == 0:
                     for alias in statement.names:
-                        where[alias.asname or alias.name] = statement.module
+                        where[alias.asname or alias.name] = (
+                            statement.module if alias.asname in (None, alias.name)
+                            else f"{statement.module}:{alias.name}")
     return where
 
 
-def lazy_exports(package: str, namespace: dict[str, Any]
+def lazy_exports(package: str, where_or_namespace: Mapping[str, Any],
+                 namespace: dict[str, Any] | None = None,
                  ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
     """Module ``__getattr__`` and ``__dir__`` serving the names of the package's typed imports.
+
+    ``lazy_exports(__name__, globals())`` reads the names from the face's ``if TYPE_CHECKING:``
+    block (:func:`typed_imports`). ``lazy_exports(__name__, where, globals())`` takes an explicit
+    table instead, for a face not yet written with typed imports (type checkers cannot see its
+    names).
 
     Parameters
     ----------
     package : str
         The package's ``__name__`` (for the messages).
-    namespace : dict
-        The package's ``globals()`` (its ``__file__`` is read); a resolved name is cached there,
-        and the table of :func:`typed_imports` is stored as ``_WHERE``.
+    where_or_namespace : dict
+        The package's ``globals()`` (its ``__file__`` is read), or the table public name -> module.
+    namespace : dict, optional
+        The package's ``globals()`` when a table is given. A resolved name is cached there, and
+        the table is stored as ``_WHERE``.
 
     Returns
     -------
     (__getattr__, __dir__)
     """
-    where = typed_imports(Path(namespace["__file__"]).read_text(encoding="utf-8"))
+    if namespace is None:  # lazy_exports(__name__, globals()): the face's own typed imports
+        namespace = where_or_namespace  # type: ignore[assignment]
+        where = typed_imports(Path(namespace["__file__"]).read_text(encoding="utf-8"))
+    else:
+        where = dict(where_or_namespace)
     namespace["_WHERE"] = where
 
     def __getattr__(name: str) -> Any:
         module = where.get(name)
         if module is None:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
-        value = getattr(importlib.import_module(module), name)
+        module, _, original = module.partition(":")
+        value = getattr(importlib.import_module(module), original or name)
         namespace[name] = value
         return value
 
