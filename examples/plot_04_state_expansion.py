@@ -6,7 +6,7 @@ Stop the rotation so that the particle, cooled in the rotating trap, ends on the
 along lab x and its state expands there. The plan: the optimal switching times of a bang-bang
 Omega sequence (:func:`saddlectl.protocols.optimal_switching`, CasADi + IPOPT) for the
 linear-Gaussian model of the lab-frame motion
-(:class:`saddlectl.protocols.LinearGaussianModel`). The check: a small Monte Carlo of the same
+(:class:`saddlectl.linear.LinearGaussianModel`). The check: a small Monte Carlo of the same
 protocol on the nonlinear simulator (:func:`saddlectl.protocols.monte_carlo.verify`).
 
 The sizes here (a coarse grid, 10 IPOPT iterations, 24 particles) are those of the
@@ -60,7 +60,7 @@ print(f"predicted expansion factor along x: {result.metrics['expansion_factor']:
 # The check on the nonlinear plant
 # --------------------------------
 # The prediction is the lab-frame covariance of the linear-Gaussian model
-# (:meth:`~saddlectl.protocols.LinearGaussianModel.propagate`); ``verify`` simulates 24 particles
+# (:meth:`~saddlectl.linear.LinearGaussianModel.propagate`); ``verify`` simulates 24 particles
 # drawn from the same initial state, 1 us beyond T.
 check = verify(lgm, protocol, p0, lambda ts: lgm.propagate(protocol, ts, p0)[1], n_particles=24,
                seed=1, dt_s=1e-9, extend_s=1e-6, n_snapshots=40)

@@ -23,10 +23,10 @@ from scipy import linalg
 
 from saddlectl.checks import count, finite_array, finite_number, positive_number
 from saddlectl.control.kalman import KalmanFilter
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.frames import frame_transform, rotation
 from saddlectl.linalg.lyapunov import stationary_covariance
-from saddlectl.linear.sampled import van_loan
+from saddlectl.linalg.van_loan import van_loan
 from saddlectl.symbolic.casadi_model import lab_measurement_matrix
 
 #: most particles a :class:`RotatingLqgController` estimates (6 floats each)
@@ -264,10 +264,12 @@ def _nondimensional_care(a, b, q, r, d, rate, u0):
         x_scaled = linalg.solve_continuous_are(d_inv @ a @ d / rate, d_inv @ b * (u0 / rate),
                                                q_s / cost, r_s / cost)
     except (np.linalg.LinAlgError, ValueError) as exc:  # scipy's "no stabilising solution" forms
-        raise SolverError(f"LQG design: the Riccati equation has no stabilising solution ({exc})") from None
+        raise SolverError(f"LQG design: the Riccati equation has no stabilising solution ({exc})",
+                          status=SolverStatus.ILL_POSED) from None
     x = cost * (d_inv @ x_scaled @ d_inv)
     if not np.all(np.isfinite(x)):
-        raise SolverError("LQG design: the Riccati solution is not finite (weights too far apart)")
+        raise SolverError("LQG design: the Riccati solution is not finite (weights too far apart)",
+                          status=SolverStatus.NONFINITE)
     return x
 
 
@@ -278,7 +280,7 @@ class RotatingLqgController:
     R(theta_k + Omega h / 2) u', then with y' = R(theta_k)^T (y - r_eq) the Kalman–Bucy filter is
     advanced to t_k + h by the exact discretization of dx_hat/dt = (A - L C) x_hat + L y' + B u'
     (y' and u' held over the sample): x_hat_{k+1} = Phi x_hat_k + Gamma_y y'_k + Gamma_u u'_k
-    (zero-order hold, :func:`saddlectl.linear.sampled.van_loan`). This is the discrete
+    (zero-order hold, :func:`saddlectl.linalg.van_loan.van_loan`). This is the discrete
     :class:`~saddlectl.control.kalman.KalmanFilter` in predictor form,
     x_hat_{k+1} = A_f x_hat_k + Gamma_u u'_k + Gamma_y (y'_k - C x_hat_k), with the predictor gain
     Gamma_y and the transition A_f = Phi + Gamma_y C (= e^{A h} + O(h^2)).

@@ -14,28 +14,18 @@ Stability, control, protocols, quantum and calibration take their plant from her
 imports no simulator. Names are imported on first use (building them needs CasADi).
 """
 
-from __future__ import annotations
+from typing import TYPE_CHECKING
 
-from saddlectl.lazy import lazy_exports
-
-#: public name -> module that defines it
-_WHERE = {
-    "JacobianSeries": "saddlectl.linear.lab",
-    "LabLinearization": "saddlectl.linear.lab",
-    "linearization": "saddlectl.linear.lab",
-    "modified_lab_dynamics": "saddlectl.linear.lab",
-    "LinearGaussianModel": "saddlectl.linear.gaussian",
-    "Propagation": "saddlectl.linear.gaussian",
-    "free_jacobian": "saddlectl.linear.gaussian",
-    "oscillator_jacobian": "saddlectl.linear.gaussian",
-    "velocity_noise": "saddlectl.linear.gaussian",
-    "white_force_psd": "saddlectl.linear.gaussian",
-    "RotatingFrameSampler": "saddlectl.linear.sampled",
-    "SampledLabPlant": "saddlectl.linear.sampled",
-    "discretize_lab_plant": "saddlectl.linear.sampled",
-    "measurement_noise_covariance": "saddlectl.linear.sampled",
-    "sampled_lab_plant": "saddlectl.linear.sampled",
-}
+if TYPE_CHECKING:
+    from saddlectl.linear.gaussian import LinearGaussianModel, Propagation, white_force_psd
+    from saddlectl.linear.lab import JacobianSeries, LabLinearization, linearization
+    from saddlectl.linear.sampled import (
+        RotatingFrameSampler,
+        SampledLabPlant,
+        discretize_lab_plant,
+        measurement_noise_covariance,
+        sampled_lab_plant,
+    )
 
 __all__ = [
     "JacobianSeries",
@@ -45,14 +35,13 @@ __all__ = [
     "RotatingFrameSampler",
     "SampledLabPlant",
     "discretize_lab_plant",
-    "free_jacobian",
     "linearization",
     "measurement_noise_covariance",
-    "modified_lab_dynamics",
-    "oscillator_jacobian",
     "sampled_lab_plant",
-    "velocity_noise",
     "white_force_psd",
 ]
 
-__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())
+if not TYPE_CHECKING:
+    from saddlectl.lazy import lazy_exports
+
+    __getattr__, __dir__ = lazy_exports(__name__, globals())

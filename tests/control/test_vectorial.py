@@ -14,14 +14,11 @@ import pytest
 from testkit import MODELS
 
 from saddlectl import load_model
-from saddlectl.control import (
-    commensurate_sample_rates,
-    design_periodic_lqg,
-    design_sampled_lti_lqg,
-    simulate_designs,
-)
+from saddlectl.control import design_periodic_lqg, design_sampled_lti_lqg
+from saddlectl.control.sampled_controller import simulate_designs
 from saddlectl.errors import ConfigError
 from saddlectl.linear import sampled as disc
+from saddlectl.linear.sampled import commensurate_sample_rates
 
 UNCLIPPED = {"beam.focusing.model": "vectorial", "forces.scattering": False,
              "beam.focusing.filling_factor": 1.0, "beam.focusing.aperture": False}

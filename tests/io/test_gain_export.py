@@ -12,12 +12,12 @@ import pytest
 import xarray as xr
 from scipy.io import loadmat
 
+from saddlectl import io as gains  # the io face (saddlectl.io.gains, a pre-1.0 shim, is gone)
 from saddlectl.cli import export_checked_gains
 from saddlectl.control.design import as_gain_design, lti_compensator
 from saddlectl.control.design_check import closed_loop_check
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
-from saddlectl.io import gains
 from saddlectl.io.datasets import read_dataset, write_dataset
 
 GCC = shutil.which("gcc")

@@ -16,17 +16,16 @@ from scipy import linalg, signal
 from testkit import MODELS
 
 from saddlectl import load_model
-from saddlectl.control import mpc, sampled
 from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError
 from saddlectl.frames import ROTATION_GENERATOR
+from saddlectl.linalg.van_loan import van_loan
 from saddlectl.linear import sampled as discretization
 from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.linear.sampled import (
     SampledLabPlant,
     discretize_lab_plant,
     sampled_lab_plant,
-    van_loan,
 )
 from saddlectl.protocols.protocol import Protocol
 
@@ -218,13 +217,9 @@ def test_averaged_noise_is_the_rotation_average(model):
 
 def test_plant_methods_and_former_names(model, lgm, constant):
     protocol, periodic = constant
-    # one plant type under the former names
-    assert mpc.SampledLtvPlant is SampledLabPlant and sampled.SampledLabPlant is SampledLabPlant
-    assert mpc.sampled_lab_plant is sampled_lab_plant
-    assert sampled.discretize_lab_plant is discretize_lab_plant
-    assert sampled.commensurate_sample_rates is discretization.commensurate_sample_rates
-    assert periodic.Ad is periodic.A_d and periodic.Bd is periodic.B_d and periodic.Qd is periodic.W_d
-    assert periodic.dt_s == periodic.sample_period_s == 1 / FS
+    # the MPC's former names (Ad, Bd, Qd, dt_s) were removed before 1.0 (CHANGELOG)
+    assert not any(hasattr(periodic, old) for old in ("Ad", "Bd", "Qd", "dt_s"))
+    assert periodic.sample_period_s == 1 / FS
     # span: the same samples computed again; window: a slice of the stored ones
     again = periodic.span(5, 4)
     assert np.allclose(again.A_d, periodic.A_d[5:9], rtol=1e-14, atol=0)

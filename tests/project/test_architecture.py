@@ -76,8 +76,9 @@ def _unit(module):
 
 def test_every_package_and_module_has_a_layer():
     units = {_unit(_module_name(path)) for path in MODULES}
-    assert units == set(LAYERS), (f"units missing from the table of docs/architecture.md: "
-                                  f"{sorted(units - set(LAYERS))}; listed but absent: {sorted(set(LAYERS) - units)}")
+    missing, absent = sorted(units - set(LAYERS)), sorted(set(LAYERS) - units)
+    assert not missing and not absent, (f"units missing from the table of docs/architecture.md: {missing}; "
+                                        f"listed but absent: {absent}")
 
 
 def _may_import(importer, imported):
@@ -94,7 +95,8 @@ def test_layers_point_one_way(path):
         if module == "saddlectl":
             continue  # the package face (lazy names) is not a layer to import from
         assert _may_import(_unit(own), _unit(module)), (
-            f"{own} imports {module}: {_unit(own)} may not import {_unit(module)} (docs/architecture.md, Layers)")
+            f"{own} imports {module}: {_unit(own)} may not import {_unit(module)} "
+            "(docs/architecture.md, Layers)")
 
 
 def test_only_verification_studies_and_the_interface_import_the_simulator():

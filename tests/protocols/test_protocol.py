@@ -13,7 +13,7 @@ from testkit import MODELS
 
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
-from saddlectl.io.waveforms import read_waveform_metadata
+from saddlectl.io.waveforms import read_waveform, read_waveform_metadata
 from saddlectl.linear.gaussian import LinearGaussianModel, free_jacobian
 from saddlectl.model import load_model
 from saddlectl.protocols.coherence import propagate_coherence
@@ -34,7 +34,7 @@ from saddlectl.protocols.optimal import (
     optimal_switching,
     orientation_targets,
 )
-from saddlectl.protocols.protocol import Protocol, read_waveform
+from saddlectl.protocols.protocol import Protocol
 
 SLEW = 1e12
 

@@ -55,7 +55,8 @@ from scipy import optimize
 from saddlectl.config.loading import apply_overrides, validate
 from saddlectl.config.schema import Fraction, Pressure, Setup
 from saddlectl.control import sampled
-from saddlectl.errors import ConfigError, SaddlectlError
+from saddlectl.control.sampled_controller import PeriodicLqgController
+from saddlectl.errors import ConfigError, PointStatus, SaddlectlError
 from saddlectl.quantum.heating import (
     backaction_limited_occupation,
     conditional_occupations,
@@ -241,7 +242,7 @@ def evaluate_column(item: dict) -> dict:
             out["occupation"].append([nan3] * len(item["designs"]))
             for key in ("floor", "weak_floor", "weak_parameter"):
                 out[key].append(nan3)
-            out["status"].append(_failure(exc))
+            out["status"].append(PointStatus.FAILED.describe(_failure(exc)))
             continue
         occ, failed = [], []
         for name in item["designs"]:
@@ -255,7 +256,8 @@ def evaluate_column(item: dict) -> dict:
         out["floor"].append(floor.occupations.tolist())
         out["weak_floor"].append(floor.weak_measurement_occupations.tolist())
         out["weak_parameter"].append(floor.weak_measurement_parameter.tolist())
-        out["status"].append("ok" if not failed else "designs failed: " + "; ".join(failed))
+        out["status"].append(PointStatus.FAILED.describe("designs " + "; ".join(failed)) if failed
+                             else PointStatus.OK.describe())
     return out
 
 
@@ -269,7 +271,7 @@ def monte_carlo_point(item: dict) -> dict:
 
     The design starts from its predicted stationary distribution
     (:meth:`~saddlectl.control.sampled.SampledLqgDesign.stationary_initial_states`) and runs in
-    :class:`~saddlectl.control.sampled.PeriodicLqgController` on
+    :class:`~saddlectl.control.sampled_controller.PeriodicLqgController` on
     :func:`saddlectl.simulator.core.simulate`. Each particle's rotating-frame state at the sample
     instants after ``warmup_s`` gives its time-averaged occupation per mode,
     ``<x' W_k x'> - 1/2`` (:func:`occupation_weight`); the particles are independent, so the
@@ -293,7 +295,7 @@ def monte_carlo_point(item: dict) -> dict:
     des = _design(model, modes, omega, fs, item["design"])
     n, sub = item["n_particles"], item["substeps"]
     states, estimates = des.stationary_initial_states(np.random.default_rng(item["seed"]), n)
-    ctrl = sampled.PeriodicLqgController(des, n, initial_estimate=estimates)
+    ctrl = PeriodicLqgController(des, n, initial_estimate=estimates)
     ds = simulate(model, omega=omega, duration_s=item["duration_s"], dt_s=1.0 / (fs * sub),
                   n_particles=n, seed=item["seed"], plant=item["plant"], controller=ctrl,
                   sample_rate_hz=fs, delay_samples=des.delay_samples, initial=states,
@@ -361,7 +363,7 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     for i, key in enumerate(tasks):
         col = columns[key]
         if isinstance(col, TaskFailure):
-            status[i, :] = f"failed: task {col.message}"
+            status[i, :] = PointStatus.FAILED.describe(f"task {col.message}")
             continue
         occ[i], floor[i], weak[i] = col["occupation"], col["floor"], col["weak_floor"]
         weak_par[i], gas_heat[i], status[i, :] = col["weak_parameter"], col["gas_heating"], col["status"]
@@ -474,12 +476,12 @@ def _monte_carlo(params, mc, common, pressures, etas, effs, occ, names, ctx) -> 
     for j in range(n):
         r = results.get(f"mc/{j}")
         if r is None:
-            status.append("no design")
+            status.append(PointStatus.NO_DESIGN.describe())
         elif isinstance(r, TaskFailure):
-            status.append(f"failed: task {r.message}")
+            status.append(PointStatus.FAILED.describe(f"task {r.message}"))
         else:
             pred[j], sim[j], sig[j], surv[j] = r["predicted"], r["simulated"], r["sigma"], r["survived"]
-            status.append("ok")
+            status.append(PointStatus.OK.describe())
     pt = ("mc_point",)
     with np.errstate(invalid="ignore", divide="ignore"):
         deviation = (sim - pred) / sig
@@ -549,7 +551,7 @@ def summarize(ds: xr.Dataset) -> dict:
         "gas_recoil_crossover_pressure_Pa": ds["gas_recoil_crossover_pressure_Pa"].values.tolist(),
         "recoil_limited_occupation": ds["recoil_limited_occupation"].values.tolist(),
         "backaction_efficiency_for_n1": ds.attrs["backaction_efficiency_for_n1"],
-        "status_ok_fraction": float(np.mean(ds["status"].values == "ok")),
+        "status_ok_fraction": float(np.mean(ds["status"].values == PointStatus.OK.value)),
     }
     if "mc_point" in ds.coords:
         dev = ds["mc_deviation_sigma"].values
