@@ -39,7 +39,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from saddlectl.deprecation import renamed_names
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.symbolic.casadi_model import perturbed_optical_force
 
@@ -231,6 +230,3 @@ def linearization(model) -> LabLinearization:
     """The (cached) :class:`LabLinearization` of a model."""
     return _cached_linearization(model)
 
-
-__getattr__ = renamed_names({"LabLinearisation": "LabLinearization", "linearisation": "linearization"},
-                            globals(), __name__)

@@ -51,7 +51,7 @@ def test_removed_spellings_are_gone():
 #: the most names a face exports (issue 27: control <= ~25, quantum <= ~20, the others small)
 FACE_LIMITS = {"saddlectl": 12, "saddlectl.control": 25, "saddlectl.quantum": 20,
                "saddlectl.stability": 20, "saddlectl.protocols": 15, "saddlectl.io": 20,
-               "saddlectl.linalg": 12, "saddlectl.simulator": 8}
+               "saddlectl.linalg": 12, "saddlectl.linear": 12, "saddlectl.simulator": 8}
 
 
 @pytest.mark.parametrize("name", PACKAGES)
@@ -61,7 +61,7 @@ def test_faces_are_small(name):
     assert len(exported) <= FACE_LIMITS[name], f"{name} exports {len(exported)} names"
 
 
-LAZY_FACES = ["saddlectl", "saddlectl.control", "saddlectl.io", "saddlectl.protocols",
+LAZY_FACES = ["saddlectl", "saddlectl.control", "saddlectl.io", "saddlectl.linear", "saddlectl.protocols",
               "saddlectl.simulator", "saddlectl.stability"]
 
 
@@ -84,7 +84,7 @@ def test_importing_the_faces_imports_no_heavy_module():
     assert out.stdout.strip() == "[]"
 
 
-PUBLIC_NAMES = Path(__file__).parent / "typing" / "public_names.py"
+PUBLIC_NAMES = Path(__file__).parents[1] / "typing" / "public_names.py"
 
 
 def test_the_typing_file_imports_every_public_name():
@@ -104,7 +104,7 @@ def test_mypy_rejects_a_name_a_face_does_not_export(tmp_path):
     probe = tmp_path / "probe.py"
     probe.write_text("from saddlectl.control import periodic_care\n"
                      "from saddlectl.control import no_such_design\n")
-    root = Path(__file__).parent.parent
+    root = Path(__file__).parents[2]
     out = subprocess.run([sys.executable, "-m", "mypy", "--config-file",
                           str(root / "tests" / "typing" / "mypy.ini"), "--cache-dir",
                           str(tmp_path / "cache"), str(probe)],

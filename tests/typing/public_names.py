@@ -76,14 +76,27 @@ from saddlectl.linalg import (
     reorder_periodic_schur,
     transition_product,
 )
+from saddlectl.linear import (
+    JacobianSeries,
+    LabLinearization,
+    LinearGaussianModel,
+    Propagation,
+    RotatingFrameSampler,
+    SampledLabPlant,
+    discretize_lab_plant,
+    linearization,
+    measurement_noise_covariance,
+    sampled_lab_plant,
+    white_force_psd,
+)
 from saddlectl.protocols import (
     CoherencePropagation,
     ExpansionObjective,
-    LinearGaussianModel,
     OptimizationResult,
     ProblemSetup,
     Protocol,
     expansion_metrics,
+    initial_covariance,
     optimal_ramp,
     optimal_switching,
     predicted_metrics,
@@ -160,9 +173,15 @@ PUBLIC_LINALG = (
     PeriodicSchur, balancing_scales, invariant_subspace, magnus6_exponent, magnus6_nodes, magnus6_step,
     periodic_eigvals, periodic_hessenberg, reorder_periodic_schur, transition_product,
 )
+PUBLIC_LINEAR = (
+    JacobianSeries, LabLinearization, LinearGaussianModel, Propagation, RotatingFrameSampler,
+    SampledLabPlant, discretize_lab_plant, linearization, measurement_noise_covariance,
+    sampled_lab_plant, white_force_psd,
+)
 PUBLIC_PROTOCOLS = (
-    CoherencePropagation, ExpansionObjective, LinearGaussianModel, OptimizationResult, ProblemSetup,
-    Protocol, expansion_metrics, optimal_ramp, optimal_switching, predicted_metrics, propagate_coherence,
+    CoherencePropagation, ExpansionObjective, OptimizationResult, ProblemSetup,
+    Protocol, expansion_metrics, initial_covariance, optimal_ramp, optimal_switching, predicted_metrics,
+    propagate_coherence,
     protocol_coherence, verify,
 )
 PUBLIC_QUANTUM = (
