@@ -6,7 +6,7 @@ Design the sampled-data periodic LQG that an FPGA runs (N gain pairs per half-tu
 :func:`saddlectl.control.design_periodic_lqg`), quantise it to Q3.28
 (:func:`saddlectl.io.quantize_design`), check the exact and the quantised closed loop
 (:func:`saddlectl.control.check_design`), write a C header (:func:`saddlectl.io.export_gains`) and
-run the design on the nonlinear simulator (:func:`saddlectl.control.simulate_designs`).
+run the design on the nonlinear simulator (:func:`saddlectl.verification.designs.simulate_designs`).
 
 This is what ``saddlectl run studies/paper_fig9_lqg_cooling.yaml`` followed by
 ``saddlectl export-gains ... --format c-header --fixed-point Q3.28`` does from files.
@@ -21,8 +21,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import saddlectl
-from saddlectl.control import as_gain_design, check_design, design_periodic_lqg, simulate_designs
+from saddlectl.control import as_gain_design, check_design, design_periodic_lqg
 from saddlectl.io import export_gains, quantize_design
+from saddlectl.verification.designs import simulate_designs
 
 # the repository (this script is in examples/, where the gallery runs it without __file__)
 ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent

@@ -18,4 +18,5 @@ params:
   save_every_s: 100.0e-9
 smoke:
   dts_s: [50.0e-9, 20.0e-9, 10.0e-9]
+  duration_s: 0.25e-3
   n_particles: 24

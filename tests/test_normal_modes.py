@@ -7,7 +7,7 @@ from scipy import constants as sc
 from saddlectl import load_model
 from saddlectl.errors import SolverError
 from saddlectl.quantum import MODE_NAMES, canonical_from_state, normal_modes, normal_modes_of
-from saddlectl.studies.kinds.lqg import lab_kinetic_temperature
+from saddlectl.verification.lti_lqg import lab_kinetic_temperature
 from tests.conftest import MODELS
 
 OMEGA_S = np.block([[np.zeros((3, 3)), np.eye(3)], [-np.eye(3), np.zeros((3, 3))]])

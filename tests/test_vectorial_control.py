@@ -17,11 +17,11 @@ from saddlectl.control import (
     commensurate_sample_rates,
     design_periodic_lqg,
     design_sampled_lti_lqg,
-    simulate_designs,
 )
 from saddlectl.control import discretization as disc
 from saddlectl.errors import ConfigError
 from saddlectl.physics.setup_noise import force_noise_psd, imprecision_psd
+from saddlectl.verification.designs import simulate_designs
 from tests.conftest import MODELS
 
 UNCLIPPED = {"beam.focusing.model": "vectorial", "forces.scattering": False,

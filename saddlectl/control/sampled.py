@@ -73,17 +73,13 @@ from saddlectl.control.discretization import (
 from saddlectl.control.kalman import kalman_recursion, stationary_kalman
 from saddlectl.control.lqg import energy_weights
 from saddlectl.control.riccati import periodic_dare
-from saddlectl.control.sampled_controller import (
-    DesignSimulation,
-    PeriodicLqgController,
-    simulate_designs,
-)
+from saddlectl.control.sampled_controller import PeriodicLqgController
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform, inverse_frame_transform, rotation
+from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
-    "DesignSimulation",
     "InitialStates",
     "PeriodicLqgController",
     "SampledLabPlant",
@@ -96,7 +92,6 @@ __all__ = [
     "design_periodic_lqg",
     "design_sampled_lti_lqg",
     "discretize_lab_plant",
-    "simulate_designs",
 ]
 
 
@@ -208,12 +203,7 @@ class SampledLqgDesign:
         -------
         InitialStates
         """
-        cov = self.covariance[0]
-        scale = np.sqrt(np.maximum(np.diag(cov), 1e-300))
-        corr = cov / np.outer(scale, scale)
-        w, v = np.linalg.eigh(symmetrize(corr))
-        root = v * np.sqrt(np.clip(w, 0.0, None))
-        z = (rng.standard_normal((n_particles, 12)) @ root.T) * scale
+        z = gaussian_samples(self.covariance[0], n_particles, seed=rng)
         x, e = z[:, :6], z[:, 6:]
         states = x.copy()
         states[:, :3] += self.plant.equilibrium_m

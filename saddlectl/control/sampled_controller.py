@@ -1,31 +1,25 @@
-"""The sampled lab-frame LQG as the simulator runs it, and runs of designs on the simulator.
+"""The sampled lab-frame LQG as the simulator runs it.
 
 :class:`PeriodicLqgController` executes a :class:`~saddlectl.control.sampled.SampledLqgDesign`
 (periodic, LTI-derived or finite-horizon) in the controller form of its ``delay_samples`` (see
 :mod:`saddlectl.control.sampled`), with the :class:`~saddlectl.control.kalman.KalmanFilter` in gain
-form as the estimator; :func:`simulate_designs` runs designs on
-:func:`saddlectl.simulator.simulate` and compares the energies with the predicted ones.
+form as the estimator. Runs of designs on the simulator are checks on the plant:
+:func:`saddlectl.verification.designs.simulate_designs`.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import constants as sc
 
 from saddlectl.control.kalman import KalmanFilter
-from saddlectl.control.lqg import energy_weights
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.frames import inverse_frame_transform
-from saddlectl.quantum.normal_modes import normal_modes
 
 if TYPE_CHECKING:
     from saddlectl.control.sampled import SampledLqgDesign
 
-__all__ = ["DesignSimulation", "PeriodicLqgController", "simulate_designs"]
+__all__ = ["PeriodicLqgController"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -118,129 +112,3 @@ class PeriodicLqgController:
                                  else min(k + 1, des.n_gains - 1)].T
         self.u_applied = u_next
         return u_next
-
-
-# ------------------------------------------------------------------------------------------------
-# running designs on the simulator
-# ------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class DesignSimulation:
-    """One design of :func:`simulate_designs` (``result["key"]`` works too, for one release).
-
-    Attributes
-    ----------
-    simulated_energy_J, simulated_energy_sigma_J : ndarray (3,)
-        Simulated rotating-frame energy per axis [J] and its sigma (std over particles of the
-        per-particle time average / sqrt(n)).
-    predicted_energy_J : ndarray (3,)
-        Predicted energy at the same samples [J].
-    simulated_mode_occupations, predicted_mode_occupations : ndarray (3,)
-        Occupations of the normal modes of the rotating-frame Hamiltonian (slow transverse, fast
-        transverse, axial; :mod:`saddlectl.quantum.normal_modes`), from the pooled simulated
-        covariance and from the predicted covariance averaged over the samples of a half-turn;
-        NaN for a focus that changes shape as it turns (no constant normal modes).
-    simulated_kinetic_temperature_K_lab, predicted_kinetic_temperature_K_lab : ndarray (3,)
-        Lab-frame kinetic temperatures ``m <v_i^2> / k_B`` (x, y, z) [K] at the sample instants.
-    survived : float
-        Fraction of the particles that stayed trapped.
-    per_particle_energy_J : ndarray (n_alive, 3)
-        Time-averaged energy per surviving particle [J].
-    """
-
-    simulated_energy_J: np.ndarray
-    simulated_energy_sigma_J: np.ndarray
-    predicted_energy_J: np.ndarray
-    simulated_mode_occupations: np.ndarray
-    predicted_mode_occupations: np.ndarray
-    simulated_kinetic_temperature_K_lab: np.ndarray
-    predicted_kinetic_temperature_K_lab: np.ndarray
-    survived: float
-    per_particle_energy_J: np.ndarray
-
-    def __getitem__(self, key: str):
-        if key not in {f.name for f in fields(self)}:
-            raise KeyError(key)
-        return getattr(self, key)
-
-
-def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles: int,
-                     duration_s: float, dt_s: float, seed: int, plant: str = "full",
-                     warmup_s: float = 0.0) -> dict[str, DesignSimulation]:
-    """Run periodic / LTI designs on :func:`saddlectl.simulator.simulate` and compare with the prediction.
-
-    Each design starts from its own predicted stationary distribution at sample 0
-    (:meth:`SampledLqgDesign.stationary_initial_states`, drawn with ``seed``) and is simulated with
-    the same simulator ``seed`` (common random numbers), the integrator step ``dt_s`` (1/(fs dt_s)
-    must be an integer) and the chosen ``plant``; samples before ``warmup_s`` are discarded.
-
-    Parameters
-    ----------
-    model : TrapModel
-    designs : dict of str to SampledLqgDesign
-        Constant-Omega (periodic or LTI) designs by name.
-    n_particles : int
-    duration_s, dt_s : float
-        Simulated time and integrator step [s].
-    seed : int
-    plant : str
-        Simulator plant (``"full"`` or ``"linear"``).
-    warmup_s : float
-        Discarded initial time [s].
-
-    Returns
-    -------
-    dict of str to DesignSimulation
-    """
-    from saddlectl.simulator.core import simulate
-
-    out: dict[str, DesignSimulation] = {}
-    for name, des in designs.items():
-        fs = des.plant.sample_rate_hz
-        chunk = round(1.0 / (fs * dt_s))
-        if abs(chunk * fs * dt_s - 1.0) > 1e-9:
-            raise ConfigError(f"dt_s: 1/(fs dt_s) = {1 / (fs * dt_s):.9g} must be an integer")
-        states, estimates = des.stationary_initial_states(np.random.default_rng(seed), n_particles)
-        ctrl = PeriodicLqgController(des, n_particles, initial_estimate=estimates)
-        ds = simulate(model, omega=des.plant.omega_rad_s, duration_s=duration_s, dt_s=dt_s,
-                      n_particles=n_particles, seed=seed, plant=plant, controller=ctrl,
-                      sample_rate_hz=fs, delay_samples=des.delay_samples, initial=states,
-                      save_every=chunk)
-        x = np.concatenate([ds["position"].values - des.plant.equilibrium_m,
-                            ds["velocity"].values], axis=-1)[:-1]
-        ks = np.arange(x.shape[0])
-        keep = ks >= round(warmup_s * fs)
-        alive = np.asarray(ds["survived"].values, bool)
-        t_inv = inverse_frame_transform(des.plant.theta0_rad + des.plant.omega_rad_s * ks / fs,
-                                        des.plant.omega_rad_s)
-        rot = np.einsum("tij,tpj->tpi", t_inv[keep], x[keep][:, alive])
-        q = np.diag(energy_weights(model, des.plant.omega_rad_s))
-        e = (rot[..., :3] ** 2 * q[:3] + rot[..., 3:] ** 2 * q[3:]).mean(axis=0)
-        pred_all = des.energy(model)
-        per = pred_all.energy_per_sample_J
-        idx = ks[keep] % des.n_gains if des.periodic else ks[keep]
-        pred = per[idx].mean(axis=0)
-        sim = e.mean(axis=0)
-        sig = e.std(axis=0, ddof=1) / math.sqrt(e.shape[0])
-        pooled = rot.reshape(-1, 6)
-        pooled = pooled[np.all(np.isfinite(pooled), axis=1)]
-        lab_cov = des.state_covariance  # one half-turn of samples: the turn average
-        t_inv_pred = inverse_frame_transform(des.plant.theta0_rad + des.plant.omega_rad_s
-                                             * np.arange(lab_cov.shape[0]) / fs, des.plant.omega_rad_s)
-        rot_pred = (t_inv_pred @ lab_cov @ np.swapaxes(t_inv_pred, 1, 2)).mean(axis=0)
-        lab_v = x[keep][:, alive][..., 3:]
-        if model.rigid:
-            modes = normal_modes(model, des.plant.omega_rad_s)
-            occupations = (modes.occupations(pooled.T @ pooled / max(len(pooled), 1)),
-                           modes.occupations(rot_pred))
-        else:  # a focus that changes shape as it turns has no constant normal modes
-            occupations = (np.full(3, np.nan), np.full(3, np.nan))
-        out[name] = DesignSimulation(
-            simulated_energy_J=sim, simulated_energy_sigma_J=sig, predicted_energy_J=pred,
-            simulated_mode_occupations=occupations[0], predicted_mode_occupations=occupations[1],
-            simulated_kinetic_temperature_K_lab=model.mass_kg * np.mean(lab_v**2, axis=(0, 1)) / sc.k,
-            predicted_kinetic_temperature_K_lab=model.mass_kg * np.diagonal(
-                lab_cov, axis1=1, axis2=2)[:, 3:].mean(axis=0) / sc.k,
-            survived=float(alive.mean()), per_particle_energy_J=e)
-    return out

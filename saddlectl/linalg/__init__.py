@@ -4,7 +4,9 @@
 * :mod:`~saddlectl.linalg.magnus`: the (one) batched Magnus-6 transition step;
 * :mod:`~saddlectl.linalg.expm`: batched Padé-13 matrix exponential;
 * :mod:`~saddlectl.linalg.balance`: diagonal balancing by powers of 2;
-* :mod:`~saddlectl.linalg.pencils`: collapsed products of matrix pencils.
+* :mod:`~saddlectl.linalg.pencils`: collapsed products of matrix pencils;
+* :func:`gaussian_samples` (module ``saddlectl.linalg.gaussian_samples``): the one sampler of
+  Gaussian vectors from a covariance, exact for singular positive semidefinite ones.
 
 The function ``periodic_schur`` is deliberately *not* re-exported here: the name
 ``saddlectl.linalg.periodic_schur`` must stay the submodule (``import
@@ -13,6 +15,7 @@ saddlectl.linalg.periodic_schur as ps`` would otherwise give the function). Use
 """
 
 from saddlectl.linalg.balance import balancing_scales
+from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.linalg.magnus import (
     magnus6_exponent,
     magnus6_nodes,
@@ -30,6 +33,7 @@ from saddlectl.linalg.periodic_schur import (
 __all__ = [
     "PeriodicSchur",
     "balancing_scales",
+    "gaussian_samples",
     "invariant_subspace",
     "magnus6_exponent",
     "magnus6_nodes",

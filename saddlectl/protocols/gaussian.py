@@ -35,6 +35,7 @@ from scipy import integrate
 from saddlectl.control.lqg import design_lti_lqg, rotation_averaged
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import frame_transform
+from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.physics.setup_noise import force_noise_psd
 from saddlectl.protocols.coherence import free_jacobian, protocol_coherence, velocity_noise
 from saddlectl.quantum.gaussian_states import ground_state
@@ -161,10 +162,7 @@ class LinearGaussianModel:
 
     def sample_initial_states(self, covariance: np.ndarray, n: int, seed) -> np.ndarray:
         """(n, 6) lab states about the equilibrium drawn from N(0, covariance)."""
-        rng = np.random.default_rng(seed)
-        chol = np.linalg.cholesky(0.5 * (covariance + covariance.T) + 1e-30 * np.eye(6)
-                                  * np.max(np.diag(covariance)))
-        return self.equilibrium + rng.normal(size=(n, 6)) @ chol.T
+        return gaussian_samples(covariance, n, seed=np.random.default_rng(seed), mean=self.equilibrium)
 
     # ------------------------------------------------------------------ propagation
     def propagate(self, protocol, times_s, covariance0: np.ndarray, mean0=None, *,

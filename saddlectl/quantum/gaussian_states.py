@@ -51,6 +51,7 @@ from scipy import constants as sc
 
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform, inverse_frame_transform
+from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.quantum.normal_modes import MODE_NAMES, NormalModes, canonical_from_state
 
 __all__ = [
@@ -646,10 +647,8 @@ def sample_wigner(state: GaussianState, n: int, *, seed, equilibrium_state=None)
     sd = np.sqrt(np.diag(cov))
     if np.any(sd <= 0):
         raise ConfigError("state: a lab-frame variance is not positive; cannot sample it")
-    w, u = np.linalg.eigh(cov / np.outer(sd, sd))
-    root = sd[:, None] * (u * np.sqrt(np.clip(w, 0.0, None)))
     seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-    samples = np.random.default_rng(seq).standard_normal((int(n), 6)) @ root.T
+    samples = gaussian_samples(cov, int(n), seed=seq)
     if equilibrium_state is not None:
         eq = np.asarray(equilibrium_state, float)
         if eq.shape != (6,):

@@ -9,12 +9,14 @@ One interface, three back ends:
   (``saddlectl run ... --scheduler tcp://host:8786`` or ``executor: {kind: dask, address: ...}`` in the
   study file).
 
-A task is ``fn(item)`` with a picklable, importable ``fn`` and a picklable ``item`` that carries
-everything the task needs, its seed included (spawned per point from the study's
+A task is ``fn(item)`` with a picklable, importable ``fn`` and a picklable ``item`` (a typed
+payload: an instance of a frozen dataclass, :func:`check_payloads`) that carries everything the
+task needs, its seed included (spawned per point from the study's
 :class:`numpy.random.SeedSequence`), so the results do not depend on the executor or the number of
 workers. :func:`run_tasks` submits the tasks that are not yet in the :class:`Checkpoint`, records
 each result as soon as it arrives (one JSON line with its checksum, flushed and synced), and
-returns all results; a task that raises becomes a :class:`TaskFailure` (not recorded, so
+returns all results (tasks travel in chunks of ``chunk_size``, which changes nothing in the
+results); a task that raises becomes a :class:`TaskFailure` (not recorded, so
 ``--resume`` retries it) instead of aborting the batch.
 """
 
@@ -50,6 +52,7 @@ __all__ = [
     "LocalPoolExecutor",
     "SerialExecutor",
     "TaskFailure",
+    "check_payloads",
     "check_scheduler_address",
     "fingerprint",
     "make_executor",
@@ -523,10 +526,54 @@ def _read_record(line: str) -> tuple[str, Any] | None:
     return entry["key"], entry["value"]
 
 
+@dataclass(frozen=True)
+class _Raised:
+    """What a task of a chunk raised, as a picklable one-liner (exception objects may not be)."""
+
+    type_name: str
+    message: str
+
+
+def _run_chunk(chunk: tuple[Callable[[Any], Any], tuple[Any, ...]]) -> list[Any]:
+    """Worker side of a chunk: ``fn(item)`` for each item, a :class:`_Raised` for one that raised."""
+    fn, items = chunk
+    out = []
+    for item in items:
+        try:
+            out.append(fn(item))
+        except Exception as exc:  # recorded per task by run_tasks
+            out.append(_Raised(type(exc).__name__, str(exc).splitlines()[0] if str(exc) else ""))
+    return out
+
+
+def check_payloads(tasks: Mapping[str, Any], *, allow_mappings: bool = False) -> None:
+    """Refuse task payloads that are not typed: each must be a frozen dataclass instance.
+
+    A frozen dataclass per kind of task says what a task needs (its fields), pickles by reference
+    to an importable class and cannot be changed after the key was chosen.
+
+    Parameters
+    ----------
+    tasks : mapping of str to payload
+    allow_mappings : bool
+        Accept plain mappings too (the untyped ``item: dict`` payloads of kinds not converted yet).
+
+    Raises
+    ------
+    TypeError
+        Naming the first task key whose payload is not a frozen dataclass instance.
+    """
+    for key, item in tasks.items():
+        params = getattr(type(item), "__dataclass_params__", None)
+        if (params is None or not params.frozen) and not (allow_mappings and isinstance(item, Mapping)):
+            raise TypeError(f"task {key!r}: the payload is a {type(item).__name__}, expected an "
+                            "instance of a frozen dataclass (@dataclass(frozen=True))")
+
+
 def run_tasks(fn: Callable[[Any], Any], tasks: Mapping[str, Any], *, executor: Executor | None = None,
               checkpoint: Checkpoint | None = None,
               progress: Callable[[Iterable, str, int], Iterable] | None = None,
-              desc: str = "tasks") -> dict[str, Any]:
+              desc: str = "tasks", chunk_size: int = 1) -> dict[str, Any]:
     """Run ``fn(item)`` for every ``key: item`` of ``tasks`` that the checkpoint does not hold yet.
 
     Parameters
@@ -543,6 +590,10 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Mapping[str, Any], *, executor: E
         ``progress(iterable, desc, total)`` wrapping the stream of completions (a progress bar).
     desc : str
         Progress label.
+    chunk_size : int
+        Tasks sent to a worker at once (consecutive pending tasks, in the order of ``tasks``): a
+        chunk of short tasks costs one round trip. The results do not depend on it (each task is
+        ``fn(item)`` alone), nor on the executor.
 
     Returns
     -------
@@ -550,24 +601,31 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Mapping[str, Any], *, executor: E
         ``key -> result`` for every task, in the order of ``tasks``; a task that raised gives a
         :class:`TaskFailure`.
     """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
+        raise ConfigError(f"chunk_size: got {show_value(chunk_size)}, expected an integer >= 1")
     executor = executor or SerialExecutor()
     done = dict(checkpoint.done) if checkpoint is not None else {}
     keys = [k for k in tasks if k not in done]
-    items = [tasks[k] for k in keys]
     results: dict[str, Any] = {k: done[k] for k in tasks if k in done}
-    logger.info("%s: %d tasks on %s%s", desc, len(items), executor.describe(),
-                f" ({len(tasks) - len(items)} done before)" if len(items) < len(tasks) else "")
-    stream = executor.run(fn, items)
+    chunks = [keys[i:i + chunk_size] for i in range(0, len(keys), chunk_size)]
+    logger.info("%s: %d tasks%s on %s%s", desc, len(keys),
+                f" in {len(chunks)} chunks" if chunk_size > 1 else "", executor.describe(),
+                f" ({len(tasks) - len(keys)} done before)" if len(keys) < len(tasks) else "")
+    stream = executor.run(_run_chunk, [(fn, tuple(tasks[k] for k in chunk)) for chunk in chunks])
     if progress is not None:
-        stream = progress(stream, desc, len(items))
-    for i, value in stream:
-        key = keys[i]
-        if isinstance(value, BaseException):
-            message = str(value).splitlines()[0] if str(value) else ""
-            results[key] = TaskFailure(key, f"{type(value).__name__}: {message}"[:500])
-            logger.info("%s: task %s failed (%s)", desc, key, results[key].message)
-            continue
-        results[key] = value
-        if checkpoint is not None:
-            checkpoint.record(key, value)
+        stream = progress(stream, desc, len(chunks))
+    for i, values in stream:
+        if isinstance(values, BaseException):  # the chunk itself failed (a worker died)
+            values = [values] * len(chunks[i])
+        for key, value in zip(chunks[i], values, strict=True):
+            if isinstance(value, BaseException | _Raised):
+                kind = value.type_name if isinstance(value, _Raised) else type(value).__name__
+                message = value.message if isinstance(value, _Raised) else (
+                    str(value).splitlines()[0] if str(value) else "")
+                results[key] = TaskFailure(key, f"{kind}: {message}"[:500])
+                logger.info("%s: task %s failed (%s)", desc, key, results[key].message)
+                continue
+            results[key] = value
+            if checkpoint is not None:
+                checkpoint.record(key, value)
     return {k: results[k] for k in tasks}

@@ -47,8 +47,6 @@ class StudyContext:
     ----------
     seed : int
         Root seed of the study; spawn children with :meth:`seed_sequence`.
-    smoke : bool
-        True when the study runs in ``--smoke`` mode.
     show_progress : bool
         Draw progress bars (on stderr).
     executor : Executor, optional
@@ -64,7 +62,6 @@ class StudyContext:
     """
 
     seed: int = 0
-    smoke: bool = False
     show_progress: bool = True
     executor: Any = None
     checkpoint: Any = None
@@ -84,19 +81,33 @@ class StudyContext:
         return tqdm(iterable, desc=desc, total=total, disable=not self.show_progress, leave=False)
 
     def map(self, fn: Callable[[Any], Any], tasks: dict[str, Any], desc: str = "tasks", *,
-            executor: Any = None) -> dict[str, Any]:
+            executor: Any = None, chunk_size: int = 1) -> dict[str, Any]:
         """Run ``fn(item)`` for every ``key: item`` through the executor and the checkpoint.
+
+        Every sweep and ensemble of a kind goes through here. An ``item`` is the task's typed
+        payload: an instance of a frozen dataclass that carries everything the task needs, its
+        seed included (plain mappings are still accepted from kinds not converted yet; see
+        :func:`saddlectl.studies.executors.check_payloads`). ``fn`` returns a JSON-able value
+        (lists, numbers, strings, arrays: the checkpoint records it losslessly).
 
         See :func:`saddlectl.studies.executors.run_tasks`: keys must be stable across runs (they
         index the checkpoint); finished tasks are recorded as they complete and skipped on resume;
         a task that raised gives a :class:`~saddlectl.studies.executors.TaskFailure` (and is
         recorded in :attr:`task_errors`: the run ends with the count of failed tasks).
-        ``executor`` overrides the study's for these tasks (e.g. in-process).
-        """
-        from saddlectl.studies.executors import TaskFailure, run_tasks
+        ``executor`` overrides the study's for these tasks (e.g. in-process); ``chunk_size``
+        tasks travel to a worker together (the results do not depend on it, nor on the executor).
 
+        Raises
+        ------
+        TypeError
+            A payload that is neither a frozen dataclass instance nor a mapping.
+        """
+        from saddlectl.studies.executors import TaskFailure, check_payloads, run_tasks
+
+        check_payloads(tasks, allow_mappings=True)
         results = run_tasks(fn, tasks, executor=executor or self.executor,
-                            checkpoint=self.checkpoint, progress=self.progress, desc=desc)
+                            checkpoint=self.checkpoint, progress=self.progress, desc=desc,
+                            chunk_size=chunk_size)
         for key, value in results.items():
             self.task_errors[key] = value.message if isinstance(value, TaskFailure) else None
         return results

@@ -281,8 +281,8 @@ def _compute(prepared: PreparedStudy, folder: Path, executor, show_progress: boo
         key = fingerprint(prepared.kind.name, params_json, prepared.setup.model_dump(mode="json"),
                           prepared.study.seed, prepared.smoke)
         checkpoint = Checkpoint(folder / CHECKPOINT_FILE, key, resume=resume)
-        ctx = StudyContext(seed=prepared.study.seed, smoke=prepared.smoke,
-                           show_progress=show_progress, executor=executor, checkpoint=checkpoint)
+        ctx = StudyContext(seed=prepared.study.seed, show_progress=show_progress,
+                           executor=executor, checkpoint=checkpoint)
         ds = prepared.kind.compute(TrapModel(prepared.setup), prepared.params, ctx)
     except BaseException:
         executor.abort()

@@ -292,10 +292,7 @@ def _stationary_samples(rng, covariance: np.ndarray, n: int, rate: float) -> np.
     d = np.ones(dim)
     for start in range(3, dim, 6):
         d[start:start + 3] = rate
-    scaled = covariance / np.outer(d, d)
-    values, vectors = np.linalg.eigh(0.5 * (scaled + scaled.T))
-    root = vectors * np.sqrt(np.clip(values, 0.0, None))
-    return (rng.standard_normal((n, dim)) @ root.T) * d
+    return gaussian_samples(covariance, n, seed=rng, scale=d)
 
 
 def run_tone_check(model, omega, design, case, plant, f0, force_n, params, seed):

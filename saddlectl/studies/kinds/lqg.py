@@ -11,17 +11,18 @@ the first gain setting is stored in the dataset for ``saddlectl export-gains``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
+
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
-from scipy import constants as sc
 
-from saddlectl.control.lqg import RotatingLqgController, design_lti_lqg
-from saddlectl.frames import frame_transform
+from saddlectl.control.lqg import design_lti_lqg
+from saddlectl.errors import SaddlectlError
 from saddlectl.physics.technical_noise import technical_noise
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
-from saddlectl.simulator.core import simulate, to_rotating_frame
-from saddlectl.stability.noise_response import NoiseLevels, closed_loop_response, white_levels
+from saddlectl.stability.noise_response import NoiseLevels, white_levels
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.param_checks import (
     OmegaRatio,
@@ -31,7 +32,9 @@ from saddlectl.studies.param_checks import (
     check_rate_against_omega,
     check_steps,
 )
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.lti_lqg import check_lti_lqg
 
 AXES = ("xp", "yp", "z")
 
@@ -74,15 +77,36 @@ def check(params: LqgParams, setup_data: dict) -> None:
                              params.omega_ratio, setup_data)
 
 
-def _predicted_covariance(model, design, levels) -> np.ndarray:
-    """Stationary rotating-frame plant covariance of the loop: with the setup's white technical
-    noise (:func:`~saddlectl.stability.noise_response.closed_loop_response`), NaN for coloured noise
-    (not predicted) or a loop the noise destabilises."""
-    if levels is None:
-        return np.full((6, 6), np.nan)
-    if levels == NoiseLevels():
-        return design.closed_loop_covariance()[:6, :6]
-    return closed_loop_response(model, design, levels).plant_covariance
+@dataclass(frozen=True)
+class LqgPoint:
+    """Task payload of ``lqg``: the design of one input weight checked on the plant."""
+
+    setup_json: str
+    params: LqgParams
+    input_weight: float
+    seed: int
+
+
+def _noise_levels(model, params: LqgParams) -> NoiseLevels | None:
+    """White technical-noise levels of the prediction (None for coloured spectra)."""
+    spectra = technical_noise(model.setup).spectra
+    return white_levels(spectra, bandwidth_hz=0.5 / params.dt_s) if spectra else NoiseLevels()
+
+
+def lqg_task(point: LqgPoint) -> dict:
+    """The :class:`~saddlectl.verification.lti_lqg.LtiLqgCheck` of one input weight, as arrays
+    (a task)."""
+    model, params = model_of(point.setup_json), point.params
+    omega = params.omega_ratio * model.omega_c_closed_form()
+    result = check_lti_lqg(model, design_lti_lqg(model, omega, input_weight=point.input_weight),
+                           omega_rad_s=omega, sample_rate_hz=params.sample_rate_hz,
+                           feedback_on_s=params.feedback_on_s,
+                           stationary_after_s=params.stationary_after_s,
+                           duration_s=params.duration_s, dt_s=params.dt_s,
+                           n_particles=params.n_particles, seed=point.seed, plant=params.plant,
+                           save_every=params.save_every,
+                           noise_levels=_noise_levels(model, params))
+    return {f.name: getattr(result, f.name) for f in fields(result)}
 
 
 def compute(model, params: LqgParams, ctx) -> xr.Dataset:
@@ -91,38 +115,21 @@ def compute(model, params: LqgParams, ctx) -> xr.Dataset:
     modes = normal_modes(model, omega)
     seeds = ctx.seed_sequence().spawn(len(params.input_weights))
     spectra = technical_noise(model.setup).spectra
-    noise_levels = white_levels(spectra, bandwidth_hz=0.5 / params.dt_s) if spectra else NoiseLevels()
-    predicted, simulated, traces, settle = [], [], [], []
-    occ_pred, occ_sim, t_lab_pred, t_lab_sim = [], [], [], []
-    designs = []
-    for j, weight in enumerate(ctx.progress(params.input_weights, "LQG designs")):
-        design = design_lti_lqg(model, omega, input_weight=weight)
-        designs.append(design)
-        ctrl = RotatingLqgController(design, params.sample_rate_hz, eq, params.n_particles,
-                                     feedback_on_s=params.feedback_on_s)
-        ds = simulate(model, omega=omega, duration_s=params.duration_s, dt_s=params.dt_s,
-                      n_particles=params.n_particles, seed=int(seeds[j].generate_state(1)[0]),
-                      plant=params.plant, controller=ctrl, sample_rate_hz=params.sample_rate_hz,
-                      save_every=params.save_every)
-        rot = to_rotating_frame(ds)
-        rel = rot["position"].values - eq
-        late = whole_turns(ds["time"].values, params.stationary_after_s, omega)
-        simulated.append(np.nanmean(rel[late] ** 2, axis=(0, 1)))
-        cov = _predicted_covariance(model, design, noise_levels)  # rotating frame, about z_eq
-        predicted.append(np.diag(cov)[:3])
-        occ_pred.append(modes.occupations(cov))
-        states = np.concatenate([rel[late], rot["velocity"].values[late]], axis=-1).reshape(-1, 6)
-        states = states[np.all(np.isfinite(states), axis=1)]
-        occ_sim.append(modes.occupations(states.T @ states / max(len(states), 1)))
-        t_lab_pred.append(lab_kinetic_temperature(model, cov, omega))
-        lab_v = ds["velocity"].values[late]
-        t_lab_sim.append(model.mass_kg * np.nanmean(lab_v**2, axis=(0, 1)) / sc.k)
-        energy = np.nansum(np.nanmean(rel**2, axis=1), axis=1)
-        target = 1.1 * np.trace(cov[:3, :3])
-        after = np.nonzero((ds["time"].values >= params.feedback_on_s) & (energy <= target))[0]
-        settle.append(ds["time"].values[after[0]] - params.feedback_on_s if after.size else np.nan)
-        traces.append(ds["position"].values[:, : min(3, params.n_particles)] - eq)
-    time = ds["time"].values
+    noise_levels = _noise_levels(model, params)
+    text = setup_json(model)
+    tasks = {f"weight/{j}": LqgPoint(text, params, float(w), int(seeds[j].generate_state(1)[0]))
+             for j, w in enumerate(params.input_weights)}
+    checks = [_raise_failure(r) for r in ctx.map(lqg_task, tasks, desc="LQG designs").values()]
+
+    def stacked(name):
+        return np.array([c[name] for c in checks])
+
+    predicted, simulated = stacked("predicted_variance_m2"), stacked("simulated_variance_m2")
+    occ_pred, occ_sim = stacked("predicted_occupations"), stacked("simulated_occupations")
+    t_lab_pred = stacked("predicted_kinetic_temperature_K_lab")
+    t_lab_sim = stacked("simulated_kinetic_temperature_K_lab")
+    settle, traces = stacked("settling_time_s"), stacked("trace_position_m")
+    time = checks[0]["time_s"]
     out = xr.Dataset(
         {
             "predicted_variance_m2": (("input_weight", "rot_axis"), np.array(predicted),
@@ -162,34 +169,16 @@ def compute(model, params: LqgParams, ctx) -> xr.Dataset:
     from saddlectl.control.design import as_gain_design
     from saddlectl.io.design_dataset import design_to_dataset
 
-    stored = design_to_dataset(as_gain_design(designs[0], equilibrium_m=tuple(float(v) for v in eq),
+    first = design_lti_lqg(model, omega, input_weight=params.input_weights[0])
+    stored = design_to_dataset(as_gain_design(first, equilibrium_m=tuple(float(v) for v in eq),
                                               theta0_rad=0.0))
     return xr.merge([out, stored], combine_attrs="no_conflicts")
 
 
-def whole_turns(times_s: np.ndarray, start_s: float, omega_rad_s: float) -> np.ndarray:
-    """Mask of the saved times from ``start_s`` on, cut to a whole number of half-turns pi/Omega.
-
-    The lab-frame statistics of the trapped state repeat with the pattern (period pi/Omega):
-    averages over whole periods are the turn averages the linear prediction gives.
-    """
-    period = np.pi / abs(omega_rad_s)
-    span = times_s[-1] - start_s
-    end = start_s + period * np.floor(span / period + 1e-9) if span >= period else times_s[-1]
-    return (times_s >= start_s) & (times_s <= end + 1e-12 * period)
-
-
-def lab_kinetic_temperature(model, covariance: np.ndarray, omega_rad_s: float,
-                            *, n_angles: int = 64) -> np.ndarray:
-    """Lab-frame kinetic temperatures ``m <v_i^2> / k_B`` [K] (x, y, z), averaged over a turn.
-
-    ``covariance`` is the stationary covariance of the rotating-frame state ``x' = (r', v')``;
-    the lab state at angle theta is ``T(theta) x'`` (:func:`saddlectl.frames.frame_transform`).
-    """
-    thetas = np.linspace(0.0, np.pi, n_angles, endpoint=False)
-    t = frame_transform(thetas, omega_rad_s)
-    lab = t @ covariance @ np.swapaxes(t, 1, 2)
-    return model.mass_kg * np.diagonal(lab, axis1=1, axis2=2)[:, 3:].mean(axis=0) / sc.k
+def _raise_failure(result):
+    if isinstance(result, TaskFailure):
+        raise SaddlectlError(f"lqg: the check {result.key} failed ({result.message})")
+    return result
 
 
 def summarize(ds: xr.Dataset) -> dict:

@@ -10,6 +10,7 @@ Both run on the simulator with common random numbers; the periodic design is sto
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, fields
 
 import numpy as np
 import xarray as xr
@@ -17,10 +18,14 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy import constants as sc
 
 from saddlectl.control import sampled
+from saddlectl.errors import SaddlectlError
 from saddlectl.quantum.normal_modes import MODE_NAMES
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.param_checks import Plant, check_rate, check_steps
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.designs import simulate_designs
 
 AXES = ("xp", "yp", "z")
 DESIGNS = ("periodic", "best_lti")
@@ -46,13 +51,42 @@ class CompareParams(BaseModel):
         return self
 
 
+@dataclass(frozen=True)
+class CompareRun:
+    """Task payload of ``lqg_compare``: one design (``periodic`` or ``best_lti``) on the plant."""
+
+    setup_json: str
+    params: CompareParams
+    design: str
+    seed: int
+
+
+def _design(model, params: CompareParams, name: str):
+    omega = math.pi * params.sample_rate_hz / params.samples_per_half_turn
+    build = sampled.design_periodic_lqg if name == "periodic" else sampled.best_lti_lqg
+    return build(model, omega, params.sample_rate_hz)
+
+
+def compare_task(run: CompareRun) -> dict:
+    """The :class:`~saddlectl.verification.designs.DesignSimulation` of one design, as arrays
+    (a task; every design runs with the same seed: common random numbers)."""
+    model, params = model_of(run.setup_json), run.params
+    result = simulate_designs(model, {run.design: _design(model, params, run.design)},
+                              n_particles=params.n_particles, duration_s=params.duration_s,
+                              dt_s=params.dt_s, seed=run.seed, plant=params.plant)[run.design]
+    return {f.name: getattr(result, f.name) for f in fields(result)}
+
+
 def compute(model, params: CompareParams, ctx) -> xr.Dataset:
     omega = math.pi * params.sample_rate_hz / params.samples_per_half_turn
-    designs = {"periodic": sampled.design_periodic_lqg(model, omega, params.sample_rate_hz),
-               "best_lti": sampled.best_lti_lqg(model, omega, params.sample_rate_hz)}
-    res = sampled.simulate_designs(model, designs, n_particles=params.n_particles,
-                                   duration_s=params.duration_s, dt_s=params.dt_s,
-                                   seed=ctx.seed, plant=params.plant)
+    text = setup_json(model)
+    tasks = {f"design/{d}": CompareRun(text, params, d, ctx.seed) for d in DESIGNS}
+    res = {}
+    for d, r in zip(DESIGNS, ctx.map(compare_task, tasks, desc="designs on the plant").values(),
+                    strict=True):
+        if isinstance(r, TaskFailure):
+            raise SaddlectlError(f"lqg_compare: the run {r.key} failed ({r.message})")
+        res[d] = r
 
     def table(key):
         return np.array([np.asarray(res[d][key], float) for d in DESIGNS])
@@ -88,7 +122,7 @@ def compute(model, params: CompareParams, ctx) -> xr.Dataset:
     from saddlectl.control.design import as_gain_design
     from saddlectl.io.design_dataset import design_to_dataset
 
-    stored = design_to_dataset(as_gain_design(designs["periodic"]))
+    stored = design_to_dataset(as_gain_design(_design(model, params, "periodic")))
     return xr.merge([out, stored], combine_attrs="no_conflicts")
 
 

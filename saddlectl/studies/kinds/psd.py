@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy.signal import find_peaks
 
 from saddlectl.physics.setup_noise import force_noise_psd
-from saddlectl.simulator.analysis import lab_psd_from_rotating, natural_frequencies, welch_psd
-from saddlectl.simulator.core import simulate
+from saddlectl.simulator.analysis import lab_psd_from_rotating, natural_frequencies
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, new_figure
 from saddlectl.studies.param_checks import OmegaRatio, Plant, check_before, check_steps
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.ensemble_runs import psd_point
 
 
 class PsdParams(BaseModel):
@@ -47,27 +51,56 @@ class PsdParams(BaseModel):
         return self
 
 
+@dataclass(frozen=True)
+class PsdPoint:
+    """Task payload of ``psd``: one (plant, Omega) ensemble."""
+
+    setup_json: str
+    omega_rad_s: float
+    plant: str
+    n_particles: int
+    duration_s: float
+    discard_s: float
+    dt_s: float
+    save_every: int
+    axis: str
+    nperseg: int
+    seed: int
+
+
+def psd_task(point: PsdPoint) -> dict:
+    """``survival``, the ensemble's Welch ``psd`` [m^2/Hz] and its ``frequency`` [Hz] (None
+    without survivors) (a task)."""
+    survival, frequency, psd = psd_point(model_of(point.setup_json), omega_rad_s=point.omega_rad_s,
+                              plant=point.plant, n_particles=point.n_particles,
+                              duration_s=point.duration_s, discard_s=point.discard_s,
+                              dt_s=point.dt_s, save_every=point.save_every, axis=point.axis,
+                              nperseg=point.nperseg, seed=point.seed)
+    return {"survival": survival, "frequency": frequency, "psd": psd}
+
+
 def compute(model, params: PsdParams, ctx) -> xr.Dataset:
     omega_c = model.omega_c_closed_form()
     sample_dt = params.dt_s * params.save_every
     nperseg = max(16, round(params.segment_s / sample_dt))
-    seeds = ctx.seed_sequence().spawn(len(params.plants) * len(params.omega_ratios))
-    freqs = None
-    simulated = np.full((len(params.plants), len(params.omega_ratios), nperseg // 2 + 1), np.nan)
-    survival = np.zeros((len(params.plants), len(params.omega_ratios)))
-    points = [(i, j) for i in range(len(params.plants)) for j in range(len(params.omega_ratios))]
-    for i, j in ctx.progress(points, "PSD ensembles"):
-        omega = params.omega_ratios[j] * omega_c
-        ds = simulate(model, omega=omega, duration_s=params.duration_s, dt_s=params.dt_s,
-                      n_particles=params.n_particles, plant=params.plants[i],
-                      seed=int(seeds[i * len(params.omega_ratios) + j].generate_state(1)[0]),
-                      save_every=params.save_every)
-        survival[i, j] = float(ds["survived"].mean())
-        if survival[i, j] > 0:
-            freqs, simulated[i, j] = welch_psd(ds.sel(time=slice(params.discard_s, None)),
-                                               params.axis, nperseg)
+    n_omega = len(params.omega_ratios)
+    seeds = ctx.seed_sequence().spawn(len(params.plants) * n_omega)
+    simulated = np.full((len(params.plants), n_omega, nperseg // 2 + 1), np.nan)
+    survival = np.zeros((len(params.plants), n_omega))
+    text, freqs = setup_json(model), None
+    tasks = {f"point/{i}/{j}": PsdPoint(
+        text, params.omega_ratios[j] * omega_c, params.plants[i], params.n_particles,
+        params.duration_s, params.discard_s, params.dt_s, params.save_every, params.axis, nperseg,
+        int(seeds[i * n_omega + j].generate_state(1)[0]))
+        for i in range(len(params.plants)) for j in range(n_omega)}
+    for k, result in enumerate(ctx.map(psd_task, tasks, desc="PSD ensembles").values()):
+        if not isinstance(result, TaskFailure):
+            survival[divmod(k, n_omega)] = result["survival"]
+            if result["psd"] is not None:
+                freqs, simulated[divmod(k, n_omega)] = result["frequency"], result["psd"]
     if freqs is None:
         freqs = np.fft.rfftfreq(nperseg, sample_dt)
+    freqs = np.asarray(freqs, float)
     analytic = np.empty((len(params.omega_ratios), freqs.size))
     natural = np.empty((len(params.omega_ratios), 4))
     for j, ratio in enumerate(params.omega_ratios):

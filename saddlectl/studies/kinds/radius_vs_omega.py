@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.simulator.core import radial_distance, simulate
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, new_figure
 from saddlectl.studies.param_checks import OmegaRatioOrZero, Plant, check_before, check_steps
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.ensemble_runs import radius_point
 
 
 class RadiusParams(BaseModel):
@@ -35,24 +39,46 @@ class RadiusParams(BaseModel):
         return self
 
 
+@dataclass(frozen=True)
+class RadiusPoint:
+    """Task payload of ``radius_vs_omega``: one (plant, Omega) ensemble."""
+
+    setup_json: str
+    omega_rad_s: float
+    plant: str
+    n_runs: int
+    duration_s: float
+    dt_s: float
+    average_last_s: float
+    save_every: int
+    seed: int
+
+
+def radius_task(point: RadiusPoint) -> list[float]:
+    """``[mean radius of the survivors [m], survival fraction]`` of one point (a task)."""
+    mean_radius, survival = radius_point(
+        model_of(point.setup_json), omega_rad_s=point.omega_rad_s, plant=point.plant,
+        n_particles=point.n_runs, duration_s=point.duration_s, dt_s=point.dt_s,
+        average_last_s=point.average_last_s, save_every=point.save_every, seed=point.seed)
+    return [mean_radius, survival]
+
+
 def compute(model, params: RadiusParams, ctx) -> xr.Dataset:
     omega_c = model.omega_c_closed_form()
     shape = (len(params.plants), len(params.omega_ratios))
     mean_radius = np.full(shape, np.nan)
     survival = np.zeros(shape)
     seeds = ctx.seed_sequence().spawn(shape[0] * shape[1])
-    points = [(i, j) for i in range(shape[0]) for j in range(shape[1])]
-    for i, j in ctx.progress(points, "radius vs Omega"):
-        ds = simulate(model, omega=params.omega_ratios[j] * omega_c, duration_s=params.duration_s,
-                      dt_s=params.dt_s, n_particles=params.n_runs,
-                      seed=int(seeds[i * shape[1] + j].generate_state(1)[0]),
-                      plant=params.plants[i], save_every=params.save_every)
-        window = radial_distance(ds).sel(time=slice(params.duration_s - params.average_last_s,
-                                                    None))
-        survived = ds["survived"].values
-        survival[i, j] = survived.mean()
-        if survived.any():
-            mean_radius[i, j] = float(window.isel(particle=np.nonzero(survived)[0]).mean())
+    text = setup_json(model)
+    tasks = {f"point/{i}/{j}": RadiusPoint(
+        text, params.omega_ratios[j] * omega_c, params.plants[i], params.n_runs, params.duration_s,
+        params.dt_s, params.average_last_s, params.save_every,
+        int(seeds[i * shape[1] + j].generate_state(1)[0]))
+        for i in range(shape[0]) for j in range(shape[1])}
+    results = ctx.map(radius_task, tasks, desc="radius vs Omega")
+    for k, result in enumerate(results.values()):
+        if not isinstance(result, TaskFailure):
+            mean_radius[divmod(k, shape[1])], survival[divmod(k, shape[1])] = result
     return xr.Dataset(
         {"mean_radius_m": (("plant", "omega_ratio"), mean_radius, {"units": "m",
                            "long_name": "mean radial position over the last window, survivors"}),

@@ -25,19 +25,21 @@ step (:func:`~saddlectl.simulator.core.auto_step`) is within the verified one in
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
 from saddlectl.errors import ConfigError
-from saddlectl.simulator.analysis import welch_psd
-from saddlectl.simulator.core import auto_step, simulate
+from saddlectl.simulator.core import auto_step
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, new_figure
 from saddlectl.studies.param_checks import OmegaRatio, Plant, check_steps
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.ensemble_runs import OBSERVABLES, step_point
 
-OBSERVABLES = ("survival", "escape_time_s", "r2_m2", "peak_hz")
 #: how the figure shows each observable: (factor from SI, panel title)
 _SHOWN = {"survival": (1.0, "survival fraction"), "escape_time_s": (1e6, "escape time [µs]"),
           "r2_m2": (1e18, r"$\langle r^2\rangle$ [nm$^2$]"), "peak_hz": (1e-3, "$x$ PSD peak [kHz]")}
@@ -61,7 +63,7 @@ class StepParams(BaseModel):
     def _grid(self):
         if len(set(self.dts_s)) != len(self.dts_s):
             raise ValueError(f"dts_s: got {list(self.dts_s)}, expected distinct steps")
-        # smoke mode simulates a quarter of duration_s: 16 saved intervals keep 4 there
+        # 16 saved intervals: the second half (<r^2>, the PSD peak) keeps a run of samples
         check_steps("duration_s", self.duration_s, "save_every_s", self.save_every_s, steps=16)
         return self
 
@@ -74,50 +76,46 @@ def _check(params: StepParams, setup_data) -> None:
                               f"the step {dt:g} s; expected a common multiple of every dts_s")
 
 
-def _observables(ds: xr.Dataset, equilibrium) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(values, sigmas) of :data:`OBSERVABLES` for one run (NaN where not defined), and per particle
-    (2, n) its escape time [s] (NaN if it survived) and time-averaged r^2 [m^2] (NaN if it escaped)."""
-    n = ds.sizes["particle"]
-    survived = ds["survived"].values
-    p = survived.mean()
-    values = np.full(4, np.nan)
-    sigmas = np.full(4, np.nan)
-    values[0], sigmas[0] = p, math.sqrt(max(p * (1 - p), 1.0 / n) / n)
-    per = np.full((2, n), np.nan)
-    per[0] = ds["escape_time"].values
-    escaped = ds["escape_time"].values[~survived]
-    if escaped.size >= 2:
-        values[1] = escaped.mean()
-        sigmas[1] = escaped.std(ddof=1) / math.sqrt(escaped.size)
-    if survived.sum() >= 2:
-        half = ds.sizes["time"] // 2
-        pos = ds["position"].values[half:, survived] - np.asarray(equilibrium[:3])
-        per_particle = (pos[..., 0] ** 2 + pos[..., 1] ** 2).mean(axis=0)
-        per[1, survived] = per_particle
-        values[2] = per_particle.mean()
-        sigmas[2] = per_particle.std(ddof=1) / math.sqrt(per_particle.size)
-        if p == 1.0:
-            freqs, psd = welch_psd(ds.isel(time=slice(half, None)), "x",
-                                   nperseg=min(4096, ds.sizes["time"] - half))
-            band = freqs > 1e4
-            values[3] = freqs[band][np.argmax(psd[band])]
-            sigmas[3] = freqs[1] - freqs[0]  # the bin
-    return values, sigmas, per
+@dataclass(frozen=True)
+class StepPoint:
+    """Task payload of ``step_convergence``: one regime at one integrator step."""
+
+    setup_json: str
+    omega_rad_s: float
+    dt_s: float
+    duration_s: float
+    n_particles: int
+    plant: str
+    save_every: int
+    seed: int
+
+
+def step_task(point: StepPoint) -> dict:
+    """``value``, ``sigma`` (of :data:`OBSERVABLES`) and ``per_particle`` of one ensemble (a task)."""
+    values, sigmas, per = step_point(model_of(point.setup_json), omega_rad_s=point.omega_rad_s,
+                                     dt_s=point.dt_s, duration_s=point.duration_s,
+                                     n_particles=point.n_particles, plant=point.plant,
+                                     save_every=point.save_every, seed=point.seed)
+    return {"value": values, "sigma": sigmas, "per_particle": per}
 
 
 def compute(model, params: StepParams, ctx) -> xr.Dataset:
     omega_c = model.omega_c_closed_form()
     dts = np.sort(np.asarray(params.dts_s))[::-1]
-    duration = 0.25 * params.duration_s if ctx.smoke else params.duration_s
+    duration = params.duration_s
     shape = (len(params.omega_ratios), dts.size, len(OBSERVABLES))
     values, sigmas = np.full(shape, np.nan), np.full(shape, np.nan)
     per_particle = np.full((*shape[:2], 2, params.n_particles), np.nan)
-    points = [(i, j) for i in range(len(params.omega_ratios)) for j in range(dts.size)]
-    for i, j in ctx.progress(points, "steps"):
-        ds = simulate(model, omega=params.omega_ratios[i] * omega_c, duration_s=duration,
-                      dt_s=float(dts[j]), n_particles=params.n_particles, seed=ctx.seed + i,
-                      plant=params.plant, save_every=round(params.save_every_s / dts[j]))
-        values[i, j], sigmas[i, j], per_particle[i, j] = _observables(ds, model.equilibrium_state)
+    text = setup_json(model)
+    tasks = {f"point/{i}/{j}": StepPoint(text, params.omega_ratios[i] * omega_c, float(dts[j]),
+                                         duration, params.n_particles, params.plant,
+                                         round(params.save_every_s / dts[j]), ctx.seed + i)
+             for i in range(len(params.omega_ratios)) for j in range(dts.size)}
+    for k, result in enumerate(ctx.map(step_task, tasks, desc="steps").values()):
+        if not isinstance(result, TaskFailure):
+            i, j = divmod(k, dts.size)
+            values[i, j], sigmas[i, j] = result["value"], result["sigma"]
+            per_particle[i, j] = result["per_particle"]
     dims = ("omega_ratio", "dt", "observable")
     return xr.Dataset(
         {"value": (dims, values, {"units": "1, s, m^2, Hz (by observable)",

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from saddlectl.errors import SaddlectlError
 from saddlectl.physics.field import NUMPY, intensity
 from saddlectl.simulator.core import simulate
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, new_figure
 from saddlectl.studies.param_checks import OmegaRatioOrZero, Plant, check_before, check_steps
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
 
 
@@ -36,37 +41,68 @@ class TrajectoryParams(BaseModel):
         return self
 
 
+@dataclass(frozen=True)
+class TrajectoryRun:
+    """Task payload of ``trajectories``: the run at one rotation rate."""
+
+    setup_json: str
+    omega_rad_s: float
+    plant: str
+    n_particles: int
+    duration_s: float
+    dt_s: float
+    save_every: int
+    seed: int
+
+
+def trajectory_task(run: TrajectoryRun) -> dict:
+    """The run's ``time`` [s], ``position`` [m], ``theta`` [rad], ``survived`` and
+    ``escape_time`` [s] (a task)."""
+    ds = simulate(model_of(run.setup_json), omega=run.omega_rad_s, duration_s=run.duration_s,
+                  dt_s=run.dt_s, n_particles=run.n_particles, plant=run.plant, seed=run.seed,
+                  save_every=run.save_every)
+    return {name: ds[name].values for name in ("time", "position", "theta", "survived",
+                                               "escape_time")}
+
+
 def compute(model, params: TrajectoryParams, ctx) -> xr.Dataset:
     omega_c = model.omega_c_closed_form()
     seeds = ctx.seed_sequence().spawn(len(params.omega_ratios))
-    runs = []
-    for j, ratio in enumerate(ctx.progress(params.omega_ratios, "trajectories")):
-        runs.append(simulate(model, omega=ratio * omega_c, duration_s=params.duration_s,
-                             dt_s=params.dt_s, n_particles=params.n_particles, plant=params.plant,
-                             seed=int(seeds[j].generate_state(1)[0]),
-                             save_every=params.save_every))
+    text = setup_json(model)
+    tasks = {f"run/{j}": TrajectoryRun(text, ratio * omega_c, params.plant, params.n_particles,
+                                       params.duration_s, params.dt_s, params.save_every,
+                                       int(seeds[j].generate_state(1)[0]))
+             for j, ratio in enumerate(params.omega_ratios)}
+    # a failed run fails the study: the figure needs every trajectory
+    runs = [_raise_failure(r) for r in ctx.map(trajectory_task, tasks, desc="trajectories").values()]
     w0 = model.beam.waist_m
     g = np.linspace(-params.map_extent_waists * w0, params.map_extent_waists * w0, 151)
     xx, yy = np.meshgrid(g, g)
-    theta_end = np.array([float(r["theta"].values[-1]) for r in runs])
+    theta_end = np.array([float(r["theta"][-1]) for r in runs])
     maps = np.array([intensity(model.beam, xx, yy, model.z_eq_m, th, NUMPY) for th in theta_end])
     return xr.Dataset(
         {"position": (("omega_ratio", "time", "particle", "axis"),
-                      np.stack([r["position"].values for r in runs]), {"units": "m"}),
-         "survived": (("omega_ratio", "particle"), np.stack([r["survived"].values for r in runs]),
+                      np.stack([r["position"] for r in runs]), {"units": "m"}),
+         "survived": (("omega_ratio", "particle"), np.stack([r["survived"] for r in runs]),
                       {"units": "1"}),
          "escape_time": (("omega_ratio", "particle"),
-                         np.stack([r["escape_time"].values for r in runs]), {"units": "s"}),
+                         np.stack([r["escape_time"] for r in runs]), {"units": "s"}),
          "intensity_map": (("omega_ratio", "y", "x"), maps,
                            {"units": "W/m^2", "long_name": "intensity at z_eq at the last time"})},
         coords={"omega_ratio": ("omega_ratio", np.asarray(params.omega_ratios), {"units": "1"}),
-                "time": ("time", runs[0]["time"].values, {"units": "s"}),
+                "time": ("time", runs[0]["time"], {"units": "s"}),
                 "particle": ("particle", np.arange(params.n_particles), {"units": "1"}),
                 "axis": ("axis", ["x", "y", "z"], {"units": "1"}),
                 "x": ("x", g, {"units": "m"}), "y": ("y", g, {"units": "m"})},
         attrs={"omega_c_rad_s": omega_c, "waist_m": w0, "show_last_s": params.show_last_s,
                "plant": params.plant},
     )
+
+
+def _raise_failure(result):
+    if isinstance(result, TaskFailure):
+        raise SaddlectlError(f"trajectories: the run {result.key} failed ({result.message})")
+    return result
 
 
 def summarize(ds: xr.Dataset) -> dict:

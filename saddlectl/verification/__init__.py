@@ -1,0 +1,18 @@
+"""Checks on the plant: designs, protocols and calibrations run on the simulator, with statistics.
+
+Everything that runs the nonlinear stochastic simulator (:mod:`saddlectl.simulator`) to check
+what a layer below predicted lives here (the layers below never import the simulator):
+
+* :mod:`~saddlectl.verification.ensembles`: ensemble statistics with their sigma (means over
+  particles, binomial fractions, rotating-frame states at the sample instants, per-mode
+  occupations per particle);
+* :mod:`~saddlectl.verification.designs`: sampled LQG designs on the plant
+  (:func:`~saddlectl.verification.designs.simulate_designs`,
+  :func:`~saddlectl.verification.designs.check_design_occupations`);
+* :mod:`~saddlectl.verification.lockin`: the lock-in estimate of a force tone and its exact noise;
+* :mod:`~saddlectl.verification.force_tone`: the force-tone check of the force sensitivity;
+* :mod:`~saddlectl.verification.ensemble_runs`: the ensembles of the paper's figures (radius and
+  survival against Omega, PSDs, step convergence) as one function per point.
+
+Import from the modules (this face loads none of them).
+"""

@@ -1,0 +1,266 @@
+"""Checks of controller designs on the plant: a sampled LQG design run on the simulator.
+
+:func:`simulate_designs` runs constant-Omega designs (periodic or LTI,
+:class:`~saddlectl.control.sampled.SampledLqgDesign`) in their controller
+(:class:`~saddlectl.control.sampled_controller.PeriodicLqgController`) on
+:func:`saddlectl.simulator.core.simulate`, with common random numbers, and compares the
+rotating-frame energies, normal-mode occupations and lab-frame kinetic temperatures with the
+design's prediction (:class:`DesignSimulation`); :func:`check_design_occupations` is the
+occupation check of one design (:class:`OccupationCheck`). Both start every particle from the
+design's predicted stationary distribution at sample 0, so no transient is averaged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy import constants as sc
+
+from saddlectl.control.lqg import energy_weights
+from saddlectl.control.sampled_controller import PeriodicLqgController
+from saddlectl.errors import ConfigError
+from saddlectl.frames import inverse_frame_transform
+from saddlectl.quantum.normal_modes import normal_modes
+from saddlectl.simulator.core import simulate
+from saddlectl.verification.ensembles import (
+    particle_mean,
+    per_particle_occupations,
+    sampled_rotating_states,
+)
+
+if TYPE_CHECKING:
+    from saddlectl.control.sampled import SampledLqgDesign
+
+__all__ = ["DesignSimulation", "OccupationCheck", "check_design_occupations", "run_design",
+           "simulate_designs"]
+
+
+def run_design(model, design: SampledLqgDesign, *, n_particles: int, duration_s: float,
+               dt_s: float, seed: int, plant: str = "full"):
+    """One run of a constant-Omega design on the simulator, saved at its sample instants.
+
+    The particles start from the design's predicted stationary distribution at sample 0
+    (:meth:`~saddlectl.control.sampled.SampledLqgDesign.stationary_initial_states`, drawn with
+    ``seed``); the simulator's noise uses the same ``seed``.
+
+    Parameters
+    ----------
+    model : TrapModel
+    design : SampledLqgDesign
+    n_particles : int
+    duration_s, dt_s : float
+        Simulated time and integrator step [s]; 1/(fs dt_s) must be an integer.
+    seed : int
+    plant : {"full", "linear"}
+        Simulator plant.
+
+    Returns
+    -------
+    xarray.Dataset
+        The run of :func:`saddlectl.simulator.core.simulate`.
+
+    Raises
+    ------
+    ConfigError
+        ``dt_s`` does not divide the sample period.
+    """
+    fs = design.plant.sample_rate_hz
+    chunk = round(1.0 / (fs * dt_s))
+    if abs(chunk * fs * dt_s - 1.0) > 1e-9:
+        raise ConfigError(f"dt_s: 1/(fs dt_s) = {1 / (fs * dt_s):.9g} must be an integer")
+    states, estimates = design.stationary_initial_states(np.random.default_rng(seed), n_particles)
+    ctrl = PeriodicLqgController(design, n_particles, initial_estimate=estimates)
+    return simulate(model, omega=design.plant.omega_rad_s, duration_s=duration_s, dt_s=dt_s,
+                    n_particles=n_particles, seed=seed, plant=plant, controller=ctrl,
+                    sample_rate_hz=fs, delay_samples=design.delay_samples, initial=states,
+                    save_every=chunk)
+
+
+@dataclass(frozen=True)
+class DesignSimulation:
+    """One design of :func:`simulate_designs` (``result["key"]`` works too, for one release).
+
+    Attributes
+    ----------
+    simulated_energy_J, simulated_energy_sigma_J : ndarray (3,)
+        Simulated rotating-frame energy per axis [J] and its sigma (std over particles of the
+        per-particle time average / sqrt(n)).
+    predicted_energy_J : ndarray (3,)
+        Predicted energy at the same samples [J].
+    simulated_mode_occupations, predicted_mode_occupations : ndarray (3,)
+        Occupations of the normal modes of the rotating-frame Hamiltonian (slow transverse, fast
+        transverse, axial; :mod:`saddlectl.quantum.normal_modes`), from the pooled simulated
+        covariance and from the predicted covariance averaged over the samples of a half-turn;
+        NaN for a focus that changes shape as it turns (no constant normal modes).
+    simulated_kinetic_temperature_K_lab, predicted_kinetic_temperature_K_lab : ndarray (3,)
+        Lab-frame kinetic temperatures ``m <v_i^2> / k_B`` (x, y, z) [K] at the sample instants.
+    survived : float
+        Fraction of the particles that stayed trapped.
+    per_particle_energy_J : ndarray (n_alive, 3)
+        Time-averaged energy per surviving particle [J].
+    """
+
+    simulated_energy_J: np.ndarray
+    simulated_energy_sigma_J: np.ndarray
+    predicted_energy_J: np.ndarray
+    simulated_mode_occupations: np.ndarray
+    predicted_mode_occupations: np.ndarray
+    simulated_kinetic_temperature_K_lab: np.ndarray
+    predicted_kinetic_temperature_K_lab: np.ndarray
+    survived: float
+    per_particle_energy_J: np.ndarray
+
+    def __getitem__(self, key: str):
+        if key not in {f.name for f in fields(self)}:
+            raise KeyError(key)
+        return getattr(self, key)
+
+
+def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles: int,
+                     duration_s: float, dt_s: float, seed: int, plant: str = "full",
+                     warmup_s: float = 0.0) -> dict[str, DesignSimulation]:
+    """Run periodic / LTI designs on :func:`saddlectl.simulator.simulate` and compare with the prediction.
+
+    Each design starts from its own predicted stationary distribution at sample 0
+    (:meth:`SampledLqgDesign.stationary_initial_states`, drawn with ``seed``) and is simulated with
+    the same simulator ``seed`` (common random numbers), the integrator step ``dt_s`` (1/(fs dt_s)
+    must be an integer) and the chosen ``plant``; samples before ``warmup_s`` are discarded.
+
+    Parameters
+    ----------
+    model : TrapModel
+    designs : dict of str to SampledLqgDesign
+        Constant-Omega (periodic or LTI) designs by name.
+    n_particles : int
+    duration_s, dt_s : float
+        Simulated time and integrator step [s].
+    seed : int
+    plant : str
+        Simulator plant (``"full"`` or ``"linear"``).
+    warmup_s : float
+        Discarded initial time [s].
+
+    Returns
+    -------
+    dict of str to DesignSimulation
+    """
+    return {name: _compare(model, des, run_design(model, des, n_particles=n_particles,
+                                                  duration_s=duration_s, dt_s=dt_s, seed=seed,
+                                                  plant=plant), warmup_s)
+            for name, des in designs.items()}
+
+
+def _compare(model, des, ds, warmup_s: float) -> DesignSimulation:
+    fs = des.plant.sample_rate_hz
+    states = sampled_rotating_states(ds, equilibrium_m=des.plant.equilibrium_m,
+                                     theta0_rad=des.plant.theta0_rad,
+                                     omega_rad_s=des.plant.omega_rad_s, sample_rate_hz=fs,
+                                     warmup_s=warmup_s)
+    rot = states.rotating
+    q = np.diag(energy_weights(model, des.plant.omega_rad_s))
+    e = (rot[..., :3] ** 2 * q[:3] + rot[..., 3:] ** 2 * q[3:]).mean(axis=0)
+    per = des.energy(model).energy_per_sample_J
+    idx = states.samples % des.n_gains if des.periodic else states.samples
+    energy = particle_mean(e)
+    pooled = rot.reshape(-1, 6)
+    pooled = pooled[np.all(np.isfinite(pooled), axis=1)]
+    lab_cov = des.state_covariance  # one half-turn of samples: the turn average
+    t_inv_pred = inverse_frame_transform(des.plant.theta0_rad + des.plant.omega_rad_s
+                                         * np.arange(lab_cov.shape[0]) / fs, des.plant.omega_rad_s)
+    rot_pred = (t_inv_pred @ lab_cov @ np.swapaxes(t_inv_pred, 1, 2)).mean(axis=0)
+    lab_v = states.lab[..., 3:]
+    if model.rigid:
+        modes = normal_modes(model, des.plant.omega_rad_s)
+        occupations = (modes.occupations(pooled.T @ pooled / max(len(pooled), 1)),
+                       modes.occupations(rot_pred))
+    else:  # a focus that changes shape as it turns has no constant normal modes
+        occupations = (np.full(3, np.nan), np.full(3, np.nan))
+    return DesignSimulation(
+        simulated_energy_J=energy.mean, simulated_energy_sigma_J=energy.sigma,
+        predicted_energy_J=per[idx].mean(axis=0),
+        simulated_mode_occupations=occupations[0], predicted_mode_occupations=occupations[1],
+        simulated_kinetic_temperature_K_lab=model.mass_kg * np.mean(lab_v**2, axis=(0, 1)) / sc.k,
+        predicted_kinetic_temperature_K_lab=model.mass_kg * np.diagonal(
+            lab_cov, axis1=1, axis2=2)[:, 3:].mean(axis=0) / sc.k,
+        survived=float(states.alive.mean()), per_particle_energy_J=e)
+
+
+@dataclass(frozen=True)
+class OccupationCheck:
+    """Simulated against predicted normal-mode occupations of one design (:func:`check_design_occupations`).
+
+    Attributes
+    ----------
+    predicted : ndarray (3,)
+        Occupations of the design's covariance at the same samples (slow transverse, fast
+        transverse, axial).
+    simulated, sigma : ndarray (3,)
+        Mean over particles of each particle's time-averaged occupation, and its 1-sigma error
+        (particle-to-particle std / sqrt(n); NaN with one survivor).
+    survived : float
+        Fraction of the particles that stayed trapped.
+    n_samples : int
+        Sample instants averaged per particle.
+    """
+
+    predicted: np.ndarray
+    simulated: np.ndarray
+    sigma: np.ndarray
+    survived: float
+    n_samples: int
+
+    def as_record(self) -> dict:
+        """The check as JSON-able lists (a task result)."""
+        return {"predicted": self.predicted.tolist(), "simulated": self.simulated.tolist(),
+                "sigma": (self.sigma.tolist() if np.ndim(self.sigma) else [math.nan] * 3),
+                "survived": self.survived, "n_samples": self.n_samples}
+
+
+def check_design_occupations(model, design: SampledLqgDesign, *, n_particles: int,
+                             duration_s: float, warmup_s: float, substeps: int, seed: int,
+                             plant: str = "full", modes=None) -> OccupationCheck:
+    """Simulated and predicted mode occupations of one design on the plant.
+
+    The design starts from its predicted stationary distribution and runs in
+    :class:`~saddlectl.control.sampled_controller.PeriodicLqgController` on the simulator
+    (:func:`run_design`, ``substeps`` integrator steps per sample). Each particle's
+    rotating-frame state at the sample instants after ``warmup_s`` gives its time-averaged
+    occupation per mode, ``<x' W_k x'> - 1/2``
+    (:func:`~saddlectl.verification.ensembles.per_particle_occupations`); the estimate is their
+    mean over particles and its sigma their spread / sqrt(n).
+
+    Parameters
+    ----------
+    model : TrapModel
+    design : SampledLqgDesign
+        A constant-Omega periodic or LTI design.
+    n_particles : int
+    duration_s, warmup_s : float
+        Simulated and discarded time [s].
+    substeps : int
+        Integrator steps per sample.
+    seed : int
+    plant : {"full", "linear"}
+    modes : NormalModes, optional
+        The normal modes at the design's Omega (default computed).
+
+    Returns
+    -------
+    OccupationCheck
+    """
+    omega, fs = design.plant.omega_rad_s, design.plant.sample_rate_hz
+    modes = normal_modes(model, omega) if modes is None else modes
+    ds = run_design(model, design, n_particles=n_particles, duration_s=duration_s,
+                    dt_s=1.0 / (fs * substeps), seed=seed, plant=plant)
+    states = sampled_rotating_states(ds, equilibrium_m=design.plant.equilibrium_m,
+                                     theta0_rad=design.plant.theta0_rad, omega_rad_s=omega,
+                                     sample_rate_hz=fs, warmup_s=warmup_s)
+    occupation = particle_mean(per_particle_occupations(states.rotating, modes))
+    t_inv = states.inverse_transforms
+    cov = design.state_covariance[states.samples % design.n_gains]
+    predicted = modes.occupations((t_inv @ cov @ np.swapaxes(t_inv, 1, 2)).mean(axis=0))
+    return OccupationCheck(predicted=predicted, simulated=occupation.mean, sigma=occupation.sigma,
+                           survived=float(states.alive.mean()), n_samples=int(states.rotating.shape[0]))
