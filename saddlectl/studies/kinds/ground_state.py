@@ -35,7 +35,9 @@ implementation at the study's sample rate.
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -50,17 +52,24 @@ from pydantic import (
     model_validator,
 )
 from scipy import constants as sc
-from scipy import optimize
 
 from saddlectl.config.loading import apply_overrides, validate
 from saddlectl.config.schema import Fraction, Pressure, Setup
-from saddlectl.control import sampled
+from saddlectl.control.occupation_designs import (
+    DESIGN_FAMILIES,
+    STATE_WEIGHTS,
+    axis_efficiencies,
+    design_names,
+    failure_line,
+    occupation_design,
+    point_occupations,
+)
 from saddlectl.errors import ConfigError, SaddlectlError
+from saddlectl.quantum.crossover import gas_recoil_crossover_pressure_Pa
 from saddlectl.quantum.heating import (
     backaction_limited_occupation,
     conditional_occupations,
     mode_heating_rates,
-    occupation_weight,
     recoil_comparison,
 )
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
@@ -68,9 +77,9 @@ from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.designs import check_design_occupations
 
-FAMILIES = ("periodic", "lti")
-STATE_WEIGHTS = ("occupation", "energy")
+FAMILIES = DESIGN_FAMILIES
 SOURCES = ("saddle", "tweezer_same_power", "tweezer_same_frequency")
 #: occupation below which a mode counts as "in the ground state"
 N_TARGET = 1.0
@@ -166,19 +175,10 @@ class GroundStateParams(BaseModel):
 
     def design_names(self) -> list[str]:
         """``family/state_weight/input_weight`` of every design tried at each point."""
-        return [f"{f}/{s}/{w:g}" for f in self.designs for s in self.state_weights
-                for w in self.input_weights]
+        return design_names(self.designs, self.state_weights, self.input_weights)
 
 
-# ------------------------------------------------------------------------------------ grid points
-def axis_efficiencies(eta: float, setup_efficiencies, how: str) -> tuple[float, float, float]:
-    """Detection efficiencies (x, y, z) for total efficiency ``eta`` (``equal`` or ``scaled``)."""
-    if how == "equal":
-        return (float(eta),) * 3
-    ref = np.asarray(setup_efficiencies, float)
-    return tuple(float(v) for v in eta * ref / ref.max())
-
-
+# ------------------------------------------------------------------------------------ tasks
 def _point_setup(base: dict, pressure_Pa: float, efficiencies) -> Setup:
     over = {"gas.pressure": float(pressure_Pa)}
     over.update({f"detection.efficiency.{a}": float(e) for a, e in zip("xyz", efficiencies,
@@ -186,159 +186,74 @@ def _point_setup(base: dict, pressure_Pa: float, efficiencies) -> Setup:
     return validate(Setup, apply_overrides(base, over))
 
 
-def _design(model, modes, omega, fs, name):
-    family, weight, w = name.split("/")
-    q = None
-    if weight == "occupation":  # hbar Omega per quantum: joules, comparable with energy_weights
-        q = sc.hbar * omega * occupation_weight(modes)
-    r = float(w) * np.eye(3) / (model.mass_kg * omega**2)
-    build = sampled.design_periodic_lqg if family == "periodic" else sampled.design_sampled_lti_lqg
-    return build(model, omega, fs, Q=q, R=r)
+@dataclass(frozen=True)
+class GridColumn:
+    """Task payload of ``ground_state``: one pressure, every efficiency of the grid."""
+
+    base_setup_json: str
+    omega_rad_s: float
+    sample_rate_hz: float
+    pressure_Pa: float
+    efficiencies: tuple[tuple[float, float, float], ...]
+    designs: tuple[str, ...]
 
 
-def rotating_covariance(design) -> np.ndarray:
-    """Predicted rotating-frame covariance of ``x' = (r', v')`` averaged over the stored samples."""
-    from saddlectl.frames import inverse_frame_transform
-
-    t_inv = inverse_frame_transform(design.plant.thetas_rad, design.plant.omega_rad_s)
-    return (t_inv @ design.state_covariance @ np.swapaxes(t_inv, 1, 2)).mean(axis=0)
-
-
-def evaluate_column(item: dict) -> dict:
-    """Occupations of every design and the floors at one pressure, all efficiencies (a task).
-
-    Parameters
-    ----------
-    item : dict
-        ``base_setup`` (dict of a Setup), ``pressure_Pa``, ``efficiencies`` (list of (x, y, z)),
-        ``omega_rad_s``, ``sample_rate_hz`` [Hz] and ``designs`` (names).
-
-    Returns
-    -------
-    dict
-        Lists (JSON-able) per efficiency: ``occupation`` (design, mode), ``floor`` and
-        ``weak_floor`` (mode), ``weak_parameter`` (mode), ``status``; ``gas_heating`` (mode).
-    """
+def evaluate_column(column: GridColumn) -> dict:
+    """:func:`~saddlectl.control.occupation_designs.point_occupations` at every efficiency of one
+    pressure, as JSON-able lists (a task; a point that fails gets NaN and its status)."""
     from saddlectl.model import TrapModel
-    from saddlectl.physics import noise, setup_noise
 
-    omega, fs = item["omega_rad_s"], item["sample_rate_hz"]
     nan3 = [math.nan] * 3
+    base = json.loads(column.base_setup_json)
     out = {"occupation": [], "floor": [], "weak_floor": [], "weak_parameter": [], "status": [],
            "gas_heating": nan3}
-    for k, eff in enumerate(item["efficiencies"]):
+    for k, eff in enumerate(column.efficiencies):
         try:
-            model = TrapModel(_point_setup(item["base_setup"], item["pressure_Pa"], eff))
-            modes = normal_modes(model, omega)
-            if k == 0:
-                thermal = noise.thermal_force_psd(model.mass_kg, model.damping_rate_per_s,
-                                                  model.temperature_K)
-                out["gas_heating"] = mode_heating_rates(modes, thermal).tolist()
-            a, _ = model.rotating_frame_matrices(omega)
-            floor = conditional_occupations(
-                modes, force_psd_N2_s=setup_noise.force_noise_psd(model),
-                imprecision_psd_m2_s=setup_noise.imprecision_psd(model), state_matrix=a)
+            point = point_occupations(TrapModel(_point_setup(base, column.pressure_Pa, eff)),
+                                      column.omega_rad_s, column.sample_rate_hz, column.designs)
         except (SaddlectlError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            out["occupation"].append([nan3] * len(item["designs"]))
+            out["occupation"].append([nan3] * len(column.designs))
             for key in ("floor", "weak_floor", "weak_parameter"):
                 out[key].append(nan3)
-            out["status"].append(_failure(exc))
+            out["status"].append(failure_line(exc))
             continue
-        occ, failed = [], []
-        for name in item["designs"]:
-            try:
-                occ.append(modes.occupations(rotating_covariance(
-                    _design(model, modes, omega, fs, name))).tolist())
-            except (SaddlectlError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                occ.append(nan3)
-                failed.append(f"{name}: {_failure(exc)}")
-        out["occupation"].append(occ)
-        out["floor"].append(floor.occupations.tolist())
-        out["weak_floor"].append(floor.weak_measurement_occupations.tolist())
-        out["weak_parameter"].append(floor.weak_measurement_parameter.tolist())
-        out["status"].append("ok" if not failed else "designs failed: " + "; ".join(failed))
+        if k == 0:
+            out["gas_heating"] = point.gas_heating.tolist()
+        out["occupation"].append(point.occupation.tolist())
+        out["floor"].append(point.floor.tolist())
+        out["weak_floor"].append(point.weak_floor.tolist())
+        out["weak_parameter"].append(point.weak_parameter.tolist())
+        out["status"].append(point.status)
     return out
 
 
-def _failure(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"[:300]
+@dataclass(frozen=True)
+class MonteCarloPoint:
+    """Task payload of ``ground_state``: the chosen design at one grid point on the plant."""
+
+    base_setup_json: str
+    omega_rad_s: float
+    sample_rate_hz: float
+    pressure_Pa: float
+    efficiency: tuple[float, float, float]
+    design: str
+    seed: int
+    check: MonteCarloParams
 
 
-# ------------------------------------------------------------------------------------ Monte Carlo
-def monte_carlo_point(item: dict) -> dict:
-    """Simulated and predicted mode occupations of one design on the plant (a task).
-
-    The design starts from its predicted stationary distribution
-    (:meth:`~saddlectl.control.sampled.SampledLqgDesign.stationary_initial_states`) and runs in
-    :class:`~saddlectl.control.sampled.PeriodicLqgController` on
-    :func:`saddlectl.simulator.core.simulate`. Each particle's rotating-frame state at the sample
-    instants after ``warmup_s`` gives its time-averaged occupation per mode,
-    ``<x' W_k x'> - 1/2`` (:func:`occupation_weight`); the particles are independent, so the
-    estimate is their mean and its sigma the particle-to-particle standard deviation / sqrt(n)
-    (which accounts for the correlation in time). The prediction is the design's covariance at the
-    same samples.
-
-    Parameters
-    ----------
-    item : dict
-        As :func:`evaluate_column` for one efficiency (``efficiency`` (x, y, z)), plus ``design``,
-        ``seed``, ``n_particles``, ``duration_s``, ``warmup_s``, ``substeps`` and ``plant``.
-    """
-    from saddlectl.frames import inverse_frame_transform
+def monte_carlo_point(point: MonteCarloPoint) -> dict:
+    """:func:`~saddlectl.verification.designs.check_design_occupations` of one point (a task)."""
     from saddlectl.model import TrapModel
-    from saddlectl.simulator.core import simulate
 
-    model = TrapModel(_point_setup(item["base_setup"], item["pressure_Pa"], item["efficiency"]))
-    omega, fs = item["omega_rad_s"], item["sample_rate_hz"]
-    modes = normal_modes(model, omega)
-    des = _design(model, modes, omega, fs, item["design"])
-    n, sub = item["n_particles"], item["substeps"]
-    states, estimates = des.stationary_initial_states(np.random.default_rng(item["seed"]), n)
-    ctrl = sampled.PeriodicLqgController(des, n, initial_estimate=estimates)
-    ds = simulate(model, omega=omega, duration_s=item["duration_s"], dt_s=1.0 / (fs * sub),
-                  n_particles=n, seed=item["seed"], plant=item["plant"], controller=ctrl,
-                  sample_rate_hz=fs, delay_samples=des.delay_samples, initial=states,
-                  save_every=sub)
-    x = np.concatenate([ds["position"].values - des.plant.equilibrium_m,
-                        ds["velocity"].values], axis=-1)[:-1]
-    ks = np.arange(x.shape[0])
-    keep = ks >= round(item["warmup_s"] * fs)
-    alive = np.asarray(ds["survived"].values, bool)
-    thetas = des.plant.theta0_rad + omega * ks[keep] / fs
-    t_inv = inverse_frame_transform(thetas, omega)
-    rot = np.einsum("tij,tpj->tpi", t_inv, x[keep][:, alive])  # (time, particle, 6)
-    per_particle = np.empty((rot.shape[1], 3))
-    for k in range(3):
-        w = occupation_weight(modes, mode_weights=np.eye(3)[k])
-        per_particle[:, k] = np.einsum("tpi,ij,tpj->p", rot, w, rot) / rot.shape[0] - 0.5
-    cov = des.state_covariance[ks[keep] % des.n_gains]
-    predicted = modes.occupations((t_inv @ cov @ np.swapaxes(t_inv, 1, 2)).mean(axis=0))
-    m = per_particle.shape[0]
-    return {"predicted": predicted.tolist(), "simulated": per_particle.mean(axis=0).tolist(),
-            "sigma": (per_particle.std(axis=0, ddof=1) / math.sqrt(m)).tolist() if m > 1 else [math.nan] * 3,
-            "survived": float(alive.mean()), "n_samples": int(rot.shape[0])}
-
-
-# ------------------------------------------------------------------------------------ the study
-def _crossover_pressure_Pa(model, modes, recoil_rates) -> np.ndarray:
-    """Pressure [Pa] at which gas heating equals recoil heating, per mode (NaN if not bracketed)."""
-    from saddlectl.physics import gas
-
-    per_psd = mode_heating_rates(modes, 1.0)  # quanta/s per N^2 s of isotropic force noise
-    p = model.setup.particle
-    g = model.setup.gas
-    out = np.full(3, np.nan)
-    for k in range(3):
-        gamma_star = recoil_rates[k] / per_psd[k] / (2 * model.mass_kg * sc.k * model.temperature_K)
-
-        def excess(log_p, gamma_star=gamma_star):
-            return math.log(gas.damping_rate(g.species, math.exp(log_p), g.temperature, p.radius,
-                                             model.mass_kg) / gamma_star)
-
-        lo, hi = math.log(1e-15), math.log(1e7)
-        if excess(lo) < 0 < excess(hi):
-            out[k] = math.exp(optimize.brentq(excess, lo, hi, xtol=1e-12))
-    return out
+    model = TrapModel(_point_setup(json.loads(point.base_setup_json), point.pressure_Pa,
+                                   point.efficiency))
+    modes = normal_modes(model, point.omega_rad_s)
+    design = occupation_design(model, modes, point.omega_rad_s, point.sample_rate_hz, point.design)
+    mc = point.check
+    return check_design_occupations(model, design, n_particles=mc.n_particles,
+                                    duration_s=mc.duration_s, warmup_s=mc.warmup_s,
+                                    substeps=mc.substeps, seed=point.seed, plant=mc.plant,
+                                    modes=modes).as_record()
 
 
 def tweezer_model(model):
@@ -360,10 +275,9 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     ref = model.setup.detection.efficiency.as_tuple() if model.setup.detection else (1.0,) * 3
     effs = [axis_efficiencies(e, ref, params.efficiency_axes) for e in etas]
     names = params.design_names()
-    base = model.setup.model_dump(mode="json")
-    common = {"base_setup": base, "omega_rad_s": omega, "sample_rate_hz": fs}
-    tasks = {f"column/{i}": {**common, "pressure_Pa": float(p), "efficiencies": effs,
-                             "designs": names} for i, p in enumerate(pressures)}
+    common = (json.dumps(model.setup.model_dump(mode="json")), omega, fs)
+    tasks = {f"column/{i}": GridColumn(*common, float(p), tuple(effs), tuple(names))
+             for i, p in enumerate(pressures)}
     columns = ctx.map(evaluate_column, tasks, desc="ground-state grid")
     shape = (len(pressures), len(etas))
     occ = np.full((*shape, len(names), 3), np.nan)
@@ -395,7 +309,7 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     ideal_imp = sc.hbar**2 / (4.0 * recoil)  # eta = 1 on every axis
     recoil_floor = conditional_occupations(modes, force_psd_N2_s=recoil,
                                            imprecision_psd_m2_s=ideal_imp)
-    crossover = _crossover_pressure_Pa(model, modes, recoil_rates)
+    crossover = gas_recoil_crossover_pressure_Pa(model, modes, recoil_rates)
 
     dims, mode = ("pressure_Pa", "efficiency"), ("mode",)
     data = {
@@ -472,12 +386,8 @@ def _monte_carlo(params, mc, common, pressures, etas, effs, occ, names, ctx) -> 
         design = names[int(np.argmin(total))] if np.isfinite(total).any() else ""
         chosen.append((i, k, design))
         if design:
-            tasks[f"mc/{j}"] = {**common, "pressure_Pa": float(pressures[i]),
-                                "efficiency": effs[k], "design": design,
-                                "seed": int(children[j].generate_state(1)[0]),
-                                "n_particles": mc.n_particles, "duration_s": mc.duration_s,
-                                "warmup_s": mc.warmup_s, "substeps": mc.substeps,
-                                "plant": mc.plant}
+            tasks[f"mc/{j}"] = MonteCarloPoint(*common, float(pressures[i]), effs[k], design,
+                                               int(children[j].generate_state(1)[0]), mc)
     results = ctx.map(monte_carlo_point, tasks, desc="Monte Carlo check")
     n = len(mc.points)
     pred, sim, sig = (np.full((n, 3), np.nan) for _ in range(3))
