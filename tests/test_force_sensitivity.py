@@ -24,13 +24,9 @@ from saddlectl.quantum.force_sensitivity import (
 )
 from saddlectl.simulator.analysis import lab_psd_from_rotating
 from saddlectl.stability.lab_frame import lab_frame_system
-from saddlectl.studies.kinds.force_sensitivity import (
-    ForceSensitivityParams,
-    check,
-    lockin_noise_variance,
-    lockin_statistics,
-    run_tone_check,
-)
+from saddlectl.studies.kinds.force_sensitivity import ForceSensitivityParams, check
+from saddlectl.verification.force_tone import run_tone_check
+from saddlectl.verification.lockin import lockin_noise_variance, lockin_statistics
 from tests.conftest import MODELS
 
 POSITIONS = np.hstack([np.eye(3), np.zeros((3, 3))])

@@ -2,41 +2,16 @@
 
 The spectra come from :mod:`saddlectl.quantum.force_sensitivity` (thermal, recoil, backaction and
 imprecision referred to force through the lab-frame response ``H_0``, one-sided). They are checked
-on the simulator by a weak lab-frame force tone ``F0 cos(2 pi f0 t)`` along one axis, injected by
-a controller (:class:`ToneInjection`, added to the output of the sampled LQG controller with
-feedback) and recovered by a lock-in on the *measured* position (with imprecision):
-
-    Z = (2 / sum_k w_k) sum_k w_k (y_k - y_eq) e^{-i 2 pi f0 t_k},    Hann window w over a segment,
-
-per particle and segment. The tone gives ``E Z = H_0(f0) F0``; the noise of a stationary measured
-position of time-averaged one-sided PSD S_y gives exactly
-
-    E |Z - E Z|^2 = 2 / (sum w)^2  int S_y(f) |W(f - f0)|^2 df,     W(f) = sum_k w_k e^{-i 2 pi f t_k},
-
-(:func:`lockin_noise_variance`; the images at -f0 and at the sidebands f0 +- 2 Omega / 2 pi are
-negligible), which for S_y flat over the window's width is ``2 S_y(f0) ENBW / T`` (T the segment,
-ENBW = N sum w^2 / (sum w)^2 = 1.5 for Hann). The signal-to-noise ratio of one segment is then
-
-    SNR = |H_0 F0|^2 / E|Z - E Z|^2  ->  F0^2 T / (2 S_F(f0) ENBW),   S_F = S_y / |H_0|^2,
-
-the force sensitivity at work. Reported: measured/predicted amplitude (complex mean of Z over
-particles and segments, sigma from its spread), noise variance and SNR, each with its 1-sigma
-statistical error.
+on the simulator by a weak force tone recovered by a lock-in on the measured position
+(:mod:`saddlectl.verification.force_tone`, :mod:`saddlectl.verification.lockin`; F0 is set so that
+one segment has the predicted power SNR ``tone_snr``). Reported: measured/predicted amplitude,
+noise variance and SNR, each with its 1-sigma statistical error.
 
 Where the check is made: with feedback at the frequency of the smallest total force ASD along the
 tone's axis (the closed-loop lines are >= 1 kHz wide, the in-loop S_y is smooth). Without feedback
 the trap's lines at 1e-9 mbar are ~1e-6 Hz wide: a stationary lock-in near them would need records
-much longer than 1/gamma, and a ms record of a particle started at rest is not stationary there.
-The free check is therefore made ``free_detuning_hz`` below the frequency of the minimum (it tests
-the free lab response H_0 and the noise away from the lines), starting each particle at rest in
-the tone's steady state (:func:`~saddlectl.quantum.force_sensitivity.tone_steady_state`), so the
-tone has no transient. With feedback the particles start from the closed-loop stationary
-covariance of plant and estimator plus the tone's steady state.
-
-The prediction is the continuous-time loop of the design; the simulated controller is sampled
-(:class:`~saddlectl.control.lqg.RotatingLqgController`: the force from the estimate of the previous
-sample, held for one sample), a loop delay of ~1.5 samples that shows as a small phase lag of the
-closed-loop response (a few 1e-2 rad at 50 MHz, shrinking with the sample period).
+much longer than 1/gamma, so the free check is made ``free_detuning_hz`` below the frequency of
+the minimum (it tests the free lab response H_0 and the noise away from the lines).
 """
 
 from __future__ import annotations
@@ -48,27 +23,28 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
-from saddlectl.control.lqg import RotatingLqgController, design_lti_lqg
-from saddlectl.errors import ConfigError, SolverError
-from saddlectl.frames import frame_transform
+from saddlectl.control.lqg import design_lti_lqg
+from saddlectl.errors import ConfigError
 from saddlectl.quantum.force_sensitivity import (
     FORCE_NOISE_SOURCES,
     force_sensitivity,
     minimum_force_noise,
     standard_quantum_limit_N2_per_hz,
-    tone_steady_state,
 )
-from saddlectl.simulator.core import simulate
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, Plant
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.force_tone import ToneCheckSettings, run_tone_check
+from saddlectl.verification.lockin import (
+    WINDOW_SPAN_BINS,
+    lockin_noise_variance,
+    lockin_statistics,
+)
 
 AXES = ("x", "y", "z")
 CASES = ("free", "feedback")
-#: half-width of the frequency band of the exact lock-in noise integral, in bins 1/T
-WINDOW_SPAN_BINS = 4
-#: zero padding of the window's spectrum in that integral
-WINDOW_PADDING = 16
 
 
 class ForceSensitivityParams(BaseModel):
@@ -121,225 +97,31 @@ def check(params: ForceSensitivityParams, setup_data) -> None:
                           "(efficiency x, y, z)")
 
 
-# ------------------------------------------------------------------------------ the check
-def hann_window(n_samples: int) -> np.ndarray:
-    """Periodic-centred Hann window ``sin^2(pi (k + 1/2) / N)`` of ``n_samples`` points."""
-    k = np.arange(int(n_samples))
-    return np.sin(np.pi * (k + 0.5) / n_samples) ** 2
-
-
-def lockin_noise_variance(psd_m2_per_hz, frequency_hz: float, *, sample_dt_s: float,
-                          n_samples: int) -> tuple[float, float]:
-    """Predicted ``E|Z - E Z|^2`` [m^2] of the Hann lock-in (module docstring): exact and flat.
-
-    Parameters
-    ----------
-    psd_m2_per_hz : callable
-        ``f [Hz] -> S_y(f)``, the time-averaged one-sided PSD of the measured position [m^2/Hz].
-    frequency_hz : float
-        Lock-in frequency f0 [Hz].
-    sample_dt_s : float
-        Sample period h [s].
-    n_samples : int
-        Samples per segment N (T = N h).
-
-    Returns
-    -------
-    (float, float)
-        The window-weighted integral over ``f0 +- 4 / T`` (the rest of the window's weight at
-        S_y(f0)), and the flat-spectrum value ``2 S_y(f0) ENBW / T``.
-    """
-    w = hann_window(n_samples)
-    n_fft = WINDOW_PADDING * n_samples
-    spectrum = np.abs(np.fft.fft(w, n_fft)) ** 2
-    df = 1.0 / (n_fft * sample_dt_s)
-    j = np.arange(-WINDOW_SPAN_BINS * WINDOW_PADDING, WINDOW_SPAN_BINS * WINDOW_PADDING + 1)
-    weights = spectrum[j % n_fft] * df
-    s_band = np.asarray(psd_m2_per_hz(frequency_hz + j * df), float)
-    s0 = float(np.asarray(psd_m2_per_hz(np.array([frequency_hz])), float)[0])
-    total_weight = np.sum(w**2) / sample_dt_s  # Parseval over one period of the DTFT
-    scale = 2.0 / np.sum(w) ** 2
-    exact = scale * (np.sum(weights * s_band) + s0 * (total_weight - np.sum(weights)))
-    return float(exact), float(scale * s0 * total_weight)
-
-
-class ToneInjection:
-    """Controller: a lab force tone (plus an inner controller's force) and a lock-in on y.
-
-    Parameters
-    ----------
-    force_N : sequence of 3 floats
-        Tone amplitude F0 along lab x, y, z [N]: the force is ``F0 cos(2 pi f0 t)``.
-    frequency_hz : float
-        f0 [Hz].
-    sample_dt_s : float
-        Sample period h [s] of the simulator's controller calls.
-    n_particles : int
-    axis : int
-        Lab axis (0, 1, 2) the lock-in demodulates.
-    reference_m : float
-        Subtracted from the measured position before demodulation [m].
-    start_s : float
-        Time of the first segment [s].
-    n_segment_samples, n_segments : int
-        Segment length (samples) and number of segments.
-    inner : Controller, optional
-        Whose force is added (feedback).
-
-    Attributes
-    ----------
-    lockin_m : ndarray (n_segments, n_particles), complex
-        Z per segment and particle [m] after the run.
-    """
-
-    def __init__(self, force_N, frequency_hz: float, sample_dt_s: float, n_particles: int, *,
-                 axis: int, reference_m: float, start_s: float, n_segment_samples: int,
-                 n_segments: int, inner=None):
-        h = float(sample_dt_s)
-        omega = 2 * np.pi * float(frequency_hz)
-        # the force is held over [t_k, t_k + h]: its fundamental is sinc(omega h / 2) times the
-        # mid-sample value, so F0 / sinc gives the amplitude F0 at f0
-        self.force = np.asarray(force_N, float) / np.sinc(omega * h / (2 * np.pi))
-        self.omega, self.h, self.inner = omega, h, inner
-        self.axis, self.reference = int(axis), float(reference_m)
-        self.first = int(np.ceil(start_s / h - 1e-9))
-        self.length, self.n_segments = int(n_segment_samples), int(n_segments)
-        self.window = hann_window(self.length) * (2.0 / np.sum(hann_window(self.length)))
-        self.n_particles = int(n_particles)
-        self.reset()
-
-    def reset(self) -> None:
-        self.count = 0
-        self.lockin_m = np.zeros((self.n_segments, self.n_particles), complex)
-        if self.inner is not None:
-            self.inner.reset()
-
-    def step(self, t: float, y: np.ndarray) -> np.ndarray:
-        k = self.count - self.first
-        self.count += 1
-        if 0 <= k < self.length * self.n_segments:
-            seg, j = divmod(k, self.length)
-            value = np.nan_to_num(np.asarray(y, float)[:, self.axis] - self.reference)
-            self.lockin_m[seg] += self.window[j] * np.exp(-1j * self.omega * t) * value
-        force = np.zeros((self.n_particles, 3)) if self.inner is None else \
-            np.array(self.inner.step(t, y), float)
-        return force + self.force * np.cos(self.omega * (t + 0.5 * self.h))
-
-
+# ------------------------------------------------------------------------------ tasks
 @dataclass(frozen=True)
-class LockinCheck:
-    """Lock-in outputs against their prediction, each ratio with its 1-sigma statistical error.
+class TonePoint:
+    """Task payload of ``force_sensitivity``: the tone check of one case on one plant."""
 
-    Attributes
-    ----------
-    amplitude_ratio, amplitude_ratio_sigma : float
-        ``|mean Z| / |H_0 F0|`` (sigma from the spread of Z, per quadrature).
-    phase_error_rad : float
-        ``arg(mean Z / (H_0 F0))`` [rad] (its sigma is ``amplitude_ratio_sigma`` in rad).
-    noise_ratio, noise_ratio_sigma : float
-        Sample variance of Z over the predicted ``E|Z - E Z|^2``.
-    snr_measured, snr_predicted : float
-        ``|mean Z|^2 / var Z`` and ``|H_0 F0|^2 / E|Z - E Z|^2`` (one segment).
-    snr_ratio, snr_ratio_sigma : float
-        Their ratio.
-    n_estimates : int
-        Number of (particle, segment) outputs used.
-    """
-
-    amplitude_ratio: float
-    amplitude_ratio_sigma: float
-    phase_error_rad: float
-    noise_ratio: float
-    noise_ratio_sigma: float
-    snr_measured: float
-    snr_predicted: float
-    snr_ratio: float
-    snr_ratio_sigma: float
-    n_estimates: int
+    setup_json: str
+    omega_rad_s: float
+    input_weight: float
+    case: str
+    plant: str
+    frequency_hz: float
+    force_N: float
+    settings: ToneCheckSettings
+    seed: int
 
 
-def lockin_statistics(z, expected: complex, variance_m2: float) -> LockinCheck:
-    """Compare lock-in outputs Z [m] with the predicted mean [m] and noise variance [m^2].
-
-    Non-finite outputs (escaped particles) are left out.
-    """
-    z = np.asarray(z, complex).ravel()
-    z = z[np.isfinite(z)]
-    n = z.size
-    if n < 2:
-        raise SolverError("lock-in check: fewer than two finite outputs (particles escaped?)")
-    mean = complex(np.mean(z))
-    var = float(np.sum(np.abs(z - mean) ** 2) / (n - 1))
-    amp = abs(mean) / abs(expected)
-    amp_sigma = float(np.sqrt(var / (2 * n)) / abs(expected))
-    noise = var / variance_m2
-    noise_sigma = noise / np.sqrt(n - 1)  # |Z|^2 of a complex Gaussian: exponential
-    snr_pred = abs(expected) ** 2 / variance_m2
-    snr = abs(mean) ** 2 / var
-    ratio = snr / snr_pred
-    return LockinCheck(amplitude_ratio=amp, amplitude_ratio_sigma=amp_sigma,
-                       phase_error_rad=float(np.angle(mean / expected)), noise_ratio=noise,
-                       noise_ratio_sigma=float(noise_sigma), snr_measured=snr,
-                       snr_predicted=snr_pred, snr_ratio=ratio,
-                       snr_ratio_sigma=float(ratio * np.hypot(2 * amp_sigma / amp,
-                                                              noise_sigma / noise)),
-                       n_estimates=int(n))
-
-
-def _stationary_samples(rng, covariance: np.ndarray, n: int, rate: float) -> np.ndarray:
-    """Gaussian samples (n, dim) of a covariance of [positions, velocities] blocks (scaled eigh)."""
-    dim = covariance.shape[0]
-    d = np.ones(dim)
-    for start in range(3, dim, 6):
-        d[start:start + 3] = rate
-    return gaussian_samples(covariance, n, seed=rng, scale=d)
-
-
-def run_tone_check(model, omega, design, case, plant, f0, force_n, params, seed):
-    """One simulated tone-injection ensemble (module docstring).
-
-    Returns
-    -------
-    (ndarray (n_segments, n_particles) complex, float, float, int)
-        Lock-in outputs Z [m] (NaN for escaped particles), surviving fraction, sample period [s]
-        and samples per segment.
-    """
-    rng = np.random.default_rng(seed)
-    n = params.n_particles
-    eq = model.equilibrium_state[:3]
-    chunk = max(1, round(1.0 / (params.sample_rate_hz * params.dt_s)))
-    h = chunk * params.dt_s
-    n_seg = round(params.segment_s / h)
-    axis = AXES.index(params.check_axis)
-    tone = np.zeros(3)
-    tone[axis] = force_n
-    inner = None
-    rate = float(np.sqrt(np.max(np.abs(model.rotating_frame_matrices(omega)[0][3:, :3]))))
-    if case == "free":
-        a, b = model.rotating_frame_matrices(omega)
-        rot = np.tile(tone_steady_state(a, b, omega_rad_s=omega, frequency_hz=f0, force_N=tone),
-                      (n, 1))
-    else:
-        a_cl = design.closed_loop_matrix()
-        b_cl = np.vstack([design.B, np.zeros_like(design.B)])
-        start = tone_steady_state(a_cl, b_cl, omega_rad_s=omega, frequency_hz=f0, force_N=tone)
-        both = start + _stationary_samples(rng, design.closed_loop_covariance(), n, rate)
-        rot = both[:, :6]
-        inner = RotatingLqgController(design, params.sample_rate_hz, eq, n)
-        inner.estimator.initial_estimate = both[:, 6:].copy()
-    initial = rot @ frame_transform(0.0, omega).T
-    initial[:, :3] += eq
-    ctrl = ToneInjection(tone, f0, h, n, axis=axis, reference_m=float(eq[axis]),
-                         start_s=params.discard_s, n_segment_samples=n_seg,
-                         n_segments=params.n_segments, inner=inner)
-    duration = params.discard_s + params.n_segments * n_seg * h + 2 * h
-    ds = simulate(model, omega=omega, duration_s=duration, dt_s=params.dt_s, n_particles=n,
-                  seed=seed, plant=plant, initial=initial, controller=ctrl,
-                  sample_rate_hz=params.sample_rate_hz, save_every=max(1, round(duration
-                                                                                 / params.dt_s)))
-    z = ctrl.lockin_m.copy()
-    z[:, ~ds["survived"].values] = np.nan
-    return z, float(ds["survived"].mean()), h, n_seg
+def tone_task(point: TonePoint) -> dict:
+    """The lock-in outputs ``z`` [m] and the ``survived`` fraction of one check (a task)."""
+    model = model_of(point.setup_json)
+    design = (design_lti_lqg(model, point.omega_rad_s, input_weight=point.input_weight)
+              if point.case == "feedback" else None)
+    z, survived, _, _ = run_tone_check(model, point.omega_rad_s, design, point.case, point.plant,
+                                       point.frequency_hz, point.force_N, point.settings,
+                                       point.seed)
+    return {"z": z, "survived": survived}
 
 
 # ------------------------------------------------------------------------------ compute
@@ -365,6 +147,10 @@ def compute(model, params: ForceSensitivityParams, ctx) -> xr.Dataset:
     chunk = max(1, round(1.0 / (params.sample_rate_hz * params.dt_s)))
     h = chunk * params.dt_s
     n_seg = round(params.segment_s / h)
+    settings = ToneCheckSettings(params.check_axis, params.n_particles, params.n_segments,
+                                 params.segment_s, params.discard_s, params.sample_rate_hz,
+                                 params.dt_s)
+    tasks, expected = {}, {}
     for i, case in enumerate(cases):
         f0 = float(minima[case].frequency_hz[axis])
         if case == "free":
@@ -383,15 +169,20 @@ def compute(model, params: ForceSensitivityParams, ctx) -> xr.Dataset:
         asd_f0[i] = float(at_f0.total_asd_N_per_sqrt_hz[0, axis])
         tone_force[i] = np.sqrt(params.tone_snr * variance) / abs(h0)
         snr_flat[i] = abs(h0 * tone_force[i]) ** 2 / flat
-        for j, plant in enumerate(ctx.progress(plants, f"tone check ({case})")):
-            seed = int(seeds[i * len(plants) + j].generate_state(1)[0])
-            z, survived, _, _ = run_tone_check(model, omega, designs[case], case, plant, f0,
-                                           tone_force[i], params, seed)
-            found = lockin_statistics(z, h0 * tone_force[i], variance)
-            for key in stats:
-                if key != "survival_fraction":
-                    stats[key][i, j] = getattr(found, key)
-            stats["survival_fraction"][i, j] = survived
+        for j, plant in enumerate(plants):
+            tasks[f"{case}/{plant}"] = TonePoint(
+                setup_json(model), omega, params.input_weight, case, plant, f0,
+                float(tone_force[i]), settings, int(seeds[i * len(plants) + j].generate_state(1)[0]))
+            expected[f"{case}/{plant}"] = (i, j, h0 * tone_force[i], variance)
+    for key, result in ctx.map(tone_task, tasks, desc="tone checks").items():
+        i, j, mean, variance = expected[key]
+        if isinstance(result, TaskFailure):
+            continue  # NaN statistics; the failure is in task_status
+        found = lockin_statistics(result["z"], mean, variance)
+        for name in stats:
+            if name != "survival_fraction":
+                stats[name][i, j] = getattr(found, name)
+        stats["survival_fraction"][i, j] = result["survived"]
     return _dataset(model, params, omega, freqs, spectra, minima, stats,
                     (tone_f, tone_force, snr_flat, resp, asd_f0), h, n_seg)
 
