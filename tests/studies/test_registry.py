@@ -1,4 +1,4 @@
-"""Every sweep through ctx.map: serial, local pool and Dask give the same arrays; typed payloads."""
+"""StudyContext.map (every sweep of a kind): serial, local pool and Dask give the same arrays; typed payloads."""
 
 from dataclasses import dataclass
 from pathlib import Path
