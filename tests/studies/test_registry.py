@@ -1,4 +1,4 @@
-"""StudyContext.map (every sweep of a kind): serial, local pool and Dask give the same arrays; typed payloads."""
+"""StudyContext.map: serial, local pool and Dask give the same arrays; chunks; typed payloads."""
 
 from dataclasses import dataclass
 from pathlib import Path

@@ -1,36 +1,24 @@
 """Study kind ``ground_state``: where feedback can bring each normal mode below one quantum.
 
 Over a grid of gas pressure x total detection efficiency eta, at the setup's power and a fixed
-rotation rate, each grid point designs sampled LQG controllers -- the periodic lab-frame design
-(:func:`saddlectl.control.sampled.design_periodic_lqg`) and the time-invariant rotating-frame
-design at the same sample rate (:func:`saddlectl.control.sampled.design_sampled_lti_lqg`) -- for
-a few state weights (``occupation``: the quanta of the three modes, :func:`occupation_weight`
-times hbar Omega; ``energy``: :func:`saddlectl.control.lqg.energy_weights`) and input weights
-``R = w / (m Omega^2) I``, predicts the occupation of each normal mode of the rotating-frame
-Hamiltonian from the exact closed-loop covariance on the periodic sampled plant (turned into the
-rotating frame and averaged over a half-turn), and keeps the lowest per mode (the minima of the
-three modes may come from different designs; ``best_design`` says which).
+rotation rate, each grid point tries sampled LQG designs for a few state and input weights
+(:mod:`saddlectl.control.occupation_designs`: predicted occupation of each normal mode of the
+rotating-frame Hamiltonian, and the conditional-state floor no feedback goes below) and keeps the
+lowest per mode (the minima of the three modes may come from different designs; ``best_design``
+says which). The study also reports the pressure at which gas heating equals photon-recoil heating
+for each mode (:mod:`saddlectl.quantum.crossover`), the recoil-limited occupation (the floor at
+eta = 1 without gas), the photon-recoil heating next to Gaussian tweezers of the same power and of
+the same mode frequency, and a Monte Carlo check of the chosen design on the nonlinear plant at a
+few grid points (:func:`saddlectl.verification.designs.check_design_occupations`).
 
-Beside the designs, each point gets the conditional-state floor of
-:func:`saddlectl.quantum.heating.conditional_occupations` (no feedback goes below it), and the
-study reports the pressure at which gas heating equals photon-recoil heating for each mode, the
-recoil-limited occupation (the floor at eta = 1 without gas), the photon-recoil heating rates of
-the modes next to Gaussian tweezers of the same power and of the same mode frequency, and a Monte
-Carlo check of the chosen design on the nonlinear plant at a few grid points.
-
-The floor is a bound, not a target: a force acts on the momentum, so removing a position error
-costs a momentum excursion that the occupation counts, and even the cheapest-control LQG for the
-occupation cost (which is the optimal controller for it) stays above the conditional floor by a
-margin that grows with Gamma_tot / nu -- small for the transverse modes, large for the axial mode
-of the paper's setup, whose recoil heating rate exceeds its frequency.
+The floor is a bound, not a target: even the cheapest-control LQG for the occupation cost stays
+above it by a margin that grows with Gamma_tot / nu (large for the axial mode of the paper's setup,
+whose recoil heating rate exceeds its frequency). The continuous-time LTI design is not a
+candidate: with cheap control its closed loop has rates no sampled controller follows; the sampled
+LTI design is its exact implementation at the study's sample rate.
 
 Detection: ``efficiency_axes: equal`` sets ``detection.efficiency.{x,y,z}`` to eta;
 ``scaled`` keeps the setup's ratios, eta_i = eta * eta_i,setup / max(eta_setup).
-
-The continuous-time LTI design (:func:`saddlectl.control.lqg.design_lti_lqg`) is not a candidate:
-with cheap control its predicted closed loop has rates up to ~1e8 /s that no sampled controller
-follows, so its covariance is not one a controller reaches; the sampled LTI design is its exact
-implementation at the study's sample rate.
 """
 
 from __future__ import annotations
