@@ -26,6 +26,7 @@ from saddlectl.studies.param_checks import Plant, check_rate, check_steps
 from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.verification.designs import simulate_designs
+from saddlectl.verification.ensembles import particle_mean
 
 AXES = ("xp", "yp", "z")
 DESIGNS = ("periodic", "best_lti")
@@ -93,6 +94,7 @@ def compute(model, params: CompareParams, ctx) -> xr.Dataset:
 
     diff = (res["best_lti"]["per_particle_energy_J"][:, :2].sum(1)
             - res["periodic"]["per_particle_energy_J"][:, :2].sum(1))
+    paired = particle_mean(diff)
     out = xr.Dataset(
         {"predicted_energy_J": (("design", "rot_axis"), table("predicted_energy_J"), {
             "units": "J", "long_name": "rotating-frame energy per axis (the LQG cost's weights)"}),
@@ -116,7 +118,7 @@ def compute(model, params: CompareParams, ctx) -> xr.Dataset:
         attrs={"omega_rad_s": omega, "omega_ratio": omega / model.omega_c_closed_form(),
                "sample_rate_hz": params.sample_rate_hz,
                "samples_per_half_turn": params.samples_per_half_turn,
-               "paired_difference_sigma": float(diff.mean() / (diff.std(ddof=1) / math.sqrt(diff.size))),
+               "paired_difference_sigma": float(paired.mean / paired.sigma),
                "plant": params.plant},
     )
     from saddlectl.control.design import as_gain_design

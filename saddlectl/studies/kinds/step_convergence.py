@@ -39,6 +39,7 @@ from saddlectl.studies.param_checks import OmegaRatio, Plant, check_steps
 from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.verification.ensemble_runs import OBSERVABLES, step_point
+from saddlectl.verification.ensembles import particle_mean
 
 #: how the figure shows each observable: (factor from SI, panel title)
 _SHOWN = {"survival": (1.0, "survival fraction"), "escape_time_s": (1e6, "escape time [µs]"),
@@ -161,7 +162,7 @@ def _verdicts(ds: xr.Dataset) -> dict:
                     d = per[j, q] - per[-1, q]
                     d = d[np.isfinite(d)]
                     if d.size >= 2:
-                        sigma = min(sigma, float(d.std(ddof=1) / math.sqrt(d.size)) / scale)
+                        sigma = min(sigma, float(particle_mean(d).sigma) / scale)
                 allowed = 1.5 * s[j, k] / scale if name == "peak_hz" else tol
                 if diff > allowed + 2 * sigma:
                     verdict = "failed"
