@@ -27,7 +27,8 @@ from saddlectl.quantum.heating import conditional_occupations, mode_heating_rate
 from saddlectl.quantum.normal_modes import normal_modes
 
 __all__ = ["DESIGN_FAMILIES", "STATE_WEIGHTS", "PointOccupations", "axis_efficiencies",
-           "design_names", "occupation_design", "point_occupations", "rotating_covariance"]
+           "design_names", "failure_line", "occupation_design", "point_occupations",
+           "rotating_covariance"]
 
 DESIGN_FAMILIES = ("periodic", "lti")
 STATE_WEIGHTS = ("occupation", "energy")

@@ -68,12 +68,15 @@ class ToneInjection:
         self.reset()
 
     def reset(self) -> None:
+        """Restart at the first sample with empty lock-in sums (and reset the inner controller)."""
         self.count = 0
         self.lockin_m = np.zeros((self.n_segments, self.n_particles), complex)
         if self.inner is not None:
             self.inner.reset()
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Force [N] (n_particles, 3) for the measured lab positions ``y`` [m] at time ``t`` [s]:
+        the inner controller's plus the tone; the samples of the segments are demodulated."""
         k = self.count - self.first
         self.count += 1
         if 0 <= k < self.length * self.n_segments:
