@@ -534,13 +534,21 @@ class _Raised:
     message: str
 
 
-def _run_chunk(chunk: tuple[Callable[[Any], Any], tuple[Any, ...]]) -> list[Any]:
+@dataclass(frozen=True)
+class _Chunk:
+    """Consecutive tasks sent to one worker (an object, not a tuple: Dask reads a tuple that starts
+    with a callable as a task of its graph)."""
+
+    fn: Callable[[Any], Any]
+    items: tuple[Any, ...]
+
+
+def _run_chunk(chunk: _Chunk) -> list[Any]:
     """Worker side of a chunk: ``fn(item)`` for each item, a :class:`_Raised` for one that raised."""
-    fn, items = chunk
     out = []
-    for item in items:
+    for item in chunk.items:
         try:
-            out.append(fn(item))
+            out.append(chunk.fn(item))
         except Exception as exc:  # recorded per task by run_tasks
             out.append(_Raised(type(exc).__name__, str(exc).splitlines()[0] if str(exc) else ""))
     return out
@@ -611,7 +619,7 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Mapping[str, Any], *, executor: E
     logger.info("%s: %d tasks%s on %s%s", desc, len(keys),
                 f" in {len(chunks)} chunks" if chunk_size > 1 else "", executor.describe(),
                 f" ({len(tasks) - len(keys)} done before)" if len(keys) < len(tasks) else "")
-    stream = executor.run(_run_chunk, [(fn, tuple(tasks[k] for k in chunk)) for chunk in chunks])
+    stream = executor.run(_run_chunk, [_Chunk(fn, tuple(tasks[k] for k in chunk)) for chunk in chunks])
     if progress is not None:
         stream = progress(stream, desc, len(chunks))
     for i, values in stream:
