@@ -9,6 +9,7 @@ what a layer below predicted lives here (the layers below never import the simul
 * :mod:`~saddlectl.verification.designs`: sampled LQG designs on the plant
   (:func:`~saddlectl.verification.designs.simulate_designs`,
   :func:`~saddlectl.verification.designs.check_design_occupations`);
+* :mod:`~saddlectl.verification.lti_lqg`: the rotating-frame LTI LQG loop on the plant (Fig. 9);
 * :mod:`~saddlectl.verification.lockin`: the lock-in estimate of a force tone and its exact noise;
 * :mod:`~saddlectl.verification.force_tone`: the force-tone check of the force sensitivity;
 * :mod:`~saddlectl.verification.ensemble_runs`: the ensembles of the paper's figures (radius and
