@@ -23,10 +23,11 @@ from saddlectl.control.lqg import RotatingLqgController
 from saddlectl.control.tone_injection import ToneInjection
 from saddlectl.frames import frame_transform
 from saddlectl.linalg.gaussian_samples import gaussian_samples
-from saddlectl.quantum.force_sensitivity import tone_steady_state
+from saddlectl.quantum.force_sensitivity import force_sensitivity, tone_steady_state
 from saddlectl.simulator.core import simulate
+from saddlectl.verification.lockin import lockin_noise_variance
 
-__all__ = ["ToneCheckSettings", "run_tone_check"]
+__all__ = ["ToneCheckSettings", "TonePlan", "plan_tone", "run_tone_check", "sample_period"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,86 @@ class ToneCheckSettings:
     discard_s: float
     sample_rate_hz: float
     dt_s: float
+
+
+def sample_period(sample_rate_hz: float, dt_s: float) -> tuple[float, int]:
+    """The simulator's controller sample period h [s] (a whole number of steps ``dt_s``) for the
+    rate ``sample_rate_hz`` [Hz], and that number of steps."""
+    chunk = max(1, round(1.0 / (sample_rate_hz * dt_s)))
+    return chunk * dt_s, chunk
+
+
+@dataclass(frozen=True)
+class TonePlan:
+    """The predicted lock-in of a tone at f0 (:func:`plan_tone`).
+
+    Attributes
+    ----------
+    frequency_hz : float
+        f0 [Hz].
+    force_N : float
+        Tone amplitude F0 [N] giving the requested power SNR of one segment.
+    response_m_per_N : complex
+        ``H_0(f0)`` along the axis [m/N].
+    expected_m : complex
+        ``E Z = H_0 F0`` [m].
+    noise_variance_m2 : float
+        ``E |Z - E Z|^2`` [m^2] (:func:`~saddlectl.verification.lockin.lockin_noise_variance`).
+    snr_flat : float
+        ``|H_0 F0|^2`` over the flat-spectrum noise ``2 S_y(f0) ENBW / T``.
+    force_asd_N_per_sqrt_hz : float
+        Predicted total force ASD at f0 [N/sqrt(Hz)].
+    """
+
+    frequency_hz: float
+    force_N: float
+    response_m_per_N: complex
+    expected_m: complex
+    noise_variance_m2: float
+    snr_flat: float
+    force_asd_N_per_sqrt_hz: float
+
+
+def plan_tone(model, omega_rad_s: float, design, *, frequency_hz: float, axis: int,
+              snr: float, sample_dt_s: float, n_samples: int) -> TonePlan:
+    """The tone amplitude for a power SNR of one segment, and what the lock-in should give.
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Rotation rate [rad/s].
+    design : LtiLqgDesign or None
+        The feedback design (None: free).
+    frequency_hz : float
+        f0 [Hz].
+    axis : int
+        Lab axis (0, 1, 2).
+    snr : float
+        Predicted power SNR ``|H_0 F0|^2 / E|Z - E Z|^2`` of one segment.
+    sample_dt_s : float
+        Sample period h [s].
+    n_samples : int
+        Samples per segment.
+
+    Returns
+    -------
+    TonePlan
+    """
+    def psd(f):
+        f = np.atleast_1d(np.asarray(f, float))
+        return force_sensitivity(model, omega_rad_s, f, design=design
+                                 ).measured_total_psd_m2_per_hz[:, axis]
+
+    variance, flat = lockin_noise_variance(psd, frequency_hz, sample_dt_s=sample_dt_s,
+                                           n_samples=n_samples)
+    at_f0 = force_sensitivity(model, omega_rad_s, [frequency_hz], design=design)
+    h0 = complex(at_f0.response_m_per_N[0, axis])
+    force = np.sqrt(snr * variance) / abs(h0)
+    return TonePlan(frequency_hz=frequency_hz, force_N=float(force), response_m_per_N=h0,
+                    expected_m=h0 * force, noise_variance_m2=variance,
+                    snr_flat=abs(h0 * force) ** 2 / flat,
+                    force_asd_N_per_sqrt_hz=float(at_f0.total_asd_N_per_sqrt_hz[0, axis]))
 
 
 def _stationary_samples(rng, covariance: np.ndarray, n: int, rate: float) -> np.ndarray:
@@ -100,8 +181,7 @@ def run_tone_check(model, omega, design, case, plant, f0, force_n, params, seed)
     n = params.n_particles
     axes = ("x", "y", "z")
     eq = model.equilibrium_state[:3]
-    chunk = max(1, round(1.0 / (params.sample_rate_hz * params.dt_s)))
-    h = chunk * params.dt_s
+    h, _ = sample_period(params.sample_rate_hz, params.dt_s)
     n_seg = round(params.segment_s / h)
     axis = axes.index(params.check_axis)
     tone = np.zeros(3)

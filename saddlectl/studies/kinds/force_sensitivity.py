@@ -36,12 +36,13 @@ from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, Plant
 from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
-from saddlectl.verification.force_tone import ToneCheckSettings, run_tone_check
-from saddlectl.verification.lockin import (
-    WINDOW_SPAN_BINS,
-    lockin_noise_variance,
-    lockin_statistics,
+from saddlectl.verification.force_tone import (
+    ToneCheckSettings,
+    plan_tone,
+    run_tone_check,
+    sample_period,
 )
+from saddlectl.verification.lockin import WINDOW_SPAN_BINS, lockin_statistics
 
 AXES = ("x", "y", "z")
 CASES = ("free", "feedback")
@@ -144,8 +145,7 @@ def compute(model, params: ForceSensitivityParams, ctx) -> xr.Dataset:
         "n_estimates", "survival_fraction")}
     tone_f, tone_force, snr_flat, resp, asd_f0 = (np.zeros(len(cases)) for _ in range(5))
     seeds = ctx.seed_sequence().spawn(len(cases) * len(plants))
-    chunk = max(1, round(1.0 / (params.sample_rate_hz * params.dt_s)))
-    h = chunk * params.dt_s
+    h, _ = sample_period(params.sample_rate_hz, params.dt_s)
     n_seg = round(params.segment_s / h)
     settings = ToneCheckSettings(params.check_axis, params.n_particles, params.n_segments,
                                  params.segment_s, params.discard_s, params.sample_rate_hz,
@@ -155,25 +155,15 @@ def compute(model, params: ForceSensitivityParams, ctx) -> xr.Dataset:
         f0 = float(minima[case].frequency_hz[axis])
         if case == "free":
             f0 -= params.free_detuning_hz
-        tone_f[i] = f0
-
-        def psd(f, case=case):
-            f = np.atleast_1d(np.asarray(f, float))
-            return force_sensitivity(model, omega, f, design=designs[case]
-                                     ).measured_total_psd_m2_per_hz[:, axis]
-
-        variance, flat = lockin_noise_variance(psd, f0, sample_dt_s=h, n_samples=n_seg)
-        at_f0 = force_sensitivity(model, omega, [f0], design=designs[case])
-        h0 = complex(at_f0.response_m_per_N[0, axis])
-        resp[i] = abs(h0)
-        asd_f0[i] = float(at_f0.total_asd_N_per_sqrt_hz[0, axis])
-        tone_force[i] = np.sqrt(params.tone_snr * variance) / abs(h0)
-        snr_flat[i] = abs(h0 * tone_force[i]) ** 2 / flat
+        plan = plan_tone(model, omega, designs[case], frequency_hz=f0, axis=axis,
+                         snr=params.tone_snr, sample_dt_s=h, n_samples=n_seg)
+        tone_f[i], tone_force[i], snr_flat[i] = f0, plan.force_N, plan.snr_flat
+        resp[i], asd_f0[i] = abs(plan.response_m_per_N), plan.force_asd_N_per_sqrt_hz
         for j, plant in enumerate(plants):
             tasks[f"{case}/{plant}"] = TonePoint(
                 setup_json(model), omega, params.input_weight, case, plant, f0,
                 float(tone_force[i]), settings, int(seeds[i * len(plants) + j].generate_state(1)[0]))
-            expected[f"{case}/{plant}"] = (i, j, h0 * tone_force[i], variance)
+            expected[f"{case}/{plant}"] = (i, j, plan.expected_m, plan.noise_variance_m2)
     for key, result in ctx.map(tone_task, tasks, desc="tone checks").items():
         i, j, mean, variance = expected[key]
         if isinstance(result, TaskFailure):
