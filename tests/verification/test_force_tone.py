@@ -1,0 +1,32 @@
+"""Planning the force tone of the force-sensitivity check (saddlectl.verification.force_tone)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from saddlectl import load_model
+from saddlectl.quantum.force_sensitivity import force_sensitivity
+from saddlectl.verification.force_tone import plan_tone, sample_period
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+
+
+def test_sample_period_is_a_whole_number_of_steps():
+    h, steps = sample_period(50e6, 10e-9)
+    assert steps == 2 and h == pytest.approx(20e-9, rel=1e-15)
+    assert sample_period(200e6, 10e-9) == (10e-9, 1)  # never below one step
+
+
+def test_plan_gives_the_requested_snr_and_the_free_response():
+    model = load_model(MODELS / "paper_feedback.yaml", overrides={"gas.pressure": "1e-9 mbar"})
+    omega = 1.5 * model.omega_c_closed_form()
+    plan = plan_tone(model, omega, None, frequency_hz=1.2e5, axis=0, snr=100.0,
+                     sample_dt_s=20e-9, n_samples=5000)
+    assert abs(plan.expected_m) ** 2 / plan.noise_variance_m2 == pytest.approx(100.0, rel=1e-12)
+    h0 = force_sensitivity(model, omega, [1.2e5]).response_m_per_N[0, 0]
+    assert plan.response_m_per_N == pytest.approx(complex(h0), rel=1e-14)
+    assert plan.expected_m == pytest.approx(complex(h0) * plan.force_N, rel=1e-14)
+    # away from the lines S_y is flat over the window: the exact noise is the flat formula's
+    assert plan.snr_flat == pytest.approx(100.0, rel=1e-2)
+    assert np.isfinite(plan.force_asd_N_per_sqrt_hz) and plan.force_asd_N_per_sqrt_hz > 0
