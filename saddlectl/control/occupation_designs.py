@@ -27,8 +27,8 @@ from saddlectl.quantum.heating import conditional_occupations, mode_heating_rate
 from saddlectl.quantum.normal_modes import normal_modes
 
 __all__ = ["DESIGN_FAMILIES", "STATE_WEIGHTS", "PointOccupations", "axis_efficiencies",
-           "design_names", "failure_line", "occupation_design", "point_occupations",
-           "rotating_covariance"]
+           "design_names", "failure_line", "lowest_occupations", "lowest_total_design",
+           "occupation_design", "point_occupations", "rotating_covariance"]
 
 DESIGN_FAMILIES = ("periodic", "lti")
 STATE_WEIGHTS = ("occupation", "energy")
@@ -152,6 +152,46 @@ def point_occupations(model, omega_rad_s: float, sample_rate_hz: float, names) -
         weak_parameter=floor.weak_measurement_parameter,
         gas_heating=mode_heating_rates(modes, thermal),
         status="ok" if not failed else "designs failed: " + "; ".join(failed))
+
+
+def lowest_occupations(occupation, names) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest occupation of each mode over the designs, and the design that reaches it.
+
+    Parameters
+    ----------
+    occupation : ndarray (..., n_designs, 3)
+        Predicted occupations (NaN for a design that failed).
+    names : sequence of str
+        The designs' names (``n_designs``).
+
+    Returns
+    -------
+    lowest : ndarray (..., 3)
+        NaN where every design failed.
+    design : ndarray of str (..., 3)
+        The name of the best design per mode ("" where every design failed).
+    """
+    occ = np.asarray(occupation, float)
+    with np.errstate(invalid="ignore"):
+        finite = np.isfinite(occ)
+        best_idx = np.argmin(np.where(finite, occ, np.inf), axis=-2)
+        best = np.where(finite.any(axis=-2), np.take_along_axis(
+            occ, best_idx[..., None, :], axis=-2)[..., 0, :], np.nan)
+    best_name = np.where(finite.any(axis=-2), np.array(names, dtype=object)[best_idx], "")
+    return best, best_name.astype(str)
+
+
+def lowest_total_design(occupation, names) -> str:
+    """The design of lowest total occupation over the three modes ("" if none has all three).
+
+    Parameters
+    ----------
+    occupation : ndarray (n_designs, 3)
+    names : sequence of str
+    """
+    occ = np.asarray(occupation, float)
+    total = np.where(np.all(np.isfinite(occ), axis=1), np.nansum(occ, axis=1), np.inf)
+    return names[int(np.argmin(total))] if np.isfinite(total).any() else ""
 
 
 def failure_line(exc: BaseException) -> str:

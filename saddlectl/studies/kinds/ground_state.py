@@ -49,6 +49,8 @@ from saddlectl.control.occupation_designs import (
     axis_efficiencies,
     design_names,
     failure_line,
+    lowest_occupations,
+    lowest_total_design,
     occupation_design,
     point_occupations,
 )
@@ -279,12 +281,7 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
             continue
         occ[i], floor[i], weak[i] = col["occupation"], col["floor"], col["weak_floor"]
         weak_par[i], gas_heat[i], status[i, :] = col["weak_parameter"], col["gas_heating"], col["status"]
-    with np.errstate(invalid="ignore"):
-        finite = np.isfinite(occ)
-        best_idx = np.argmin(np.where(finite, occ, np.inf), axis=2)
-        best = np.where(finite.any(axis=2), np.take_along_axis(
-            occ, best_idx[:, :, None, :], axis=2)[:, :, 0, :], np.nan)
-    best_name = np.where(finite.any(axis=2), np.array(names, dtype=object)[best_idx], "")
+    best, best_name = lowest_occupations(occ, names)
 
     recoil = setup_noise.recoil_force_psd(model)
     recoil_rates = mode_heating_rates(modes, recoil)
@@ -369,9 +366,7 @@ def _monte_carlo(params, mc, common, pressures, etas, effs, occ, names, ctx) -> 
     tasks, chosen = {}, []
     for j, (p, eta) in enumerate(mc.points):
         i, k = _nearest(pressures, p), _nearest(etas, eta)
-        total = np.nansum(occ[i, k], axis=1)
-        total = np.where(np.all(np.isfinite(occ[i, k]), axis=1), total, np.inf)
-        design = names[int(np.argmin(total))] if np.isfinite(total).any() else ""
+        design = lowest_total_design(occ[i, k], names)
         chosen.append((i, k, design))
         if design:
             tasks[f"mc/{j}"] = MonteCarloPoint(*common, float(pressures[i]), effs[k], design,
