@@ -67,6 +67,7 @@ from saddlectl.control.lqg import energy_weights
 from saddlectl.control.riccati import periodic_dare
 from saddlectl.errors import ConfigError, SolverError, SolverStatus
 from saddlectl.frames import frame_transform, inverse_frame_transform, rotation
+from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.linalg.scaling import state_scale
 from saddlectl.linalg.symmetric import symmetrize
 from saddlectl.linear.sampled import (
@@ -196,12 +197,7 @@ class SampledLqgDesign:
         -------
         InitialStates
         """
-        cov = self.covariance[0]
-        scale = np.sqrt(np.maximum(np.diag(cov), 1e-300))
-        corr = cov / np.outer(scale, scale)
-        w, v = np.linalg.eigh(symmetrize(corr))
-        root = v * np.sqrt(np.clip(w, 0.0, None))
-        z = (rng.standard_normal((n_particles, 12)) @ root.T) * scale
+        z = gaussian_samples(self.covariance[0], n_particles, seed=rng)
         x, e = z[:, :6], z[:, 6:]
         states = x.copy()
         states[:, :3] += self.plant.equilibrium_m

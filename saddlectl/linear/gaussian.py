@@ -30,6 +30,7 @@ from scipy import integrate
 
 from saddlectl.drive import Drive
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.linear.lab import linearization
 
 __all__ = ["LinearGaussianModel", "Propagation", "as_drive", "fastest_rate_rad_s", "free_jacobian",
@@ -106,10 +107,7 @@ class LinearGaussianModel:
 
     def sample_initial_states(self, covariance: np.ndarray, n: int, seed) -> np.ndarray:
         """(n, 6) lab states about the equilibrium drawn from N(0, covariance)."""
-        rng = np.random.default_rng(seed)
-        chol = np.linalg.cholesky(0.5 * (covariance + covariance.T) + 1e-30 * np.eye(6)
-                                  * np.max(np.diag(covariance)))
-        return self.equilibrium + rng.normal(size=(n, 6)) @ chol.T
+        return gaussian_samples(covariance, n, seed=np.random.default_rng(seed), mean=self.equilibrium)
 
     # ------------------------------------------------------------------ propagation
     def propagate(self, drive, times_s, covariance0: np.ndarray, mean0=None, *,

@@ -15,10 +15,10 @@ from testkit import MODELS
 
 from saddlectl import load_model
 from saddlectl.control import design_periodic_lqg, design_sampled_lti_lqg
-from saddlectl.control.sampled_controller import simulate_designs
 from saddlectl.errors import ConfigError
 from saddlectl.linear import sampled as disc
 from saddlectl.linear.sampled import commensurate_sample_rates
+from saddlectl.verification.designs import simulate_designs
 
 UNCLIPPED = {"beam.focusing.model": "vectorial", "forces.scattering": False,
              "beam.focusing.filling_factor": 1.0, "beam.focusing.aperture": False}

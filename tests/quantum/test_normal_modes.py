@@ -9,7 +9,7 @@ from saddlectl import load_model
 from saddlectl.errors import SolverError
 from saddlectl.quantum import MODE_NAMES, normal_modes, normal_modes_of
 from saddlectl.quantum.normal_modes import canonical_from_state
-from saddlectl.studies.kinds.lqg import lab_kinetic_temperature
+from saddlectl.verification.lti_lqg import lab_kinetic_temperature
 
 OMEGA_S = np.block([[np.zeros((3, 3)), np.eye(3)], [-np.eye(3), np.zeros((3, 3))]])
 

@@ -1,41 +1,31 @@
 """Study kind ``ground_state``: where feedback can bring each normal mode below one quantum.
 
 Over a grid of gas pressure x total detection efficiency eta, at the setup's power and a fixed
-rotation rate, each grid point designs sampled LQG controllers -- the periodic lab-frame design
-(:func:`saddlectl.control.sampled.design_periodic_lqg`) and the time-invariant rotating-frame
-design at the same sample rate (:func:`saddlectl.control.sampled.design_sampled_lti_lqg`) -- for
-a few state weights (``occupation``: the quanta of the three modes, :func:`occupation_weight`
-times hbar Omega; ``energy``: :func:`saddlectl.control.lqg.energy_weights`) and input weights
-``R = w / (m Omega^2) I``, predicts the occupation of each normal mode of the rotating-frame
-Hamiltonian from the exact closed-loop covariance on the periodic sampled plant (turned into the
-rotating frame and averaged over a half-turn), and keeps the lowest per mode (the minima of the
-three modes may come from different designs; ``best_design`` says which).
+rotation rate, each grid point tries sampled LQG designs for a few state and input weights
+(:mod:`saddlectl.control.occupation_designs`: predicted occupation of each normal mode of the
+rotating-frame Hamiltonian, and the conditional-state floor no feedback goes below) and keeps the
+lowest per mode (the minima of the three modes may come from different designs; ``best_design``
+says which). The study also reports the pressure at which gas heating equals photon-recoil heating
+for each mode (:mod:`saddlectl.quantum.crossover`), the recoil-limited occupation (the floor at
+eta = 1 without gas), the photon-recoil heating next to Gaussian tweezers of the same power and of
+the same mode frequency, and a Monte Carlo check of the chosen design on the nonlinear plant at a
+few grid points (:func:`saddlectl.verification.designs.check_design_occupations`).
 
-Beside the designs, each point gets the conditional-state floor of
-:func:`saddlectl.quantum.heating.conditional_occupations` (no feedback goes below it), and the
-study reports the pressure at which gas heating equals photon-recoil heating for each mode, the
-recoil-limited occupation (the floor at eta = 1 without gas), the photon-recoil heating rates of
-the modes next to Gaussian tweezers of the same power and of the same mode frequency, and a Monte
-Carlo check of the chosen design on the nonlinear plant at a few grid points.
-
-The floor is a bound, not a target: a force acts on the momentum, so removing a position error
-costs a momentum excursion that the occupation counts, and even the cheapest-control LQG for the
-occupation cost (which is the optimal controller for it) stays above the conditional floor by a
-margin that grows with Gamma_tot / nu -- small for the transverse modes, large for the axial mode
-of the paper's setup, whose recoil heating rate exceeds its frequency.
+The floor is a bound, not a target: even the cheapest-control LQG for the occupation cost stays
+above it by a margin that grows with Gamma_tot / nu (large for the axial mode of the paper's setup,
+whose recoil heating rate exceeds its frequency). The continuous-time LTI design is not a
+candidate: with cheap control its closed loop has rates no sampled controller follows; the sampled
+LTI design is its exact implementation at the study's sample rate.
 
 Detection: ``efficiency_axes: equal`` sets ``detection.efficiency.{x,y,z}`` to eta;
 ``scaled`` keeps the setup's ratios, eta_i = eta * eta_i,setup / max(eta_setup).
-
-The continuous-time LTI design (:func:`saddlectl.control.lqg.design_lti_lqg`) is not a candidate:
-with cheap control its predicted closed loop has rates up to ~1e8 /s that no sampled controller
-follows, so its covariance is not one a controller reaches; the sampled LTI design is its exact
-implementation at the study's sample rate.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -50,18 +40,26 @@ from pydantic import (
     model_validator,
 )
 from scipy import constants as sc
-from scipy import optimize
 
 from saddlectl.config.loading import apply_overrides, validate
 from saddlectl.config.schema import Fraction, Pressure, Setup
-from saddlectl.control import sampled
-from saddlectl.control.sampled_controller import PeriodicLqgController
+from saddlectl.control.occupation_designs import (
+    DESIGN_FAMILIES,
+    STATE_WEIGHTS,
+    axis_efficiencies,
+    design_names,
+    failure_line,
+    lowest_occupations,
+    lowest_total_design,
+    occupation_design,
+    point_occupations,
+)
 from saddlectl.errors import ConfigError, PointStatus, SaddlectlError
+from saddlectl.quantum.crossover import gas_recoil_crossover_pressure_Pa
 from saddlectl.quantum.heating import (
     backaction_limited_occupation,
     conditional_occupations,
     mode_heating_rates,
-    occupation_weight,
     recoil_comparison,
 )
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
@@ -69,9 +67,9 @@ from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.designs import check_design_occupations
 
-FAMILIES = ("periodic", "lti")
-STATE_WEIGHTS = ("occupation", "energy")
+FAMILIES = DESIGN_FAMILIES
 SOURCES = ("saddle", "tweezer_same_power", "tweezer_same_frequency")
 #: occupation below which a mode counts as "in the ground state"
 N_TARGET = 1.0
@@ -166,19 +164,10 @@ class GroundStateParams(BaseModel):
 
     def design_names(self) -> list[str]:
         """``family/state_weight/input_weight`` of every design tried at each point."""
-        return [f"{f}/{s}/{w:g}" for f in self.designs for s in self.state_weights
-                for w in self.input_weights]
+        return design_names(self.designs, self.state_weights, self.input_weights)
 
 
-# ------------------------------------------------------------------------------------ grid points
-def axis_efficiencies(eta: float, setup_efficiencies, how: str) -> tuple[float, float, float]:
-    """Detection efficiencies (x, y, z) for total efficiency ``eta`` (``equal`` or ``scaled``)."""
-    if how == "equal":
-        return (float(eta),) * 3
-    ref = np.asarray(setup_efficiencies, float)
-    return tuple(float(v) for v in eta * ref / ref.max())
-
-
+# ------------------------------------------------------------------------------------ tasks
 def _point_setup(base: dict, pressure_Pa: float, efficiencies) -> Setup:
     over = {"gas.pressure": float(pressure_Pa)}
     over.update({f"detection.efficiency.{a}": float(e) for a, e in zip("xyz", efficiencies,
@@ -186,160 +175,74 @@ def _point_setup(base: dict, pressure_Pa: float, efficiencies) -> Setup:
     return validate(Setup, apply_overrides(base, over))
 
 
-def _design(model, modes, omega, fs, name):
-    family, weight, w = name.split("/")
-    q = None
-    if weight == "occupation":  # hbar Omega per quantum: joules, comparable with energy_weights
-        q = sc.hbar * omega * occupation_weight(modes)
-    r = float(w) * np.eye(3) / (model.mass_kg * omega**2)
-    build = sampled.design_periodic_lqg if family == "periodic" else sampled.design_sampled_lti_lqg
-    return build(model, omega, fs, Q=q, R=r)
+@dataclass(frozen=True)
+class GridColumn:
+    """Task payload of ``ground_state``: one pressure, every efficiency of the grid."""
+
+    base_setup_json: str
+    omega_rad_s: float
+    sample_rate_hz: float
+    pressure_Pa: float
+    efficiencies: tuple[tuple[float, float, float], ...]
+    designs: tuple[str, ...]
 
 
-def rotating_covariance(design) -> np.ndarray:
-    """Predicted rotating-frame covariance of ``x' = (r', v')`` averaged over the stored samples."""
-    from saddlectl.frames import inverse_frame_transform
-
-    t_inv = inverse_frame_transform(design.plant.thetas_rad, design.plant.omega_rad_s)
-    return (t_inv @ design.state_covariance @ np.swapaxes(t_inv, 1, 2)).mean(axis=0)
-
-
-def evaluate_column(item: dict) -> dict:
-    """Occupations of every design and the floors at one pressure, all efficiencies (a task).
-
-    Parameters
-    ----------
-    item : dict
-        ``base_setup`` (dict of a Setup), ``pressure_Pa``, ``efficiencies`` (list of (x, y, z)),
-        ``omega_rad_s``, ``sample_rate_hz`` [Hz] and ``designs`` (names).
-
-    Returns
-    -------
-    dict
-        Lists (JSON-able) per efficiency: ``occupation`` (design, mode), ``floor`` and
-        ``weak_floor`` (mode), ``weak_parameter`` (mode), ``status``; ``gas_heating`` (mode).
-    """
+def evaluate_column(column: GridColumn) -> dict:
+    """:func:`~saddlectl.control.occupation_designs.point_occupations` at every efficiency of one
+    pressure, as JSON-able lists (a task; a point that fails gets NaN and its status)."""
     from saddlectl.model import TrapModel
-    from saddlectl.physics import noise
 
-    omega, fs = item["omega_rad_s"], item["sample_rate_hz"]
     nan3 = [math.nan] * 3
+    base = json.loads(column.base_setup_json)
     out = {"occupation": [], "floor": [], "weak_floor": [], "weak_parameter": [], "status": [],
            "gas_heating": nan3}
-    for k, eff in enumerate(item["efficiencies"]):
+    for k, eff in enumerate(column.efficiencies):
         try:
-            model = TrapModel(_point_setup(item["base_setup"], item["pressure_Pa"], eff))
-            modes = normal_modes(model, omega)
-            if k == 0:
-                thermal = noise.thermal_force_psd(model.mass_kg, model.damping_rate_per_s,
-                                                  model.temperature_K)
-                out["gas_heating"] = mode_heating_rates(modes, thermal).tolist()
-            a, _ = model.rotating_frame_matrices(omega)
-            floor = conditional_occupations(
-                modes, force_psd_N2_s=model.force_psd_two_sided,
-                imprecision_psd_m2_s=model.imprecision_psd_two_sided, state_matrix=a)
+            point = point_occupations(TrapModel(_point_setup(base, column.pressure_Pa, eff)),
+                                      column.omega_rad_s, column.sample_rate_hz, column.designs)
         except (SaddlectlError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            out["occupation"].append([nan3] * len(item["designs"]))
+            out["occupation"].append([nan3] * len(column.designs))
             for key in ("floor", "weak_floor", "weak_parameter"):
                 out[key].append(nan3)
-            out["status"].append(PointStatus.FAILED.describe(_failure(exc)))
+            out["status"].append(PointStatus.FAILED.describe(failure_line(exc)))
             continue
-        occ, failed = [], []
-        for name in item["designs"]:
-            try:
-                occ.append(modes.occupations(rotating_covariance(
-                    _design(model, modes, omega, fs, name))).tolist())
-            except (SaddlectlError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                occ.append(nan3)
-                failed.append(f"{name}: {_failure(exc)}")
-        out["occupation"].append(occ)
-        out["floor"].append(floor.occupations.tolist())
-        out["weak_floor"].append(floor.weak_measurement_occupations.tolist())
-        out["weak_parameter"].append(floor.weak_measurement_parameter.tolist())
-        out["status"].append(PointStatus.FAILED.describe("designs " + "; ".join(failed)) if failed
-                             else PointStatus.OK.describe())
+        if k == 0:
+            out["gas_heating"] = point.gas_heating.tolist()
+        out["occupation"].append(point.occupation.tolist())
+        out["floor"].append(point.floor.tolist())
+        out["weak_floor"].append(point.weak_floor.tolist())
+        out["weak_parameter"].append(point.weak_parameter.tolist())
+        out["status"].append(point.status)
     return out
 
 
-def _failure(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"[:300]
+@dataclass(frozen=True)
+class MonteCarloPoint:
+    """Task payload of ``ground_state``: the chosen design at one grid point on the plant."""
+
+    base_setup_json: str
+    omega_rad_s: float
+    sample_rate_hz: float
+    pressure_Pa: float
+    efficiency: tuple[float, float, float]
+    design: str
+    seed: int
+    check: MonteCarloParams
 
 
-# ------------------------------------------------------------------------------------ Monte Carlo
-def monte_carlo_point(item: dict) -> dict:
-    """Simulated and predicted mode occupations of one design on the plant (a task).
-
-    The design starts from its predicted stationary distribution
-    (:meth:`~saddlectl.control.sampled.SampledLqgDesign.stationary_initial_states`) and runs in
-    :class:`~saddlectl.control.sampled_controller.PeriodicLqgController` on
-    :func:`saddlectl.simulator.core.simulate`. Each particle's rotating-frame state at the sample
-    instants after ``warmup_s`` gives its time-averaged occupation per mode,
-    ``<x' W_k x'> - 1/2`` (:func:`occupation_weight`); the particles are independent, so the
-    estimate is their mean and its sigma the particle-to-particle standard deviation / sqrt(n)
-    (which accounts for the correlation in time). The prediction is the design's covariance at the
-    same samples.
-
-    Parameters
-    ----------
-    item : dict
-        As :func:`evaluate_column` for one efficiency (``efficiency`` (x, y, z)), plus ``design``,
-        ``seed``, ``n_particles``, ``duration_s``, ``warmup_s``, ``substeps`` and ``plant``.
-    """
-    from saddlectl.frames import inverse_frame_transform
+def monte_carlo_point(point: MonteCarloPoint) -> dict:
+    """:func:`~saddlectl.verification.designs.check_design_occupations` of one point (a task)."""
     from saddlectl.model import TrapModel
-    from saddlectl.simulator.core import simulate
 
-    model = TrapModel(_point_setup(item["base_setup"], item["pressure_Pa"], item["efficiency"]))
-    omega, fs = item["omega_rad_s"], item["sample_rate_hz"]
-    modes = normal_modes(model, omega)
-    des = _design(model, modes, omega, fs, item["design"])
-    n, sub = item["n_particles"], item["substeps"]
-    states, estimates = des.stationary_initial_states(np.random.default_rng(item["seed"]), n)
-    ctrl = PeriodicLqgController(des, n, initial_estimate=estimates)
-    ds = simulate(model, omega=omega, duration_s=item["duration_s"], dt_s=1.0 / (fs * sub),
-                  n_particles=n, seed=item["seed"], plant=item["plant"], controller=ctrl,
-                  sample_rate_hz=fs, delay_samples=des.delay_samples, initial=states,
-                  save_every=sub)
-    x = np.concatenate([ds["position"].values - des.plant.equilibrium_m,
-                        ds["velocity"].values], axis=-1)[:-1]
-    ks = np.arange(x.shape[0])
-    keep = ks >= round(item["warmup_s"] * fs)
-    alive = np.asarray(ds["survived"].values, bool)
-    thetas = des.plant.theta0_rad + omega * ks[keep] / fs
-    t_inv = inverse_frame_transform(thetas, omega)
-    rot = np.einsum("tij,tpj->tpi", t_inv, x[keep][:, alive])  # (time, particle, 6)
-    per_particle = np.empty((rot.shape[1], 3))
-    for k in range(3):
-        w = occupation_weight(modes, mode_weights=np.eye(3)[k])
-        per_particle[:, k] = np.einsum("tpi,ij,tpj->p", rot, w, rot) / rot.shape[0] - 0.5
-    cov = des.state_covariance[ks[keep] % des.n_gains]
-    predicted = modes.occupations((t_inv @ cov @ np.swapaxes(t_inv, 1, 2)).mean(axis=0))
-    m = per_particle.shape[0]
-    return {"predicted": predicted.tolist(), "simulated": per_particle.mean(axis=0).tolist(),
-            "sigma": (per_particle.std(axis=0, ddof=1) / math.sqrt(m)).tolist() if m > 1 else [math.nan] * 3,
-            "survived": float(alive.mean()), "n_samples": int(rot.shape[0])}
-
-
-# ------------------------------------------------------------------------------------ the study
-def _crossover_pressure_Pa(model, modes, recoil_rates) -> np.ndarray:
-    """Pressure [Pa] at which gas heating equals recoil heating, per mode (NaN if not bracketed)."""
-    from saddlectl.physics import gas
-
-    per_psd = mode_heating_rates(modes, 1.0)  # quanta/s per N^2 s of isotropic force noise
-    p = model.setup.particle
-    g = model.setup.gas
-    out = np.full(3, np.nan)
-    for k in range(3):
-        gamma_star = recoil_rates[k] / per_psd[k] / (2 * model.mass_kg * sc.k * model.temperature_K)
-
-        def excess(log_p, gamma_star=gamma_star):
-            return math.log(gas.damping_rate(g.species, math.exp(log_p), g.temperature, p.radius,
-                                             model.mass_kg) / gamma_star)
-
-        lo, hi = math.log(1e-15), math.log(1e7)
-        if excess(lo) < 0 < excess(hi):
-            out[k] = math.exp(optimize.brentq(excess, lo, hi, xtol=1e-12))
-    return out
+    model = TrapModel(_point_setup(json.loads(point.base_setup_json), point.pressure_Pa,
+                                   point.efficiency))
+    modes = normal_modes(model, point.omega_rad_s)
+    design = occupation_design(model, modes, point.omega_rad_s, point.sample_rate_hz, point.design)
+    mc = point.check
+    return check_design_occupations(model, design, n_particles=mc.n_particles,
+                                    duration_s=mc.duration_s, warmup_s=mc.warmup_s,
+                                    substeps=mc.substeps, seed=point.seed, plant=mc.plant,
+                                    modes=modes).as_record()
 
 
 def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
@@ -350,10 +253,9 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     ref = model.setup.detection.efficiency.as_tuple() if model.setup.detection else (1.0,) * 3
     effs = [axis_efficiencies(e, ref, params.efficiency_axes) for e in etas]
     names = params.design_names()
-    base = model.setup.model_dump(mode="json")
-    common = {"base_setup": base, "omega_rad_s": omega, "sample_rate_hz": fs}
-    tasks = {f"column/{i}": {**common, "pressure_Pa": float(p), "efficiencies": effs,
-                             "designs": names} for i, p in enumerate(pressures)}
+    common = (json.dumps(model.setup.model_dump(mode="json")), omega, fs)
+    tasks = {f"column/{i}": GridColumn(*common, float(p), tuple(effs), tuple(names))
+             for i, p in enumerate(pressures)}
     columns = ctx.map(evaluate_column, tasks, desc="ground-state grid")
     shape = (len(pressures), len(etas))
     occ = np.full((*shape, len(names), 3), np.nan)
@@ -367,12 +269,7 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
             continue
         occ[i], floor[i], weak[i] = col["occupation"], col["floor"], col["weak_floor"]
         weak_par[i], gas_heat[i], status[i, :] = col["weak_parameter"], col["gas_heating"], col["status"]
-    with np.errstate(invalid="ignore"):
-        finite = np.isfinite(occ)
-        best_idx = np.argmin(np.where(finite, occ, np.inf), axis=2)
-        best = np.where(finite.any(axis=2), np.take_along_axis(
-            occ, best_idx[:, :, None, :], axis=2)[:, :, 0, :], np.nan)
-    best_name = np.where(finite.any(axis=2), np.array(names, dtype=object)[best_idx], "")
+    best, best_name = lowest_occupations(occ, names)
 
     recoil = model.recoil_force_psd_two_sided
     recoil_rates = mode_heating_rates(modes, recoil)
@@ -385,7 +282,7 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     ideal_imp = sc.hbar**2 / (4.0 * recoil)  # eta = 1 on every axis
     recoil_floor = conditional_occupations(modes, force_psd_N2_s=recoil,
                                            imprecision_psd_m2_s=ideal_imp)
-    crossover = _crossover_pressure_Pa(model, modes, recoil_rates)
+    crossover = gas_recoil_crossover_pressure_Pa(model, modes, recoil_rates)
 
     dims, mode = ("pressure_Pa", "efficiency"), ("mode",)
     data = {
@@ -457,17 +354,11 @@ def _monte_carlo(params, mc, common, pressures, etas, effs, occ, names, ctx) -> 
     tasks, chosen = {}, []
     for j, (p, eta) in enumerate(mc.points):
         i, k = _nearest(pressures, p), _nearest(etas, eta)
-        total = np.nansum(occ[i, k], axis=1)
-        total = np.where(np.all(np.isfinite(occ[i, k]), axis=1), total, np.inf)
-        design = names[int(np.argmin(total))] if np.isfinite(total).any() else ""
+        design = lowest_total_design(occ[i, k], names)
         chosen.append((i, k, design))
         if design:
-            tasks[f"mc/{j}"] = {**common, "pressure_Pa": float(pressures[i]),
-                                "efficiency": effs[k], "design": design,
-                                "seed": int(children[j].generate_state(1)[0]),
-                                "n_particles": mc.n_particles, "duration_s": mc.duration_s,
-                                "warmup_s": mc.warmup_s, "substeps": mc.substeps,
-                                "plant": mc.plant}
+            tasks[f"mc/{j}"] = MonteCarloPoint(*common, float(pressures[i]), effs[k], design,
+                                               int(children[j].generate_state(1)[0]), mc)
     results = ctx.map(monte_carlo_point, tasks, desc="Monte Carlo check")
     n = len(mc.points)
     pred, sim, sig = (np.full((n, 3), np.nan) for _ in range(3))
