@@ -67,6 +67,7 @@ from saddlectl.io import (
 from saddlectl.linalg import (
     PeriodicSchur,
     balancing_scales,
+    gaussian_samples,
     invariant_subspace,
     magnus6_exponent,
     magnus6_nodes,
@@ -170,7 +171,7 @@ PUBLIC_IO = (
     read_waveform_metadata, to_json, write_dataset, write_waveform,
 )
 PUBLIC_LINALG = (
-    PeriodicSchur, balancing_scales, invariant_subspace, magnus6_exponent, magnus6_nodes, magnus6_step,
+    PeriodicSchur, balancing_scales, gaussian_samples, invariant_subspace, magnus6_exponent, magnus6_nodes, magnus6_step,
     periodic_eigvals, periodic_hessenberg, reorder_periodic_schur, transition_product,
 )
 PUBLIC_LINEAR = (
