@@ -35,7 +35,8 @@ command computed from y_k is applied from t_{k+1} on,
     u_{k+1} = -K_{k+1} xhat_{k+1|k},     L_k = A_d[k] M_k.
 
 Both are LQG optimal for their information pattern (separation principle); K_k, M_k, L_k are the
-same in both forms.
+same in both forms. d >= 2 samples of latency: :mod:`saddlectl.control.delay` (the plant augmented
+with a shift register of the d pending forces; the same K_k, M_k with a d-step prediction).
 
 Cost
 ----
@@ -70,6 +71,7 @@ from saddlectl.control.discretization import (
     discretize_lab_plant,
     state_scale,
 )
+from saddlectl.control.delay import DelayedLqgDesign, delay_design
 from saddlectl.control.kalman import kalman_recursion, stationary_kalman
 from saddlectl.control.lqg import energy_weights
 from saddlectl.control.riccati import periodic_dare
@@ -83,6 +85,7 @@ from saddlectl.frames import frame_transform, inverse_frame_transform, rotation
 from saddlectl.linalg.symmetric import symmetrize
 
 __all__ = [
+    "DelayedLqgDesign",
     "DesignSimulation",
     "InitialStates",
     "PeriodicLqgController",
@@ -240,6 +243,12 @@ def _lab_weights(q_rot, plant_thetas, omega, h):
     return symmetrize(np.swapaxes(t_inv, 1, 2) @ q_rot @ t_inv) * h
 
 
+def _longer_delay(delay_samples) -> bool:
+    """True for an integer latency of 2 samples or more (designed by :func:`delay_design`)."""
+    return (isinstance(delay_samples, int | np.integer) and not isinstance(delay_samples, bool)
+            and delay_samples >= 2)
+
+
 # ------------------------------------------------------------------------------------------------
 # periodic design
 # ------------------------------------------------------------------------------------------------
@@ -282,15 +291,18 @@ def design_periodic_lqg(model, omega_rad_s: float, sample_rate_hz: float, *, Q=N
         ``models/paper_feedback.yaml`` at 1.49 Omega_c, fs = 10 MHz this gives control Floquet
         rates 4e5-2.5e6 /s and estimation rates 2.3e4-7e4 /s (eta_y = 0.1 %; 3.8e4-7e4 /s with the
         setup's 1 %), i.e. energy cooling rates of a few 1e4 /s as with the LTI design.
-    delay_samples : {0, 1}
-        Controller form used for the predicted covariance (module docstring).
+    delay_samples : int
+        Loop latency [samples]: 0 (filter form) or 1 (predictor form), the controller form used for
+        the predicted covariance (module docstring); 2 or more: the design for that latency,
+        :func:`saddlectl.control.delay.delay_design` of the delay-0 design (a
+        :class:`~saddlectl.control.delay.DelayedLqgDesign`, also usable for 0 and 1).
     theta0_rad : float
         Saddle angle at t = 0 [rad].
 
     Returns
     -------
-    SampledLqgDesign
-        ``kind="periodic"``. ``control_multipliers`` and ``filter_multipliers`` come from
+    SampledLqgDesign or DelayedLqgDesign
+        ``kind="periodic"`` (a DelayedLqgDesign for ``delay_samples >= 2``). ``control_multipliers`` and ``filter_multipliers`` come from
         :func:`periodic_dare`, ``closed_loop_multipliers`` independently from the monodromy of
         the 12-dimensional closed loop; ``info`` has the Riccati residuals.
 
@@ -301,6 +313,9 @@ def design_periodic_lqg(model, omega_rad_s: float, sample_rate_hz: float, *, Q=N
         pi fs / Omega is not an integer (the message gives the nearest compatible rates; use
         :func:`design_finite_horizon_lqg` otherwise).
     """
+    if _longer_delay(delay_samples):
+        return delay_design(design_periodic_lqg(model, omega_rad_s, sample_rate_hz, Q=Q, R=R,
+                                                theta0_rad=theta0_rad), delay_samples=delay_samples)
     omega_rad_s, sample_rate_hz, theta0_rad = check_sampled_design(omega_rad_s, sample_rate_hz, theta0_rad,
                                                                    delay_samples)
     period = commensurate_period(omega_rad_s, sample_rate_hz)
@@ -420,10 +435,14 @@ def design_sampled_lti_lqg(model, omega_rad_s: float, sample_rate_hz: float, *, 
 
     Returns
     -------
-    SampledLqgDesign
-        ``kind="lti"``; ``P`` holds the a priori covariances of the design's own (averaged) model,
+    SampledLqgDesign or DelayedLqgDesign
+        ``kind="lti"`` (a DelayedLqgDesign for ``delay_samples >= 2``, module docstring); ``P`` holds the a priori covariances of the design's own (averaged) model,
         transformed to the lab.
     """
+    if _longer_delay(delay_samples):
+        return delay_design(design_sampled_lti_lqg(model, omega_rad_s, sample_rate_hz, Q=Q, R=R,
+                                                   assumed_noise_m2=assumed_noise_m2,
+                                                   theta0_rad=theta0_rad), delay_samples=delay_samples)
     omega_rad_s, sample_rate_hz, theta0_rad = check_sampled_design(omega_rad_s, sample_rate_hz, theta0_rad,
                                                                    delay_samples)
     if commensurate_period(omega_rad_s, sample_rate_hz) is None:

@@ -202,7 +202,9 @@ def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles
         if abs(chunk * fs * dt_s - 1.0) > 1e-9:
             raise ConfigError(f"dt_s: 1/(fs dt_s) = {1 / (fs * dt_s):.9g} must be an integer")
         states, estimates = des.stationary_initial_states(np.random.default_rng(seed), n_particles)
-        ctrl = PeriodicLqgController(des, n_particles, initial_estimate=estimates)
+        ctrl = (des.make_controller(n_particles, initial_estimate=estimates)  # delayed, fixed point
+                if hasattr(des, "make_controller")
+                else PeriodicLqgController(des, n_particles, initial_estimate=estimates))
         ds = simulate(model, omega=des.plant.omega_rad_s, duration_s=duration_s, dt_s=dt_s,
                       n_particles=n_particles, seed=seed, plant=plant, controller=ctrl,
                       sample_rate_hz=fs, delay_samples=des.delay_samples, initial=states,
