@@ -120,8 +120,13 @@ def build_parser() -> argparse.ArgumentParser:
                     "an earlier export left in the output folder are not replaced unless --overwrite "
                     "or --force (exit 2, nothing written).")
     export.add_argument("results", help="results folder of an lqg study (holds results.nc)")
-    export.add_argument("--format", required=True, choices=("json", "npz", "mat", "c-header"),
-                        help="output format")
+    export.add_argument("--format", required=True, choices=("json", "npz", "mat", "c-header", "c"),
+                        help="output format; c: the bit-true firmware controller (needs --fixed-point "
+                             "and --out: saddlectl_lqg.c/.h, test_vectors.csv, rom/, manifest.json, "
+                             "Makefile with check)")
+    export.add_argument("--delay-samples", type=int, default=None, metavar="N",
+                        help="--format c: loop latency [samples] to design for (default: the study's "
+                             "params.delay_samples)")
     export.add_argument("--fixed-point", metavar="Qm.n", default=None,
                         help="also quantise the gains to signed fixed point Qm.n (m integer, n fractional "
                              "bits), e.g. Q3.28; Qn means Q0.n")
@@ -430,6 +435,8 @@ def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str 
 
 
 def _export_gains(args: argparse.Namespace) -> int:
+    if args.format == "c" or args.delay_samples is not None:
+        return _export_lqg_c(args)
     result = export_checked_gains(args.results, args.format, fixed_point=args.fixed_point,
                                   force=args.force, out=args.out, overwrite=args.overwrite)
     _say(args, *(f"wrote {path}" for path in result.paths))
@@ -438,6 +445,24 @@ def _export_gains(args: argparse.Namespace) -> int:
         _say(args, f"  {args.fixed_point}: max relative quantisation error {report['max_rel_error']:.3g}, "
                    f"closed loop with the quantised gains stable: {report['stable']}")
     if result.warnings and not args.quiet:  # one line, whatever the number of warnings
+        print("saddlectl: warning: " + "; ".join(result.warnings), file=sys.stderr)
+    return 0
+
+
+def _export_lqg_c(args: argparse.Namespace) -> int:
+    from saddlectl.studies.export_lqg_c import export_lqg_c
+
+    if args.format != "c":
+        raise ConfigError(f"--delay-samples: applies to --format c, got --format {args.format}")
+    if args.fixed_point is None or args.out is None:
+        raise ConfigError("--format c: expected --fixed-point Qm.n and --out DIR (e.g. --fixed-point "
+                          "Q3.28 --out firmware)")
+    result = export_lqg_c(args.results, fixed_point=args.fixed_point, out=args.out,
+                          delay_samples=args.delay_samples, overwrite=args.overwrite or args.force)
+    _say(args, *(f"wrote {path}" for path in result.paths),
+         f"  {args.fixed_point}: predicted occupations {result.check.fixed_occupations.round(3).tolist()} "
+         f"(float {result.check.float_occupations.round(3).tolist()}); check with make -C {args.out} check")
+    if result.warnings and not args.quiet:
         print("saddlectl: warning: " + "; ".join(result.warnings), file=sys.stderr)
     return 0
 

@@ -7,8 +7,8 @@ least-significant-bit weight (LSB, SI per count):
 * ADC word y (``adc_bits``, signed): y_count = sat(round(y_m / lsb_y)), lsb_y chosen so that the
   predicted rms of the measured motion spans ``motion_bits`` bits (2^motion_bits counts), unless
   given; a warning when the given LSB leaves fewer bits;
-* state word s (``state_bits``, signed): estimates with LSB lsb_y 2^-guard_bits [m] and
-  lsb_y 2^-guard_bits Omega [m/s], buffered commands with the DAC LSB [N];
+* state word s (``state_bits``, signed): each estimate with LSB rms / 2^(motion_bits + guard_bits)
+  (its predicted rms [m, m/s]), the buffered commands with the DAC LSB [N];
 * DAC word v (``dac_bits``, signed): LSB lsb_v chosen as lsb_y (rms command over 2^motion_bits);
 * coefficients: per phase the two matrices G_s = [A_c B_c] and G_v = [C_c D_c] in counts per count,
   G~ = diag(1/lsb_out) G diag(lsb_in), each (one exponent for all phases) stored as signed
@@ -305,7 +305,8 @@ def fixed_point_lqg(design, *, int_bits: int = 3, frac_bits: int = 28, adc_bits:
     accumulator_bits : int
         Accumulator width [bits] (at most 64: numpy int64 and C int64_t).
     guard_bits : int
-        Extra fractional bits of the state words below the ADC LSB.
+        Extra bits of the state words beyond ``motion_bits`` (the estimates' rms spans
+        ``motion_bits + guard_bits`` bits).
     motion_bits : int
         Bits the predicted rms measured motion (and the rms command) should span: the default
         LSBs are rms / 2^motion_bits.
@@ -370,9 +371,9 @@ def fixed_point_lqg(design, *, int_bits: int = 3, frac_bits: int = 28, adc_bits:
         if np.max(b) > bits - 1 - 2:
             warnings.warn(f"fixed_point: the predicted rms {name} signal spans {np.max(b):.1f} of "
                           f"{bits} bits: less than 4 sigma to full scale", ConfigWarning, stacklevel=2)
-    omega = plant.rate_scale_rad_s
-    pos = lsb_y * 2.0**-guard_bits
-    lsb_s = np.concatenate([pos, pos * omega, np.tile(lsb_v, design.delay_samples)])
+    sig_x = np.sqrt(np.max(np.diagonal(cov[:, 6:12, 6:12], axis1=1, axis2=2), axis=0))
+    lsb_s = np.concatenate([sig_x / 2.0**(motion_bits + guard_bits),
+                            np.tile(lsb_v, design.delay_samples)])
     lsb_in = np.concatenate([lsb_s, lsb_y])
     q_s, shift_s = _table(np.concatenate([design.A_c, design.B_c], axis=2), lsb_s, lsb_in,
                           int_bits, frac_bits, "the estimator update [A_c B_c]")
@@ -412,14 +413,20 @@ class FixedPointController:
     n_particles : int
     initial_state : ndarray (n_particles, n_c), optional
         Initial controller state in SI [m, m/s, N] (rounded to state words).
+    record_particle : int, optional
+        Keep the words of this particle in :attr:`records` (for test vectors).
 
     Attributes
     ----------
     saturations : int
         Saturation events (ADC excluded) since :meth:`reset`.
+    records : list of tuple
+        ``(k, phase, adc (3,), dac (3,))`` per sample of ``record_particle``.
     """
 
-    def __init__(self, tables: FixedPointLqg, n_particles: int, *, initial_state=None):
+    def __init__(self, tables: FixedPointLqg, n_particles: int, *, initial_state=None,
+                 record_particle: int | None = None):
+        self.record_particle = record_particle
         self.tables = tables
         self.n_particles = count("n_particles", n_particles, minimum=1)
         self.fs = tables.design.plant.sample_rate_hz
@@ -434,6 +441,7 @@ class FixedPointController:
         """Restart at sample 0 from the initial state words."""
         self.state = self._initial.copy()
         self.saturations = 0
+        self.records: list = []
         self._last_k = -1
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
@@ -445,6 +453,10 @@ class FixedPointController:
                               f"simulator's sample period must be 1/fs = {1 / self.fs:.9g} s")
         self._last_k = k
         counts = self.tables.adc_counts(np.asarray(y, float) - self.equilibrium)
-        v, self.state, n_sat = self.tables.step_counts(k % self.tables.n_phases, self.state, counts)
+        phase = k % self.tables.n_phases
+        v, self.state, n_sat = self.tables.step_counts(phase, self.state, counts)
         self.saturations += n_sat
+        if self.record_particle is not None:
+            p = self.record_particle
+            self.records.append((k, phase, counts[p].copy(), v[p].copy()))
         return v * self.tables.lsb_v_N

@@ -51,6 +51,8 @@ class LqgParams(BaseModel):
     n_particles: int = Field(default=200, ge=1)
     plant: Plant = "full"
     save_every: int = Field(default=20, ge=1)
+    delay_samples: int = Field(default=0, ge=0, description="loop latency [samples] the exported "
+                               "firmware controller is designed for (export-gains --format c)")
 
     @model_validator(mode="after")
     def _windows(self):
