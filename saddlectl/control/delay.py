@@ -49,8 +49,13 @@ from saddlectl.quantum.normal_modes import normal_modes
 if TYPE_CHECKING:
     from saddlectl.control.sampled import SampledLqgDesign
 
-__all__ = ["DelayedLqgDesign", "ControllerStart", "StateSpaceController", "delay_design",
-           "max_delay_samples"]
+__all__ = [
+    "ControllerStart",
+    "DelayedLqgDesign",
+    "StateSpaceController",
+    "delay_design",
+    "max_delay_samples",
+]
 
 
 def max_delay_samples(n_period: int) -> int:

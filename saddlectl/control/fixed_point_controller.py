@@ -265,7 +265,8 @@ def check_fixed_point(tables: FixedPointLqg, model, *, tolerance: float = 0.02) 
     exact, fixed = des.mode_occupations(model), quantised.mode_occupations(model)
     diff = float(np.max(np.abs(fixed / exact - 1)))
     if not diff <= tolerance:
-        raise ConfigError(f"fixed_point: {label} too short: predicted occupations {np.round(fixed, 3).tolist()} "
+        raise ConfigError(f"fixed_point: {label} too short: predicted occupations "
+                          f"{np.round(fixed, 3).tolist()} "
                           f"against {np.round(exact, 3).tolist()} of the float design (relative "
                           f"difference {diff:.3g}, tolerance {tolerance:g})")
     return FixedPointCheck(float_occupations=exact, fixed_occupations=fixed,

@@ -62,6 +62,7 @@ from saddlectl.control.closed_loop import (
     closed_loop_energy,
     closed_loop_maps,
 )
+from saddlectl.control.delay import DelayedLqgDesign, delay_design
 from saddlectl.control.discretization import (
     COMMENSURATE_RTOL,
     SampledLabPlant,
@@ -71,7 +72,6 @@ from saddlectl.control.discretization import (
     discretize_lab_plant,
     state_scale,
 )
-from saddlectl.control.delay import DelayedLqgDesign, delay_design
 from saddlectl.control.kalman import kalman_recursion, stationary_kalman
 from saddlectl.control.lqg import energy_weights
 from saddlectl.control.riccati import periodic_dare
@@ -302,7 +302,8 @@ def design_periodic_lqg(model, omega_rad_s: float, sample_rate_hz: float, *, Q=N
     Returns
     -------
     SampledLqgDesign or DelayedLqgDesign
-        ``kind="periodic"`` (a DelayedLqgDesign for ``delay_samples >= 2``). ``control_multipliers`` and ``filter_multipliers`` come from
+        ``kind="periodic"`` (a DelayedLqgDesign for ``delay_samples >= 2``).
+        ``control_multipliers`` and ``filter_multipliers`` come from
         :func:`periodic_dare`, ``closed_loop_multipliers`` independently from the monodromy of
         the 12-dimensional closed loop; ``info`` has the Riccati residuals.
 
@@ -436,7 +437,8 @@ def design_sampled_lti_lqg(model, omega_rad_s: float, sample_rate_hz: float, *, 
     Returns
     -------
     SampledLqgDesign or DelayedLqgDesign
-        ``kind="lti"`` (a DelayedLqgDesign for ``delay_samples >= 2``, module docstring); ``P`` holds the a priori covariances of the design's own (averaged) model,
+        ``kind="lti"`` (a DelayedLqgDesign for ``delay_samples >= 2``, module docstring); ``P``
+        holds the a priori covariances of the design's own (averaged) model,
         transformed to the lab.
     """
     if _longer_delay(delay_samples):

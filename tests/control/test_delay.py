@@ -120,7 +120,7 @@ def test_simulated_energy_matches_prediction_with_latency(problem):
     """Linear plant, d = 3 in the simulator's loop: the per-particle time-averaged energies are
     independent across particles; the mean must lie within 4 sigma (plus 3 % for the start from
     an empty force buffer and the finite window) of the prediction."""
-    model, omega, fs, r, base = problem
+    model, _omega, fs, _r, base = problem
     des = delay_design(base, delay_samples=3)
     run = simulate_designs(model, {"d3": des}, n_particles=24, duration_s=60e-6, dt_s=1 / (2 * fs),
                            seed=11, plant="linear", warmup_s=10e-6)["d3"]

@@ -31,7 +31,7 @@ def test_make_check_reproduces_the_test_vectors(results, tmp_path, q_format, del
     out = tmp_path / "fw"
     argv = ["export-gains", str(results), "--format", "c", "--fixed-point", q_format, "--out",
             str(out)]
-    assert main(argv + ["--delay-samples", str(delay)]) == 0
+    assert main([*argv, "--delay-samples", str(delay)]) == 0
     assert sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()) == sorted(
         C_LQG_FILES)
     manifest = json.loads((out / "manifest.json").read_text())
@@ -84,7 +84,7 @@ def test_rom_image_round_trip():
 ])
 def test_bad_input_is_one_line_and_writes_nothing(results, tmp_path, capsys, extra, message):
     out = tmp_path / "fw"
-    argv = ["export-gains", str(results), "--format", "c"] + extra
+    argv = ["export-gains", str(results), "--format", "c", *extra]
     if extra:
         argv += ["--out", str(out)]
     assert main(argv) == 2
