@@ -1,0 +1,146 @@
+"""Study kind ``lqg_delay``: steady occupations against the loop latency, predicted and simulated.
+
+At the design of the paper's Fig. 9 (``omega_ratio``, ``input_weight``), the periodic sampled LQG of
+the lab-frame plant is designed for each latency of ``delay_samples``
+(:func:`saddlectl.control.delay.delay_design`: the plant augmented with the d pending forces) and
+run on the simulator with the same latency in its loop
+(:func:`saddlectl.control.sampled_controller.simulate_designs`). The periodic design needs a whole
+number of samples per half-turn: ``sample_rate_hz`` is replaced by the nearest such rate (stored as
+``sample_rate_hz`` in the attributes, the asked one as ``requested_sample_rate_hz``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import xarray as xr
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
+
+from saddlectl.control.delay import delay_design, max_delay_samples
+from saddlectl.control.discretization import commensurate_period, commensurate_sample_rates
+from saddlectl.control.sampled import design_periodic_lqg, simulate_designs
+from saddlectl.errors import ConfigError
+from saddlectl.quantum.normal_modes import MODE_NAMES
+from saddlectl.studies.figures import Figures, new_figure
+from saddlectl.studies.param_checks import OmegaRatio, Plant, check_rate_against_omega
+from saddlectl.studies.registry import StudyKind, register
+
+AXES = ("xp", "yp", "z")
+
+
+class LqgDelayParams(BaseModel):
+    """Parameters of an ``lqg_delay`` study."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    omega_ratio: OmegaRatio = Field(default=1.5, description="Omega / Omega_c")
+    input_weight: PositiveFloat = Field(default=100.0, description="input-weight factor of R")
+    sample_rate_hz: float = Field(default=50e6, gt=0, description="loop rate (nearest whole "
+                                  "number of samples per half-turn is used)")
+    delay_samples: tuple[int, ...] = Field(default=(0, 1, 2, 3, 4, 5, 6, 7, 8), min_length=1,
+                                           description="loop latencies [samples]")
+    steps_per_sample: int = Field(default=4, ge=1, description="integrator steps per sample")
+    duration_s: float = Field(default=0.3e-3, gt=0)
+    warmup_s: float = Field(default=0.05e-3, ge=0, description="discarded start [s]")
+    n_particles: int = Field(default=50, ge=2)
+    plant: Plant = "full"
+
+    @model_validator(mode="after")
+    def _windows(self):
+        if any(d < 0 for d in self.delay_samples):
+            raise ValueError(f"delay_samples: got {list(self.delay_samples)}, expected integers >= 0")
+        if self.warmup_s >= self.duration_s:
+            raise ValueError(f"warmup_s: got {self.warmup_s:g} s, expected less than duration_s = "
+                             f"{self.duration_s:g} s")
+        return self
+
+
+def _rate(omega: float, fs: float) -> float:
+    return fs if commensurate_period(omega, fs) is not None else commensurate_sample_rates(omega, fs)[0]
+
+
+def check(params: LqgDelayParams, setup_data: dict) -> None:
+    """The sample rate against Omega_c, and every latency within a half-turn of samples."""
+    check_rate_against_omega("params.sample_rate_hz", params.sample_rate_hz, "omega_ratio",
+                             params.omega_ratio, setup_data)
+
+
+def compute(model, params: LqgDelayParams, ctx) -> xr.Dataset:
+    omega = params.omega_ratio * model.omega_c_closed_form()
+    fs = _rate(omega, params.sample_rate_hz)
+    n_period = commensurate_period(omega, fs)
+    longest = max(params.delay_samples)
+    if longest > max_delay_samples(n_period):
+        raise ConfigError(f"params.delay_samples: got {longest}, expected at most {n_period} (the "
+                          f"samples of a half-turn pi/Omega at {fs:.9g} Hz)")
+    r = params.input_weight * np.eye(3) / (model.mass_kg * omega**2)
+    base = design_periodic_lqg(model, omega, fs, R=r)
+    seed = int(ctx.seed_sequence().generate_state(1)[0])
+    duration = math.ceil(params.duration_s * fs) / fs
+    pred, sim, e_pred, e_sim, e_sig, survived = [], [], [], [], [], []
+    for d in ctx.progress(params.delay_samples, "latencies"):
+        des = delay_design(base, delay_samples=d)
+        run = simulate_designs(model, {"d": des}, n_particles=params.n_particles, duration_s=duration,
+                               dt_s=1.0 / (fs * params.steps_per_sample), seed=seed,
+                               plant=params.plant, warmup_s=params.warmup_s)["d"]
+        pred.append(des.mode_occupations(model))
+        sim.append(run.simulated_mode_occupations)
+        e_pred.append(run.predicted_energy_J)
+        e_sim.append(run.simulated_energy_J)
+        e_sig.append(run.simulated_energy_sigma_J)
+        survived.append(run.survived)
+    return xr.Dataset(
+        {
+            "mode_occupation_predicted": (("delay", "mode"), np.array(pred), {
+                "units": "1", "long_name": "<b^dagger b> per normal mode (closed-loop covariance)"}),
+            "mode_occupation_simulated": (("delay", "mode"), np.array(sim), {
+                "units": "1", "long_name": "<b^dagger b> per normal mode (simulated ensemble)"}),
+            "energy_J_predicted": (("delay", "rot_axis"), np.array(e_pred), {"units": "J"}),
+            "energy_J_simulated": (("delay", "rot_axis"), np.array(e_sim), {"units": "J"}),
+            "energy_J_simulated_sigma": (("delay", "rot_axis"), np.array(e_sig), {
+                "units": "J", "long_name": "1 sigma over particles of the time-averaged energy"}),
+            "survived": (("delay",), np.array(survived), {"units": "1"}),
+        },
+        coords={"delay": ("delay", np.asarray(params.delay_samples), {"units": "samples"}),
+                "mode": ("mode", list(MODE_NAMES), {"units": "1"}),
+                "rot_axis": ("rot_axis", list(AXES), {"units": "1"})},
+        attrs={"omega_rad_s": omega, "sample_rate_hz": fs,
+               "requested_sample_rate_hz": params.sample_rate_hz, "period_samples": n_period,
+               "n_particles": params.n_particles, "plant": params.plant})
+
+
+def summarize(ds: xr.Dataset) -> dict:
+    fs = ds.attrs["sample_rate_hz"]
+    z = (ds["energy_J_simulated"] - ds["energy_J_predicted"]) / ds["energy_J_simulated_sigma"]
+    return {
+        "omega_rad_s": ds.attrs["omega_rad_s"], "sample_rate_hz": fs,
+        "requested_sample_rate_hz": ds.attrs["requested_sample_rate_hz"],
+        "delay_samples": ds["delay"].values.tolist(),
+        "latency_s": (ds["delay"].values / fs).tolist(),
+        "mode_names": list(MODE_NAMES),
+        "mode_occupations_predicted": ds["mode_occupation_predicted"].values.tolist(),
+        "mode_occupations_simulated": ds["mode_occupation_simulated"].values.tolist(),
+        "max_energy_deviation_sigma": float(np.nanmax(np.abs(z.values))),
+        "survived": ds["survived"].values.tolist(),
+    }
+
+
+def plot(ds: xr.Dataset) -> Figures:
+    fig, ax = new_figure(figsize=(5.5, 4))
+    delay = ds["delay"].values
+    for j, name in enumerate(ds["mode"].values):
+        ax.plot(delay, ds["mode_occupation_predicted"].values[:, j], "-", color=f"C{j}",
+                label=f"{name} (predicted)")
+        ax.plot(delay, ds["mode_occupation_simulated"].values[:, j], "o", color=f"C{j}",
+                label=f"{name} (simulated)")
+    ax.set_xlabel(f"loop latency [samples of {1e9 / ds.attrs['sample_rate_hz']:.3g} ns]")
+    ax.set_ylabel("steady occupation")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    ax.set_title("LQG designed for the latency (Fig. 9 design)")
+    return {"occupation_vs_delay": fig}
+
+
+register(StudyKind("lqg_delay", "steady occupations against the loop latency, the LQG designed for "
+                   "each delay, predicted and simulated", LqgDelayParams, compute, summarize, plot,
+                   check=check))
