@@ -8,14 +8,17 @@ parameters after ``--smoke`` and ``--set``), its horizon QPs condensed for every
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
+
+import numpy as np
 
 from saddlectl.config.loading import check_finite
 from saddlectl.config.schema import Setup
-from saddlectl.control.mpc import MpcController
+from saddlectl.control.mpc import MpcController, predict_closed_loop
 from saddlectl.errors import ConfigError
 from saddlectl.io.datasets import read_attribute, read_results_folder
-from saddlectl.io.mpc_c_export import MPC_FILES, write_mpc_c
+from saddlectl.io.mpc_c_export import MPC_FILES, measure_mpc_c, write_mpc_c
 from saddlectl.io.output_folder import refuse_overwrite, writable_folder
 from saddlectl.model import TrapModel
 from saddlectl.studies.kinds.expansion import MpcParams, mpc_problem
@@ -68,7 +71,33 @@ def export_mpc(results_dir: str | Path, out_dir: str | Path, *, force: bool = Fa
         "equilibrium_m": lgm.equilibrium[:3].tolist(), "horizon": settings.horizon,
         "force_limit_N": controller.force_limit_N, "position_limit_m": settings.position_limit_m,
     }
-    return write_mpc_c(out_dir, manifest=manifest, **data)
+    paths = write_mpc_c(out_dir, manifest=manifest, **data)
+    timing = measure_mpc_c(out_dir, *_closed_loop_states(lgm, protocol, settings, setup.covariance0),
+                           sample_rate_hz=settings.sample_rate_hz)
+    manifest.update(timing, certified_fraction=_certified_fraction(ds), affine_law=(
+        "saddlectl_mpc_force_affine: the certified affine law of each sample clipped to the force "
+        "limit; certified_fraction = share of the study's closed-loop solves it covers"))
+    write_mpc_c(out_dir, manifest=manifest, **data)  # the same files, the timing in the manifest
+    return paths
+
+
+def _closed_loop_states(lgm, protocol, settings, covariance0, per_sample: int = 2):
+    """(samples, states) drawn from the predicted closed-loop covariance of every sample (seed 0)."""
+    n = math.ceil(protocol.duration_s * settings.sample_rate_hz)
+    cov = predict_closed_loop(lgm, protocol, settings, covariance0, n)
+    rng = np.random.default_rng(0)
+    ks = np.repeat(np.arange(n), per_sample)
+    states = np.stack([rng.multivariate_normal(np.zeros(6), cov[k][:6, :6], method="eigh")
+                       for k in ks])
+    return ks, states
+
+
+def _certified_fraction(ds) -> float | None:
+    """Certified share of the study's closed-loop solves (attribute ``mpc__mpc_statuses``)."""
+    text = str(ds.attrs.get("mpc__mpc_statuses", ""))
+    counts = dict(part.split(": ") for part in text.split(", ") if ": " in part)
+    total = sum(int(v) for v in counts.values())
+    return int(counts.get("certified", 0)) / total if total else None
 
 
 def _stored_problem(ds, nc: Path) -> tuple[TrapModel, MpcParams]:
