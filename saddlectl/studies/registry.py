@@ -195,7 +195,8 @@ def register(kind: StudyKind) -> StudyKind:
 BUILTIN_KINDS = {
     "expansion_mpc": "expansion", "expansion_ramp": "expansion", "expansion_switching": "expansion",
     "field": "field", "force_sensitivity": "force_sensitivity", "ground_state": "ground_state",
-    "lens_vs_paraxial": "lens_vs_paraxial", "lqg": "lqg", "lqg_compare": "lqg_compare", "lqg_delay": "lqg_delay",
+    "lens_vs_paraxial": "lens_vs_paraxial", "lqg": "lqg", "lqg_compare": "lqg_compare",
+    "lqg_delay": "lqg_delay",
     "noise_tolerance": "noise_tolerance", "psd": "psd", "quantum_expansion": "quantum_expansion",
     "radius_vs_omega": "radius_vs_omega", "recovery": "recovery", "stability": "stability",
     "stability_map": "stability_map", "step_convergence": "step_convergence",
