@@ -132,3 +132,20 @@ def check_rate_against_omega(key: str, rate_hz: float, ratio_key: str, omega_rat
     if rate_hz < least:
         raise ConfigError(f"{key}: got {rate_hz:g} Hz, expected at least two samples per half-turn "
                           f"pi/Omega at {ratio_key} = {omega_ratio:g} ({least:.6g} Hz)")
+
+
+def check_latency_against_omega(key: str, delay_samples: int, rate_hz: float, ratio_key: str,
+                                omega_ratio: float, setup_data: dict) -> None:
+    """Refuse a loop latency [samples] longer than the samples of a half-turn pi/Omega at
+    ``Omega = omega_ratio Omega_c`` and the loop rate ``rate_hz`` [Hz] (the periodic design's N).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``key`` (a full key, ``params.`` included), the latency and the largest one.
+    """
+    omega = omega_ratio * omega_c_rad_s(setup_data)
+    most = max(1, round(math.pi * rate_hz / omega))
+    if delay_samples > most:
+        raise ConfigError(f"{key}: got {delay_samples}, expected at most {most} samples (a half-turn "
+                          f"pi/Omega at {ratio_key} = {omega_ratio:g} and {rate_hz:g} Hz)")

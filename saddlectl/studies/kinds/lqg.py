@@ -27,6 +27,7 @@ from saddlectl.studies.param_checks import (
     OmegaRatio,
     Plant,
     check_before,
+    check_latency_against_omega,
     check_rate,
     check_rate_against_omega,
     check_steps,
@@ -74,6 +75,8 @@ def check(params: LqgParams, setup_data: dict) -> None:
     """The loop's sample rate against the rotation of the setup (Omega_c)."""
     check_rate_against_omega("params.sample_rate_hz", params.sample_rate_hz, "omega_ratio",
                              params.omega_ratio, setup_data)
+    check_latency_against_omega("params.delay_samples", params.delay_samples, params.sample_rate_hz,
+                                "omega_ratio", params.omega_ratio, setup_data)
 
 
 def _predicted_covariance(model, design, levels) -> np.ndarray:

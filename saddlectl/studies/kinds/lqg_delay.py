@@ -23,7 +23,12 @@ from saddlectl.control.sampled import design_periodic_lqg, simulate_designs
 from saddlectl.errors import ConfigError
 from saddlectl.quantum.normal_modes import MODE_NAMES
 from saddlectl.studies.figures import Figures, new_figure
-from saddlectl.studies.param_checks import OmegaRatio, Plant, check_rate_against_omega
+from saddlectl.studies.param_checks import (
+    OmegaRatio,
+    Plant,
+    check_latency_against_omega,
+    check_rate_against_omega,
+)
 from saddlectl.studies.registry import StudyKind, register
 
 AXES = ("xp", "yp", "z")
@@ -63,6 +68,8 @@ def check(params: LqgDelayParams, setup_data: dict) -> None:
     """The sample rate against Omega_c, and every latency within a half-turn of samples."""
     check_rate_against_omega("params.sample_rate_hz", params.sample_rate_hz, "omega_ratio",
                              params.omega_ratio, setup_data)
+    check_latency_against_omega("params.delay_samples", max(params.delay_samples),
+                                params.sample_rate_hz, "omega_ratio", params.omega_ratio, setup_data)
 
 
 def compute(model, params: LqgDelayParams, ctx) -> xr.Dataset:
