@@ -32,7 +32,6 @@ recursion of plant and controller (:func:`delay_design`); the simulator runs the
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -375,11 +374,3 @@ class StateSpaceController:
         self.state = self.state @ des.A_c[i].T + y_rel @ des.B_c[i].T
         return v
 
-
-def occupation_ratio_sigma(n_particles: int, n_independent: float) -> float:
-    """Relative 1-sigma of a simulated occupation from ``n_particles`` x ``n_independent`` samples.
-
-    An occupation is a mean of squares of Gaussian variables: its relative standard error is
-    sqrt(2 / n_eff) with n_eff the number of independent samples.
-    """
-    return math.sqrt(2.0 / max(n_particles * n_independent, 1.0))

@@ -19,6 +19,13 @@ class Controller(Protocol):
     (n_particles, 3) the measured lab-frame positions [m] (NaN rows for escaped particles),
     returning lab-frame forces [N] of the same shape, applied (after the configured delay) and
     held constant until the next sample (zero-order hold).
+
+    Latency: with ``simulate(..., delay_samples=d)`` (any integer d >= 0) the force returned at
+    sample k acts during samples k + d, k + d + 1 (until the next one takes over); zero force acts
+    during the first d samples. A controller designed for that latency
+    (:class:`saddlectl.control.delay.StateSpaceController`, or the bit-true integer
+    :class:`saddlectl.control.fixed_point_controller.FixedPointController`, which quantises y to
+    ADC words and returns its DAC words times their LSB) carries the d pending forces in its state.
     """
 
     def reset(self) -> None:

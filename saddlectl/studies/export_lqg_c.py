@@ -73,7 +73,8 @@ def export_lqg_c(results_dir: str | Path, *, fixed_point: str, out: str | Path,
                  delay_samples: int | None = None, overwrite: bool = False,
                  rounding: str = "half-away", tolerance: float = 0.02,
                  n_vectors: int = N_VECTORS, check_particles: int = 8,
-                 check_duration_s: float = 0.1e-3) -> LqgFirmware:
+                 check_duration_s: float = 0.1e-3, adc_lsb_m=None, dac_lsb_N=None,
+                 calibration: str | None = None) -> LqgFirmware:
     """Design, quantise, check and write the firmware controller of an ``lqg`` results folder.
 
     Parameters
@@ -97,6 +98,11 @@ def export_lqg_c(results_dir: str | Path, *, fixed_point: str, out: str | Path,
         Particles of the simulated float-against-integer comparison.
     check_duration_s : float
         Its simulated time [s].
+    adc_lsb_m, dac_lsb_N : float or sequence of 3, optional
+        Converter LSBs [m/count, N/count] from a calibration; default from the predicted motion
+        (:func:`~saddlectl.control.fixed_point_controller.fixed_point_lqg`).
+    calibration : str, optional
+        What the LSBs come from (recorded in the manifest).
 
     Returns
     -------
@@ -138,7 +144,7 @@ def export_lqg_c(results_dir: str | Path, *, fixed_point: str, out: str | Path,
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConfigWarning)
         tables = fixed_point_lqg(design, int_bits=q.int_bits, frac_bits=q.frac_bits,
-                                 rounding=rounding)
+                                 rounding=rounding, adc_lsb_m=adc_lsb_m, dac_lsb_N=dac_lsb_N)
     notes += [str(w.message) for w in caught]
     check = check_fixed_point(tables, model, tolerance=tolerance)
     vectors, occupations = _recorded_run(model, params, design, tables, n_vectors=n_vectors,
@@ -149,6 +155,8 @@ def export_lqg_c(results_dir: str | Path, *, fixed_point: str, out: str | Path,
     worst = float(np.max(np.abs(forces / tables.lsb_v_N - vectors[:, 5:8])))
     tolerance_counts = max(1.0, 2.0 * worst)
     manifest = _manifest(model, params, design, tables, check, occupations, fs, omega, nc_path, ds)
+    if calibration is not None or adc_lsb_m is not None or dac_lsb_N is not None:
+        manifest["calibration"] = calibration or "LSBs given by the caller"
     paths = write_c_lqg(folder, tables, a_s=g_s, a_v=g_v, vectors=vectors,
                         tolerance_counts=tolerance_counts, manifest=manifest)
     return LqgFirmware(tuple(paths), check, occupations, fs, tuple(notes))
