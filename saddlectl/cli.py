@@ -148,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     mpc.add_argument("--force", action="store_true",
                      help="replace the files of an earlier export in --out (without it such a folder "
                           "is refused before the MPC is rebuilt: exit 2, nothing written)")
+    mpc.add_argument("--daqp", metavar="DIR", default=None,
+                     help="DAQP's C sources (csrc of its sdist or GitHub): also time the constrained "
+                          "path by DAQP (manifest) and build it with make mpc_daqp DAQP=DIR")
     _add_verbosity(parser, top=True)
     for command in sub.choices.values():
         _add_verbosity(command, top=False)
@@ -291,7 +294,8 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.command == "export-mpc":
         from saddlectl.studies.export_mpc import export_mpc
 
-        _say(args, *(f"wrote {path}" for path in export_mpc(args.results, args.out, force=args.force)))
+        _say(args, *(f"wrote {path}" for path in export_mpc(args.results, args.out, force=args.force,
+                                                            daqp_dir=args.daqp)))
         return 0
     overrides = parse_set_arguments(args.overrides)
     if args.command == "info":

@@ -62,6 +62,12 @@ int saddlectl_mpc_force(int k, const double x[6], double force[3]);
    (then the clipped law, not the constrained optimum), 2 feedback off. */
 int saddlectl_mpc_force_affine(int k, const double x[6], double force[3]);
 
+#ifdef SADDLECTL_WITH_DAQP
+/* The constrained path by DAQP (make mpc_daqp DAQP=<DAQP's csrc folder>): 0 certified, 4 solved by
+   DAQP, 2 feedback off, -1 DAQP failed (clipped unconstrained optimum). */
+int saddlectl_mpc_force_daqp(int k, const double x[6], double force[3]);
+#endif
+
 #endif
 """
 
@@ -281,6 +287,72 @@ int saddlectl_mpc_force_affine(int k, const double x[6], double force[3])
     return feasible ? 0 : 3;
 }}
 
+#ifdef SADDLECTL_WITH_DAQP
+#include "api.h"
+
+#define MZ_ (NZ + 2 * NP)
+static c_float QZ_H[NZ * NZ], QZ_F[NZ], QZ_A[(NP > 0 ? 2 * NP : 1) * NZ];
+static c_float QZ_BU[MZ_], QZ_BL[MZ_], QZ_X[NZ], QZ_LAM[MZ_];
+static int QZ_SENSE[MZ_];
+
+/* the constrained QP of sample k by DAQP (dual active set): z = (u, sigma), the slack block
+   regularised by 1e-9 mean diag(H) (DAQP needs a positive definite Hessian) */
+int saddlectl_mpc_force_daqp(int k, const double x[6], double force[3])
+{{
+    double x0[6], u[NU], trace = 0.0;
+    DAQPProblem qp;
+    DAQPSettings settings;
+    DAQPResult res;
+    if (k < 0) k = 0;
+    if (k >= NS_) k = NS_ - 1;
+    if (!FEEDBACK[k]) {{ force[0] = force[1] = force[2] = 0.0; return 2; }}
+    for (int j = 0; j < 6; ++j) x0[j] = x[j] / D[j];
+    if (affine(k, x0, u)) {{ saturated(u, force); return 0; }}
+    memset(QZ_H, 0, sizeof QZ_H);
+    memset(QZ_A, 0, sizeof QZ_A);
+    memset(QZ_SENSE, 0, sizeof QZ_SENSE);
+    for (int i = 0; i < NU; ++i) {{
+        for (int j = 0; j < NU; ++j) QZ_H[i * NZ + j] = H[k][i][j];
+        trace += H[k][i][i];
+        QZ_F[i] = 0.0;
+        for (int j = 0; j < 6; ++j) QZ_F[i] += F[k][i][j] * x0[j];
+        QZ_BU[i] = HAS_FORCE ? UB : DAQP_INF;
+        QZ_BL[i] = -QZ_BU[i];
+    }}
+    for (int i = 0; i < NP; ++i) {{
+        double p = 0.0;
+        for (int j = 0; j < 6; ++j) p += SX[k][i][j] * x0[j];
+        QZ_H[(NU + i) * NZ + NU + i] = 1e-9 * trace / NU;
+        QZ_F[NU + i] = RHO;
+        QZ_BU[NU + i] = DAQP_INF;
+        QZ_BL[NU + i] = 0.0;
+        for (int j = 0; j < NU; ++j) {{
+            QZ_A[i * NZ + j] = S[k][i][j];
+            QZ_A[(NP + i) * NZ + j] = -S[k][i][j];
+        }}
+        QZ_A[i * NZ + NU + i] = -1.0;
+        QZ_A[(NP + i) * NZ + NU + i] = -1.0;
+        QZ_BU[NZ + i] = PB - p;
+        QZ_BU[NZ + NP + i] = PB + p;
+        QZ_BL[NZ + i] = QZ_BL[NZ + NP + i] = -DAQP_INF;
+    }}
+    qp.n = NZ; qp.m = MZ_; qp.ms = NZ;
+    qp.H = QZ_H; qp.f = QZ_F; qp.A = NP > 0 ? QZ_A : NULL;
+    qp.bupper = QZ_BU; qp.blower = QZ_BL; qp.sense = QZ_SENSE;
+    qp.break_points = NULL; qp.nh = 0; qp.problem_type = 0;
+    daqp_default_settings(&settings);
+    res.x = QZ_X; res.lam = QZ_LAM;
+    daqp_quadprog(&res, &qp, &settings);
+    if (res.exitflag >= 1) {{
+        for (int i = 0; i < NU; ++i) u[i] = QZ_X[i];
+        saturated(u, force);
+        return 4;
+    }}
+    saturated(u, force);
+    return -1;
+}}
+#endif
+
 int saddlectl_mpc_force(int k, const double x[6], double force[3])
 {{
     double x0[6], u[NU];
@@ -303,7 +375,8 @@ int saddlectl_mpc_force(int k, const double x[6], double force[3])
 
 _MAIN = r"""/* Reads lines "k x y z vx vy vz" (SI, lab, relative to the equilibrium),
    prints "fx fy fz status". With the argument --time N: calls every line's solve N times and
-   prints "status seconds" (the median of the N calls, CLOCK_MONOTONIC); --affine uses the affine law. */
+   prints "status seconds" (the median of the N calls, CLOCK_MONOTONIC); --affine uses the affine
+   law, --daqp DAQP for the constrained QPs (when built with it: make mpc_daqp). */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
@@ -318,6 +391,14 @@ static int cmp(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
+static int call(int path, int k, const double *x, double *f)
+{
+#ifdef SADDLECTL_WITH_DAQP
+    if (path == 2) return saddlectl_mpc_force_daqp(k, x, f);
+#endif
+    return path == 1 ? saddlectl_mpc_force_affine(k, x, f) : saddlectl_mpc_force(k, x, f);
+}
+
 int main(int argc, char **argv)
 {
     int k, repeat = 0, use_affine = 0;
@@ -325,19 +406,23 @@ int main(int argc, char **argv)
     for (int a = 1; a < argc; ++a) {
         if (!strcmp(argv[a], "--time") && a + 1 < argc) repeat = atoi(argv[++a]);
         else if (!strcmp(argv[a], "--affine")) use_affine = 1;
+        else if (!strcmp(argv[a], "--daqp")) use_affine = 2;
     }
+#ifndef SADDLECTL_WITH_DAQP
+    if (use_affine == 2) { fprintf(stderr, "built without DAQP (make mpc_daqp)\n"); return 2; }
+#endif
     if (repeat > 64) repeat = 64;
     while (scanf("%d %lf %lf %lf %lf %lf %lf", &k, x, x + 1, x + 2, x + 3, x + 4, x + 5) == 7) {
         int status = 0;
         if (repeat <= 0) {
-            status = use_affine ? saddlectl_mpc_force_affine(k, x, f) : saddlectl_mpc_force(k, x, f);
+            status = call(use_affine, k, x, f);
             printf("%.17g %.17g %.17g %d\n", f[0], f[1], f[2], status);
             continue;
         }
         for (int r = 0; r < repeat; ++r) {
             struct timespec t0, t1;
             clock_gettime(CLOCK_MONOTONIC, &t0);
-            status = use_affine ? saddlectl_mpc_force_affine(k, x, f) : saddlectl_mpc_force(k, x, f);
+            status = call(use_affine, k, x, f);
             clock_gettime(CLOCK_MONOTONIC, &t1);
             t[r] = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
         }
@@ -350,9 +435,15 @@ int main(int argc, char **argv)
 
 _MAKEFILE = """CC ?= cc
 CFLAGS ?= -O2 -std=c99 -Wall
+# DAQP's C sources (the csrc folder of its sdist or GitHub repository), for mpc_daqp
+DAQP ?= daqp/csrc
 
 mpc: main.c saddlectl_mpc.c saddlectl_mpc.h
 \t$(CC) $(CFLAGS) -o mpc main.c saddlectl_mpc.c -lm
+
+mpc_daqp: main.c saddlectl_mpc.c saddlectl_mpc.h
+\t$(CC) $(CFLAGS) -DSADDLECTL_WITH_DAQP -I$(DAQP)/include -o mpc_daqp main.c saddlectl_mpc.c \\
+\t\t$(wildcard $(DAQP)/src/*.c) -lm
 """
 
 
@@ -421,7 +512,7 @@ PATHS = {0: "certified", 1: "interior_point", -1: "not_converged", 3: "affine_sa
 
 
 def measure_mpc_c(folder: str | Path, samples, states_m, *, repeat: int = 9,
-                  sample_rate_hz: float) -> dict:
+                  sample_rate_hz: float, daqp_dir: str | Path | None = None) -> dict:
     """Time the exported solver per path on this machine (compiled with ``cc -O2``).
 
     Parameters
@@ -437,6 +528,9 @@ def measure_mpc_c(folder: str | Path, samples, states_m, *, repeat: int = 9,
         largest of these medians.
     sample_rate_hz : float
         fs [Hz]: ``real_time`` compares the worst case with 1 / fs.
+    daqp_dir : str or Path, optional
+        DAQP's C sources (``include/``, ``src/``): also time the constrained QPs by DAQP
+        (path ``daqp``; ``real_time_daqp``: certified and DAQP paths within the sample period).
 
     Returns
     -------
@@ -455,25 +549,35 @@ def measure_mpc_c(folder: str | Path, samples, states_m, *, repeat: int = 9,
     text = "".join(f"{int(k)} " + " ".join(repr(float(v)) for v in x) + "\n"
                    for k, x in zip(samples, states_m, strict=True))
     times: dict[str, list] = {}
+    src = Path(folder)
+    builds = [((), ()), (("--affine",), ())]
+    if daqp_dir is not None:
+        daqp = Path(daqp_dir)
+        builds.append((("--daqp",), ("-DSADDLECTL_WITH_DAQP", f"-I{daqp / 'include'}",
+                                     *map(str, sorted((daqp / "src").glob("*.c"))))))
     with tempfile.TemporaryDirectory() as tmp:
-        exe = Path(tmp) / "mpc"
-        src = Path(folder)
-        subprocess.run([compiler, "-O2", "-std=c99", "-o", str(exe), str(src / "main.c"),
-                        str(src / "saddlectl_mpc.c"), "-lm"], check=True, capture_output=True)
-        for flag in ((), ("--affine",)):
+        for flag, extra in builds:
+            exe = Path(tmp) / f"mpc{len(extra)}"
+            if not exe.exists():
+                subprocess.run([compiler, "-O2", "-std=c99", *extra[:2], "-o", str(exe),
+                                str(src / "main.c"), str(src / "saddlectl_mpc.c"), *extra[2:],
+                                "-lm"], check=True, capture_output=True)
             out = subprocess.run([str(exe), "--time", str(int(repeat)), *flag], input=text,
                                  capture_output=True, text=True, check=True).stdout
             for line in out.splitlines():
                 status, seconds = line.split()
-                if int(status) == 2:  # feedback off: no solve
-                    continue
-                name = "affine" if flag else PATHS.get(int(status), status)
+                if int(status) == 2 or (flag == ("--daqp",) and int(status) == 0):
+                    continue  # feedback off; the certified path is timed by the first build
+                name = {("--affine",): "affine", ("--daqp",): "daqp"}.get(
+                    flag, PATHS.get(int(status), status))
                 times.setdefault(name, []).append(float(seconds))
     worst = {name: float(np.max(v)) for name, v in times.items()}
-    solver_paths = [v for name, v in worst.items() if name != "affine"]
+    solver_paths = [v for name, v in worst.items() if name not in ("affine", "daqp")]
     return {**report, "worst_case_solve_s": worst,
             "median_solve_s": {name: float(np.median(v)) for name, v in times.items()},
             "calls": {name: len(v) for name, v in times.items()},
             "real_time": bool(solver_paths) and max(solver_paths) <= period,
             "real_time_affine": worst.get("affine", np.inf) <= period,
+            **({} if daqp_dir is None else {"real_time_daqp": max(
+                worst.get("certified", 0.0), worst.get("daqp", 0.0)) <= period}),
             "sustainable_rate_hz": {name: 1.0 / v for name, v in worst.items()}}

@@ -25,7 +25,8 @@ from saddlectl.studies.kinds.expansion import MpcParams, mpc_problem
 from saddlectl.studies.registry import get_kind
 
 
-def export_mpc(results_dir: str | Path, out_dir: str | Path, *, force: bool = False) -> list[Path]:
+def export_mpc(results_dir: str | Path, out_dir: str | Path, *, force: bool = False,
+               daqp_dir: str | Path | None = None) -> list[Path]:
     """Write the C solver of the MPC of an ``expansion_mpc`` results folder; the paths written.
 
     Parameters
@@ -38,6 +39,9 @@ def export_mpc(results_dir: str | Path, out_dir: str | Path, *, force: bool = Fa
         Replace the files of an earlier export in ``out_dir`` (``saddlectl_mpc.c``, ``.h``,
         ``main.c``, ``Makefile``, ``manifest.json``); without it such a folder is refused before
         the MPC is rebuilt.
+    daqp_dir : str or Path, optional
+        DAQP's C sources (the ``csrc`` folder of its sdist or GitHub repository): the constrained
+        path by DAQP is timed too (``make mpc_daqp DAQP=...`` builds it).
 
     Raises
     ------
@@ -54,6 +58,9 @@ def export_mpc(results_dir: str | Path, out_dir: str | Path, *, force: bool = Fa
     kind = str(ds.attrs.get("kind", ""))
     if kind != "expansion_mpc":
         raise ConfigError(f"{nc}: kind {kind!r}; export-mpc expects an expansion_mpc study")
+    if daqp_dir is not None and not (Path(daqp_dir) / "include" / "api.h").is_file():
+        raise ConfigError(f"--daqp: {daqp_dir} holds no include/api.h; expected DAQP's csrc folder "
+                          "(from its sdist or GitHub repository)")
     writable_folder(out_dir, option="--out")
     if not force:
         refuse_overwrite(out_dir, MPC_FILES, option="--out", flag="--force")
@@ -73,7 +80,7 @@ def export_mpc(results_dir: str | Path, out_dir: str | Path, *, force: bool = Fa
     }
     paths = write_mpc_c(out_dir, manifest=manifest, **data)
     timing = measure_mpc_c(out_dir, *_closed_loop_states(lgm, protocol, settings, setup.covariance0),
-                           sample_rate_hz=settings.sample_rate_hz)
+                           sample_rate_hz=settings.sample_rate_hz, daqp_dir=daqp_dir)
     manifest.update(timing, certified_fraction=_certified_fraction(ds), affine_law=(
         "saddlectl_mpc_force_affine: the certified affine law of each sample clipped to the force "
         "limit; certified_fraction = share of the study's closed-loop solves it covers"))
