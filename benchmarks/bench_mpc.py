@@ -1,6 +1,7 @@
 """Time per QP of the condensed ensemble MPC path against the parametrised cvxpy path, same QPs.
 
 Run: python benchmarks/bench_mpc.py [--particles 20] [--duration-us 2] [--horizon 20]
+[--daqp-src DIR] (DIR: DAQP's C sources, the csrc folder of ``pip download daqp --no-binary :all:``)
 
 Closed loop on the simulator (``models/paper_feedback.yaml``, linear plant, dt = 2 ns, controller at
 10 MHz): Omega stops linearly from 1.5 Omega_c over the run, feedback throughout, force limit
@@ -144,8 +145,9 @@ def daqp_times(data: dict, solved) -> dict:
     return {"times": np.asarray(times), "forces": np.asarray(forces)}
 
 
-def c_times(data: dict, solved, fs: float) -> dict:
-    """The exported C solver (interior point) and its affine law timed on the same states."""
+def c_times(data: dict, solved, fs: float, daqp_src=None) -> dict:
+    """The exported C solver (interior point), its affine law and (with DAQP's C sources) the
+    DAQP build timed on the same states."""
     import tempfile
 
     from saddlectl.io.mpc_c_export import measure_mpc_c, write_mpc_c
@@ -154,7 +156,7 @@ def c_times(data: dict, solved, fs: float) -> dict:
         write_mpc_c(tmp, manifest={}, **data)
         ks = np.array([k for k, _, _ in solved])
         xs = np.array([x for _, x, _ in solved])
-        return measure_mpc_c(tmp, ks, xs, sample_rate_hz=fs)
+        return measure_mpc_c(tmp, ks, xs, sample_rate_hz=fs, daqp_dir=daqp_src)
 
 
 def stats(name: str, times) -> str:
@@ -170,6 +172,8 @@ def main():
     parser.add_argument("--particles", type=int, default=20)
     parser.add_argument("--duration-us", type=float, default=2.0)
     parser.add_argument("--horizon", type=int, default=20)
+    parser.add_argument("--daqp-src", default=None, metavar="DIR",
+                        help="DAQP's C sources (csrc of its sdist): time the exported C with DAQP too")
     args = parser.parse_args()
     duration = args.duration_us * 1e-6
     run(2, 2e-7, horizon=args.horizon)  # warm up: model, kernels, imports
@@ -206,7 +210,7 @@ def main():
         print(stats("DAQP, constrained", dq["times"])
               + (f", largest first-input difference {np.nanmax(diff):.2e} of the force limit"
                  if diff else ""))
-    ct = c_times(data, new["solved"], FS)
+    ct = c_times(data, new["solved"], FS, args.daqp_src)
     if ct["worst_case_solve_s"] is None:
         print(f"exported C: {ct['note']}")
     else:

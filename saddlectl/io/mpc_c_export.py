@@ -24,9 +24,11 @@ z = (u, sigma), with the Newton systems reduced to (P + G' W G) dz = r and solve
 Cholesky factorisation; stopped when the primal and dual residuals are below 1e-10 of the data
 and the mean complementarity below 1e-12 (scaled units). Clarabel's C interface, which cvxpygen
 would generate for, needs a Rust build that this toolbox cannot assume, so the exported solver is
-this dependency-free one (a maintained plain-C QP solver, DAQP, is compared with it in
-``benchmarks/bench_mpc.py`` but not shipped); ``tests/test_mpc_export.py`` compiles it and checks it
-against the Python controller.
+this dependency-free one; ``tests/test_mpc_export.py`` compiles it and checks it against the
+Python controller. For the constrained path a maintained plain-C solver can replace it: with DAQP's
+C sources (the ``csrc`` folder of its sdist or GitHub repository, MIT licence, not copied into the
+export) ``make mpc_daqp DAQP=DIR`` builds ``saddlectl_mpc_force_daqp`` (the same QP, dual active
+set), ``export-mpc --daqp DIR`` times it, and ``benchmarks/bench_mpc.py`` compares the paths.
 """
 
 from __future__ import annotations
