@@ -235,7 +235,10 @@ def _manifest(model, params, design, tables, check, occupations, fs, omega, nc_p
         "check": {"predicted_occupations_float": check.float_occupations.tolist(),
                   "predicted_occupations_fixed": check.fixed_occupations.tolist(),
                   "relative_difference": check.relative_difference, "tolerance": check.tolerance,
-                  "simulated_occupations": occupations},
+                  "simulated_occupations": occupations,
+                  "simulated_note": "float and integer controllers on the same noise (common random "
+                                    "numbers), a short run: their difference is the quantisation's; "
+                                    "each against the prediction carries the run's statistical error"},
         "input_weight": params.input_weights[0], "plant": params.plant,
         "mass_kg": model.mass_kg,
     }
