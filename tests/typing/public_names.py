@@ -171,7 +171,8 @@ PUBLIC_IO = (
     read_waveform_metadata, to_json, write_dataset, write_waveform,
 )
 PUBLIC_LINALG = (
-    PeriodicSchur, balancing_scales, gaussian_samples, invariant_subspace, magnus6_exponent, magnus6_nodes, magnus6_step,
+    PeriodicSchur, balancing_scales, gaussian_samples, invariant_subspace, magnus6_exponent, magnus6_nodes,
+    magnus6_step,
     periodic_eigvals, periodic_hessenberg, reorder_periodic_schur, transition_product,
 )
 PUBLIC_LINEAR = (

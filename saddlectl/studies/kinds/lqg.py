@@ -28,6 +28,7 @@ from saddlectl.studies.param_checks import (
     OmegaRatio,
     Plant,
     check_before,
+    check_latency_against_omega,
     check_rate,
     check_rate_against_omega,
     check_steps,
@@ -54,6 +55,8 @@ class LqgParams(BaseModel):
     n_particles: int = Field(default=200, ge=1)
     plant: Plant = "full"
     save_every: int = Field(default=20, ge=1)
+    delay_samples: int = Field(default=0, ge=0, description="loop latency [samples] the exported "
+                               "firmware controller is designed for (export-gains --format c)")
 
     @model_validator(mode="after")
     def _windows(self):
@@ -75,6 +78,8 @@ def check(params: LqgParams, setup_data: dict) -> None:
     """The loop's sample rate against the rotation of the setup (Omega_c)."""
     check_rate_against_omega("params.sample_rate_hz", params.sample_rate_hz, "omega_ratio",
                              params.omega_ratio, setup_data)
+    check_latency_against_omega("params.delay_samples", params.delay_samples, params.sample_rate_hz,
+                                "omega_ratio", params.omega_ratio, setup_data)
 
 
 @dataclass(frozen=True)
