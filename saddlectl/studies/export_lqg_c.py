@@ -21,7 +21,6 @@ import numpy as np
 
 from saddlectl.config.schema import Setup
 from saddlectl.control.delay import delay_design, max_delay_samples
-from saddlectl.linear.sampled import commensurate_period, commensurate_sample_rates
 from saddlectl.control.fixed_point_controller import (
     FixedPointCheck,
     FixedPointController,
@@ -34,6 +33,7 @@ from saddlectl.io.c_lqg_export import C_LQG_FILES, double_step, write_c_lqg
 from saddlectl.io.datasets import read_attribute, read_results_folder
 from saddlectl.io.fixed_point import parse_q_format
 from saddlectl.io.output_folder import refuse_overwrite, writable_folder
+from saddlectl.linear.sampled import commensurate_period, commensurate_sample_rates
 from saddlectl.model import TrapModel
 from saddlectl.studies.registry import get_kind
 

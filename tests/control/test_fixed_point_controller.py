@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from saddlectl.linear.sampled import commensurate_sample_rates
 
 from saddlectl import load_model
 from saddlectl.control.delay import delay_design
@@ -16,6 +15,7 @@ from saddlectl.control.fixed_point_controller import (
 )
 from saddlectl.control.sampled import design_periodic_lqg, simulate_designs
 from saddlectl.errors import ConfigError, ConfigWarning
+from saddlectl.linear.sampled import commensurate_sample_rates
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 

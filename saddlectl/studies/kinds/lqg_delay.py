@@ -18,9 +18,9 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
 from saddlectl.control.delay import delay_design, max_delay_samples
-from saddlectl.linear.sampled import commensurate_period, commensurate_sample_rates
 from saddlectl.control.sampled import design_periodic_lqg, simulate_designs
 from saddlectl.errors import ConfigError
+from saddlectl.linear.sampled import commensurate_period, commensurate_sample_rates
 from saddlectl.quantum.normal_modes import MODE_NAMES
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.param_checks import (
