@@ -10,7 +10,7 @@ params:
   plants: [linear, full]
   n_runs: 20
   duration_s: 10.0e-3
-  dt_s: 10.0e-9
+  dt_s: auto  # 17-49 ns over the rates (simulate's accuracy-chosen step, see step_convergence)
   average_last_s: 1.0e-3
   save_every: 100
 smoke:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Annotated, Literal
+
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -21,17 +23,22 @@ class RadiusParams(BaseModel):
     plants: tuple[Plant, ...] = Field(default=("linear", "full"), min_length=1)
     n_runs: int = Field(default=20, ge=1, description="particles (runs) per point")
     duration_s: float = Field(default=10e-3, gt=0, description="simulated time per run [s]")
-    dt_s: float = Field(default=10e-9, gt=0, description="integrator step [s]")
+    dt_s: Annotated[float, Field(gt=0)] | Literal["auto"] = Field(
+        default="auto", description="integrator step [s]; 'auto': simulate's accuracy-chosen "
+        "step per rate (verified by the step_convergence study)")
     average_last_s: float = Field(default=1e-3, gt=0, description="averaging window at the end [s]")
     save_every: int = Field(default=100, ge=1)
 
     @model_validator(mode="after")
     def _windows(self):
-        saved = self.dt_s * self.save_every
-        check_steps("duration_s", self.duration_s, "dt_s * save_every", saved)
+        # an "auto" step depends on the rate: simulate chooses and checks it per point
+        saved = None if self.dt_s == "auto" else self.dt_s * self.save_every
+        if saved is not None:
+            check_steps("duration_s", self.duration_s, "dt_s * save_every", saved)
         check_before("average_last_s", self.average_last_s, "duration_s", self.duration_s,
                      strict=False)
-        check_steps("average_last_s", self.average_last_s, "dt_s * save_every", saved)
+        if saved is not None:
+            check_steps("average_last_s", self.average_last_s, "dt_s * save_every", saved)
         return self
 
 
@@ -40,6 +47,7 @@ def compute(model, params: RadiusParams, ctx) -> xr.Dataset:
     shape = (len(params.plants), len(params.omega_ratios))
     mean_radius = np.full(shape, np.nan)
     survival = np.zeros(shape)
+    steps = np.zeros(shape)
     seeds = ctx.seed_sequence().spawn(shape[0] * shape[1])
     points = [(i, j) for i in range(shape[0]) for j in range(shape[1])]
     for i, j in ctx.progress(points, "radius vs Omega"):
@@ -51,12 +59,14 @@ def compute(model, params: RadiusParams, ctx) -> xr.Dataset:
                                                     None))
         survived = ds["survived"].values
         survival[i, j] = survived.mean()
+        steps[i, j] = ds.attrs["dt_s"]
         if survived.any():
             mean_radius[i, j] = float(window.isel(particle=np.nonzero(survived)[0]).mean())
     return xr.Dataset(
         {"mean_radius_m": (("plant", "omega_ratio"), mean_radius, {"units": "m",
                            "long_name": "mean radial position over the last window, survivors"}),
-         "survival_fraction": (("plant", "omega_ratio"), survival, {"units": "1"})},
+         "survival_fraction": (("plant", "omega_ratio"), survival, {"units": "1"}),
+         "dt_s": (("plant", "omega_ratio"), steps, {"units": "s", "long_name": "integrator step"})},
         coords={"plant": ("plant", list(params.plants), {"units": "1"}),
                 "omega_ratio": ("omega_ratio", np.asarray(params.omega_ratios), {"units": "1"})},
         attrs={"omega_c_rad_s": omega_c, "waist_m": model.beam.waist_m,
@@ -76,7 +86,8 @@ def summarize(ds: xr.Dataset) -> dict:
             "threshold_omega_ratio": thresholds,
             "survival_fraction": {str(p): ds["survival_fraction"].sel(plant=p).values.tolist()
                                   for p in ds["plant"].values},
-            "omega_ratios": ds["omega_ratio"].values.tolist()}
+            "omega_ratios": ds["omega_ratio"].values.tolist(),
+            "dt_s": {str(p): ds["dt_s"].sel(plant=p).values.tolist() for p in ds["plant"].values}}
 
 
 def plot(ds: xr.Dataset) -> Figures:
