@@ -1,26 +1,42 @@
-"""Particle-steps per second of the simulator against a straightforward RK4 loop, same process.
+"""Particle-steps per second of the simulator per core and on all cores, and its limit, same process.
 
-Run: python benchmarks/bench_simulator.py [--particles 200] [--steps 20000] [--repeat 3]
-Prints, for the full and linear plants (200 particles, dt = 1 ns, Table I at 1.5 Omega_c, SRA3):
-the time to compile or load the stepper, particle-steps/s per wall-clock second on numba's
-threads (both cores by default) and on one thread, the CPU time per particle-step (which a shared
-machine distorts less than the wall clock), and the ratio against a single-trajectory RK4 loop
-written the usual way: a Python loop calling the model's CasADi function `lab_dynamics` (numpy
-arrays) four times per step. The machine's load average is printed with each figure: on a
-shared machine, wall-clock rates scale with the CPU share the benchmark gets. Then the same for the
-vectorial field (unclipped paper beam, x polarisation): the simulator's full plant integrates its
-polynomial force surrogate; the baseline loop calls the exact plane-wave model. Last, the
-time-to-solution of a Fig. 5 sweep (Table I, full plant, 20 runs per rate, the rates of
-``studies/paper_fig5_radius_vs_omega.yaml``, ``--fig5-duration`` per run) with ``dt_s="auto"``
-against the same sweep at 1 ns, in this process, with the survival fractions and mean radii of
-both (matched accuracy: the auto step is the one ``studies/step_convergence.yaml`` verifies); the
-last line is ``time-to-solution ratio: <1 ns time / auto time>x``.
+Run: python benchmarks/bench_simulator.py [--work 1e6] [--repeat 5] [--fig5-duration 1e-3]
+
+1. Throughput. For the full and the linear paraxial plants (Table I at 1.5 Omega_c, dt = 1 ns,
+   SRA3) and the vectorial field's force surrogate (unclipped paper beam, x polarisation, full
+   plant), at 1, 64 and 1000 particles, on 1 thread and on numba's threads (both cores by
+   default): particle-steps/s per wall-clock second through :func:`saddlectl.simulate` (the
+   Python driver per chunk, the drive's inputs and saving included), the CPU time per
+   particle-step and the 2-thread scaling (rate on all threads / rate on one). One and all
+   threads alternate in every repetition (``--repeat``, medians), so that a change of the
+   machine's load hits both alike; each measurement runs about ``--work`` particle-steps. The
+   machine's load average is printed: on a shared machine, wall-clock rates and the scaling
+   follow the CPU share the benchmark gets.
+2. The limit by operation count. The arithmetic of one particle-step of the paraxial plants,
+   counted in the generated stepper (the particle part of the right-hand side per stage, the SRA
+   stage sums and update, exp and sqrt calls), priced at this core's rates measured here: a
+   vectorised multiply-add chain (the right-hand side's kind of code, IEEE, no FMA), libm's exp
+   called per lane, and the stepper's own six normals per lane
+   (:func:`saddlectl.simulator.rng.normals`). ``limit`` is the particle-steps/s per core those
+   prices allow; the measured per-core rate is given as a fraction of it.
+3. Time to solution: a Fig. 5 sweep (Table I, full plant, 20 runs per rate, the rates of
+   ``studies/paper_fig5_radius_vs_omega.yaml``, ``--fig5-duration`` per run) with
+   ``dt_s="auto"`` against the same sweep at 1 ns, with the survival fractions and mean radii of
+   both (matched accuracy: the auto step is the one ``studies/step_convergence.yaml`` verifies).
+
+The last line is ``per-core: <n> M/s, 2-thread scaling: <s>x, time-to-solution ratio: <r>x``:
+the full paraxial plant's rate on one thread at 1000 particles [M particle-steps/s], the smallest
+2-thread scaling of the full plant from 64 particles up, and the Fig. 5 sweep's time at 1 ns over
+its time at ``dt_s="auto"``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import re
+import statistics
 import time
 from pathlib import Path
 
@@ -29,91 +45,148 @@ import numpy as np
 import yaml
 
 from saddlectl import load_model
+from saddlectl.simulator import kernels
 from saddlectl.simulator.core import auto_step, radial_distance, simulate
+from saddlectl.simulator.plant import plant_function
+from saddlectl.simulator.rng import normals
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def baseline_rk4(model, omega, dt, n_steps):
-    f = model.symbolic.lab_dynamics
-    s = model.equilibrium_state + np.array([1e-8, 1e-8, 1e-8, 0, 0, 0])
-    zero = np.zeros(3)
-    t0 = time.perf_counter()
-    for n in range(n_steps):
-        t = n * dt
-        k1 = np.asarray(f(s, omega * t, zero)).ravel()
-        k2 = np.asarray(f(s + 0.5 * dt * k1, omega * (t + dt / 2), zero)).ravel()
-        k3 = np.asarray(f(s + 0.5 * dt * k2, omega * (t + dt / 2), zero)).ravel()
-        k4 = np.asarray(f(s + dt * k3, omega * (t + dt), zero)).ravel()
-        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return n_steps / (time.perf_counter() - t0)
+PARTICLES = (1, 64, 1000)
+DT_S = 1e-9
 
 
 def load() -> str:
     return "load " + " ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
-def measure(model, plant, omega, dt, particles, steps, repeat):
-    """Best (wall rate, CPU seconds per particle-step) over ``repeat`` runs."""
-    best = (0.0, np.inf)
-    for _ in range(repeat):
-        w0, c0 = time.perf_counter(), time.process_time()
-        simulate(model, omega=omega, duration_s=steps * dt, dt_s=dt, n_particles=particles, seed=1,
-                 plant=plant, save_every=1000)
-        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-        best = (max(best[0], particles * steps / wall), min(best[1], cpu / (particles * steps)))
-    return best
-
-
-def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--particles", type=int, default=200)
-    parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--fig5-duration", type=float, default=1e-3, help="seconds per run")
-    args = parser.parse_args()
-    model = load_model(ROOT / "models" / "paper_table1.yaml")
-    omega = 1.5 * model.omega_c_closed_form()
-    dt = 1e-9
-    base = baseline_rk4(model, omega, dt, 3000)
-    print(f"baseline (numpy/CasADi RK4, 1 trajectory): {base:.3g} particle-steps/s ({load()})")
-    threads = numba.get_num_threads()
-    for plant in ("full", "linear"):
-        t0 = time.perf_counter()
-        simulate(model, omega=omega, duration_s=10 * dt, dt_s=dt, n_particles=2, seed=0,
-                 plant=plant)  # compile (or load from the kernel cache)
-        print(f"{plant:>6} plant: stepper compiled or loaded in {time.perf_counter() - t0:.1f} s")
-        for n in (threads, 1):
-            numba.set_num_threads(n)
-            rate, cpu = measure(model, plant, omega, dt, args.particles, args.steps, args.repeat)
-            print(f"{plant:>6} plant, {args.particles} particles, SRA3, {n} thread(s): "
-                  f"{rate:.3g} particle-steps/s = {rate / base:.0f} x baseline; "
-                  f"CPU {cpu * 1e9:.0f} ns/particle-step ({load()})")
-        numba.set_num_threads(threads)
-    vectorial(args, dt, threads)
-    fig5_time_to_solution(args.fig5_duration)
-
-
-def vectorial(args, dt, threads):
-    """The vectorial field: surrogate plant against an RK4 loop over the exact plane-wave model."""
-    model = load_model(ROOT / "models" / "paper_table1.yaml", {
+def cases():
+    """(label, model, plant) of the three benchmarked plants."""
+    paraxial = load_model(ROOT / "models" / "paper_table1.yaml")
+    vectorial = load_model(ROOT / "models" / "paper_table1.yaml", {
         "beam.focusing.model": "vectorial", "beam.focusing.filling_factor": 1.0,
         "beam.focusing.aperture": False, "forces.scattering": False})
-    omega = 1.5 * model.omega_c_closed_form()
-    base = baseline_rk4(model, omega, dt, 100)
-    print(f"vectorial baseline (exact plane waves, RK4, 1 trajectory): {base:.3g} particle-steps/s "
-          f"({load()})")
-    t0 = time.perf_counter()
-    simulate(model, omega=omega, duration_s=10 * dt, dt_s=dt, n_particles=2, seed=0)
-    print(f"vectorial full plant: surrogate fitted and stepper compiled or loaded in "
-          f"{time.perf_counter() - t0:.1f} s")
-    for n in (threads, 1):
-        numba.set_num_threads(n)
-        rate, cpu = measure(model, "full", omega, dt, args.particles, args.steps, args.repeat)
-        print(f"vectorial full plant (force surrogate), {args.particles} particles, SRA3, {n} "
-              f"thread(s): {rate:.3g} particle-steps/s = {rate / base:.0f} x baseline; "
-              f"CPU {cpu * 1e9:.0f} ns/particle-step ({load()})")
+    return [("full", paraxial, "full"), ("linear", paraxial, "linear"),
+            ("vectorial surrogate", vectorial, "full")]
+
+
+def run_once(model, plant, n_particles, n_steps, threads) -> tuple[float, float]:
+    """(wall seconds, CPU seconds) of one simulate call on ``threads`` threads."""
     numba.set_num_threads(threads)
+    omega = 1.5 * model.omega_c_closed_form()
+    w0, c0 = time.perf_counter(), time.process_time()
+    simulate(model, omega=omega, duration_s=n_steps * DT_S, dt_s=DT_S, n_particles=n_particles,
+             seed=1, plant=plant, save_every=n_steps, technical_noise=False)
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
+def throughput(args, all_threads: int) -> dict:
+    """{(label, particles): {threads: (median rate [1/s], median CPU s per particle-step)}}."""
+    results = {}
+    for label, model, plant in cases():
+        t0 = time.perf_counter()
+        run_once(model, plant, 2, 10, 1)  # compile or load the stepper (and fit a surrogate)
+        print(f"{label}: stepper ready in {time.perf_counter() - t0:.1f} s")
+        for n in PARTICLES:
+            n_steps = max(100, round(args.work / n / (4 if label.startswith("vectorial") else 1)))
+            walls = {1: [], all_threads: []}
+            cpus = {1: [], all_threads: []}
+            run_once(model, plant, n, min(n_steps, 100), all_threads)
+            for _ in range(args.repeat):
+                for threads in walls:
+                    wall, cpu = run_once(model, plant, n, n_steps, threads)
+                    walls[threads].append(wall)
+                    cpus[threads].append(cpu)
+            work = n * n_steps
+            row = {t: (work / statistics.median(walls[t]), statistics.median(cpus[t]) / work)
+                   for t in walls}
+            results[label, n] = row
+            one, many = row[1], row[all_threads]
+            print(f"  {label:>19}, {n:>4} particles: 1 thread {one[0] / 1e6:6.2f} M/s "
+                  f"({one[1] * 1e9:5.0f} ns CPU/particle-step), {all_threads} threads "
+                  f"{many[0] / 1e6:6.2f} M/s, scaling {many[0] / one[0]:.2f}x ({load()})")
+    numba.set_num_threads(all_threads)
+    return results
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _chain(x, a, b, repeats):
+    # 64 dependent multiply-adds per lane (not fused: IEEE, no fast-math), vectorised over lanes
+    for _ in range(repeats):
+        for l in range(x.shape[0]):
+            v = x[l]
+            for _ in range(32):
+                v = v * a + b
+            x[l] = v
+
+
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def _exps(x, y, repeats):
+    for _ in range(repeats):
+        for l in range(x.shape[0]):
+            y[l] = math.exp(x[l])
+
+
+def _rate(func, *args, ops: float) -> float:
+    """Operations per second of ``func(*args)`` (median of 5, after a warm-up call)."""
+    func(*args)
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        func(*args)
+        times.append(time.perf_counter() - t0)
+    return ops / statistics.median(times)
+
+
+def core_prices() -> dict:
+    """This core's measured rates: flops (vectorised mul/add), exp calls, six-normal lane draws."""
+    numba.set_num_threads(1)
+    lanes, repeats = 1024, 200
+    x = np.full(lanes, 0.5)
+    flops = _rate(_chain, x, 0.999, 1e-3, repeats, ops=64.0 * lanes * repeats)
+    exps = _rate(_exps, -np.linspace(0.0, 3.0, lanes), np.empty(lanes), repeats,
+                 ops=float(lanes * repeats))
+    r0 = np.arange(1, lanes + 1, dtype=np.uint64)
+    r1 = r0 * np.uint64(7919)
+    g, raw, bad = np.empty((6, lanes)), np.empty((6, lanes), np.uint64), np.empty(lanes, np.uint64)
+
+    def draws():
+        for _ in range(repeats):
+            normals(r0, r1, g, raw, bad)
+
+    lane_draws = _rate(draws, ops=float(lanes * repeats))
+    return {"flops": flops, "exp": exps, "normals": lane_draws}
+
+
+def _count(text: str) -> dict:
+    """Arithmetic operations, exp and sqrt calls in generated statements (one per line)."""
+    return {"arith": len(re.findall(r" [-+*/] |= -w", text)), "exp": text.count("math.exp("),
+            "sqrt": text.count("math.sqrt(w")}
+
+
+def operation_count(model, plant: str) -> dict:
+    """Operations of one particle-step in the generated stepper of a paraxial plant (SRA3)."""
+    text, _, _ = kernels.stepper_source(plant_function(model, plant), kernels.SRA3)
+    rhs = text[text.index("def _particle_part"):text.index("def blocks")]
+    rhs = rhs[rhs.index("for l in range"):]
+    step = text[text.index("chi[a, l] ="):text.index("step = step0 + n + 1")]
+    step = "\n".join(line for line in step.splitlines()[1:] if "_particle_part" not in line)
+    stages = len(kernels.SRA3.c0)
+    per_rhs, combine = _count(rhs), _count(step)
+    noise = 6  # dW and chi per axis: 2 multiplications, an addition, a division, ...
+    return {"arith": stages * per_rhs["arith"] + combine["arith"] + 3 * noise,
+            "exp": stages * per_rhs["exp"], "sqrt": stages * per_rhs["sqrt"],
+            "rhs_arith": per_rhs["arith"]}
+
+
+def limits(prices: dict, model) -> dict:
+    """{plant: (operation count, limit [particle-steps/s per core])} by operation count."""
+    out = {}
+    for plant in ("full", "linear"):
+        ops = operation_count(model, plant)
+        seconds = (ops["arith"] / prices["flops"] + (ops["exp"] + ops["sqrt"]) / prices["exp"]
+                   + 1.0 / prices["normals"])
+        out[plant] = (ops, 1.0 / seconds)
+    return out
 
 
 def fig5_sweep(model, duration_s: float, dt_s) -> tuple[float, np.ndarray, np.ndarray]:
@@ -135,9 +208,8 @@ def fig5_sweep(model, duration_s: float, dt_s) -> tuple[float, np.ndarray, np.nd
     return time.perf_counter() - t0, survival, radius
 
 
-def fig5_time_to_solution(duration_s: float):
-    """The Fig. 5 sweep at 1 ns against dt_s="auto" (module docstring); prints the ratio last."""
-    model = load_model(ROOT / "models" / "paper_table1.yaml")
+def fig5_time_to_solution(model, duration_s: float) -> float:
+    """The Fig. 5 sweep at 1 ns against dt_s="auto" (module docstring); returns the ratio."""
     simulate(model, omega=model.omega_c_closed_form(), duration_s=1e-8, dt_s=1e-9, n_particles=2,
              seed=0)  # compiled
     fine = fig5_sweep(model, duration_s, 1e-9)
@@ -147,7 +219,36 @@ def fig5_time_to_solution(duration_s: float):
     print(f"  survival 1 ns:   {np.array2string(fine[1], precision=2)}")
     print(f"  survival auto:   {np.array2string(auto[1], precision=2)}")
     print(f"  <r> / <r>(1 ns): {np.array2string(auto[2] / fine[2], precision=4)}")
-    print(f"time-to-solution ratio: {fine[0] / auto[0]:.1f}x")
+    return fine[0] / auto[0]
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--work", type=float, default=1e6, help="particle-steps per measurement")
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--fig5-duration", type=float, default=1e-3, help="seconds per run")
+    args = parser.parse_args()
+    all_threads = numba.get_num_threads()
+    print(f"numba threads: {all_threads}; {load()}")
+    rates = throughput(args, all_threads)
+    model = load_model(ROOT / "models" / "paper_table1.yaml")
+    prices = core_prices()
+    numba.set_num_threads(all_threads)
+    print(f"core prices: {prices['flops'] / 1e9:.2f} Gflop/s (vectorised mul/add), "
+          f"{1e9 / prices['exp']:.1f} ns per exp call, {1e9 / prices['normals']:.1f} ns per six "
+          f"normals of a lane ({load()})")
+    for plant, (ops, limit) in limits(prices, model).items():
+        measured = rates[plant, PARTICLES[-1]][1][0]
+        print(f"  {plant:>6} plant limit: {ops['arith']} arithmetic operations per particle-step "
+              f"({ops['rhs_arith']} per right-hand side), {ops['exp']} exp, {ops['sqrt']} sqrt, "
+              f"six normals -> {limit / 1e6:.1f} M/s per core; measured {measured / 1e6:.2f} M/s "
+              f"= {measured / limit:.0%} of it")
+    ratio = fig5_time_to_solution(model, args.fig5_duration)
+    per_core = rates["full", PARTICLES[-1]][1][0]
+    scaling = min(rates["full", n][all_threads][0] / rates["full", n][1][0]
+                  for n in PARTICLES if n >= 64)
+    print(f"per-core: {per_core / 1e6:.2f} M/s, 2-thread scaling: {scaling:.2f}x, "
+          f"time-to-solution ratio: {ratio:.1f}x")
 
 
 if __name__ == "__main__":

@@ -246,8 +246,9 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
         chunk = DEFAULT_CHUNK_STEPS
 
     step = 0
-    bar = tqdm(total=n_steps, desc=f"simulate {plant}", disable=not show_progress, leave=False,
-               unit="step", unit_scale=True)
+    # (a disabled tqdm bar still costs a millisecond of serial work per call)
+    bar = tqdm(total=n_steps, desc=f"simulate {plant}", leave=False, unit="step",
+               unit_scale=True) if show_progress else None
     while step < n_steps and alive.any():
         if controller is not None:
             y = states[:, :3] + measure_rng.normal(size=(n_particles, 3)) * noise_std
@@ -275,8 +276,10 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
                       escape["escape_r2"], save_every, saved, 0,
                       escape_scale=escape["escape_scale"], **extra)
         step += n
-        bar.update(n)
-    bar.close()
+        if bar is not None:
+            bar.update(n)
+    if bar is not None:
+        bar.close()
 
     times = np.arange(n_saved) * save_every * dt_s
     escape_time = np.where(escape_step >= 0, escape_step * dt_s, np.nan)

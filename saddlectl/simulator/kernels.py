@@ -436,6 +436,19 @@ _POOL_LOCK = threading.Lock()
 MIN_PARALLEL_WORK = 2000
 
 
+#: A thread advances its particles in blocks of at most this many lanes, one after the other,
+#: so that a block's working set stays in the core's L2 cache (the vectorial surrogate's monomials
+#: take 1.3 kB per lane: a block of 500 lanes is 1.2x slower, of 1000 1.4x; 64 lanes are too few
+#: to amortise its loops). The numbers do not depend on it.
+BLOCK_LANES = 256
+
+
+def _blockwise(lo: int, hi: int, blocks, *args) -> None:
+    """``blocks(a, b, *args)`` over ``range(lo, hi)`` in consecutive parts of :data:`BLOCK_LANES`."""
+    for start in range(lo, hi, BLOCK_LANES):
+        blocks(start, min(hi, start + BLOCK_LANES), *args)
+
+
 def _run_split(func, n_items: int, args: tuple, threads: int) -> None:
     """``func(lo, hi, *args)`` over ``range(n_items)`` split into ``threads`` contiguous parts.
 
@@ -517,13 +530,17 @@ class Stepper:
         else:
             ht = np.empty((n_steps, self._stages, self._n1))
             _run_split(self.module.stage1, n_steps, (drives, self._hp, ht), threads)
-        _run_split(self.module.blocks, n_particles,
-                   (states, alive, escape_step, int(step0), n_steps, float(h), self._hp, ht,
-                    drives, technical, forces, diffusion, rng, center, scale, float(escape_r2),
+        _run_split(_blockwise, n_particles,
+                   (self.module.blocks, states, alive, escape_step, int(step0), n_steps, float(h),
+                    self._hp, ht, drives, technical, forces, diffusion, rng, center, scale, float(escape_r2),
                     int(save_every), saved, int(save_index0), brownian), threads)
 
 
 _MODULES: dict[str, tuple[object, int]] = {}
+#: (id of a cached parametric plant function, tableau, variant) -> (that function, module key, n1):
+#: the generated text of a plant structure is made once per process (15-35 ms per call otherwise,
+#: serial work in every simulate call).
+_SOURCES: dict[tuple[int, str, bool], tuple[ca.Function, str, int]] = {}
 
 
 def stepper(plant: ca.Function, tableau: Tableau, *, per_particle: bool = False) -> Stepper:
@@ -535,13 +552,21 @@ def stepper(plant: ca.Function, tableau: Tableau, *, per_particle: bool = False)
     ``per_particle`` selects the variant whose time inputs differ per particle (technical noise;
     a separate module, see the module docstring).
     """
-    _, parameters = _parametric(plant)
+    func, parameters = _parametric(plant)
+    # a plant's parametric form is cached (one object per structure), so its id names its text
+    shared = getattr(plant, "parametric", None) is func
+    source_key = (id(func), tableau.name, bool(per_particle))
+    if shared and source_key in _SOURCES:
+        _, key, n1 = _SOURCES[source_key]  # (the entry keeps func alive: its id is not reused)
+        return Stepper(_MODULES[key][0], parameters, n1, len(tableau.c0))
     text, _, n1 = stepper_source(plant, tableau, per_particle=per_particle)
     key = hashlib.sha256((STEPPER_VERSION + text).encode()).hexdigest()[:32]
     if key not in _MODULES:
         module = load_generated_module(f"_saddlectl_stepper_{key}", text, what="stepper")
         _MODULES[key] = (module, n1)
     module, n1 = _MODULES[key]
+    if shared:
+        _SOURCES[source_key] = (func, key, n1)
     return Stepper(module, parameters, n1, len(tableau.c0))
 
 

@@ -96,14 +96,18 @@ def _particle_part(st, f, hp, h1, k):
     inv_mass = 1.0 / hp[0]
     gamma = hp[1]
     for a in range(3):
-        base = 6 + a * _M
         for l in range(nl):
             k[a, l] = st[3 + a, l]
-            k[3 + a, l] = h1[base] - gamma * st[3 + a, l] + f[a, l] * inv_mass
-        for j in range(1, _M):
-            w = h1[base + j]
-            for l in range(nl):
-                k[3 + a, l] += w * phi[j, l]
+            k[3 + a, l] = h1[6 + a * _M] - gamma * st[3 + a, l] + f[a, l] * inv_mass
+    for j in range(1, _M):  # the three axes in one pass over the monomials (each sums in j order)
+        wx = h1[6 + j]
+        wy = h1[6 + _M + j]
+        wz = h1[6 + 2 * _M + j]
+        for l in range(nl):
+            m = phi[j, l]
+            k[3, l] += wx * m
+            k[4, l] += wy * m
+            k[5, l] += wz * m
 """
 
 _PER_PARTICLE = """
