@@ -1,6 +1,6 @@
 """Particle-steps per second of the simulator per core and on all cores, and its limit, same process.
 
-Run: python benchmarks/bench_simulator.py [--work 1e6] [--repeat 5] [--fig5-duration 1e-3]
+Run: python benchmarks/bench_simulator.py [--work 4e6] [--repeat 5] [--fig5-duration 1e-3]
 
 1. Throughput. For the full and the linear paraxial plants (Table I at 1.5 Omega_c, dt = 1 ns,
    SRA3) and the vectorial field's force surrogate (unclipped paper beam, x polarisation, full
@@ -87,7 +87,9 @@ def throughput(args, all_threads: int) -> dict:
         run_once(model, plant, 2, 10, 1)  # compile or load the stepper (and fit a surrogate)
         print(f"{label}: stepper ready in {time.perf_counter() - t0:.1f} s")
         for n in PARTICLES:
-            n_steps = max(100, round(args.work / n / (4 if label.startswith("vectorial") else 1)))
+            # (the vectorial surrogate costs about 4x per particle-step; one particle about 8x)
+            cost = (4 if label.startswith("vectorial") else 1) * (8 if n == 1 else 1)
+            n_steps = max(100, round(args.work / n / cost))
             walls = {1: [], all_threads: []}
             cpus = {1: [], all_threads: []}
             run_once(model, plant, n, min(n_steps, 100), all_threads)
@@ -103,7 +105,8 @@ def throughput(args, all_threads: int) -> dict:
             one, many = row[1], row[all_threads]
             print(f"  {label:>19}, {n:>4} particles: 1 thread {one[0] / 1e6:6.2f} M/s "
                   f"({one[1] * 1e9:5.0f} ns CPU/particle-step), {all_threads} threads "
-                  f"{many[0] / 1e6:6.2f} M/s, scaling {many[0] / one[0]:.2f}x ({load()})")
+                  f"{many[0] / 1e6:6.2f} M/s ({many[1] * 1e9:5.0f} ns CPU), scaling "
+                  f"{many[0] / one[0]:.2f}x ({load()})")
     numba.set_num_threads(all_threads)
     return results
 
@@ -224,7 +227,7 @@ def fig5_time_to_solution(model, duration_s: float) -> float:
 
 def main():
     parser = argparse.ArgumentParser()
-    parser.add_argument("--work", type=float, default=1e6, help="particle-steps per measurement")
+    parser.add_argument("--work", type=float, default=4e6, help="particle-steps per measurement")
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--fig5-duration", type=float, default=1e-3, help="seconds per run")
     args = parser.parse_args()

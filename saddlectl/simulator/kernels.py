@@ -29,10 +29,15 @@ Two variants, two generated modules (:func:`stepper`, ``per_particle``):
   everything else, the trigonometric functions of theta included, is evaluated per lane.
 
 Layout and speed (see ``benchmarks/bench_simulator.py``): the right-hand side loops over the
-particles of a block; in the shared variant exp is the only transcendental function left per
-particle (the field is factored so that trigonometric functions depend on theta alone), and it is
-not vectorised (no SVML), so LLVM calls it per lane; divisions by hoisted values are
-multiplications by their hoisted reciprocals. Fast-math stays off: results are IEEE operations in
+particles of a block; each thread advances its share of the particles in blocks of at most
+:data:`BLOCK_LANES` lanes, one after the other, so that a block's arrays stay in the core's cache.
+In the shared variant exp is the only transcendental function left per particle (the field is
+factored so that trigonometric functions depend on theta alone), and it is not vectorised (no
+SVML), so LLVM calls it per lane; divisions by hoisted values are multiplications by their hoisted
+reciprocals. Where the time goes (full paraxial plant, 256 particles, one thread, SRA3: 41 ns of
+CPU per particle-step on this project's 2-core test machine): the three right-hand sides 57 % (a
+third of it the three exp calls, 2.9 ns each), the six normals 20 %, the stage sums, the update
+and the escape test the rest. Fast-math stays off: results are IEEE operations in
 a fixed order, the same for any thread count, block split or vector width. (The two variants stage
 the divisions differently, so with zero technical noise they agree to rounding, not bit for bit.)
 
@@ -550,7 +555,8 @@ def stepper(plant: ca.Function, tableau: Tableau, *, per_particle: bool = False)
     compiled code (keyed by a hash of the generated text) is shared by every setup with the same
     plant kind, mode indices and scattering switch; its numbers are passed at run time.
     ``per_particle`` selects the variant whose time inputs differ per particle (technical noise;
-    a separate module, see the module docstring).
+    a separate module, see the module docstring). The text of a plant structure is generated once
+    per process (keyed by its cached parametric function); a plain CasADi plant every time.
     """
     func, parameters = _parametric(plant)
     # a plant's parametric form is cached (one object per structure), so its id names its text
