@@ -11,7 +11,7 @@ params:
   n_particles: 1
   duration_s: 10.0e-3
   show_last_s: 0.4e-3
-  dt_s: 10.0e-9
+  dt_s: 20.0e-9  # within the steps step_convergence verifies (auto: 25-46 ns at these rates)
   save_every: 20
 smoke:
   duration_s: 0.6e-3

@@ -22,7 +22,8 @@ class TrajectoryParams(BaseModel):
     n_particles: int = Field(default=1, ge=1)
     duration_s: float = Field(default=10e-3, gt=0)
     show_last_s: float = Field(default=0.4e-3, gt=0, description="window drawn [s]")
-    dt_s: float = Field(default=10e-9, gt=0)
+    dt_s: float = Field(default=20e-9, gt=0, description="integrator step [s] (20 ns: within the "
+                        "steps step_convergence verifies in the three regimes)")
     save_every: int = Field(default=20, ge=1)
     map_extent_waists: float = Field(default=2.0, gt=0, le=20, description="half-width of the "
                                      "intensity map [w0]")
@@ -65,7 +66,7 @@ def compute(model, params: TrajectoryParams, ctx) -> xr.Dataset:
                 "axis": ("axis", ["x", "y", "z"], {"units": "1"}),
                 "x": ("x", g, {"units": "m"}), "y": ("y", g, {"units": "m"})},
         attrs={"omega_c_rad_s": omega_c, "waist_m": w0, "show_last_s": params.show_last_s,
-               "plant": params.plant},
+               "plant": params.plant, "dt_s": params.dt_s},
     )
 
 
@@ -78,7 +79,7 @@ def summarize(ds: xr.Dataset) -> dict:
             "survival_fraction": float(ds["survived"].sel(omega_ratio=ratio).mean()),
             "final_mean_radius_m": float(np.nanmean(r[-1])) if np.isfinite(r[-1]).any() else None,
         }
-    return {"omega_c_rad_s": ds.attrs["omega_c_rad_s"], "regimes": out}
+    return {"omega_c_rad_s": ds.attrs["omega_c_rad_s"], "regimes": out, "dt_s": ds.attrs["dt_s"]}
 
 
 def plot(ds: xr.Dataset) -> Figures:
