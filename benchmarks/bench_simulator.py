@@ -14,7 +14,8 @@ Run: python benchmarks/bench_simulator.py [--work 4e6] [--repeat 5] [--fig5-dura
    follow the CPU share the benchmark gets.
 2. The limit by operation count. The arithmetic of one particle-step of the paraxial plants,
    counted in the generated stepper (the particle part of the right-hand side per stage, the SRA
-   stage sums and update, exp and sqrt calls), priced at this core's rates measured here: a
+   stage sums and update, exp and sqrt calls; the linear plant's shared part per step is left
+   out, as it is shared by the particles), priced at this core's rates measured here: a
    vectorised multiply-add chain (the right-hand side's kind of code, IEEE, no FMA), libm's exp
    called per lane, and the stepper's own six normals per lane
    (:func:`saddlectl.simulator.rng.normals`). ``limit`` is the particle-steps/s per core those
@@ -186,7 +187,8 @@ def limits(prices: dict, model) -> dict:
     out = {}
     for plant in ("full", "linear"):
         ops = operation_count(model, plant)
-        seconds = (ops["arith"] / prices["flops"] + (ops["exp"] + ops["sqrt"]) / prices["exp"]
+        # sqrt is a vector instruction (counted as an operation); exp a libm call per lane
+        seconds = ((ops["arith"] + ops["sqrt"]) / prices["flops"] + ops["exp"] / prices["exp"]
                    + 1.0 / prices["normals"])
         out[plant] = (ops, 1.0 / seconds)
     return out
