@@ -114,13 +114,20 @@ def throughput(args, all_threads: int) -> dict:
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def _chain(x, a, b, repeats):
-    # 64 dependent multiply-adds per lane (not fused: IEEE, no fast-math), vectorised over lanes
+    # 4 independent chains of 32 multiply-adds per lane (not fused: IEEE, no fast-math; the
+    # right-hand side has as much parallelism), vectorised over lanes
     for _ in range(repeats):
         for l in range(x.shape[0]):
-            v = x[l]
+            v0 = x[l]
+            v1 = v0 + 1.0
+            v2 = v0 + 2.0
+            v3 = v0 + 3.0
             for _ in range(32):
-                v = v * a + b
-            x[l] = v
+                v0 = v0 * a + b
+                v1 = v1 * a + b
+                v2 = v2 * a + b
+                v3 = v3 * a + b
+            x[l] = (v0 + v1) + (v2 + v3)
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
@@ -146,7 +153,7 @@ def core_prices() -> dict:
     numba.set_num_threads(1)
     lanes, repeats = 1024, 200
     x = np.full(lanes, 0.5)
-    flops = _rate(_chain, x, 0.999, 1e-3, repeats, ops=64.0 * lanes * repeats)
+    flops = _rate(_chain, x, 0.999, 1e-3, repeats, ops=259.0 * lanes * repeats)
     exps = _rate(_exps, -np.linspace(0.0, 3.0, lanes), np.empty(lanes), repeats,
                  ops=float(lanes * repeats))
     r0 = np.arange(1, lanes + 1, dtype=np.uint64)
