@@ -250,11 +250,11 @@ def main():
           f"{1e9 / prices['exp']:.1f} ns per exp call, {1e9 / prices['normals']:.1f} ns per six "
           f"normals of a lane ({load()})")
     for plant, (ops, limit) in limits(prices, model).items():
-        measured = rates[plant, PARTICLES[-1]][1][0]
+        wall, cpu = rates[plant, PARTICLES[-1]][1]
         print(f"  {plant:>6} plant limit: {ops['arith']} arithmetic operations per particle-step "
               f"({ops['rhs_arith']} per right-hand side), {ops['exp']} exp, {ops['sqrt']} sqrt, "
-              f"six normals -> {limit / 1e6:.1f} M/s per core; measured {measured / 1e6:.2f} M/s "
-              f"= {measured / limit:.0%} of it")
+              f"six normals -> {limit / 1e6:.1f} M/s per core; measured {wall / 1e6:.2f} M/s "
+              f"(wall), {1e-6 / cpu:.2f} M/s by CPU time = {1 / cpu / limit:.0%} of it")
     ratio = fig5_time_to_solution(model, args.fig5_duration)
     per_core = rates["full", PARTICLES[-1]][1][0]
     scaling = min(rates["full", n][all_threads][0] / rates["full", n][1][0]
