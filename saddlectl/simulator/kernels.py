@@ -29,10 +29,15 @@ Two variants, two generated modules (:func:`stepper`, ``per_particle``):
   everything else, the trigonometric functions of theta included, is evaluated per lane.
 
 Layout and speed (see ``benchmarks/bench_simulator.py``): the right-hand side loops over the
-particles of a block; in the shared variant exp is the only transcendental function left per
-particle (the field is factored so that trigonometric functions depend on theta alone), and it is
-not vectorised (no SVML), so LLVM calls it per lane; divisions by hoisted values are
-multiplications by their hoisted reciprocals. Fast-math stays off: results are IEEE operations in
+particles of a block; each thread advances its share of the particles in blocks of at most
+:data:`BLOCK_LANES` lanes, one after the other, so that a block's arrays stay in the core's cache.
+In the shared variant exp is the only transcendental function left per particle (the field is
+factored so that trigonometric functions depend on theta alone), and it is not vectorised (no
+SVML), so LLVM calls it per lane; divisions by hoisted values are multiplications by their hoisted
+reciprocals. Where the time goes (full paraxial plant, 256 particles, one thread, SRA3: 41 ns of
+CPU per particle-step on this project's 2-core test machine): the three right-hand sides 57 % (a
+third of it the three exp calls, 2.9 ns each), the six normals 20 %, the stage sums, the update
+and the escape test the rest. Fast-math stays off: results are IEEE operations in
 a fixed order, the same for any thread count, block split or vector width. (The two variants stage
 the divisions differently, so with zero technical noise they agree to rounding, not bit for bit.)
 
@@ -436,6 +441,19 @@ _POOL_LOCK = threading.Lock()
 MIN_PARALLEL_WORK = 2000
 
 
+#: A thread advances its particles in blocks of at most this many lanes, one after the other,
+#: so that a block's working set stays in the core's L2 cache (the vectorial surrogate's monomials
+#: take 1.3 kB per lane: a block of 500 lanes is 1.2x slower, of 1000 1.4x; 64 lanes are too few
+#: to amortise its loops). The numbers do not depend on it.
+BLOCK_LANES = 256
+
+
+def _blockwise(lo: int, hi: int, blocks, *args) -> None:
+    """``blocks(a, b, *args)`` over ``range(lo, hi)`` in consecutive parts of :data:`BLOCK_LANES`."""
+    for start in range(lo, hi, BLOCK_LANES):
+        blocks(start, min(hi, start + BLOCK_LANES), *args)
+
+
 def _run_split(func, n_items: int, args: tuple, threads: int) -> None:
     """``func(lo, hi, *args)`` over ``range(n_items)`` split into ``threads`` contiguous parts.
 
@@ -517,13 +535,17 @@ class Stepper:
         else:
             ht = np.empty((n_steps, self._stages, self._n1))
             _run_split(self.module.stage1, n_steps, (drives, self._hp, ht), threads)
-        _run_split(self.module.blocks, n_particles,
-                   (states, alive, escape_step, int(step0), n_steps, float(h), self._hp, ht,
-                    drives, technical, forces, diffusion, rng, center, scale, float(escape_r2),
+        _run_split(_blockwise, n_particles,
+                   (self.module.blocks, states, alive, escape_step, int(step0), n_steps, float(h),
+                    self._hp, ht, drives, technical, forces, diffusion, rng, center, scale, float(escape_r2),
                     int(save_every), saved, int(save_index0), brownian), threads)
 
 
 _MODULES: dict[str, tuple[object, int]] = {}
+#: (id of a cached parametric plant function, tableau, variant) -> (that function, module key, n1):
+#: the generated text of a plant structure is made once per process (15-35 ms per call otherwise,
+#: serial work in every simulate call).
+_SOURCES: dict[tuple[int, str, bool], tuple[ca.Function, str, int]] = {}
 
 
 def stepper(plant: ca.Function, tableau: Tableau, *, per_particle: bool = False) -> Stepper:
@@ -533,15 +555,24 @@ def stepper(plant: ca.Function, tableau: Tableau, *, per_particle: bool = False)
     compiled code (keyed by a hash of the generated text) is shared by every setup with the same
     plant kind, mode indices and scattering switch; its numbers are passed at run time.
     ``per_particle`` selects the variant whose time inputs differ per particle (technical noise;
-    a separate module, see the module docstring).
+    a separate module, see the module docstring). The text of a plant structure is generated once
+    per process (keyed by its cached parametric function); a plain CasADi plant every time.
     """
-    _, parameters = _parametric(plant)
+    func, parameters = _parametric(plant)
+    # a plant's parametric form is cached (one object per structure), so its id names its text
+    shared = getattr(plant, "parametric", None) is func
+    source_key = (id(func), tableau.name, bool(per_particle))
+    if shared and source_key in _SOURCES:
+        _, key, n1 = _SOURCES[source_key]  # (the entry keeps func alive: its id is not reused)
+        return Stepper(_MODULES[key][0], parameters, n1, len(tableau.c0))
     text, _, n1 = stepper_source(plant, tableau, per_particle=per_particle)
     key = hashlib.sha256((STEPPER_VERSION + text).encode()).hexdigest()[:32]
     if key not in _MODULES:
         module = load_generated_module(f"_saddlectl_stepper_{key}", text, what="stepper")
         _MODULES[key] = (module, n1)
     module, n1 = _MODULES[key]
+    if shared:
+        _SOURCES[source_key] = (func, key, n1)
     return Stepper(module, parameters, n1, len(tableau.c0))
 
 

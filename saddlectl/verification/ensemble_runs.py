@@ -23,8 +23,9 @@ OBSERVABLES = ("survival", "escape_time_s", "r2_m2", "peak_hz")
 
 
 def radius_point(model, *, omega_rad_s: float, plant: str, n_particles: int, duration_s: float,
-                 dt_s: float, average_last_s: float, save_every: int, seed: int) -> tuple[float, float]:
-    """Mean radial position of the survivors over the last window, and the survival fraction.
+                 dt_s: float | str, average_last_s: float, save_every: int,
+                 seed: int) -> tuple[float, float, float]:
+    """Mean radial position of the survivors over the last window, the survival fraction, the step.
 
     Parameters
     ----------
@@ -33,8 +34,10 @@ def radius_point(model, *, omega_rad_s: float, plant: str, n_particles: int, dur
         Rotation rate [rad/s].
     plant : {"full", "linear"}
     n_particles : int
-    duration_s, dt_s, average_last_s : float
-        Simulated time, integrator step and averaging window at the end [s].
+    duration_s, average_last_s : float
+        Simulated time and averaging window at the end [s].
+    dt_s : float or "auto"
+        Integrator step [s] (``"auto"``: the simulator's accuracy-chosen step).
     save_every : int
         Saved state every n-th step.
     seed : int
@@ -44,6 +47,8 @@ def radius_point(model, *, omega_rad_s: float, plant: str, n_particles: int, dur
     mean_radius_m : float
         ``<sqrt(x^2 + y^2)>`` over the window and the survivors [m] (NaN without survivors).
     survival_fraction : float
+    dt_s : float
+        The integrator step the simulator used [s].
     """
     ds = simulate(model, omega=omega_rad_s, duration_s=duration_s, dt_s=dt_s,
                   n_particles=n_particles, seed=seed, plant=plant, save_every=save_every)
@@ -52,7 +57,7 @@ def radius_point(model, *, omega_rad_s: float, plant: str, n_particles: int, dur
     mean_radius = math.nan
     if survived.any():
         mean_radius = float(window.isel(particle=np.nonzero(survived)[0]).mean())
-    return mean_radius, float(survived.mean())
+    return mean_radius, float(survived.mean()), float(ds.attrs["dt_s"])
 
 
 def psd_point(model, *, omega_rad_s: float, plant: str, n_particles: int, duration_s: float,
