@@ -33,7 +33,8 @@ def welch_psd(ds, axis: str, nperseg: int, frame_view=None) -> tuple[np.ndarray,
     """Ensemble-averaged one-sided Welch PSD [m^2/Hz] of one axis of a simulated dataset.
 
     Escaped particles (NaN) are left out. ``frame_view`` may transform the dataset first (e.g.
-    :func:`saddlectl.simulator.core.to_rotating_frame`).
+    :func:`saddlectl.simulator.core.to_rotating_frame`). A segment longer than the record
+    (``nperseg`` samples) is cut to the record, one segment.
     """
     from scipy import signal
 
@@ -45,7 +46,7 @@ def welch_psd(ds, axis: str, nperseg: int, frame_view=None) -> tuple[np.ndarray,
     if not keep.any():
         raise SolverError("no surviving particle to take a PSD of")
     data = data[:, keep] - data[:, keep].mean(axis=0)
-    freqs, psd = signal.welch(data, fs=1.0 / dt, nperseg=nperseg, axis=0)
+    freqs, psd = signal.welch(data, fs=1.0 / dt, nperseg=min(int(nperseg), data.shape[0]), axis=0)
     return freqs, psd.mean(axis=1)
 
 

@@ -44,6 +44,7 @@ def test_trajectories_do_not_depend_on_the_block_lanes_or_threads(table1, plant,
 
 
 def test_a_plant_structure_is_translated_once_per_process(table1, monkeypatch):
+    monkeypatch.setattr(kernels, "_SOURCES", {})  # a fresh cache: other tests of the worker fill it
     plant = plant_function(table1, "full")
     first = kernels.stepper(plant, kernels.SRA3)
 

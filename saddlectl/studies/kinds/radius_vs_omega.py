@@ -61,7 +61,7 @@ class RadiusPoint:
 
 
 def radius_task(point: RadiusPoint) -> list[float]:
-    """``[mean radius of the survivors [m], survival fraction, integrator step [s]]`` of one point (a task)."""
+    """``[mean radius of survivors [m], survival fraction, integrator step [s]]`` of one point (a task)."""
     mean_radius, survival, step = radius_point(
         model_of(point.setup_json), omega_rad_s=point.omega_rad_s, plant=point.plant,
         n_particles=point.n_runs, duration_s=point.duration_s, dt_s=point.dt_s,
