@@ -16,10 +16,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from saddlectl.physics.field import BeamSpec, beam_spec
-from saddlectl.physics.vectorial_field import Lens, PlaneWaves, plane_waves
+import numpy as np
 
-__all__ = ["FocusedBeam", "focused_beam", "is_vectorial", "lens_of"]
+from saddlectl.physics.field import NUMPY, BeamSpec, beam_spec, superposition
+from saddlectl.physics.vectorial_field import Lens, PlaneWaves, electric_field, plane_waves
+
+__all__ = ["FocusedBeam", "focused_beam", "is_vectorial", "lens_of", "local_wavevector_per_m"]
 
 
 @dataclass(frozen=True)
@@ -71,3 +73,46 @@ def focused_beam(setup) -> BeamSpec:
                   lens.paraxial_waist_m(setup.laser.wavelength))
     return FocusedBeam(modes=paraxial.modes, waist_m=nominal, wavelength_m=paraxial.wavelength_m,
                        power_W=paraxial.power_W, lens=lens, waves=plane_waves(paraxial, lens))
+
+
+def _complex_field(beam: BeamSpec, r: np.ndarray, theta_rad: float) -> np.ndarray:
+    """(n, c) complex field components at the n points r (n, 3): E [V/m] or the paraxial U e^{ikz}."""
+    x, y, z = r.T
+    if is_vectorial(beam):
+        return np.stack([re + 1j * im for re, im in electric_field(x, y, z, theta_rad, beam.waves,
+                                                                       np)], axis=-1)
+    re, im = superposition(beam, x, y, z, theta_rad, NUMPY)
+    return ((re + 1j * im) * np.exp(1j * beam.wavenumber_per_m * z))[:, None]
+
+
+def local_wavevector_per_m(beam: BeamSpec, position_m, *, theta_rad: float = 0.0) -> np.ndarray:
+    """Local wavevector Im(E* . grad E) / |E|^2 [1/m] of the field at a point (lab x, y, z).
+
+    The momentum hbar k_loc an absorbed photon gives the particle: the gradient of the field's
+    phase, weighted over its polarisation components. Paraxial: U e^{ikz} of
+    :func:`saddlectl.physics.field.superposition` (on the axis of LG00,
+    ``k_z = k - 1 / (z_R (1 + (z / z_R)^2))``); vectorial: the focal E of
+    :func:`saddlectl.physics.vectorial_field.electric_field`. Central differences with a step of
+    1e-4 of the wavelength (relative error ~1e-8).
+
+    Parameters
+    ----------
+    beam : BeamSpec or FocusedBeam
+        The beam (:func:`focused_beam`).
+    position_m : sequence of 3 floats
+        Position [m] (lab frame, focus at the origin).
+    theta_rad : float
+        Saddle angle [rad].
+
+    Returns
+    -------
+    ndarray (3,)
+        k_loc [1/m].
+    """
+    r = np.asarray(position_m, float)
+    h = 1e-4 * beam.wavelength_m
+    steps = np.vstack([np.zeros(3), h * np.eye(3), -h * np.eye(3)])
+    e = _complex_field(beam, r[None, :] + steps, theta_rad)
+    intensity = float(np.sum(np.abs(e[0]) ** 2))
+    gradient = (e[1:4] - e[4:7]) / (2.0 * h)
+    return np.imag(gradient @ np.conj(e[0])) / intensity

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from scipy import constants as sc
 
 
@@ -21,38 +22,61 @@ def thermal_velocity(mass_kg: float, temperature_K: float) -> float:
     return math.sqrt(sc.k * temperature_K / mass_kg)
 
 
-def recoil_axis_weights(polarization) -> tuple[float, float, float]:
+def recoil_axis_weights(polarization, *, absorbed_wavevector_ratio=(0.0, 0.0, 1.0)
+                        ) -> tuple[float, float, float]:
     """Share of (hbar k)^2 per scattered photon in the momentum variance along x, y, z.
 
     A dipole oscillating along the unit vector p emits with the sin^2 pattern, for which
     ``<n n^T> = (2 I - p p^T) / 5``: 1/5 along p and 2/5 for the two perpendicular axes; the
-    absorbed photon adds a kick of hbar k along the propagation axis z with Poisson statistics
-    (variance (hbar k)^2 per photon). Hence (1/5, 2/5, 2/5 + 1) for polarisation along x (Jain et
-    al., PRL 116, 243601 (2016); Seberson & Robicheaux, PRA 102, 033505 (2020)); a linear
-    polarisation at angle psi from x has ``p = (cos psi, sin psi, 0)``; circular polarisation is
-    the average of two perpendicular linear ones, (3/10, 3/10, 2/5 + 1).
+    absorbed photon adds a kick of hbar k_abs with Poisson statistics (variance (hbar k_abs,i)^2
+    per photon along i). For a plane wave k_abs = k e_z, hence (1/5, 2/5, 2/5 + 1) for polarisation
+    along x (Jain et al., PRL 116, 243601 (2016); Seberson & Robicheaux, PRA 102, 033505 (2020));
+    in a focus k_abs is the local phase gradient of the field at the particle
+    (:func:`saddlectl.physics.focusing.local_wavevector_per_m`; on the axis of a Gaussian focus
+    ``k - 1 / (z_R (1 + zeta^2))``, the Gouy phase's slope). A linear polarisation at angle psi
+    from x has ``p = (cos psi, sin psi, 0)``; circular polarisation is the average of two
+    perpendicular linear ones, (3/10, 3/10, 2/5) plus the absorbed part.
 
     Parameters
     ----------
     polarization : {"x", "y", "circular"} or float
         Lab axis, circular, or the angle psi of a linear polarisation from x [rad].
+    absorbed_wavevector_ratio : sequence of 3 floats
+        k_abs / k per lab axis (dimensionless; default the plane wave along +z).
     """
+    absorbed = np.asarray(absorbed_wavevector_ratio, float) ** 2
     if polarization == "circular":
-        return (0.3, 0.3, 0.4 + 1.0)
-    psi = {"x": 0.0, "y": math.pi / 2}.get(polarization, polarization)
-    psi = float(psi)
-    c2, s2 = math.cos(psi) ** 2, math.sin(psi) ** 2
-    return ((2.0 - c2) / 5.0, (2.0 - s2) / 5.0, 0.4 + 1.0)
+        emitted = np.array([0.3, 0.3, 0.4])
+    else:
+        psi = float({"x": 0.0, "y": math.pi / 2}.get(polarization, polarization))
+        c2, s2 = math.cos(psi) ** 2, math.sin(psi) ** 2
+        emitted = np.array([(2.0 - c2) / 5.0, (2.0 - s2) / 5.0, 0.4])
+    return tuple(float(w) for w in emitted + absorbed)
 
 
-def recoil_force_psd(scattered_power_W: float, wavelength_m: float,
-                     polarization: str) -> tuple[float, float, float]:
+def recoil_force_psd(scattered_power_W: float, wavelength_m: float, polarization: str, *,
+                     absorbed_wavevector_per_m=None) -> tuple[float, float, float]:
     """Two-sided white photon-recoil force-noise intensities [N^2 s] along lab x, y, z.
 
     S_i = w_i (hbar k)^2 Gamma, with the photon scattering rate Gamma = P_scat / (hbar omega) and
     the weights w_i of :func:`recoil_axis_weights`; the heating rate is dE_i/dt = S_i / (2 m).
+
+    Parameters
+    ----------
+    scattered_power_W : float
+        Scattered power [W].
+    wavelength_m : float
+        Vacuum wavelength [m].
+    polarization : {"x", "y", "circular"} or float
+        As in :func:`recoil_axis_weights`.
+    absorbed_wavevector_per_m : sequence of 3 floats, optional
+        Local wavevector [1/m] of the field at the particle (the absorbed photon's momentum /
+        hbar); default the plane wave (0, 0, 2 pi / lambda).
     """
     k = 2.0 * math.pi / wavelength_m
     photon_energy = sc.hbar * sc.c * k
     rate = scattered_power_W / photon_energy
-    return tuple(w * (sc.hbar * k) ** 2 * rate for w in recoil_axis_weights(polarization))
+    ratio = (0.0, 0.0, 1.0) if absorbed_wavevector_per_m is None else (
+        np.asarray(absorbed_wavevector_per_m, float) / k)
+    return tuple(w * (sc.hbar * k) ** 2 * rate
+                 for w in recoil_axis_weights(polarization, absorbed_wavevector_ratio=ratio))

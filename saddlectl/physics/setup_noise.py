@@ -12,6 +12,7 @@ from scipy import constants as sc
 
 from saddlectl.errors import ConfigError
 from saddlectl.physics import noise
+from saddlectl.physics.focusing import local_wavevector_per_m
 
 
 def equilibrium_intensity(model) -> float:
@@ -20,10 +21,16 @@ def equilibrium_intensity(model) -> float:
 
 
 def recoil_force_psd(model) -> np.ndarray:
-    """Two-sided photon-recoil force PSD [N^2 s] per lab axis at the equilibrium intensity."""
+    """Two-sided photon-recoil force PSD [N^2 s] per lab axis at the equilibrium intensity.
+
+    The absorbed photon carries the local wavevector of the field at the equilibrium
+    (:func:`saddlectl.physics.focusing.local_wavevector_per_m`), not the plane wave's k.
+    """
     scattered = model.sigma_scat_m2 * equilibrium_intensity(model)
+    k_local = local_wavevector_per_m(model.beam, model.equilibrium_state[:3])
     return np.array(noise.recoil_force_psd(scattered, model.beam.wavelength_m,
-                                           model.setup.laser.polarization))
+                                           model.setup.laser.polarization,
+                                           absorbed_wavevector_per_m=k_local))
 
 
 def force_noise_psd(model, recoil: bool | None = None) -> np.ndarray:

@@ -63,6 +63,12 @@ from saddlectl.protocols.coherence import (
     protocol_coherence,
     velocity_noise,
 )
+from saddlectl.protocols.coherence_function import (
+    exact_coherence,
+    gas_decoherence_of,
+    no_decoherence,
+    protocol_exact_coherence,
+)
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.protocol import Protocol
@@ -165,9 +171,11 @@ def _stop_time(protocol: Protocol) -> float:
     return float(protocol.times_s[min(moving[-1] + 1, protocol.times_s.size - 1)])
 
 
-def _tweezer_curves(model, p_saddle0, params, times, *, gas_noise: bool = True, recoil_noise: bool = True):
+def _tweezer_curves(model, p_saddle0, params, times, *, gas_noise: bool = True, recoil_noise: bool = True,
+                    exact=None):
     """The tweezer baseline: thermal start with the saddle's per-axis purity, frequencies lowered
-    (``gas_noise``, ``recoil_noise``: which decoherence acts)."""
+    (``gas_noise``, ``recoil_noise``: which decoherence acts); with ``exact`` = (axis, gas
+    decoherence function) its :class:`CoherenceFunction` at T instead."""
     tweezer = tweezer_model(model)
     w0 = np.asarray(gaussian_tweezer_frequencies(model), float)
     m, gamma = model.mass_kg, model.damping_rate_per_s
@@ -181,21 +189,35 @@ def _tweezer_curves(model, p_saddle0, params, times, *, gas_noise: bool = True, 
     occupation = axis_occupations(p_saddle0, mass_kg=m)  # the same reduced purity per axis
     p0 = np.diag(np.concatenate([(2 * occupation + 1) * sc.hbar / (2 * m * w0),
                                  (2 * occupation + 1) * sc.hbar * w0 / (2 * m)]))
+
+    def jacobian(t):
+        return oscillator_jacobian(w0 * ratio(t), gamma)
+
+    if exact is not None:  # (axis, gas decoherence function): the gas as collisions
+        return exact_coherence(jacobian, p0, duration_s=float(times[-1]), mass_kg=m,
+                               gaussian_noise=lambda t: velocity_noise(recoil * ratio(t) ** 2, m),
+                               decoherence=exact[1] if gas_noise else no_decoherence,
+                               axis=exact[0], fastest_rate_rad_s=float(np.max(w0)))
     curves = propagate_coherence(
-        lambda t: oscillator_jacobian(w0 * ratio(t), gamma), times, p0, mass_kg=m,
-        noise=lambda t: velocity_noise(gas + recoil * ratio(t) ** 2, m),
+        jacobian, times, p0, mass_kg=m, noise=lambda t: velocity_noise(gas + recoil * ratio(t) ** 2, m),
         fastest_rate_rad_s=float(np.max(w0)))
     return curves, {"tweezer_frequencies_hz": (w0 / (2 * math.pi)).tolist(),
                     "tweezer_ramp_time_s": (1 - params.tweezer_final_ratio) / rate,
                     "tweezer_initial_occupation": occupation.tolist()}
 
 
-def _free_curves(lgm, p0, times, *, gas_noise: bool = True):
-    """Free expansion from t = 0: the light off, gas damping and (``gas_noise``) the gas noise."""
+def _free_curves(lgm, p0, times, *, gas_noise: bool = True, exact=None):
+    """Free expansion from t = 0: the light off, gas damping and (``gas_noise``) the gas noise;
+    with ``exact`` = (axis, gas decoherence function) its :class:`CoherenceFunction` at T."""
     m, gamma = lgm.mass_kg, lgm.model.damping_rate_per_s
+    rate = 1.0 / max(float(times[-1]), 1e-12)
+    if exact is not None:
+        return exact_coherence(lambda t: free_jacobian(gamma), p0, duration_s=float(times[-1]),
+                               mass_kg=m, gaussian_noise=np.zeros((6, 6)),
+                               decoherence=exact[1] if gas_noise else no_decoherence,
+                               axis=exact[0], fastest_rate_rad_s=rate)
     return propagate_coherence(lambda t: free_jacobian(gamma), times, p0, mass_kg=m,
-                               noise=lgm.gas_noise * gas_noise,
-                               fastest_rate_rad_s=1.0 / max(float(times[-1]), 1e-12))
+                               noise=lgm.gas_noise * gas_noise, fastest_rate_rad_s=rate)
 
 
 def _mpc_protocol(model, params: QuantumExpansionParams, ramp_duration_s: float):
@@ -238,6 +260,23 @@ def _mpc_curves(lgm, protocol, closed, feedback_end_s: float, fs: float, times, 
         np.concatenate([head.log_determinant, tail.log_determinant[1:]]), lgm.mass_kg)
 
 
+def _mpc_exact(lgm, protocol, closed, feedback_end_s: float, fs: float, duration_s: float, axis: int,
+               gas: bool = True, recoil: bool = True):
+    """:class:`CoherenceFunction` at T of the MPC method: Gaussian (feedback, quadratic gas) up to
+    the end of its window, the gas as collisions on the open tail from there."""
+    k_end = round(feedback_end_s * fs)
+    t_end = k_end / fs
+    off = math.inf if protocol.light_off_s is None else protocol.light_off_s - t_end
+    free = free_jacobian(lgm.model.damping_rate_per_s)
+    recoil_q, zero = (lgm.noise - lgm.gas_noise) * recoil, np.zeros((6, 6))
+    return exact_coherence(lambda s: lgm.A(protocol.theta(t_end + s)) if s < off else free,
+                           closed[k_end], duration_s=duration_s - t_end, mass_kg=lgm.mass_kg,
+                           gaussian_noise=lambda s: recoil_q if s < off else zero,
+                           decoherence=gas_decoherence_of(lgm.model) if gas else no_decoherence,
+                           axis=axis, fastest_rate_rad_s=lgm.series.rate_scale_rad_s,
+                           breaks_s=[off] if math.isfinite(off) else ())
+
+
 @dataclass(frozen=True)
 class _Method:
     """One expansion method: its protocol, prediction and Monte Carlo check."""
@@ -246,6 +285,7 @@ class _Method:
     protocol: Protocol
     curves: Callable  # (times [s], (Q on, Q off), lit=False) -> CoherencePropagation
     check: Callable  # () -> verify dataset
+    exact: Callable  # (gas=True, recoil=True) -> CoherenceFunction at T
     extra_attrs: dict = dataclasses.field(default_factory=dict)
     lit_check: Callable | None = None  # () -> verify dataset of the same knots with the light on
 
@@ -265,8 +305,12 @@ def _open_method(name, result, lgm, p0, params, ctx, solve_time_s: float) -> _Me
         return protocol_coherence(lgm, dataclasses.replace(pr, light_off_s=None) if lit else pr,
                                   times, p0, noise=noise[0], noise_off=noise[1])
 
+    def exact(gas=True, recoil=True):
+        return protocol_exact_coherence(lgm, pr, p0, axis=LAB_AXES.index(params.axis), gas=gas,
+                                        recoil=recoil)
+
     lit = dataclasses.replace(pr, light_off_s=None, label=f"{pr.label.split(', light off')[0]}, light on")
-    return _Method(name, pr, curves=curves,
+    return _Method(name, pr, curves=curves, exact=exact,
                    check=lambda: monte_carlo_check(lgm, pr, p0, params, ctx, name),
                    lit_check=None if pr.light_off_s is None else lambda: monte_carlo_check(
                        lgm, lit, p0, params, ctx, f"{name}_light_on"),
@@ -315,8 +359,11 @@ def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
         return _mpc_curves(lgm, dataclasses.replace(best, light_off_s=None) if lit else best, closed,
                            fb_end, fs, times, noise)
 
+    def exact(gas=True, recoil=True):
+        return _mpc_exact(lgm, best, closed, fb_end, fs, params.duration_s, k, gas, recoil)
+
     xi0 = float(_mpc_curves(lgm, best, closed, fb_end, fs, [0.0]).coherence_length_m()[0, k])
-    return _Method("mpc", best, curves=curves,
+    return _Method("mpc", best, curves=curves, exact=exact,
                    check=check, extra_attrs={"admissible": int(math.isfinite(best_xi)),
                                              "ramp_duration_s": float(best.times_s[1]),
                                              "searched_ramp_duration_s": list(searched),
@@ -342,6 +389,23 @@ def _curve_vars(name: str, curves, k: int) -> dict:
             f"{name}__purity": (dim, curves.purity(), {"units": "1"}),
             f"{name}__predicted_position_std": (("time", "axis"), curves.position_std_m(),
                                                 {"units": "m"})}
+
+
+#: separations of the stored coherence functions, in units of their Gaussian part's xi
+SEPARATION_RATIOS = np.linspace(0.0, 3.0, 41)
+
+
+def _exact_vars(name: str, exact, gas_only, data: dict, attrs: dict) -> None:
+    """The exact figures at T (gas as collisions): xi, purity, the coherence function; and xi with
+    the gas alone (``gas_only``)."""
+    data[f"{name}__coherence_function"] = (("separation_ratio",), exact.coherence, {"units": "1"})
+    data[f"{name}__gaussian_part_coherence_function"] = (("separation_ratio",),
+                                                         exact.gaussian_coherence, {"units": "1"})
+    attrs.update({f"{name}__exact_coherence_length_m": exact.coherence_length_m,
+                  f"{name}__exact_purity_final": exact.purity,
+                  f"{name}__exact_purity_sigma": exact.purity_sigma,
+                  f"{name}__gaussian_part_coherence_length_m": exact.gaussian_coherence_length_m,
+                  f"{name}__exact_coherence_length_gas_only_m": gas_only.coherence_length_m})
 
 
 def _nan_if_none(value):
@@ -393,7 +457,11 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
             only = m.curves(np.array([0.0, params.duration_s]), noises[noise_name])
             attrs[f"{name}__coherence_length_{noise_name}_only_m"] = float(
                 only.coherence_length_m()[-1, k])
-        attrs[f"{name}__decoherence_factor"] = xi_t / attrs[f"{name}__coherence_length_none_only_m"]
+        _exact_vars(name, m.exact(), m.exact(recoil=False), data, attrs)
+        attrs[f"{name}__decoherence_factor"] = (attrs[f"{name}__exact_coherence_length_m"]
+                                                / attrs[f"{name}__coherence_length_none_only_m"])
+        attrs[f"{name}__gaussian_decoherence_factor"] = (
+            xi_t / attrs[f"{name}__coherence_length_none_only_m"])
         lit_curves = m.curves(np.array([0.0, params.duration_s]), lit=True)
         xi_lit = lit_curves.coherence_length_m()[:, k]
         attrs[f"{name}__light_on_coherence_length_gain"] = float(xi_lit[-1] / xi_lit[0])
@@ -411,6 +479,11 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     data.update(_curve_vars("free", free, k))
     tweezer, tweezer_attrs = _tweezer_curves(model, p0, params, times)
     data.update(_curve_vars("tweezer", tweezer, k))
+    exact = (k, gas_decoherence_of(model))
+    free_exact = _free_curves(lgm, p0, times, exact=exact)  # no recoil: gas only is the same
+    _exact_vars("free", free_exact, free_exact, data, attrs)
+    _exact_vars("tweezer", _tweezer_curves(model, p0, params, times, exact=exact),
+                _tweezer_curves(model, p0, params, times, exact=exact, recoil_noise=False), data, attrs)
     attrs.update({f"tweezer__{key}": v for key, v in tweezer_attrs.items()})
     end = np.array([0.0, params.duration_s])  # the baselines' decoherence split, as the protocols'
     for noise_name, (gas, recoil) in zip(NOISES, ((True, False), (False, True), (False, False)),
@@ -420,7 +493,9 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
         attrs[f"free__coherence_length_{noise_name}_only_m"] = float(
             _free_curves(lgm, p0, end, gas_noise=gas).coherence_length_m()[-1, k])
     ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s"}),
-                                  "axis": ("axis", list(LAB_AXES), {"units": "1"})})
+                                  "axis": ("axis", list(LAB_AXES), {"units": "1"}),
+                                  "separation_ratio": ("separation_ratio", SEPARATION_RATIOS, {
+                                      "units": "1", "long_name": "separation / Gaussian-part xi"})})
     for v in ds.coords:
         ds[v].attrs.setdefault("units", "1")
     ds.attrs = attrs
@@ -428,6 +503,12 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
 
 
 def _gain(ds, name):
+    """xi(T) / xi(0) with the gas as collisions (exact at T)."""
+    return ds.attrs[f"{name}__exact_coherence_length_m"] / float(ds[f"{name}__coherence_length"][0])
+
+
+def _gaussian_gain(ds, name):
+    """xi(T) / xi(0) of the Gaussian propagation (the gas noise quadratic)."""
     xi = ds[f"{name}__coherence_length"].values
     return float(xi[-1] / xi[0])
 
@@ -449,6 +530,14 @@ def _check_summary(at: dict, key: str) -> dict:
             "linear_failure_time_s": at[f"{key}__linear_failure_time_s"]}
 
 
+def _decoherence_summary(at: dict, name: str) -> dict:
+    """xi at T [m] with each channel alone: the gas as collisions (``gas_only_m``) and quadratic."""
+    return {"gas_only_m": at[f"{name}__exact_coherence_length_gas_only_m"],
+            "gaussian_gas_only_m": at[f"{name}__coherence_length_gas_only_m"],
+            "recoil_only_m": at[f"{name}__coherence_length_recoil_only_m"],
+            "none_only_m": at[f"{name}__coherence_length_none_only_m"]}
+
+
 def summarize(ds: xr.Dataset) -> dict:
     """The protocol with the largest coherence gain at top level, every protocol and baseline below."""
     at = ds.attrs
@@ -462,16 +551,22 @@ def summarize(ds: xr.Dataset) -> dict:
             "searched_coherence_length_gain", "active_force_fraction") if f"{name}__{key}" in at}
         per[name] = {
             "label": at[f"{name}__label"],
-            "coherence_length_m": {"initial": float(xi[0]), "final": float(xi[-1])},
+            "coherence_length_m": {"initial": float(xi[0]),
+                                   "final": at[f"{name}__exact_coherence_length_m"],
+                                   "gaussian_final": float(xi[-1])},
             "coherence_length_gain": _gain(ds, name),
-            "purity_final": float(ds[f"{name}__purity"].values[-1]),
+            "gaussian_coherence_length_gain": _gaussian_gain(ds, name),
+            "purity_final": at[f"{name}__exact_purity_final"],
+            "purity_final_sigma": at[f"{name}__exact_purity_sigma"],
+            "gaussian_purity_final": float(ds[f"{name}__purity"].values[-1]),
             "light_off_s": _none_if_nan(at[f"{name}__light_off_s"]),
             "stop_time_s": at[f"{name}__stop_time_s"],
             "light_on": {"coherence_length_gain": at[f"{name}__light_on_coherence_length_gain"],
                          "purity_final": at[f"{name}__light_on_purity_final"],
                          **_check_summary(at, f"{name}_light_on")},
-            "decoherence": {f"{n}_only_m": at[f"{name}__coherence_length_{n}_only_m"] for n in NOISES}
-            | {"factor": at[f"{name}__decoherence_factor"]},
+            "decoherence": _decoherence_summary(at, name)
+            | {"factor": at[f"{name}__decoherence_factor"],
+               "gaussian_factor": at[f"{name}__gaussian_decoherence_factor"]},
             "predicted_position_std_m": dict(zip(LAB_AXES, ds[f"{name}__predicted_position_std"]
                                                  .values[-1].tolist(), strict=True)),
             "simulated_position_std_m": dict(zip(LAB_AXES, at[f"{name}__simulated_position_std_m"],
@@ -488,11 +583,14 @@ def summarize(ds: xr.Dataset) -> dict:
             "axis": at["axis"], "purity_floor": at["purity_floor"],
             "objective_quantity": at["objective_quantity"],
             "free_expansion_coherence_gain": _gain(ds, "free"),
+            "free_expansion_gaussian_coherence_gain": _gaussian_gain(ds, "free"),
             "tweezer_coherence_gain": _gain(ds, "tweezer"),
-            "free_expansion_purity_final": float(ds["free__purity"].values[-1]),
-            "free_expansion_decoherence": {f"{n}_only_m": at[f"free__coherence_length_{n}_only_m"]
-                                           for n in NOISES},
-            "tweezer_purity_final": float(ds["tweezer__purity"].values[-1]),
+            "tweezer_gaussian_coherence_gain": _gaussian_gain(ds, "tweezer"),
+            "free_expansion_purity_final": at["free__exact_purity_final"],
+            "free_expansion_gaussian_purity_final": float(ds["free__purity"].values[-1]),
+            "free_expansion_decoherence": _decoherence_summary(at, "free"),
+            "tweezer_purity_final": at["tweezer__exact_purity_final"],
+            "tweezer_gaussian_purity_final": float(ds["tweezer__purity"].values[-1]),
             "tweezer": {k.split("__", 1)[1]: v for k, v in at.items() if k.startswith("tweezer__")},
             "initial_occupations": dict(zip(MODE_NAMES, at["initial_occupations"], strict=True)),
             "initial_purity": at["initial_purity"],
@@ -501,7 +599,7 @@ def summarize(ds: xr.Dataset) -> dict:
 
 def plot(ds: xr.Dataset) -> Figures:
     """``quantum_expansion``: the protocols (light-off dotted), coherence length and purity."""
-    fig, axes = new_figure(figsize=(13, 4), nrows=1, ncols=3)
+    fig, axes = new_figure(figsize=(17, 4), nrows=1, ncols=4)
     t = ds.time.values * 1e6
     oc = ds.attrs["omega_c_rad_s"]
     names = ds.attrs["protocols"].split(",")
@@ -517,6 +615,11 @@ def plot(ds: xr.Dataset) -> Figures:
         xi = ds[f"{name}__coherence_length"].values
         axes[1].semilogy(t, xi / xi[0], color=c, label=name)
         axes[2].semilogy(t, ds[f"{name}__purity"], color=c, label=name)
+        xi_g = ds.attrs[f"{name}__gaussian_part_coherence_length_m"]
+        delta = ds.separation_ratio.values * xi_g * 1e12
+        axes[3].plot(delta, ds[f"{name}__coherence_function"], color=c, label=name)
+        axes[3].plot(delta, np.exp(-(delta / (ds[f"{name}__coherence_length"].values[-1] * 1e12)) ** 2),
+                     color=c, ls="--", lw=1)
     floor = ds.attrs["purity_floor"]
     if floor > 0:
         axes[2].axhline(floor, color="k", lw=0.5, ls="--", label="purity floor")
@@ -527,6 +630,10 @@ def plot(ds: xr.Dataset) -> Figures:
     axes[1].legend(fontsize=7)
     axes[2].set(xlabel="time [µs]", ylabel="purity", title="purity of the three-axis state")
     axes[2].legend(fontsize=7)
+    axes[3].axhline(math.exp(-1), color="k", lw=0.5, ls=":")
+    axes[3].set(xlabel=r"separation $\Delta$ [pm]", ylabel=r"$|\rho(\Delta/2, -\Delta/2)| / \rho(0, 0)$",
+                title="coherence function at T (dashed: quadratic gas)")
+    axes[3].legend(fontsize=7)
     return {"quantum_expansion": fig}
 
 
