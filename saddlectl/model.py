@@ -30,7 +30,8 @@ DERIVED_UNITS = {
     "waist_m": "m", "rayleigh_range_m": "m", "wavelength_m": "m", "power_W": "W",
     "material": "", "radius_m": "m", "refractive_index": "1", "mass_kg": "kg",
     "density_kg_m3": "kg/m^3", "polarizability_re": "F m^2",
-    "polarizability_im": "F m^2", "extinction_cross_section_m2": "m^2",
+    "polarizability_im": "F m^2", "extinction_cross_section_m2": "m^2", "polarizability_model": "",
+    "magnetic_dipole_over_electric": "1", "electric_quadrupole_over_dipole": "1",
     "scattering_cross_section_m2": "m^2", "damping_rate_per_s": "1/s", "knudsen_number": "1",
     "thermal_velocity_m_s": "m/s", "thermal_force_psd_N2_s": "N^2 s",
     "omega_x_rad_s": "rad/s", "omega_x_hz": "Hz", "omega_y_rad_s": "rad/s", "omega_y_hz": "Hz",
@@ -119,7 +120,7 @@ class TrapModel:
         volume = particle.sphere_volume(p.radius)
         self.mass_kg = p.mass if p.mass is not None else p.density * volume
         self.density_kg_m3 = self.mass_kg / volume
-        self.alpha = particle.polarizability(
+        self.alpha = particle.POLARIZABILITIES[p.polarizability](
             p.radius, complex(p.refractive_index, p.extinction_coefficient), laser.wavelength)
         self.sigma_ext_m2 = particle.extinction_cross_section(self.alpha, laser.wavelength)
         self.sigma_scat_m2 = particle.scattering_cross_section(self.alpha, laser.wavelength)
@@ -453,13 +454,18 @@ class TrapModel:
                 "waist_m": self.beam.waist_m, "rayleigh_range_m": self.beam.rayleigh_range_m}
 
     def _particle_quantities(self) -> dict[str, Any]:
-        particle = self.setup.particle
-        return {"material": particle.material, "radius_m": particle.radius,
-                "refractive_index": particle.refractive_index,
+        p = self.setup.particle
+        b1, a2 = particle.multipole_error(p.radius, complex(p.refractive_index,
+                                                            p.extinction_coefficient),
+                                          self.beam.wavelength_m)
+        return {"material": p.material, "radius_m": p.radius,
+                "refractive_index": p.refractive_index,
                 "mass_kg": self.mass_kg, "density_kg_m3": self.density_kg_m3,
+                "polarizability_model": p.polarizability,
                 "polarizability_re": self.alpha.real, "polarizability_im": self.alpha.imag,
                 "extinction_cross_section_m2": self.sigma_ext_m2,
-                "scattering_cross_section_m2": self.sigma_scat_m2}
+                "scattering_cross_section_m2": self.sigma_scat_m2,
+                "magnetic_dipole_over_electric": b1, "electric_quadrupole_over_dipole": a2}
 
     def _gas_quantities(self) -> dict[str, Any]:
         return {"damping_rate_per_s": self.damping_rate_per_s, "knudsen_number": self.knudsen_number,

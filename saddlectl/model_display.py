@@ -10,10 +10,16 @@ from __future__ import annotations
 
 import html
 import math
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
+from saddlectl.errors import ConfigWarning
 from saddlectl.physics.focusing import is_vectorial
+from saddlectl.physics.particle import MULTIPOLE_WARNING
+
+#: the rows whose value is the dipole model's error estimate (|b_1 / a_1|, |a_2 / a_1|)
+MULTIPOLE_KEYS = ("magnetic_dipole_over_electric", "electric_quadrupole_over_dipole")
 
 __all__ = ["format_value", "hz_text", "info_rows", "model_html", "model_repr"]
 
@@ -59,6 +65,11 @@ def info_rows(quantities: Mapping[str, Any]) -> list[tuple[str, str, str, str]]:
             notes.append(f"({hz_text(twin)})")
         if key == "omega_x_rad_s" and quantities.get("saddle") == "yes":
             notes.append("(anti-trapping)")
+        if key in MULTIPOLE_KEYS and numeric and value > MULTIPOLE_WARNING:
+            notes.append(f"(above {MULTIPOLE_WARNING:.0%}: the dipole model's error)")
+            warnings.warn(f"particle: {key} = {value:.3g}, above {MULTIPOLE_WARNING:.0%}; the dipole "
+                          "force model (either particle.polarizability) is off by about as much",
+                          ConfigWarning, stacklevel=2)
         rows.append((key, format_value(value), DERIVED_UNITS.get(key, "") if numeric else "",
                      "  ".join(notes)))
     return rows

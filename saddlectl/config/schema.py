@@ -112,6 +112,11 @@ class Particle(_Frozen):
         description="real part of n at the wavelength; default: the material's n(laser.wavelength)")
     extinction_coefficient: float = Field(default=0.0, ge=0.0, le=MAX_EXTINCTION,
                                           description="imaginary part of n")
+    polarizability: Literal["corrected_dipole", "mie_dipole"] = Field(
+        default="corrected_dipole",
+        description="corrected_dipole: Clausius-Mossotti with the radiative and depolarisation "
+                    "corrections (the paper's); mie_dipole: the exact dipole term 6 pi eps0 i a_1 / "
+                    "k^3 of the Mie series (saddlectl.physics.particle)")
     mass: Mass | None = Field(
         default=None, gt=0, description="[kg]; any two of radius, mass, density (the third follows)")
     density: Density | None = Field(default=None, ge=DENSITY_BOUNDS_KG_M3[0],

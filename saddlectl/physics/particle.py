@@ -150,6 +150,10 @@ def mie_dipole_polarizability(radius_m: float, refractive_index: complex,
     return complex(6.0j * math.pi * sc.epsilon_0 * a[0] / k**3)
 
 
+#: |b_1 / a_1| or |a_2 / a_1| above which ``saddlectl info`` warns that the dipole model is off
+MULTIPOLE_WARNING = 0.05
+
+
 def multipole_error(radius_m: float, refractive_index: complex,
                     wavelength_m: float) -> tuple[float, float]:
     """(|b_1 / a_1|, |a_2 / a_1|): the magnetic-dipole and electric-quadrupole terms against a_1.
@@ -168,3 +172,7 @@ def multipole_error(radius_m: float, refractive_index: complex,
     """
     a, b = mie_coefficients(2.0 * math.pi * radius_m / wavelength_m, refractive_index, n_max=2)
     return float(abs(b[0] / a[0])), float(abs(a[1] / a[0]))
+
+
+#: ``particle.polarizability`` -> alpha(radius [m], n, wavelength [m]) [F m^2]
+POLARIZABILITIES = {"corrected_dipole": polarizability, "mie_dipole": mie_dipole_polarizability}
