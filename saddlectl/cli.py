@@ -525,8 +525,8 @@ def _floquet_threshold(model) -> dict:
     from saddlectl.model import with_hz
     from saddlectl.stability.threshold import omega_c_floquet
 
-    saddle = model.saddle_problem() is None
-    return with_hz("omega_c_floquet", omega_c_floquet(model) if saddle else None)
+    defined = model.saddle_problem() is None and model.axial_equilibrium_problem() is None
+    return with_hz("omega_c_floquet", omega_c_floquet(model) if defined else None)
 
 
 def _mode_heating(model, omega_ratio: float) -> dict:

@@ -19,7 +19,7 @@ from saddlectl.config.loading import load_setup
 from saddlectl.config.schema import Setup
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import rotation
-from saddlectl.physics import gas, noise, particle
+from saddlectl.physics import gas, lens_window, noise, particle
 from saddlectl.physics.field import BeamSpec
 from saddlectl.physics.focusing import focused_beam, is_vectorial
 from saddlectl.symbolic.casadi_model import ForceParameters, SymbolicModel
@@ -37,7 +37,7 @@ DERIVED_UNITS = {
     "omega_x_rad_s": "rad/s", "omega_x_hz": "Hz", "omega_y_rad_s": "rad/s", "omega_y_hz": "Hz",
     "omega_z_rad_s": "rad/s", "omega_z_hz": "Hz", "anti_trapping_axis": "", "saddle": "",
     "peak_separation_x_m": "m", "peak_separation_y_m": "m",
-    "z_eq_m": "m", "omega_z_eq_rad_s": "rad/s", "omega_z_eq_hz": "Hz",
+    "z_eq_m": "m", "axial_equilibrium": "", "omega_z_eq_rad_s": "rad/s", "omega_z_eq_hz": "Hz",
     "omega_c_rad_s": "rad/s", "omega_c_hz": "Hz",
     "omega_c_linearised_rad_s": "rad/s", "omega_c_linearised_hz": "Hz",
     "omega_c_floquet_rad_s": "rad/s", "omega_c_floquet_hz": "Hz",
@@ -191,9 +191,29 @@ class TrapModel:
             raise SolverError(
                 "no stable axial equilibrium: the scattering force exceeds the axial gradient force "
                 f"everywhere within 3 z_R (w0 = {self.beam.waist_m:.3g} m); use a smaller waist "
-                "(larger NA), a smaller particle or disable forces.scattering")
+                "(larger NA), a smaller particle or disable forces.scattering" + self._window_hint())
         i = crossing[0]
         return float(optimize.brentq(fz, grid[i], grid[i + 1], xtol=1e-16, rtol=1e-14))
+
+    def _window_hint(self) -> str:
+        """For a lens: the filling factor from which it holds the particle axially (or none)."""
+        if not is_vectorial(self.beam):
+            return ""
+        f_min = lens_window.axial_equilibrium_filling_factor_min(
+            self.beam, self.beam.lens, re_alpha=self.alpha.real, sigma_ext_m2=self.sigma_ext_m2,
+            tol=1e-3)
+        na = self.setup.laser.numerical_aperture
+        if not math.isfinite(f_min):
+            return f"; behind NA {na:g} no beam.focusing.filling_factor up to 4 holds it"
+        return f"; behind NA {na:g} beam.focusing.filling_factor >= {f_min:.3g} would hold it"
+
+    def axial_equilibrium_problem(self) -> str | None:
+        """None when the particle has a stable axial equilibrium (:attr:`z_eq_m`), else why not."""
+        try:
+            self.z_eq_m
+        except SolverError as exc:
+            return str(exc).removeprefix("no stable axial equilibrium: ")
+        return None
 
     def _axial_forces(self, zs: np.ndarray) -> np.ndarray:
         """:meth:`_axial_force` on an array of z [m] in one mapped evaluation (angles included)."""
@@ -493,6 +513,9 @@ class TrapModel:
                 "saddle": "yes" if problem is None else f"no: {problem}", **peaks}
 
     def _axial_quantities(self) -> dict[str, Any]:
+        problem = self.axial_equilibrium_problem()
+        if problem is not None:
+            return {"z_eq_m": None, "axial_equilibrium": f"no axial equilibrium: {problem}", **with_hz("omega_z_eq", None)}
         angles = (0.0,) if self.rigid else _HALF_TURN  # a focus that changes shape: averaged
         a_eq = np.mean([self.rotating_frame_matrices(0.0, theta)[0] for theta in angles], axis=0)
         return {"z_eq_m": self.z_eq_m, **with_hz("omega_z_eq", math.sqrt(max(-a_eq[5, 2], 0.0)))}
@@ -504,7 +527,8 @@ class TrapModel:
     def _linearised_threshold_quantities(self) -> dict[str, Any]:
         # the rotating-frame eigenvalues describe a rigidly turning focus only (otherwise: the
         # Floquet threshold, saddlectl.stability.threshold.omega_c_floquet)
-        defined = self.rigid and self.saddle_problem() is None
+        defined = (self.rigid and self.saddle_problem() is None
+                   and self.axial_equilibrium_problem() is None)
         return with_hz("omega_c_linearised", self.omega_c_numerical() if defined else None)
 
     def imperfections(self) -> dict[str, Any]:

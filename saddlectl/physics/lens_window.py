@@ -19,6 +19,7 @@ angle (16 angles over a half turn), and the first stable zero of the angle-avera
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -159,7 +160,7 @@ def _first_change(predicate, lo: float, hi: float, n_scan: int, tol: float) -> f
     bisection); inf when it never does."""
     grid = np.geomspace(lo, hi, n_scan)
     first = predicate(grid[0])
-    for a, b in zip(grid[:-1], grid[1:], strict=True):
+    for a, b in itertools.pairwise(grid):
         if predicate(b) != first:
             while b - a > tol * a:
                 mid = math.sqrt(a * b)

@@ -54,15 +54,26 @@ def test_saddle_axial_recoil_at_z_eq():
     assert psd[1] / psd[0] == pytest.approx(2.0, rel=1e-12)
 
 
-def test_vectorial_focus_paraxial_limit():
-    """The vectorial focus of a weakly focused LG00 (small NA): the phase gradient of its E at the
-    focus is the paraxial k - 1/z_R to the order of the NA^2 corrections."""
-    model = load_model(MODELS / "paper_table1.yaml", {"beam.focusing.model": "vectorial",
-                                                      "laser.numerical_aperture": 0.2,
-                                                      "beam.modes": [{"p": 0, "l": 0, "amplitude": 1.0}]})
-    beam = model.beam
-    k = beam.wavenumber_per_m
+def test_vectorial_focus_matches_the_debye_integral():
+    """x-polarised LG00 behind NA 0.6 (f0 = 1): k_z at the focus is k <cos th> over the on-axis
+    Debye integrand of E_x (sqrt(cos th) sin th (1 + cos th) / 2 exp(-sin^2 th / (f0 NA)^2)),
+    a quadrature independent of the plane-wave sum."""
+    from scipy import integrate
+
+    from saddlectl.physics.focusing import FocusedBeam
+    from saddlectl.physics.vectorial_field import Lens, plane_waves
+
+    na, f0 = 0.6, 1.0
+    paraxial = _gaussian(1e-6)
+    lens = Lens(numerical_aperture=na, filling_factor=f0)
+    beam = FocusedBeam(modes=paraxial.modes, waist_m=1e-6, wavelength_m=paraxial.wavelength_m,
+                       power_W=paraxial.power_W, lens=lens, waves=plane_waves(paraxial, lens))
+
+    def integrand(t, power):
+        c = math.cos(t)
+        return math.sqrt(c) * math.sin(t) * (1 + c) / 2 * math.exp(-(math.sin(t) / (f0 * na)) ** 2) * c**power
+
+    top = math.asin(na)
+    mean_cos = integrate.quad(integrand, 0, top, args=(1,))[0] / integrate.quad(integrand, 0, top, args=(0,))[0]
     kl = local_wavevector_per_m(beam, (0.0, 0.0, 0.0))
-    waist = beam.lens.paraxial_waist_m(beam.wavelength_m)
-    zr = math.pi * waist**2 / beam.wavelength_m
-    assert kl[2] / k == pytest.approx(1 - 1 / (k * zr), abs=0.01)
+    assert kl[2] == pytest.approx(beam.wavenumber_per_m * mean_cos, rel=1e-8)
