@@ -210,7 +210,7 @@ class TrapModel:
     def axial_equilibrium_problem(self) -> str | None:
         """None when the particle has a stable axial equilibrium (:attr:`z_eq_m`), else why not."""
         try:
-            self.z_eq_m
+            _ = self.z_eq_m
         except SolverError as exc:
             return str(exc).removeprefix("no stable axial equilibrium: ")
         return None
@@ -515,7 +515,8 @@ class TrapModel:
     def _axial_quantities(self) -> dict[str, Any]:
         problem = self.axial_equilibrium_problem()
         if problem is not None:
-            return {"z_eq_m": None, "axial_equilibrium": f"no axial equilibrium: {problem}", **with_hz("omega_z_eq", None)}
+            return {"z_eq_m": None, "axial_equilibrium": f"no axial equilibrium: {problem}",
+                    **with_hz("omega_z_eq", None)}
         angles = (0.0,) if self.rigid else _HALF_TURN  # a focus that changes shape: averaged
         a_eq = np.mean([self.rotating_frame_matrices(0.0, theta)[0] for theta in angles], axis=0)
         return {"z_eq_m": self.z_eq_m, **with_hz("omega_z_eq", math.sqrt(max(-a_eq[5, 2], 0.0)))}

@@ -2,7 +2,9 @@
 # LG model, against the filling factor f0 = w_pupil / (f NA), behind the NA 0.6 aperture and
 # unclipped, in x and circular polarisation: aperture transmission, orientation-averaged focal
 # frequencies, Omega_c of the average shape, the exact Floquet threshold and the Floquet growth map
-# for linear polarisation; gradient force only (the reference numbers of the issue). A Monte Carlo
+# for linear polarisation; with the gradient force only (the reference numbers of issue 15) and with
+# the scattering force (issue 28: the axial equilibrium), and the feasibility window of the lens
+# (the largest filling factor with a saddle, the smallest with an axial equilibrium) over NA. A Monte Carlo
 # check on the nonlinear plant with the vectorial field (its polynomial force surrogate) at four
 # cases, one of them between the average-shape and the Floquet threshold of x polarisation.
 # Run it on two cores with --workers 2.
@@ -15,10 +17,11 @@ params:
   filling_factors: [0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 1.0, 1.5, 2.0]
   apertures: [true, false]
   polarizations: [x, circular]
-  scattering: false
+  window_numerical_apertures: [0.5, 0.6, 0.7, 0.8, 0.9]   # the window figure (with the setup's NA)
   floquet: true
 smoke:
   filling_factors: [0.6]
+  window_numerical_apertures: [0.6]
   apertures: [true]
   map_omega_ratios: [0.9, 1.0, 1.1]
   monte_carlo:

@@ -45,4 +45,7 @@ smoke:
   n_particles: 24
   n_times: 21
   n_release: 4
-  mpc: {ramp_duration_s: [3.0e-6, 8.0e-6]}
+  switching_grid_points: 4
+  switching_starts: 1
+  switching_max_iter: 10
+  mpc: {ramp_duration_s: [3.0e-6, 8.0e-6], n_particles: 12}

@@ -556,6 +556,8 @@ def summarize(ds: xr.Dataset) -> dict:
         "ground_state_reachable": _reachable(ds, "min_occupation"),
         "ground_state_floor_region": _reachable(ds, "floor_occupation"),
         "recoil_heating_quanta_per_s": {s: rc.sel(source=s).values.tolist() for s in SOURCES},
+        "tweezer_axis_recoil_heating_quanta_per_s": dict(zip(
+            "xyz", ds["tweezer_axis_heating_rate_quanta_per_s"].values.tolist(), strict=True)),
         "recoil_heating_ratio_tweezer_over_saddle": {
             s: (rc.sel(source=s) / rc.sel(source="saddle")).values.tolist() for s in SOURCES[1:]},
         "gas_recoil_crossover_pressure_Pa": ds["gas_recoil_crossover_pressure_Pa"].values.tolist(),
@@ -673,7 +675,10 @@ def _plot_recoil(ds: xr.Dataset):
     for j, source in enumerate(SOURCES):
         ax.bar(x + 0.27 * (j - 1), ds["recoil_comparison_quanta_per_s"].sel(source=source),
                0.25, label=source.replace("_", " "))
-    ax.set_xticks(x, [m.replace("_", " ") for m in MODE_NAMES])
+    lab = np.arange(3) + len(MODE_NAMES) + 0.5  # the same-power tweezer along each lab axis
+    ax.bar(lab, ds["tweezer_axis_heating_rate_quanta_per_s"], 0.5, color="C3",
+           label="tweezer same power, per lab axis")
+    ax.set_xticks(np.r_[x, lab], [m.replace("_", " ") for m in MODE_NAMES] + ["tweezer x", "y", "z"])
     ax.set_yscale("log")
     ax.set_ylabel("photon-recoil heating [quanta/s]")
     ax.set_title(f"{ds.attrs['setup_name']}, {ds.attrs['setup_power_W']:g} W", fontsize=9)

@@ -10,9 +10,12 @@ a modulation at 2 Omega in the rotating frame) the exact Floquet threshold
 of Omega / Omega_c (the stability map). The paraxial model of the same setup is the reference;
 the saddle exists while omega_x^2 > 0, and the study reports the filling factor where it stops.
 
-Forces: the gradient force only by default (``scattering: false``, as the issue's reference
-numbers), so that the equilibrium is the focus; with the scattering force a weakly focusing lens
-may not hold the particle axially at all.
+Forces: every point with the gradient force only (the equilibrium is the focus) and with the
+scattering force (a weakly focusing lens may not hold the particle axially at all: status
+"failed: no stable axial equilibrium"). The feasibility window of the lens
+(:func:`saddlectl.physics.lens_window.lens_window`): the largest filling factor with a saddle and
+the smallest with an axial equilibrium (with scattering), behind the setup's NA and the
+``window_numerical_apertures``.
 
 Monte Carlo check (``monte_carlo``): at a few (aperture, f0, polarisation, Omega / Omega_c)
 cases the nonlinear plant with the vectorial field (its polynomial force surrogate, error stated
@@ -28,6 +31,7 @@ circular keeps it.
 from __future__ import annotations
 
 import functools
+import itertools
 import json
 import math
 from typing import Annotated, Literal
@@ -38,6 +42,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.errors import SaddlectlError
 from saddlectl.model import TrapModel
+from saddlectl.physics import particle
+from saddlectl.physics.field import beam_spec
+from saddlectl.physics.focusing import lens_of
+from saddlectl.physics.lens_window import lens_window
 from saddlectl.simulator.core import simulate
 from saddlectl.simulator.force_surrogate import fit_force_surrogate
 from saddlectl.stability.lab_frame import lab_frame_system
@@ -110,7 +118,9 @@ class LensParams(BaseModel):
     apertures: tuple[bool, ...] = Field(default=(True, False), min_length=1,
                                         description="clipped at the NA (true) and unclipped (false)")
     polarizations: tuple[PolarizationName, ...] = Field(default=("x", "circular"), min_length=1)
-    scattering: bool = Field(default=False, description="include the scattering force")
+    window_numerical_apertures: tuple[float, ...] = Field(
+        default=(0.5, 0.6, 0.7, 0.8, 0.9), min_length=1,
+        description="NAs of the feasibility-window figure (the setup's NA is always included)")
     floquet: bool = Field(default=True, description="Floquet threshold and map for linear polarisation")
     map_omega_ratios: tuple[OmegaRatio, ...] = Field(
         default=tuple(np.round(np.linspace(0.6, 2.0, 29), 4).tolist()), min_length=1,
@@ -124,7 +134,28 @@ class LensParams(BaseModel):
         _distinct("apertures", self.apertures)
         _distinct("polarizations", self.polarizations)
         _distinct("map_omega_ratios", self.map_omega_ratios)
+        _distinct("window_numerical_apertures", self.window_numerical_apertures, lambda a: f"{a:g}")
+        for i, na in enumerate(self.window_numerical_apertures):
+            if not 0 < na < 1:
+                raise ValueError(f"window_numerical_apertures.{i}: got {na!r}, expected a number in (0, 1)")
         return self
+
+
+#: the force models of every point: gradient only, and with the scattering force
+FORCES = ("gradient", "with_scattering")
+
+
+def window_point(item: dict) -> dict:
+    """The lens window at one NA (a task function): f0_max (saddle), f0_min (axial equilibrium)."""
+    setup = point_setup(item["base_setup"], {"laser.numerical_aperture": item["numerical_aperture"],
+                                             "beam.focusing.aperture": True})
+    p = setup.particle
+    n = complex(p.refractive_index, p.extinction_coefficient)
+    alpha = particle.POLARIZABILITIES[p.polarizability](p.radius, n, setup.laser.wavelength)
+    window = lens_window(beam_spec(setup), lens_of(setup), re_alpha=alpha.real,
+                         sigma_ext_m2=particle.extinction_cross_section(alpha, setup.laser.wavelength))
+    return {"saddle_filling_factor_max": window.saddle_filling_factor_max,
+            "axial_equilibrium_filling_factor_min": window.axial_equilibrium_filling_factor_min}
 
 
 @functools.lru_cache(maxsize=4)
@@ -175,7 +206,7 @@ def lens_point(item: dict) -> dict:
 
     nan3 = [math.nan] * 3
     ratios = item["map_omega_ratios"]
-    out = {"transmission": math.nan, "omega_rad_s": nan3, "omega_x2": math.nan,
+    out = {"transmission": math.nan, "omega_rad_s": nan3, "omega_x2": math.nan, "z_eq_m": math.nan,
            "omega_c_rad_s": math.nan, "omega_c_floquet_rad_s": math.nan,
            "growth_per_s": [math.nan] * len(ratios), "status": "ok"}
     try:
@@ -186,6 +217,11 @@ def lens_point(item: dict) -> dict:
         out["omega_rad_s"] = [math.copysign(math.sqrt(abs(w2)), w2) for w2 in stiffness]
         omega_c = model.omega_c_closed_form()
         out["omega_c_rad_s"] = omega_c
+        problem = model.axial_equilibrium_problem()
+        if problem is not None:
+            out["status"] = f"failed: no axial equilibrium: {problem}"
+            return out
+        out["z_eq_m"] = model.z_eq_m
         if omega_c > 0 and item["floquet"] and not model.rigid:
             out["omega_c_floquet_rad_s"] = omega_c_floquet(model, rtol=1e-5)
             out["growth_per_s"] = [
@@ -200,40 +236,42 @@ def lens_point(item: dict) -> dict:
 
 def compute(model, params: LensParams, ctx) -> xr.Dataset:
     base_data = model.setup.model_dump(mode="json")
-    base_data["forces"]["scattering"] = params.scattering
     base_data["beam"]["focusing"]["model"] = "vectorial"
+    base_data["forces"]["scattering"] = False  # the Monte Carlo cases: gradient force only
     base = json.dumps(base_data)
     f0s, aps, pols = params.filling_factors, params.apertures, params.polarizations
     tasks = {}
-    for a in aps:
-        for p in pols:
-            for f in f0s:
-                tasks[f"{int(a)}/{p}/{f:g}"] = {
-                    "base_setup": base, "map_omega_ratios": list(params.map_omega_ratios),
-                    "floquet": params.floquet,
-                    "overrides": {"beam.focusing.filling_factor": float(f), "beam.focusing.aperture": a,
-                                  "laser.polarization": p}}
+    for s, force in enumerate(FORCES):
+        for a in aps:
+            for p in pols:
+                for f in f0s:
+                    tasks[f"{force}/{int(a)}/{p}/{f:g}"] = {
+                        "base_setup": base, "map_omega_ratios": list(params.map_omega_ratios),
+                        "floquet": params.floquet,
+                        "overrides": {"beam.focusing.filling_factor": float(f),
+                                      "beam.focusing.aperture": a, "laser.polarization": p,
+                                      "forces.scattering": bool(s)}}
     results = ctx.map(lens_point, tasks, desc="lens points")
-    shape = (len(aps), len(pols), len(f0s))
+    shape = (len(FORCES), len(aps), len(pols), len(f0s))
     n_map = len(params.map_omega_ratios)
-    trans, wx2, omc, omf = (np.full(shape, np.nan) for _ in range(4))
+    trans, wx2, zeq, omc, omf = (np.full(shape, np.nan) for _ in range(5))
     omega = np.full((*shape, 3), np.nan)
     growth = np.full((*shape, n_map), np.nan)
     status = np.empty(shape, dtype=object)
-    for i, a in enumerate(aps):
-        for j, p in enumerate(pols):
-            for k, f in enumerate(f0s):
-                r = results[f"{int(a)}/{p}/{f:g}"]
-                if isinstance(r, TaskFailure):
-                    status[i, j, k] = f"failed: task {r.message}"
-                    continue
-                trans[i, j, k], wx2[i, j, k] = r["transmission"], r["omega_x2"]
-                omega[i, j, k] = r["omega_rad_s"]
-                omc[i, j, k], omf[i, j, k] = r["omega_c_rad_s"], r["omega_c_floquet_rad_s"]
-                growth[i, j, k] = r["growth_per_s"]
-                status[i, j, k] = r["status"]
-    paraxial = _paraxial_reference(model, params.scattering)
-    dims = ("aperture", "polarization", "filling_factor")
+    for index in np.ndindex(shape):
+        s, i, j, k = index
+        r = results[f"{FORCES[s]}/{int(aps[i])}/{pols[j]}/{f0s[k]:g}"]
+        if isinstance(r, TaskFailure):
+            status[index] = f"failed: task {r.message}"
+            continue
+        trans[index], wx2[index], zeq[index] = r["transmission"], r["omega_x2"], r["z_eq_m"]
+        omega[index] = r["omega_rad_s"]
+        omc[index], omf[index] = r["omega_c_rad_s"], r["omega_c_floquet_rad_s"]
+        growth[index] = r["growth_per_s"]
+        status[index] = r["status"]
+    paraxial = _paraxial_reference(model)
+    window_vars, window_coords = _window(model, params, base, ctx)
+    dims = ("force", "aperture", "polarization", "filling_factor")
     mc_vars, mc_coords = _monte_carlo(params, base, ctx)
     return xr.Dataset(
         {
@@ -242,21 +280,22 @@ def compute(model, params: LensParams, ctx) -> xr.Dataset:
                 "units": "rad/s", "long_name": "orientation-averaged focal frequencies (x' negative: "
                                                "trapping, i.e. no saddle)"}),
             "omega_x2": (dims, wx2, {"units": "rad^2/s^2", "long_name": "anti-trapping curvature"}),
+            "z_eq_m": (dims, zeq, {"units": "m", "long_name": "axial equilibrium"}),
             "omega_c_rad_s": (dims, omc, {"units": "rad/s", "long_name": "closed form, average shape"}),
             "omega_c_floquet_rad_s": (dims, omf, {"units": "rad/s", "long_name": "Floquet threshold"}),
             "growth_per_s": ((*dims, "omega_ratio"), growth, {
                 "units": "1/s", "long_name": "Floquet growth rate (linear polarisation)"}),
             "status": (dims, status.astype(str), {"units": "1"}),
-            **mc_vars,
+            **mc_vars, **window_vars,
         },
-        coords={"aperture": ("aperture", np.array(aps, dtype=bool), {"units": "1"}),
+        coords={"force": ("force", list(FORCES), {"units": "1"}),
+                "aperture": ("aperture", np.array(aps, dtype=bool), {"units": "1"}),
                 "polarization": ("polarization", list(pols), {"units": "1"}),
                 "filling_factor": ("filling_factor", np.array(f0s, float), {"units": "1"}),
                 "axis": ("axis", ["x", "y", "z"], {"units": "1"}),
                 "omega_ratio": ("omega_ratio", np.array(params.map_omega_ratios), {"units": "1"}),
-                **mc_coords},
+                **mc_coords, **window_coords},
         attrs={"numerical_aperture": model.setup.laser.numerical_aperture,
-               "scattering": int(params.scattering),
                "paraxial_omega_rad_s": paraxial[0], "paraxial_omega_c_rad_s": paraxial[1],
                "monte_carlo": "none" if params.monte_carlo is None else (
                    f"{params.monte_carlo.n_particles} particles, {params.monte_carlo.duration_s:g} s, "
@@ -302,9 +341,28 @@ def _monte_carlo(params: LensParams, base: str, ctx) -> tuple[dict, dict]:
     return data, {"mc_case": ("mc_case", labels, {"units": "1"})}
 
 
-def _paraxial_reference(model, scattering: bool) -> tuple[list[float], float]:
+def _window(model, params: LensParams, base: str, ctx) -> tuple[dict, dict]:
+    """The window's data variables over NA (the setup's NA included)."""
+    nas = sorted({*params.window_numerical_apertures, model.setup.laser.numerical_aperture})
+    tasks = {f"{na:g}": {"base_setup": base, "numerical_aperture": na} for na in nas}
+    results = ctx.map(window_point, tasks, desc="lens windows")
 
-    setup = point_setup(model.setup.model_dump_json(), {"forces.scattering": scattering,
+    def column(key):
+        return np.array([np.nan if isinstance(r, TaskFailure) else r[key]
+                         for r in (results[f"{na:g}"] for na in nas)], float)
+
+    dim = ("window_na",)
+    return ({"saddle_filling_factor_max": (dim, column("saddle_filling_factor_max"), {
+                "units": "1", "long_name": "largest f0 with a saddle (behind the aperture)"}),
+             "axial_equilibrium_filling_factor_min": (dim, column("axial_equilibrium_filling_factor_min"), {
+                 "units": "1", "long_name": "smallest f0 with an axial equilibrium (scattering; "
+                                            "NaN: no window)"})},
+            {"window_na": ("window_na", np.array(nas, float), {"units": "1"})})
+
+
+def _paraxial_reference(model) -> tuple[list[float], float]:
+
+    setup = point_setup(model.setup.model_dump_json(), {"forces.scattering": False,
                                                         "beam.focusing.model": "paraxial"})
     reference = TrapModel(setup)
     return ([math.sqrt(abs(w2)) for w2 in reference.focal_stiffness()],
@@ -327,21 +385,30 @@ def summarize(ds: xr.Dataset) -> dict:
                         "omega_c_hz": ds.attrs["paraxial_omega_c_rad_s"] / (2 * math.pi)},
            "monte_carlo": {"method": ds.attrs["monte_carlo"], "cases": _monte_carlo_summary(ds)},
            "cases": {}}
+    na = ds.attrs["numerical_aperture"]
+    at_na = ds.sel(window_na=na)
+    out["saddle_filling_factor_max"] = float(at_na["saddle_filling_factor_max"])
+    out["axial_equilibrium_filling_factor_min"] = float(at_na["axial_equilibrium_filling_factor_min"])
+    out["window"] = {f"{v:g}": {"saddle_filling_factor_max": float(ds["saddle_filling_factor_max"][i]),
+                                "axial_equilibrium_filling_factor_min": float(
+                                    ds["axial_equilibrium_filling_factor_min"][i])}
+                     for i, v in enumerate(ds["window_na"].values)}
     f0s = ds["filling_factor"].values
-    for a in ds["aperture"].values:
-        for p in ds["polarization"].values:
-            sel = ds.sel(aperture=a, polarization=p)
-            key = f"{'aperture' if a else 'unclipped'}/{p}"
-            out["cases"][key] = {
-                "saddle_limit_filling_factor": saddle_limit(f0s, sel["omega_x2"].values),
-                "by_filling_factor": {
-                    f"{f:g}": {"transmission": float(sel["transmission"].values[k]),
-                               "omega_hz": (sel["omega_rad_s"].values[k] / (2 * math.pi)).tolist(),
-                               "omega_c_hz": float(sel["omega_c_rad_s"].values[k]) / (2 * math.pi),
-                               "omega_c_floquet_hz": float(sel["omega_c_floquet_rad_s"].values[k])
-                               / (2 * math.pi),
-                               "status": str(sel["status"].values[k])}
-                    for k, f in enumerate(f0s)}}
+    for force, a, p in itertools.product(ds["force"].values, ds["aperture"].values,
+                                         ds["polarization"].values):
+        sel = ds.sel(force=force, aperture=a, polarization=p)
+        key = f"{'aperture' if a else 'unclipped'}/{p}" + ("" if force == "gradient" else f"/{force}")
+        out["cases"][key] = {
+            "saddle_limit_filling_factor": saddle_limit(f0s, sel["omega_x2"].values),
+            "by_filling_factor": {
+                f"{f:g}": {"transmission": float(sel["transmission"].values[k]),
+                           "omega_hz": (sel["omega_rad_s"].values[k] / (2 * math.pi)).tolist(),
+                           "omega_c_hz": float(sel["omega_c_rad_s"].values[k]) / (2 * math.pi),
+                           "z_eq_m": float(sel["z_eq_m"].values[k]),
+                           "omega_c_floquet_hz": float(sel["omega_c_floquet_rad_s"].values[k])
+                           / (2 * math.pi),
+                           "status": str(sel["status"].values[k])}
+                for k, f in enumerate(f0s)}}
     return out
 
 
@@ -369,12 +436,13 @@ def _monte_carlo_summary(ds: xr.Dataset) -> dict:
 
 def plot(ds: xr.Dataset) -> Figures:
     f0s = ds["filling_factor"].values
-    n_panels = 4 if "mc_case" in ds.coords else 3
+    n_panels = 5 if "mc_case" in ds.coords else 4
     fig, axes = new_figure(figsize=(4.7 * n_panels, 4.2), nrows=1, ncols=n_panels)
     styles = {True: "-", False: "--"}
+    gradient = ds.sel(force="gradient")
     for a in ds["aperture"].values:
         for j, p in enumerate(ds["polarization"].values):
-            sel = ds.sel(aperture=a, polarization=p)
+            sel = gradient.sel(aperture=a, polarization=p)
             label = f"{'NA ' + format(ds.attrs['numerical_aperture'], 'g') if a else 'unclipped'}, {p}"
             for k, name in enumerate(("$x'$ (anti-trapping)", "$y'$", "$z$")):
                 axes[0].plot(f0s, sel["omega_rad_s"].values[:, k] / RAD_S_PER_KHZ, styles[bool(a)],
@@ -400,16 +468,30 @@ def plot(ds: xr.Dataset) -> Figures:
     axes[1].legend(fontsize=6)
     linear = [p for p in ds["polarization"].values if p != "circular"]
     if linear:
-        sel = ds.sel(aperture=ds["aperture"].values[0], polarization=linear[0])
+        sel = gradient.sel(aperture=ds["aperture"].values[0], polarization=linear[0])
         growth = sel["growth_per_s"].values.T
         mesh = axes[2].pcolormesh(f0s, ds["omega_ratio"].values, np.sign(growth) * np.log10(
             1 + np.abs(growth)), cmap="RdBu_r", shading="nearest")
         fig.colorbar(mesh, ax=axes[2], label=r"$\mathrm{sign}(g)\,\log_{10}(1 + |g| \cdot 1\,\mathrm{s})$")
         axes[2].set(xlabel="filling factor $f_0$", ylabel=f"{OMEGA_RATIO} (average shape)",
                     title=f"Floquet growth rate $g$, polarisation {linear[0]}")
-    if n_panels == 4:
-        _plot_monte_carlo(axes[3], ds)
+    _plot_window(axes[3], ds)
+    if n_panels == 5:
+        _plot_monte_carlo(axes[4], ds)
     return {"lens_vs_paraxial": fig}
+
+
+def _plot_window(ax, ds: xr.Dataset) -> None:
+    """The feasibility window over NA: a saddle below f0_max, an axial equilibrium above f0_min."""
+    nas = ds["window_na"].values
+    f_max = ds["saddle_filling_factor_max"].values
+    f_min = ds["axial_equilibrium_filling_factor_min"].values
+    ax.plot(nas, f_max, "o-", color="C0", label=r"saddle below $f_{0,\max}$")
+    ax.plot(nas, f_min, "s-", color="C3", label=r"axial equilibrium above $f_{0,\min}$ (scattering)")
+    ax.fill_between(nas, f_min, f_max, where=np.isfinite(f_min), color="C2", alpha=0.3, label="window")
+    ax.set(xlabel="numerical aperture (clipped)", ylabel="filling factor $f_0$",
+           title="feasibility window of the lens")
+    ax.legend(fontsize=6)
 
 
 def _plot_monte_carlo(ax, ds: xr.Dataset) -> None:

@@ -117,6 +117,8 @@ class MpcOptions(BaseModel):
     horizon: int = Field(default=12, ge=1)
     input_weight: float = Field(default=1.0, gt=0)
     position_limit_m: float | None = Field(default=None, gt=0)
+    n_particles: int | None = Field(default=None, ge=2, description="particles of its Monte Carlo "
+                                    "check (default: the study's n_particles)")
 
 
 class QuantumExpansionParams(RampParams):
@@ -131,6 +133,10 @@ class QuantumExpansionParams(RampParams):
                                        description="tweezer frequency at the end / at the start")
     n_times: int = Field(default=121, ge=3, description="times of the predicted curves on [0, T]")
     n_release: int = Field(default=24, ge=2, description="light-off times tried for the MPC method")
+    switching_grid_points: int = Field(default=8, ge=2, description="dwell-time grid of the switching "
+                                       "protocol's warm start (optimal_switching)")
+    switching_starts: int = Field(default=2, ge=1, description="starts of the switching optimiser")
+    switching_max_iter: int = Field(default=200, ge=1, description="IPOPT iterations of the switching")
     mpc: MpcOptions = MpcOptions()
 
     @model_validator(mode="after")
@@ -223,7 +229,7 @@ def _free_curves(lgm, p0, times, *, gas_noise: bool = True, exact=None):
 def _mpc_protocol(model, params: QuantumExpansionParams, ramp_duration_s: float):
     """The MPC protocol of ``expansion_mpc`` with its free expansion filling T exactly."""
     base = {key: getattr(params, key) for key in ExpansionParams.model_fields}
-    options = params.mpc.model_dump(exclude={"enabled", "ramp_duration_s"})
+    options = params.mpc.model_dump(exclude={"enabled", "ramp_duration_s", "n_particles"})
     expansion = params.duration_s - ramp_duration_s - MPC_HOLD_S
     for _ in range(2):  # the ramp is snapped to the orientation: correct the expansion once
         if expansion <= 0:
@@ -345,7 +351,7 @@ def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
     if best.light_off_s is not None:
         best = dataclasses.replace(best, label=f"{best.label}, light off at "
                                                f"{best.light_off_s * 1e6:.4g} us")
-    n_mc = min(params.n_particles, 12) if ctx.smoke else params.n_particles
+    n_mc = params.mpc.n_particles or params.n_particles
     controller = MpcController(lgm, best, settings, n_mc, p0)
 
     def predicted(ts):
@@ -424,8 +430,8 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     levels[0] = setup.omega0_rad_s
     started = time.perf_counter()
     switching = optimal_switching(lgm, setup, levels, release=params.release,
-                                  grid_points=4 if ctx.smoke else 8, starts=1 if ctx.smoke else 2,
-                                  max_iter=10 if ctx.smoke else 200)
+                                  grid_points=params.switching_grid_points,
+                                  starts=params.switching_starts, max_iter=params.switching_max_iter)
     switching_time = time.perf_counter() - started
     ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol, ctx)
     times = np.linspace(0.0, params.duration_s, params.n_times)
