@@ -307,7 +307,8 @@ def gas_decoherence_of(model) -> Callable[[np.ndarray], np.ndarray]:
 
 
 def protocol_exact_coherence(lgm, protocol, covariance0: np.ndarray, *, axis: int,
-                             gas: bool = True, recoil: bool = True) -> CoherenceFunction:
+                             duration_s: float | None = None, gas: bool = True,
+                             recoil: bool = True) -> CoherenceFunction:
     """:func:`exact_coherence` of a protocol (as :func:`~saddlectl.protocols.coherence.protocol_coherence`).
 
     The light-on Gaussian noise is the recoil part of ``lgm.noise`` (``recoil``), none once the
@@ -324,6 +325,8 @@ def protocol_exact_coherence(lgm, protocol, covariance0: np.ndarray, *, axis: in
         Lab covariance at t = 0.
     axis : int
         Lab axis.
+    duration_s : float, optional
+        T [s] (default: the protocol's last knot).
     gas, recoil : bool
         Which decoherence acts.
 
@@ -339,7 +342,8 @@ def protocol_exact_coherence(lgm, protocol, covariance0: np.ndarray, *, axis: in
     zero = np.zeros((6, 6))
     return exact_coherence(
         lambda t: lgm.A(protocol.theta(t)) if t < off else free, covariance0,
-        duration_s=float(protocol.times_s[-1]), mass_kg=lgm.mass_kg,
+        duration_s=float(protocol.times_s[-1] if duration_s is None else duration_s),
+        mass_kg=lgm.mass_kg,
         gaussian_noise=lambda t: recoil_q if t < off else zero,
         decoherence=gas_decoherence_of(lgm.model) if gas else no_decoherence, axis=axis,
         fastest_rate_rad_s=fastest, breaks_s=() if release is None else (release,))

@@ -39,7 +39,8 @@ def _debye_axial_force(beam, na, f0, re_alpha, sigma_ext, z):
 
     def profile(l, t):
         s = math.sin(t) / (f0 * na)
-        return math.sqrt(2 / (math.pi * math.factorial(abs(l)))) * (math.sqrt(2) * s) ** abs(l) * math.exp(-s * s)
+        norm = math.sqrt(2 / (math.pi * math.factorial(abs(l))))
+        return norm * (math.sqrt(2) * s) ** abs(l) * math.exp(-s * s)
 
     def field(theta_s, zz, derivative=False):
         def part(fun):

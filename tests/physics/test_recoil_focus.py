@@ -74,6 +74,7 @@ def test_vectorial_focus_matches_the_debye_integral():
         return math.sqrt(c) * math.sin(t) * (1 + c) / 2 * math.exp(-(math.sin(t) / (f0 * na)) ** 2) * c**power
 
     top = math.asin(na)
-    mean_cos = integrate.quad(integrand, 0, top, args=(1,))[0] / integrate.quad(integrand, 0, top, args=(0,))[0]
+    mean_cos = (integrate.quad(integrand, 0, top, args=(1,))[0]
+                / integrate.quad(integrand, 0, top, args=(0,))[0])
     kl = local_wavevector_per_m(beam, (0.0, 0.0, 0.0))
     assert kl[2] == pytest.approx(beam.wavenumber_per_m * mean_cos, rel=1e-8)

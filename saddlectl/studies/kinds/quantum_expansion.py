@@ -312,8 +312,8 @@ def _open_method(name, result, lgm, p0, params, ctx, solve_time_s: float) -> _Me
                                   times, p0, noise=noise[0], noise_off=noise[1])
 
     def exact(gas=True, recoil=True):
-        return protocol_exact_coherence(lgm, pr, p0, axis=LAB_AXES.index(params.axis), gas=gas,
-                                        recoil=recoil)
+        return protocol_exact_coherence(lgm, pr, p0, axis=LAB_AXES.index(params.axis),
+                                        duration_s=params.duration_s, gas=gas, recoil=recoil)
 
     lit = dataclasses.replace(pr, light_off_s=None, label=f"{pr.label.split(', light off')[0]}, light on")
     return _Method(name, pr, curves=curves, exact=exact,
