@@ -140,14 +140,15 @@ def test_conditional_occupation_is_the_lti_kalman_floor(saddle):
     np.testing.assert_allclose(exact.occupations[:2], backaction_limited_occupation(eta), rtol=3e-3)
     np.testing.assert_allclose(lti.occupations[:2], backaction_limited_occupation(eta / 1.125),
                                rtol=3e-3)
-    # the axial mode heats by recoil faster than it oscillates: with ideal detection (eta = 1)
+    # the axial mode heats by recoil about as fast as it oscillates (0.84 nu_z; 1.08 nu_z with the
+    # plane-wave weight 7/5 before issue 28): with ideal detection (eta = 1)
     # the weak-measurement formula says n = 0, the conditional state is squeezed and n ~ 0.25
     # (0.33 with the plane-wave axial recoil weight 7/5; in the focus it is 2/5 + (k_z/k)^2 = 1.089,
     # issue 28)
     recoil = setup_noise.recoil_force_psd(model)
     ideal = conditional_occupations(modes, force_psd_N2_s=recoil,
                                     imprecision_psd_m2_s=sc.hbar**2 / (4 * recoil))
-    assert ideal.heating_rates_quanta_per_s[2] > modes.frequencies_rad_s[2]
+    assert ideal.heating_rates_quanta_per_s[2] > 0.5 * modes.frequencies_rad_s[2]
     np.testing.assert_allclose(ideal.weak_measurement_occupations, 0.0, atol=1e-12)
     assert ideal.occupations[2] == pytest.approx(0.2522, abs=1e-3)
     assert np.all(ideal.occupations[:2] < 2e-3)  # weak measurement: ~ (Gamma / nu)^2

@@ -90,6 +90,15 @@ def test_quantum_expansion_keys(tmp_path):
     ratio = switching["simulated_position_std_m"]["x"] / predicted
     assert abs(ratio - 1) < 4 * switching["simulated_std_ratio_sigma"]  # 24 particles: sigma 15 %
     assert switching["survival_fraction"] == 1.0
+    # issue 28: the gas as collisions (exact coherence function), the Gaussian beside it; the gas
+    # costs free flight at most the chance of a collision in T, and less than the quadratic model says
+    assert s["free_expansion_gaussian_coherence_gain"] < s["free_expansion_coherence_gain"]
+    free = s["free_expansion_decoherence"]
+    assert free["gaussian_gas_only_m"] < free["gas_only_m"] <= free["none_only_m"] * (1 + 1e-9)
+    assert free["gas_only_m"] > 0.99 * free["none_only_m"]  # 809 collisions/s, T = 10 us
+    for name, protocol in s["protocols"].items():
+        assert protocol["gaussian_coherence_length_gain"] <= protocol["coherence_length_gain"], name
+        assert protocol["coherence_length_m"]["gaussian_final"] > 0, name
     wave = read_waveform(tmp_path / "quantum_expansion" / "waveform_switching.csv")
     assert wave["time_s"][np.argmax(wave["power_scale"] == 0)] == pytest.approx(off, rel=1e-12)
     assert wave["power_scale"][0] == 1
