@@ -46,19 +46,16 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.constants as sc
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.control.mpc import MpcController, predict_closed_loop
 from saddlectl.errors import ConfigError
 from saddlectl.physics.setup_noise import force_noise_psd, recoil_force_psd
+from saddlectl.protocols.baselines import LoweredTweezer, free_expansion, free_expansion_exact
 from saddlectl.protocols.coherence import (
     CoherencePropagation,
-    axis_occupations,
     free_jacobian,
-    lowered_frequency_ratio,
-    oscillator_jacobian,
     propagate_coherence,
     protocol_coherence,
     velocity_noise,
@@ -177,53 +174,14 @@ def _stop_time(protocol: Protocol) -> float:
     return float(protocol.times_s[min(moving[-1] + 1, protocol.times_s.size - 1)])
 
 
-def _tweezer_curves(model, p_saddle0, params, times, *, gas_noise: bool = True, recoil_noise: bool = True,
-                    exact=None):
-    """The tweezer baseline: thermal start with the saddle's per-axis purity, frequencies lowered
-    (``gas_noise``, ``recoil_noise``: which decoherence acts); with ``exact`` = (axis, gas
-    decoherence function) its :class:`CoherenceFunction` at T instead."""
-    tweezer = tweezer_model(model)
-    w0 = np.asarray(gaussian_tweezer_frequencies(model), float)
-    m, gamma = model.mass_kg, model.damping_rate_per_s
-    gas = force_noise_psd(model, recoil=False) * gas_noise
-    recoil = recoil_force_psd(tweezer) * recoil_noise if model.setup.forces.photon_recoil else np.zeros(3)
-    rate = params.slew_limit_rad_s2 / float(np.max(w0))  # the fastest axis sets the ramp
-
-    def ratio(t):
-        return float(lowered_frequency_ratio(t, final_ratio=params.tweezer_final_ratio, rate_per_s=rate))
-
-    occupation = axis_occupations(p_saddle0, mass_kg=m)  # the same reduced purity per axis
-    p0 = np.diag(np.concatenate([(2 * occupation + 1) * sc.hbar / (2 * m * w0),
-                                 (2 * occupation + 1) * sc.hbar * w0 / (2 * m)]))
-
-    def jacobian(t):
-        return oscillator_jacobian(w0 * ratio(t), gamma)
-
-    if exact is not None:  # (axis, gas decoherence function): the gas as collisions
-        return exact_coherence(jacobian, p0, duration_s=float(times[-1]), mass_kg=m,
-                               gaussian_noise=lambda t: velocity_noise(recoil * ratio(t) ** 2, m),
-                               decoherence=exact[1] if gas_noise else no_decoherence,
-                               axis=exact[0], fastest_rate_rad_s=float(np.max(w0)))
-    curves = propagate_coherence(
-        jacobian, times, p0, mass_kg=m, noise=lambda t: velocity_noise(gas + recoil * ratio(t) ** 2, m),
-        fastest_rate_rad_s=float(np.max(w0)))
-    return curves, {"tweezer_frequencies_hz": (w0 / (2 * math.pi)).tolist(),
-                    "tweezer_ramp_time_s": (1 - params.tweezer_final_ratio) / rate,
-                    "tweezer_initial_occupation": occupation.tolist()}
-
-
-def _free_curves(lgm, p0, times, *, gas_noise: bool = True, exact=None):
-    """Free expansion from t = 0: the light off, gas damping and (``gas_noise``) the gas noise;
-    with ``exact`` = (axis, gas decoherence function) its :class:`CoherenceFunction` at T."""
-    m, gamma = lgm.mass_kg, lgm.model.damping_rate_per_s
-    rate = 1.0 / max(float(times[-1]), 1e-12)
-    if exact is not None:
-        return exact_coherence(lambda t: free_jacobian(gamma), p0, duration_s=float(times[-1]),
-                               mass_kg=m, gaussian_noise=np.zeros((6, 6)),
-                               decoherence=exact[1] if gas_noise else no_decoherence,
-                               axis=exact[0], fastest_rate_rad_s=rate)
-    return propagate_coherence(lambda t: free_jacobian(gamma), times, p0, mass_kg=m,
-                               noise=lgm.gas_noise * gas_noise, fastest_rate_rad_s=rate)
+def _tweezer(model, p_saddle0, params) -> tuple[LoweredTweezer, np.ndarray]:
+    """The lowered same-power tweezer from the saddle state, and its recoil PSD [N^2 s]."""
+    tweezer = LoweredTweezer.from_saddle_state(
+        p_saddle0, frequencies_rad_s=gaussian_tweezer_frequencies(model), mass_kg=model.mass_kg,
+        damping_rate_per_s=model.damping_rate_per_s, slew_limit_rad_s2=params.slew_limit_rad_s2,
+        final_ratio=params.tweezer_final_ratio)
+    recoil = recoil_force_psd(tweezer_model(model)) if model.setup.forces.photon_recoil else np.zeros(3)
+    return tweezer, recoil
 
 
 def _mpc_protocol(model, params: QuantumExpansionParams, ramp_duration_s: float):
@@ -481,23 +439,27 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                 attrs[f"{name}__active_force_fraction"] = float(value.active_force_fraction)
             else:
                 attrs[f"{name}__{key}"] = value
-    free = _free_curves(lgm, p0, times)
-    data.update(_curve_vars("free", free, k))
-    tweezer, tweezer_attrs = _tweezer_curves(model, p0, params, times)
-    data.update(_curve_vars("tweezer", tweezer, k))
-    exact = (k, gas_decoherence_of(model))
-    free_exact = _free_curves(lgm, p0, times, exact=exact)  # no recoil: gas only is the same
-    _exact_vars("free", free_exact, free_exact, data, attrs)
-    _exact_vars("tweezer", _tweezer_curves(model, p0, params, times, exact=exact),
-                _tweezer_curves(model, p0, params, times, exact=exact, recoil_noise=False), data, attrs)
-    attrs.update({f"tweezer__{key}": v for key, v in tweezer_attrs.items()})
-    end = np.array([0.0, params.duration_s])  # the baselines' decoherence split, as the protocols'
+    free = {"mass_kg": lgm.mass_kg, "damping_rate_per_s": model.damping_rate_per_s}
+    data.update(_curve_vars("free", free_expansion(times, p0, gas_noise=lgm.gas_noise, **free), k))
+    tweezer, tw_recoil = _tweezer(model, p0, params)
+    tw_gas = force_noise_psd(model, recoil=False) * np.ones(3)
+    data.update(_curve_vars("tweezer", tweezer.coherence(times, gas_psd_N2_s=tw_gas,
+                                                         recoil_psd_N2_s=tw_recoil), k))
+    gas_function, T = gas_decoherence_of(model), params.duration_s
+    free_exact = free_expansion_exact(T, p0, decoherence=gas_function, axis=k, **free)
+    _exact_vars("free", free_exact, free_exact, data, attrs)  # no recoil: gas only is the same
+    _exact_vars("tweezer", *(tweezer.exact_coherence(T, recoil_psd_N2_s=r, decoherence=gas_function, axis=k)
+                             for r in (tw_recoil, np.zeros(3))), data, attrs)
+    attrs.update({"tweezer__tweezer_frequencies_hz": (tweezer.frequencies_rad_s / (2 * math.pi)).tolist(),
+                  "tweezer__tweezer_ramp_time_s": tweezer.ramp_time_s,
+                  "tweezer__tweezer_initial_occupation": tweezer.initial_occupation.tolist()})
+    end = np.array([0.0, T])  # the baselines' decoherence split, as the protocols'
     for noise_name, (gas, recoil) in zip(NOISES, ((True, False), (False, True), (False, False)),
                                          strict=True):
-        attrs[f"tweezer__coherence_length_{noise_name}_only_m"] = float(_tweezer_curves(
-            model, p0, params, end, gas_noise=gas, recoil_noise=recoil)[0].coherence_length_m()[-1, k])
-        attrs[f"free__coherence_length_{noise_name}_only_m"] = float(
-            _free_curves(lgm, p0, end, gas_noise=gas).coherence_length_m()[-1, k])
+        attrs[f"tweezer__coherence_length_{noise_name}_only_m"] = float(tweezer.coherence(
+            end, gas_psd_N2_s=tw_gas * gas, recoil_psd_N2_s=tw_recoil * recoil).coherence_length_m()[-1, k])
+        attrs[f"free__coherence_length_{noise_name}_only_m"] = float(free_expansion(
+            end, p0, gas_noise=lgm.gas_noise * gas, **free).coherence_length_m()[-1, k])
     ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s"}),
                                   "axis": ("axis", list(LAB_AXES), {"units": "1"}),
                                   "separation_ratio": ("separation_ratio", SEPARATION_RATIOS, {
