@@ -55,17 +55,14 @@ from saddlectl.physics.setup_noise import force_noise_psd, recoil_force_psd
 from saddlectl.protocols.baselines import LoweredTweezer, free_expansion, free_expansion_exact
 from saddlectl.protocols.coherence import (
     CoherencePropagation,
-    free_jacobian,
-    propagate_coherence,
     protocol_coherence,
     velocity_noise,
 )
 from saddlectl.protocols.coherence_function import (
-    exact_coherence,
     gas_decoherence_of,
-    no_decoherence,
     protocol_exact_coherence,
 )
+from saddlectl.protocols.feedback_release import feedback_then_open_coherence, feedback_then_open_exact
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.protocol import Protocol
@@ -199,48 +196,6 @@ def _mpc_protocol(model, params: QuantumExpansionParams, ramp_duration_s: float)
     return problem
 
 
-def _mpc_curves(lgm, protocol, closed, feedback_end_s: float, fs: float, times, noise=(None, None)):
-    """MPC closed loop up to the end of its window (compact), then the open saddle from that state;
-    with ``light_off_s`` the light goes off then (free flight, ``noise[1]``)."""
-    k_end = round(feedback_end_s * fs)
-    t_end = k_end / fs  # the sample at (or next to) the window's end: the closed loop's last state
-    times = np.asarray(times, float)
-    before = times[times <= t_end]
-    head = CoherencePropagation.from_covariances(before, closed[np.rint(before * fs).astype(int)],
-                                                 mass_kg=lgm.mass_kg)
-    after_t = np.r_[0.0, times[times > t_end] - t_end]
-    q_on = lgm.noise if noise[0] is None else noise[0]
-    q_off = lgm.gas_noise if noise[1] is None else noise[1]
-    off = math.inf if protocol.light_off_s is None else protocol.light_off_s - t_end
-    free = free_jacobian(lgm.model.damping_rate_per_s)
-    tail = propagate_coherence(lambda s: lgm.A(protocol.theta(t_end + s)) if s < off else free,
-                               after_t, closed[k_end], mass_kg=lgm.mass_kg,
-                               noise=lambda s: q_on if s < off else q_off,
-                               fastest_rate_rad_s=lgm.series.rate_scale_rad_s,
-                               breaks_s=[off] if math.isfinite(off) else ())
-    return CoherencePropagation(
-        times, np.concatenate([head.covariances, tail.covariances[1:]]),
-        np.concatenate([head.marginal_determinants, tail.marginal_determinants[1:]]),
-        np.concatenate([head.log_determinant, tail.log_determinant[1:]]), lgm.mass_kg)
-
-
-def _mpc_exact(lgm, protocol, closed, feedback_end_s: float, fs: float, duration_s: float, axis: int,
-               gas: bool = True, recoil: bool = True):
-    """:class:`CoherenceFunction` at T of the MPC method: Gaussian (feedback, quadratic gas) up to
-    the end of its window, the gas as collisions on the open tail from there."""
-    k_end = round(feedback_end_s * fs)
-    t_end = k_end / fs
-    off = math.inf if protocol.light_off_s is None else protocol.light_off_s - t_end
-    free = free_jacobian(lgm.model.damping_rate_per_s)
-    recoil_q, zero = (lgm.noise - lgm.gas_noise) * recoil, np.zeros((6, 6))
-    return exact_coherence(lambda s: lgm.A(protocol.theta(t_end + s)) if s < off else free,
-                           closed[k_end], duration_s=duration_s - t_end, mass_kg=lgm.mass_kg,
-                           gaussian_noise=lambda s: recoil_q if s < off else zero,
-                           decoherence=gas_decoherence_of(lgm.model) if gas else no_decoherence,
-                           axis=axis, fastest_rate_rad_s=lgm.series.rate_scale_rad_s,
-                           breaks_s=[off] if math.isfinite(off) else ())
-
-
 @dataclass(frozen=True)
 class _Method:
     """One expansion method: its protocol, prediction and Monte Carlo check."""
@@ -298,7 +253,8 @@ def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
                          if params.release else [])
         for off in offs:
             pr = dataclasses.replace(with_fb, light_off_s=off)
-            end = _mpc_curves(lgm, pr, closed, fb_end, fs, [0.0, params.duration_s])
+            end = feedback_then_open_coherence(lgm, pr, closed, feedback_end_s=fb_end,
+                                               sample_rate_hz=fs, times_s=[0.0, params.duration_s])
             xi = float(end.coherence_length_m()[-1, k])
             admissible = _admissible(end, params, radius)
             searched[tau] = max(searched.get(tau, -math.inf), xi if admissible else -math.inf)
@@ -310,23 +266,27 @@ def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
         best = dataclasses.replace(best, label=f"{best.label}, light off at "
                                                f"{best.light_off_s * 1e6:.4g} us")
     n_mc = params.mpc.n_particles or params.n_particles
+    window = {"feedback_end_s": fb_end, "sample_rate_hz": fs}
     controller = MpcController(lgm, best, settings, n_mc, p0)
 
     def predicted(ts):
-        return _mpc_curves(lgm, best, closed, fb_end, fs, np.asarray(ts, float)).covariances
+        return feedback_then_open_coherence(lgm, best, closed, times_s=ts, **window).covariances
 
     def check():
         return monte_carlo_check(lgm, best, p0, params.model_copy(update={"n_particles": n_mc}), ctx,
                                  "mpc", predicted=predicted, controller=controller, sample_rate_hz=fs)
 
     def curves(times, noise=(None, None), lit=False):  # lit: the light on to T
-        return _mpc_curves(lgm, dataclasses.replace(best, light_off_s=None) if lit else best, closed,
-                           fb_end, fs, times, noise)
+        return feedback_then_open_coherence(
+            lgm, dataclasses.replace(best, light_off_s=None) if lit else best, closed, times_s=times,
+            noise_on=noise[0], noise_off=noise[1], **window)
 
     def exact(gas=True, recoil=True):
-        return _mpc_exact(lgm, best, closed, fb_end, fs, params.duration_s, k, gas, recoil)
+        return feedback_then_open_exact(lgm, best, closed, duration_s=params.duration_s, axis=k,
+                                        gas=gas, recoil=recoil, **window)
 
-    xi0 = float(_mpc_curves(lgm, best, closed, fb_end, fs, [0.0]).coherence_length_m()[0, k])
+    xi0 = float(feedback_then_open_coherence(lgm, best, closed, times_s=[0.0], **window)
+                .coherence_length_m()[0, k])
     return _Method("mpc", best, curves=curves, exact=exact,
                    check=check, extra_attrs={"admissible": int(math.isfinite(best_xi)),
                                              "ramp_duration_s": float(best.times_s[1]),
