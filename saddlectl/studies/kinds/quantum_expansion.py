@@ -17,9 +17,12 @@ light off once the rotation has stopped (a free flight to T: gas only, no recoil
   feedback window and by the open saddle (then free flight) from that still compact state.
 
 The optimisers carry the determinants and ln det P as states
-(:class:`~saddlectl.protocols.optimal.CovarianceIntegrator`); every reported figure comes from the
-adaptive propagation of
-:func:`~saddlectl.protocols.coherence.propagate_coherence`. At equal T the protocols are compared with
+(:class:`~saddlectl.protocols.optimal.CovarianceIntegrator`); every reported curve comes from the
+adaptive propagation of :func:`~saddlectl.protocols.coherence.propagate_coherence` (the Gaussian
+model, the gas decoherence quadratic), and the figures at T (xi, purity, the coherence function)
+from the exact coherence function with the gas as collisions
+(:mod:`saddlectl.protocols.coherence_function`), the Gaussian ones beside them (``gaussian_*``).
+At equal T the protocols are compared with (:mod:`saddlectl.protocols.baselines`)
 
 * free expansion: the light switched off at t = 0 (gas damping and gas noise only), where xi
   grows linearly in t once t exceeds the inverse frequency;
