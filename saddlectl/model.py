@@ -19,9 +19,9 @@ from saddlectl.config.loading import apply_overrides, load_setup, validate
 from saddlectl.config.schema import Setup
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import rotation
-from saddlectl.physics import gas, noise, particle
+from saddlectl.physics import gas, lens_window, noise, particle
 from saddlectl.physics.field import BeamSpec, ModeSpec
-from saddlectl.physics.focusing import FocusedBeam, focused_beam, is_vectorial
+from saddlectl.physics.focusing import FocusedBeam, focused_beam, is_vectorial, local_wavevector_per_m
 from saddlectl.physics.vectorial_field import plane_waves
 from saddlectl.symbolic.casadi_model import ForceParameters, SymbolicModel
 from saddlectl.symbolic.closed_form_cache import omega_c_function
@@ -31,13 +31,14 @@ DERIVED_UNITS = {
     "waist_m": "m", "rayleigh_range_m": "m", "wavelength_m": "m", "power_W": "W",
     "material": "", "radius_m": "m", "refractive_index": "1", "mass_kg": "kg",
     "density_kg_m3": "kg/m^3", "polarizability_re": "F m^2",
-    "polarizability_im": "F m^2", "extinction_cross_section_m2": "m^2",
+    "polarizability_im": "F m^2", "extinction_cross_section_m2": "m^2", "polarizability_model": "",
+    "magnetic_dipole_over_electric": "1", "electric_quadrupole_over_dipole": "1",
     "scattering_cross_section_m2": "m^2", "damping_rate_per_s": "1/s", "knudsen_number": "1",
     "thermal_velocity_m_s": "m/s", "thermal_force_psd_N2_s": "N^2 s",
     "omega_x_rad_s": "rad/s", "omega_x_hz": "Hz", "omega_y_rad_s": "rad/s", "omega_y_hz": "Hz",
     "omega_z_rad_s": "rad/s", "omega_z_hz": "Hz", "anti_trapping_axis": "", "saddle": "",
     "peak_separation_x_m": "m", "peak_separation_y_m": "m",
-    "z_eq_m": "m", "omega_z_eq_rad_s": "rad/s", "omega_z_eq_hz": "Hz",
+    "z_eq_m": "m", "axial_equilibrium": "", "omega_z_eq_rad_s": "rad/s", "omega_z_eq_hz": "Hz",
     "omega_c_rad_s": "rad/s", "omega_c_hz": "Hz",
     "omega_c_linearised_rad_s": "rad/s", "omega_c_linearised_hz": "Hz",
     "omega_c_floquet_rad_s": "rad/s", "omega_c_floquet_hz": "Hz",
@@ -123,7 +124,7 @@ class TrapModel:
         volume = particle.sphere_volume(p.radius)
         self.mass_kg = p.mass if p.mass is not None else p.density * volume
         self.density_kg_m3 = self.mass_kg / volume
-        self.alpha = particle.polarizability(
+        self.alpha = particle.POLARIZABILITIES[p.polarizability](
             p.radius, complex(p.refractive_index, p.extinction_coefficient), laser.wavelength)
         self.sigma_ext_m2 = particle.extinction_cross_section(self.alpha, laser.wavelength)
         self.sigma_scat_m2 = particle.scattering_cross_section(self.alpha, laser.wavelength)
@@ -197,11 +198,15 @@ class TrapModel:
         :func:`saddlectl.physics.noise.recoil_force_psd` of the power scattered at
         :attr:`equilibrium_intensity_W_m2` (the particle stays near it when trapped), with the
         laser's polarisation; computed whether or not the setup's ``forces.photon_recoil`` is on.
+        The absorbed photon carries the local wavevector of the field at the equilibrium
+        (:func:`saddlectl.physics.focusing.local_wavevector_per_m`), not the plane wave's k.
         The one-sided PSD is :attr:`recoil_force_psd_one_sided` (2x).
         """
         scattered = self.sigma_scat_m2 * self.equilibrium_intensity_W_m2
+        k_local = local_wavevector_per_m(self.beam, self.equilibrium_state[:3])
         return _frozen(np.array(noise.recoil_force_psd(scattered, self.beam.wavelength_m,
-                                                       self.setup.laser.polarization)))
+                                                       self.setup.laser.polarization,
+                                                       absorbed_wavevector_per_m=k_local)))
 
     @functools.cached_property
     def force_psd_two_sided(self) -> np.ndarray:
@@ -318,9 +323,29 @@ class TrapModel:
             raise SolverError(
                 "no stable axial equilibrium: the scattering force exceeds the axial gradient force "
                 f"everywhere within 3 z_R (w0 = {self.beam.waist_m:.3g} m); use a smaller waist "
-                "(larger NA), a smaller particle or disable forces.scattering")
+                "(larger NA), a smaller particle or disable forces.scattering" + self._window_hint())
         i = crossing[0]
         return float(optimize.brentq(fz, grid[i], grid[i + 1], xtol=1e-16, rtol=1e-14))
+
+    def _window_hint(self) -> str:
+        """For a lens: the filling factor from which it holds the particle axially (or none)."""
+        if not is_vectorial(self.beam):
+            return ""
+        f_min = lens_window.axial_equilibrium_filling_factor_min(
+            self.beam, self.beam.lens, re_alpha=self.alpha.real, sigma_ext_m2=self.sigma_ext_m2,
+            tol=1e-3)
+        na = self.setup.laser.numerical_aperture
+        if not math.isfinite(f_min):
+            return f"; behind NA {na:g} no beam.focusing.filling_factor up to 4 holds it"
+        return f"; behind NA {na:g} beam.focusing.filling_factor >= {f_min:.3g} would hold it"
+
+    def axial_equilibrium_problem(self) -> str | None:
+        """None when the particle has a stable axial equilibrium (:attr:`z_eq_m`), else why not."""
+        try:
+            _ = self.z_eq_m
+        except SolverError as exc:
+            return str(exc).removeprefix("no stable axial equilibrium: ")
+        return None
 
     def _axial_forces(self, zs: np.ndarray) -> np.ndarray:
         """:meth:`_axial_force` on an array of z [m] in one mapped evaluation (angles included)."""
@@ -581,13 +606,18 @@ class TrapModel:
                 "waist_m": self.beam.waist_m, "rayleigh_range_m": self.beam.rayleigh_range_m}
 
     def _particle_quantities(self) -> dict[str, Any]:
-        particle = self.setup.particle
-        return {"material": particle.material, "radius_m": particle.radius,
-                "refractive_index": particle.refractive_index,
+        p = self.setup.particle
+        b1, a2 = particle.multipole_error(p.radius, complex(p.refractive_index,
+                                                            p.extinction_coefficient),
+                                          self.beam.wavelength_m)
+        return {"material": p.material, "radius_m": p.radius,
+                "refractive_index": p.refractive_index,
                 "mass_kg": self.mass_kg, "density_kg_m3": self.density_kg_m3,
+                "polarizability_model": p.polarizability,
                 "polarizability_re": self.alpha.real, "polarizability_im": self.alpha.imag,
                 "extinction_cross_section_m2": self.sigma_ext_m2,
-                "scattering_cross_section_m2": self.sigma_scat_m2}
+                "scattering_cross_section_m2": self.sigma_scat_m2,
+                "magnetic_dipole_over_electric": b1, "electric_quadrupole_over_dipole": a2}
 
     def _gas_quantities(self) -> dict[str, Any]:
         return {"damping_rate_per_s": self.damping_rate_per_s, "knudsen_number": self.knudsen_number,
@@ -615,6 +645,10 @@ class TrapModel:
                 "saddle": "yes" if problem is None else f"no: {problem}", **peaks}
 
     def _axial_quantities(self) -> dict[str, Any]:
+        problem = self.axial_equilibrium_problem()
+        if problem is not None:
+            return {"z_eq_m": None, "axial_equilibrium": f"no axial equilibrium: {problem}",
+                    **with_hz("omega_z_eq", None)}
         angles = (0.0,) if self.rigid else _HALF_TURN  # a focus that changes shape: averaged
         a_eq = np.mean([self.rotating_frame_matrices(0.0, theta)[0] for theta in angles], axis=0)
         return {"z_eq_m": self.z_eq_m, **with_hz("omega_z_eq", math.sqrt(max(-a_eq[5, 2], 0.0)))}
@@ -626,7 +660,8 @@ class TrapModel:
     def _linearised_threshold_quantities(self) -> dict[str, Any]:
         # the rotating-frame eigenvalues describe a rigidly turning focus only (otherwise: the
         # Floquet threshold, saddlectl.stability.threshold.omega_c_floquet)
-        defined = self.rigid and self.saddle_problem() is None
+        defined = (self.rigid and self.saddle_problem() is None
+                   and self.axial_equilibrium_problem() is None)
         return with_hz("omega_c_linearised", self.omega_c_numerical() if defined else None)
 
     def imperfections(self) -> dict[str, Any]:

@@ -8,17 +8,17 @@ equilibrium): the same floating-point operations, so the numbers are identical, 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import constants as sc
+from testkit import MODELS
 
 from saddlectl import load_model
 from saddlectl.errors import ConfigError
 from saddlectl.physics import noise
+from saddlectl.physics.focusing import local_wavevector_per_m
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
 NAMES = ("gas_force_psd", "recoil_force_psd", "force_psd", "imprecision_psd")
 
 
@@ -36,8 +36,10 @@ def table1():
 
 def _recoil_by_hand(model):
     intensity = float(model.symbolic.intensity(model.equilibrium_state[:3], 0.0))
+    k_local = local_wavevector_per_m(model.beam, model.equilibrium_state[:3])
     return np.array(noise.recoil_force_psd(model.sigma_scat_m2 * intensity, model.beam.wavelength_m,
-                                           model.setup.laser.polarization))
+                                           model.setup.laser.polarization,
+                                           absorbed_wavevector_per_m=k_local))
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -17,9 +17,12 @@ light off once the rotation has stopped (a free flight to T: gas only, no recoil
   feedback window and by the open saddle (then free flight) from that still compact state.
 
 The optimisers carry the determinants and ln det P as states
-(:class:`~saddlectl.protocols.optimal.CovarianceIntegrator`); every reported figure comes from the
-adaptive propagation of
-:func:`~saddlectl.protocols.coherence.propagate_coherence`. At equal T the protocols are compared with
+(:class:`~saddlectl.protocols.optimal.CovarianceIntegrator`); every reported curve comes from the
+adaptive propagation of :func:`~saddlectl.protocols.coherence.propagate_coherence` (the Gaussian
+model, the gas decoherence quadratic), and the figures at T (xi, purity, the coherence function)
+from the exact coherence function with the gas as collisions
+(:mod:`saddlectl.protocols.coherence_function`), the Gaussian ones beside them (``gaussian_*``).
+At equal T the protocols are compared with (:mod:`saddlectl.protocols.baselines`)
 
 * free expansion: the light switched off at t = 0 (gas damping and gas noise only), where xi
   grows linearly in t once t exceeds the inverse frequency;
@@ -46,20 +49,22 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.constants as sc
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.control.mpc import MpcController, predict_closed_loop
 from saddlectl.errors import ConfigError
-from saddlectl.linear.gaussian import free_jacobian, oscillator_jacobian, velocity_noise
+from saddlectl.linear.gaussian import velocity_noise
+from saddlectl.protocols.baselines import LoweredTweezer, free_expansion, free_expansion_exact
 from saddlectl.protocols.coherence import (
     CoherencePropagation,
-    axis_occupations,
-    lowered_frequency_ratio,
-    propagate_coherence,
     protocol_coherence,
 )
+from saddlectl.protocols.coherence_function import (
+    gas_decoherence_of,
+    protocol_exact_coherence,
+)
+from saddlectl.protocols.feedback_release import feedback_then_open_coherence, feedback_then_open_exact
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.protocol import Protocol
@@ -106,6 +111,8 @@ class MpcOptions(BaseModel):
     horizon: int = Field(default=12, ge=1)
     input_weight: float = Field(default=1.0, gt=0)
     position_limit_m: float | None = Field(default=None, gt=0)
+    n_particles: int | None = Field(default=None, ge=2, description="particles of its Monte Carlo "
+                                    "check (default: the study's n_particles)")
 
 
 class QuantumExpansionParams(RampParams):
@@ -120,6 +127,10 @@ class QuantumExpansionParams(RampParams):
                                        description="tweezer frequency at the end / at the start")
     n_times: int = Field(default=121, ge=3, description="times of the predicted curves on [0, T]")
     n_release: int = Field(default=24, ge=2, description="light-off times tried for the MPC method")
+    switching_grid_points: int = Field(default=8, ge=2, description="dwell-time grid of the switching "
+                                       "protocol's warm start (optimal_switching)")
+    switching_starts: int = Field(default=2, ge=1, description="starts of the switching optimiser")
+    switching_max_iter: int = Field(default=200, ge=1, description="IPOPT iterations of the switching")
     mpc: MpcOptions = MpcOptions()
 
     @model_validator(mode="after")
@@ -160,44 +171,21 @@ def _stop_time(protocol: Protocol) -> float:
     return float(protocol.times_s[min(moving[-1] + 1, protocol.times_s.size - 1)])
 
 
-def _tweezer_curves(model, p_saddle0, params, times, *, gas_noise: bool = True, recoil_noise: bool = True):
-    """The tweezer baseline: thermal start with the saddle's per-axis purity, frequencies lowered
-    (``gas_noise``, ``recoil_noise``: which decoherence acts)."""
-    tweezer = model.tweezer()
-    w0 = np.asarray(model.gaussian_tweezer_frequencies_rad_s, float)
-    m, gamma = model.mass_kg, model.damping_rate_per_s
-    gas = model.gas_force_psd_two_sided * gas_noise
-    recoil = (tweezer.recoil_force_psd_two_sided * recoil_noise if model.setup.forces.photon_recoil
+def _tweezer(model, p_saddle0, params) -> tuple[LoweredTweezer, np.ndarray]:
+    """The lowered same-power tweezer from the saddle state, and its recoil PSD [N^2 s]."""
+    tweezer = LoweredTweezer.from_saddle_state(
+        p_saddle0, frequencies_rad_s=model.gaussian_tweezer_frequencies_rad_s, mass_kg=model.mass_kg,
+        damping_rate_per_s=model.damping_rate_per_s, slew_limit_rad_s2=params.slew_limit_rad_s2,
+        final_ratio=params.tweezer_final_ratio)
+    recoil = (model.tweezer().recoil_force_psd_two_sided if model.setup.forces.photon_recoil
               else np.zeros(3))
-    rate = params.slew_limit_rad_s2 / float(np.max(w0))  # the fastest axis sets the ramp
-
-    def ratio(t):
-        return float(lowered_frequency_ratio(t, final_ratio=params.tweezer_final_ratio, rate_per_s=rate))
-
-    occupation = axis_occupations(p_saddle0, mass_kg=m)  # the same reduced purity per axis
-    p0 = np.diag(np.concatenate([(2 * occupation + 1) * sc.hbar / (2 * m * w0),
-                                 (2 * occupation + 1) * sc.hbar * w0 / (2 * m)]))
-    curves = propagate_coherence(
-        lambda t: oscillator_jacobian(w0 * ratio(t), gamma), times, p0, mass_kg=m,
-        noise=lambda t: velocity_noise(gas + recoil * ratio(t) ** 2, m),
-        fastest_rate_rad_s=float(np.max(w0)))
-    return curves, {"tweezer_frequencies_hz": (w0 / (2 * math.pi)).tolist(),
-                    "tweezer_ramp_time_s": (1 - params.tweezer_final_ratio) / rate,
-                    "tweezer_initial_occupation": occupation.tolist()}
-
-
-def _free_curves(lgm, p0, times, *, gas_noise: bool = True):
-    """Free expansion from t = 0: the light off, gas damping and (``gas_noise``) the gas noise."""
-    m, gamma = lgm.mass_kg, lgm.model.damping_rate_per_s
-    return propagate_coherence(lambda t: free_jacobian(gamma), times, p0, mass_kg=m,
-                               noise=lgm.gas_noise * gas_noise,
-                               fastest_rate_rad_s=1.0 / max(float(times[-1]), 1e-12))
+    return tweezer, recoil
 
 
 def _mpc_protocol(model, params: QuantumExpansionParams, ramp_duration_s: float):
     """The MPC protocol of ``expansion_mpc`` with its free expansion filling T exactly."""
     base = {key: getattr(params, key) for key in ExpansionParams.model_fields}
-    options = params.mpc.model_dump(exclude={"enabled", "ramp_duration_s"})
+    options = params.mpc.model_dump(exclude={"enabled", "ramp_duration_s", "n_particles"})
     expansion = params.duration_s - ramp_duration_s - MPC_HOLD_S
     for _ in range(2):  # the ramp is snapped to the orientation: correct the expansion once
         if expansion <= 0:
@@ -209,31 +197,6 @@ def _mpc_protocol(model, params: QuantumExpansionParams, ramp_duration_s: float)
     return problem
 
 
-def _mpc_curves(lgm, protocol, closed, feedback_end_s: float, fs: float, times, noise=(None, None)):
-    """MPC closed loop up to the end of its window (compact), then the open saddle from that state;
-    with ``light_off_s`` the light goes off then (free flight, ``noise[1]``)."""
-    k_end = round(feedback_end_s * fs)
-    t_end = k_end / fs  # the sample at (or next to) the window's end: the closed loop's last state
-    times = np.asarray(times, float)
-    before = times[times <= t_end]
-    head = CoherencePropagation.from_covariances(before, closed[np.rint(before * fs).astype(int)],
-                                                 mass_kg=lgm.mass_kg)
-    after_t = np.r_[0.0, times[times > t_end] - t_end]
-    q_on = lgm.noise if noise[0] is None else noise[0]
-    q_off = lgm.gas_noise if noise[1] is None else noise[1]
-    off = math.inf if protocol.light_off_s is None else protocol.light_off_s - t_end
-    free = free_jacobian(lgm.model.damping_rate_per_s)
-    tail = propagate_coherence(lambda s: lgm.A(protocol.theta(t_end + s)) if s < off else free,
-                               after_t, closed[k_end], mass_kg=lgm.mass_kg,
-                               noise=lambda s: q_on if s < off else q_off,
-                               fastest_rate_rad_s=lgm.series.rate_scale_rad_s,
-                               breaks_s=[off] if math.isfinite(off) else ())
-    return CoherencePropagation(
-        times, np.concatenate([head.covariances, tail.covariances[1:]]),
-        np.concatenate([head.marginal_determinants, tail.marginal_determinants[1:]]),
-        np.concatenate([head.log_determinant, tail.log_determinant[1:]]), lgm.mass_kg)
-
-
 @dataclass(frozen=True)
 class _Method:
     """One expansion method: its protocol, prediction and Monte Carlo check."""
@@ -242,6 +205,7 @@ class _Method:
     protocol: Protocol
     curves: Callable  # (times [s], (Q on, Q off), lit=False) -> CoherencePropagation
     check: Callable  # () -> verify dataset
+    exact: Callable  # (gas=True, recoil=True) -> CoherenceFunction at T
     extra_attrs: dict = dataclasses.field(default_factory=dict)
     lit_check: Callable | None = None  # () -> verify dataset of the same knots with the light on
 
@@ -261,8 +225,12 @@ def _open_method(name, result, lgm, p0, params, ctx, solve_time_s: float) -> _Me
         return protocol_coherence(lgm, dataclasses.replace(pr, light_off_s=None) if lit else pr,
                                   times, p0, noise=noise[0], noise_off=noise[1])
 
+    def exact(gas=True, recoil=True):
+        return protocol_exact_coherence(lgm, pr, p0, axis=LAB_AXES.index(params.axis),
+                                        duration_s=params.duration_s, gas=gas, recoil=recoil)
+
     lit = dataclasses.replace(pr, light_off_s=None, label=f"{pr.label.split(', light off')[0]}, light on")
-    return _Method(name, pr, curves=curves,
+    return _Method(name, pr, curves=curves, exact=exact,
                    check=lambda: monte_carlo_check(lgm, pr, p0, params, ctx, name),
                    lit_check=None if pr.light_off_s is None else lambda: monte_carlo_check(
                        lgm, lit, p0, params, ctx, f"{name}_light_on"),
@@ -286,7 +254,8 @@ def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
                          if params.release else [])
         for off in offs:
             pr = dataclasses.replace(with_fb, light_off_s=off)
-            end = _mpc_curves(lgm, pr, closed, fb_end, fs, [0.0, params.duration_s])
+            end = feedback_then_open_coherence(lgm, pr, closed, feedback_end_s=fb_end,
+                                               sample_rate_hz=fs, times_s=[0.0, params.duration_s])
             xi = float(end.coherence_length_m()[-1, k])
             admissible = _admissible(end, params, radius)
             searched[tau] = max(searched.get(tau, -math.inf), xi if admissible else -math.inf)
@@ -297,22 +266,29 @@ def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
     if best.light_off_s is not None:
         best = dataclasses.replace(best, label=f"{best.label}, light off at "
                                                f"{best.light_off_s * 1e6:.4g} us")
-    n_mc = min(params.n_particles, 12) if ctx.smoke else params.n_particles
+    n_mc = params.mpc.n_particles or params.n_particles
+    window = {"feedback_end_s": fb_end, "sample_rate_hz": fs}
     controller = MpcController(lgm, best, settings, n_mc, p0)
 
     def predicted(ts):
-        return _mpc_curves(lgm, best, closed, fb_end, fs, np.asarray(ts, float)).covariances
+        return feedback_then_open_coherence(lgm, best, closed, times_s=ts, **window).covariances
 
     def check():
         return monte_carlo_check(lgm, best, p0, params.model_copy(update={"n_particles": n_mc}), ctx,
                                  "mpc", predicted=predicted, controller=controller, sample_rate_hz=fs)
 
     def curves(times, noise=(None, None), lit=False):  # lit: the light on to T
-        return _mpc_curves(lgm, dataclasses.replace(best, light_off_s=None) if lit else best, closed,
-                           fb_end, fs, times, noise)
+        return feedback_then_open_coherence(
+            lgm, dataclasses.replace(best, light_off_s=None) if lit else best, closed, times_s=times,
+            noise_on=noise[0], noise_off=noise[1], **window)
 
-    xi0 = float(_mpc_curves(lgm, best, closed, fb_end, fs, [0.0]).coherence_length_m()[0, k])
-    return _Method("mpc", best, curves=curves,
+    def exact(gas=True, recoil=True):
+        return feedback_then_open_exact(lgm, best, closed, duration_s=params.duration_s, axis=k,
+                                        gas=gas, recoil=recoil, **window)
+
+    xi0 = float(feedback_then_open_coherence(lgm, best, closed, times_s=[0.0], **window)
+                .coherence_length_m()[0, k])
+    return _Method("mpc", best, curves=curves, exact=exact,
                    check=check, extra_attrs={"admissible": int(math.isfinite(best_xi)),
                                              "ramp_duration_s": float(best.times_s[1]),
                                              "searched_ramp_duration_s": list(searched),
@@ -340,6 +316,23 @@ def _curve_vars(name: str, curves, k: int) -> dict:
                                                 {"units": "m"})}
 
 
+#: separations of the stored coherence functions, in units of their Gaussian part's xi
+SEPARATION_RATIOS = np.linspace(0.0, 3.0, 41)
+
+
+def _exact_vars(name: str, exact, gas_only, data: dict, attrs: dict) -> None:
+    """The exact figures at T (gas as collisions): xi, purity, the coherence function; and xi with
+    the gas alone (``gas_only``)."""
+    data[f"{name}__coherence_function"] = (("separation_ratio",), exact.coherence, {"units": "1"})
+    data[f"{name}__gaussian_part_coherence_function"] = (("separation_ratio",),
+                                                         exact.gaussian_coherence, {"units": "1"})
+    attrs.update({f"{name}__exact_coherence_length_m": exact.coherence_length_m,
+                  f"{name}__exact_purity_final": exact.purity,
+                  f"{name}__exact_purity_sigma": exact.purity_sigma,
+                  f"{name}__gaussian_part_coherence_length_m": exact.gaussian_coherence_length_m,
+                  f"{name}__exact_coherence_length_gas_only_m": gas_only.coherence_length_m})
+
+
 def _nan_if_none(value):
     return math.nan if value is None else float(value)
 
@@ -356,8 +349,8 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     levels[0] = setup.omega0_rad_s
     started = time.perf_counter()
     switching = optimal_switching(lgm, setup, levels, release=params.release,
-                                  grid_points=4 if ctx.smoke else 8, starts=1 if ctx.smoke else 2,
-                                  max_iter=10 if ctx.smoke else 200)
+                                  grid_points=params.switching_grid_points,
+                                  starts=params.switching_starts, max_iter=params.switching_max_iter)
     switching_time = time.perf_counter() - started
     ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol, ctx)
     times = np.linspace(0.0, params.duration_s, params.n_times)
@@ -389,7 +382,11 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
             only = m.curves(np.array([0.0, params.duration_s]), noises[noise_name])
             attrs[f"{name}__coherence_length_{noise_name}_only_m"] = float(
                 only.coherence_length_m()[-1, k])
-        attrs[f"{name}__decoherence_factor"] = xi_t / attrs[f"{name}__coherence_length_none_only_m"]
+        _exact_vars(name, m.exact(), m.exact(recoil=False), data, attrs)
+        attrs[f"{name}__decoherence_factor"] = (attrs[f"{name}__exact_coherence_length_m"]
+                                                / attrs[f"{name}__coherence_length_none_only_m"])
+        attrs[f"{name}__gaussian_decoherence_factor"] = (
+            xi_t / attrs[f"{name}__coherence_length_none_only_m"])
         lit_curves = m.curves(np.array([0.0, params.duration_s]), lit=True)
         xi_lit = lit_curves.coherence_length_m()[:, k]
         attrs[f"{name}__light_on_coherence_length_gain"] = float(xi_lit[-1] / xi_lit[0])
@@ -403,20 +400,31 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                 attrs[f"{name}__active_force_fraction"] = float(value.active_force_fraction)
             else:
                 attrs[f"{name}__{key}"] = value
-    free = _free_curves(lgm, p0, times)
-    data.update(_curve_vars("free", free, k))
-    tweezer, tweezer_attrs = _tweezer_curves(model, p0, params, times)
-    data.update(_curve_vars("tweezer", tweezer, k))
-    attrs.update({f"tweezer__{key}": v for key, v in tweezer_attrs.items()})
-    end = np.array([0.0, params.duration_s])  # the baselines' decoherence split, as the protocols'
+    free = {"mass_kg": lgm.mass_kg, "damping_rate_per_s": model.damping_rate_per_s}
+    data.update(_curve_vars("free", free_expansion(times, p0, gas_noise=lgm.gas_noise, **free), k))
+    tweezer, tw_recoil = _tweezer(model, p0, params)
+    tw_gas = model.gas_force_psd_two_sided
+    data.update(_curve_vars("tweezer", tweezer.coherence(times, gas_psd_N2_s=tw_gas,
+                                                         recoil_psd_N2_s=tw_recoil), k))
+    gas_function, T = gas_decoherence_of(model), params.duration_s
+    free_exact = free_expansion_exact(T, p0, decoherence=gas_function, axis=k, **free)
+    _exact_vars("free", free_exact, free_exact, data, attrs)  # no recoil: gas only is the same
+    _exact_vars("tweezer", *(tweezer.exact_coherence(T, recoil_psd_N2_s=r, decoherence=gas_function, axis=k)
+                             for r in (tw_recoil, np.zeros(3))), data, attrs)
+    attrs.update({"tweezer__tweezer_frequencies_hz": (tweezer.frequencies_rad_s / (2 * math.pi)).tolist(),
+                  "tweezer__tweezer_ramp_time_s": tweezer.ramp_time_s,
+                  "tweezer__tweezer_initial_occupation": tweezer.initial_occupation.tolist()})
+    end = np.array([0.0, T])  # the baselines' decoherence split, as the protocols'
     for noise_name, (gas, recoil) in zip(NOISES, ((True, False), (False, True), (False, False)),
                                          strict=True):
-        attrs[f"tweezer__coherence_length_{noise_name}_only_m"] = float(_tweezer_curves(
-            model, p0, params, end, gas_noise=gas, recoil_noise=recoil)[0].coherence_length_m()[-1, k])
-        attrs[f"free__coherence_length_{noise_name}_only_m"] = float(
-            _free_curves(lgm, p0, end, gas_noise=gas).coherence_length_m()[-1, k])
+        attrs[f"tweezer__coherence_length_{noise_name}_only_m"] = float(tweezer.coherence(
+            end, gas_psd_N2_s=tw_gas * gas, recoil_psd_N2_s=tw_recoil * recoil).coherence_length_m()[-1, k])
+        attrs[f"free__coherence_length_{noise_name}_only_m"] = float(free_expansion(
+            end, p0, gas_noise=lgm.gas_noise * gas, **free).coherence_length_m()[-1, k])
     ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s"}),
-                                  "axis": ("axis", list(LAB_AXES), {"units": "1"})})
+                                  "axis": ("axis", list(LAB_AXES), {"units": "1"}),
+                                  "separation_ratio": ("separation_ratio", SEPARATION_RATIOS, {
+                                      "units": "1", "long_name": "separation / Gaussian-part xi"})})
     for v in ds.coords:
         ds[v].attrs.setdefault("units", "1")
     ds.attrs = attrs
@@ -424,6 +432,12 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
 
 
 def _gain(ds, name):
+    """xi(T) / xi(0) with the gas as collisions (exact at T)."""
+    return ds.attrs[f"{name}__exact_coherence_length_m"] / float(ds[f"{name}__coherence_length"][0])
+
+
+def _gaussian_gain(ds, name):
+    """xi(T) / xi(0) of the Gaussian propagation (the gas noise quadratic)."""
     xi = ds[f"{name}__coherence_length"].values
     return float(xi[-1] / xi[0])
 
@@ -445,6 +459,14 @@ def _check_summary(at: dict, key: str) -> dict:
             "linear_failure_time_s": at[f"{key}__linear_failure_time_s"]}
 
 
+def _decoherence_summary(at: dict, name: str) -> dict:
+    """xi at T [m] with each channel alone: the gas as collisions (``gas_only_m``) and quadratic."""
+    return {"gas_only_m": at[f"{name}__exact_coherence_length_gas_only_m"],
+            "gaussian_gas_only_m": at[f"{name}__coherence_length_gas_only_m"],
+            "recoil_only_m": at[f"{name}__coherence_length_recoil_only_m"],
+            "none_only_m": at[f"{name}__coherence_length_none_only_m"]}
+
+
 def summarize(ds: xr.Dataset) -> dict:
     """The protocol with the largest coherence gain at top level, every protocol and baseline below."""
     at = ds.attrs
@@ -458,16 +480,22 @@ def summarize(ds: xr.Dataset) -> dict:
             "searched_coherence_length_gain", "active_force_fraction") if f"{name}__{key}" in at}
         per[name] = {
             "label": at[f"{name}__label"],
-            "coherence_length_m": {"initial": float(xi[0]), "final": float(xi[-1])},
+            "coherence_length_m": {"initial": float(xi[0]),
+                                   "final": at[f"{name}__exact_coherence_length_m"],
+                                   "gaussian_final": float(xi[-1])},
             "coherence_length_gain": _gain(ds, name),
-            "purity_final": float(ds[f"{name}__purity"].values[-1]),
+            "gaussian_coherence_length_gain": _gaussian_gain(ds, name),
+            "purity_final": at[f"{name}__exact_purity_final"],
+            "purity_final_sigma": at[f"{name}__exact_purity_sigma"],
+            "gaussian_purity_final": float(ds[f"{name}__purity"].values[-1]),
             "light_off_s": _none_if_nan(at[f"{name}__light_off_s"]),
             "stop_time_s": at[f"{name}__stop_time_s"],
             "light_on": {"coherence_length_gain": at[f"{name}__light_on_coherence_length_gain"],
                          "purity_final": at[f"{name}__light_on_purity_final"],
                          **_check_summary(at, f"{name}_light_on")},
-            "decoherence": {f"{n}_only_m": at[f"{name}__coherence_length_{n}_only_m"] for n in NOISES}
-            | {"factor": at[f"{name}__decoherence_factor"]},
+            "decoherence": _decoherence_summary(at, name)
+            | {"factor": at[f"{name}__decoherence_factor"],
+               "gaussian_factor": at[f"{name}__gaussian_decoherence_factor"]},
             "predicted_position_std_m": dict(zip(LAB_AXES, ds[f"{name}__predicted_position_std"]
                                                  .values[-1].tolist(), strict=True)),
             "simulated_position_std_m": dict(zip(LAB_AXES, at[f"{name}__simulated_position_std_m"],
@@ -484,11 +512,14 @@ def summarize(ds: xr.Dataset) -> dict:
             "axis": at["axis"], "purity_floor": at["purity_floor"],
             "objective_quantity": at["objective_quantity"],
             "free_expansion_coherence_gain": _gain(ds, "free"),
+            "free_expansion_gaussian_coherence_gain": _gaussian_gain(ds, "free"),
             "tweezer_coherence_gain": _gain(ds, "tweezer"),
-            "free_expansion_purity_final": float(ds["free__purity"].values[-1]),
-            "free_expansion_decoherence": {f"{n}_only_m": at[f"free__coherence_length_{n}_only_m"]
-                                           for n in NOISES},
-            "tweezer_purity_final": float(ds["tweezer__purity"].values[-1]),
+            "tweezer_gaussian_coherence_gain": _gaussian_gain(ds, "tweezer"),
+            "free_expansion_purity_final": at["free__exact_purity_final"],
+            "free_expansion_gaussian_purity_final": float(ds["free__purity"].values[-1]),
+            "free_expansion_decoherence": _decoherence_summary(at, "free"),
+            "tweezer_purity_final": at["tweezer__exact_purity_final"],
+            "tweezer_gaussian_purity_final": float(ds["tweezer__purity"].values[-1]),
             "tweezer": {k.split("__", 1)[1]: v for k, v in at.items() if k.startswith("tweezer__")},
             "initial_occupations": dict(zip(MODE_NAMES, at["initial_occupations"], strict=True)),
             "initial_purity": at["initial_purity"],
@@ -497,7 +528,7 @@ def summarize(ds: xr.Dataset) -> dict:
 
 def plot(ds: xr.Dataset) -> Figures:
     """``quantum_expansion``: the protocols (light-off dotted), coherence length and purity."""
-    fig, axes = new_figure(figsize=(13, 4), nrows=1, ncols=3)
+    fig, axes = new_figure(figsize=(17, 4), nrows=1, ncols=4)
     t = ds.time.values * 1e6
     oc = ds.attrs["omega_c_rad_s"]
     names = ds.attrs["protocols"].split(",")
@@ -513,6 +544,11 @@ def plot(ds: xr.Dataset) -> Figures:
         xi = ds[f"{name}__coherence_length"].values
         axes[1].semilogy(t, xi / xi[0], color=c, label=name)
         axes[2].semilogy(t, ds[f"{name}__purity"], color=c, label=name)
+        xi_g = ds.attrs[f"{name}__gaussian_part_coherence_length_m"]
+        delta = ds.separation_ratio.values * xi_g * 1e12
+        axes[3].plot(delta, ds[f"{name}__coherence_function"], color=c, label=name)
+        axes[3].plot(delta, np.exp(-(delta / (ds[f"{name}__coherence_length"].values[-1] * 1e12)) ** 2),
+                     color=c, ls="--", lw=1)
     floor = ds.attrs["purity_floor"]
     if floor > 0:
         axes[2].axhline(floor, color="k", lw=0.5, ls="--", label="purity floor")
@@ -523,6 +559,10 @@ def plot(ds: xr.Dataset) -> Figures:
     axes[1].legend(fontsize=7)
     axes[2].set(xlabel="time [µs]", ylabel="purity", title="purity of the three-axis state")
     axes[2].legend(fontsize=7)
+    axes[3].axhline(math.exp(-1), color="k", lw=0.5, ls=":")
+    axes[3].set(xlabel=r"separation $\Delta$ [pm]", ylabel=r"$|\rho(\Delta/2, -\Delta/2)| / \rho(0, 0)$",
+                title="coherence function at T (dashed: quadratic gas)")
+    axes[3].legend(fontsize=7)
     return {"quantum_expansion": fig}
 
 
