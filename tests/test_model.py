@@ -61,8 +61,11 @@ def test_gas_and_recoil_against_the_physics_formulas(feedback):
     np.testing.assert_array_equal(feedback.gas_force_psd_two_sided, [thermal] * 3)
     recoil = _recoil_by_hand(feedback)
     np.testing.assert_array_equal(feedback.recoil_force_psd_two_sided, recoil)
-    # x polarisation: weights (1/5, 2/5, 7/5) of (hbar k)^2 per scattered photon
-    np.testing.assert_allclose(recoil / recoil[0], [1.0, 2.0, 7.0], rtol=1e-14)
+    # x polarisation: weights (1/5, 2/5, 2/5 + (k_z/k)^2) of (hbar k)^2 per scattered photon, k_z the
+    # axial wavevector of the focus at the equilibrium (7/5 for a plane wave; issue 28)
+    kz_ratio = local_wavevector_per_m(feedback.beam, feedback.equilibrium_state[:3])[2] / (
+        feedback.beam.wavenumber_per_m)
+    np.testing.assert_allclose(recoil / recoil[0], [1.0, 2.0, 5 * (0.4 + kz_ratio**2)], rtol=1e-12)
 
 
 def test_force_psd_adds_the_recoil_only_when_the_setup_has_it(feedback, table1):

@@ -19,14 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.constants as sc
 
+from saddlectl.linear.gaussian import free_jacobian, oscillator_jacobian, velocity_noise
 from saddlectl.protocols.coherence import (
     CoherencePropagation,
     axis_occupations,
-    free_jacobian,
     lowered_frequency_ratio,
-    oscillator_jacobian,
     propagate_coherence,
-    velocity_noise,
 )
 from saddlectl.protocols.coherence_function import CoherenceFunction, exact_coherence
 

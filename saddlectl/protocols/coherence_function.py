@@ -39,9 +39,10 @@ import scipy.constants as sc
 from scipy import integrate, optimize, special, stats
 
 from saddlectl.errors import ConfigError, SolverError
+from saddlectl.linear.gaussian import free_jacobian
 from saddlectl.physics import decoherence as decoherence_functions
 from saddlectl.physics import noise
-from saddlectl.protocols.coherence import CoherencePropagation, free_jacobian, propagate_coherence
+from saddlectl.protocols.coherence import CoherencePropagation, propagate_coherence
 
 #: Gauss-Legendre nodes per sub-interval of the decoherence time integral
 _NODES_PER_STEP = 6

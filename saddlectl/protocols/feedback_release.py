@@ -13,7 +13,8 @@ import math
 
 import numpy as np
 
-from saddlectl.protocols.coherence import CoherencePropagation, free_jacobian, propagate_coherence
+from saddlectl.linear.gaussian import free_jacobian
+from saddlectl.protocols.coherence import CoherencePropagation, propagate_coherence
 from saddlectl.protocols.coherence_function import (
     CoherenceFunction,
     exact_coherence,

@@ -27,7 +27,7 @@ from saddlectl.control.fixed_point_controller import (
     check_fixed_point,
     fixed_point_lqg,
 )
-from saddlectl.control.sampled import design_periodic_lqg, simulate_designs
+from saddlectl.control.sampled import design_periodic_lqg
 from saddlectl.errors import ConfigError, ConfigWarning
 from saddlectl.io.c_lqg_export import C_LQG_FILES, double_step, write_c_lqg
 from saddlectl.io.datasets import read_attribute, read_results_folder
@@ -36,6 +36,7 @@ from saddlectl.io.output_folder import refuse_overwrite, writable_folder
 from saddlectl.linear.sampled import commensurate_period, commensurate_sample_rates
 from saddlectl.model import TrapModel
 from saddlectl.studies.registry import get_kind
+from saddlectl.verification.designs import simulate_designs
 
 __all__ = ["LqgFirmware", "export_lqg_c"]
 

@@ -48,8 +48,7 @@ def test_saddle_axial_recoil_at_z_eq():
     kz = k - 1 / (zr * (1 + (z / zr) ** 2))
     kl = local_wavevector_per_m(beam, model.equilibrium_state[:3])
     assert kl[2] == pytest.approx(kz, rel=1e-7)
-    from saddlectl.physics.setup_noise import recoil_force_psd
-    psd = recoil_force_psd(model)
+    psd = model.recoil_force_psd_two_sided
     assert psd[2] / psd[0] == pytest.approx((0.4 + (kz / k) ** 2) / 0.2, rel=1e-6)
     assert psd[1] / psd[0] == pytest.approx(2.0, rel=1e-12)
 

@@ -7,13 +7,9 @@ import pytest
 import scipy.constants as sc
 from scipy import linalg
 
+from saddlectl.linear.gaussian import free_jacobian, oscillator_jacobian, velocity_noise
 from saddlectl.physics.decoherence import gas_decoherence_function, quadratic_decoherence_function
-from saddlectl.protocols.coherence import (
-    free_jacobian,
-    oscillator_jacobian,
-    propagate_coherence,
-    velocity_noise,
-)
+from saddlectl.protocols.coherence import propagate_coherence
 from saddlectl.protocols.coherence_function import adjoint_transport, coherence_function
 
 MASS = 2.6e-17  # kg

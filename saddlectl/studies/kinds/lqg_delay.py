@@ -18,7 +18,7 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
 from saddlectl.control.delay import delay_design, max_delay_samples
-from saddlectl.control.sampled import design_periodic_lqg, simulate_designs
+from saddlectl.control.sampled import design_periodic_lqg
 from saddlectl.errors import ConfigError
 from saddlectl.linear.sampled import commensurate_period, commensurate_sample_rates
 from saddlectl.quantum.normal_modes import MODE_NAMES
@@ -30,6 +30,7 @@ from saddlectl.studies.param_checks import (
     check_rate_against_omega,
 )
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.designs import simulate_designs
 
 AXES = ("xp", "yp", "z")
 
