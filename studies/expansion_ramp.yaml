@@ -29,6 +29,11 @@ params:
   plant: full
   extend_s: 5.0e-6               # beyond T: where does the linear prediction fail?
 smoke:
+  intervals: 6
+  max_iter: 5
+  warm_start_grid_points: 6
+  warm_start_starts: 1
+  warm_start_max_iter: 10
   duration_s: 10.0e-6
   rk4_step: 0.4
   n_particles: 24

@@ -28,6 +28,9 @@ params:
   plant: full
   extend_s: 5.0e-6
 smoke:
+  grid_points: 6
+  starts: 1
+  max_iter: 10
   levels_omega_ratio:
     - [1.5, 0.0]
   n_particles: 24

@@ -35,6 +35,9 @@ params:
   dt_s: 1.0e-9
   plant: full
 smoke:
+  grid_points: 6
+  starts: 1
+  max_iter: 10
   duration_s: 10.0e-6
   cooling_s: 90.0e-6
   n_particles: 24

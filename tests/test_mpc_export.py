@@ -17,7 +17,7 @@ from saddlectl.config.schema import Setup
 from saddlectl.control.mpc import MpcController
 from saddlectl.io.datasets import read_dataset
 from saddlectl.model import TrapModel
-from saddlectl.studies.kinds.expansion import MpcParams, mpc_problem
+from saddlectl.studies.expansion_setup import MpcParams, mpc_problem
 from tests.conftest import STUDIES
 
 COMPILER = shutil.which("cc") or shutil.which("gcc")

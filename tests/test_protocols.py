@@ -22,7 +22,7 @@ from saddlectl.protocols.gaussian import (
     objective_value,
     transverse_escape_probability,
 )
-from saddlectl.protocols.monte_carlo import verify
+from saddlectl.verification.protocols import verify
 from saddlectl.protocols.optimal import (
     MAX_PHASE_STEP,
     RAMP_TOLERANCE,

@@ -1,8 +1,9 @@
 """Rotation protocols for state expansion: the protocol object, its linear-Gaussian prediction, optimal
-ramps and switching (CasADi + IPOPT), Monte Carlo verification on the nonlinear simulator, and the
-coherence length and purity of the expanded state (:mod:`saddlectl.protocols.coherence`).
+ramps and switching (CasADi + IPOPT), and the coherence length and purity of the expanded state
+(:mod:`saddlectl.protocols.coherence`).
 
-MPC of the feedback forces is a controller: :mod:`saddlectl.control.mpc`.
+MPC of the feedback forces is a controller: :mod:`saddlectl.control.mpc`; the Monte Carlo check of a
+protocol on the simulator is :mod:`saddlectl.verification.protocols`.
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ _WHERE = {
     "optimal_ramp": "saddlectl.protocols.optimal",
     "optimal_switching": "saddlectl.protocols.optimal",
     "orientation_targets": "saddlectl.protocols.optimal",
-    "verify": "saddlectl.protocols.monte_carlo",
     "CoherencePropagation": "saddlectl.protocols.coherence",
     "axis_occupations": "saddlectl.protocols.coherence",
     "free_jacobian": "saddlectl.protocols.coherence",
@@ -63,7 +63,6 @@ __all__ = [
     "read_waveform",
     "transverse_escape_probability",
     "velocity_noise",
-    "verify",
 ]
 
 

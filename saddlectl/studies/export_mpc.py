@@ -18,7 +18,7 @@ from saddlectl.io.datasets import read_attribute, read_results_folder
 from saddlectl.io.mpc_c_export import MPC_FILES, write_mpc_c
 from saddlectl.io.output_folder import refuse_overwrite, writable_folder
 from saddlectl.model import TrapModel
-from saddlectl.studies.kinds.expansion import MpcParams, mpc_problem
+from saddlectl.studies.expansion_setup import MpcParams, mpc_problem
 from saddlectl.studies.registry import get_kind
 
 
