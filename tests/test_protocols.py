@@ -22,7 +22,6 @@ from saddlectl.protocols.gaussian import (
     objective_value,
     transverse_escape_probability,
 )
-from saddlectl.verification.protocols import verify
 from saddlectl.protocols.optimal import (
     MAX_PHASE_STEP,
     RAMP_TOLERANCE,
@@ -33,6 +32,7 @@ from saddlectl.protocols.optimal import (
     orientation_targets,
 )
 from saddlectl.protocols.protocol import Protocol, read_waveform
+from saddlectl.verification.protocols import verify
 from tests.conftest import MODELS
 
 SLEW = 1e12

@@ -22,9 +22,9 @@ from saddlectl.protocols.gaussian import (
     transverse_escape_probability,
 )
 from saddlectl.protocols.optimal import ProblemSetup, optimal_switching
+from saddlectl.protocols.recovery import exceedance, predicted_recapture, recovery_protocol
 from saddlectl.simulator import simulate
 from saddlectl.simulator.core import to_rotating_frame
-from saddlectl.studies.kinds.recovery import exceedance, predicted_recapture, recovery_protocol
 from tests.conftest import MODELS
 
 SLEW = 1e12

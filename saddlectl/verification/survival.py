@@ -26,12 +26,13 @@ def _check_counts(k: int, n: int) -> None:
         raise ConfigError(f"k: got {show_value(k)}, expected an integer in [0, n = {n}]")
 
 
-def _check_confidence(confidence: float) -> None:
-    if not 0 < confidence < 1:
-        raise ConfigError(f"confidence: got {show_value(confidence)}, expected a number in (0, 1)")
+def _check_alpha(alpha: float) -> None:
+    if not 0 < alpha < 1:
+        raise ConfigError(f"alpha: got {show_value(alpha)}, expected a number in (0, 1) (1 - the "
+                          "confidence level)")
 
 
-def clopper_pearson_lower(k: int, n: int, *, confidence: float = 0.95) -> float:
+def clopper_pearson_lower(k: int, n: int, *, alpha: float = 0.05) -> float:
     """One-sided Clopper-Pearson lower bound [1] of a binomial fraction k / n.
 
     Parameters
@@ -40,34 +41,34 @@ def clopper_pearson_lower(k: int, n: int, *, confidence: float = 0.95) -> float:
         Successes (survivors), 0 <= k <= n.
     n : int
         Trials (the ensemble size), n >= 1.
-    confidence : float
-        One-sided confidence level, in (0, 1).
+    alpha : float
+        1 - the one-sided confidence level, in (0, 1) (0.05: a 95 % lower bound).
 
     Returns
     -------
     float
-        The largest p such that P(K >= k | p) <= 1 - confidence: the ``1 - confidence`` quantile of
-        Beta(k, n - k + 1); 0 for k = 0 and (1 - confidence)^(1/n) for k = n.
+        The p at which P(K >= k | p) = alpha: the ``alpha`` quantile of Beta(k, n - k + 1); 0 for
+        k = 0 and alpha^(1/n) for k = n.
 
     Raises
     ------
     ConfigError
-        ``k`` or ``n`` not counts, or ``confidence`` outside (0, 1).
+        ``k`` or ``n`` not counts, or ``alpha`` outside (0, 1).
     """
     _check_counts(k, n)
-    _check_confidence(confidence)
-    return float(stats.beta.ppf(1.0 - confidence, k, n - k + 1)) if k > 0 else 0.0
+    _check_alpha(alpha)
+    return float(stats.beta.ppf(alpha, k, n - k + 1)) if k > 0 else 0.0
 
 
-def clopper_pearson_interval(k: int, n: int, *, confidence: float = 0.95) -> tuple[float, float]:
+def clopper_pearson_interval(k: int, n: int, *, alpha: float = 0.05) -> tuple[float, float]:
     """Two-sided Clopper-Pearson interval [1] of a binomial fraction k / n.
 
     Parameters
     ----------
     k, n : int
         Successes and trials, 0 <= k <= n, n >= 1.
-    confidence : float
-        Two-sided confidence level, in (0, 1): each tail holds ``(1 - confidence) / 2``.
+    alpha : float
+        1 - the two-sided confidence level, in (0, 1): each tail holds ``alpha / 2``.
 
     Returns
     -------
@@ -80,8 +81,8 @@ def clopper_pearson_interval(k: int, n: int, *, confidence: float = 0.95) -> tup
         As :func:`clopper_pearson_lower`.
     """
     _check_counts(k, n)
-    _check_confidence(confidence)
-    tail = 0.5 * (1.0 - confidence)
+    _check_alpha(alpha)
+    tail = 0.5 * alpha
     lower = float(stats.beta.ppf(tail, k, n - k + 1)) if k > 0 else 0.0
     upper = float(stats.beta.ppf(1.0 - tail, k + 1, n - k)) if k < n else 1.0
     return lower, upper

@@ -48,26 +48,27 @@ import math
 import numpy as np
 import xarray as xr
 from pydantic import Field, model_validator
-from scipy import stats
 
-from saddlectl.control.lqg import (
-    RotatingLqgController,
-    ScheduledLqgController,
-    closed_loop_transient,
-    design_lti_lqg,
-)
-from saddlectl.errors import ConfigError
-from saddlectl.frames import frame_transform
+from saddlectl.control.lqg import design_lti_lqg
+from saddlectl.errors import ConfigError, SolverError
 from saddlectl.io.waveforms import write_waveform
-from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
+from saddlectl.protocols.gaussian import peak_separation_m
 from saddlectl.protocols.optimal import optimal_switching
-from saddlectl.protocols.protocol import Protocol
+from saddlectl.protocols.recovery import (
+    choose_candidate,
+    cooling_prediction,
+    describe_stages,
+    exceedance,
+    first_crossing,
+    search_candidates,
+    spin_up,
+    stages_of,
+)
 from saddlectl.quantum.gaussian_states import GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
-from saddlectl.simulator import simulate
-from saddlectl.simulator.core import to_rotating_frame
+from saddlectl.studies.executors import TaskFailure
+from saddlectl.studies.expansion_setup import ExpansionParams, setup_problem
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
-from saddlectl.studies.kinds.expansion import ExpansionParams, setup_problem
 from saddlectl.studies.param_checks import (
     OmegaRatio,
     check_levels,
@@ -76,6 +77,8 @@ from saddlectl.studies.param_checks import (
     check_samples,
 )
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.protocols import CaptureScan, RecoveryRun, capture_scan, simulate_recovery
+from saddlectl.verification.survival import SurvivalEstimate
 
 RECOVERIES = ("optimised", "naive")
 #: radii of the stored excursion distributions, in units of the capture radius
@@ -88,6 +91,7 @@ class RecoveryParams(ExpansionParams):
     levels_omega_ratio: list[float] = Field(default=[1.5, 1.05, 0.0],
                                             description="levels of the expansion's switching protocol")
     grid_points: int = Field(default=12, ge=2)
+    starts: int = Field(default=4, ge=1, description="starts of the expansion's switching-time search")
     max_iter: int = Field(default=200, ge=1)
     peak_omega_ratios: list[OmegaRatio] = Field(
         default=[1.5, 1.75, 2.0], min_length=1,
@@ -144,141 +148,27 @@ def _check_params(params: RecoveryParams, setup_data: dict) -> None:
                              params.omega_max_ratio, setup_data)
 
 
-def recovery_protocol(expansion: Protocol, *, peak_rad_s: float, omega0_rad_s: float, cooling_s: float,
-                      label: str) -> tuple[Protocol, float]:
-    """(expansion + spin-up to the peak + down to omega0 + hold, time Omega settles at omega0 [s]).
-
-    The spin-up starts at the expansion's end T, at the slew limit both ways.
-    """
-    slew = expansion.slew_limit_rad_s2
-    t_end = expansion.duration_s
-    times, omegas = list(expansion.times_s), list(expansion.omega_rad_s)
-    t_peak = t_end + peak_rad_s / slew
-    settle = t_peak + (peak_rad_s - omega0_rad_s) / slew
-    for t, w in ((t_peak, peak_rad_s), (settle, omega0_rad_s), (settle + cooling_s, omega0_rad_s)):
-        if t > times[-1]:
-            times.append(t)
-            omegas.append(w)
-    pr = Protocol(np.array(times), np.array(omegas), omega_max_rad_s=expansion.omega_max_rad_s,
-                  slew_limit_rad_s2=slew, theta0_rad=expansion.theta0_rad, label=label).check()
-    return pr, settle
+def _one(ctx, fn, key: str, task, desc: str):
+    """One task through ``ctx.map``; its failure raised as a SolverError."""
+    result = ctx.map(fn, {key: task}, desc=desc)[key]
+    if isinstance(result, TaskFailure):
+        raise SolverError(f"{key}: {result.message}")
+    return result
 
 
-def exceedance(covariances, radii_m) -> np.ndarray:
-    """max over the times of P(|r_perp| > radius) [1] for each radius (lab covariances (n, 6, 6))."""
-    c = np.asarray(covariances, float)
-    return np.array([float(np.max(transverse_escape_probability(c[:, 0, 0], c[:, 0, 1], c[:, 1, 1], r)))
-                     if r > 0 else 1.0 for r in np.atleast_1d(radii_m)])
-
-
-def predicted_recapture(lgm, protocol: Protocol, covariance0, *, start_s: float, settle_s: float,
-                        radius_m: float, n: int) -> float:
-    """1 - the largest predicted P(|r_perp| > radius) on [start, settle] (linear Gaussian model).
-
-    With the linear radius this is the ``linear_region_bound``; with the capture radius the
-    spin-up factor of the predicted recapture.
-    """
-    times = np.linspace(start_s, settle_s, n)
-    _, covs = lgm.propagate(protocol, np.r_[0.0, times], covariance0)
-    return float(1.0 - exceedance(covs[1:], radius_m)[0])
-
-
-def capture_scan(model, params: RecoveryParams, *, omega_rad_s: float, seed: int) -> dict:
-    """Capture radius of the free trap at omega0, measured on the nonlinear plant.
-
-    Particles start at rest in the rotating frame at each radius of ``capture_scan_radii_m`` and
-    ``capture_scan_directions`` angles; their excursion is the largest |r_perp| [m] within
-    ``capture_window_s``, survival over ``capture_scan_duration_s``. R_cap = the smallest
-    excursion of a lost particle (every scanned particle with a smaller excursion survived).
-    """
-    eq = np.asarray(model.equilibrium_state, float)
-    angles = np.pi * np.arange(params.capture_scan_directions) / params.capture_scan_directions
-    radii = np.repeat(np.asarray(params.capture_scan_radii_m, float), angles.size)
-    phi = np.tile(angles, len(params.capture_scan_radii_m))
-    rot = np.zeros((radii.size, 6))
-    rot[:, 0], rot[:, 1] = radii * np.cos(phi), radii * np.sin(phi)
-    initial = eq + rot @ frame_transform(0.0, omega_rad_s).T
-    save = max(1, round(10e-9 / params.dt_s))
-    ds = simulate(model, omega=omega_rad_s, duration_s=params.capture_scan_duration_s, dt_s=params.dt_s,
-                  n_particles=radii.size, seed=seed, initial=initial, save_every=save, plant=params.plant)
-    window = ds.time.values <= params.capture_window_s
-    r = np.hypot(ds["position"].values[window, :, 0], ds["position"].values[window, :, 1])
-    excursion = np.nanmax(np.where(np.isfinite(r), r, np.inf), axis=0)
-    survived = ds["survived"].values
+def _scan(model, params: RecoveryParams, omega_rad_s: float, ctx) -> dict:
+    """The capture scan through ``ctx.map``, with its capture radius."""
+    scan = _one(ctx, capture_scan, "capture_scan", CaptureScan(
+        model, omega_rad_s, tuple(params.capture_scan_radii_m), params.capture_scan_directions,
+        params.capture_window_s, params.capture_scan_duration_s, params.dt_s, params.plant, ctx.seed),
+        "capture scan")
+    survived = np.asarray(scan["survived"], bool)
     if survived.all():
         raise ConfigError(f"params.capture_scan_radii_m: got {params.capture_scan_radii_m!r}, expected "
                           "radii reaching beyond the capture region (no scanned particle was lost)")
-    return {"start_radius_m": radii, "excursion_m": excursion, "survived": survived,
-            "capture_radius_m": float(np.min(excursion[~survived])),
+    excursion = np.asarray(scan["excursion_m"], float)
+    return {**scan, "survived": survived, "capture_radius_m": float(np.min(excursion[~survived])),
             "largest_survivor_excursion_m": float(np.max(excursion[survived], initial=0.0))}
-
-
-class _ExcursionRecorder:
-    """Wraps a controller; keeps each particle's largest measured |r_perp| [m] on a time window."""
-
-    def __init__(self, inner, equilibrium_m, n: int, *, start_s: float, stop_s: float):
-        self.inner, self.eq, self.start, self.stop = inner, np.asarray(equilibrium_m, float), start_s, stop_s
-        self.max_r = np.zeros(n)
-
-    def reset(self) -> None:
-        self.inner.reset()
-        self.max_r[:] = 0.0
-
-    def step(self, t: float, y: np.ndarray) -> np.ndarray:
-        if self.start <= t <= self.stop:
-            r = np.hypot(y[:, 0] - self.eq[0], y[:, 1] - self.eq[1])
-            self.max_r = np.fmax(self.max_r, np.where(np.isfinite(r), r, np.inf))
-        return self.inner.step(t, y)
-
-
-def _occupation_trace(ds, modes, eq: np.ndarray, radius: float):
-    """(n_times, 3) normal-mode occupations of the particles inside the region, and their count."""
-    rot = to_rotating_frame(ds)
-    rel = rot["position"].values - eq
-    states = np.concatenate([rel, rot["velocity"].values], axis=-1)
-    inside = np.all(np.isfinite(states), axis=-1) & (np.hypot(rel[..., 0], rel[..., 1]) < radius)
-    occ = np.full((states.shape[0], 3), np.nan)
-    counts = inside.sum(axis=1)
-    for i in range(states.shape[0]):
-        if counts[i] > 6:
-            s = states[i, inside[i]]
-            occ[i] = modes.occupations(s.T @ s / counts[i])
-    return occ, counts
-
-
-def _lower_bound_95(k: int, n: int) -> float:
-    """One-sided 95 % Clopper-Pearson lower bound of a fraction k / n (1 - 3/n-like for k = n)."""
-    return float(stats.beta.ppf(0.05, k, n - k + 1)) if k > 0 else 0.0
-
-
-def _first_crossing(times, occ, allowed) -> float:
-    """First time [s] all occupations are <= allowed (NaN if never)."""
-    ok = np.nonzero(np.all(occ <= allowed, axis=1))[0]
-    return float(times[ok[0]]) if ok.size else math.nan
-
-
-def _spin_up(lgm, setup, pr, settle, params, radii):
-    """(lab covariances on [T, settle], rotating covariance at settle, spin-up pass probabilities)."""
-    times = np.linspace(setup.duration_s, settle, params.n_predicted)
-    _, covs = lgm.propagate(pr, np.r_[0.0, times], setup.covariance0)
-    t = frame_transform(float(pr.theta(settle)), setup.omega0_rad_s)
-    t_inv = np.linalg.inv(t)
-    return covs[1:], t_inv @ covs[-1] @ t_inv.T, 1.0 - exceedance(covs[1:], radii)
-
-
-def _cooling_prediction(stages, p_settle, modes, allowed, times, radius):
-    """(occupations (n, 3), time to recool [s], P(inside the linear region) at the end)."""
-    cov = closed_loop_transient(stages, p_settle, times)
-    occ = modes.occupations(cov[:, :6, :6])
-    end = cov[-1]
-    inside = 1.0 - float(transverse_escape_probability(end[0, 0], end[0, 1], end[1, 1], radius))
-    return occ, _first_crossing(times, occ, allowed), inside
-
-
-def _describe_stages(stages, energy_scale: float) -> str:
-    """'from 0 us: input weight 0.1, filter noise x1; ...' (input weight = R m Omega^2)."""
-    return "; ".join(f"from {s * 1e6:g} us: input weight {d.R[0, 0] * energy_scale:.3g}, filter noise "
-                     f"x{d.filter_noise_factor:g}" for s, d in stages)
 
 
 def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
@@ -287,11 +177,10 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     w0 = setup.omega0_rad_s
     levels = [r * oc for r in params.levels_omega_ratio]
     levels[0] = w0
-    expansion = optimal_switching(lgm, setup, levels, grid_points=6 if ctx.smoke else params.grid_points,
-                                  starts=1 if ctx.smoke else 4,
-                                  max_iter=10 if ctx.smoke else params.max_iter).protocol
+    expansion = optimal_switching(lgm, setup, levels, grid_points=params.grid_points, starts=params.starts,
+                                  max_iter=params.max_iter).protocol
     radius = params.objective.linear_fraction * peak_separation_m(model)
-    scan = capture_scan(model, params, omega_rad_s=w0, seed=ctx.seed)
+    scan = _scan(model, params, w0, ctx)
     r_cap = scan["capture_radius_m"]
     modes = normal_modes(model, w0)
     n0 = GaussianState.from_lab(setup.covariance0, theta_rad=params.theta0_rad, omega_rad_s=w0,
@@ -303,39 +192,23 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
                for iw in params.recapture_input_weights for f in params.recapture_filter_noise_factors}
 
     def predict(ratio, label):
-        pr, settle = recovery_protocol(expansion, peak_rad_s=ratio * oc, omega0_rad_s=w0,
-                                       cooling_s=params.cooling_s, label=label)
-        covs, p_settle, passes = _spin_up(lgm, setup, pr, settle, params, [radius, r_cap])
-        return pr, settle, p_settle, passes, covs
+        return spin_up(lgm, expansion, setup.covariance0, start_s=setup.duration_s, peak_rad_s=ratio * oc,
+                       omega0_rad_s=w0, cooling_s=params.cooling_s, label=label, radii_m=[radius, r_cap],
+                       n_predicted=params.n_predicted)
 
-    candidates, spins = [], {}
-    for ratio in params.peak_omega_ratios:
-        spins[ratio] = predict(ratio, f"peak {ratio:g} Omega_c")
-        pr, settle, p_settle, (bound, spin_pass), _ = spins[ratio]
-        for (iw, f), design in designs.items():
-            same = iw == params.initial.input_weight and f == 1.0
-            for switch in [params.cooling_s] if same else params.switch_after_s:
-                stages = [(0.0, design)] + ([(switch, nominal)] if switch < params.cooling_s else [])
-                _, recool, inside = _cooling_prediction(stages, p_settle, modes, allowed, pred_times,
-                                                        radius)
-                candidates.append({"peak_omega_ratio": ratio, "input_weight": iw, "filter_noise_factor": f,
-                                   "switch_after_s": switch, "settle_time_s": settle,
-                                   "predicted_recapture": spin_pass * inside, "linear_region_bound": bound,
-                                   "predicted_time_to_recool_s": recool,
-                                   "predicted_cycle_time_s": settle + recool})
-    best_p = max(c["predicted_recapture"] for c in candidates)
-    eligible = [c for c in candidates if c["predicted_recapture"] >= best_p - params.recapture_tolerance]
-    chosen = min(eligible, key=lambda c: c["predicted_cycle_time_s"] if math.isfinite(
-        c["predicted_cycle_time_s"]) else math.inf)
+    spins = {ratio: predict(ratio, f"peak {ratio:g} Omega_c") for ratio in params.peak_omega_ratios}
+    candidates = search_candidates(spins, designs, nominal, nominal_key=(params.initial.input_weight, 1.0),
+                                   switch_after_s=params.switch_after_s, cooling_s=params.cooling_s,
+                                   modes=modes, allowed=allowed, times_s=pred_times, radius_m=radius)
+    chosen = choose_candidate(candidates, params.recapture_tolerance).as_dict()
     spins["naive"] = predict(params.omega0_ratio, "naive: back to omega0")
-    n = min(params.n_particles, 24) if ctx.smoke else params.n_particles
-    eq = np.asarray(model.equilibrium_state[:3], float)
+    n = params.n_particles
     data = {"scan_start_radius": (("scan",), scan["start_radius_m"], {"units": "m"}),
             "scan_excursion": (("scan",), scan["excursion_m"], {"units": "m"}),
             "scan_survived": (("scan",), scan["survived"].astype(float), {"units": "1"}),
             "excursion_radius": (("excursion_radius",), _EXCURSION_GRID * r_cap, {"units": "m"})}
-    for key in candidates[0]:
-        data[f"candidate__{key}"] = (("candidate",), np.array([c[key] for c in candidates], float),
+    for key in chosen:
+        data[f"candidate__{key}"] = (("candidate",), np.array([c.as_dict()[key] for c in candidates], float),
                                      {"units": "s" if key.endswith("_s") else "1"})
     attrs = {"omega_c_rad_s": oc, "initial_occupations": n0.tolist(),
              "expansion_duration_s": setup.duration_s, "n_particles": n,
@@ -343,39 +216,34 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
              "scan_largest_survivor_excursion_m": scan["largest_survivor_excursion_m"],
              "recapture_tolerance": params.recapture_tolerance,
              **{f"chosen__{k}": v for k, v in chosen.items()}}
+    recapture = designs[(chosen["input_weight"], chosen["filter_noise_factor"])]
     plans = {"optimised": (spins[chosen["peak_omega_ratio"]],
-                           [(0.0, designs[(chosen["input_weight"], chosen["filter_noise_factor"])])]
-                           + ([(chosen["switch_after_s"], nominal)]
-                              if chosen["switch_after_s"] < params.cooling_s else [])),
+                           stages_of(recapture, nominal, chosen["switch_after_s"], params.cooling_s)),
              "naive": (spins["naive"], [(0.0, nominal)])}
-    seeds = np.random.SeedSequence(ctx.seed).spawn(1)[0]
-    for name, ((pr, settle, p_settle, (bound, spin_pass), covs), stages) in plans.items():
-        pred_occ, pred_recool, inside = _cooling_prediction(stages, p_settle, modes, allowed, pred_times,
-                                                            radius)
-        theta0 = float(pr.theta(settle)) - w0 * settle
-        sched = ScheduledLqgController(
-            [(s, RotatingLqgController(d, params.sample_rate_hz, eq, n, theta0_rad=theta0))
-             for s, d in stages], on_s=settle)
-        ctrl = _ExcursionRecorder(sched, eq, n, start_s=setup.duration_s, stop_s=settle)
-        total = pr.duration_s
-        n_steps = round(total / params.dt_s)
-        initial = lgm.sample_initial_states(setup.covariance0, n, seeds)
-        ds = simulate(model, omega=pr.schedule, duration_s=total, dt_s=params.dt_s, n_particles=n,
-                      seed=ctx.seed, plant=params.plant, save_every=max(1, n_steps // params.n_snapshots),
-                      initial=initial, controller=ctrl, sample_rate_hz=params.sample_rate_hz,
-                      show_progress=ctx.show_progress)
-        occ, counts = _occupation_trace(ds, modes, eq, radius)
-        times = ds.time.values
-        captured = counts[-1] / n
+    runs = {f"recovery/{name}": RecoveryRun(
+        lgm, spin.protocol, spin.settle_s, tuple(stages), setup.covariance0, w0, setup.duration_s, modes,
+        radius, n, ctx.seed, params.dt_s, params.plant, params.n_snapshots, params.sample_rate_hz)
+        for name, (spin, stages) in plans.items()}
+    simulated = ctx.map(simulate_recovery, runs, desc="recoveries")
+    for name, (spin, stages) in plans.items():
+        run = simulated[f"recovery/{name}"]
+        if isinstance(run, TaskFailure):
+            raise SolverError(f"recovery/{name}: {run.message}")
+        pr, settle = spin.protocol, spin.settle_s
+        bound, spin_pass = spin.pass_probabilities
+        cool = cooling_prediction(stages, spin.covariance_at_settle, modes, allowed, pred_times, radius)
+        times, occ, counts = run["time"], run["occupation"], run["inside"]
+        captured = SurvivalEstimate.from_counts(int(counts[-1]), n)
         after = times >= settle
         widened = allowed * (1 + 3 * math.sqrt(2 / max(counts[-1], 1)))
-        recool = _first_crossing(times[after] - settle, occ[after], widened)
-        excursion = ctrl.max_r
+        recool = first_crossing(times[after] - settle, occ[after], widened)
+        pred_recool = cool.time_to_recool_s
+        excursion = run["max_excursion_m"]
         data[f"{name}__time"] = ((f"{name}__time",), times, {"units": "s"})
         data[f"{name}__occupation"] = ((f"{name}__time", "mode"), occ, {"units": "1"})
         data[f"{name}__inside_fraction"] = ((f"{name}__time",), counts / n, {"units": "1"})
         data[f"{name}__predicted_time"] = ((f"{name}__predicted_time",), settle + pred_times, {"units": "s"})
-        data[f"{name}__predicted_occupation"] = ((f"{name}__predicted_time", "mode"), pred_occ,
+        data[f"{name}__predicted_occupation"] = ((f"{name}__predicted_time", "mode"), cool.occupations,
                                                  {"units": "1"})
         data[f"{name}__knot_time"] = ((f"{name}__knot",), pr.times_s, {"units": "s"})
         data[f"{name}__knot_omega"] = ((f"{name}__knot",), pr.omega_rad_s, {"units": "rad/s"})
@@ -383,14 +251,14 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
         data[f"{name}__simulated_exceedance"] = (("excursion_radius",), np.mean(
             excursion[None, :] > _EXCURSION_GRID[:, None] * r_cap, axis=1), {"units": "1"})
         data[f"{name}__predicted_exceedance"] = (("excursion_radius",), exceedance(
-            covs, _EXCURSION_GRID * r_cap), {"units": "1"})
+            spin.covariances, _EXCURSION_GRID * r_cap), {"units": "1"})
         attrs.update({f"{name}__label": pr.label, f"{name}__settle_time_s": settle,
-                      f"{name}__recapture_fraction": float(captured),
-                      f"{name}__recapture_sigma": float(math.sqrt(max(captured * (1 - captured), 0) / n)),
-                      f"{name}__recapture_lower_95": _lower_bound_95(int(counts[-1]), n),
-                      f"{name}__predicted_recapture": spin_pass * inside,
+                      f"{name}__recapture_fraction": captured.fraction,
+                      f"{name}__recapture_sigma": captured.sigma,
+                      f"{name}__recapture_lower_95": captured.lower_95,
+                      f"{name}__predicted_recapture": spin_pass * cool.inside_at_end,
                       f"{name}__predicted_spin_up_pass": spin_pass,
-                      f"{name}__predicted_inside_at_end": inside,
+                      f"{name}__predicted_inside_at_end": cool.inside_at_end,
                       f"{name}__linear_region_bound": bound,
                       f"{name}__simulated_outside_linear_fraction": float(np.mean(excursion > radius)),
                       f"{name}__simulated_beyond_capture_fraction": float(np.mean(excursion > r_cap)),
@@ -402,7 +270,7 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
                       f"{name}__cycle_time_s": settle + recool,
                       f"{name}__predicted_cycle_time_s": settle + pred_recool,
                       f"{name}__final_occupations": occ[-1].tolist(),
-                      f"{name}__stages": _describe_stages(stages, model.mass_kg * w0**2)})
+                      f"{name}__stages": describe_stages(stages, model.mass_kg * w0**2)})
         for fmt in ("csv", "npz"):
             ctx.export(f"waveform_{name}.{fmt}", lambda path, pr=pr: write_waveform(
                 pr, path, sample_rate_hz=params.waveform_sample_rate_hz))

@@ -1,0 +1,295 @@
+"""Recovery after a state expansion: the spin-up protocol, its linear prediction and the candidate search.
+
+After an expansion that stops the rotation at T, the rotation is spun up at the slew limit to a
+peak rate, brought to omega0 at the slew limit and held; when Omega has settled the feedback
+starts (a schedule of LTI LQG designs, :func:`~saddlectl.control.lqg.closed_loop_transient`).
+
+**Predicted recapture** is the product of P(max over [T, settle] of |r_perp| < R_cap), taken as
+``1 - max_t P(|r_perp(t)| > R_cap)`` from the linear Gaussian model of the spin-up (exact when the
+expanded state is rank one, an upper bound otherwise), and P(|r_perp| < f l_peak) at the end of
+the cooling window from the closed-loop covariance. ``linear_region_bound`` is
+``1 - max_t P(|r_perp| > f l_peak)`` over the spin-up, a lower bound of recapture.
+
+**Re-cooled**: every normal-mode occupation within a tolerance of the initial one;
+:func:`search_candidates` predicts every candidate (peak rate, recapture design, stage length) and
+:func:`choose_candidate` takes, among those within a tolerance of the best predicted recapture,
+the one with the shortest predicted cycle (settle + time to recool).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from saddlectl.control.lqg import closed_loop_transient
+from saddlectl.frames import frame_transform
+from saddlectl.protocols.gaussian import LinearGaussianModel, transverse_escape_probability
+from saddlectl.protocols.protocol import Protocol
+
+__all__ = ["CoolingPrediction", "RecoveryCandidate", "SpinUp", "choose_candidate", "cooling_prediction",
+           "describe_stages", "exceedance", "first_crossing", "predicted_recapture", "recovery_protocol",
+           "search_candidates", "spin_up"]
+
+
+def recovery_protocol(expansion: Protocol, *, peak_rad_s: float, omega0_rad_s: float, cooling_s: float,
+                      label: str) -> tuple[Protocol, float]:
+    """(expansion + spin-up to the peak + down to omega0 + hold, time Omega settles at omega0 [s]).
+
+    The spin-up starts at the expansion's end T, at the slew limit both ways.
+
+    Parameters
+    ----------
+    expansion : Protocol
+        The expansion, ending at T with Omega = 0.
+    peak_rad_s, omega0_rad_s : float
+        Peak of the spin-up and the rate it settles at [rad/s].
+    cooling_s : float
+        Hold at omega0 after settling [s].
+    label : str
+        Label of the protocol.
+    """
+    slew = expansion.slew_limit_rad_s2
+    t_end = expansion.duration_s
+    times, omegas = list(expansion.times_s), list(expansion.omega_rad_s)
+    t_peak = t_end + peak_rad_s / slew
+    settle = t_peak + (peak_rad_s - omega0_rad_s) / slew
+    for t, w in ((t_peak, peak_rad_s), (settle, omega0_rad_s), (settle + cooling_s, omega0_rad_s)):
+        if t > times[-1]:
+            times.append(t)
+            omegas.append(w)
+    pr = Protocol(np.array(times), np.array(omegas), omega_max_rad_s=expansion.omega_max_rad_s,
+                  slew_limit_rad_s2=slew, theta0_rad=expansion.theta0_rad, label=label).check()
+    return pr, settle
+
+
+def exceedance(covariances, radii_m) -> np.ndarray:
+    """max over the times of P(|r_perp| > radius) [1] for each radius.
+
+    Parameters
+    ----------
+    covariances : array_like
+        (n, 6, 6) lab covariances [m^2, ...] of a zero-mean Gaussian state.
+    radii_m : float or array_like
+        Radii [m]; a radius <= 0 gives 1.
+    """
+    c = np.asarray(covariances, float)
+    return np.array([float(np.max(transverse_escape_probability(c[:, 0, 0], c[:, 0, 1], c[:, 1, 1], r)))
+                     if r > 0 else 1.0 for r in np.atleast_1d(radii_m)])
+
+
+def predicted_recapture(lgm: LinearGaussianModel, protocol: Protocol, covariance0, *, start_s: float,
+                        settle_s: float, radius_m: float, n: int) -> float:
+    """1 - the largest predicted P(|r_perp| > radius) on [start, settle] (linear Gaussian model).
+
+    With the linear radius this is the ``linear_region_bound``; with the capture radius the
+    spin-up factor of the predicted recapture. ``n`` times [s] evenly spaced on [start, settle].
+    """
+    times = np.linspace(start_s, settle_s, n)
+    _, covs = lgm.propagate(protocol, np.r_[0.0, times], covariance0)
+    return float(1.0 - exceedance(covs[1:], radius_m)[0])
+
+
+def first_crossing(times_s, occupations, allowed) -> float:
+    """First time [s] all occupations (n, 3) are <= ``allowed`` (3,) (NaN if never)."""
+    ok = np.nonzero(np.all(occupations <= allowed, axis=1))[0]
+    return float(times_s[ok[0]]) if ok.size else math.nan
+
+
+@dataclass(frozen=True)
+class SpinUp:
+    """The linear prediction of a spin-up (see :func:`spin_up`).
+
+    Attributes
+    ----------
+    protocol : Protocol
+        Expansion + spin-up + hold.
+    settle_s : float
+        Time Omega settles at omega0 [s].
+    covariance_at_settle : numpy.ndarray
+        (6, 6) rotating-frame covariance at settle.
+    pass_probabilities : numpy.ndarray
+        1 - max_t P(|r_perp| > radius) on [T, settle], one per radius asked for.
+    covariances : numpy.ndarray
+        (n, 6, 6) lab covariances on [T, settle].
+    """
+
+    protocol: Protocol
+    settle_s: float
+    covariance_at_settle: np.ndarray
+    pass_probabilities: np.ndarray
+    covariances: np.ndarray
+
+
+def spin_up(lgm: LinearGaussianModel, expansion: Protocol, covariance0, *, start_s: float,
+            peak_rad_s: float, omega0_rad_s: float, cooling_s: float, label: str,
+            radii_m: Sequence[float], n_predicted: int) -> SpinUp:
+    """The recovery protocol of a peak rate and its spin-up predicted on ``n_predicted`` times.
+
+    Parameters
+    ----------
+    lgm : LinearGaussianModel
+    expansion : Protocol
+        The expansion (its T starts the spin-up).
+    covariance0 : array_like
+        (6, 6) lab covariance at t = 0.
+    start_s : float
+        Start [s] of the predicted spin-up (T of the expansion).
+    peak_rad_s, omega0_rad_s, cooling_s, label
+        See :func:`recovery_protocol`.
+    radii_m : sequence of float
+        Radii [m] of the pass probabilities.
+    n_predicted : int
+        Times of the prediction on [T, settle].
+    """
+    pr, settle = recovery_protocol(expansion, peak_rad_s=peak_rad_s, omega0_rad_s=omega0_rad_s,
+                                   cooling_s=cooling_s, label=label)
+    times = np.linspace(start_s, settle, n_predicted)
+    _, covs = lgm.propagate(pr, np.r_[0.0, times], covariance0)
+    t_inv = np.linalg.inv(frame_transform(float(pr.theta(settle)), omega0_rad_s))
+    return SpinUp(pr, settle, t_inv @ covs[-1] @ t_inv.T, 1.0 - exceedance(covs[1:], radii_m), covs[1:])
+
+
+@dataclass(frozen=True)
+class CoolingPrediction:
+    """The closed-loop prediction of the cooling after settle (see :func:`cooling_prediction`).
+
+    Attributes
+    ----------
+    occupations : numpy.ndarray
+        (n, 3) normal-mode occupations at the prediction times.
+    time_to_recool_s : float
+        First time [s] every occupation is within the allowed ones (NaN if never).
+    inside_at_end : float
+        P(|r_perp| < radius) at the end [1].
+    """
+
+    occupations: np.ndarray
+    time_to_recool_s: float
+    inside_at_end: float
+
+
+def cooling_prediction(stages, covariance_at_settle, modes, allowed, times_s, radius_m: float
+                       ) -> CoolingPrediction:
+    """The closed-loop covariance of a schedule of LQG designs from the state at settle.
+
+    Parameters
+    ----------
+    stages : list of (float, LqgDesign)
+        ``(start [s], design)`` from settle on (:func:`~saddlectl.control.lqg.closed_loop_transient`).
+    covariance_at_settle : array_like
+        (6, 6) rotating-frame covariance at settle.
+    modes : NormalModes
+        Normal modes at omega0 (their occupations).
+    allowed : array_like
+        (3,) occupations that count as re-cooled.
+    times_s : array_like
+        Times [s] after settle.
+    radius_m : float
+        Radius [m] of the linear region.
+    """
+    cov = closed_loop_transient(stages, covariance_at_settle, times_s)
+    occ = modes.occupations(cov[:, :6, :6])
+    end = cov[-1]
+    inside = 1.0 - float(transverse_escape_probability(end[0, 0], end[0, 1], end[1, 1], radius_m))
+    return CoolingPrediction(occ, first_crossing(times_s, occ, allowed), inside)
+
+
+@dataclass(frozen=True)
+class RecoveryCandidate:
+    """One predicted recovery (peak rate, recapture design, stage length) of :func:`search_candidates`.
+
+    Attributes
+    ----------
+    peak_omega_ratio : float
+        Peak Omega / Omega_c of the spin-up.
+    input_weight, filter_noise_factor : float
+        The recapture design's options (:func:`~saddlectl.control.lqg.design_lti_lqg`).
+    switch_after_s : float
+        Duration [s] of the recapture design before the nominal one (the cooling window: none).
+    settle_time_s : float
+        Time Omega settles [s].
+    predicted_recapture, linear_region_bound : float
+        Predicted recapture and its lower bound [1].
+    predicted_time_to_recool_s, predicted_cycle_time_s : float
+        Predicted time to recool after settle and settle + that [s] (NaN if never).
+    """
+
+    peak_omega_ratio: float
+    input_weight: float
+    filter_noise_factor: float
+    switch_after_s: float
+    settle_time_s: float
+    predicted_recapture: float
+    linear_region_bound: float
+    predicted_time_to_recool_s: float
+    predicted_cycle_time_s: float
+
+    def as_dict(self) -> dict[str, float]:
+        """The fields by name."""
+        return asdict(self)
+
+
+def stages_of(design, nominal, switch_after_s: float, cooling_s: float) -> list:
+    """``[(0, design)]`` then ``(switch_after_s, nominal)`` if that comes within the cooling window."""
+    return [(0.0, design)] + ([(switch_after_s, nominal)] if switch_after_s < cooling_s else [])
+
+
+def search_candidates(spins: dict[float, SpinUp], designs: dict, nominal, *, nominal_key: tuple,
+                      switch_after_s: Sequence[float], cooling_s: float, modes, allowed, times_s,
+                      radius_m: float) -> list[RecoveryCandidate]:
+    """Predict every candidate recovery.
+
+    Parameters
+    ----------
+    spins : dict of float to SpinUp
+        The spin-up of each peak Omega / Omega_c, with pass probabilities at (linear radius,
+        capture radius).
+    designs : dict of (float, float) to LqgDesign
+        Recapture designs by (input weight, filter noise factor).
+    nominal : LqgDesign
+        The initial state's design (after the recapture stage).
+    nominal_key : (float, float)
+        The key of ``designs`` that is the nominal design (it gets no second stage).
+    switch_after_s : sequence of float
+        Candidate durations [s] of the recapture stage.
+    cooling_s : float
+        Cooling window [s].
+    modes, allowed, times_s, radius_m
+        See :func:`cooling_prediction`.
+
+    Returns
+    -------
+    list of RecoveryCandidate
+        In the order peak, design, stage length.
+    """
+    out = []
+    for ratio, spin in spins.items():
+        bound, spin_pass = spin.pass_probabilities
+        for key, design in designs.items():
+            for switch in [cooling_s] if key == nominal_key else switch_after_s:
+                cool = cooling_prediction(stages_of(design, nominal, switch, cooling_s),
+                                          spin.covariance_at_settle, modes, allowed, times_s, radius_m)
+                out.append(RecoveryCandidate(ratio, key[0], key[1], switch, spin.settle_s,
+                                             spin_pass * cool.inside_at_end, bound,
+                                             cool.time_to_recool_s, spin.settle_s + cool.time_to_recool_s))
+    return out
+
+
+def choose_candidate(candidates: Sequence[RecoveryCandidate], tolerance: float) -> RecoveryCandidate:
+    """Among the candidates within ``tolerance`` of the best predicted recapture, the shortest cycle.
+
+    A candidate that never re-cools (NaN cycle) comes last; ties keep the first.
+    """
+    best = max(c.predicted_recapture for c in candidates)
+    eligible = [c for c in candidates if c.predicted_recapture >= best - tolerance]
+    return min(eligible, key=lambda c: c.predicted_cycle_time_s if math.isfinite(
+        c.predicted_cycle_time_s) else math.inf)
+
+
+def describe_stages(stages, energy_scale_J: float) -> str:
+    """'from 0 us: input weight 0.1, filter noise x1; ...' (input weight = R m Omega^2 [J])."""
+    return "; ".join(f"from {s * 1e6:g} us: input weight {d.R[0, 0] * energy_scale_J:.3g}, filter noise "
+                     f"x{d.filter_noise_factor:g}" for s, d in stages)
