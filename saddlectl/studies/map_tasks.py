@@ -339,3 +339,70 @@ def summarize_status(status: np.ndarray) -> dict[str, Any]:
     failed = [s for s in flat if s != "ok"]
     return {"n_points": int(flat.size), "n_failed": len(failed),
             "first_failure": failed[0] if failed else None}
+
+
+# ------------------------------------------------------------------------- noise plant check
+@dataclass(frozen=True)
+class StationaryNoiseRun:
+    """One run of the plant check of ``noise_tolerance`` (payload of :func:`stationary_variances`).
+
+    Attributes
+    ----------
+    model : TrapModel
+        The plant.
+    omega_rad_s : float
+        Rotation rate [rad/s].
+    duration_s, dt_s : float
+        Simulated time and integrator step [s].
+    settle_s : float
+        Snapshots from this time [s] on are averaged.
+    save_every : int
+        Steps between snapshots.
+    n_particles, seed, plant
+        See :func:`saddlectl.simulator.simulate`.
+    initial : numpy.ndarray
+        (n_particles, 6) lab states at t = 0 [m, m/s].
+    channels : dict of str to Spectrum
+        The technical noise of the run (:class:`~saddlectl.physics.technical_noise.TechnicalNoise`).
+    """
+
+    model: Any
+    omega_rad_s: float
+    duration_s: float
+    dt_s: float
+    settle_s: float
+    save_every: int
+    n_particles: int
+    seed: int
+    plant: str
+    initial: np.ndarray
+    channels: dict
+
+
+def stationary_variances(run: StationaryNoiseRun) -> dict:
+    """Stationary lab-frame position variances of an ensemble under white noise (a task function).
+
+    Returns
+    -------
+    dict
+        ``survival_fraction`` [1]; ``variance_m2`` (3,) [m^2], the per-particle time averages of
+        (r - r_eq)^2 after ``settle_s`` averaged over the particles that survived, and
+        ``sigma_m2`` (3,) [m^2], their spread / sqrt(count) (both NaN with fewer than two).
+    """
+    from saddlectl.physics.technical_noise import TechnicalNoise
+    from saddlectl.simulator.core import simulate
+
+    model = run.model
+    ds = simulate(model, omega=run.omega_rad_s, duration_s=run.duration_s, dt_s=run.dt_s,
+                  n_particles=run.n_particles, seed=run.seed, plant=run.plant, save_every=run.save_every,
+                  initial=run.initial, technical_noise=TechnicalNoise(spectra=run.channels))
+    late = ds["time"].values >= run.settle_s
+    x = ds["position"].values[late] - model.equilibrium_state[:3]
+    per_particle = np.mean(x**2, axis=0)  # (particle, axis), NaN after an escape
+    ok = np.all(np.isfinite(per_particle), axis=1)
+    variance, sigma = np.full(3, math.nan), np.full(3, math.nan)
+    if ok.sum() >= 2:
+        variance = per_particle[ok].mean(axis=0)
+        sigma = per_particle[ok].std(axis=0, ddof=1) / math.sqrt(ok.sum())
+    return {"survival_fraction": float(np.mean(ds["survived"].values)), "variance_m2": variance,
+            "sigma_m2": sigma}

@@ -33,14 +33,15 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.errors import ConfigError
-from saddlectl.physics.technical_noise import Spectrum, TechnicalNoise, technical_noise
+from saddlectl.errors import ConfigError, SolverError
+from saddlectl.physics.technical_noise import Spectrum, technical_noise
 from saddlectl.quantum.gaussian_states import thermal_state
 from saddlectl.quantum.normal_modes import MODE_NAMES
-from saddlectl.simulator.core import simulate
 from saddlectl.stability import coloured_noise as cn
 from saddlectl.stability import noise_response as nr
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
+from saddlectl.studies.map_tasks import StationaryNoiseRun, stationary_variances
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, Plant
 from saddlectl.studies.registry import StudyKind, register
 
@@ -211,7 +212,8 @@ def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: d
     sigma = np.full_like(simulated, np.nan)
     survival = np.full((len(plants), len(sources)), np.nan)
     runs = [(i, j) for j in range(len(sources)) for i in range(len(plants))]
-    for i, j in ctx.progress(runs, "plant check"):
+    tasks = {}
+    for i, j in runs:
         source = sources[j]
         if source == "rotation_phase":
             # white phase noise up to 1/(2 dt) would have the dt-dependent variance S / (2 dt):
@@ -228,18 +230,16 @@ def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: d
         initial = model.equilibrium_state + rng.multivariate_normal(
             np.zeros(6), response.covariance_lab_t0, size=params.n_particles, method="eigh")
         seed = int(children[i * len(sources) + j].generate_state(1)[0] % (2**31))
-        ds = simulate(model, omega=omega, duration_s=duration, dt_s=params.dt_s,
-                      n_particles=params.n_particles, seed=seed, plant=plants[i],
-                      save_every=save_every, initial=initial,
-                      technical_noise=TechnicalNoise(spectra=channels))
-        late = ds["time"].values >= params.settle_s
-        x = ds["position"].values[late] - model.equilibrium_state[:3]
-        per_particle = np.mean(x**2, axis=0)  # (particle, axis), NaN after an escape
-        ok = np.all(np.isfinite(per_particle), axis=1)
-        survival[i, j] = float(np.mean(ds["survived"].values))
-        if ok.sum() >= 2:
-            simulated[i, j] = per_particle[ok].mean(axis=0)
-            sigma[i, j] = per_particle[ok].std(axis=0, ddof=1) / math.sqrt(ok.sum())
+        tasks[f"plant_check/{plants[i]}/{source}"] = StationaryNoiseRun(
+            model, omega, duration, params.dt_s, params.settle_s, save_every, params.n_particles, seed,
+            plants[i], initial, channels)
+    results = ctx.map(stationary_variances, tasks, desc="plant check")
+    for (i, j), key in zip(runs, tasks, strict=True):
+        result = results[key]
+        if isinstance(result, TaskFailure):
+            raise SolverError(f"{key}: {result.message}")
+        survival[i, j] = result["survival_fraction"]
+        simulated[i, j], sigma[i, j] = result["variance_m2"], result["sigma_m2"]
     return xr.Dataset({
         "check_level": (("check_source",), [levels[s] for s in sources],
                         {"units": ", ".join(f"{UNITS[s]} ({s})" for s in sources),
