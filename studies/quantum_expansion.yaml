@@ -40,6 +40,8 @@ params:
   plant: full
   extend_s: 0.0
 smoke:
+  intervals: 6                     # the ramp's smoke settings (were a ctx.smoke branch of study_ramp)
+  max_iter: 5
   duration_s: 10.0e-6
   rk4_step: 0.4
   n_particles: 24

@@ -70,7 +70,7 @@ from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.simulator.plant import gaussian_tweezer_frequencies
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
-from saddlectl.studies.kinds.expansion import (
+from saddlectl.studies.expansion_setup import (
     ExpansionParams,
     MpcParams,
     ObjectiveParams,
@@ -363,7 +363,7 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                                   grid_points=4 if ctx.smoke else 8, starts=1 if ctx.smoke else 2,
                                   max_iter=10 if ctx.smoke else 200)
     switching_time = time.perf_counter() - started
-    ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol, ctx)
+    ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol)
     times = np.linspace(0.0, params.duration_s, params.n_times)
     noises = _noise_options(lgm)
     radius = params.objective.linear_fraction * peak_separation_m(model)

@@ -1,0 +1,83 @@
+"""Monte Carlo checks of protocols as executor tasks (saddlectl.verification.protocols)."""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from saddlectl.io.jsonable import dumps_lossless, loads_lossless
+from saddlectl.model import load_model
+from saddlectl.protocols.gaussian import LinearGaussianModel
+from saddlectl.protocols.protocol import Protocol
+from saddlectl.verification.protocols import (
+    CaptureScan,
+    ProtocolCheck,
+    capture_scan,
+    compare_with_prediction,
+    simulate_protocol,
+)
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+SLEW = 1e12
+
+
+@pytest.fixture(scope="module")
+def lgm():
+    return LinearGaussianModel(load_model(MODELS / "paper_feedback.yaml"))
+
+
+def _stop(w0: float) -> Protocol:
+    return Protocol.switching([w0, 0.0], [1.0e-6, 2.0e-6], SLEW, omega_max_rad_s=2 * w0)
+
+
+def test_pickled_task_gives_the_same_numbers_and_survives_the_checkpoint(lgm):
+    """What a worker process gets (the pickled payload) computes bit for bit what this process
+    does, and the result goes through the checkpoint's JSON codec unchanged."""
+    w0 = 1.5 * lgm.model.omega_c_closed_form()
+    task = ProtocolCheck(lgm, _stop(w0), lgm.initial_covariance(w0), 8, 5, 1e-9, "linear", n_snapshots=5)
+    here = simulate_protocol(task)
+    there = simulate_protocol(pickle.loads(pickle.dumps(task)))
+    stored = loads_lossless(dumps_lossless(here))
+    for key in ("time", "simulated_std", "alive", "outside"):
+        np.testing.assert_array_equal(there[key], here[key])
+        np.testing.assert_array_equal(stored[key], here[key])
+    assert here["alive"][-1] == 8 and here["simulated_std"].shape == (here["time"].size, 3)
+
+
+def test_linear_plant_agrees_with_the_propagation(lgm):
+    """The linear plant of 300 particles against the differential Lyapunov equation through a stop
+    (sigma of a sample std: 1/sqrt(2 (n - 1)) = 4.1 %; 4 sigma allowed)."""
+    w0 = 1.5 * lgm.model.omega_c_closed_form()
+    pr, p0 = _stop(w0), lgm.initial_covariance(w0)
+    task = ProtocolCheck(lgm, pr, p0, 300, 11, 1e-9, "linear", n_snapshots=8)
+    check = compare_with_prediction(simulate_protocol(task), lambda ts: lgm.propagate(pr, ts, p0)[1],
+                                    protocol=pr, n_particles=300, plant="linear")
+    ratio, sigma = check.std_ratio.values[1:], check.std_ratio_sigma.values[1:]
+    assert np.all(np.abs(ratio - 1) < 4 * sigma)
+    assert check.attrs["survival_fraction"] == 1.0
+    spacing = check.time.values[1] - check.time.values[0]  # T: the nearest snapshot
+    assert abs(check.time.values[check.attrs["index_at_T"]] - pr.duration_s) <= 0.5 * spacing
+
+
+def test_a_wrong_prediction_is_flagged(lgm):
+    """A prediction twice too wide fails at the first snapshot after t = 0 (the test can fail)."""
+    w0 = 1.5 * lgm.model.omega_c_closed_form()
+    pr, p0 = _stop(w0), lgm.initial_covariance(w0)
+    ensemble = simulate_protocol(ProtocolCheck(lgm, pr, p0, 100, 3, 1e-9, "linear", n_snapshots=6))
+    check = compare_with_prediction(ensemble, lambda ts: 4 * lgm.propagate(pr, ts, p0)[1], protocol=pr,
+                                    n_particles=100, plant="linear")
+    assert check.attrs["linear_failure_time_s"] == check.time.values[0]
+
+
+def test_capture_scan_excursions(lgm):
+    """Particles at rest in the rotating frame: the excursion is at least the start radius; close to
+    the centre they survive, far out (0.6 um, beyond the peaks) they are lost."""
+    model = lgm.model
+    w0 = 1.5 * model.omega_c_closed_form()
+    scan = capture_scan(CaptureScan(model, w0, (5e-8, 6e-7), 4, 1e-6, 4e-6, 1e-9, "full", 1))
+    assert scan["start_radius_m"].tolist() == [5e-8] * 4 + [6e-7] * 4
+    assert np.all(scan["excursion_m"] >= scan["start_radius_m"] * (1 - 1e-9))
+    assert scan["survived"][:4].all() and not scan["survived"][4:].any()
