@@ -83,6 +83,25 @@ from saddlectl.verification.survival import SurvivalEstimate
 RECOVERIES = ("optimised", "naive")
 #: radii of the stored excursion distributions, in units of the capture radius
 _EXCURSION_GRID = np.linspace(0.0, 1.2, 121)
+#: quantiles of the largest excursion reported per recovery
+_QUANTILES = (0.5, 0.9, 0.99, 1.0)
+#: per-recovery series: (dimensions after ``recovery``, units); shorter ones are padded with NaN
+_SERIES = {"time": (("snapshot",), "s"), "occupation": (("snapshot", "mode"), "1"),
+           "inside_fraction": (("snapshot",), "1"), "predicted_time": (("predicted_snapshot",), "s"),
+           "predicted_occupation": (("predicted_snapshot", "mode"), "1"), "knot_time": (("knot",), "s"),
+           "knot_omega": (("knot",), "rad/s"), "max_excursion": (("particle",), "m"),
+           "simulated_exceedance": (("excursion_radius",), "1"),
+           "predicted_exceedance": (("excursion_radius",), "1"),
+           "max_excursion_quantiles_m": (("quantile",), "m"), "final_occupations": (("mode",), "1")}
+
+
+def _padded(arrays) -> np.ndarray:
+    """Stack arrays of different lengths along a new first axis, padding the first axis with NaN."""
+    arrays = [np.asarray(a, float) for a in arrays]
+    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), np.nan)
+    for i, a in enumerate(arrays):
+        out[i, :a.shape[0]] = a
+    return out
 
 
 class RecoveryParams(ExpansionParams):
@@ -200,22 +219,24 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     candidates = search_candidates(spins, designs, nominal, nominal_key=(params.initial.input_weight, 1.0),
                                    switch_after_s=params.switch_after_s, cooling_s=params.cooling_s,
                                    modes=modes, allowed=allowed, times_s=pred_times, radius_m=radius)
-    chosen = choose_candidate(candidates, params.recapture_tolerance).as_dict()
+    best = choose_candidate(candidates, params.recapture_tolerance)
+    chosen = best.as_dict()
     spins["naive"] = predict(params.omega0_ratio, "naive: back to omega0")
     n = params.n_particles
     data = {"scan_start_radius": (("scan",), scan["start_radius_m"], {"units": "m"}),
             "scan_excursion": (("scan",), scan["excursion_m"], {"units": "m"}),
             "scan_survived": (("scan",), scan["survived"].astype(float), {"units": "1"}),
             "excursion_radius": (("excursion_radius",), _EXCURSION_GRID * r_cap, {"units": "m"})}
-    for key in chosen:
-        data[f"candidate__{key}"] = (("candidate",), np.array([c.as_dict()[key] for c in candidates], float),
-                                     {"units": "s" if key.endswith("_s") else "1"})
+    fields = list(chosen)
+    data["candidate_value"] = (("candidate", "candidate_field"), np.array(
+        [[c.as_dict()[k] for k in fields] for c in candidates], float),
+        {"units": "see candidate_units", "long_name": "every candidate recovery, predicted"})
     attrs = {"omega_c_rad_s": oc, "initial_occupations": n0.tolist(),
              "expansion_duration_s": setup.duration_s, "n_particles": n,
              "linear_radius_m": radius, "capture_radius_m": r_cap,
              "scan_largest_survivor_excursion_m": scan["largest_survivor_excursion_m"],
              "recapture_tolerance": params.recapture_tolerance,
-             **{f"chosen__{k}": v for k, v in chosen.items()}}
+             "chosen_candidate": next(i for i, c in enumerate(candidates) if c is best)}
     recapture = designs[(chosen["input_weight"], chosen["filter_noise_factor"])]
     plans = {"optimised": (spins[chosen["peak_omega_ratio"]],
                            stages_of(recapture, nominal, chosen["switch_after_s"], params.cooling_s)),
@@ -225,6 +246,7 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
         radius, n, ctx.seed, params.dt_s, params.plant, params.n_snapshots, params.sample_rate_hz)
         for name, (spin, stages) in plans.items()}
     simulated = ctx.map(simulate_recovery, runs, desc="recoveries")
+    rows = {key: [] for key in _SERIES}
     for name, (spin, stages) in plans.items():
         run = simulated[f"recovery/{name}"]
         if isinstance(run, TaskFailure):
@@ -239,42 +261,51 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
         recool = first_crossing(times[after] - settle, occ[after], widened)
         pred_recool = cool.time_to_recool_s
         excursion = run["max_excursion_m"]
-        data[f"{name}__time"] = ((f"{name}__time",), times, {"units": "s"})
-        data[f"{name}__occupation"] = ((f"{name}__time", "mode"), occ, {"units": "1"})
-        data[f"{name}__inside_fraction"] = ((f"{name}__time",), counts / n, {"units": "1"})
-        data[f"{name}__predicted_time"] = ((f"{name}__predicted_time",), settle + pred_times, {"units": "s"})
-        data[f"{name}__predicted_occupation"] = ((f"{name}__predicted_time", "mode"), cool.occupations,
-                                                 {"units": "1"})
-        data[f"{name}__knot_time"] = ((f"{name}__knot",), pr.times_s, {"units": "s"})
-        data[f"{name}__knot_omega"] = ((f"{name}__knot",), pr.omega_rad_s, {"units": "rad/s"})
-        data[f"{name}__max_excursion"] = ((f"{name}__particle",), excursion, {"units": "m"})
-        data[f"{name}__simulated_exceedance"] = (("excursion_radius",), np.mean(
-            excursion[None, :] > _EXCURSION_GRID[:, None] * r_cap, axis=1), {"units": "1"})
-        data[f"{name}__predicted_exceedance"] = (("excursion_radius",), exceedance(
-            spin.covariances, _EXCURSION_GRID * r_cap), {"units": "1"})
-        attrs.update({f"{name}__label": pr.label, f"{name}__settle_time_s": settle,
-                      f"{name}__recapture_fraction": captured.fraction,
-                      f"{name}__recapture_sigma": captured.sigma,
-                      f"{name}__recapture_lower_95": captured.lower_95,
-                      f"{name}__predicted_recapture": spin_pass * cool.inside_at_end,
-                      f"{name}__predicted_spin_up_pass": spin_pass,
-                      f"{name}__predicted_inside_at_end": cool.inside_at_end,
-                      f"{name}__linear_region_bound": bound,
-                      f"{name}__simulated_outside_linear_fraction": float(np.mean(excursion > radius)),
-                      f"{name}__simulated_beyond_capture_fraction": float(np.mean(excursion > r_cap)),
-                      f"{name}__max_excursion_quantiles_m": np.quantile(
-                          excursion, [0.5, 0.9, 0.99, 1.0]).tolist(),
-                      f"{name}__time_to_recool_s": recool,
-                      f"{name}__predicted_time_to_recool_s": pred_recool,
-                      f"{name}__recool_time_ratio": pred_recool / recool if recool > 0 else math.nan,
-                      f"{name}__cycle_time_s": settle + recool,
-                      f"{name}__predicted_cycle_time_s": settle + pred_recool,
-                      f"{name}__final_occupations": occ[-1].tolist(),
-                      f"{name}__stages": describe_stages(stages, model.mass_kg * w0**2)})
+        rows["time"].append(times)
+        rows["occupation"].append(occ)
+        rows["inside_fraction"].append(counts / n)
+        rows["predicted_time"].append(settle + pred_times)
+        rows["predicted_occupation"].append(cool.occupations)
+        rows["knot_time"].append(pr.times_s)
+        rows["knot_omega"].append(pr.omega_rad_s)
+        rows["max_excursion"].append(excursion)
+        rows["simulated_exceedance"].append(
+            np.mean(excursion[None, :] > _EXCURSION_GRID[:, None] * r_cap, axis=1))
+        rows["predicted_exceedance"].append(exceedance(spin.covariances, _EXCURSION_GRID * r_cap))
+        rows["max_excursion_quantiles_m"].append(np.quantile(excursion, _QUANTILES))
+        rows["final_occupations"].append(occ[-1])
+        for key, value in (("label", pr.label), ("settle_time_s", settle),
+                           ("recapture_fraction", captured.fraction), ("recapture_sigma", captured.sigma),
+                           ("recapture_lower_95", captured.lower_95),
+                           ("predicted_recapture", spin_pass * cool.inside_at_end),
+                           ("predicted_spin_up_pass", spin_pass),
+                           ("predicted_inside_at_end", cool.inside_at_end),
+                           ("linear_region_bound", bound),
+                           ("simulated_outside_linear_fraction", float(np.mean(excursion > radius))),
+                           ("simulated_beyond_capture_fraction", float(np.mean(excursion > r_cap))),
+                           ("time_to_recool_s", recool), ("predicted_time_to_recool_s", pred_recool),
+                           ("recool_time_ratio", pred_recool / recool if recool > 0 else math.nan),
+                           ("cycle_time_s", settle + recool),
+                           ("predicted_cycle_time_s", settle + pred_recool),
+                           ("stages", describe_stages(stages, model.mass_kg * w0**2))):
+            rows.setdefault(key, []).append(value)
         for fmt in ("csv", "npz"):
             ctx.export(f"waveform_{name}.{fmt}", lambda path, pr=pr: write_waveform(
                 pr, path, sample_rate_hz=params.waveform_sample_rate_hz))
-    ds_out = xr.Dataset(data, coords={"mode": ("mode", list(MODE_NAMES), {"units": "1"})})
+    for key, (dims, units) in _SERIES.items():
+        data[key] = (("recovery", *dims), _padded(rows[key]), {"units": units})
+    for key, values in rows.items():
+        if key not in _SERIES:
+            text = isinstance(values[0], str)
+            data[key] = (("recovery",), np.array(values, dtype=str if text else float),
+                         {"units": "1" if text else "s" if key.endswith("_s") else "1"})
+    ds_out = xr.Dataset(data, coords={
+        "mode": ("mode", list(MODE_NAMES), {"units": "1"}),
+        "recovery": ("recovery", list(plans), {"units": "1"}),
+        "quantile": ("quantile", list(_QUANTILES), {"units": "1"}),
+        "candidate_field": ("candidate_field", fields, {"units": "1"}),
+        "candidate_units": ("candidate_field", ["s" if k.endswith("_s") else "1" for k in fields],
+                            {"units": "1"})})
     for v in ds_out.coords:
         ds_out[v].attrs.setdefault("units", "1")
     ds_out.attrs = attrs
@@ -289,20 +320,27 @@ _PER_RECOVERY = ("label", "recapture_fraction", "recapture_sigma", "recapture_lo
                  "predicted_cycle_time_s", "settle_time_s", "final_occupations", "stages")
 
 
+def _value(da: xr.DataArray):
+    """A per-recovery entry of the summary: a string, a number or a list of numbers."""
+    if da.ndim:
+        return [float(v) for v in da.values]
+    return str(da.values) if da.dtype.kind in "US" else float(da.values)
+
+
 def summarize(ds: xr.Dataset) -> dict:
     """The optimised recovery at top level, both below, with the naive one's figures."""
     at = ds.attrs
-    per = {name: {key: at[f"{name}__{key}"] for key in _PER_RECOVERY} for name in RECOVERIES}
-    n_cand = ds.sizes["candidate"]
-    keys = [v.split("__", 1)[1] for v in ds.data_vars if v.startswith("candidate__")]
+    per = {name: {key: _value(ds[key].sel(recovery=name)) for key in _PER_RECOVERY} for name in RECOVERIES}
+    table = ds["candidate_value"]
+    fields = [str(f) for f in ds["candidate_field"].values]
+    candidates = [dict(zip(fields, (float(v) for v in row), strict=True)) for row in table.values]
     return {**per["optimised"], "recoveries": per,
             "naive_recapture_fraction": per["naive"]["recapture_fraction"],
             "naive_predicted_recapture": per["naive"]["predicted_recapture"],
             "initial_occupations": dict(zip(MODE_NAMES, at["initial_occupations"], strict=True)),
             "linear_radius_m": at["linear_radius_m"], "capture_radius_m": at["capture_radius_m"],
             "scan_largest_survivor_excursion_m": at["scan_largest_survivor_excursion_m"],
-            "chosen": {k.split("__", 1)[1]: v for k, v in at.items() if k.startswith("chosen__")},
-            "candidates": [{k: float(ds[f"candidate__{k}"].values[i]) for k in keys} for i in range(n_cand)],
+            "chosen": candidates[int(at["chosen_candidate"])], "candidates": candidates,
             "n_particles": at["n_particles"], "omega_c_rad_s": at["omega_c_rad_s"]}
 
 
@@ -314,19 +352,20 @@ def plot(ds: xr.Dataset) -> Figures:
     radii = ds["excursion_radius"].values * 1e6
     for i, name in enumerate(RECOVERIES):
         c = f"C{i}"
-        t = ds[f"{name}__time"].values * 1e6
-        ax[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
-                   label=math_label(ds.attrs[f"{name}__label"]))
-        ax[1].semilogy(radii, ds[f"{name}__simulated_exceedance"], color=c, label=f"{name} simulated")
-        ax[1].semilogy(radii, ds[f"{name}__predicted_exceedance"], "--", color=c, label=f"{name} linear")
-        ax[2].plot(t, ds[f"{name}__inside_fraction"], color=c, label=name)
-        tp = ds[f"{name}__predicted_time"].values * 1e6
+        rec = ds.sel(recovery=name)
+        t = rec["time"].values * 1e6  # NaN-padded at the end: matplotlib draws nothing there
+        ax[0].plot(rec["knot_time"] * 1e6, rec["knot_omega"] / oc, color=c,
+                   label=math_label(str(rec["label"].values)))
+        ax[1].semilogy(radii, rec["simulated_exceedance"], color=c, label=f"{name} simulated")
+        ax[1].semilogy(radii, rec["predicted_exceedance"], "--", color=c, label=f"{name} linear")
+        ax[2].plot(t, rec["inside_fraction"], color=c, label=name)
+        tp = rec["predicted_time"].values * 1e6
         for k, ls in enumerate(("-", "--", ":")):
-            ax[3 + i].semilogy(t, ds[f"{name}__occupation"].isel(mode=k), "o", ms=2, color=f"C{k}")
-            ax[3 + i].semilogy(tp, ds[f"{name}__predicted_occupation"].isel(mode=k), ls, color=f"C{k}",
+            ax[3 + i].semilogy(t, rec["occupation"].isel(mode=k), "o", ms=2, color=f"C{k}")
+            ax[3 + i].semilogy(tp, rec["predicted_occupation"].isel(mode=k), ls, color=f"C{k}",
                                label=f"{MODE_NAMES[k]}")
             ax[3 + i].axhline(ds.attrs["initial_occupations"][k], color=f"C{k}", lw=0.5)
-        ax[3 + i].axvline(ds.attrs[f"{name}__settle_time_s"] * 1e6, color="k", lw=0.5)
+        ax[3 + i].axvline(float(rec["settle_time_s"]) * 1e6, color="k", lw=0.5)
         ax[3 + i].set(xlabel="time [µs]", ylabel="normal-mode occupation",
                       title=f"{name}: simulated (dots), predicted (lines)")
         ax[3 + i].legend(fontsize=7)
