@@ -75,56 +75,119 @@ def check_mpc(params: MpcParams, setup_data: dict) -> None:
 
 
 # ---------------------------------------------------------------------- dataset, summary, plot
-def _protocol_dataset(name: str, protocol: Protocol, metrics: dict, check: xr.Dataset,
-                      extra_attrs: dict | None = None) -> xr.Dataset:
-    """One protocol's knots, metrics and Monte Carlo comparison, variables prefixed by its name."""
-    ds = check.rename({v: f"{name}__{v}" for v in check.data_vars}).rename(
-        {"time": f"{name}__time"})
-    ds[f"{name}__knot_time"] = ((f"{name}__knot",), protocol.times_s, {"units": "s"})
-    ds[f"{name}__knot_omega"] = ((f"{name}__knot",), protocol.omega_rad_s, {"units": "rad/s"})
-    attrs = {f"{name}__{k}": v for k, v in check.attrs.items()}
-    attrs.update({f"{name}__metric__{k}": v for k, v in metrics.items()})
-    attrs.update({f"{name}__{k}": v for k, v in (extra_attrs or {}).items()})
-    attrs.update({f"{name}__max_abs_domega_dt": protocol.max_abs_domega_dt,
-                  f"{name}__slew_limit_rad_s2": protocol.slew_limit_rad_s2,
-                  f"{name}__final_theta_rad": protocol.final_theta_rad,
-                  f"{name}__label": protocol.label,
-                  f"{name}__theta0_rad": protocol.theta0_rad,
-                  f"{name}__omega_max_rad_s": protocol.omega_max_rad_s})
-    for v in ds.coords:
-        ds[v].attrs.setdefault("units", "1")
-    ds.attrs = attrs
+#: per-protocol numbers of the Monte Carlo check kept in the dataset (the rest are the variables)
+_CHECK_KEYS = ("survival_fraction", "index_at_T", "time_at_T_s", "linear_failure_time_s", "linear_radius_m",
+               "n_particles", "plant", "sigmas")
+#: the series of the check (dimensions after ``protocol``)
+_SERIES = {"simulated_std": ("snapshot", "axis"), "predicted_std": ("snapshot", "axis"),
+           "std_ratio": ("snapshot", "axis"), "std_ratio_sigma": ("snapshot", "axis"),
+           "alive_fraction": ("snapshot",), "outside_linear_fraction": ("snapshot",)}
+
+
+def _protocol_row(name: str, protocol: Protocol, metrics: dict, check: xr.Dataset,
+                  extra: dict | None = None) -> dict:
+    """One protocol's knots, metrics, solver figures and Monte Carlo comparison (see :func:`_merge`)."""
+    return {"name": name, "check": check, "metrics": metrics, "extra": dict(extra or {}),
+            "knot_time": protocol.times_s, "knot_omega": protocol.omega_rad_s,
+            "scalars": {"max_abs_domega_dt": protocol.max_abs_domega_dt,
+                        "slew_limit_rad_s2": protocol.slew_limit_rad_s2,
+                        "final_theta_rad": protocol.final_theta_rad, "label": protocol.label,
+                        "theta0_rad": protocol.theta0_rad, "omega_max_rad_s": protocol.omega_max_rad_s,
+                        **{k: check.attrs[k] for k in _CHECK_KEYS}}}
+
+
+def _padded(arrays, fill=np.nan) -> np.ndarray:
+    """Stack arrays along a new first axis, the first axis of the shorter ones padded with ``fill``."""
+    arrays = [np.asarray(a) for a in arrays]
+    dtype = np.result_type(*arrays, np.asarray(fill))
+    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), fill, dtype=dtype)
+    for i, a in enumerate(arrays):
+        out[i, :a.shape[0]] = a
+    return out
+
+
+def _column(values: list) -> np.ndarray:
+    """A per-protocol value as a variable along ``protocol`` (strings, integers, numbers or lists)."""
+    if all(isinstance(v, str) for v in values):
+        return np.array(values, dtype=str)
+    if all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values):
+        return np.array(values, dtype=np.int64)
+    if any(np.ndim(v) for v in values):
+        return _padded([np.atleast_1d(np.asarray(v, float)) for v in values])
+    return np.array(values, dtype=float)
+
+
+def _merge(rows: list[dict], main: str, oc: float) -> xr.Dataset:
+    """The protocols along a ``protocol`` dimension: the checks' snapshots (NaN-padded, each protocol
+    with its own ``time``), knots, objective metrics along ``metric``, the solver figures (a
+    protocol reports those named in its ``solver_keys``) and the protocol's numbers."""
+    names = [r["name"] for r in rows]
+    data = {"time": (("protocol", "snapshot"), _padded([r["check"].time.values for r in rows]),
+                     {"units": "s"}),
+            "knot_time": (("protocol", "knot"), _padded([r["knot_time"] for r in rows]), {"units": "s"}),
+            "knot_omega": (("protocol", "knot"), _padded([r["knot_omega"] for r in rows]),
+                           {"units": "rad/s"})}
+    for key, dims in _SERIES.items():
+        data[key] = (("protocol", *dims), _padded([r["check"][key].values for r in rows]),
+                     dict(rows[0]["check"][key].attrs))
+    metrics = list(rows[0]["metrics"])
+    table = np.array([[r["metrics"][k] for k in metrics] for r in rows], float)
+    data["objective"] = (("protocol", "metric"), table, {"units": "1", "long_name": "objective figures"})
+    for key in rows[0]["scalars"]:
+        values = _column([r["scalars"][key] for r in rows])
+        data[key] = (("protocol",), values, {"units": "1"})
+    extra_keys = list(dict.fromkeys(k for r in rows for k in r["extra"]))
+    for key in extra_keys:
+        have = [r["extra"][key] for r in rows if key in r["extra"]]
+        fill = "" if isinstance(have[0], str) else -1 if isinstance(have[0], int | np.integer) else math.nan
+        values = _column([r["extra"].get(key, fill) for r in rows])
+        dims = ("protocol",) if values.ndim == 1 else ("protocol", f"{key}_index")
+        data[key] = (dims, values, {"units": "1"})
+    data["solver_keys"] = (("protocol",), np.array([", ".join(r["extra"]) for r in rows], dtype=str),
+                           {"units": "1", "long_name": "solver figures each protocol reports"})
+    ds = xr.Dataset(data, coords={"protocol": ("protocol", names, {"units": "1"}),
+                                  "axis": ("axis", ["x", "y", "z"], {"units": "1"}),
+                                  "metric": ("metric", metrics, {"units": "1"})})
+    ds.attrs.update({"main_protocol": main, "omega_c_rad_s": oc})
     return ds
 
 
 def _names(ds: xr.Dataset) -> list[str]:
-    return list(dict.fromkeys(k.split("__")[0] for k in ds.attrs if "__" in k))
+    return [str(n) for n in ds["protocol"].values]
+
+
+def _value(da: xr.DataArray):
+    """A summary entry: str, int, float, or a list of floats without the padding."""
+    if da.ndim:
+        return [float(v) for v in da.values if np.isfinite(v)]
+    if da.dtype.kind in "US":
+        return str(da.values)
+    return int(da.values) if da.dtype.kind == "i" else float(da.values)
 
 
 def _protocol_summary(ds: xr.Dataset, name: str) -> dict:
-    at = ds.attrs
-    i = at[f"{name}__index_at_T"]
+    p = ds.sel(protocol=name)
+    i = int(p["index_at_T"])
+    at_t = p.isel(snapshot=i)
 
     def per_axis(var):
-        return {a: float(ds[f"{name}__{var}"].isel({f"{name}__time": i}).sel(axis=a))
-                for a in ("x", "y", "z")}
+        return {a: float(at_t[var].sel(axis=a)) for a in ("x", "y", "z")}
 
-    metrics = {k.split("__metric__")[1]: v for k, v in at.items() if k.startswith(f"{name}__metric__")}
+    keys = [k for k in str(p["solver_keys"].values).split(", ") if k]
     return {
-        "label": at[f"{name}__label"],
+        "label": str(p["label"].values),
         "predicted_position_std_m": per_axis("predicted_std"),
         "simulated_position_std_m": per_axis("simulated_std"),
         "std_ratio_at_T": per_axis("std_ratio"),
-        "std_ratio_sigma_at_T": float(ds[f"{name}__std_ratio_sigma"].isel({f"{name}__time": i}).max()),
-        "survival_fraction": at[f"{name}__survival_fraction"],
-        "linear_failure_time_s": at[f"{name}__linear_failure_time_s"],
-        "simulated_outside_linear_fraction": float(
-            ds[f"{name}__outside_linear_fraction"].isel({f"{name}__time": i})),
-        "max_abs_domega_dt": at[f"{name}__max_abs_domega_dt"],
-        "slew_limit_rad_s2": at[f"{name}__slew_limit_rad_s2"],
-        "objective": metrics,
-        **{k.split("__", 1)[1]: v for k, v in at.items()
-           if k.startswith(f"{name}__solver_") or k.startswith(f"{name}__mpc_")},
+        "std_ratio_sigma_at_T": float(at_t["std_ratio_sigma"].max()),
+        "survival_fraction": float(p["survival_fraction"]),
+        "linear_failure_time_s": float(p["linear_failure_time_s"]),
+        "simulated_outside_linear_fraction": float(at_t["outside_linear_fraction"]),
+        "max_abs_domega_dt": float(p["max_abs_domega_dt"]),
+        "slew_limit_rad_s2": float(p["slew_limit_rad_s2"]),
+        "objective": {str(m): float(v) for m, v in zip(ds["metric"].values, p["objective"].values,
+                                                       strict=True)},
+        **{k: _value(p[k]) for k in keys},
     }
 
 
@@ -143,15 +206,14 @@ def plot(ds: xr.Dataset) -> Figures:
     oc = ds.attrs["omega_c_rad_s"]
     for i, name in enumerate(names):
         c = f"C{i}"
-        axes[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
-                     label=math_label(ds.attrs[f"{name}__label"]))
-        t = ds[f"{name}__time"] * 1e6
+        p = ds.sel(protocol=name)  # NaN-padded at the end: matplotlib draws nothing there
+        axes[0].plot(p["knot_time"] * 1e6, p["knot_omega"] / oc, color=c,
+                     label=math_label(str(p["label"].values)))
+        t = p["time"] * 1e6
         for axis, ls in (("x", "-"), ("y", "--")):
-            axes[1].semilogy(t, ds[f"{name}__simulated_std"].sel(axis=axis) * 1e9, ls, color=c, lw=1)
-            axes[1].semilogy(t, ds[f"{name}__predicted_std"].sel(axis=axis) * 1e9, ls, color="k",
-                             lw=0.5)
-            axes[2].plot(t, ds[f"{name}__std_ratio"].sel(axis=axis), ls, color=c,
-                         label=f"{name} {axis}")
+            axes[1].semilogy(t, p["simulated_std"].sel(axis=axis) * 1e9, ls, color=c, lw=1)
+            axes[1].semilogy(t, p["predicted_std"].sel(axis=axis) * 1e9, ls, color="k", lw=0.5)
+            axes[2].plot(t, p["std_ratio"].sel(axis=axis), ls, color=c, label=f"{name} {axis}")
     axes[0].axhline(1.0, color="gray", lw=0.5)
     axes[0].set(xlabel="time [µs]", ylabel=OMEGA_RATIO, title="protocols")
     axes[0].legend(fontsize=7)
@@ -161,12 +223,6 @@ def plot(ds: xr.Dataset) -> Figures:
     axes[2].set(xlabel="time [µs]", ylabel="simulated / predicted std", ylim=(0, 2))
     axes[2].legend(fontsize=7)
     return {"expansion": fig}
-
-
-def _merge(parts: list[xr.Dataset], main: str, oc: float, extra: dict | None = None) -> xr.Dataset:
-    ds = xr.merge(parts, combine_attrs="no_conflicts")
-    ds.attrs.update({"main_protocol": main, "omega_c_rad_s": oc, **(extra or {})})
-    return ds
 
 
 # ---------------------------------------------------------------------- expansion_ramp
@@ -192,7 +248,7 @@ def compute_ramp(model, params: ExpansionRampParams, ctx) -> xr.Dataset:
              {"solver_status": switching.status, "solver_objective": switching.solver_objective}),
             ("naive", naive, _metrics(lgm, setup, naive), {})):
         check = monte_carlo_check(lgm, pr, setup.covariance0, params, ctx, name)
-        parts.append(_protocol_dataset(name, pr, metrics, check, extra))
+        parts.append(_protocol_row(name, pr, metrics, check, extra))
     return _merge(parts, "smooth", oc)
 
 
@@ -211,7 +267,7 @@ def compute_switching(model, params: SwitchingParams, ctx) -> xr.Dataset:
                                    starts=params.starts, max_iter=params.max_iter)
         name = f"switching{i}"
         check = monte_carlo_check(lgm, result.protocol, setup.covariance0, params, ctx, name)
-        parts.append(_protocol_dataset(
+        parts.append(_protocol_row(
             name, result.protocol, result.metrics, check,
             {"solver_status": result.status, "solver_iterations": result.iterations,
              "solver_objective": result.solver_objective,
@@ -242,9 +298,9 @@ def compute_mpc(model, params: MpcParams, ctx) -> xr.Dataset:
                  "mpc_force_limit_N": params.force_limit_N,
                  "mpc_sample_rate_hz": params.sample_rate_hz}
     metrics_fb = expansion_metrics(lgm, setup.objective, p0, closed[-1], with_fb.final_theta_rad)
-    parts = [_protocol_dataset("mpc", with_fb, metrics_fb, check, mpc_attrs)]
+    parts = [_protocol_row("mpc", with_fb, metrics_fb, check, mpc_attrs)]
     check_free = monte_carlo_check(lgm, without, p0, params.model_copy(update={"extend_s": 0.0}), ctx, "free")
-    parts.append(_protocol_dataset("free", without, _metrics(lgm, setup, without), check_free))
+    parts.append(_protocol_row("free", without, _metrics(lgm, setup, without), check_free))
     return _merge(parts, "mpc", oc)
 
 
