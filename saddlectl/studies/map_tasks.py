@@ -1,4 +1,5 @@
-"""Stability maps: Floquet multipliers of the lab-frame saddle over a grid of two parameters.
+"""Task functions of the studies: stability maps (Floquet multipliers of the lab-frame saddle over a grid
+of two parameters, their grids and setup checks) and the plant check of ``noise_tolerance``.
 
 A map sweeps two parameters, each either a study parameter -- ``omega_ratio`` (the mean rotation
 rate in units of the closed-form Omega_c of the reference setup) or ``omega`` (rad/s) -- or any
@@ -35,16 +36,22 @@ import numpy as np
 
 from saddlectl.config.loading import validate_setup
 from saddlectl.config.schema import Setup, setup_value_unit
+from saddlectl.config.units import to_si, unit_registry
 from saddlectl.errors import ConfigError, SaddlectlError, show_value
+from saddlectl.studies.param_checks import OMEGA_RATIO_MAX
 
 __all__ = [
     "DYNAMIC_KEYS",
     "STUDY_PARAMETERS",
     "MapAxis",
+    "StationaryNoiseRun",
+    "check_grid_setups",
     "evaluate_column",
+    "map_axis",
     "monte_carlo_point",
     "point_setup",
     "reference_point",
+    "stationary_variances",
     "structural_setup",
 ]
 
@@ -406,3 +413,120 @@ def stationary_variances(run: StationaryNoiseRun) -> dict:
         sigma = per_particle[ok].std(axis=0, ddof=1) / math.sqrt(ok.sum())
     return {"survival_fraction": float(np.mean(ds["survived"].values)), "variance_m2": variance,
             "sigma_m2": sigma}
+
+
+# ------------------------------------------------------------------------- grids and their setups
+def map_axis(param: str, *, start=None, stop=None, num: int = 21, scale: str = "linear",
+             values=None) -> MapAxis:
+    """The grid of one swept parameter in SI units.
+
+    Parameters
+    ----------
+    param : str
+        ``omega_ratio``, ``omega`` [rad/s] or a dotted numeric setup key.
+    start, stop : float or str, optional
+        Ends of the grid (SI numbers, or strings with units for a setup key).
+    num : int
+        Number of grid values between ``start`` and ``stop``.
+    scale : {"linear", "log"}
+        Spacing of the grid.
+    values : sequence of float or str, optional
+        An explicit grid instead of ``start``/``stop``.
+
+    Raises
+    ------
+    ValueError
+        One line (the parameter model turns it into the key's error): an unknown parameter, both or
+        neither of ``values`` and ``start``/``stop``, a value with a wrong unit, non-finite, negative
+        or repeated values, a rotation rate beyond ``OMEGA_RATIO_MAX``.
+    """
+    try:
+        units = parameter_units(param)
+    except ConfigError as exc:
+        raise ValueError(f"param {exc}") from None
+
+    def si(value, what):
+        if isinstance(value, str) and param not in STUDY_PARAMETERS:
+            dimension = str(unit_registry().Unit(units).dimensionality) if units != "1" else "[]"
+            return to_si(value, dimension, units, key=what)
+        if isinstance(value, str):
+            raise ValueError(f"{what}: got {show_value(value)}, {param} takes plain numbers ({units})")
+        return float(value)
+
+    try:
+        if values is not None:
+            if start is not None or stop is not None:
+                raise ValueError("give either values or start/stop, not both")
+            grid = np.array([si(v, "values") for v in values])
+        else:
+            if start is None or stop is None:
+                raise ValueError("give start and stop (or values)")
+            grid = grid_values(si(start, "start"), si(stop, "stop"), num, scale)
+    except ConfigError as exc:
+        raise ValueError(str(exc)) from None
+    if not np.all(np.isfinite(grid)):
+        raise ValueError("grid values must be finite")
+    if param in STUDY_PARAMETERS and np.any(grid < 0):
+        raise ValueError(f"{param} must be >= 0")
+    if param == "omega_ratio" and np.any(grid > OMEGA_RATIO_MAX):
+        raise ValueError(f"omega_ratio must be <= {OMEGA_RATIO_MAX:g}, got up to {grid.max():.6g}")
+    if np.unique(grid).size != grid.size:
+        raise ValueError("grid values must be distinct (start = stop needs num = 1)")
+    return MapAxis(param, as_sequence(grid), scale, units)
+
+
+def check_grid_setups(axes: dict[str, Any], setup_data: dict) -> None:
+    """Every grid value of a setup axis must give a valid setup (checked before computing).
+
+    Each value of one axis is validated together with the first and the last value of the other
+    (the perimeter of the grid: constraints that couple two setup keys, such as a modulation depth
+    needing a frequency, are seen too); the ends are checked first, so the error names ``start`` or
+    ``stop`` when they are the cause. An ``omega`` axis must stay below ``OMEGA_RATIO_MAX`` Omega_c.
+
+    Parameters
+    ----------
+    axes : dict of str to AxisParams
+        ``{"x": ..., "y": ...}``: the axes' parameters (``param``, ``values``, ``axis()``).
+    setup_data : dict
+        The setup as validated.
+
+    Raises
+    ------
+    ConfigError
+        ``params.<axis>.<start|stop|values.i|num (grid value i)>: ...`` naming the value refused.
+    """
+    from saddlectl.model import TrapModel
+
+    grids = {name: spec.axis().values for name, spec in axes.items()}
+    for name, spec in axes.items():
+        if spec.param == "omega":
+            omega_c = TrapModel(validate_setup(setup_data, notify=False)).omega_c_closed_form()
+            if max(grids[name]) > OMEGA_RATIO_MAX * omega_c:
+                raise ConfigError(f"params.{name}: omega up to {max(grids[name]):.6g} rad/s, expected "
+                                  f"at most {OMEGA_RATIO_MAX:g} Omega_c = "
+                                  f"{OMEGA_RATIO_MAX * omega_c:.6g} rad/s")
+    setup_axes = [n for n, spec in axes.items() if spec.param not in STUDY_PARAMETERS]
+    for name in setup_axes:
+        spec, values = axes[name], grids[name]
+        other = next((n for n in setup_axes if n != name), None)
+        partners = [{}] if other is None else [
+            {axes[other].param: grids[other][k]} for k in dict.fromkeys([0, -1])]
+        last = len(values) - 1
+        for i in dict.fromkeys([0, last, *range(len(values))]):
+            for partner in partners:
+                try:
+                    validate_setup(setup_data, {spec.param: values[i], **partner}, notify=False)
+                except ConfigError as exc:
+                    raise ConfigError(f"{_grid_key(name, spec, i, last)}: {spec.param} = "
+                                      f"{values[i]:.6g}{_partner_text(partner)} is outside the "
+                                      f"setup's allowed range ({exc})") from None
+
+
+def _grid_key(name: str, spec, i: int, last: int) -> str:
+    if spec.values is not None:
+        return f"params.{name}.values.{i}"
+    return f"params.{name}." + ("start" if i == 0 else "stop" if i == last else f"num (grid value {i})")
+
+
+def _partner_text(partner: dict) -> str:
+    return "".join(f" with {k} = {v:.6g}" for k, v in partner.items())

@@ -69,7 +69,6 @@ from saddlectl.protocols.protocol import Protocol
 from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.simulator.plant import gaussian_tweezer_frequencies
-from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.expansion_setup import (
     ExpansionParams,
     MpcParams,
@@ -80,6 +79,7 @@ from saddlectl.studies.expansion_setup import (
     setup_problem,
     study_ramp,
 )
+from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.kinds.ground_state import tweezer_model
 from saddlectl.studies.param_checks import (
     check_before,

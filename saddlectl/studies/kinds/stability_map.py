@@ -30,14 +30,10 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.config.loading import validate_setup
-from saddlectl.config.units import to_si, unit_registry
-from saddlectl.errors import ConfigError, show_value
-from saddlectl.model import TrapModel
 from saddlectl.studies import map_tasks as maps
 from saddlectl.studies.executors import SerialExecutor, TaskFailure
 from saddlectl.studies.figures import OMEGA_RATIO, PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
-from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, OmegaRatioOrZero, Plant, check_steps
+from saddlectl.studies.param_checks import OmegaRatioOrZero, Plant, check_steps
 from saddlectl.studies.registry import StudyKind, register
 
 
@@ -59,43 +55,9 @@ class AxisParams(BaseModel):
         return self
 
     def axis(self) -> maps.MapAxis:
-        """The grid in SI units."""
-        try:
-            units = maps.parameter_units(self.param)
-        except ConfigError as exc:
-            raise ValueError(f"param {exc}") from None
-
-        def si(value, what):
-            if isinstance(value, str) and self.param not in maps.STUDY_PARAMETERS:
-                dimension = str(unit_registry().Unit(units).dimensionality) if units != "1" else "[]"
-                return to_si(value, dimension, units, key=what)
-            if isinstance(value, str):
-                raise ValueError(f"{what}: got {show_value(value)}, {self.param} takes plain numbers "
-                                 f"({units})")
-            return float(value)
-
-        try:
-            if self.values is not None:
-                if self.start is not None or self.stop is not None:
-                    raise ValueError("give either values or start/stop, not both")
-                values = np.array([si(v, "values") for v in self.values])
-            else:
-                if self.start is None or self.stop is None:
-                    raise ValueError("give start and stop (or values)")
-                values = maps.grid_values(si(self.start, "start"), si(self.stop, "stop"), self.num,
-                                          self.scale)
-        except ConfigError as exc:
-            raise ValueError(str(exc)) from None
-        if not np.all(np.isfinite(values)):
-            raise ValueError("grid values must be finite")
-        if self.param in maps.STUDY_PARAMETERS and np.any(values < 0):
-            raise ValueError(f"{self.param} must be >= 0")
-        if self.param == "omega_ratio" and np.any(values > OMEGA_RATIO_MAX):
-            raise ValueError(f"omega_ratio must be <= {OMEGA_RATIO_MAX:g}, got up to "
-                             f"{values.max():.6g}")
-        if np.unique(values).size != values.size:
-            raise ValueError("grid values must be distinct (start = stop needs num = 1)")
-        return maps.MapAxis(self.param, maps.as_sequence(values), self.scale, units)
+        """The grid in SI units (:func:`~saddlectl.studies.map_tasks.map_axis`)."""
+        return maps.map_axis(self.param, start=self.start, stop=self.stop, num=self.num, scale=self.scale,
+                             values=self.values)
 
 
 class MonteCarloParams(BaseModel):
@@ -400,47 +362,9 @@ def _display(param: str, units: str) -> tuple[float, str]:
 
 
 def check(params: MapParams, setup_data: dict) -> None:
-    """Every grid value of a setup axis must give a valid setup (checked before computing).
-
-    Each value of one axis is validated together with the first and the last value of the other
-    (the perimeter of the grid: constraints that couple two setup keys, such as a modulation depth
-    needing a frequency, are seen too); the ends are checked first, so the error names ``start`` or
-    ``stop`` when they are the cause.
-    """
-    axes = {name: getattr(params, name) for name in ("x", "y")}
-    grids = {name: spec.axis().values for name, spec in axes.items()}
-    for name, spec in axes.items():
-        if spec.param == "omega":
-            omega_c = TrapModel(validate_setup(setup_data, notify=False)).omega_c_closed_form()
-            if max(grids[name]) > OMEGA_RATIO_MAX * omega_c:
-                raise ConfigError(f"params.{name}: omega up to {max(grids[name]):.6g} rad/s, expected "
-                                  f"at most {OMEGA_RATIO_MAX:g} Omega_c = "
-                                  f"{OMEGA_RATIO_MAX * omega_c:.6g} rad/s")
-    setup_axes = [n for n, spec in axes.items() if spec.param not in maps.STUDY_PARAMETERS]
-    for name in setup_axes:
-        spec, values = axes[name], grids[name]
-        other = next((n for n in setup_axes if n != name), None)
-        partners = [{}] if other is None else [
-            {axes[other].param: grids[other][k]} for k in dict.fromkeys([0, -1])]
-        last = len(values) - 1
-        for i in dict.fromkeys([0, last, *range(len(values))]):
-            for partner in partners:
-                try:
-                    validate_setup(setup_data, {spec.param: values[i], **partner}, notify=False)
-                except ConfigError as exc:
-                    raise ConfigError(f"{_grid_key(name, spec, i, last)}: {spec.param} = "
-                                      f"{values[i]:.6g}{_partner_text(partner)} is outside the "
-                                      f"setup's allowed range ({exc})") from None
-
-
-def _grid_key(name: str, spec: AxisParams, i: int, last: int) -> str:
-    if spec.values is not None:
-        return f"params.{name}.values.{i}"
-    return f"params.{name}." + ("start" if i == 0 else "stop" if i == last else f"num (grid value {i})")
-
-
-def _partner_text(partner: dict) -> str:
-    return "".join(f" with {k} = {v:.6g}" for k, v in partner.items())
+    """Every grid value of a setup axis must give a valid setup (checked before computing;
+    :func:`~saddlectl.studies.map_tasks.check_grid_setups`)."""
+    maps.check_grid_setups({name: getattr(params, name) for name in ("x", "y")}, setup_data)
 
 
 register(StudyKind("stability_map", "Floquet stability of the lab-frame saddle over two swept "
