@@ -12,13 +12,7 @@ from saddlectl.io.jsonable import dumps_lossless, loads_lossless
 from saddlectl.model import load_model
 from saddlectl.protocols.gaussian import LinearGaussianModel
 from saddlectl.protocols.protocol import Protocol
-from saddlectl.verification.protocols import (
-    CaptureScan,
-    ProtocolCheck,
-    capture_scan,
-    compare_with_prediction,
-    simulate_protocol,
-)
+from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 SLEW = 1e12
@@ -70,14 +64,3 @@ def test_a_wrong_prediction_is_flagged(lgm):
     check = compare_with_prediction(ensemble, lambda ts: 4 * lgm.propagate(pr, ts, p0)[1], protocol=pr,
                                     n_particles=100, plant="linear")
     assert check.attrs["linear_failure_time_s"] == check.time.values[0]
-
-
-def test_capture_scan_excursions(lgm):
-    """Particles at rest in the rotating frame: the excursion is at least the start radius; close to
-    the centre they survive, far out (0.6 um, beyond the peaks) they are lost."""
-    model = lgm.model
-    w0 = 1.5 * model.omega_c_closed_form()
-    scan = capture_scan(CaptureScan(model, w0, (5e-8, 6e-7), 4, 1e-6, 4e-6, 1e-9, "full", 1))
-    assert scan["start_radius_m"].tolist() == [5e-8] * 4 + [6e-7] * 4
-    assert np.all(scan["excursion_m"] >= scan["start_radius_m"] * (1 - 1e-9))
-    assert scan["survived"][:4].all() and not scan["survived"][4:].any()

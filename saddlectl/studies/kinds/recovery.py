@@ -77,7 +77,7 @@ from saddlectl.studies.param_checks import (
     check_samples,
 )
 from saddlectl.studies.registry import StudyKind, register
-from saddlectl.verification.protocols import CaptureScan, RecoveryRun, capture_scan, simulate_recovery
+from saddlectl.verification.recovery import CaptureScan, RecoveryRun, capture_scan, simulate_recovery
 from saddlectl.verification.survival import SurvivalEstimate
 
 RECOVERIES = ("optimised", "naive")

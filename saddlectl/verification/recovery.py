@@ -1,0 +1,230 @@
+"""Monte Carlo check of a recovery after a state expansion on the nonlinear simulator.
+
+The capture radius of the free trap is measured by :func:`capture_scan` (a :class:`CaptureScan`
+task), and a recovery with its scheduled LQG feedback runs as a :class:`RecoveryRun` task
+(:func:`simulate_recovery`), which records every particle's largest excursion during the spin-up
+(:class:`ExcursionRecorder`) and the normal-mode occupations of the particles inside the linear
+region (:func:`occupation_trace`). The predictions they are compared with are
+:mod:`saddlectl.protocols.recovery`; the payloads are picklable, so a study sends them through its
+executor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from saddlectl.control.lqg import RotatingLqgController, ScheduledLqgController
+from saddlectl.frames import frame_transform
+from saddlectl.protocols.gaussian import LinearGaussianModel
+from saddlectl.protocols.protocol import Protocol
+from saddlectl.simulator import simulate
+from saddlectl.simulator.core import to_rotating_frame
+
+__all__ = ["CaptureScan", "ExcursionRecorder", "RecoveryRun", "capture_scan", "occupation_trace",
+           "simulate_recovery"]
+
+
+@dataclass(frozen=True)
+class CaptureScan:
+    """The capture scan of the free trap (payload of :func:`capture_scan`, picklable).
+
+    Attributes
+    ----------
+    model : TrapModel
+        The plant.
+    omega_rad_s : float
+        Rotation rate [rad/s] of the free trap.
+    radii_m : tuple of float
+        Start radii [m] (at rest in the rotating frame).
+    directions : int
+        Start angles per radius (evenly spaced over pi).
+    window_s : float
+        The excursion of a particle is its largest |r_perp| [m] within this time [s].
+    duration_s : float
+        Survival window [s].
+    dt_s : float
+        Integrator step [s].
+    plant : str
+        The simulator's plant.
+    seed : int
+        Seed of the simulation.
+    """
+
+    model: Any
+    omega_rad_s: float
+    radii_m: tuple[float, ...]
+    directions: int
+    window_s: float
+    duration_s: float
+    dt_s: float
+    plant: str
+    seed: int
+
+
+def capture_scan(scan: CaptureScan) -> dict[str, np.ndarray]:
+    """Excursions and survival of particles started at rest in the rotating frame (a task function).
+
+    R_cap, the capture radius, is the smallest excursion of a lost particle (every scanned particle
+    with a smaller excursion survived): ``excursion_m[~survived].min()``.
+
+    Returns
+    -------
+    dict
+        ``start_radius_m``, ``excursion_m`` [m] and ``survived`` (bool), one per scanned particle
+        (radius-major).
+    """
+    model = scan.model
+    eq = np.asarray(model.equilibrium_state, float)
+    angles = np.pi * np.arange(scan.directions) / scan.directions
+    radii = np.repeat(np.asarray(scan.radii_m, float), angles.size)
+    phi = np.tile(angles, len(scan.radii_m))
+    rot = np.zeros((radii.size, 6))
+    rot[:, 0], rot[:, 1] = radii * np.cos(phi), radii * np.sin(phi)
+    initial = eq + rot @ frame_transform(0.0, scan.omega_rad_s).T
+    save = max(1, round(10e-9 / scan.dt_s))
+    ds = simulate(model, omega=scan.omega_rad_s, duration_s=scan.duration_s, dt_s=scan.dt_s,
+                  n_particles=radii.size, seed=scan.seed, initial=initial, save_every=save, plant=scan.plant)
+    window = ds.time.values <= scan.window_s
+    r = np.hypot(ds["position"].values[window, :, 0], ds["position"].values[window, :, 1])
+    excursion = np.nanmax(np.where(np.isfinite(r), r, np.inf), axis=0)
+    return {"start_radius_m": radii, "excursion_m": excursion, "survived": ds["survived"].values}
+
+
+class ExcursionRecorder:
+    """Wraps a controller; keeps each particle's largest measured |r_perp| [m] on a time window.
+
+    Parameters
+    ----------
+    inner : controller
+        The controller in the loop (``reset``, ``step(t, y)``).
+    equilibrium_m : array_like
+        Lab equilibrium position [m] (its x, y are the centre).
+    n : int
+        Number of particles.
+    start_s, stop_s : float
+        Window [s] of the recorded excursions.
+    """
+
+    def __init__(self, inner, equilibrium_m, n: int, *, start_s: float, stop_s: float):
+        self.inner, self.eq, self.start, self.stop = inner, np.asarray(equilibrium_m, float), start_s, stop_s
+        self.max_r = np.zeros(n)
+
+    def reset(self) -> None:
+        """Reset the inner controller and the excursions."""
+        self.inner.reset()
+        self.max_r[:] = 0.0
+
+    def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Record the measured excursions at ``t`` [s] and return the inner controller's force [N]."""
+        if self.start <= t <= self.stop:
+            r = np.hypot(y[:, 0] - self.eq[0], y[:, 1] - self.eq[1])
+            self.max_r = np.fmax(self.max_r, np.where(np.isfinite(r), r, np.inf))
+        return self.inner.step(t, y)
+
+
+def occupation_trace(ds: xr.Dataset, modes, equilibrium_m, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Normal-mode occupations of the particles inside the linear region, at every snapshot.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A simulation (:func:`saddlectl.simulator.simulate`).
+    modes : NormalModes
+        Normal modes (rotating frame) whose occupations are estimated.
+    equilibrium_m : array_like
+        (3,) equilibrium position [m].
+    radius_m : float
+        Radius [m] of the linear region (|r_perp| below it counts as inside).
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        (n_times, 3) occupations (NaN with six particles inside or fewer) and (n_times,) counts.
+    """
+    rot = to_rotating_frame(ds)
+    rel = rot["position"].values - np.asarray(equilibrium_m, float)
+    states = np.concatenate([rel, rot["velocity"].values], axis=-1)
+    inside = np.all(np.isfinite(states), axis=-1) & (np.hypot(rel[..., 0], rel[..., 1]) < radius_m)
+    occ = np.full((states.shape[0], 3), np.nan)
+    counts = inside.sum(axis=1)
+    for i in range(states.shape[0]):
+        if counts[i] > 6:
+            s = states[i, inside[i]]
+            occ[i] = modes.occupations(s.T @ s / counts[i])
+    return occ, counts
+
+
+@dataclass(frozen=True)
+class RecoveryRun:
+    """One recovery on the simulator (payload of :func:`simulate_recovery`, picklable).
+
+    Attributes
+    ----------
+    lgm : LinearGaussianModel
+        The plant (its model is simulated; its sampler draws the initial states).
+    protocol : Protocol
+        Expansion + spin-up + hold (:func:`~saddlectl.protocols.recovery.recovery_protocol`).
+    settle_s : float
+        When Omega settles and the feedback starts [s].
+    stages : tuple of (float, LqgDesign)
+        The feedback schedule from settle on.
+    covariance0 : numpy.ndarray
+        (6, 6) lab covariance of the initial ensemble.
+    omega0_rad_s : float
+        The rate Omega settles at [rad/s].
+    expansion_end_s : float
+        Start [s] of the recorded excursions (T of the expansion); they end at settle.
+    modes : NormalModes
+        Normal modes at omega0 (the occupations).
+    radius_m : float
+        Radius [m] of the linear region.
+    n_particles, seed, dt_s, plant, n_snapshots, sample_rate_hz
+        See :func:`saddlectl.simulator.simulate`; the initial states are drawn from the first child
+        of ``SeedSequence(seed)``.
+    """
+
+    lgm: LinearGaussianModel
+    protocol: Protocol
+    settle_s: float
+    stages: tuple
+    covariance0: np.ndarray
+    omega0_rad_s: float
+    expansion_end_s: float
+    modes: Any
+    radius_m: float
+    n_particles: int
+    seed: int
+    dt_s: float
+    plant: str
+    n_snapshots: int
+    sample_rate_hz: float
+
+
+def simulate_recovery(run: RecoveryRun) -> dict[str, np.ndarray]:
+    """Run one recovery with its scheduled LQG feedback (a task function).
+
+    Returns
+    -------
+    dict
+        ``time`` [s], ``occupation`` (n, 3) and ``inside`` (n,) from :func:`occupation_trace`, and
+        ``max_excursion_m`` (n_particles,), each particle's largest measured |r_perp| [m] between
+        the end of the expansion and settle.
+    """
+    pr, n, settle = run.protocol, run.n_particles, run.settle_s
+    eq = np.asarray(run.lgm.model.equilibrium_state[:3], float)
+    theta0 = float(pr.theta(settle)) - run.omega0_rad_s * settle
+    sched = ScheduledLqgController(
+        [(s, RotatingLqgController(d, run.sample_rate_hz, eq, n, theta0_rad=theta0)) for s, d in run.stages],
+        on_s=settle)
+    ctrl = ExcursionRecorder(sched, eq, n, start_s=run.expansion_end_s, stop_s=settle)
+    n_steps = round(pr.duration_s / run.dt_s)
+    initial = run.lgm.sample_initial_states(run.covariance0, n, np.random.SeedSequence(run.seed).spawn(1)[0])
+    ds = simulate(run.lgm.model, omega=pr.schedule, duration_s=pr.duration_s, dt_s=run.dt_s, n_particles=n,
+                  seed=run.seed, plant=run.plant, save_every=max(1, n_steps // run.n_snapshots),
+                  initial=initial, controller=ctrl, sample_rate_hz=run.sample_rate_hz)
+    occ, counts = occupation_trace(ds, run.modes, eq, run.radius_m)
+    return {"time": ds.time.values, "occupation": occ, "inside": counts, "max_excursion_m": ctrl.max_r}
