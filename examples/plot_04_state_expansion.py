@@ -7,7 +7,7 @@ along lab x and its state expands there. The plan: the optimal switching times o
 Omega sequence (:func:`saddlectl.protocols.optimal_switching`, CasADi + IPOPT) for the
 linear-Gaussian model of the lab-frame motion
 (:class:`saddlectl.protocols.LinearGaussianModel`). The check: a small Monte Carlo of the same
-protocol on the nonlinear simulator (:func:`saddlectl.protocols.monte_carlo.verify`).
+protocol on the nonlinear simulator (:func:`saddlectl.verification.protocols.verify`).
 
 The sizes here (a coarse grid, 10 IPOPT iterations, 24 particles) are those of the
 ``expansion_switching`` study's smoke mode; the study itself
@@ -26,8 +26,8 @@ from saddlectl.protocols import (
     LinearGaussianModel,
     ProblemSetup,
     optimal_switching,
-    verify,
 )
+from saddlectl.verification.protocols import verify
 
 # the repository (this script is in examples/, where the gallery runs it without __file__)
 ROOT = Path(__file__).resolve().parent.parent if "__file__" in globals() else Path.cwd().parent
