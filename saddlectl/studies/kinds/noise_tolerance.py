@@ -39,6 +39,7 @@ from saddlectl.quantum.gaussian_states import thermal_state
 from saddlectl.quantum.normal_modes import MODE_NAMES
 from saddlectl.stability import coloured_noise as cn
 from saddlectl.stability import noise_response as nr
+from saddlectl.stability.tolerance import band_tolerances, white_tolerances
 from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.map_tasks import StationaryNoiseRun, stationary_variances
@@ -95,68 +96,32 @@ def _reference(model, omega: float, occupation: float | None):
     return thermal_state(modes, occupations=np.full(3, occupation)).state_covariance(frame="rotating")
 
 
-def white_tolerances(model, omega: float, *, target: float, reference) -> dict:
-    """Per source: unit-level heating per mode, the heating tolerance, the MS limit and the tolerance."""
-    out = {}
-    for source in nr.SOURCES:
-        unit = nr.white_response(model, omega, nr.NoiseLevels.only(source, 1.0),
-                                 reference_covariance=reference)
-        per_unit = unit.heating_rates_quanta_per_s[source]  # linear in the level
-        with np.errstate(divide="ignore"):
-            per_mode = np.where(per_unit > 0, target / per_unit, np.inf)
-        limit = (nr.ms_stability_limit(model, omega, source=source) if source in nr.MULTIPLICATIVE
-                 else math.inf)
-        out[source] = {"heating_per_unit_psd": per_unit, "per_mode": per_mode,
-                       "ms_limit": limit, "tolerance": float(min(np.min(per_mode), limit)),
-                       "limited_by": (MODE_NAMES[int(np.argmin(per_mode))]
-                                      if np.min(per_mode) <= limit else "mean-square stability")}
-    return out
-
-
-def band_tolerances(model, omega: float, edges: np.ndarray, *, target: float, reference) -> dict:
-    """Per source: kernel (bands, modes), heating tolerance per band, MS limit per band."""
-    out = {}
-    for source in nr.SOURCES:
-        kernel = cn.heating_kernel(model, omega, source=source, edges_hz=edges,
-                                   reference_covariance=reference)
-        # a mode the source does not reach (axial for phase and pointing) gets rounding only
-        kernel = np.where(kernel > 1e-12 * np.max(kernel), kernel, 0.0)
-        with np.errstate(divide="ignore"):
-            per_mode = np.where(kernel > 0, target / kernel, np.inf)
-        if source == "pointing":
-            # both transverse axes noisy, as for the white tolerance
-            per_mode = per_mode / 2.0
-        out[source] = {"kernel": kernel, "per_mode": per_mode,
-                       "ms_limit": (cn.band_ms_stability_limits(model, omega, edges, source=source)
-                                    if source in nr.MULTIPLICATIVE else np.full(edges.size - 1, np.inf))}
-    return out
-
-
 def compute(model, params: NoiseToleranceParams, ctx) -> xr.Dataset:
     omega = params.omega_ratio * model.omega_c_closed_form()
     reference = _reference(model, omega, params.reference_occupation)
     target = params.target_heating_quanta_per_s
-    white = white_tolerances(model, omega, target=target, reference=reference)
+    white = white_tolerances(model, omega, target_quanta_per_s=target, reference_covariance=reference)
     decades = math.log10(params.max_frequency_hz / params.min_frequency_hz)
     n_bands = max(1, math.ceil(params.bands_per_decade * decades))
     edges = np.geomspace(params.min_frequency_hz, params.max_frequency_hz, n_bands + 1)
     ideal = (model.setup.beam.ellipticity == 0 and model.setup.modulation.rotation_depth == 0
              and model.setup.modulation.power_depth == 0)
-    bands = band_tolerances(model, omega, edges, target=target, reference=reference) if ideal else None
+    bands = (band_tolerances(model, omega, edges, target_quanta_per_s=target, reference_covariance=reference)
+             if ideal else None)
     base = nr.white_response(model, omega, nr.NoiseLevels(), reference_covariance=reference)
     centers = np.sqrt(edges[:-1] * edges[1:])
     data = {}
     for source in nr.SOURCES:
         w = white[source]
         data[f"{source}_white_heating_per_unit_psd"] = (
-            ("mode",), w["heating_per_unit_psd"],
+            ("mode",), w.heating_per_unit_psd,
             {"units": f"quanta/s per {UNITS[source]}", "long_name": f"heating of white {source} noise"})
         if bands is not None:
             b = bands[source]
             data[f"{source}_band_tolerance"] = (
-                ("band", "mode"), b["per_mode"], {"units": UNITS[source],
+                ("band", "mode"), b.per_mode, {"units": UNITS[source],
                                                   "long_name": "narrow-band heating tolerance"})
-            data[f"{source}_band_ms_limit"] = (("band",), b["ms_limit"], {"units": UNITS[source]})
+            data[f"{source}_band_ms_limit"] = (("band",), b.ms_limit, {"units": UNITS[source]})
     data["reference_occupation"] = (("mode",), base.reference_occupations, {"units": "quanta"})
     data["mode_frequency_hz"] = (("mode",), base.modes.frequencies_hz, {"units": "Hz"})
     data["krein_sign"] = (("mode",), base.modes.krein_signs, {"units": "1"})
@@ -166,9 +131,9 @@ def compute(model, params: NoiseToleranceParams, ctx) -> xr.Dataset:
                            else f"{params.reference_occupation:g} quanta per mode"),
              "band_method": "second-order cumulant (noise_response.heating_kernel)"}
     for source in nr.SOURCES:
-        attrs[f"{source}_tolerance"] = white[source]["tolerance"]
-        attrs[f"{source}_ms_limit"] = white[source]["ms_limit"]
-        attrs[f"{source}_limited_by"] = white[source]["limited_by"]
+        attrs[f"{source}_tolerance"] = white[source].tolerance
+        attrs[f"{source}_ms_limit"] = white[source].ms_limit
+        attrs[f"{source}_limited_by"] = white[source].limited_by
     ds = xr.Dataset(data, coords={
         "mode": ("mode", list(MODE_NAMES), {"units": "1"}),
         "band": ("band", np.arange(centers.size), {"units": "1"}),
@@ -188,8 +153,8 @@ def check_levels(model, omega: float, white: dict, fraction: float) -> dict[str,
     base = nr.white_response(model, omega, nr.NoiseLevels()).position_variance_m2[0]
     probe = 1e-24
     added = nr.white_response(model, omega, nr.NoiseLevels.only("pointing", probe)).position_variance_m2[0]
-    return {"relative_intensity": fraction * white["relative_intensity"]["ms_limit"],
-            "rotation_phase": fraction * white["rotation_phase"]["ms_limit"],
+    return {"relative_intensity": fraction * white["relative_intensity"].ms_limit,
+            "rotation_phase": fraction * white["rotation_phase"].ms_limit,
             "pointing": fraction * base * probe / (added - base)}
 
 
