@@ -44,7 +44,8 @@ class ObjectiveParams(BaseModel):
     """:class:`~saddlectl.protocols.gaussian.ExpansionObjective` as study parameters."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    direction_rad: float = 0.0
+    direction_rad: float = Field(default=0.0, ge=-2 * math.pi, le=2 * math.pi,
+                                 description="lab direction [rad] of the expansion, within one turn")
     perp_weight: float = Field(default=1.0, ge=0)
     axial_weight: float = Field(default=0.5, ge=0)
     linear_fraction: float = Field(default=0.1, gt=0, le=1)
