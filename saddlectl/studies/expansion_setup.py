@@ -63,7 +63,13 @@ class InitialParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     kind: Literal["lqg", "thermal", "tweezer", "ground"] = "lqg"
     input_weight: float = Field(default=100.0, gt=0)
-    temperature_K: float | None = Field(default=None, gt=0)
+    temperature_K: float | None = Field(default=None, gt=0, description="bath temperature [K] (kind thermal)")
+
+    @model_validator(mode="after")
+    def _thermal(self):
+        if self.kind == "thermal" and self.temperature_K is None:
+            raise ValueError("temperature_K: got None, expected a positive temperature for kind 'thermal'")
+        return self
 
 
 class ExpansionParams(BaseModel):
