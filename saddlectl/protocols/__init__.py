@@ -1,12 +1,9 @@
 """Rotation protocols for state expansion: the protocol object, its linear-Gaussian prediction, optimal
-ramps and switching (CasADi + IPOPT), Monte Carlo verification on the nonlinear simulator, and the
-coherence length and purity of the expanded state (:mod:`saddlectl.protocols.coherence`).
+ramps and switching (CasADi + IPOPT), and the coherence length and purity of the expanded state
+(:mod:`saddlectl.protocols.coherence`).
 
-MPC of the feedback forces is a controller: :mod:`saddlectl.control.mpc`. The names below are
-imported on first use (some pull in CasADi or numba); everything else stays importable from its
-module (:mod:`~saddlectl.protocols.protocol`, :mod:`~saddlectl.protocols.gaussian`,
-:mod:`~saddlectl.protocols.optimal`, :mod:`~saddlectl.protocols.monte_carlo`,
-:mod:`~saddlectl.protocols.coherence`).
+MPC of the feedback forces is a controller: :mod:`saddlectl.control.mpc`; the Monte Carlo check of a
+protocol on the simulator is :mod:`saddlectl.verification.protocols`.
 """
 
 from typing import TYPE_CHECKING
@@ -23,7 +20,6 @@ if TYPE_CHECKING:
         initial_covariance,
         predicted_metrics,
     )
-    from saddlectl.protocols.monte_carlo import verify
     from saddlectl.protocols.optimal import (
         OptimizationResult,
         ProblemSetup,
@@ -45,7 +41,6 @@ __all__ = [
     "predicted_metrics",
     "propagate_coherence",
     "protocol_coherence",
-    "verify",
 ]
 
 if not TYPE_CHECKING:

@@ -20,7 +20,8 @@ from saddlectl.control.lqg import RotatingLqgController
 from saddlectl.frames import frame_transform
 from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.simulator.core import simulate, to_rotating_frame
-from saddlectl.stability.noise_response import NoiseLevels, closed_loop_response
+from saddlectl.stability.noise_model import NoiseLevels
+from saddlectl.stability.noise_response import closed_loop_response
 
 __all__ = ["LtiLqgCheck", "check_lti_lqg", "lab_kinetic_temperature", "predicted_covariance",
            "whole_turns"]

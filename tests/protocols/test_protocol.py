@@ -24,7 +24,6 @@ from saddlectl.protocols.gaussian import (
     objective_value,
     transverse_escape_probability,
 )
-from saddlectl.protocols.monte_carlo import verify
 from saddlectl.protocols.optimal import (
     MAX_PHASE_STEP,
     RAMP_TOLERANCE,
@@ -35,6 +34,7 @@ from saddlectl.protocols.optimal import (
     orientation_targets,
 )
 from saddlectl.protocols.protocol import Protocol
+from saddlectl.verification.protocols import verify
 
 SLEW = 1e12
 

@@ -70,8 +70,7 @@ from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
-from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
-from saddlectl.studies.kinds.expansion import (
+from saddlectl.studies.expansion_setup import (
     ExpansionParams,
     MpcParams,
     ObjectiveParams,
@@ -81,6 +80,7 @@ from saddlectl.studies.kinds.expansion import (
     setup_problem,
     study_ramp,
 )
+from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import (
     check_before,
     check_rate,
@@ -352,7 +352,7 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                                   grid_points=params.switching_grid_points,
                                   starts=params.switching_starts, max_iter=params.switching_max_iter)
     switching_time = time.perf_counter() - started
-    ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol, ctx)
+    ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol)
     times = np.linspace(0.0, params.duration_s, params.n_times)
     noises = _noise_options(lgm)
     radius = params.objective.linear_fraction * peak_separation_m(model)
