@@ -1,4 +1,4 @@
-"""Command line: ``saddlectl init | info | validate | run | export-gains | export-mpc``.
+"""Command line: ``saddlectl init | info | validate | run | fit | export-gains | export-mpc``.
 
 User mistakes print one line on stderr (no traceback) and exit with code 2; numerical failures exit
 with code 1. ``-q`` / ``-v`` (before or after the subcommand) set the verbosity: ``-q`` prints only
@@ -133,6 +133,21 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--force", action="store_true",
                         help="write even if a check fails (one warning line on stderr), replacing "
                              "earlier gain files as --overwrite does")
+    export.add_argument("--calibration", metavar="FIT_JSON", default=None,
+                        help="also write gains_hardware.json: the gains for the detector volts of this "
+                             "fit.json of saddlectl fit (and with the options below for ADC and DAC "
+                             "counts), each conversion stated in its manifest")
+    export.add_argument("--adc-bits", type=float, default=None, metavar="N",
+                        help="ADC word length [bits] (with --calibration and --adc-range-v)")
+    export.add_argument("--adc-range-v", type=float, default=None, metavar="V",
+                        help="ADC full-scale range [V]")
+    export.add_argument("--dac-bits", type=float, default=None, metavar="N",
+                        help="DAC word length [bits] (with --dac-range-v and --actuator-n-per-v)")
+    export.add_argument("--dac-range-v", type=float, default=None, metavar="V",
+                        help="DAC full-scale range [V]")
+    export.add_argument("--actuator-n-per-v", type=float, default=None, metavar="N_PER_V",
+                        help="force per actuator volt [N/V]: the inputs in volts")
+    _add_fit(sub)
     mpc = sub.add_parser(
         "export-mpc", help="write the C solver of an expansion_mpc study's MPC",
         description="Rebuild the MPC of an expansion_mpc results folder and write it as a "
@@ -147,6 +162,70 @@ def build_parser() -> argparse.ArgumentParser:
     for command in sub.choices.values():
         _add_verbosity(command, top=False)
     return parser
+
+
+def _add_fit(sub) -> None:
+    fit = sub.add_parser(
+        "fit", help="calibrate a setup from measured detector records",
+        description="Fit the setup's free values, the detector gains [V/m] and the white imprecision "
+                    "floors [V^2/Hz] to the averaged periodograms of measured records (maximum "
+                    "likelihood, standard errors, degenerate combinations, per-band goodness of fit) "
+                    "and write DIR/fit.json, DIR/calibrated.yaml and DIR/fit.png. Bad input: exit 2, "
+                    "nothing computed; a fit that does not converge, hits a bound or fits badly is "
+                    "written with its status and exits 1.")
+    fit.add_argument("model", metavar="SETUP", help="setup YAML file (the start values)")
+    fit.add_argument("--data", action="append", required=True, metavar="FILE",
+                     help="detector record (.npz, .csv with a header row, .h5/.hdf5, .mat) with t [s] "
+                          "or sample_rate_hz and channels x, y, z [V]; repeat to fit several jointly")
+    fit.add_argument("--omega-hz", type=float, required=True, metavar="F",
+                     help="rotation rate Omega / 2 pi of the drive [Hz]")
+    fit.add_argument("--out", required=True, metavar="DIR", help="output folder (created)")
+    fit.add_argument("--free", default=None, metavar="KEY[,KEY...]",
+                     help="numeric setup keys to fit (default laser.power,gas.pressure); gains and "
+                          "floors are always fitted")
+    fit.add_argument("--bootstrap", type=int, default=0, metavar="N",
+                     help="also N parametric bootstrap refits (their spread in fit.json)")
+    fit.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    _add_set(fit)
+
+
+def _fit(args: argparse.Namespace, overrides: dict) -> int:
+    from saddlectl.calibration.fit import fit_records
+    from saddlectl.calibration.parameters import DEFAULT_FREE_KEYS
+    from saddlectl.io.calibration_files import FIT_FIGURE, calibration_files
+    from saddlectl.io.detector_data import read_detector_record
+    from saddlectl.io.output_folder import writable_folder, write_files
+    from saddlectl.model import load_model
+
+    free = DEFAULT_FREE_KEYS if args.free is None else tuple(k.strip() for k in args.free.split(","))
+    if any(not k for k in free):
+        raise ConfigError(f"--free: got {show_value(args.free)}, expected KEY[,KEY...] without empty keys")
+    if args.bootstrap < 0:
+        raise ConfigError(f"--bootstrap: got {args.bootstrap}, expected a count >= 0")
+    if not (math.isfinite(args.omega_hz) and args.omega_hz > 0):
+        raise ConfigError(f"--omega-hz: got {show_value(args.omega_hz)}, expected a rate > 0 Hz")
+    records = [read_detector_record(path) for path in args.data]
+    model = load_model(args.model, overrides)
+    folder = writable_folder(args.out, option="--out")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConfigWarning)  # the status says it, once, below
+        result = fit_records(model, records, omega_rad_s=2 * math.pi * args.omega_hz, free=free,
+                             n_bootstrap=args.bootstrap, seed=args.seed)
+    from saddlectl.studies.kinds.calibration import fit_dataset, plot
+
+    figure = plot(fit_dataset(result))["fit"]
+    paths = write_files(folder, calibration_files(result), option="--out")
+    figure.savefig(folder / FIT_FIGURE)
+    paths.append(folder / FIT_FIGURE)
+    _say(args, *(f"wrote {path}" for path in paths))
+    for key, est in result.parameters.items():
+        _say(args, f"  {key} = {est.value:.6g} +- {est.stderr:.2g}")
+    for group in result.degenerate:
+        print(f"saddlectl: warning: degenerate: {group['separate_by']}", file=sys.stderr)
+    if not result.converged:
+        print(f"saddlectl: fit: {result.status}", file=sys.stderr)
+        return EXIT_SOLVER
+    return 0
 
 
 def _add_verbosity(parser: argparse.ArgumentParser, *, top: bool) -> None:
@@ -291,6 +370,8 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     overrides = parse_set_arguments(args.overrides)
     if args.command == "info":
         return _info(args, overrides)
+    if args.command == "fit":
+        return _fit(args, overrides)
     from saddlectl.studies import runner
 
     prepared = runner.prepare(args.study, overrides, smoke=getattr(args, "smoke", False))
@@ -341,7 +422,8 @@ class GainExport:
 
 def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str | None = None,
                          force: bool = False, out: str | Path | None = None,
-                         overwrite: bool = False) -> GainExport:
+                         overwrite: bool = False, calibration: str | Path | None = None,
+                         hardware: dict | None = None) -> GainExport:
     """Check the design stored in ``results_dir/results.nc`` and write it as gains (``export-gains``).
 
     Checked, for every format: the stored ``K`` (and continuous ``L``) against the gains recomputed
@@ -367,6 +449,12 @@ def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str 
         Folder to write the files to (created); default ``results_dir``.
     overwrite : bool
         Replace the gain files of an earlier export in the output folder (the checks still apply).
+    calibration : str or Path, optional
+        A ``fit.json`` of ``saddlectl fit``: also write ``gains_hardware.json``, the matrices for
+        the detector volts (:mod:`saddlectl.io.counts_export`).
+    hardware : dict, optional
+        Keywords of :func:`saddlectl.io.counts_export.hardware_scaling` (``adc_bits``,
+        ``adc_range_v``, ``dac_bits``, ``dac_range_v``, ``actuator_n_per_v``); need ``calibration``.
 
     Returns
     -------
@@ -391,6 +479,7 @@ def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str 
 
     check_format(fmt)
     q = None if fixed_point is None else parse_q_format(fixed_point)
+    scaling = _hardware_scaling(calibration, hardware or {})
     results_dir = Path(results_dir)
     nc, ds = read_results_folder(results_dir, expected="an lqg study")
     folder = writable_folder(results_dir if out is None else out, option="--out")
@@ -426,12 +515,35 @@ def export_checked_gains(results_dir: str | Path, fmt: str, *, fixed_point: str 
     verification = {**check.summary(), "forced": not check.ok}
     paths = export_gains(design, folder, fmt, fixed_point=fxp, source=source,
                          verification=verification)
+    if scaling is not None:
+        from saddlectl.io.counts_export import HARDWARE_GAINS, hardware_gains_document
+        from saddlectl.io.output_folder import write_files
+
+        text = hardware_gains_document(design, scaling, calibration_path=str(calibration))
+        paths = [*paths, *write_files(folder, {HARDWARE_GAINS: text}, option="--out")]
     return GainExport(tuple(paths), check, fxp, tuple(notes))
 
 
+def _hardware_scaling(calibration, hardware: dict):
+    """The scaling of ``export-gains --calibration`` (None without it), checked before any work."""
+    given = {k: v for k, v in hardware.items() if v is not None}
+    if calibration is None:
+        if given:
+            option = "--" + next(iter(given)).replace("_", "-")
+            raise ConfigError(f"{option}: expected --calibration FIT_JSON too (the detector gains)")
+        return None
+    from saddlectl.io.calibration_files import read_calibration
+    from saddlectl.io.counts_export import hardware_scaling
+
+    return hardware_scaling(read_calibration(calibration), **given)
+
+
 def _export_gains(args: argparse.Namespace) -> int:
+    hardware = {"adc_bits": args.adc_bits, "adc_range_v": args.adc_range_v, "dac_bits": args.dac_bits,
+                "dac_range_v": args.dac_range_v, "actuator_n_per_v": args.actuator_n_per_v}
     result = export_checked_gains(args.results, args.format, fixed_point=args.fixed_point,
-                                  force=args.force, out=args.out, overwrite=args.overwrite)
+                                  force=args.force, out=args.out, overwrite=args.overwrite,
+                                  calibration=args.calibration, hardware=hardware)
     _say(args, *(f"wrote {path}" for path in result.paths))
     if result.fixed_point is not None:
         report = result.fixed_point.report

@@ -193,6 +193,7 @@ def register(kind: StudyKind) -> StudyKind:
 #: built-in study kind -> the module of ``saddlectl.studies.kinds`` that registers it (imported
 #: by :func:`get_kind` only for the kind asked for)
 BUILTIN_KINDS = {
+    "calibration": "calibration",
     "expansion_mpc": "expansion", "expansion_ramp": "expansion", "expansion_switching": "expansion",
     "field": "field", "force_sensitivity": "force_sensitivity", "ground_state": "ground_state",
     "lens_vs_paraxial": "lens_vs_paraxial", "lqg": "lqg", "lqg_compare": "lqg_compare",

@@ -1,0 +1,511 @@
+"""Calibrate a setup from measured detector records: maximum likelihood on averaged periodograms.
+
+The data: each record's channels ``V_c = g_c x_c + noise`` [V] (lab axis c, gain ``g_c`` [V/m] > 0,
+white imprecision floor ``n_c`` [V^2/Hz] one-sided), reduced to averaged periodograms ``P``
+(:func:`~saddlectl.calibration.spectra.averaged_periodogram`, ``K`` segments). The model:
+``S_c(f) = g_c^2 S_x,c(f; p) + n_c`` with ``S_x`` the lab-frame position PSD of the setup at the
+free values ``p`` (:func:`~saddlectl.calibration.spectra.position_psd_m2_per_hz`). Gains and floors
+are shared by the records (one detector); every record sees the same setup values.
+
+The Whittle likelihood ``-log L = sum K (log S + P / S)`` over the bins of the band that holds the
+peaks is minimised in log-parameters by L-BFGS-B within bounds (free setup values within a factor
+10 of their start), first on bins averaged in groups (a wider capture range for start values whose
+peaks sit off the data's), then on every bin. The standard errors and correlations come from the
+information matrix ``I = sum K (d log S)(d log S)^T`` at the estimate (the expected information;
+the observed one differs by terms of zero mean), the derivatives in the setup values by central
+differences of the model. :mod:`saddlectl.calibration.quality` reads degenerate combinations off
+``I`` and tests the fit band by band. A parametric bootstrap (``n_bootstrap``) redraws the
+periodograms from the fitted spectra (``S X / K``, ``X`` Gamma(K, 1)) and refits.
+
+The resolution is chosen from the start values: a quarter of the gas linewidth ``gamma / 2 pi``
+and an eighth of the closest pair of peaks of a channel (the model is compared with the bins
+without the window's smoothing, which needs bins finer than the peaks).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize
+
+from saddlectl.calibration.parameters import DEFAULT_FREE_KEYS, FreeKeys
+from saddlectl.calibration.quality import (
+    GOF_ALPHA,
+    band_goodness,
+    degenerate_combinations,
+    peak_bands,
+)
+from saddlectl.calibration.spectra import (
+    AXES,
+    Periodogram,
+    averaged_periodogram,
+    lab_peak_frequencies_hz,
+    position_psd_m2_per_hz,
+    rotating_mode_frequencies_rad_s,
+)
+from saddlectl.errors import ConfigError, ConfigWarning
+
+__all__ = ["MIN_SEGMENTS", "CalibrationFit", "Estimate", "fit_records"]
+
+#: the least number of segments a record must give at the chosen resolution
+MIN_SEGMENTS = 4
+_SETUP_BOUND = math.log(10.0)  # free values within a factor 10 of their start
+_BOUND_TOL = 1e-3  # a log-parameter this close to its bound has hit it
+_FD_STEP = 1e-4  # central-difference step of the log setup values
+_STAGES = (16, 4, 1)  # bins averaged per group, coarse to fine
+_SCAN = np.linspace(-0.6, 0.6, 13)  # coarse scan of each free value's log ratio
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A fitted value and its standard error (SI, scalars or arrays)."""
+
+    value: float | np.ndarray
+    stderr: float | np.ndarray
+
+    def to_json(self) -> dict:
+        """``{"value": ..., "stderr": ...}`` with plain numbers (None for an unknown error)."""
+        def plain(v):
+            a = np.asarray(v, float)
+            if a.ndim:
+                return [plain(x) for x in a]
+            return float(a) if np.isfinite(a) else None
+        return {"value": plain(self.value), "stderr": plain(self.stderr)}
+
+
+@dataclass(frozen=True, eq=False)
+class CalibrationFit:
+    """Result of :func:`fit_records` (the keys of ``fit.json``: :meth:`to_json`).
+
+    Attributes
+    ----------
+    status : str
+        ``"converged"``, or why not (no convergence, a bound hit, a band that fits badly).
+    omega_rad_s : float
+        Rotation rate of the records [rad/s].
+    parameters : dict of str to Estimate
+        Each free setup key (SI).
+    detector_gain_V_per_m, imprecision_V2_per_hz : dict of str to Estimate
+        Per channel: gain [V/m] and white floor [V^2/Hz, one-sided].
+    derived : dict of str to Estimate
+        ``damping_rate_per_s`` [1/s], ``omega_c_rad_s`` [rad/s],
+        ``rotating_mode_frequencies_rad_s`` [rad/s] (3) at the estimate.
+    correlations : dict
+        ``names`` and ``matrix`` of the correlation of the log-parameters.
+    degenerate : list of dict
+        :func:`~saddlectl.calibration.quality.degenerate_combinations`.
+    goodness_of_fit : list of dict
+        Per record, channel and band: ``band_hz``, ``chi2``, ``dof``, ``p_value``, ``ok``.
+    setup : dict
+        The calibrated setup (a validated setup mapping, SI).
+    periodograms : tuple of Periodogram
+        The data fitted, restricted to the band.
+    model_psd_V2_per_hz : tuple of dict
+        Fitted spectra per record and channel [V^2/Hz] on the periodograms' bins.
+    bootstrap : dict or None
+        ``n`` and the bootstrap standard errors of the parameters, gains and floors.
+    """
+
+    status: str
+    omega_rad_s: float
+    parameters: dict
+    detector_gain_V_per_m: dict
+    imprecision_V2_per_hz: dict
+    derived: dict
+    correlations: dict
+    degenerate: list
+    goodness_of_fit: list
+    setup: dict = field(repr=False)
+    periodograms: tuple = field(repr=False)
+    model_psd_V2_per_hz: tuple = field(repr=False)
+    bootstrap: dict | None = None
+
+    @property
+    def converged(self) -> bool:
+        """True when :attr:`status` is ``"converged"``."""
+        return self.status == "converged"
+
+    def to_json(self) -> dict:
+        """The contents of ``fit.json`` (plain JSON values, SI)."""
+        def block(d):
+            return {k: v.to_json() for k, v in d.items()}
+        return {"status": self.status, "omega_rad_s": self.omega_rad_s,
+                "parameters": block(self.parameters),
+                "detector_gain_V_per_m": block(self.detector_gain_V_per_m),
+                "imprecision_V2_per_hz": block(self.imprecision_V2_per_hz),
+                "derived": block(self.derived), "correlations": self.correlations,
+                "degenerate": self.degenerate, "goodness_of_fit": self.goodness_of_fit,
+                "bootstrap": self.bootstrap,
+                "data": [{"source": p.source, "n_segments": p.n_segments, "segment_s": p.segment_s,
+                          "band_hz": [float(p.frequency_hz[0]), float(p.frequency_hz[-1])]}
+                         for p in self.periodograms]}
+
+
+# ------------------------------------------------------------------------------ checks
+def _check_omega(model, omega_rad_s: float, records) -> float:
+    omega = float(omega_rad_s)
+    if not (math.isfinite(omega) and omega > 0):
+        raise ConfigError(f"--omega-hz: got {omega / (2 * math.pi):g} Hz, expected a rotation rate > 0 Hz")
+    growth = model.max_real_eigenvalue(omega)
+    if growth >= 0:
+        raise ConfigError(f"--omega-hz: got {omega / (2 * math.pi):g} Hz, where the setup has no stable "
+                          f"trap (growth {growth:.3g} /s); expected a rate above Omega_c")
+    for record in records:
+        if record.theta_rad is not None:
+            rate = (np.unwrap(record.theta_rad)[-1] - np.unwrap(record.theta_rad)[0]) \
+                / ((record.n_samples - 1) / record.sample_rate_hz)
+            if abs(abs(rate) - omega) > 1e-3 * omega:
+                raise ConfigError(f"{record.source}: theta_rad turns at {abs(rate) / (2 * math.pi):g} Hz, "
+                                  f"expected the --omega-hz {omega / (2 * math.pi):g} Hz within 0.1 %")
+    return omega
+
+
+def _segment_samples(model, omega: float, records, resolution_hz) -> list[int]:
+    peaks = lab_peak_frequencies_hz(model, omega)
+    if resolution_hz is None:
+        df = model.damping_rate_per_s / (2 * math.pi) / 4
+        for record in records:
+            for c in record.channels:
+                gaps = np.diff(np.sort(peaks[c]))
+                if gaps.size:
+                    df = min(df, gaps.min() / 8)
+    else:
+        df = float(resolution_hz)
+        if not (math.isfinite(df) and df > 0):
+            raise ConfigError(f"resolution_hz: got {df!r}, expected a resolution > 0 Hz")
+    out = []
+    for record in records:
+        top = max(peaks[c].max() for c in record.channels)
+        if 1.5 * top > 0.5 * record.sample_rate_hz:
+            raise ConfigError(f"{record.source}: sample rate {record.sample_rate_hz:g} Hz, expected at "
+                              f"least {3 * top:g} Hz (3 times the highest peak, {top:g} Hz)")
+        n = math.ceil(record.sample_rate_hz / df)
+        if record.n_samples < MIN_SEGMENTS * n:
+            need_s = MIN_SEGMENTS * n / record.sample_rate_hz
+            raise ConfigError(f"{record.source}: record too short to resolve the peaks: "
+                              f"{record.duration_s:.3g} s, expected at least {need_s:.3g} s "
+                              f"({MIN_SEGMENTS} segments at the resolution {df:.3g} Hz that the "
+                              "linewidth and the peak spacing need)")
+        out.append(n)
+    return out
+
+
+# ------------------------------------------------------------------------------ the likelihood
+class _Problem:
+    """The Whittle likelihood of the records in log-parameters [setup ratios, gains, floors]."""
+
+    def __init__(self, free: FreeKeys, omega: float, periodograms: list[Periodogram]):
+        self.free, self.omega, self.data = free, omega, periodograms
+        self.channels = [c for c in AXES if any(c in p.psd_V2_per_hz for p in periodograms)]
+        self.n_theta = len(free.keys)
+        self.n = self.n_theta + 2 * len(self.channels)
+        self._sx: dict[bytes, list] = {}
+
+    def split(self, q):
+        q = np.asarray(q, float)
+        nt, nc = self.n_theta, len(self.channels)
+        return q[:nt], np.exp(q[nt:nt + nc]), np.exp(q[nt + nc:])
+
+    def position_psd(self, theta) -> list:
+        tag = np.asarray(theta, float).tobytes()
+        if tag not in self._sx:
+            model = self.free.model(theta)
+            self._sx[tag] = [position_psd_m2_per_hz(model, self.omega, p.frequency_hz) for p in self.data]
+            if len(self._sx) > 256:
+                self._sx.pop(next(iter(self._sx)))
+        return self._sx[tag]
+
+    def spectra(self, q) -> list:
+        """Model spectra per record: dict channel -> (n,) [V^2/Hz]."""
+        theta, gain, floor = self.split(q)
+        out = []
+        for p, sx in zip(self.data, self.position_psd(theta), strict=True):
+            out.append({c: gain[i] ** 2 * sx[:, AXES.index(c)] + floor[i]
+                        for i, c in enumerate(self.channels) if c in p.psd_V2_per_hz})
+        return out
+
+    def derivatives(self, q, *, setup: bool = True) -> list:
+        """d S / d q per record and channel: (n_params, n_bins) [V^2/Hz] (zero in the setup values
+        unless ``setup``)."""
+        theta, gain, floor = self.split(q)
+        nt, nc = self.n_theta, len(self.channels)
+        base = self.position_psd(theta)
+        d_theta = []
+        for i in range(nt if setup else 0):
+            step = np.zeros(nt)
+            step[i] = _FD_STEP
+            up, down = self.position_psd(theta + step), self.position_psd(theta - step)
+            d_theta.append([(u - d) / (2 * _FD_STEP) for u, d in zip(up, down, strict=True)])
+        out = []
+        for r, p in enumerate(self.data):
+            per = {}
+            for i, c in enumerate(self.channels):
+                if c not in p.psd_V2_per_hz:
+                    continue
+                a = AXES.index(c)
+                d = np.zeros((self.n, p.frequency_hz.size))
+                for j, dj in enumerate(d_theta):
+                    d[j] = gain[i] ** 2 * dj[r][:, a]
+                d[nt + i] = 2 * gain[i] ** 2 * base[r][:, a]
+                d[nt + nc + i] = floor[i]
+                per[c] = d
+            out.append(per)
+        return out
+
+    def objective(self, q, group: int, data=None, setup: bool = True):
+        """(-log L, gradient) with bins averaged in groups of ``group`` (the gradient in the setup
+        values only if ``setup``); ``data``: other periodograms on the same bins."""
+        data = self.data if data is None else data
+        value, grad = 0.0, np.zeros(self.n)
+        for p, model, deriv in zip(data, self.spectra(q), self.derivatives(q, setup=setup),
+                                   strict=True):
+            k = p.n_segments * group
+            for c, s in model.items():
+                obs = _grouped(p.psd_V2_per_hz[c], group)
+                s_g, d_g = _grouped(s, group), _grouped(deriv[c], group)
+                value += k * float(np.sum(np.log(s_g) + obs / s_g))
+                grad += k * (d_g @ ((1.0 - obs / s_g) / s_g))
+        return value, grad
+
+    def information(self, q) -> np.ndarray:
+        """Expected information of the log-parameters at ``q``."""
+        info = np.zeros((self.n, self.n))
+        for p, model, deriv in zip(self.data, self.spectra(q), self.derivatives(q), strict=True):
+            for c, s in model.items():
+                g = deriv[c] / s
+                info += p.n_segments * (g @ g.T)
+        return info
+
+
+def _grouped(v: np.ndarray, group: int) -> np.ndarray:
+    """Average the last axis in groups of ``group`` bins (the tail that does not fill one dropped)."""
+    if group == 1:
+        return v
+    n = v.shape[-1] // group * group
+    return v[..., :n].reshape(*v.shape[:-1], -1, group).mean(axis=-1)
+
+
+def _start(problem: _Problem) -> tuple[np.ndarray, list]:
+    """Start vector (setup at its values; floors and gains from the data) and the bounds."""
+    sx = problem.position_psd(np.zeros(problem.n_theta))
+    gains, floors = [], []
+    for c in problem.channels:
+        obs = np.concatenate([p.psd_V2_per_hz[c] for p in problem.data if c in p.psd_V2_per_hz])
+        mod = np.concatenate([s[:, AXES.index(c)] for s, p in zip(sx, problem.data, strict=True)
+                              if c in p.psd_V2_per_hz])
+        floor = max(float(np.percentile(obs, 10)), 1e-300)
+        excess = max(float(np.sum(obs - floor)), 1e-3 * float(np.sum(obs)))
+        gains.append(math.sqrt(excess / float(np.sum(mod))))
+        floors.append(floor)
+    q0 = np.concatenate([np.zeros(problem.n_theta), np.log(gains), np.log(floors)])
+    bounds = ([(-_SETUP_BOUND, _SETUP_BOUND)] * problem.n_theta
+              + [(v - 7.0, v + 7.0) for v in np.log(gains)]
+              + [(v - 25.0, v + 5.0) for v in np.log(floors)])
+    return q0, bounds
+
+
+def _minimise(problem: _Problem, q0, bounds, group: int, *, fixed_theta: bool = False, data=None):
+    if fixed_theta:
+        nt = problem.n_theta
+        b = [(v, v) for v in q0[:nt]] + list(bounds[nt:])
+    else:
+        b = bounds
+    return optimize.minimize(problem.objective, q0, args=(group, data, not fixed_theta), jac=True,
+                             method="L-BFGS-B",
+                             bounds=b, options={"maxiter": 500, "ftol": 1e-13, "gtol": 1e-8})
+
+
+def _scan(problem: _Problem, q, bounds) -> np.ndarray:
+    """Coordinate scan of each free value on the coarsest grouping (nuisance parameters refitted)."""
+    q = np.array(q, float)
+    for i in range(problem.n_theta):
+        best = None
+        for step in _SCAN:
+            trial = q.copy()
+            trial[i] = np.clip(q[i] + step, *bounds[i])
+            res = _minimise(problem, trial, bounds, _STAGES[0], fixed_theta=True)
+            if best is None or res.fun < best.fun:
+                best = res
+        q = best.x
+    return q
+
+
+def _solve(problem: _Problem, q0, bounds, *, scan: bool, data=None):
+    q = _minimise(problem, q0, bounds, _STAGES[0], fixed_theta=True, data=data).x
+    if scan:
+        q = _scan(problem, q, bounds)
+    res = None
+    for group in _STAGES:
+        res = _minimise(problem, q, bounds, group, data=data)
+        q = res.x
+    return res
+
+
+# ------------------------------------------------------------------------------ results
+def _derived(free: FreeKeys, omega: float, theta) -> np.ndarray:
+    model = free.model(theta)
+    try:
+        omega_c = model.omega_c_closed_form()
+    except (ConfigError, ValueError, NotImplementedError):
+        omega_c = model.omega_c_numerical()
+    return np.concatenate([[model.damping_rate_per_s, omega_c],
+                           rotating_mode_frequencies_rad_s(model, omega)])
+
+
+def _derived_estimates(free: FreeKeys, omega: float, theta, cov_theta) -> dict:
+    value = _derived(free, omega, theta)
+    jac = np.zeros((value.size, theta.size))
+    for i in range(theta.size):
+        step = np.zeros(theta.size)
+        step[i] = 1e-3
+        jac[:, i] = (_derived(free, omega, theta + step) - _derived(free, omega, theta - step)) / 2e-3
+    err = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", jac, cov_theta, jac), 0.0))
+    return {"damping_rate_per_s": Estimate(float(value[0]), float(err[0])),
+            "omega_c_rad_s": Estimate(float(value[1]), float(err[1])),
+            "rotating_mode_frequencies_rad_s": Estimate(value[2:], err[2:])}
+
+
+def _goodness(problem: _Problem, q, model) -> list:
+    spectra = problem.spectra(q)
+    peaks = lab_peak_frequencies_hz(model, problem.omega)
+    half = 3.0 * model.damping_rate_per_s / (2 * math.pi)
+    tests = []
+    for p, s in zip(problem.data, spectra, strict=True):
+        f = p.frequency_hz
+        for c, model_c in s.items():
+            for lo, hi in peak_bands(peaks[c], max(half, 8.0 / p.segment_s), f[0], f[-1]):
+                keep = (f >= lo) & (f <= hi)
+                if np.count_nonzero(keep) < 4:
+                    continue
+                chi2, dof, pv = band_goodness(p.psd_V2_per_hz[c][keep] / model_c[keep], p.n_segments)
+                tests.append({"record": p.source, "channel": c, "band_hz": [float(lo), float(hi)],
+                              "chi2": chi2, "dof": dof, "p_value": pv})
+    for t in tests:
+        t["ok"] = bool(t["p_value"] >= GOF_ALPHA / max(len(tests), 1))
+    return tests
+
+
+def _status(res, q, bounds, names, goodness) -> str:
+    problems = []
+    if not res.success:
+        problems.append(f"not converged ({res.message})")
+    hit = [names[i] for i, (lo, hi) in enumerate(bounds)
+           if lo != hi and (q[i] - lo < _BOUND_TOL or hi - q[i] < _BOUND_TOL)]
+    if hit:
+        problems.append(f"hit a bound: {', '.join(hit)}")
+    bad = [f"{t['channel']} {t['band_hz'][0] / 1e3:.1f}-{t['band_hz'][1] / 1e3:.1f} kHz "
+           f"(p = {t['p_value']:.2g})" for t in goodness if not t["ok"]]
+    if bad:
+        problems.append("fits badly in " + "; ".join(bad))
+    return "converged" if not problems else "; ".join(problems)
+
+
+def fit_records(model, records: Sequence, *, omega_rad_s: float,
+                free: Sequence[str] = DEFAULT_FREE_KEYS, n_bootstrap: int = 0, seed: int = 0,
+                resolution_hz: float | None = None) -> CalibrationFit:
+    """Fit the setup's free values, the detector gains and the imprecision floors to measured records.
+
+    Parameters
+    ----------
+    model : TrapModel
+        The setup at the start values (a rigidly rotating focus; paraxial or vectorial).
+    records : sequence of DetectorRecord
+        Measured records (:func:`saddlectl.io.detector_data.read_detector_record`), fitted jointly.
+    omega_rad_s : float
+        Rotation rate Omega of the drive [rad/s].
+    free : sequence of str
+        Numeric setup keys to fit (SI), default ``laser.power, gas.pressure``.
+    n_bootstrap : int
+        Parametric bootstrap refits (0: none).
+    seed : int
+        Seed of the bootstrap.
+    resolution_hz : float, optional
+        Periodogram resolution [Hz] (default from the linewidth and the peak spacing, module
+        docstring).
+
+    Returns
+    -------
+    CalibrationFit
+        Its ``status`` says whether the fit converged, hit a bound or fits badly (also warned with
+        :class:`~saddlectl.errors.ConfigWarning`).
+
+    Raises
+    ------
+    ConfigError
+        Bad input, checked before anything is fitted: no record, an Omega without a stable trap, a
+        free key that is not numeric, a record too short for the peaks or sampled too slowly.
+    """
+    records = list(records)
+    if not records:
+        raise ConfigError("--data: got no record, expected at least one detector file")
+    if int(n_bootstrap) != n_bootstrap or n_bootstrap < 0:
+        raise ConfigError(f"n_bootstrap: got {n_bootstrap!r}, expected an integer >= 0")
+    omega = _check_omega(model, omega_rad_s, records)
+    free_keys = FreeKeys(model, free)
+    segments = _segment_samples(model, omega, records, resolution_hz)
+    peaks = lab_peak_frequencies_hz(model, omega)
+    data = []
+    for record, n in zip(records, segments, strict=True):
+        full = averaged_periodogram(record, segment_samples=n)
+        f = full.frequency_hz
+        present = np.concatenate([peaks[c] for c in record.channels])
+        keep = (f >= max(0.5 * present.min(), 2.0 / full.segment_s)) \
+            & (f <= min(1.5 * present.max(), 0.45 * record.sample_rate_hz))
+        data.append(full.restricted(keep))
+    problem = _Problem(free_keys, omega, data)
+    names = (list(free_keys.keys) + [f"detector_gain.{c}" for c in problem.channels]
+             + [f"imprecision.{c}" for c in problem.channels])
+    q0, bounds = _start(problem)
+    res = _solve(problem, q0, bounds, scan=True)
+    q = res.x
+    info = problem.information(q)
+    lam, vec = np.linalg.eigh(0.5 * (info + info.T))
+    cov = (vec / np.where(lam > 0, lam, np.nan)) @ vec.T if np.all(lam > 0) else \
+        np.full_like(info, np.nan)
+    sig = np.sqrt(np.abs(np.diag(cov)))
+    theta, gain, floor = problem.split(q)
+    values = np.concatenate([free_keys.values(theta), gain, floor])
+    nt, nc = problem.n_theta, len(problem.channels)
+    est = [Estimate(float(v), float(v * s)) for v, s in zip(values, sig, strict=True)]
+    fitted_model = free_keys.model(theta)
+    goodness = _goodness(problem, q, fitted_model)
+    status = _status(res, q, bounds, names, goodness)
+    corr = cov / np.outer(sig, sig)
+    bootstrap = None
+    if n_bootstrap:
+        bootstrap = _bootstrap(problem, q, bounds, names, values, int(n_bootstrap), seed)
+    if status != "converged":
+        warnings.warn(f"calibration: {status}", ConfigWarning, stacklevel=2)
+    return CalibrationFit(
+        status=status, omega_rad_s=omega,
+        parameters=dict(zip(free_keys.keys, est[:nt], strict=True)),
+        detector_gain_V_per_m=dict(zip(problem.channels, est[nt:nt + nc], strict=True)),
+        imprecision_V2_per_hz=dict(zip(problem.channels, est[nt + nc:], strict=True)),
+        derived=_derived_estimates(free_keys, omega, theta, cov[:nt, :nt]),
+        correlations={"names": names, "matrix": np.where(np.isfinite(corr), corr, np.nan).tolist()},
+        degenerate=degenerate_combinations(info, names), goodness_of_fit=goodness,
+        setup=free_keys.setup_data(theta), periodograms=tuple(data),
+        model_psd_V2_per_hz=tuple(problem.spectra(q)), bootstrap=bootstrap)
+
+
+def _bootstrap(problem: _Problem, q, bounds, names, values, n: int, seed: int) -> dict:
+    """Parametric bootstrap: periodograms redrawn from the fitted spectra, refitted from the estimate."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    spectra = problem.spectra(q)
+    draws = []
+    for _ in range(n):
+        fake = [Periodogram(frequency_hz=p.frequency_hz,
+                            psd_V2_per_hz={c: s[c] * rng.gamma(p.n_segments, size=s[c].size)
+                                           / p.n_segments for c in s},
+                            n_segments=p.n_segments, segment_s=p.segment_s, source=p.source)
+                for p, s in zip(problem.data, spectra, strict=True)]
+        res = _minimise(problem, q, bounds, 1, data=fake)
+        theta, gain, floor = problem.split(res.x)
+        draws.append(np.concatenate([problem.free.values(theta), gain, floor]))
+    spread = np.std(np.array(draws), axis=0, ddof=1) if n > 1 else np.full(len(names), np.nan)
+    return {"n": n, "stderr": {k: float(s) for k, s in zip(names, spread, strict=True)},
+            "mean": {k: float(m) for k, m in zip(names, np.mean(draws, axis=0), strict=True)}}

@@ -1,0 +1,88 @@
+"""What a calibration's numbers are worth: degenerate parameter combinations and per-band goodness of fit.
+
+Degeneracy: the information matrix ``I`` of the fit (in log-parameters) has eigenvectors ``v``; along
+``v`` the data fix ``v . log(p)`` to ``1 / sqrt(lambda)``. A direction known worse than
+:data:`DEGENERATE_LOG_STDERR` (a factor ``exp(0.3)``, 35 %) is a combination the data cannot
+separate; it is reported by the names of the parameters that carry it (components above
+:data:`DEGENERATE_COMPONENT`) with the exponents of the combination that *is* determined.
+
+Goodness of fit: in a band around each lab peak the normalised periodogram ``K P / S`` of a
+correct model is Gamma(K, 1) distributed in every bin; each bin is mapped exactly to a standard
+normal ``z = Phi^-1(F_Gamma(K P / S))`` and ``sum z^2`` is compared with chi-square with one
+degree of freedom per bin (the few fitted parameters make the test slightly conservative). A band
+fails when its p-value is below ``GOF_ALPHA / n_bands`` (Bonferroni over the bands).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import special, stats
+
+__all__ = ["DEGENERATE_COMPONENT", "DEGENERATE_LOG_STDERR", "GOF_ALPHA", "band_goodness",
+           "degenerate_combinations", "peak_bands"]
+
+#: a direction of log-parameters known worse than this (1 sigma) is degenerate
+DEGENERATE_LOG_STDERR = 0.3
+#: the parameters named in a degenerate combination: eigenvector components above this
+DEGENERATE_COMPONENT = 0.25
+#: family-wise false-alarm probability of the per-band goodness-of-fit tests
+GOF_ALPHA = 1e-3
+
+
+def degenerate_combinations(information: np.ndarray, names: list[str]) -> list[dict]:
+    """Combinations of parameters the data do not separate (module docstring).
+
+    Parameters
+    ----------
+    information : ndarray (n, n)
+        Information matrix of the log-parameters.
+    names : list of str
+        Parameter names.
+
+    Returns
+    -------
+    list of dict
+        One per degenerate direction: ``keys`` (the names involved), ``exponents`` (the direction,
+        by name), ``log_stderr`` (1 sigma of ``sum exponent * log(value)``) and ``separate_by``.
+    """
+    lam, vec = np.linalg.eigh(0.5 * (information + information.T))
+    out = []
+    for k in range(lam.size):
+        sigma = 1.0 / np.sqrt(lam[k]) if lam[k] > 0 else np.inf
+        if sigma <= DEGENERATE_LOG_STDERR:
+            continue
+        v = vec[:, k] / np.max(np.abs(vec[:, k]))
+        involved = [i for i in range(v.size) if abs(vec[i, k]) > DEGENERATE_COMPONENT]
+        keys = [names[i] for i in involved]
+        if len(keys) == 1:
+            advice = f"the data do not determine {keys[0]}: fix it (drop it from --free)"
+        else:
+            advice = (f"only a combination of {', '.join(keys)} enters the spectra: fix all but one "
+                      "(drop them from --free) or add a record that changes them differently (another "
+                      "pressure, power or Omega)")
+        out.append({"keys": keys, "exponents": {names[i]: float(v[i]) for i in involved},
+                    "log_stderr": float(sigma), "separate_by": advice})
+    return out
+
+
+def peak_bands(peaks_hz: np.ndarray, half_width_hz: float, f_lo: float, f_hi: float) -> list:
+    """Bands ``[f - w, f + w]`` around ``peaks_hz`` inside ``[f_lo, f_hi]``, overlapping ones merged [Hz]."""
+    bands = []
+    for f in np.sort(np.asarray(peaks_hz, float)):
+        lo, hi = max(f - half_width_hz, f_lo), min(f + half_width_hz, f_hi)
+        if hi <= lo:
+            continue
+        if bands and lo <= bands[-1][1]:
+            bands[-1][1] = max(bands[-1][1], hi)
+        else:
+            bands.append([lo, hi])
+    return bands
+
+
+def band_goodness(ratio: np.ndarray, n_segments: int) -> tuple[float, int, float]:
+    """(chi-square, degrees of freedom, p-value) of one band's normalised periodogram ``ratio = P / S``."""
+    k = float(n_segments)
+    u = special.gammainc(k, k * np.asarray(ratio, float))
+    z = special.ndtri(np.clip(u, 1e-300, 1.0 - 1e-16))
+    chi2 = float(np.sum(z**2))
+    return chi2, int(z.size), float(stats.chi2.sf(chi2, z.size))

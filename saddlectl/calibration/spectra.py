@@ -1,0 +1,174 @@
+"""Measured and model spectra of the detector channels: averaged periodograms and the lab-frame model PSD.
+
+Conventions: lab axes x, y, z; every PSD is one-sided per Hz (position [m^2/Hz], detector
+voltage [V^2/Hz]).
+
+Measured side: each channel's record is cut into ``K`` non-overlapping segments, each gets a
+rectangular-window periodogram and the ``K`` are averaged (:func:`averaged_periodogram`). At a
+resolution ``df`` much finer than the peaks' linewidths, the bins are independent and each average
+is ``S(f) X / K`` with ``X`` a Gamma(K, 1) variable: the Whittle likelihood of
+:mod:`saddlectl.calibration.fit`, ``K`` being its degrees of freedom.
+
+Model side: the setup linearised at its equilibrium in the frame rotating at Omega, seen from the
+lab through the harmonic transfer functions of :mod:`saddlectl.quantum.force_sensitivity`
+(``T_k(f)``, four peaks at ``|Omega +- nu|`` per transverse mode), driven by the white gas, recoil
+and backaction forces of :func:`~saddlectl.quantum.force_sensitivity.force_noise_sources` and by
+the setup's beam-pointing noise (the only technical noise with a first-order effect at the
+equilibrium: the intensity and rotation-phase noise scale or turn a force that vanishes there).
+A pointing offset ``p`` shifts the optical force, ``F(r - p)``: in rotating components it enters
+as the force ``-J' p'`` with ``J'`` the optical force Jacobian (``m`` times the
+position block of the rotating-frame matrix at Omega = 0), ``p' = R^T p`` turning like a lab
+force; a coloured input reaches f from ``f - k Omega / 2 pi`` with its own PSD there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from saddlectl.errors import ConfigError
+from saddlectl.physics.technical_noise import technical_noise
+from saddlectl.quantum.force_sensitivity import (
+    HARMONICS,
+    force_noise_sources,
+    lab_harmonic_response,
+)
+
+__all__ = ["AXES", "Periodogram", "averaged_periodogram", "lab_peak_frequencies_hz",
+           "position_psd_m2_per_hz", "rotating_mode_frequencies_rad_s"]
+
+AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True, eq=False)
+class Periodogram:
+    """Averaged periodogram of one record's channels.
+
+    Attributes
+    ----------
+    frequency_hz : ndarray (n,)
+        Bin frequencies [Hz] (multiples of ``1 / segment_s``).
+    psd_V2_per_hz : dict of str to ndarray (n,)
+        One-sided averaged periodogram by channel [V^2/Hz].
+    n_segments : int
+        Segments averaged (the degrees of freedom K of each bin).
+    segment_s : float
+        Segment length [s].
+    source : str
+        The record's name.
+    """
+
+    frequency_hz: np.ndarray
+    psd_V2_per_hz: dict
+    n_segments: int
+    segment_s: float
+    source: str
+
+    def restricted(self, keep: np.ndarray) -> Periodogram:
+        """The bins where ``keep`` (boolean (n,)) is true."""
+        return Periodogram(frequency_hz=self.frequency_hz[keep],
+                           psd_V2_per_hz={c: v[keep] for c, v in self.psd_V2_per_hz.items()},
+                           n_segments=self.n_segments, segment_s=self.segment_s, source=self.source)
+
+
+def averaged_periodogram(record, *, segment_samples: int) -> Periodogram:
+    """One-sided rectangular-window periodogram averaged over non-overlapping segments.
+
+    Parameters
+    ----------
+    record : saddlectl.io.detector_data.DetectorRecord
+        The measured channels [V] and their sample rate [Hz].
+    segment_samples : int
+        Samples per segment (the resolution is ``sample_rate_hz / segment_samples`` [Hz]); the
+        samples after the last whole segment are dropped.
+
+    Returns
+    -------
+    Periodogram
+    """
+    n = int(segment_samples)
+    k = record.n_samples // n
+    if n < 16 or k < 1:
+        raise ConfigError(f"{record.source}: segment of {n} samples, expected at least 16 and at "
+                          f"most the record's {record.n_samples}")
+    fs = record.sample_rate_hz
+    psd = {}
+    for name, v in record.channels.items():
+        segs = v[:k * n].reshape(k, n)
+        segs = segs - segs.mean(axis=1, keepdims=True)
+        spec = np.abs(np.fft.rfft(segs, axis=1)) ** 2 / (fs * n)
+        spec[:, 1:] *= 2.0
+        if n % 2 == 0:
+            spec[:, -1] /= 2.0
+        psd[name] = spec.mean(axis=0)
+    return Periodogram(frequency_hz=np.fft.rfftfreq(n, 1.0 / fs), psd_V2_per_hz=psd,
+                       n_segments=k, segment_s=n / fs, source=record.source)
+
+
+def rotating_mode_frequencies_rad_s(model, omega_rad_s: float) -> np.ndarray:
+    """Rotating-frame mode frequencies nu [rad/s] (3, ascending): |Im| of the rotating-frame eigenvalues."""
+    a, _ = model.rotating_frame_matrices(omega_rad_s)
+    nu = np.sort(np.abs(np.linalg.eigvals(np.asarray(a, float)).imag))
+    return nu[1::2]
+
+
+def lab_peak_frequencies_hz(model, omega_rad_s: float) -> dict:
+    """Lab-frame peak frequencies [Hz] by axis: ``|Omega +- nu|`` of the transverse modes on x and y,
+    ``nu`` of every mode on z (only the axial one is strong there).
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Rotation rate Omega [rad/s].
+    """
+    nu = rotating_mode_frequencies_rad_s(model, omega_rad_s)
+    transverse = np.unique(np.abs(np.concatenate([omega_rad_s - nu, omega_rad_s + nu])))
+    return {"x": transverse / (2 * np.pi), "y": transverse / (2 * np.pi), "z": nu / (2 * np.pi)}
+
+
+def _pointing_psd(model, response_gain: np.ndarray, freqs: np.ndarray,
+                  omega_rad_s: float) -> np.ndarray:
+    """Lab position PSD (n, 3) [m^2/Hz] from the setup's pointing noise through ``T_k`` (m per m)."""
+    spectra = technical_noise(model.setup).spectra
+    out = np.zeros((freqs.size, 3))
+    for j, axis in enumerate(AXES[:2]):
+        spectrum = spectra.get(f"pointing_{axis}")
+        if spectrum is None:
+            continue
+        for k_index, k in enumerate(HARMONICS):
+            s_in = spectrum.psd(np.abs(freqs - k * omega_rad_s / (2 * np.pi)))
+            out += np.abs(response_gain[:, k_index, :, j]) ** 2 * s_in[:, None]
+    return out
+
+
+def position_psd_m2_per_hz(model, omega_rad_s: float, frequency_hz) -> np.ndarray:
+    """Time-averaged lab position PSD of the free trap at its equilibrium (module docstring).
+
+    Parameters
+    ----------
+    model : TrapModel
+        The setup (a rigidly rotating focus); its gas, recoil (``forces.photon_recoil``; the
+        detected and undetected parts alike) and beam pointing drive the particle.
+    omega_rad_s : float
+        Rotation rate Omega [rad/s], above Omega_c.
+    frequency_hz : array_like (n,)
+        Lab frequencies [Hz], > 0.
+
+    Returns
+    -------
+    ndarray (n, 3)
+        One-sided PSD of the lab position x, y, z [m^2/Hz], without detector imprecision.
+    """
+    freqs = np.atleast_1d(np.asarray(frequency_hz, float))
+    a, b = (np.asarray(v, float) for v in model.rotating_frame_matrices(omega_rad_s))
+    c = np.hstack([np.eye(3), np.zeros((3, 3))])
+    force = lab_harmonic_response(a, b, c, omega_rad_s=omega_rad_s, frequency_hz=freqs)
+    psd = force.time_averaged_psd(force_noise_sources(model).force_N2_per_hz)
+    if model.setup.noise.pointing is not None:
+        # optical force Jacobian J' in rotating components: the position block of A at Omega = 0
+        jac = model.mass_kg * np.asarray(model.rotating_frame_matrices(0.0)[0], float)[3:6, 0:3]
+        pointing = lab_harmonic_response(a, -b @ jac, c, omega_rad_s=omega_rad_s, frequency_hz=freqs)
+        psd = psd + _pointing_psd(model, pointing.gain, freqs, omega_rad_s)
+    return psd

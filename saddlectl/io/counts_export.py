@@ -1,0 +1,159 @@
+"""Gains for the hardware's own units: detector volts (or ADC counts) in, newtons (or volts, DAC counts) out.
+
+A design's matrices are SI: the estimator reads lab positions [m], the controller writes forces
+[N]. With a calibration (``fit.json`` of ``saddlectl fit``) the firmware reads ``y_hw = S_y y``
+and writes ``u_hw = S_u u`` with diagonal scalings:
+
+* ``S_y`` per output channel: ``g_c`` [V/m] from the calibration, times ``2^adc_bits / adc_range_v``
+  [counts/V] with an ADC (full-scale range ``adc_range_v`` peak to peak);
+* ``S_u`` per input: ``1 / actuator_n_per_v`` [V/N] with an actuator constant, times
+  ``2^dac_bits / dac_range_v`` [counts/V] with a DAC.
+
+Every matrix is rescaled by its row and column signals (:meth:`GainDesign.matrix_info`): a row
+of outputs by ``S_y``, a column of outputs by ``S_y^-1``, the same for the inputs with ``S_u``,
+so ``L_hw = L S_y^-1``, ``C_hw = S_y C``, ``K_hw = S_u K``, ``B_hw = B S_u^-1``; the state stays
+SI and the loop is the same loop. The file states each conversion.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from saddlectl.errors import ConfigError
+from saddlectl.io.jsonable import to_json
+
+__all__ = ["HARDWARE_GAINS", "HardwareScaling", "hardware_gains_document", "hardware_scaling"]
+
+#: file name of the hardware-unit gains
+HARDWARE_GAINS = "gains_hardware.json"
+
+
+@dataclass(frozen=True)
+class HardwareScaling:
+    """Per-channel scalings of a design's outputs and inputs (module docstring).
+
+    Attributes
+    ----------
+    output_per_m : dict of str to float
+        Hardware units per metre of each lab output channel (V/m or counts/m).
+    output_unit, input_unit : str
+        Units of the hardware signals (``"V"``, ``"count"``; ``"N"`` without an actuator constant).
+    input_per_N : float
+        Hardware units per newton of every input.
+    conversions : list of str
+        The conversions, in words, for the manifest.
+    """
+
+    output_per_m: dict
+    output_unit: str
+    input_per_N: float
+    input_unit: str
+    conversions: list
+
+
+def _positive(option: str, value, *, integer: bool = False):
+    if value is None:
+        return None
+    ok = math.isfinite(value) and value > 0 and (not integer or (int(value) == value and value <= 32))
+    if not ok:
+        raise ConfigError(f"{option}: got {value!r}, expected "
+                          + ("a whole number of bits 1..32" if integer else "a finite value > 0"))
+    return value
+
+
+def hardware_scaling(calibration: dict, *, adc_bits=None, adc_range_v=None, dac_bits=None,
+                     dac_range_v=None, actuator_n_per_v=None) -> HardwareScaling:
+    """The scalings from a ``fit.json`` and the converters' word lengths and ranges.
+
+    Parameters
+    ----------
+    calibration : dict
+        ``fit.json`` content (:func:`saddlectl.io.calibration_files.read_calibration`).
+    adc_bits, adc_range_v : int, float, optional
+        ADC word length [bits] and full-scale range [V] (both or neither).
+    dac_bits, dac_range_v : int, float, optional
+        DAC word length [bits] and full-scale range [V] (both or neither; need ``actuator_n_per_v``).
+    actuator_n_per_v : float, optional
+        Force per actuator volt [N/V].
+
+    Raises
+    ------
+    ConfigError
+        A value that is not positive, half of a converter given, a DAC without an actuator constant.
+    """
+    adc_bits, dac_bits = (_positive(o, v, integer=True) for o, v in
+                          (("--adc-bits", adc_bits), ("--dac-bits", dac_bits)))
+    adc_range_v, dac_range_v, actuator_n_per_v = (
+        _positive(o, v) for o, v in (("--adc-range-v", adc_range_v), ("--dac-range-v", dac_range_v),
+                                     ("--actuator-n-per-v", actuator_n_per_v)))
+    for bits, rng, name in ((adc_bits, adc_range_v, "adc"), (dac_bits, dac_range_v, "dac")):
+        if (bits is None) != (rng is None):
+            raise ConfigError(f"--{name}-bits and --{name}-range-v: got one of them, expected both")
+    if dac_bits is not None and actuator_n_per_v is None:
+        raise ConfigError("--dac-bits: expected --actuator-n-per-v too (the force per DAC volt)")
+    gains = {c: float(e["value"]) for c, e in calibration["detector_gain_V_per_m"].items()}
+    conversions = [f"output {c}: {g:.9g} V/m (detector gain from the calibration)" for c, g in gains.items()]
+    per_m, out_unit = dict(gains), "V"
+    if adc_bits is not None:
+        cpv = 2.0 ** int(adc_bits) / adc_range_v
+        per_m = {c: g * cpv for c, g in gains.items()}
+        out_unit = "count"
+        conversions.append(f"outputs: {cpv:.9g} count/V (ADC {int(adc_bits)} bits over "
+                           f"{adc_range_v:g} V full scale)")
+    per_n, in_unit = 1.0, "N"
+    if actuator_n_per_v is not None:
+        per_n, in_unit = 1.0 / actuator_n_per_v, "V"
+        conversions.append(f"inputs: {per_n:.9g} V/N (actuator {actuator_n_per_v:g} N/V)")
+        if dac_bits is not None:
+            cpv = 2.0 ** int(dac_bits) / dac_range_v
+            per_n *= cpv
+            in_unit = "count"
+            conversions.append(f"inputs: {cpv:.9g} count/V (DAC {int(dac_bits)} bits over "
+                               f"{dac_range_v:g} V full scale)")
+    return HardwareScaling(output_per_m=per_m, output_unit=out_unit, input_per_N=per_n,
+                           input_unit=in_unit, conversions=conversions)
+
+
+def _scale_vectors(design, scaling: HardwareScaling) -> dict[str, np.ndarray]:
+    labels = design.signal("output")[0]
+    if design.output_frame not in (None, "lab"):
+        values = set(scaling.output_per_m.values())
+        if len(values) > 1:
+            raise ConfigError(f"--calibration: the design's outputs are in the {design.output_frame} "
+                              "frame, expected lab outputs for per-channel detector gains")
+    missing = [label for label in labels if label not in scaling.output_per_m]
+    if missing:
+        raise ConfigError(f"--calibration: no detector gain for the design's output {missing[0]!r}; "
+                          f"the fit has channels {', '.join(scaling.output_per_m)}")
+    return {"output": np.array([scaling.output_per_m[label] for label in labels]),
+            "input": np.full(design.n_input, scaling.input_per_N), "state": np.ones(design.n_state)}
+
+
+def hardware_gains_document(design, scaling: HardwareScaling, *, calibration_path: str) -> str:
+    """The text of :data:`HARDWARE_GAINS`: every matrix of ``design`` in hardware units, with the manifest.
+
+    Parameters
+    ----------
+    design : GainDesign
+        The checked design (SI).
+    scaling : HardwareScaling
+    calibration_path : str
+        The ``fit.json`` used, recorded in the manifest.
+    """
+    scale = _scale_vectors(design, scaling)
+    arrays = {}
+    for name, value in design.arrays().items():
+        row, col, _ = design.matrix_info(name)
+        arrays[name] = (np.asarray(value) * scale[row][:, None] / scale[col][None, :]).tolist()
+    manifest = {"calibration": calibration_path, "conversions": scaling.conversions,
+                "output_unit": scaling.output_unit, "input_unit": scaling.input_unit,
+                "output_per_m": scaling.output_per_m, "input_per_N": scaling.input_per_N,
+                "rule": "M_hw = S_row M S_col^-1 with S_output = output_per_m, S_input = input_per_N, "
+                        "S_state = 1: the estimator reads hardware outputs, the controller writes "
+                        "hardware inputs, the state stays SI",
+                "output_labels": list(design.signal("output")[0])}
+    return to_json({"format": "saddlectl-hardware-gains", "kind": design.kind, "manifest": manifest,
+                    "sample_rate_hz": design.sample_rate_hz, "arrays": arrays}, indent=1) + "\n"
