@@ -8,9 +8,10 @@ free values ``p`` (:func:`~saddlectl.calibration.spectra.position_psd_m2_per_hz`
 are shared by the records (one detector); every record sees the same setup values.
 
 The Whittle likelihood ``-log L = sum K (log S + P / S)`` over the bins of the band that holds the
-peaks is minimised in log-parameters by L-BFGS-B within bounds (free setup values within a factor
-10 of their start), first on bins averaged in groups (a wider capture range for start values whose
-peaks sit off the data's), then on every bin. The standard errors and correlations come from the
+peaks is minimised in log-parameters within bounds (free setup values within a factor 10 of their
+start) by Fisher scoring with Levenberg damping, first on bins averaged in groups (a wider capture
+range for start values whose peaks sit off the data's, after a coarse scan of each free value),
+then on every bin. The standard errors and correlations come from the
 information matrix ``I = sum K (d log S)(d log S)^T`` at the estimate (the expected information;
 the observed one differs by terms of zero mean), the derivatives in the setup values by central
 differences of the model. :mod:`saddlectl.calibration.quality` reads degenerate combinations off
@@ -30,7 +31,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize
 
 from saddlectl.calibration.parameters import DEFAULT_FREE_KEYS, FreeKeys
 from saddlectl.calibration.quality import (
@@ -256,11 +256,11 @@ class _Problem:
             out.append(per)
         return out
 
-    def objective(self, q, group: int, data=None, setup: bool = True):
-        """(-log L, gradient) with bins averaged in groups of ``group`` (the gradient in the setup
-        values only if ``setup``); ``data``: other periodograms on the same bins."""
+    def objective(self, q, group: int, data=None, setup: bool = True, information: bool = False):
+        """(-log L, gradient[, information]) with bins averaged in groups of ``group`` (derivatives
+        in the setup values only if ``setup``); ``data``: other periodograms on the same bins."""
         data = self.data if data is None else data
-        value, grad = 0.0, np.zeros(self.n)
+        value, grad, info = 0.0, np.zeros(self.n), np.zeros((self.n, self.n))
         for p, model, deriv in zip(data, self.spectra(q), self.derivatives(q, setup=setup),
                                    strict=True):
             k = p.n_segments * group
@@ -269,16 +269,14 @@ class _Problem:
                 s_g, d_g = _grouped(s, group), _grouped(deriv[c], group)
                 value += k * float(np.sum(np.log(s_g) + obs / s_g))
                 grad += k * (d_g @ ((1.0 - obs / s_g) / s_g))
-        return value, grad
+                if information:
+                    rel = d_g / s_g
+                    info += k * (rel @ rel.T)
+        return (value, grad, info) if information else (value, grad)
 
     def information(self, q) -> np.ndarray:
-        """Expected information of the log-parameters at ``q``."""
-        info = np.zeros((self.n, self.n))
-        for p, model, deriv in zip(self.data, self.spectra(q), self.derivatives(q), strict=True):
-            for c, s in model.items():
-                g = deriv[c] / s
-                info += p.n_segments * (g @ g.T)
-        return info
+        """Expected information of the log-parameters at ``q`` (every bin)."""
+        return self.objective(q, 1, information=True)[2]
 
 
 def _grouped(v: np.ndarray, group: int) -> np.ndarray:
@@ -308,17 +306,6 @@ def _start(problem: _Problem) -> tuple[np.ndarray, list]:
     return q0, bounds
 
 
-def _minimise(problem: _Problem, q0, bounds, group: int, *, fixed_theta: bool = False, data=None):
-    if fixed_theta:
-        nt = problem.n_theta
-        b = [(v, v) for v in q0[:nt]] + list(bounds[nt:])
-    else:
-        b = bounds
-    return optimize.minimize(problem.objective, q0, args=(group, data, not fixed_theta), jac=True,
-                             method="L-BFGS-B",
-                             bounds=b, options={"maxiter": 500, "ftol": 1e-13, "gtol": 1e-8})
-
-
 def _scan(problem: _Problem, q, bounds) -> np.ndarray:
     """Coordinate scan of each free value on the coarsest grouping (nuisance parameters refitted)."""
     q = np.array(q, float)
@@ -327,20 +314,61 @@ def _scan(problem: _Problem, q, bounds) -> np.ndarray:
         for step in _SCAN:
             trial = q.copy()
             trial[i] = np.clip(q[i] + step, *bounds[i])
-            res = _minimise(problem, trial, bounds, _STAGES[0], fixed_theta=True)
+            res = _scoring(problem, trial, bounds, _STAGES[0], fixed_theta=True)
             if best is None or res.fun < best.fun:
                 best = res
         q = best.x
     return q
 
 
+@dataclass(frozen=True)
+class _Solution:
+    x: np.ndarray
+    fun: float
+    success: bool
+    message: str
+
+
+def _scoring(problem: _Problem, q, bounds, group: int, *, data=None, fixed_theta: bool = False,
+             max_iter: int = 40) -> _Solution:
+    """Fisher scoring with Levenberg damping within the bounds (the setup values held if
+    ``fixed_theta``): a few model evaluations per step."""
+    lo, hi = (np.array(b, float) for b in zip(*bounds, strict=True))
+    q = np.clip(np.asarray(q, float), lo, hi)
+    act = np.arange(problem.n_theta if fixed_theta else 0, q.size)
+    setup = not fixed_theta
+    f, g, info = problem.objective(q, group, data, setup, information=True)
+    damping = 1e-3
+    for _ in range(max_iter):
+        sub = info[np.ix_(act, act)]
+        scale = np.sqrt(np.maximum(np.diag(sub), 1e-300))
+        norm = sub / np.outer(scale, scale)
+        step = np.zeros(q.size)
+        step[act] = -np.linalg.solve(norm + damping * np.eye(act.size), g[act] / scale) / scale
+        trial = np.clip(q + step, lo, hi)
+        f_new, g_new, info_new = problem.objective(trial, group, data, setup, information=True)
+        if f_new <= f:
+            decrease = f - f_new
+            q, f, g, info = trial, f_new, g_new, info_new
+            damping = max(damping / 10, 1e-9)
+            if decrease < 1e-7 * max(1.0, abs(f) * 1e-6):
+                return _Solution(q, f, True, "converged")
+        else:
+            damping *= 10
+            if damping > 1e8:
+                moved = np.max(np.abs(trial - q))
+                ok = moved < 1e-8
+                return _Solution(q, f, ok, "converged" if ok else "no step decreases -log L")
+    return _Solution(q, f, False, f"no convergence in {max_iter} scoring steps")
+
+
 def _solve(problem: _Problem, q0, bounds, *, scan: bool, data=None):
-    q = _minimise(problem, q0, bounds, _STAGES[0], fixed_theta=True, data=data).x
+    q = _scoring(problem, q0, bounds, _STAGES[0], fixed_theta=True, data=data).x
     if scan:
         q = _scan(problem, q, bounds)
     res = None
     for group in _STAGES:
-        res = _minimise(problem, q, bounds, group, data=data)
+        res = _scoring(problem, q, bounds, group, data=data)
         q = res.x
     return res
 
@@ -503,7 +531,7 @@ def _bootstrap(problem: _Problem, q, bounds, names, values, n: int, seed: int) -
                                            / p.n_segments for c in s},
                             n_segments=p.n_segments, segment_s=p.segment_s, source=p.source)
                 for p, s in zip(problem.data, spectra, strict=True)]
-        res = _minimise(problem, q, bounds, 1, data=fake)
+        res = _scoring(problem, q, bounds, 1, data=fake)
         theta, gain, floor = problem.split(res.x)
         draws.append(np.concatenate([problem.free.values(theta), gain, floor]))
     spread = np.std(np.array(draws), axis=0, ddof=1) if n > 1 else np.full(len(names), np.nan)
