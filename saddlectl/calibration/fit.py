@@ -47,7 +47,7 @@ from saddlectl.calibration.spectra import (
     position_psd_m2_per_hz,
     rotating_mode_frequencies_rad_s,
 )
-from saddlectl.errors import ConfigError, ConfigWarning
+from saddlectl.errors import ConfigError, ConfigWarning, SolverError
 
 __all__ = ["MIN_SEGMENTS", "CalibrationFit", "Estimate", "fit_records"]
 
@@ -314,7 +314,10 @@ def _scan(problem: _Problem, q, bounds) -> np.ndarray:
         for step in _SCAN:
             trial = q.copy()
             trial[i] = np.clip(q[i] + step, *bounds[i])
-            res = _scoring(problem, trial, bounds, _STAGES[0], fixed_theta=True)
+            try:
+                res = _scoring(problem, trial, bounds, _STAGES[0], fixed_theta=True)
+            except (ConfigError, SolverError):  # no trap at this point of the scan
+                continue
             if best is None or res.fun < best.fun:
                 best = res
         q = best.x
@@ -346,7 +349,10 @@ def _scoring(problem: _Problem, q, bounds, group: int, *, data=None, fixed_theta
         step = np.zeros(q.size)
         step[act] = -np.linalg.solve(norm + damping * np.eye(act.size), g[act] / scale) / scale
         trial = np.clip(q + step, lo, hi)
-        f_new, g_new, info_new = problem.objective(trial, group, data, setup, information=True)
+        try:
+            f_new, g_new, info_new = problem.objective(trial, group, data, setup, information=True)
+        except (ConfigError, SolverError):  # no trap at the trial values: a step too far
+            f_new = np.inf
         if f_new <= f:
             decrease = f - f_new
             q, f, g, info = trial, f_new, g_new, info_new

@@ -43,7 +43,8 @@ def degenerate_combinations(information: np.ndarray, names: list[str]) -> list[d
     -------
     list of dict
         One per degenerate direction: ``keys`` (the names involved), ``exponents`` (the direction,
-        by name), ``log_stderr`` (1 sigma of ``sum exponent * log(value)``) and ``separate_by``.
+        by name, largest 1), ``log_stderr`` (1 sigma along it, in ``log t``) and ``separate_by``
+        (what would separate them).
     """
     lam, vec = np.linalg.eigh(0.5 * (information + information.T))
     out = []
@@ -57,9 +58,9 @@ def degenerate_combinations(information: np.ndarray, names: list[str]) -> list[d
         if len(keys) == 1:
             advice = f"the data do not determine {keys[0]}: fix it (drop it from --free)"
         else:
-            advice = (f"only a combination of {', '.join(keys)} enters the spectra: fix all but one "
-                      "(drop them from --free) or add a record that changes them differently (another "
-                      "pressure, power or Omega)")
+            advice = (f"the spectra do not change when {', '.join(keys)} are scaled together (by "
+                      "t^exponent): fix one of them (drop it from --free) or add a record that moves "
+                      "them differently (another pressure, power or Omega)")
         out.append({"keys": keys, "exponents": {names[i]: float(v[i]) for i in involved},
                     "log_stderr": float(sigma), "separate_by": advice})
     return out
