@@ -12,7 +12,8 @@ and writes ``u_hw = S_u u`` with diagonal scalings:
 Every matrix is rescaled by its row and column signals (:meth:`GainDesign.matrix_info`): a row
 of outputs by ``S_y``, a column of outputs by ``S_y^-1``, the same for the inputs with ``S_u``,
 so ``L_hw = L S_y^-1``, ``C_hw = S_y C``, ``K_hw = S_u K``, ``B_hw = B S_u^-1``; the state stays
-SI and the loop is the same loop. The file states each conversion.
+SI and the loop is the same loop. Only the loop's matrices (:data:`LOOP_MATRICES`) are written;
+the design's weights and covariances stay in the SI export. The file states each conversion.
 """
 
 from __future__ import annotations
@@ -25,10 +26,13 @@ import numpy as np
 from saddlectl.errors import ConfigError
 from saddlectl.io.jsonable import to_json
 
-__all__ = ["HARDWARE_GAINS", "HardwareScaling", "hardware_gains_document", "hardware_scaling"]
+__all__ = ["HARDWARE_GAINS", "LOOP_MATRICES", "HardwareScaling", "hardware_gains_document",
+           "hardware_scaling"]
 
 #: file name of the hardware-unit gains
 HARDWARE_GAINS = "gains_hardware.json"
+#: the matrices of the loop the firmware runs, rescaled (the design's weights and covariances stay SI)
+LOOP_MATRICES = ("K", "L", "A", "B", "C", "A_d", "B_d", "C_d")
 
 
 @dataclass(frozen=True)
@@ -117,8 +121,13 @@ def hardware_scaling(calibration: dict, *, adc_bits=None, adc_range_v=None, dac_
                            input_unit=in_unit, conversions=conversions)
 
 
+def _channel(label: str) -> str:
+    """The lab channel of an output label (``"x"`` or ``"y_x"``: x)."""
+    return label.rsplit("_", 1)[-1]
+
+
 def _scale_vectors(design, scaling: HardwareScaling) -> dict[str, np.ndarray]:
-    labels = design.signal("output")[0]
+    labels = [_channel(label) for label in design.signal("output")[0]]
     if design.output_frame not in (None, "lab"):
         values = set(scaling.output_per_m.values())
         if len(values) > 1:
@@ -146,6 +155,8 @@ def hardware_gains_document(design, scaling: HardwareScaling, *, calibration_pat
     scale = _scale_vectors(design, scaling)
     arrays = {}
     for name, value in design.arrays().items():
+        if name not in LOOP_MATRICES:
+            continue
         row, col, _ = design.matrix_info(name)
         arrays[name] = (np.asarray(value) * scale[row][:, None] / scale[col][None, :]).tolist()
     manifest = {"calibration": calibration_path, "conversions": scaling.conversions,
@@ -154,6 +165,7 @@ def hardware_gains_document(design, scaling: HardwareScaling, *, calibration_pat
                 "rule": "M_hw = S_row M S_col^-1 with S_output = output_per_m, S_input = input_per_N, "
                         "S_state = 1: the estimator reads hardware outputs, the controller writes "
                         "hardware inputs, the state stays SI",
-                "output_labels": list(design.signal("output")[0])}
+                "output_labels": list(design.signal("output")[0]),
+                "matrices": [name for name in design.arrays() if name in LOOP_MATRICES]}
     return to_json({"format": "saddlectl-hardware-gains", "kind": design.kind, "manifest": manifest,
                     "sample_rate_hz": design.sample_rate_hz, "arrays": arrays}, indent=1) + "\n"

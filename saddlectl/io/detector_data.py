@@ -27,8 +27,10 @@ DETECTOR_CHANNELS = ("x", "y", "z")
 _OTHER = ("t", "sample_rate_hz", "theta_rad")
 #: relative tolerance on the spacing of a uniform time base
 _UNIFORM_RTOL = 1e-6
-#: a record with more than this fraction of its samples on its extreme values is clipped
-_CLIP_FRACTION = 1e-3
+#: a record with more than this fraction (and at least _CLIP_COUNT) of its samples on one of its
+#: extreme values is clipped (a continuous or finely digitised signal reaches each extreme once)
+_CLIP_FRACTION = 1e-4
+_CLIP_COUNT = 3
 #: the least number of samples a record must hold
 MIN_SAMPLES = 64
 
@@ -106,7 +108,7 @@ def check_record(values: Mapping[str, Any], *, source: str) -> DetectorRecord:
             raise ConfigError(f"{source}: channel {name!r} has {bad} NaN or infinite samples; "
                               "expected finite voltages (cut the record instead)")
         fraction, rail = _clipped(v)
-        if fraction > _CLIP_FRACTION:
+        if fraction > _CLIP_FRACTION and fraction * v.size >= _CLIP_COUNT:
             raise ConfigError(f"{source}: channel {name!r} is clipped ({fraction:.2%} of its samples "
                               f"on the rail {rail:.6g} V); expected an unsaturated signal (lower the "
                               "detector gain)")
