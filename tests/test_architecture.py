@@ -66,6 +66,9 @@ LAYERS = {  # a package may not import from the packages listed for it
                           "saddlectl.io"),
     "saddlectl.simulator": ("saddlectl.studies", "saddlectl.cli", "saddlectl.control",
                             "saddlectl.protocols", "saddlectl.stability"),
+    "saddlectl.calibration": ("saddlectl.studies", "saddlectl.cli", "saddlectl.simulator",
+                              "saddlectl.control", "saddlectl.protocols", "saddlectl.stability",
+                              "saddlectl.io"),
 }
 
 
