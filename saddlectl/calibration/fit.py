@@ -19,8 +19,9 @@ differences of the model. :mod:`saddlectl.calibration.quality` reads degenerate 
 periodograms from the fitted spectra (``S X / K``, ``X`` Gamma(K, 1)) and refits.
 
 The resolution is chosen from the start values: a quarter of the gas linewidth ``gamma / 2 pi``
-and an eighth of the closest pair of peaks of a channel (the model is compared with the bins
-without the window's smoothing, which needs bins finer than the peaks).
+and an eighth of the closest pair of peaks of a channel; the model is the PSD convolved with the
+segment's window (:func:`~saddlectl.calibration.spectra.windowed_position_psd_m2_per_hz`), so
+the leakage of the rectangular window biases nothing.
 """
 
 from __future__ import annotations
@@ -44,8 +45,8 @@ from saddlectl.calibration.spectra import (
     Periodogram,
     averaged_periodogram,
     lab_peak_frequencies_hz,
-    position_psd_m2_per_hz,
     rotating_mode_frequencies_rad_s,
+    windowed_position_psd_m2_per_hz,
 )
 from saddlectl.errors import ConfigError, ConfigWarning, SolverError
 
@@ -214,7 +215,9 @@ class _Problem:
         tag = np.asarray(theta, float).tobytes()
         if tag not in self._sx:
             model = self.free.model(theta)
-            self._sx[tag] = [position_psd_m2_per_hz(model, self.omega, p.frequency_hz) for p in self.data]
+            self._sx[tag] = [windowed_position_psd_m2_per_hz(
+                model, self.omega, p.frequency_hz, segment_samples=p.segment_samples,
+                sample_rate_hz=p.sample_rate_hz) for p in self.data]
             if len(self._sx) > 256:
                 self._sx.pop(next(iter(self._sx)))
         return self._sx[tag]
@@ -532,10 +535,8 @@ def _bootstrap(problem: _Problem, q, bounds, names, values, n: int, seed: int) -
     spectra = problem.spectra(q)
     draws = []
     for _ in range(n):
-        fake = [Periodogram(frequency_hz=p.frequency_hz,
-                            psd_V2_per_hz={c: s[c] * rng.gamma(p.n_segments, size=s[c].size)
-                                           / p.n_segments for c in s},
-                            n_segments=p.n_segments, segment_s=p.segment_s, source=p.source)
+        fake = [p.with_psd({c: s[c] * rng.gamma(p.n_segments, size=s[c].size) / p.n_segments
+                            for c in s})
                 for p, s in zip(problem.data, spectra, strict=True)]
         res = _scoring(problem, q, bounds, 1, data=fake)
         theta, gain, floor = problem.split(res.x)

@@ -9,6 +9,14 @@ resolution ``df`` much finer than the peaks' linewidths, the bins are independen
 is ``S(f) X / K`` with ``X`` a Gamma(K, 1) variable: the Whittle likelihood of
 :mod:`saddlectl.calibration.fit`, ``K`` being its degrees of freedom.
 
+A rectangular window leaks: the expected periodogram is the PSD convolved with the Fejer kernel
+``F(u) = sin^2(pi u n / fs) / (n fs sin^2(pi u / fs))`` of the segment (``n`` samples), whose tails
+fall only as ``1 / u^2``; next to a peak a few bins wide this broadens the peak by a fraction of
+order ``df / linewidth`` (a pressure biased by several per cent). The fit therefore compares the
+periodogram with the model PSD convolved with that kernel
+(:func:`windowed_position_psd_m2_per_hz`: :data:`OVERSAMPLE` model points per bin over
++-:data:`KERNEL_HALF_WIDTH` bins, the kernel normalised to one so that a white floor is unchanged).
+
 Model side: the setup linearised at its equilibrium in the frame rotating at Omega, seen from the
 lab through the harmonic transfer functions of :mod:`saddlectl.quantum.force_sensitivity`
 (``T_k(f)``, four peaks at ``|Omega +- nu|`` per transverse mode), driven by the white gas, recoil
@@ -35,10 +43,15 @@ from saddlectl.quantum.force_sensitivity import (
     lab_harmonic_response,
 )
 
-__all__ = ["AXES", "Periodogram", "averaged_periodogram", "lab_peak_frequencies_hz",
-           "position_psd_m2_per_hz", "rotating_mode_frequencies_rad_s"]
+__all__ = ["AXES", "KERNEL_HALF_WIDTH", "OVERSAMPLE", "Periodogram", "averaged_periodogram",
+           "lab_peak_frequencies_hz", "position_psd_m2_per_hz", "rotating_mode_frequencies_rad_s",
+           "windowed_position_psd_m2_per_hz"]
 
 AXES = ("x", "y", "z")
+#: model points per periodogram bin in :func:`windowed_position_psd_m2_per_hz`
+OVERSAMPLE = 4
+#: bins on each side of a bin over which its window's leakage is summed
+KERNEL_HALF_WIDTH = 48
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +68,8 @@ class Periodogram:
         Segments averaged (the degrees of freedom K of each bin).
     segment_s : float
         Segment length [s].
+    sample_rate_hz : float
+        Sampling rate of the record [Hz].
     source : str
         The record's name.
     """
@@ -63,13 +78,26 @@ class Periodogram:
     psd_V2_per_hz: dict
     n_segments: int
     segment_s: float
+    sample_rate_hz: float
     source: str
+
+    @property
+    def segment_samples(self) -> int:
+        """Samples per segment."""
+        return round(self.segment_s * self.sample_rate_hz)
+
+    def with_psd(self, psd_V2_per_hz: dict) -> Periodogram:
+        """The same bins with other values [V^2/Hz] (a bootstrap draw)."""
+        return Periodogram(frequency_hz=self.frequency_hz, psd_V2_per_hz=psd_V2_per_hz,
+                           n_segments=self.n_segments, segment_s=self.segment_s,
+                           sample_rate_hz=self.sample_rate_hz, source=self.source)
 
     def restricted(self, keep: np.ndarray) -> Periodogram:
         """The bins where ``keep`` (boolean (n,)) is true."""
         return Periodogram(frequency_hz=self.frequency_hz[keep],
                            psd_V2_per_hz={c: v[keep] for c, v in self.psd_V2_per_hz.items()},
-                           n_segments=self.n_segments, segment_s=self.segment_s, source=self.source)
+                           n_segments=self.n_segments, segment_s=self.segment_s,
+                           sample_rate_hz=self.sample_rate_hz, source=self.source)
 
 
 def averaged_periodogram(record, *, segment_samples: int) -> Periodogram:
@@ -103,7 +131,7 @@ def averaged_periodogram(record, *, segment_samples: int) -> Periodogram:
             spec[:, -1] /= 2.0
         psd[name] = spec.mean(axis=0)
     return Periodogram(frequency_hz=np.fft.rfftfreq(n, 1.0 / fs), psd_V2_per_hz=psd,
-                       n_segments=k, segment_s=n / fs, source=record.source)
+                       n_segments=k, segment_s=n / fs, sample_rate_hz=fs, source=record.source)
 
 
 def rotating_mode_frequencies_rad_s(model, omega_rad_s: float) -> np.ndarray:
@@ -172,3 +200,44 @@ def position_psd_m2_per_hz(model, omega_rad_s: float, frequency_hz) -> np.ndarra
         pointing = lab_harmonic_response(a, -b @ jac, c, omega_rad_s=omega_rad_s, frequency_hz=freqs)
         psd = psd + _pointing_psd(model, pointing.gain, freqs, omega_rad_s)
     return psd
+
+
+def _fejer_weights(n: int, fs: float) -> np.ndarray:
+    """Fejer kernel of an n-sample segment at ``OVERSAMPLE`` points per bin over
+    +-``KERNEL_HALF_WIDTH`` bins, as quadrature weights summing to one."""
+    m, half = OVERSAMPLE, KERNEL_HALF_WIDTH
+    x = np.pi * np.arange(-half * m, half * m + 1) / (m * n)  # pi u / fs
+    w = np.ones_like(x) * n
+    nz = x != 0
+    w[nz] = np.sin(n * x[nz]) ** 2 / (n * np.sin(x[nz]) ** 2)
+    return w / w.sum()
+
+
+def windowed_position_psd_m2_per_hz(model, omega_rad_s: float, frequency_hz, *,
+                                    segment_samples: int, sample_rate_hz: float) -> np.ndarray:
+    """Expected rectangular-window periodogram of the lab position at uniformly spaced bins.
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Rotation rate Omega [rad/s].
+    frequency_hz : array_like (n_bins,)
+        Consecutive bins ``f_0 + k fs / n`` [Hz].
+    segment_samples : int
+        Samples n per segment.
+    sample_rate_hz : float
+        Sampling rate fs [Hz].
+
+    Returns
+    -------
+    ndarray (n_bins, 3)
+        One-sided PSD [m^2/Hz] convolved with the segment's Fejer kernel (module docstring).
+    """
+    freqs = np.atleast_1d(np.asarray(frequency_hz, float))
+    m, half = OVERSAMPLE, KERNEL_HALF_WIDTH
+    df = sample_rate_hz / segment_samples
+    fine = freqs[0] + (np.arange((freqs.size - 1 + 2 * half) * m + 1) - half * m) * (df / m)
+    psd = position_psd_m2_per_hz(model, omega_rad_s, np.abs(fine))
+    w = _fejer_weights(int(segment_samples), float(sample_rate_hz))
+    return np.stack([np.convolve(psd[:, a], w, mode="valid")[::m] for a in range(3)], axis=1)
