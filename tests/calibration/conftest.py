@@ -35,12 +35,16 @@ def omega_rad_s() -> float:
 
 
 def simulate_records(*, n_records: int, duration_s: float, seed: int, plant: str = "linear",
-                     truth=None, gains=GAINS_V_PER_M, floors=FLOORS_V2_PER_HZ, channels="xyz"):
-    """``n_records`` independent records (one simulated particle each) of the hidden truth [V]."""
+                     truth=None, gains=GAINS_V_PER_M, floors=FLOORS_V2_PER_HZ, channels="xyz",
+                     at_rest: bool = False):
+    """``n_records`` independent records (one simulated particle each) of the hidden truth [V]
+    (``at_rest``: started at the equilibrium, for a truth without the saddle's tweezer start)."""
     model = load_model(SETUP, TRUTH if truth is None else truth)
+    start = {"initial": np.tile(model.equilibrium_state, (n_records, 1)),
+             "escape_radius_m": 1e-6} if at_rest else {}
     ds = saddlectl.simulate(model, omega=omega_rad_s(), duration_s=duration_s, dt_s=DT_S,
                             n_particles=n_records, seed=seed, save_every=SAVE_EVERY, plant=plant,
-                            measurement_noise=False)
+                            measurement_noise=False, **start)
     assert bool(ds["survived"].all())
     pos = ds["position"].values[DISCARD:]
     rate = 1.0 / (DT_S * SAVE_EVERY)

@@ -16,7 +16,7 @@ from conftest import (
 from scipy import stats
 
 from saddlectl.calibration import fit_records
-from saddlectl.errors import ConfigError
+from saddlectl.errors import ConfigError, ConfigWarning
 from saddlectl.model import load_model
 
 TRUE_VALUES = {"laser.power": TRUTH["laser.power"], "gas.pressure": TRUTH["gas.pressure"]}
@@ -81,6 +81,7 @@ def test_coverage_of_the_95_percent_intervals_50_realisations():
         covered += [abs(p) < 1.959964 for k, p in _pulls(fit).items() if k in TRUE_VALUES]
     n = len(covered)
     lo, hi = stats.binom.ppf(0.00135, n, 0.95), stats.binom.isf(0.00135, n, 0.95)
+    print(f"coverage of the 95 % intervals: {sum(covered)}/{n} (3-sigma bounds {lo:g}..{hi:g})")
     assert lo <= sum(covered) <= hi, (sum(covered), n, lo, hi)
 
 
@@ -170,3 +171,20 @@ def test_record_too_short_for_the_peaks_is_refused(linear_records):
                           **{c: v[:2000] for c, v in rec.channels.items()}}, source="short")
     with pytest.raises(ConfigError, match="short: record too short to resolve the peaks"):
         fit_records(start_model(), [short], omega_rad_s=omega_rad_s())
+
+
+@pytest.mark.slow
+def test_vectorial_truth_fitted_with_the_paraxial_model_is_flagged():
+    """A real lens (vectorial focus, no aperture) gives other mode frequencies per power than the
+    paraxial model: the paraxial fit cannot place every peak and the goodness-of-fit test says so;
+    a paraxial truth of the same setup on the same seed fits."""
+    base = {"forces.scattering": False, "laser.polarization": "circular"}
+    lens = {**base, **TRUTH, "beam.focusing.model": "vectorial", "beam.focusing.aperture": False}
+    paraxial = load_model(SETUP, {**base, "gas.pressure": "10 mbar"})
+    records = simulate_records(n_records=1, duration_s=12e-3, seed=2906, truth=lens)
+    with pytest.warns(ConfigWarning, match="calibration: .*fits badly"):
+        fit = fit_records(paraxial, records, omega_rad_s=omega_rad_s())
+    assert "fits badly" in fit.status
+    assert any(not t["ok"] for t in fit.goodness_of_fit)
+    control = simulate_records(n_records=1, duration_s=12e-3, seed=2906, truth={**base, **TRUTH})
+    assert fit_records(paraxial, control, omega_rad_s=omega_rad_s()).converged
