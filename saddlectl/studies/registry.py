@@ -61,6 +61,8 @@ class StudyContext:
     task_errors : dict of str to str or None
         Every task run through :meth:`map`, by key: None if it finished, its one-line error if it
         raised (see :meth:`task_outcome`).
+    study_dir : Path, optional
+        Folder of the study file: relative data paths in a kind's parameters resolve against it.
     """
 
     seed: int = 0
@@ -70,6 +72,7 @@ class StudyContext:
     checkpoint: Any = None
     exports: list[tuple[str, Callable[[Path], Any]]] = field(default_factory=list)
     task_errors: dict[str, str | None] = field(default_factory=dict)
+    study_dir: Path | None = None
 
     def export(self, name: str, write: Callable[[Path], Any]) -> None:
         """Ask the runner to call ``write(<results folder>/name)`` once the results are written."""

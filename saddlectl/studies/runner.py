@@ -85,6 +85,7 @@ class PreparedStudy:
     text: str
     setup_text: str
     smoke: bool
+    folder: Path | None = None  # of the study file
 
 
 def split_overrides(overrides: Mapping[str, Any] | None) -> tuple[dict, dict]:
@@ -135,7 +136,7 @@ def prepare(path: str | Path, overrides: Mapping[str, Any] | None = None,
     for note in resolved.notes:  # what the overrides made follow, once the study is valid
         warnings.warn(note, ConfigWarning, stacklevel=2)
     return PreparedStudy(study, kind, params, setup, text,
-                         yaml.safe_dump(setup_data, sort_keys=False), smoke)
+                         yaml.safe_dump(setup_data, sort_keys=False), smoke, path.resolve().parent)
 
 
 CHECKPOINT_FILE = "checkpoint.jsonl"
@@ -282,7 +283,8 @@ def _compute(prepared: PreparedStudy, folder: Path, executor, show_progress: boo
                           prepared.study.seed, prepared.smoke)
         checkpoint = Checkpoint(folder / CHECKPOINT_FILE, key, resume=resume)
         ctx = StudyContext(seed=prepared.study.seed, smoke=prepared.smoke,
-                           show_progress=show_progress, executor=executor, checkpoint=checkpoint)
+                           show_progress=show_progress, executor=executor, checkpoint=checkpoint,
+                           study_dir=prepared.folder)
         ds = prepared.kind.compute(TrapModel(prepared.setup), prepared.params, ctx)
     except BaseException:
         executor.abort()

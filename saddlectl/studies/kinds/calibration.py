@@ -3,12 +3,15 @@
 Thin: the records are read by :mod:`saddlectl.io.detector_data`, fitted by
 :func:`saddlectl.calibration.fit.fit_records`; the dataset holds the periodograms against the
 fitted spectra, the summary is the ``fit.json`` content and the run also writes
-``calibrated.yaml``. Data paths are absolute or relative to the working directory.
+``calibrated.yaml``. Data paths are absolute or relative to the study file's folder (a relative
+path missing there but present among the shipped studies, the demonstration record of
+``studies/calibration.yaml`` in a project made by ``saddlectl init``, is read from there).
 """
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -20,6 +23,7 @@ from saddlectl.calibration.spectra import AXES
 from saddlectl.io.calibration_files import CALIBRATED_SETUP, calibration_files
 from saddlectl.io.detector_data import read_detector_record
 from saddlectl.io.jsonable import to_json
+from saddlectl.io.shipped import shipped_folder
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.registry import StudyKind, register
 
@@ -30,7 +34,8 @@ class CalibrationParams(BaseModel):
     """Parameters of a ``calibration`` study."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-    data: tuple[str, ...] = Field(min_length=1, description="detector record files (.npz, .csv, .h5, .mat)")
+    data: tuple[str, ...] = Field(min_length=1, description="detector record files (.npz, .csv, .h5, "
+                                  ".mat), relative to the study file's folder")
     omega_hz: float = Field(gt=0, description="rotation rate Omega / 2 pi of the drive [Hz]")
     free: tuple[str, ...] = Field(default=DEFAULT_FREE_KEYS, min_length=1,
                                   description="numeric setup keys to fit")
@@ -64,8 +69,20 @@ def fit_dataset(fit) -> xr.Dataset:
                "sources": json.dumps([p.source for p in fit.periodograms])})
 
 
+def _data_path(path: str, study_dir) -> Path:
+    """``path`` against the study's folder; a relative path found only among the shipped studies
+    (the demonstration record, in a project made by ``saddlectl init``) is taken from there."""
+    base = Path.cwd() if study_dir is None else Path(study_dir)
+    found = base / path
+    if not found.is_file() and not Path(path).is_absolute():
+        shipped = shipped_folder() / "studies" / path
+        if shipped.is_file():
+            return shipped
+    return found
+
+
 def compute(model, params: CalibrationParams, ctx) -> xr.Dataset:
-    records = [read_detector_record(path) for path in params.data]
+    records = [read_detector_record(_data_path(path, ctx.study_dir)) for path in params.data]
     fit = fit_records(model, records, omega_rad_s=2 * np.pi * params.omega_hz, free=params.free,
                       n_bootstrap=params.n_bootstrap, seed=ctx.seed)
     files = calibration_files(fit)
