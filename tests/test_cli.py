@@ -392,6 +392,7 @@ def test_a_closed_pipe_ends_quietly():
                              str(MODELS / "paper_table1.yaml")], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     proc.stdout.close()  # the reader leaves before anything is written
-    err = proc.stderr.read().decode()
+    with proc.stderr:
+        err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 0, err
     assert "Traceback" not in err and "BrokenPipe" not in err

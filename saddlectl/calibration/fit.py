@@ -147,6 +147,14 @@ class CalibrationFit:
 
 
 # ------------------------------------------------------------------------------ checks
+def check_fit_inputs(model, records: Sequence, *, omega_rad_s: float) -> None:
+    """What :func:`fit_records` refuses before any computing: a drive at which the setup has no
+    stable trap, a measured angle that turns at another rate, a record sampled too slowly or too
+    short to resolve the peaks (``ConfigError``, one line). ``saddlectl validate`` calls it too."""
+    omega = _check_omega(model, omega_rad_s, records)
+    _segment_samples(model, omega, records, None)
+
+
 def _check_omega(model, omega_rad_s: float, records) -> float:
     omega = float(omega_rad_s)
     if not (math.isfinite(omega) and omega > 0):

@@ -62,6 +62,10 @@ MODE_NAMES = ("slow_transverse", "fast_transverse", "axial")
 _SYMPLECTIC = np.block([[np.zeros((3, 3)), np.eye(3)], [-np.eye(3), np.zeros((3, 3))]])
 
 
+#: fastest rotation rate [rad/s] whose rotating-frame Hamiltonian stays finite in double precision
+MAX_OMEGA_RAD_S = 1e100
+
+
 def rotating_hamiltonian(stiffness_N_m: np.ndarray, mass_kg: float, omega_rad_s: float) -> np.ndarray:
     """``M`` (6 x 6) of ``H' = z' M z / 2`` in the canonical coordinates ``z = (q [m], p [kg m/s])``.
 
@@ -173,6 +177,9 @@ def normal_modes_of(stiffness_N_m: np.ndarray, mass_kg: float, omega_rad_s: floa
         motion is not stable and has no occupations.
     """
     omega_rad_s = finite_number("omega_rad_s", omega_rad_s, unit="rad/s")
+    if abs(omega_rad_s) > MAX_OMEGA_RAD_S:  # H' holds Omega^2: beyond this it overflows
+        raise ConfigError(f"omega_rad_s: got {omega_rad_s:.6g} rad/s, too fast: expected |Omega| <= "
+                          f"{MAX_OMEGA_RAD_S:g} rad/s (the normal modes of H' do not fit in floating point)")
     mass_kg = positive_number("mass_kg", mass_kg, unit="kg")
     stiffness_N_m = finite_array("stiffness_N_m", stiffness_N_m, shape=(3, 3), unit="N/m")
     m_mat = rotating_hamiltonian(stiffness_N_m, mass_kg, omega_rad_s)

@@ -100,8 +100,8 @@ def _closed_loop_states(lgm, protocol, settings, covariance0, per_sample: int = 
 
 
 def _certified_fraction(ds) -> float | None:
-    """Certified share of the study's closed-loop solves (attribute ``mpc__mpc_statuses``)."""
-    text = str(ds.attrs.get("mpc__mpc_statuses", ""))
+    """Certified share of the study's closed-loop solves (variable ``mpc_statuses`` of protocol ``mpc``)."""
+    text = str(ds["mpc_statuses"].sel(protocol="mpc").item()) if "mpc_statuses" in ds else ""
     counts = dict(part.split(": ") for part in text.split(", ") if ": " in part)
     total = sum(int(v) for v in counts.values())
     return int(counts.get("certified", 0)) / total if total else None

@@ -145,7 +145,10 @@ def check_latency_against_omega(key: str, delay_samples: int, rate_hz: float, ra
         Naming ``key`` (a full key, ``params.`` included), the latency and the largest one.
     """
     omega = omega_ratio * omega_c_rad_s(setup_data)
-    most = max(1, round(math.pi * rate_hz / omega))
+    half_turn = math.pi * rate_hz / omega if omega > 0 else math.inf
+    if not math.isfinite(half_turn):
+        return  # no finite half-turn: any latency fits (the rate itself is checked elsewhere)
+    most = max(1, round(half_turn))
     if delay_samples > most:
         raise ConfigError(f"{key}: got {delay_samples}, expected at most {most} samples (a half-turn "
                           f"pi/Omega at {ratio_key} = {omega_ratio:g} and {rate_hz:g} Hz)")

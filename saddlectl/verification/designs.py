@@ -72,7 +72,9 @@ def run_design(model, design: SampledLqgDesign, *, n_particles: int, duration_s:
     if abs(chunk * fs * dt_s - 1.0) > 1e-9:
         raise ConfigError(f"dt_s: 1/(fs dt_s) = {1 / (fs * dt_s):.9g} must be an integer")
     states, estimates = design.stationary_initial_states(np.random.default_rng(seed), n_particles)
-    ctrl = PeriodicLqgController(design, n_particles, initial_estimate=estimates)
+    ctrl = (design.make_controller(n_particles, initial_estimate=estimates)  # delayed, fixed point
+            if hasattr(design, "make_controller")
+            else PeriodicLqgController(design, n_particles, initial_estimate=estimates))
     return simulate(model, omega=design.plant.omega_rad_s, duration_s=duration_s, dt_s=dt_s,
                     n_particles=n_particles, seed=seed, plant=plant, controller=ctrl,
                     sample_rate_hz=fs, delay_samples=design.delay_samples, initial=states,

@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import SETUP, TRUTH, omega_rad_s
+from calibration_records import SETUP, TRUTH, omega_rad_s
 
 from saddlectl.cli import main
 from saddlectl.model import load_model
@@ -126,15 +126,15 @@ def test_export_gains_in_detector_volts_and_counts(fitted, tmp_path, capsys):
     every matrix is the SI one rescaled by its row and column signals."""
     from saddlectl.control.design import as_gain_design
     from saddlectl.control.sampled import design_periodic_lqg
-    from saddlectl.io import gains
     from saddlectl.io.datasets import write_dataset
+    from saddlectl.io.design_dataset import design_to_dataset
 
     model = load_model(fitted[1] / "calibrated.yaml")
     omega = omega_rad_s()
     design = as_gain_design(design_periodic_lqg(model, omega, 8 * omega / math.pi))
     results = tmp_path / "lqg"
     results.mkdir()
-    ds = gains.design_to_dataset(design)
+    ds = design_to_dataset(design)
     ds.attrs["kind"] = "lqg"
     write_dataset(ds, results / "results.nc")
     fit_json = fitted[1] / "fit.json"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import (
+from calibration_records import (
     FLOORS_V2_PER_HZ,
     GAINS_V_PER_M,
     SETUP,

@@ -7,7 +7,7 @@ import json
 import math
 
 import numpy as np
-from conftest import SETUP, TRUTH, omega_rad_s, start_model
+from calibration_records import SETUP, TRUTH, omega_rad_s, start_model
 
 from saddlectl import simulate
 from saddlectl.calibration import fit_records

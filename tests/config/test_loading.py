@@ -78,7 +78,8 @@ def test_bad_values_name_key_value_and_expectation(override, match):
 
 
 def test_overrides_reach_nested_and_list_items():
-    s = load_setup(TABLE1, {"particle.radius": "100 nm", "beam.modes.1.amplitude": 0.5})
+    with pytest.warns(ConfigWarning, match=r"^particle\.mass follows: "):  # the mass follows the radius
+        s = load_setup(TABLE1, {"particle.radius": "100 nm", "beam.modes.1.amplitude": 0.5})
     assert s.particle.radius == pytest.approx(100e-9)
     assert s.beam.modes[1].complex_amplitude == 0.5
     with pytest.raises(ConfigError, match=r"beam\.modes\.7: expected an index 0\.\.2"):

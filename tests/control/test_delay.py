@@ -7,9 +7,10 @@ import pytest
 
 from saddlectl import load_model
 from saddlectl.control.delay import DelayedLqgDesign, delay_design
-from saddlectl.control.sampled import design_periodic_lqg, design_sampled_lti_lqg, simulate_designs
+from saddlectl.control.sampled import design_periodic_lqg, design_sampled_lti_lqg
 from saddlectl.errors import ConfigError
 from saddlectl.linear.sampled import commensurate_sample_rates
+from saddlectl.verification.designs import simulate_designs
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 

@@ -13,9 +13,10 @@ from saddlectl.control.fixed_point_controller import (
     fixed_point_lqg,
     round_shift,
 )
-from saddlectl.control.sampled import design_periodic_lqg, simulate_designs
+from saddlectl.control.sampled import design_periodic_lqg
 from saddlectl.errors import ConfigError, ConfigWarning
 from saddlectl.linear.sampled import commensurate_sample_rates
+from saddlectl.verification.designs import simulate_designs
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 

@@ -31,7 +31,7 @@ from testkit import MODELS
 import saddlectl
 from saddlectl.control import design_lti_lqg, design_periodic_lqg, design_sampled_lti_lqg
 from saddlectl.control.lqg import RotatingLqgController
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError, ConfigWarning, SolverError
 from saddlectl.protocols import Protocol
 from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.simulator.core import MAX_STEPS
@@ -86,9 +86,17 @@ def assert_finite(result, depth: int = 0) -> None:
 
 def call(func, *args, solver_error: bool = False, **kwargs):
     """``func(*args, **kwargs)``: its result, or None after a ConfigError (or a SolverError when
-    ``solver_error``) of one short line."""
+    ``solver_error``) of one short line; a ConfigWarning (e.g. a mass that follows a new radius)
+    is allowed, in one short line too."""
     try:
-        return func(*args, **kwargs)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ConfigWarning)
+            result = func(*args, **kwargs)
+        for warning in caught:
+            message = str(warning.message)
+            assert warning.category is ConfigWarning, message
+            assert message and "\n" not in message and len(message) < 400, message
+        return result
     except (ConfigError, SolverError) as exc:
         if isinstance(exc, SolverError) and not solver_error:
             raise
@@ -141,8 +149,9 @@ def test_sampled_designers(designer, data):
     args[name] = data.draw(counts(2) if name == "delay_samples" else numbers(args[name]), label="value")
     design = call(designer, model, args["omega_rad_s"], args["sample_rate_hz"],
                   delay_samples=args["delay_samples"], theta0_rad=args["theta0_rad"], solver_error=True)
-    if design is not None:
-        assert_finite((design.K, design.L))
+    if design is not None:  # a latency of 2 samples or more is a DelayedLqgDesign (state-space form)
+        assert_finite((design.K, design.L) if hasattr(design, "K") else
+                      (design.A_c, design.B_c, design.C_c, design.D_c))
 
 
 @given(data=st.data())
@@ -239,9 +248,12 @@ def test_normal_modes_refuse_a_rate_beyond_floating_point():
 
 
 @pytest.mark.parametrize(("ratio", "kwargs"), [
-    (1.5, {"input_weight": 1e300}), (1.5, {"input_weight": 5e-324}), (0.15, {"filter_noise_factor": 1e10})])
+    (1.5, {"input_weight": 1e300}), (1.5, {"input_weight": 5e-324}), (0.15, {"filter_noise_factor": 1e12})])
 def test_lti_design_without_a_riccati_solution_is_a_solver_error(ratio, kwargs):
-    """Weights 300 orders of magnitude apart, an Omega far below Omega_c: scipy's errors become one."""
+    """Weights 300 orders of magnitude apart, an Omega far below Omega_c: scipy's errors become one.
+
+    (The filter noise factor was 1e10 until the recoil in the focus lowered the axial backaction and
+    imprecision, issue 28; at 1e10 the Riccati equation now has a solution, from 1e11 on it has none.)"""
     with pytest.raises(SolverError, match=r"^LQG design: the Riccati"):
         design_lti_lqg(feedback(), ratio * omega_c(feedback()), **kwargs)
 
@@ -254,7 +266,7 @@ def test_lti_design_without_a_riccati_solution_is_a_solver_error(ratio, kwargs):
     ({"sample_rate_hz": False}, "^sample_rate_hz: got False"),
     ({"sample_rate_hz": 1e20}, "^sample_rate_hz: got 1e\\+20 Hz, .* expected at most 10000"),
     ({"theta0_rad": None}, "^theta0_rad: got None"),
-    ({"delay_samples": 2}, "^delay_samples: got 2, expected 0 or 1"),
+    ({"delay_samples": -1}, "^delay_samples: got -1"),
 ])
 def test_sampled_designers_check_their_arguments(designer, kwargs, match):
     omega = 1.5 * omega_c(feedback())

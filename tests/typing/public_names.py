@@ -103,7 +103,6 @@ from saddlectl.protocols import (
     predicted_metrics,
     propagate_coherence,
     protocol_coherence,
-    verify,
 )
 from saddlectl.quantum import (
     MODE_NAMES,
@@ -184,7 +183,7 @@ PUBLIC_PROTOCOLS = (
     CoherencePropagation, ExpansionObjective, OptimizationResult, ProblemSetup,
     Protocol, expansion_metrics, initial_covariance, optimal_ramp, optimal_switching, predicted_metrics,
     propagate_coherence,
-    protocol_coherence, verify,
+    protocol_coherence,
 )
 PUBLIC_QUANTUM = (
     MODE_NAMES, ConditionalOccupations, ForceSensitivity, GaussianFigures, GaussianState, NormalModes,

@@ -17,9 +17,10 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
-from saddlectl.calibration.fit import fit_records
+from saddlectl.calibration.fit import check_fit_inputs, fit_records
 from saddlectl.calibration.parameters import DEFAULT_FREE_KEYS
 from saddlectl.calibration.spectra import AXES
+from saddlectl.errors import ConfigError
 from saddlectl.io.calibration_files import CALIBRATED_SETUP, calibration_files
 from saddlectl.io.detector_data import read_detector_record
 from saddlectl.io.jsonable import to_json
@@ -36,7 +37,7 @@ class CalibrationParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     data: tuple[str, ...] = Field(min_length=1, description="detector record files (.npz, .csv, .h5, "
                                   ".mat), relative to the study file's folder")
-    omega_hz: float = Field(gt=0, description="rotation rate Omega / 2 pi of the drive [Hz]")
+    omega_hz: float = Field(gt=0, le=1e9, description="rotation rate Omega / 2 pi of the drive [Hz]")
     free: tuple[str, ...] = Field(default=DEFAULT_FREE_KEYS, min_length=1,
                                   description="numeric setup keys to fit")
     n_bootstrap: int = Field(default=0, ge=0, description="parametric bootstrap refits")
@@ -79,6 +80,22 @@ def _data_path(path: str, study_dir) -> Path:
         if shipped.is_file():
             return shipped
     return found
+
+
+def check(params: CalibrationParams, setup_data: dict) -> None:
+    """The records against the setup and the drive, as the fit checks them (files found from the
+    working directory or among the shipped studies; a file found only next to the study file is
+    checked when the study runs)."""
+    from saddlectl.config.loading import validate_setup
+    from saddlectl.model import TrapModel
+
+    paths = [_data_path(path, None) for path in params.data]
+    records = [read_detector_record(path) for path in paths if path.is_file()]
+    model = TrapModel(validate_setup(setup_data, notify=False))
+    try:
+        check_fit_inputs(model, records, omega_rad_s=2 * np.pi * params.omega_hz)
+    except ConfigError as exc:  # the fit names the command's option; a study has the key
+        raise ConfigError(str(exc).replace("--omega-hz", "params.omega_hz")) from None
 
 
 def compute(model, params: CalibrationParams, ctx) -> xr.Dataset:
@@ -124,4 +141,5 @@ def plot(ds: xr.Dataset) -> Figures:
 
 
 register(StudyKind("calibration", "fit the setup, detector gains and imprecision floors to measured "
-                   "detector records (saddlectl fit)", CalibrationParams, compute, summarize, plot))
+                   "detector records (saddlectl fit)", CalibrationParams, compute, summarize, plot,
+                   check=check))
