@@ -95,7 +95,10 @@ def check(params: CalibrationParams, setup_data: dict) -> None:
     try:
         check_fit_inputs(model, records, omega_rad_s=2 * np.pi * params.omega_hz)
     except ConfigError as exc:  # the fit names the command's option; a study has the key
-        raise ConfigError(str(exc).replace("--omega-hz", "params.omega_hz")) from None
+        message = str(exc).replace("--omega-hz", "params.omega_hz")
+        if "params.omega_hz" not in message:  # a record against the peaks of this drive
+            message = f"params.omega_hz = {params.omega_hz:g} Hz: {message}"
+        raise ConfigError(message) from None
 
 
 def compute(model, params: CalibrationParams, ctx) -> xr.Dataset:
