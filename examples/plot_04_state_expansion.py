@@ -21,9 +21,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import saddlectl
+from saddlectl.linear import LinearGaussianModel
 from saddlectl.protocols import (
     ExpansionObjective,
-    LinearGaussianModel,
     ProblemSetup,
     initial_covariance,
     optimal_switching,
