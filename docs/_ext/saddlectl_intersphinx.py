@@ -104,7 +104,7 @@ LIBRARIES: tuple[Library, ...] = (
     Library("python", "Python", None, "https://docs.python.org/3/",
             names=("argparse.ArgumentParser", "collections.abc.Callable", "collections.abc.Iterable",
                    "collections.abc.Iterator", "collections.abc.Mapping", "collections.abc.Sequence",
-                   "enum.Enum", "os.replace", "pathlib.Path"),
+                   "enum.Enum", "enum.StrEnum", "os.replace", "pathlib.Path"),
             scheme="library/{module}.html"),
 )
 

@@ -47,6 +47,7 @@ __all__ = ["AXES", "KERNEL_HALF_WIDTH", "OVERSAMPLE", "Periodogram", "averaged_p
            "lab_peak_frequencies_hz", "position_psd_m2_per_hz", "rotating_mode_frequencies_rad_s",
            "windowed_position_psd_m2_per_hz"]
 
+#: the detector channels, one per lab axis
 AXES = ("x", "y", "z")
 #: model points per periodogram bin in :func:`windowed_position_psd_m2_per_hz`
 OVERSAMPLE = 4

@@ -213,7 +213,7 @@ def check_fixed_point(tables: FixedPointLqg, model, *, tolerance: float = 0.02) 
     plant; each rounding is an independent white error, uniform over one LSB (variance LSB^2/12):
     the ADC's adds to the measurement noise, the state words' to the controller state, the DAC's
     to the applied force. The stationary periodic covariance
-    (:func:`saddlectl.control.delay.periodic_covariance`) gives the occupations.
+    (``saddlectl.control.delay.periodic_covariance``) gives the occupations.
 
     Parameters
     ----------

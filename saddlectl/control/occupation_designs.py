@@ -30,7 +30,9 @@ __all__ = ["DESIGN_FAMILIES", "STATE_WEIGHTS", "PointOccupations", "axis_efficie
            "design_names", "failure_line", "lowest_occupations", "lowest_total_design",
            "occupation_design", "point_occupations", "rotating_covariance"]
 
+#: the sampled design families: periodic LQG and the LTI design run on the periodic plant
 DESIGN_FAMILIES = ("periodic", "lti")
+#: the state weights: the quanta of the normal modes, or the energy
 STATE_WEIGHTS = ("occupation", "energy")
 
 

@@ -17,8 +17,11 @@ from saddlectl.io.jsonable import to_json
 
 __all__ = ["CALIBRATED_SETUP", "FIT_FIGURE", "FIT_JSON", "calibration_files", "read_calibration"]
 
+#: the fit's numbers with their errors
 FIT_JSON = "fit.json"
+#: the setup with the fitted values (loadable by every command)
 CALIBRATED_SETUP = "calibrated.yaml"
+#: data against the fitted spectra per channel, with the residuals
 FIT_FIGURE = "fit.png"
 
 

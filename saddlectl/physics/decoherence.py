@@ -59,7 +59,7 @@ def gas_collision_rate(species: str, pressure_Pa: float, temperature_K: float,
     Parameters
     ----------
     species : str
-        Gas name (a key of :data:`saddlectl.physics.gas.GASES`).
+        Gas name (a gas species of the setup schema, e.g. ``air``).
     pressure_Pa, temperature_K : float
         Gas pressure [Pa] and temperature [K].
     radius_m : float
@@ -142,7 +142,7 @@ def recoil_decoherence_function(separation_m, *, scattering_rate_per_s: float, w
         Real unit vector p of the induced dipole.
     axial_wavenumber_per_m : float, optional
         Wavenumber k_z [1/m] of the absorbed photon along z (default 2 pi / lambda: a plane wave;
-        in a focus the local phase gradient, :func:`saddlectl.physics.noise.axial_phase_gradient`).
+        in a focus the local phase gradient, :func:`saddlectl.physics.focusing.local_wavevector_per_m`).
     n_angles : int
         Gauss-Legendre nodes in cos(theta) (and twice as many in phi) of the angular average.
     """

@@ -58,7 +58,7 @@ class WhiteTolerance:
 
 def white_tolerances(model, omega_rad_s: float, *, target_quanta_per_s: float,
                      reference_covariance=None) -> dict[str, WhiteTolerance]:
-    """White-noise tolerance of every source (:data:`~saddlectl.stability.noise_response.SOURCES`).
+    """White-noise tolerance of every source (:data:`~saddlectl.stability.noise_model.SOURCES`).
 
     Parameters
     ----------

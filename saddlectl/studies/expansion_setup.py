@@ -104,6 +104,8 @@ class ExpansionParams(BaseModel):
 
 
 class RampParams(ExpansionParams):
+    """Parameters of ``expansion_ramp``: the smooth ramp, warm-started from a switching protocol."""
+
     warm_start_levels_omega_ratio: list[float] = Field(
         default=[1.5, 1.05, 0.0], description="levels of the switching protocol the ramp starts from")
     intervals: int = Field(default=30, ge=2)
@@ -121,6 +123,8 @@ class RampParams(ExpansionParams):
 
 
 class MpcParams(ExpansionParams):
+    """Parameters of ``expansion_mpc``: a slow stop held by MPC of the feedback forces, then released."""
+
     ramp_duration_s: float = Field(default=8e-6, gt=0,
                                    description="linear ramp omega0 -> 0 (snapped to the orientation)")
     expansion_s: float = Field(default=6e-6, gt=0, description="free expansion after release")

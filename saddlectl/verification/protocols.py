@@ -33,6 +33,7 @@ from saddlectl.simulator import simulate
 
 __all__ = ["AXES", "ProtocolCheck", "compare_with_prediction", "simulate_protocol", "verify"]
 
+#: the lab axes of the simulated and predicted spreads
 AXES = ("x", "y", "z")
 
 

@@ -36,7 +36,7 @@ the light on to T say what the release gains. Non-linearity: every protocol runs
 simulator (the light switched off there too) from Gaussian samples of the initial covariance (the
 Wigner function of a Gaussian state is the Gaussian of its symmetrised covariance) and the
 simulated position spread is compared with the prediction (``linear_failure_time_s``: where they
-part, :func:`saddlectl.protocols.monte_carlo.verify`).
+part, :func:`saddlectl.verification.protocols.verify`).
 """
 
 from __future__ import annotations
