@@ -42,6 +42,7 @@ from saddlectl.checks import count
 from saddlectl.control.closed_loop import ClosedLoopEnergy, closed_loop_energy
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.frames import inverse_frame_transform
+from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.linalg.symmetric import symmetrize
 from saddlectl.quantum.normal_modes import normal_modes
 
@@ -168,10 +169,7 @@ class DelayedLqgDesign:
         -------
         ControllerStart
         """
-        cov = self.covariance[0][:12, :12]  # [x; xhat]: the buffer starts empty
-        scale = np.sqrt(np.maximum(np.diag(cov), 1e-300))
-        w, v = np.linalg.eigh(symmetrize(cov / np.outer(scale, scale)))
-        z = (rng.standard_normal((n_particles, 12)) @ (v * np.sqrt(np.clip(w, 0, None))).T) * scale
+        z = gaussian_samples(self.covariance[0][:12, :12], n_particles, seed=rng)  # [x; xhat]: empty buffer
         states = z[:, :6].copy()
         states[:, :3] += self.plant.equilibrium_m
         estimates = np.zeros((n_particles, self.n_controller_state))

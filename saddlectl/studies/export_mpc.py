@@ -20,6 +20,7 @@ from saddlectl.errors import ConfigError
 from saddlectl.io.datasets import read_attribute, read_results_folder
 from saddlectl.io.mpc_c_export import MPC_FILES, measure_mpc_c, write_mpc_c
 from saddlectl.io.output_folder import refuse_overwrite, writable_folder
+from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.model import TrapModel
 from saddlectl.studies.expansion_setup import MpcParams, mpc_problem
 from saddlectl.studies.registry import get_kind
@@ -94,8 +95,7 @@ def _closed_loop_states(lgm, protocol, settings, covariance0, per_sample: int = 
     cov = predict_closed_loop(lgm, protocol, settings, covariance0, n)
     rng = np.random.default_rng(0)
     ks = np.repeat(np.arange(n), per_sample)
-    states = np.stack([rng.multivariate_normal(np.zeros(6), cov[k][:6, :6], method="eigh")
-                       for k in ks])
+    states = np.stack([gaussian_samples(cov[k][:6, :6], 1, seed=rng)[0] for k in ks])
     return ks, states
 
 
