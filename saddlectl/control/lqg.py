@@ -341,6 +341,13 @@ class RotatingLqgController:
         """Current estimates (n_particles, 6) [m, m/s] (rotating frame)."""
         return self.estimator.x_hat
 
+    @property
+    def filter_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A_f, Gamma_y, Gamma_u) of the sampled filter x_hat_{k+1} = A_f x_hat_k + Gamma_u u'_k
+        + Gamma_y (y'_k - C x_hat_k): (6, 6) [1, s, 1/s], (6, 3) [1, 1/s], (6, 3) [m/N, m/(N s)]
+        (copies)."""
+        return self._transition.copy(), self._gamma_y.copy(), self._gamma_u.copy()
+
     def reset(self) -> None:
         """Zero estimates."""
         self.estimator.reset()
@@ -359,7 +366,7 @@ class RotatingLqgController:
         return u @ rotation(theta + 0.5 * self.design.omega_rad_s * self.dt).T
 
 
-def _check_stages(stages) -> list:
+def check_stages(stages) -> list:
     """Sorted (start [s], item) pairs with the first start at 0 and distinct starts."""
     stages = list(stages)
     if not stages:
@@ -396,7 +403,7 @@ def closed_loop_transient(stages, covariance0, times_s) -> np.ndarray:
     ndarray (n_times, 12, 12)
         Symmetrised covariances [m^2, m^2/s, m^2/s^2].
     """
-    stages = _check_stages(stages)
+    stages = check_stages(stages)
     base = stages[0][1]
     for _, design in stages[1:]:
         if not all(np.allclose(getattr(design, k), getattr(base, k), rtol=1e-9, atol=0.0)
@@ -456,7 +463,7 @@ class ScheduledLqgController:
     """
 
     def __init__(self, stages, *, on_s: float):
-        self.stages = _check_stages(stages)
+        self.stages = check_stages(stages)
         ref = self.stages[0][1]
         for _, ctrl in self.stages[1:]:
             if ctrl.theta0 != ref.theta0 or ctrl.design.omega_rad_s != ref.design.omega_rad_s \
