@@ -11,6 +11,7 @@ the stepper) and the gas-only diffusion is used after it.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from collections import deque
@@ -465,7 +466,14 @@ def _fastest_rates(model, drive: Drive, duration_s: float) -> tuple[float, float
     omega_max = float(np.max(np.abs(drive.omega(times))))
     if not math.isfinite(omega_max):
         raise ConfigError(f"omega: the drive gives {omega_max} rad/s, expected finite rates")
-    return omega_max, math.sqrt(max(abs(w2) for w2 in model.focal_stiffness()))
+    return omega_max, _focal_curvature(model)
+
+
+@functools.lru_cache(maxsize=32)
+def _focal_curvature(model) -> float:
+    """Largest focal curvature sqrt(max |omega_i^2|) [rad/s] of a model (30 ms for a vectorial
+    focus: computed once per model object)."""
+    return math.sqrt(max(abs(w2) for w2 in model.focal_stiffness()))
 
 
 def auto_step(model, drive, duration_s: float, *, sample_rate_hz: float | None = None) -> float:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections import OrderedDict
 
 import casadi as ca
 import numpy as np
@@ -163,10 +164,33 @@ def plant_function(model, plant: str, *, ellipticity: float | None = None,
     the default region), ``"linear"`` the exact first-order expansion at z_eq (in the region of
     ``surrogate`` if given); the plant's :attr:`~PlantFunction.surrogate` holds it (its region is
     the simulator's escape test).
+
+    The function is built once per (model, plant, ellipticity, surrogate) object and then returned
+    again (10-20 ms of CasADi work per call otherwise): treat it as read-only.
     """
     if plant not in PLANTS:
         raise ConfigError(f"plant: got {plant!r}, expected one of {', '.join(PLANTS)}")
     e = _ellipticity(model, ellipticity)
+    key = (id(model), plant, e, id(surrogate))
+    cached = _PLANT_FUNCTIONS.get(key)
+    # (the entry holds the model and the surrogate, so their ids are not reused while it lives)
+    if cached is not None and cached[0] is model and cached[1] is surrogate:
+        _PLANT_FUNCTIONS.move_to_end(key)
+        return cached[2]
+    func = _plant_function(model, plant, e, surrogate)
+    _PLANT_FUNCTIONS[key] = (model, surrogate, func)
+    while len(_PLANT_FUNCTIONS) > MAX_CACHED_PLANTS:
+        _PLANT_FUNCTIONS.popitem(last=False)
+    return func
+
+
+#: the most plant functions kept by :func:`plant_function` (the least recently used go first)
+MAX_CACHED_PLANTS = 32
+_PLANT_FUNCTIONS: OrderedDict[tuple, tuple[object, ForceSurrogate | None, PlantFunction]] = OrderedDict()
+
+
+def _plant_function(model, plant: str, e: float, surrogate: ForceSurrogate | None) -> PlantFunction:
+    """A new :class:`PlantFunction` (see :func:`plant_function`)."""
     if is_vectorial(model.beam):
         region = None if surrogate is None else surrogate.semi_axes_m
         if plant == "linear":
