@@ -10,10 +10,11 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from saddlectl.simulator.core import radial_distance, simulate, to_rotating_frame
     from saddlectl.simulator.feedback import ColdDamping, Controller
+    from saddlectl.simulator.records import simulate_record
     from saddlectl.simulator.schedule import OmegaSchedule
 
 __all__ = ["ColdDamping", "Controller", "OmegaSchedule", "radial_distance", "simulate",
-           "to_rotating_frame"]
+           "simulate_record", "to_rotating_frame"]
 
 if not TYPE_CHECKING:
     from saddlectl.lazy import lazy_exports

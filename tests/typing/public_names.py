@@ -130,6 +130,7 @@ from saddlectl.simulator import (
     Controller,
     OmegaSchedule,
     radial_distance,
+    simulate_record,
     to_rotating_frame,
 )
 from saddlectl.simulator import simulate as simulator_simulate
@@ -192,7 +193,8 @@ PUBLIC_QUANTUM = (
     sample_wigner, standard_quantum_limit_N2_per_hz, thermal_state,
 )
 PUBLIC_SIMULATOR = (
-    ColdDamping, Controller, OmegaSchedule, radial_distance, simulator_simulate, to_rotating_frame,
+    ColdDamping, Controller, OmegaSchedule, radial_distance, simulate_record, simulator_simulate,
+    to_rotating_frame,
 )
 PUBLIC_STABILITY = (
     FloquetBatchResult, FloquetResult, FloquetStatus, NoiseLevels, NoiseResponse, PeriodicLinearModel,
