@@ -20,7 +20,11 @@ Run: python benchmarks/bench_simulator.py [--work 4e6] [--repeat 5] [--fig5-dura
    called per lane, and the stepper's own six normals per lane
    (:func:`saddlectl.simulator.rng.normals`). ``limit`` is the particle-steps/s per core those
    prices allow; the measured per-core rate is given as a fraction of it.
-3. Time to solution: a Fig. 5 sweep (Table I, full plant, 20 runs per rate, the rates of
+3. A single trajectory (full paraxial plant, 1.5 Omega_c, 1 ns, one thread): record-steps/s of
+   one particle through :func:`saddlectl.simulate` against the same record length through
+   :func:`saddlectl.simulator.simulate_record` (its default number of independent segments,
+   stepped as lanes), by wall clock and by CPU time.
+4. Time to solution: a Fig. 5 sweep (Table I, full plant, 20 runs per rate, the rates of
    ``studies/paper_fig5_radius_vs_omega.yaml``, ``--fig5-duration`` per run) with
    ``dt_s="auto"`` against the same sweep at 1 ns, with the survival fractions and mean radii of
    both (matched accuracy: the auto step is the one ``studies/step_convergence.yaml`` verifies).
@@ -28,7 +32,8 @@ Run: python benchmarks/bench_simulator.py [--work 4e6] [--repeat 5] [--fig5-dura
 The last line is ``per-core: <n> M/s, 2-thread scaling: <s>x, time-to-solution ratio: <r>x``:
 the full paraxial plant's rate on one thread at 1000 particles [M particle-steps/s], the smallest
 2-thread scaling of the full plant from 64 particles up, and the Fig. 5 sweep's time at 1 ns over
-its time at ``dt_s="auto"``.
+its time at ``dt_s="auto"``. The lines before it give the single trajectory's rates and the
+vectorial surrogate's CPU time per particle-step at 1000 particles on one thread.
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ from saddlectl import load_model
 from saddlectl.simulator import kernels
 from saddlectl.simulator.core import auto_step, radial_distance, simulate
 from saddlectl.simulator.plant import plant_function
+from saddlectl.simulator.records import DEFAULT_SEGMENTS, simulate_record
 from saddlectl.simulator.rng import normals
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -201,6 +207,35 @@ def limits(prices: dict, model) -> dict:
     return out
 
 
+def single_trajectory(args, model) -> dict:
+    """{"one lane" | "segments": (median record-steps/s by wall clock, by CPU time)}, one thread."""
+    numba.set_num_threads(1)
+    omega = 1.5 * model.omega_c_closed_form()
+    n_steps = DEFAULT_SEGMENTS * max(100, round(args.work / 8 / DEFAULT_SEGMENTS))
+    duration = n_steps * DT_S
+
+    def one_lane():
+        simulate(model, omega=omega, duration_s=duration, dt_s=DT_S, n_particles=1, seed=1,
+                 save_every=n_steps, technical_noise=False)
+
+    def segments():
+        simulate_record(model, omega_rad_s=omega, duration_s=duration, dt_s=DT_S, seed=1,
+                        save_every=n_steps // DEFAULT_SEGMENTS, technical_noise=False)
+
+    runs = {"one lane": one_lane, "segments": segments}
+    times = {name: ([], []) for name in runs}
+    for func in runs.values():
+        func()  # compiled, warm
+    for _ in range(args.repeat):
+        for name, func in runs.items():
+            w0, c0 = time.perf_counter(), time.process_time()
+            func()
+            times[name][0].append(time.perf_counter() - w0)
+            times[name][1].append(time.process_time() - c0)
+    return {name: (n_steps / statistics.median(w), n_steps / statistics.median(c))
+            for name, (w, c) in times.items()}
+
+
 def fig5_sweep(model, duration_s: float, dt_s) -> tuple[float, np.ndarray, np.ndarray]:
     """(wall time [s], survival fraction, mean radius of the survivors over the last 10 % [m])."""
     ratios = yaml.safe_load((ROOT / "studies" / "paper_fig5_radius_vs_omega.yaml").read_text())[
@@ -255,6 +290,15 @@ def main():
               f"({ops['rhs_arith']} per right-hand side), {ops['exp']} exp, {ops['sqrt']} sqrt, "
               f"six normals -> {limit / 1e6:.1f} M/s per core; measured {wall / 1e6:.2f} M/s "
               f"(wall), {1e-6 / cpu:.2f} M/s by CPU time = {1 / cpu / limit:.0%} of it")
+    single = single_trajectory(args, model)
+    numba.set_num_threads(all_threads)
+    print(f"single trajectory (full plant, 1 thread): one lane {single['one lane'][0] / 1e6:.2f} "
+          f"M/s ({single['one lane'][1] / 1e6:.2f} by CPU time), simulate_record with "
+          f"{DEFAULT_SEGMENTS} segments as lanes {single['segments'][0] / 1e6:.2f} M/s "
+          f"({single['segments'][1] / 1e6:.2f} by CPU time) ({load()})")
+    surrogate = rates["vectorial surrogate", PARTICLES[-1]][1]
+    print(f"vectorial surrogate, {PARTICLES[-1]} particles, 1 thread: {surrogate[1] * 1e9:.0f} ns "
+          f"CPU per particle-step ({1e9 / surrogate[0]:.0f} ns wall)")
     ratio = fig5_time_to_solution(model, args.fig5_duration)
     per_core = rates["full", PARTICLES[-1]][1][0]
     scaling = min(rates["full", n][all_threads][0] / rates["full", n][1][0]

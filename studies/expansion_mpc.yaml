@@ -22,7 +22,7 @@ params:
     linear_fraction: 0.1
   initial: {kind: lqg, input_weight: 100.0}
   n_particles: 500
-  dt_s: 2.0e-9
+  dt_s: 1.923076923076923e-08  # 1/13 of the 4 MHz sample period: the accuracy-chosen step (dt_s auto: 19.2 ns)
   plant: full
 smoke:
   n_particles: 12

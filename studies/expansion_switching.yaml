@@ -24,7 +24,7 @@ params:
     - [1.5, 1.05, 0.5, 0.0]      # and once inside the unstable band
   grid_points: 24
   n_particles: 500
-  dt_s: 1.0e-9
+  dt_s: 1.6666666666666667e-08  # 1/60 us, below dt_s auto at 2 Omega_c (17.0 ns; step_convergence verifies up to 50 ns)
   plant: full
   extend_s: 5.0e-6
 smoke:

@@ -24,7 +24,7 @@ params:
   segment_s: 1.0e-3
   discard_s: 0.1e-3
   sample_rate_hz: 50.0e6
-  dt_s: 10.0e-9
+  dt_s: 20.0e-9  # one step per 50 MHz sample: the accuracy-chosen step (dt_s auto: 20 ns)
 smoke:
   n_frequencies: 200
   check_plants: [linear]

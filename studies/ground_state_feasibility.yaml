@@ -30,7 +30,7 @@ params:
     n_particles: 512
     duration_s: 400.0e-6
     warmup_s: 10.0e-6
-    substeps: 10
+    substeps: 5                    # 19.8 ns steps at 10.1 MHz (dt_s auto at 1.5 Omega_c: 20.4 ns)
     plant: full
 smoke:
   n_pressure: 3

@@ -19,6 +19,7 @@ params:
   polarizations: [x, circular]
   window_numerical_apertures: [0.5, 0.6, 0.7, 0.8, 0.9]   # the window figure (with the setup's NA)
   floquet: true
+  monte_carlo: {dt_s: 25.0e-9, save_every: 4}  # dt_s auto of the Monte Carlo cases: 30-92 ns
 smoke:
   filling_factors: [0.6]
   window_numerical_apertures: [0.6]
@@ -30,3 +31,5 @@ smoke:
       - {aperture: false, filling_factor: 1.0, polarization: x, omega_ratio: 1.075}
     n_particles: 24
     duration_s: 3.0e-5
+    dt_s: 25.0e-9
+    save_every: 4

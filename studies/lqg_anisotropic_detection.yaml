@@ -13,7 +13,7 @@ params:
   samples_per_half_turn: 12
   n_particles: 200
   duration_s: 300.0e-6
-  dt_s: 10.0e-9
+  dt_s: 20.0e-9  # 1/5 of the 10 MHz sample period: the accuracy-chosen step (dt_s auto: 20 ns)
   plant: full
 smoke:
   n_particles: 8

@@ -11,7 +11,7 @@ params:
   input_weight: 100.0
   sample_rate_hz: 50.0e6
   delay_samples: [0, 1, 2, 3, 4, 5, 6, 7, 8]
-  steps_per_sample: 4
+  steps_per_sample: 1  # 20 ns steps at 50 MHz (dt_s auto at 1.5 Omega_c: 20 ns)
   duration_s: 0.3e-3
   warmup_s: 0.05e-3
   n_particles: 50

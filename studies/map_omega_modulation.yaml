@@ -13,7 +13,7 @@ params:
   x: {param: modulation.rotation_frequency, start: 50 kHz, stop: 1.5 MHz, num: 201, scale: log}
   y: {param: modulation.rotation_depth, start: 0.0, stop: 0.3, num: 31}
   omega_ratio: 1.5
-  monte_carlo: {enabled: true, n_x: 11, n_y: 3, n_particles: 16, duration_s: 1.0e-3, dt_s: 10.0e-9}
+  monte_carlo: {enabled: true, n_x: 11, n_y: 3, n_particles: 16, duration_s: 1.0e-3, dt_s: 1.6666666666666667e-08}  # dt_s auto up to 1.95 Omega_c: 17.3 ns
 smoke:
   x: {param: modulation.rotation_frequency, start: 200 kHz, stop: 1.2 MHz, num: 6, scale: log}
   y: {param: modulation.rotation_depth, start: 0.0, stop: 0.3, num: 4}

@@ -11,7 +11,7 @@ seed: 1
 params:
   x: {param: gas.pressure, start: 1e-6 mbar, stop: 100 mbar, num: 41, scale: log}
   y: {param: omega_ratio, start: 0.5, stop: 1.5, num: 101}
-  monte_carlo: {enabled: true, n_x: 4, n_y: 5, n_particles: 16, duration_s: 1.0e-3, dt_s: 10.0e-9}
+  monte_carlo: {enabled: true, n_x: 4, n_y: 5, n_particles: 16, duration_s: 1.0e-3, dt_s: 20.0e-9}  # dt_s auto up to 1.5 Omega_c: 20.4 ns
 smoke:
   x: {param: gas.pressure, start: 1e-6 mbar, stop: 100 mbar, num: 4, scale: log}
   y: {param: omega_ratio, start: 0.5, stop: 1.5, num: 11}

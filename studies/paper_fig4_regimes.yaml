@@ -11,8 +11,8 @@ params:
   n_particles: 1
   duration_s: 10.0e-3
   show_last_s: 0.4e-3
-  dt_s: 20.0e-9  # within the steps step_convergence verifies (auto: 25-46 ns at these rates)
-  save_every: 20
+  dt_s: 25.0e-9  # dt_s auto at 1.0 Omega_c: 25.5 ns (step_convergence verifies up to 50 ns)
+  save_every: 16  # 400 ns
 smoke:
   duration_s: 0.6e-3
   show_last_s: 0.2e-3

@@ -11,8 +11,8 @@ params:
   n_particles: 200
   duration_s: 4.0e-3
   discard_s: 0.5e-3
-  dt_s: 10.0e-9
-  save_every: 10
+  dt_s: 1.6666666666666667e-08  # 1/6 of the 100 ns sampling, below dt_s auto at 2 Omega_c (17.0 ns)
+  save_every: 6  # 100 ns
   segment_s: 0.5e-3
 smoke:
   n_particles: 6

@@ -36,7 +36,7 @@ params:
   tweezer_final_ratio: 0.2
   mpc: {ramp_duration_s: [3.0e-6, 4.0e-6, 6.0e-6, 8.0e-6]}   # MPC-held stop: the best of these ramps
   n_particles: 500
-  dt_s: 1.0e-9
+  dt_s: 1.6666666666666667e-08  # 1/60 us, below dt_s auto at 2 Omega_c (17.0 ns; step_convergence verifies up to 50 ns)
   plant: full
   extend_s: 0.0
 smoke:

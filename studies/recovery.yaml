@@ -32,7 +32,7 @@ params:
   cooling_s: 300.0e-6
   n_particles: 500
   n_snapshots: 400
-  dt_s: 1.0e-9
+  dt_s: 1.6666666666666667e-08  # 1/6 of the 10 MHz sample period: the accuracy-chosen step (dt_s auto: 16.7 ns)
   plant: full
 smoke:
   grid_points: 6

@@ -222,7 +222,8 @@ def run(prepared: PreparedStudy, out_dir: str | Path = "results", show_progress:
             with _writing(folder, checkpoint), _staged(folder) as staging:
                 write_dataset(ds, staging / "results.nc")
                 summary = {"study": prepared.study.name, "kind": prepared.kind.name,
-                           "smoke": prepared.smoke, **prepared.kind.summarize(ds), **tasks}
+                           "smoke": prepared.smoke, **integrator_step(prepared.params),
+                           **prepared.kind.summarize(ds), **tasks}
                 (staging / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2)
                                                       + "\n")
                 for name, write in ctx.exports:
@@ -248,6 +249,17 @@ def _with_task_status(ds, ctx: StudyContext):
     if tasks["tasks_failed"]:
         logger.info("%s", failed_tasks_line(tasks))
     return ds, tasks
+
+
+def integrator_step(params) -> dict[str, Any]:
+    """``{"dt_s": step}`` of a study whose parameters set the simulator's step (``dt_s`` in its
+    parameters or in one of their groups, e.g. ``monte_carlo``), else ``{}``; a kind's own summary
+    entry ``dt_s`` (e.g. the step per point) replaces it."""
+    groups = [params, *(value for value in vars(params).values() if hasattr(value, "model_fields"))]
+    for group in groups:
+        if "dt_s" in type(group).model_fields:
+            return {"dt_s": group.dt_s}
+    return {}
 
 
 def failed_tasks_line(summary: Mapping[str, Any]) -> str | None:
