@@ -22,7 +22,7 @@ params:
   settle_s: 1.0e-4
   sample_s: 4.0e-4
   n_samples: 40
-  dt_s: 20.0e-9  # dt_s auto at 1.5 Omega_c: 20.4 ns (step_convergence verifies up to 50 ns)
+  dt_s: 10.0e-9  # set by the injected technical noise, not the motion (dt_s auto: 20.4 ns): at 20 ns the drawn phase noise misses its spectrum by 84 % (simulate warns)
 smoke:
   bands_per_decade: 20
   check_plants: [linear]

@@ -255,9 +255,9 @@ def integrator_step(params) -> dict[str, Any]:
     """``{"dt_s": step}`` of a study whose parameters set the simulator's step (``dt_s`` in its
     parameters or in one of their groups, e.g. ``monte_carlo``), else ``{}``; a kind's own summary
     entry ``dt_s`` (e.g. the step per point) replaces it."""
-    groups = [params, *(value for value in vars(params).values() if hasattr(value, "model_fields"))]
+    groups = [params, *(value for value in vars(params).values() if isinstance(value, BaseModel))]
     for group in groups:
-        if "dt_s" in type(group).model_fields:
+        if isinstance(group, BaseModel) and "dt_s" in type(group).model_fields:
             return {"dt_s": group.dt_s}
     return {}
 
