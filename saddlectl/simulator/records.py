@@ -42,8 +42,8 @@ from saddlectl.linalg.lyapunov import stationary_covariance
 from saddlectl.linear.gaussian import velocity_noise, white_force_psd
 from saddlectl.simulator.core import auto_step, simulate
 
-#: default number of segments: enough lanes for the stepper's vector loop (16 lanes run about
-#: 6 times the particle-steps/s of one)
+#: default number of segments: enough lanes for the stepper's vector loop (16 lanes: about 5 times
+#: the record-steps/s of one trajectory, full plant, one thread)
 DEFAULT_SEGMENTS = 16
 
 
