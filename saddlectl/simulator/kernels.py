@@ -349,7 +349,7 @@ def stepper_source(plant: ca.Function, tableau: Tableau, *,
     and the rest (``_particle_part``, called by ``blocks``, the SRA steps of a block of particles);
     with ``per_particle`` (see the module docstring) ``_particle_part`` does all but ``stage0``.
     A plant of the vectorial field's force surrogate (its :attr:`surrogate` set) gets the same
-    arithmetic as compact loops instead (:mod:`saddlectl.simulator.surrogate_kernels`).
+    arithmetic as numba source of its own instead (:mod:`saddlectl.simulator.surrogate_kernels`).
     """
     func, _ = _parametric(plant)
     has_p = func.n_in() == 4
