@@ -30,9 +30,9 @@ from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.protocols.gaussian import transverse_escape_probability
 from saddlectl.protocols.protocol import Protocol
 
-__all__ = ["CoolingPrediction", "RecoveryCandidate", "SpinUp", "choose_candidate", "cooling_prediction",
-           "describe_stages", "exceedance", "first_crossing", "predicted_recapture", "recovery_protocol",
-           "search_candidates", "spin_up"]
+__all__ = ["CandidateSpec", "CoolingPrediction", "RecoveryCandidate", "SpinUp", "candidate_specs",
+           "choose_candidate", "cooling_prediction", "describe_stages", "exceedance", "first_crossing",
+           "predict_candidate", "predicted_recapture", "recovery_protocol", "search_candidates", "spin_up"]
 
 
 def recovery_protocol(expansion: Protocol, *, peak_rad_s: float, omega0_rad_s: float, cooling_s: float,
@@ -238,10 +238,58 @@ def stages_of(design, nominal, switch_after_s: float, cooling_s: float) -> list:
     return [(0.0, design)] + ([(switch_after_s, nominal)] if switch_after_s < cooling_s else [])
 
 
-def search_candidates(spins: dict[float, SpinUp], designs: dict, nominal, *, nominal_key: tuple,
-                      switch_after_s: Sequence[float], cooling_s: float, modes, allowed, times_s,
-                      radius_m: float) -> list[RecoveryCandidate]:
-    """Predict every candidate recovery.
+@dataclass(frozen=True)
+class CandidateSpec:
+    """One candidate recovery to predict (:func:`predict_candidate`): a typed task payload.
+
+    Attributes
+    ----------
+    peak_omega_ratio : float
+        Peak Omega / Omega_c of the spin-up.
+    input_weight, filter_noise_factor : float
+        The recapture design's options (its key in the designs of :func:`candidate_specs`).
+    switch_after_s : float
+        Duration [s] of the recapture design before the nominal one.
+    settle_s : float
+        Time Omega settles at omega0 [s].
+    covariance_at_settle : numpy.ndarray
+        (6, 6) rotating-frame covariance at settle.
+    pass_probabilities : tuple of float
+        The spin-up's pass probabilities at (linear radius, capture radius) [1].
+    stages : tuple of (float, LqgDesign)
+        The schedule from settle on (:func:`stages_of`).
+    modes, allowed, times_s, radius_m
+        See :func:`cooling_prediction`.
+    """
+
+    peak_omega_ratio: float
+    input_weight: float
+    filter_noise_factor: float
+    switch_after_s: float
+    settle_s: float
+    covariance_at_settle: np.ndarray
+    pass_probabilities: tuple[float, float]
+    stages: tuple
+    modes: object
+    allowed: np.ndarray
+    times_s: np.ndarray
+    radius_m: float
+
+
+def predict_candidate(spec: CandidateSpec) -> RecoveryCandidate:
+    """The predicted recapture and cycle of one candidate (its closed-loop cooling after settle)."""
+    bound, spin_pass = spec.pass_probabilities
+    cool = cooling_prediction(list(spec.stages), spec.covariance_at_settle, spec.modes, spec.allowed,
+                              spec.times_s, spec.radius_m)
+    return RecoveryCandidate(spec.peak_omega_ratio, spec.input_weight, spec.filter_noise_factor,
+                             spec.switch_after_s, spec.settle_s, spin_pass * cool.inside_at_end, bound,
+                             cool.time_to_recool_s, spec.settle_s + cool.time_to_recool_s)
+
+
+def candidate_specs(spins: dict[float, SpinUp], designs: dict, nominal, *, nominal_key: tuple,
+                    switch_after_s: Sequence[float], cooling_s: float, modes, allowed, times_s,
+                    radius_m: float) -> list[CandidateSpec]:
+    """Every candidate recovery, in the order peak, design, stage length.
 
     Parameters
     ----------
@@ -260,23 +308,34 @@ def search_candidates(spins: dict[float, SpinUp], designs: dict, nominal, *, nom
         Cooling window [s].
     modes, allowed, times_s, radius_m
         See :func:`cooling_prediction`.
+    """
+    allowed, times = np.asarray(allowed, float), np.asarray(times_s, float)
+    return [CandidateSpec(ratio, key[0], key[1], switch, spin.settle_s, spin.covariance_at_settle,
+                          tuple(float(p) for p in spin.pass_probabilities),
+                          tuple(stages_of(design, nominal, switch, cooling_s)), modes, allowed, times,
+                          float(radius_m))
+            for ratio, spin in spins.items() for key, design in designs.items()
+            for switch in ([cooling_s] if key == nominal_key else switch_after_s)]
+
+
+def search_candidates(spins: dict[float, SpinUp], designs: dict, nominal, **options
+                      ) -> list[RecoveryCandidate]:
+    """Predict every candidate recovery (:func:`candidate_specs`, then :func:`predict_candidate`).
+
+    Parameters
+    ----------
+    spins, designs, nominal
+        See :func:`candidate_specs`.
+    **options
+        The keyword-only options of :func:`candidate_specs` (``nominal_key``, ``switch_after_s``,
+        ``cooling_s``, ``modes``, ``allowed``, ``times_s``, ``radius_m``).
 
     Returns
     -------
     list of RecoveryCandidate
         In the order peak, design, stage length.
     """
-    out = []
-    for ratio, spin in spins.items():
-        bound, spin_pass = spin.pass_probabilities
-        for key, design in designs.items():
-            for switch in [cooling_s] if key == nominal_key else switch_after_s:
-                cool = cooling_prediction(stages_of(design, nominal, switch, cooling_s),
-                                          spin.covariance_at_settle, modes, allowed, times_s, radius_m)
-                out.append(RecoveryCandidate(ratio, key[0], key[1], switch, spin.settle_s,
-                                             spin_pass * cool.inside_at_end, bound,
-                                             cool.time_to_recool_s, spin.settle_s + cool.time_to_recool_s))
-    return out
+    return [predict_candidate(spec) for spec in candidate_specs(spins, designs, nominal, **options)]
 
 
 def choose_candidate(candidates: Sequence[RecoveryCandidate], tolerance: float) -> RecoveryCandidate:

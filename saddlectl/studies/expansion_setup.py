@@ -35,7 +35,7 @@ from saddlectl.studies.param_checks import (
 from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
 
 __all__ = ["ExpansionParams", "InitialParams", "MpcParams", "ObjectiveParams", "RampParams",
-           "monte_carlo_check", "mpc_problem", "setup_problem", "study_ramp"]
+           "monte_carlo_check", "mpc_problem", "padded", "setup_problem", "study_ramp"]
 
 #: the MPC of the slow stop holds the particle this long after Omega reaches 0 [s]
 MPC_HOLD_S = 1e-6
@@ -228,3 +228,14 @@ def study_ramp(lgm, setup: ProblemSetup, params: RampParams, initial: Protocol):
                           smoothing_weight=params.smoothing_weight, max_iter=params.max_iter,
                           rk4_step=params.rk4_step, exact_hessian=params.exact_hessian)
     return result, time.perf_counter() - started
+
+
+def padded(arrays, fill=np.nan) -> np.ndarray:
+    """Stack arrays along a new first axis, the first axis of the shorter ones padded with ``fill``
+    (the per-protocol series of the expansion kinds' datasets)."""
+    arrays = [np.asarray(a) for a in arrays]
+    dtype = np.result_type(*arrays, np.asarray(fill))
+    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), fill, dtype=dtype)
+    for i, a in enumerate(arrays):
+        out[i, :a.shape[0]] = a
+    return out

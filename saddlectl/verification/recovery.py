@@ -6,11 +6,14 @@ task), and a recovery with its scheduled LQG feedback runs as a :class:`Recovery
 (:class:`ExcursionRecorder`) and the normal-mode occupations of the particles inside the linear
 region (:func:`occupation_trace`). The predictions they are compared with are
 :mod:`saddlectl.protocols.recovery`; the payloads are picklable, so a study sends them through its
-executor.
+executor. :func:`capture_radius` reads R_cap off a scan and :func:`assess_recovery` gives a simulated
+recovery's statistics (recapture with its sigma and Clopper-Pearson bound, time to recool, excursions).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,11 +24,13 @@ from saddlectl.control.lqg import RotatingLqgController, ScheduledLqgController
 from saddlectl.frames import frame_transform
 from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.protocols.protocol import Protocol
+from saddlectl.protocols.recovery import first_crossing
 from saddlectl.simulator import simulate
 from saddlectl.simulator.core import to_rotating_frame
+from saddlectl.verification.survival import SurvivalEstimate
 
-__all__ = ["CaptureScan", "ExcursionRecorder", "RecoveryRun", "capture_scan", "occupation_trace",
-           "simulate_recovery"]
+__all__ = ["CaptureScan", "ExcursionRecorder", "RecoveryAssessment", "RecoveryRun", "assess_recovery",
+           "capture_radius", "capture_scan", "occupation_trace", "simulate_recovery"]
 
 
 @dataclass(frozen=True)
@@ -228,3 +233,82 @@ def simulate_recovery(run: RecoveryRun) -> dict[str, np.ndarray]:
                   initial=initial, controller=ctrl, sample_rate_hz=run.sample_rate_hz)
     occ, counts = occupation_trace(ds, run.modes, eq, run.radius_m)
     return {"time": ds.time.values, "occupation": occ, "inside": counts, "max_excursion_m": ctrl.max_r}
+
+
+def capture_radius(scan: dict[str, np.ndarray]) -> tuple[float, float]:
+    """(R_cap, the largest excursion of a survivor) [m] of a :func:`capture_scan` result.
+
+    R_cap is the smallest excursion of a lost particle: NaN when no scanned particle was lost (the
+    radii did not reach beyond the capture region). The largest survivor excursion is 0 when none
+    survived.
+    """
+    survived = np.asarray(scan["survived"], bool)
+    excursion = np.asarray(scan["excursion_m"], float)
+    lost = excursion[~survived]
+    return (float(np.min(lost)) if lost.size else math.nan,
+            float(np.max(excursion[survived], initial=0.0)))
+
+
+@dataclass(frozen=True)
+class RecoveryAssessment:
+    """The statistics of one simulated recovery (see :func:`assess_recovery`).
+
+    Attributes
+    ----------
+    recapture : SurvivalEstimate
+        Particles inside the linear region at the end, with the binomial sigma and the one-sided
+        95 % Clopper-Pearson lower bound.
+    time_to_recool_s : float
+        From settle to the first snapshot whose occupations are all within the allowed ones,
+        widened by three sigma of the ensemble estimate, sqrt(2 / n_inside) (NaN if never) [s].
+    inside_fraction : numpy.ndarray
+        (n_snapshots,) fraction inside the linear region [1].
+    exceedance : numpy.ndarray
+        P(max |r_perp| > r) over the spin-up at each of the radii asked for [1].
+    excursion_quantiles_m : numpy.ndarray
+        Quantiles [m] of the largest excursion.
+    outside_linear_fraction, beyond_capture_fraction : float
+        Fractions whose largest excursion exceeds the linear radius and the capture radius [1].
+    """
+
+    recapture: SurvivalEstimate
+    time_to_recool_s: float
+    inside_fraction: np.ndarray
+    exceedance: np.ndarray
+    excursion_quantiles_m: np.ndarray
+    outside_linear_fraction: float
+    beyond_capture_fraction: float
+
+
+def assess_recovery(run: dict[str, np.ndarray], *, settle_s: float, allowed, n_particles: int,
+                    radius_m: float, capture_radius_m: float, excursion_radii_m,
+                    quantiles: Sequence[float]) -> RecoveryAssessment:
+    """Recapture, re-cooling and excursions of a :func:`simulate_recovery` result.
+
+    Parameters
+    ----------
+    run : dict
+        The result of :func:`simulate_recovery`.
+    settle_s : float
+        When Omega settled and the feedback started [s].
+    allowed : array_like
+        (3,) occupations that count as re-cooled.
+    n_particles : int
+        Particles simulated.
+    radius_m, capture_radius_m : float
+        Radius of the linear region and capture radius [m].
+    excursion_radii_m : array_like
+        Radii [m] of the exceedance distribution.
+    quantiles : sequence of float
+        Quantiles of the largest excursion, in [0, 1].
+    """
+    times, occ, counts = run["time"], run["occupation"], run["inside"]
+    after = times >= settle_s
+    widened = np.asarray(allowed, float) * (1 + 3 * math.sqrt(2 / max(counts[-1], 1)))
+    excursion = run["max_excursion_m"]
+    radii = np.asarray(excursion_radii_m, float)
+    return RecoveryAssessment(
+        SurvivalEstimate.from_counts(int(counts[-1]), n_particles),
+        first_crossing(times[after] - settle_s, occ[after], widened), counts / n_particles,
+        np.mean(excursion[None, :] > radii[:, None], axis=1), np.quantile(excursion, quantiles),
+        float(np.mean(excursion > radius_m)), float(np.mean(excursion > capture_radius_m)))

@@ -34,6 +34,7 @@ from saddlectl.studies.expansion_setup import (
     RampParams,
     monte_carlo_check,
     mpc_problem,
+    padded,
     setup_problem,
     study_ramp,
 )
@@ -96,16 +97,6 @@ def _protocol_row(name: str, protocol: Protocol, metrics: dict, check: xr.Datase
                         **{k: check.attrs[k] for k in _CHECK_KEYS}}}
 
 
-def _padded(arrays, fill=np.nan) -> np.ndarray:
-    """Stack arrays along a new first axis, the first axis of the shorter ones padded with ``fill``."""
-    arrays = [np.asarray(a) for a in arrays]
-    dtype = np.result_type(*arrays, np.asarray(fill))
-    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), fill, dtype=dtype)
-    for i, a in enumerate(arrays):
-        out[i, :a.shape[0]] = a
-    return out
-
-
 def _column(values: list) -> np.ndarray:
     """A per-protocol value as a variable along ``protocol`` (strings, integers, numbers or lists)."""
     if all(isinstance(v, str) for v in values):
@@ -113,7 +104,7 @@ def _column(values: list) -> np.ndarray:
     if all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values):
         return np.array(values, dtype=np.int64)
     if any(np.ndim(v) for v in values):
-        return _padded([np.atleast_1d(np.asarray(v, float)) for v in values])
+        return padded([np.atleast_1d(np.asarray(v, float)) for v in values])
     return np.array(values, dtype=float)
 
 
@@ -122,13 +113,13 @@ def _merge(rows: list[dict], main: str, oc: float) -> xr.Dataset:
     with its own ``time``), knots, objective metrics along ``metric``, the solver figures (a
     protocol reports those named in its ``solver_keys``) and the protocol's numbers."""
     names = [r["name"] for r in rows]
-    data = {"time": (("protocol", "snapshot"), _padded([r["check"].time.values for r in rows]),
+    data = {"time": (("protocol", "snapshot"), padded([r["check"].time.values for r in rows]),
                      {"units": "s"}),
-            "knot_time": (("protocol", "knot"), _padded([r["knot_time"] for r in rows]), {"units": "s"}),
-            "knot_omega": (("protocol", "knot"), _padded([r["knot_omega"] for r in rows]),
+            "knot_time": (("protocol", "knot"), padded([r["knot_time"] for r in rows]), {"units": "s"}),
+            "knot_omega": (("protocol", "knot"), padded([r["knot_omega"] for r in rows]),
                            {"units": "rad/s"})}
     for key, dims in _SERIES.items():
-        data[key] = (("protocol", *dims), _padded([r["check"][key].values for r in rows]),
+        data[key] = (("protocol", *dims), padded([r["check"][key].values for r in rows]),
                      dict(rows[0]["check"][key].attrs))
     metrics = list(rows[0]["metrics"])
     table = np.array([[r["metrics"][k] for k in metrics] for r in rows], float)

@@ -43,7 +43,9 @@ design throughout. ``cycle_time_s`` = settle + time to recool (the repetition pe
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import astuple
 
 import numpy as np
 import xarray as xr
@@ -55,19 +57,21 @@ from saddlectl.io.waveforms import write_waveform
 from saddlectl.protocols.gaussian import peak_separation_m
 from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.recovery import (
+    CandidateSpec,
+    RecoveryCandidate,
+    candidate_specs,
     choose_candidate,
     cooling_prediction,
     describe_stages,
     exceedance,
-    first_crossing,
-    search_candidates,
+    predict_candidate,
     spin_up,
     stages_of,
 )
 from saddlectl.quantum.gaussian_states import GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.executors import TaskFailure
-from saddlectl.studies.expansion_setup import ExpansionParams, setup_problem
+from saddlectl.studies.expansion_setup import ExpansionParams, padded, setup_problem
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import (
     OmegaRatio,
@@ -77,10 +81,18 @@ from saddlectl.studies.param_checks import (
     check_samples,
 )
 from saddlectl.studies.registry import StudyKind, register
-from saddlectl.verification.recovery import CaptureScan, RecoveryRun, capture_scan, simulate_recovery
-from saddlectl.verification.survival import SurvivalEstimate
+from saddlectl.verification.recovery import (
+    CaptureScan,
+    RecoveryRun,
+    assess_recovery,
+    capture_radius,
+    capture_scan,
+    simulate_recovery,
+)
 
 RECOVERIES = ("optimised", "naive")
+#: candidate predictions per task of ``ctx.map`` (each a short closed-loop propagation)
+CANDIDATE_CHUNK = 16
 #: radii of the stored excursion distributions, in units of the capture radius
 _EXCURSION_GRID = np.linspace(0.0, 1.2, 121)
 #: quantiles of the largest excursion reported per recovery
@@ -93,15 +105,6 @@ _SERIES = {"time": (("snapshot",), "s"), "occupation": (("snapshot", "mode"), "1
            "simulated_exceedance": (("excursion_radius",), "1"),
            "predicted_exceedance": (("excursion_radius",), "1"),
            "max_excursion_quantiles_m": (("quantile",), "m"), "final_occupations": (("mode",), "1")}
-
-
-def _padded(arrays) -> np.ndarray:
-    """Stack arrays of different lengths along a new first axis, padding the first axis with NaN."""
-    arrays = [np.asarray(a, float) for a in arrays]
-    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), np.nan)
-    for i, a in enumerate(arrays):
-        out[i, :a.shape[0]] = a
-    return out
 
 
 class RecoveryParams(ExpansionParams):
@@ -175,19 +178,19 @@ def _one(ctx, fn, key: str, task, desc: str):
     return result
 
 
-def _scan(model, params: RecoveryParams, omega_rad_s: float, ctx) -> dict:
-    """The capture scan through ``ctx.map``, with its capture radius."""
-    scan = _one(ctx, capture_scan, "capture_scan", CaptureScan(
-        model, omega_rad_s, tuple(params.capture_scan_radii_m), params.capture_scan_directions,
-        params.capture_window_s, params.capture_scan_duration_s, params.dt_s, params.plant, ctx.seed),
-        "capture scan")
-    survived = np.asarray(scan["survived"], bool)
-    if survived.all():
-        raise ConfigError(f"params.capture_scan_radii_m: got {params.capture_scan_radii_m!r}, expected "
-                          "radii reaching beyond the capture region (no scanned particle was lost)")
-    excursion = np.asarray(scan["excursion_m"], float)
-    return {**scan, "survived": survived, "capture_radius_m": float(np.min(excursion[~survived])),
-            "largest_survivor_excursion_m": float(np.max(excursion[survived], initial=0.0))}
+def _candidate_task(spec: CandidateSpec) -> list[float]:
+    """The fields of one predicted candidate (a task of ``ctx.map``)."""
+    return list(astuple(predict_candidate(spec)))
+
+
+def _candidates(ctx, specs: list[CandidateSpec]) -> list[RecoveryCandidate]:
+    """Every candidate predicted through ``ctx.map`` (chunked), in the order of ``specs``."""
+    results = ctx.map(_candidate_task, {f"candidate/{i}": spec for i, spec in enumerate(specs)},
+                      desc="recovery candidates", chunk_size=CANDIDATE_CHUNK)
+    for key, result in results.items():
+        if isinstance(result, TaskFailure):
+            raise SolverError(f"{key}: {result.message}")
+    return [RecoveryCandidate(*values) for values in results.values()]
 
 
 def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
@@ -199,8 +202,14 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     expansion = optimal_switching(lgm, setup, levels, grid_points=params.grid_points, starts=params.starts,
                                   max_iter=params.max_iter).protocol
     radius = params.objective.linear_fraction * peak_separation_m(model)
-    scan = _scan(model, params, w0, ctx)
-    r_cap = scan["capture_radius_m"]
+    scan = _one(ctx, capture_scan, "capture_scan", CaptureScan(
+        model, w0, tuple(params.capture_scan_radii_m), params.capture_scan_directions,
+        params.capture_window_s, params.capture_scan_duration_s, params.dt_s, params.plant, ctx.seed),
+        "capture scan")
+    r_cap, largest_survivor = capture_radius(scan)
+    if math.isnan(r_cap):
+        raise ConfigError(f"params.capture_scan_radii_m: got {params.capture_scan_radii_m!r}, expected "
+                          "radii reaching beyond the capture region (no scanned particle was lost)")
     modes = normal_modes(model, w0)
     n0 = GaussianState.from_lab(setup.covariance0, theta_rad=params.theta0_rad, omega_rad_s=w0,
                                 mass_kg=lgm.mass_kg).occupations(modes)
@@ -216,16 +225,17 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
                        n_predicted=params.n_predicted)
 
     spins = {ratio: predict(ratio, f"peak {ratio:g} Omega_c") for ratio in params.peak_omega_ratios}
-    candidates = search_candidates(spins, designs, nominal, nominal_key=(params.initial.input_weight, 1.0),
-                                   switch_after_s=params.switch_after_s, cooling_s=params.cooling_s,
-                                   modes=modes, allowed=allowed, times_s=pred_times, radius_m=radius)
+    candidates = _candidates(ctx, candidate_specs(
+        spins, designs, nominal, nominal_key=(params.initial.input_weight, 1.0),
+        switch_after_s=params.switch_after_s, cooling_s=params.cooling_s, modes=modes, allowed=allowed,
+        times_s=pred_times, radius_m=radius))
     best = choose_candidate(candidates, params.recapture_tolerance)
     chosen = best.as_dict()
     spins["naive"] = predict(params.omega0_ratio, "naive: back to omega0")
     n = params.n_particles
     data = {"scan_start_radius": (("scan",), scan["start_radius_m"], {"units": "m"}),
             "scan_excursion": (("scan",), scan["excursion_m"], {"units": "m"}),
-            "scan_survived": (("scan",), scan["survived"].astype(float), {"units": "1"}),
+            "scan_survived": (("scan",), np.asarray(scan["survived"], float), {"units": "1"}),
             "excursion_radius": (("excursion_radius",), _EXCURSION_GRID * r_cap, {"units": "m"})}
     fields = list(chosen)
     data["candidate_value"] = (("candidate", "candidate_field"), np.array(
@@ -234,7 +244,7 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     attrs = {"omega_c_rad_s": oc, "initial_occupations": n0.tolist(),
              "expansion_duration_s": setup.duration_s, "n_particles": n,
              "linear_radius_m": radius, "capture_radius_m": r_cap,
-             "scan_largest_survivor_excursion_m": scan["largest_survivor_excursion_m"],
+             "scan_largest_survivor_excursion_m": largest_survivor,
              "recapture_tolerance": params.recapture_tolerance,
              "chosen_candidate": next(i for i, c in enumerate(candidates) if c is best)}
     recapture = designs[(chosen["input_weight"], chosen["filter_noise_factor"])]
@@ -254,35 +264,27 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
         pr, settle = spin.protocol, spin.settle_s
         bound, spin_pass = spin.pass_probabilities
         cool = cooling_prediction(stages, spin.covariance_at_settle, modes, allowed, pred_times, radius)
-        times, occ, counts = run["time"], run["occupation"], run["inside"]
-        captured = SurvivalEstimate.from_counts(int(counts[-1]), n)
-        after = times >= settle
-        widened = allowed * (1 + 3 * math.sqrt(2 / max(counts[-1], 1)))
-        recool = first_crossing(times[after] - settle, occ[after], widened)
-        pred_recool = cool.time_to_recool_s
-        excursion = run["max_excursion_m"]
-        rows["time"].append(times)
-        rows["occupation"].append(occ)
-        rows["inside_fraction"].append(counts / n)
-        rows["predicted_time"].append(settle + pred_times)
-        rows["predicted_occupation"].append(cool.occupations)
-        rows["knot_time"].append(pr.times_s)
-        rows["knot_omega"].append(pr.omega_rad_s)
-        rows["max_excursion"].append(excursion)
-        rows["simulated_exceedance"].append(
-            np.mean(excursion[None, :] > _EXCURSION_GRID[:, None] * r_cap, axis=1))
-        rows["predicted_exceedance"].append(exceedance(spin.covariances, _EXCURSION_GRID * r_cap))
-        rows["max_excursion_quantiles_m"].append(np.quantile(excursion, _QUANTILES))
-        rows["final_occupations"].append(occ[-1])
-        for key, value in (("label", pr.label), ("settle_time_s", settle),
+        sim = assess_recovery(run, settle_s=settle, allowed=allowed, n_particles=n, radius_m=radius,
+                              capture_radius_m=r_cap, excursion_radii_m=_EXCURSION_GRID * r_cap,
+                              quantiles=_QUANTILES)
+        captured, recool, pred_recool = sim.recapture, sim.time_to_recool_s, cool.time_to_recool_s
+        for key, value in (("time", run["time"]), ("occupation", run["occupation"]),
+                           ("inside_fraction", sim.inside_fraction), ("predicted_time", settle + pred_times),
+                           ("predicted_occupation", cool.occupations), ("knot_time", pr.times_s),
+                           ("knot_omega", pr.omega_rad_s), ("max_excursion", run["max_excursion_m"]),
+                           ("simulated_exceedance", sim.exceedance),
+                           ("predicted_exceedance", exceedance(spin.covariances, _EXCURSION_GRID * r_cap)),
+                           ("max_excursion_quantiles_m", sim.excursion_quantiles_m),
+                           ("final_occupations", run["occupation"][-1]),
+                           ("label", pr.label), ("settle_time_s", settle),
                            ("recapture_fraction", captured.fraction), ("recapture_sigma", captured.sigma),
                            ("recapture_lower_95", captured.lower_95),
                            ("predicted_recapture", spin_pass * cool.inside_at_end),
                            ("predicted_spin_up_pass", spin_pass),
                            ("predicted_inside_at_end", cool.inside_at_end),
                            ("linear_region_bound", bound),
-                           ("simulated_outside_linear_fraction", float(np.mean(excursion > radius))),
-                           ("simulated_beyond_capture_fraction", float(np.mean(excursion > r_cap))),
+                           ("simulated_outside_linear_fraction", sim.outside_linear_fraction),
+                           ("simulated_beyond_capture_fraction", sim.beyond_capture_fraction),
                            ("time_to_recool_s", recool), ("predicted_time_to_recool_s", pred_recool),
                            ("recool_time_ratio", pred_recool / recool if recool > 0 else math.nan),
                            ("cycle_time_s", settle + recool),
@@ -290,10 +292,10 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
                            ("stages", describe_stages(stages, model.mass_kg * w0**2))):
             rows.setdefault(key, []).append(value)
         for fmt in ("csv", "npz"):
-            ctx.export(f"waveform_{name}.{fmt}", lambda path, pr=pr: write_waveform(
-                pr, path, sample_rate_hz=params.waveform_sample_rate_hz))
+            ctx.export(f"waveform_{name}.{fmt}", functools.partial(
+                write_waveform, pr, sample_rate_hz=params.waveform_sample_rate_hz))
     for key, (dims, units) in _SERIES.items():
-        data[key] = (("recovery", *dims), _padded(rows[key]), {"units": units})
+        data[key] = (("recovery", *dims), padded(rows[key]), {"units": units})
     for key, values in rows.items():
         if key not in _SERIES:
             text = isinstance(values[0], str)
