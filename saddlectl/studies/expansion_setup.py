@@ -35,7 +35,7 @@ from saddlectl.studies.param_checks import (
 from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
 
 __all__ = ["ExpansionParams", "InitialParams", "MpcParams", "ObjectiveParams", "RampParams",
-           "monte_carlo_check", "mpc_problem", "padded", "setup_problem", "study_ramp"]
+           "map_checked", "monte_carlo_check", "mpc_problem", "padded", "setup_problem", "study_ramp"]
 
 #: the MPC of the slow stop holds the particle this long after Omega reaches 0 [s]
 MPC_HOLD_S = 1e-6
@@ -176,6 +176,21 @@ def mpc_problem(model, params: MpcParams):
     return lgm, setup, oc, stop.with_feedback, stop.without_feedback, settings, stop.duration_s
 
 
+def map_checked(ctx, fn, tasks: dict, desc: str, *, chunk_size: int = 1) -> dict:
+    """``ctx.map(fn, tasks)`` (chunked) with the first failed task raised.
+
+    Raises
+    ------
+    SolverError
+        ``"<key>: <one-line error>"`` of the first task that raised.
+    """
+    results = ctx.map(fn, tasks, desc=desc, chunk_size=chunk_size)
+    for key, result in results.items():
+        if isinstance(result, TaskFailure):
+            raise SolverError(f"{key}: {result.message}")
+    return results
+
+
 def monte_carlo_check(lgm, protocol: Protocol, p0, params: ExpansionParams, ctx, name: str,
                       predicted=None, *, controller=None, sample_rate_hz: float | None = None) -> xr.Dataset:
     """The Monte Carlo check of a protocol with the study's settings, through ``ctx.map``.
@@ -199,7 +214,7 @@ def monte_carlo_check(lgm, protocol: Protocol, p0, params: ExpansionParams, ctx,
                          params.objective.linear_fraction, controller, sample_rate_hz)
     key = f"monte_carlo/{name}"
     ensemble = ctx.map(simulate_protocol, {key: task}, desc=f"Monte Carlo {name}")[key]
-    if isinstance(ensemble, TaskFailure):
+    if isinstance(ensemble, TaskFailure):  # the check's own message (it names the protocol)
         raise SolverError(f"Monte Carlo check of {name}: {ensemble.message}")
     if predicted is None:
         def predicted(ts):

@@ -1,7 +1,11 @@
 """Monte Carlo check of a recovery after a state expansion on the nonlinear simulator.
 
-The capture radius of the free trap is measured by :func:`capture_scan` (a :class:`CaptureScan`
-task), and a recovery with its scheduled LQG feedback runs as a :class:`RecoveryRun` task
+On the nonlinear plant what decides recapture is the largest |r_perp| during the spin-up: the free
+trap at omega0 brings back every particle whose excursion stays below the capture radius R_cap and
+loses those beyond it. R_cap is measured by :func:`capture_scan` (a :class:`CaptureScan` task:
+particles from rest in the rotating frame, no feedback; R_cap = the smallest excursion, within the
+excursion window, of a particle lost within the survival window), and a recovery with its
+scheduled LQG feedback runs as a :class:`RecoveryRun` task
 (:func:`simulate_recovery`), which records every particle's largest excursion during the spin-up
 (:class:`ExcursionRecorder`) and the normal-mode occupations of the particles inside the linear
 region (:func:`occupation_trace`). The predictions they are compared with are
@@ -24,13 +28,19 @@ from saddlectl.control.lqg import RotatingLqgController, ScheduledLqgController
 from saddlectl.frames import frame_transform
 from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.protocols.protocol import Protocol
-from saddlectl.protocols.recovery import first_crossing
+from saddlectl.protocols.recovery import (
+    SpinUp,
+    cooling_prediction,
+    describe_stages,
+    exceedance,
+    first_crossing,
+)
 from saddlectl.simulator import simulate
 from saddlectl.simulator.core import to_rotating_frame
 from saddlectl.verification.survival import SurvivalEstimate
 
 __all__ = ["CaptureScan", "ExcursionRecorder", "RecoveryAssessment", "RecoveryRun", "assess_recovery",
-           "capture_radius", "capture_scan", "occupation_trace", "simulate_recovery"]
+           "capture_radius", "capture_scan", "compare_recovery", "occupation_trace", "simulate_recovery"]
 
 
 @dataclass(frozen=True)
@@ -312,3 +322,62 @@ def assess_recovery(run: dict[str, np.ndarray], *, settle_s: float, allowed, n_p
         first_crossing(times[after] - settle_s, occ[after], widened), counts / n_particles,
         np.mean(excursion[None, :] > radii[:, None], axis=1), np.quantile(excursion, quantiles),
         float(np.mean(excursion > radius_m)), float(np.mean(excursion > capture_radius_m)))
+
+
+def compare_recovery(run: dict[str, np.ndarray], spin: SpinUp, stages, *, modes, allowed, times_s,
+                     radius_m: float, capture_radius_m: float, excursion_radii_m, quantiles: Sequence[float],
+                     n_particles: int, energy_scale_J: float) -> dict[str, Any]:
+    """One simulated recovery beside its linear prediction: its series and figures by name.
+
+    Parameters
+    ----------
+    run : dict
+        The result of :func:`simulate_recovery`.
+    spin : SpinUp
+        The predicted spin-up of its protocol (:func:`~saddlectl.protocols.recovery.spin_up`, pass
+        probabilities at the linear and the capture radius).
+    stages : list of (float, LqgDesign)
+        The feedback schedule from settle on.
+    modes, allowed, times_s
+        Normal modes, re-cooled occupations and prediction times [s] after settle
+        (:func:`~saddlectl.protocols.recovery.cooling_prediction`).
+    radius_m, capture_radius_m, excursion_radii_m, quantiles, n_particles
+        See :func:`assess_recovery`.
+    energy_scale_J : float
+        m omega0^2 [J] (the stages' input weights in its units, :func:`describe_stages`).
+
+    Returns
+    -------
+    dict
+        Series: ``time``, ``occupation``, ``inside_fraction``, ``predicted_time``,
+        ``predicted_occupation``, ``knot_time``, ``knot_omega``, ``max_excursion``,
+        ``simulated_exceedance``, ``predicted_exceedance``, ``max_excursion_quantiles_m``,
+        ``final_occupations``; figures: the recapture (``recapture_fraction``, ``_sigma``,
+        ``_lower_95``, ``predicted_recapture`` = ``predicted_spin_up_pass`` x
+        ``predicted_inside_at_end``, ``linear_region_bound``), the excursion fractions, the times to
+        recool and the cycle times (settle + time to recool) simulated and predicted [s], ``label``
+        and ``stages``.
+    """
+    pr, settle = spin.protocol, spin.settle_s
+    bound, spin_pass = spin.pass_probabilities
+    cool = cooling_prediction(stages, spin.covariance_at_settle, modes, allowed, times_s, radius_m)
+    sim = assess_recovery(run, settle_s=settle, allowed=allowed, n_particles=n_particles, radius_m=radius_m,
+                          capture_radius_m=capture_radius_m, excursion_radii_m=excursion_radii_m,
+                          quantiles=quantiles)
+    captured, recool, pred_recool = sim.recapture, sim.time_to_recool_s, cool.time_to_recool_s
+    return {"time": run["time"], "occupation": run["occupation"], "inside_fraction": sim.inside_fraction,
+            "predicted_time": settle + times_s, "predicted_occupation": cool.occupations,
+            "knot_time": pr.times_s, "knot_omega": pr.omega_rad_s, "max_excursion": run["max_excursion_m"],
+            "simulated_exceedance": sim.exceedance,
+            "predicted_exceedance": exceedance(spin.covariances, excursion_radii_m),
+            "max_excursion_quantiles_m": sim.excursion_quantiles_m,
+            "final_occupations": run["occupation"][-1], "label": pr.label, "settle_time_s": settle,
+            "recapture_fraction": captured.fraction, "recapture_sigma": captured.sigma,
+            "recapture_lower_95": captured.lower_95, "predicted_recapture": spin_pass * cool.inside_at_end,
+            "predicted_spin_up_pass": spin_pass, "predicted_inside_at_end": cool.inside_at_end,
+            "linear_region_bound": bound, "simulated_outside_linear_fraction": sim.outside_linear_fraction,
+            "simulated_beyond_capture_fraction": sim.beyond_capture_fraction,
+            "time_to_recool_s": recool, "predicted_time_to_recool_s": pred_recool,
+            "recool_time_ratio": pred_recool / recool if recool > 0 else math.nan,
+            "cycle_time_s": settle + recool, "predicted_cycle_time_s": settle + pred_recool,
+            "stages": describe_stages(stages, energy_scale_J)}

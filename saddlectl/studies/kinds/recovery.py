@@ -1,44 +1,22 @@
 """Study kind ``recovery``: bring the particle back after a state expansion and cool it again.
 
-One cycle on the nonlinear simulator: the particle, feedback-cooled in the rotating saddle at
-omega0, is expanded by the optimal switching protocol (rotation stopped at T, see
-:func:`~saddlectl.protocols.optimal.optimal_switching`); from T the rotation is spun up at the
-slew limit to a peak rate, then brought to omega0 at the slew limit and held. When Omega has
-settled the feedback starts (:class:`~saddlectl.control.lqg.ScheduledLqgController`, estimate
-zero then): a recapture LQG design (input weight, filter noise factor, see
-:func:`~saddlectl.control.lqg.design_lti_lqg`) for a while, then the initial state's design.
+One cycle on the nonlinear simulator: the feedback-cooled particle is expanded by the optimal
+switching protocol (rotation stopped at T), the rotation spun up at the slew limit to a peak rate,
+brought to omega0 and held; once Omega has settled the feedback starts (a recapture LQG design for
+a while, then the initial state's design, :class:`~saddlectl.control.lqg.ScheduledLqgController`).
 
-**Recaptured** (simulated and predicted alike): alive and inside the linear region
-(|r_perp| < f l_peak, f the expansion objective's ``linear_fraction``) at the end of the cooling
-window. On the nonlinear plant what decides it is the largest |r_perp| during the spin-up: the
-free trap at omega0 brings back every particle whose excursion stays below the capture radius
-R_cap and loses those beyond it. R_cap is measured here (a capture scan: particles from rest in
-the rotating frame at radii ``capture_scan_radii_m``, no feedback; R_cap = the smallest
-excursion, within ``capture_window_s``, of a particle that is lost within
-``capture_scan_duration_s``), and the simulated ensemble's excursions are reported against it.
-The prediction is the product of
-
-* P(max over [T, settle] of |r_perp| < R_cap) from the linear Gaussian model of the spin-up,
-  taken as ``1 - max_t P(|r_perp(t)| > R_cap)``: exact when the expanded state is rank one (it
-  is, to the extent that the predicted and simulated excursion distributions agree, both stored),
-  an upper bound otherwise;
-* P(|r_perp| < f l_peak) at the end, from the closed-loop (plant + estimator) linear covariance
-  propagated from the predicted state at settle (:func:`~saddlectl.control.lqg.closed_loop_transient`).
-
-``linear_region_bound`` is the former prediction, ``1 - max_t P(|r_perp| > f l_peak)`` over the
-spin-up: a lower bound of recapture (the particles that never leave the linear region).
-
-**Re-cooled**: every normal-mode occupation (rotating frame at omega0) within ``recool_tolerance``
-of the initial one; ``time_to_recool_s`` from feedback on to the first such snapshot of the
-recaptured ensemble (tolerance widened by three sigma of the ensemble estimate),
-``predicted_time_to_recool_s`` the same for the closed-loop covariance (exact tolerance).
-
-**Optimised**: every candidate (peak in ``peak_omega_ratios``, recapture input weight in
-``recapture_input_weights``, filter noise factor in ``recapture_filter_noise_factors``, stage
-length in ``switch_after_s``) is predicted; among those whose predicted recapture is within
-``recapture_tolerance`` of the best, the one with the shortest predicted cycle (settle +
-predicted time to recool) wins. The **naive** recovery jumps back to omega0 with the initial
-design throughout. ``cycle_time_s`` = settle + time to recool (the repetition period).
+**Recaptured**: alive and inside the linear region (|r_perp| < f l_peak, f the objective's
+``linear_fraction``) at the end of the cooling window; the capture radius R_cap of the free trap is
+measured by a capture scan (:func:`~saddlectl.verification.recovery.capture_scan`) and the ensemble's
+spin-up excursions are reported against it. The prediction (spin-up pass below R_cap times the
+closed-loop P(inside) at the end) and its lower bound ``linear_region_bound`` are those of
+:mod:`saddlectl.protocols.recovery`. **Re-cooled**: every normal-mode occupation within
+``recool_tolerance`` of the initial one (:func:`~saddlectl.verification.recovery.assess_recovery`).
+**Optimised**: every candidate (peak x recapture input weight x filter noise factor x stage length)
+is predicted through the executor; among those within ``recapture_tolerance`` of the best predicted
+recapture the shortest predicted cycle wins (:func:`~saddlectl.protocols.recovery.choose_candidate`).
+The **naive** recovery jumps back to omega0 with the initial design. ``cycle_time_s`` = settle +
+time to recool (the repetition period).
 """
 
 from __future__ import annotations
@@ -52,7 +30,7 @@ import xarray as xr
 from pydantic import Field, model_validator
 
 from saddlectl.control.lqg import design_lti_lqg
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.protocols.gaussian import peak_separation_m
 from saddlectl.protocols.optimal import optimal_switching
@@ -61,17 +39,13 @@ from saddlectl.protocols.recovery import (
     RecoveryCandidate,
     candidate_specs,
     choose_candidate,
-    cooling_prediction,
-    describe_stages,
-    exceedance,
     predict_candidate,
     spin_up,
     stages_of,
 )
 from saddlectl.quantum.gaussian_states import GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
-from saddlectl.studies.executors import TaskFailure
-from saddlectl.studies.expansion_setup import ExpansionParams, padded, setup_problem
+from saddlectl.studies.expansion_setup import ExpansionParams, map_checked, padded, setup_problem
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import (
     OmegaRatio,
@@ -84,9 +58,9 @@ from saddlectl.studies.registry import StudyKind, register
 from saddlectl.verification.recovery import (
     CaptureScan,
     RecoveryRun,
-    assess_recovery,
     capture_radius,
     capture_scan,
+    compare_recovery,
     simulate_recovery,
 )
 
@@ -170,27 +144,9 @@ def _check_params(params: RecoveryParams, setup_data: dict) -> None:
                              params.omega_max_ratio, setup_data)
 
 
-def _one(ctx, fn, key: str, task, desc: str):
-    """One task through ``ctx.map``; its failure raised as a SolverError."""
-    result = ctx.map(fn, {key: task}, desc=desc)[key]
-    if isinstance(result, TaskFailure):
-        raise SolverError(f"{key}: {result.message}")
-    return result
-
-
 def _candidate_task(spec: CandidateSpec) -> list[float]:
     """The fields of one predicted candidate (a task of ``ctx.map``)."""
     return list(astuple(predict_candidate(spec)))
-
-
-def _candidates(ctx, specs: list[CandidateSpec]) -> list[RecoveryCandidate]:
-    """Every candidate predicted through ``ctx.map`` (chunked), in the order of ``specs``."""
-    results = ctx.map(_candidate_task, {f"candidate/{i}": spec for i, spec in enumerate(specs)},
-                      desc="recovery candidates", chunk_size=CANDIDATE_CHUNK)
-    for key, result in results.items():
-        if isinstance(result, TaskFailure):
-            raise SolverError(f"{key}: {result.message}")
-    return [RecoveryCandidate(*values) for values in results.values()]
 
 
 def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
@@ -202,10 +158,10 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     expansion = optimal_switching(lgm, setup, levels, grid_points=params.grid_points, starts=params.starts,
                                   max_iter=params.max_iter).protocol
     radius = params.objective.linear_fraction * peak_separation_m(model)
-    scan = _one(ctx, capture_scan, "capture_scan", CaptureScan(
+    scan = map_checked(ctx, capture_scan, {"capture_scan": CaptureScan(
         model, w0, tuple(params.capture_scan_radii_m), params.capture_scan_directions,
-        params.capture_window_s, params.capture_scan_duration_s, params.dt_s, params.plant, ctx.seed),
-        "capture scan")
+        params.capture_window_s, params.capture_scan_duration_s, params.dt_s, params.plant, ctx.seed)},
+        "capture scan")["capture_scan"]
     r_cap, largest_survivor = capture_radius(scan)
     if math.isnan(r_cap):
         raise ConfigError(f"params.capture_scan_radii_m: got {params.capture_scan_radii_m!r}, expected "
@@ -225,10 +181,12 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
                        n_predicted=params.n_predicted)
 
     spins = {ratio: predict(ratio, f"peak {ratio:g} Omega_c") for ratio in params.peak_omega_ratios}
-    candidates = _candidates(ctx, candidate_specs(
-        spins, designs, nominal, nominal_key=(params.initial.input_weight, 1.0),
-        switch_after_s=params.switch_after_s, cooling_s=params.cooling_s, modes=modes, allowed=allowed,
-        times_s=pred_times, radius_m=radius))
+    specs = candidate_specs(spins, designs, nominal, nominal_key=(params.initial.input_weight, 1.0),
+                            switch_after_s=params.switch_after_s, cooling_s=params.cooling_s, modes=modes,
+                            allowed=allowed, times_s=pred_times, radius_m=radius)
+    candidates = [RecoveryCandidate(*values) for values in map_checked(
+        ctx, _candidate_task, {f"candidate/{i}": spec for i, spec in enumerate(specs)},
+        "recovery candidates", chunk_size=CANDIDATE_CHUNK).values()]
     best = choose_candidate(candidates, params.recapture_tolerance)
     chosen = best.as_dict()
     spins["naive"] = predict(params.omega0_ratio, "naive: back to omega0")
@@ -255,45 +213,18 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
         lgm, spin.protocol, spin.settle_s, tuple(stages), setup.covariance0, w0, setup.duration_s, modes,
         radius, n, ctx.seed, params.dt_s, params.plant, params.n_snapshots, params.sample_rate_hz)
         for name, (spin, stages) in plans.items()}
-    simulated = ctx.map(simulate_recovery, runs, desc="recoveries")
-    rows = {key: [] for key in _SERIES}
+    simulated = map_checked(ctx, simulate_recovery, runs, "recoveries")
+    rows: dict[str, list] = {}
     for name, (spin, stages) in plans.items():
-        run = simulated[f"recovery/{name}"]
-        if isinstance(run, TaskFailure):
-            raise SolverError(f"recovery/{name}: {run.message}")
-        pr, settle = spin.protocol, spin.settle_s
-        bound, spin_pass = spin.pass_probabilities
-        cool = cooling_prediction(stages, spin.covariance_at_settle, modes, allowed, pred_times, radius)
-        sim = assess_recovery(run, settle_s=settle, allowed=allowed, n_particles=n, radius_m=radius,
-                              capture_radius_m=r_cap, excursion_radii_m=_EXCURSION_GRID * r_cap,
-                              quantiles=_QUANTILES)
-        captured, recool, pred_recool = sim.recapture, sim.time_to_recool_s, cool.time_to_recool_s
-        for key, value in (("time", run["time"]), ("occupation", run["occupation"]),
-                           ("inside_fraction", sim.inside_fraction), ("predicted_time", settle + pred_times),
-                           ("predicted_occupation", cool.occupations), ("knot_time", pr.times_s),
-                           ("knot_omega", pr.omega_rad_s), ("max_excursion", run["max_excursion_m"]),
-                           ("simulated_exceedance", sim.exceedance),
-                           ("predicted_exceedance", exceedance(spin.covariances, _EXCURSION_GRID * r_cap)),
-                           ("max_excursion_quantiles_m", sim.excursion_quantiles_m),
-                           ("final_occupations", run["occupation"][-1]),
-                           ("label", pr.label), ("settle_time_s", settle),
-                           ("recapture_fraction", captured.fraction), ("recapture_sigma", captured.sigma),
-                           ("recapture_lower_95", captured.lower_95),
-                           ("predicted_recapture", spin_pass * cool.inside_at_end),
-                           ("predicted_spin_up_pass", spin_pass),
-                           ("predicted_inside_at_end", cool.inside_at_end),
-                           ("linear_region_bound", bound),
-                           ("simulated_outside_linear_fraction", sim.outside_linear_fraction),
-                           ("simulated_beyond_capture_fraction", sim.beyond_capture_fraction),
-                           ("time_to_recool_s", recool), ("predicted_time_to_recool_s", pred_recool),
-                           ("recool_time_ratio", pred_recool / recool if recool > 0 else math.nan),
-                           ("cycle_time_s", settle + recool),
-                           ("predicted_cycle_time_s", settle + pred_recool),
-                           ("stages", describe_stages(stages, model.mass_kg * w0**2))):
+        row = compare_recovery(simulated[f"recovery/{name}"], spin, stages, modes=modes, allowed=allowed,
+                               times_s=pred_times, radius_m=radius, capture_radius_m=r_cap,
+                               excursion_radii_m=_EXCURSION_GRID * r_cap, quantiles=_QUANTILES,
+                               n_particles=n, energy_scale_J=model.mass_kg * w0**2)
+        for key, value in row.items():
             rows.setdefault(key, []).append(value)
         for fmt in ("csv", "npz"):
             ctx.export(f"waveform_{name}.{fmt}", functools.partial(
-                write_waveform, pr, sample_rate_hz=params.waveform_sample_rate_hz))
+                write_waveform, spin.protocol, sample_rate_hz=params.waveform_sample_rate_hz))
     for key, (dims, units) in _SERIES.items():
         data[key] = (("recovery", *dims), padded(rows[key]), {"units": units})
     for key, values in rows.items():
