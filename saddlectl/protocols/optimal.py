@@ -132,6 +132,19 @@ class OptimizationResult:
     kkt_residual: float = math.nan
 
 
+    def as_record(self) -> dict:
+        """The result as plain values (the protocol by :meth:`Protocol.as_record`), e.g. for a task."""
+        return {"protocol": self.protocol.as_record(), "metrics": dict(self.metrics),
+                "solver_objective": self.solver_objective, "status": self.status,
+                "iterations": self.iterations, "initial_metrics": dict(self.initial_metrics),
+                "kkt_residual": self.kkt_residual}
+
+    @classmethod
+    def from_record(cls, record: dict) -> OptimizationResult:
+        """The result of an :meth:`as_record` mapping."""
+        return cls(**{**record, "protocol": Protocol.from_record(record["protocol"])})
+
+
 class CovarianceIntegrator:
     """RK4 sub-steps of the covariance dynamics in units of the initial standard deviations.
 

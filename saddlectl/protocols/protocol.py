@@ -163,6 +163,20 @@ class Protocol:
         keep = np.concatenate([[True], np.diff(ts) > 0])  # zero-length pieces
         return cls(ts[keep], ws[keep], slew_limit_rad_s2=slew_limit_rad_s2, **kwargs)
 
+    @classmethod
+    def from_record(cls, record: dict) -> Protocol:
+        """The protocol of an :meth:`as_record` mapping (e.g. a task's result, read back)."""
+        return cls(**record)
+
+    def as_record(self) -> dict:
+        """The protocol's fields as plain values (arrays, numbers, strings; JSON-able with the
+        checkpoint's lossless codec), so that a task can return it; :meth:`from_record` rebuilds it."""
+        return {"times_s": self.times_s, "omega_rad_s": self.omega_rad_s,
+                "omega_max_rad_s": self.omega_max_rad_s, "slew_limit_rad_s2": self.slew_limit_rad_s2,
+                "theta0_rad": self.theta0_rad,
+                "feedback_windows_s": [list(w) for w in self.feedback_windows_s],
+                "force_limit_N": self.force_limit_N, "label": self.label, "light_off_s": self.light_off_s}
+
     # ------------------------------------------------------------------ evaluation
     @property
     def duration_s(self) -> float:

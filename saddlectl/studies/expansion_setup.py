@@ -1,5 +1,6 @@
 """What the expansion kinds (``expansion_*``, ``recovery``, ``quantum_expansion``) share: their parameters,
-the stopping problem of those parameters and the Monte Carlo check of a protocol through the executor.
+the stopping problem of those parameters, the switching optimisation as a task (:class:`SwitchingTask`)
+and the Monte Carlo check of a protocol through the executor.
 
 Not a study kind: the kinds import from here, never from each other.
 """
@@ -9,6 +10,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -20,7 +22,7 @@ from saddlectl.errors import SolverError
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance
-from saddlectl.protocols.optimal import ProblemSetup, optimal_ramp
+from saddlectl.protocols.optimal import OptimizationResult, ProblemSetup, optimal_ramp, optimal_switching
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.protocols.slow_stop import slow_stop
 from saddlectl.studies.executors import TaskFailure
@@ -32,10 +34,12 @@ from saddlectl.studies.param_checks import (
     check_samples,
     check_steps,
 )
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
 
-__all__ = ["ExpansionParams", "InitialParams", "MpcParams", "ObjectiveParams", "RampParams",
-           "map_checked", "monte_carlo_check", "mpc_problem", "padded", "setup_problem", "study_ramp"]
+__all__ = ["ExpansionParams", "InitialParams", "MpcParams", "ObjectiveParams", "RampParams", "SwitchingTask",
+           "map_checked", "monte_carlo_check", "mpc_problem", "optimal_switchings", "padded", "setup_problem",
+           "study_ramp", "switching_task"]
 
 #: the MPC of the slow stop holds the particle this long after Omega reaches 0 [s]
 MPC_HOLD_S = 1e-6
@@ -174,6 +178,77 @@ def mpc_problem(model, params: MpcParams):
                            input_weight=params.input_weight, force_limit_N=params.force_limit_N,
                            position_limit_m=params.position_limit_m, qp=params.qp)
     return lgm, setup, oc, stop.with_feedback, stop.without_feedback, settings, stop.duration_s
+
+
+@dataclass(frozen=True)
+class SwitchingTask:
+    """Task payload: one switching-time optimisation (:func:`switching_task`).
+
+    Attributes
+    ----------
+    setup_json : str
+        The setup (:func:`~saddlectl.studies.payloads.setup_json`).
+    params_json : str
+        The :class:`ExpansionParams` of the stopping problem (JSON).
+    levels_omega_ratio : tuple of float
+        The levels in units of Omega_c (the first is replaced by omega0 exactly).
+    release, grid_points, starts, max_iter
+        Options of :func:`~saddlectl.protocols.optimal.optimal_switching`.
+    """
+
+    setup_json: str
+    params_json: str
+    levels_omega_ratio: tuple[float, ...]
+    release: bool
+    grid_points: int
+    starts: int
+    max_iter: int
+
+
+@functools.lru_cache(maxsize=4)
+def _problem_of(setup_json_text: str, params_json: str):
+    """:func:`setup_problem` of a task's setup and parameters (cached per process)."""
+    return setup_problem(model_of(setup_json_text), ExpansionParams.model_validate_json(params_json))
+
+
+def switching_task(task: SwitchingTask) -> dict:
+    """:func:`~saddlectl.protocols.optimal.optimal_switching` of one level sequence (a task function).
+
+    Returns
+    -------
+    dict
+        :meth:`~saddlectl.protocols.optimal.OptimizationResult.as_record` and ``solve_time_s``, the
+        optimiser's wall time [s].
+    """
+    lgm, setup, oc = _problem_of(task.setup_json, task.params_json)
+    levels = [r * oc for r in task.levels_omega_ratio]
+    levels[0] = setup.omega0_rad_s
+    started = time.perf_counter()
+    result = optimal_switching(lgm, setup, levels, release=task.release, grid_points=task.grid_points,
+                               starts=task.starts, max_iter=task.max_iter)
+    return {**result.as_record(), "solve_time_s": time.perf_counter() - started}
+
+
+def optimal_switchings(model, params: ExpansionParams, ctx, sequences: dict[str, list[float]], *,
+                       release: bool = False, grid_points: int, starts: int, max_iter: int
+                       ) -> dict[str, tuple[OptimizationResult, float]]:
+    """The switching optimisation of every level sequence (by name, in units of Omega_c) through
+    ``ctx.map`` (tasks ``switching/<name>``): ``{name: (OptimizationResult, solve time [s])}``.
+
+    Raises
+    ------
+    SolverError
+        A task failed (its one-line error).
+    """
+    text = setup_json(model)
+    base = ExpansionParams.model_validate(params.model_dump(include=set(ExpansionParams.model_fields)))
+    tasks = {f"switching/{name}": SwitchingTask(text, base.model_dump_json(), tuple(ratios), release,
+                                                grid_points, starts, max_iter)
+             for name, ratios in sequences.items()}
+    results = map_checked(ctx, switching_task, tasks, "switching optimisations")
+    return {name: (OptimizationResult.from_record({k: v for k, v in results[f"switching/{name}"].items()
+                                                   if k != "solve_time_s"}),
+                   results[f"switching/{name}"]["solve_time_s"]) for name in sequences}
 
 
 def map_checked(ctx, fn, tasks: dict, desc: str, *, chunk_size: int = 1) -> dict:

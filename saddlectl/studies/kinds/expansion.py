@@ -34,6 +34,7 @@ from saddlectl.studies.expansion_setup import (
     RampParams,
     monte_carlo_check,
     mpc_problem,
+    optimal_switchings,
     padded,
     setup_problem,
     study_ramp,
@@ -250,13 +251,13 @@ def _metrics(lgm, setup, protocol):
 # ---------------------------------------------------------------------- expansion_switching
 def compute_switching(model, params: SwitchingParams, ctx) -> xr.Dataset:
     lgm, setup, oc = setup_problem(model, params)
+    names = [f"switching{i}" for i in range(len(params.levels_omega_ratio))]
+    results = optimal_switchings(model, params, ctx, dict(zip(names, params.levels_omega_ratio, strict=True)),
+                                 grid_points=params.grid_points, starts=params.starts,
+                                 max_iter=params.max_iter)
     parts, best = [], None
-    for i, ratios in enumerate(params.levels_omega_ratio):
-        levels = [r * oc for r in ratios]
-        levels[0] = setup.omega0_rad_s
-        result = optimal_switching(lgm, setup, levels, grid_points=params.grid_points,
-                                   starts=params.starts, max_iter=params.max_iter)
-        name = f"switching{i}"
+    for name, ratios in zip(names, params.levels_omega_ratio, strict=True):
+        result, _ = results[name]
         check = monte_carlo_check(lgm, result.protocol, setup.covariance0, params, ctx, name)
         parts.append(_protocol_row(
             name, result.protocol, result.metrics, check,
