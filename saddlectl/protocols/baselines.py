@@ -8,7 +8,9 @@
 
 Each gives its Gaussian propagation (:func:`~saddlectl.protocols.coherence.propagate_coherence`)
 and its exact coherence function at T with a non-Gaussian decoherence function
-(:func:`~saddlectl.protocols.coherence_function.exact_coherence`).
+(:func:`~saddlectl.protocols.coherence_function.exact_coherence`); :class:`FreeExpansionPrediction`
+and :class:`TweezerPrediction` (:func:`same_power_tweezer`) hold them with their noise for
+:func:`~saddlectl.protocols.comparison.coherence_figures`.
 """
 
 from __future__ import annotations
@@ -146,3 +148,114 @@ class LoweredTweezer:
                                gaussian_noise=lambda t: velocity_noise(recoil * self.ratio(t) ** 2, m),
                                decoherence=decoherence, axis=axis,
                                fastest_rate_rad_s=float(np.max(self.frequencies_rad_s)))
+
+
+@dataclass(frozen=True)
+class FreeExpansionPrediction:
+    """Free expansion as an :class:`~saddlectl.protocols.comparison.ExpansionPrediction` (no recoil).
+
+    Attributes
+    ----------
+    covariance0 : ndarray (6, 6)
+        Lab covariance at t = 0.
+    mass_kg, damping_rate_per_s : float
+        Particle mass [kg] and gas damping rate [1/s].
+    gas_noise : ndarray (6, 6)
+        Q of the gas noise [m^2/s^3] (the Gaussian curves).
+    decoherence : callable
+        Gamma(Delta) [1/s] of the gas as collisions (the exact coherence function).
+    duration_s : float
+        T [s].
+    axis : int
+        Lab axis of the coherence function.
+    """
+
+    covariance0: np.ndarray
+    mass_kg: float
+    damping_rate_per_s: float
+    gas_noise: np.ndarray
+    decoherence: Callable
+    duration_s: float
+    axis: int
+    has_recoil = False
+
+    def curves(self, times_s, *, gas: bool = True, recoil: bool = True) -> CoherencePropagation:
+        """:func:`free_expansion` with the gas noise (``gas``); there is no recoil."""
+        return free_expansion(times_s, self.covariance0, mass_kg=self.mass_kg,
+                              damping_rate_per_s=self.damping_rate_per_s, gas_noise=self.gas_noise * gas)
+
+    def exact(self, *, recoil: bool = True) -> CoherenceFunction:
+        """:func:`free_expansion_exact` at T (the same with and without ``recoil``)."""
+        return free_expansion_exact(self.duration_s, self.covariance0, mass_kg=self.mass_kg,
+                                    damping_rate_per_s=self.damping_rate_per_s,
+                                    decoherence=self.decoherence, axis=self.axis)
+
+
+@dataclass(frozen=True)
+class TweezerPrediction:
+    """A :class:`LoweredTweezer` with its force noise as an
+    :class:`~saddlectl.protocols.comparison.ExpansionPrediction`.
+
+    Attributes
+    ----------
+    tweezer : LoweredTweezer
+    gas_psd_N2_s, recoil_psd_N2_s : ndarray (3,)
+        Two-sided force PSDs [N^2 s] per lab axis (the recoil at the initial power).
+    decoherence : callable
+        Gamma(Delta) [1/s] of the gas as collisions.
+    duration_s : float
+        T [s].
+    axis : int
+        Lab axis of the coherence function.
+    """
+
+    tweezer: LoweredTweezer
+    gas_psd_N2_s: np.ndarray
+    recoil_psd_N2_s: np.ndarray
+    decoherence: Callable
+    duration_s: float
+    axis: int
+    has_recoil = True
+
+    def curves(self, times_s, *, gas: bool = True, recoil: bool = True) -> CoherencePropagation:
+        """:meth:`LoweredTweezer.coherence` with the chosen force noises."""
+        return self.tweezer.coherence(times_s, gas_psd_N2_s=self.gas_psd_N2_s * gas,
+                                      recoil_psd_N2_s=self.recoil_psd_N2_s * recoil)
+
+    def exact(self, *, recoil: bool = True) -> CoherenceFunction:
+        """:meth:`LoweredTweezer.exact_coherence` at T, with or without the recoil."""
+        return self.tweezer.exact_coherence(
+            self.duration_s, recoil_psd_N2_s=self.recoil_psd_N2_s if recoil else np.zeros(3),
+            decoherence=self.decoherence, axis=self.axis)
+
+
+def same_power_tweezer(model, saddle_covariance0: np.ndarray, *, slew_limit_rad_s2: float,
+                       final_ratio: float, decoherence: Callable, duration_s: float,
+                       axis: int) -> TweezerPrediction:
+    """The Gaussian tweezer of the saddle's power (:meth:`~saddlectl.model.TrapModel.tweezer`),
+    lowered from the saddle state (:meth:`LoweredTweezer.from_saddle_state`), with its gas and
+    recoil force noise (no recoil without ``forces.photon_recoil``).
+
+    Parameters
+    ----------
+    model : TrapModel
+        The saddle's setup.
+    saddle_covariance0 : ndarray (6, 6)
+        The saddle state at t = 0 (lab frame).
+    slew_limit_rad_s2, final_ratio : float
+        See :meth:`LoweredTweezer.from_saddle_state`.
+    decoherence : callable
+        Gamma(Delta) [1/s] of the gas as collisions.
+    duration_s : float
+        T [s].
+    axis : int
+        Lab axis of the coherence function.
+    """
+    tweezer = LoweredTweezer.from_saddle_state(
+        saddle_covariance0, frequencies_rad_s=model.gaussian_tweezer_frequencies_rad_s,
+        mass_kg=model.mass_kg, damping_rate_per_s=model.damping_rate_per_s,
+        slew_limit_rad_s2=slew_limit_rad_s2, final_ratio=final_ratio)
+    recoil = (model.tweezer().recoil_force_psd_two_sided if model.setup.forces.photon_recoil
+              else np.zeros(3))
+    return TweezerPrediction(tweezer, np.asarray(model.gas_force_psd_two_sided, float),
+                             np.asarray(recoil, float), decoherence, float(duration_s), int(axis))

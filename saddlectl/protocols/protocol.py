@@ -223,6 +223,15 @@ class Protocol:
         """theta(T) [rad]; the saddle stays at this angle once Omega = 0."""
         return float(self.theta(self.duration_s))
 
+    @property
+    def stop_time_s(self) -> float:
+        """The time [s] the rotation reaches 0 for good: the knot after the last one with Omega > 0
+        (0 when Omega is 0 throughout)."""
+        moving = np.nonzero(self.omega_rad_s > 0)[0]
+        if not moving.size:
+            return 0.0
+        return float(self.times_s[min(moving[-1] + 1, self.times_s.size - 1)])
+
     def feedback_on(self, t) -> np.ndarray:
         """True where t [s] lies in a feedback window."""
         t = np.asarray(t, float)

@@ -17,11 +17,12 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.control.mpc import MpcSettings
-from saddlectl.errors import SolverError
+from saddlectl.control.mpc import MpcSettings, predict_closed_loop
+from saddlectl.errors import ConfigError, SolverError
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.linear.gaussian import LinearGaussianModel
-from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance
+from saddlectl.protocols.comparison import FeedbackReleasePrediction, release_search, release_times
+from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance, peak_separation_m
 from saddlectl.protocols.optimal import OptimizationResult, ProblemSetup, optimal_ramp, optimal_switching
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.protocols.slow_stop import slow_stop
@@ -37,9 +38,26 @@ from saddlectl.studies.param_checks import (
 from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
 
-__all__ = ["ExpansionParams", "InitialParams", "MpcParams", "ObjectiveParams", "RampParams", "SwitchingTask",
-           "map_checked", "monte_carlo_check", "mpc_problem", "optimal_switchings", "padded", "setup_problem",
-           "study_ramp", "switching_task"]
+__all__ = [
+    "ExpansionParams",
+    "InitialParams",
+    "MpcParams",
+    "ObjectiveParams",
+    "RampParams",
+    "ReleaseSearchTask",
+    "SwitchingTask",
+    "map_checked",
+    "monte_carlo_check",
+    "mpc_problem",
+    "mpc_problem_filling",
+    "mpc_release_problem",
+    "optimal_switchings",
+    "padded",
+    "release_search_task",
+    "setup_problem",
+    "study_ramp",
+    "switching_task",
+]
 
 #: the MPC of the slow stop holds the particle this long after Omega reaches 0 [s]
 MPC_HOLD_S = 1e-6
@@ -264,6 +282,86 @@ def map_checked(ctx, fn, tasks: dict, desc: str, *, chunk_size: int = 1) -> dict
         if isinstance(result, TaskFailure):
             raise SolverError(f"{key}: {result.message}")
     return results
+
+
+def mpc_problem_filling(model, params: MpcParams, duration_s: float):
+    """:func:`mpc_problem` with the free expansion chosen so that the protocol ends at T [s].
+
+    The ramp is snapped to the orientation, which changes its length: the expansion (from
+    ``params.expansion_s``) is corrected once.
+
+    Raises
+    ------
+    ConfigError
+        The ramp leaves no time for an expansion before T (names ``params.mpc.ramp_duration_s``).
+    """
+    expansion = params.expansion_s
+    for _ in range(2):
+        if expansion <= 0:
+            raise ConfigError(f"params.mpc.ramp_duration_s: got {params.ramp_duration_s!r}, expected "
+                              f"less than duration_s - 1 us = {duration_s - MPC_HOLD_S:.6g} s")
+        problem = mpc_problem(model, MpcParams.model_validate({**params.model_dump(),
+                                                               "expansion_s": expansion}))
+        expansion += duration_s - problem[-1]
+    return problem
+
+
+@dataclass(frozen=True)
+class ReleaseSearchTask:
+    """Task payload: the light-off times of one MPC-held slow stop (:func:`release_search_task`).
+
+    Attributes
+    ----------
+    setup_json : str
+        The setup (:func:`~saddlectl.studies.payloads.setup_json`).
+    params_json : str
+        Its :class:`MpcParams` (JSON), ``expansion_s`` the first guess of :func:`mpc_problem_filling`.
+    duration_s : float
+        T [s].
+    n_release : int
+        Light-off times tried (:func:`~saddlectl.protocols.comparison.release_times`).
+    release : bool
+        Whether the light may go off at all.
+    axis : int
+        Lab axis of the coherence length.
+    """
+
+    setup_json: str
+    params_json: str
+    duration_s: float
+    n_release: int
+    release: bool
+    axis: int
+
+
+def mpc_release_problem(model, params: MpcParams, duration_s: float, axis: int):
+    """(:class:`~saddlectl.protocols.comparison.FeedbackReleasePrediction` of the MPC-held stop
+    filling T, its MpcSettings): the closed loop predicted by
+    :func:`~saddlectl.control.mpc.predict_closed_loop` to the end of the feedback window."""
+    lgm, setup, _, with_fb, _, settings, total = mpc_problem_filling(model, params, duration_s)
+    fs = settings.sample_rate_hz
+    closed = predict_closed_loop(lgm, with_fb, settings, setup.covariance0, math.ceil(total * fs) + 1)
+    return FeedbackReleasePrediction(lgm, with_fb, closed, with_fb.feedback_windows_s[0][1], fs,
+                                     duration_s, axis), settings
+
+
+def release_search_task(task: ReleaseSearchTask) -> dict:
+    """xi at T [m] and admissibility of each light-off time of one ramp (a task function).
+
+    Returns
+    -------
+    dict
+        ``coherence_length_m`` and ``admissible``, one per
+        :func:`~saddlectl.protocols.comparison.release_times` (objective and linear radius of the
+        parameters).
+    """
+    model = model_of(task.setup_json)
+    params = MpcParams.model_validate_json(task.params_json)
+    prediction, _ = mpc_release_problem(model, params, task.duration_s, task.axis)
+    offs = release_times(prediction.feedback_end_s, task.duration_s, task.n_release, release=task.release)
+    found = release_search(prediction, offs, objective=ExpansionObjective(**params.objective.model_dump()),
+                           radius_m=params.objective.linear_fraction * peak_separation_m(model))
+    return {"coherence_length_m": [xi for xi, _ in found], "admissible": [ok for _, ok in found]}
 
 
 def monte_carlo_check(lgm, protocol: Protocol, p0, params: ExpansionParams, ctx, name: str,

@@ -44,39 +44,37 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.control.mpc import MpcController, predict_closed_loop
+from saddlectl.control.mpc import MpcController
 from saddlectl.errors import ConfigError
-from saddlectl.linear.gaussian import velocity_noise
-from saddlectl.protocols.baselines import LoweredTweezer, free_expansion, free_expansion_exact
-from saddlectl.protocols.coherence import (
-    CoherencePropagation,
-    protocol_coherence,
+from saddlectl.protocols.baselines import FreeExpansionPrediction, same_power_tweezer
+from saddlectl.protocols.coherence_function import gas_decoherence_of
+from saddlectl.protocols.comparison import (
+    OpenLoopPrediction,
+    best_release,
+    coherence_figures,
+    release_times,
 )
-from saddlectl.protocols.coherence_function import (
-    gas_decoherence_of,
-    protocol_exact_coherence,
-)
-from saddlectl.protocols.feedback_release import feedback_then_open_coherence, feedback_then_open_exact
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_switching
-from saddlectl.protocols.protocol import Protocol
 from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.expansion_setup import (
+    MPC_HOLD_S,
     ExpansionParams,
     MpcParams,
     ObjectiveParams,
     RampParams,
+    ReleaseSearchTask,
+    map_checked,
     monte_carlo_check,
-    mpc_problem,
+    mpc_release_problem,
+    release_search_task,
     setup_problem,
     study_ramp,
 )
@@ -87,14 +85,12 @@ from saddlectl.studies.param_checks import (
     check_rate_against_omega,
     check_samples,
 )
+from saddlectl.studies.payloads import setup_json
 from saddlectl.studies.registry import StudyKind, register
 
 BASELINES = ("free", "tweezer")
-NOISES = ("gas", "recoil", "none")
-
-
-#: mpc_problem holds the MPC for 1 us after Omega reaches 0 [s]
-MPC_HOLD_S = 1e-6
+#: separations of the stored coherence functions, in units of their Gaussian part's xi
+SEPARATION_RATIOS = np.linspace(0.0, 3.0, 41)
 
 
 class MpcOptions(BaseModel):
@@ -155,146 +151,45 @@ def _check_params(params: QuantumExpansionParams, setup_data: dict) -> None:
                           f"(the direction of params.axis = {params.axis!r})")
 
 
-def _noise_options(lgm) -> dict:
-    """(Q with the light on, Q once it is off) [m^2/s^3] of each decoherence channel alone."""
-    recoil = lgm.model.recoil_force_psd_two_sided if lgm.model.setup.forces.photon_recoil else np.zeros(3)
-    zero = np.zeros((6, 6))
-    return {"gas": (lgm.gas_noise, lgm.gas_noise),
-            "recoil": (velocity_noise(recoil, lgm.mass_kg), zero), "none": (zero, zero)}
-
-
-def _stop_time(protocol: Protocol) -> float:
-    """The time [s] the rotation reaches 0 for good (its last knot with Omega > 0, the next one)."""
-    moving = np.nonzero(protocol.omega_rad_s > 0)[0]
-    if not moving.size:
-        return 0.0
-    return float(protocol.times_s[min(moving[-1] + 1, protocol.times_s.size - 1)])
-
-
-def _tweezer(model, p_saddle0, params) -> tuple[LoweredTweezer, np.ndarray]:
-    """The lowered same-power tweezer from the saddle state, and its recoil PSD [N^2 s]."""
-    tweezer = LoweredTweezer.from_saddle_state(
-        p_saddle0, frequencies_rad_s=model.gaussian_tweezer_frequencies_rad_s, mass_kg=model.mass_kg,
-        damping_rate_per_s=model.damping_rate_per_s, slew_limit_rad_s2=params.slew_limit_rad_s2,
-        final_ratio=params.tweezer_final_ratio)
-    recoil = (model.tweezer().recoil_force_psd_two_sided if model.setup.forces.photon_recoil
-              else np.zeros(3))
-    return tweezer, recoil
-
-
-def _mpc_protocol(model, params: QuantumExpansionParams, ramp_duration_s: float):
-    """The MPC protocol of ``expansion_mpc`` with its free expansion filling T exactly."""
+def _mpc_params(params: QuantumExpansionParams, ramp_duration_s: float) -> MpcParams:
+    """The ``expansion_mpc`` parameters of one ramp, its expansion the first guess filling T."""
     base = {key: getattr(params, key) for key in ExpansionParams.model_fields}
     options = params.mpc.model_dump(exclude={"enabled", "ramp_duration_s", "n_particles"})
-    expansion = params.duration_s - ramp_duration_s - MPC_HOLD_S
-    for _ in range(2):  # the ramp is snapped to the orientation: correct the expansion once
-        if expansion <= 0:
-            raise ConfigError(f"params.mpc.ramp_duration_s: got {ramp_duration_s!r}, expected "
-                              f"less than duration_s - 1 us = {params.duration_s - MPC_HOLD_S:.6g} s")
-        problem = mpc_problem(model, MpcParams(**base, **options, ramp_duration_s=ramp_duration_s,
-                                               expansion_s=expansion))
-        expansion += params.duration_s - problem[-1]
-    return problem
+    return MpcParams(**base, **options, ramp_duration_s=ramp_duration_s,
+                     expansion_s=params.duration_s - ramp_duration_s - MPC_HOLD_S)
 
 
-@dataclass(frozen=True)
-class _Method:
-    """One expansion method: its protocol, prediction and Monte Carlo check."""
-
-    name: str
-    protocol: Protocol
-    curves: Callable  # (times [s], (Q on, Q off), lit=False) -> CoherencePropagation
-    check: Callable  # () -> verify dataset
-    exact: Callable  # (gas=True, recoil=True) -> CoherenceFunction at T
-    extra_attrs: dict = dataclasses.field(default_factory=dict)
-    lit_check: Callable | None = None  # () -> verify dataset of the same knots with the light on
-
-
-def _admissible(curves: CoherencePropagation, params, radius: float) -> bool:
-    """Purity at T above the floor and the escape probability at T within the bound."""
-    c = curves.covariances[-1]
-    return bool(curves.purity()[-1] >= params.objective.purity_floor and transverse_escape_probability(
-        c[0, 0], c[0, 1], c[1, 1], radius) <= params.objective.escape_probability_max)
-
-
-def _open_method(name, result, lgm, p0, params, ctx, solve_time_s: float) -> _Method:
-    """An optimised stopping protocol without feedback (switching, smooth ramp)."""
-    pr = result.protocol
-
-    def curves(times, noise=(None, None), lit=False):  # lit: the light on to T
-        return protocol_coherence(lgm, dataclasses.replace(pr, light_off_s=None) if lit else pr,
-                                  times, p0, noise=noise[0], noise_off=noise[1])
-
-    def exact(gas=True, recoil=True):
-        return protocol_exact_coherence(lgm, pr, p0, axis=LAB_AXES.index(params.axis),
-                                        duration_s=params.duration_s, gas=gas, recoil=recoil)
-
-    lit = dataclasses.replace(pr, light_off_s=None, label=f"{pr.label.split(', light off')[0]}, light on")
-    return _Method(name, pr, curves=curves, exact=exact,
-                   check=lambda: monte_carlo_check(lgm, pr, p0, params, ctx, name),
-                   lit_check=None if pr.light_off_s is None else lambda: monte_carlo_check(
-                       lgm, lit, p0, params, ctx, f"{name}_light_on"),
-                   extra_attrs={"solver_status": result.status, "solver_iterations": result.iterations,
-                                "solver_time_s": solve_time_s,
-                                "solver_kkt_residual": result.kkt_residual})
+def _mpc_method(model, params: QuantumExpansionParams, ctx, k: int):
+    """The slow stop held by MPC: the ramp duration and light-off time with the largest admissible
+    coherence length at T, every ramp searched through ``ctx.map``; (prediction, its MpcSettings,
+    the solver attributes)."""
+    ramps = params.mpc.ramp_duration_s
+    text = setup_json(model)
+    found = map_checked(ctx, release_search_task, {f"release_search/{i}": ReleaseSearchTask(
+        text, _mpc_params(params, tau).model_dump_json(), params.duration_s, params.n_release,
+        params.release, k) for i, tau in enumerate(ramps)}, "MPC light-off search")
+    searches = [list(zip(r["coherence_length_m"], r["admissible"], strict=True)) for r in found.values()]
+    i, j, best_xi = best_release(searches)
+    searched = {}
+    for tau, search in zip(ramps, searches, strict=True):
+        searched[tau] = max([searched.get(tau, -math.inf)] + [xi if ok else -math.inf for xi, ok in search])
+    prediction, settings = mpc_release_problem(model, _mpc_params(params, ramps[i]), params.duration_s, k)
+    off = release_times(prediction.feedback_end_s, params.duration_s, params.n_release,
+                        release=params.release)[j]
+    best = dataclasses.replace(prediction.protocol, light_off_s=off)
+    if off is not None:
+        best = dataclasses.replace(best, label=f"{best.label}, light off at {off * 1e6:.4g} us")
+    prediction = dataclasses.replace(prediction, protocol=best)
+    xi0 = float(prediction.curves([0.0]).coherence_length_m()[0, k])
+    return prediction, settings, {"admissible": int(math.isfinite(best_xi)),
+                                  "ramp_duration_s": float(best.times_s[1]),
+                                  "searched_ramp_duration_s": list(searched),
+                                  "searched_coherence_length_gain": [v / xi0 for v in searched.values()]}
 
 
-def _mpc_method(model, lgm, p0, params, ctx) -> _Method:
-    """The slow stop held by MPC: the ramp duration and light-off time (after the feedback window,
-    or none) with the largest admissible coherence length at T (closed-loop prediction)."""
-    radius = params.objective.linear_fraction * peak_separation_m(model)
-    k = LAB_AXES.index(params.axis)
-    best, best_xi, searched = None, -math.inf, {}
-    for tau in params.mpc.ramp_duration_s:
-        *_, with_fb, _, settings, total = _mpc_protocol(model, params, tau)
-        fs = settings.sample_rate_hz
-        closed = predict_closed_loop(lgm, with_fb, settings, p0, math.ceil(total * fs) + 1)
-        fb_end = with_fb.feedback_windows_s[0][1]
-        offs = [None] + (list(np.linspace(fb_end, params.duration_s, params.n_release)[:-1])
-                         if params.release else [])
-        for off in offs:
-            pr = dataclasses.replace(with_fb, light_off_s=off)
-            end = feedback_then_open_coherence(lgm, pr, closed, feedback_end_s=fb_end,
-                                               sample_rate_hz=fs, times_s=[0.0, params.duration_s])
-            xi = float(end.coherence_length_m()[-1, k])
-            admissible = _admissible(end, params, radius)
-            searched[tau] = max(searched.get(tau, -math.inf), xi if admissible else -math.inf)
-            if best is None or (admissible and xi > best_xi):
-                best, best_xi = (pr, closed, fb_end, settings), (xi if admissible else -math.inf)
-    best, closed, fb_end, settings = best
-    fs = settings.sample_rate_hz
-    if best.light_off_s is not None:
-        best = dataclasses.replace(best, label=f"{best.label}, light off at "
-                                               f"{best.light_off_s * 1e6:.4g} us")
-    n_mc = params.mpc.n_particles or params.n_particles
-    window = {"feedback_end_s": fb_end, "sample_rate_hz": fs}
-    controller = MpcController(lgm, best, settings, n_mc, p0)
-
-    def predicted(ts):
-        return feedback_then_open_coherence(lgm, best, closed, times_s=ts, **window).covariances
-
-    def check():
-        return monte_carlo_check(lgm, best, p0, params.model_copy(update={"n_particles": n_mc}), ctx,
-                                 "mpc", predicted=predicted, controller=controller, sample_rate_hz=fs)
-
-    def curves(times, noise=(None, None), lit=False):  # lit: the light on to T
-        return feedback_then_open_coherence(
-            lgm, dataclasses.replace(best, light_off_s=None) if lit else best, closed, times_s=times,
-            noise_on=noise[0], noise_off=noise[1], **window)
-
-    def exact(gas=True, recoil=True):
-        return feedback_then_open_exact(lgm, best, closed, duration_s=params.duration_s, axis=k,
-                                        gas=gas, recoil=recoil, **window)
-
-    xi0 = float(feedback_then_open_coherence(lgm, best, closed, times_s=[0.0], **window)
-                .coherence_length_m()[0, k])
-    return _Method("mpc", best, curves=curves, exact=exact,
-                   check=check, extra_attrs={"admissible": int(math.isfinite(best_xi)),
-                                             "ramp_duration_s": float(best.times_s[1]),
-                                             "searched_ramp_duration_s": list(searched),
-                                             "searched_coherence_length_gain": [
-                                                 v / xi0 for v in searched.values()],
-                                             "controller": controller})
+def _solver_attrs(result, solve_time_s: float) -> dict:
+    return {"solver_status": result.status, "solver_iterations": result.iterations,
+            "solver_time_s": solve_time_s, "solver_kkt_residual": result.kkt_residual}
 
 
 def _check_attrs(name: str, check) -> dict:
@@ -308,29 +203,23 @@ def _check_attrs(name: str, check) -> dict:
             f"{name}__n_particles": check.attrs["n_particles"]}
 
 
-def _curve_vars(name: str, curves, k: int) -> dict:
-    dim = ("time",)
-    return {f"{name}__coherence_length": (dim, curves.coherence_length_m()[:, k], {"units": "m"}),
-            f"{name}__purity": (dim, curves.purity(), {"units": "1"}),
-            f"{name}__predicted_position_std": (("time", "axis"), curves.position_std_m(),
-                                                {"units": "m"})}
-
-
-#: separations of the stored coherence functions, in units of their Gaussian part's xi
-SEPARATION_RATIOS = np.linspace(0.0, 3.0, 41)
-
-
-def _exact_vars(name: str, exact, gas_only, data: dict, attrs: dict) -> None:
-    """The exact figures at T (gas as collisions): xi, purity, the coherence function; and xi with
-    the gas alone (``gas_only``)."""
-    data[f"{name}__coherence_function"] = (("separation_ratio",), exact.coherence, {"units": "1"})
-    data[f"{name}__gaussian_part_coherence_function"] = (("separation_ratio",),
-                                                         exact.gaussian_coherence, {"units": "1"})
+def _figure_vars(name: str, fig, data: dict, attrs: dict) -> None:
+    """The curves, the exact figures at T (gas as collisions: xi, purity, the coherence function;
+    xi with the gas alone) and the decoherence split of :class:`CoherenceFigures` ``fig``."""
+    c, k, exact = fig.curves, fig.axis, fig.exact
+    data.update({f"{name}__coherence_length": (("time",), c.coherence_length_m()[:, k], {"units": "m"}),
+                 f"{name}__purity": (("time",), c.purity(), {"units": "1"}),
+                 f"{name}__predicted_position_std": (("time", "axis"), c.position_std_m(), {"units": "m"}),
+                 f"{name}__coherence_function": (("separation_ratio",), exact.coherence, {"units": "1"}),
+                 f"{name}__gaussian_part_coherence_function": (("separation_ratio",),
+                                                               exact.gaussian_coherence, {"units": "1"})})
     attrs.update({f"{name}__exact_coherence_length_m": exact.coherence_length_m,
                   f"{name}__exact_purity_final": exact.purity,
                   f"{name}__exact_purity_sigma": exact.purity_sigma,
                   f"{name}__gaussian_part_coherence_length_m": exact.gaussian_coherence_length_m,
-                  f"{name}__exact_coherence_length_gas_only_m": gas_only.coherence_length_m})
+                  f"{name}__exact_coherence_length_gas_only_m": fig.exact_gas_only.coherence_length_m,
+                  **{f"{name}__coherence_length_{n}_only_m": xi
+                     for n, xi in fig.coherence_length_only_m.items()}})
 
 
 def _nan_if_none(value):
@@ -340,8 +229,7 @@ def _nan_if_none(value):
 def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     """Protocols, their quantum figures (with the decoherence split and the light on), baselines."""
     lgm, setup, oc = setup_problem(model, params)
-    k = LAB_AXES.index(params.axis)
-    p0 = setup.covariance0
+    k, p0, T = LAB_AXES.index(params.axis), setup.covariance0, params.duration_s
     state0 = GaussianState.from_lab(p0, theta_rad=params.theta0_rad, omega_rad_s=setup.omega0_rad_s,
                                     mass_kg=lgm.mass_kg)
     occupations0 = state0.occupations(normal_modes(model, setup.omega0_rad_s))
@@ -353,74 +241,61 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                                   starts=params.switching_starts, max_iter=params.switching_max_iter)
     switching_time = time.perf_counter() - started
     ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol)
-    times = np.linspace(0.0, params.duration_s, params.n_times)
-    noises = _noise_options(lgm)
+    times = np.linspace(0.0, T, params.n_times)
     radius = params.objective.linear_fraction * peak_separation_m(model)
-    data, attrs = {}, {"axis": params.axis, "omega_c_rad_s": oc,
-                       "initial_occupations": occupations0.tolist(),
+    data, attrs = {}, {"axis": params.axis, "omega_c_rad_s": oc, "initial_occupations": occupations0.tolist(),
                        "initial_purity": state0.purity(), "purity_floor": params.objective.purity_floor,
                        "objective_quantity": params.objective.quantity}
-    methods = [_open_method("switching", switching, lgm, p0, params, ctx, switching_time),
-               _open_method("smooth", ramp, lgm, p0, params, ctx, ramp_time)]
+    methods = {name: (OpenLoopPrediction(lgm, result.protocol, p0, T, k), None, _solver_attrs(result, t_s))
+               for name, result, t_s in (("switching", switching, switching_time),
+                                         ("smooth", ramp, ramp_time))}
     if params.mpc.enabled:
-        methods.append(_mpc_method(model, lgm, p0, params, ctx))
-    attrs["protocols"] = ",".join(m.name for m in methods)
-    for m in methods:
-        name, pr = m.name, m.protocol
-        curves = m.curves(times)
-        data.update(_curve_vars(name, curves, k))
+        methods["mpc"] = _mpc_method(model, params, ctx, k)
+    attrs["protocols"] = ",".join(methods)
+    for name, (prediction, settings, extra) in methods.items():
+        pr = prediction.protocol
+        fig = coherence_figures(prediction, times)
+        _figure_vars(name, fig, data, attrs)
         data[f"{name}__knot_time"] = ((f"{name}__knot",), pr.times_s, {"units": "s"})
         data[f"{name}__knot_omega"] = ((f"{name}__knot",), pr.omega_rad_s, {"units": "rad/s"})
-        xi_t = float(curves.coherence_length_m()[-1, k])
-        c_t = curves.covariances[-1]
-        attrs[f"{name}__label"] = pr.label
-        attrs[f"{name}__escape_probability"] = float(transverse_escape_probability(
-            c_t[0, 0], c_t[0, 1], c_t[1, 1], radius))
-        attrs[f"{name}__light_off_s"] = _nan_if_none(pr.light_off_s)
-        attrs[f"{name}__stop_time_s"] = _stop_time(pr)
-        for noise_name in NOISES:
-            only = m.curves(np.array([0.0, params.duration_s]), noises[noise_name])
-            attrs[f"{name}__coherence_length_{noise_name}_only_m"] = float(
-                only.coherence_length_m()[-1, k])
-        _exact_vars(name, m.exact(), m.exact(recoil=False), data, attrs)
-        attrs[f"{name}__decoherence_factor"] = (attrs[f"{name}__exact_coherence_length_m"]
-                                                / attrs[f"{name}__coherence_length_none_only_m"])
-        attrs[f"{name}__gaussian_decoherence_factor"] = (
-            xi_t / attrs[f"{name}__coherence_length_none_only_m"])
-        lit_curves = m.curves(np.array([0.0, params.duration_s]), lit=True)
-        xi_lit = lit_curves.coherence_length_m()[:, k]
-        attrs[f"{name}__light_on_coherence_length_gain"] = float(xi_lit[-1] / xi_lit[0])
-        attrs[f"{name}__light_on_purity_final"] = float(lit_curves.purity()[-1])
-        check = m.check()
-        attrs.update(_check_attrs(name, check))
-        if m.lit_check is not None:  # where the light-on expansion leaves the linear region
-            attrs.update(_check_attrs(f"{name}_light_on", m.lit_check()))
-        for key, value in m.extra_attrs.items():
-            if key == "controller":
-                attrs[f"{name}__active_force_fraction"] = float(value.active_force_fraction)
-            else:
-                attrs[f"{name}__{key}"] = value
-    free = {"mass_kg": lgm.mass_kg, "damping_rate_per_s": model.damping_rate_per_s}
-    data.update(_curve_vars("free", free_expansion(times, p0, gas_noise=lgm.gas_noise, **free), k))
-    tweezer, tw_recoil = _tweezer(model, p0, params)
-    tw_gas = model.gas_force_psd_two_sided
-    data.update(_curve_vars("tweezer", tweezer.coherence(times, gas_psd_N2_s=tw_gas,
-                                                         recoil_psd_N2_s=tw_recoil), k))
-    gas_function, T = gas_decoherence_of(model), params.duration_s
-    free_exact = free_expansion_exact(T, p0, decoherence=gas_function, axis=k, **free)
-    _exact_vars("free", free_exact, free_exact, data, attrs)  # no recoil: gas only is the same
-    _exact_vars("tweezer", *(tweezer.exact_coherence(T, recoil_psd_N2_s=r, decoherence=gas_function, axis=k)
-                             for r in (tw_recoil, np.zeros(3))), data, attrs)
+        c_t = fig.curves.covariances[-1]
+        lit = prediction.light_on().curves(np.array([0.0, T]))
+        xi_lit = lit.coherence_length_m()[:, k]
+        attrs.update({f"{name}__label": pr.label, f"{name}__escape_probability": float(
+            transverse_escape_probability(c_t[0, 0], c_t[0, 1], c_t[1, 1], radius)),
+            f"{name}__light_off_s": _nan_if_none(pr.light_off_s), f"{name}__stop_time_s": pr.stop_time_s,
+            f"{name}__decoherence_factor": fig.decoherence_factor,
+            f"{name}__gaussian_decoherence_factor": fig.gaussian_decoherence_factor,
+            f"{name}__light_on_coherence_length_gain": float(xi_lit[-1] / xi_lit[0]),
+            f"{name}__light_on_purity_final": float(lit.purity()[-1])})
+        if settings is None:  # an open protocol, and (released) the same knots with the light on
+            attrs.update(_check_attrs(name, monte_carlo_check(lgm, pr, p0, params, ctx, name)))
+            if pr.light_off_s is not None:  # where the light-on expansion leaves the linear region
+                on = dataclasses.replace(pr, light_off_s=None, label=f"{pr.label.split(', light off')[0]}, "
+                                         "light on")
+                attrs.update(_check_attrs(f"{name}_light_on", monte_carlo_check(
+                    lgm, on, p0, params, ctx, f"{name}_light_on")))
+        else:
+            n_mc = params.mpc.n_particles or params.n_particles
+            check = monte_carlo_check(
+                lgm, pr, p0, params.model_copy(update={"n_particles": n_mc}), ctx, name,
+                predicted=lambda ts, prediction=prediction: prediction.curves(ts).covariances,
+                controller=MpcController(lgm, pr, settings, n_mc, p0), sample_rate_hz=settings.sample_rate_hz)
+            attrs.update(_check_attrs(name, check))
+            extra = {**extra, "active_force_fraction": check.attrs["controller_active_force_fraction"]}
+        attrs.update({f"{name}__{key}": value for key, value in extra.items()})
+    gas = gas_decoherence_of(model)
+    baselines = {"free": FreeExpansionPrediction(p0, lgm.mass_kg, model.damping_rate_per_s, lgm.gas_noise,
+                                                 gas, T, k),
+                 "tweezer": same_power_tweezer(model, p0, slew_limit_rad_s2=params.slew_limit_rad_s2,
+                                               final_ratio=params.tweezer_final_ratio, decoherence=gas,
+                                               duration_s=T, axis=k)}
+    for name, prediction in baselines.items():
+        _figure_vars(name, coherence_figures(prediction, times), data, attrs)
+    tweezer = baselines["tweezer"].tweezer
     attrs.update({"tweezer__tweezer_frequencies_hz": (tweezer.frequencies_rad_s / (2 * math.pi)).tolist(),
                   "tweezer__tweezer_ramp_time_s": tweezer.ramp_time_s,
                   "tweezer__tweezer_initial_occupation": tweezer.initial_occupation.tolist()})
-    end = np.array([0.0, T])  # the baselines' decoherence split, as the protocols'
-    for noise_name, (gas, recoil) in zip(NOISES, ((True, False), (False, True), (False, False)),
-                                         strict=True):
-        attrs[f"tweezer__coherence_length_{noise_name}_only_m"] = float(tweezer.coherence(
-            end, gas_psd_N2_s=tw_gas * gas, recoil_psd_N2_s=tw_recoil * recoil).coherence_length_m()[-1, k])
-        attrs[f"free__coherence_length_{noise_name}_only_m"] = float(free_expansion(
-            end, p0, gas_noise=lgm.gas_noise * gas, **free).coherence_length_m()[-1, k])
     ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s"}),
                                   "axis": ("axis", list(LAB_AXES), {"units": "1"}),
                                   "separation_ratio": ("separation_ratio", SEPARATION_RATIOS, {
