@@ -1,6 +1,6 @@
 """What the expansion kinds (``expansion_*``, ``recovery``, ``quantum_expansion``) share: their parameters,
-the stopping problem of those parameters, the switching optimisation as a task (:class:`SwitchingTask`)
-and the Monte Carlo check of a protocol through the executor.
+the stopping problem of those parameters and the Monte Carlo check of a protocol through the executor
+(their other sweeps as tasks: :mod:`saddlectl.studies.expansion_tasks`).
 
 Not a study kind: the kinds import from here, never from each other.
 """
@@ -10,20 +10,18 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.control.mpc import MpcSettings, predict_closed_loop
+from saddlectl.control.mpc import MpcSettings
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.linear.gaussian import LinearGaussianModel
-from saddlectl.protocols.comparison import FeedbackReleasePrediction, release_search, release_times
-from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance, peak_separation_m
-from saddlectl.protocols.optimal import OptimizationResult, ProblemSetup, optimal_ramp, optimal_switching
+from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance
+from saddlectl.protocols.optimal import ProblemSetup, optimal_ramp
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.protocols.slow_stop import slow_stop
 from saddlectl.studies.executors import TaskFailure
@@ -35,29 +33,11 @@ from saddlectl.studies.param_checks import (
     check_samples,
     check_steps,
 )
-from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
 
-__all__ = [
-    "ExpansionParams",
-    "InitialParams",
-    "MpcParams",
-    "ObjectiveParams",
-    "RampParams",
-    "ReleaseSearchTask",
-    "SwitchingTask",
-    "map_checked",
-    "monte_carlo_check",
-    "mpc_problem",
-    "mpc_problem_filling",
-    "mpc_release_problem",
-    "optimal_switchings",
-    "padded",
-    "release_search_task",
-    "setup_problem",
-    "study_ramp",
-    "switching_task",
-]
+__all__ = ["MPC_HOLD_S", "ExpansionParams", "InitialParams", "MpcParams", "ObjectiveParams", "RampParams",
+           "map_checked", "monte_carlo_check", "mpc_problem", "mpc_problem_filling", "padded",
+           "setup_problem", "study_ramp"]
 
 #: the MPC of the slow stop holds the particle this long after Omega reaches 0 [s]
 MPC_HOLD_S = 1e-6
@@ -198,77 +178,6 @@ def mpc_problem(model, params: MpcParams):
     return lgm, setup, oc, stop.with_feedback, stop.without_feedback, settings, stop.duration_s
 
 
-@dataclass(frozen=True)
-class SwitchingTask:
-    """Task payload: one switching-time optimisation (:func:`switching_task`).
-
-    Attributes
-    ----------
-    setup_json : str
-        The setup (:func:`~saddlectl.studies.payloads.setup_json`).
-    params_json : str
-        The :class:`ExpansionParams` of the stopping problem (JSON).
-    levels_omega_ratio : tuple of float
-        The levels in units of Omega_c (the first is replaced by omega0 exactly).
-    release, grid_points, starts, max_iter
-        Options of :func:`~saddlectl.protocols.optimal.optimal_switching`.
-    """
-
-    setup_json: str
-    params_json: str
-    levels_omega_ratio: tuple[float, ...]
-    release: bool
-    grid_points: int
-    starts: int
-    max_iter: int
-
-
-@functools.lru_cache(maxsize=4)
-def _problem_of(setup_json_text: str, params_json: str):
-    """:func:`setup_problem` of a task's setup and parameters (cached per process)."""
-    return setup_problem(model_of(setup_json_text), ExpansionParams.model_validate_json(params_json))
-
-
-def switching_task(task: SwitchingTask) -> dict:
-    """:func:`~saddlectl.protocols.optimal.optimal_switching` of one level sequence (a task function).
-
-    Returns
-    -------
-    dict
-        :meth:`~saddlectl.protocols.optimal.OptimizationResult.as_record` and ``solve_time_s``, the
-        optimiser's wall time [s].
-    """
-    lgm, setup, oc = _problem_of(task.setup_json, task.params_json)
-    levels = [r * oc for r in task.levels_omega_ratio]
-    levels[0] = setup.omega0_rad_s
-    started = time.perf_counter()
-    result = optimal_switching(lgm, setup, levels, release=task.release, grid_points=task.grid_points,
-                               starts=task.starts, max_iter=task.max_iter)
-    return {**result.as_record(), "solve_time_s": time.perf_counter() - started}
-
-
-def optimal_switchings(model, params: ExpansionParams, ctx, sequences: dict[str, list[float]], *,
-                       release: bool = False, grid_points: int, starts: int, max_iter: int
-                       ) -> dict[str, tuple[OptimizationResult, float]]:
-    """The switching optimisation of every level sequence (by name, in units of Omega_c) through
-    ``ctx.map`` (tasks ``switching/<name>``): ``{name: (OptimizationResult, solve time [s])}``.
-
-    Raises
-    ------
-    SolverError
-        A task failed (its one-line error).
-    """
-    text = setup_json(model)
-    base = ExpansionParams.model_validate(params.model_dump(include=set(ExpansionParams.model_fields)))
-    tasks = {f"switching/{name}": SwitchingTask(text, base.model_dump_json(), tuple(ratios), release,
-                                                grid_points, starts, max_iter)
-             for name, ratios in sequences.items()}
-    results = map_checked(ctx, switching_task, tasks, "switching optimisations")
-    return {name: (OptimizationResult.from_record({k: v for k, v in results[f"switching/{name}"].items()
-                                                   if k != "solve_time_s"}),
-                   results[f"switching/{name}"]["solve_time_s"]) for name in sequences}
-
-
 def map_checked(ctx, fn, tasks: dict, desc: str, *, chunk_size: int = 1) -> dict:
     """``ctx.map(fn, tasks)`` (chunked) with the first failed task raised.
 
@@ -304,64 +213,6 @@ def mpc_problem_filling(model, params: MpcParams, duration_s: float):
                                                                "expansion_s": expansion}))
         expansion += duration_s - problem[-1]
     return problem
-
-
-@dataclass(frozen=True)
-class ReleaseSearchTask:
-    """Task payload: the light-off times of one MPC-held slow stop (:func:`release_search_task`).
-
-    Attributes
-    ----------
-    setup_json : str
-        The setup (:func:`~saddlectl.studies.payloads.setup_json`).
-    params_json : str
-        Its :class:`MpcParams` (JSON), ``expansion_s`` the first guess of :func:`mpc_problem_filling`.
-    duration_s : float
-        T [s].
-    n_release : int
-        Light-off times tried (:func:`~saddlectl.protocols.comparison.release_times`).
-    release : bool
-        Whether the light may go off at all.
-    axis : int
-        Lab axis of the coherence length.
-    """
-
-    setup_json: str
-    params_json: str
-    duration_s: float
-    n_release: int
-    release: bool
-    axis: int
-
-
-def mpc_release_problem(model, params: MpcParams, duration_s: float, axis: int):
-    """(:class:`~saddlectl.protocols.comparison.FeedbackReleasePrediction` of the MPC-held stop
-    filling T, its MpcSettings): the closed loop predicted by
-    :func:`~saddlectl.control.mpc.predict_closed_loop` to the end of the feedback window."""
-    lgm, setup, _, with_fb, _, settings, total = mpc_problem_filling(model, params, duration_s)
-    fs = settings.sample_rate_hz
-    closed = predict_closed_loop(lgm, with_fb, settings, setup.covariance0, math.ceil(total * fs) + 1)
-    return FeedbackReleasePrediction(lgm, with_fb, closed, with_fb.feedback_windows_s[0][1], fs,
-                                     duration_s, axis), settings
-
-
-def release_search_task(task: ReleaseSearchTask) -> dict:
-    """xi at T [m] and admissibility of each light-off time of one ramp (a task function).
-
-    Returns
-    -------
-    dict
-        ``coherence_length_m`` and ``admissible``, one per
-        :func:`~saddlectl.protocols.comparison.release_times` (objective and linear radius of the
-        parameters).
-    """
-    model = model_of(task.setup_json)
-    params = MpcParams.model_validate_json(task.params_json)
-    prediction, _ = mpc_release_problem(model, params, task.duration_s, task.axis)
-    offs = release_times(prediction.feedback_end_s, task.duration_s, task.n_release, release=task.release)
-    found = release_search(prediction, offs, objective=ExpansionObjective(**params.objective.model_dump()),
-                           radius_m=params.objective.linear_fraction * peak_separation_m(model))
-    return {"coherence_length_m": [xi for xi, _ in found], "admissible": [ok for _, ok in found]}
 
 
 def monte_carlo_check(lgm, protocol: Protocol, p0, params: ExpansionParams, ctx, name: str,

@@ -34,11 +34,11 @@ from saddlectl.studies.expansion_setup import (
     RampParams,
     monte_carlo_check,
     mpc_problem,
-    optimal_switchings,
     padded,
     setup_problem,
     study_ramp,
 )
+from saddlectl.studies.expansion_tasks import optimal_switchings
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import check_levels, check_rate_against_omega
 from saddlectl.studies.registry import StudyKind, register

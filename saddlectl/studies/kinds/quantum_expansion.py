@@ -1,42 +1,23 @@
 """Study kind ``quantum_expansion``: state expansion in quantum units, against the alternatives.
 
-From the feedback-cooled state of the rotating saddle (the LTI LQG closed loop, switched off at
-t = 0; its normal-mode occupations are reported), the expansion protocols stop the rotation so
-that the state expands along a lab axis on the inverted potential. They maximise the coherence
-length xi along the axis at T (the objective's ``quantity``, default ``coherence``) subject to the
-purity floor of the three-axis state at T and the escape bound, and, with ``release``, switch the
-light off once the rotation has stopped (a free flight to T: gas only, no recoil):
+From the feedback-cooled state (the LTI LQG closed loop switched off at t = 0; its normal-mode
+occupations are reported) three methods stop the rotation so that the state expands along a lab
+axis, maximising the coherence length xi at T under the purity floor and the escape bound, and,
+with ``release``, switching the light off once the rotation has stopped (free flight to T):
+``switching`` (:func:`~saddlectl.protocols.optimal.optimal_switching`, the light-off time optimised
+with the dwell times), ``smooth`` (:func:`~saddlectl.protocols.optimal.optimal_ramp` warm-started
+from it) and ``mpc`` (the slow stop of ``expansion_mpc`` held by LTV MPC, its expansion filling T,
+the best of its ramps and ``n_release`` light-off times, searched through the executor:
+:func:`~saddlectl.studies.expansion_tasks.mpc_release_method`). At equal T they are compared with
+free expansion and a same-power Gaussian tweezer lowered at the slew limit
+(:mod:`saddlectl.protocols.baselines`).
 
-* ``switching``: optimal switching through the levels, the light-off time optimised with the
-  dwell times (:func:`~saddlectl.protocols.optimal.optimal_switching`, ``release=True``);
-* ``smooth``: the optimal ramp warm-started from it, with its light-off time
-  (:func:`~saddlectl.protocols.optimal.optimal_ramp`);
-* ``mpc``: the slow stop of ``expansion_mpc`` held by LTV MPC, its free expansion filling T; the
-  light-off time is the best of ``n_release`` times after the feedback window (and light on to T)
-  under the same constraints. Predicted by the unconstrained closed loop up to the end of the
-  feedback window and by the open saddle (then free flight) from that still compact state.
-
-The optimisers carry the determinants and ln det P as states
-(:class:`~saddlectl.protocols.optimal.CovarianceIntegrator`); every reported curve comes from the
-adaptive propagation of :func:`~saddlectl.protocols.coherence.propagate_coherence` (the Gaussian
-model, the gas decoherence quadratic), and the figures at T (xi, purity, the coherence function)
-from the exact coherence function with the gas as collisions
-(:mod:`saddlectl.protocols.coherence_function`), the Gaussian ones beside them (``gaussian_*``).
-At equal T the protocols are compared with (:mod:`saddlectl.protocols.baselines`)
-
-* free expansion: the light switched off at t = 0 (gas damping and gas noise only), where xi
-  grows linearly in t once t exceeds the inverse frequency;
-* a Gaussian tweezer of the same power whose frequencies are lowered as fast as the slew allows
-  (dw/dt = slew) to ``tweezer_final_ratio`` of their initial values and held, starting with the
-  saddle state's reduced purity on each axis (recoil noise scaled with the power, ~w^2).
-
-Decoherence: each protocol's xi at T is recomputed with the gas noise only, the recoil only (no
-noise after the light-off) and no noise; the ratios say which limits it, and the same knots with
-the light on to T say what the release gains. Non-linearity: every protocol runs on the nonlinear
-simulator (the light switched off there too) from Gaussian samples of the initial covariance (the
-Wigner function of a Gaussian state is the Gaussian of its symmetrised covariance) and the
-simulated position spread is compared with the prediction (``linear_failure_time_s``: where they
-part, :func:`saddlectl.verification.protocols.verify`).
+For each: the Gaussian curves (the gas quadratic), the exact coherence function at T with the gas
+as collisions beside them (``gaussian_*``), the decoherence split (gas only, recoil only, none) and,
+for a protocol, the same knots with the light on to T (:mod:`saddlectl.protocols.comparison`).
+Every protocol runs on the nonlinear simulator from Gaussian samples of the initial covariance (its
+Wigner function) and the simulated spread is compared with the prediction
+(``linear_failure_time_s``, :mod:`saddlectl.verification.protocols`).
 """
 
 from __future__ import annotations
@@ -54,12 +35,7 @@ from saddlectl.control.mpc import MpcController
 from saddlectl.errors import ConfigError
 from saddlectl.protocols.baselines import FreeExpansionPrediction, same_power_tweezer
 from saddlectl.protocols.coherence_function import gas_decoherence_of
-from saddlectl.protocols.comparison import (
-    OpenLoopPrediction,
-    best_release,
-    coherence_figures,
-    release_times,
-)
+from saddlectl.protocols.comparison import OpenLoopPrediction, coherence_figures
 from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
 from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
@@ -70,14 +46,11 @@ from saddlectl.studies.expansion_setup import (
     MpcParams,
     ObjectiveParams,
     RampParams,
-    ReleaseSearchTask,
-    map_checked,
     monte_carlo_check,
-    mpc_release_problem,
-    release_search_task,
     setup_problem,
     study_ramp,
 )
+from saddlectl.studies.expansion_tasks import mpc_release_method
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import (
     check_before,
@@ -85,7 +58,6 @@ from saddlectl.studies.param_checks import (
     check_rate_against_omega,
     check_samples,
 )
-from saddlectl.studies.payloads import setup_json
 from saddlectl.studies.registry import StudyKind, register
 
 BASELINES = ("free", "tweezer")
@@ -159,34 +131,6 @@ def _mpc_params(params: QuantumExpansionParams, ramp_duration_s: float) -> MpcPa
                      expansion_s=params.duration_s - ramp_duration_s - MPC_HOLD_S)
 
 
-def _mpc_method(model, params: QuantumExpansionParams, ctx, k: int):
-    """The slow stop held by MPC: the ramp duration and light-off time with the largest admissible
-    coherence length at T, every ramp searched through ``ctx.map``; (prediction, its MpcSettings,
-    the solver attributes)."""
-    ramps = params.mpc.ramp_duration_s
-    text = setup_json(model)
-    found = map_checked(ctx, release_search_task, {f"release_search/{i}": ReleaseSearchTask(
-        text, _mpc_params(params, tau).model_dump_json(), params.duration_s, params.n_release,
-        params.release, k) for i, tau in enumerate(ramps)}, "MPC light-off search")
-    searches = [list(zip(r["coherence_length_m"], r["admissible"], strict=True)) for r in found.values()]
-    i, j, best_xi = best_release(searches)
-    searched = {}
-    for tau, search in zip(ramps, searches, strict=True):
-        searched[tau] = max([searched.get(tau, -math.inf)] + [xi if ok else -math.inf for xi, ok in search])
-    prediction, settings = mpc_release_problem(model, _mpc_params(params, ramps[i]), params.duration_s, k)
-    off = release_times(prediction.feedback_end_s, params.duration_s, params.n_release,
-                        release=params.release)[j]
-    best = dataclasses.replace(prediction.protocol, light_off_s=off)
-    if off is not None:
-        best = dataclasses.replace(best, label=f"{best.label}, light off at {off * 1e6:.4g} us")
-    prediction = dataclasses.replace(prediction, protocol=best)
-    xi0 = float(prediction.curves([0.0]).coherence_length_m()[0, k])
-    return prediction, settings, {"admissible": int(math.isfinite(best_xi)),
-                                  "ramp_duration_s": float(best.times_s[1]),
-                                  "searched_ramp_duration_s": list(searched),
-                                  "searched_coherence_length_gain": [v / xi0 for v in searched.values()]}
-
-
 def _solver_attrs(result, solve_time_s: float) -> dict:
     return {"solver_status": result.status, "solver_iterations": result.iterations,
             "solver_time_s": solve_time_s, "solver_kkt_residual": result.kkt_residual}
@@ -250,7 +194,9 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                for name, result, t_s in (("switching", switching, switching_time),
                                          ("smooth", ramp, ramp_time))}
     if params.mpc.enabled:
-        methods["mpc"] = _mpc_method(model, params, ctx, k)
+        methods["mpc"] = mpc_release_method(model, ctx, {tau: _mpc_params(params, tau) for tau in
+                                                         params.mpc.ramp_duration_s}, duration_s=T,
+                                            n_release=params.n_release, release=params.release, axis=k)
     attrs["protocols"] = ",".join(methods)
     for name, (prediction, settings, extra) in methods.items():
         pr = prediction.protocol
