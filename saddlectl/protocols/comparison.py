@@ -36,7 +36,7 @@ from saddlectl.protocols.protocol import Protocol
 
 __all__ = ["NOISES", "CoherenceFigures", "ExpansionPrediction", "FeedbackReleasePrediction",
            "OpenLoopPrediction", "admissible", "best_release", "channel_noise", "coherence_figures",
-           "release_search", "release_times"]
+           "escape_probability", "light_on_figures", "release_search", "release_times"]
 
 #: the decoherence channels of the split, each alone: (gas, recoil) switched on
 NOISES = {"gas": (True, False), "recoil": (False, True), "none": (False, False)}
@@ -114,8 +114,8 @@ class OpenLoopPrediction:
                                         duration_s=self.duration_s, gas=True, recoil=recoil)
 
     def light_on(self) -> OpenLoopPrediction:
-        """The same knots with the light on to T."""
-        return dataclasses.replace(self, protocol=dataclasses.replace(self.protocol, light_off_s=None))
+        """The same knots with the light on to T (:meth:`Protocol.light_on`)."""
+        return dataclasses.replace(self, protocol=self.protocol.light_on())
 
 
 @dataclass(frozen=True)
@@ -163,8 +163,8 @@ class FeedbackReleasePrediction:
             recoil=recoil)
 
     def light_on(self) -> FeedbackReleasePrediction:
-        """The same knots with the light on to T."""
-        return dataclasses.replace(self, protocol=dataclasses.replace(self.protocol, light_off_s=None))
+        """The same knots with the light on to T (:meth:`Protocol.light_on`)."""
+        return dataclasses.replace(self, protocol=self.protocol.light_on())
 
 
 @dataclass(frozen=True)
@@ -226,6 +226,20 @@ def coherence_figures(prediction: ExpansionPrediction, times_s) -> CoherenceFigu
                             prediction.axis)
 
 
+def escape_probability(curves: CoherencePropagation, radius_m: float) -> float:
+    """P(|r_perp| > radius) [1] at the last time of the curves (the radius [m] of the linear region)."""
+    c = curves.covariances[-1]
+    return float(transverse_escape_probability(c[0, 0], c[0, 1], c[1, 1], radius_m))
+
+
+def light_on_figures(prediction: OpenLoopPrediction | FeedbackReleasePrediction) -> tuple[float, float]:
+    """(xi(T) / xi(0) [1], purity at T [1]) of the same knots with the light on to T (Gaussian,
+    every channel): what the release gains."""
+    curves = prediction.light_on().curves(np.array([0.0, prediction.duration_s]))
+    xi = curves.coherence_length_m()[:, prediction.axis]
+    return float(xi[-1] / xi[0]), float(curves.purity()[-1])
+
+
 def admissible(curves: CoherencePropagation, objective: ExpansionObjective, radius_m: float) -> bool:
     """Purity at T at least the objective's floor and the escape probability at T within its bound.
 
@@ -238,9 +252,8 @@ def admissible(curves: CoherencePropagation, objective: ExpansionObjective, radi
     radius_m : float
         Radius [m] of the linear region (the escape).
     """
-    c = curves.covariances[-1]
-    return bool(curves.purity()[-1] >= objective.purity_floor and transverse_escape_probability(
-        c[0, 0], c[0, 1], c[1, 1], radius_m) <= objective.escape_probability_max)
+    return bool(curves.purity()[-1] >= objective.purity_floor
+                and escape_probability(curves, radius_m) <= objective.escape_probability_max)
 
 
 def release_times(feedback_end_s: float, duration_s: float, n_release: int, *, release: bool

@@ -25,6 +25,7 @@ a ``power_scale`` column (the AOM amplitude of all beam components: 1, then 0 fr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -222,6 +223,12 @@ class Protocol:
     def final_theta_rad(self) -> float:
         """theta(T) [rad]; the saddle stays at this angle once Omega = 0."""
         return float(self.theta(self.duration_s))
+
+    def light_on(self) -> Protocol:
+        """The same knots with the light on to T (label ``"<label>, light on"``, without the
+        light-off time it named)."""
+        return dataclasses.replace(self, light_off_s=None,
+                                   label=f"{self.label.split(', light off')[0]}, light on")
 
     @property
     def stop_time_s(self) -> float:

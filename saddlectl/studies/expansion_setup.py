@@ -16,7 +16,7 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.control.mpc import MpcSettings
+from saddlectl.control.mpc import MpcController, MpcSettings
 from saddlectl.errors import ConfigError, SolverError
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.linear.gaussian import LinearGaussianModel
@@ -36,8 +36,8 @@ from saddlectl.studies.param_checks import (
 from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
 
 __all__ = ["MPC_HOLD_S", "ExpansionParams", "InitialParams", "MpcParams", "ObjectiveParams", "RampParams",
-           "map_checked", "monte_carlo_check", "mpc_problem", "mpc_problem_filling", "padded",
-           "setup_problem", "study_ramp"]
+           "map_checked", "method_checks", "monte_carlo_check", "mpc_problem", "mpc_problem_filling",
+           "padded", "setup_problem", "study_ramp"]
 
 #: the MPC of the slow stop holds the particle this long after Omega reaches 0 [s]
 MPC_HOLD_S = 1e-6
@@ -257,6 +257,31 @@ def monte_carlo_check(lgm, protocol: Protocol, p0, params: ExpansionParams, ctx,
         ctx.export(f"waveform_{name}.{fmt}", functools.partial(
             write_waveform, protocol, sample_rate_hz=params.waveform_sample_rate_hz))
     return check
+
+
+def method_checks(prediction, covariance0, params: ExpansionParams, ctx, name: str, *, settings=None,
+                  n_particles: int | None = None) -> dict[str, xr.Dataset]:
+    """The Monte Carlo checks (:func:`monte_carlo_check`) of one expansion method of ``quantum_expansion``.
+
+    Without MPC ``settings`` (an open protocol, predicted by the open-loop propagation): ``{name:
+    check}``, and for a released protocol also ``{name}_light_on``, the same knots with the light
+    on to T (where that expansion leaves the linear region). With them (a
+    :class:`~saddlectl.protocols.comparison.FeedbackReleasePrediction`): the protocol held by an
+    :class:`~saddlectl.control.mpc.MpcController` of ``n_particles`` (default the study's),
+    predicted by ``prediction.curves``.
+    """
+    lgm, pr = prediction.lgm, prediction.protocol
+    if settings is None:
+        checks = {name: monte_carlo_check(lgm, pr, covariance0, params, ctx, name)}
+        if pr.light_off_s is not None:
+            checks[f"{name}_light_on"] = monte_carlo_check(lgm, pr.light_on(), covariance0, params, ctx,
+                                                           f"{name}_light_on")
+        return checks
+    n = n_particles or params.n_particles
+    return {name: monte_carlo_check(
+        lgm, pr, covariance0, params.model_copy(update={"n_particles": n}), ctx, name,
+        predicted=lambda ts: prediction.curves(ts).covariances,
+        controller=MpcController(lgm, pr, settings, n, covariance0), sample_rate_hz=settings.sample_rate_hz)}
 
 
 def study_ramp(lgm, setup: ProblemSetup, params: RampParams, initial: Protocol):

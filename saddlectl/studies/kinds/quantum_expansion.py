@@ -22,7 +22,6 @@ Wigner function) and the simulated spread is compared with the prediction
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from typing import Literal
@@ -31,12 +30,17 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.control.mpc import MpcController
 from saddlectl.errors import ConfigError
 from saddlectl.protocols.baselines import FreeExpansionPrediction, same_power_tweezer
 from saddlectl.protocols.coherence_function import gas_decoherence_of
-from saddlectl.protocols.comparison import OpenLoopPrediction, coherence_figures
-from saddlectl.protocols.gaussian import peak_separation_m, transverse_escape_probability
+from saddlectl.protocols.comparison import (
+    NOISES,
+    OpenLoopPrediction,
+    coherence_figures,
+    escape_probability,
+    light_on_figures,
+)
+from saddlectl.protocols.gaussian import peak_separation_m
 from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
@@ -46,7 +50,7 @@ from saddlectl.studies.expansion_setup import (
     MpcParams,
     ObjectiveParams,
     RampParams,
-    monte_carlo_check,
+    method_checks,
     setup_problem,
     study_ramp,
 )
@@ -199,36 +203,22 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                                             n_release=params.n_release, release=params.release, axis=k)
     attrs["protocols"] = ",".join(methods)
     for name, (prediction, settings, extra) in methods.items():
-        pr = prediction.protocol
-        fig = coherence_figures(prediction, times)
+        pr, fig = prediction.protocol, coherence_figures(prediction, times)
         _figure_vars(name, fig, data, attrs)
         data[f"{name}__knot_time"] = ((f"{name}__knot",), pr.times_s, {"units": "s"})
         data[f"{name}__knot_omega"] = ((f"{name}__knot",), pr.omega_rad_s, {"units": "rad/s"})
-        c_t = fig.curves.covariances[-1]
-        lit = prediction.light_on().curves(np.array([0.0, T]))
-        xi_lit = lit.coherence_length_m()[:, k]
-        attrs.update({f"{name}__label": pr.label, f"{name}__escape_probability": float(
-            transverse_escape_probability(c_t[0, 0], c_t[0, 1], c_t[1, 1], radius)),
-            f"{name}__light_off_s": _nan_if_none(pr.light_off_s), f"{name}__stop_time_s": pr.stop_time_s,
-            f"{name}__decoherence_factor": fig.decoherence_factor,
+        gain_on, purity_on = light_on_figures(prediction)
+        attrs.update({f"{name}__label": pr.label, f"{name}__escape_probability": escape_probability(
+            fig.curves, radius), f"{name}__light_off_s": _nan_if_none(pr.light_off_s),
+            f"{name}__stop_time_s": pr.stop_time_s, f"{name}__decoherence_factor": fig.decoherence_factor,
             f"{name}__gaussian_decoherence_factor": fig.gaussian_decoherence_factor,
-            f"{name}__light_on_coherence_length_gain": float(xi_lit[-1] / xi_lit[0]),
-            f"{name}__light_on_purity_final": float(lit.purity()[-1])})
-        if settings is None:  # an open protocol, and (released) the same knots with the light on
-            attrs.update(_check_attrs(name, monte_carlo_check(lgm, pr, p0, params, ctx, name)))
-            if pr.light_off_s is not None:  # where the light-on expansion leaves the linear region
-                on = dataclasses.replace(pr, light_off_s=None, label=f"{pr.label.split(', light off')[0]}, "
-                                         "light on")
-                attrs.update(_check_attrs(f"{name}_light_on", monte_carlo_check(
-                    lgm, on, p0, params, ctx, f"{name}_light_on")))
-        else:
-            n_mc = params.mpc.n_particles or params.n_particles
-            check = monte_carlo_check(
-                lgm, pr, p0, params.model_copy(update={"n_particles": n_mc}), ctx, name,
-                predicted=lambda ts, prediction=prediction: prediction.curves(ts).covariances,
-                controller=MpcController(lgm, pr, settings, n_mc, p0), sample_rate_hz=settings.sample_rate_hz)
-            attrs.update(_check_attrs(name, check))
-            extra = {**extra, "active_force_fraction": check.attrs["controller_active_force_fraction"]}
+            f"{name}__light_on_coherence_length_gain": gain_on, f"{name}__light_on_purity_final": purity_on})
+        checks = method_checks(prediction, p0, params, ctx, name, settings=settings,
+                               n_particles=params.mpc.n_particles)
+        for key, check in checks.items():
+            attrs.update(_check_attrs(key, check))
+        if settings is not None:
+            extra = {**extra, "active_force_fraction": checks[name].attrs["controller_active_force_fraction"]}
         attrs.update({f"{name}__{key}": value for key, value in extra.items()})
     gas = gas_decoherence_of(model)
     baselines = {"free": FreeExpansionPrediction(p0, lgm.mass_kg, model.damping_rate_per_s, lgm.gas_noise,
@@ -252,40 +242,46 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     return ds
 
 
-def _gain(ds, name):
-    """xi(T) / xi(0) with the gas as collisions (exact at T)."""
-    return ds.attrs[f"{name}__exact_coherence_length_m"] / float(ds[f"{name}__coherence_length"][0])
-
-
-def _gaussian_gain(ds, name):
-    """xi(T) / xi(0) of the Gaussian propagation (the gas noise quadratic)."""
-    xi = ds[f"{name}__coherence_length"].values
-    return float(xi[-1] / xi[0])
-
-
 def _none_if_nan(value):
     return None if value is None or (isinstance(value, float) and math.isnan(value)) else value
 
 
-def _check_summary(at: dict, key: str) -> dict:
+def _per_axis(values) -> dict:
+    return dict(zip(LAB_AXES, values, strict=True))
+
+
+def _check_summary(at: dict, key: str, *, mc_predicted: bool = True) -> dict:
     """The Monte Carlo figures at T of check ``key`` (empty when it was not run)."""
     if f"{key}__survival_fraction" not in at:
         return {}
-    return {"simulated_position_std_m": dict(zip(LAB_AXES, at[f"{key}__simulated_position_std_m"],
-                                                 strict=True)),
-            "mc_predicted_position_std_m": dict(zip(LAB_AXES, at[f"{key}__mc_predicted_position_std_m"],
-                                                    strict=True)),
+    return {"simulated_position_std_m": _per_axis(at[f"{key}__simulated_position_std_m"]),
+            **({"mc_predicted_position_std_m": _per_axis(at[f"{key}__mc_predicted_position_std_m"])}
+               if mc_predicted else {}),
             "simulated_std_ratio_sigma": at[f"{key}__std_ratio_sigma"],
             "survival_fraction": at[f"{key}__survival_fraction"],
             "linear_failure_time_s": at[f"{key}__linear_failure_time_s"]}
 
 
-def _decoherence_summary(at: dict, name: str) -> dict:
-    """xi at T [m] with each channel alone: the gas as collisions (``gas_only_m``) and quadratic."""
-    return {"gas_only_m": at[f"{name}__exact_coherence_length_gas_only_m"],
-            "gaussian_gas_only_m": at[f"{name}__coherence_length_gas_only_m"],
-            "recoil_only_m": at[f"{name}__coherence_length_recoil_only_m"],
-            "none_only_m": at[f"{name}__coherence_length_none_only_m"]}
+def _figures_summary(ds: xr.Dataset, name: str) -> dict:
+    """xi (initial, exact and Gaussian at T) and its gains, the purity at T, the decoherence split
+    (xi at T [m] with each channel alone: the gas as collisions, ``gas_only_m``, and quadratic)."""
+    at, xi = ds.attrs, ds[f"{name}__coherence_length"].values
+    exact = at[f"{name}__exact_coherence_length_m"]
+    return {"coherence_length_m": {"initial": float(xi[0]), "final": exact, "gaussian_final": float(xi[-1])},
+            "coherence_length_gain": exact / float(xi[0]),
+            "gaussian_coherence_length_gain": float(xi[-1] / xi[0]),
+            "purity_final": at[f"{name}__exact_purity_final"],
+            "purity_final_sigma": at[f"{name}__exact_purity_sigma"],
+            "gaussian_purity_final": float(ds[f"{name}__purity"].values[-1]),
+            "decoherence": {"gas_only_m": at[f"{name}__exact_coherence_length_gas_only_m"],
+                            **{f"{'gaussian_gas' if n == 'gas' else n}_only_m":
+                               at[f"{name}__coherence_length_{n}_only_m"] for n in NOISES}}}
+
+
+#: the per-protocol entries taken from the dataset's attributes as they are, when present
+_PROTOCOL_KEYS = ("escape_probability", "n_particles", "solver_status", "solver_iterations", "solver_time_s",
+                  "solver_kkt_residual", "admissible", "ramp_duration_s", "searched_ramp_duration_s",
+                  "searched_coherence_length_gain", "active_force_fraction")
 
 
 def summarize(ds: xr.Dataset) -> dict:
@@ -294,53 +290,34 @@ def summarize(ds: xr.Dataset) -> dict:
     per = {}
     names = at["protocols"].split(",")
     for name in names:
-        xi = ds[f"{name}__coherence_length"].values
-        solver = {key: at[f"{name}__{key}"] for key in (
-            "solver_status", "solver_iterations", "solver_time_s", "solver_kkt_residual",
-            "admissible", "ramp_duration_s", "searched_ramp_duration_s",
-            "searched_coherence_length_gain", "active_force_fraction") if f"{name}__{key}" in at}
+        figures = _figures_summary(ds, name)
         per[name] = {
-            "label": at[f"{name}__label"],
-            "coherence_length_m": {"initial": float(xi[0]),
-                                   "final": at[f"{name}__exact_coherence_length_m"],
-                                   "gaussian_final": float(xi[-1])},
-            "coherence_length_gain": _gain(ds, name),
-            "gaussian_coherence_length_gain": _gaussian_gain(ds, name),
-            "purity_final": at[f"{name}__exact_purity_final"],
-            "purity_final_sigma": at[f"{name}__exact_purity_sigma"],
-            "gaussian_purity_final": float(ds[f"{name}__purity"].values[-1]),
+            "label": at[f"{name}__label"], **figures,
             "light_off_s": _none_if_nan(at[f"{name}__light_off_s"]),
             "stop_time_s": at[f"{name}__stop_time_s"],
             "light_on": {"coherence_length_gain": at[f"{name}__light_on_coherence_length_gain"],
                          "purity_final": at[f"{name}__light_on_purity_final"],
                          **_check_summary(at, f"{name}_light_on")},
-            "decoherence": _decoherence_summary(at, name)
-            | {"factor": at[f"{name}__decoherence_factor"],
-               "gaussian_factor": at[f"{name}__gaussian_decoherence_factor"]},
-            "predicted_position_std_m": dict(zip(LAB_AXES, ds[f"{name}__predicted_position_std"]
-                                                 .values[-1].tolist(), strict=True)),
-            "simulated_position_std_m": dict(zip(LAB_AXES, at[f"{name}__simulated_position_std_m"],
-                                                 strict=True)),
-            "simulated_std_ratio_sigma": at[f"{name}__std_ratio_sigma"],
-            "survival_fraction": at[f"{name}__survival_fraction"],
-            "linear_failure_time_s": at[f"{name}__linear_failure_time_s"],
-            "escape_probability": at[f"{name}__escape_probability"],
-            "n_particles": at[f"{name}__n_particles"],
-            **solver,
-        }
+            "decoherence": figures["decoherence"] | {
+                "factor": at[f"{name}__decoherence_factor"],
+                "gaussian_factor": at[f"{name}__gaussian_decoherence_factor"]},
+            "predicted_position_std_m": _per_axis(ds[f"{name}__predicted_position_std"].values[-1].tolist()),
+            **_check_summary(at, name, mc_predicted=False),
+            **{key: at[f"{name}__{key}"] for key in _PROTOCOL_KEYS if f"{name}__{key}" in at}}
     main = max(names, key=lambda n: per[n]["coherence_length_gain"])
+    free, tweezer = _figures_summary(ds, "free"), _figures_summary(ds, "tweezer")
     return {**per[main], "main_protocol": main, "protocols": per,
             "axis": at["axis"], "purity_floor": at["purity_floor"],
             "objective_quantity": at["objective_quantity"],
-            "free_expansion_coherence_gain": _gain(ds, "free"),
-            "free_expansion_gaussian_coherence_gain": _gaussian_gain(ds, "free"),
-            "tweezer_coherence_gain": _gain(ds, "tweezer"),
-            "tweezer_gaussian_coherence_gain": _gaussian_gain(ds, "tweezer"),
-            "free_expansion_purity_final": at["free__exact_purity_final"],
-            "free_expansion_gaussian_purity_final": float(ds["free__purity"].values[-1]),
-            "free_expansion_decoherence": _decoherence_summary(at, "free"),
-            "tweezer_purity_final": at["tweezer__exact_purity_final"],
-            "tweezer_gaussian_purity_final": float(ds["tweezer__purity"].values[-1]),
+            "free_expansion_coherence_gain": free["coherence_length_gain"],
+            "free_expansion_gaussian_coherence_gain": free["gaussian_coherence_length_gain"],
+            "tweezer_coherence_gain": tweezer["coherence_length_gain"],
+            "tweezer_gaussian_coherence_gain": tweezer["gaussian_coherence_length_gain"],
+            "free_expansion_purity_final": free["purity_final"],
+            "free_expansion_gaussian_purity_final": free["gaussian_purity_final"],
+            "free_expansion_decoherence": free["decoherence"],
+            "tweezer_purity_final": tweezer["purity_final"],
+            "tweezer_gaussian_purity_final": tweezer["gaussian_purity_final"],
             "tweezer": {k.split("__", 1)[1]: v for k, v in at.items() if k.startswith("tweezer__")},
             "initial_occupations": dict(zip(MODE_NAMES, at["initial_occupations"], strict=True)),
             "initial_purity": at["initial_purity"],
