@@ -291,6 +291,7 @@ def summarize(ds: xr.Dataset) -> dict:
     names = at["protocols"].split(",")
     for name in names:
         figures = _figures_summary(ds, name)
+        decoherence = figures.pop("decoherence")
         per[name] = {
             "label": at[f"{name}__label"], **figures,
             "light_off_s": _none_if_nan(at[f"{name}__light_off_s"]),
@@ -298,7 +299,7 @@ def summarize(ds: xr.Dataset) -> dict:
             "light_on": {"coherence_length_gain": at[f"{name}__light_on_coherence_length_gain"],
                          "purity_final": at[f"{name}__light_on_purity_final"],
                          **_check_summary(at, f"{name}_light_on")},
-            "decoherence": figures["decoherence"] | {
+            "decoherence": decoherence | {
                 "factor": at[f"{name}__decoherence_factor"],
                 "gaussian_factor": at[f"{name}__gaussian_decoherence_factor"]},
             "predicted_position_std_m": _per_axis(ds[f"{name}__predicted_position_std"].values[-1].tolist()),
