@@ -26,7 +26,6 @@ from pydantic import Field, model_validator
 
 from saddlectl.control.mpc import MpcController, predict_closed_loop
 from saddlectl.protocols.gaussian import expansion_metrics, predicted_metrics
-from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.studies.expansion_setup import (
     ExpansionParams,
@@ -220,10 +219,10 @@ def plot(ds: xr.Dataset) -> Figures:
 # ---------------------------------------------------------------------- expansion_ramp
 def compute_ramp(model, params: ExpansionRampParams, ctx) -> xr.Dataset:
     lgm, setup, oc = setup_problem(model, params)
-    levels = [r * oc for r in params.warm_start_levels_omega_ratio]
-    levels[0] = setup.omega0_rad_s
-    switching = optimal_switching(lgm, setup, levels, grid_points=params.warm_start_grid_points,
-                                  starts=params.warm_start_starts, max_iter=params.warm_start_max_iter)
+    switching, _ = optimal_switchings(
+        model, params, ctx, {"warm_start": params.warm_start_levels_omega_ratio},
+        grid_points=params.warm_start_grid_points, starts=params.warm_start_starts,
+        max_iter=params.warm_start_max_iter)["warm_start"]
     result, solve_time = study_ramp(lgm, setup, params, switching.protocol)
     # naive: one linear ramp over the whole T (stopped exactly at T)
     naive = Protocol(np.array([0.0, setup.duration_s]), np.array([setup.omega0_rad_s, 0.0]),

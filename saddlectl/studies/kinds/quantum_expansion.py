@@ -23,7 +23,6 @@ Wigner function) and the simulated spread is compared with the prediction
 from __future__ import annotations
 
 import math
-import time
 from typing import Literal
 
 import numpy as np
@@ -41,7 +40,6 @@ from saddlectl.protocols.comparison import (
     light_on_figures,
 )
 from saddlectl.protocols.gaussian import peak_separation_m
-from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.expansion_setup import (
@@ -54,7 +52,7 @@ from saddlectl.studies.expansion_setup import (
     setup_problem,
     study_ramp,
 )
-from saddlectl.studies.expansion_tasks import mpc_release_method
+from saddlectl.studies.expansion_tasks import mpc_release_method, optimal_switchings
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import (
     check_before,
@@ -181,13 +179,10 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     state0 = GaussianState.from_lab(p0, theta_rad=params.theta0_rad, omega_rad_s=setup.omega0_rad_s,
                                     mass_kg=lgm.mass_kg)
     occupations0 = state0.occupations(normal_modes(model, setup.omega0_rad_s))
-    levels = [r * oc for r in params.warm_start_levels_omega_ratio]
-    levels[0] = setup.omega0_rad_s
-    started = time.perf_counter()
-    switching = optimal_switching(lgm, setup, levels, release=params.release,
-                                  grid_points=params.switching_grid_points,
-                                  starts=params.switching_starts, max_iter=params.switching_max_iter)
-    switching_time = time.perf_counter() - started
+    switching, switching_time = optimal_switchings(
+        model, params, ctx, {"switching": params.warm_start_levels_omega_ratio}, release=params.release,
+        grid_points=params.switching_grid_points, starts=params.switching_starts,
+        max_iter=params.switching_max_iter)["switching"]
     ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol)
     times = np.linspace(0.0, T, params.n_times)
     radius = params.objective.linear_fraction * peak_separation_m(model)

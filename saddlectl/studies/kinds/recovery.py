@@ -33,7 +33,6 @@ from saddlectl.control.lqg import design_lti_lqg
 from saddlectl.errors import ConfigError
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.protocols.gaussian import peak_separation_m
-from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.recovery import (
     CandidateSpec,
     RecoveryCandidate,
@@ -46,6 +45,7 @@ from saddlectl.protocols.recovery import (
 from saddlectl.quantum.gaussian_states import GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.expansion_setup import ExpansionParams, map_checked, padded, setup_problem
+from saddlectl.studies.expansion_tasks import optimal_switchings
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import (
     OmegaRatio,
@@ -153,10 +153,9 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     """Expansion, capture scan, every candidate predicted, both recoveries on the simulator."""
     lgm, setup, oc = setup_problem(model, params)
     w0 = setup.omega0_rad_s
-    levels = [r * oc for r in params.levels_omega_ratio]
-    levels[0] = w0
-    expansion = optimal_switching(lgm, setup, levels, grid_points=params.grid_points, starts=params.starts,
-                                  max_iter=params.max_iter).protocol
+    expansion = optimal_switchings(model, params, ctx, {"expansion": params.levels_omega_ratio},
+                                   grid_points=params.grid_points, starts=params.starts,
+                                   max_iter=params.max_iter)["expansion"][0].protocol
     radius = params.objective.linear_fraction * peak_separation_m(model)
     scan = map_checked(ctx, capture_scan, {"capture_scan": CaptureScan(
         model, w0, tuple(params.capture_scan_radii_m), params.capture_scan_directions,
