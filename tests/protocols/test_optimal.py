@@ -145,3 +145,18 @@ def test_release_beats_the_recoil_limit_under_the_purity_floor(lgm, omega_c, cov
     assert pr.light_off_s is not None and pr.times_s[-2] <= pr.light_off_s < pr.duration_s
     assert released.metrics["purity_final"] >= 1e-3 * (1 - 1e-6)
     assert released.metrics["coherence_gain"] > 2 * lit.metrics["coherence_gain"]
+
+
+def test_optimization_result_record_round_trip():
+    from saddlectl.protocols.optimal import OptimizationResult
+
+    pr = Protocol(np.array([0.0, 1e-6, 3e-6]), np.array([2e6, 2e6, 0.0]), omega_max_rad_s=3e6,
+                  slew_limit_rad_s2=1e12, label="stop", light_off_s=2.5e-6)
+    result = OptimizationResult(pr, {"objective_J": -1.5}, -1.25, "Solve_Succeeded", 12,
+                                {"objective_J": -0.5}, 3e-9)
+    back = OptimizationResult.from_record(result.as_record())
+    np.testing.assert_array_equal(back.protocol.times_s, pr.times_s)
+    assert (back.protocol.label, back.protocol.light_off_s) == ("stop", 2.5e-6)
+    assert (back.metrics, back.solver_objective, back.status, back.iterations, back.initial_metrics,
+            back.kkt_residual) == ({"objective_J": -1.5}, -1.25, "Solve_Succeeded", 12,
+                                   {"objective_J": -0.5}, 3e-9)

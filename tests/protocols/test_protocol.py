@@ -60,6 +60,29 @@ def stop(omega0, hold, total, **kw):
 
 
 # ---------------------------------------------------------------------- protocol object
+def test_stop_time_light_on_and_the_record_round_trip():
+    """The knot after the last moving one; the light on to T keeps the knots; a record rebuilds it."""
+    w = 3e6
+    pr = Protocol.switching([w, 0.5 * w, 0.0], [1e-6, 1e-6, 4e-6], SLEW, omega_max_rad_s=2 * w,
+                            theta0_rad=0.3, light_off_s=6e-6, label="switching, light off at 6 us",
+                            feedback_windows_s=((0.0, 1e-6),), force_limit_N=1e-15)
+    assert pr.stop_time_s == pytest.approx(2e-6 + w / SLEW, rel=1e-12)  # 1 + 1 us dwell + both switches
+    at_rest = Protocol(np.array([0.0, 1e-6]), np.zeros(2), omega_max_rad_s=w, slew_limit_rad_s2=SLEW)
+    assert at_rest.stop_time_s == 0.0
+    lit = pr.light_on()
+    assert lit.light_off_s is None and lit.label == "switching, light on"
+    np.testing.assert_array_equal(lit.omega_rad_s, pr.omega_rad_s)
+    back = Protocol.from_record(pr.as_record())
+    for name in ("times_s", "omega_rad_s"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(pr, name))
+    for name in ("omega_max_rad_s", "slew_limit_rad_s2", "theta0_rad", "feedback_windows_s", "force_limit_N",
+                 "label", "light_off_s"):
+        assert getattr(back, name) == getattr(pr, name), name
+    t = np.linspace(0.0, pr.duration_s, 7)
+    np.testing.assert_array_equal(back.theta(t), pr.theta(t))
+    np.testing.assert_array_equal(back.power_scale(t), pr.power_scale(t))
+
+
 def test_switching_knots_and_theta(omega_c):
     w0 = 1.5 * omega_c
     pr = stop(w0, 2e-6, 10e-6)

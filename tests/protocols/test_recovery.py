@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -16,9 +17,11 @@ from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance,
 from saddlectl.protocols.optimal import ProblemSetup, optimal_switching
 from saddlectl.protocols.recovery import (
     RecoveryCandidate,
+    candidate_specs,
     choose_candidate,
     cooling_prediction,
     first_crossing,
+    predict_candidate,
     predicted_recapture,
     search_candidates,
     spin_up,
@@ -119,3 +122,31 @@ def test_search_enumerates_the_candidates(problem):
         assert c.predicted_time_to_recool_s == 0.0  # everything allowed: re-cooled at once
         assert c.predicted_cycle_time_s == c.settle_time_s
         assert 0 <= c.linear_region_bound <= 1 and 0 <= c.predicted_recapture <= 1
+
+
+def test_candidate_specs_are_task_payloads_predicted_one_by_one(problem):
+    """Each spec pickles (a task of the executor) and predicts what the search predicts for it; its
+    recapture is the spin-up pass below the capture radius times the cooling's P(inside) at the end."""
+    model, lgm, setup, expansion = problem
+    w0 = setup.omega0_rad_s
+    radius = 0.1 * peak_separation_m(model)
+    spins = {1.5: spin_up(lgm, expansion, setup.covariance0, start_s=setup.duration_s, peak_rad_s=w0,
+                          omega0_rad_s=w0, cooling_s=20e-6, label="1.5", radii_m=[radius, 2 * radius],
+                          n_predicted=20)}
+    designs = {(iw, 1.0): design_lti_lqg(model, w0, input_weight=iw) for iw in (0.1, 0.01)}
+    modes = normal_modes(model, w0)
+    n0 = GaussianState.from_lab(setup.covariance0, theta_rad=0.0, omega_rad_s=w0,
+                                mass_kg=lgm.mass_kg).occupations(modes)
+    options = {"nominal_key": (0.1, 1.0), "switch_after_s": [5e-6], "cooling_s": 20e-6, "modes": modes,
+               "allowed": 1.1 * n0, "times_s": np.linspace(0, 20e-6, 41), "radius_m": radius}
+    specs = candidate_specs(spins, designs, designs[(0.1, 1.0)], **options)
+    assert [(s.input_weight, s.switch_after_s, len(s.stages)) for s in specs] == [(0.1, 20e-6, 1),
+                                                                                 (0.01, 5e-6, 2)]
+    searched = search_candidates(spins, designs, designs[(0.1, 1.0)], **options)
+    for spec, expected in zip(specs, searched, strict=True):
+        got = predict_candidate(pickle.loads(pickle.dumps(spec)))
+        assert got.as_dict() == pytest.approx(expected.as_dict(), rel=1e-12, nan_ok=True)
+        cool = cooling_prediction(list(spec.stages), spec.covariance_at_settle, modes, 1.1 * n0,
+                                  options["times_s"], radius)
+        assert got.predicted_recapture == spins[1.5].pass_probabilities[1] * cool.inside_at_end
+        assert got.linear_region_bound == spins[1.5].pass_probabilities[0]
