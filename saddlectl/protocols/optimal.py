@@ -37,6 +37,7 @@ from saddlectl.errors import ConfigError
 from saddlectl.linear.gaussian import LinearGaussianModel, free_jacobian
 from saddlectl.protocols.coherence import CoherencePropagation
 from saddlectl.protocols.gaussian import (
+    ExpansionMetrics,
     ExpansionObjective,
     objective_value,
     peak_separation_m,
@@ -141,8 +142,11 @@ class OptimizationResult:
 
     @classmethod
     def from_record(cls, record: dict) -> OptimizationResult:
-        """The result of an :meth:`as_record` mapping."""
-        return cls(**{**record, "protocol": Protocol.from_record(record["protocol"])})
+        """The result of an :meth:`as_record` mapping (the metrics as
+        :class:`~saddlectl.protocols.gaussian.ExpansionMetrics` again)."""
+        return cls(**{**record, "protocol": Protocol.from_record(record["protocol"]),
+                      "metrics": ExpansionMetrics(**record["metrics"]),
+                      "initial_metrics": ExpansionMetrics(**record["initial_metrics"])})
 
 
 class CovarianceIntegrator:

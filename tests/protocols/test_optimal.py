@@ -148,15 +148,18 @@ def test_release_beats_the_recoil_limit_under_the_purity_floor(lgm, omega_c, cov
 
 
 def test_optimization_result_record_round_trip():
+    from saddlectl.protocols.gaussian import ExpansionMetrics
     from saddlectl.protocols.optimal import OptimizationResult
 
     pr = Protocol(np.array([0.0, 1e-6, 3e-6]), np.array([2e6, 2e6, 0.0]), omega_max_rad_s=3e6,
                   slew_limit_rad_s2=1e12, label="stop", light_off_s=2.5e-6)
-    result = OptimizationResult(pr, {"objective_J": -1.5}, -1.25, "Solve_Succeeded", 12,
-                                {"objective_J": -0.5}, 3e-9)
-    back = OptimizationResult.from_record(result.as_record())
+    metrics = ExpansionMetrics(-1.5, 80.0, 0.9, 1.1, 1e-9, 1e-7, 0.0, 1e-15, 1e-8, 1e-11, coherence_gain=30.0)
+    initial = dataclasses.replace(metrics, objective_J=-0.5, coherence_gain=None)
+    result = OptimizationResult(pr, metrics, -1.25, "Solve_Succeeded", 12, initial, 3e-9)
+    record = result.as_record()
+    assert "coherence_gain" not in record["initial_metrics"]  # a mapping of the fields present
+    back = OptimizationResult.from_record(record)
     np.testing.assert_array_equal(back.protocol.times_s, pr.times_s)
     assert (back.protocol.label, back.protocol.light_off_s) == ("stop", 2.5e-6)
     assert (back.metrics, back.solver_objective, back.status, back.iterations, back.initial_metrics,
-            back.kkt_residual) == ({"objective_J": -1.5}, -1.25, "Solve_Succeeded", 12,
-                                   {"objective_J": -0.5}, 3e-9)
+            back.kkt_residual) == (metrics, -1.25, "Solve_Succeeded", 12, initial, 3e-9)
