@@ -35,9 +35,9 @@ from saddlectl.studies.param_checks import (
 )
 from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
 
-__all__ = ["MPC_HOLD_S", "ExpansionParams", "InitialParams", "MpcParams", "ObjectiveParams", "RampParams",
-           "map_checked", "method_checks", "monte_carlo_check", "mpc_problem", "mpc_problem_filling",
-           "padded", "setup_problem", "study_ramp"]
+__all__ = ["MPC_HOLD_S", "ExpansionParams", "InitialParams", "MpcControl", "MpcParams", "ObjectiveParams",
+           "RampParams", "map_checked", "method_checks", "monte_carlo_check", "mpc_problem",
+           "mpc_problem_filling", "padded", "setup_problem", "study_ramp"]
 
 #: the MPC of the slow stop holds the particle this long after Omega reaches 0 [s]
 MPC_HOLD_S = 1e-6
@@ -124,17 +124,23 @@ class RampParams(ExpansionParams):
         return self
 
 
-class MpcParams(ExpansionParams):
+class MpcControl(BaseModel):
+    """The MPC of the feedback forces during a slow stop (:class:`~saddlectl.control.mpc.MpcSettings`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    force_limit_N: float = Field(default=2e-15, gt=0, description="bound on each lab force component [N]")
+    sample_rate_hz: float = Field(default=4e6, gt=0, description="MPC sample rate [Hz]")
+    horizon: int = Field(default=12, ge=1, description="prediction horizon [samples]")
+    input_weight: float = Field(default=1.0, gt=0)
+    position_limit_m: float | None = Field(default=None, gt=0)
+
+
+class MpcParams(MpcControl, ExpansionParams):
     """Parameters of ``expansion_mpc``: a slow stop held by MPC of the feedback forces, then released."""
 
     ramp_duration_s: float = Field(default=8e-6, gt=0,
                                    description="linear ramp omega0 -> 0 (snapped to the orientation)")
     expansion_s: float = Field(default=6e-6, gt=0, description="free expansion after release")
-    force_limit_N: float = Field(default=2e-15, gt=0)
-    sample_rate_hz: float = Field(default=4e6, gt=0)
-    horizon: int = Field(default=12, ge=1)
-    input_weight: float = Field(default=1.0, gt=0)
-    position_limit_m: float | None = Field(default=None, gt=0)
     qp: Literal["condensed", "cvxpy"] = Field(
         default="condensed", description="how the horizon QPs are solved (MpcSettings.qp)")
 

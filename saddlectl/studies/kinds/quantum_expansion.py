@@ -27,7 +27,7 @@ from typing import Literal
 
 import numpy as np
 import xarray as xr
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
 from saddlectl.errors import ConfigError
 from saddlectl.protocols.baselines import FreeExpansionPrediction, same_power_tweezer
@@ -45,6 +45,7 @@ from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.expansion_setup import (
     MPC_HOLD_S,
     ExpansionParams,
+    MpcControl,
     MpcParams,
     ObjectiveParams,
     RampParams,
@@ -67,20 +68,14 @@ BASELINES = ("free", "tweezer")
 SEPARATION_RATIOS = np.linspace(0.0, 3.0, 41)
 
 
-class MpcOptions(BaseModel):
+class MpcOptions(MpcControl):
     """The MPC method: a slow stop held by LTV MPC, released for the rest of T (``expansion_mpc``)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
     enabled: bool = True
     ramp_duration_s: list[float] = Field(
         default=[3e-6, 4e-6, 6e-6, 8e-6], min_length=1,
         description="candidate durations [s] of the linear ramp omega0 -> 0 (each snapped to the "
         "orientation); the one with the largest admissible coherence length at T is taken")
-    force_limit_N: float = Field(default=2e-15, gt=0)
-    sample_rate_hz: float = Field(default=4e6, gt=0)
-    horizon: int = Field(default=12, ge=1)
-    input_weight: float = Field(default=1.0, gt=0)
-    position_limit_m: float | None = Field(default=None, gt=0)
     n_particles: int | None = Field(default=None, ge=2, description="particles of its Monte Carlo "
                                     "check (default: the study's n_particles)")
 
