@@ -10,8 +10,9 @@ scheduled LQG feedback runs as a :class:`RecoveryRun` task
 (:class:`ExcursionRecorder`) and the normal-mode occupations of the particles inside the linear
 region (:func:`occupation_trace`). The predictions they are compared with are
 :mod:`saddlectl.protocols.recovery`; the payloads are picklable, so a study sends them through its
-executor. :func:`capture_radius` reads R_cap off a scan and :func:`assess_recovery` gives a simulated
-recovery's statistics (recapture with its sigma and Clopper-Pearson bound, time to recool, excursions).
+executor. :func:`capture_radius` reads R_cap off a scan, :func:`assess_recovery` gives a simulated
+recovery's statistics (recapture with its sigma and Clopper-Pearson bound, time to recool, excursions)
+and :func:`compare_recovery` puts them beside the recovery's linear prediction.
 """
 
 from __future__ import annotations
