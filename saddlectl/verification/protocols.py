@@ -31,7 +31,7 @@ from saddlectl.protocols.gaussian import peak_separation_m
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.simulator import simulate
 
-__all__ = ["AXES", "ProtocolCheck", "compare_with_prediction", "simulate_protocol", "verify"]
+__all__ = ["AXES", "ProtocolCheck", "compare_with_prediction", "figures_at_T", "simulate_protocol", "verify"]
 
 #: the lab axes of the simulated and predicted spreads
 AXES = ("x", "y", "z")
@@ -178,6 +178,26 @@ def compare_with_prediction(ensemble: dict[str, Any], predicted_cov: Callable[[n
                "linear_radius_m": float(ensemble["linear_radius_m"]), "n_particles": n_particles,
                "plant": plant, "sigmas": sigmas},
     )
+
+
+def figures_at_T(check: xr.Dataset) -> dict[str, Any]:
+    """The figures at T of a :func:`compare_with_prediction` dataset, as plain values.
+
+    Returns
+    -------
+    dict
+        ``simulated_position_std_m`` and ``mc_predicted_position_std_m`` (lists over x, y, z [m]:
+        simulated and predicted at the snapshot nearest T), ``std_ratio_sigma`` (the largest
+        relative sigma of their ratio [1]), ``survival_fraction``, ``linear_failure_time_s`` [s] and
+        ``n_particles``.
+    """
+    i_t = check.attrs["index_at_T"]
+    return {"simulated_position_std_m": check.simulated_std.isel(time=i_t).values.tolist(),
+            "mc_predicted_position_std_m": check.predicted_std.isel(time=i_t).values.tolist(),
+            "std_ratio_sigma": float(check.std_ratio_sigma.isel(time=i_t).max()),
+            "survival_fraction": check.attrs["survival_fraction"],
+            "linear_failure_time_s": check.attrs["linear_failure_time_s"],
+            "n_particles": check.attrs["n_particles"]}
 
 
 def verify(lgm: LinearGaussianModel, protocol: Protocol, covariance0: np.ndarray,

@@ -13,7 +13,12 @@ from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.model import load_model
 from saddlectl.protocols.gaussian import initial_covariance
 from saddlectl.protocols.protocol import Protocol
-from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
+from saddlectl.verification.protocols import (
+    ProtocolCheck,
+    compare_with_prediction,
+    figures_at_T,
+    simulate_protocol,
+)
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 SLEW = 1e12
@@ -65,3 +70,21 @@ def test_a_wrong_prediction_is_flagged(lgm):
     check = compare_with_prediction(ensemble, lambda ts: 4 * lgm.propagate(pr, ts, p0)[1], protocol=pr,
                                     n_particles=100, plant="linear")
     assert check.attrs["linear_failure_time_s"] == check.time.values[0]
+
+
+def test_figures_at_T_of_a_comparison():
+    """A synthetic ensemble of 50 particles (8 alive at the last snapshot), prediction 2 nm on each
+    axis: the figures at the snapshot nearest T = 1 us."""
+    times = np.array([0.0, 0.5e-6, 1.0e-6, 1.5e-6])
+    sim = np.array([[2e-9, 2e-9, 2e-9], [2.1e-9, 2e-9, 1.9e-9], [3e-9, 2e-9, 1e-9], [9e-9, 9e-9, 9e-9]])
+    ensemble = {"time": times, "alive": np.array([50, 50, 40, 8]), "simulated_std": sim,
+                "outside": np.zeros(4), "linear_radius_m": 1e-7}
+    pr = Protocol(np.array([0.0, 1e-6]), np.array([1e6, 0.0]), omega_max_rad_s=2e6, slew_limit_rad_s2=1e12)
+    check = compare_with_prediction(ensemble, lambda ts: np.tile(np.eye(6) * 4e-18, (len(ts), 1, 1)),
+                                    protocol=pr, n_particles=50, plant="full")
+    figures = figures_at_T(check)
+    assert figures["simulated_position_std_m"] == [3e-9, 2e-9, 1e-9]
+    assert figures["mc_predicted_position_std_m"] == pytest.approx([2e-9] * 3, rel=1e-12)
+    assert figures["std_ratio_sigma"] == pytest.approx(1 / np.sqrt(2 * 39), rel=1e-12)
+    assert figures["survival_fraction"] == 0.8 and figures["n_particles"] == 50
+    assert figures["linear_failure_time_s"] == 1e-6  # x 1.5 and z 0.5 times the prediction

@@ -62,6 +62,7 @@ from saddlectl.studies.param_checks import (
     check_samples,
 )
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.protocols import figures_at_T
 
 BASELINES = ("free", "tweezer")
 #: separations of the stored coherence functions, in units of their Gaussian part's xi
@@ -133,17 +134,6 @@ def _solver_attrs(result, solve_time_s: float) -> dict:
             "solver_time_s": solve_time_s, "solver_kkt_residual": result.kkt_residual}
 
 
-def _check_attrs(name: str, check) -> dict:
-    """The Monte Carlo figures at T of a :func:`verify` dataset."""
-    i_t = check.attrs["index_at_T"]
-    return {f"{name}__simulated_position_std_m": check.simulated_std.isel(time=i_t).values.tolist(),
-            f"{name}__mc_predicted_position_std_m": check.predicted_std.isel(time=i_t).values.tolist(),
-            f"{name}__std_ratio_sigma": float(check.std_ratio_sigma.isel(time=i_t).max()),
-            f"{name}__survival_fraction": check.attrs["survival_fraction"],
-            f"{name}__linear_failure_time_s": check.attrs["linear_failure_time_s"],
-            f"{name}__n_particles": check.attrs["n_particles"]}
-
-
 def _figure_vars(name: str, fig, data: dict, attrs: dict) -> None:
     """The curves, the exact figures at T (gas as collisions: xi, purity, the coherence function;
     xi with the gas alone) and the decoherence split of :class:`CoherenceFigures` ``fig``."""
@@ -206,7 +196,7 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
         checks = method_checks(prediction, p0, params, ctx, name, settings=settings,
                                n_particles=params.mpc.n_particles)
         for key, check in checks.items():
-            attrs.update(_check_attrs(key, check))
+            attrs.update({f"{key}__{figure}": value for figure, value in figures_at_T(check).items()})
         if settings is not None:
             extra = {**extra, "active_force_fraction": checks[name].attrs["controller_active_force_fraction"]}
         attrs.update({f"{name}__{key}": value for key, value in extra.items()})
