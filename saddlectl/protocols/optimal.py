@@ -37,6 +37,7 @@ from saddlectl.errors import ConfigError
 from saddlectl.linear.gaussian import LinearGaussianModel, free_jacobian
 from saddlectl.protocols.coherence import CoherencePropagation
 from saddlectl.protocols.gaussian import (
+    ExpansionMetrics,
     ExpansionObjective,
     objective_value,
     peak_separation_m,
@@ -130,6 +131,22 @@ class OptimizationResult:
     iterations: int
     initial_metrics: dict
     kkt_residual: float = math.nan
+
+
+    def as_record(self) -> dict:
+        """The result as plain values (the protocol by :meth:`Protocol.as_record`), e.g. for a task."""
+        return {"protocol": self.protocol.as_record(), "metrics": dict(self.metrics),
+                "solver_objective": self.solver_objective, "status": self.status,
+                "iterations": self.iterations, "initial_metrics": dict(self.initial_metrics),
+                "kkt_residual": self.kkt_residual}
+
+    @classmethod
+    def from_record(cls, record: dict) -> OptimizationResult:
+        """The result of an :meth:`as_record` mapping (the metrics as
+        :class:`~saddlectl.protocols.gaussian.ExpansionMetrics` again)."""
+        return cls(**{**record, "protocol": Protocol.from_record(record["protocol"]),
+                      "metrics": ExpansionMetrics(**record["metrics"]),
+                      "initial_metrics": ExpansionMetrics(**record["initial_metrics"])})
 
 
 class CovarianceIntegrator:

@@ -25,6 +25,7 @@ a ``power_scale`` column (the AOM amplitude of all beam components: 1, then 0 fr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -163,6 +164,20 @@ class Protocol:
         keep = np.concatenate([[True], np.diff(ts) > 0])  # zero-length pieces
         return cls(ts[keep], ws[keep], slew_limit_rad_s2=slew_limit_rad_s2, **kwargs)
 
+    @classmethod
+    def from_record(cls, record: dict) -> Protocol:
+        """The protocol of an :meth:`as_record` mapping (e.g. a task's result, read back)."""
+        return cls(**record)
+
+    def as_record(self) -> dict:
+        """The protocol's fields as plain values (arrays, numbers, strings; JSON-able with the
+        checkpoint's lossless codec), so that a task can return it; :meth:`from_record` rebuilds it."""
+        return {"times_s": self.times_s, "omega_rad_s": self.omega_rad_s,
+                "omega_max_rad_s": self.omega_max_rad_s, "slew_limit_rad_s2": self.slew_limit_rad_s2,
+                "theta0_rad": self.theta0_rad,
+                "feedback_windows_s": [list(w) for w in self.feedback_windows_s],
+                "force_limit_N": self.force_limit_N, "label": self.label, "light_off_s": self.light_off_s}
+
     # ------------------------------------------------------------------ evaluation
     @property
     def duration_s(self) -> float:
@@ -208,6 +223,21 @@ class Protocol:
     def final_theta_rad(self) -> float:
         """theta(T) [rad]; the saddle stays at this angle once Omega = 0."""
         return float(self.theta(self.duration_s))
+
+    def light_on(self) -> Protocol:
+        """The same knots with the light on to T (label ``"<label>, light on"``, without the
+        light-off time it named)."""
+        return dataclasses.replace(self, light_off_s=None,
+                                   label=f"{self.label.split(', light off')[0]}, light on")
+
+    @property
+    def stop_time_s(self) -> float:
+        """The time [s] the rotation reaches 0 for good: the knot after the last one with Omega > 0
+        (0 when Omega is 0 throughout)."""
+        moving = np.nonzero(self.omega_rad_s > 0)[0]
+        if not moving.size:
+            return 0.0
+        return float(self.times_s[min(moving[-1] + 1, self.times_s.size - 1)])
 
     def feedback_on(self, t) -> np.ndarray:
         """True where t [s] lies in a feedback window."""

@@ -1,5 +1,6 @@
 """What the expansion kinds (``expansion_*``, ``recovery``, ``quantum_expansion``) share: their parameters,
-the stopping problem of those parameters and the Monte Carlo check of a protocol through the executor.
+the stopping problem of those parameters and the Monte Carlo check of a protocol through the executor
+(their other sweeps as tasks: :mod:`saddlectl.studies.expansion_tasks`).
 
 Not a study kind: the kinds import from here, never from each other.
 """
@@ -15,8 +16,8 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.control.mpc import MpcSettings
-from saddlectl.errors import SolverError
+from saddlectl.control.mpc import MpcController, MpcSettings
+from saddlectl.errors import ConfigError, SolverError
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance
@@ -34,8 +35,9 @@ from saddlectl.studies.param_checks import (
 )
 from saddlectl.verification.protocols import ProtocolCheck, compare_with_prediction, simulate_protocol
 
-__all__ = ["ExpansionParams", "InitialParams", "MpcParams", "ObjectiveParams", "RampParams",
-           "monte_carlo_check", "mpc_problem", "setup_problem", "study_ramp"]
+__all__ = ["MPC_HOLD_S", "ExpansionParams", "InitialParams", "MpcControl", "MpcParams", "ObjectiveParams",
+           "RampParams", "map_checked", "method_checks", "monte_carlo_check", "mpc_problem",
+           "mpc_problem_filling", "padded", "setup_problem", "study_ramp"]
 
 #: the MPC of the slow stop holds the particle this long after Omega reaches 0 [s]
 MPC_HOLD_S = 1e-6
@@ -122,17 +124,23 @@ class RampParams(ExpansionParams):
         return self
 
 
-class MpcParams(ExpansionParams):
+class MpcControl(BaseModel):
+    """The MPC of the feedback forces during a slow stop (:class:`~saddlectl.control.mpc.MpcSettings`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    force_limit_N: float = Field(default=2e-15, gt=0, description="bound on each lab force component [N]")
+    sample_rate_hz: float = Field(default=4e6, gt=0, description="MPC sample rate [Hz]")
+    horizon: int = Field(default=12, ge=1, description="prediction horizon [samples]")
+    input_weight: float = Field(default=1.0, gt=0)
+    position_limit_m: float | None = Field(default=None, gt=0)
+
+
+class MpcParams(MpcControl, ExpansionParams):
     """Parameters of ``expansion_mpc``: a slow stop held by MPC of the feedback forces, then released."""
 
     ramp_duration_s: float = Field(default=8e-6, gt=0,
                                    description="linear ramp omega0 -> 0 (snapped to the orientation)")
     expansion_s: float = Field(default=6e-6, gt=0, description="free expansion after release")
-    force_limit_N: float = Field(default=2e-15, gt=0)
-    sample_rate_hz: float = Field(default=4e6, gt=0)
-    horizon: int = Field(default=12, ge=1)
-    input_weight: float = Field(default=1.0, gt=0)
-    position_limit_m: float | None = Field(default=None, gt=0)
     qp: Literal["condensed", "cvxpy"] = Field(
         default="condensed", description="how the horizon QPs are solved (MpcSettings.qp)")
 
@@ -176,6 +184,43 @@ def mpc_problem(model, params: MpcParams):
     return lgm, setup, oc, stop.with_feedback, stop.without_feedback, settings, stop.duration_s
 
 
+def map_checked(ctx, fn, tasks: dict, desc: str, *, chunk_size: int = 1) -> dict:
+    """``ctx.map(fn, tasks)`` (chunked) with the first failed task raised.
+
+    Raises
+    ------
+    SolverError
+        ``"<key>: <one-line error>"`` of the first task that raised.
+    """
+    results = ctx.map(fn, tasks, desc=desc, chunk_size=chunk_size)
+    for key, result in results.items():
+        if isinstance(result, TaskFailure):
+            raise SolverError(f"{key}: {result.message}")
+    return results
+
+
+def mpc_problem_filling(model, params: MpcParams, duration_s: float):
+    """:func:`mpc_problem` with the free expansion chosen so that the protocol ends at T [s].
+
+    The ramp is snapped to the orientation, which changes its length: the expansion (from
+    ``params.expansion_s``) is corrected once.
+
+    Raises
+    ------
+    ConfigError
+        The ramp leaves no time for an expansion before T (names ``params.mpc.ramp_duration_s``).
+    """
+    expansion = params.expansion_s
+    for _ in range(2):
+        if expansion <= 0:
+            raise ConfigError(f"params.mpc.ramp_duration_s: got {params.ramp_duration_s!r}, expected "
+                              f"less than duration_s - 1 us = {duration_s - MPC_HOLD_S:.6g} s")
+        problem = mpc_problem(model, MpcParams.model_validate({**params.model_dump(),
+                                                               "expansion_s": expansion}))
+        expansion += duration_s - problem[-1]
+    return problem
+
+
 def monte_carlo_check(lgm, protocol: Protocol, p0, params: ExpansionParams, ctx, name: str,
                       predicted=None, *, controller=None, sample_rate_hz: float | None = None) -> xr.Dataset:
     """The Monte Carlo check of a protocol with the study's settings, through ``ctx.map``.
@@ -199,7 +244,7 @@ def monte_carlo_check(lgm, protocol: Protocol, p0, params: ExpansionParams, ctx,
                          params.objective.linear_fraction, controller, sample_rate_hz)
     key = f"monte_carlo/{name}"
     ensemble = ctx.map(simulate_protocol, {key: task}, desc=f"Monte Carlo {name}")[key]
-    if isinstance(ensemble, TaskFailure):
+    if isinstance(ensemble, TaskFailure):  # the check's own message (it names the protocol)
         raise SolverError(f"Monte Carlo check of {name}: {ensemble.message}")
     if predicted is None:
         def predicted(ts):
@@ -220,6 +265,31 @@ def monte_carlo_check(lgm, protocol: Protocol, p0, params: ExpansionParams, ctx,
     return check
 
 
+def method_checks(prediction, covariance0, params: ExpansionParams, ctx, name: str, *, settings=None,
+                  n_particles: int | None = None) -> dict[str, xr.Dataset]:
+    """The Monte Carlo checks (:func:`monte_carlo_check`) of one expansion method of ``quantum_expansion``.
+
+    Without MPC ``settings`` (an open protocol, predicted by the open-loop propagation): ``{name:
+    check}``, and for a released protocol also ``{name}_light_on``, the same knots with the light
+    on to T (where that expansion leaves the linear region). With them (a
+    :class:`~saddlectl.protocols.comparison.FeedbackReleasePrediction`): the protocol held by an
+    :class:`~saddlectl.control.mpc.MpcController` of ``n_particles`` (default the study's),
+    predicted by ``prediction.curves``.
+    """
+    lgm, pr = prediction.lgm, prediction.protocol
+    if settings is None:
+        checks = {name: monte_carlo_check(lgm, pr, covariance0, params, ctx, name)}
+        if pr.light_off_s is not None:
+            checks[f"{name}_light_on"] = monte_carlo_check(lgm, pr.light_on(), covariance0, params, ctx,
+                                                           f"{name}_light_on")
+        return checks
+    n = n_particles or params.n_particles
+    return {name: monte_carlo_check(
+        lgm, pr, covariance0, params.model_copy(update={"n_particles": n}), ctx, name,
+        predicted=lambda ts: prediction.curves(ts).covariances,
+        controller=MpcController(lgm, pr, settings, n, covariance0), sample_rate_hz=settings.sample_rate_hz)}
+
+
 def study_ramp(lgm, setup: ProblemSetup, params: RampParams, initial: Protocol):
     """(:func:`~saddlectl.protocols.optimal.optimal_ramp` from ``initial`` with the study's settings,
     its solve time [s])."""
@@ -228,3 +298,14 @@ def study_ramp(lgm, setup: ProblemSetup, params: RampParams, initial: Protocol):
                           smoothing_weight=params.smoothing_weight, max_iter=params.max_iter,
                           rk4_step=params.rk4_step, exact_hessian=params.exact_hessian)
     return result, time.perf_counter() - started
+
+
+def padded(arrays, fill=np.nan) -> np.ndarray:
+    """Stack arrays along a new first axis, the first axis of the shorter ones padded with ``fill``
+    (the per-protocol series of the expansion kinds' datasets)."""
+    arrays = [np.asarray(a) for a in arrays]
+    dtype = np.result_type(*arrays, np.asarray(fill))
+    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), fill, dtype=dtype)
+    for i, a in enumerate(arrays):
+        out[i, :a.shape[0]] = a
+    return out

@@ -26,7 +26,6 @@ from pydantic import Field, model_validator
 
 from saddlectl.control.mpc import MpcController, predict_closed_loop
 from saddlectl.protocols.gaussian import expansion_metrics, predicted_metrics
-from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.studies.expansion_setup import (
     ExpansionParams,
@@ -34,9 +33,11 @@ from saddlectl.studies.expansion_setup import (
     RampParams,
     monte_carlo_check,
     mpc_problem,
+    padded,
     setup_problem,
     study_ramp,
 )
+from saddlectl.studies.expansion_tasks import optimal_switchings
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import check_levels, check_rate_against_omega
 from saddlectl.studies.registry import StudyKind, register
@@ -96,16 +97,6 @@ def _protocol_row(name: str, protocol: Protocol, metrics: dict, check: xr.Datase
                         **{k: check.attrs[k] for k in _CHECK_KEYS}}}
 
 
-def _padded(arrays, fill=np.nan) -> np.ndarray:
-    """Stack arrays along a new first axis, the first axis of the shorter ones padded with ``fill``."""
-    arrays = [np.asarray(a) for a in arrays]
-    dtype = np.result_type(*arrays, np.asarray(fill))
-    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), fill, dtype=dtype)
-    for i, a in enumerate(arrays):
-        out[i, :a.shape[0]] = a
-    return out
-
-
 def _column(values: list) -> np.ndarray:
     """A per-protocol value as a variable along ``protocol`` (strings, integers, numbers or lists)."""
     if all(isinstance(v, str) for v in values):
@@ -113,7 +104,7 @@ def _column(values: list) -> np.ndarray:
     if all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values):
         return np.array(values, dtype=np.int64)
     if any(np.ndim(v) for v in values):
-        return _padded([np.atleast_1d(np.asarray(v, float)) for v in values])
+        return padded([np.atleast_1d(np.asarray(v, float)) for v in values])
     return np.array(values, dtype=float)
 
 
@@ -122,13 +113,13 @@ def _merge(rows: list[dict], main: str, oc: float) -> xr.Dataset:
     with its own ``time``), knots, objective metrics along ``metric``, the solver figures (a
     protocol reports those named in its ``solver_keys``) and the protocol's numbers."""
     names = [r["name"] for r in rows]
-    data = {"time": (("protocol", "snapshot"), _padded([r["check"].time.values for r in rows]),
+    data = {"time": (("protocol", "snapshot"), padded([r["check"].time.values for r in rows]),
                      {"units": "s"}),
-            "knot_time": (("protocol", "knot"), _padded([r["knot_time"] for r in rows]), {"units": "s"}),
-            "knot_omega": (("protocol", "knot"), _padded([r["knot_omega"] for r in rows]),
+            "knot_time": (("protocol", "knot"), padded([r["knot_time"] for r in rows]), {"units": "s"}),
+            "knot_omega": (("protocol", "knot"), padded([r["knot_omega"] for r in rows]),
                            {"units": "rad/s"})}
     for key, dims in _SERIES.items():
-        data[key] = (("protocol", *dims), _padded([r["check"][key].values for r in rows]),
+        data[key] = (("protocol", *dims), padded([r["check"][key].values for r in rows]),
                      dict(rows[0]["check"][key].attrs))
     metrics = list(rows[0]["metrics"])
     table = np.array([[r["metrics"][k] for k in metrics] for r in rows], float)
@@ -228,10 +219,10 @@ def plot(ds: xr.Dataset) -> Figures:
 # ---------------------------------------------------------------------- expansion_ramp
 def compute_ramp(model, params: ExpansionRampParams, ctx) -> xr.Dataset:
     lgm, setup, oc = setup_problem(model, params)
-    levels = [r * oc for r in params.warm_start_levels_omega_ratio]
-    levels[0] = setup.omega0_rad_s
-    switching = optimal_switching(lgm, setup, levels, grid_points=params.warm_start_grid_points,
-                                  starts=params.warm_start_starts, max_iter=params.warm_start_max_iter)
+    switching, _ = optimal_switchings(
+        model, params, ctx, {"warm_start": params.warm_start_levels_omega_ratio},
+        grid_points=params.warm_start_grid_points, starts=params.warm_start_starts,
+        max_iter=params.warm_start_max_iter)["warm_start"]
     result, solve_time = study_ramp(lgm, setup, params, switching.protocol)
     # naive: one linear ramp over the whole T (stopped exactly at T)
     naive = Protocol(np.array([0.0, setup.duration_s]), np.array([setup.omega0_rad_s, 0.0]),
@@ -259,13 +250,13 @@ def _metrics(lgm, setup, protocol):
 # ---------------------------------------------------------------------- expansion_switching
 def compute_switching(model, params: SwitchingParams, ctx) -> xr.Dataset:
     lgm, setup, oc = setup_problem(model, params)
+    names = [f"switching{i}" for i in range(len(params.levels_omega_ratio))]
+    results = optimal_switchings(model, params, ctx, dict(zip(names, params.levels_omega_ratio, strict=True)),
+                                 grid_points=params.grid_points, starts=params.starts,
+                                 max_iter=params.max_iter)
     parts, best = [], None
-    for i, ratios in enumerate(params.levels_omega_ratio):
-        levels = [r * oc for r in ratios]
-        levels[0] = setup.omega0_rad_s
-        result = optimal_switching(lgm, setup, levels, grid_points=params.grid_points,
-                                   starts=params.starts, max_iter=params.max_iter)
-        name = f"switching{i}"
+    for name, ratios in zip(names, params.levels_omega_ratio, strict=True):
+        result, _ = results[name]
         check = monte_carlo_check(lgm, result.protocol, setup.covariance0, params, ctx, name)
         parts.append(_protocol_row(
             name, result.protocol, result.metrics, check,

@@ -1,73 +1,51 @@
 """Study kind ``recovery``: bring the particle back after a state expansion and cool it again.
 
-One cycle on the nonlinear simulator: the particle, feedback-cooled in the rotating saddle at
-omega0, is expanded by the optimal switching protocol (rotation stopped at T, see
-:func:`~saddlectl.protocols.optimal.optimal_switching`); from T the rotation is spun up at the
-slew limit to a peak rate, then brought to omega0 at the slew limit and held. When Omega has
-settled the feedback starts (:class:`~saddlectl.control.lqg.ScheduledLqgController`, estimate
-zero then): a recapture LQG design (input weight, filter noise factor, see
-:func:`~saddlectl.control.lqg.design_lti_lqg`) for a while, then the initial state's design.
+One cycle on the nonlinear simulator: the feedback-cooled particle is expanded by the optimal
+switching protocol (rotation stopped at T), the rotation spun up at the slew limit to a peak rate,
+brought to omega0 and held; once Omega has settled the feedback starts (a recapture LQG design for
+a while, then the initial state's design, :class:`~saddlectl.control.lqg.ScheduledLqgController`).
 
-**Recaptured** (simulated and predicted alike): alive and inside the linear region
-(|r_perp| < f l_peak, f the expansion objective's ``linear_fraction``) at the end of the cooling
-window. On the nonlinear plant what decides it is the largest |r_perp| during the spin-up: the
-free trap at omega0 brings back every particle whose excursion stays below the capture radius
-R_cap and loses those beyond it. R_cap is measured here (a capture scan: particles from rest in
-the rotating frame at radii ``capture_scan_radii_m``, no feedback; R_cap = the smallest
-excursion, within ``capture_window_s``, of a particle that is lost within
-``capture_scan_duration_s``), and the simulated ensemble's excursions are reported against it.
-The prediction is the product of
-
-* P(max over [T, settle] of |r_perp| < R_cap) from the linear Gaussian model of the spin-up,
-  taken as ``1 - max_t P(|r_perp(t)| > R_cap)``: exact when the expanded state is rank one (it
-  is, to the extent that the predicted and simulated excursion distributions agree, both stored),
-  an upper bound otherwise;
-* P(|r_perp| < f l_peak) at the end, from the closed-loop (plant + estimator) linear covariance
-  propagated from the predicted state at settle (:func:`~saddlectl.control.lqg.closed_loop_transient`).
-
-``linear_region_bound`` is the former prediction, ``1 - max_t P(|r_perp| > f l_peak)`` over the
-spin-up: a lower bound of recapture (the particles that never leave the linear region).
-
-**Re-cooled**: every normal-mode occupation (rotating frame at omega0) within ``recool_tolerance``
-of the initial one; ``time_to_recool_s`` from feedback on to the first such snapshot of the
-recaptured ensemble (tolerance widened by three sigma of the ensemble estimate),
-``predicted_time_to_recool_s`` the same for the closed-loop covariance (exact tolerance).
-
-**Optimised**: every candidate (peak in ``peak_omega_ratios``, recapture input weight in
-``recapture_input_weights``, filter noise factor in ``recapture_filter_noise_factors``, stage
-length in ``switch_after_s``) is predicted; among those whose predicted recapture is within
-``recapture_tolerance`` of the best, the one with the shortest predicted cycle (settle +
-predicted time to recool) wins. The **naive** recovery jumps back to omega0 with the initial
-design throughout. ``cycle_time_s`` = settle + time to recool (the repetition period).
+**Recaptured**: alive and inside the linear region (|r_perp| < f l_peak, f the objective's
+``linear_fraction``) at the end of the cooling window; the capture radius R_cap of the free trap is
+measured by a capture scan (:func:`~saddlectl.verification.recovery.capture_scan`) and the ensemble's
+spin-up excursions are reported against it. The prediction (spin-up pass below R_cap times the
+closed-loop P(inside) at the end) and its lower bound ``linear_region_bound`` are those of
+:mod:`saddlectl.protocols.recovery`. **Re-cooled**: every normal-mode occupation within
+``recool_tolerance`` of the initial one (:func:`~saddlectl.verification.recovery.assess_recovery`).
+**Optimised**: every candidate (peak x recapture input weight x filter noise factor x stage length)
+is predicted through the executor; among those within ``recapture_tolerance`` of the best predicted
+recapture the shortest predicted cycle wins (:func:`~saddlectl.protocols.recovery.choose_candidate`).
+The **naive** recovery jumps back to omega0 with the initial design. ``cycle_time_s`` = settle +
+time to recool (the repetition period).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import astuple
 
 import numpy as np
 import xarray as xr
 from pydantic import Field, model_validator
 
 from saddlectl.control.lqg import design_lti_lqg
-from saddlectl.errors import ConfigError, SolverError
+from saddlectl.errors import ConfigError
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.protocols.gaussian import peak_separation_m
-from saddlectl.protocols.optimal import optimal_switching
 from saddlectl.protocols.recovery import (
+    CandidateSpec,
+    RecoveryCandidate,
+    candidate_specs,
     choose_candidate,
-    cooling_prediction,
-    describe_stages,
-    exceedance,
-    first_crossing,
-    search_candidates,
+    predict_candidate,
     spin_up,
     stages_of,
 )
 from saddlectl.quantum.gaussian_states import GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
-from saddlectl.studies.executors import TaskFailure
-from saddlectl.studies.expansion_setup import ExpansionParams, setup_problem
+from saddlectl.studies.expansion_setup import ExpansionParams, map_checked, padded, setup_problem
+from saddlectl.studies.expansion_tasks import optimal_switchings
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import (
     OmegaRatio,
@@ -77,10 +55,18 @@ from saddlectl.studies.param_checks import (
     check_samples,
 )
 from saddlectl.studies.registry import StudyKind, register
-from saddlectl.verification.recovery import CaptureScan, RecoveryRun, capture_scan, simulate_recovery
-from saddlectl.verification.survival import SurvivalEstimate
+from saddlectl.verification.recovery import (
+    CaptureScan,
+    RecoveryRun,
+    capture_radius,
+    capture_scan,
+    compare_recovery,
+    simulate_recovery,
+)
 
 RECOVERIES = ("optimised", "naive")
+#: candidate predictions per task of ``ctx.map`` (each a short closed-loop propagation)
+CANDIDATE_CHUNK = 16
 #: radii of the stored excursion distributions, in units of the capture radius
 _EXCURSION_GRID = np.linspace(0.0, 1.2, 121)
 #: quantiles of the largest excursion reported per recovery
@@ -93,15 +79,6 @@ _SERIES = {"time": (("snapshot",), "s"), "occupation": (("snapshot", "mode"), "1
            "simulated_exceedance": (("excursion_radius",), "1"),
            "predicted_exceedance": (("excursion_radius",), "1"),
            "max_excursion_quantiles_m": (("quantile",), "m"), "final_occupations": (("mode",), "1")}
-
-
-def _padded(arrays) -> np.ndarray:
-    """Stack arrays of different lengths along a new first axis, padding the first axis with NaN."""
-    arrays = [np.asarray(a, float) for a in arrays]
-    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), np.nan)
-    for i, a in enumerate(arrays):
-        out[i, :a.shape[0]] = a
-    return out
 
 
 class RecoveryParams(ExpansionParams):
@@ -167,40 +144,27 @@ def _check_params(params: RecoveryParams, setup_data: dict) -> None:
                              params.omega_max_ratio, setup_data)
 
 
-def _one(ctx, fn, key: str, task, desc: str):
-    """One task through ``ctx.map``; its failure raised as a SolverError."""
-    result = ctx.map(fn, {key: task}, desc=desc)[key]
-    if isinstance(result, TaskFailure):
-        raise SolverError(f"{key}: {result.message}")
-    return result
-
-
-def _scan(model, params: RecoveryParams, omega_rad_s: float, ctx) -> dict:
-    """The capture scan through ``ctx.map``, with its capture radius."""
-    scan = _one(ctx, capture_scan, "capture_scan", CaptureScan(
-        model, omega_rad_s, tuple(params.capture_scan_radii_m), params.capture_scan_directions,
-        params.capture_window_s, params.capture_scan_duration_s, params.dt_s, params.plant, ctx.seed),
-        "capture scan")
-    survived = np.asarray(scan["survived"], bool)
-    if survived.all():
-        raise ConfigError(f"params.capture_scan_radii_m: got {params.capture_scan_radii_m!r}, expected "
-                          "radii reaching beyond the capture region (no scanned particle was lost)")
-    excursion = np.asarray(scan["excursion_m"], float)
-    return {**scan, "survived": survived, "capture_radius_m": float(np.min(excursion[~survived])),
-            "largest_survivor_excursion_m": float(np.max(excursion[survived], initial=0.0))}
+def _candidate_task(spec: CandidateSpec) -> list[float]:
+    """The fields of one predicted candidate (a task of ``ctx.map``)."""
+    return list(astuple(predict_candidate(spec)))
 
 
 def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     """Expansion, capture scan, every candidate predicted, both recoveries on the simulator."""
     lgm, setup, oc = setup_problem(model, params)
     w0 = setup.omega0_rad_s
-    levels = [r * oc for r in params.levels_omega_ratio]
-    levels[0] = w0
-    expansion = optimal_switching(lgm, setup, levels, grid_points=params.grid_points, starts=params.starts,
-                                  max_iter=params.max_iter).protocol
+    expansion = optimal_switchings(model, params, ctx, {"expansion": params.levels_omega_ratio},
+                                   grid_points=params.grid_points, starts=params.starts,
+                                   max_iter=params.max_iter)["expansion"][0].protocol
     radius = params.objective.linear_fraction * peak_separation_m(model)
-    scan = _scan(model, params, w0, ctx)
-    r_cap = scan["capture_radius_m"]
+    scan = map_checked(ctx, capture_scan, {"capture_scan": CaptureScan(
+        model, w0, tuple(params.capture_scan_radii_m), params.capture_scan_directions,
+        params.capture_window_s, params.capture_scan_duration_s, params.dt_s, params.plant, ctx.seed)},
+        "capture scan")["capture_scan"]
+    r_cap, largest_survivor = capture_radius(scan)
+    if math.isnan(r_cap):
+        raise ConfigError(f"params.capture_scan_radii_m: got {params.capture_scan_radii_m!r}, expected "
+                          "radii reaching beyond the capture region (no scanned particle was lost)")
     modes = normal_modes(model, w0)
     n0 = GaussianState.from_lab(setup.covariance0, theta_rad=params.theta0_rad, omega_rad_s=w0,
                                 mass_kg=lgm.mass_kg).occupations(modes)
@@ -216,16 +180,19 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
                        n_predicted=params.n_predicted)
 
     spins = {ratio: predict(ratio, f"peak {ratio:g} Omega_c") for ratio in params.peak_omega_ratios}
-    candidates = search_candidates(spins, designs, nominal, nominal_key=(params.initial.input_weight, 1.0),
-                                   switch_after_s=params.switch_after_s, cooling_s=params.cooling_s,
-                                   modes=modes, allowed=allowed, times_s=pred_times, radius_m=radius)
+    specs = candidate_specs(spins, designs, nominal, nominal_key=(params.initial.input_weight, 1.0),
+                            switch_after_s=params.switch_after_s, cooling_s=params.cooling_s, modes=modes,
+                            allowed=allowed, times_s=pred_times, radius_m=radius)
+    candidates = [RecoveryCandidate(*values) for values in map_checked(
+        ctx, _candidate_task, {f"candidate/{i}": spec for i, spec in enumerate(specs)},
+        "recovery candidates", chunk_size=CANDIDATE_CHUNK).values()]
     best = choose_candidate(candidates, params.recapture_tolerance)
     chosen = best.as_dict()
     spins["naive"] = predict(params.omega0_ratio, "naive: back to omega0")
     n = params.n_particles
     data = {"scan_start_radius": (("scan",), scan["start_radius_m"], {"units": "m"}),
             "scan_excursion": (("scan",), scan["excursion_m"], {"units": "m"}),
-            "scan_survived": (("scan",), scan["survived"].astype(float), {"units": "1"}),
+            "scan_survived": (("scan",), np.asarray(scan["survived"], float), {"units": "1"}),
             "excursion_radius": (("excursion_radius",), _EXCURSION_GRID * r_cap, {"units": "m"})}
     fields = list(chosen)
     data["candidate_value"] = (("candidate", "candidate_field"), np.array(
@@ -234,7 +201,7 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     attrs = {"omega_c_rad_s": oc, "initial_occupations": n0.tolist(),
              "expansion_duration_s": setup.duration_s, "n_particles": n,
              "linear_radius_m": radius, "capture_radius_m": r_cap,
-             "scan_largest_survivor_excursion_m": scan["largest_survivor_excursion_m"],
+             "scan_largest_survivor_excursion_m": largest_survivor,
              "recapture_tolerance": params.recapture_tolerance,
              "chosen_candidate": next(i for i, c in enumerate(candidates) if c is best)}
     recapture = designs[(chosen["input_weight"], chosen["filter_noise_factor"])]
@@ -245,55 +212,20 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
         lgm, spin.protocol, spin.settle_s, tuple(stages), setup.covariance0, w0, setup.duration_s, modes,
         radius, n, ctx.seed, params.dt_s, params.plant, params.n_snapshots, params.sample_rate_hz)
         for name, (spin, stages) in plans.items()}
-    simulated = ctx.map(simulate_recovery, runs, desc="recoveries")
-    rows = {key: [] for key in _SERIES}
+    simulated = map_checked(ctx, simulate_recovery, runs, "recoveries")
+    rows: dict[str, list] = {}
     for name, (spin, stages) in plans.items():
-        run = simulated[f"recovery/{name}"]
-        if isinstance(run, TaskFailure):
-            raise SolverError(f"recovery/{name}: {run.message}")
-        pr, settle = spin.protocol, spin.settle_s
-        bound, spin_pass = spin.pass_probabilities
-        cool = cooling_prediction(stages, spin.covariance_at_settle, modes, allowed, pred_times, radius)
-        times, occ, counts = run["time"], run["occupation"], run["inside"]
-        captured = SurvivalEstimate.from_counts(int(counts[-1]), n)
-        after = times >= settle
-        widened = allowed * (1 + 3 * math.sqrt(2 / max(counts[-1], 1)))
-        recool = first_crossing(times[after] - settle, occ[after], widened)
-        pred_recool = cool.time_to_recool_s
-        excursion = run["max_excursion_m"]
-        rows["time"].append(times)
-        rows["occupation"].append(occ)
-        rows["inside_fraction"].append(counts / n)
-        rows["predicted_time"].append(settle + pred_times)
-        rows["predicted_occupation"].append(cool.occupations)
-        rows["knot_time"].append(pr.times_s)
-        rows["knot_omega"].append(pr.omega_rad_s)
-        rows["max_excursion"].append(excursion)
-        rows["simulated_exceedance"].append(
-            np.mean(excursion[None, :] > _EXCURSION_GRID[:, None] * r_cap, axis=1))
-        rows["predicted_exceedance"].append(exceedance(spin.covariances, _EXCURSION_GRID * r_cap))
-        rows["max_excursion_quantiles_m"].append(np.quantile(excursion, _QUANTILES))
-        rows["final_occupations"].append(occ[-1])
-        for key, value in (("label", pr.label), ("settle_time_s", settle),
-                           ("recapture_fraction", captured.fraction), ("recapture_sigma", captured.sigma),
-                           ("recapture_lower_95", captured.lower_95),
-                           ("predicted_recapture", spin_pass * cool.inside_at_end),
-                           ("predicted_spin_up_pass", spin_pass),
-                           ("predicted_inside_at_end", cool.inside_at_end),
-                           ("linear_region_bound", bound),
-                           ("simulated_outside_linear_fraction", float(np.mean(excursion > radius))),
-                           ("simulated_beyond_capture_fraction", float(np.mean(excursion > r_cap))),
-                           ("time_to_recool_s", recool), ("predicted_time_to_recool_s", pred_recool),
-                           ("recool_time_ratio", pred_recool / recool if recool > 0 else math.nan),
-                           ("cycle_time_s", settle + recool),
-                           ("predicted_cycle_time_s", settle + pred_recool),
-                           ("stages", describe_stages(stages, model.mass_kg * w0**2))):
+        row = compare_recovery(simulated[f"recovery/{name}"], spin, stages, modes=modes, allowed=allowed,
+                               times_s=pred_times, radius_m=radius, capture_radius_m=r_cap,
+                               excursion_radii_m=_EXCURSION_GRID * r_cap, quantiles=_QUANTILES,
+                               n_particles=n, energy_scale_J=model.mass_kg * w0**2)
+        for key, value in row.items():
             rows.setdefault(key, []).append(value)
         for fmt in ("csv", "npz"):
-            ctx.export(f"waveform_{name}.{fmt}", lambda path, pr=pr: write_waveform(
-                pr, path, sample_rate_hz=params.waveform_sample_rate_hz))
+            ctx.export(f"waveform_{name}.{fmt}", functools.partial(
+                write_waveform, spin.protocol, sample_rate_hz=params.waveform_sample_rate_hz))
     for key, (dims, units) in _SERIES.items():
-        data[key] = (("recovery", *dims), _padded(rows[key]), {"units": units})
+        data[key] = (("recovery", *dims), padded(rows[key]), {"units": units})
     for key, values in rows.items():
         if key not in _SERIES:
             text = isinstance(values[0], str)
