@@ -49,6 +49,9 @@ import pint
 from pint.util import to_units_container
 
 from saddlectl.config.units import unit_registry
+from saddlectl.control.delay import DelayedLqgDesign
+from saddlectl.control.fixed_point_controller import FixedPointLqg
+from saddlectl.control.sampled import SampledLqgDesign
 from saddlectl.errors import ConfigError, show_value
 from saddlectl.frames import FRAMES
 
@@ -543,10 +546,12 @@ def as_gain_design(design: Any, **overrides) -> GainDesign:
 
     Parameters
     ----------
-    design : GainDesign, LqgDesign, Mapping or object
-        Mappings must use the field names of :class:`GainDesign` (unknown keys are an error);
-        other objects are read attribute by attribute (missing or callable attributes are skipped),
-        so :class:`saddlectl.control.lqg.LqgDesign` and sampled designs with attributes ``K``,
+    design : GainDesign, LqgDesign, SampledLqgDesign, Mapping or object
+        A :class:`~saddlectl.control.sampled.SampledLqgDesign` gives its periodic gains, plant
+        and weights (a FixedPointLqg, or a DelayedLqgDesign of 2 samples of latency or more, is
+        refused); mappings must use the field names of :class:`GainDesign` (unknown keys are an
+        error); other objects are read attribute by attribute (missing or callable attributes are
+        skipped), so :class:`saddlectl.control.lqg.LqgDesign` and designs with attributes ``K``,
         ``L``, ``A_d``, ``B_d``, ``C_d``, ``sample_rate_hz``, ... fit directly.
     **overrides
         Fields to set or replace, e.g. ``theta0_rad=0.3``, ``equilibrium_m=(0, 0, z_eq)``.
@@ -564,7 +569,7 @@ def as_gain_design(design: Any, **overrides) -> GainDesign:
     """
     if isinstance(design, GainDesign):
         values = design.to_dict()
-    elif hasattr(design, "plant") and hasattr(design, "delay_samples"):
+    elif isinstance(design, SampledLqgDesign | DelayedLqgDesign | FixedPointLqg):
         values = _sampled_design_values(design)
     elif isinstance(design, Mapping):
         unknown = sorted(set(design) - set(_FIELDS))

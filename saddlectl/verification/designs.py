@@ -1,25 +1,29 @@
 """Checks of controller designs on the plant: a sampled LQG design run on the simulator.
 
-:func:`simulate_designs` runs constant-Omega designs (periodic or LTI,
-:class:`~saddlectl.control.sampled.SampledLqgDesign`) in their controller
-(:class:`~saddlectl.control.sampled_controller.PeriodicLqgController`) on
-:func:`saddlectl.simulator.core.simulate`, with common random numbers, and compares the
-rotating-frame energies, normal-mode occupations and lab-frame kinetic temperatures with the
-design's prediction (:class:`DesignSimulation`); :func:`check_design_occupations` is the
-occupation check of one design (:class:`OccupationCheck`). Both start every particle from the
-design's predicted stationary distribution at sample 0, so no transient is averaged.
+:func:`simulate_designs` runs constant-Omega designs (:data:`LoopDesign`: a periodic or LTI
+:class:`~saddlectl.control.sampled.SampledLqgDesign`, a
+:class:`~saddlectl.control.delay.DelayedLqgDesign` or its
+:class:`~saddlectl.control.fixed_point_controller.FixedPointLqg`) in their controller
+(:func:`loop_controller`) on :func:`saddlectl.simulator.core.simulate`, with common random
+numbers, and compares the rotating-frame energies, normal-mode occupations and lab-frame kinetic
+temperatures with the design's prediction (:class:`DesignSimulation`);
+:func:`check_design_occupations` is the occupation check of one design (:class:`OccupationCheck`).
+Both start every particle from the design's predicted stationary distribution at sample 0, so no
+transient is averaged.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import constants as sc
 
+from saddlectl.control.delay import DelayedLqgDesign
+from saddlectl.control.fixed_point_controller import FixedPointLqg
 from saddlectl.control.lqg import energy_weights
+from saddlectl.control.sampled import SampledLqgDesign
 from saddlectl.control.sampled_controller import PeriodicLqgController
 from saddlectl.errors import ConfigError
 from saddlectl.frames import inverse_frame_transform
@@ -31,14 +35,51 @@ from saddlectl.verification.ensembles import (
     sampled_rotating_states,
 )
 
-if TYPE_CHECKING:
-    from saddlectl.control.sampled import SampledLqgDesign
+#: the constant-Omega designs the simulator runs: the sampled LQG (periodic or LTI), the LQG of a
+#: longer loop latency and its integer (fixed-point) implementation
+LoopDesign = SampledLqgDesign | DelayedLqgDesign | FixedPointLqg
 
-__all__ = ["DesignSimulation", "OccupationCheck", "check_design_occupations", "run_design",
-           "simulate_designs"]
+__all__ = ["DesignSimulation", "LoopDesign", "OccupationCheck", "check_design_occupations",
+           "loop_controller", "run_design", "simulate_designs"]
 
 
-def run_design(model, design: SampledLqgDesign, *, n_particles: int, duration_s: float,
+def loop_controller(design: LoopDesign, n_particles: int, *, initial_estimate=None):
+    """The simulator controller that runs ``design``.
+
+    Parameters
+    ----------
+    design : SampledLqgDesign, DelayedLqgDesign or FixedPointLqg
+        A :class:`~saddlectl.control.sampled.SampledLqgDesign` runs in
+        :class:`~saddlectl.control.sampled_controller.PeriodicLqgController`; a
+        :class:`~saddlectl.control.delay.DelayedLqgDesign` or
+        :class:`~saddlectl.control.fixed_point_controller.FixedPointLqg` in the controller its
+        ``make_controller`` builds (state space, integer words).
+    n_particles : int
+    initial_estimate : ndarray, optional
+        The controller's initial estimate or state per particle (default zero).
+
+    Returns
+    -------
+    PeriodicLqgController, StateSpaceController or FixedPointController
+
+    Raises
+    ------
+    ConfigError
+        ``design`` is none of these types.
+    """
+    _require_loop_design(design)
+    if isinstance(design, SampledLqgDesign):
+        return PeriodicLqgController(design, n_particles, initial_estimate=initial_estimate)
+    return design.make_controller(n_particles, initial_estimate=initial_estimate)
+
+
+def _require_loop_design(design) -> None:
+    if not isinstance(design, LoopDesign):
+        raise ConfigError(f"design: got a {type(design).__name__}, expected a SampledLqgDesign, "
+                          "DelayedLqgDesign or FixedPointLqg")
+
+
+def run_design(model, design: LoopDesign, *, n_particles: int, duration_s: float,
                dt_s: float, seed: int, plant: str = "full"):
     """One run of a constant-Omega design on the simulator, saved at its sample instants.
 
@@ -49,7 +90,8 @@ def run_design(model, design: SampledLqgDesign, *, n_particles: int, duration_s:
     Parameters
     ----------
     model : TrapModel
-    design : SampledLqgDesign
+    design : SampledLqgDesign, DelayedLqgDesign or FixedPointLqg
+        Run in :func:`loop_controller`.
     n_particles : int
     duration_s, dt_s : float
         Simulated time and integrator step [s]; 1/(fs dt_s) must be an integer.
@@ -65,16 +107,15 @@ def run_design(model, design: SampledLqgDesign, *, n_particles: int, duration_s:
     Raises
     ------
     ConfigError
-        ``dt_s`` does not divide the sample period.
+        ``dt_s`` does not divide the sample period, or ``design`` is not a :data:`LoopDesign`.
     """
+    _require_loop_design(design)
     fs = design.plant.sample_rate_hz
     chunk = round(1.0 / (fs * dt_s))
     if abs(chunk * fs * dt_s - 1.0) > 1e-9:
         raise ConfigError(f"dt_s: 1/(fs dt_s) = {1 / (fs * dt_s):.9g} must be an integer")
     states, estimates = design.stationary_initial_states(np.random.default_rng(seed), n_particles)
-    ctrl = (design.make_controller(n_particles, initial_estimate=estimates)  # delayed, fixed point
-            if hasattr(design, "make_controller")
-            else PeriodicLqgController(design, n_particles, initial_estimate=estimates))
+    ctrl = loop_controller(design, n_particles, initial_estimate=estimates)
     return simulate(model, omega=design.plant.omega_rad_s, duration_s=duration_s, dt_s=dt_s,
                     n_particles=n_particles, seed=seed, plant=plant, controller=ctrl,
                     sample_rate_hz=fs, delay_samples=design.delay_samples, initial=states,
@@ -121,7 +162,7 @@ class DesignSimulation:
         return getattr(self, key)
 
 
-def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles: int,
+def simulate_designs(model, designs: dict[str, LoopDesign], *, n_particles: int,
                      duration_s: float, dt_s: float, seed: int, plant: str = "full",
                      warmup_s: float = 0.0) -> dict[str, DesignSimulation]:
     """Run periodic / LTI designs on :func:`saddlectl.simulator.simulate` and compare with the prediction.
@@ -134,8 +175,8 @@ def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles
     Parameters
     ----------
     model : TrapModel
-    designs : dict of str to SampledLqgDesign
-        Constant-Omega (periodic or LTI) designs by name.
+    designs : dict of str to SampledLqgDesign, DelayedLqgDesign or FixedPointLqg
+        Constant-Omega designs by name (each run in :func:`loop_controller`).
     n_particles : int
     duration_s, dt_s : float
         Simulated time and integrator step [s].

@@ -15,7 +15,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 import xarray as xr
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
+from pydantic import Field, PositiveFloat, model_validator
 
 from saddlectl.control.lqg import design_lti_lqg
 from saddlectl.errors import SaddlectlError
@@ -24,15 +24,8 @@ from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.stability.noise_model import NoiseLevels, white_levels
 from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
-from saddlectl.studies.param_checks import (
-    OmegaRatio,
-    Plant,
-    check_before,
-    check_latency_against_omega,
-    check_rate,
-    check_rate_against_omega,
-    check_steps,
-)
+from saddlectl.studies.lqg_params import LqgLoopParams, check_loop
+from saddlectl.studies.param_checks import check_before, check_rate, check_steps
 from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.verification.lti_lqg import check_lti_lqg
@@ -40,20 +33,15 @@ from saddlectl.verification.lti_lqg import check_lti_lqg
 AXES = ("xp", "yp", "z")
 
 
-class LqgParams(BaseModel):
-    """Parameters of an ``lqg`` study."""
+class LqgParams(LqgLoopParams):
+    """Parameters of an ``lqg`` study (the loop and its ensemble:
+    :class:`~saddlectl.studies.lqg_params.LqgLoopParams`)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    omega_ratio: OmegaRatio = Field(default=1.5, description="Omega / Omega_c")
     input_weights: tuple[PositiveFloat, ...] = Field(default=(100.0, 300.0, 1000.0), min_length=1,
                                              description="input-weight factors (larger = softer)")
-    sample_rate_hz: float = Field(default=50e6, gt=0)
     dt_s: float = Field(default=5e-9, gt=0)
-    duration_s: float = Field(default=0.5e-3, gt=0)
     feedback_on_s: float = Field(default=0.05e-3, ge=0)
     stationary_after_s: float = Field(default=0.35e-3, ge=0, description="averaging starts [s]")
-    n_particles: int = Field(default=200, ge=1)
-    plant: Plant = "full"
     save_every: int = Field(default=20, ge=1)
     delay_samples: int = Field(default=0, ge=0, description="loop latency [samples] the exported "
                                "firmware controller is designed for (export-gains --format c)")
@@ -75,11 +63,8 @@ class LqgParams(BaseModel):
 
 
 def check(params: LqgParams, setup_data: dict) -> None:
-    """The loop's sample rate against the rotation of the setup (Omega_c)."""
-    check_rate_against_omega("params.sample_rate_hz", params.sample_rate_hz, "omega_ratio",
-                             params.omega_ratio, setup_data)
-    check_latency_against_omega("params.delay_samples", params.delay_samples, params.sample_rate_hz,
-                                "omega_ratio", params.omega_ratio, setup_data)
+    """The loop's sample rate and latency against the rotation of the setup (Omega_c)."""
+    check_loop(params, setup_data, longest_delay_samples=params.delay_samples)
 
 
 @dataclass(frozen=True)
@@ -102,7 +87,7 @@ def lqg_task(point: LqgPoint) -> dict:
     """The :class:`~saddlectl.verification.lti_lqg.LtiLqgCheck` of one input weight, as arrays
     (a task)."""
     model, params = model_of(point.setup_json), point.params
-    omega = params.omega_ratio * model.omega_c_closed_form()
+    omega = params.omega_rad_s(model)
     result = check_lti_lqg(model, design_lti_lqg(model, omega, input_weight=point.input_weight),
                            omega_rad_s=omega, sample_rate_hz=params.sample_rate_hz,
                            feedback_on_s=params.feedback_on_s,
@@ -115,7 +100,7 @@ def lqg_task(point: LqgPoint) -> dict:
 
 
 def compute(model, params: LqgParams, ctx) -> xr.Dataset:
-    omega = params.omega_ratio * model.omega_c_closed_form()
+    omega = params.omega_rad_s(model)
     eq = model.equilibrium_state[:3]
     modes = normal_modes(model, omega)
     seeds = ctx.seed_sequence().spawn(len(params.input_weights))

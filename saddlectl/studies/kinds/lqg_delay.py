@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 import xarray as xr
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
+from pydantic import Field, PositiveFloat, model_validator
 
 from saddlectl.control.delay import delay_design, max_delay_samples
 from saddlectl.control.sampled import design_periodic_lqg
@@ -23,33 +23,26 @@ from saddlectl.errors import ConfigError
 from saddlectl.linear.sampled import commensurate_period, commensurate_sample_rates
 from saddlectl.quantum.normal_modes import MODE_NAMES
 from saddlectl.studies.figures import Figures, new_figure
-from saddlectl.studies.param_checks import (
-    OmegaRatio,
-    Plant,
-    check_latency_against_omega,
-    check_rate_against_omega,
-)
+from saddlectl.studies.lqg_params import LqgLoopParams, check_loop
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.verification.designs import simulate_designs
 
 AXES = ("xp", "yp", "z")
 
 
-class LqgDelayParams(BaseModel):
-    """Parameters of an ``lqg_delay`` study."""
+class LqgDelayParams(LqgLoopParams):
+    """Parameters of an ``lqg_delay`` study (the loop and its ensemble:
+    :class:`~saddlectl.studies.lqg_params.LqgLoopParams`)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    omega_ratio: OmegaRatio = Field(default=1.5, description="Omega / Omega_c")
-    input_weight: PositiveFloat = Field(default=100.0, description="input-weight factor of R")
     sample_rate_hz: float = Field(default=50e6, gt=0, description="loop rate (nearest whole "
                                   "number of samples per half-turn is used)")
+    duration_s: float = Field(default=0.3e-3, gt=0)
+    n_particles: int = Field(default=50, ge=2)
+    input_weight: PositiveFloat = Field(default=100.0, description="input-weight factor of R")
     delay_samples: tuple[int, ...] = Field(default=(0, 1, 2, 3, 4, 5, 6, 7, 8), min_length=1,
                                            description="loop latencies [samples]")
     steps_per_sample: int = Field(default=4, ge=1, description="integrator steps per sample")
-    duration_s: float = Field(default=0.3e-3, gt=0)
     warmup_s: float = Field(default=0.05e-3, ge=0, description="discarded start [s]")
-    n_particles: int = Field(default=50, ge=2)
-    plant: Plant = "full"
 
     @model_validator(mode="after")
     def _windows(self):
@@ -67,14 +60,11 @@ def _rate(omega: float, fs: float) -> float:
 
 def check(params: LqgDelayParams, setup_data: dict) -> None:
     """The sample rate against Omega_c, and every latency within a half-turn of samples."""
-    check_rate_against_omega("params.sample_rate_hz", params.sample_rate_hz, "omega_ratio",
-                             params.omega_ratio, setup_data)
-    check_latency_against_omega("params.delay_samples", max(params.delay_samples),
-                                params.sample_rate_hz, "omega_ratio", params.omega_ratio, setup_data)
+    check_loop(params, setup_data, longest_delay_samples=max(params.delay_samples))
 
 
 def compute(model, params: LqgDelayParams, ctx) -> xr.Dataset:
-    omega = params.omega_ratio * model.omega_c_closed_form()
+    omega = params.omega_rad_s(model)
     fs = _rate(omega, params.sample_rate_hz)
     n_period = commensurate_period(omega, fs)
     longest = max(params.delay_samples)
