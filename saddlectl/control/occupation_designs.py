@@ -10,30 +10,41 @@ the state weight ``occupation`` counts the quanta of the three modes
 mode from the exact closed-loop covariance on the periodic sampled plant (turned into the rotating
 frame and averaged over the stored samples), beside the conditional-state floor that no feedback
 goes below (:func:`~saddlectl.quantum.heating.conditional_occupations`).
+
+Over a grid of gas pressure x total detection efficiency (the ``ground_state`` study),
+:func:`column_occupations` evaluates every efficiency of one pressure (a point that fails gets
+NaN and its status), :class:`OccupationGrid` holds the columns, picks the best design per mode and
+snaps points to the grid, and :func:`region_below` says where an occupation is below a target.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import constants as sc
 
+from saddlectl.config.loading import apply_overrides, validate
+from saddlectl.config.schema import Setup
 from saddlectl.control import sampled
 from saddlectl.errors import PointStatus, SaddlectlError
 from saddlectl.frames import inverse_frame_transform
 from saddlectl.quantum.heating import conditional_occupations, mode_heating_rates, occupation_weight
 from saddlectl.quantum.normal_modes import normal_modes
 
-__all__ = ["DESIGN_FAMILIES", "STATE_WEIGHTS", "PointOccupations", "axis_efficiencies",
-           "design_names", "failure_line", "lowest_occupations", "lowest_total_design",
-           "occupation_design", "point_occupations", "rotating_covariance"]
+__all__ = ["DESIGN_FAMILIES", "STATE_WEIGHTS", "ColumnOccupations", "OccupationGrid",
+           "PointOccupations", "Region", "axis_efficiencies", "column_occupations", "design_names",
+           "failure_line", "grid_point_setup", "lowest_occupations", "lowest_total_design",
+           "occupation_design", "point_occupations", "region_below", "rotating_covariance"]
 
 #: the sampled design families: periodic LQG and the LTI design run on the periodic plant
 DESIGN_FAMILIES = ("periodic", "lti")
 #: the state weights: the quanta of the normal modes, or the energy
 STATE_WEIGHTS = ("occupation", "energy")
+#: the errors that make a design or a grid point fail (recorded in its status)
+_FAILURES = (SaddlectlError, ArithmeticError, np.linalg.LinAlgError)
 
 
 def design_names(families, state_weights, input_weights) -> list[str]:
@@ -145,7 +156,7 @@ def point_occupations(model, omega_rad_s: float, sample_rate_hz: float, names) -
         try:
             occ.append(modes.occupations(rotating_covariance(
                 occupation_design(model, modes, omega_rad_s, sample_rate_hz, name))))
-        except (SaddlectlError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        except _FAILURES as exc:
             occ.append(np.full(3, math.nan))
             failed.append(f"{name}: {failure_line(exc)}")
     return PointOccupations(
@@ -200,3 +211,245 @@ def lowest_total_design(occupation, names) -> str:
 def failure_line(exc: BaseException) -> str:
     """``Type: first line`` of an exception (at most 300 characters), for a status."""
     return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"[:300]
+
+
+# ------------------------------------------------------------------------------------------------
+# the pressure x efficiency grid
+# ------------------------------------------------------------------------------------------------
+
+
+def grid_point_setup(setup_data: Mapping, *, pressure_Pa: float, efficiencies) -> Setup:
+    """The setup ``setup_data`` at gas pressure ``pressure_Pa`` [Pa] and detection efficiencies
+    ``efficiencies`` (x, y, z), validated.
+
+    Raises
+    ------
+    ConfigError
+        The overridden setup is not valid (the message names the key).
+    """
+    over = {"gas.pressure": float(pressure_Pa)}
+    over.update({f"detection.efficiency.{a}": float(e) for a, e in zip("xyz", efficiencies,
+                                                                       strict=True)})
+    return validate(Setup, apply_overrides(dict(setup_data), over))
+
+
+@dataclass(frozen=True)
+class ColumnOccupations:
+    """:func:`point_occupations` at every efficiency of one pressure (:func:`column_occupations`).
+
+    Attributes
+    ----------
+    occupation : ndarray (n_efficiency, n_designs, 3)
+        Predicted occupation per efficiency, design and normal mode (NaN where it failed).
+    floor, weak_floor, weak_parameter : ndarray (n_efficiency, 3)
+        :class:`PointOccupations` floors per efficiency.
+    gas_heating : ndarray (3,)
+        Gas heating rate per mode [quanta/s] (from the first efficiency: it does not depend on it;
+        NaN if that point failed).
+    status : tuple of str
+        :class:`~saddlectl.errors.PointStatus` text per efficiency.
+    """
+
+    occupation: np.ndarray
+    floor: np.ndarray
+    weak_floor: np.ndarray
+    weak_parameter: np.ndarray
+    gas_heating: np.ndarray
+    status: tuple[str, ...]
+
+    def as_record(self) -> dict:
+        """The column as JSON-able lists (a task result; :meth:`OccupationGrid.from_columns`)."""
+        return {"occupation": self.occupation.tolist(), "floor": self.floor.tolist(),
+                "weak_floor": self.weak_floor.tolist(),
+                "weak_parameter": self.weak_parameter.tolist(), "status": list(self.status),
+                "gas_heating": self.gas_heating.tolist()}
+
+
+def column_occupations(setup_data: Mapping, *, pressure_Pa: float, efficiencies,
+                       omega_rad_s: float, sample_rate_hz: float, names) -> ColumnOccupations:
+    """The named designs and floors at every efficiency of one pressure.
+
+    Each point is the setup at ``pressure_Pa`` and one efficiency triple
+    (:func:`grid_point_setup`); a point whose setup, modes or floor fail gets NaN and a ``failed``
+    status naming the error (:func:`failure_line`), a design that fails is named in the status of
+    its point (:func:`point_occupations`).
+
+    Parameters
+    ----------
+    setup_data : Mapping
+        The setup as data (validated with the overrides per point).
+    pressure_Pa : float
+        Gas pressure [Pa].
+    efficiencies : sequence of (float, float, float)
+        Detection efficiencies (x, y, z) per point (:func:`axis_efficiencies`).
+    omega_rad_s : float
+        Rotation rate [rad/s].
+    sample_rate_hz : float
+        Controller sample rate [Hz].
+    names : sequence of str
+        Design names (module docstring).
+
+    Returns
+    -------
+    ColumnOccupations
+    """
+    from saddlectl.model import TrapModel
+
+    n = len(efficiencies)
+    occupation = np.full((n, len(names), 3), math.nan)
+    floor, weak, weak_par = (np.full((n, 3), math.nan) for _ in range(3))
+    gas_heating, status = np.full(3, math.nan), []
+    for k, eff in enumerate(efficiencies):
+        try:
+            point = point_occupations(TrapModel(grid_point_setup(
+                setup_data, pressure_Pa=pressure_Pa, efficiencies=eff)), omega_rad_s,
+                sample_rate_hz, names)
+        except _FAILURES as exc:
+            status.append(PointStatus.FAILED.describe(failure_line(exc)))
+            continue
+        if k == 0:
+            gas_heating = point.gas_heating
+        occupation[k], floor[k], weak[k] = point.occupation, point.floor, point.weak_floor
+        weak_par[k] = point.weak_parameter
+        status.append(point.status)
+    return ColumnOccupations(occupation=occupation, floor=floor, weak_floor=weak,
+                             weak_parameter=weak_par, gas_heating=gas_heating, status=tuple(status))
+
+
+@dataclass(frozen=True)
+class OccupationGrid:
+    """The designs over pressure x detection efficiency (:meth:`from_columns`).
+
+    Attributes
+    ----------
+    pressures_Pa : ndarray (n_pressure,)
+        Gas pressures [Pa].
+    efficiencies : ndarray (n_efficiency,)
+        Total detection efficiencies eta.
+    names : tuple of str
+        The designs (module docstring).
+    occupation : ndarray (n_pressure, n_efficiency, n_designs, 3)
+        Predicted occupation per point, design and normal mode (NaN where it failed).
+    floor, weak_floor, weak_parameter : ndarray (n_pressure, n_efficiency, 3)
+        The floors of :class:`PointOccupations` per point.
+    gas_heating : ndarray (n_pressure, 3)
+        Gas heating rate per pressure and mode [quanta/s].
+    status : ndarray of str (n_pressure, n_efficiency)
+        :class:`~saddlectl.errors.PointStatus` text per point.
+    """
+
+    pressures_Pa: np.ndarray
+    efficiencies: np.ndarray
+    names: tuple[str, ...]
+    occupation: np.ndarray
+    floor: np.ndarray
+    weak_floor: np.ndarray
+    weak_parameter: np.ndarray
+    gas_heating: np.ndarray
+    status: np.ndarray
+
+    @classmethod
+    def from_columns(cls, columns: Sequence[ColumnOccupations | Mapping | str], *, pressures_Pa,
+                     efficiencies, names) -> OccupationGrid:
+        """Assemble the columns of every pressure.
+
+        Parameters
+        ----------
+        columns : sequence of ColumnOccupations, Mapping or str
+            Per pressure: its :func:`column_occupations` (or that :meth:`ColumnOccupations.as_record`),
+            or the status text of every point of a column that could not be evaluated (NaN).
+        pressures_Pa, efficiencies : array_like
+            The grid's axes [Pa], [1].
+        names : sequence of str
+            The designs.
+
+        Returns
+        -------
+        OccupationGrid
+        """
+        p, eta = np.asarray(pressures_Pa, float), np.asarray(efficiencies, float)
+        shape = (p.size, eta.size)
+        occupation = np.full((*shape, len(names), 3), math.nan)
+        floor, weak, weak_par = (np.full((*shape, 3), math.nan) for _ in range(3))
+        gas_heating = np.full((p.size, 3), math.nan)
+        status = np.full(shape, "", dtype=object)
+        for i, col in enumerate(columns):
+            if isinstance(col, str):
+                status[i, :] = col
+                continue
+            if isinstance(col, ColumnOccupations):
+                col = col.as_record()
+            occupation[i], floor[i], weak[i] = col["occupation"], col["floor"], col["weak_floor"]
+            weak_par[i], gas_heating[i], status[i, :] = (col["weak_parameter"], col["gas_heating"],
+                                                         col["status"])
+        return cls(pressures_Pa=p, efficiencies=eta, names=tuple(names), occupation=occupation,
+                   floor=floor, weak_floor=weak, weak_parameter=weak_par, gas_heating=gas_heating,
+                   status=status.astype(str))
+
+    def lowest(self) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`lowest_occupations` at every point: (n_pressure, n_efficiency, 3) each."""
+        return lowest_occupations(self.occupation, self.names)
+
+    def nearest(self, pressure_Pa: float, efficiency: float) -> tuple[int, int]:
+        """Indices (pressure, efficiency) of the grid point nearest in log to the given one."""
+        return (int(np.argmin(np.abs(np.log(self.pressures_Pa) - math.log(pressure_Pa)))),
+                int(np.argmin(np.abs(np.log(self.efficiencies) - math.log(efficiency)))))
+
+    def lowest_total_design(self, i: int, k: int) -> str:
+        """:func:`lowest_total_design` at grid point (i, k) ("" if no design has all three modes)."""
+        return lowest_total_design(self.occupation[i, k], self.names)
+
+
+@dataclass(frozen=True)
+class Region:
+    """Where an occupation is below the target on the grid, per mode (:func:`region_below`).
+
+    Attributes
+    ----------
+    max_pressure_Pa : float
+        Highest pressure with a point below the target [Pa].
+    efficiency_at_max_pressure : float
+        Lowest efficiency below the target at that pressure.
+    min_efficiency : float
+        Lowest efficiency with a point below the target.
+    pressure_at_min_efficiency_Pa : float
+        Highest pressure below the target at that efficiency [Pa].
+    grid_fraction : float
+        Fraction of the grid points below the target.
+    """
+
+    max_pressure_Pa: float
+    efficiency_at_max_pressure: float
+    min_efficiency: float
+    pressure_at_min_efficiency_Pa: float
+    grid_fraction: float
+
+
+def region_below(values, pressures_Pa, efficiencies, *, target: float) -> Region | None:
+    """The region where ``values`` (n_pressure, n_efficiency) is below ``target``.
+
+    Parameters
+    ----------
+    values : array_like (n_pressure, n_efficiency)
+        An occupation over the grid (NaN counts as not below).
+    pressures_Pa, efficiencies : array_like
+        The grid's axes [Pa], [1].
+    target : float
+        The occupation to be below, e.g. 1 (the ground state).
+
+    Returns
+    -------
+    Region or None
+        None where no point is below.
+    """
+    p, eta = np.asarray(pressures_Pa, float), np.asarray(efficiencies, float)
+    below = np.asarray(values, float) < target
+    if not below.any():
+        return None
+    ip = int(np.max(np.nonzero(below.any(axis=1))[0]))
+    ie = int(np.min(np.nonzero(below.any(axis=0))[0]))
+    return Region(max_pressure_Pa=float(p[ip]),
+                  efficiency_at_max_pressure=float(eta[np.nonzero(below[ip])[0]].min()),
+                  min_efficiency=float(eta[ie]),
+                  pressure_at_min_efficiency_Pa=float(p[np.nonzero(below[:, ie])[0]].max()),
+                  grid_fraction=float(below.mean()))

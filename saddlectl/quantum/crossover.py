@@ -1,16 +1,24 @@
-"""The gas pressure at which gas heating of a normal mode equals its photon-recoil heating."""
+"""The photon-recoil limits of the normal modes: the gas pressure at which gas heating equals
+photon-recoil heating (:func:`gas_recoil_crossover_pressure_Pa`), and with it the recoil heating,
+the recoil-limited occupation and the comparison with Gaussian tweezers (:func:`recoil_limits`)."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import constants as sc
 from scipy import optimize
 
-from saddlectl.quantum.heating import mode_heating_rates
+from saddlectl.quantum.heating import (
+    RecoilComparison,
+    conditional_occupations,
+    mode_heating_rates,
+    recoil_comparison,
+)
 
-__all__ = ["gas_recoil_crossover_pressure_Pa"]
+__all__ = ["RecoilLimits", "gas_recoil_crossover_pressure_Pa", "recoil_limits"]
 
 #: bracket of the root find [Pa]
 PRESSURE_BRACKET_PA = (1e-15, 1e7)
@@ -55,3 +63,59 @@ def gas_recoil_crossover_pressure_Pa(model, modes, recoil_rates) -> np.ndarray:
         if excess(lo) < 0 < excess(hi):
             out[k] = math.exp(optimize.brentq(excess, lo, hi, xtol=1e-12))
     return out
+
+
+@dataclass(frozen=True)
+class RecoilLimits:
+    """What photon recoil alone allows each normal mode (:func:`recoil_limits`).
+
+    Attributes
+    ----------
+    heating_rates_quanta_per_s : ndarray (3,)
+        Photon-recoil heating rate per mode [quanta/s].
+    limited_occupations : ndarray (3,)
+        Conditional-state occupation with ideal detection (eta = 1 on every axis, imprecision
+        ``hbar^2 / (4 S_rec)``) and no gas: the floor of feedback against recoil alone.
+    crossover_pressure_Pa : ndarray (3,)
+        Pressure at which gas heating equals recoil heating [Pa]
+        (:func:`gas_recoil_crossover_pressure_Pa`; NaN where none).
+    comparison : RecoilComparison
+        The same heating next to Gaussian tweezers of the same power and of the same mode
+        frequency (:func:`~saddlectl.quantum.heating.recoil_comparison`).
+    """
+
+    heating_rates_quanta_per_s: np.ndarray
+    limited_occupations: np.ndarray
+    crossover_pressure_Pa: np.ndarray
+    comparison: RecoilComparison
+
+
+def recoil_limits(model, modes) -> RecoilLimits:
+    """The photon-recoil heating, floor and gas crossover of each normal mode of ``model``.
+
+    The recoil force PSD is the setup's two-sided ``model.recoil_force_psd_two_sided`` [N^2 s];
+    the tweezer of the comparison is ``model.tweezer()`` (the same power in a Gaussian beam) at
+    its equilibrium, its frequencies from the diagonal of its rotating-frame matrix at Omega = 0.
+
+    Parameters
+    ----------
+    model : TrapModel
+    modes : NormalModes
+        The normal modes of the rotating-frame Hamiltonian at the study's Omega.
+
+    Returns
+    -------
+    RecoilLimits
+    """
+    recoil = model.recoil_force_psd_two_sided
+    rates = mode_heating_rates(modes, recoil)
+    tweezer = model.tweezer()
+    a_tw, _ = tweezer.rotating_frame_matrices(0.0)
+    comparison = recoil_comparison(modes, saddle_recoil_psd_N2_s=recoil,
+                                   tweezer_frequencies_rad_s=np.sqrt(-np.diag(a_tw[3:, :3])),
+                                   tweezer_recoil_psd_N2_s=tweezer.recoil_force_psd_two_sided)
+    floor = conditional_occupations(modes, force_psd_N2_s=recoil,
+                                    imprecision_psd_m2_s=sc.hbar**2 / (4.0 * recoil))
+    return RecoilLimits(heating_rates_quanta_per_s=rates, limited_occupations=floor.occupations,
+                        crossover_pressure_Pa=gas_recoil_crossover_pressure_Pa(model, modes, rates),
+                        comparison=comparison)

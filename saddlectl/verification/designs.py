@@ -7,7 +7,8 @@
 (:func:`loop_controller`) on :func:`saddlectl.simulator.core.simulate`, with common random
 numbers, and compares the rotating-frame energies, normal-mode occupations and lab-frame kinetic
 temperatures with the design's prediction (:class:`DesignSimulation`);
-:func:`check_design_occupations` is the occupation check of one design (:class:`OccupationCheck`).
+:func:`check_design_occupations` is the occupation check of one design (:class:`OccupationCheck`,
+gathered over several points in :class:`OccupationChecks`).
 Both start every particle from the design's predicted stationary distribution at sample 0, so no
 transient is averaged.
 """
@@ -15,6 +16,7 @@ transient is averaged.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -25,7 +27,7 @@ from saddlectl.control.fixed_point_controller import FixedPointLqg
 from saddlectl.control.lqg import energy_weights
 from saddlectl.control.sampled import SampledLqgDesign
 from saddlectl.control.sampled_controller import PeriodicLqgController
-from saddlectl.errors import ConfigError
+from saddlectl.errors import ConfigError, PointStatus
 from saddlectl.frames import inverse_frame_transform
 from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.simulator.core import simulate
@@ -39,8 +41,8 @@ from saddlectl.verification.ensembles import (
 #: longer loop latency and its integer (fixed-point) implementation
 LoopDesign = SampledLqgDesign | DelayedLqgDesign | FixedPointLqg
 
-__all__ = ["DesignSimulation", "LoopDesign", "OccupationCheck", "check_design_occupations",
-           "loop_controller", "run_design", "simulate_designs"]
+__all__ = ["DesignSimulation", "LoopDesign", "OccupationCheck", "OccupationChecks",
+           "check_design_occupations", "loop_controller", "run_design", "simulate_designs"]
 
 
 def loop_controller(design: LoopDesign, n_particles: int, *, initial_estimate=None):
@@ -307,3 +309,63 @@ def check_design_occupations(model, design: SampledLqgDesign, *, n_particles: in
     predicted = modes.occupations((t_inv @ cov @ np.swapaxes(t_inv, 1, 2)).mean(axis=0))
     return OccupationCheck(predicted=predicted, simulated=occupation.mean, sigma=occupation.sigma,
                            survived=float(states.alive.mean()), n_samples=int(states.rotating.shape[0]))
+
+
+@dataclass(frozen=True)
+class OccupationChecks:
+    """:class:`OccupationCheck` of several points side by side (:meth:`from_records`).
+
+    Attributes
+    ----------
+    predicted, simulated, sigma : ndarray (n_points, 3)
+        As in :class:`OccupationCheck` (NaN for a point without a check).
+    survived : ndarray (n_points,)
+        Surviving fraction per point (NaN without a check).
+    status : tuple of str
+        :class:`~saddlectl.errors.PointStatus` text per point: ``ok``, ``no design`` (nothing to
+        check) or ``failed`` with the reason.
+    """
+
+    predicted: np.ndarray
+    simulated: np.ndarray
+    sigma: np.ndarray
+    survived: np.ndarray
+    status: tuple[str, ...]
+
+    @classmethod
+    def from_records(cls, records: Sequence[OccupationCheck | Mapping | str | None]
+                     ) -> OccupationChecks:
+        """Gather the checks of several points.
+
+        Parameters
+        ----------
+        records : sequence of OccupationCheck, Mapping, str or None
+            Per point: its check (or :meth:`OccupationCheck.as_record`), None where there was no
+            design to check, or the status text of a check that failed.
+
+        Returns
+        -------
+        OccupationChecks
+        """
+        n = len(records)
+        pred, sim, sig = (np.full((n, 3), np.nan) for _ in range(3))
+        survived, status = np.full(n, np.nan), []
+        for j, r in enumerate(records):
+            if r is None:
+                status.append(PointStatus.NO_DESIGN.describe())
+            elif isinstance(r, str):
+                status.append(r)
+            else:
+                if isinstance(r, OccupationCheck):
+                    r = r.as_record()
+                pred[j], sim[j], sig[j], survived[j] = (r["predicted"], r["simulated"], r["sigma"],
+                                                        r["survived"])
+                status.append(PointStatus.OK.describe())
+        return cls(predicted=pred, simulated=sim, sigma=sig, survived=survived,
+                   status=tuple(status))
+
+    @property
+    def deviation_sigma(self) -> np.ndarray:
+        """``(simulated - predicted) / sigma`` per point and mode (NaN without a check)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (self.simulated - self.predicted) / self.sigma

@@ -23,6 +23,7 @@ Detection: ``efficiency_axes: equal`` sets ``detection.efficiency.{x,y,z}`` to e
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -39,35 +40,29 @@ from pydantic import (
     field_validator,
     model_validator,
 )
-from scipy import constants as sc
 
-from saddlectl.config.loading import apply_overrides, validate
+from saddlectl.config.loading import validate
 from saddlectl.config.schema import Fraction, Pressure, Setup
 from saddlectl.control.occupation_designs import (
     DESIGN_FAMILIES,
     STATE_WEIGHTS,
+    OccupationGrid,
     axis_efficiencies,
+    column_occupations,
     design_names,
-    failure_line,
-    lowest_occupations,
-    lowest_total_design,
+    grid_point_setup,
     occupation_design,
-    point_occupations,
+    region_below,
 )
-from saddlectl.errors import ConfigError, PointStatus, SaddlectlError
-from saddlectl.quantum.crossover import gas_recoil_crossover_pressure_Pa
-from saddlectl.quantum.heating import (
-    backaction_limited_occupation,
-    conditional_occupations,
-    mode_heating_rates,
-    recoil_comparison,
-)
+from saddlectl.errors import ConfigError, PointStatus
+from saddlectl.quantum.crossover import recoil_limits
+from saddlectl.quantum.heating import backaction_limited_occupation
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX
 from saddlectl.studies.registry import StudyKind, register
-from saddlectl.verification.designs import check_design_occupations
+from saddlectl.verification.designs import OccupationChecks, check_design_occupations
 
 FAMILIES = DESIGN_FAMILIES
 SOURCES = ("saddle", "tweezer_same_power", "tweezer_same_frequency")
@@ -168,13 +163,6 @@ class GroundStateParams(BaseModel):
 
 
 # ------------------------------------------------------------------------------------ tasks
-def _point_setup(base: dict, pressure_Pa: float, efficiencies) -> Setup:
-    over = {"gas.pressure": float(pressure_Pa)}
-    over.update({f"detection.efficiency.{a}": float(e) for a, e in zip("xyz", efficiencies,
-                                                                       strict=True)})
-    return validate(Setup, apply_overrides(base, over))
-
-
 @dataclass(frozen=True)
 class GridColumn:
     """Task payload of ``ground_state``: one pressure, every efficiency of the grid."""
@@ -188,32 +176,12 @@ class GridColumn:
 
 
 def evaluate_column(column: GridColumn) -> dict:
-    """:func:`~saddlectl.control.occupation_designs.point_occupations` at every efficiency of one
-    pressure, as JSON-able lists (a task; a point that fails gets NaN and its status)."""
-    from saddlectl.model import TrapModel
-
-    nan3 = [math.nan] * 3
-    base = json.loads(column.base_setup_json)
-    out = {"occupation": [], "floor": [], "weak_floor": [], "weak_parameter": [], "status": [],
-           "gas_heating": nan3}
-    for k, eff in enumerate(column.efficiencies):
-        try:
-            point = point_occupations(TrapModel(_point_setup(base, column.pressure_Pa, eff)),
-                                      column.omega_rad_s, column.sample_rate_hz, column.designs)
-        except (SaddlectlError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            out["occupation"].append([nan3] * len(column.designs))
-            for key in ("floor", "weak_floor", "weak_parameter"):
-                out[key].append(nan3)
-            out["status"].append(PointStatus.FAILED.describe(failure_line(exc)))
-            continue
-        if k == 0:
-            out["gas_heating"] = point.gas_heating.tolist()
-        out["occupation"].append(point.occupation.tolist())
-        out["floor"].append(point.floor.tolist())
-        out["weak_floor"].append(point.weak_floor.tolist())
-        out["weak_parameter"].append(point.weak_parameter.tolist())
-        out["status"].append(point.status)
-    return out
+    """:func:`~saddlectl.control.occupation_designs.column_occupations` of one pressure, as
+    JSON-able lists (a task)."""
+    return column_occupations(json.loads(column.base_setup_json), pressure_Pa=column.pressure_Pa,
+                              efficiencies=column.efficiencies, omega_rad_s=column.omega_rad_s,
+                              sample_rate_hz=column.sample_rate_hz, names=column.designs
+                              ).as_record()
 
 
 @dataclass(frozen=True)
@@ -234,8 +202,8 @@ def monte_carlo_point(point: MonteCarloPoint) -> dict:
     """:func:`~saddlectl.verification.designs.check_design_occupations` of one point (a task)."""
     from saddlectl.model import TrapModel
 
-    model = TrapModel(_point_setup(json.loads(point.base_setup_json), point.pressure_Pa,
-                                   point.efficiency))
+    model = TrapModel(grid_point_setup(json.loads(point.base_setup_json),
+                                       pressure_Pa=point.pressure_Pa, efficiencies=point.efficiency))
     modes = normal_modes(model, point.omega_rad_s)
     design = occupation_design(model, modes, point.omega_rad_s, point.sample_rate_hz, point.design)
     mc = point.check
@@ -243,6 +211,16 @@ def monte_carlo_point(point: MonteCarloPoint) -> dict:
                                     duration_s=mc.duration_s, warmup_s=mc.warmup_s,
                                     substeps=mc.substeps, seed=point.seed, plant=mc.plant,
                                     modes=modes).as_record()
+
+
+def _or_status(result):
+    """A task's result, or the ``failed`` status text of a task that raised."""
+    return (PointStatus.FAILED.describe(f"task {result.message}")
+            if isinstance(result, TaskFailure) else result)
+
+
+def _var(dims, values, units: str = "1", long_name: str | None = None):
+    return (dims, values, {"units": units} | ({"long_name": long_name} if long_name else {}))
 
 
 def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
@@ -257,81 +235,53 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     tasks = {f"column/{i}": GridColumn(*common, float(p), tuple(effs), tuple(names))
              for i, p in enumerate(pressures)}
     columns = ctx.map(evaluate_column, tasks, desc="ground-state grid")
-    shape = (len(pressures), len(etas))
-    occ = np.full((*shape, len(names), 3), np.nan)
-    floor, weak, weak_par = (np.full((*shape, 3), np.nan) for _ in range(3))
-    gas_heat = np.full((len(pressures), 3), np.nan)
-    status = np.full(shape, "", dtype=object)
-    for i, key in enumerate(tasks):
-        col = columns[key]
-        if isinstance(col, TaskFailure):
-            status[i, :] = PointStatus.FAILED.describe(f"task {col.message}")
-            continue
-        occ[i], floor[i], weak[i] = col["occupation"], col["floor"], col["weak_floor"]
-        weak_par[i], gas_heat[i], status[i, :] = col["weak_parameter"], col["gas_heating"], col["status"]
-    best, best_name = lowest_occupations(occ, names)
-
-    recoil = model.recoil_force_psd_two_sided
-    recoil_rates = mode_heating_rates(modes, recoil)
-    tweezer = model.tweezer()
-    a_tw, _ = tweezer.rotating_frame_matrices(0.0)
-    tw_freq = np.sqrt(-np.diag(a_tw[3:, :3]))
-    comparison = recoil_comparison(modes, saddle_recoil_psd_N2_s=recoil,
-                                   tweezer_frequencies_rad_s=tw_freq,
-                                   tweezer_recoil_psd_N2_s=tweezer.recoil_force_psd_two_sided)
-    ideal_imp = sc.hbar**2 / (4.0 * recoil)  # eta = 1 on every axis
-    recoil_floor = conditional_occupations(modes, force_psd_N2_s=recoil,
-                                           imprecision_psd_m2_s=ideal_imp)
-    crossover = gas_recoil_crossover_pressure_Pa(model, modes, recoil_rates)
-
+    grid = OccupationGrid.from_columns([_or_status(columns[key]) for key in tasks],
+                                       pressures_Pa=pressures, efficiencies=etas, names=names)
+    best, best_name = grid.lowest()
+    recoil = recoil_limits(model, modes)
+    cmp = recoil.comparison
     dims, mode = ("pressure_Pa", "efficiency"), ("mode",)
     data = {
-        "occupation": ((*dims, "design", "mode"), occ, {
-            "units": "1", "long_name": "predicted <b^dagger b> per normal mode and design"}),
-        "min_occupation": ((*dims, "mode"), best, {
-            "units": "1", "long_name": "lowest predicted occupation over the designs"}),
-        "best_design": ((*dims, "mode"), best_name.astype(str), {"units": "1"}),
-        "floor_occupation": ((*dims, "mode"), floor, {
-            "units": "1", "long_name": "conditional-state (Kalman-Bucy) occupation: no feedback "
-                                       "goes below it"}),
-        "weak_measurement_floor_occupation": ((*dims, "mode"), weak, {
-            "units": "1", "long_name": "(1/sqrt(eta_eff) - 1)/2, eta_eff = Gamma_meas/Gamma_tot"}),
-        "weak_measurement_parameter": ((*dims, "mode"), weak_par, {
-            "units": "1", "long_name": "sqrt(Gamma_meas Gamma_tot)/nu: << 1 for the weak-"
-                                       "measurement formula"}),
-        "gas_heating_rate_quanta_per_s": (("pressure_Pa", "mode"), gas_heat, {"units": "1/s"}),
-        "recoil_heating_rate_quanta_per_s": (mode, recoil_rates, {"units": "1/s"}),
-        "gas_recoil_crossover_pressure_Pa": (mode, crossover, {
-            "units": "Pa", "long_name": "gas heating = photon-recoil heating"}),
-        "recoil_limited_occupation": (mode, recoil_floor.occupations, {
-            "units": "1", "long_name": "conditional occupation at eta = 1 without gas"}),
-        "mode_frequency_rad_s": (mode, modes.frequencies_rad_s, {"units": "rad/s"}),
-        "mode_krein_sign": (mode, modes.krein_signs, {"units": "1"}),
-        "recoil_comparison_quanta_per_s": (("source", "mode"), np.array([
-            comparison.saddle_quanta_per_s, comparison.tweezer_same_power_quanta_per_s,
-            comparison.tweezer_same_frequency_quanta_per_s]), {
-            "units": "1/s", "long_name": "photon-recoil heating rate"}),
-        "same_frequency_power_factor": (mode, comparison.same_frequency_power_factors, {
-            "units": "1", "long_name": "power of the same-frequency tweezer / setup power"}),
-        "tweezer_frequency_rad_s": (("axis",), comparison.tweezer_frequencies_rad_s, {
-            "units": "rad/s", "long_name": "Gaussian tweezer of the same power, at its equilibrium"}),
-        "tweezer_focus_frequency_rad_s": (("axis",), model.gaussian_tweezer_frequencies_rad_s, {
-            "units": "rad/s", "long_name": "the same tweezer, curvature at the focus"}),
-        "tweezer_axis_heating_rate_quanta_per_s": (("axis",), comparison.tweezer_axis_quanta_per_s,
-                                                   {"units": "1/s"}),
-        "status": (dims, status.astype(str), {"units": "1"}),
+        "occupation": _var((*dims, "design", "mode"), grid.occupation,
+                           long_name="predicted <b^dagger b> per normal mode and design"),
+        "min_occupation": _var((*dims, "mode"), best,
+                               long_name="lowest predicted occupation over the designs"),
+        "best_design": _var((*dims, "mode"), best_name.astype(str)),
+        "floor_occupation": _var((*dims, "mode"), grid.floor, long_name=(
+            "conditional-state (Kalman-Bucy) occupation: no feedback goes below it")),
+        "weak_measurement_floor_occupation": _var((*dims, "mode"), grid.weak_floor, long_name=(
+            "(1/sqrt(eta_eff) - 1)/2, eta_eff = Gamma_meas/Gamma_tot")),
+        "weak_measurement_parameter": _var((*dims, "mode"), grid.weak_parameter, long_name=(
+            "sqrt(Gamma_meas Gamma_tot)/nu: << 1 for the weak-measurement formula")),
+        "gas_heating_rate_quanta_per_s": _var(("pressure_Pa", "mode"), grid.gas_heating, "1/s"),
+        "recoil_heating_rate_quanta_per_s": _var(mode, recoil.heating_rates_quanta_per_s, "1/s"),
+        "gas_recoil_crossover_pressure_Pa": _var(mode, recoil.crossover_pressure_Pa, "Pa",
+                                                 "gas heating = photon-recoil heating"),
+        "recoil_limited_occupation": _var(mode, recoil.limited_occupations, long_name=(
+            "conditional occupation at eta = 1 without gas")),
+        "mode_frequency_rad_s": _var(mode, modes.frequencies_rad_s, "rad/s"),
+        "mode_krein_sign": _var(mode, modes.krein_signs),
+        "recoil_comparison_quanta_per_s": _var(("source", "mode"), np.array([
+            cmp.saddle_quanta_per_s, cmp.tweezer_same_power_quanta_per_s,
+            cmp.tweezer_same_frequency_quanta_per_s]), "1/s", "photon-recoil heating rate"),
+        "same_frequency_power_factor": _var(mode, cmp.same_frequency_power_factors, long_name=(
+            "power of the same-frequency tweezer / setup power")),
+        "tweezer_frequency_rad_s": _var(("axis",), cmp.tweezer_frequencies_rad_s, "rad/s",
+                                        "Gaussian tweezer of the same power, at its equilibrium"),
+        "tweezer_focus_frequency_rad_s": _var(("axis",), model.gaussian_tweezer_frequencies_rad_s,
+                                              "rad/s", "the same tweezer, curvature at the focus"),
+        "tweezer_axis_heating_rate_quanta_per_s": _var(("axis",), cmp.tweezer_axis_quanta_per_s,
+                                                       "1/s"),
+        "status": _var(dims, grid.status),
     }
-    coords = {"pressure_Pa": ("pressure_Pa", pressures, {"units": "Pa"}),
-              "efficiency": ("efficiency", etas, {"units": "1", "long_name": "total detection "
-                                                  "efficiency eta"}),
-              "design": ("design", names, {"units": "1"}),
-              "mode": ("mode", list(MODE_NAMES), {"units": "1"}),
-              "source": ("source", list(SOURCES), {"units": "1"}),
-              "axis": ("axis", ["x", "y", "z"], {"units": "1"})}
+    coords = {"pressure_Pa": _var("pressure_Pa", pressures, "Pa"),
+              "efficiency": _var("efficiency", etas, long_name="total detection efficiency eta"),
+              "design": _var("design", names), "mode": _var("mode", list(MODE_NAMES)),
+              "source": _var("source", list(SOURCES)), "axis": _var("axis", ["x", "y", "z"])}
     mc = params.monte_carlo
     if mc.enabled:
-        data.update(_monte_carlo(params, mc, common, pressures, etas, effs, occ, names, ctx))
-        coords["mc_point"] = ("mc_point", np.arange(len(mc.points)), {"units": "1"})
+        data.update(_monte_carlo(mc, common, grid, effs, ctx))
+        coords["mc_point"] = _var("mc_point", np.arange(len(mc.points)))
     attrs = {"omega_rad_s": omega, "omega_ratio": params.omega_ratio, "sample_rate_hz": fs,
              "samples_per_half_turn": params.samples_per_half_turn,
              "efficiency_axes": params.efficiency_axes, "setup_efficiencies": list(ref),
@@ -345,72 +295,43 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def _nearest(grid: np.ndarray, value: float) -> int:
-    return int(np.argmin(np.abs(np.log(grid) - math.log(value))))
-
-
-def _monte_carlo(params, mc, common, pressures, etas, effs, occ, names, ctx) -> dict:
+def _monte_carlo(mc: MonteCarloParams, common, grid: OccupationGrid, effs, ctx) -> dict:
     children = ctx.seed_sequence().spawn(len(mc.points))
     tasks, chosen = {}, []
     for j, (p, eta) in enumerate(mc.points):
-        i, k = _nearest(pressures, p), _nearest(etas, eta)
-        design = lowest_total_design(occ[i, k], names)
+        i, k = grid.nearest(p, eta)
+        design = grid.lowest_total_design(i, k)
         chosen.append((i, k, design))
         if design:
-            tasks[f"mc/{j}"] = MonteCarloPoint(*common, float(pressures[i]), effs[k], design,
+            tasks[f"mc/{j}"] = MonteCarloPoint(*common, float(grid.pressures_Pa[i]), effs[k], design,
                                                int(children[j].generate_state(1)[0]), mc)
     results = ctx.map(monte_carlo_point, tasks, desc="Monte Carlo check")
-    n = len(mc.points)
-    pred, sim, sig = (np.full((n, 3), np.nan) for _ in range(3))
-    surv = np.full(n, np.nan)
-    status = []
-    for j in range(n):
-        r = results.get(f"mc/{j}")
-        if r is None:
-            status.append(PointStatus.NO_DESIGN.describe())
-        elif isinstance(r, TaskFailure):
-            status.append(PointStatus.FAILED.describe(f"task {r.message}"))
-        else:
-            pred[j], sim[j], sig[j], surv[j] = r["predicted"], r["simulated"], r["sigma"], r["survived"]
-            status.append(PointStatus.OK.describe())
+    checks = OccupationChecks.from_records([_or_status(results[f"mc/{j}"]) if f"mc/{j}" in results
+                                            else None for j in range(len(mc.points))])
     pt = ("mc_point",)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        deviation = (sim - pred) / sig
     return {
-        "mc_pressure_Pa": (pt, np.array([pressures[c[0]] for c in chosen]), {"units": "Pa"}),
-        "mc_efficiency": (pt, np.array([etas[c[1]] for c in chosen]), {"units": "1"}),
-        "mc_design": (pt, np.array([c[2] for c in chosen], dtype=str), {"units": "1"}),
-        "mc_predicted_occupation": ((*pt, "mode"), pred, {"units": "1"}),
-        "mc_simulated_occupation": ((*pt, "mode"), sim, {
-            "units": "1", "long_name": f"{mc.n_particles} particles, {mc.duration_s:g} s, "
-                                       f"{mc.plant} plant"}),
-        "mc_simulated_sigma": ((*pt, "mode"), sig, {
-            "units": "1", "long_name": "particle-to-particle std / sqrt(n)"}),
-        "mc_deviation_sigma": ((*pt, "mode"), deviation, {
-            "units": "1", "long_name": "(simulated - predicted) / sigma"}),
-        "mc_survived": (pt, surv, {"units": "1"}),
-        "mc_status": (pt, np.array(status, dtype=str), {"units": "1"}),
+        "mc_pressure_Pa": _var(pt, grid.pressures_Pa[[c[0] for c in chosen]], "Pa"),
+        "mc_efficiency": _var(pt, grid.efficiencies[[c[1] for c in chosen]]),
+        "mc_design": _var(pt, np.array([c[2] for c in chosen], dtype=str)),
+        "mc_predicted_occupation": _var((*pt, "mode"), checks.predicted),
+        "mc_simulated_occupation": _var((*pt, "mode"), checks.simulated, long_name=(
+            f"{mc.n_particles} particles, {mc.duration_s:g} s, {mc.plant} plant")),
+        "mc_simulated_sigma": _var((*pt, "mode"), checks.sigma,
+                                   long_name="particle-to-particle std / sqrt(n)"),
+        "mc_deviation_sigma": _var((*pt, "mode"), checks.deviation_sigma,
+                                   long_name="(simulated - predicted) / sigma"),
+        "mc_survived": _var(pt, checks.survived),
+        "mc_status": _var(pt, np.array(checks.status, dtype=str)),
     }
 
 
 # ------------------------------------------------------------------------------------ summary
 def _reachable(ds: xr.Dataset, name: str) -> dict:
-    """Where ``name`` < 1 on the grid, per mode."""
-    out = {}
+    """Where ``name`` < 1 on the grid, per mode (:func:`.occupation_designs.region_below`)."""
     p, eta = ds["pressure_Pa"].values, ds["efficiency"].values
-    for mode in MODE_NAMES:
-        below = ds[name].sel(mode=mode).values < N_TARGET  # (pressure, efficiency)
-        if not below.any():
-            out[mode] = None
-            continue
-        ip = int(np.max(np.nonzero(below.any(axis=1))[0]))
-        ie = int(np.min(np.nonzero(below.any(axis=0))[0]))
-        out[mode] = {"max_pressure_Pa": float(p[ip]),
-                     "efficiency_at_max_pressure": float(eta[np.nonzero(below[ip])[0]].min()),
-                     "min_efficiency": float(eta[ie]),
-                     "pressure_at_min_efficiency_Pa": float(p[np.nonzero(below[:, ie])[0]].max()),
-                     "grid_fraction": float(below.mean())}
-    return out
+    regions = {mode: region_below(ds[name].sel(mode=mode).values, p, eta, target=N_TARGET)
+               for mode in MODE_NAMES}
+    return {mode: None if r is None else dataclasses.asdict(r) for mode, r in regions.items()}
 
 
 def summarize(ds: xr.Dataset) -> dict:
@@ -581,7 +502,7 @@ def check(params: GroundStateParams, setup_data: dict) -> None:
         for e_key in ("efficiency_start", "efficiency_stop"):
             effs = axis_efficiencies(getattr(params, e_key), ref, params.efficiency_axes)
             try:
-                _point_setup(setup_data, getattr(params, p_key), effs)
+                grid_point_setup(setup_data, pressure_Pa=getattr(params, p_key), efficiencies=effs)
             except ConfigError as exc:
                 raise ConfigError(f"params.{p_key}, params.{e_key}: the grid corner is not a valid "
                                   f"setup ({exc})") from None
