@@ -11,6 +11,13 @@ the design; the simulated controller is sampled
 (:class:`~saddlectl.control.lqg.RotatingLqgController`: the force from the estimate of the
 previous sample, held for one sample), a loop delay of ~1.5 samples that shows as a small phase
 lag of the closed-loop response.
+
+Where the check is made (:func:`check_frequency_hz`): with feedback at the frequency of the
+smallest total force ASD along the tone's axis (the closed-loop lines are >= 1 kHz wide, the
+in-loop S_y is smooth). Without feedback the trap's lines at 1e-9 mbar are ~1e-6 Hz wide: a
+stationary lock-in near them would need records much longer than 1/gamma, so the free check is
+made ``free_detuning_hz`` below the frequency of the minimum (it tests the free lab response H_0
+and the noise away from the lines).
 """
 
 from __future__ import annotations
@@ -27,7 +34,8 @@ from saddlectl.quantum.force_sensitivity import force_sensitivity, tone_steady_s
 from saddlectl.simulator.core import simulate
 from saddlectl.verification.lockin import lockin_noise_variance
 
-__all__ = ["ToneCheckSettings", "TonePlan", "plan_tone", "run_tone_check", "sample_period"]
+__all__ = ["ToneCheckSettings", "TonePlan", "check_frequency_hz", "plan_tone", "run_tone_check",
+           "sample_period"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +71,28 @@ def sample_period(sample_rate_hz: float, dt_s: float) -> tuple[float, int]:
     rate ``sample_rate_hz`` [Hz], and that number of steps."""
     chunk = max(1, round(1.0 / (sample_rate_hz * dt_s)))
     return chunk * dt_s, chunk
+
+
+def check_frequency_hz(minimum, *, axis: int, case: str, free_detuning_hz: float) -> float:
+    """The tone frequency f0 [Hz] of the check of one case (module docstring).
+
+    Parameters
+    ----------
+    minimum : ForceNoiseMinimum
+        :func:`~saddlectl.quantum.force_sensitivity.minimum_force_noise` of the case.
+    axis : int
+        Lab axis of the tone (0, 1, 2).
+    case : {"free", "feedback"}
+    free_detuning_hz : float
+        How far below the minimum the free check is made [Hz].
+
+    Returns
+    -------
+    float
+        The frequency of the minimum along ``axis``, less ``free_detuning_hz`` without feedback.
+    """
+    f0 = float(minimum.frequency_hz[axis])
+    return f0 - free_detuning_hz if case == "free" else f0
 
 
 @dataclass(frozen=True)

@@ -4,19 +4,15 @@ The spectra come from :mod:`saddlectl.quantum.force_sensitivity` (thermal, recoi
 imprecision referred to force through the lab-frame response ``H_0``, one-sided). They are checked
 on the simulator by a weak force tone recovered by a lock-in on the measured position
 (:mod:`saddlectl.verification.force_tone`, :mod:`saddlectl.verification.lockin`; F0 is set so that
-one segment has the predicted power SNR ``tone_snr``). Reported: measured/predicted amplitude,
-noise variance and SNR, each with its 1-sigma statistical error.
-
-Where the check is made: with feedback at the frequency of the smallest total force ASD along the
-tone's axis (the closed-loop lines are >= 1 kHz wide, the in-loop S_y is smooth). Without feedback
-the trap's lines at 1e-9 mbar are ~1e-6 Hz wide: a stationary lock-in near them would need records
-much longer than 1/gamma, so the free check is made ``free_detuning_hz`` below the frequency of
-the minimum (it tests the free lab response H_0 and the noise away from the lines).
+one segment has the predicted power SNR ``tone_snr``), with feedback at the frequency of the
+smallest total force ASD, without it ``free_detuning_hz`` below
+(:func:`~saddlectl.verification.force_tone.check_frequency_hz`). Reported: measured/predicted
+amplitude, noise variance and SNR, each with its 1-sigma statistical error.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Literal
 
 import numpy as np
@@ -38,14 +34,17 @@ from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.verification.force_tone import (
     ToneCheckSettings,
+    check_frequency_hz,
     plan_tone,
     run_tone_check,
     sample_period,
 )
-from saddlectl.verification.lockin import WINDOW_SPAN_BINS, lockin_statistics
+from saddlectl.verification.lockin import WINDOW_SPAN_BINS, LockinCheck, lockin_statistics
 
 AXES = ("x", "y", "z")
 CASES = ("free", "feedback")
+#: the statistics of each tone check: those of the lock-in, and the surviving fraction
+CHECK_KEYS = (*(f.name for f in fields(LockinCheck)), "survival_fraction")
 
 
 class ForceSensitivityParams(BaseModel):
@@ -139,49 +138,41 @@ def compute(model, params: ForceSensitivityParams, ctx) -> xr.Dataset:
                                            frequency_range_hz=span)
     axis = AXES.index(params.check_axis)
     cases, plants = params.check_cases, params.check_plants
-    stats = {key: np.full((len(cases), len(plants)), np.nan) for key in (
-        "amplitude_ratio", "amplitude_ratio_sigma", "phase_error_rad", "noise_ratio",
-        "noise_ratio_sigma", "snr_measured", "snr_predicted", "snr_ratio", "snr_ratio_sigma",
-        "n_estimates", "survival_fraction")}
-    tone_f, tone_force, snr_flat, resp, asd_f0 = (np.zeros(len(cases)) for _ in range(5))
+    stats = {key: np.full((len(cases), len(plants)), np.nan) for key in CHECK_KEYS}
     seeds = ctx.seed_sequence().spawn(len(cases) * len(plants))
     h, _ = sample_period(params.sample_rate_hz, params.dt_s)
     n_seg = round(params.segment_s / h)
     settings = ToneCheckSettings(params.check_axis, params.n_particles, params.n_segments,
                                  params.segment_s, params.discard_s, params.sample_rate_hz,
                                  params.dt_s)
+    plans = [plan_tone(model, omega, designs[case], axis=axis, snr=params.tone_snr, sample_dt_s=h,
+                       n_samples=n_seg, frequency_hz=check_frequency_hz(
+                           minima[case], axis=axis, case=case,
+                           free_detuning_hz=params.free_detuning_hz)) for case in cases]
     tasks, expected = {}, {}
-    for i, case in enumerate(cases):
-        f0 = float(minima[case].frequency_hz[axis])
-        if case == "free":
-            f0 -= params.free_detuning_hz
-        plan = plan_tone(model, omega, designs[case], frequency_hz=f0, axis=axis,
-                         snr=params.tone_snr, sample_dt_s=h, n_samples=n_seg)
-        tone_f[i], tone_force[i], snr_flat[i] = f0, plan.force_N, plan.snr_flat
-        resp[i], asd_f0[i] = abs(plan.response_m_per_N), plan.force_asd_N_per_sqrt_hz
+    for i, (case, plan) in enumerate(zip(cases, plans, strict=True)):
         for j, plant in enumerate(plants):
             tasks[f"{case}/{plant}"] = TonePoint(
-                setup_json(model), omega, params.input_weight, case, plant, f0,
-                float(tone_force[i]), settings, int(seeds[i * len(plants) + j].generate_state(1)[0]))
+                setup_json(model), omega, params.input_weight, case, plant, plan.frequency_hz,
+                plan.force_N, settings, int(seeds[i * len(plants) + j].generate_state(1)[0]))
             expected[f"{case}/{plant}"] = (i, j, plan.expected_m, plan.noise_variance_m2)
     for key, result in ctx.map(tone_task, tasks, desc="tone checks").items():
         i, j, mean, variance = expected[key]
         if isinstance(result, TaskFailure):
             continue  # NaN statistics; the failure is in task_status
         found = lockin_statistics(result["z"], mean, variance)
-        for name in stats:
-            if name != "survival_fraction":
-                stats[name][i, j] = getattr(found, name)
+        for f in fields(found):
+            stats[f.name][i, j] = getattr(found, f.name)
         stats["survival_fraction"][i, j] = result["survived"]
-    return _dataset(model, params, omega, freqs, spectra, minima, stats,
-                    (tone_f, tone_force, snr_flat, resp, asd_f0), h, n_seg)
+    return _dataset(model, params, omega, freqs, spectra, minima, stats, plans, h, n_seg)
 
 
-def _dataset(model, params, omega, freqs, spectra, minima, stats, tones, h,
-             n_seg) -> xr.Dataset:
-    tone_f, tone_force, snr_flat, resp, asd_f0 = tones
+def _dataset(model, params, omega, freqs, spectra, minima, stats, plans, h, n_seg) -> xr.Dataset:
     def per_case(fn):
         return np.stack([fn(spectra[c]) for c in CASES])
+
+    def per_check(fn):
+        return np.array([fn(plan) for plan in plans])
 
     contrib = per_case(lambda s: np.sqrt(s.contributions_N2_per_hz))
     sources = spectra["free"].sources
@@ -215,13 +206,14 @@ def _dataset(model, params, omega, freqs, spectra, minima, stats, tones, h,
                                                             for c in CASES]), {"units": "Hz"}),
         "min_force_asd_by_source_N_per_sqrt_hz": (("case", "source", "axis"), np.sqrt(np.stack(
             [minima[c].contributions_N2_per_hz for c in CASES])), {"units": "N/sqrt(Hz)"}),
-        "tone_frequency_hz": (("check_case",), tone_f, {"units": "Hz"}),
-        "tone_force_N": (("check_case",), tone_force, {"units": "N"}),
-        "tone_response_m_per_N": (("check_case",), resp, {"units": "m/N",
-                                                          "long_name": "|H_0| at f0"}),
-        "tone_force_asd_N_per_sqrt_hz": (("check_case",), asd_f0, {
-            "units": "N/sqrt(Hz)", "long_name": "predicted total force ASD at f0"}),
-        "snr_predicted_flat": (("check_case",), snr_flat, {
+        "tone_frequency_hz": (("check_case",), per_check(lambda p: p.frequency_hz), {"units": "Hz"}),
+        "tone_force_N": (("check_case",), per_check(lambda p: p.force_N), {"units": "N"}),
+        "tone_response_m_per_N": (("check_case",), per_check(lambda p: abs(p.response_m_per_N)), {
+            "units": "m/N", "long_name": "|H_0| at f0"}),
+        "tone_force_asd_N_per_sqrt_hz": (("check_case",), per_check(
+            lambda p: p.force_asd_N_per_sqrt_hz), {"units": "N/sqrt(Hz)",
+                                                   "long_name": "predicted total force ASD at f0"}),
+        "snr_predicted_flat": (("check_case",), per_check(lambda p: p.snr_flat), {
             "units": "1", "long_name": "F0^2 T / (2 S_F(f0) ENBW), one segment"}),
     }
     for key, value in stats.items():
