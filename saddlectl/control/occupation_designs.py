@@ -15,10 +15,17 @@ Over a grid of gas pressure x total detection efficiency (the ``ground_state`` s
 :func:`column_occupations` evaluates every efficiency of one pressure (a point that fails gets
 NaN and its status), :class:`OccupationGrid` holds the columns, picks the best design per mode and
 snaps points to the grid, and :func:`region_below` says where an occupation is below a target.
+
+The floor is a bound, not a target: even the cheapest-control LQG for the occupation cost stays
+above it by a margin that grows with Gamma_tot / nu (large for the axial mode of the paper's setup,
+whose recoil heating rate exceeds its frequency). The continuous-time LTI design is not a
+candidate: with cheap control its closed loop has rates no sampled controller follows; the sampled
+LTI design is its exact implementation at the sample rate.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -34,10 +41,11 @@ from saddlectl.frames import inverse_frame_transform
 from saddlectl.quantum.heating import conditional_occupations, mode_heating_rates, occupation_weight
 from saddlectl.quantum.normal_modes import normal_modes
 
-__all__ = ["DESIGN_FAMILIES", "STATE_WEIGHTS", "ColumnOccupations", "OccupationGrid",
+__all__ = ["DESIGN_FAMILIES", "STATE_WEIGHTS", "ColumnOccupations", "GridColumn", "OccupationGrid",
            "PointOccupations", "Region", "axis_efficiencies", "column_occupations", "design_names",
-           "failure_line", "grid_point_setup", "lowest_occupations", "lowest_total_design",
-           "occupation_design", "point_occupations", "region_below", "rotating_covariance"]
+           "failure_line", "grid_point_setup", "lowest_occupations", "lowest_point",
+           "lowest_total_design", "occupation_design", "point_occupations", "region_below",
+           "rotating_covariance"]
 
 #: the sampled design families: periodic LQG and the LTI design run on the periodic plant
 DESIGN_FAMILIES = ("periodic", "lti")
@@ -265,29 +273,45 @@ class ColumnOccupations:
                 "gas_heating": self.gas_heating.tolist()}
 
 
-def column_occupations(setup_data: Mapping, *, pressure_Pa: float, efficiencies,
-                       omega_rad_s: float, sample_rate_hz: float, names) -> ColumnOccupations:
-    """The named designs and floors at every efficiency of one pressure.
+@dataclass(frozen=True)
+class GridColumn:
+    """One pressure of the grid at every efficiency: what :func:`column_occupations` evaluates.
 
-    Each point is the setup at ``pressure_Pa`` and one efficiency triple
-    (:func:`grid_point_setup`); a point whose setup, modes or floor fail gets NaN and a ``failed``
-    status naming the error (:func:`failure_line`), a design that fails is named in the status of
-    its point (:func:`point_occupations`).
-
-    Parameters
+    Attributes
     ----------
-    setup_data : Mapping
-        The setup as data (validated with the overrides per point).
-    pressure_Pa : float
-        Gas pressure [Pa].
-    efficiencies : sequence of (float, float, float)
-        Detection efficiencies (x, y, z) per point (:func:`axis_efficiencies`).
+    setup_json : str
+        The setup's data as JSON text (each point validated with its overrides,
+        :func:`grid_point_setup`).
     omega_rad_s : float
         Rotation rate [rad/s].
     sample_rate_hz : float
         Controller sample rate [Hz].
-    names : sequence of str
+    pressure_Pa : float
+        Gas pressure [Pa].
+    efficiencies : tuple of (float, float, float)
+        Detection efficiencies (x, y, z) per point (:func:`axis_efficiencies`).
+    designs : tuple of str
         Design names (module docstring).
+    """
+
+    setup_json: str
+    omega_rad_s: float
+    sample_rate_hz: float
+    pressure_Pa: float
+    efficiencies: tuple[tuple[float, float, float], ...]
+    designs: tuple[str, ...]
+
+
+def column_occupations(column: GridColumn) -> ColumnOccupations:
+    """The named designs and floors at every efficiency of one pressure.
+
+    A point whose setup, modes or floor fail gets NaN and a ``failed`` status naming the error
+    (:func:`failure_line`); a design that fails is named in the status of its point
+    (:func:`point_occupations`).
+
+    Parameters
+    ----------
+    column : GridColumn
 
     Returns
     -------
@@ -295,15 +319,16 @@ def column_occupations(setup_data: Mapping, *, pressure_Pa: float, efficiencies,
     """
     from saddlectl.model import TrapModel
 
-    n = len(efficiencies)
+    setup_data, names = json.loads(column.setup_json), column.designs
+    n = len(column.efficiencies)
     occupation = np.full((n, len(names), 3), math.nan)
     floor, weak, weak_par = (np.full((n, 3), math.nan) for _ in range(3))
     gas_heating, status = np.full(3, math.nan), []
-    for k, eff in enumerate(efficiencies):
+    for k, eff in enumerate(column.efficiencies):
         try:
             point = point_occupations(TrapModel(grid_point_setup(
-                setup_data, pressure_Pa=pressure_Pa, efficiencies=eff)), omega_rad_s,
-                sample_rate_hz, names)
+                setup_data, pressure_Pa=column.pressure_Pa, efficiencies=eff)),
+                column.omega_rad_s, column.sample_rate_hz, names)
         except _FAILURES as exc:
             status.append(PointStatus.FAILED.describe(failure_line(exc)))
             continue
@@ -453,3 +478,17 @@ def region_below(values, pressures_Pa, efficiencies, *, target: float) -> Region
                   min_efficiency=float(eta[ie]),
                   pressure_at_min_efficiency_Pa=float(p[np.nonzero(below[:, ie])[0]].max()),
                   grid_fraction=float(below.mean()))
+
+
+def lowest_point(values) -> tuple[int, int] | None:
+    """Indices (pressure, efficiency) of the lowest finite value of a grid (None if none is finite).
+
+    Parameters
+    ----------
+    values : array_like (n_pressure, n_efficiency)
+    """
+    values = np.asarray(values, float)
+    if not np.isfinite(values).any():
+        return None
+    i, k = np.unravel_index(np.nanargmin(values), values.shape)
+    return int(i), int(k)

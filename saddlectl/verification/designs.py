@@ -8,13 +8,15 @@
 numbers, and compares the rotating-frame energies, normal-mode occupations and lab-frame kinetic
 temperatures with the design's prediction (:class:`DesignSimulation`);
 :func:`check_design_occupations` is the occupation check of one design (:class:`OccupationCheck`,
-gathered over several points in :class:`OccupationChecks`).
+gathered over several points in :class:`OccupationChecks`), :func:`check_occupation_point` that
+of a named design at one point of the ground-state grid (:class:`OccupationPoint`).
 Both start every particle from the design's predicted stationary distribution at sample 0, so no
 transient is averaged.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
@@ -25,6 +27,7 @@ from scipy import constants as sc
 from saddlectl.control.delay import DelayedLqgDesign
 from saddlectl.control.fixed_point_controller import FixedPointLqg
 from saddlectl.control.lqg import energy_weights
+from saddlectl.control.occupation_designs import grid_point_setup, occupation_design
 from saddlectl.control.sampled import SampledLqgDesign
 from saddlectl.control.sampled_controller import PeriodicLqgController
 from saddlectl.errors import ConfigError, PointStatus
@@ -42,7 +45,8 @@ from saddlectl.verification.ensembles import (
 LoopDesign = SampledLqgDesign | DelayedLqgDesign | FixedPointLqg
 
 __all__ = ["DesignSimulation", "LoopDesign", "OccupationCheck", "OccupationChecks",
-           "check_design_occupations", "loop_controller", "run_design", "simulate_designs"]
+           "OccupationPoint", "check_design_occupations", "check_occupation_point",
+           "loop_controller", "run_design", "simulate_designs"]
 
 
 def loop_controller(design: LoopDesign, n_particles: int, *, initial_estimate=None):
@@ -309,6 +313,72 @@ def check_design_occupations(model, design: SampledLqgDesign, *, n_particles: in
     predicted = modes.occupations((t_inv @ cov @ np.swapaxes(t_inv, 1, 2)).mean(axis=0))
     return OccupationCheck(predicted=predicted, simulated=occupation.mean, sigma=occupation.sigma,
                            survived=float(states.alive.mean()), n_samples=int(states.rotating.shape[0]))
+
+
+@dataclass(frozen=True)
+class OccupationPoint:
+    """A named design at one point of the pressure x efficiency grid, checked on the plant.
+
+    Attributes
+    ----------
+    setup_json : str
+        The setup's data as JSON text (the point is
+        :func:`~saddlectl.control.occupation_designs.grid_point_setup` of it).
+    omega_rad_s : float
+        Rotation rate [rad/s].
+    sample_rate_hz : float
+        Controller sample rate [Hz].
+    pressure_Pa : float
+        Gas pressure [Pa].
+    efficiencies : (float, float, float)
+        Detection efficiencies x, y, z.
+    design : str
+        ``family/state_weight/input_weight``
+        (:func:`~saddlectl.control.occupation_designs.occupation_design`).
+    seed : int
+    n_particles : int
+    duration_s, warmup_s : float
+        Simulated and discarded time [s].
+    substeps : int
+        Integrator steps per sample.
+    plant : {"full", "linear"}
+    """
+
+    setup_json: str
+    omega_rad_s: float
+    sample_rate_hz: float
+    pressure_Pa: float
+    efficiencies: tuple[float, float, float]
+    design: str
+    seed: int
+    n_particles: int
+    duration_s: float
+    warmup_s: float
+    substeps: int
+    plant: str = "full"
+
+
+def check_occupation_point(point: OccupationPoint) -> OccupationCheck:
+    """:func:`check_design_occupations` of the named design at one grid point.
+
+    Parameters
+    ----------
+    point : OccupationPoint
+
+    Returns
+    -------
+    OccupationCheck
+    """
+    from saddlectl.model import TrapModel
+
+    model = TrapModel(grid_point_setup(json.loads(point.setup_json), pressure_Pa=point.pressure_Pa,
+                                       efficiencies=point.efficiencies))
+    modes = normal_modes(model, point.omega_rad_s)
+    design = occupation_design(model, modes, point.omega_rad_s, point.sample_rate_hz, point.design)
+    return check_design_occupations(model, design, n_particles=point.n_particles,
+                                    duration_s=point.duration_s, warmup_s=point.warmup_s,
+                                    substeps=point.substeps, seed=point.seed, plant=point.plant,
+                                    modes=modes)
 
 
 @dataclass(frozen=True)

@@ -1,21 +1,14 @@
 """Study kind ``ground_state``: where feedback can bring each normal mode below one quantum.
 
 Over a grid of gas pressure x total detection efficiency eta, at the setup's power and a fixed
-rotation rate, each grid point tries sampled LQG designs for a few state and input weights
-(:mod:`saddlectl.control.occupation_designs`: predicted occupation of each normal mode of the
-rotating-frame Hamiltonian, and the conditional-state floor no feedback goes below) and keeps the
-lowest per mode (the minima of the three modes may come from different designs; ``best_design``
-says which). The study also reports the pressure at which gas heating equals photon-recoil heating
-for each mode (:mod:`saddlectl.quantum.crossover`), the recoil-limited occupation (the floor at
-eta = 1 without gas), the photon-recoil heating next to Gaussian tweezers of the same power and of
-the same mode frequency, and a Monte Carlo check of the chosen design on the nonlinear plant at a
-few grid points (:func:`saddlectl.verification.designs.check_design_occupations`).
-
-The floor is a bound, not a target: even the cheapest-control LQG for the occupation cost stays
-above it by a margin that grows with Gamma_tot / nu (large for the axial mode of the paper's setup,
-whose recoil heating rate exceeds its frequency). The continuous-time LTI design is not a
-candidate: with cheap control its closed loop has rates no sampled controller follows; the sampled
-LTI design is its exact implementation at the study's sample rate.
+rotation rate, each grid point tries sampled LQG designs for a few state and input weights and
+keeps the lowest predicted occupation per mode, beside the conditional-state floor no feedback
+goes below (:mod:`saddlectl.control.occupation_designs`; the minima of the three modes may come
+from different designs, ``best_design`` says which). Also reported: the photon-recoil heating, the
+recoil-limited occupation, the pressure where gas heating equals recoil heating and the
+comparison with Gaussian tweezers (:func:`saddlectl.quantum.crossover.recoil_limits`), and a Monte
+Carlo check of the chosen design on the nonlinear plant at a few grid points
+(:func:`saddlectl.verification.designs.check_occupation_point`).
 
 Detection: ``efficiency_axes: equal`` sets ``detection.efficiency.{x,y,z}`` to eta;
 ``scaled`` keeps the setup's ratios, eta_i = eta * eta_i,setup / max(eta_setup).
@@ -26,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -46,12 +38,13 @@ from saddlectl.config.schema import Fraction, Pressure, Setup
 from saddlectl.control.occupation_designs import (
     DESIGN_FAMILIES,
     STATE_WEIGHTS,
+    GridColumn,
     OccupationGrid,
     axis_efficiencies,
     column_occupations,
     design_names,
     grid_point_setup,
-    occupation_design,
+    lowest_point,
     region_below,
 )
 from saddlectl.errors import ConfigError, PointStatus
@@ -62,7 +55,11 @@ from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX
 from saddlectl.studies.registry import StudyKind, register
-from saddlectl.verification.designs import OccupationChecks, check_design_occupations
+from saddlectl.verification.designs import (
+    OccupationChecks,
+    OccupationPoint,
+    check_occupation_point,
+)
 
 FAMILIES = DESIGN_FAMILIES
 SOURCES = ("saddle", "tweezer_same_power", "tweezer_same_frequency")
@@ -163,54 +160,14 @@ class GroundStateParams(BaseModel):
 
 
 # ------------------------------------------------------------------------------------ tasks
-@dataclass(frozen=True)
-class GridColumn:
-    """Task payload of ``ground_state``: one pressure, every efficiency of the grid."""
-
-    base_setup_json: str
-    omega_rad_s: float
-    sample_rate_hz: float
-    pressure_Pa: float
-    efficiencies: tuple[tuple[float, float, float], ...]
-    designs: tuple[str, ...]
-
-
 def evaluate_column(column: GridColumn) -> dict:
-    """:func:`~saddlectl.control.occupation_designs.column_occupations` of one pressure, as
-    JSON-able lists (a task)."""
-    return column_occupations(json.loads(column.base_setup_json), pressure_Pa=column.pressure_Pa,
-                              efficiencies=column.efficiencies, omega_rad_s=column.omega_rad_s,
-                              sample_rate_hz=column.sample_rate_hz, names=column.designs
-                              ).as_record()
+    """:func:`~saddlectl.control.occupation_designs.column_occupations` as JSON-able lists (a task)."""
+    return column_occupations(column).as_record()
 
 
-@dataclass(frozen=True)
-class MonteCarloPoint:
-    """Task payload of ``ground_state``: the chosen design at one grid point on the plant."""
-
-    base_setup_json: str
-    omega_rad_s: float
-    sample_rate_hz: float
-    pressure_Pa: float
-    efficiency: tuple[float, float, float]
-    design: str
-    seed: int
-    check: MonteCarloParams
-
-
-def monte_carlo_point(point: MonteCarloPoint) -> dict:
-    """:func:`~saddlectl.verification.designs.check_design_occupations` of one point (a task)."""
-    from saddlectl.model import TrapModel
-
-    model = TrapModel(grid_point_setup(json.loads(point.base_setup_json),
-                                       pressure_Pa=point.pressure_Pa, efficiencies=point.efficiency))
-    modes = normal_modes(model, point.omega_rad_s)
-    design = occupation_design(model, modes, point.omega_rad_s, point.sample_rate_hz, point.design)
-    mc = point.check
-    return check_design_occupations(model, design, n_particles=mc.n_particles,
-                                    duration_s=mc.duration_s, warmup_s=mc.warmup_s,
-                                    substeps=mc.substeps, seed=point.seed, plant=mc.plant,
-                                    modes=modes).as_record()
+def monte_carlo_point(point: OccupationPoint) -> dict:
+    """:func:`~saddlectl.verification.designs.check_occupation_point` as a record (a task)."""
+    return check_occupation_point(point).as_record()
 
 
 def _or_status(result):
@@ -303,8 +260,10 @@ def _monte_carlo(mc: MonteCarloParams, common, grid: OccupationGrid, effs, ctx) 
         design = grid.lowest_total_design(i, k)
         chosen.append((i, k, design))
         if design:
-            tasks[f"mc/{j}"] = MonteCarloPoint(*common, float(grid.pressures_Pa[i]), effs[k], design,
-                                               int(children[j].generate_state(1)[0]), mc)
+            tasks[f"mc/{j}"] = OccupationPoint(
+                *common, float(grid.pressures_Pa[i]), effs[k], design,
+                int(children[j].generate_state(1)[0]), n_particles=mc.n_particles,
+                duration_s=mc.duration_s, warmup_s=mc.warmup_s, substeps=mc.substeps, plant=mc.plant)
     results = ctx.map(monte_carlo_point, tasks, desc="Monte Carlo check")
     checks = OccupationChecks.from_records([_or_status(results[f"mc/{j}"]) if f"mc/{j}" in results
                                             else None for j in range(len(mc.points))])
@@ -337,17 +296,13 @@ def _reachable(ds: xr.Dataset, name: str) -> dict:
 def summarize(ds: xr.Dataset) -> dict:
     minimum = {}
     for mode in MODE_NAMES:
-        grid = ds["min_occupation"].sel(mode=mode)
-        values = grid.values
-        if not np.isfinite(values).any():
-            minimum[mode] = None
-            continue
-        i, k = np.unravel_index(np.nanargmin(values), values.shape)
-        minimum[mode] = {"occupation": float(values[i, k]),
-                         "pressure_Pa": float(ds["pressure_Pa"].values[i]),
-                         "efficiency": float(ds["efficiency"].values[k]),
-                         "design": str(ds["best_design"].sel(mode=mode).values[i, k]),
-                         "floor_occupation": float(ds["floor_occupation"].sel(mode=mode).values[i, k])}
+        at = lowest_point(ds["min_occupation"].sel(mode=mode).values)
+        minimum[mode] = None if at is None else {
+            "occupation": float(ds["min_occupation"].sel(mode=mode).values[at]),
+            "pressure_Pa": float(ds["pressure_Pa"].values[at[0]]),
+            "efficiency": float(ds["efficiency"].values[at[1]]),
+            "design": str(ds["best_design"].sel(mode=mode).values[at]),
+            "floor_occupation": float(ds["floor_occupation"].sel(mode=mode).values[at])}
     rc = ds["recoil_comparison_quanta_per_s"]
     out = {
         "omega_rad_s": ds.attrs["omega_rad_s"], "omega_ratio": ds.attrs["omega_ratio"],
