@@ -75,3 +75,29 @@ def test_io_does_not_import_control():
             "print(sorted(m for m in sys.modules if m.startswith('saddlectl.control')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_sampled_designs_are_read_by_their_type():
+    """A SampledLqgDesign gives its gains, plant and weights; a DelayedLqgDesign of 2 samples is
+    refused; an object that only looks like one (plant, delay_samples) is read by its attributes."""
+    import math
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from saddlectl import load_model
+    from saddlectl.control.delay import delay_design
+    from saddlectl.control.sampled import design_periodic_lqg
+
+    model = load_model(Path(__file__).resolve().parents[2] / "models" / "paper_feedback.yaml")
+    omega = 1.5 * model.omega_c_closed_form()
+    design = design_periodic_lqg(model, omega, 12 * omega / math.pi)
+    g = as_gain_design(design)
+    assert (g.kind, g.estimator_form) == ("discrete-periodic", "current")
+    np.testing.assert_array_equal(g.L, design.M)  # delay 0: the measurement-update gains
+    np.testing.assert_array_equal(g.A_d, design.plant.A_d)
+    with pytest.raises(ConfigError, match=r"design\.delay_samples: got 2, expected 0 \(current\)"):
+        as_gain_design(delay_design(design, delay_samples=2))
+    mimic = SimpleNamespace(plant=design.plant, delay_samples=0, K=np.ones((1, 2)),
+                            L=np.ones((2, 1)), A=-np.eye(2), B=np.ones((2, 1)), C=np.ones((1, 2)),
+                            omega_rad_s=omega)
+    assert as_gain_design(mimic).kind == "continuous-lti"

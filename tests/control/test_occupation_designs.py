@@ -1,13 +1,31 @@
 """Choosing among designs by occupation (saddlectl.control.occupation_designs)."""
 
-import numpy as np
+import json
+import math
+from pathlib import Path
 
+import numpy as np
+import pytest
+import yaml
+
+from saddlectl import load_model
 from saddlectl.control.occupation_designs import (
+    GridColumn,
+    OccupationGrid,
+    Region,
     axis_efficiencies,
+    column_occupations,
     design_names,
+    grid_point_setup,
     lowest_occupations,
+    lowest_point,
     lowest_total_design,
+    point_occupations,
+    region_below,
 )
+from saddlectl.errors import ConfigError
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
 
 
 def test_design_names_and_efficiencies():
@@ -30,3 +48,70 @@ def test_lowest_total_needs_every_mode():
     occ = np.array([[0.1, 0.1, np.nan], [1.0, 1.0, 1.0], [0.5, 0.5, 0.5]])
     assert lowest_total_design(occ, ["a", "b", "c"]) == "c"
     assert lowest_total_design(np.full((2, 3), np.nan), ["a", "b"]) == ""
+
+
+@pytest.fixture(scope="module")
+def uhv():
+    model = load_model(MODELS / "paper_feedback.yaml", overrides={"gas.pressure": "1e-9 mbar"})
+    omega = 1.5 * model.omega_c_closed_form()
+    return model, omega, 12 * omega / math.pi
+
+
+def test_grid_point_setup_sets_pressure_and_efficiencies():
+    data = yaml.safe_load((MODELS / "paper_feedback.yaml").read_text())
+    setup = grid_point_setup(data, pressure_Pa=2e-5, efficiencies=(0.1, 0.2, 0.3))
+    assert setup.gas.pressure == 2e-5
+    assert setup.detection.efficiency.as_tuple() == (0.1, 0.2, 0.3)
+    with pytest.raises(ConfigError, match=r"detection\.efficiency\.y"):
+        grid_point_setup(data, pressure_Pa=2e-5, efficiencies=(0.1, 2.0, 0.3))
+
+
+def test_column_is_the_point_occupations_of_each_efficiency(uhv):
+    """Each point of a column is point_occupations of its setup; a bad point fails alone."""
+    model, omega, fs = uhv
+    names = ("periodic/occupation/0.001",)
+    p = model.setup.gas.pressure
+    column = column_occupations(GridColumn(json.dumps(model.setup.model_dump(mode="json")), omega,
+                                           fs, p, ((0.5, 0.5, 0.5), (0.5, 1.5, 0.5)), names))
+    point = point_occupations(load_model(MODELS / "paper_feedback.yaml", overrides={
+        "gas.pressure": p, "detection.efficiency": {"x": 0.5, "y": 0.5, "z": 0.5}}), omega, fs, names)
+    np.testing.assert_array_equal(column.occupation[0], point.occupation)
+    np.testing.assert_array_equal(column.floor[0], point.floor)
+    np.testing.assert_array_equal(column.gas_heating, point.gas_heating)
+    assert column.status[0] == "ok"
+    assert column.status[1].startswith("failed: ConfigError: detection.efficiency.y")
+    assert np.all(np.isnan(column.occupation[1])) and np.all(np.isnan(column.weak_floor[1]))
+    record = column.as_record()
+    assert record["status"] == list(column.status) and len(record["occupation"]) == 2
+
+
+def test_grid_assembles_columns_and_snaps_points():
+    names = ("a", "b")
+    col = {"occupation": [[[0.2, 3.0, 0.9], [0.4, 0.1, 0.8]]], "floor": [[0.1, 0.05, 0.5]],
+           "weak_floor": [[0.1, 0.1, 0.1]], "weak_parameter": [[0.01, 0.01, 0.01]],
+           "gas_heating": [1.0, 2.0, 3.0], "status": ["ok"]}
+    grid = OccupationGrid.from_columns([col, "failed: task Boom"], pressures_Pa=[1e-7, 1e-3],
+                                       efficiencies=[0.5], names=names)
+    assert grid.occupation.shape == (2, 1, 2, 3)
+    assert grid.status.tolist() == [["ok"], ["failed: task Boom"]]
+    assert np.all(np.isnan(grid.occupation[1])) and np.all(np.isnan(grid.gas_heating[1]))
+    best, name = grid.lowest()
+    np.testing.assert_array_equal(best[0, 0], [0.2, 0.1, 0.8])
+    assert name[0, 0].tolist() == ["a", "b", "b"] and name[1, 0].tolist() == ["", "", ""]
+    assert grid.lowest_total_design(0, 0) == "b" and grid.lowest_total_design(1, 0) == ""
+    # nearest in log: 9e-6 Pa is nearer to 1e-7 (x 90) than to 1e-3 (x 111), 2e-5 the other way
+    assert grid.nearest(9e-6, 0.9) == (0, 0) and grid.nearest(2e-5, 0.01) == (1, 0)
+
+
+def test_region_below_and_lowest_point():
+    p, eta = np.array([1e-7, 1e-5, 1e-3]), np.array([0.01, 0.1, 1.0])
+    values = np.array([[2.0, 0.5, 0.2],      # lowest pressure: below 1 from eta = 0.1
+                       [3.0, 1.5, 0.7],      # middle: only at eta = 1
+                       [9.0, np.nan, 4.0]])  # highest: never
+    region = region_below(values, p, eta, target=1.0)
+    assert region == Region(max_pressure_Pa=1e-5, efficiency_at_max_pressure=1.0,
+                            min_efficiency=0.1, pressure_at_min_efficiency_Pa=1e-7,
+                            grid_fraction=3 / 9)
+    assert region_below(values, p, eta, target=0.1) is None
+    assert lowest_point(values) == (0, 2)
+    assert lowest_point(np.full((2, 2), np.nan)) is None

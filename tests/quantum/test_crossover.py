@@ -40,3 +40,34 @@ def test_no_root_in_the_bracket_is_nan():
     modes = normal_modes(model, 1.5 * model.omega_c_closed_form())
     assert np.all(np.isnan(gas_recoil_crossover_pressure_Pa(model, modes, [1e300] * 3)))
     assert gas_recoil_crossover_pressure_Pa(model, modes, [1e300] * 3).shape == (3,)
+
+
+def test_recoil_limits_of_the_feedback_setup():
+    """Recoil heating per mode, its gas crossover and the ideal-detection floor, built from the
+    pieces they are defined by; the tweezer comparison is that of the same-power tweezer."""
+    from scipy import constants as sc
+
+    from saddlectl.quantum.crossover import recoil_limits
+    from saddlectl.quantum.heating import conditional_occupations
+
+    model = load_model(MODELS / "paper_feedback.yaml")
+    modes = normal_modes(model, 1.5 * model.omega_c_closed_form())
+    limits = recoil_limits(model, modes)
+    recoil = model.recoil_force_psd_two_sided
+    np.testing.assert_allclose(limits.heating_rates_quanta_per_s, mode_heating_rates(modes, recoil),
+                               rtol=1e-14)
+    np.testing.assert_allclose(limits.crossover_pressure_Pa, gas_recoil_crossover_pressure_Pa(
+        model, modes, limits.heating_rates_quanta_per_s), rtol=1e-14)
+    # quantum-limited detection on every axis: S_imp S_rec = hbar^2 / 4
+    floor = conditional_occupations(modes, force_psd_N2_s=recoil,
+                                    imprecision_psd_m2_s=sc.hbar**2 / (4 * recoil))
+    np.testing.assert_allclose(limits.limited_occupations, floor.occupations, rtol=1e-12)
+    cmp = limits.comparison
+    np.testing.assert_allclose(cmp.saddle_quanta_per_s, limits.heating_rates_quanta_per_s,
+                               rtol=1e-12)
+    tweezer = model.tweezer()
+    axis = tweezer.recoil_force_psd_two_sided / (2 * model.mass_kg * sc.hbar
+                                                 * cmp.tweezer_frequencies_rad_s)
+    np.testing.assert_allclose(cmp.tweezer_axis_quanta_per_s, axis, rtol=1e-12)
+    assert np.all(np.isfinite(limits.crossover_pressure_Pa))
+    assert np.all(limits.limited_occupations >= 0)

@@ -1,13 +1,14 @@
 """Planning the force tone of the force-sensitivity check (saddlectl.verification.force_tone)."""
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from saddlectl import load_model
 from saddlectl.quantum.force_sensitivity import force_sensitivity
-from saddlectl.verification.force_tone import plan_tone, sample_period
+from saddlectl.verification.force_tone import check_frequency_hz, plan_tone, sample_period
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 
@@ -30,3 +31,9 @@ def test_plan_gives_the_requested_snr_and_the_free_response():
     # away from the lines S_y is flat over the window: the exact noise is the flat formula's
     assert plan.snr_flat == pytest.approx(100.0, rel=1e-2)
     assert np.isfinite(plan.force_asd_N_per_sqrt_hz) and plan.force_asd_N_per_sqrt_hz > 0
+
+
+def test_check_frequency_is_the_minimum_with_feedback_and_below_it_free():
+    minimum = SimpleNamespace(frequency_hz=np.array([1.5e5, 2.5e5, 0.7e5]))
+    assert check_frequency_hz(minimum, axis=1, case="feedback", free_detuning_hz=1e4) == 2.5e5
+    assert check_frequency_hz(minimum, axis=2, case="free", free_detuning_hz=1e4) == 0.6e5

@@ -53,7 +53,7 @@ from saddlectl.quantum.heating import backaction_limited_occupation
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
-from saddlectl.studies.param_checks import OMEGA_RATIO_MAX
+from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, check_before
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.verification.designs import (
     OccupationChecks,
@@ -83,9 +83,7 @@ class MonteCarloParams(BaseModel):
 
     @model_validator(mode="after")
     def _times(self):
-        if self.warmup_s >= self.duration_s:
-            raise ValueError(f"warmup_s: got {self.warmup_s:g} s, expected a value below "
-                             f"duration_s = {self.duration_s:g} s")
+        check_before("warmup_s", self.warmup_s, "duration_s", self.duration_s)
         return self
 
 
@@ -160,12 +158,12 @@ class GroundStateParams(BaseModel):
 
 
 # ------------------------------------------------------------------------------------ tasks
-def evaluate_column(column: GridColumn) -> dict:
+def column_task(column: GridColumn) -> dict:
     """:func:`~saddlectl.control.occupation_designs.column_occupations` as JSON-able lists (a task)."""
     return column_occupations(column).as_record()
 
 
-def monte_carlo_point(point: OccupationPoint) -> dict:
+def occupation_check_task(point: OccupationPoint) -> dict:
     """:func:`~saddlectl.verification.designs.check_occupation_point` as a record (a task)."""
     return check_occupation_point(point).as_record()
 
@@ -191,7 +189,7 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     common = (json.dumps(model.setup.model_dump(mode="json")), omega, fs)
     tasks = {f"column/{i}": GridColumn(*common, float(p), tuple(effs), tuple(names))
              for i, p in enumerate(pressures)}
-    columns = ctx.map(evaluate_column, tasks, desc="ground-state grid")
+    columns = ctx.map(column_task, tasks, desc="ground-state grid")
     grid = OccupationGrid.from_columns([_or_status(columns[key]) for key in tasks],
                                        pressures_Pa=pressures, efficiencies=etas, names=names)
     best, best_name = grid.lowest()
@@ -264,7 +262,7 @@ def _monte_carlo(mc: MonteCarloParams, common, grid: OccupationGrid, effs, ctx) 
                 *common, float(grid.pressures_Pa[i]), effs[k], design,
                 int(children[j].generate_state(1)[0]), n_particles=mc.n_particles,
                 duration_s=mc.duration_s, warmup_s=mc.warmup_s, substeps=mc.substeps, plant=mc.plant)
-    results = ctx.map(monte_carlo_point, tasks, desc="Monte Carlo check")
+    results = ctx.map(occupation_check_task, tasks, desc="Monte Carlo check")
     checks = OccupationChecks.from_records([_or_status(results[f"mc/{j}"]) if f"mc/{j}" in results
                                             else None for j in range(len(mc.points))])
     pt = ("mc_point",)
