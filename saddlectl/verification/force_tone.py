@@ -28,11 +28,12 @@ import numpy as np
 
 from saddlectl.control.lqg import RotatingLqgController
 from saddlectl.control.tone_injection import ToneInjection
+from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform
 from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.quantum.force_sensitivity import force_sensitivity, tone_steady_state
 from saddlectl.simulator.core import simulate
-from saddlectl.verification.lockin import lockin_noise_variance
+from saddlectl.verification.lockin import WINDOW_SPAN_BINS, lockin_noise_variance
 
 __all__ = ["ToneCheckSettings", "TonePlan", "check_frequency_hz", "plan_tone", "run_tone_check",
            "sample_period"]
@@ -64,6 +65,40 @@ class ToneCheckSettings:
     discard_s: float
     sample_rate_hz: float
     dt_s: float
+
+    def check_sampling(self, *, free_detuning_hz: float | None = None, prefix: str = "") -> None:
+        """Refuse a sampling the check cannot use.
+
+        The integrator step must fit in one sample, a segment must hold at least 64 samples, and
+        the free check's detuning (if given) must leave the lock-in's band
+        (:data:`~saddlectl.verification.lockin.WINDOW_SPAN_BINS` / ``segment_s``) around the
+        free minimum.
+
+        Parameters
+        ----------
+        free_detuning_hz : float, optional
+            The detuning of the free check [Hz] (None: no free check).
+        prefix : str
+            Put before the names in the messages, e.g. ``"params."``.
+
+        Raises
+        ------
+        ConfigError
+            Naming ``dt_s``, ``segment_s`` or ``free_detuning_hz``, the value and what was expected.
+        """
+        if self.sample_rate_hz * self.dt_s > 1.0 + 1e-9:
+            raise ConfigError(f"{prefix}dt_s: got {self.dt_s:g} s, longer than one sample "
+                              f"1/sample_rate_hz = {1 / self.sample_rate_hz:g} s; expected "
+                              "dt_s <= 1/sample_rate_hz")
+        if self.segment_s * self.sample_rate_hz < 64:
+            raise ConfigError(f"{prefix}segment_s: got {self.segment_s:g} s, fewer than 64 samples "
+                              f"at {prefix}sample_rate_hz = {self.sample_rate_hz:g} Hz; expected a "
+                              "longer segment or a faster rate")
+        span_hz = WINDOW_SPAN_BINS / self.segment_s
+        if free_detuning_hz is not None and free_detuning_hz <= span_hz:
+            raise ConfigError(f"{prefix}free_detuning_hz: got {free_detuning_hz:g} Hz, within the "
+                              f"lock-in's band {span_hz:g} Hz ({WINDOW_SPAN_BINS} / segment_s) of "
+                              "the free minimum; expected a larger detuning or a longer segment")
 
 
 def sample_period(sample_rate_hz: float, dt_s: float) -> tuple[float, int]:

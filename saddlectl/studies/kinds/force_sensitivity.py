@@ -39,7 +39,7 @@ from saddlectl.verification.force_tone import (
     run_tone_check,
     sample_period,
 )
-from saddlectl.verification.lockin import WINDOW_SPAN_BINS, LockinCheck, lockin_statistics
+from saddlectl.verification.lockin import LockinCheck, lockin_statistics
 
 AXES = ("x", "y", "z")
 CASES = ("free", "feedback")
@@ -71,6 +71,10 @@ class ForceSensitivityParams(BaseModel):
     dt_s: float = Field(default=10e-9, gt=0, description="integrator step [s]")
 
 
+def _settings(params: ForceSensitivityParams) -> ToneCheckSettings:
+    return ToneCheckSettings(**{f.name: getattr(params, f.name) for f in fields(ToneCheckSettings)})
+
+
 def check(params: ForceSensitivityParams, setup_data) -> None:
     """What the schema cannot see: the grid, the names, the sampling of the check."""
     if params.max_frequency_hz <= params.min_frequency_hz:
@@ -79,19 +83,8 @@ def check(params: ForceSensitivityParams, setup_data) -> None:
     for key, values in (("check_cases", params.check_cases), ("check_plants", params.check_plants)):
         if len(set(values)) != len(values):
             raise ConfigError(f"params.{key}: got {list(values)}, expected no repeats")
-    if params.sample_rate_hz * params.dt_s > 1.0 + 1e-9:
-        raise ConfigError(f"params.dt_s: got {params.dt_s:g} s, longer than one sample "
-                          f"1/sample_rate_hz = {1 / params.sample_rate_hz:g} s; expected "
-                          "dt_s <= 1/sample_rate_hz")
-    if params.segment_s * params.sample_rate_hz < 64:
-        raise ConfigError(f"params.segment_s: got {params.segment_s:g} s, fewer than 64 samples "
-                          f"at params.sample_rate_hz = {params.sample_rate_hz:g} Hz; expected a longer "
-                          "segment or a faster rate")
-    span_hz = WINDOW_SPAN_BINS / params.segment_s
-    if "free" in params.check_cases and params.free_detuning_hz <= span_hz:
-        raise ConfigError(f"params.free_detuning_hz: got {params.free_detuning_hz:g} Hz, within "
-                          f"the lock-in's band {span_hz:g} Hz ({WINDOW_SPAN_BINS} / segment_s) of "
-                          "the free minimum; expected a larger detuning or a longer segment")
+    free = params.free_detuning_hz if "free" in params.check_cases else None
+    _settings(params).check_sampling(free_detuning_hz=free, prefix="params.")
     if setup_data.get("detection") is None:
         raise ConfigError("detection: the force-sensitivity study needs a detection section "
                           "(efficiency x, y, z)")
@@ -127,24 +120,21 @@ def tone_task(point: TonePoint) -> dict:
 # ------------------------------------------------------------------------------ compute
 def compute(model, params: ForceSensitivityParams, ctx) -> xr.Dataset:
     omega = params.omega_ratio * model.omega_c_closed_form()
-    design = design_lti_lqg(model, omega, input_weight=params.input_weight)
-    designs = {"free": None, "feedback": design}
-    freqs = np.geomspace(params.min_frequency_hz, params.max_frequency_hz, params.n_frequencies)
+    designs = {"free": None, "feedback": design_lti_lqg(model, omega,
+                                                        input_weight=params.input_weight)}
     span = (params.min_frequency_hz, params.max_frequency_hz)
+    freqs = np.geomspace(*span, params.n_frequencies)
     spectra, minima = {}, {}
     for case in ctx.progress(CASES, "force spectra"):
         spectra[case] = force_sensitivity(model, omega, freqs, design=designs[case])
-        minima[case] = minimum_force_noise(model, omega, design=designs[case],
-                                           frequency_range_hz=span)
+        minima[case] = minimum_force_noise(model, omega, design=designs[case], frequency_range_hz=span)
     axis = AXES.index(params.check_axis)
     cases, plants = params.check_cases, params.check_plants
     stats = {key: np.full((len(cases), len(plants)), np.nan) for key in CHECK_KEYS}
     seeds = ctx.seed_sequence().spawn(len(cases) * len(plants))
     h, _ = sample_period(params.sample_rate_hz, params.dt_s)
     n_seg = round(params.segment_s / h)
-    settings = ToneCheckSettings(params.check_axis, params.n_particles, params.n_segments,
-                                 params.segment_s, params.discard_s, params.sample_rate_hz,
-                                 params.dt_s)
+    settings = _settings(params)
     plans = [plan_tone(model, omega, designs[case], axis=axis, snr=params.tone_snr, sample_dt_s=h,
                        n_samples=n_seg, frequency_hz=check_frequency_hz(
                            minima[case], axis=axis, case=case,
@@ -176,7 +166,6 @@ def _dataset(model, params, omega, freqs, spectra, minima, stats, plans, h, n_se
 
     contrib = per_case(lambda s: np.sqrt(s.contributions_N2_per_hz))
     sources = spectra["free"].sources
-    check_dims = ("check_case", "check_plant")
     data = {
         "force_asd_N_per_sqrt_hz": (("case", "source", "frequency", "axis"), contrib, {
             "units": "N/sqrt(Hz)", "long_name": "one-sided force-referred noise ASD by source"}),
@@ -218,14 +207,13 @@ def _dataset(model, params, omega, freqs, spectra, minima, stats, plans, h, n_se
     }
     for key, value in stats.items():
         units = "rad" if key == "phase_error_rad" else "1"
-        data[key] = (check_dims, value, {"units": units})
-    return xr.Dataset(data, coords={
-        "case": ("case", list(CASES), {"units": "1"}),
-        "source": ("source", list(FORCE_NOISE_SOURCES), {"units": "1"}),
-        "frequency": ("frequency", freqs, {"units": "Hz"}),
-        "axis": ("axis", list(AXES), {"units": "1"}),
-        "check_case": ("check_case", list(params.check_cases), {"units": "1"}),
-        "check_plant": ("check_plant", list(params.check_plants), {"units": "1"})},
+        data[key] = (("check_case", "check_plant"), value, {"units": units})
+    coords = {"case": list(CASES), "source": list(FORCE_NOISE_SOURCES), "frequency": freqs,
+              "axis": list(AXES), "check_case": list(params.check_cases),
+              "check_plant": list(params.check_plants)}
+    return xr.Dataset(
+        data, coords={k: (k, v, {"units": "Hz" if k == "frequency" else "1"})
+                      for k, v in coords.items()},
         attrs={"omega_rad_s": omega, "omega_ratio": params.omega_ratio,
                "pressure_Pa": model.setup.gas.pressure, "check_axis": params.check_axis,
                "segment_s": n_seg * h, "sample_dt_s": h, "n_segments": params.n_segments,
