@@ -8,7 +8,9 @@ what a layer below predicted lives here (the layers below never import the simul
   occupations per particle);
 * :mod:`~saddlectl.verification.designs`: sampled LQG designs on the plant
   (:func:`~saddlectl.verification.designs.simulate_designs`,
-  :func:`~saddlectl.verification.designs.check_design_occupations`);
+  :func:`~saddlectl.verification.designs.check_design_occupations`,
+  :func:`~saddlectl.verification.designs.check_occupation_point`), each design type in its
+  controller (:func:`~saddlectl.verification.designs.loop_controller`);
 * :mod:`~saddlectl.verification.lti_lqg`: the rotating-frame LTI LQG loop on the plant (Fig. 9);
 * :mod:`~saddlectl.verification.lockin`: the lock-in estimate of a force tone and its exact noise;
 * :mod:`~saddlectl.verification.force_tone`: the force-tone check of the force sensitivity;

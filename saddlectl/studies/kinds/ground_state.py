@@ -61,7 +61,6 @@ from saddlectl.verification.designs import (
     check_occupation_point,
 )
 
-FAMILIES = DESIGN_FAMILIES
 SOURCES = ("saddle", "tweezer_same_power", "tweezer_same_frequency")
 #: occupation below which a mode counts as "in the ground state"
 N_TARGET = 1.0
@@ -102,7 +101,7 @@ class GroundStateParams(BaseModel):
                                description="Omega / Omega_c (closed form)")
     samples_per_half_turn: int = Field(default=12, ge=2, le=10000,
                                        description="N: sample rate fs = N Omega / pi")
-    designs: tuple[Literal["periodic", "lti"], ...] = Field(default=FAMILIES, min_length=1)
+    designs: tuple[Literal["periodic", "lti"], ...] = Field(default=DESIGN_FAMILIES, min_length=1)
     state_weights: tuple[Literal["occupation", "energy"], ...] = Field(default=STATE_WEIGHTS,
                                                                        min_length=1)
     input_weights: tuple[PositiveFloat, ...] = Field(
