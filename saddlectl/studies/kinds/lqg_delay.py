@@ -4,14 +4,17 @@ At the design of the paper's Fig. 9 (``omega_ratio``, ``input_weight``), the per
 the lab-frame plant is designed for each latency of ``delay_samples``
 (:func:`saddlectl.control.delay.delay_design`: the plant augmented with the d pending forces) and
 run on the simulator with the same latency in its loop
-(:func:`saddlectl.verification.designs.simulate_designs`). The periodic design needs a whole
+(:func:`saddlectl.verification.designs.simulate_designs`), one task per latency through the
+study's executor, all with the same seed (common random numbers). The periodic design needs a whole
 number of samples per half-turn: ``sample_rate_hz`` is replaced by the nearest such rate (stored as
 ``sample_rate_hz`` in the attributes, the asked one as ``requested_sample_rate_hz``).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
@@ -22,8 +25,10 @@ from saddlectl.control.sampled import design_periodic_lqg
 from saddlectl.errors import ConfigError
 from saddlectl.linear.sampled import commensurate_period, commensurate_sample_rates
 from saddlectl.quantum.normal_modes import MODE_NAMES
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.lqg_params import LqgLoopParams, check_loop
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.verification.designs import simulate_designs
 
@@ -63,6 +68,40 @@ def check(params: LqgDelayParams, setup_data: dict) -> None:
     check_loop(params, setup_data, longest_delay_samples=max(params.delay_samples))
 
 
+@dataclass(frozen=True)
+class LatencyRun:
+    """Task payload of ``lqg_delay``: the design for one latency, run on the plant."""
+
+    setup_json: str
+    params: LqgDelayParams
+    sample_rate_hz: float
+    delay_samples: int
+    seed: int
+
+
+@functools.lru_cache(maxsize=4)
+def _base_design(setup_json_text: str, params: LqgDelayParams, sample_rate_hz: float):
+    """The delay-0 periodic LQG of Fig. 9's weights (computed once per worker process)."""
+    model = model_of(setup_json_text)
+    omega = params.omega_rad_s(model)
+    r = params.input_weight * np.eye(3) / (model.mass_kg * omega**2)
+    return design_periodic_lqg(model, omega, sample_rate_hz, R=r)
+
+
+def latency_task(run: LatencyRun) -> dict:
+    """Predicted and simulated occupations and energies of one latency (a task; every latency
+    runs with the same seed: common random numbers)."""
+    model, params, fs = model_of(run.setup_json), run.params, run.sample_rate_hz
+    des = delay_design(_base_design(run.setup_json, params, fs), delay_samples=run.delay_samples)
+    sim = simulate_designs(model, {"d": des}, n_particles=params.n_particles,
+                           duration_s=math.ceil(params.duration_s * fs) / fs,
+                           dt_s=1.0 / (fs * params.steps_per_sample), seed=run.seed,
+                           plant=params.plant, warmup_s=params.warmup_s)["d"]
+    return {"predicted": des.mode_occupations(model), "simulated": sim.simulated_mode_occupations,
+            "energy_predicted": sim.predicted_energy_J, "energy_simulated": sim.simulated_energy_J,
+            "energy_sigma": sim.simulated_energy_sigma_J, "survived": sim.survived}
+
+
 def compute(model, params: LqgDelayParams, ctx) -> xr.Dataset:
     omega = params.omega_rad_s(model)
     fs = _rate(omega, params.sample_rate_hz)
@@ -71,22 +110,19 @@ def compute(model, params: LqgDelayParams, ctx) -> xr.Dataset:
     if longest > max_delay_samples(n_period):
         raise ConfigError(f"params.delay_samples: got {longest}, expected at most {n_period} (the "
                           f"samples of a half-turn pi/Omega at {fs:.9g} Hz)")
-    r = params.input_weight * np.eye(3) / (model.mass_kg * omega**2)
-    base = design_periodic_lqg(model, omega, fs, R=r)
     seed = int(ctx.seed_sequence().generate_state(1)[0])
-    duration = math.ceil(params.duration_s * fs) / fs
-    pred, sim, e_pred, e_sim, e_sig, survived = [], [], [], [], [], []
-    for d in ctx.progress(params.delay_samples, "latencies"):
-        des = delay_design(base, delay_samples=d)
-        run = simulate_designs(model, {"d": des}, n_particles=params.n_particles, duration_s=duration,
-                               dt_s=1.0 / (fs * params.steps_per_sample), seed=seed,
-                               plant=params.plant, warmup_s=params.warmup_s)["d"]
-        pred.append(des.mode_occupations(model))
-        sim.append(run.simulated_mode_occupations)
-        e_pred.append(run.predicted_energy_J)
-        e_sim.append(run.simulated_energy_J)
-        e_sig.append(run.simulated_energy_sigma_J)
-        survived.append(run.survived)
+    text = setup_json(model)
+    tasks = {f"delay/{d}": LatencyRun(text, params, fs, int(d), seed) for d in params.delay_samples}
+    runs = ctx.map(latency_task, tasks, desc="latencies")
+
+    def stacked(key, shape):  # NaN for a latency whose task failed (its error is in task_status)
+        return np.array([np.full(shape, np.nan) if isinstance(r, TaskFailure) else r[key]
+                         for r in (runs[k] for k in tasks)], dtype=float)
+
+    pred, sim = stacked("predicted", 3), stacked("simulated", 3)
+    e_pred, e_sim, e_sig = (stacked(k, 3) for k in ("energy_predicted", "energy_simulated",
+                                                   "energy_sigma"))
+    survived = stacked("survived", ())
     return xr.Dataset(
         {
             "mode_occupation_predicted": (("delay", "mode"), np.array(pred), {
@@ -97,7 +133,7 @@ def compute(model, params: LqgDelayParams, ctx) -> xr.Dataset:
             "energy_J_simulated": (("delay", "rot_axis"), np.array(e_sim), {"units": "J"}),
             "energy_J_simulated_sigma": (("delay", "rot_axis"), np.array(e_sig), {
                 "units": "J", "long_name": "1 sigma over particles of the time-averaged energy"}),
-            "survived": (("delay",), np.array(survived), {"units": "1"}),
+            "survived": (("delay",), survived, {"units": "1"}),
         },
         coords={"delay": ("delay", np.asarray(params.delay_samples), {"units": "samples"}),
                 "mode": ("mode", list(MODE_NAMES), {"units": "1"}),
