@@ -27,3 +27,25 @@ def test_latency_beyond_a_half_turn_is_refused(capsys):
     assert main(["validate", str(STUDIES / "lqg_delay_fig9.yaml"), "--set",
                  "params.delay_samples=[0,100]"]) == 2
     assert "params.delay_samples: got 100, expected at most 59" in capsys.readouterr().err
+
+
+def test_a_latency_whose_task_fails_is_nan_and_the_others_are_kept(tmp_path, monkeypatch, capsys):
+    """Each latency is one task: one that raises leaves NaN for its latency, the run exits 1."""
+    from saddlectl.studies.kinds import lqg_delay
+
+    task = lqg_delay.latency_task
+
+    def failing(run):
+        if run.delay_samples == 4:
+            raise RuntimeError("injected failure")
+        return task(run)
+
+    monkeypatch.setattr(lqg_delay, "latency_task", failing)  # smoke runs in-process
+    code = main(["run", str(STUDIES / "lqg_delay_fig9.yaml"), "--smoke", "--no-progress", "--out",
+                 str(tmp_path), "--set", "params.delay_samples=[0,4]"])
+    assert code == 1, capsys.readouterr().err
+    summary = json.loads((tmp_path / "lqg_delay_fig9" / "summary.json").read_text())
+    assert summary["tasks_total"] == 2 and summary["tasks_failed"] == 1
+    assert summary["first_task_failure"] == "delay/4: RuntimeError: injected failure"
+    pred = np.array(summary["mode_occupations_predicted"], dtype=float)
+    assert np.all(np.isfinite(pred[0])) and np.all(np.isnan(pred[1]))
