@@ -24,7 +24,7 @@ from saddlectl.control.delay import delay_design, max_delay_samples
 from saddlectl.control.sampled import design_periodic_lqg
 from saddlectl.errors import ConfigError
 from saddlectl.linear.sampled import commensurate_period, commensurate_sample_rates
-from saddlectl.quantum.normal_modes import MODE_NAMES
+from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.lqg_params import LqgLoopParams, check_loop
@@ -112,6 +112,9 @@ def compute(model, params: LqgDelayParams, ctx) -> xr.Dataset:
                           f"samples of a half-turn pi/Omega at {fs:.9g} Hz)")
     seed = int(ctx.seed_sequence().generate_state(1)[0])
     text = setup_json(model)
+    # a setup without a design or without normal modes fails here, before any task
+    _base_design(text, params, fs)
+    normal_modes(model, omega)
     tasks = {f"delay/{d}": LatencyRun(text, params, fs, int(d), seed) for d in params.delay_samples}
     runs = ctx.map(latency_task, tasks, desc="latencies")
 
@@ -154,7 +157,8 @@ def summarize(ds: xr.Dataset) -> dict:
         "mode_names": list(MODE_NAMES),
         "mode_occupations_predicted": ds["mode_occupation_predicted"].values.tolist(),
         "mode_occupations_simulated": ds["mode_occupation_simulated"].values.tolist(),
-        "max_energy_deviation_sigma": float(np.nanmax(np.abs(z.values))),
+        "max_energy_deviation_sigma": (float(np.nanmax(np.abs(z.values)))
+                                       if np.isfinite(z.values).any() else None),
         "survived": ds["survived"].values.tolist(),
     }
 
