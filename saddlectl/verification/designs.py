@@ -1,27 +1,36 @@
 """Checks of controller designs on the plant: a sampled LQG design run on the simulator.
 
-:func:`simulate_designs` runs constant-Omega designs (periodic or LTI,
-:class:`~saddlectl.control.sampled.SampledLqgDesign`) in their controller
-(:class:`~saddlectl.control.sampled_controller.PeriodicLqgController`) on
-:func:`saddlectl.simulator.core.simulate`, with common random numbers, and compares the
-rotating-frame energies, normal-mode occupations and lab-frame kinetic temperatures with the
-design's prediction (:class:`DesignSimulation`); :func:`check_design_occupations` is the
-occupation check of one design (:class:`OccupationCheck`). Both start every particle from the
-design's predicted stationary distribution at sample 0, so no transient is averaged.
+:func:`simulate_designs` runs constant-Omega designs (:data:`LoopDesign`: a periodic or LTI
+:class:`~saddlectl.control.sampled.SampledLqgDesign`, a
+:class:`~saddlectl.control.delay.DelayedLqgDesign` or its
+:class:`~saddlectl.control.fixed_point_controller.FixedPointLqg`) in their controller
+(:func:`loop_controller`) on :func:`saddlectl.simulator.core.simulate`, with common random
+numbers, and compares the rotating-frame energies, normal-mode occupations and lab-frame kinetic
+temperatures with the design's prediction (:class:`DesignSimulation`);
+:func:`check_design_occupations` is the occupation check of one design (:class:`OccupationCheck`,
+gathered over several points in :class:`OccupationChecks`), :func:`check_occupation_point` that
+of a named design at one point of the ground-state grid (:class:`OccupationPoint`).
+Both start every particle from the design's predicted stationary distribution at sample 0, so no
+transient is averaged.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import constants as sc
 
+from saddlectl.control.delay import DelayedLqgDesign
+from saddlectl.control.fixed_point_controller import FixedPointLqg
 from saddlectl.control.lqg import energy_weights
+from saddlectl.control.occupation_designs import grid_point_setup, occupation_design
+from saddlectl.control.sampled import SampledLqgDesign
 from saddlectl.control.sampled_controller import PeriodicLqgController
-from saddlectl.errors import ConfigError
+from saddlectl.errors import ConfigError, PointStatus
 from saddlectl.frames import inverse_frame_transform
 from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.simulator.core import simulate
@@ -31,14 +40,52 @@ from saddlectl.verification.ensembles import (
     sampled_rotating_states,
 )
 
-if TYPE_CHECKING:
-    from saddlectl.control.sampled import SampledLqgDesign
+#: the constant-Omega designs the simulator runs: the sampled LQG (periodic or LTI), the LQG of a
+#: longer loop latency and its integer (fixed-point) implementation
+LoopDesign = SampledLqgDesign | DelayedLqgDesign | FixedPointLqg
 
-__all__ = ["DesignSimulation", "OccupationCheck", "check_design_occupations", "run_design",
-           "simulate_designs"]
+__all__ = ["DesignSimulation", "LoopDesign", "OccupationCheck", "OccupationChecks",
+           "OccupationPoint", "check_design_occupations", "check_occupation_point",
+           "loop_controller", "run_design", "simulate_designs"]
 
 
-def run_design(model, design: SampledLqgDesign, *, n_particles: int, duration_s: float,
+def loop_controller(design: LoopDesign, n_particles: int, *, initial_estimate=None):
+    """The simulator controller that runs ``design``.
+
+    Parameters
+    ----------
+    design : SampledLqgDesign, DelayedLqgDesign or FixedPointLqg
+        A :class:`~saddlectl.control.sampled.SampledLqgDesign` runs in
+        :class:`~saddlectl.control.sampled_controller.PeriodicLqgController`; a
+        :class:`~saddlectl.control.delay.DelayedLqgDesign` or
+        :class:`~saddlectl.control.fixed_point_controller.FixedPointLqg` in the controller its
+        ``make_controller`` builds (state space, integer words).
+    n_particles : int
+    initial_estimate : ndarray, optional
+        The controller's initial estimate or state per particle (default zero).
+
+    Returns
+    -------
+    PeriodicLqgController, StateSpaceController or FixedPointController
+
+    Raises
+    ------
+    ConfigError
+        ``design`` is none of these types.
+    """
+    _require_loop_design(design)
+    if isinstance(design, SampledLqgDesign):
+        return PeriodicLqgController(design, n_particles, initial_estimate=initial_estimate)
+    return design.make_controller(n_particles, initial_estimate=initial_estimate)
+
+
+def _require_loop_design(design) -> None:
+    if not isinstance(design, LoopDesign):
+        raise ConfigError(f"design: got a {type(design).__name__}, expected a SampledLqgDesign, "
+                          "DelayedLqgDesign or FixedPointLqg")
+
+
+def run_design(model, design: LoopDesign, *, n_particles: int, duration_s: float,
                dt_s: float, seed: int, plant: str = "full"):
     """One run of a constant-Omega design on the simulator, saved at its sample instants.
 
@@ -49,7 +96,8 @@ def run_design(model, design: SampledLqgDesign, *, n_particles: int, duration_s:
     Parameters
     ----------
     model : TrapModel
-    design : SampledLqgDesign
+    design : SampledLqgDesign, DelayedLqgDesign or FixedPointLqg
+        Run in :func:`loop_controller`.
     n_particles : int
     duration_s, dt_s : float
         Simulated time and integrator step [s]; 1/(fs dt_s) must be an integer.
@@ -65,16 +113,15 @@ def run_design(model, design: SampledLqgDesign, *, n_particles: int, duration_s:
     Raises
     ------
     ConfigError
-        ``dt_s`` does not divide the sample period.
+        ``dt_s`` does not divide the sample period, or ``design`` is not a :data:`LoopDesign`.
     """
+    _require_loop_design(design)
     fs = design.plant.sample_rate_hz
     chunk = round(1.0 / (fs * dt_s))
     if abs(chunk * fs * dt_s - 1.0) > 1e-9:
         raise ConfigError(f"dt_s: 1/(fs dt_s) = {1 / (fs * dt_s):.9g} must be an integer")
     states, estimates = design.stationary_initial_states(np.random.default_rng(seed), n_particles)
-    ctrl = (design.make_controller(n_particles, initial_estimate=estimates)  # delayed, fixed point
-            if hasattr(design, "make_controller")
-            else PeriodicLqgController(design, n_particles, initial_estimate=estimates))
+    ctrl = loop_controller(design, n_particles, initial_estimate=estimates)
     return simulate(model, omega=design.plant.omega_rad_s, duration_s=duration_s, dt_s=dt_s,
                     n_particles=n_particles, seed=seed, plant=plant, controller=ctrl,
                     sample_rate_hz=fs, delay_samples=design.delay_samples, initial=states,
@@ -121,7 +168,7 @@ class DesignSimulation:
         return getattr(self, key)
 
 
-def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles: int,
+def simulate_designs(model, designs: dict[str, LoopDesign], *, n_particles: int,
                      duration_s: float, dt_s: float, seed: int, plant: str = "full",
                      warmup_s: float = 0.0) -> dict[str, DesignSimulation]:
     """Run periodic / LTI designs on :func:`saddlectl.simulator.simulate` and compare with the prediction.
@@ -134,8 +181,8 @@ def simulate_designs(model, designs: dict[str, SampledLqgDesign], *, n_particles
     Parameters
     ----------
     model : TrapModel
-    designs : dict of str to SampledLqgDesign
-        Constant-Omega (periodic or LTI) designs by name.
+    designs : dict of str to SampledLqgDesign, DelayedLqgDesign or FixedPointLqg
+        Constant-Omega designs by name (each run in :func:`loop_controller`).
     n_particles : int
     duration_s, dt_s : float
         Simulated time and integrator step [s].
@@ -266,3 +313,129 @@ def check_design_occupations(model, design: SampledLqgDesign, *, n_particles: in
     predicted = modes.occupations((t_inv @ cov @ np.swapaxes(t_inv, 1, 2)).mean(axis=0))
     return OccupationCheck(predicted=predicted, simulated=occupation.mean, sigma=occupation.sigma,
                            survived=float(states.alive.mean()), n_samples=int(states.rotating.shape[0]))
+
+
+@dataclass(frozen=True)
+class OccupationPoint:
+    """A named design at one point of the pressure x efficiency grid, checked on the plant.
+
+    Attributes
+    ----------
+    setup_json : str
+        The setup's data as JSON text (the point is
+        :func:`~saddlectl.control.occupation_designs.grid_point_setup` of it).
+    omega_rad_s : float
+        Rotation rate [rad/s].
+    sample_rate_hz : float
+        Controller sample rate [Hz].
+    pressure_Pa : float
+        Gas pressure [Pa].
+    efficiencies : (float, float, float)
+        Detection efficiencies x, y, z.
+    design : str
+        ``family/state_weight/input_weight``
+        (:func:`~saddlectl.control.occupation_designs.occupation_design`).
+    seed : int
+    n_particles : int
+    duration_s, warmup_s : float
+        Simulated and discarded time [s].
+    substeps : int
+        Integrator steps per sample.
+    plant : {"full", "linear"}
+    """
+
+    setup_json: str
+    omega_rad_s: float
+    sample_rate_hz: float
+    pressure_Pa: float
+    efficiencies: tuple[float, float, float]
+    design: str
+    seed: int
+    n_particles: int
+    duration_s: float
+    warmup_s: float
+    substeps: int
+    plant: str = "full"
+
+
+def check_occupation_point(point: OccupationPoint) -> OccupationCheck:
+    """:func:`check_design_occupations` of the named design at one grid point.
+
+    Parameters
+    ----------
+    point : OccupationPoint
+
+    Returns
+    -------
+    OccupationCheck
+    """
+    from saddlectl.model import TrapModel
+
+    model = TrapModel(grid_point_setup(json.loads(point.setup_json), pressure_Pa=point.pressure_Pa,
+                                       efficiencies=point.efficiencies))
+    modes = normal_modes(model, point.omega_rad_s)
+    design = occupation_design(model, modes, point.omega_rad_s, point.sample_rate_hz, point.design)
+    return check_design_occupations(model, design, n_particles=point.n_particles,
+                                    duration_s=point.duration_s, warmup_s=point.warmup_s,
+                                    substeps=point.substeps, seed=point.seed, plant=point.plant,
+                                    modes=modes)
+
+
+@dataclass(frozen=True)
+class OccupationChecks:
+    """:class:`OccupationCheck` of several points side by side (:meth:`from_records`).
+
+    Attributes
+    ----------
+    predicted, simulated, sigma : ndarray (n_points, 3)
+        As in :class:`OccupationCheck` (NaN for a point without a check).
+    survived : ndarray (n_points,)
+        Surviving fraction per point (NaN without a check).
+    status : tuple of str
+        :class:`~saddlectl.errors.PointStatus` text per point: ``ok``, ``no design`` (nothing to
+        check) or ``failed`` with the reason.
+    """
+
+    predicted: np.ndarray
+    simulated: np.ndarray
+    sigma: np.ndarray
+    survived: np.ndarray
+    status: tuple[str, ...]
+
+    @classmethod
+    def from_records(cls, records: Sequence[OccupationCheck | Mapping | str | None]
+                     ) -> OccupationChecks:
+        """Gather the checks of several points.
+
+        Parameters
+        ----------
+        records : sequence of OccupationCheck, Mapping, str or None
+            Per point: its check (or :meth:`OccupationCheck.as_record`), None where there was no
+            design to check, or the status text of a check that failed.
+
+        Returns
+        -------
+        OccupationChecks
+        """
+        n = len(records)
+        pred, sim, sig = (np.full((n, 3), np.nan) for _ in range(3))
+        survived, status = np.full(n, np.nan), []
+        for j, r in enumerate(records):
+            if r is None:
+                status.append(PointStatus.NO_DESIGN.describe())
+            elif isinstance(r, str):
+                status.append(r)
+            else:
+                if isinstance(r, OccupationCheck):
+                    r = r.as_record()
+                pred[j], sim[j], sig[j], survived[j] = (r["predicted"], r["simulated"], r["sigma"],
+                                                        r["survived"])
+                status.append(PointStatus.OK.describe())
+        return cls(predicted=pred, simulated=sim, sigma=sig, survived=survived,
+                   status=tuple(status))
+
+    @property
+    def deviation_sigma(self) -> np.ndarray:
+        """``(simulated - predicted) / sigma`` per point and mode (NaN without a check)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (self.simulated - self.predicted) / self.sigma
