@@ -50,6 +50,7 @@ from saddlectl.studies.expansion_setup import (
     ObjectiveParams,
     RampParams,
     method_checks,
+    padded,
     setup_problem,
     study_ramp,
 )
@@ -64,7 +65,6 @@ from saddlectl.studies.param_checks import (
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.verification.protocols import figures_at_T
 
-BASELINES = ("free", "tweezer")
 #: separations of the stored coherence functions, in units of their Gaussian part's xi
 SEPARATION_RATIOS = np.linspace(0.0, 3.0, 41)
 
@@ -134,27 +134,70 @@ def _solver_attrs(result, solve_time_s: float) -> dict:
             "solver_time_s": solve_time_s, "solver_kkt_residual": result.kkt_residual}
 
 
-def _figure_vars(name: str, fig, data: dict, attrs: dict) -> None:
+#: per-method figures at T of :class:`CoherenceFigures` (variable, attribute of its ``exact``)
+_EXACT = {"exact_coherence_length_m": "coherence_length_m", "exact_purity_final": "purity",
+          "exact_purity_sigma": "purity_sigma",
+          "gaussian_part_coherence_length_m": "gaussian_coherence_length_m"}
+#: per-protocol figures that only some methods have (the optimisers' solver, the MPC search)
+_SOLVER = ("solver_status", "solver_iterations", "solver_time_s", "solver_kkt_residual")
+_MPC = ("admissible", "ramp_duration_s", "active_force_fraction")
+_SEARCHED = ("searched_ramp_duration_s", "searched_coherence_length_gain")
+#: the Monte Carlo figures at T of each check (:func:`figures_at_T`), by variable
+_CHECK = ("simulated_position_std_m", "mc_predicted_position_std_m", "std_ratio_sigma",
+          "survival_fraction", "linear_failure_time_s", "n_particles")
+
+
+def _figures(fig) -> dict:
     """The curves, the exact figures at T (gas as collisions: xi, purity, the coherence function;
     xi with the gas alone) and the decoherence split of :class:`CoherenceFigures` ``fig``."""
-    c, k, exact = fig.curves, fig.axis, fig.exact
-    data.update({f"{name}__coherence_length": (("time",), c.coherence_length_m()[:, k], {"units": "m"}),
-                 f"{name}__purity": (("time",), c.purity(), {"units": "1"}),
-                 f"{name}__predicted_position_std": (("time", "axis"), c.position_std_m(), {"units": "m"}),
-                 f"{name}__coherence_function": (("separation_ratio",), exact.coherence, {"units": "1"}),
-                 f"{name}__gaussian_part_coherence_function": (("separation_ratio",),
-                                                               exact.gaussian_coherence, {"units": "1"})})
-    attrs.update({f"{name}__exact_coherence_length_m": exact.coherence_length_m,
-                  f"{name}__exact_purity_final": exact.purity,
-                  f"{name}__exact_purity_sigma": exact.purity_sigma,
-                  f"{name}__gaussian_part_coherence_length_m": exact.gaussian_coherence_length_m,
-                  f"{name}__exact_coherence_length_gas_only_m": fig.exact_gas_only.coherence_length_m,
-                  **{f"{name}__coherence_length_{n}_only_m": xi
-                     for n, xi in fig.coherence_length_only_m.items()}})
+    c, exact = fig.curves, fig.exact
+    return {"coherence_length": c.coherence_length_m()[:, fig.axis], "purity": c.purity(),
+            "predicted_position_std": c.position_std_m(), "coherence_function": exact.coherence,
+            "gaussian_part_coherence_function": exact.gaussian_coherence,
+            **{var: getattr(exact, name) for var, name in _EXACT.items()},
+            "exact_coherence_length_gas_only_m": fig.exact_gas_only.coherence_length_m,
+            "coherence_length_only": [fig.coherence_length_only_m[n] for n in NOISES]}
+
+
+_METHOD_DIMS = {"coherence_length": (("time",), "m"), "purity": (("time",), "1"),
+                "predicted_position_std": (("time", "axis"), "m"),
+                "coherence_function": (("separation_ratio",), "1"),
+                "gaussian_part_coherence_function": (("separation_ratio",), "1"),
+                "exact_coherence_length_m": ((), "m"), "exact_purity_final": ((), "1"),
+                "exact_purity_sigma": ((), "1"), "gaussian_part_coherence_length_m": ((), "m"),
+                "exact_coherence_length_gas_only_m": ((), "m"), "coherence_length_only": (("noise",), "m")}
 
 
 def _nan_if_none(value):
     return math.nan if value is None else float(value)
+
+
+def _protocol_vars(rows: list[dict]) -> dict:
+    """Variables along ``protocol`` from one dict per protocol (absent figures NaN or "")."""
+    out = {"knot_time": (("protocol", "knot"), padded([r["knot_time"] for r in rows]), {"units": "s"}),
+           "knot_omega": (("protocol", "knot"), padded([r["knot_omega"] for r in rows]), {"units": "rad/s"})}
+    for key in ("label", "solver_status"):
+        out[key] = (("protocol",), np.array([str(r.get(key, "")) for r in rows]), {"units": "1"})
+    for key in ("escape_probability", "light_off_s", "stop_time_s", "decoherence_factor",
+                "gaussian_decoherence_factor", "light_on_coherence_length_gain", "light_on_purity_final",
+                *_SOLVER[1:], *_MPC):
+        unit = "s" if key.endswith("_s") else "1"
+        out[key] = (("protocol",), np.array([float(r.get(key, math.nan)) for r in rows]), {"units": unit})
+    for key in _SEARCHED:
+        unit = "s" if key.endswith("_s") else "1"
+        out[key] = (("protocol", "searched"), padded([np.asarray(r.get(key, []), float) for r in rows]),
+                    {"units": unit})
+    return out
+
+
+def _check_vars(checks: dict[str, dict]) -> dict:
+    """Variables along ``check`` of the :func:`figures_at_T` of each Monte Carlo check."""
+    out = {}
+    for key in _CHECK:
+        unit = "m" if key.endswith("_m") else ("s" if key.endswith("_s") else "1")
+        dims = ("check", "axis") if key.endswith("position_std_m") else ("check",)
+        out[f"check_{key}"] = (dims, np.array([f[key] for f in checks.values()], float), {"units": unit})
+    return out
 
 
 def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
@@ -171,9 +214,6 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     ramp, ramp_time = study_ramp(lgm, setup, params, switching.protocol)
     times = np.linspace(0.0, T, params.n_times)
     radius = params.objective.linear_fraction * peak_separation_m(model)
-    data, attrs = {}, {"axis": params.axis, "omega_c_rad_s": oc, "initial_occupations": occupations0.tolist(),
-                       "initial_purity": state0.purity(), "purity_floor": params.objective.purity_floor,
-                       "objective_quantity": params.objective.quantity}
     methods = {name: (OpenLoopPrediction(lgm, result.protocol, p0, T, k), None, _solver_attrs(result, t_s))
                for name, result, t_s in (("switching", switching, switching_time),
                                          ("smooth", ramp, ramp_time))}
@@ -181,44 +221,49 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
         methods["mpc"] = mpc_release_method(model, ctx, {tau: _mpc_params(params, tau) for tau in
                                                          params.mpc.ramp_duration_s}, duration_s=T,
                                             n_release=params.n_release, release=params.release, axis=k)
-    attrs["protocols"] = ",".join(methods)
+    figures, rows, checks = {}, [], {}
     for name, (prediction, settings, extra) in methods.items():
         pr, fig = prediction.protocol, coherence_figures(prediction, times)
-        _figure_vars(name, fig, data, attrs)
-        data[f"{name}__knot_time"] = ((f"{name}__knot",), pr.times_s, {"units": "s"})
-        data[f"{name}__knot_omega"] = ((f"{name}__knot",), pr.omega_rad_s, {"units": "rad/s"})
+        figures[name] = _figures(fig)
         gain_on, purity_on = light_on_figures(prediction)
-        attrs.update({f"{name}__label": pr.label, f"{name}__escape_probability": escape_probability(
-            fig.curves, radius), f"{name}__light_off_s": _nan_if_none(pr.light_off_s),
-            f"{name}__stop_time_s": pr.stop_time_s, f"{name}__decoherence_factor": fig.decoherence_factor,
-            f"{name}__gaussian_decoherence_factor": fig.gaussian_decoherence_factor,
-            f"{name}__light_on_coherence_length_gain": gain_on, f"{name}__light_on_purity_final": purity_on})
-        checks = method_checks(prediction, p0, params, ctx, name, settings=settings,
-                               n_particles=params.mpc.n_particles)
-        for key, check in checks.items():
-            attrs.update({f"{key}__{figure}": value for figure, value in figures_at_T(check).items()})
+        found = method_checks(prediction, p0, params, ctx, name, settings=settings,
+                              n_particles=params.mpc.n_particles)
+        checks.update({key: figures_at_T(check) for key, check in found.items()})
         if settings is not None:
-            extra = {**extra, "active_force_fraction": checks[name].attrs["controller_active_force_fraction"]}
-        attrs.update({f"{name}__{key}": value for key, value in extra.items()})
+            extra = {**extra, "active_force_fraction": found[name].attrs["controller_active_force_fraction"]}
+        rows.append({"knot_time": pr.times_s, "knot_omega": pr.omega_rad_s, "label": pr.label,
+                     "escape_probability": escape_probability(fig.curves, radius),
+                     "light_off_s": _nan_if_none(pr.light_off_s), "stop_time_s": pr.stop_time_s,
+                     "decoherence_factor": fig.decoherence_factor,
+                     "gaussian_decoherence_factor": fig.gaussian_decoherence_factor,
+                     "light_on_coherence_length_gain": gain_on, "light_on_purity_final": purity_on, **extra})
     gas = gas_decoherence_of(model)
     baselines = {"free": FreeExpansionPrediction(p0, lgm.mass_kg, model.damping_rate_per_s, lgm.gas_noise,
                                                  gas, T, k),
                  "tweezer": same_power_tweezer(model, p0, slew_limit_rad_s2=params.slew_limit_rad_s2,
                                                final_ratio=params.tweezer_final_ratio, decoherence=gas,
                                                duration_s=T, axis=k)}
-    for name, prediction in baselines.items():
-        _figure_vars(name, coherence_figures(prediction, times), data, attrs)
+    figures.update({name: _figures(coherence_figures(p, times)) for name, p in baselines.items()})
     tweezer = baselines["tweezer"].tweezer
-    attrs.update({"tweezer__tweezer_frequencies_hz": (tweezer.frequencies_rad_s / (2 * math.pi)).tolist(),
-                  "tweezer__tweezer_ramp_time_s": tweezer.ramp_time_s,
-                  "tweezer__tweezer_initial_occupation": tweezer.initial_occupation.tolist()})
-    ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s"}),
-                                  "axis": ("axis", list(LAB_AXES), {"units": "1"}),
-                                  "separation_ratio": ("separation_ratio", SEPARATION_RATIOS, {
-                                      "units": "1", "long_name": "separation / Gaussian-part xi"})})
+    data = {var: (("method", *dims), np.array([f[var] for f in figures.values()], float), {"units": unit})
+            for var, (dims, unit) in _METHOD_DIMS.items()}
+    data.update(_protocol_vars(rows))
+    data.update(_check_vars(checks))
+    data["tweezer_frequencies"] = (("axis",), tweezer.frequencies_rad_s / (2 * math.pi), {"units": "Hz"})
+    data["tweezer_initial_occupation"] = (("axis",), np.asarray(tweezer.initial_occupation, float),
+                                          {"units": "1"})
+    ds = xr.Dataset(data, coords={
+        "time": ("time", times, {"units": "s"}), "axis": ("axis", list(LAB_AXES), {"units": "1"}),
+        "separation_ratio": ("separation_ratio", SEPARATION_RATIOS, {
+            "units": "1", "long_name": "separation / Gaussian-part xi"}),
+        "method": ("method", list(figures)), "protocol": ("protocol", list(methods)),
+        "noise": ("noise", list(NOISES)), "check": ("check", list(checks))})
     for v in ds.coords:
         ds[v].attrs.setdefault("units", "1")
-    ds.attrs = attrs
+    ds.attrs = {"axis": params.axis, "omega_c_rad_s": oc, "initial_occupations": occupations0.tolist(),
+                "initial_purity": state0.purity(), "purity_floor": params.objective.purity_floor,
+                "objective_quantity": params.objective.quantity,
+                "tweezer_ramp_time_s": tweezer.ramp_time_s}
     return ds
 
 
@@ -230,63 +275,78 @@ def _per_axis(values) -> dict:
     return dict(zip(LAB_AXES, values, strict=True))
 
 
-def _check_summary(at: dict, key: str, *, mc_predicted: bool = True) -> dict:
+def _check_summary(ds: xr.Dataset, key: str, *, mc_predicted: bool = True) -> dict:
     """The Monte Carlo figures at T of check ``key`` (empty when it was not run)."""
-    if f"{key}__survival_fraction" not in at:
+    if key not in ds.check.values:
         return {}
-    return {"simulated_position_std_m": _per_axis(at[f"{key}__simulated_position_std_m"]),
-            **({"mc_predicted_position_std_m": _per_axis(at[f"{key}__mc_predicted_position_std_m"])}
+    c = ds.sel(check=key)
+    return {"simulated_position_std_m": _per_axis(c.check_simulated_position_std_m.values.tolist()),
+            **({"mc_predicted_position_std_m": _per_axis(c.check_mc_predicted_position_std_m.values.tolist())}
                if mc_predicted else {}),
-            "simulated_std_ratio_sigma": at[f"{key}__std_ratio_sigma"],
-            "survival_fraction": at[f"{key}__survival_fraction"],
-            "linear_failure_time_s": at[f"{key}__linear_failure_time_s"]}
+            "simulated_std_ratio_sigma": float(c.check_std_ratio_sigma),
+            "survival_fraction": float(c.check_survival_fraction),
+            "linear_failure_time_s": float(c.check_linear_failure_time_s)}
 
 
 def _figures_summary(ds: xr.Dataset, name: str) -> dict:
     """xi (initial, exact and Gaussian at T) and its gains, the purity at T, the decoherence split
     (xi at T [m] with each channel alone: the gas as collisions, ``gas_only_m``, and quadratic)."""
-    at, xi = ds.attrs, ds[f"{name}__coherence_length"].values
-    exact = at[f"{name}__exact_coherence_length_m"]
+    m = ds.sel({"method": name})
+    xi, exact = m.coherence_length.values, float(m.exact_coherence_length_m)
     return {"coherence_length_m": {"initial": float(xi[0]), "final": exact, "gaussian_final": float(xi[-1])},
             "coherence_length_gain": exact / float(xi[0]),
             "gaussian_coherence_length_gain": float(xi[-1] / xi[0]),
-            "purity_final": at[f"{name}__exact_purity_final"],
-            "purity_final_sigma": at[f"{name}__exact_purity_sigma"],
-            "gaussian_purity_final": float(ds[f"{name}__purity"].values[-1]),
-            "decoherence": {"gas_only_m": at[f"{name}__exact_coherence_length_gas_only_m"],
+            "purity_final": float(m.exact_purity_final),
+            "purity_final_sigma": float(m.exact_purity_sigma),
+            "gaussian_purity_final": float(m.purity.values[-1]),
+            "decoherence": {"gas_only_m": float(m.exact_coherence_length_gas_only_m),
                             **{f"{'gaussian_gas' if n == 'gas' else n}_only_m":
-                               at[f"{name}__coherence_length_{n}_only_m"] for n in NOISES}}}
+                               float(m.coherence_length_only.sel(noise=n)) for n in NOISES}}}
 
 
-#: the per-protocol entries taken from the dataset's attributes as they are, when present
-_PROTOCOL_KEYS = ("escape_probability", "n_particles", "solver_status", "solver_iterations", "solver_time_s",
-                  "solver_kkt_residual", "admissible", "ramp_duration_s", "searched_ramp_duration_s",
-                  "searched_coherence_length_gain", "active_force_fraction")
+def _extras(ds: xr.Dataset, name: str) -> dict:
+    """The figures only some methods have: the optimiser's solver, the MPC search, the Monte Carlo
+    check's particle count (those present for ``name``)."""
+    p = ds.sel(protocol=name)
+    out = {"escape_probability": float(p.escape_probability)}
+    if name in ds.check.values:
+        out["n_particles"] = int(ds.check_n_particles.sel(check=name))
+    if str(p.solver_status.values):
+        out.update({"solver_status": str(p.solver_status.values),
+                    "solver_iterations": int(p.solver_iterations), "solver_time_s": float(p.solver_time_s),
+                    "solver_kkt_residual": float(p.solver_kkt_residual)})
+    if math.isfinite(float(p.ramp_duration_s)):
+        searched = np.isfinite(p.searched_ramp_duration_s.values)
+        out.update({"admissible": int(p.admissible), "ramp_duration_s": float(p.ramp_duration_s),
+                    **{key: p[key].values[searched].tolist() for key in _SEARCHED},
+                    "active_force_fraction": float(p.active_force_fraction)})
+    return out
 
 
 def summarize(ds: xr.Dataset) -> dict:
     """The protocol with the largest coherence gain at top level, every protocol and baseline below."""
     at = ds.attrs
     per = {}
-    names = at["protocols"].split(",")
+    names = [str(n) for n in ds.protocol.values]
     for name in names:
         figures = _figures_summary(ds, name)
         decoherence = figures.pop("decoherence")
+        p = ds.sel(protocol=name)
         per[name] = {
-            "label": at[f"{name}__label"], **figures,
-            "light_off_s": _none_if_nan(at[f"{name}__light_off_s"]),
-            "stop_time_s": at[f"{name}__stop_time_s"],
-            "light_on": {"coherence_length_gain": at[f"{name}__light_on_coherence_length_gain"],
-                         "purity_final": at[f"{name}__light_on_purity_final"],
-                         **_check_summary(at, f"{name}_light_on")},
-            "decoherence": decoherence | {
-                "factor": at[f"{name}__decoherence_factor"],
-                "gaussian_factor": at[f"{name}__gaussian_decoherence_factor"]},
-            "predicted_position_std_m": _per_axis(ds[f"{name}__predicted_position_std"].values[-1].tolist()),
-            **_check_summary(at, name, mc_predicted=False),
-            **{key: at[f"{name}__{key}"] for key in _PROTOCOL_KEYS if f"{name}__{key}" in at}}
+            "label": str(p.label.values), **figures,
+            "light_off_s": _none_if_nan(float(p.light_off_s)),
+            "stop_time_s": float(p.stop_time_s),
+            "light_on": {"coherence_length_gain": float(p.light_on_coherence_length_gain),
+                         "purity_final": float(p.light_on_purity_final),
+                         **_check_summary(ds, f"{name}_light_on")},
+            "decoherence": decoherence | {"factor": float(p.decoherence_factor),
+                                          "gaussian_factor": float(p.gaussian_decoherence_factor)},
+            "predicted_position_std_m": _per_axis(
+                ds.predicted_position_std.sel({"method": name}).values[-1].tolist()),
+            **_check_summary(ds, name, mc_predicted=False), **_extras(ds, name)}
     main = max(names, key=lambda n: per[n]["coherence_length_gain"])
     free, tweezer = _figures_summary(ds, "free"), _figures_summary(ds, "tweezer")
+    tw = ds.sel({"method": "tweezer"})
     return {**per[main], "main_protocol": main, "protocols": per,
             "axis": at["axis"], "purity_floor": at["purity_floor"],
             "objective_quantity": at["objective_quantity"],
@@ -299,7 +359,12 @@ def summarize(ds: xr.Dataset) -> dict:
             "free_expansion_decoherence": free["decoherence"],
             "tweezer_purity_final": tweezer["purity_final"],
             "tweezer_gaussian_purity_final": tweezer["gaussian_purity_final"],
-            "tweezer": {k.split("__", 1)[1]: v for k, v in at.items() if k.startswith("tweezer__")},
+            "tweezer": {**{var: float(tw[var]) for var in (*_EXACT, "exact_coherence_length_gas_only_m")},
+                        **{f"coherence_length_{n}_only_m": float(tw.coherence_length_only.sel(noise=n))
+                           for n in NOISES},
+                        "tweezer_frequencies_hz": ds.tweezer_frequencies.values.tolist(),
+                        "tweezer_ramp_time_s": at["tweezer_ramp_time_s"],
+                        "tweezer_initial_occupation": ds.tweezer_initial_occupation.values.tolist()},
             "initial_occupations": dict(zip(MODE_NAMES, at["initial_occupations"], strict=True)),
             "initial_purity": at["initial_purity"],
             "omega_c_rad_s": at["omega_c_rad_s"]}
@@ -310,24 +375,22 @@ def plot(ds: xr.Dataset) -> Figures:
     fig, axes = new_figure(figsize=(17, 4), nrows=1, ncols=4)
     t = ds.time.values * 1e6
     oc = ds.attrs["omega_c_rad_s"]
-    names = ds.attrs["protocols"].split(",")
-    for i, name in enumerate((*names, *BASELINES)):
-        c = f"C{i}"
+    names = [str(n) for n in ds.protocol.values]
+    for i, name in enumerate(str(n) for n in ds.method.values):
+        c, m = f"C{i}", ds.sel({"method": name})
         if name in names:
-            axes[0].plot(ds[f"{name}__knot_time"] * 1e6, ds[f"{name}__knot_omega"] / oc, color=c,
-                         label=math_label(ds.attrs[f"{name}__label"]))
-            off = ds.attrs[f"{name}__light_off_s"]
+            p = ds.sel(protocol=name)
+            axes[0].plot(p.knot_time * 1e6, p.knot_omega / oc, color=c, label=math_label(str(p.label.values)))
+            off = float(p.light_off_s)
             if not math.isnan(off):
                 for ax in axes:
                     ax.axvline(off * 1e6, color=c, ls=":", lw=1)
-        xi = ds[f"{name}__coherence_length"].values
+        xi = m.coherence_length.values
         axes[1].semilogy(t, xi / xi[0], color=c, label=name)
-        axes[2].semilogy(t, ds[f"{name}__purity"], color=c, label=name)
-        xi_g = ds.attrs[f"{name}__gaussian_part_coherence_length_m"]
-        delta = ds.separation_ratio.values * xi_g * 1e12
-        axes[3].plot(delta, ds[f"{name}__coherence_function"], color=c, label=name)
-        axes[3].plot(delta, np.exp(-(delta / (ds[f"{name}__coherence_length"].values[-1] * 1e12)) ** 2),
-                     color=c, ls="--", lw=1)
+        axes[2].semilogy(t, m.purity, color=c, label=name)
+        delta = ds.separation_ratio.values * float(m.gaussian_part_coherence_length_m) * 1e12
+        axes[3].plot(delta, m.coherence_function, color=c, label=name)
+        axes[3].plot(delta, np.exp(-(delta / (xi[-1] * 1e12)) ** 2), color=c, ls="--", lw=1)
     floor = ds.attrs["purity_floor"]
     if floor > 0:
         axes[2].axhline(floor, color="k", lw=0.5, ls="--", label="purity floor")
