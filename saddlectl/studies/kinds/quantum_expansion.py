@@ -42,6 +42,17 @@ from saddlectl.protocols.comparison import (
 from saddlectl.protocols.gaussian import peak_separation_m
 from saddlectl.quantum.gaussian_states import LAB_AXES, GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
+from saddlectl.studies.comparison_dataset import (
+    check_summary,
+    check_variables,
+    figures_summary,
+    method_figures,
+    method_scalars,
+    method_variables,
+    per_axis,
+    protocol_extras,
+    protocol_variables,
+)
 from saddlectl.studies.expansion_setup import (
     MPC_HOLD_S,
     ExpansionParams,
@@ -50,7 +61,6 @@ from saddlectl.studies.expansion_setup import (
     ObjectiveParams,
     RampParams,
     method_checks,
-    padded,
     setup_problem,
     study_ramp,
 )
@@ -134,70 +144,8 @@ def _solver_attrs(result, solve_time_s: float) -> dict:
             "solver_time_s": solve_time_s, "solver_kkt_residual": result.kkt_residual}
 
 
-#: per-method figures at T of :class:`CoherenceFigures` (variable, attribute of its ``exact``)
-_EXACT = {"exact_coherence_length_m": "coherence_length_m", "exact_purity_final": "purity",
-          "exact_purity_sigma": "purity_sigma",
-          "gaussian_part_coherence_length_m": "gaussian_coherence_length_m"}
-#: per-protocol figures that only some methods have (the optimisers' solver, the MPC search)
-_SOLVER = ("solver_status", "solver_iterations", "solver_time_s", "solver_kkt_residual")
-_MPC = ("admissible", "ramp_duration_s", "active_force_fraction")
-_SEARCHED = ("searched_ramp_duration_s", "searched_coherence_length_gain")
-#: the Monte Carlo figures at T of each check (:func:`figures_at_T`), by variable
-_CHECK = ("simulated_position_std_m", "mc_predicted_position_std_m", "std_ratio_sigma",
-          "survival_fraction", "linear_failure_time_s", "n_particles")
-
-
-def _figures(fig) -> dict:
-    """The curves, the exact figures at T (gas as collisions: xi, purity, the coherence function;
-    xi with the gas alone) and the decoherence split of :class:`CoherenceFigures` ``fig``."""
-    c, exact = fig.curves, fig.exact
-    return {"coherence_length": c.coherence_length_m()[:, fig.axis], "purity": c.purity(),
-            "predicted_position_std": c.position_std_m(), "coherence_function": exact.coherence,
-            "gaussian_part_coherence_function": exact.gaussian_coherence,
-            **{var: getattr(exact, name) for var, name in _EXACT.items()},
-            "exact_coherence_length_gas_only_m": fig.exact_gas_only.coherence_length_m,
-            "coherence_length_only": [fig.coherence_length_only_m[n] for n in NOISES]}
-
-
-_METHOD_DIMS = {"coherence_length": (("time",), "m"), "purity": (("time",), "1"),
-                "predicted_position_std": (("time", "axis"), "m"),
-                "coherence_function": (("separation_ratio",), "1"),
-                "gaussian_part_coherence_function": (("separation_ratio",), "1"),
-                "exact_coherence_length_m": ((), "m"), "exact_purity_final": ((), "1"),
-                "exact_purity_sigma": ((), "1"), "gaussian_part_coherence_length_m": ((), "m"),
-                "exact_coherence_length_gas_only_m": ((), "m"), "coherence_length_only": (("noise",), "m")}
-
-
 def _nan_if_none(value):
     return math.nan if value is None else float(value)
-
-
-def _protocol_vars(rows: list[dict]) -> dict:
-    """Variables along ``protocol`` from one dict per protocol (absent figures NaN or "")."""
-    out = {"knot_time": (("protocol", "knot"), padded([r["knot_time"] for r in rows]), {"units": "s"}),
-           "knot_omega": (("protocol", "knot"), padded([r["knot_omega"] for r in rows]), {"units": "rad/s"})}
-    for key in ("label", "solver_status"):
-        out[key] = (("protocol",), np.array([str(r.get(key, "")) for r in rows]), {"units": "1"})
-    for key in ("escape_probability", "light_off_s", "stop_time_s", "decoherence_factor",
-                "gaussian_decoherence_factor", "light_on_coherence_length_gain", "light_on_purity_final",
-                *_SOLVER[1:], *_MPC):
-        unit = "s" if key.endswith("_s") else "1"
-        out[key] = (("protocol",), np.array([float(r.get(key, math.nan)) for r in rows]), {"units": unit})
-    for key in _SEARCHED:
-        unit = "s" if key.endswith("_s") else "1"
-        out[key] = (("protocol", "searched"), padded([np.asarray(r.get(key, []), float) for r in rows]),
-                    {"units": unit})
-    return out
-
-
-def _check_vars(checks: dict[str, dict]) -> dict:
-    """Variables along ``check`` of the :func:`figures_at_T` of each Monte Carlo check."""
-    out = {}
-    for key in _CHECK:
-        unit = "m" if key.endswith("_m") else ("s" if key.endswith("_s") else "1")
-        dims = ("check", "axis") if key.endswith("position_std_m") else ("check",)
-        out[f"check_{key}"] = (dims, np.array([f[key] for f in checks.values()], float), {"units": unit})
-    return out
 
 
 def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
@@ -224,7 +172,7 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
     figures, rows, checks = {}, [], {}
     for name, (prediction, settings, extra) in methods.items():
         pr, fig = prediction.protocol, coherence_figures(prediction, times)
-        figures[name] = _figures(fig)
+        figures[name] = method_figures(fig)
         gain_on, purity_on = light_on_figures(prediction)
         found = method_checks(prediction, p0, params, ctx, name, settings=settings,
                               n_particles=params.mpc.n_particles)
@@ -243,12 +191,9 @@ def compute(model, params: QuantumExpansionParams, ctx) -> xr.Dataset:
                  "tweezer": same_power_tweezer(model, p0, slew_limit_rad_s2=params.slew_limit_rad_s2,
                                                final_ratio=params.tweezer_final_ratio, decoherence=gas,
                                                duration_s=T, axis=k)}
-    figures.update({name: _figures(coherence_figures(p, times)) for name, p in baselines.items()})
+    figures.update({name: method_figures(coherence_figures(p, times)) for name, p in baselines.items()})
     tweezer = baselines["tweezer"].tweezer
-    data = {var: (("method", *dims), np.array([f[var] for f in figures.values()], float), {"units": unit})
-            for var, (dims, unit) in _METHOD_DIMS.items()}
-    data.update(_protocol_vars(rows))
-    data.update(_check_vars(checks))
+    data = {**method_variables(figures), **protocol_variables(rows), **check_variables(checks)}
     data["tweezer_frequencies"] = (("axis",), tweezer.frequencies_rad_s / (2 * math.pi), {"units": "Hz"})
     data["tweezer_initial_occupation"] = (("axis",), np.asarray(tweezer.initial_occupation, float),
                                           {"units": "1"})
@@ -271,65 +216,13 @@ def _none_if_nan(value):
     return None if value is None or (isinstance(value, float) and math.isnan(value)) else value
 
 
-def _per_axis(values) -> dict:
-    return dict(zip(LAB_AXES, values, strict=True))
-
-
-def _check_summary(ds: xr.Dataset, key: str, *, mc_predicted: bool = True) -> dict:
-    """The Monte Carlo figures at T of check ``key`` (empty when it was not run)."""
-    if key not in ds.check.values:
-        return {}
-    c = ds.sel(check=key)
-    return {"simulated_position_std_m": _per_axis(c.check_simulated_position_std_m.values.tolist()),
-            **({"mc_predicted_position_std_m": _per_axis(c.check_mc_predicted_position_std_m.values.tolist())}
-               if mc_predicted else {}),
-            "simulated_std_ratio_sigma": float(c.check_std_ratio_sigma),
-            "survival_fraction": float(c.check_survival_fraction),
-            "linear_failure_time_s": float(c.check_linear_failure_time_s)}
-
-
-def _figures_summary(ds: xr.Dataset, name: str) -> dict:
-    """xi (initial, exact and Gaussian at T) and its gains, the purity at T, the decoherence split
-    (xi at T [m] with each channel alone: the gas as collisions, ``gas_only_m``, and quadratic)."""
-    m = ds.sel({"method": name})
-    xi, exact = m.coherence_length.values, float(m.exact_coherence_length_m)
-    return {"coherence_length_m": {"initial": float(xi[0]), "final": exact, "gaussian_final": float(xi[-1])},
-            "coherence_length_gain": exact / float(xi[0]),
-            "gaussian_coherence_length_gain": float(xi[-1] / xi[0]),
-            "purity_final": float(m.exact_purity_final),
-            "purity_final_sigma": float(m.exact_purity_sigma),
-            "gaussian_purity_final": float(m.purity.values[-1]),
-            "decoherence": {"gas_only_m": float(m.exact_coherence_length_gas_only_m),
-                            **{f"{'gaussian_gas' if n == 'gas' else n}_only_m":
-                               float(m.coherence_length_only.sel(noise=n)) for n in NOISES}}}
-
-
-def _extras(ds: xr.Dataset, name: str) -> dict:
-    """The figures only some methods have: the optimiser's solver, the MPC search, the Monte Carlo
-    check's particle count (those present for ``name``)."""
-    p = ds.sel(protocol=name)
-    out = {"escape_probability": float(p.escape_probability)}
-    if name in ds.check.values:
-        out["n_particles"] = int(ds.check_n_particles.sel(check=name))
-    if str(p.solver_status.values):
-        out.update({"solver_status": str(p.solver_status.values),
-                    "solver_iterations": int(p.solver_iterations), "solver_time_s": float(p.solver_time_s),
-                    "solver_kkt_residual": float(p.solver_kkt_residual)})
-    if math.isfinite(float(p.ramp_duration_s)):
-        searched = np.isfinite(p.searched_ramp_duration_s.values)
-        out.update({"admissible": int(p.admissible), "ramp_duration_s": float(p.ramp_duration_s),
-                    **{key: p[key].values[searched].tolist() for key in _SEARCHED},
-                    "active_force_fraction": float(p.active_force_fraction)})
-    return out
-
-
 def summarize(ds: xr.Dataset) -> dict:
     """The protocol with the largest coherence gain at top level, every protocol and baseline below."""
     at = ds.attrs
     per = {}
     names = [str(n) for n in ds.protocol.values]
     for name in names:
-        figures = _figures_summary(ds, name)
+        figures = figures_summary(ds, name)
         decoherence = figures.pop("decoherence")
         p = ds.sel(protocol=name)
         per[name] = {
@@ -338,15 +231,14 @@ def summarize(ds: xr.Dataset) -> dict:
             "stop_time_s": float(p.stop_time_s),
             "light_on": {"coherence_length_gain": float(p.light_on_coherence_length_gain),
                          "purity_final": float(p.light_on_purity_final),
-                         **_check_summary(ds, f"{name}_light_on")},
+                         **check_summary(ds, f"{name}_light_on")},
             "decoherence": decoherence | {"factor": float(p.decoherence_factor),
                                           "gaussian_factor": float(p.gaussian_decoherence_factor)},
-            "predicted_position_std_m": _per_axis(
+            "predicted_position_std_m": per_axis(
                 ds.predicted_position_std.sel({"method": name}).values[-1].tolist()),
-            **_check_summary(ds, name, mc_predicted=False), **_extras(ds, name)}
+            **check_summary(ds, name, mc_predicted=False), **protocol_extras(ds, name)}
     main = max(names, key=lambda n: per[n]["coherence_length_gain"])
-    free, tweezer = _figures_summary(ds, "free"), _figures_summary(ds, "tweezer")
-    tw = ds.sel({"method": "tweezer"})
+    free, tweezer = figures_summary(ds, "free"), figures_summary(ds, "tweezer")
     return {**per[main], "main_protocol": main, "protocols": per,
             "axis": at["axis"], "purity_floor": at["purity_floor"],
             "objective_quantity": at["objective_quantity"],
@@ -359,9 +251,7 @@ def summarize(ds: xr.Dataset) -> dict:
             "free_expansion_decoherence": free["decoherence"],
             "tweezer_purity_final": tweezer["purity_final"],
             "tweezer_gaussian_purity_final": tweezer["gaussian_purity_final"],
-            "tweezer": {**{var: float(tw[var]) for var in (*_EXACT, "exact_coherence_length_gas_only_m")},
-                        **{f"coherence_length_{n}_only_m": float(tw.coherence_length_only.sel(noise=n))
-                           for n in NOISES},
+            "tweezer": {**method_scalars(ds, "tweezer"),
                         "tweezer_frequencies_hz": ds.tweezer_frequencies.values.tolist(),
                         "tweezer_ramp_time_s": at["tweezer_ramp_time_s"],
                         "tweezer_initial_occupation": ds.tweezer_initial_occupation.values.tolist()},
