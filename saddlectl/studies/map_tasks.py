@@ -9,19 +9,19 @@ numeric setup value by its dotted key (``gas.pressure``, ``beam.ellipticity``,
 :func:`saddlectl.stability.lab_frame.lab_frame_system` + :meth:`PeriodicLinearModel.floquet`.
 
 The grid is cut into *columns* (one value of the first parameter, all values of the second), which
-are the tasks given to an executor (:mod:`saddlectl.studies.executors`): put the parameter that
-changes the physics (pressure, radius...) first, so that a column builds one
-:class:`~saddlectl.model.TrapModel`; ellipticity and modulation values do not need a new one.
-A point that fails (invalid setup, no common period, solver failure) gets a status message and NaN
-values instead of stopping the map.
+are the tasks given to an executor (:mod:`saddlectl.studies.executors`) as typed payloads
+(:class:`MapColumn`, sharing one :class:`MapGrid`): put the parameter that changes the physics
+(pressure, radius...) first, so that a column builds one :class:`~saddlectl.model.TrapModel`;
+ellipticity and modulation values do not need a new one. A point that fails (invalid setup, no
+common period, solver failure) gets a status message and NaN values instead of stopping the map.
 
-The optional Monte Carlo check runs the nonlinear stochastic simulator
-(:func:`saddlectl.simulator.core.simulate`) at a coarse sub-grid and records the fraction of
-particles that stay within the escape radius over a given time and of those that end near the
-equilibrium (linear stability is about the latter). The point's drive (rotation and power
+The optional Monte Carlo check (:func:`map_monte_carlo`, payload :class:`MapPoint`) runs
+:func:`saddlectl.verification.monte_carlo.monte_carlo_point` at a coarse sub-grid and records the
+fraction of particles that stay within the escape radius over a given time and of those that end
+near the equilibrium (linear stability is about the latter). The point's drive (rotation and power
 modulation, :meth:`~saddlectl.drive.Drive.from_setup`, the exact theta(t) of the Floquet analysis)
-and its ellipticity are passed to the simulator, whose plant has both; the setup's technical noise
-(if any) is applied too.
+and its ellipticity are passed to the simulator, whose plant has both; like the Floquet analysis,
+it has no technical noise.
 """
 
 from __future__ import annotations
@@ -44,11 +44,15 @@ __all__ = [
     "DYNAMIC_KEYS",
     "STUDY_PARAMETERS",
     "MapAxis",
+    "MapColumn",
+    "MapGrid",
+    "MapPoint",
+    "ReferencePoint",
     "StationaryNoiseRun",
     "check_grid_setups",
     "evaluate_column",
     "map_axis",
-    "monte_carlo_point",
+    "map_monte_carlo",
     "point_setup",
     "reference_point",
     "stationary_variances",
@@ -151,31 +155,76 @@ def _is_ideal(setup: Setup) -> bool:
     return setup.beam.ellipticity == 0 and mod.rotation_depth == 0 and mod.power_depth == 0
 
 
-def _point(item: dict, value_y: float) -> tuple[Setup, float]:
-    overrides = {}
-    omega = item["omega_rad_s"]
-    for param, value in ((item["x_param"], item["x_value"]), (item["y_param"], value_y)):
-        if param == "omega_ratio":
-            omega = value * item["omega_c_ref_rad_s"]
-        elif param == "omega":
-            omega = value
-        else:
-            overrides[param] = value
-    return point_setup(item["base_setup"], overrides), float(omega)
+@dataclass(frozen=True)
+class MapGrid:
+    """What every task of one map shares (part of the payloads :class:`MapColumn`, :class:`MapPoint`).
+
+    Attributes
+    ----------
+    base_setup : str
+        JSON of the reference :class:`~saddlectl.config.schema.Setup`.
+    x_param, y_param : str
+        The swept parameters (``omega_ratio``, ``omega`` or dotted setup keys).
+    omega_c_ref_rad_s : float
+        Closed-form Omega_c of the reference setup [rad/s] (the unit of ``omega_ratio``).
+    omega_rad_s : float
+        Mean rotation rate when no parameter is a rotation rate [rad/s].
+    frame : {"auto", "lab", "rotating"}
+        Frame of the Floquet problem.
+    max_multiple : int
+        Largest common period in units of the longest one.
+    n_intervals : int, optional
+        Magnus steps per period of :meth:`PeriodicLinearModel.floquet`; None: a column is computed
+        at once by :func:`~saddlectl.stability.floquet_batch` (the same default discretization).
+    """
+
+    base_setup: str
+    x_param: str
+    y_param: str
+    omega_c_ref_rad_s: float
+    omega_rad_s: float
+    frame: str = "auto"
+    max_multiple: int = 64
+    n_intervals: int | None = None
+
+    def point(self, x_value: float, y_value: float) -> tuple[Setup, float]:
+        """The validated setup and the mean rotation rate [rad/s] of one grid point."""
+        overrides = {}
+        omega = self.omega_rad_s
+        for param, value in ((self.x_param, x_value), (self.y_param, y_value)):
+            if param == "omega_ratio":
+                omega = value * self.omega_c_ref_rad_s
+            elif param == "omega":
+                omega = value
+            else:
+                overrides[param] = value
+        return point_setup(self.base_setup, overrides), float(omega)
 
 
-def evaluate_column(item: dict) -> dict:
+@dataclass(frozen=True)
+class MapColumn:
+    """Task payload of :func:`evaluate_column`: one value of the first parameter, all of the second.
+
+    Attributes
+    ----------
+    grid : MapGrid
+    x_value : float
+        Value of ``grid.x_param`` (SI).
+    y_values : tuple of float
+        Values of ``grid.y_param`` (SI).
+    """
+
+    grid: MapGrid
+    x_value: float
+    y_values: tuple[float, ...]
+
+
+def evaluate_column(column: MapColumn) -> dict:
     """Floquet analysis of one column of a map (the task function of a map).
 
     Parameters
     ----------
-    item : dict
-        ``base_setup`` (JSON of the reference Setup), ``x_param``, ``x_value``, ``y_param``,
-        ``y_values`` (SI), ``omega_c_ref_rad_s`` (reference Omega_c [rad/s]), ``omega_rad_s``
-        (mean rotation when no parameter is a rotation rate), ``frame``, ``max_multiple`` and
-        ``floquet`` (options of :func:`~saddlectl.stability.floquet`; when empty, the
-        column is computed at once by :func:`~saddlectl.stability.floquet_batch`, with
-        the same default discretization).
+    column : MapColumn
 
     Returns
     -------
@@ -187,28 +236,28 @@ def evaluate_column(item: dict) -> dict:
     from saddlectl.stability.floquet_analysis import floquet_batch
     from saddlectl.stability.lab_frame import Drive, lab_frame_system
 
-    n = len(item["y_values"])
+    grid = column.grid
+    n = len(column.y_values)
     growth, max_abs = np.full(n, math.nan), np.full(n, math.nan)
     stable = np.zeros(n, dtype=bool)
     period, omegas = np.full(n, math.nan), np.full(n, math.nan)
     frames, status = [""] * n, [PointStatus.OK.describe()] * n
     systems: dict[int, Any] = {}
     models: dict[int, Any] = {}  # per setup object of this column (point_setup caches them)
-    for j, value_y in enumerate(item["y_values"]):
+    for j, value_y in enumerate(column.y_values):
         try:
-            setup, omega = _point(item, value_y)
+            setup, omega = grid.point(column.x_value, value_y)
             if id(setup) not in models:
                 models[id(setup)] = (setup, trap_model(setup))
             # the model is the structural part: ellipticity and drive are given here
             model = models[id(setup)][1]
             systems[j] = lab_frame_system(model, omega, ellipticity=setup.beam.ellipticity,
                                           modulation=Drive.from_setup(setup, omega),
-                                          frame=item.get("frame", "auto"),
-                                          max_multiple=item.get("max_multiple", 64))
+                                          frame=grid.frame, max_multiple=grid.max_multiple)
             period[j], omegas[j], frames[j] = systems[j].period_s, omega, systems[j].frame
         except _POINT_ERRORS as exc:
             status[j] = _failure(exc)
-    options = dict(item.get("floquet") or {})
+    options = {} if grid.n_intervals is None else {"n_intervals": grid.n_intervals}
     if systems and not options:
         try:
             batch = floquet_batch(list(systems.values()))
@@ -243,13 +292,28 @@ def _failure(exc: BaseException) -> str:
     return PointStatus.FAILED.describe(message)
 
 
-def reference_point(item: dict) -> dict:
+@dataclass(frozen=True)
+class ReferencePoint:
+    """Task payload of :func:`reference_point`: one setup of a map's reference curve.
+
+    Attributes
+    ----------
+    base_setup : str
+        JSON of a Setup.
+    overrides : tuple of (str, float)
+        Dotted setup keys and their SI values.
+    """
+
+    base_setup: str
+    overrides: tuple[tuple[str, float], ...] = ()
+
+
+def reference_point(point: ReferencePoint) -> dict:
     """Ideal-trap stability boundaries of one setup (a task function of a map's reference curve).
 
     Parameters
     ----------
-    item : dict
-        ``base_setup`` (JSON of a Setup) and ``overrides`` (dotted key -> SI value).
+    point : ReferencePoint
 
     Returns
     -------
@@ -260,7 +324,7 @@ def reference_point(item: dict) -> dict:
         ``ideal`` (the setup has neither).
     """
     try:
-        setup = point_setup(item["base_setup"], item["overrides"])
+        setup = point_setup(point.base_setup, dict(point.overrides))
         model = trap_model(setup)
         return {"omega_c_closed_form_rad_s": float(model.omega_c_closed_form()),
                 "omega_c_linearised_rad_s": float(model.omega_c_numerical()),
@@ -271,15 +335,42 @@ def reference_point(item: dict) -> dict:
 
 
 # ------------------------------------------------------------------------------------- Monte Carlo
-def monte_carlo_point(item: dict) -> dict:
+@dataclass(frozen=True)
+class MapPoint:
+    """Task payload of :func:`map_monte_carlo`: one point of a map's Monte Carlo sub-grid.
+
+    Attributes
+    ----------
+    grid : MapGrid
+    x_value, y_value : float
+        The point's parameter values (SI).
+    seed : int
+        Drawn from the point's spawned :class:`numpy.random.SeedSequence`.
+    n_particles : int
+    duration_s, dt_s : float
+        Simulated time and integrator step [s].
+    plant : {"full", "linear"}
+    center_radius_waists : float
+        "At the centre": final distance from the equilibrium below this many waists.
+    """
+
+    grid: MapGrid
+    x_value: float
+    y_value: float
+    seed: int
+    n_particles: int
+    duration_s: float
+    dt_s: float
+    plant: str = "full"
+    center_radius_waists: float = 0.1
+
+
+def map_monte_carlo(point: MapPoint) -> dict:
     """Survival fraction of the nonlinear stochastic simulator at one map point (a task function).
 
     Parameters
     ----------
-    item : dict
-        As for :func:`evaluate_column` (``x_value`` and one ``y_value``), plus ``n_particles``,
-        ``duration_s`` [s], ``dt_s`` [s], ``plant``, ``center_radius_waists`` and ``seed`` (an int
-        drawn from the point's spawned :class:`numpy.random.SeedSequence`).
+    point : MapPoint
 
     Returns
     -------
@@ -293,30 +384,25 @@ def monte_carlo_point(item: dict) -> dict:
 
     Notes
     -----
-    The simulation has the point's whole drive -- rotation modulation with its exact theta(t),
-    power modulation -- and its lab-fixed ellipticity (``simulate(..., omega=drive,
-    ellipticity=e)``), on the :class:`~saddlectl.model.TrapModel` of the structural setup; like
-    the Floquet analysis it compares with, it has no technical noise (``technical_noise=False``).
+    :func:`saddlectl.verification.monte_carlo.monte_carlo_point` with the point's whole drive --
+    rotation modulation with its exact theta(t), power modulation -- and its lab-fixed
+    ellipticity, on the :class:`~saddlectl.model.TrapModel` of the structural setup; like the
+    Floquet analysis it compares with, it has no technical noise.
     """
     from saddlectl.drive import Drive
-    from saddlectl.simulator.core import simulate
+    from saddlectl.verification.monte_carlo import monte_carlo_point
 
     try:
-        setup, omega = _point(item, item["y_value"])
+        setup, omega = point.grid.point(point.x_value, point.y_value)
         # the model is the structural part: the drive and the ellipticity are given here
         model = trap_model(setup)
-        n_steps = max(1, round(item["duration_s"] / item["dt_s"]))
-        ds = simulate(model, omega=Drive.from_setup(setup, omega), duration_s=item["duration_s"],
-                      dt_s=item["dt_s"], n_particles=item["n_particles"], seed=item["seed"],
-                      plant=item["plant"], save_every=n_steps,
-                      ellipticity=setup.beam.ellipticity, technical_noise=False)
-        final = ds["position"].values[-1] - model.equilibrium_state[:3]
-        distance = np.sqrt(np.sum(final**2, axis=1))  # NaN for escaped particles
-        radius = item.get("center_radius_waists", 0.1) * model.beam.waist_m
-        with np.errstate(invalid="ignore"):
-            centred = np.where(np.isfinite(distance), distance < radius, False)
-        return {"survival_fraction": float(np.mean(ds["survived"].values)),
-                "center_fraction": float(np.mean(centred)), "status": PointStatus.OK.describe()}
+        check = monte_carlo_point(
+            model, omega=Drive.from_setup(setup, omega), duration_s=point.duration_s,
+            dt_s=point.dt_s, n_particles=point.n_particles, seed=point.seed, plant=point.plant,
+            ellipticity=setup.beam.ellipticity, technical_noise=False,
+            center_radius_m=point.center_radius_waists * model.beam.waist_m)
+        return {"survival_fraction": check.survival_fraction, "center_fraction": check.center_fraction,
+                "status": PointStatus.OK.describe()}
     except (SaddlectlError, ArithmeticError) as exc:
         return {"survival_fraction": math.nan, "center_fraction": math.nan, "status": _failure(exc)}
 
@@ -398,25 +484,18 @@ def stationary_variances(run: StationaryNoiseRun) -> dict:
     dict
         ``survival_fraction`` [1]; ``variance_m2`` (3,) [m^2], the per-particle time averages of
         (r - r_eq)^2 after ``settle_s`` averaged over the particles that survived, and
-        ``sigma_m2`` (3,) [m^2], their spread / sqrt(count) (both NaN with fewer than two).
+        ``sigma_m2`` (3,) [m^2], their spread / sqrt(count) (both NaN with fewer than two):
+        :func:`saddlectl.verification.monte_carlo.monte_carlo_point`.
     """
     from saddlectl.physics.technical_noise import TechnicalNoise
-    from saddlectl.simulator.core import simulate
+    from saddlectl.verification.monte_carlo import monte_carlo_point
 
-    model = run.model
-    ds = simulate(model, omega=run.omega_rad_s, duration_s=run.duration_s, dt_s=run.dt_s,
-                  n_particles=run.n_particles, seed=run.seed, plant=run.plant, save_every=run.save_every,
-                  initial=run.initial, technical_noise=TechnicalNoise(spectra=run.channels))
-    late = ds["time"].values >= run.settle_s
-    x = ds["position"].values[late] - model.equilibrium_state[:3]
-    per_particle = np.mean(x**2, axis=0)  # (particle, axis), NaN after an escape
-    ok = np.all(np.isfinite(per_particle), axis=1)
-    variance, sigma = np.full(3, math.nan), np.full(3, math.nan)
-    if ok.sum() >= 2:
-        variance = per_particle[ok].mean(axis=0)
-        sigma = per_particle[ok].std(axis=0, ddof=1) / math.sqrt(ok.sum())
-    return {"survival_fraction": float(np.mean(ds["survived"].values)), "variance_m2": variance,
-            "sigma_m2": sigma}
+    check = monte_carlo_point(run.model, omega=run.omega_rad_s, duration_s=run.duration_s,
+                              dt_s=run.dt_s, n_particles=run.n_particles, seed=run.seed,
+                              plant=run.plant, save_every=run.save_every, settle_s=run.settle_s,
+                              initial=run.initial, technical_noise=TechnicalNoise(spectra=run.channels))
+    return {"survival_fraction": check.survival_fraction, "variance_m2": check.variance_m2,
+            "sigma_m2": check.sigma_m2}
 
 
 # ------------------------------------------------------------------------- grids and their setups

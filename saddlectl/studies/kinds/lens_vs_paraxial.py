@@ -1,36 +1,29 @@
 """Study kind ``lens_vs_paraxial``: the real lens (vectorial focus) against the paraxial LG model.
 
 For each filling factor f0 = w_pupil / (f NA), behind the setup's NA (``aperture: true``) and
-unclipped (``false``), in linear (the setup's) and circular polarisation, the vectorial model
-(:mod:`saddlectl.physics.vectorial_field`) gives the aperture transmission, the
-orientation-averaged focal frequencies omega_x (anti-trapping), omega_y, omega_z, the closed-form
-Omega_c of that average shape, and for linear polarisation (whose focus changes shape as it turns:
-a modulation at 2 Omega in the rotating frame) the exact Floquet threshold
-(:func:`saddlectl.stability.threshold.omega_c_floquet`) and the Floquet growth rate over a range
-of Omega / Omega_c (the stability map). The paraxial model of the same setup is the reference;
-the saddle exists while omega_x^2 > 0, and the study reports the filling factor where it stops.
-
-Forces: every point with the gradient force only (the equilibrium is the focus) and with the
-scattering force (a weakly focusing lens may not hold the particle axially at all: status
-"failed: no stable axial equilibrium"). The feasibility window of the lens
-(:func:`saddlectl.physics.lens_window.lens_window`): the largest filling factor with a saddle and
-the smallest with an axial equilibrium (with scattering), behind the setup's NA and the
+unclipped (``false``), in linear (the setup's) and circular polarisation, with the gradient force
+only and with the scattering force (a weakly focusing lens may not hold the particle axially:
+status "failed: no axial equilibrium"): the focus of the vectorial model
+(:func:`saddlectl.stability.lens.lens_point`: transmission, orientation-averaged focal frequencies,
+Omega_c of the average shape, for linear polarisation the Floquet threshold and growth map), with
+the paraxial model of the same setup as the reference and the filling factor where the saddle
+stops (:func:`~saddlectl.stability.lens.saddle_limit`); the feasibility window of the lens
+(:func:`~saddlectl.stability.lens.setup_lens_window`) behind the setup's NA and the
 ``window_numerical_apertures``.
 
 Monte Carlo check (``monte_carlo``): at a few (aperture, f0, polarisation, Omega / Omega_c)
 cases the nonlinear plant with the vectorial field (its polynomial force surrogate, error stated
-per case; :mod:`saddlectl.simulator.force_surrogate`) runs an ensemble started in the predicted
-periodic state at theta = 0, and its lab variances are compared with the periodic Lyapunov
-solution (:func:`~saddlectl.stability.noise_response.periodic_stationary_covariance`; sigma from
-the spread of per-particle time averages), and its survival with the predicted mean-square growth
-rate. The default cases include a rotation rate between the average-shape threshold and the
-Floquet threshold of linear polarisation (unclipped paper beam): there x loses the particle and
-circular keeps it.
+per case) runs an ensemble started in the predicted periodic state at theta = 0
+(:func:`saddlectl.verification.monte_carlo.periodic_state_check`): its lab variances against the
+periodic Lyapunov solution (sigma from the spread of per-particle time averages), its survival
+against the predicted mean-square growth rate. The default cases include a rotation rate between
+the average-shape threshold and the Floquet threshold of linear polarisation (unclipped paper
+beam): there x loses the particle and circular keeps it. The tasks are in
+:mod:`saddlectl.studies.lens_tasks`.
 """
 
 from __future__ import annotations
 
-import functools
 import itertools
 import json
 import math
@@ -40,22 +33,24 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.errors import PointStatus, SaddlectlError
 from saddlectl.model import TrapModel
-from saddlectl.physics import particle
-from saddlectl.physics.field import beam_spec
-from saddlectl.physics.focusing import lens_of
-from saddlectl.physics.lens_window import lens_window
-from saddlectl.simulator.core import simulate
-from saddlectl.simulator.force_surrogate import fit_force_surrogate
-from saddlectl.stability.lab_frame import lab_frame_system
-from saddlectl.stability.noise_response import periodic_stationary_covariance
-from saddlectl.stability.threshold import omega_c_floquet
-from saddlectl.studies.executors import TaskFailure
+from saddlectl.stability.lens import saddle_limit
 from saddlectl.studies.figures import OMEGA_RATIO, RAD_S_PER_KHZ, Figures, new_figure
+from saddlectl.studies.lens_tasks import (
+    FOCUS_FIELDS,
+    MONTE_CARLO_FIELDS,
+    WINDOW_FIELDS,
+    LensMonteCarloTask,
+    LensTask,
+    WindowTask,
+    lens_monte_carlo,
+    lens_task,
+    window_task,
+)
 from saddlectl.studies.map_tasks import point_setup
 from saddlectl.studies.param_checks import OmegaRatio, check_steps
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.studies.task_fields import gather_variables
 
 #: f0 = w_pupil / (f NA), as ``beam.focusing.filling_factor`` of the setup schema allows it
 FillingFactor = Annotated[float, Field(gt=0, le=10.0, allow_inf_nan=False)]
@@ -145,149 +140,26 @@ class LensParams(BaseModel):
 FORCES = ("gradient", "with_scattering")
 
 
-def window_point(item: dict) -> dict:
-    """The lens window at one NA (a task function): f0_max (saddle), f0_min (axial equilibrium)."""
-    setup = point_setup(item["base_setup"], {"laser.numerical_aperture": item["numerical_aperture"],
-                                             "beam.focusing.aperture": True})
-    p = setup.particle
-    n = complex(p.refractive_index, p.extinction_coefficient)
-    alpha = particle.POLARIZABILITIES[p.polarizability](p.radius, n, setup.laser.wavelength)
-    window = lens_window(beam_spec(setup), lens_of(setup), re_alpha=alpha.real,
-                         sigma_ext_m2=particle.extinction_cross_section(alpha, setup.laser.wavelength))
-    return {"saddle_filling_factor_max": window.saddle_filling_factor_max,
-            "axial_equilibrium_filling_factor_min": window.axial_equilibrium_filling_factor_min}
-
-
-@functools.lru_cache(maxsize=4)
-def _case_model(base_setup: str, filling_factor: float, aperture: bool, polarization: str) -> TrapModel:
-    """The model of a Monte Carlo case (cases at other rates of the same lens share it, and with it
-    the force surrogate's fit)."""
-    return TrapModel(point_setup(base_setup, {"beam.focusing.filling_factor": filling_factor,
-                                              "beam.focusing.aperture": aperture,
-                                              "laser.polarization": polarization}))
-
-
-def monte_carlo_point(item: dict) -> dict:
-    """One Monte Carlo case (a task function): simulated and predicted lab variances, survival."""
-    case, mc = item["case"], item["monte_carlo"]
-    nan3 = [math.nan] * 3
-    out = {"omega_rad_s": math.nan, "predicted_growth_per_s": math.nan, "survival": math.nan,
-           "simulated_var_m2": nan3, "sigma_var_m2": nan3, "predicted_var_m2": nan3,
-           "surrogate_error": math.nan, "surrogate": "", "status": PointStatus.OK.describe()}
-    try:
-        model = _case_model(item["base_setup"], case["filling_factor"], case["aperture"],
-                            case["polarization"])
-        omega = case["omega_ratio"] * model.omega_c_closed_form()
-        surrogate = fit_force_surrogate(model)
-        mean, start, growth = periodic_stationary_covariance(model, omega)
-        out.update(omega_rad_s=omega, predicted_growth_per_s=growth, predicted_var_m2=np.diag(
-            mean)[:3].tolist(), surrogate_error=surrogate.max_error, surrogate=surrogate.describe())
-        n = mc["n_particles"]
-        rng = np.random.default_rng(item["seed"])
-        initial = (rng.multivariate_normal(model.equilibrium_state, start, size=n)
-                   if np.all(np.isfinite(start)) else None)  # unstable: the default thermal start
-        ds = simulate(model, omega=omega, duration_s=mc["duration_s"], dt_s=mc["dt_s"],
-                      n_particles=n, seed=item["seed"], save_every=mc["save_every"], initial=initial,
-                      surrogate=surrogate)
-        out["survival"] = float(ds.survived.mean())
-        kept = ds.survived.values
-        if kept.sum() >= 2:
-            d = ds.position.values[:, kept] - model.equilibrium_state[:3]
-            per_particle = (d**2).mean(axis=0)
-            out["simulated_var_m2"] = per_particle.mean(axis=0).tolist()
-            out["sigma_var_m2"] = (per_particle.std(axis=0, ddof=1) / math.sqrt(kept.sum())).tolist()
-    except (SaddlectlError, ArithmeticError) as exc:
-        out["status"] = PointStatus.FAILED.describe(str(exc).splitlines()[0])
-    return out
-
-
-def lens_point(item: dict) -> dict:
-    """One (aperture, polarisation, f0) point (a task function): shape, thresholds, map row."""
-
-    nan3 = [math.nan] * 3
-    ratios = item["map_omega_ratios"]
-    out = {"transmission": math.nan, "omega_rad_s": nan3, "omega_x2": math.nan, "z_eq_m": math.nan,
-           "omega_c_rad_s": math.nan, "omega_c_floquet_rad_s": math.nan,
-           "growth_per_s": [math.nan] * len(ratios), "status": PointStatus.OK.describe()}
-    try:
-        model = TrapModel(point_setup(item["base_setup"], item["overrides"]))
-        stiffness = model.focal_stiffness()
-        out["transmission"] = model.beam.transmission
-        out["omega_x2"] = float(stiffness[0])
-        out["omega_rad_s"] = [math.copysign(math.sqrt(abs(w2)), w2) for w2 in stiffness]
-        omega_c = model.omega_c_closed_form()
-        out["omega_c_rad_s"] = omega_c
-        problem = model.axial_equilibrium_problem()
-        if problem is not None:
-            out["status"] = f"failed: no axial equilibrium: {problem}"
-            return out
-        out["z_eq_m"] = model.z_eq_m
-        if omega_c > 0 and item["floquet"] and not model.rigid:
-            out["omega_c_floquet_rad_s"] = omega_c_floquet(model, rtol=1e-5)
-            out["growth_per_s"] = [
-                float(lab_frame_system(model, r * omega_c, frame="lab").floquet().growth_rate_per_s)
-                for r in ratios]
-        elif omega_c > 0:
-            out["omega_c_floquet_rad_s"] = omega_c  # rigid (circular): the same shape at every angle
-    except (SaddlectlError, ArithmeticError) as exc:
-        out["status"] = PointStatus.FAILED.describe(str(exc).splitlines()[0])
-    return out
-
-
 def compute(model, params: LensParams, ctx) -> xr.Dataset:
     base_data = model.setup.model_dump(mode="json")
     base_data["beam"]["focusing"]["model"] = "vectorial"
     base_data["forces"]["scattering"] = False  # the Monte Carlo cases: gradient force only
     base = json.dumps(base_data)
     f0s, aps, pols = params.filling_factors, params.apertures, params.polarizations
-    tasks = {}
-    for s, force in enumerate(FORCES):
-        for a in aps:
-            for p in pols:
-                for f in f0s:
-                    tasks[f"{force}/{int(a)}/{p}/{f:g}"] = {
-                        "base_setup": base, "map_omega_ratios": list(params.map_omega_ratios),
-                        "floquet": params.floquet,
-                        "overrides": {"beam.focusing.filling_factor": float(f),
-                                      "beam.focusing.aperture": a, "laser.polarization": p,
-                                      "forces.scattering": bool(s)}}
-    results = ctx.map(lens_point, tasks, desc="lens points")
     shape = (len(FORCES), len(aps), len(pols), len(f0s))
-    n_map = len(params.map_omega_ratios)
-    trans, wx2, zeq, omc, omf = (np.full(shape, np.nan) for _ in range(5))
-    omega = np.full((*shape, 3), np.nan)
-    growth = np.full((*shape, n_map), np.nan)
-    status = np.empty(shape, dtype=object)
-    for index in np.ndindex(shape):
-        s, i, j, k = index
-        r = results[f"{FORCES[s]}/{int(aps[i])}/{pols[j]}/{f0s[k]:g}"]
-        if isinstance(r, TaskFailure):
-            status[index] = PointStatus.FAILED.describe(f"task {r.message}")
-            continue
-        trans[index], wx2[index], zeq[index] = r["transmission"], r["omega_x2"], r["z_eq_m"]
-        omega[index] = r["omega_rad_s"]
-        omc[index], omf[index] = r["omega_c_rad_s"], r["omega_c_floquet_rad_s"]
-        growth[index] = r["growth_per_s"]
-        status[index] = r["status"]
+    tasks = {f"{FORCES[s]}/{int(aps[i])}/{pols[j]}/{f0s[k]:g}": LensTask(
+        base, (("beam.focusing.filling_factor", float(f0s[k])), ("beam.focusing.aperture", aps[i]),
+               ("laser.polarization", pols[j]), ("forces.scattering", bool(s))),
+        tuple(params.map_omega_ratios), params.floquet) for s, i, j, k in np.ndindex(shape)}
+    dims = ("force", "aperture", "polarization", "filling_factor")
+    points = gather_variables(ctx.map(lens_task, tasks, desc="lens points"), list(tasks), FOCUS_FIELDS,
+                              dims=dims, sizes={**dict(zip(dims, shape, strict=True)), "axis": 3,
+                                                "omega_ratio": len(params.map_omega_ratios)})
     paraxial = _paraxial_reference(model)
     window_vars, window_coords = _window(model, params, base, ctx)
-    dims = ("force", "aperture", "polarization", "filling_factor")
     mc_vars, mc_coords = _monte_carlo(params, base, ctx)
     return xr.Dataset(
-        {
-            "transmission": (dims, trans, {"units": "1", "long_name": "power at the focus / pupil"}),
-            "omega_rad_s": ((*dims, "axis"), omega, {
-                "units": "rad/s", "long_name": "orientation-averaged focal frequencies (x' negative: "
-                                               "trapping, i.e. no saddle)"}),
-            "omega_x2": (dims, wx2, {"units": "rad^2/s^2", "long_name": "anti-trapping curvature"}),
-            "z_eq_m": (dims, zeq, {"units": "m", "long_name": "axial equilibrium"}),
-            "omega_c_rad_s": (dims, omc, {"units": "rad/s", "long_name": "closed form, average shape"}),
-            "omega_c_floquet_rad_s": (dims, omf, {"units": "rad/s", "long_name": "Floquet threshold"}),
-            "growth_per_s": ((*dims, "omega_ratio"), growth, {
-                "units": "1/s", "long_name": "Floquet growth rate (linear polarisation)"}),
-            "status": (dims, status.astype(str), {"units": "1"}),
-            **mc_vars, **window_vars,
-        },
+        {**points, **mc_vars, **window_vars},
         coords={"force": ("force", list(FORCES), {"units": "1"}),
                 "aperture": ("aperture", np.array(aps, dtype=bool), {"units": "1"}),
                 "polarization": ("polarization", list(pols), {"units": "1"}),
@@ -309,55 +181,21 @@ def _monte_carlo(params: LensParams, base: str, ctx) -> tuple[dict, dict]:
     mc = params.monte_carlo
     if mc is None:
         return {}, {}
-    tasks = {_case_label(c.model_dump()): {"base_setup": base, "case": c.model_dump(),
-                                           "monte_carlo": mc.model_dump(), "seed": 1500 + i}
-             for i, c in enumerate(mc.cases)}
-    results = ctx.map(monte_carlo_point, tasks, desc="Monte Carlo cases")
-    labels = list(tasks)
-    ok = [None if isinstance(r, TaskFailure) else r for r in (results[k] for k in labels)]
-
-    def column(key):
-        return np.array([r[key] if r is not None else np.nan for r in ok], float)
-
-    def rows(key):
-        return np.array([r[key] if r is not None else [np.nan] * 3 for r in ok], float)
-
-    dim = ("mc_case",)
-    axis = ("mc_case", "axis")
-    data = {
-        "mc_omega_rad_s": (dim, column("omega_rad_s"), {"units": "rad/s"}),
-        "mc_predicted_growth_per_s": (dim, column("predicted_growth_per_s"), {
-            "units": "1/s", "long_name": "mean-square growth rate of the periodic linearisation"}),
-        "mc_survival": (dim, column("survival"), {"units": "1"}),
-        "mc_simulated_var_m2": (axis, rows("simulated_var_m2"), {"units": "m^2"}),
-        "mc_sigma_var_m2": (axis, rows("sigma_var_m2"), {"units": "m^2"}),
-        "mc_predicted_var_m2": (axis, rows("predicted_var_m2"), {"units": "m^2"}),
-        "mc_surrogate_error": (dim, column("surrogate_error"), {
-            "units": "1", "long_name": "largest surrogate force error / largest force in its region"}),
-        "mc_surrogate": (dim, [r["surrogate"] if r is not None else "" for r in ok], {"units": "1"}),
-        "mc_status": (dim, [r["status"] if r is not None
-                            else PointStatus.FAILED.describe(f"task {results[k].message}")
-                            for r, k in zip(ok, labels, strict=True)], {"units": "1"}),
-    }
-    return data, {"mc_case": ("mc_case", labels, {"units": "1"})}
+    tasks = {_case_label(c.model_dump()): LensMonteCarloTask(
+        base, c.aperture, c.filling_factor, c.polarization, c.omega_ratio, mc.n_particles,
+        mc.duration_s, mc.dt_s, mc.save_every, 1500 + i) for i, c in enumerate(mc.cases)}
+    data = gather_variables(ctx.map(lens_monte_carlo, tasks, desc="Monte Carlo cases"), list(tasks),
+                            MONTE_CARLO_FIELDS, dims=("mc_case",), sizes={"mc_case": len(tasks), "axis": 3},
+                            prefix="mc_")
+    return data, {"mc_case": ("mc_case", list(tasks), {"units": "1"})}
 
 
 def _window(model, params: LensParams, base: str, ctx) -> tuple[dict, dict]:
     """The window's data variables over NA (the setup's NA included)."""
     nas = sorted({*params.window_numerical_apertures, model.setup.laser.numerical_aperture})
-    tasks = {f"{na:g}": {"base_setup": base, "numerical_aperture": na} for na in nas}
-    results = ctx.map(window_point, tasks, desc="lens windows")
-
-    def column(key):
-        return np.array([np.nan if isinstance(r, TaskFailure) else r[key]
-                         for r in (results[f"{na:g}"] for na in nas)], float)
-
-    dim = ("window_na",)
-    return ({"saddle_filling_factor_max": (dim, column("saddle_filling_factor_max"), {
-                "units": "1", "long_name": "largest f0 with a saddle (behind the aperture)"}),
-             "axial_equilibrium_filling_factor_min": (dim, column("axial_equilibrium_filling_factor_min"), {
-                 "units": "1", "long_name": "smallest f0 with an axial equilibrium (scattering; "
-                                            "NaN: no window)"})},
+    tasks = {f"{na:g}": WindowTask(base, na) for na in nas}
+    return (gather_variables(ctx.map(window_task, tasks, desc="lens windows"), list(tasks), WINDOW_FIELDS,
+                             dims=("window_na",)),
             {"window_na": ("window_na", np.array(nas, float), {"units": "1"})})
 
 
@@ -368,16 +206,6 @@ def _paraxial_reference(model) -> tuple[list[float], float]:
     reference = TrapModel(setup)
     return ([math.sqrt(abs(w2)) for w2 in reference.focal_stiffness()],
             reference.omega_c_closed_form())
-
-
-def saddle_limit(f0s: np.ndarray, wx2: np.ndarray) -> float:
-    """Largest f0 [1] below which omega_x^2 > 0 (the saddle exists), interpolated; nan if none."""
-    ok = np.isfinite(wx2)
-    f, w = f0s[ok], wx2[ok]
-    for i in range(1, f.size):
-        if w[i - 1] > 0 >= w[i]:
-            return float(f[i - 1] + (f[i] - f[i - 1]) * w[i - 1] / (w[i - 1] - w[i]))
-    return math.inf if f.size and np.all(w > 0) else math.nan
 
 
 def summarize(ds: xr.Dataset) -> dict:

@@ -118,13 +118,10 @@ def compute(model, params: MapParams, ctx) -> xr.Dataset:
     x, y = params.x.axis(), params.y.axis()
     omega_c = model.omega_c_closed_form()
     base = model.setup.model_dump_json()
-    floquet_options = {} if params.n_intervals is None else {"n_intervals": params.n_intervals}
-    common = {"base_setup": base, "x_param": x.param, "y_param": y.param,
-              "omega_c_ref_rad_s": omega_c, "omega_rad_s": params.omega_ratio * omega_c,
-              "frame": params.frame, "max_multiple": params.max_multiple,
-              "floquet": floquet_options}
-    tasks = {f"map/{i}": {**common, "x_value": xv, "y_values": y.values}
-             for i, xv in enumerate(x.values)}
+    grid = maps.MapGrid(base, x.param, y.param, omega_c, params.omega_ratio * omega_c,
+                        frame=params.frame, max_multiple=params.max_multiple,
+                        n_intervals=params.n_intervals)
+    tasks = {f"map/{i}": maps.MapColumn(grid, xv, y.values) for i, xv in enumerate(x.values)}
     columns = ctx.map(maps.evaluate_column, tasks, desc="stability map")
     shape = (len(x.values), len(y.values))
     fields = {"growth_rate_per_s": np.full(shape, np.nan), "max_abs_multiplier": np.full(shape, np.nan),
@@ -161,8 +158,7 @@ def compute(model, params: MapParams, ctx) -> xr.Dataset:
 
     omega_axis, other = _omega_axis(x, y)
     if omega_axis is not None:
-        ref_tasks = {f"ref/{k}": {"base_setup": base,
-                                  "overrides": {} if other.is_omega else {other.param: v}}
+        ref_tasks = {f"ref/{k}": maps.ReferencePoint(base, () if other.is_omega else ((other.param, v),))
                      for k, v in enumerate(other.values)}
         # in this process: one TrapModel per value, and the sympy closed form is already derived
         # here (a fresh worker would spend seconds deriving it again)
@@ -193,11 +189,10 @@ def compute(model, params: MapParams, ctx) -> xr.Dataset:
         for i in ix:
             for j in iy:
                 seed = int(children[i * shape[1] + j].generate_state(1)[0])
-                mc_tasks[f"mc/{i},{j}"] = {
-                    **common, "x_value": x.values[i], "y_value": y.values[j], "seed": seed,
-                    "n_particles": mc.n_particles, "duration_s": mc.duration_s, "dt_s": mc.dt_s,
-                    "plant": mc.plant, "center_radius_waists": mc.center_radius_waists}
-        results = ctx.map(maps.monte_carlo_point, mc_tasks, desc="Monte Carlo check")
+                mc_tasks[f"mc/{i},{j}"] = maps.MapPoint(
+                    grid, x.values[i], y.values[j], seed, mc.n_particles, mc.duration_s, mc.dt_s,
+                    mc.plant, mc.center_radius_waists)
+        results = ctx.map(maps.map_monte_carlo, mc_tasks, desc="Monte Carlo check")
         survival = np.full((ix.size, iy.size), np.nan)
         centre = np.full((ix.size, iy.size), np.nan)
         status = np.full((ix.size, iy.size), "", dtype=object)
