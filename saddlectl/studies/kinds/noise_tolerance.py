@@ -34,10 +34,10 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.physics.technical_noise import Spectrum, technical_noise
+from saddlectl.linalg.gaussian_samples import gaussian_samples
+from saddlectl.physics.technical_noise import technical_noise
 from saddlectl.quantum.gaussian_states import thermal_state
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
-from saddlectl.stability import coloured_noise as cn
 from saddlectl.stability import noise_model as nm
 from saddlectl.stability import noise_response as nr
 from saddlectl.stability.tolerance import band_tolerances, white_tolerances
@@ -46,9 +46,10 @@ from saddlectl.studies.figures import Figures, new_figure
 from saddlectl.studies.map_tasks import StationaryNoiseRun, stationary_variances
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, Plant
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.verification.noise_check import UNITS, check_levels, noise_check_case, phase_band_edge_hz
 
-#: one-sided PSD units of the sources, for labels and summary keys
-UNITS = {"relative_intensity": "1/Hz", "rotation_phase": "rad^2/Hz", "pointing": "m^2/Hz"}
+#: the one-sided PSD units along the ``source`` dimension
+PSD_UNITS = ", ".join(f"{unit} ({source})" for source, unit in UNITS.items())
 #: the same units in the figures' math text
 _SHOWN_UNITS = {"relative_intensity": "Hz$^{-1}$", "rotation_phase": "rad$^2$/Hz", "pointing": "m$^2$/Hz"}
 SUMMARY_KEYS = {"relative_intensity": "rin_tolerance_per_hz",
@@ -107,35 +108,35 @@ def compute(model, params: NoiseToleranceParams, ctx) -> xr.Dataset:
     edges = np.geomspace(params.min_frequency_hz, params.max_frequency_hz, n_bands + 1)
     ideal = (model.setup.beam.ellipticity == 0 and model.setup.modulation.rotation_depth == 0
              and model.setup.modulation.power_depth == 0)
-    bands = (band_tolerances(model, omega, edges, target_quanta_per_s=target, reference_covariance=reference)
-             if ideal else None)
     base = nr.white_response(model, omega, nm.NoiseLevels(), reference_covariance=reference)
     centers = np.sqrt(edges[:-1] * edges[1:])
-    data = {}
-    for source in nm.SOURCES:
-        w = white[source]
-        data[f"{source}_white_heating_per_unit_psd"] = (
-            ("mode",), w.heating_per_unit_psd,
-            {"units": f"quanta/s per {UNITS[source]}", "long_name": f"heating of white {source} noise"})
-        if bands is not None:
-            b = bands[source]
-            data[f"{source}_band_tolerance"] = (
-                ("band", "mode"), b.per_mode, {"units": UNITS[source],
-                                                  "long_name": "narrow-band heating tolerance"})
-            data[f"{source}_band_ms_limit"] = (("band",), b.ms_limit, {"units": UNITS[source]})
-    data["reference_occupation"] = (("mode",), base.reference_occupations, {"units": "quanta"})
-    data["mode_frequency_hz"] = (("mode",), base.modes.frequencies_hz, {"units": "Hz"})
-    data["krein_sign"] = (("mode",), base.modes.krein_signs, {"units": "1"})
+    sources = list(nm.SOURCES)
+    data = {
+        "white_heating_per_unit_psd": (("source", "mode"), [white[s].heating_per_unit_psd for s in sources], {
+            "units": f"quanta/s per {PSD_UNITS}", "long_name": "heating of white noise of each source"}),
+        "white_tolerance": (("source",), [white[s].tolerance for s in sources], {
+            "units": PSD_UNITS, "long_name": "largest white one-sided PSD (heating target, MS stability)"}),
+        "white_ms_limit": (("source",), [white[s].ms_limit for s in sources], {
+            "units": PSD_UNITS, "long_name": "mean-square stability limit of white noise (inf: none)"}),
+        "limited_by": (("source",), [white[s].limited_by for s in sources], {"units": "1"}),
+        "reference_occupation": (("mode",), base.reference_occupations, {"units": "quanta"}),
+        "mode_frequency_hz": (("mode",), base.modes.frequencies_hz, {"units": "Hz"}),
+        "krein_sign": (("mode",), base.modes.krein_signs, {"units": "1"}),
+    }
+    if ideal:
+        bands = band_tolerances(model, omega, edges, target_quanta_per_s=target,
+                                reference_covariance=reference)
+        data["band_tolerance"] = (("source", "band", "mode"), [bands[s].per_mode for s in sources], {
+            "units": PSD_UNITS, "long_name": "narrow-band heating tolerance"})
+        data["band_ms_limit"] = (("source", "band"), [bands[s].ms_limit for s in sources], {
+            "units": PSD_UNITS, "long_name": "narrow-band mean-square stability limit"})
     attrs = {"omega_rad_s": omega, "omega_ratio": params.omega_ratio,
              "target_heating_quanta_per_s": target, "ideal": int(ideal),
              "reference": ("stationary without technical noise" if reference is None
                            else f"{params.reference_occupation:g} quanta per mode"),
              "band_method": "second-order cumulant (noise_response.heating_kernel)"}
-    for source in nm.SOURCES:
-        attrs[f"{source}_tolerance"] = white[source].tolerance
-        attrs[f"{source}_ms_limit"] = white[source].ms_limit
-        attrs[f"{source}_limited_by"] = white[source].limited_by
     ds = xr.Dataset(data, coords={
+        "source": ("source", sources, {"units": "1"}),
         "mode": ("mode", list(MODE_NAMES), {"units": "1"}),
         "band": ("band", np.arange(centers.size), {"units": "1"}),
         "band_center_hz": ("band", centers, {"units": "Hz"}),
@@ -148,27 +149,17 @@ def compute(model, params: NoiseToleranceParams, ctx) -> xr.Dataset:
     return ds
 
 
-def check_levels(model, omega: float, white: dict, fraction: float) -> dict[str, float]:
-    """White levels of the plant check: ``fraction`` of the MS limit (RIN, phase) or of the
-    pointing level that doubles the transverse position variance."""
-    base = nr.white_response(model, omega, nm.NoiseLevels()).position_variance_m2[0]
-    probe = 1e-24
-    added = nr.white_response(model, omega, nm.NoiseLevels.only("pointing", probe)).position_variance_m2[0]
-    return {"relative_intensity": fraction * white["relative_intensity"].ms_limit,
-            "rotation_phase": fraction * white["rotation_phase"].ms_limit,
-            "pointing": fraction * base * probe / (added - base)}
-
-
 def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: dict) -> xr.Dataset:
     """Stationary lab-frame position variances with white noise: simulator against prediction.
 
-    Each particle starts from the predicted stationary covariance (at phase 0 of the drive), so
-    the ensemble is stationary from the start; the variance is averaged over ``n_samples`` saved
-    times after ``settle_s`` and over particles; its sigma is the spread of the per-particle
-    time averages / sqrt(n_particles).
+    Each particle starts from the predicted stationary covariance (at phase 0 of the drive;
+    :func:`~saddlectl.verification.noise_check.noise_check_case`, drawn by
+    :func:`~saddlectl.linalg.gaussian_samples`), so the ensemble is stationary from the start; the
+    variance is averaged over ``n_samples`` saved times after ``settle_s`` and over particles; its
+    sigma is the spread of the per-particle time averages / sqrt(n_particles).
     """
-    levels = check_levels(model, omega, white, params.check_fraction)
-    phase_cut = 2.5 * 2.0 * float(np.max(normal_modes(model, omega).frequencies_hz))
+    levels = check_levels(model, omega, white, fraction=params.check_fraction)
+    edge = phase_band_edge_hz(model, omega)
     duration = params.settle_s + params.sample_s
     save_every = max(1, round(params.sample_s / params.n_samples / params.dt_s))
     children = ctx.seed_sequence().spawn(len(nm.SOURCES) * len(params.check_plants) + 1)
@@ -180,25 +171,14 @@ def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: d
     runs = [(i, j) for j in range(len(sources)) for i in range(len(plants))]
     tasks = {}
     for i, j in runs:
-        source = sources[j]
-        if source == "rotation_phase":
-            # white phase noise up to 1/(2 dt) would have the dt-dependent variance S / (2 dt):
-            # band-limited to 2.5 x the highest transition frequency, predicted to second order
-            spectrum = Spectrum(unit=UNITS[source], level=levels[source], band_hz=(1e3, phase_cut))
-            response = cn.coloured_response(model, omega, {source: spectrum})
-        else:
-            spectrum = Spectrum(unit=UNITS[source], level=levels[source])
-            response = nr.white_response(model, omega, nm.NoiseLevels.only(source, levels[source]))
-        channels = ({"pointing_x": spectrum, "pointing_y": spectrum} if source == "pointing"
-                    else {source: spectrum})
-        predicted[j] = response.position_variance_m2
-        rng = np.random.default_rng(children[-1].spawn(1)[0])
-        initial = model.equilibrium_state + rng.multivariate_normal(
-            np.zeros(6), response.covariance_lab_t0, size=params.n_particles, method="eigh")
+        case = noise_check_case(model, omega, sources[j], levels[sources[j]], phase_band_edge=edge)
+        predicted[j] = case.predicted_variance_m2
+        initial = gaussian_samples(case.covariance_lab_t0, params.n_particles,
+                                   seed=children[-1].spawn(1)[0], mean=model.equilibrium_state)
         seed = int(children[i * len(sources) + j].generate_state(1)[0] % (2**31))
-        tasks[f"plant_check/{plants[i]}/{source}"] = StationaryNoiseRun(
+        tasks[f"plant_check/{plants[i]}/{sources[j]}"] = StationaryNoiseRun(
             model, omega, duration, params.dt_s, params.settle_s, save_every, params.n_particles, seed,
-            plants[i], initial, channels)
+            plants[i], initial, case.channels)
     results = ctx.map(stationary_variances, tasks, desc="plant check")
     for (i, j), key in zip(runs, tasks, strict=True):
         result = results[key]
@@ -207,18 +187,17 @@ def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: d
         survival[i, j] = result["survival_fraction"]
         simulated[i, j], sigma[i, j] = result["variance_m2"], result["sigma_m2"]
     return xr.Dataset({
-        "check_level": (("check_source",), [levels[s] for s in sources],
-                        {"units": ", ".join(f"{UNITS[s]} ({s})" for s in sources),
-                         "long_name": "white one-sided PSD of the check"}),
-        "check_predicted_m2": (("check_source", "axis"), predicted, {"units": "m^2"}),
-        "check_simulated_m2": (("check_plant", "check_source", "axis"), simulated, {"units": "m^2"}),
-        "check_ratio": (("check_plant", "check_source", "axis"), simulated / predicted[None],
+        "check_level": (("source",), [levels[s] for s in sources],
+                        {"units": PSD_UNITS, "long_name": "white one-sided PSD of the check"}),
+        "check_predicted_m2": (("source", "axis"), predicted, {"units": "m^2"}),
+        "check_simulated_m2": (("check_plant", "source", "axis"), simulated, {"units": "m^2"}),
+        "check_ratio": (("check_plant", "source", "axis"), simulated / predicted[None],
                         {"units": "1", "long_name": "simulated / predicted <r_i^2>"}),
-        "check_ratio_sigma": (("check_plant", "check_source", "axis"), sigma / predicted[None],
+        "check_ratio_sigma": (("check_plant", "source", "axis"), sigma / predicted[None],
                               {"units": "1"}),
-        "check_survival": (("check_plant", "check_source"), survival, {"units": "1"}),
+        "check_survival": (("check_plant", "source"), survival, {"units": "1"}),
     }, coords={"check_plant": ("check_plant", plants, {"units": "1"}),
-               "check_source": ("check_source", sources, {"units": "1"}),
+               "source": ("source", sources, {"units": "1"}),
                "axis": ("axis", ["x", "y", "z"], {"units": "1"})})
 
 
@@ -228,14 +207,17 @@ def _setup_noise(model, omega: float, ds: xr.Dataset, reference) -> None:
     if not tn.active:
         return
     centers = ds["band_center_hz"].values
-    for channel, spectrum in tn.spectra.items():
-        ds[f"setup_psd_{channel}"] = (("band",), spectrum.psd(centers), {"units": spectrum.unit})
+    channels = list(tn.spectra)
+    ds["setup_psd"] = (("channel", "band"), [tn.spectra[c].psd(centers) for c in channels], {
+        "units": ", ".join(f"{tn.spectra[c].unit} ({c})" for c in channels)})
+    ds.coords["channel"] = ("channel", channels, {"units": "1"})
     if not ds.attrs["ideal"] and any(nm.white_level(s) is None for s in tn.spectra.values()):
         ds.attrs["setup_noise_method"] = "not computed: coloured noise on a non-ideal trap"
         return
     response = nr.setup_noise_response(model, omega, reference_covariance=reference)
-    for source, rate in response.heating_rates_quanta_per_s.items():
-        ds[f"setup_heating_{source}"] = (("mode",), rate, {"units": "quanta/s"})
+    rates = response.heating_rates_quanta_per_s
+    ds["setup_heating_quanta_per_s"] = (("source", "mode"), [rates[s] for s in ds["source"].values],
+                                        {"units": "quanta/s"})
     ds["setup_position_variance_m2"] = (("axis",), response.position_variance_m2, {"units": "m^2"})
     ds.coords["axis"] = ("axis", ["x", "y", "z"], {"units": "1"})
     ds.attrs["setup_noise_method"] = response.method
@@ -243,30 +225,28 @@ def _setup_noise(model, omega: float, ds: xr.Dataset, reference) -> None:
 
 
 def summarize(ds: xr.Dataset) -> dict:
-    out = {key: ds.attrs[f"{source}_tolerance"] for source, key in SUMMARY_KEYS.items()}
-    out["rin_ms_stability_limit_per_hz"] = ds.attrs["relative_intensity_ms_limit"]
-    out["phase_noise_ms_stability_limit_rad2_per_hz"] = ds.attrs["rotation_phase_ms_limit"]
-    out["limited_by"] = {source: ds.attrs[f"{source}_limited_by"] for source in nm.SOURCES}
+    at = {source: ds.sel(source=source) for source in nm.SOURCES}
+    out = {key: float(at[source]["white_tolerance"]) for source, key in SUMMARY_KEYS.items()}
+    out["rin_ms_stability_limit_per_hz"] = float(at["relative_intensity"]["white_ms_limit"])
+    out["phase_noise_ms_stability_limit_rad2_per_hz"] = float(at["rotation_phase"]["white_ms_limit"])
+    out["limited_by"] = {source: str(at[source]["limited_by"].values) for source in nm.SOURCES}
     out["target_heating_quanta_per_s"] = ds.attrs["target_heating_quanta_per_s"]
     out["reference"] = ds.attrs["reference"]
-    out["reference_occupations"] = dict(zip(MODE_NAMES, ds["reference_occupation"].values.tolist(),
-                                            strict=True))
-    out["white_heating_per_unit_psd"] = {
-        source: dict(zip(MODE_NAMES, ds[f"{source}_white_heating_per_unit_psd"].values.tolist(),
-                         strict=True)) for source in nm.SOURCES}
+    out["reference_occupations"] = _per_mode(ds["reference_occupation"])
+    out["white_heating_per_unit_psd"] = {source: _per_mode(at[source]["white_heating_per_unit_psd"])
+                                         for source in nm.SOURCES}
     if ds.attrs["ideal"]:
         out["narrow_band_minimum_tolerance"] = {}
         for source in nm.SOURCES:
-            tol = np.minimum(ds[f"{source}_band_tolerance"].values.min(axis=1),
-                             ds[f"{source}_band_ms_limit"].values)
+            tol = np.minimum(at[source]["band_tolerance"].values.min(axis=1),
+                             at[source]["band_ms_limit"].values)
             b = int(np.argmin(tol))
             out["narrow_band_minimum_tolerance"][source] = {
                 "psd": float(tol[b]), "band_center_hz": float(ds["band_center_hz"].values[b])}
     if "setup_noise_ms_stable" in ds.attrs:
         out["setup_noise"] = {
             "method": ds.attrs["setup_noise_method"], "ms_stable": bool(ds.attrs["setup_noise_ms_stable"]),
-            "heating_quanta_per_s": {source: dict(zip(MODE_NAMES, ds[f"setup_heating_{source}"].values
-                                                      .tolist(), strict=True))
+            "heating_quanta_per_s": {source: _per_mode(at[source]["setup_heating_quanta_per_s"])
                                      for source in nm.SOURCES},
             "position_variance_m2": ds["setup_position_variance_m2"].values.tolist()}
     if "check_plant" in ds.coords:
@@ -274,14 +254,18 @@ def summarize(ds: xr.Dataset) -> dict:
     return out
 
 
+def _per_mode(values: xr.DataArray) -> dict[str, float]:
+    return dict(zip(MODE_NAMES, values.values.tolist(), strict=True))
+
+
 def _check_summary(ds: xr.Dataset) -> dict:
     out = {}
     for plant in ds["check_plant"].values:
-        for source in ds["check_source"].values:
-            sel = dict(check_plant=plant, check_source=source)
+        for source in ds["source"].values:
+            sel = dict(check_plant=plant, source=source)
             out[f"{plant}/{source}"] = {
-                "level": float(ds["check_level"].sel(check_source=source)),
-                "predicted_position_variance_m2": ds["check_predicted_m2"].sel(check_source=source)
+                "level": float(ds["check_level"].sel(source=source)),
+                "predicted_position_variance_m2": ds["check_predicted_m2"].sel(source=source)
                 .values.tolist(),
                 "simulated_position_variance_m2": ds["check_simulated_m2"].sel(**sel).values.tolist(),
                 "ratio": ds["check_ratio"].sel(**sel).values.tolist(),
@@ -296,20 +280,20 @@ def plot(ds: xr.Dataset) -> Figures:
     channels = {"relative_intensity": ("relative_intensity",), "rotation_phase": ("rotation_phase",),
                 "pointing": ("pointing_x", "pointing_y")}
     for ax, source in zip(axes, nm.SOURCES, strict=True):
+        at = ds.sel(source=source)
         if ds.attrs["ideal"]:
             for k, mode in enumerate(MODE_NAMES):
-                ax.loglog(f, ds[f"{source}_band_tolerance"].values[:, k], lw=1,
+                ax.loglog(f, at["band_tolerance"].values[:, k], lw=1,
                           label=f"{mode} ({ds['mode_frequency_hz'].values[k] / 1e3:.0f} kHz)")
-            limit = ds[f"{source}_band_ms_limit"].values
+            limit = at["band_ms_limit"].values
             if np.any(np.isfinite(limit)):
                 ax.loglog(f, limit, "k:", lw=1, label="mean-square stability (band)")
-        ax.axhline(ds.attrs[f"{source}_tolerance"], color="C3", ls="--",
-                   label=f"white tolerance {ds.attrs[f'{source}_tolerance']:.2g}")
+        white_tol = float(at["white_tolerance"])
+        ax.axhline(white_tol, color="C3", ls="--", label=f"white tolerance {white_tol:.2g}")
         for channel in channels[source]:
-            if f"setup_psd_{channel}" in ds:
-                ax.loglog(f, ds[f"setup_psd_{channel}"].values, color="C4", lw=2,
+            if "channel" in ds.coords and channel in ds["channel"].values:
+                ax.loglog(f, ds["setup_psd"].sel(channel=channel).values, color="C4", lw=2,
                           label=f"setup {channel}")
-        white_tol = ds.attrs[f"{source}_tolerance"]
         if math.isfinite(white_tol) and white_tol > 0:
             ax.set_ylim(white_tol / 30.0, white_tol * 1e9)
         ax.set_xlabel("frequency of a narrow band [kHz]")
