@@ -39,9 +39,12 @@ from saddlectl.config.schema import Setup, setup_value_unit
 from saddlectl.config.units import to_si, unit_registry
 from saddlectl.errors import ConfigError, PointStatus, SaddlectlError, show_value
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX
+from saddlectl.studies.task_fields import FieldSpec
 
 __all__ = [
+    "COLUMN_FIELDS",
     "DYNAMIC_KEYS",
+    "REFERENCE_FIELDS",
     "STUDY_PARAMETERS",
     "MapAxis",
     "MapColumn",
@@ -219,6 +222,19 @@ class MapColumn:
     y_values: tuple[float, ...]
 
 
+#: the fields of :func:`evaluate_column` as dataset variables (their own dimension: the second
+#: parameter's, named ``"y"`` here)
+COLUMN_FIELDS = {
+    "max_abs_multiplier": FieldSpec(("y",), "1", "largest Floquet multiplier modulus over period_s"),
+    "growth_rate_per_s": FieldSpec(("y",), "1/s", "largest real part of the Floquet exponents"),
+    "stable": FieldSpec(("y",), "1", "every mode decays (growth < -1e-3 gamma/2)", fill=False),
+    "period_s": FieldSpec(("y",), "s", "period of A(t)"),
+    "omega_rad_s": FieldSpec(("y",), "rad/s", "mean rotation rate"),
+    "frame": FieldSpec(("y",), "1", "frame of the Floquet problem", fill=""),
+    "status": FieldSpec(("y",), "1", fill=""),
+}
+
+
 def evaluate_column(column: MapColumn) -> dict:
     """Floquet analysis of one column of a map (the task function of a map).
 
@@ -308,6 +324,17 @@ class ReferencePoint:
     overrides: tuple[tuple[str, float], ...] = ()
 
 
+#: the fields of :func:`reference_point` as dataset variables (``ideal``: ``ideal_trap``)
+REFERENCE_FIELDS = {
+    "omega_c_closed_form_rad_s": FieldSpec(
+        (), "rad/s", "closed-form Omega_c (focal stiffnesses, gamma), ideal trap"),
+    "omega_c_linearised_rad_s": FieldSpec(
+        (), "rad/s", "boundary of the rotating-frame linearization at z_eq, ideal trap"),
+    "ideal_trap": FieldSpec((), "1", "no ellipticity and no modulation: the closed form applies",
+                            fill=False),
+}
+
+
 def reference_point(point: ReferencePoint) -> dict:
     """Ideal-trap stability boundaries of one setup (a task function of a map's reference curve).
 
@@ -321,17 +348,17 @@ def reference_point(point: ReferencePoint) -> dict:
         ``omega_c_closed_form_rad_s`` (closed form, focal stiffnesses and gamma),
         ``omega_c_linearised_rad_s`` (rotating-frame eigenvalues of the full linearization at z_eq),
         both of the setup without ellipticity and modulation [rad/s] (NaN on failure), and
-        ``ideal`` (the setup has neither).
+        ``ideal_trap`` (the setup has neither).
     """
     try:
         setup = point_setup(point.base_setup, dict(point.overrides))
         model = trap_model(setup)
         return {"omega_c_closed_form_rad_s": float(model.omega_c_closed_form()),
                 "omega_c_linearised_rad_s": float(model.omega_c_numerical()),
-                "ideal": _is_ideal(setup)}
+                "ideal_trap": _is_ideal(setup)}
     except SaddlectlError:
         return {"omega_c_closed_form_rad_s": math.nan, "omega_c_linearised_rad_s": math.nan,
-                "ideal": False}
+                "ideal_trap": False}
 
 
 # ------------------------------------------------------------------------------------- Monte Carlo

@@ -32,10 +32,11 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.errors import PointStatus
 from saddlectl.studies import map_tasks as maps
-from saddlectl.studies.executors import SerialExecutor, TaskFailure
+from saddlectl.studies.executors import SerialExecutor
 from saddlectl.studies.figures import OMEGA_RATIO, PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
 from saddlectl.studies.param_checks import OmegaRatioOrZero, Plant, check_steps
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.studies.task_fields import FieldSpec, gather_variables
 
 
 class AxisParams(BaseModel):
@@ -123,39 +124,11 @@ def compute(model, params: MapParams, ctx) -> xr.Dataset:
                         n_intervals=params.n_intervals)
     tasks = {f"map/{i}": maps.MapColumn(grid, xv, y.values) for i, xv in enumerate(x.values)}
     columns = ctx.map(maps.evaluate_column, tasks, desc="stability map")
-    shape = (len(x.values), len(y.values))
-    fields = {"growth_rate_per_s": np.full(shape, np.nan), "max_abs_multiplier": np.full(shape, np.nan),
-              "stable": np.zeros(shape, bool), "period_s": np.full(shape, np.nan),
-              "omega_rad_s": np.full(shape, np.nan), "frame": np.full(shape, "", dtype=object),
-              "status": np.full(shape, "", dtype=object)}
-    for i, key in enumerate(tasks):
-        column = columns[key]
-        if isinstance(column, TaskFailure):
-            fields["status"][i, :] = PointStatus.FAILED.describe(f"task {column.message}")
-            continue
-        for name, array in fields.items():
-            array[i, :] = column[name]
-
-    coords = {x.dim: (x.dim, np.asarray(x.values), {"units": x.units, "parameter": x.param,
-                                                     "scale": x.scale}),
-              y.dim: (y.dim, np.asarray(y.values), {"units": y.units, "parameter": y.param,
-                                                     "scale": y.scale})}
-    dims = (x.dim, y.dim)
-    data = {
-        "max_abs_multiplier": (dims, fields["max_abs_multiplier"], {
-            "units": "1", "long_name": "largest Floquet multiplier modulus over period_s"}),
-        "growth_rate_per_s": (dims, fields["growth_rate_per_s"], {
-            "units": "1/s", "long_name": "largest real part of the Floquet exponents"}),
-        "stable": (dims, fields["stable"], {
-            "units": "1", "long_name": "every mode decays (growth < -1e-3 gamma/2)"}),
-        "period_s": (dims, fields["period_s"], {"units": "s", "long_name": "period of A(t)"}),
-        "omega_rad_s": (dims, fields["omega_rad_s"], {"units": "rad/s",
-                                                      "long_name": "mean rotation rate"}),
-        "frame": (dims, fields["frame"].astype(str), {"units": "1",
-                                                      "long_name": "frame of the Floquet problem"}),
-        "status": (dims, fields["status"].astype(str), {"units": "1"}),
-    }
-
+    specs = {name: spec._replace(dims=(y.dim,)) for name, spec in maps.COLUMN_FIELDS.items()}
+    data = gather_variables(columns, list(tasks), specs, dims=(x.dim,),
+                            sizes={x.dim: len(x.values), y.dim: len(y.values)})
+    coords = {axis.dim: (axis.dim, np.asarray(axis.values), {"units": axis.units, "parameter": axis.param,
+                                                            "scale": axis.scale}) for axis in (x, y)}
     omega_axis, other = _omega_axis(x, y)
     if omega_axis is not None:
         ref_tasks = {f"ref/{k}": maps.ReferencePoint(base, () if other.is_omega else ((other.param, v),))
@@ -164,58 +137,27 @@ def compute(model, params: MapParams, ctx) -> xr.Dataset:
         # here (a fresh worker would spend seconds deriving it again)
         refs = ctx.map(maps.reference_point, ref_tasks, desc="reference boundary",
                        executor=SerialExecutor())
-        closed = np.full(len(other.values), np.nan)
-        linear = np.full(len(other.values), np.nan)
-        ideal = np.zeros(len(other.values), bool)
-        for k, key in enumerate(ref_tasks):
-            ref = refs[key]
-            if isinstance(ref, TaskFailure):
-                continue
-            closed[k], linear[k], ideal[k] = (ref["omega_c_closed_form_rad_s"],
-                                              ref["omega_c_linearised_rad_s"], ref["ideal"])
-        data["omega_c_closed_form_rad_s"] = ((other.dim,), closed, {
-            "units": "rad/s", "long_name": "closed-form Omega_c (focal stiffnesses, gamma), ideal trap"})
-        data["omega_c_linearised_rad_s"] = ((other.dim,), linear, {
-            "units": "rad/s",
-            "long_name": "boundary of the rotating-frame linearization at z_eq, ideal trap"})
-        data["ideal_trap"] = ((other.dim,), ideal, {
-            "units": "1", "long_name": "no ellipticity and no modulation: the closed form applies"})
-
+        data.update(gather_variables(refs, list(ref_tasks), maps.REFERENCE_FIELDS, dims=(other.dim,)))
     mc = params.monte_carlo
     if mc.enabled:
-        ix, iy = maps.subgrid_indices(shape[0], mc.n_x), maps.subgrid_indices(shape[1], mc.n_y)
-        children = ctx.seed_sequence().spawn(shape[0] * shape[1])
-        mc_tasks = {}
-        for i in ix:
-            for j in iy:
-                seed = int(children[i * shape[1] + j].generate_state(1)[0])
-                mc_tasks[f"mc/{i},{j}"] = maps.MapPoint(
-                    grid, x.values[i], y.values[j], seed, mc.n_particles, mc.duration_s, mc.dt_s,
-                    mc.plant, mc.center_radius_waists)
-        results = ctx.map(maps.map_monte_carlo, mc_tasks, desc="Monte Carlo check")
-        survival = np.full((ix.size, iy.size), np.nan)
-        centre = np.full((ix.size, iy.size), np.nan)
-        status = np.full((ix.size, iy.size), "", dtype=object)
-        for a, i in enumerate(ix):
-            for b, j in enumerate(iy):
-                r = results[f"mc/{i},{j}"]
-                if isinstance(r, TaskFailure):
-                    status[a, b] = PointStatus.FAILED.describe(f"task {r.message}")
-                else:
-                    survival[a, b], centre[a, b] = r["survival_fraction"], r["center_fraction"]
-                    status[a, b] = r["status"]
+        ix, iy = maps.subgrid_indices(len(x.values), mc.n_x), maps.subgrid_indices(len(y.values), mc.n_y)
+        children = ctx.seed_sequence().spawn(len(x.values) * len(y.values))
+        mc_tasks = {f"mc/{i},{j}": maps.MapPoint(
+            grid, x.values[i], y.values[j], int(children[i * len(y.values) + j].generate_state(1)[0]),
+            mc.n_particles, mc.duration_s, mc.dt_s, mc.plant, mc.center_radius_waists)
+            for i in ix for j in iy}
         mx, my = f"{x.dim}_mc", f"{y.dim}_mc"
+        results = ctx.map(maps.map_monte_carlo, mc_tasks, desc="Monte Carlo check")
+        within = (f"after {mc.duration_s:g} s ({mc.plant} plant)")
+        specs = {"survival_fraction": FieldSpec((), "1", f"fraction of {mc.n_particles} particles "
+                                                         f"within 3 w0 {within}"),
+                 "center_fraction": FieldSpec((), "1", f"fraction of {mc.n_particles} particles within "
+                                              f"{mc.center_radius_waists:g} w0 of the equilibrium {within}"),
+                 "status": FieldSpec((), "1", fill="")}
+        data.update(gather_variables(results, list(mc_tasks), specs, dims=(mx, my),
+                                     sizes={mx: ix.size, my: iy.size}, prefix="mc_"))
         coords[mx] = (mx, np.asarray(x.values)[ix], {"units": x.units, "parameter": x.param})
         coords[my] = (my, np.asarray(y.values)[iy], {"units": y.units, "parameter": y.param})
-        data["mc_survival_fraction"] = ((mx, my), survival, {
-            "units": "1", "long_name": f"fraction of {mc.n_particles} particles within 3 w0 after "
-                                       f"{mc.duration_s:g} s ({mc.plant} plant)"})
-        data["mc_center_fraction"] = ((mx, my), centre, {
-            "units": "1", "long_name": f"fraction of {mc.n_particles} particles within "
-                                       f"{mc.center_radius_waists:g} w0 of the equilibrium after "
-                                       f"{mc.duration_s:g} s ({mc.plant} plant)"})
-        data["mc_status"] = ((mx, my), status.astype(str), {"units": "1"})
-
     attrs = {"omega_c_ref_rad_s": omega_c, "omega_ratio": params.omega_ratio,
              "x_parameter": x.param, "y_parameter": y.param, "x_scale": x.scale,
              "y_scale": y.scale, "damping_rate_per_s": model.damping_rate_per_s,
