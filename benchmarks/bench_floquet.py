@@ -74,17 +74,15 @@ def main():
     oc = model.omega_c_closed_form()
     ellipticities = np.linspace(0.0, 0.3, args.n)
     ratios = np.linspace(0.5, 3.0, args.n)
-    common = {"base_setup": model.setup.model_dump_json(), "x_param": "beam.ellipticity",
-              "y_param": "omega_ratio", "omega_c_ref_rad_s": oc, "omega_rad_s": oc,
-              "frame": "auto", "max_multiple": 64, "floquet": {}}
+    grid = maps.MapGrid(model.setup.model_dump_json(), "beam.ellipticity", "omega_ratio", oc, oc)
     # warm up: TrapModel, Fourier series, numba kernels (loaded from their disk cache)
-    maps.evaluate_column({**common, "x_value": 0.1, "y_values": (1.0, 2.0)})
+    maps.evaluate_column(maps.MapColumn(grid, 0.1, (1.0, 2.0)))
     max_abs = np.empty((args.n, args.n))
     fast_total = math.inf
     for _ in range(args.repeat):  # best of the repeats: the machine may be shared
         t0 = time.perf_counter()
         for i, e in enumerate(ellipticities):
-            column = maps.evaluate_column({**common, "x_value": float(e), "y_values": tuple(ratios)})
+            column = maps.evaluate_column(maps.MapColumn(grid, float(e), tuple(ratios)))
             max_abs[i] = column["max_abs_multiplier"]
         fast_total = min(fast_total, time.perf_counter() - t0)
     fast_per_point = fast_total / args.n**2

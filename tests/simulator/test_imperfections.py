@@ -385,11 +385,9 @@ def test_power_modulated_drive_is_accepted_and_recorded(table1):
 
 def test_map_monte_carlo_with_ellipticity_and_power_modulation_is_ok(table1):
     oc = table1.omega_c_closed_form()
-    item = {"base_setup": table1.setup.model_dump_json(), "x_param": "beam.ellipticity",
-            "x_value": 0.1, "y_param": "modulation.power_depth", "y_value": 0.1,
-            "omega_c_ref_rad_s": oc, "omega_rad_s": 1.5 * oc, "n_particles": 2,
-            "duration_s": 2e-6, "dt_s": 1e-8, "plant": "linear", "seed": 3}
-    item["base_setup"] = maps.point_setup(item["base_setup"], {
+    base = maps.point_setup(table1.setup.model_dump_json(), {
         "modulation.power_frequency": 2e5}).model_dump_json()
-    out = maps.monte_carlo_point(item)
+    grid = maps.MapGrid(base, "beam.ellipticity", "modulation.power_depth", oc, 1.5 * oc)
+    out = maps.map_monte_carlo(maps.MapPoint(grid, 0.1, 0.1, seed=3, n_particles=2, duration_s=2e-6,
+                                             dt_s=1e-8, plant="linear"))
     assert out["status"] == "ok" and out["survival_fraction"] == 1.0

@@ -30,12 +30,10 @@ STUDY = STUDIES / "map_ellipticity.yaml"
 
 def map_tasks(table1, n_columns=3):
     oc = table1.omega_c_closed_form()
-    common = {"base_setup": table1.setup.model_dump_json(), "x_param": "beam.ellipticity",
-              "y_param": "omega_ratio", "omega_c_ref_rad_s": oc, "omega_rad_s": oc,
-              "frame": "auto", "max_multiple": 64, "floquet": {}}
-    tasks = {f"map/{i}": {**common, "x_value": float(e), "y_values": (0.6, 0.93, 1.5)}
+    grid = maps.MapGrid(table1.setup.model_dump_json(), "beam.ellipticity", "omega_ratio", oc, oc)
+    tasks = {f"map/{i}": maps.MapColumn(grid, float(e), (0.6, 0.93, 1.5))
              for i, e in enumerate(np.linspace(0.0, 0.3, n_columns))}
-    tasks["broken"] = {"x_param": "beam.ellipticity"}  # raises KeyError inside the task
+    tasks["broken"] = maps.ReferencePoint("{}")  # not a column: raises AttributeError inside the task
     return tasks
 
 
@@ -56,7 +54,7 @@ def check_same(results, reference):
 
 def test_a_failing_task_is_a_failure_not_an_abort(serial_results):
     broken = serial_results["broken"]
-    assert isinstance(broken, TaskFailure) and broken.message.startswith("KeyError")
+    assert isinstance(broken, TaskFailure) and broken.message.startswith("AttributeError")
     column = serial_results["map/2"]
     assert column["status"] == ["ok"] * 3
     assert column["stable"] == [False, False, True]
@@ -99,7 +97,7 @@ def test_checkpoint_interrupt_and_resume_recomputes_nothing_done(tmp_path, table
     def interrupted(item):
         if len(calls) == 2:
             raise KeyboardInterrupt
-        calls.append(item["x_value"])
+        calls.append(item.x_value)
         return maps.evaluate_column(item)
 
     with pytest.raises(KeyboardInterrupt):
@@ -109,7 +107,7 @@ def test_checkpoint_interrupt_and_resume_recomputes_nothing_done(tmp_path, table
     computed = []
 
     def counting(item):
-        computed.append(item.get("x_value"))
+        computed.append(getattr(item, "x_value", None))
         return maps.evaluate_column(item)
 
     resumed = Checkpoint(path, "abc", resume=True)
@@ -139,7 +137,7 @@ def test_cli_resume_after_an_interruption(tmp_path, capsys, monkeypatch):
     def interrupted(item):
         if len(calls) == 2:
             raise KeyboardInterrupt
-        calls.append(item["x_value"])
+        calls.append(item.x_value)
         return original(item)
 
     monkeypatch.setattr(maps, "evaluate_column", interrupted)
@@ -149,7 +147,7 @@ def test_cli_resume_after_an_interruption(tmp_path, capsys, monkeypatch):
     computed = []
 
     def counting(item):
-        computed.append(item["x_value"])
+        computed.append(item.x_value)
         return original(item)
 
     monkeypatch.setattr(maps, "evaluate_column", counting)
@@ -244,7 +242,7 @@ def test_an_edited_record_is_recomputed_with_one_note(tmp_path, table1, serial_r
     computed = []
 
     def counting(item):
-        computed.append(item.get("x_value"))
+        computed.append(getattr(item, "x_value", None))
         return maps.evaluate_column(item)
 
     with pytest.warns(ConfigWarning) as notes:
@@ -254,7 +252,7 @@ def test_an_edited_record_is_recomputed_with_one_note(tmp_path, table1, serial_r
         "checksum does not match) and are recomputed"]
     assert resumed.loaded == 2 and "map/1" not in resumed.done
     results = run_tasks(counting, tasks, checkpoint=resumed)
-    assert computed == [tasks["map/1"]["x_value"], None]  # the edited column and the failed task
+    assert computed == [tasks["map/1"].x_value, None]  # the edited column and the failed task
     check_same(results, serial_results)
     # the file holds the recomputed record again, with its checksum
     with warnings.catch_warnings():

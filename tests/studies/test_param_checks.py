@@ -150,7 +150,7 @@ def test_failed_tasks_end_the_run_with_exit_1_and_keep_the_results(tmp_path, mon
     x_values = [0.0, 0.25, 0.5]
 
     def failing(item):
-        if item["x_value"] == x_values[1]:
+        if item.x_value == x_values[1]:
             raise RuntimeError("injected failure")
         return evaluate(item)
 

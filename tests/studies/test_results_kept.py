@@ -319,7 +319,7 @@ def test_an_interrupted_run_is_kept_until_resume_or_overwrite(tmp_path, capsys, 
         def task(item):
             if len(calls) == n:
                 raise KeyboardInterrupt
-            calls.append(item["x_value"])
+            calls.append(item.x_value)
             return original(item)
         return task
 

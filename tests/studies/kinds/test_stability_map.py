@@ -1,5 +1,6 @@
 """Stability maps: grid parameters, dataset layout, reference boundaries, per-point status, Monte Carlo."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -117,11 +118,9 @@ def test_a_bad_point_gets_a_status_and_the_rest_of_the_map_is_computed(table1):
 @pytest.mark.parametrize(("key", "value"), [("modulation.power_depth", 0.1),
                                             ("beam.ellipticity", 0.1)])
 def test_power_modulation_and_ellipticity_run_in_the_monte_carlo_check(table1, key, value):
-    item = {"base_setup": table1.setup.model_dump_json(), "x_param": key, "x_value": value,
-            "y_param": "modulation.power_frequency", "y_value": 1e5, "omega_c_ref_rad_s": 1.0,
-            "omega_rad_s": 1e6, "n_particles": 2, "duration_s": 1e-6, "dt_s": 1e-8,
-            "plant": "full", "seed": 1}
-    out = maps.monte_carlo_point(item)
+    grid = maps.MapGrid(table1.setup.model_dump_json(), key, "modulation.power_frequency", 1.0, 1e6)
+    out = maps.map_monte_carlo(maps.MapPoint(grid, value, 1e5, seed=1, n_particles=2, duration_s=1e-6,
+                                             dt_s=1e-8, plant="full"))
     assert out == {"survival_fraction": 1.0, "center_fraction": out["center_fraction"],
                    "status": "ok"}
     assert 0.0 <= out["center_fraction"] <= 1.0
@@ -150,12 +149,12 @@ def test_monte_carlo_survival_agrees_with_floquet(table1):
 def test_monte_carlo_with_rotation_modulation_escapes_only_inside_the_tongue(table1):
     """Omega(t) modulated at 2 f_slow (520 kHz) ejects the particles; at 274 kHz they stay."""
     oc = table1.omega_c_closed_form()
-    item = {"base_setup": table1.setup.model_dump_json(), "x_param": "modulation.rotation_frequency",
-            "y_param": "modulation.rotation_depth", "y_value": 0.15, "omega_c_ref_rad_s": oc,
-            "omega_rad_s": 1.5 * oc, "n_particles": 4, "duration_s": 0.2e-3, "dt_s": 10e-9,
-            "plant": "linear", "seed": 5}
-    inside = maps.monte_carlo_point({**item, "x_value": 520e3})
-    outside = maps.monte_carlo_point({**item, "x_value": 274e3})
+    grid = maps.MapGrid(table1.setup.model_dump_json(), "modulation.rotation_frequency",
+                        "modulation.rotation_depth", oc, 1.5 * oc)
+    point = maps.MapPoint(grid, 0.0, 0.15, seed=5, n_particles=4, duration_s=0.2e-3, dt_s=10e-9,
+                          plant="linear")
+    inside = maps.map_monte_carlo(dataclasses.replace(point, x_value=520e3))
+    outside = maps.map_monte_carlo(dataclasses.replace(point, x_value=274e3))
     assert inside == {"survival_fraction": 0.0, "center_fraction": 0.0, "status": "ok"}
     assert outside == {"survival_fraction": 1.0, "center_fraction": 1.0, "status": "ok"}
     growth = run_map(table1, x={"param": "modulation.rotation_frequency", "values": [274e3, 520e3]},
