@@ -554,7 +554,7 @@ def _run_chunk(chunk: _Chunk) -> list[Any]:
     return out
 
 
-def check_payloads(tasks: Mapping[str, Any], *, allow_mappings: bool = False) -> None:
+def check_payloads(tasks: Mapping[str, Any]) -> None:
     """Refuse task payloads that are not typed: each must be a frozen dataclass instance.
 
     A frozen dataclass per kind of task says what a task needs (its fields), pickles by reference
@@ -563,8 +563,6 @@ def check_payloads(tasks: Mapping[str, Any], *, allow_mappings: bool = False) ->
     Parameters
     ----------
     tasks : mapping of str to payload
-    allow_mappings : bool
-        Accept plain mappings too (the untyped ``item: dict`` payloads of kinds not converted yet).
 
     Raises
     ------
@@ -573,7 +571,7 @@ def check_payloads(tasks: Mapping[str, Any], *, allow_mappings: bool = False) ->
     """
     for key, item in tasks.items():
         params = getattr(type(item), "__dataclass_params__", None)
-        if (params is None or not params.frozen) and not (allow_mappings and isinstance(item, Mapping)):
+        if params is None or not params.frozen:
             raise TypeError(f"task {key!r}: the payload is a {type(item).__name__}, expected an "
                             "instance of a frozen dataclass (@dataclass(frozen=True))")
 

@@ -89,8 +89,7 @@ class StudyContext:
 
         Every sweep and ensemble of a kind goes through here. An ``item`` is the task's typed
         payload: an instance of a frozen dataclass that carries everything the task needs, its
-        seed included (plain mappings are still accepted from kinds not converted yet; see
-        :func:`saddlectl.studies.executors.check_payloads`). ``fn`` returns a JSON-able value
+        seed included (:func:`saddlectl.studies.executors.check_payloads`). ``fn`` returns a JSON-able value
         (lists, numbers, strings, arrays: the checkpoint records it losslessly).
 
         See :func:`saddlectl.studies.executors.run_tasks`: keys must be stable across runs (they
@@ -103,11 +102,11 @@ class StudyContext:
         Raises
         ------
         TypeError
-            A payload that is neither a frozen dataclass instance nor a mapping.
+            A payload that is not a frozen dataclass instance.
         """
         from saddlectl.studies.executors import TaskFailure, check_payloads, run_tasks
 
-        check_payloads(tasks, allow_mappings=True)
+        check_payloads(tasks)
         results = run_tasks(fn, tasks, executor=executor or self.executor,
                             checkpoint=self.checkpoint, progress=self.progress, desc=desc,
                             chunk_size=chunk_size)

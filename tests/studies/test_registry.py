@@ -85,7 +85,6 @@ def test_typed_payloads_and_failures_per_task_in_a_chunk():
         check_payloads({"a": _Typed(1.0), "b": _Mutable(2.0)})
     with pytest.raises(TypeError, match="task 'a': the payload is a dict"):
         check_payloads({"a": {"x": 1.0}})
-    check_payloads({"a": {"x": 1.0}}, allow_mappings=True)
     with pytest.raises(TypeError, match="task 'a': the payload is a list"):
         StudyContext(show_progress=False).map(_square, {"a": [1.0]})
     results = run_tasks(_square, {"a": _Typed(2.0), "b": _Typed(-1.0), "c": _Typed(3.0)},
