@@ -1,8 +1,13 @@
-"""Study kind ``field``: the paper's Figs. 2 and 3 (intensity at the focus and cuts along x', y', z)."""
+"""Study kind ``field``: the paper's Figs. 2 and 3 (intensity at the focus and cuts along x', y', z).
+
+Each saddle angle's map of the focal plane is a task (:class:`FieldMap`, :func:`field_map_task`)
+sent through :meth:`~saddlectl.studies.registry.StudyContext.map` in chunks of :data:`CHUNK_SIZE`.
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Annotated
 
 import numpy as np
@@ -10,8 +15,13 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field
 
 from saddlectl.physics.field import NUMPY, intensity
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
+
+#: maps sent to a worker at once
+CHUNK_SIZE = 8
 
 #: a saddle angle [rad]: one turn either way (the pattern repeats every pi)
 Angle = Annotated[float, Field(ge=-2 * math.pi, le=2 * math.pi, allow_inf_nan=False)]
@@ -31,13 +41,42 @@ class FieldParams(BaseModel):
                                      description="half-length of the z cut [z_R]")
 
 
+@dataclass(frozen=True)
+class FieldMap:
+    """Task payload of :func:`field_map_task`.
+
+    Attributes
+    ----------
+    setup_json : str
+        The setup (JSON).
+    theta_rad : float
+        Saddle angle [rad].
+    grid_m : tuple of float
+        Coordinates of the square grid along x and y [m].
+    """
+
+    setup_json: str
+    theta_rad: float
+    grid_m: tuple[float, ...]
+
+
+def field_map_task(task: FieldMap) -> np.ndarray:
+    """Intensity [W/m^2] in the focal plane (lab frame), ``(y, x)`` on the grid (a task function)."""
+    g = np.asarray(task.grid_m)
+    xx, yy = np.meshgrid(g, g, indexing="xy")
+    return intensity(model_of(task.setup_json).beam, xx, yy, 0.0, task.theta_rad, NUMPY)
+
+
 def compute(model, params: FieldParams, ctx) -> xr.Dataset:
     beam = model.beam
     w0, zr = beam.waist_m, beam.rayleigh_range_m
     g = np.linspace(-params.extent_waists * w0, params.extent_waists * w0, params.n_grid)
-    xx, yy = np.meshgrid(g, g, indexing="xy")
-    maps = np.array([intensity(beam, xx, yy, 0.0, th, NUMPY)
-                     for th in ctx.progress(params.thetas_rad, "field maps")])
+    text = setup_json(model)
+    tasks = {f"theta/{k}": FieldMap(text, float(th), tuple(g.tolist()))
+             for k, th in enumerate(params.thetas_rad)}
+    results = ctx.map(field_map_task, tasks, desc="field maps", chunk_size=CHUNK_SIZE)
+    maps = np.array([np.full((g.size, g.size), np.nan) if isinstance(r, TaskFailure) else r
+                     for r in results.values()])
     s = np.linspace(-params.extent_waists * w0, params.extent_waists * w0, params.n_cut)
     zs = np.linspace(-params.z_extent_rayleigh * zr, params.z_extent_rayleigh * zr, params.n_cut)
     zeros = np.zeros_like(s)

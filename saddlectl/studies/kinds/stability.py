@@ -1,14 +1,25 @@
-"""Study kind ``stability``: Omega_c and the eigenvalue real parts against Omega / Omega_c."""
+"""Study kind ``stability``: Omega_c and the eigenvalue real parts against Omega / Omega_c.
+
+Each rotation rate is a task (:class:`EigenvaluePoint`, :func:`eigenvalue_task`) sent through
+:meth:`~saddlectl.studies.registry.StudyContext.map` in chunks of :data:`CHUNK_SIZE`.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, new_figure
 from saddlectl.studies.param_checks import OmegaRatio, OmegaRatioOrZero
+from saddlectl.studies.payloads import model_of, setup_json
 from saddlectl.studies.registry import StudyKind, register
+
+#: rotation rates sent to a worker at once (each is microseconds of work)
+CHUNK_SIZE = 64
 
 
 class StabilityParams(BaseModel):
@@ -27,13 +38,31 @@ class StabilityParams(BaseModel):
         return self
 
 
+@dataclass(frozen=True)
+class EigenvaluePoint:
+    """Task payload of :func:`eigenvalue_task`: the setup (JSON) and one rotation rate [rad/s]."""
+
+    setup_json: str
+    omega_rad_s: float
+
+
+def eigenvalue_task(point: EigenvaluePoint) -> np.ndarray:
+    """The 6 eigenvalues [1/s] of the rotating-frame matrix at one rate, by decreasing real part
+    (ties by increasing imaginary part) (a task function)."""
+    values = np.linalg.eigvals(model_of(point.setup_json).rotating_frame_matrices(point.omega_rad_s)[0])
+    return values[np.lexsort((values.imag, -values.real))]
+
+
 def compute(model, params: StabilityParams, ctx) -> xr.Dataset:
     omega_c = model.omega_c_closed_form()
     ratios = np.linspace(params.omega_ratio_min, params.omega_ratio_max, params.n_omega)
-    eig = np.empty((ratios.size, 6), dtype=complex)
-    for i, ratio in enumerate(ctx.progress(ratios, "eigenvalues")):
-        values = np.linalg.eigvals(model.rotating_frame_matrices(ratio * omega_c)[0])
-        eig[i] = values[np.lexsort((values.imag, -values.real))]
+    text = setup_json(model)
+    tasks = {f"omega/{i}": EigenvaluePoint(text, float(ratio * omega_c)) for i, ratio in enumerate(ratios)}
+    results = ctx.map(eigenvalue_task, tasks, desc="eigenvalues", chunk_size=CHUNK_SIZE)
+    eig = np.full((ratios.size, 6), np.nan, dtype=complex)
+    for i, result in enumerate(results.values()):
+        if not isinstance(result, TaskFailure):
+            eig[i] = result
     omega_lin = model.omega_c_numerical()
     return xr.Dataset(
         {
