@@ -94,7 +94,10 @@ def test_overwrite_replaces_the_results_once_the_new_ones_are_written(tmp_path, 
     monkeypatch.setattr(runner, "write_dataset", full)
     code, _, err = quick(capsys, tmp_path, "--overwrite", "--set", "params.n_omega=9")
     assert code == 2 and "No space left on device" in one_line_error(err)
-    assert snapshot(folder) == before
+    # the results stay; the checkpoint holds the new run's finished tasks (for --resume)
+    after = snapshot(folder)
+    assert after.pop(runner.CHECKPOINT_FILE) != before.pop(runner.CHECKPOINT_FILE)
+    assert after == before
     assert not (folder / runner.STAGING_DIR).exists()
     monkeypatch.undo()
 
@@ -291,7 +294,7 @@ def test_a_results_folder_removed_during_the_run(tmp_path, capsys, monkeypatch):
         f"task in {runner.CHECKPOINT_FILE}); nothing is kept: rerun the study\n")
     assert not folder.exists()  # not silently made again
 
-    # a study without tasks: the folder goes between the computation and the final write
+    # the folder goes between the computation and the final write
     prepared = runner.prepare(QUICK, smoke=True)
     compute = prepared.kind.compute
 
@@ -356,7 +359,8 @@ def test_overwrite_removes_the_checkpoint_of_an_earlier_run(tmp_path, capsys):
     assert code == 2 and "holds the checkpoint of an interrupted run (its finished tasks in" in \
         one_line_error(err)
     assert quick(capsys, tmp_path, "--overwrite")[0] == 0
-    assert not (folder / runner.CHECKPOINT_FILE).exists()  # quickstart has no tasks: it was stale
+    # the stale checkpoint is gone: the one there is this run's
+    assert "0123456789abcdef" not in (folder / runner.CHECKPOINT_FILE).read_text()
 
 
 # ------------------------------------------------------------------ exports on unusable targets
