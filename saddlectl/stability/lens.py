@@ -36,7 +36,7 @@ class LensPoint:
     Attributes
     ----------
     transmission : float
-        Power at the focus / power in the pupil [1].
+        Power at the focus / power in the pupil [1] (1 for the paraxial model: no aperture).
     omega_rad_s : tuple of float
         Orientation-averaged focal frequencies along x', y', z [rad/s], signed: negative where the
         curvature traps (x' negative: no saddle).
@@ -95,7 +95,7 @@ def lens_point(model, *, omega_ratios=(), floquet: bool = True) -> LensPoint:
            "growth_per_s": (math.nan,) * len(ratios), "status": PointStatus.OK.describe()}
     try:
         stiffness = model.focal_stiffness()
-        out["transmission"] = model.beam.transmission
+        out["transmission"] = getattr(model.beam, "transmission", 1.0)  # paraxial: no aperture
         out["omega_x2"] = float(stiffness[0])
         out["omega_rad_s"] = tuple(math.copysign(math.sqrt(abs(w2)), w2) for w2 in stiffness)
         omega_c = model.omega_c_closed_form()

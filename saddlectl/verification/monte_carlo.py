@@ -98,11 +98,12 @@ def monte_carlo_point(model, *, omega, duration_s: float, dt_s: float, n_particl
     Raises
     ------
     ConfigError
-        A negative ``settle_s`` or a non-positive ``center_radius_m`` (and what
+        ``settle_s`` outside [0, ``duration_s``) or a non-positive ``center_radius_m`` (and what
         :func:`~saddlectl.simulator.core.simulate` refuses).
     """
-    if not settle_s >= 0:
-        raise ConfigError(f"settle_s: got {settle_s!r}, expected a time >= 0 s")
+    if not 0 <= settle_s < duration_s:
+        raise ConfigError(f"settle_s: got {settle_s!r}, expected a time in [0, duration_s = "
+                          f"{duration_s!r}) s")
     if center_radius_m is not None and not center_radius_m > 0:
         raise ConfigError(f"center_radius_m: got {center_radius_m!r}, expected a radius > 0 m")
     if save_every is None:
