@@ -6,7 +6,8 @@ holds it is :mod:`saddlectl.stability.floquet_analysis`. The names below are imp
 (the lab-frame model needs CasADi); everything else stays importable from its module
 (:mod:`~saddlectl.stability.floquet_analysis`, :mod:`~saddlectl.stability.lab_frame`,
 :mod:`~saddlectl.stability.noise_model`, :mod:`~saddlectl.stability.noise_response`,
-:mod:`~saddlectl.stability.coloured_noise`, :mod:`~saddlectl.stability.threshold`).
+:mod:`~saddlectl.stability.coloured_noise`, :mod:`~saddlectl.stability.threshold`,
+:mod:`~saddlectl.stability.lens`).
 """
 
 from typing import TYPE_CHECKING

@@ -14,6 +14,9 @@ what a layer below predicted lives here (the layers below never import the simul
 * :mod:`~saddlectl.verification.force_tone`: the force-tone check of the force sensitivity;
 * :mod:`~saddlectl.verification.ensemble_runs`: the ensembles of the paper's figures (radius and
   survival against Omega, PSDs, step convergence) as one function per point.
+* :mod:`~saddlectl.verification.monte_carlo`: the one Monte Carlo point (survival, centring, lab
+  variances with their sigma) and the check of a periodic stationary state;
+* :mod:`~saddlectl.verification.noise_check`: the levels and predictions of the noise-tolerance check.
 
 Import from the modules (this face loads none of them).
 """
