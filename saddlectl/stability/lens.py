@@ -7,7 +7,8 @@ the closed-form Omega_c of that average shape, the axial equilibrium, and for a 
 polarisation (whose focus changes shape as it turns: a modulation at 2 Omega in the rotating
 frame) the exact Floquet threshold (:func:`~saddlectl.stability.threshold.omega_c_floquet`) and the
 Floquet growth rate over a range of Omega / Omega_c. :func:`saddle_limit` interpolates the filling
-factor where the saddle ends, and :func:`setup_lens_window` evaluates the lens's feasibility
+factor where the saddle ends, :func:`paraxial_reference` gives the paraxial model's focal
+frequencies and Omega_c as the reference, and :func:`setup_lens_window` evaluates the lens's feasibility
 window (:func:`saddlectl.physics.lens_window.lens_window`) for a setup's beam, lens and particle.
 """
 
@@ -18,7 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from saddlectl.config.loading import validate_setup
 from saddlectl.errors import PointStatus, SaddlectlError
+from saddlectl.model import TrapModel
 from saddlectl.physics import particle
 from saddlectl.physics.field import beam_spec
 from saddlectl.physics.focusing import lens_of
@@ -26,7 +29,7 @@ from saddlectl.physics.lens_window import LensWindow, lens_window
 from saddlectl.stability.lab_frame import lab_frame_system
 from saddlectl.stability.threshold import omega_c_floquet
 
-__all__ = ["LensPoint", "lens_point", "saddle_limit", "setup_lens_window"]
+__all__ = ["LensPoint", "lens_point", "paraxial_reference", "saddle_limit", "setup_lens_window"]
 
 
 @dataclass(frozen=True)
@@ -161,3 +164,24 @@ def setup_lens_window(setup) -> LensWindow:
     alpha = particle.POLARIZABILITIES[p.polarizability](p.radius, n, setup.laser.wavelength)
     return lens_window(beam_spec(setup), lens_of(setup), re_alpha=alpha.real,
                        sigma_ext_m2=particle.extinction_cross_section(alpha, setup.laser.wavelength))
+
+
+def paraxial_reference(setup) -> tuple[list[float], float]:
+    """The paraxial LG model of a setup's beam (gradient force only): the reference of a real lens.
+
+    Parameters
+    ----------
+    setup : Setup
+        A validated setup (any focusing model).
+
+    Returns
+    -------
+    omega_rad_s : list of float
+        Focal frequencies along x', y', z [rad/s] (moduli).
+    omega_c_rad_s : float
+        Closed-form Omega_c [rad/s].
+    """
+    reference = TrapModel(validate_setup(setup.model_dump(mode="json"), {
+        "forces.scattering": False, "beam.focusing.model": "paraxial"}, notify=False))
+    return ([math.sqrt(abs(w2)) for w2 in reference.focal_stiffness()],
+            reference.omega_c_closed_form())

@@ -1,5 +1,5 @@
-"""Task functions of the studies: stability maps (Floquet multipliers of the lab-frame saddle over a grid
-of two parameters, their grids and setup checks) and the plant check of ``noise_tolerance``.
+"""Task functions of the stability maps: Floquet multipliers of the lab-frame saddle over a grid of two
+parameters, their grids and setup checks.
 
 A map sweeps two parameters, each either a study parameter -- ``omega_ratio`` (the mean rotation
 rate in units of the closed-form Omega_c of the reference setup) or ``omega`` (rad/s) -- or any
@@ -51,14 +51,12 @@ __all__ = [
     "MapGrid",
     "MapPoint",
     "ReferencePoint",
-    "StationaryNoiseRun",
     "check_grid_setups",
     "evaluate_column",
     "map_axis",
     "map_monte_carlo",
     "point_setup",
     "reference_point",
-    "stationary_variances",
     "structural_setup",
 ]
 
@@ -463,66 +461,6 @@ def summarize_status(status: np.ndarray) -> dict[str, Any]:
     failed = [s for s in flat if PointStatus.of(s) is not PointStatus.OK]
     return {"n_points": int(flat.size), "n_failed": len(failed),
             "first_failure": failed[0] if failed else None}
-
-
-# ------------------------------------------------------------------------- noise plant check
-@dataclass(frozen=True)
-class StationaryNoiseRun:
-    """One run of the plant check of ``noise_tolerance`` (payload of :func:`stationary_variances`).
-
-    Attributes
-    ----------
-    model : TrapModel
-        The plant.
-    omega_rad_s : float
-        Rotation rate [rad/s].
-    duration_s, dt_s : float
-        Simulated time and integrator step [s].
-    settle_s : float
-        Snapshots from this time [s] on are averaged.
-    save_every : int
-        Steps between snapshots.
-    n_particles, seed, plant
-        See :func:`saddlectl.simulator.simulate`.
-    initial : numpy.ndarray
-        (n_particles, 6) lab states at t = 0 [m, m/s].
-    channels : dict of str to Spectrum
-        The technical noise of the run (:class:`~saddlectl.physics.technical_noise.TechnicalNoise`).
-    """
-
-    model: Any
-    omega_rad_s: float
-    duration_s: float
-    dt_s: float
-    settle_s: float
-    save_every: int
-    n_particles: int
-    seed: int
-    plant: str
-    initial: np.ndarray
-    channels: dict
-
-
-def stationary_variances(run: StationaryNoiseRun) -> dict:
-    """Stationary lab-frame position variances of an ensemble under white noise (a task function).
-
-    Returns
-    -------
-    dict
-        ``survival_fraction`` [1]; ``variance_m2`` (3,) [m^2], the per-particle time averages of
-        (r - r_eq)^2 after ``settle_s`` averaged over the particles that survived, and
-        ``sigma_m2`` (3,) [m^2], their spread / sqrt(count) (both NaN with fewer than two):
-        :func:`saddlectl.verification.monte_carlo.monte_carlo_point`.
-    """
-    from saddlectl.physics.technical_noise import TechnicalNoise
-    from saddlectl.verification.monte_carlo import monte_carlo_point
-
-    check = monte_carlo_point(run.model, omega=run.omega_rad_s, duration_s=run.duration_s,
-                              dt_s=run.dt_s, n_particles=run.n_particles, seed=run.seed,
-                              plant=run.plant, save_every=run.save_every, settle_s=run.settle_s,
-                              initial=run.initial, technical_noise=TechnicalNoise(spectra=run.channels))
-    return {"survival_fraction": check.survival_fraction, "variance_m2": check.variance_m2,
-            "sigma_m2": check.sigma_m2}
 
 
 # ------------------------------------------------------------------------- grids and their setups

@@ -1,4 +1,4 @@
-"""The plant check task of ``noise_tolerance`` (saddlectl.studies.map_tasks.stationary_variances)."""
+"""The plant check task of ``noise_tolerance`` (saddlectl.verification.noise_check.stationary_variances)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from saddlectl.model import load_model
 from saddlectl.physics.technical_noise import Spectrum
 from saddlectl.stability import noise_response as nr
-from saddlectl.studies.map_tasks import StationaryNoiseRun, stationary_variances
+from saddlectl.verification.noise_check import StationaryNoiseRun, stationary_variances
 
 MODELS = Path(__file__).resolve().parents[2] / "models"
 

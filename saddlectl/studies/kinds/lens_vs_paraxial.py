@@ -33,8 +33,7 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.model import TrapModel
-from saddlectl.stability.lens import saddle_limit
+from saddlectl.stability.lens import paraxial_reference, saddle_limit
 from saddlectl.studies.figures import OMEGA_RATIO, RAD_S_PER_KHZ, Figures, new_figure
 from saddlectl.studies.lens_tasks import (
     FOCUS_FIELDS,
@@ -47,7 +46,6 @@ from saddlectl.studies.lens_tasks import (
     lens_task,
     window_task,
 )
-from saddlectl.studies.map_tasks import point_setup
 from saddlectl.studies.param_checks import OmegaRatio, check_steps
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.studies.task_fields import gather_variables
@@ -155,7 +153,7 @@ def compute(model, params: LensParams, ctx) -> xr.Dataset:
     points = gather_variables(ctx.map(lens_task, tasks, desc="lens points"), list(tasks), FOCUS_FIELDS,
                               dims=dims, sizes={**dict(zip(dims, shape, strict=True)), "axis": 3,
                                                 "omega_ratio": len(params.map_omega_ratios)})
-    paraxial = _paraxial_reference(model)
+    paraxial = paraxial_reference(model.setup)
     window_vars, window_coords = _window(model, params, base, ctx)
     mc_vars, mc_coords = _monte_carlo(params, base, ctx)
     return xr.Dataset(
@@ -197,15 +195,6 @@ def _window(model, params: LensParams, base: str, ctx) -> tuple[dict, dict]:
     return (gather_variables(ctx.map(window_task, tasks, desc="lens windows"), list(tasks), WINDOW_FIELDS,
                              dims=("window_na",)),
             {"window_na": ("window_na", np.array(nas, float), {"units": "1"})})
-
-
-def _paraxial_reference(model) -> tuple[list[float], float]:
-
-    setup = point_setup(model.setup.model_dump_json(), {"forces.scattering": False,
-                                                        "beam.focusing.model": "paraxial"})
-    reference = TrapModel(setup)
-    return ([math.sqrt(abs(w2)) for w2 in reference.focal_stiffness()],
-            reference.omega_c_closed_form())
 
 
 def summarize(ds: xr.Dataset) -> dict:

@@ -18,11 +18,10 @@ ground state, what a quantum experiment cools to) or, if omitted, the stationary
 setup without technical noise (gas and recoil only, no feedback). Multiplicative noise heats in
 proportion to the state's energy, so the tolerance depends on that choice.
 
-The optional check runs the simulator with white noise of each source at ``check_fraction`` of its
-stationary-variance scale and compares the stationary lab-frame position variances with the
-prediction (linear and full plant). The phase noise of the check is white up to 2.5 x the highest
-transition frequency only (white up to the simulator's 1/(2 dt) its variance S / (2 dt) would
-depend on the step), and predicted by the second-order result with that band's variance.
+The optional check (:mod:`saddlectl.verification.noise_check`) runs the simulator with white
+noise of each source at ``check_fraction`` of its stationary-variance scale and compares the
+stationary lab-frame position variances with the prediction (linear and full plant). Per-source
+results lie along a ``source`` dimension.
 """
 
 from __future__ import annotations
@@ -34,7 +33,6 @@ import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from saddlectl.errors import ConfigError, SolverError
-from saddlectl.linalg.gaussian_samples import gaussian_samples
 from saddlectl.physics.technical_noise import technical_noise
 from saddlectl.quantum.gaussian_states import thermal_state
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
@@ -43,10 +41,9 @@ from saddlectl.stability import noise_response as nr
 from saddlectl.stability.tolerance import band_tolerances, white_tolerances
 from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
-from saddlectl.studies.map_tasks import StationaryNoiseRun, stationary_variances
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, Plant
 from saddlectl.studies.registry import StudyKind, register
-from saddlectl.verification.noise_check import UNITS, check_levels, noise_check_case, phase_band_edge_hz
+from saddlectl.verification.noise_check import UNITS, check_levels, noise_check_runs, stationary_variances
 
 #: the one-sided PSD units along the ``source`` dimension
 PSD_UNITS = ", ".join(f"{unit} ({source})" for source, unit in UNITS.items())
@@ -153,32 +150,21 @@ def plant_check(model, omega: float, params: NoiseToleranceParams, ctx, white: d
     """Stationary lab-frame position variances with white noise: simulator against prediction.
 
     Each particle starts from the predicted stationary covariance (at phase 0 of the drive;
-    :func:`~saddlectl.verification.noise_check.noise_check_case`, drawn by
-    :func:`~saddlectl.linalg.gaussian_samples`), so the ensemble is stationary from the start; the
+    :func:`~saddlectl.verification.noise_check.noise_check_runs`): the ensemble is stationary; the
     variance is averaged over ``n_samples`` saved times after ``settle_s`` and over particles; its
     sigma is the spread of the per-particle time averages / sqrt(n_particles).
     """
     levels = check_levels(model, omega, white, fraction=params.check_fraction)
-    edge = phase_band_edge_hz(model, omega)
-    duration = params.settle_s + params.sample_s
-    save_every = max(1, round(params.sample_s / params.n_samples / params.dt_s))
-    children = ctx.seed_sequence().spawn(len(nm.SOURCES) * len(params.check_plants) + 1)
     sources, plants = list(nm.SOURCES), list(params.check_plants)
-    predicted = np.empty((len(sources), 3))
+    tasks, predicted = noise_check_runs(
+        model, omega, levels, plants=plants, n_particles=params.n_particles,
+        duration_s=params.settle_s + params.sample_s, dt_s=params.dt_s, settle_s=params.settle_s,
+        save_every=max(1, round(params.sample_s / params.n_samples / params.dt_s)),
+        seed_sequence=ctx.seed_sequence())
     simulated = np.full((len(plants), len(sources), 3), np.nan)
     sigma = np.full_like(simulated, np.nan)
     survival = np.full((len(plants), len(sources)), np.nan)
     runs = [(i, j) for j in range(len(sources)) for i in range(len(plants))]
-    tasks = {}
-    for i, j in runs:
-        case = noise_check_case(model, omega, sources[j], levels[sources[j]], phase_band_edge=edge)
-        predicted[j] = case.predicted_variance_m2
-        initial = gaussian_samples(case.covariance_lab_t0, params.n_particles,
-                                   seed=children[-1].spawn(1)[0], mean=model.equilibrium_state)
-        seed = int(children[i * len(sources) + j].generate_state(1)[0] % (2**31))
-        tasks[f"plant_check/{plants[i]}/{sources[j]}"] = StationaryNoiseRun(
-            model, omega, duration, params.dt_s, params.settle_s, save_every, params.n_particles, seed,
-            plants[i], initial, case.channels)
     results = ctx.map(stationary_variances, tasks, desc="plant check")
     for (i, j), key in zip(runs, tasks, strict=True):
         result = results[key]
