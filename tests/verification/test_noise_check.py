@@ -6,12 +6,14 @@ import pytest
 from saddlectl.errors import ConfigError
 from saddlectl.quantum.normal_modes import normal_modes
 from saddlectl.stability import coloured_noise as cn
+from saddlectl.stability import noise_model as nm
 from saddlectl.stability import noise_response as nr
 from saddlectl.stability.tolerance import white_tolerances
 from saddlectl.verification.noise_check import (
     UNITS,
     check_levels,
     noise_check_case,
+    noise_check_runs,
     phase_band_edge_hz,
 )
 
@@ -62,3 +64,29 @@ def test_cases_carry_their_channels_and_predictions(trap):
     np.testing.assert_array_equal(phase.predicted_variance_m2, coloured.position_variance_m2)
     with pytest.raises(ConfigError, match=r"^source: got 'bogus', expected one of relative_intensity"):
         noise_check_case(model, omega, "bogus", 1.0, phase_band_edge=edge)
+
+
+def test_runs_are_keyed_reproducible_and_start_in_the_predicted_state(trap):
+    """Every (plant, source) run; the same seed gives the same runs; two plants of a source get
+    their own seeds and starts; 2000 starts sample the predicted covariance (the sample variance
+    of each position has relative sigma sqrt(2/2000) = 3.2 %: within 5 sigma)."""
+    model, omega, white = trap
+    levels = check_levels(model, omega, white, fraction=0.3)
+    options = dict(plants=["linear", "full"], n_particles=2000, duration_s=1e-5, dt_s=1e-8,
+                   settle_s=5e-6, save_every=10)
+    runs, predicted = noise_check_runs(model, omega, levels, seed_sequence=np.random.SeedSequence(3),
+                                       **options)
+    again, _ = noise_check_runs(model, omega, levels, seed_sequence=np.random.SeedSequence(3), **options)
+    assert list(runs) == [f"plant_check/{p}/{s}" for s in nm.SOURCES for p in ("linear", "full")]
+    linear, full = runs["plant_check/linear/pointing"], runs["plant_check/full/pointing"]
+    assert linear.seed != full.seed and not np.array_equal(linear.initial, full.initial)
+    for key, run in runs.items():
+        np.testing.assert_array_equal(run.initial, again[key].initial)
+        assert run.seed == again[key].seed and run.plant in key and run.settle_s == 5e-6
+    for j, source in enumerate(nm.SOURCES):
+        start = runs[f"plant_check/linear/{source}"].initial[:, :3] - model.equilibrium_state[:3]
+        case = noise_check_case(model, omega, source, levels[source],
+                                phase_band_edge=phase_band_edge_hz(model, omega))
+        np.testing.assert_array_equal(predicted[j], case.predicted_variance_m2)
+        expected = np.diag(case.covariance_lab_t0)[:3]
+        assert np.all(np.abs(start.var(axis=0) / expected - 1) < 5 * np.sqrt(2 / 2000))
