@@ -12,6 +12,11 @@ setup (:func:`~saddlectl.studies.map_tasks.point_setup`) and calls the layer tha
   plant with the vectorial field (its force surrogate,
   :func:`saddlectl.simulator.force_surrogate.fit_force_surrogate`),
   :func:`saddlectl.verification.monte_carlo.periodic_state_check`.
+
+Their fields become dataset variables as the tables :data:`FOCUS_FIELDS`, :data:`WINDOW_FIELDS`
+and :data:`MONTE_CARLO_FIELDS` describe (:mod:`saddlectl.studies.task_fields`);
+:func:`window_variables` and :func:`monte_carlo_variables` run the windows and the Monte Carlo
+cases and return their variables.
 """
 
 from __future__ import annotations
@@ -21,16 +26,19 @@ import functools
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from saddlectl.errors import PointStatus, SaddlectlError
 from saddlectl.model import TrapModel
 from saddlectl.simulator.force_surrogate import fit_force_surrogate
 from saddlectl.stability.lens import LensPoint, lens_point, setup_lens_window
 from saddlectl.studies.map_tasks import point_setup
-from saddlectl.studies.task_fields import FieldSpec
+from saddlectl.studies.task_fields import FieldSpec, gather_variables
 from saddlectl.verification.monte_carlo import periodic_state_check
 
 __all__ = ["FOCUS_FIELDS", "MONTE_CARLO_FIELDS", "WINDOW_FIELDS", "LensMonteCarloTask", "LensTask",
-           "WindowTask", "lens_monte_carlo", "lens_task", "window_task"]
+           "WindowTask", "case_label", "lens_monte_carlo", "lens_task", "monte_carlo_variables",
+           "window_task", "window_variables"]
 
 #: the fields of :func:`lens_task` as dataset variables (after force, aperture, polarization, f0)
 FOCUS_FIELDS = {
@@ -189,3 +197,39 @@ def lens_monte_carlo(task: LensMonteCarloTask) -> dict:
     except (SaddlectlError, ArithmeticError) as exc:
         out["status"] = PointStatus.FAILED.describe(str(exc).splitlines()[0])
     return out
+
+
+def case_label(case) -> str:
+    """Task key of a Monte Carlo case: ``<aperture|unclipped>/<polarization>/f0=<f0>/<Omega/Omega_c>``."""
+    return (f"{'aperture' if case.aperture else 'unclipped'}/{case.polarization}/"
+            f"f0={case.filling_factor:g}/{case.omega_ratio:g}")
+
+
+def monte_carlo_variables(ctx, base_setup: str, monte_carlo) -> tuple[dict, dict]:
+    """The Monte Carlo cases through ``ctx.map``: their ``mc_`` dataset variables and coordinate.
+
+    Parameters
+    ----------
+    ctx : StudyContext
+    base_setup : str
+        JSON of the study's setup (vectorial focus, gradient force only).
+    monte_carlo : MonteCarloParams
+        The kind's ``monte_carlo`` parameters (``cases``, ``n_particles``, ``duration_s``,
+        ``dt_s``, ``save_every``); case i has the seed 1500 + i.
+    """
+    mc = monte_carlo
+    tasks = {case_label(c): LensMonteCarloTask(
+        base_setup, c.aperture, c.filling_factor, c.polarization, c.omega_ratio, mc.n_particles,
+        mc.duration_s, mc.dt_s, mc.save_every, 1500 + i) for i, c in enumerate(mc.cases)}
+    data = gather_variables(ctx.map(lens_monte_carlo, tasks, desc="Monte Carlo cases"), list(tasks),
+                            MONTE_CARLO_FIELDS, dims=("mc_case",), sizes={"mc_case": len(tasks), "axis": 3},
+                            prefix="mc_")
+    return data, {"mc_case": ("mc_case", list(tasks), {"units": "1"})}
+
+
+def window_variables(ctx, base_setup: str, numerical_apertures) -> tuple[dict, dict]:
+    """The lens window at each NA through ``ctx.map``: its dataset variables and coordinate."""
+    tasks = {f"{na:g}": WindowTask(base_setup, na) for na in numerical_apertures}
+    return (gather_variables(ctx.map(window_task, tasks, desc="lens windows"), list(tasks), WINDOW_FIELDS,
+                             dims=("window_na",)),
+            {"window_na": ("window_na", np.array(numerical_apertures, float), {"units": "1"})})

@@ -37,14 +37,11 @@ from saddlectl.stability.lens import paraxial_reference, saddle_limit
 from saddlectl.studies.figures import OMEGA_RATIO, RAD_S_PER_KHZ, Figures, new_figure
 from saddlectl.studies.lens_tasks import (
     FOCUS_FIELDS,
-    MONTE_CARLO_FIELDS,
-    WINDOW_FIELDS,
-    LensMonteCarloTask,
     LensTask,
-    WindowTask,
-    lens_monte_carlo,
+    case_label,
     lens_task,
-    window_task,
+    monte_carlo_variables,
+    window_variables,
 )
 from saddlectl.studies.param_checks import OmegaRatio, check_steps
 from saddlectl.studies.registry import StudyKind, register
@@ -54,11 +51,6 @@ from saddlectl.studies.task_fields import gather_variables
 FillingFactor = Annotated[float, Field(gt=0, le=10.0, allow_inf_nan=False)]
 #: the pupil polarisations the study compares (``laser.polarization`` by name)
 PolarizationName = Literal["x", "y", "circular"]
-
-
-def _case_label(case: dict) -> str:
-    return (f"{'aperture' if case['aperture'] else 'unclipped'}/{case['polarization']}/"
-            f"f0={case['filling_factor']:g}/{case['omega_ratio']:g}")
 
 
 def _distinct(name: str, values, label=str) -> None:
@@ -96,7 +88,7 @@ class MonteCarloParams(BaseModel):
 
     @model_validator(mode="after")
     def _cases(self):
-        _distinct("cases", self.cases, lambda c: _case_label(c.model_dump()))
+        _distinct("cases", self.cases, lambda c: case_label(c))
         check_steps("duration_s", self.duration_s, "dt_s * save_every", self.dt_s * self.save_every)
         return self
 
@@ -154,8 +146,10 @@ def compute(model, params: LensParams, ctx) -> xr.Dataset:
                               dims=dims, sizes={**dict(zip(dims, shape, strict=True)), "axis": 3,
                                                 "omega_ratio": len(params.map_omega_ratios)})
     paraxial = paraxial_reference(model.setup)
-    window_vars, window_coords = _window(model, params, base, ctx)
-    mc_vars, mc_coords = _monte_carlo(params, base, ctx)
+    nas = sorted({*params.window_numerical_apertures, model.setup.laser.numerical_aperture})
+    window_vars, window_coords = window_variables(ctx, base, nas)
+    mc_vars, mc_coords = ({}, {}) if params.monte_carlo is None else monte_carlo_variables(
+        ctx, base, params.monte_carlo)
     return xr.Dataset(
         {**points, **mc_vars, **window_vars},
         coords={"force": ("force", list(FORCES), {"units": "1"}),
@@ -172,29 +166,6 @@ def compute(model, params: LensParams, ctx) -> xr.Dataset:
                    f"dt {params.monte_carlo.dt_s:g} s, full plant with the vectorial force surrogate, "
                    "started in the predicted state; variances averaged over the run")},
     )
-
-
-def _monte_carlo(params: LensParams, base: str, ctx) -> tuple[dict, dict]:
-    """The Monte Carlo cases' data variables and coordinate (empty without ``monte_carlo``)."""
-    mc = params.monte_carlo
-    if mc is None:
-        return {}, {}
-    tasks = {_case_label(c.model_dump()): LensMonteCarloTask(
-        base, c.aperture, c.filling_factor, c.polarization, c.omega_ratio, mc.n_particles,
-        mc.duration_s, mc.dt_s, mc.save_every, 1500 + i) for i, c in enumerate(mc.cases)}
-    data = gather_variables(ctx.map(lens_monte_carlo, tasks, desc="Monte Carlo cases"), list(tasks),
-                            MONTE_CARLO_FIELDS, dims=("mc_case",), sizes={"mc_case": len(tasks), "axis": 3},
-                            prefix="mc_")
-    return data, {"mc_case": ("mc_case", list(tasks), {"units": "1"})}
-
-
-def _window(model, params: LensParams, base: str, ctx) -> tuple[dict, dict]:
-    """The window's data variables over NA (the setup's NA included)."""
-    nas = sorted({*params.window_numerical_apertures, model.setup.laser.numerical_aperture})
-    tasks = {f"{na:g}": WindowTask(base, na) for na in nas}
-    return (gather_variables(ctx.map(window_task, tasks, desc="lens windows"), list(tasks), WINDOW_FIELDS,
-                             dims=("window_na",)),
-            {"window_na": ("window_na", np.array(nas, float), {"units": "1"})})
 
 
 def summarize(ds: xr.Dataset) -> dict:
