@@ -107,14 +107,6 @@ class MapParams(BaseModel):
         return self
 
 
-def _omega_axis(x: maps.MapAxis, y: maps.MapAxis):
-    if x.is_omega:
-        return x, y
-    if y.is_omega:
-        return y, x
-    return None, None
-
-
 def compute(model, params: MapParams, ctx) -> xr.Dataset:
     x, y = params.x.axis(), params.y.axis()
     omega_c = model.omega_c_closed_form()
@@ -129,8 +121,8 @@ def compute(model, params: MapParams, ctx) -> xr.Dataset:
                             sizes={x.dim: len(x.values), y.dim: len(y.values)})
     coords = {axis.dim: (axis.dim, np.asarray(axis.values), {"units": axis.units, "parameter": axis.param,
                                                             "scale": axis.scale}) for axis in (x, y)}
-    omega_axis, other = _omega_axis(x, y)
-    if omega_axis is not None:
+    if x.is_omega or y.is_omega:  # the ideal-trap boundary along the other axis
+        other = y if x.is_omega else x
         ref_tasks = {f"ref/{k}": maps.ReferencePoint(base, () if other.is_omega else ((other.param, v),))
                      for k, v in enumerate(other.values)}
         # in this process: one TrapModel per value, and the sympy closed form is already derived
