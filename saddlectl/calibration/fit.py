@@ -46,11 +46,11 @@ from saddlectl.calibration.spectra import (
     averaged_periodogram,
     lab_peak_frequencies_hz,
     rotating_mode_frequencies_rad_s,
-    windowed_position_psd_m2_per_hz,
+    windowed_position_csd_m2_per_hz,
 )
 from saddlectl.errors import ConfigError, ConfigWarning, SolverError
 
-__all__ = ["MIN_SEGMENTS", "CalibrationFit", "Estimate", "fit_records"]
+__all__ = ["MIN_SEGMENTS", "CalibrationFit", "Estimate", "GainMatrix", "fit_records"]
 
 #: the least number of segments a record must give at the chosen resolution
 MIN_SEGMENTS = 4
@@ -59,6 +59,7 @@ _BOUND_TOL = 1e-3  # a log-parameter this close to its bound has hit it
 _FD_STEP = 1e-4  # central-difference step of the log setup values
 _STAGES = (16, 4, 1)  # bins averaged per group, coarse to fine
 _SCAN = np.linspace(-0.6, 0.6, 13)  # coarse scan of each free value's log ratio
+_CROSS_TALK_BOUND = 1e3  # cross-talk entries within 1000 times their row's diagonal start gain
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,28 @@ class Estimate:
         return {"value": plain(self.value), "stderr": plain(self.stderr)}
 
 
+@dataclass(frozen=True)
+class GainMatrix:
+    """The detector's gain matrix ``G`` [V/m] of a cross-talk fit: ``V_c = sum_a G_ca r_a``.
+
+    Attributes
+    ----------
+    value, stderr : ndarray (p, 3)
+        ``G`` and its standard errors [V/m]; rows the channels, columns the lab axes x, y, z.
+    rows : tuple of str
+        The channels of the rows.
+    """
+
+    value: np.ndarray
+    stderr: np.ndarray
+    rows: tuple
+
+    def to_json(self) -> dict:
+        """``{"value": [[...]], "stderr": [[...]], "rows": [...], "columns": ["x", "y", "z"]}``."""
+        return {**Estimate(self.value, self.stderr).to_json(), "rows": list(self.rows),
+                "columns": list(AXES)}
+
+
 @dataclass(frozen=True, eq=False)
 class CalibrationFit:
     """Result of :func:`fit_records` (the keys of ``fit.json``: :meth:`to_json`).
@@ -90,8 +113,10 @@ class CalibrationFit:
         Rotation rate of the records [rad/s].
     parameters : dict of str to Estimate
         Each free setup key (SI).
-    detector_gain_V_per_m, imprecision_V2_per_hz : dict of str to Estimate
-        Per channel: gain [V/m] and white floor [V^2/Hz, one-sided].
+    detector_gain_V_per_m : dict of str to Estimate, or GainMatrix
+        Per channel: gain [V/m]; with ``cross_talk`` the matrix ``G`` [V/m].
+    imprecision_V2_per_hz : dict of str to Estimate
+        Per channel: white floor [V^2/Hz, one-sided].
     derived : dict of str to Estimate
         ``damping_rate_per_s`` [1/s], ``omega_c_rad_s`` [rad/s],
         ``rotating_mode_frequencies_rad_s`` [rad/s] (3) at the estimate.
@@ -109,6 +134,8 @@ class CalibrationFit:
         Fitted spectra per record and channel [V^2/Hz] on the periodograms' bins.
     bootstrap : dict or None
         ``n`` and the bootstrap standard errors of the parameters, gains and floors.
+    cross_talk : bool
+        True when the gains are a full matrix.
     """
 
     status: str
@@ -124,6 +151,7 @@ class CalibrationFit:
     periodograms: tuple = field(repr=False)
     model_psd_V2_per_hz: tuple = field(repr=False)
     bootstrap: dict | None = None
+    cross_talk: bool = False
 
     @property
     def converged(self) -> bool:
@@ -136,7 +164,8 @@ class CalibrationFit:
             return {k: v.to_json() for k, v in d.items()}
         return {"status": self.status, "omega_rad_s": self.omega_rad_s,
                 "parameters": block(self.parameters),
-                "detector_gain_V_per_m": block(self.detector_gain_V_per_m),
+                "detector_gain_V_per_m": self.detector_gain_V_per_m.to_json() if self.cross_talk
+                else block(self.detector_gain_V_per_m),
                 "imprecision_V2_per_hz": block(self.imprecision_V2_per_hz),
                 "derived": block(self.derived), "correlations": self.correlations,
                 "degenerate": self.degenerate, "goodness_of_fit": self.goodness_of_fit,
@@ -205,25 +234,54 @@ def _segment_samples(model, omega: float, records, resolution_hz) -> list[int]:
 
 # ------------------------------------------------------------------------------ the likelihood
 class _Problem:
-    """The Whittle likelihood of the records in log-parameters [setup ratios, gains, floors]."""
+    """The Whittle likelihood of the records' cross-periodogram matrices in the parameters
+    [log setup ratios, gains, log floors] (module docstring)."""
 
-    def __init__(self, free: FreeKeys, omega: float, periodograms: list[Periodogram]):
-        self.free, self.omega, self.data = free, omega, periodograms
-        self.channels = [c for c in AXES if any(c in p.psd_V2_per_hz for p in periodograms)]
+    def __init__(self, free: FreeKeys, omega: float, periodograms: list[Periodogram], *,
+                 cross_talk: bool = False):
+        self.free, self.omega, self.data, self.cross_talk = free, omega, periodograms, cross_talk
+        self.channels = [c for c in AXES if any(c in p.channels for p in periodograms)]
+        self.rows = [[self.channels.index(c) for c in p.channels] for p in periodograms]
+        nc = len(self.channels)
         self.n_theta = len(free.keys)
-        self.n = self.n_theta + 2 * len(self.channels)
+        # gain entries (row, column) of G (channels x lab axes): the diagonal, or every entry but
+        # the gauge entry (first channel, lab y) with the cross-talk matrix
+        if cross_talk:
+            self.entries = [(i, j) for i in range(nc) for j in range(3) if (i, j) != (0, 1)]
+        else:
+            self.entries = [(i, AXES.index(c)) for i, c in enumerate(self.channels)]
+        self.n_gain = len(self.entries)
+        self.n = self.n_theta + self.n_gain + nc
+        self.gain_scale = np.ones(nc)  # [V/m] per row: cross-talk entries are q * scale
         self._sx: dict[bytes, list] = {}
 
-    def split(self, q):
-        q = np.asarray(q, float)
-        nt, nc = self.n_theta, len(self.channels)
-        return q[:nt], np.exp(q[nt:nt + nc]), np.exp(q[nt + nc:])
+    def gain_names(self) -> list[str]:
+        if self.cross_talk:
+            return [f"detector_gain.{self.channels[i]}{AXES[j]}" for i, j in self.entries]
+        return [f"detector_gain.{c}" for c in self.channels]
 
-    def position_psd(self, theta) -> list:
+    def split(self, q):
+        """(log setup ratios, G (channels, 3) [V/m], floors (channels,) [V^2/Hz])."""
+        q = np.asarray(q, float)
+        nt, ng = self.n_theta, self.n_gain
+        g = np.zeros((len(self.channels), 3))
+        for (i, j), v in zip(self.entries, q[nt:nt + ng], strict=True):
+            g[i, j] = v * self.gain_scale[i] if self.cross_talk else math.exp(v)
+        return q[:nt], g, np.exp(q[nt + ng:])
+
+    def gain_derivative(self, q, index: int) -> np.ndarray:
+        """d G / d q of the gain parameter ``index`` (channels, 3) [V/m]."""
+        i, j = self.entries[index]
+        d = np.zeros((len(self.channels), 3))
+        d[i, j] = self.gain_scale[i] if self.cross_talk else math.exp(q[self.n_theta + index])
+        return d
+
+    def position_csd(self, theta) -> list:
+        """Windowed position cross-spectral matrices per record (n, 3, 3) [m^2/Hz] (memoised)."""
         tag = np.asarray(theta, float).tobytes()
         if tag not in self._sx:
             model = self.free.model(theta)
-            self._sx[tag] = [windowed_position_psd_m2_per_hz(
+            self._sx[tag] = [windowed_position_csd_m2_per_hz(
                 model, self.omega, p.frequency_hz, segment_samples=p.segment_samples,
                 sample_rate_hz=p.sample_rate_hz) for p in self.data]
             if len(self._sx) > 256:
@@ -231,40 +289,39 @@ class _Problem:
         return self._sx[tag]
 
     def spectra(self, q) -> list:
-        """Model spectra per record: dict channel -> (n,) [V^2/Hz]."""
+        """Model cross-spectral matrices per record (n, p, p) [V^2/Hz]: ``G S_x G^T + diag(floor)``."""
         theta, gain, floor = self.split(q)
         out = []
-        for p, sx in zip(self.data, self.position_psd(theta), strict=True):
-            out.append({c: gain[i] ** 2 * sx[:, AXES.index(c)] + floor[i]
-                        for i, c in enumerate(self.channels) if c in p.psd_V2_per_hz})
+        for rows, sx in zip(self.rows, self.position_csd(theta), strict=True):
+            g = gain[rows]
+            out.append(np.einsum("ia,nab,jb->nij", g, sx, g) + np.diag(floor[rows]))
         return out
 
     def derivatives(self, q, *, setup: bool = True) -> list:
-        """d S / d q per record and channel: (n_params, n_bins) [V^2/Hz] (zero in the setup values
-        unless ``setup``)."""
+        """d S / d q per record: (n_params, n, p, p) [V^2/Hz] (zero in the setup values unless
+        ``setup``)."""
         theta, gain, floor = self.split(q)
-        nt, nc = self.n_theta, len(self.channels)
-        base = self.position_psd(theta)
+        nt, ng = self.n_theta, self.n_gain
+        base = self.position_csd(theta)
         d_theta = []
         for i in range(nt if setup else 0):
             step = np.zeros(nt)
             step[i] = _FD_STEP
-            up, down = self.position_psd(theta + step), self.position_psd(theta - step)
+            up, down = self.position_csd(theta + step), self.position_csd(theta - step)
             d_theta.append([(u - d) / (2 * _FD_STEP) for u, d in zip(up, down, strict=True)])
+        d_gain = [self.gain_derivative(q, k) for k in range(ng)]
         out = []
-        for r, p in enumerate(self.data):
-            per = {}
-            for i, c in enumerate(self.channels):
-                if c not in p.psd_V2_per_hz:
-                    continue
-                a = AXES.index(c)
-                d = np.zeros((self.n, p.frequency_hz.size))
-                for j, dj in enumerate(d_theta):
-                    d[j] = gain[i] ** 2 * dj[r][:, a]
-                d[nt + i] = 2 * gain[i] ** 2 * base[r][:, a]
-                d[nt + nc + i] = floor[i]
-                per[c] = d
-            out.append(per)
+        for r, rows in enumerate(self.rows):
+            g, sx = gain[rows], base[r]
+            d = np.zeros((self.n, sx.shape[0], len(rows), len(rows)), complex)
+            for j, dj in enumerate(d_theta):
+                d[j] = np.einsum("ia,nab,jb->nij", g, dj[r], g)
+            for k, dg in enumerate(d_gain):
+                half = np.einsum("ia,nab,jb->nij", dg[rows], sx, g)
+                d[nt + k] = half + half.conj().transpose(0, 2, 1)
+            for i, row in enumerate(rows):
+                d[nt + ng + row, :, i, i] = floor[row]
+            out.append(d)
         return out
 
     def objective(self, q, group: int, data=None, setup: bool = True, information: bool = False):
@@ -275,44 +332,57 @@ class _Problem:
         for p, model, deriv in zip(data, self.spectra(q), self.derivatives(q, setup=setup),
                                    strict=True):
             k = p.n_segments * group
-            for c, s in model.items():
-                obs = _grouped(p.psd_V2_per_hz[c], group)
-                s_g, d_g = _grouped(s, group), _grouped(deriv[c], group)
-                value += k * float(np.sum(np.log(s_g) + obs / s_g))
-                grad += k * (d_g @ ((1.0 - obs / s_g) / s_g))
-                if information:
-                    rel = d_g / s_g
-                    info += k * (rel @ rel.T)
+            obs, s_g = _grouped(p.csd_V2_per_hz, group), _grouped(model, group)
+            d_g = _grouped(deriv, group, axis=1)
+            inv = np.linalg.inv(s_g)
+            sign, logdet = np.linalg.slogdet(s_g)
+            if np.any(sign.real <= 0):
+                raise SolverError("calibration: a model cross-spectral matrix is not positive definite")
+            value += k * float(np.sum(logdet) + np.sum(np.einsum("nij,nji->n", inv, obs).real))
+            resid = inv - inv @ obs @ inv  # S^-1 (S - P) S^-1
+            grad += k * np.einsum("anij,nji->a", d_g, resid).real
+            if information:
+                rel = inv[None] @ d_g
+                info += k * np.einsum("anij,bnji->ab", rel, rel).real
         return (value, grad, info) if information else (value, grad)
 
     def information(self, q) -> np.ndarray:
-        """Expected information of the log-parameters at ``q`` (every bin)."""
+        """Expected information of the parameters at ``q`` (every bin)."""
         return self.objective(q, 1, information=True)[2]
 
 
-def _grouped(v: np.ndarray, group: int) -> np.ndarray:
-    """Average the last axis in groups of ``group`` bins (the tail that does not fill one dropped)."""
+def _grouped(v: np.ndarray, group: int, axis: int = 0) -> np.ndarray:
+    """Average the bin axis in groups of ``group`` bins (the tail that does not fill one dropped)."""
     if group == 1:
         return v
-    n = v.shape[-1] // group * group
-    return v[..., :n].reshape(*v.shape[:-1], -1, group).mean(axis=-1)
+    v = np.moveaxis(v, axis, 0)
+    n = v.shape[0] // group * group
+    out = v[:n].reshape(-1, group, *v.shape[1:]).mean(axis=1)
+    return np.moveaxis(out, 0, axis)
 
 
 def _start(problem: _Problem) -> tuple[np.ndarray, list]:
-    """Start vector (setup at its values; floors and gains from the data) and the bounds."""
-    sx = problem.position_psd(np.zeros(problem.n_theta))
+    """Start vector (setup at its values; floors and diagonal gains from the data) and the bounds."""
+    sx = problem.position_csd(np.zeros(problem.n_theta))
     gains, floors = [], []
     for c in problem.channels:
-        obs = np.concatenate([p.psd_V2_per_hz[c] for p in problem.data if c in p.psd_V2_per_hz])
-        mod = np.concatenate([s[:, AXES.index(c)] for s, p in zip(sx, problem.data, strict=True)
-                              if c in p.psd_V2_per_hz])
+        a = AXES.index(c)
+        obs = np.concatenate([p.psd_V2_per_hz[c] for p in problem.data if c in p.channels])
+        mod = np.concatenate([s[:, a, a].real for s, p in zip(sx, problem.data, strict=True)
+                              if c in p.channels])
         floor = max(float(np.percentile(obs, 10)), 1e-300)
         excess = max(float(np.sum(obs - floor)), 1e-3 * float(np.sum(obs)))
         gains.append(math.sqrt(excess / float(np.sum(mod))))
         floors.append(floor)
-    q0 = np.concatenate([np.zeros(problem.n_theta), np.log(gains), np.log(floors)])
-    bounds = ([(-_SETUP_BOUND, _SETUP_BOUND)] * problem.n_theta
-              + [(v - 7.0, v + 7.0) for v in np.log(gains)]
+    if problem.cross_talk:
+        problem.gain_scale = np.array(gains)
+        q_gain = [1.0 if problem.channels[i] == AXES[j] else 0.0 for i, j in problem.entries]
+        gain_bounds = [(-_CROSS_TALK_BOUND, _CROSS_TALK_BOUND)] * problem.n_gain
+    else:
+        q_gain = np.log(gains)
+        gain_bounds = [(v - 7.0, v + 7.0) for v in q_gain]
+    q0 = np.concatenate([np.zeros(problem.n_theta), q_gain, np.log(floors)])
+    bounds = ([(-_SETUP_BOUND, _SETUP_BOUND)] * problem.n_theta + gain_bounds
               + [(v - 25.0, v + 5.0) for v in np.log(floors)])
     return q0, bounds
 
@@ -421,14 +491,15 @@ def _goodness(problem: _Problem, q, model) -> list:
     tests = []
     for p, s in zip(problem.data, spectra, strict=True):
         f = p.frequency_hz
-        for c, model_c in s.items():
-            for lo, hi in peak_bands(peaks[c], max(half, 8.0 / p.segment_s), f[0], f[-1]):
-                keep = (f >= lo) & (f <= hi)
-                if np.count_nonzero(keep) < 4:
-                    continue
-                chi2, dof, pv = band_goodness(p.psd_V2_per_hz[c][keep] / model_c[keep], p.n_segments)
-                tests.append({"record": p.source, "channel": c, "band_hz": [float(lo), float(hi)],
-                              "chi2": chi2, "dof": dof, "p_value": pv})
+        present = np.concatenate([peaks[c] for c in p.channels])
+        for lo, hi in peak_bands(present, max(half, 8.0 / p.segment_s), f[0], f[-1]):
+            keep = (f >= lo) & (f <= hi)
+            if np.count_nonzero(keep) < 4:
+                continue
+            chi2, dof, pv = band_goodness(p.csd_V2_per_hz[keep], s[keep], p.n_segments)
+            tests.append({"record": p.source, "channel": "".join(p.channels),
+                          "band_hz": [float(lo), float(hi)], "chi2": chi2, "dof": dof,
+                          "p_value": pv})
     for t in tests:
         t["ok"] = bool(t["p_value"] >= GOF_ALPHA / max(len(tests), 1))
     return tests
@@ -451,7 +522,7 @@ def _status(res, q, bounds, names, goodness) -> str:
 
 def fit_records(model, records: Sequence, *, omega_rad_s: float,
                 free: Sequence[str] = DEFAULT_FREE_KEYS, n_bootstrap: int = 0, seed: int = 0,
-                resolution_hz: float | None = None) -> CalibrationFit:
+                resolution_hz: float | None = None, cross_talk: bool = False) -> CalibrationFit:
     """Fit the setup's free values, the detector gains and the imprecision floors to measured records.
 
     Parameters
@@ -471,6 +542,9 @@ def fit_records(model, records: Sequence, *, omega_rad_s: float,
     resolution_hz : float, optional
         Periodogram resolution [Hz] (default from the linewidth and the peak spacing, module
         docstring).
+    cross_talk : bool
+        Fit a full gain matrix ``G`` [V/m] (channels x lab axes, ``V = G r``) instead of one gain
+        per channel; its gauge and signs are fixed by convention (module docstring).
 
     Returns
     -------
@@ -489,6 +563,8 @@ def fit_records(model, records: Sequence, *, omega_rad_s: float,
         raise ConfigError("--data: got no record, expected at least one detector file")
     if int(n_bootstrap) != n_bootstrap or n_bootstrap < 0:
         raise ConfigError(f"n_bootstrap: got {n_bootstrap!r}, expected an integer >= 0")
+    if not isinstance(cross_talk, bool):
+        raise ConfigError(f"cross_talk: got {cross_talk!r}, expected true or false")
     omega = _check_omega(model, omega_rad_s, records)
     free_keys = FreeKeys(model, free)
     segments = _segment_samples(model, omega, records, resolution_hz)
@@ -501,21 +577,25 @@ def fit_records(model, records: Sequence, *, omega_rad_s: float,
         keep = (f >= max(0.5 * present.min(), 2.0 / full.segment_s)) \
             & (f <= min(1.5 * present.max(), 0.45 * record.sample_rate_hz))
         data.append(full.restricted(keep))
-    problem = _Problem(free_keys, omega, data)
-    names = (list(free_keys.keys) + [f"detector_gain.{c}" for c in problem.channels]
+    problem = _Problem(free_keys, omega, data, cross_talk=cross_talk)
+    names = (list(free_keys.keys) + problem.gain_names()
              + [f"imprecision.{c}" for c in problem.channels])
     q0, bounds = _start(problem)
     res = _solve(problem, q0, bounds, scan=True)
-    q = res.x
+    q = _fixed_signs(problem, res.x)
     info = problem.information(q)
     lam, vec = np.linalg.eigh(0.5 * (info + info.T))
     cov = (vec / np.where(lam > 0, lam, np.nan)) @ vec.T if np.all(lam > 0) else \
         np.full_like(info, np.nan)
     sig = np.sqrt(np.abs(np.diag(cov)))
     theta, gain, floor = problem.split(q)
-    values = np.concatenate([free_keys.values(theta), gain, floor])
-    nt, nc = problem.n_theta, len(problem.channels)
-    est = [Estimate(float(v), float(v * s)) for v, s in zip(values, sig, strict=True)]
+    nt, ng, nc = problem.n_theta, problem.n_gain, len(problem.channels)
+    values = np.concatenate([free_keys.values(theta), _gain_values(problem, gain), floor])
+    # log-parameters: stderr = value * sigma; the cross-talk entries are linear in q
+    rel = np.ones(values.size, bool)
+    rel[nt:nt + ng] = not cross_talk
+    err = np.where(rel, np.abs(values) * sig, sig * _gain_row_scale(problem))
+    est = [Estimate(float(v), float(e)) for v, e in zip(values, err, strict=True)]
     fitted_model = free_keys.model(theta)
     goodness = _goodness(problem, q, fitted_model)
     status = _status(res, q, bounds, names, goodness)
@@ -528,27 +608,77 @@ def fit_records(model, records: Sequence, *, omega_rad_s: float,
     return CalibrationFit(
         status=status, omega_rad_s=omega,
         parameters=dict(zip(free_keys.keys, est[:nt], strict=True)),
-        detector_gain_V_per_m=dict(zip(problem.channels, est[nt:nt + nc], strict=True)),
-        imprecision_V2_per_hz=dict(zip(problem.channels, est[nt + nc:], strict=True)),
+        detector_gain_V_per_m=_gain_estimates(problem, gain, err[nt:nt + ng]),
+        imprecision_V2_per_hz=dict(zip(problem.channels, est[nt + ng:], strict=True)),
         derived=_derived_estimates(free_keys, omega, theta, cov[:nt, :nt]),
         correlations={"names": names, "matrix": np.where(np.isfinite(corr), corr, np.nan).tolist()},
         degenerate=degenerate_combinations(info, names), goodness_of_fit=goodness,
         setup=free_keys.setup_data(theta), periodograms=tuple(data),
-        model_psd_V2_per_hz=tuple(problem.spectra(q)), bootstrap=bootstrap)
+        model_psd_V2_per_hz=tuple({c: m[:, i, i].real for i, c in enumerate(p.channels)}
+                                  for p, m in zip(data, problem.spectra(q), strict=True)),
+        bootstrap=bootstrap, cross_talk=cross_talk)
+
+
+def _gain_values(problem: _Problem, gain: np.ndarray) -> np.ndarray:
+    """The fitted gain parameters as values [V/m] (the entries of G they stand for)."""
+    return np.array([gain[i, j] for i, j in problem.entries])
+
+
+def _gain_row_scale(problem: _Problem) -> np.ndarray:
+    """[V/m] per unit of each parameter where it is linear (the cross-talk entries), 1 elsewhere."""
+    out = np.ones(problem.n)
+    if problem.cross_talk:
+        for k, (i, _) in enumerate(problem.entries):
+            out[problem.n_theta + k] = problem.gain_scale[i]
+    return out
+
+
+def _gain_estimates(problem: _Problem, gain: np.ndarray, err: np.ndarray):
+    """Per channel (diagonal gains), or the matrix G with its errors (cross-talk; the gauge entry
+    is 0 by convention, with error 0)."""
+    if not problem.cross_talk:
+        return {c: Estimate(float(gain[i, AXES.index(c)]), float(err[i]))
+                for i, c in enumerate(problem.channels)}
+    stderr = np.zeros_like(gain)
+    for (i, j), e in zip(problem.entries, err, strict=True):
+        stderr[i, j] = e
+    return GainMatrix(value=gain, stderr=stderr, rows=tuple(problem.channels))
+
+
+def _fixed_signs(problem: _Problem, q) -> np.ndarray:
+    """The cross-talk convention: the first channel's x entry and the z column's largest entry
+    positive (the spectra do not change when the lab x, y columns or the z column of G change sign)."""
+    q = np.array(q, float)
+    if not problem.cross_talk:
+        return q
+    _, gain, _ = problem.split(q)
+    flip = np.ones(3)
+    if gain[0, 0] < 0:
+        flip[:2] = -1.0
+    if gain[np.argmax(np.abs(gain[:, 2])), 2] < 0:
+        flip[2] = -1.0
+    for k, (_, j) in enumerate(problem.entries):
+        q[problem.n_theta + k] *= flip[j]
+    return q
 
 
 def _bootstrap(problem: _Problem, q, bounds, names, values, n: int, seed: int) -> dict:
-    """Parametric bootstrap: periodograms redrawn from the fitted spectra, refitted from the estimate."""
+    """Parametric bootstrap: cross-periodograms redrawn from the fitted spectra (complex Wishart
+    with K degrees of freedom), refitted from the estimate."""
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     spectra = problem.spectra(q)
     draws = []
     for _ in range(n):
-        fake = [p.with_psd({c: s[c] * rng.gamma(p.n_segments, size=s[c].size) / p.n_segments
-                            for c in s})
-                for p, s in zip(problem.data, spectra, strict=True)]
+        fake = []
+        for p, s in zip(problem.data, spectra, strict=True):
+            chol = np.linalg.cholesky(s)
+            z = (rng.normal(size=(s.shape[0], p.n_segments, s.shape[1]))
+                 + 1j * rng.normal(size=(s.shape[0], p.n_segments, s.shape[1]))) / math.sqrt(2)
+            x = np.einsum("nij,nkj->nki", chol, z)
+            fake.append(p.with_csd(np.einsum("nki,nkj->nij", x, x.conj()) / p.n_segments))
         res = _scoring(problem, q, bounds, 1, data=fake)
-        theta, gain, floor = problem.split(res.x)
-        draws.append(np.concatenate([problem.free.values(theta), gain, floor]))
+        theta, gain, floor = problem.split(_fixed_signs(problem, res.x))
+        draws.append(np.concatenate([problem.free.values(theta), _gain_values(problem, gain), floor]))
     spread = np.std(np.array(draws), axis=0, ddof=1) if n > 1 else np.full(len(names), np.nan)
     return {"n": n, "stderr": {k: float(s) for k, s in zip(names, spread, strict=True)},
             "mean": {k: float(m) for k, m in zip(names, np.mean(draws, axis=0), strict=True)}}

@@ -6,11 +6,16 @@ Degeneracy: the information matrix ``I`` of the fit (in log-parameters) has eige
 separate; it is reported by the names of the parameters that carry it (components above
 :data:`DEGENERATE_COMPONENT`) with the exponents of the combination that *is* determined.
 
-Goodness of fit: in a band around each lab peak the normalised periodogram ``K P / S`` of a
-correct model is Gamma(K, 1) distributed in every bin; each bin is mapped exactly to a standard
-normal ``z = Phi^-1(F_Gamma(K P / S))`` and ``sum z^2`` is compared with chi-square with one
-degree of freedom per bin (the few fitted parameters make the test slightly conservative). A band
-fails when its p-value is below ``GOF_ALPHA / n_bands`` (Bonferroni over the bands).
+Goodness of fit: in a band around each lab peak the cross-periodogram matrix ``P`` (p channels)
+of a correct model ``S = L L^H`` is ``W / K`` with ``W`` complex Wishart of ``K`` degrees of
+freedom and scale ``S`` in every bin, so the whitened ``K L^-1 P L^-H = T T^H`` (Cholesky ``T``)
+has, by the complex Bartlett decomposition, ``p^2`` independent entries: ``T_ii^2`` Gamma(K - i, 1)
+(i = 0 .. p - 1) and ``|T_ij|^2`` (i > j) Gamma(1, 1). Each is mapped exactly to a standard normal
+``z = Phi^-1(F_Gamma)`` and ``sum z^2`` is compared with chi-square with ``p^2`` degrees of
+freedom per bin (the few fitted parameters make the test slightly conservative): a wrong
+auto-spectrum moves the diagonal terms, a wrong coherence between channels (a cross-talk the
+model lacks) the off-diagonal ones. A band fails when its p-value is below
+``GOF_ALPHA / n_bands`` (Bonferroni over the bands).
 """
 
 from __future__ import annotations
@@ -80,10 +85,26 @@ def peak_bands(peaks_hz: np.ndarray, half_width_hz: float, f_lo: float, f_hi: fl
     return bands
 
 
-def band_goodness(ratio: np.ndarray, n_segments: int) -> tuple[float, int, float]:
-    """(chi-square, degrees of freedom, p-value) of one band's normalised periodogram ``ratio = P / S``."""
+def band_goodness(measured: np.ndarray, model: np.ndarray, n_segments: int) -> tuple[float, int, float]:
+    """(chi-square, degrees of freedom, p-value) of one band (module docstring).
+
+    Parameters
+    ----------
+    measured, model : ndarray (n, p, p), complex
+        Averaged cross-periodogram and model cross-spectral matrices of the band's bins [V^2/Hz].
+    n_segments : int
+        Segments K averaged (K >= p).
+    """
     k = float(n_segments)
-    u = special.gammainc(k, k * np.asarray(ratio, float))
+    chol = np.linalg.cholesky(model)
+    white = np.linalg.solve(chol, np.linalg.solve(chol, k * measured).conj().transpose(0, 2, 1))
+    t = np.linalg.cholesky(0.5 * (white + white.conj().transpose(0, 2, 1)))
+    p = model.shape[-1]
+    lower = np.tril_indices(p, -1)
+    values = np.concatenate([np.abs(np.einsum("nii->ni", t)) ** 2,
+                             np.abs(t[:, lower[0], lower[1]]) ** 2], axis=1)
+    shapes = np.concatenate([k - np.arange(p), np.ones(lower[0].size)])
+    u = special.gammainc(shapes[None, :], values)
     z = special.ndtri(np.clip(u, 1e-300, 1.0 - 1e-16))
     chi2 = float(np.sum(z**2))
     return chi2, int(z.size), float(stats.chi2.sf(chi2, z.size))

@@ -3,11 +3,15 @@
 Conventions: lab axes x, y, z; every PSD is one-sided per Hz (position [m^2/Hz], detector
 voltage [V^2/Hz]).
 
-Measured side: each channel's record is cut into ``K`` non-overlapping segments, each gets a
-rectangular-window periodogram and the ``K`` are averaged (:func:`averaged_periodogram`). At a
-resolution ``df`` much finer than the peaks' linewidths, the bins are independent and each average
-is ``S(f) X / K`` with ``X`` a Gamma(K, 1) variable: the Whittle likelihood of
-:mod:`saddlectl.calibration.fit`, ``K`` being its degrees of freedom.
+Measured side: the record's channels are cut into ``K`` non-overlapping segments, each gets a
+rectangular-window DFT ``X_c`` and the cross-periodogram matrix ``P_cd = 2 X_c X_d^* / (fs n)``
+averaged over the ``K`` segments (:func:`averaged_periodogram`). At a resolution ``df`` much
+finer than the peaks' linewidths, the bins are independent and each average is ``W / K`` with
+``W`` complex Wishart with ``K`` degrees of freedom and scale ``S(f)``, the cross-spectral matrix
+of the channels: the Whittle likelihood of :mod:`saddlectl.calibration.fit`. The channels are
+*not* independent of one another: the lab x and y motions of a rotating trap are coherent (a
+squared coherence of 0.5 at the strongest peak of the shipped setup, 0.99 at the upper ones), so
+fitting the auto-spectra alone as if they were independent counts the same information twice.
 
 A rectangular window leaks: the expected periodogram is the PSD convolved with the Fejer kernel
 ``F(u) = sin^2(pi u n / fs) / (n fs sin^2(pi u / fs))`` of the segment (``n`` samples), whose tails
@@ -44,7 +48,8 @@ from saddlectl.quantum.force_sensitivity import (
 )
 
 __all__ = ["AXES", "KERNEL_HALF_WIDTH", "OVERSAMPLE", "Periodogram", "averaged_periodogram",
-           "lab_peak_frequencies_hz", "position_psd_m2_per_hz", "rotating_mode_frequencies_rad_s",
+           "lab_peak_frequencies_hz", "position_csd_m2_per_hz", "position_psd_m2_per_hz",
+           "rotating_mode_frequencies_rad_s", "windowed_position_csd_m2_per_hz",
            "windowed_position_psd_m2_per_hz"]
 
 #: the detector channels, one per lab axis
@@ -64,7 +69,10 @@ class Periodogram:
     frequency_hz : ndarray (n,)
         Bin frequencies [Hz] (multiples of ``1 / segment_s``).
     psd_V2_per_hz : dict of str to ndarray (n,)
-        One-sided averaged periodogram by channel [V^2/Hz].
+        One-sided averaged periodogram by channel [V^2/Hz] (the diagonal of ``csd_V2_per_hz``).
+    csd_V2_per_hz : ndarray (n, p, p), complex
+        One-sided averaged cross-periodogram matrix of the ``p`` channels in the order of
+        :attr:`channels` [V^2/Hz] (Hermitian per bin).
     n_segments : int
         Segments averaged (the degrees of freedom K of each bin).
     segment_s : float
@@ -76,33 +84,40 @@ class Periodogram:
     """
 
     frequency_hz: np.ndarray
-    psd_V2_per_hz: dict
+    csd_V2_per_hz: np.ndarray
     n_segments: int
     segment_s: float
     sample_rate_hz: float
     source: str
+    channels: tuple
+
+    @property
+    def psd_V2_per_hz(self) -> dict:
+        """One-sided averaged periodogram by channel [V^2/Hz] (the real diagonal of the matrix)."""
+        return {c: self.csd_V2_per_hz[:, i, i].real for i, c in enumerate(self.channels)}
 
     @property
     def segment_samples(self) -> int:
         """Samples per segment."""
         return round(self.segment_s * self.sample_rate_hz)
 
-    def with_psd(self, psd_V2_per_hz: dict) -> Periodogram:
+    def with_csd(self, csd_V2_per_hz: np.ndarray) -> Periodogram:
         """The same bins with other values [V^2/Hz] (a bootstrap draw)."""
-        return Periodogram(frequency_hz=self.frequency_hz, psd_V2_per_hz=psd_V2_per_hz,
+        return Periodogram(frequency_hz=self.frequency_hz, csd_V2_per_hz=csd_V2_per_hz,
                            n_segments=self.n_segments, segment_s=self.segment_s,
-                           sample_rate_hz=self.sample_rate_hz, source=self.source)
+                           sample_rate_hz=self.sample_rate_hz, source=self.source,
+                           channels=self.channels)
 
     def restricted(self, keep: np.ndarray) -> Periodogram:
         """The bins where ``keep`` (boolean (n,)) is true."""
-        return Periodogram(frequency_hz=self.frequency_hz[keep],
-                           psd_V2_per_hz={c: v[keep] for c, v in self.psd_V2_per_hz.items()},
+        return Periodogram(frequency_hz=self.frequency_hz[keep], csd_V2_per_hz=self.csd_V2_per_hz[keep],
                            n_segments=self.n_segments, segment_s=self.segment_s,
-                           sample_rate_hz=self.sample_rate_hz, source=self.source)
+                           sample_rate_hz=self.sample_rate_hz, source=self.source,
+                           channels=self.channels)
 
 
 def averaged_periodogram(record, *, segment_samples: int) -> Periodogram:
-    """One-sided rectangular-window periodogram averaged over non-overlapping segments.
+    """One-sided rectangular-window cross-periodogram matrix averaged over non-overlapping segments.
 
     Parameters
     ----------
@@ -122,17 +137,19 @@ def averaged_periodogram(record, *, segment_samples: int) -> Periodogram:
         raise ConfigError(f"{record.source}: segment of {n} samples, expected at least 16 and at "
                           f"most the record's {record.n_samples}")
     fs = record.sample_rate_hz
-    psd = {}
-    for name, v in record.channels.items():
-        segs = v[:k * n].reshape(k, n)
-        segs = segs - segs.mean(axis=1, keepdims=True)
-        spec = np.abs(np.fft.rfft(segs, axis=1)) ** 2 / (fs * n)
-        spec[:, 1:] *= 2.0
-        if n % 2 == 0:
-            spec[:, -1] /= 2.0
-        psd[name] = spec.mean(axis=0)
-    return Periodogram(frequency_hz=np.fft.rfftfreq(n, 1.0 / fs), psd_V2_per_hz=psd,
-                       n_segments=k, segment_s=n / fs, sample_rate_hz=fs, source=record.source)
+    channels = tuple(c for c in AXES if c in record.channels)
+    dft = []
+    for name in channels:
+        segs = record.channels[name][:k * n].reshape(k, n)
+        dft.append(np.fft.rfft(segs - segs.mean(axis=1, keepdims=True), axis=1))
+    dft = np.stack(dft, axis=-1)  # (k, bins, p)
+    csd = np.einsum("kfi,kfj->fij", dft, dft.conj()) / (k * fs * n)
+    csd[1:] *= 2.0
+    if n % 2 == 0:
+        csd[-1] /= 2.0
+    return Periodogram(frequency_hz=np.fft.rfftfreq(n, 1.0 / fs), csd_V2_per_hz=csd,
+                       n_segments=k, segment_s=n / fs, sample_rate_hz=fs, source=record.source,
+                       channels=channels)
 
 
 def rotating_mode_frequencies_rad_s(model, omega_rad_s: float) -> np.ndarray:
@@ -157,19 +174,60 @@ def lab_peak_frequencies_hz(model, omega_rad_s: float) -> dict:
     return {"x": transverse / (2 * np.pi), "y": transverse / (2 * np.pi), "z": nu / (2 * np.pi)}
 
 
-def _pointing_psd(model, response_gain: np.ndarray, freqs: np.ndarray,
+def _pointing_csd(model, response_gain: np.ndarray, freqs: np.ndarray,
                   omega_rad_s: float) -> np.ndarray:
-    """Lab position PSD (n, 3) [m^2/Hz] from the setup's pointing noise through ``T_k`` (m per m)."""
+    """Lab position cross-spectral matrix (n, 3, 3) [m^2/Hz] from the setup's pointing noise
+    (lab x and y independent) through ``T_k`` (m per m)."""
     spectra = technical_noise(model.setup).spectra
-    out = np.zeros((freqs.size, 3))
+    out = np.zeros((freqs.size, 3, 3), complex)
     for j, axis in enumerate(AXES[:2]):
         spectrum = spectra.get(f"pointing_{axis}")
         if spectrum is None:
             continue
         for k_index, k in enumerate(HARMONICS):
             s_in = spectrum.psd(np.abs(freqs - k * omega_rad_s / (2 * np.pi)))
-            out += np.abs(response_gain[:, k_index, :, j]) ** 2 * s_in[:, None]
+            t = response_gain[:, k_index, :, j]
+            out += t[:, :, None] * t[:, None, :].conj() * s_in[:, None, None]
     return out
+
+
+def position_csd_m2_per_hz(model, omega_rad_s: float, frequency_hz) -> np.ndarray:
+    """Time-averaged lab cross-spectral matrix of the position of the free trap at its equilibrium.
+
+    ``S_ij(f) = sum_k T_k,il(f) S_l T_k,jl(f)^*`` over the harmonics ``k`` of the lab response
+    and the independent white force inputs ``l`` (plus the pointing noise, module docstring): the
+    inputs reaching f from different ``f - k Omega / 2 pi`` are uncorrelated, so the time average
+    keeps one term per harmonic. Averaged over the rotation the matrix is invariant under lab
+    rotations about z (a rotation by alpha is a time shift by alpha / Omega): ``S_xx = S_yy`` and
+    ``S_xy`` is imaginary, the sense of rotation; z is incoherent with x and y at first order.
+
+    Parameters
+    ----------
+    model : TrapModel
+        The setup (a rigidly rotating focus).
+    omega_rad_s : float
+        Rotation rate Omega [rad/s], above Omega_c.
+    frequency_hz : array_like (n,)
+        Lab frequencies [Hz], > 0.
+
+    Returns
+    -------
+    ndarray (n, 3, 3), complex
+        One-sided cross-spectral matrix of the lab position x, y, z [m^2/Hz] (Hermitian, the
+        convention of ``2 X_i X_j^* / (fs n)`` with ``X = rfft(x)``), without imprecision.
+    """
+    freqs = np.atleast_1d(np.asarray(frequency_hz, float))
+    a, b = (np.asarray(v, float) for v in model.rotating_frame_matrices(omega_rad_s))
+    c = np.hstack([np.eye(3), np.zeros((3, 3))])
+    force = lab_harmonic_response(a, b, c, omega_rad_s=omega_rad_s, frequency_hz=freqs)
+    csd = np.einsum("nkil,l,nkjl->nij", force.gain, force_noise_sources(model).force_N2_per_hz,
+                    force.gain.conj())
+    if model.setup.noise.pointing is not None:
+        # optical force Jacobian J' in rotating components: the position block of A at Omega = 0
+        jac = model.mass_kg * np.asarray(model.rotating_frame_matrices(0.0)[0], float)[3:6, 0:3]
+        pointing = lab_harmonic_response(a, -b @ jac, c, omega_rad_s=omega_rad_s, frequency_hz=freqs)
+        csd = csd + _pointing_csd(model, pointing.gain, freqs, omega_rad_s)
+    return csd
 
 
 def position_psd_m2_per_hz(model, omega_rad_s: float, frequency_hz) -> np.ndarray:
@@ -190,17 +248,7 @@ def position_psd_m2_per_hz(model, omega_rad_s: float, frequency_hz) -> np.ndarra
     ndarray (n, 3)
         One-sided PSD of the lab position x, y, z [m^2/Hz], without detector imprecision.
     """
-    freqs = np.atleast_1d(np.asarray(frequency_hz, float))
-    a, b = (np.asarray(v, float) for v in model.rotating_frame_matrices(omega_rad_s))
-    c = np.hstack([np.eye(3), np.zeros((3, 3))])
-    force = lab_harmonic_response(a, b, c, omega_rad_s=omega_rad_s, frequency_hz=freqs)
-    psd = force.time_averaged_psd(force_noise_sources(model).force_N2_per_hz)
-    if model.setup.noise.pointing is not None:
-        # optical force Jacobian J' in rotating components: the position block of A at Omega = 0
-        jac = model.mass_kg * np.asarray(model.rotating_frame_matrices(0.0)[0], float)[3:6, 0:3]
-        pointing = lab_harmonic_response(a, -b @ jac, c, omega_rad_s=omega_rad_s, frequency_hz=freqs)
-        psd = psd + _pointing_psd(model, pointing.gain, freqs, omega_rad_s)
-    return psd
+    return np.einsum("nii->ni", position_csd_m2_per_hz(model, omega_rad_s, frequency_hz)).real
 
 
 def _fejer_weights(n: int, fs: float) -> np.ndarray:
@@ -212,6 +260,38 @@ def _fejer_weights(n: int, fs: float) -> np.ndarray:
     nz = x != 0
     w[nz] = np.sin(n * x[nz]) ** 2 / (n * np.sin(x[nz]) ** 2)
     return w / w.sum()
+
+
+def windowed_position_csd_m2_per_hz(model, omega_rad_s: float, frequency_hz, *,
+                                    segment_samples: int, sample_rate_hz: float) -> np.ndarray:
+    """Expected rectangular-window cross-periodogram matrix of the lab position at uniform bins.
+
+    Parameters
+    ----------
+    model : TrapModel
+    omega_rad_s : float
+        Rotation rate Omega [rad/s].
+    frequency_hz : array_like (n_bins,)
+        Consecutive bins ``f_0 + k fs / n`` [Hz].
+    segment_samples : int
+        Samples n per segment.
+    sample_rate_hz : float
+        Sampling rate fs [Hz].
+
+    Returns
+    -------
+    ndarray (n_bins, 3, 3), complex
+        :func:`position_csd_m2_per_hz` [m^2/Hz] convolved element by element with the segment's
+        Fejer kernel (module docstring).
+    """
+    freqs = np.atleast_1d(np.asarray(frequency_hz, float))
+    m, half = OVERSAMPLE, KERNEL_HALF_WIDTH
+    df = sample_rate_hz / segment_samples
+    fine = freqs[0] + (np.arange((freqs.size - 1 + 2 * half) * m + 1) - half * m) * (df / m)
+    csd = position_csd_m2_per_hz(model, omega_rad_s, np.abs(fine)).reshape(fine.size, 9)
+    w = _fejer_weights(int(segment_samples), float(sample_rate_hz))
+    out = np.stack([np.convolve(csd[:, e], w, mode="valid")[::m] for e in range(9)], axis=1)
+    return out.reshape(freqs.size, 3, 3)
 
 
 def windowed_position_psd_m2_per_hz(model, omega_rad_s: float, frequency_hz, *,
@@ -235,10 +315,7 @@ def windowed_position_psd_m2_per_hz(model, omega_rad_s: float, frequency_hz, *,
     ndarray (n_bins, 3)
         One-sided PSD [m^2/Hz] convolved with the segment's Fejer kernel (module docstring).
     """
-    freqs = np.atleast_1d(np.asarray(frequency_hz, float))
-    m, half = OVERSAMPLE, KERNEL_HALF_WIDTH
-    df = sample_rate_hz / segment_samples
-    fine = freqs[0] + (np.arange((freqs.size - 1 + 2 * half) * m + 1) - half * m) * (df / m)
-    psd = position_psd_m2_per_hz(model, omega_rad_s, np.abs(fine))
-    w = _fejer_weights(int(segment_samples), float(sample_rate_hz))
-    return np.stack([np.convolve(psd[:, a], w, mode="valid")[::m] for a in range(3)], axis=1)
+    csd = windowed_position_csd_m2_per_hz(model, omega_rad_s, frequency_hz,
+                                          segment_samples=segment_samples,
+                                          sample_rate_hz=sample_rate_hz)
+    return np.einsum("nii->ni", csd).real
