@@ -40,7 +40,8 @@ def simulate_records(*, n_records: int, duration_s: float, seed: int, plant: str
                      truth=None, gains=GAINS_V_PER_M, floors=FLOORS_V2_PER_HZ, channels="xyz",
                      at_rest: bool = False):
     """``n_records`` independent records (one simulated particle each) of the hidden truth [V]
-    (``at_rest``: started at the equilibrium, for a truth without the saddle's tweezer start)."""
+    (``at_rest``: started at the equilibrium, for a truth without the saddle's tweezer start;
+    ``gains`` per channel (3,) or a cross-talk matrix (3, 3) [V/m], ``V = G r``)."""
     model = load_model(SETUP, TRUTH if truth is None else truth)
     start = {"initial": np.tile(model.equilibrium_state, (n_records, 1)),
              "escape_radius_m": 1e-6} if at_rest else {}
@@ -52,11 +53,12 @@ def simulate_records(*, n_records: int, duration_s: float, seed: int, plant: str
     rate = 1.0 / (DT_S * SAVE_EVERY)
     rng = np.random.default_rng(seed + 1)
     records = []
+    matrix = np.diag(gains) if np.ndim(gains) == 1 else np.asarray(gains, float)
     for i in range(n_records):
         values = {"sample_rate_hz": rate}
+        volts = (pos[:, i, :] - pos[:, i, :].mean(axis=0)) @ matrix.T
         for k, c in enumerate("xyz"):
             if c in channels:
-                x = pos[:, i, k] - pos[:, i, k].mean()
-                values[c] = gains[k] * x + rng.normal(0.0, np.sqrt(floors[k] * rate / 2), x.size)
+                values[c] = volts[:, k] + rng.normal(0.0, np.sqrt(floors[k] * rate / 2), volts.shape[0])
         records.append(check_record(values, source=f"record {i}"))
     return records

@@ -188,3 +188,66 @@ def test_vectorial_truth_fitted_with_the_paraxial_model_is_flagged():
     assert any(not t["ok"] for t in fit.goodness_of_fit)
     control = simulate_records(n_records=1, duration_s=12e-3, seed=2906, truth={**base, **TRUTH})
     assert fit_records(paraxial, control, omega_rad_s=omega_rad_s()).converged
+
+
+# ------------------------------------------------------------------------------ cross-talk matrix
+CROSS_TALK_V_PER_M = np.array([[2.0e5, 0.3e5, -0.2e5],
+                               [-0.25e5, 3.0e5, 0.15e5],
+                               [0.1e5, -0.12e5, 1.0e5]])
+
+
+def _in_gauge(g: np.ndarray) -> np.ndarray:
+    """``g`` with its lab x, y columns turned about z until entry (x, y) vanishes and (x, x) > 0:
+    the convention of the fit (time-averaged spectra do not change under that rotation)."""
+    alpha = np.arctan2(g[0, 1], g[0, 0])
+    rot = np.eye(3)
+    rot[:2, :2] = [[np.cos(alpha), -np.sin(alpha)], [np.sin(alpha), np.cos(alpha)]]
+    out = g @ rot
+    return out * np.where(out[np.argmax(np.abs(out[:, 2])), 2] < 0, [1, 1, -1], 1)
+
+
+def test_time_averaged_spectra_are_invariant_under_rotations_about_z():
+    """What leaves the lab xy block of a cross-talk matrix undetermined up to a rotation, and the
+    z column up to its sign (the gauge the fit fixes)."""
+    from saddlectl.calibration.spectra import position_csd_m2_per_hz
+
+    f = np.linspace(50e3, 1.1e6, 400)
+    s = position_csd_m2_per_hz(start_model(), omega_rad_s(), f)
+    scale = np.max(np.abs(s))
+    assert np.max(np.abs(s[:, 0, 0] - s[:, 1, 1])) < 1e-9 * scale
+    assert np.max(np.abs(s[:, 0, 1].real)) < 1e-9 * scale  # S_xy imaginary: the sense of rotation
+    coherence = np.abs(s[:, 0, 1]) ** 2 / (s[:, 0, 0] * s[:, 1, 1]).real
+    assert coherence.max() > 0.3  # x and y are coherent: not independent channels
+    assert np.max(np.abs(s[:, :2, 2])) < 1e-9 * scale
+
+
+@pytest.fixture(scope="module")
+def cross_talk_record():
+    return simulate_records(n_records=1, duration_s=12e-3, seed=2907, gains=CROSS_TALK_V_PER_M)
+
+
+def test_cross_talk_matrix_is_recovered_within_its_errors(cross_talk_record):
+    fit = fit_records(start_model(), cross_talk_record, omega_rad_s=omega_rad_s(), cross_talk=True)
+    assert fit.status == "converged"
+    g = fit.detector_gain_V_per_m
+    truth = _in_gauge(CROSS_TALK_V_PER_M)
+    free = g.stderr > 0
+    assert np.count_nonzero(free) == 8 and g.value[0, 1] == 0.0
+    pulls = (g.value - truth)[free] / g.stderr[free]
+    # 8 entries, each within 4 sigma (false alarm 6e-5 each)
+    assert np.max(np.abs(pulls)) < 4.0, pulls
+    # the leaks between z and the transverse axes are resolved (> 4 sigma from zero); the yx entry
+    # is only weakly determined (x and y are coherent), so it is not asked for
+    for i, j in ((0, 2), (1, 2), (2, 0), (2, 1)):
+        assert abs(g.value[i, j]) > 4 * g.stderr[i, j], (i, j, g)
+    for key, value in TRUE_VALUES.items():
+        e = fit.parameters[key]
+        assert abs(e.value - value) < 4 * e.stderr, (key, e)
+    doc = fit.to_json()["detector_gain_V_per_m"]
+    assert doc["rows"] == ["x", "y", "z"] and np.shape(doc["value"]) == (3, 3)
+
+
+def test_diagonal_fit_of_a_cross_talk_record_is_flagged(cross_talk_record):
+    with pytest.warns(ConfigWarning, match="calibration: .*fits badly"):
+        fit = fit_records(start_model(), cross_talk_record, omega_rad_s=omega_rad_s())
+    assert "fits badly" in fit.status
