@@ -194,6 +194,9 @@ def _add_fit(sub) -> None:
     fit.add_argument("--bootstrap", type=int, default=0, metavar="N",
                      help="also N parametric bootstrap refits (their spread in fit.json)")
     fit.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    fit.add_argument("--cross-talk", action="store_true",
+                     help="fit a full 3x3 gain matrix G [V/m] (V = G r) instead of one gain per "
+                          "channel (fit.json: detector_gain_V_per_m as a matrix)")
     _add_set(fit)
 
 
@@ -218,7 +221,7 @@ def _fit(args: argparse.Namespace, overrides: dict) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConfigWarning)  # the status says it, once, below
         result = fit_records(model, records, omega_rad_s=2 * math.pi * args.omega_hz, free=free,
-                             n_bootstrap=args.bootstrap, seed=args.seed)
+                             n_bootstrap=args.bootstrap, seed=args.seed, cross_talk=args.cross_talk)
     from saddlectl.studies.kinds.calibration import fit_dataset, plot
 
     figure = plot(fit_dataset(result))["fit"]
@@ -551,10 +554,7 @@ def _export_gains(args: argparse.Namespace) -> int:
     hardware = {"adc_bits": args.adc_bits, "adc_range_v": args.adc_range_v, "dac_bits": args.dac_bits,
                 "dac_range_v": args.dac_range_v, "actuator_n_per_v": args.actuator_n_per_v}
     if args.format == "c" or args.delay_samples is not None:
-        if args.calibration is not None or any(v is not None for v in hardware.values()):
-            raise ConfigError("--calibration: the firmware export (--format c) states its own ADC and DAC "
-                              "scaling; use --calibration with --format json, npz, mat or c-header")
-        return _export_lqg_c(args)
+        return _export_lqg_c(args, hardware)
     result = export_checked_gains(args.results, args.format, fixed_point=args.fixed_point,
                                   force=args.force, out=args.out, overwrite=args.overwrite,
                                   calibration=args.calibration, hardware=hardware)
@@ -568,7 +568,7 @@ def _export_gains(args: argparse.Namespace) -> int:
     return 0
 
 
-def _export_lqg_c(args: argparse.Namespace) -> int:
+def _export_lqg_c(args: argparse.Namespace, hardware: dict) -> int:
     from saddlectl.studies.export_lqg_c import export_lqg_c
 
     if args.format != "c":
@@ -576,8 +576,22 @@ def _export_lqg_c(args: argparse.Namespace) -> int:
     if args.fixed_point is None or args.out is None:
         raise ConfigError("--format c: expected --fixed-point Qm.n and --out DIR (e.g. --fixed-point "
                           "Q3.28 --out firmware)")
+    units = {}
+    if args.calibration is None:
+        _hardware_scaling(None, hardware)  # a converter option without --calibration: one line
+    else:
+        from saddlectl.io.calibration_files import read_calibration
+        from saddlectl.io.counts_export import firmware_units
+
+        given = {k: v for k, v in hardware.items() if v is not None}
+        fw = firmware_units(read_calibration(args.calibration), calibration_path=str(args.calibration),
+                            **given)
+        units = {"adc_lsb_m": fw.adc_lsb_m, "dac_lsb_N": fw.dac_lsb_N, "calibration": fw.manifest,
+                 **({} if fw.adc_bits is None else {"adc_bits": fw.adc_bits}),
+                 **({} if fw.dac_bits is None else {"dac_bits": fw.dac_bits})}
     result = export_lqg_c(args.results, fixed_point=args.fixed_point, out=args.out,
-                          delay_samples=args.delay_samples, overwrite=args.overwrite or args.force)
+                          delay_samples=args.delay_samples, overwrite=args.overwrite or args.force,
+                          **units)
     _say(args, *(f"wrote {path}" for path in result.paths),
          f"  {args.fixed_point}: predicted occupations {result.check.fixed_occupations.round(3).tolist()} "
          f"(float {result.check.float_occupations.round(3).tolist()}); check with make -C {args.out} check")

@@ -42,7 +42,8 @@ def read_calibration(path: str | Path) -> dict:
     -------
     dict
         The file's contents; ``detector_gain_V_per_m`` maps channels x, y, z to
-        ``{"value": V/m, "stderr": V/m}``.
+        ``{"value": V/m, "stderr": V/m}``, or (a cross-talk fit) holds the matrix
+        ``{"value": [[V/m]], "stderr": [[V/m]], "rows": [...], "columns": ["x", "y", "z"]}``.
 
     Raises
     ------
@@ -60,6 +61,15 @@ def read_calibration(path: str | Path) -> dict:
     if not isinstance(gains, dict) or not gains:
         raise ConfigError(f"--calibration: {path} has no detector_gain_V_per_m; expected the fit.json "
                           "of saddlectl fit")
+    if "rows" in gains:
+        value = gains.get("value")
+        ok = isinstance(value, list) and all(isinstance(r, list) and len(r) == 3 for r in value) \
+            and len(value) == len(gains["rows"]) and set(gains["rows"]) <= {"x", "y", "z"} \
+            and all(isinstance(v, int | float) for r in value for v in r)
+        if not ok:
+            raise ConfigError(f"--calibration: {path}: detector_gain_V_per_m is {gains!r}, expected "
+                              "a matrix of numbers [V/m] with one row per channel of rows and 3 columns")
+        return data
     for channel, entry in gains.items():
         value = entry.get("value") if isinstance(entry, dict) else None
         if channel not in ("x", "y", "z") or not isinstance(value, int | float) or not value > 0:

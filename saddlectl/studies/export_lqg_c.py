@@ -75,7 +75,8 @@ def export_lqg_c(results_dir: str | Path, *, fixed_point: str, out: str | Path,
                  rounding: str = "half-away", tolerance: float = 0.02,
                  n_vectors: int = N_VECTORS, check_particles: int = 8,
                  check_duration_s: float = 0.1e-3, adc_lsb_m=None, dac_lsb_N=None,
-                 calibration: str | None = None) -> LqgFirmware:
+                 adc_bits: int = 16, dac_bits: int = 16,
+                 calibration: dict | None = None) -> LqgFirmware:
     """Design, quantise, check and write the firmware controller of an ``lqg`` results folder.
 
     Parameters
@@ -102,8 +103,11 @@ def export_lqg_c(results_dir: str | Path, *, fixed_point: str, out: str | Path,
     adc_lsb_m, dac_lsb_N : float or sequence of 3, optional
         Converter LSBs [m/count, N/count] from a calibration; default from the predicted motion
         (:func:`~saddlectl.control.fixed_point_controller.fixed_point_lqg`).
-    calibration : str, optional
-        What the LSBs come from (recorded in the manifest).
+    adc_bits, dac_bits : int
+        Converter word lengths [bits].
+    calibration : dict, optional
+        What the LSBs come from, the manifest's ``calibration`` entry
+        (:func:`saddlectl.io.counts_export.firmware_units`).
 
     Returns
     -------
@@ -145,7 +149,8 @@ def export_lqg_c(results_dir: str | Path, *, fixed_point: str, out: str | Path,
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConfigWarning)
         tables = fixed_point_lqg(design, int_bits=q.int_bits, frac_bits=q.frac_bits,
-                                 rounding=rounding, adc_lsb_m=adc_lsb_m, dac_lsb_N=dac_lsb_N)
+                                 rounding=rounding, adc_lsb_m=adc_lsb_m, dac_lsb_N=dac_lsb_N,
+                                 adc_bits=adc_bits, dac_bits=dac_bits)
     notes += [str(w.message) for w in caught]
     check = check_fixed_point(tables, model, tolerance=tolerance)
     vectors, occupations = _recorded_run(model, params, design, tables, n_vectors=n_vectors,
@@ -156,8 +161,18 @@ def export_lqg_c(results_dir: str | Path, *, fixed_point: str, out: str | Path,
     worst = float(np.max(np.abs(forces / tables.lsb_v_N - vectors[:, 5:8])))
     tolerance_counts = max(1.0, 2.0 * worst)
     manifest = _manifest(model, params, design, tables, check, occupations, fs, omega, nc_path, ds)
-    if calibration is not None or adc_lsb_m is not None or dac_lsb_N is not None:
-        manifest["calibration"] = calibration or "LSBs given by the caller"
+    if calibration is not None:
+        gains = np.asarray(calibration["detector_gain_V_per_m"], float)
+        manifest["calibration"] = {**calibration, "adc_lsb_V": (tables.lsb_y_m * gains).tolist(),
+                                   "dac_lsb_V": None if not calibration.get("actuator_n_per_v") else
+                                   (tables.lsb_v_N / calibration["actuator_n_per_v"]).tolist()}
+        manifest["units"]["adc"] = ("detector voltage x, y, z (V_c = g_c r_c, r the lab position "
+                                    "minus the equilibrium), counts of calibration.adc_lsb_V")
+        manifest["units"]["dac"] = ("lab force x, y, z, counts of dac_lsb_N"
+                                    + (" (calibration.dac_lsb_V actuator volts)"
+                                       if calibration.get("actuator_n_per_v") else ""))
+    elif adc_lsb_m is not None or dac_lsb_N is not None:
+        manifest["calibration"] = "LSBs given by the caller"
     paths = write_c_lqg(folder, tables, a_s=g_s, a_v=g_v, vectors=vectors,
                         tolerance_counts=tolerance_counts, manifest=manifest)
     return LqgFirmware(tuple(paths), check, occupations, fs, tuple(notes))

@@ -106,3 +106,63 @@ def test_unusable_out_and_other_kind(results, tmp_path, capsys):
     assert main(["export-gains", str(folder), "--format", "c", "--fixed-point", "Q3.28", "--out",
                  str(tmp_path / "fw")]) == 2
     assert "expects an lqg study" in capsys.readouterr().err
+
+
+def _fit_json(path, gains_v_per_m):
+    rows = {c: {"value": float(g), "stderr": 0.01 * float(g)} for c, g in zip("xyz", gains_v_per_m)}
+    path.write_text(json.dumps({"status": "converged", "detector_gain_V_per_m": rows}))
+    return path
+
+
+def test_calibration_carried_into_the_firmware_in_adc_and_dac_counts(results, tmp_path):
+    """The ADC reads detector volts (V = g r) in counts of adc_range_v / 2^adc_bits, the DAC drives
+    actuator volts in counts of dac_range_v / 2^dac_bits: the LSBs in metres and newtons follow
+    from the calibration, and the integer step still reproduces the vectors bit for bit."""
+    plain = tmp_path / "plain"
+    base = ["export-gains", str(results), "--format", "c", "--fixed-point", "Q3.28"]
+    assert main([*base, "--out", str(plain)]) == 0
+    ref = json.loads((plain / "manifest.json").read_text())["units"]
+    adc_bits, adc_range, dac_bits, dac_range = 14, 2.0, 12, 10.0
+    # gains and actuator that put the LSBs at 0.7 times the default ones (motion above 8 bits)
+    gains = adc_range / 2**adc_bits / (0.7 * np.array(ref["adc_lsb_m"]))
+    n_per_v = 0.7 * min(ref["dac_lsb_N"]) / (dac_range / 2**dac_bits)
+    fit = _fit_json(tmp_path / "fit.json", gains)
+    out = tmp_path / "fw"
+    assert main([*base, "--out", str(out), "--calibration", str(fit), "--adc-bits", str(adc_bits),
+                 "--adc-range-v", str(adc_range), "--dac-bits", str(dac_bits), "--dac-range-v",
+                 str(dac_range), "--actuator-n-per-v", str(n_per_v)]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["words"]["adc_bits"] == adc_bits and manifest["words"]["dac_bits"] == dac_bits
+    lsb_v = adc_range / 2**adc_bits
+    np.testing.assert_allclose(manifest["units"]["adc_lsb_m"], lsb_v / gains, rtol=1e-12)
+    np.testing.assert_allclose(manifest["units"]["dac_lsb_N"], dac_range / 2**dac_bits * n_per_v,
+                               rtol=1e-12)
+    cal = manifest["calibration"]
+    assert cal["file"] == str(fit) and np.allclose(cal["adc_lsb_V"], lsb_v, rtol=1e-12)
+    assert "detector voltage" in manifest["units"]["adc"] and len(cal["conversions"]) == 6  # 3 gains, ADC, actuator, DAC
+    vectors = np.loadtxt(out / "test_vectors.csv", delimiter=",", skiprows=1, dtype=np.int64)
+    assert np.abs(vectors[:, 2:5]).max() < 2 ** (adc_bits - 1)
+    if COMPILER is None or MAKE is None:
+        pytest.skip("no C compiler or make")
+    run = subprocess.run([MAKE, "-C", str(out), "check"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and " 0 integer words differ" in run.stdout, run.stdout + run.stderr
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--adc-bits", "14"], "--adc-bits: expected --calibration FIT_JSON too"),
+    (["--calibration", "FIT", "--adc-bits", "14"], "--adc-bits and --adc-range-v: got one of them"),
+    (["--calibration", "CROSS"], "a cross-talk matrix; the firmware export"),
+])
+def test_inconsistent_calibration_options_are_one_line(results, tmp_path, capsys, extra, message):
+    _fit_json(tmp_path / "fit.json", [1e5, 1e5, 1e5])
+    (tmp_path / "cross.json").write_text(json.dumps({"detector_gain_V_per_m": {
+        "value": [[1e5, 0, 1e3], [0, 1e5, 0], [0, 0, 1e5]], "stderr": [[0] * 3] * 3,
+        "rows": ["x", "y", "z"], "columns": ["x", "y", "z"]}}))
+    extra = [{"FIT": str(tmp_path / "fit.json"), "CROSS": str(tmp_path / "cross.json")}.get(a, a)
+             for a in extra]
+    out = tmp_path / "fw"
+    assert main(["export-gains", str(results), "--format", "c", "--fixed-point", "Q3.28", "--out",
+                 str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert not out.exists() or not any(out.iterdir())

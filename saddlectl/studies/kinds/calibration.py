@@ -41,6 +41,8 @@ class CalibrationParams(BaseModel):
     free: tuple[str, ...] = Field(default=DEFAULT_FREE_KEYS, min_length=1,
                                   description="numeric setup keys to fit")
     n_bootstrap: int = Field(default=0, ge=0, description="parametric bootstrap refits")
+    cross_talk: bool = Field(default=False, description="fit a full 3x3 detector gain matrix [V/m] "
+                             "instead of one gain per channel")
 
 
 def fit_dataset(fit) -> xr.Dataset:
@@ -104,7 +106,7 @@ def check(params: CalibrationParams, setup_data: dict) -> None:
 def compute(model, params: CalibrationParams, ctx) -> xr.Dataset:
     records = [read_detector_record(_data_path(path, ctx.study_dir)) for path in params.data]
     fit = fit_records(model, records, omega_rad_s=2 * np.pi * params.omega_hz, free=params.free,
-                      n_bootstrap=params.n_bootstrap, seed=ctx.seed)
+                      n_bootstrap=params.n_bootstrap, seed=ctx.seed, cross_talk=params.cross_talk)
     files = calibration_files(fit)
     ctx.export(CALIBRATED_SETUP, lambda path: path.write_text(files[CALIBRATED_SETUP]))
     return fit_dataset(fit)
