@@ -1,27 +1,44 @@
 """Calibrate a setup from measured detector records: maximum likelihood on averaged periodograms.
 
-The data: each record's channels ``V_c = g_c x_c + noise`` [V] (lab axis c, gain ``g_c`` [V/m] > 0,
-white imprecision floor ``n_c`` [V^2/Hz] one-sided), reduced to averaged periodograms ``P``
-(:func:`~saddlectl.calibration.spectra.averaged_periodogram`, ``K`` segments). The model:
-``S_c(f) = g_c^2 S_x,c(f; p) + n_c`` with ``S_x`` the lab-frame position PSD of the setup at the
-free values ``p`` (:func:`~saddlectl.calibration.spectra.position_psd_m2_per_hz`). Gains and floors
-are shared by the records (one detector); every record sees the same setup values.
+The data: each record's channels ``V = G r + noise`` [V] (``r`` the lab position, ``G`` the
+detector's gains [V/m]: one per channel, ``G = diag(g_c)`` with ``g_c > 0``, or with
+``cross_talk`` a full matrix, channels x lab axes; a white imprecision floor ``n_c`` [V^2/Hz]
+one-sided per channel, independent between channels), reduced to averaged cross-periodogram
+matrices ``P`` (:func:`~saddlectl.calibration.spectra.averaged_periodogram`, ``K`` segments). The
+model: ``S(f) = G S_x(f; p) G^T + diag(n)`` with ``S_x`` the lab-frame cross-spectral matrix of
+the position of the setup at the free values ``p``
+(:func:`~saddlectl.calibration.spectra.position_csd_m2_per_hz`). Gains and floors are shared by
+the records (one detector); every record sees the same setup values.
 
-The Whittle likelihood ``-log L = sum K (log S + P / S)`` over the bins of the band that holds the
-peaks is minimised in log-parameters within bounds (free setup values within a factor 10 of their
-start) by Fisher scoring with Levenberg damping, first on bins averaged in groups (a wider capture
-range for start values whose peaks sit off the data's, after a coarse scan of each free value),
-then on every bin. The standard errors and correlations come from the
-information matrix ``I = sum K (d log S)(d log S)^T`` at the estimate (the expected information;
-the observed one differs by terms of zero mean), the derivatives in the setup values by central
-differences of the model. :mod:`saddlectl.calibration.quality` reads degenerate combinations off
-``I`` and tests the fit band by band. A parametric bootstrap (``n_bootstrap``) redraws the
-periodograms from the fitted spectra (``S X / K``, ``X`` Gamma(K, 1)) and refits.
+The Whittle likelihood of the vector periodogram (``K P`` complex Wishart with ``K`` degrees of
+freedom and scale ``S``), ``-log L = sum K (log det S + tr(S^-1 P))`` over the bins of the band
+that holds the peaks, is minimised within bounds (free setup values within a factor 10 of their
+start, in log-ratios; log gains and floors) by Fisher scoring with Levenberg damping, first on
+bins averaged in groups (a wider capture range for start values whose peaks sit off the data's,
+after a coarse scan of each free value), then on every bin. The channels are fitted jointly, not
+as independent auto-spectra: the lab x and y motions of a rotating trap are coherent, and treating
+their periodograms as independent counted that information twice (errors ~10 % optimistic: the
+coverage of the 95 % intervals was 90 %). The standard errors and correlations come from the
+information matrix ``I_ab = sum K tr(S^-1 dS_a S^-1 dS_b)`` at the estimate (the expected
+information), the derivatives in the setup values by central differences of the model.
+:mod:`saddlectl.calibration.quality` reads degenerate combinations off ``I`` and tests the fit
+band by band. A parametric bootstrap (``n_bootstrap``) redraws the cross-periodograms from the
+fitted spectra (complex Wishart) and refits.
+
+The cross-talk matrix: averaged over the rotation, ``S_x`` is invariant under lab rotations about
+z and z is incoherent with x and y, so ``G`` and ``G diag(R(alpha), +-1)`` give the same spectra:
+the xy columns of ``G`` are determined up to a rotation about the beam axis and the z column up to
+its sign. The fit fixes that gauge by convention: the first channel's lab-y entry is 0 (stated
+with error 0), its lab-x entry and the largest entry of the z column are positive. Every other
+entry, the leaks between z and the transverse axes included, is determined by the cross-spectra
+(and reported with its error); the diagonal fit of a record with cross-talk fails the
+goodness-of-fit test (a coherence the model lacks).
 
 The resolution is chosen from the start values: a quarter of the gas linewidth ``gamma / 2 pi``
-and an eighth of the closest pair of peaks of a channel; the model is the PSD convolved with the
-segment's window (:func:`~saddlectl.calibration.spectra.windowed_position_psd_m2_per_hz`), so
-the leakage of the rectangular window biases nothing.
+and an eighth of the closest pair of peaks of a channel; the model is the cross-spectral matrix
+convolved with the segment's window
+(:func:`~saddlectl.calibration.spectra.windowed_position_csd_m2_per_hz`), so the leakage of the
+rectangular window biases nothing.
 """
 
 from __future__ import annotations
@@ -589,7 +606,7 @@ def fit_records(model, records: Sequence, *, omega_rad_s: float,
         np.full_like(info, np.nan)
     sig = np.sqrt(np.abs(np.diag(cov)))
     theta, gain, floor = problem.split(q)
-    nt, ng, nc = problem.n_theta, problem.n_gain, len(problem.channels)
+    nt, ng = problem.n_theta, problem.n_gain
     values = np.concatenate([free_keys.values(theta), _gain_values(problem, gain), floor])
     # log-parameters: stderr = value * sigma; the cross-talk entries are linear in q
     rel = np.ones(values.size, bool)

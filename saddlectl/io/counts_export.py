@@ -26,14 +26,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from saddlectl.errors import ConfigError
-
-_AXES = ("x", "y", "z")
 from saddlectl.io.jsonable import to_json
 
 __all__ = ["HARDWARE_GAINS", "LOOP_MATRICES", "FirmwareUnits", "HardwareScaling", "firmware_units",
            "hardware_gains_document",
            "hardware_scaling"]
 
+_AXES = ("x", "y", "z")
 #: file name of the hardware-unit gains
 HARDWARE_GAINS = "gains_hardware.json"
 #: the matrices of the loop the firmware runs, rescaled (the design's weights and covariances stay SI)

@@ -109,7 +109,8 @@ def test_unusable_out_and_other_kind(results, tmp_path, capsys):
 
 
 def _fit_json(path, gains_v_per_m):
-    rows = {c: {"value": float(g), "stderr": 0.01 * float(g)} for c, g in zip("xyz", gains_v_per_m)}
+    rows = {c: {"value": float(g), "stderr": 0.01 * float(g)} for c, g in
+            zip("xyz", gains_v_per_m, strict=True)}
     path.write_text(json.dumps({"status": "converged", "detector_gain_V_per_m": rows}))
     return path
 
@@ -139,7 +140,8 @@ def test_calibration_carried_into_the_firmware_in_adc_and_dac_counts(results, tm
                                rtol=1e-12)
     cal = manifest["calibration"]
     assert cal["file"] == str(fit) and np.allclose(cal["adc_lsb_V"], lsb_v, rtol=1e-12)
-    assert "detector voltage" in manifest["units"]["adc"] and len(cal["conversions"]) == 6  # 3 gains, ADC, actuator, DAC
+    # the conversions: three gains, the ADC, the actuator, the DAC
+    assert "detector voltage" in manifest["units"]["adc"] and len(cal["conversions"]) == 6
     vectors = np.loadtxt(out / "test_vectors.csv", delimiter=",", skiprows=1, dtype=np.int64)
     assert np.abs(vectors[:, 2:5]).max() < 2 ** (adc_bits - 1)
     if COMPILER is None or MAKE is None:
