@@ -179,3 +179,40 @@ def test_export_gains_calibration_bad_input(fitted, tmp_path, capsys, extra, mat
 def test_export_gains_converter_options_need_a_calibration(tmp_path, capsys):
     code, _out, err = _run(capsys, "export-gains", tmp_path, "--format", "json", "--adc-bits", "12")
     assert code == 2 and "--adc-bits: expected --calibration FIT_JSON too" in err, err
+
+
+def test_fit_cross_talk_writes_the_matrix_and_the_counts_undo_it(cross_talk_record, tmp_path,
+                                                                  capsys):
+    """``saddlectl fit ... --cross-talk``: fit.json holds G as a matrix with its errors;
+    export-gains --calibration then writes L_hw = L S_y^-1 with the full S_y = G (ADC counts)."""
+    from saddlectl.control.design import as_gain_design
+    from saddlectl.control.sampled import design_periodic_lqg
+    from saddlectl.io.datasets import write_dataset
+    from saddlectl.io.design_dataset import design_to_dataset
+
+    data = _save(tmp_path / "r.npz", cross_talk_record[0])
+    code, _out, err = _run(capsys, "fit", SETUP, "--data", data, "--omega-hz",
+                           repr(omega_rad_s() / (2 * math.pi)), "--out", tmp_path / "out",
+                           "--set", "gas.pressure=10 mbar", "--cross-talk")
+    assert code == 0, err
+    block = json.loads((tmp_path / "out" / "fit.json").read_text())["detector_gain_V_per_m"]
+    assert block["rows"] == ["x", "y", "z"] and block["columns"] == ["x", "y", "z"]
+    g, err_g = np.array(block["value"]), np.array(block["stderr"])
+    assert g.shape == err_g.shape == (3, 3) and g[0, 1] == 0 and err_g[0, 1] == 0
+    assert np.all(err_g[np.arange(3), np.arange(3)] > 0)
+    model = load_model(tmp_path / "out" / "calibrated.yaml")
+    omega = omega_rad_s()
+    design = as_gain_design(design_periodic_lqg(model, omega, 8 * omega / math.pi))
+    results = tmp_path / "lqg"
+    results.mkdir()
+    ds = design_to_dataset(design)
+    ds.attrs["kind"] = "lqg"
+    write_dataset(ds, results / "results.nc")
+    code, _out, err = _run(capsys, "export-gains", results, "--format", "json", "--calibration",
+                           tmp_path / "out" / "fit.json", "--adc-bits", 16, "--adc-range-v", 2.0)
+    assert code == 0, err
+    doc = json.loads((results / "gains_hardware.json").read_text())
+    s_y = g * 2**16 / 2.0
+    np.testing.assert_allclose(doc["arrays"]["L"], design.L @ np.linalg.inv(s_y), rtol=1e-10)
+    np.testing.assert_allclose(doc["arrays"]["C_d"], s_y @ design.C_d, rtol=1e-10)
+    assert "cross-talk matrix" in doc["manifest"]["conversions"][0]

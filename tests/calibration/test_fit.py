@@ -191,11 +191,6 @@ def test_vectorial_truth_fitted_with_the_paraxial_model_is_flagged():
 
 
 # ------------------------------------------------------------------------------ cross-talk matrix
-CROSS_TALK_V_PER_M = np.array([[2.0e5, 0.3e5, -0.2e5],
-                               [-0.25e5, 3.0e5, 0.15e5],
-                               [0.1e5, -0.12e5, 1.0e5]])
-
-
 def _in_gauge(g: np.ndarray) -> np.ndarray:
     """``g`` with its lab x, y columns turned about z until entry (x, y) vanishes and (x, x) > 0:
     the convention of the fit (time-averaged spectra do not change under that rotation)."""
@@ -221,16 +216,12 @@ def test_time_averaged_spectra_are_invariant_under_rotations_about_z():
     assert np.max(np.abs(s[:, :2, 2])) < 1e-9 * scale
 
 
-@pytest.fixture(scope="module")
-def cross_talk_record():
-    return simulate_records(n_records=1, duration_s=12e-3, seed=2907, gains=CROSS_TALK_V_PER_M)
-
-
 def test_cross_talk_matrix_is_recovered_within_its_errors(cross_talk_record):
     fit = fit_records(start_model(), cross_talk_record, omega_rad_s=omega_rad_s(), cross_talk=True)
     assert fit.status == "converged"
     g = fit.detector_gain_V_per_m
-    truth = _in_gauge(CROSS_TALK_V_PER_M)
+    truth = _in_gauge(np.array([[2.0e5, 0.3e5, -0.2e5], [-0.25e5, 3.0e5, 0.15e5],
+                                [0.1e5, -0.12e5, 1.0e5]]))  # conftest.CROSS_TALK_V_PER_M
     free = g.stderr > 0
     assert np.count_nonzero(free) == 8 and g.value[0, 1] == 0.0
     pulls = (g.value - truth)[free] / g.stderr[free]
