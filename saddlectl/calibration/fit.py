@@ -311,7 +311,7 @@ class _Problem:
         out = []
         for rows, sx in zip(self.rows, self.position_csd(theta), strict=True):
             g = gain[rows]
-            out.append(np.einsum("ia,nab,jb->nij", g, sx, g) + np.diag(floor[rows]))
+            out.append(g @ sx @ g.T + np.diag(floor[rows]))
         return out
 
     def derivatives(self, q, *, setup: bool = True) -> list:
@@ -332,9 +332,9 @@ class _Problem:
             g, sx = gain[rows], base[r]
             d = np.zeros((self.n, sx.shape[0], len(rows), len(rows)), complex)
             for j, dj in enumerate(d_theta):
-                d[j] = np.einsum("ia,nab,jb->nij", g, dj[r], g)
+                d[j] = g @ dj[r] @ g.T
             for k, dg in enumerate(d_gain):
-                half = np.einsum("ia,nab,jb->nij", dg[rows], sx, g)
+                half = dg[rows] @ sx @ g.T
                 d[nt + k] = half + half.conj().transpose(0, 2, 1)
             for i, row in enumerate(rows):
                 d[nt + ng + row, :, i, i] = floor[row]
@@ -355,12 +355,13 @@ class _Problem:
             sign, logdet = np.linalg.slogdet(s_g)
             if np.any(sign.real <= 0):
                 raise SolverError("calibration: a model cross-spectral matrix is not positive definite")
-            value += k * float(np.sum(logdet) + np.sum(np.einsum("nij,nji->n", inv, obs).real))
+            value += k * float(np.sum(logdet) + np.sum(inv * obs.transpose(0, 2, 1)).real)
             resid = inv - inv @ obs @ inv  # S^-1 (S - P) S^-1
-            grad += k * np.einsum("anij,nji->a", d_g, resid).real
+            grad += k * (d_g.reshape(self.n, -1) @ resid.transpose(0, 2, 1).reshape(-1)).real
             if information:
-                rel = inv[None] @ d_g
-                info += k * np.einsum("anij,bnji->ab", rel, rel).real
+                rel = (inv[None] @ d_g).reshape(self.n, -1)
+                rel_t = (inv[None] @ d_g).transpose(0, 1, 3, 2).reshape(self.n, -1)
+                info += k * (rel @ rel_t.T).real
         return (value, grad, info) if information else (value, grad)
 
     def information(self, q) -> np.ndarray:

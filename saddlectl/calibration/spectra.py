@@ -220,8 +220,10 @@ def position_csd_m2_per_hz(model, omega_rad_s: float, frequency_hz) -> np.ndarra
     a, b = (np.asarray(v, float) for v in model.rotating_frame_matrices(omega_rad_s))
     c = np.hstack([np.eye(3), np.zeros((3, 3))])
     force = lab_harmonic_response(a, b, c, omega_rad_s=omega_rad_s, frequency_hz=freqs)
-    csd = np.einsum("nkil,l,nkjl->nij", force.gain, force_noise_sources(model).force_N2_per_hz,
-                    force.gain.conj())
+    # sum over harmonics k and inputs l of T_k,il S_l T_k,jl^*, as one matrix product
+    amp = force.gain * np.sqrt(force_noise_sources(model).force_N2_per_hz)
+    amp = amp.transpose(0, 2, 1, 3).reshape(freqs.size, 3, -1)
+    csd = amp @ amp.conj().transpose(0, 2, 1)
     if model.setup.noise.pointing is not None:
         # optical force Jacobian J' in rotating components: the position block of A at Omega = 0
         jac = model.mass_kg * np.asarray(model.rotating_frame_matrices(0.0)[0], float)[3:6, 0:3]
