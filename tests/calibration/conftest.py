@@ -2,13 +2,29 @@
 
 import numpy as np
 import pytest
-from calibration_records import simulate_records
+from calibration_records import omega_rad_s, simulate_records, start_model
+
+from saddlectl.calibration import fit_records
 
 
 @pytest.fixture(scope="session")
 def linear_records():
     """Twelve 12 ms records of the truth on the simulator's linearised plant (fixed seed)."""
     return simulate_records(n_records=12, duration_s=12e-3, seed=2901)
+
+
+@pytest.fixture(scope="session")
+def linear_fit(linear_records):
+    """``linear_fit(i)``: the default fit (power and pressure free, from :func:`start_model`) of
+    linear record ``i`` alone, computed once per session and shared by the tests that need it."""
+    cache = {}
+
+    def fit(i: int):
+        if i not in cache:
+            cache[i] = fit_records(start_model(), linear_records[i:i + 1], omega_rad_s=omega_rad_s())
+        return cache[i]
+
+    return fit
 
 
 #: a hidden cross-talk matrix [V/m] (rows channels x, y, z; columns lab x, y, z)

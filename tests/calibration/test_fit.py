@@ -32,8 +32,8 @@ def _pulls(fit) -> dict:
     return out
 
 
-def test_recovers_the_hidden_truth_within_its_errors(linear_records):
-    fit = fit_records(start_model(), linear_records[:1], omega_rad_s=omega_rad_s())
+def test_recovers_the_hidden_truth_within_its_errors(linear_fit):
+    fit = linear_fit(0)
     assert fit.status == "converged"
     pulls = _pulls(fit)
     # 10 values, each within 4 sigma (a false alarm 6e-5 each for a correct fit)
@@ -47,24 +47,23 @@ def test_recovers_the_hidden_truth_within_its_errors(linear_records):
     assert abs(d.value - truth.damping_rate_per_s) < 4 * d.stderr
 
 
-def test_joint_fit_of_two_records_shrinks_the_errors(linear_records):
-    one = fit_records(start_model(), linear_records[1:2], omega_rad_s=omega_rad_s())
+def test_joint_fit_of_two_records_shrinks_the_errors(linear_records, linear_fit):
+    one = linear_fit(1)
     two = fit_records(start_model(), linear_records[1:3], omega_rad_s=omega_rad_s())
     ratio = two.parameters["gas.pressure"].stderr / one.parameters["gas.pressure"].stderr
     assert ratio == pytest.approx(1 / np.sqrt(2), rel=0.15)  # information adds; 15 %: the estimate moved
     assert max(abs(p) for p in _pulls(two).values()) < 4.0
 
 
-def test_coverage_of_the_95_percent_intervals_ci(linear_records):
+def test_coverage_of_the_95_percent_intervals_ci(linear_records, linear_fit):
     """95 % intervals of power and pressure over 12 records (24 intervals, fixed seed).
 
     Binomial(24, 0.95): fewer than the 3-sigma one-sided lower bound (p = 0.00135) covered
     would reject the stated errors.
     """
     covered = []
-    for record in linear_records:
-        fit = fit_records(start_model(), [record], omega_rad_s=omega_rad_s())
-        covered += [abs(p) < 1.959964 for k, p in _pulls(fit).items() if k in TRUE_VALUES]
+    for i in range(len(linear_records)):
+        covered += [abs(p) < 1.959964 for k, p in _pulls(linear_fit(i)).items() if k in TRUE_VALUES]
     n = len(covered)
     lower = stats.binom.ppf(0.00135, n, 0.95)
     assert sum(covered) >= lower, (sum(covered), n)

@@ -7,10 +7,9 @@ import json
 import math
 
 import numpy as np
-from calibration_records import SETUP, TRUTH, omega_rad_s, start_model
+from calibration_records import SETUP, TRUTH, omega_rad_s
 
 from saddlectl import simulate
-from saddlectl.calibration import fit_records
 from saddlectl.control.design import as_gain_design
 from saddlectl.control.sampled import design_periodic_lqg
 from saddlectl.frames import inverse_frame_transform
@@ -52,9 +51,9 @@ class CountsFirmware:
         return u_counts / self.s_u
 
 
-def test_calibrate_design_export_in_counts_and_run_on_the_truth(linear_records, tmp_path):
+def test_calibrate_design_export_in_counts_and_run_on_the_truth(linear_fit, tmp_path):
     omega = omega_rad_s()
-    fit = fit_records(start_model(), linear_records[:1], omega_rad_s=omega)
+    fit = linear_fit(0)
     assert fit.converged
     files = calibration_files(fit)
     (tmp_path / CALIBRATED_SETUP).write_text(files[CALIBRATED_SETUP])
