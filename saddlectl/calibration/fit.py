@@ -270,6 +270,7 @@ class _Problem:
         self.n_gain = len(self.entries)
         self.n = self.n_theta + self.n_gain + nc
         self.gain_scale = np.ones(nc)  # [V/m] per row: cross-talk entries are q * scale
+        self.gain_sign = np.ones(nc)  # diagonal gains: sign * exp(q) (y against x: from the data)
         self._sx: dict[bytes, list] = {}
 
     def gain_names(self) -> list[str]:
@@ -283,14 +284,15 @@ class _Problem:
         nt, ng = self.n_theta, self.n_gain
         g = np.zeros((len(self.channels), 3))
         for (i, j), v in zip(self.entries, q[nt:nt + ng], strict=True):
-            g[i, j] = v * self.gain_scale[i] if self.cross_talk else math.exp(v)
+            g[i, j] = v * self.gain_scale[i] if self.cross_talk else self.gain_sign[i] * math.exp(v)
         return q[:nt], g, np.exp(q[nt + ng:])
 
     def gain_derivative(self, q, index: int) -> np.ndarray:
         """d G / d q of the gain parameter ``index`` (channels, 3) [V/m]."""
         i, j = self.entries[index]
         d = np.zeros((len(self.channels), 3))
-        d[i, j] = self.gain_scale[i] if self.cross_talk else math.exp(q[self.n_theta + index])
+        d[i, j] = self.gain_scale[i] if self.cross_talk else \
+            self.gain_sign[i] * math.exp(q[self.n_theta + index])
         return d
 
     def position_csd(self, theta) -> list:
@@ -392,17 +394,37 @@ def _start(problem: _Problem) -> tuple[np.ndarray, list]:
         excess = max(float(np.sum(obs - floor)), 1e-3 * float(np.sum(obs)))
         gains.append(math.sqrt(excess / float(np.sum(mod))))
         floors.append(floor)
+    sign = _relative_sign(problem, sx)
     if problem.cross_talk:
         problem.gain_scale = np.array(gains)
-        q_gain = [1.0 if problem.channels[i] == AXES[j] else 0.0 for i, j in problem.entries]
+        q_gain = [(sign[i] if problem.channels[i] == AXES[j] else 0.0) for i, j in problem.entries]
         gain_bounds = [(-_CROSS_TALK_BOUND, _CROSS_TALK_BOUND)] * problem.n_gain
     else:
+        problem.gain_sign = sign
         q_gain = np.log(gains)
         gain_bounds = [(v - 7.0, v + 7.0) for v in q_gain]
     q0 = np.concatenate([np.zeros(problem.n_theta), q_gain, np.log(floors)])
     bounds = ([(-_SETUP_BOUND, _SETUP_BOUND)] * problem.n_theta + gain_bounds
               + [(v - 25.0, v + 5.0) for v in np.log(floors)])
     return q0, bounds
+
+
+def _relative_sign(problem: _Problem, sx: list) -> np.ndarray:
+    """Signs of the channels' gains: +1, but -1 for y when the measured x-y cross-spectrum turns
+    the other way than the model's (the sense of rotation fixes the sign of y against x; the
+    common sign of x and y and the sign of z are not determined and taken positive)."""
+    sign = np.ones(len(problem.channels))
+    if not {"x", "y"} <= set(problem.channels):
+        return sign
+    turn = size = 0.0
+    for p, s in zip(problem.data, sx, strict=True):
+        if {"x", "y"} <= set(p.channels):
+            i, j = p.channels.index("x"), p.channels.index("y")
+            product = p.csd_V2_per_hz[:, i, j].imag * s[:, 0, 1].imag
+            turn, size = turn + float(np.sum(product)), size + float(np.sum(np.abs(product)))
+    if turn < -0.5 * size:  # clearly the other way (not a trap whose x and y are incoherent)
+        sign[problem.channels.index("y")] = -1.0
+    return sign
 
 
 def _scan(problem: _Problem, q, bounds) -> np.ndarray:
@@ -609,7 +631,7 @@ def fit_records(model, records: Sequence, *, omega_rad_s: float,
     theta, gain, floor = problem.split(q)
     nt, ng = problem.n_theta, problem.n_gain
     values = np.concatenate([free_keys.values(theta), _gain_values(problem, gain), floor])
-    # log-parameters: stderr = value * sigma; the cross-talk entries are linear in q
+    # log-parameters: stderr = |value| sigma; the cross-talk entries are linear in q
     rel = np.ones(values.size, bool)
     rel[nt:nt + ng] = not cross_talk
     err = np.where(rel, np.abs(values) * sig, sig * _gain_row_scale(problem))

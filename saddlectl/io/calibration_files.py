@@ -8,6 +8,7 @@ command. :func:`read_calibration` reads ``fit.json`` back for ``export-gains --c
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import yaml
@@ -42,7 +43,8 @@ def read_calibration(path: str | Path) -> dict:
     -------
     dict
         The file's contents; ``detector_gain_V_per_m`` maps channels x, y, z to
-        ``{"value": V/m, "stderr": V/m}``, or (a cross-talk fit) holds the matrix
+        ``{"value": V/m, "stderr": V/m}`` (nonzero; y negative when its sign is inverted against
+        x), or (a cross-talk fit) holds the matrix
         ``{"value": [[V/m]], "stderr": [[V/m]], "rows": [...], "columns": ["x", "y", "z"]}``.
 
     Raises
@@ -72,7 +74,9 @@ def read_calibration(path: str | Path) -> dict:
         return data
     for channel, entry in gains.items():
         value = entry.get("value") if isinstance(entry, dict) else None
-        if channel not in ("x", "y", "z") or not isinstance(value, int | float) or not value > 0:
+        if channel not in ("x", "y", "z") or not isinstance(value, int | float) or value == 0 \
+                or not math.isfinite(value):
             raise ConfigError(f"--calibration: {path}: detector_gain_V_per_m.{channel} is {entry!r}, "
-                              "expected {\"value\": V/m > 0, ...} for a channel x, y or z")
+                              "expected {\"value\": V/m, finite and nonzero, ...} for a channel x, "
+                              "y or z")
     return data

@@ -267,6 +267,11 @@ def firmware_units(calibration: dict, *, calibration_path: str, adc_bits=None, a
         raise ConfigError(f"--calibration: gains for {', '.join(sorted(block))}; the firmware export "
                           "(--format c) reads x, y and z")
     gains = np.array([float(block[c]["value"]) for c in _AXES])
+    if np.any(gains < 0):
+        c = _AXES[int(np.argmax(gains < 0))]
+        raise ConfigError(f"--calibration: detector_gain_V_per_m.{c} is {gains[_AXES.index(c)]:.6g} "
+                          "V/m (an inverted channel); the firmware export expects positive gains: "
+                          "invert that channel before the ADC, or export with --format json")
     adc_lsb_m = None if adc_bits is None else adc_range_v / 2.0 ** int(adc_bits) / gains
     dac_lsb_N = None if dac_bits is None else dac_range_v / 2.0 ** int(dac_bits) * actuator_n_per_v
     manifest = {"file": calibration_path, "detector_gain_V_per_m": gains.tolist(),

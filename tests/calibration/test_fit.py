@@ -55,6 +55,22 @@ def test_joint_fit_of_two_records_shrinks_the_errors(linear_records, linear_fit)
     assert max(abs(p) for p in _pulls(two).values()) < 4.0
 
 
+def test_inverted_y_channel_is_read_from_the_sense_of_rotation(linear_records):
+    """The x-y cross-spectrum of the rotating trap is imaginary, its sign the sense of rotation: a
+    y channel of inverted polarity is seen and its gain comes out negative (the same record with
+    V_y -> -V_y, the statistics of a gain -g_y)."""
+    from saddlectl.io.detector_data import check_record
+
+    rec = linear_records[0]
+    flipped = check_record({"sample_rate_hz": rec.sample_rate_hz, "x": rec.channels["x"],
+                            "y": -rec.channels["y"], "z": rec.channels["z"]}, source="inverted y")
+    fit = fit_records(start_model(), [flipped], omega_rad_s=omega_rad_s())
+    assert fit.status == "converged"
+    g = fit.detector_gain_V_per_m
+    assert g["x"].value > 0 and g["z"].value > 0
+    assert abs(g["y"].value + GAINS_V_PER_M[1]) < 4 * g["y"].stderr
+
+
 def test_coverage_of_the_95_percent_intervals_ci(linear_records, linear_fit):
     """95 % intervals of power and pressure over 12 records (24 intervals, fixed seed).
 
