@@ -270,7 +270,7 @@ class _Problem:
         self.n_gain = len(self.entries)
         self.n = self.n_theta + self.n_gain + nc
         self.gain_scale = np.ones(nc)  # [V/m] per row: cross-talk entries are q * scale
-        self.gain_sign = np.ones(nc)  # diagonal gains: sign * exp(q) (y against x: from the data)
+        self.gain_sign = np.ones(nc)  # diagonal gains: sign * exp(q) (y against x: _solve_with_sign)
         self._sx: dict[bytes, list] = {}
 
     def gain_names(self) -> list[str]:
@@ -394,13 +394,11 @@ def _start(problem: _Problem) -> tuple[np.ndarray, list]:
         excess = max(float(np.sum(obs - floor)), 1e-3 * float(np.sum(obs)))
         gains.append(math.sqrt(excess / float(np.sum(mod))))
         floors.append(floor)
-    sign = _relative_sign(problem, sx)
     if problem.cross_talk:
         problem.gain_scale = np.array(gains)
-        q_gain = [(sign[i] if problem.channels[i] == AXES[j] else 0.0) for i, j in problem.entries]
+        q_gain = [1.0 if problem.channels[i] == AXES[j] else 0.0 for i, j in problem.entries]
         gain_bounds = [(-_CROSS_TALK_BOUND, _CROSS_TALK_BOUND)] * problem.n_gain
     else:
-        problem.gain_sign = sign
         q_gain = np.log(gains)
         gain_bounds = [(v - 7.0, v + 7.0) for v in q_gain]
     q0 = np.concatenate([np.zeros(problem.n_theta), q_gain, np.log(floors)])
@@ -409,22 +407,38 @@ def _start(problem: _Problem) -> tuple[np.ndarray, list]:
     return q0, bounds
 
 
-def _relative_sign(problem: _Problem, sx: list) -> np.ndarray:
-    """Signs of the channels' gains: +1, but -1 for y when the measured x-y cross-spectrum turns
-    the other way than the model's (the sense of rotation fixes the sign of y against x; the
-    common sign of x and y and the sign of z are not determined and taken positive)."""
-    sign = np.ones(len(problem.channels))
+def _y_flipped(problem: _Problem, q) -> np.ndarray | None:
+    """``q`` with the y channel's sign reversed (its gain, or its row of G), or None without x and y."""
     if not {"x", "y"} <= set(problem.channels):
-        return sign
-    turn = size = 0.0
-    for p, s in zip(problem.data, sx, strict=True):
-        if {"x", "y"} <= set(p.channels):
-            i, j = p.channels.index("x"), p.channels.index("y")
-            product = p.csd_V2_per_hz[:, i, j].imag * s[:, 0, 1].imag
-            turn, size = turn + float(np.sum(product)), size + float(np.sum(np.abs(product)))
-    if turn < -0.5 * size:  # clearly the other way (not a trap whose x and y are incoherent)
-        sign[problem.channels.index("y")] = -1.0
-    return sign
+        return None
+    row = problem.channels.index("y")
+    q = np.array(q, float)
+    if problem.cross_talk:
+        for k, (i, _) in enumerate(problem.entries):
+            if i == row:
+                q[problem.n_theta + k] *= -1.0
+    else:
+        problem.gain_sign[row] *= -1.0
+    return q
+
+
+def _solve_with_sign(problem: _Problem, q0, bounds) -> _Solution:
+    """:func:`_solve`, then the sign of y against x: the x-y cross-spectrum's sign is the sense of
+    rotation, so a y channel of inverted polarity fits worse; with the peaks in place the fit is
+    compared with its y-flipped twin and, if that is better, refitted from it (the common sign of
+    x and y and the sign of z are not determined and taken positive)."""
+    res = _solve(problem, q0, bounds, scan=True)
+    flipped = _y_flipped(problem, res.x)
+    if flipped is None:
+        return res
+    try:
+        better = problem.objective(flipped, 1)[0] < res.fun
+    except SolverError:
+        better = False
+    if not better:
+        _y_flipped(problem, res.x)  # back (diagonal gains: the sign is the problem's)
+        return res
+    return _scoring(problem, flipped, bounds, 1)
 
 
 def _scan(problem: _Problem, q, bounds) -> np.ndarray:
@@ -621,7 +635,7 @@ def fit_records(model, records: Sequence, *, omega_rad_s: float,
     names = (list(free_keys.keys) + problem.gain_names()
              + [f"imprecision.{c}" for c in problem.channels])
     q0, bounds = _start(problem)
-    res = _solve(problem, q0, bounds, scan=True)
+    res = _solve_with_sign(problem, q0, bounds)
     q = _fixed_signs(problem, res.x)
     info = problem.information(q)
     lam, vec = np.linalg.eigh(0.5 * (info + info.T))
