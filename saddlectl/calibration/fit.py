@@ -34,6 +34,11 @@ entry, the leaks between z and the transverse axes included, is determined by th
 (and reported with its error); the diagonal fit of a record with cross-talk fails the
 goodness-of-fit test (a coherence the model lacks).
 
+Signs: the x-y cross-spectrum is imaginary, its sign the sense of rotation, so the spectra fix the
+sign of the y gain against x (an inverted y channel gives a negative gain: the fit, once its peaks
+are in place, is compared with its y-flipped twin); the common sign of x and y and the sign of z
+are not determined and are taken positive.
+
 The resolution is chosen from the start values: a quarter of the gas linewidth ``gamma / 2 pi``
 and an eighth of the closest pair of peaks of a channel; the model is the cross-spectral matrix
 convolved with the segment's window
