@@ -38,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import signal
 
 from saddlectl.errors import ConfigError
 from saddlectl.physics.technical_noise import technical_noise
@@ -290,10 +291,12 @@ def windowed_position_csd_m2_per_hz(model, omega_rad_s: float, frequency_hz, *,
     m, half = OVERSAMPLE, KERNEL_HALF_WIDTH
     df = sample_rate_hz / segment_samples
     fine = freqs[0] + (np.arange((freqs.size - 1 + 2 * half) * m + 1) - half * m) * (df / m)
-    csd = position_csd_m2_per_hz(model, omega_rad_s, np.abs(fine)).reshape(fine.size, 9)
+    csd = position_csd_m2_per_hz(model, omega_rad_s, np.abs(fine))
     w = _fejer_weights(int(segment_samples), float(sample_rate_hz))
-    out = np.stack([np.convolve(csd[:, e], w, mode="valid")[::m] for e in range(9)], axis=1)
-    return out.reshape(freqs.size, 3, 3)
+    # the real and imaginary parts of the nine elements convolved at once (the kernel is real)
+    parts = np.ascontiguousarray(csd).view(float).reshape(fine.size, 18)
+    out = signal.fftconvolve(parts, w[:, None], mode="valid", axes=0)[::m]
+    return np.ascontiguousarray(out).view(complex).reshape(freqs.size, 3, 3)
 
 
 def windowed_position_psd_m2_per_hz(model, omega_rad_s: float, frequency_hz, *,
