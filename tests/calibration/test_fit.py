@@ -32,8 +32,8 @@ def _pulls(fit) -> dict:
     return out
 
 
-def test_recovers_the_hidden_truth_within_its_errors(linear_records):
-    fit = fit_records(start_model(), linear_records[:1], omega_rad_s=omega_rad_s())
+def test_recovers_the_hidden_truth_within_its_errors(linear_fit):
+    fit = linear_fit(0)
     assert fit.status == "converged"
     pulls = _pulls(fit)
     # 10 values, each within 4 sigma (a false alarm 6e-5 each for a correct fit)
@@ -47,24 +47,39 @@ def test_recovers_the_hidden_truth_within_its_errors(linear_records):
     assert abs(d.value - truth.damping_rate_per_s) < 4 * d.stderr
 
 
-def test_joint_fit_of_two_records_shrinks_the_errors(linear_records):
-    one = fit_records(start_model(), linear_records[1:2], omega_rad_s=omega_rad_s())
+def test_joint_fit_of_two_records_shrinks_the_errors(linear_records, linear_fit):
+    one = linear_fit(1)
     two = fit_records(start_model(), linear_records[1:3], omega_rad_s=omega_rad_s())
     ratio = two.parameters["gas.pressure"].stderr / one.parameters["gas.pressure"].stderr
     assert ratio == pytest.approx(1 / np.sqrt(2), rel=0.15)  # information adds; 15 %: the estimate moved
     assert max(abs(p) for p in _pulls(two).values()) < 4.0
 
 
-def test_coverage_of_the_95_percent_intervals_ci(linear_records):
+def test_inverted_y_channel_is_read_from_the_sense_of_rotation(linear_records):
+    """The x-y cross-spectrum of the rotating trap is imaginary, its sign the sense of rotation: a
+    y channel of inverted polarity is seen and its gain comes out negative (the same record with
+    V_y -> -V_y, the statistics of a gain -g_y)."""
+    from saddlectl.io.detector_data import check_record
+
+    rec = linear_records[0]
+    flipped = check_record({"sample_rate_hz": rec.sample_rate_hz, "x": rec.channels["x"],
+                            "y": -rec.channels["y"], "z": rec.channels["z"]}, source="inverted y")
+    fit = fit_records(start_model(), [flipped], omega_rad_s=omega_rad_s())
+    assert fit.status == "converged"
+    g = fit.detector_gain_V_per_m
+    assert g["x"].value > 0 and g["z"].value > 0
+    assert abs(g["y"].value + GAINS_V_PER_M[1]) < 4 * g["y"].stderr
+
+
+def test_coverage_of_the_95_percent_intervals_ci(linear_records, linear_fit):
     """95 % intervals of power and pressure over 12 records (24 intervals, fixed seed).
 
     Binomial(24, 0.95): fewer than the 3-sigma one-sided lower bound (p = 0.00135) covered
     would reject the stated errors.
     """
     covered = []
-    for record in linear_records:
-        fit = fit_records(start_model(), [record], omega_rad_s=omega_rad_s())
-        covered += [abs(p) < 1.959964 for k, p in _pulls(fit).items() if k in TRUE_VALUES]
+    for i in range(len(linear_records)):
+        covered += [abs(p) < 1.959964 for k, p in _pulls(linear_fit(i)).items() if k in TRUE_VALUES]
     n = len(covered)
     lower = stats.binom.ppf(0.00135, n, 0.95)
     assert sum(covered) >= lower, (sum(covered), n)
@@ -188,3 +203,57 @@ def test_vectorial_truth_fitted_with_the_paraxial_model_is_flagged():
     assert any(not t["ok"] for t in fit.goodness_of_fit)
     control = simulate_records(n_records=1, duration_s=12e-3, seed=2906, truth={**base, **TRUTH})
     assert fit_records(paraxial, control, omega_rad_s=omega_rad_s()).converged
+
+
+# ------------------------------------------------------------------------------ cross-talk matrix
+def _in_gauge(g: np.ndarray) -> np.ndarray:
+    """``g`` with its lab x, y columns turned about z until entry (x, y) vanishes and (x, x) > 0:
+    the convention of the fit (time-averaged spectra do not change under that rotation)."""
+    alpha = np.arctan2(g[0, 1], g[0, 0])
+    rot = np.eye(3)
+    rot[:2, :2] = [[np.cos(alpha), -np.sin(alpha)], [np.sin(alpha), np.cos(alpha)]]
+    out = g @ rot
+    return out * np.where(out[np.argmax(np.abs(out[:, 2])), 2] < 0, [1, 1, -1], 1)
+
+
+def test_time_averaged_spectra_are_invariant_under_rotations_about_z():
+    """What leaves the lab xy block of a cross-talk matrix undetermined up to a rotation, and the
+    z column up to its sign (the gauge the fit fixes)."""
+    from saddlectl.calibration.spectra import position_csd_m2_per_hz
+
+    f = np.linspace(50e3, 1.1e6, 400)
+    s = position_csd_m2_per_hz(start_model(), omega_rad_s(), f)
+    scale = np.max(np.abs(s))
+    assert np.max(np.abs(s[:, 0, 0] - s[:, 1, 1])) < 1e-9 * scale
+    assert np.max(np.abs(s[:, 0, 1].real)) < 1e-9 * scale  # S_xy imaginary: the sense of rotation
+    coherence = np.abs(s[:, 0, 1]) ** 2 / (s[:, 0, 0] * s[:, 1, 1]).real
+    assert coherence.max() > 0.3  # x and y are coherent: not independent channels
+    assert np.max(np.abs(s[:, :2, 2])) < 1e-9 * scale
+
+
+def test_cross_talk_matrix_is_recovered_within_its_errors(cross_talk_record):
+    fit = fit_records(start_model(), cross_talk_record, omega_rad_s=omega_rad_s(), cross_talk=True)
+    assert fit.status == "converged"
+    g = fit.detector_gain_V_per_m
+    truth = _in_gauge(np.array([[2.0e5, 0.3e5, -0.2e5], [-0.25e5, 3.0e5, 0.15e5],
+                                [0.1e5, -0.12e5, 1.0e5]]))  # conftest.CROSS_TALK_V_PER_M
+    free = g.stderr > 0
+    assert np.count_nonzero(free) == 8 and g.value[0, 1] == 0.0
+    pulls = (g.value - truth)[free] / g.stderr[free]
+    # 8 entries, each within 4 sigma (false alarm 6e-5 each)
+    assert np.max(np.abs(pulls)) < 4.0, pulls
+    # the leaks between z and the transverse axes are resolved (> 4 sigma from zero); the yx entry
+    # is only weakly determined (x and y are coherent), so it is not asked for
+    for i, j in ((0, 2), (1, 2), (2, 0), (2, 1)):
+        assert abs(g.value[i, j]) > 4 * g.stderr[i, j], (i, j, g)
+    for key, value in TRUE_VALUES.items():
+        e = fit.parameters[key]
+        assert abs(e.value - value) < 4 * e.stderr, (key, e)
+    doc = fit.to_json()["detector_gain_V_per_m"]
+    assert doc["rows"] == ["x", "y", "z"] and np.shape(doc["value"]) == (3, 3)
+
+
+def test_diagonal_fit_of_a_cross_talk_record_is_flagged(cross_talk_record):
+    with pytest.warns(ConfigWarning, match="calibration: .*fits badly"):
+        fit = fit_records(start_model(), cross_talk_record, omega_rad_s=omega_rad_s())
+    assert "fits badly" in fit.status
