@@ -85,7 +85,7 @@ def test_coverage_of_the_95_percent_intervals_ci(linear_records, linear_fit):
     assert sum(covered) >= lower, (sum(covered), n)
 
 
-@pytest.mark.slow
+@pytest.mark.campaign
 def test_coverage_of_the_95_percent_intervals_50_realisations():
     """60 records, 120 intervals of power and pressure: covered within the two-sided 3-sigma
     binomial bounds of 95 % (p = 0.00135 each side)."""

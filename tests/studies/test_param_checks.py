@@ -134,7 +134,7 @@ def test_run_refuses_before_computing(tmp_path, capsys):
 def test_shipped_boundaries_still_validate(study, capsys):
     """Values at the edge of what is allowed pass: the checks are not stricter than the computation."""
     edge = {"paper_fig7_psd": ["params.discard_s=0.0", "params.segment_s=4.0e-3"],
-            "paper_fig9_lqg_cooling": ["params.feedback_on_s=0.35e-3", "params.sample_rate_hz=2e8"],
+            "paper_fig9_lqg_cooling": ["params.feedback_on_s=0.35e-3", "params.sample_rate_hz=5e7"],
             "lens_vs_paraxial": ["params.polarizations=[y]"]}[study]
     args = ["validate", str(STUDIES / f"{study}.yaml")]
     for item in edge:
