@@ -15,7 +15,8 @@ from pydantic import Field
 from saddlectl.errors import ConfigError
 
 __all__ = ["OMEGA_RATIO_MAX", "OmegaRatio", "OmegaRatioOrZero", "Plant", "check_before",
-           "check_levels", "check_rate", "check_rate_against_omega", "check_samples", "check_steps",
+           "check_latency_against_omega", "check_levels", "check_rate", "check_rate_against_omega",
+           "check_samples", "check_steps",
            "omega_c_rad_s"]
 
 #: largest Omega / Omega_c a study accepts: far beyond every regime of the trap (the stable band
