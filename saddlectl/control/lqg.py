@@ -36,6 +36,7 @@ __all__ = [
     "LqgDesign",
     "RotatingLqgController",
     "ScheduledLqgController",
+    "check_stages",
     "closed_loop_transient",
     "design_lti_lqg",
     "energy_weights",
@@ -43,6 +44,7 @@ __all__ = [
     "rotating_measurement_matrix",
     "rotating_measurement_noise",
     "rotation_averaged",
+    "schedule_start",
 ]
 
 
@@ -377,6 +379,36 @@ def check_stages(stages) -> list:
     return stages
 
 
+def schedule_start(stages, covariance0) -> tuple[list, np.ndarray]:
+    """Checked stages of one plant and the (12, 12) covariance of [x'; x_hat'] at t = 0.
+
+    Parameters
+    ----------
+    stages : sequence of (float, LqgDesign)
+        (start [s], design) (:func:`check_stages`); the designs must share A, B, C, W, V.
+    covariance0 : ndarray (6, 6) or (12, 12)
+        Of x' alone (the estimate then starts at zero) or of [x'; x_hat'] [m^2, m^2/s, m^2/s^2].
+
+    Raises
+    ------
+    ConfigError
+        Bad stages, designs of different plants, a covariance of another shape.
+    """
+    stages = check_stages(stages)
+    base = stages[0][1]
+    for _, design in stages[1:]:
+        if not all(np.allclose(getattr(design, k), getattr(base, k), rtol=1e-9, atol=0.0)
+                   for k in ("A", "B", "C", "W", "V")):
+            raise ConfigError("stages: the designs differ in the plant (A, B, C, W or V); expected "
+                              "designs at one rotation rate for one setup")
+    cov = np.asarray(covariance0, float)
+    if cov.shape == (6, 6):
+        cov = np.pad(cov, ((0, 6), (0, 6)))
+    elif cov.shape != (12, 12):
+        raise ConfigError(f"covariance0: expected shape (6, 6) or (12, 12), got {cov.shape}")
+    return stages, cov
+
+
 def closed_loop_transient(stages, covariance0, times_s) -> np.ndarray:
     """Covariance of [x'; x_hat'] under a schedule of LTI LQG designs (continuous closed loop).
 
@@ -403,18 +435,7 @@ def closed_loop_transient(stages, covariance0, times_s) -> np.ndarray:
     ndarray (n_times, 12, 12)
         Symmetrised covariances [m^2, m^2/s, m^2/s^2].
     """
-    stages = check_stages(stages)
-    base = stages[0][1]
-    for _, design in stages[1:]:
-        if not all(np.allclose(getattr(design, k), getattr(base, k), rtol=1e-9, atol=0.0)
-                   for k in ("A", "B", "C", "W", "V")):
-            raise ConfigError("stages: the designs differ in the plant (A, B, C, W or V); expected "
-                              "designs at one rotation rate for one setup")
-    cov = np.asarray(covariance0, float)
-    if cov.shape == (6, 6):
-        cov = np.pad(cov, ((0, 6), (0, 6)))
-    elif cov.shape != (12, 12):
-        raise ConfigError(f"covariance0: expected shape (6, 6) or (12, 12), got {cov.shape}")
+    stages, cov = schedule_start(stages, covariance0)
     times = np.asarray(times_s, float)
     if times.ndim != 1 or times.size == 0 or times[0] < 0 or np.any(np.diff(times) < 0):
         raise ConfigError("times_s: expected a non-empty sorted 1-D array of times >= 0 s")

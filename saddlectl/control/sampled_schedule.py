@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from saddlectl.checks import finite_number, positive_number
-from saddlectl.control.lqg import RotatingLqgController, check_stages
+from saddlectl.control.lqg import RotatingLqgController, schedule_start
 from saddlectl.errors import ConfigError
 from saddlectl.frames import frame_transform, inverse_frame_transform, rotation
 from saddlectl.linalg.symmetric import symmetrize
@@ -67,20 +67,13 @@ def sampled_closed_loop_transient(stages, covariance0, times_s, *, model, sample
     Raises
     ------
     ConfigError
-        Bad stages or covariance, designs at different rates, times that are not sorted sample
-        instants.
+        Bad stages or covariance, designs of different plants
+        (:func:`~saddlectl.control.lqg.schedule_start`), times that are not sorted sample instants.
     """
-    stages = check_stages(stages)
+    stages, cov = schedule_start(stages, covariance0)
     fs = positive_number("sample_rate_hz", sample_rate_hz, unit="Hz")
     theta0 = finite_number("theta0_rad", theta0_rad, unit="rad")
     omega = float(stages[0][1].omega_rad_s)
-    if any(float(d.omega_rad_s) != omega for _, d in stages):
-        raise ConfigError("stages: expected designs at one rotation rate Omega")
-    cov = np.asarray(covariance0, float)
-    if cov.shape == (6, 6):
-        cov = np.pad(cov, ((0, 6), (0, 6)))
-    elif cov.shape != (12, 12):
-        raise ConfigError(f"covariance0: expected shape (6, 6) or (12, 12), got {cov.shape}")
     times = np.asarray(times_s, float)
     ks = np.rint(times * fs)
     if times.ndim != 1 or times.size == 0 or np.any(ks < 0) or np.any(np.diff(ks) < 0) \

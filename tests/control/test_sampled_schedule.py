@@ -70,5 +70,9 @@ def test_sampled_schedule_refuses_times_between_samples(schedule):
     model, stages, p0 = schedule
     with pytest.raises(ConfigError, match="times_s: expected sorted sample instants"):
         sampled_closed_loop_transient(stages, p0, [1.05e-7], model=model, sample_rate_hz=10e6)
+    other = design_lti_lqg(model, 1.2 * stages[0][1].omega_rad_s, input_weight=0.1)
+    with pytest.raises(ConfigError, match="the designs differ in the plant"):
+        sampled_closed_loop_transient([stages[0], (3e-6, other)], p0, [1e-6], model=model,
+                                      sample_rate_hz=10e6)
     with pytest.raises(ConfigError, match="covariance0"):
         sampled_closed_loop_transient(stages, np.eye(5), [1e-6], model=model, sample_rate_hz=10e6)
