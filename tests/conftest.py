@@ -1,3 +1,10 @@
+import os
+
+# One test process per core (pytest-xdist, -n auto): an OpenBLAS thread pool in each would put
+# twice as many threads as cores on the machine, and its idle threads spin between the small
+# matrix products the package is made of (a calibration fit took 3x longer). Set before numpy loads.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import math
 import shutil
 

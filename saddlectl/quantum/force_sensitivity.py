@@ -120,6 +120,10 @@ _P_ZERO = np.diag([0.0, 0.0, 1.0]).astype(complex)
 #: (output-side projector, its sign s_a), (input-side projector, its sign s_b)
 _OUTPUT_PARTS = ((_M_PLUS, 1), (_M_MINUS, -1), (_P_ZERO, 0))
 _INPUT_PARTS = ((_M_MINUS, 1), (_M_PLUS, -1), (_P_ZERO, 0))
+#: largest condition number of the eigenvector matrix for the resolvent by eigendecomposition
+_EIGEN_COND_MAX = 1e4
+_SINGULAR = ("the rotating-frame susceptibility is singular at one of the frequencies (an "
+             "undamped mode); move the frequency grid")
 
 
 # ------------------------------------------------------------------------------ lab response
@@ -176,16 +180,22 @@ def _scaled(a, b, c, rate):
     return a * (d[None, :] / d[:, None]), b / d[:, None], c * d[None, :]
 
 
-def _rotating_gain(a, b, c, w_rad_s: np.ndarray) -> np.ndarray:
-    """G'(w) = C (i w - A)^-1 B for a stack of angular frequencies (len(w), p, m)."""
-    n = a.shape[0]
-    lhs = 1j * w_rad_s[:, None, None] * np.eye(n) - a
+def _solved_gain(a, b, c, w_rad_s: np.ndarray) -> np.ndarray:
+    """G'(w) = C (i w - A)^-1 B by one linear solve per frequency (len(w), p, m)."""
+    lhs = 1j * w_rad_s[:, None, None] * np.eye(a.shape[0]) - a
     try:
         x = np.linalg.solve(lhs, np.broadcast_to(b, (w_rad_s.size, *b.shape)))
     except np.linalg.LinAlgError as exc:  # exactly on an undamped resonance
-        raise SolverError("the rotating-frame susceptibility is singular at one of the "
-                          "frequencies (an undamped mode); move the frequency grid") from exc
+        raise SolverError(_SINGULAR) from exc
     return c @ x
+
+
+def _resolvent_diagonal(eigenvalues, w_rad_s: np.ndarray) -> np.ndarray:
+    """``1 / (i w - lambda_k)`` (len(w), n)."""
+    den = 1j * w_rad_s[:, None] - eigenvalues[None, :]
+    if not np.all(den):  # exactly on an undamped resonance
+        raise SolverError(_SINGULAR)
+    return 1.0 / den
 
 
 def lab_harmonic_response(a, b, c, *, omega_rad_s: float, frequency_hz,
@@ -224,11 +234,23 @@ def lab_harmonic_response(a, b, c, *, omega_rad_s: float, frequency_hz,
     a_s, b_s, c_s = _scaled(a, b, c, rate)
     d = np.zeros((3, 3)) if feedthrough is None else np.asarray(feedthrough, float)
     w = 2 * np.pi * freqs
-    gain = np.zeros((freqs.size, len(HARMONICS), 3, 3), complex)
+    # C (i w - A)^-1 B = (C V) diag(1 / (i w - lambda)) (V^-1 B) when V is well conditioned
+    # (relative error ~ cond(V) eps <= 1e-12): a scaling per frequency instead of a solve
+    lam, v = np.linalg.eig(a_s)
+    eigen = np.linalg.cond(v) <= _EIGEN_COND_MAX
+    inputs = np.hstack([n_in for n_in, _ in _INPUT_PARTS])  # (3, 9): the input projectors
+    parts: dict[int, list] = {k: [] for k in HARMONICS}
     for m_out, s_a in _OUTPUT_PARTS:
-        g = _rotating_gain(a_s, b_s, c_s, w - s_a * omega_rad_s) + d
-        for n_in, s_b in _INPUT_PARTS:
-            gain[:, HARMONICS.index(s_a + s_b)] += m_out @ g @ n_in
+        shifted = w - s_a * omega_rad_s
+        if eigen:  # rows (f, i) of M C (i w - A)^-1, columns the modes
+            rows = _resolvent_diagonal(lam, shifted)[:, None, :] * (m_out @ c_s @ v)
+            block = rows.reshape(-1, lam.size) @ (np.linalg.solve(v, b_s) @ inputs)
+        else:
+            block = (m_out @ _solved_gain(a_s, b_s, c_s, shifted)).reshape(-1, 3) @ inputs
+        block = (block.reshape(freqs.size, 3, 9) + m_out @ d @ inputs).reshape(-1, 3, 3, 3)
+        for k, (_, s_b) in enumerate(_INPUT_PARTS):
+            parts[s_a + s_b].append(block[:, :, k])
+    gain = np.stack([sum(parts[k]) for k in HARMONICS], axis=1)
     return LabHarmonicResponse(frequency_hz=freqs, omega_rad_s=float(omega_rad_s),
                                harmonics=HARMONICS, gain=gain)
 

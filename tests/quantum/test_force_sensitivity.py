@@ -104,6 +104,32 @@ def test_lab_response_matches_direct_periodic_integration(uhv, axis):
     assert np.max(rest) < 1e-9 * np.max(np.abs(h0))
 
 
+def test_eigen_and_solve_evaluations_of_the_response_agree():
+    """The harmonic gains by the eigendecomposition of A (well-conditioned eigenvectors) equal one
+    solve per frequency, and a defective A (critically damped axes: a Jordan block, infinite
+    eigenvector condition number) is evaluated by the solves: against the sum over the circular
+    parts written out here, T_k = sum_{s_a + s_b = k} M_a C (i (w - s_a Omega) - A)^-1 B N_b."""
+    plus = 0.5 * np.array([[1.0, 1j, 0.0], [-1j, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    zero = np.diag([0.0, 0.0, 1.0])
+    outputs, inputs = ((plus, 1), (plus.conj(), -1), (zero, 0)), ((plus.conj(), 1), (plus, -1), (zero, 0))
+    omega, freqs = 2 * np.pi * 3e5, np.linspace(1e4, 1.5e6, 37)
+    rng = np.random.default_rng(27)
+    stiff = np.diag([2.1, 0.7, 1.3]) * (2 * np.pi * 2e5) ** 2
+    coupling = np.array([[0.0, 2.0, 0.0], [-2.0, 0.0, 0.0], [0.0, 0.0, 0.0]]) * omega  # Coriolis
+    b = np.vstack([np.zeros((3, 3)), rng.normal(size=(3, 3))])
+    for damping in (np.full(3, 2 * np.pi * 1e4), 2 * np.sqrt(np.diag(stiff))):  # generic / critical
+        a = np.block([[np.zeros((3, 3)), np.eye(3)],
+                      [-stiff, -(np.diag(damping) if damping[0] > 1e5 else np.diag(damping) + coupling)]])
+        got = lab_harmonic_response(a, b, POSITIONS, omega_rad_s=omega, frequency_hz=freqs).gain
+        want = np.zeros_like(got)
+        for m_out, s_a in outputs:
+            for n_in, s_b in inputs:
+                for i, w in enumerate(2 * np.pi * freqs):
+                    g = POSITIONS @ np.linalg.solve(1j * (w - s_a * omega) * np.eye(6) - a, b)
+                    want[i, s_a + s_b + 2] += m_out @ g @ n_in
+        assert np.max(np.abs(got - want)) < 1e-10 * np.max(np.abs(want))
+
+
 def test_h0_in_circular_components(uhv):
     """H_0,xx = H_0,yy = [g+(w - Omega) + g+(-w - Omega)^*] / 2, H_0,zz = G'_zz(w)."""
     model, omega = uhv
