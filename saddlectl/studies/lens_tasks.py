@@ -22,7 +22,6 @@ cases and return their variables.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass
 
@@ -33,6 +32,7 @@ from saddlectl.model import TrapModel
 from saddlectl.simulator.force_surrogate import fit_force_surrogate
 from saddlectl.stability.lens import LensPoint, lens_point, setup_lens_window
 from saddlectl.studies.map_tasks import point_setup
+from saddlectl.studies.payloads import model_of
 from saddlectl.studies.task_fields import FieldSpec, gather_variables
 from saddlectl.verification.monte_carlo import periodic_state_check
 
@@ -156,13 +156,12 @@ class LensMonteCarloTask:
     seed: int
 
 
-@functools.lru_cache(maxsize=4)
 def _case_model(base_setup: str, filling_factor: float, aperture: bool, polarization: str) -> TrapModel:
-    """The model of a Monte Carlo case (cases at other rates of the same lens share it, and with it
-    the force surrogate's fit)."""
-    return TrapModel(point_setup(base_setup, {"beam.focusing.filling_factor": filling_factor,
-                                              "beam.focusing.aperture": aperture,
-                                              "laser.polarization": polarization}))
+    """The model of a Monte Carlo case (:func:`model_of`, cached: cases at other rates of the same
+    lens share it, and with it the force surrogate's fit)."""
+    return model_of(point_setup(base_setup, {"beam.focusing.filling_factor": filling_factor,
+                                             "beam.focusing.aperture": aperture,
+                                             "laser.polarization": polarization}).model_dump_json())
 
 
 def lens_monte_carlo(task: LensMonteCarloTask) -> dict:

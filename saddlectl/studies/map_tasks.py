@@ -39,6 +39,7 @@ from saddlectl.config.schema import Setup, setup_value_unit
 from saddlectl.config.units import to_si, unit_registry
 from saddlectl.errors import ConfigError, PointStatus, SaddlectlError, show_value
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX
+from saddlectl.studies.payloads import model_of
 from saddlectl.studies.task_fields import FieldSpec
 
 __all__ = [
@@ -139,16 +140,9 @@ def structural_setup(setup: Setup) -> Setup:
                                     "modulation": type(setup.modulation)()})
 
 
-@functools.lru_cache(maxsize=128)
-def _trap_model(structural_json: str):
-    from saddlectl.model import TrapModel
-
-    return TrapModel(Setup.model_validate_json(structural_json))
-
-
 def trap_model(setup: Setup):
-    """A cached :class:`TrapModel` of the structural part of ``setup`` (per process)."""
-    return _trap_model(structural_setup(setup).model_dump_json())
+    """The :class:`TrapModel` of the structural part of ``setup`` (:func:`model_of`: cached per process)."""
+    return model_of(structural_setup(setup).model_dump_json())
 
 
 def _is_ideal(setup: Setup) -> bool:

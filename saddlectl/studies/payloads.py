@@ -19,7 +19,7 @@ def setup_json(model) -> str:
     return model.setup.model_dump_json()
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=128)
 def model_of(setup_json_text: str):
     """The :class:`~saddlectl.model.TrapModel` of a setup's JSON text (cached per process).
 
