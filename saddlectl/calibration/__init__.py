@@ -8,7 +8,7 @@ functions of :mod:`saddlectl.quantum.force_sensitivity`. Records are read by
 :mod:`saddlectl.io.detector_data`. No simulator module is imported here.
 """
 
-from saddlectl.calibration.fit import MIN_SEGMENTS, CalibrationFit, Estimate, fit_records
+from saddlectl.calibration.fit import MIN_SEGMENTS, CalibrationFit, Estimate, GainMatrix, fit_records
 from saddlectl.calibration.parameters import DEFAULT_FREE_KEYS
 from saddlectl.calibration.spectra import (
     averaged_periodogram,
@@ -16,5 +16,5 @@ from saddlectl.calibration.spectra import (
     position_psd_m2_per_hz,
 )
 
-__all__ = ["DEFAULT_FREE_KEYS", "MIN_SEGMENTS", "CalibrationFit", "Estimate", "averaged_periodogram",
-           "fit_records", "lab_peak_frequencies_hz", "position_psd_m2_per_hz"]
+__all__ = ["DEFAULT_FREE_KEYS", "MIN_SEGMENTS", "CalibrationFit", "Estimate", "GainMatrix",
+           "averaged_periodogram", "fit_records", "lab_peak_frequencies_hz", "position_psd_m2_per_hz"]

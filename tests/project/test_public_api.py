@@ -13,7 +13,7 @@ import pytest
 
 PACKAGES = ["saddlectl", "saddlectl.control", "saddlectl.stability", "saddlectl.protocols",
             "saddlectl.io", "saddlectl.linalg", "saddlectl.linear", "saddlectl.simulator",
-            "saddlectl.quantum"]
+            "saddlectl.quantum", "saddlectl.calibration"]
 
 
 def test_documented_interfaces():
@@ -51,7 +51,8 @@ def test_removed_spellings_are_gone():
 #: the most names a face exports (issue 27: control <= ~25, quantum <= ~20, the others small)
 FACE_LIMITS = {"saddlectl": 12, "saddlectl.control": 25, "saddlectl.quantum": 20,
                "saddlectl.stability": 20, "saddlectl.protocols": 15, "saddlectl.io": 20,
-               "saddlectl.linalg": 12, "saddlectl.linear": 12, "saddlectl.simulator": 8}
+               "saddlectl.linalg": 12, "saddlectl.linear": 12, "saddlectl.simulator": 8,
+               "saddlectl.calibration": 10}
 
 
 @pytest.mark.parametrize("name", PACKAGES)

@@ -18,6 +18,17 @@ from saddlectl import (
     open_results,
     simulate,
 )
+from saddlectl.calibration import (
+    DEFAULT_FREE_KEYS,
+    MIN_SEGMENTS,
+    CalibrationFit,
+    Estimate,
+    GainMatrix,
+    averaged_periodogram,
+    fit_records,
+    lab_peak_frequencies_hz,
+    position_psd_m2_per_hz,
+)
 from saddlectl.control import (
     CheckStatus,
     DesignCheck,
@@ -179,6 +190,10 @@ PUBLIC_LINEAR = (
     JacobianSeries, LabLinearization, LinearGaussianModel, Propagation, RotatingFrameSampler,
     SampledLabPlant, discretize_lab_plant, linearization, measurement_noise_covariance,
     sampled_lab_plant, white_force_psd,
+)
+PUBLIC_CALIBRATION = (
+    DEFAULT_FREE_KEYS, MIN_SEGMENTS, CalibrationFit, Estimate, GainMatrix, averaged_periodogram,
+    fit_records, lab_peak_frequencies_hz, position_psd_m2_per_hz,
 )
 PUBLIC_PROTOCOLS = (
     CoherencePropagation, ExpansionObjective, OptimizationResult, ProblemSetup,
