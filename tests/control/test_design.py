@@ -101,3 +101,35 @@ def test_sampled_designs_are_read_by_their_type():
                             L=np.ones((2, 1)), A=-np.eye(2), B=np.ones((2, 1)), C=np.ones((1, 2)),
                             omega_rad_s=omega)
     assert as_gain_design(mimic).kind == "continuous-lti"
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_a_delayed_design_of_zero_or_one_sample_is_stored_as_its_base_design(sampled, delay):
+    """A DelayedLqgDesign of 0 or 1 sample of latency (it raised AttributeError) gives the gains of
+    the SampledLqgDesign designed for that latency, in the filter (0) or predictor (1) form; its own
+    state-space controller has the feedthrough those gains give: D_c[k] = -K_k M_k (0) or
+    -K_{k+1} L_k (1, the command of y_k acts one sample later)."""
+    from saddlectl.control.delay import delay_design
+
+    delayed = delay_design(sampled[0], delay_samples=delay)
+    got, expected = as_gain_design(delayed), as_gain_design(sampled[delay])
+    assert got.estimator_form == ("current", "predictor")[delay]
+    assert got.to_dict().keys() == expected.to_dict().keys()
+    for key, value in expected.to_dict().items():
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(got.to_dict()[key], value, err_msg=key)
+        else:
+            assert got.to_dict()[key] == value, key
+    k = np.roll(got.K, -delay, axis=0)  # K_{k+d}
+    feedthrough = -np.einsum("kij,kjl->kil", k, got.L)
+    scale = np.abs(delayed.D_c).max()
+    np.testing.assert_allclose(delayed.D_c, feedthrough, rtol=0, atol=1e-12 * scale)
+
+
+def test_a_fixed_point_design_is_refused_by_name(sampled):
+    from saddlectl.control.delay import delay_design
+    from saddlectl.control.fixed_point_controller import fixed_point_lqg
+
+    tables = fixed_point_lqg(delay_design(sampled[0], delay_samples=1))
+    with pytest.raises(ConfigError, match=r"^design: got a FixedPointLqg \(integer words\), expected"):
+        as_gain_design(tables)
