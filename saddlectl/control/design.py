@@ -550,8 +550,9 @@ def as_gain_design(design: Any, **overrides) -> GainDesign:
         A :class:`~saddlectl.control.sampled.SampledLqgDesign` gives its periodic gains, plant
         and weights; a :class:`~saddlectl.control.delay.DelayedLqgDesign` of 0 or 1 sample of
         latency those of its base design in the filter or predictor form (2 samples or more, and
-        a :class:`~saddlectl.control.fixed_point_controller.FixedPointLqg`, are refused); mappings must use the field names of :class:`GainDesign` (unknown keys are an
-        error); other objects are read attribute by attribute (missing or callable attributes are
+        a :class:`~saddlectl.control.fixed_point_controller.FixedPointLqg`, are refused);
+        mappings must use the field names of :class:`GainDesign` (unknown keys are an error);
+        other objects are read attribute by attribute (missing or callable attributes are
         skipped), so :class:`saddlectl.control.lqg.LqgDesign` and designs with attributes ``K``,
         ``L``, ``A_d``, ``B_d``, ``C_d``, ``sample_rate_hz``, ... fit directly.
     **overrides

@@ -17,7 +17,9 @@ workers. :func:`run_tasks` submits the tasks that are not yet in the :class:`Che
 each result as soon as it arrives (one JSON line with its checksum, flushed and synced), and
 returns all results (tasks travel in chunks of ``chunk_size``, which changes nothing in the
 results); a task that raises becomes a :class:`TaskFailure` (not recorded, so
-``--resume`` retries it) instead of aborting the batch.
+``--resume`` retries it) instead of aborting the batch, except a
+:class:`~saddlectl.errors.ConfigError` (bad input), which stops the batch and is raised unchanged
+(the CLI's one-line error, exit 2).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import multiprocessing
 import os
 import re
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Generator, Iterable, Iterator, Mapping
 from concurrent import futures
 from dataclasses import dataclass
 from pathlib import Path
@@ -549,6 +551,8 @@ def _run_chunk(chunk: _Chunk) -> list[Any]:
     for item in chunk.items:
         try:
             out.append(chunk.fn(item))
+        except ConfigError:  # bad input: travels back as itself and stops the run (run_tasks)
+            raise
         except Exception as exc:  # recorded per task by run_tasks
             out.append(_Raised(type(exc).__name__, str(exc).splitlines()[0] if str(exc) else ""))
     return out
@@ -606,6 +610,12 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Mapping[str, Any], *, executor: E
     dict
         ``key -> result`` for every task, in the order of ``tasks``; a task that raised gives a
         :class:`TaskFailure`.
+
+    Raises
+    ------
+    ConfigError
+        Raised by a task (bad input is not a per-task failure), unchanged, from any executor (the
+        tasks recorded before it stay in the checkpoint).
     """
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
         raise ConfigError(f"chunk_size: got {show_value(chunk_size)}, expected an integer >= 1")
@@ -617,10 +627,14 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Mapping[str, Any], *, executor: E
     logger.info("%s: %d tasks%s on %s%s", desc, len(keys),
                 f" in {len(chunks)} chunks" if chunk_size > 1 else "", executor.describe(),
                 f" ({len(tasks) - len(keys)} done before)" if len(keys) < len(tasks) else "")
-    stream = executor.run(_run_chunk, [_Chunk(fn, tuple(tasks[k] for k in chunk)) for chunk in chunks])
-    if progress is not None:
-        stream = progress(stream, desc, len(chunks))
+    completions = executor.run(_run_chunk, [_Chunk(fn, tuple(tasks[k] for k in chunk))
+                                            for chunk in chunks])
+    stream = completions if progress is None else progress(completions, desc, len(chunks))
     for i, values in stream:
+        if isinstance(values, ConfigError):  # bad input is no per-task failure: raised unchanged
+            if isinstance(completions, Generator):
+                completions.close()  # the executor cancels the tasks not yet started
+            raise values
         if isinstance(values, BaseException):  # the chunk itself failed (a worker died)
             values = [values] * len(chunks[i])
         for key, value in zip(chunks[i], values, strict=True):

@@ -1,5 +1,6 @@
 """Executors (serial, local pool, Dask LocalCluster) give identical results; checkpoint and --resume."""
 
+import contextlib
 import json
 import warnings
 
@@ -298,3 +299,66 @@ def test_cli_resume_recomputes_an_edited_record(tmp_path, capsys, monkeypatch):
     assert resumed.attrs["resumed_tasks"] == len(lines) - 2
     for name in ("growth_rate_per_s", "max_abs_multiplier", "stable", "status"):
         np.testing.assert_array_equal(resumed[name].values, clean[name].values)
+
+
+def bad_input_point(table1):
+    """A typed payload whose task raises ConfigError at once: a detection efficiency of 2."""
+    from saddlectl.verification.designs import OccupationPoint
+
+    omega = 1.5 * table1.omega_c_closed_form()
+    return OccupationPoint(table1.setup.model_dump_json(), omega, 12 * omega / np.pi, 1e-3,
+                           (2.0, 2.0, 2.0), "periodic/occupation/0.1", 0, 2, 1e-6, 0.0, 1)
+
+
+@pytest.mark.parametrize("kind", ["serial", "local", "dask"])
+def test_a_config_error_in_a_task_is_raised_unchanged(table1, kind):
+    """Bad input found inside a task is not a per-task failure: run_tasks raises the task's
+    ConfigError itself (type and message), whether it came from this process, a pool worker or a
+    Dask worker (pickled back), and keeps the tasks finished before it in the checkpoint."""
+    from saddlectl.verification.designs import check_occupation_point
+
+    tasks = {"bad": bad_input_point(table1)}
+    with contextlib.ExitStack() as stack:
+        if kind == "serial":
+            executor = SerialExecutor()
+        elif kind == "local":
+            executor = stack.enter_context(LocalPoolExecutor(2))
+        else:
+            distributed = pytest.importorskip("distributed")
+            cluster = stack.enter_context(distributed.LocalCluster(
+                n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None))
+            executor = stack.enter_context(DaskExecutor(cluster.scheduler_address))
+        with pytest.raises(ConfigError, match=r"^detection\.efficiency\.x: ") as raised:
+            run_tasks(check_occupation_point, tasks, executor=executor)
+    assert type(raised.value) is ConfigError
+
+
+def test_tasks_before_a_config_error_stay_in_the_checkpoint(table1, tmp_path):
+    from saddlectl.verification.designs import check_occupation_point
+
+    column = map_tasks(table1, n_columns=1)["map/0"]
+    path = tmp_path / "checkpoint.jsonl"
+
+    def task(item):
+        return (maps.evaluate_column(item) if isinstance(item, maps.MapColumn)
+                else check_occupation_point(item))
+
+    with pytest.raises(ConfigError, match=r"^detection\.efficiency\.x: "):
+        run_tasks(task, {"map/0": column, "bad": bad_input_point(table1), "map/1": column},
+                  checkpoint=Checkpoint(path, "abc"))
+    assert list(Checkpoint(path, "abc", resume=True).done) == ["map/0"]
+
+
+def test_cli_a_config_error_in_a_task_is_one_line_and_exit_2(tmp_path, capsys):
+    """A trajectories study whose integrator step the simulator refuses inside the task: one line
+    naming dt_s, exit 2 (it was a traceback of a SaddlectlError)."""
+    study = tmp_path / "bad_step.yaml"
+    study.write_text(json.dumps({
+        "name": "bad_step", "kind": "trajectories", "seed": 0,
+        "model": str(STUDIES.parent / "models" / "paper_table1.yaml"),
+        "params": {"omega_ratios": [0.5], "duration_s": 2e-4, "dt_s": 1e-5, "save_every": 1,
+                   "show_last_s": 1e-4}}))
+    code = main(["run", str(study), "--out", str(tmp_path / "out"), "--no-progress", "--workers", "1"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("saddlectl: error: dt_s: got 1e-05 s, too large") and err.count("\n") == 1
