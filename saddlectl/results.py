@@ -1,4 +1,5 @@
-"""A base for result classes that are also read like the dicts they replace.
+"""A base for result classes that are also read like the dicts they replace, and the form in which
+result classes give dataset variables.
 
 A result is a frozen dataclass with named, documented fields; :class:`MappingResult` lets
 ``result["key"]``, ``result.get("key")``, ``"key" in result`` and ``dict(result)`` keep working for
@@ -11,6 +12,25 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar
+
+__all__ = ["MappingResult", "dataset_variable"]
+
+
+def dataset_variable(dims, values, units: str = "1", long_name: str | None = None) -> tuple:
+    """A dataset variable as ``xarray.Dataset`` takes it: ``(dims, values, attributes)``.
+
+    Parameters
+    ----------
+    dims : str or tuple of str
+        Its dimensions.
+    values : array_like
+        Its values, in SI units.
+    units : str
+        The ``units`` attribute (``"1"``: dimensionless).
+    long_name : str, optional
+        The ``long_name`` attribute (none if not given).
+    """
+    return (dims, values, {"units": units} | ({"long_name": long_name} if long_name else {}))
 
 
 class MappingResult(Mapping):

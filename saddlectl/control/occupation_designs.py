@@ -39,7 +39,8 @@ from saddlectl.control import sampled
 from saddlectl.errors import PointStatus, SaddlectlError
 from saddlectl.frames import inverse_frame_transform
 from saddlectl.quantum.heating import conditional_occupations, mode_heating_rates, occupation_weight
-from saddlectl.quantum.normal_modes import normal_modes
+from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
+from saddlectl.results import dataset_variable as _var
 
 __all__ = ["DESIGN_FAMILIES", "STATE_WEIGHTS", "ColumnOccupations", "GridColumn", "OccupationGrid",
            "PointOccupations", "Region", "axis_efficiencies", "column_occupations", "design_names",
@@ -423,6 +424,38 @@ class OccupationGrid:
     def lowest_total_design(self, i: int, k: int) -> str:
         """:func:`lowest_total_design` at grid point (i, k) ("" if no design has all three modes)."""
         return lowest_total_design(self.occupation[i, k], self.names)
+
+    def variables(self) -> dict[str, tuple]:
+        """The grid as dataset variables, ``{name: (dims, values, {"units": ...})}``.
+
+        Dimensions ``pressure_Pa``, ``efficiency``, ``design`` and ``mode`` (their coordinates:
+        :meth:`coordinates`): ``occupation`` per design, ``min_occupation`` and ``best_design``
+        (:meth:`lowest`), ``floor_occupation``, ``weak_measurement_floor_occupation``,
+        ``weak_measurement_parameter``, ``gas_heating_rate_quanta_per_s`` [1/s] and ``status``.
+        """
+        best, best_name = self.lowest()
+        dims = ("pressure_Pa", "efficiency")
+        return {
+            "occupation": _var((*dims, "design", "mode"), self.occupation,
+                               long_name="predicted <b^dagger b> per normal mode and design"),
+            "min_occupation": _var((*dims, "mode"), best,
+                                   long_name="lowest predicted occupation over the designs"),
+            "best_design": _var((*dims, "mode"), best_name.astype(str)),
+            "floor_occupation": _var((*dims, "mode"), self.floor, long_name=(
+                "conditional-state (Kalman-Bucy) occupation: no feedback goes below it")),
+            "weak_measurement_floor_occupation": _var((*dims, "mode"), self.weak_floor, long_name=(
+                "(1/sqrt(eta_eff) - 1)/2, eta_eff = Gamma_meas/Gamma_tot")),
+            "weak_measurement_parameter": _var((*dims, "mode"), self.weak_parameter, long_name=(
+                "sqrt(Gamma_meas Gamma_tot)/nu: << 1 for the weak-measurement formula")),
+            "gas_heating_rate_quanta_per_s": _var(("pressure_Pa", "mode"), self.gas_heating, "1/s"),
+            "status": _var(dims, self.status)}
+
+    def coordinates(self) -> dict[str, tuple]:
+        """The coordinates of :meth:`variables`: pressures [Pa], efficiencies, designs, modes."""
+        return {"pressure_Pa": _var("pressure_Pa", self.pressures_Pa, "Pa"),
+                "efficiency": _var("efficiency", self.efficiencies,
+                                   long_name="total detection efficiency eta"),
+                "design": _var("design", list(self.names)), "mode": _var("mode", list(MODE_NAMES))}
 
 
 @dataclass(frozen=True)

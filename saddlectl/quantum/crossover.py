@@ -17,8 +17,13 @@ from saddlectl.quantum.heating import (
     mode_heating_rates,
     recoil_comparison,
 )
+from saddlectl.results import dataset_variable as _var
 
-__all__ = ["RecoilLimits", "gas_recoil_crossover_pressure_Pa", "recoil_limits"]
+__all__ = ["RECOIL_SOURCES", "RecoilLimits", "gas_recoil_crossover_pressure_Pa", "recoil_limits"]
+
+#: the heating sources of :meth:`RecoilLimits.variables`: the saddle, a Gaussian tweezer of the
+#: same power and one of the same mode frequency
+RECOIL_SOURCES = ("saddle", "tweezer_same_power", "tweezer_same_frequency")
 
 #: bracket of the root find [Pa]
 PRESSURE_BRACKET_PA = (1e-15, 1e7)
@@ -88,6 +93,32 @@ class RecoilLimits:
     limited_occupations: np.ndarray
     crossover_pressure_Pa: np.ndarray
     comparison: RecoilComparison
+
+    def variables(self) -> dict[str, tuple]:
+        """The limits as dataset variables, ``{name: (dims, values, {"units": ...})}``.
+
+        Along ``mode``: ``recoil_heating_rate_quanta_per_s`` [1/s],
+        ``gas_recoil_crossover_pressure_Pa`` [Pa], ``recoil_limited_occupation``,
+        ``same_frequency_power_factor``; along ``source`` (:data:`RECOIL_SOURCES`) and ``mode``:
+        ``recoil_comparison_quanta_per_s`` [1/s]; along the lab ``axis`` (x, y, z):
+        ``tweezer_frequency_rad_s`` [rad/s] and ``tweezer_axis_heating_rate_quanta_per_s`` [1/s].
+        """
+        cmp, mode = self.comparison, ("mode",)
+        return {
+            "recoil_heating_rate_quanta_per_s": _var(mode, self.heating_rates_quanta_per_s, "1/s"),
+            "gas_recoil_crossover_pressure_Pa": _var(mode, self.crossover_pressure_Pa, "Pa",
+                                                     "gas heating = photon-recoil heating"),
+            "recoil_limited_occupation": _var(mode, self.limited_occupations, long_name=(
+                "conditional occupation at eta = 1 without gas")),
+            "recoil_comparison_quanta_per_s": _var(("source", "mode"), np.array([
+                cmp.saddle_quanta_per_s, cmp.tweezer_same_power_quanta_per_s,
+                cmp.tweezer_same_frequency_quanta_per_s]), "1/s", "photon-recoil heating rate"),
+            "same_frequency_power_factor": _var(mode, cmp.same_frequency_power_factors, long_name=(
+                "power of the same-frequency tweezer / setup power")),
+            "tweezer_frequency_rad_s": _var(("axis",), cmp.tweezer_frequencies_rad_s, "rad/s",
+                                            "Gaussian tweezer of the same power, at its equilibrium"),
+            "tweezer_axis_heating_rate_quanta_per_s": _var(("axis",), cmp.tweezer_axis_quanta_per_s,
+                                                           "1/s")}
 
 
 def recoil_limits(model, modes) -> RecoilLimits:

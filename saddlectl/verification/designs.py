@@ -27,12 +27,13 @@ from scipy import constants as sc
 from saddlectl.control.delay import DelayedLqgDesign
 from saddlectl.control.fixed_point_controller import FixedPointLqg
 from saddlectl.control.lqg import energy_weights
-from saddlectl.control.occupation_designs import grid_point_setup, occupation_design
+from saddlectl.control.occupation_designs import OccupationGrid, grid_point_setup, occupation_design
 from saddlectl.control.sampled import SampledLqgDesign
 from saddlectl.control.sampled_controller import PeriodicLqgController
 from saddlectl.errors import ConfigError, PointStatus
 from saddlectl.frames import inverse_frame_transform
 from saddlectl.quantum.normal_modes import normal_modes
+from saddlectl.results import dataset_variable
 from saddlectl.simulator.core import simulate
 from saddlectl.verification.ensembles import (
     particle_mean,
@@ -44,9 +45,9 @@ from saddlectl.verification.ensembles import (
 #: longer loop latency and its integer (fixed-point) implementation
 LoopDesign = SampledLqgDesign | DelayedLqgDesign | FixedPointLqg
 
-__all__ = ["DesignSimulation", "LoopDesign", "OccupationCheck", "OccupationChecks",
+__all__ = ["DesignSimulation", "GridChecks", "LoopDesign", "OccupationCheck", "OccupationChecks",
            "OccupationPoint", "check_design_occupations", "check_occupation_point",
-           "loop_controller", "run_design", "simulate_designs"]
+           "loop_controller", "plan_grid_checks", "run_design", "simulate_designs"]
 
 
 def loop_controller(design: LoopDesign, n_particles: int, *, initial_estimate=None):
@@ -439,3 +440,97 @@ class OccupationChecks:
         """``(simulated - predicted) / sigma`` per point and mode (NaN without a check)."""
         with np.errstate(invalid="ignore", divide="ignore"):
             return (self.simulated - self.predicted) / self.sigma
+
+
+@dataclass(frozen=True)
+class GridChecks:
+    """The Monte Carlo checks of an occupation grid: the points, their designs and payloads
+    (:func:`plan_grid_checks`).
+
+    Attributes
+    ----------
+    keys : tuple of str
+        Task key per asked point, ``mc/<j>``.
+    pressures_Pa, efficiencies : tuple of float
+        The grid point each asked point snapped to: pressure [Pa] and total efficiency eta.
+    designs : tuple of str
+        The design checked there: the lowest total occupation (:meth:`OccupationGrid.lowest_total_design`;
+        "" where no design has all three modes, and no check).
+    tasks : dict of str to OccupationPoint
+        The payloads of the points with a design (:func:`check_occupation_point`), by key.
+    description : str
+        Particles, simulated time and plant (the ``long_name`` of the simulated occupations).
+    """
+
+    keys: tuple[str, ...]
+    pressures_Pa: tuple[float, ...]
+    efficiencies: tuple[float, ...]
+    designs: tuple[str, ...]
+    tasks: dict[str, OccupationPoint]
+    description: str
+
+    def variables(self, checks: OccupationChecks) -> dict[str, tuple]:
+        """The points and their ``checks`` (in the order of :attr:`keys`) as dataset variables
+        along ``mc_point`` (and ``mode``): ``mc_pressure_Pa`` [Pa], ``mc_efficiency``,
+        ``mc_design``, ``mc_predicted_occupation``, ``mc_simulated_occupation``,
+        ``mc_simulated_sigma``, ``mc_deviation_sigma``, ``mc_survived`` and ``mc_status``."""
+        pt, var = ("mc_point",), dataset_variable
+        return {
+            "mc_pressure_Pa": var(pt, np.array(self.pressures_Pa), "Pa"),
+            "mc_efficiency": var(pt, np.array(self.efficiencies)),
+            "mc_design": var(pt, np.array(self.designs, dtype=str)),
+            "mc_predicted_occupation": var((*pt, "mode"), checks.predicted),
+            "mc_simulated_occupation": var((*pt, "mode"), checks.simulated,
+                                           long_name=self.description),
+            "mc_simulated_sigma": var((*pt, "mode"), checks.sigma,
+                                      long_name="particle-to-particle std / sqrt(n)"),
+            "mc_deviation_sigma": var((*pt, "mode"), checks.deviation_sigma,
+                                      long_name="(simulated - predicted) / sigma"),
+            "mc_survived": var(pt, checks.survived),
+            "mc_status": var(pt, np.array(checks.status, dtype=str))}
+
+
+def plan_grid_checks(grid: OccupationGrid, points, *, setup_json: str, omega_rad_s: float,
+                     sample_rate_hz: float, axis_efficiencies, seed_sequence: np.random.SeedSequence,
+                     n_particles: int, duration_s: float, warmup_s: float, substeps: int,
+                     plant: str = "full") -> GridChecks:
+    """Snap each (pressure, efficiency) point to the grid and choose the design to check there.
+
+    Parameters
+    ----------
+    grid : OccupationGrid
+        The evaluated grid (:meth:`~saddlectl.control.occupation_designs.OccupationGrid.nearest`
+        point in log, its :meth:`~saddlectl.control.occupation_designs.OccupationGrid.lowest_total_design`).
+    points : sequence of (float, float)
+        Pressure [Pa] and total efficiency eta of each point to check.
+    setup_json : str
+        The setup's data as JSON text (:class:`OccupationPoint`).
+    omega_rad_s, sample_rate_hz : float
+        Rotation rate [rad/s] and controller sample rate [Hz] of the grid's designs.
+    axis_efficiencies : sequence of (float, float, float)
+        Detection efficiencies (x, y, z) of each efficiency of the grid.
+    seed_sequence : numpy.random.SeedSequence
+        One spawned child per point seeds its check.
+    n_particles, duration_s, warmup_s, substeps, plant
+        As :class:`OccupationPoint` (times in s).
+
+    Returns
+    -------
+    GridChecks
+    """
+    children = seed_sequence.spawn(len(points))
+    keys, pressures, etas, designs, tasks = [], [], [], [], {}
+    for j, (p, eta) in enumerate(points):
+        i, k = grid.nearest(p, eta)
+        design = grid.lowest_total_design(i, k)
+        keys.append(f"mc/{j}")
+        pressures.append(float(grid.pressures_Pa[i]))
+        etas.append(float(grid.efficiencies[k]))
+        designs.append(design)
+        if design:
+            tasks[keys[-1]] = OccupationPoint(
+                setup_json, omega_rad_s, sample_rate_hz, pressures[-1], axis_efficiencies[k], design,
+                int(children[j].generate_state(1)[0]), n_particles=n_particles,
+                duration_s=duration_s, warmup_s=warmup_s, substeps=substeps, plant=plant)
+    return GridChecks(tuple(keys), tuple(pressures), tuple(etas), tuple(designs), tasks,
+                      f"{n_particles} particles, {duration_s:g} s, {plant} plant")

@@ -48,7 +48,7 @@ from saddlectl.control.occupation_designs import (
     region_below,
 )
 from saddlectl.errors import ConfigError, PointStatus
-from saddlectl.quantum.crossover import recoil_limits
+from saddlectl.quantum.crossover import RECOIL_SOURCES, recoil_limits
 from saddlectl.quantum.heating import backaction_limited_occupation
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.executors import TaskFailure
@@ -59,9 +59,9 @@ from saddlectl.verification.designs import (
     OccupationChecks,
     OccupationPoint,
     check_occupation_point,
+    plan_grid_checks,
 )
 
-SOURCES = ("saddle", "tweezer_same_power", "tweezer_same_frequency")
 #: occupation below which a mode counts as "in the ground state"
 N_TARGET = 1.0
 
@@ -173,10 +173,6 @@ def _or_status(result):
             if isinstance(result, TaskFailure) else result)
 
 
-def _var(dims, values, units: str = "1", long_name: str | None = None):
-    return (dims, values, {"units": units} | ({"long_name": long_name} if long_name else {}))
-
-
 def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     omega = params.omega_ratio * model.omega_c_closed_form()
     fs = params.samples_per_half_turn * omega / math.pi
@@ -185,57 +181,30 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     ref = model.setup.detection.efficiency.as_tuple() if model.setup.detection else (1.0,) * 3
     effs = [axis_efficiencies(e, ref, params.efficiency_axes) for e in etas]
     names = params.design_names()
-    common = (json.dumps(model.setup.model_dump(mode="json")), omega, fs)
-    tasks = {f"column/{i}": GridColumn(*common, float(p), tuple(effs), tuple(names))
+    setup_json = json.dumps(model.setup.model_dump(mode="json"))
+    tasks = {f"column/{i}": GridColumn(setup_json, omega, fs, float(p), tuple(effs), tuple(names))
              for i, p in enumerate(pressures)}
     columns = ctx.map(column_task, tasks, desc="ground-state grid")
     grid = OccupationGrid.from_columns([_or_status(columns[key]) for key in tasks],
                                        pressures_Pa=pressures, efficiencies=etas, names=names)
-    best, best_name = grid.lowest()
-    recoil = recoil_limits(model, modes)
-    cmp = recoil.comparison
-    dims, mode = ("pressure_Pa", "efficiency"), ("mode",)
-    data = {
-        "occupation": _var((*dims, "design", "mode"), grid.occupation,
-                           long_name="predicted <b^dagger b> per normal mode and design"),
-        "min_occupation": _var((*dims, "mode"), best,
-                               long_name="lowest predicted occupation over the designs"),
-        "best_design": _var((*dims, "mode"), best_name.astype(str)),
-        "floor_occupation": _var((*dims, "mode"), grid.floor, long_name=(
-            "conditional-state (Kalman-Bucy) occupation: no feedback goes below it")),
-        "weak_measurement_floor_occupation": _var((*dims, "mode"), grid.weak_floor, long_name=(
-            "(1/sqrt(eta_eff) - 1)/2, eta_eff = Gamma_meas/Gamma_tot")),
-        "weak_measurement_parameter": _var((*dims, "mode"), grid.weak_parameter, long_name=(
-            "sqrt(Gamma_meas Gamma_tot)/nu: << 1 for the weak-measurement formula")),
-        "gas_heating_rate_quanta_per_s": _var(("pressure_Pa", "mode"), grid.gas_heating, "1/s"),
-        "recoil_heating_rate_quanta_per_s": _var(mode, recoil.heating_rates_quanta_per_s, "1/s"),
-        "gas_recoil_crossover_pressure_Pa": _var(mode, recoil.crossover_pressure_Pa, "Pa",
-                                                 "gas heating = photon-recoil heating"),
-        "recoil_limited_occupation": _var(mode, recoil.limited_occupations, long_name=(
-            "conditional occupation at eta = 1 without gas")),
-        "mode_frequency_rad_s": _var(mode, modes.frequencies_rad_s, "rad/s"),
-        "mode_krein_sign": _var(mode, modes.krein_signs),
-        "recoil_comparison_quanta_per_s": _var(("source", "mode"), np.array([
-            cmp.saddle_quanta_per_s, cmp.tweezer_same_power_quanta_per_s,
-            cmp.tweezer_same_frequency_quanta_per_s]), "1/s", "photon-recoil heating rate"),
-        "same_frequency_power_factor": _var(mode, cmp.same_frequency_power_factors, long_name=(
-            "power of the same-frequency tweezer / setup power")),
-        "tweezer_frequency_rad_s": _var(("axis",), cmp.tweezer_frequencies_rad_s, "rad/s",
-                                        "Gaussian tweezer of the same power, at its equilibrium"),
-        "tweezer_focus_frequency_rad_s": _var(("axis",), model.gaussian_tweezer_frequencies_rad_s,
-                                              "rad/s", "the same tweezer, curvature at the focus"),
-        "tweezer_axis_heating_rate_quanta_per_s": _var(("axis",), cmp.tweezer_axis_quanta_per_s,
-                                                       "1/s"),
-        "status": _var(dims, grid.status),
-    }
-    coords = {"pressure_Pa": _var("pressure_Pa", pressures, "Pa"),
-              "efficiency": _var("efficiency", etas, long_name="total detection efficiency eta"),
-              "design": _var("design", names), "mode": _var("mode", list(MODE_NAMES)),
-              "source": _var("source", list(SOURCES)), "axis": _var("axis", ["x", "y", "z"])}
+    data = {**grid.variables(), **recoil_limits(model, modes).variables(),
+            "mode_frequency_rad_s": (("mode",), modes.frequencies_rad_s, {"units": "rad/s"}),
+            "mode_krein_sign": (("mode",), modes.krein_signs, {"units": "1"}),
+            "tweezer_focus_frequency_rad_s": (("axis",), model.gaussian_tweezer_frequencies_rad_s, {
+                "units": "rad/s", "long_name": "the same tweezer, curvature at the focus"})}
+    coords = {**grid.coordinates(), "source": ("source", list(RECOIL_SOURCES), {"units": "1"}),
+              "axis": ("axis", ["x", "y", "z"], {"units": "1"})}
     mc = params.monte_carlo
     if mc.enabled:
-        data.update(_monte_carlo(mc, common, grid, effs, ctx))
-        coords["mc_point"] = _var("mc_point", np.arange(len(mc.points)))
+        plan = plan_grid_checks(grid, mc.points, setup_json=setup_json, omega_rad_s=omega,
+                                sample_rate_hz=fs, axis_efficiencies=effs,
+                                seed_sequence=ctx.seed_sequence(), n_particles=mc.n_particles,
+                                duration_s=mc.duration_s, warmup_s=mc.warmup_s,
+                                substeps=mc.substeps, plant=mc.plant)
+        results = ctx.map(occupation_check_task, plan.tasks, desc="Monte Carlo check")
+        data.update(plan.variables(OccupationChecks.from_records(
+            [_or_status(results[key]) if key in results else None for key in plan.keys])))
+        coords["mc_point"] = ("mc_point", np.arange(len(mc.points)), {"units": "1"})
     attrs = {"omega_rad_s": omega, "omega_ratio": params.omega_ratio, "sample_rate_hz": fs,
              "samples_per_half_turn": params.samples_per_half_turn,
              "efficiency_axes": params.efficiency_axes, "setup_efficiencies": list(ref),
@@ -247,38 +216,6 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
                  "(1/sqrt(eta_eff)-1)/2; backaction line: (1/sqrt(eta)-1)/2 = 1 at eta = 1/9; "
                  "crossover: Gamma_gas,k(p) = Gamma_rec,k, Gamma = (D_zeta[X,X]+D_zeta[P,P])/(2 hbar)")}
     return xr.Dataset(data, coords=coords, attrs=attrs)
-
-
-def _monte_carlo(mc: MonteCarloParams, common, grid: OccupationGrid, effs, ctx) -> dict:
-    children = ctx.seed_sequence().spawn(len(mc.points))
-    tasks, chosen = {}, []
-    for j, (p, eta) in enumerate(mc.points):
-        i, k = grid.nearest(p, eta)
-        design = grid.lowest_total_design(i, k)
-        chosen.append((i, k, design))
-        if design:
-            tasks[f"mc/{j}"] = OccupationPoint(
-                *common, float(grid.pressures_Pa[i]), effs[k], design,
-                int(children[j].generate_state(1)[0]), n_particles=mc.n_particles,
-                duration_s=mc.duration_s, warmup_s=mc.warmup_s, substeps=mc.substeps, plant=mc.plant)
-    results = ctx.map(occupation_check_task, tasks, desc="Monte Carlo check")
-    checks = OccupationChecks.from_records([_or_status(results[f"mc/{j}"]) if f"mc/{j}" in results
-                                            else None for j in range(len(mc.points))])
-    pt = ("mc_point",)
-    return {
-        "mc_pressure_Pa": _var(pt, grid.pressures_Pa[[c[0] for c in chosen]], "Pa"),
-        "mc_efficiency": _var(pt, grid.efficiencies[[c[1] for c in chosen]]),
-        "mc_design": _var(pt, np.array([c[2] for c in chosen], dtype=str)),
-        "mc_predicted_occupation": _var((*pt, "mode"), checks.predicted),
-        "mc_simulated_occupation": _var((*pt, "mode"), checks.simulated, long_name=(
-            f"{mc.n_particles} particles, {mc.duration_s:g} s, {mc.plant} plant")),
-        "mc_simulated_sigma": _var((*pt, "mode"), checks.sigma,
-                                   long_name="particle-to-particle std / sqrt(n)"),
-        "mc_deviation_sigma": _var((*pt, "mode"), checks.deviation_sigma,
-                                   long_name="(simulated - predicted) / sigma"),
-        "mc_survived": _var(pt, checks.survived),
-        "mc_status": _var(pt, np.array(checks.status, dtype=str)),
-    }
 
 
 # ------------------------------------------------------------------------------------ summary
@@ -309,11 +246,11 @@ def summarize(ds: xr.Dataset) -> dict:
         "min_occupation_per_mode": minimum,
         "ground_state_reachable": _reachable(ds, "min_occupation"),
         "ground_state_floor_region": _reachable(ds, "floor_occupation"),
-        "recoil_heating_quanta_per_s": {s: rc.sel(source=s).values.tolist() for s in SOURCES},
+        "recoil_heating_quanta_per_s": {s: rc.sel(source=s).values.tolist() for s in RECOIL_SOURCES},
         "tweezer_axis_recoil_heating_quanta_per_s": dict(zip(
             "xyz", ds["tweezer_axis_heating_rate_quanta_per_s"].values.tolist(), strict=True)),
         "recoil_heating_ratio_tweezer_over_saddle": {
-            s: (rc.sel(source=s) / rc.sel(source="saddle")).values.tolist() for s in SOURCES[1:]},
+            s: (rc.sel(source=s) / rc.sel(source="saddle")).values.tolist() for s in RECOIL_SOURCES[1:]},
         "gas_recoil_crossover_pressure_Pa": ds["gas_recoil_crossover_pressure_Pa"].values.tolist(),
         "recoil_limited_occupation": ds["recoil_limited_occupation"].values.tolist(),
         "backaction_efficiency_for_n1": ds.attrs["backaction_efficiency_for_n1"],
@@ -426,7 +363,7 @@ def _plot_cuts(ds: xr.Dataset):
 def _plot_recoil(ds: xr.Dataset):
     fig, ax = new_figure(figsize=(6, 3.8))
     x = np.arange(len(MODE_NAMES))
-    for j, source in enumerate(SOURCES):
+    for j, source in enumerate(RECOIL_SOURCES):
         ax.bar(x + 0.27 * (j - 1), ds["recoil_comparison_quanta_per_s"].sel(source=source),
                0.25, label=source.replace("_", " "))
     lab = np.arange(3) + len(MODE_NAMES) + 0.5  # the same-power tweezer along each lab axis
