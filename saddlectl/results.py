@@ -13,7 +13,9 @@ import dataclasses
 from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar
 
-__all__ = ["MappingResult", "dataset_variable"]
+import numpy as np
+
+__all__ = ["MappingResult", "dataset_variable", "padded"]
 
 
 def dataset_variable(dims, values, units: str = "1", long_name: str | None = None) -> tuple:
@@ -31,6 +33,30 @@ def dataset_variable(dims, values, units: str = "1", long_name: str | None = Non
         The ``long_name`` attribute (none if not given).
     """
     return (dims, values, {"units": units} | ({"long_name": long_name} if long_name else {}))
+
+
+def padded(arrays, fill=np.nan) -> np.ndarray:
+    """Stack arrays along a new first axis, the first axis of the shorter ones padded with ``fill``
+    (series of different lengths as one dataset variable, e.g. one per protocol or recovery).
+
+    Parameters
+    ----------
+    arrays : sequence of array_like
+        At least one; the same shape after their first axis.
+    fill : scalar
+        The value after the end of a shorter array (NaN: matplotlib draws nothing there).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(len(arrays), longest, *trailing shape)``.
+    """
+    arrays = [np.asarray(a) for a in arrays]
+    dtype = np.result_type(*arrays, np.asarray(fill))
+    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), fill, dtype=dtype)
+    for i, a in enumerate(arrays):
+        out[i, :a.shape[0]] = a
+    return out
 
 
 class MappingResult(Mapping):

@@ -13,7 +13,10 @@ the cooling window from the closed-loop covariance. ``linear_region_bound`` is
 **Re-cooled**: every normal-mode occupation within a tolerance of the initial one;
 :func:`search_candidates` predicts every candidate (peak rate, recapture design, stage length) and
 :func:`choose_candidate` takes, among those within a tolerance of the best predicted recapture,
-the one with the shortest predicted cycle (settle + time to recool).
+the one with the shortest predicted cycle (settle + time to recool). :func:`recovery_search` sets up
+a whole search (the recapture designs, the spin-up of every peak and of the naive jump back, every
+candidate as a task payload) and :meth:`RecoverySearch.plans` turns the chosen candidate into the
+optimised and the naive :class:`RecoveryPlan`.
 """
 
 from __future__ import annotations
@@ -24,15 +27,16 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from saddlectl.control.lqg import closed_loop_transient
+from saddlectl.control.lqg import closed_loop_transient, design_lti_lqg
 from saddlectl.frames import frame_transform
 from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.protocols.gaussian import transverse_escape_probability
 from saddlectl.protocols.protocol import Protocol
 
-__all__ = ["CandidateSpec", "CoolingPrediction", "RecoveryCandidate", "SpinUp", "candidate_specs",
-           "choose_candidate", "cooling_prediction", "describe_stages", "exceedance", "first_crossing",
-           "predict_candidate", "predicted_recapture", "recovery_protocol", "search_candidates", "spin_up"]
+__all__ = ["CandidateSpec", "CoolingPrediction", "RecoveryCandidate", "RecoveryPlan", "RecoverySearch",
+           "SpinUp", "candidate_specs", "choose_candidate", "cooling_prediction", "describe_stages",
+           "exceedance", "first_crossing", "predict_candidate", "predicted_recapture", "recovery_protocol",
+           "recovery_search", "search_candidates", "spin_up"]
 
 
 def recovery_protocol(expansion: Protocol, *, peak_rad_s: float, omega0_rad_s: float, cooling_s: float,
@@ -347,6 +351,126 @@ def choose_candidate(candidates: Sequence[RecoveryCandidate], tolerance: float) 
     eligible = [c for c in candidates if c.predicted_recapture >= best - tolerance]
     return min(eligible, key=lambda c: c.predicted_cycle_time_s if math.isfinite(
         c.predicted_cycle_time_s) else math.inf)
+
+
+@dataclass(frozen=True)
+class RecoveryPlan:
+    """A recovery to run: the spin-up of its protocol and its feedback schedule.
+
+    Attributes
+    ----------
+    spin : SpinUp
+        The protocol (expansion + spin-up + hold) and its linear prediction.
+    stages : tuple of (float, LqgDesign)
+        ``(start [s] after settle, design)`` of the feedback (:func:`stages_of`).
+    """
+
+    spin: SpinUp
+    stages: tuple
+
+
+@dataclass(frozen=True)
+class RecoverySearch:
+    """The candidates of a recovery search, and what turns the chosen one into a plan
+    (:func:`recovery_search`).
+
+    Attributes
+    ----------
+    spins : dict of float to SpinUp
+        The spin-up of each peak Omega / Omega_c, pass probabilities at (linear, capture radius).
+    naive : SpinUp
+        The jump back to omega0 (peak omega0 / Omega_c).
+    designs : dict of (float, float) to LqgDesign
+        The recapture designs by (input weight, filter noise factor).
+    nominal : LqgDesign
+        The initial state's design.
+    specs : tuple of CandidateSpec
+        Every candidate (:func:`candidate_specs`), a task payload of :func:`predict_candidate`.
+    cooling_s : float
+        Cooling window after settle [s].
+    """
+
+    spins: dict[float, SpinUp]
+    naive: SpinUp
+    designs: dict
+    nominal: object
+    specs: tuple[CandidateSpec, ...]
+    cooling_s: float
+
+    def plans(self, chosen: RecoveryCandidate) -> dict[str, RecoveryPlan]:
+        """``optimised``: the spin-up and stages of ``chosen``; ``naive``: the jump back to omega0
+        with the nominal design from settle on."""
+        recapture = self.designs[(chosen.input_weight, chosen.filter_noise_factor)]
+        stages = stages_of(recapture, self.nominal, chosen.switch_after_s, self.cooling_s)
+        return {"optimised": RecoveryPlan(self.spins[chosen.peak_omega_ratio], tuple(stages)),
+                "naive": RecoveryPlan(self.naive, ((0.0, self.nominal),))}
+
+
+def recovery_search(lgm: LinearGaussianModel, expansion: Protocol, covariance0, *, start_s: float,
+                    omega_c_rad_s: float, omega0_rad_s: float, naive_omega_ratio: float,
+                    peak_omega_ratios: Sequence[float], nominal_input_weight: float,
+                    input_weights: Sequence[float], filter_noise_factors: Sequence[float],
+                    switch_after_s: Sequence[float], cooling_s: float, radius_m: float,
+                    capture_radius_m: float, n_predicted: int, modes, allowed, times_s
+                    ) -> RecoverySearch:
+    """Set up the search of a recovery after ``expansion``: designs, spin-ups and candidates.
+
+    The recapture designs are :func:`~saddlectl.control.lqg.design_lti_lqg` at omega0 for every
+    input weight x filter noise factor, the nominal one that of ``nominal_input_weight`` (filter
+    noise x1); each peak's spin-up (:func:`spin_up`, labelled ``peak <r> Omega_c``) and the naive
+    one (``naive: back to omega0``) are predicted with pass probabilities at (``radius_m``,
+    ``capture_radius_m``).
+
+    Parameters
+    ----------
+    lgm : LinearGaussianModel
+    expansion : Protocol
+        The expansion (ends with Omega = 0 at ``start_s``).
+    covariance0 : array_like
+        (6, 6) lab covariance at t = 0.
+    start_s : float
+        End T of the expansion [s].
+    omega_c_rad_s, omega0_rad_s : float
+        Omega_c and the rate the recovery settles at [rad/s].
+    naive_omega_ratio : float
+        Peak / Omega_c of the naive recovery (omega0 / Omega_c: no overshoot).
+    peak_omega_ratios : sequence of float
+        Peaks / Omega_c of the candidates.
+    nominal_input_weight : float
+        Input weight of the initial state's design.
+    input_weights, filter_noise_factors : sequence of float
+        Options of the recapture designs.
+    switch_after_s : sequence of float
+        Candidate durations [s] of the recapture stage.
+    cooling_s : float
+        Cooling window after settle [s].
+    radius_m, capture_radius_m : float
+        Radius of the linear region and capture radius [m].
+    n_predicted : int
+        Times of each predicted spin-up.
+    modes, allowed, times_s
+        See :func:`cooling_prediction`.
+
+    Returns
+    -------
+    RecoverySearch
+    """
+    model = lgm.model
+    nominal = design_lti_lqg(model, omega0_rad_s, input_weight=nominal_input_weight)
+    designs = {(iw, f): design_lti_lqg(model, omega0_rad_s, input_weight=iw, filter_noise_factor=f)
+               for iw in input_weights for f in filter_noise_factors}
+
+    def predict(ratio: float, label: str) -> SpinUp:
+        return spin_up(lgm, expansion, covariance0, start_s=start_s, peak_rad_s=ratio * omega_c_rad_s,
+                       omega0_rad_s=omega0_rad_s, cooling_s=cooling_s, label=label,
+                       radii_m=[radius_m, capture_radius_m], n_predicted=n_predicted)
+
+    spins = {ratio: predict(ratio, f"peak {ratio:g} Omega_c") for ratio in peak_omega_ratios}
+    specs = candidate_specs(spins, designs, nominal, nominal_key=(nominal_input_weight, 1.0),
+                            switch_after_s=switch_after_s, cooling_s=cooling_s, modes=modes,
+                            allowed=allowed, times_s=times_s, radius_m=radius_m)
+    return RecoverySearch(spins, predict(naive_omega_ratio, "naive: back to omega0"), designs, nominal,
+                          tuple(specs), cooling_s)
 
 
 def describe_stages(stages, energy_scale_J: float) -> str:

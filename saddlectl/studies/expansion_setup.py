@@ -24,6 +24,7 @@ from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance
 from saddlectl.protocols.optimal import ProblemSetup, optimal_ramp
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.protocols.slow_stop import slow_stop
+from saddlectl.results import padded  # the per-protocol series of the expansion kinds' datasets
 from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.param_checks import (
     OmegaRatio,
@@ -298,14 +299,3 @@ def study_ramp(lgm, setup: ProblemSetup, params: RampParams, initial: Protocol):
                           smoothing_weight=params.smoothing_weight, max_iter=params.max_iter,
                           rk4_step=params.rk4_step, exact_hessian=params.exact_hessian)
     return result, time.perf_counter() - started
-
-
-def padded(arrays, fill=np.nan) -> np.ndarray:
-    """Stack arrays along a new first axis, the first axis of the shorter ones padded with ``fill``
-    (the per-protocol series of the expansion kinds' datasets)."""
-    arrays = [np.asarray(a) for a in arrays]
-    dtype = np.result_type(*arrays, np.asarray(fill))
-    out = np.full((len(arrays), max(a.shape[0] for a in arrays), *arrays[0].shape[1:]), fill, dtype=dtype)
-    for i, a in enumerate(arrays):
-        out[i, :a.shape[0]] = a
-    return out

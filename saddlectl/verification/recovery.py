@@ -12,7 +12,8 @@ region (:func:`occupation_trace`). The predictions they are compared with are
 :mod:`saddlectl.protocols.recovery`; the payloads are picklable, so a study sends them through its
 executor. :func:`capture_radius` reads R_cap off a scan, :func:`assess_recovery` gives a simulated
 recovery's statistics (recapture with its sigma and Clopper-Pearson bound, time to recool, excursions)
-and :func:`compare_recovery` puts them beside the recovery's linear prediction.
+and :func:`compare_recovery` puts them beside the recovery's linear prediction;
+:func:`recovery_variables` stacks the comparisons of several recoveries as dataset variables.
 """
 
 from __future__ import annotations
@@ -36,12 +37,24 @@ from saddlectl.protocols.recovery import (
     exceedance,
     first_crossing,
 )
+from saddlectl.results import padded
 from saddlectl.simulator import simulate
 from saddlectl.simulator.core import to_rotating_frame
 from saddlectl.verification.survival import SurvivalEstimate
 
-__all__ = ["CaptureScan", "ExcursionRecorder", "RecoveryAssessment", "RecoveryRun", "assess_recovery",
-           "capture_radius", "capture_scan", "compare_recovery", "occupation_trace", "simulate_recovery"]
+__all__ = ["RECOVERY_SERIES", "CaptureScan", "ExcursionRecorder", "RecoveryAssessment", "RecoveryRun",
+           "assess_recovery", "capture_radius", "capture_scan", "compare_recovery", "occupation_trace",
+           "recovery_variables", "simulate_recovery"]
+
+#: the series of :func:`compare_recovery`: their dimensions (after ``recovery``) and units
+RECOVERY_SERIES = {
+    "time": (("snapshot",), "s"), "occupation": (("snapshot", "mode"), "1"),
+    "inside_fraction": (("snapshot",), "1"), "predicted_time": (("predicted_snapshot",), "s"),
+    "predicted_occupation": (("predicted_snapshot", "mode"), "1"), "knot_time": (("knot",), "s"),
+    "knot_omega": (("knot",), "rad/s"), "max_excursion": (("particle",), "m"),
+    "simulated_exceedance": (("excursion_radius",), "1"),
+    "predicted_exceedance": (("excursion_radius",), "1"),
+    "max_excursion_quantiles_m": (("quantile",), "m"), "final_occupations": (("mode",), "1")}
 
 
 @dataclass(frozen=True)
@@ -382,3 +395,28 @@ def compare_recovery(run: dict[str, np.ndarray], spin: SpinUp, stages, *, modes,
             "recool_time_ratio": pred_recool / recool if recool > 0 else math.nan,
             "cycle_time_s": settle + recool, "predicted_cycle_time_s": settle + pred_recool,
             "stages": describe_stages(stages, energy_scale_J)}
+
+
+def recovery_variables(comparisons: Sequence[dict[str, Any]]) -> dict[str, tuple]:
+    """The :func:`compare_recovery` results of several recoveries as dataset variables along
+    ``recovery``, ``{name: (dims, values, {"units": ...})}``.
+
+    The series (:data:`RECOVERY_SERIES`) are stacked with NaN after the end of a shorter one (a
+    recovery of fewer snapshots, knots or particles); every other entry is one number per recovery
+    (units ``s`` for a name ending in ``_s``, else ``1``) or one text (``label``, ``stages``).
+
+    Parameters
+    ----------
+    comparisons : sequence of dict
+        One :func:`compare_recovery` result per recovery, in the order of the ``recovery``
+        coordinate.
+    """
+    out = {key: (("recovery", *dims), padded([c[key] for c in comparisons]), {"units": units})
+           for key, (dims, units) in RECOVERY_SERIES.items()}
+    for key in comparisons[0]:
+        if key not in RECOVERY_SERIES:
+            values = [c[key] for c in comparisons]
+            text = isinstance(values[0], str)
+            out[key] = (("recovery",), np.array(values, dtype=str if text else float),
+                        {"units": "1" if text else "s" if key.endswith("_s") else "1"})
+    return out

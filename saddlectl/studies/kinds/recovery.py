@@ -29,22 +29,19 @@ import numpy as np
 import xarray as xr
 from pydantic import Field, model_validator
 
-from saddlectl.control.lqg import design_lti_lqg
 from saddlectl.errors import ConfigError
 from saddlectl.io.waveforms import write_waveform
 from saddlectl.protocols.gaussian import peak_separation_m
 from saddlectl.protocols.recovery import (
     CandidateSpec,
     RecoveryCandidate,
-    candidate_specs,
     choose_candidate,
     predict_candidate,
-    spin_up,
-    stages_of,
+    recovery_search,
 )
 from saddlectl.quantum.gaussian_states import GaussianState
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
-from saddlectl.studies.expansion_setup import ExpansionParams, map_checked, padded, setup_problem
+from saddlectl.studies.expansion_setup import ExpansionParams, map_checked, setup_problem
 from saddlectl.studies.expansion_tasks import optimal_switchings
 from saddlectl.studies.figures import OMEGA_RATIO, Figures, math_label, new_figure
 from saddlectl.studies.param_checks import (
@@ -61,6 +58,7 @@ from saddlectl.verification.recovery import (
     capture_radius,
     capture_scan,
     compare_recovery,
+    recovery_variables,
     simulate_recovery,
 )
 
@@ -71,14 +69,6 @@ CANDIDATE_CHUNK = 16
 _EXCURSION_GRID = np.linspace(0.0, 1.2, 121)
 #: quantiles of the largest excursion reported per recovery
 _QUANTILES = (0.5, 0.9, 0.99, 1.0)
-#: per-recovery series: (dimensions after ``recovery``, units); shorter ones are padded with NaN
-_SERIES = {"time": (("snapshot",), "s"), "occupation": (("snapshot", "mode"), "1"),
-           "inside_fraction": (("snapshot",), "1"), "predicted_time": (("predicted_snapshot",), "s"),
-           "predicted_occupation": (("predicted_snapshot", "mode"), "1"), "knot_time": (("knot",), "s"),
-           "knot_omega": (("knot",), "rad/s"), "max_excursion": (("particle",), "m"),
-           "simulated_exceedance": (("excursion_radius",), "1"),
-           "predicted_exceedance": (("excursion_radius",), "1"),
-           "max_excursion_quantiles_m": (("quantile",), "m"), "final_occupations": (("mode",), "1")}
 
 
 class RecoveryParams(ExpansionParams):
@@ -169,68 +159,43 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
     n0 = GaussianState.from_lab(setup.covariance0, theta_rad=params.theta0_rad, omega_rad_s=w0,
                                 mass_kg=lgm.mass_kg).occupations(modes)
     allowed = (1 + params.recool_tolerance) * n0
-    nominal = design_lti_lqg(model, w0, input_weight=params.initial.input_weight)
     pred_times = np.arange(0.0, params.cooling_s + 0.5 * params.prediction_step_s, params.prediction_step_s)
-    designs = {(iw, f): design_lti_lqg(model, w0, input_weight=iw, filter_noise_factor=f)
-               for iw in params.recapture_input_weights for f in params.recapture_filter_noise_factors}
-
-    def predict(ratio, label):
-        return spin_up(lgm, expansion, setup.covariance0, start_s=setup.duration_s, peak_rad_s=ratio * oc,
-                       omega0_rad_s=w0, cooling_s=params.cooling_s, label=label, radii_m=[radius, r_cap],
-                       n_predicted=params.n_predicted)
-
-    spins = {ratio: predict(ratio, f"peak {ratio:g} Omega_c") for ratio in params.peak_omega_ratios}
-    specs = candidate_specs(spins, designs, nominal, nominal_key=(params.initial.input_weight, 1.0),
-                            switch_after_s=params.switch_after_s, cooling_s=params.cooling_s, modes=modes,
-                            allowed=allowed, times_s=pred_times, radius_m=radius)
+    search = recovery_search(
+        lgm, expansion, setup.covariance0, start_s=setup.duration_s, omega_c_rad_s=oc, omega0_rad_s=w0,
+        naive_omega_ratio=params.omega0_ratio, peak_omega_ratios=params.peak_omega_ratios,
+        nominal_input_weight=params.initial.input_weight, input_weights=params.recapture_input_weights,
+        filter_noise_factors=params.recapture_filter_noise_factors, switch_after_s=params.switch_after_s,
+        cooling_s=params.cooling_s, radius_m=radius, capture_radius_m=r_cap,
+        n_predicted=params.n_predicted, modes=modes, allowed=allowed, times_s=pred_times)
     candidates = [RecoveryCandidate(*values) for values in map_checked(
-        ctx, _candidate_task, {f"candidate/{i}": spec for i, spec in enumerate(specs)},
+        ctx, _candidate_task, {f"candidate/{i}": spec for i, spec in enumerate(search.specs)},
         "recovery candidates", chunk_size=CANDIDATE_CHUNK).values()]
     best = choose_candidate(candidates, params.recapture_tolerance)
-    chosen = best.as_dict()
-    spins["naive"] = predict(params.omega0_ratio, "naive: back to omega0")
+    plans = search.plans(best)
     n = params.n_particles
+    runs = {f"recovery/{name}": RecoveryRun(
+        lgm, plan.spin.protocol, plan.spin.settle_s, plan.stages, setup.covariance0, w0, setup.duration_s,
+        modes, radius, n, ctx.seed, params.dt_s, params.plant, params.n_snapshots, params.sample_rate_hz)
+        for name, plan in plans.items()}
+    simulated = map_checked(ctx, simulate_recovery, runs, "recoveries")
+    comparisons = [compare_recovery(
+        simulated[f"recovery/{name}"], plan.spin, list(plan.stages), modes=modes, allowed=allowed,
+        times_s=pred_times, radius_m=radius, capture_radius_m=r_cap,
+        excursion_radii_m=_EXCURSION_GRID * r_cap, quantiles=_QUANTILES, n_particles=n,
+        energy_scale_J=model.mass_kg * w0**2) for name, plan in plans.items()]
+    for name, plan in plans.items():
+        for fmt in ("csv", "npz"):
+            ctx.export(f"waveform_{name}.{fmt}", functools.partial(
+                write_waveform, plan.spin.protocol, sample_rate_hz=params.waveform_sample_rate_hz))
+    fields = list(best.as_dict())
     data = {"scan_start_radius": (("scan",), scan["start_radius_m"], {"units": "m"}),
             "scan_excursion": (("scan",), scan["excursion_m"], {"units": "m"}),
             "scan_survived": (("scan",), np.asarray(scan["survived"], float), {"units": "1"}),
-            "excursion_radius": (("excursion_radius",), _EXCURSION_GRID * r_cap, {"units": "m"})}
-    fields = list(chosen)
-    data["candidate_value"] = (("candidate", "candidate_field"), np.array(
-        [[c.as_dict()[k] for k in fields] for c in candidates], float),
-        {"units": "see candidate_units", "long_name": "every candidate recovery, predicted"})
-    attrs = {"omega_c_rad_s": oc, "initial_occupations": n0.tolist(),
-             "expansion_duration_s": setup.duration_s, "n_particles": n,
-             "linear_radius_m": radius, "capture_radius_m": r_cap,
-             "scan_largest_survivor_excursion_m": largest_survivor,
-             "recapture_tolerance": params.recapture_tolerance,
-             "chosen_candidate": next(i for i, c in enumerate(candidates) if c is best)}
-    recapture = designs[(chosen["input_weight"], chosen["filter_noise_factor"])]
-    plans = {"optimised": (spins[chosen["peak_omega_ratio"]],
-                           stages_of(recapture, nominal, chosen["switch_after_s"], params.cooling_s)),
-             "naive": (spins["naive"], [(0.0, nominal)])}
-    runs = {f"recovery/{name}": RecoveryRun(
-        lgm, spin.protocol, spin.settle_s, tuple(stages), setup.covariance0, w0, setup.duration_s, modes,
-        radius, n, ctx.seed, params.dt_s, params.plant, params.n_snapshots, params.sample_rate_hz)
-        for name, (spin, stages) in plans.items()}
-    simulated = map_checked(ctx, simulate_recovery, runs, "recoveries")
-    rows: dict[str, list] = {}
-    for name, (spin, stages) in plans.items():
-        row = compare_recovery(simulated[f"recovery/{name}"], spin, stages, modes=modes, allowed=allowed,
-                               times_s=pred_times, radius_m=radius, capture_radius_m=r_cap,
-                               excursion_radii_m=_EXCURSION_GRID * r_cap, quantiles=_QUANTILES,
-                               n_particles=n, energy_scale_J=model.mass_kg * w0**2)
-        for key, value in row.items():
-            rows.setdefault(key, []).append(value)
-        for fmt in ("csv", "npz"):
-            ctx.export(f"waveform_{name}.{fmt}", functools.partial(
-                write_waveform, spin.protocol, sample_rate_hz=params.waveform_sample_rate_hz))
-    for key, (dims, units) in _SERIES.items():
-        data[key] = (("recovery", *dims), padded(rows[key]), {"units": units})
-    for key, values in rows.items():
-        if key not in _SERIES:
-            text = isinstance(values[0], str)
-            data[key] = (("recovery",), np.array(values, dtype=str if text else float),
-                         {"units": "1" if text else "s" if key.endswith("_s") else "1"})
+            "excursion_radius": (("excursion_radius",), _EXCURSION_GRID * r_cap, {"units": "m"}),
+            "candidate_value": (("candidate", "candidate_field"), np.array(
+                [[c.as_dict()[k] for k in fields] for c in candidates], float),
+                {"units": "see candidate_units", "long_name": "every candidate recovery, predicted"}),
+            **recovery_variables(comparisons)}
     ds_out = xr.Dataset(data, coords={
         "mode": ("mode", list(MODE_NAMES), {"units": "1"}),
         "recovery": ("recovery", list(plans), {"units": "1"}),
@@ -240,7 +205,12 @@ def compute(model, params: RecoveryParams, ctx) -> xr.Dataset:
                             {"units": "1"})})
     for v in ds_out.coords:
         ds_out[v].attrs.setdefault("units", "1")
-    ds_out.attrs = attrs
+    ds_out.attrs = {"omega_c_rad_s": oc, "initial_occupations": n0.tolist(),
+                    "expansion_duration_s": setup.duration_s, "n_particles": n,
+                    "linear_radius_m": radius, "capture_radius_m": r_cap,
+                    "scan_largest_survivor_excursion_m": largest_survivor,
+                    "recapture_tolerance": params.recapture_tolerance,
+                    "chosen_candidate": next(i for i, c in enumerate(candidates) if c is best)}
     return ds_out
 
 
