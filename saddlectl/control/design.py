@@ -547,14 +547,13 @@ def as_gain_design(design: Any, **overrides) -> GainDesign:
     Parameters
     ----------
     design : GainDesign, LqgDesign, SampledLqgDesign, DelayedLqgDesign, Mapping or object
-        A :class:`~saddlectl.control.sampled.SampledLqgDesign` gives its periodic gains, plant
-        and weights; a :class:`~saddlectl.control.delay.DelayedLqgDesign` of 0 or 1 sample of
-        latency those of its base design in the filter or predictor form (2 samples or more, and
-        a :class:`~saddlectl.control.fixed_point_controller.FixedPointLqg`, are refused);
-        mappings must use the field names of :class:`GainDesign` (unknown keys are an error);
-        other objects are read attribute by attribute (missing or callable attributes are
-        skipped), so :class:`saddlectl.control.lqg.LqgDesign` and designs with attributes ``K``,
-        ``L``, ``A_d``, ``B_d``, ``C_d``, ``sample_rate_hz``, ... fit directly.
+        A SampledLqgDesign gives its periodic gains, plant and weights, a DelayedLqgDesign of 0
+        or 1 sample of latency those of its base design (filter or predictor form; 2 samples or
+        more, and a FixedPointLqg, are refused); mappings must use the field names of
+        :class:`GainDesign` (unknown keys are an error); other objects are read attribute by
+        attribute (missing or callable attributes are skipped), so
+        :class:`saddlectl.control.lqg.LqgDesign` and designs with attributes ``K``, ``L``,
+        ``A_d``, ``B_d``, ``C_d``, ``sample_rate_hz``, ... fit directly.
     **overrides
         Fields to set or replace, e.g. ``theta0_rad=0.3``, ``equilibrium_m=(0, 0, z_eq)``.
 
@@ -568,17 +567,14 @@ def as_gain_design(design: Any, **overrides) -> GainDesign:
     ------
     ConfigError
         Unknown keys, missing or inconsistent arrays (the message names the field), a latency
-        of 2 samples or more, or a FixedPointLqg.
+        of 2 samples or more, a FixedPointLqg.
     """
     if isinstance(design, GainDesign):
         values = design.to_dict()
-    elif isinstance(design, SampledLqgDesign):
-        values = _sampled_design_values(design, delay_samples=design.delay_samples)
-    elif isinstance(design, DelayedLqgDesign):
-        values = _sampled_design_values(design.base, delay_samples=design.delay_samples)
+    elif isinstance(design, SampledLqgDesign | DelayedLqgDesign):
+        values = _sampled_design_values(design)
     elif isinstance(design, FixedPointLqg):
-        raise ConfigError("design: got a FixedPointLqg (integer words), expected its float design "
-                          "(FixedPointLqg.design) or a SampledLqgDesign")
+        raise ConfigError("design: got a FixedPointLqg (integer words), expected its float .design")
     elif isinstance(design, Mapping):
         unknown = sorted(set(design) - set(_FIELDS))
         if unknown:
@@ -608,21 +604,18 @@ def as_gain_design(design: Any, **overrides) -> GainDesign:
     return GainDesign(**{k: v for k, v in values.items() if v is not None})
 
 
-def _sampled_design_values(design: SampledLqgDesign, *, delay_samples: int) -> dict[str, Any]:
-    """Fields of a :class:`saddlectl.control.sampled.SampledLqgDesign` (lab frame, periodic) run
-    with a latency of ``delay_samples`` samples.
-
-    ``delay_samples = 0`` (filter form) exports the measurement-update gains M_k as ``L`` with
-    ``estimator_form = "current"``; ``delay_samples = 1`` the predictor gains L_k = A_d M_k
-    (``"predictor"``): K_k, M_k, L_k are the same in both forms, so a
-    :class:`~saddlectl.control.delay.DelayedLqgDesign` of 0 or 1 sample is its base design in
-    that form. The cost weights are per sample (Q_k h, R h), so ``cost_unit`` is J s.
-    """
+def _sampled_design_values(sampled: SampledLqgDesign | DelayedLqgDesign) -> dict[str, Any]:
+    """Fields of a :class:`saddlectl.control.sampled.SampledLqgDesign` (lab frame, periodic), or of
+    the base design of a DelayedLqgDesign, with its latency: 0 (filter form) exports the
+    measurement-update gains M_k as ``L`` (``estimator_form = "current"``), 1 the predictor gains
+    L_k = A_d M_k (``"predictor"``); K_k, M_k, L_k are the same in both forms. The cost weights are
+    per sample (Q_k h, R h): ``cost_unit`` is J s."""
+    design = sampled.base if isinstance(sampled, DelayedLqgDesign) else sampled
     if design.kind not in ("periodic", "lti"):
         raise ConfigError(f"design: a sampled {design.kind} design is not periodic; "
                           "only periodic and LTI sampled designs can be stored and exported")
     plant = design.plant
-    delay = int(delay_samples)
+    delay = int(sampled.delay_samples)
     if delay not in (0, 1):
         raise ConfigError(f"design.delay_samples: got {delay}, expected 0 (current) or 1 (predictor)")
     n_samples = int(np.shape(design.K)[0])
@@ -639,7 +632,6 @@ def _sampled_design_values(design: SampledLqgDesign, *, delay_samples: int) -> d
                        "saddlectl.control.sampled",
     }
     return values
-
 
 
 # ---------------------------------------------------------------------------- units (pint)
@@ -745,7 +737,6 @@ def _matrix_units(g: GainDesign, name: str) -> str:
                 blocks.setdefault(unit, []).append(f"rows {', '.join(rows)} x columns {', '.join(cols)}")
         parts = [f"{u} ({' and '.join(b)})" for u, b in blocks.items()]
     return "; ".join(parts)
-
 
 
 # ---------------------------------------------------------------------------- compensator

@@ -103,6 +103,34 @@ def test_grid_assembles_columns_and_snaps_points():
     assert grid.nearest(9e-6, 0.9) == (0, 0) and grid.nearest(2e-5, 0.01) == (1, 0)
 
 
+def test_grid_variables_make_a_dataset_over_its_coordinates():
+    """The grid's variables and coordinates build a dataset whose minimum over the designs, best
+    design and floors are the grid's per point and mode; a failed column stays NaN with its status."""
+    import xarray as xr
+
+    names = ("a", "b")
+    col = {"occupation": [[[0.2, 3.0, 0.9], [0.4, 0.1, 0.8]], [[0.5, 0.6, 0.7], [np.nan] * 3]],
+           "floor": [[0.1, 0.05, 0.5], [0.2, 0.1, 0.6]], "weak_floor": [[0.1] * 3, [0.3] * 3],
+           "weak_parameter": [[0.01] * 3, [0.02] * 3], "gas_heating": [1.0, 2.0, 3.0],
+           "status": ["ok", "failed: designs b: SolverError: x"]}
+    grid = OccupationGrid.from_columns([col, "failed: task Boom"], pressures_Pa=[1e-7, 1e-3],
+                                       efficiencies=[0.1, 1.0], names=names)
+    ds = xr.Dataset(grid.variables(), coords=grid.coordinates())
+    assert dict(ds.sizes) == {"pressure_Pa": 2, "efficiency": 2, "design": 2, "mode": 3}
+    assert ds["gas_heating_rate_quanta_per_s"].attrs["units"] == "1/s"
+    assert ds["pressure_Pa"].attrs["units"] == "Pa" and ds["design"].values.tolist() == ["a", "b"]
+    at = ds.sel(pressure_Pa=1e-7, efficiency=0.1)
+    np.testing.assert_array_equal(at["min_occupation"], [0.2, 0.1, 0.8])
+    assert at["best_design"].values.tolist() == ["a", "b", "b"]
+    at = ds.sel(pressure_Pa=1e-7, efficiency=1.0)  # design b failed there: a is the best
+    np.testing.assert_array_equal(at["min_occupation"], [0.5, 0.6, 0.7])
+    assert str(at["status"].values).startswith("failed: designs b")
+    np.testing.assert_array_equal(ds["floor_occupation"].sel(pressure_Pa=1e-7), col["floor"])
+    failed = ds.sel(pressure_Pa=1e-3)
+    assert np.all(np.isnan(failed["min_occupation"])) and set(failed["status"].values) == {
+        "failed: task Boom"}
+
+
 def test_region_below_and_lowest_point():
     p, eta = np.array([1e-7, 1e-5, 1e-3]), np.array([0.01, 0.1, 1.0])
     values = np.array([[2.0, 0.5, 0.2],      # lowest pressure: below 1 from eta = 0.1

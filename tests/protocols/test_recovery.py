@@ -23,6 +23,7 @@ from saddlectl.protocols.recovery import (
     first_crossing,
     predict_candidate,
     predicted_recapture,
+    recovery_search,
     search_candidates,
     spin_up,
     stages_of,
@@ -150,3 +151,39 @@ def test_candidate_specs_are_task_payloads_predicted_one_by_one(problem):
                                   options["times_s"], radius)
         assert got.predicted_recapture == spins[1.5].pass_probabilities[1] * cool.inside_at_end
         assert got.linear_region_bound == spins[1.5].pass_probabilities[0]
+
+
+def test_recovery_search_sets_up_the_candidates_and_the_two_plans(problem):
+    """The search's specs are candidate_specs of its spin-ups and designs (the nominal design of the
+    initial input weight, one recapture design per input weight x filter factor); the optimised plan
+    is the chosen candidate's spin-up and stages, the naive one the jump back to omega0 with the
+    nominal design."""
+    model, lgm, setup, expansion = problem
+    w0, oc = setup.omega0_rad_s, model.omega_c_closed_form()
+    radius = 0.1 * peak_separation_m(model)
+    modes = normal_modes(model, w0)
+    options = {"switch_after_s": [5e-6], "cooling_s": 20e-6, "modes": modes, "allowed": np.full(3, 1e9),
+               "times_s": np.linspace(0, 20e-6, 21), "radius_m": radius}
+    search = recovery_search(lgm, expansion, setup.covariance0, start_s=setup.duration_s, omega_c_rad_s=oc,
+                             omega0_rad_s=w0, naive_omega_ratio=1.5, peak_omega_ratios=[1.5, 1.8],
+                             nominal_input_weight=0.1, input_weights=[0.1, 0.01],
+                             filter_noise_factors=[1.0], capture_radius_m=2 * radius, n_predicted=20,
+                             **options)
+    assert list(search.spins) == [1.5, 1.8] and list(search.designs) == [(0.1, 1.0), (0.01, 1.0)]
+    assert search.spins[1.8].protocol.label == "peak 1.8 Omega_c"
+    assert search.naive.protocol.label == "naive: back to omega0"
+    np.testing.assert_array_equal(search.nominal.K, design_lti_lqg(model, w0, input_weight=0.1).K)
+    spin = spin_up(lgm, expansion, setup.covariance0, start_s=setup.duration_s, peak_rad_s=1.8 * oc,
+                   omega0_rad_s=w0, cooling_s=20e-6, label="x", radii_m=[radius, 2 * radius], n_predicted=20)
+    np.testing.assert_array_equal(search.spins[1.8].pass_probabilities, spin.pass_probabilities)
+    expected = candidate_specs(search.spins, search.designs, search.nominal, nominal_key=(0.1, 1.0),
+                               **options)
+    assert [(s.peak_omega_ratio, s.input_weight, s.switch_after_s) for s in search.specs] == [
+        (s.peak_omega_ratio, s.input_weight, s.switch_after_s) for s in expected]
+    assert len(search.specs) == 2 * (1 + 1)
+    chosen = predict_candidate(search.specs[-1])  # peak 1.8, the recapture design, 5 us
+    plans = search.plans(chosen)
+    assert list(plans) == ["optimised", "naive"]
+    assert plans["optimised"].spin is search.spins[1.8]
+    assert plans["optimised"].stages == ((0.0, search.designs[(0.01, 1.0)]), (5e-6, search.nominal))
+    assert plans["naive"].spin is search.naive and plans["naive"].stages == ((0.0, search.nominal),)

@@ -71,3 +71,21 @@ def test_recoil_limits_of_the_feedback_setup():
     np.testing.assert_allclose(cmp.tweezer_axis_quanta_per_s, axis, rtol=1e-12)
     assert np.all(np.isfinite(limits.crossover_pressure_Pa))
     assert np.all(limits.limited_occupations >= 0)
+
+
+def test_recoil_limits_as_dataset_variables():
+    """The saddle's row of the comparison is the recoil heating of the modes (two computations of
+    the same rate), the dimensions are the mode, source and lab axis."""
+    import xarray as xr
+
+    from saddlectl.quantum.crossover import RECOIL_SOURCES, recoil_limits
+
+    model = load_model(MODELS / "paper_feedback.yaml")
+    limits = recoil_limits(model, normal_modes(model, 1.5 * model.omega_c_closed_form()))
+    ds = xr.Dataset(limits.variables(), coords={"source": list(RECOIL_SOURCES)})
+    assert dict(ds.sizes) == {"mode": 3, "source": 3, "axis": 3}
+    np.testing.assert_allclose(ds["recoil_comparison_quanta_per_s"].sel(source="saddle"),
+                               ds["recoil_heating_rate_quanta_per_s"], rtol=1e-12)
+    np.testing.assert_array_equal(ds["gas_recoil_crossover_pressure_Pa"], limits.crossover_pressure_Pa)
+    assert ds["gas_recoil_crossover_pressure_Pa"].attrs["units"] == "Pa"
+    assert ds["tweezer_frequency_rad_s"].attrs["units"] == "rad/s"

@@ -102,3 +102,38 @@ def test_occupation_point_is_the_check_of_the_named_design_at_the_grid_point(uhv
     direct = check_design_occupations(model, design, n_particles=4, duration_s=4e-6, warmup_s=1e-6,
                                       substeps=2, seed=5, modes=modes)
     assert found.as_record() == direct.as_record()
+
+
+def test_grid_checks_snap_the_points_and_check_the_lowest_total_design():
+    """Each asked point goes to the nearest grid point in log with the design of lowest total
+    occupation there; a point where no design has all three modes gets no task, and its variables
+    say "no design"; the seeds are the spawned children of the sequence, one per asked point."""
+    import xarray as xr
+
+    from saddlectl.control.occupation_designs import OccupationGrid
+    from saddlectl.verification.designs import plan_grid_checks
+
+    col = {"occupation": [[[0.2, 3.0, 0.9], [0.4, 0.1, 0.8]], [[np.nan, 1.0, 1.0]] * 2],
+           "floor": [[0.1] * 3] * 2, "weak_floor": [[0.1] * 3] * 2, "weak_parameter": [[0.01] * 3] * 2,
+           "gas_heating": [1.0, 2.0, 3.0], "status": ["ok"] * 2}
+    grid = OccupationGrid.from_columns([col], pressures_Pa=[1e-7], efficiencies=[0.1, 1.0],
+                                       names=("a", "b"))
+    effs = [(0.1, 0.1, 0.1), (1.0, 1.0, 1.0)]
+    plan = plan_grid_checks(grid, [(3e-7, 0.12), (1e-7, 0.9)], setup_json="{}", omega_rad_s=1e6,
+                            sample_rate_hz=4e6, axis_efficiencies=effs,
+                            seed_sequence=np.random.SeedSequence(7), n_particles=8, duration_s=1e-5,
+                            warmup_s=1e-6, substeps=2, plant="linear")
+    assert plan.keys == ("mc/0", "mc/1") and plan.designs == ("b", "")  # total 1.3 < 4.1
+    assert plan.pressures_Pa == (1e-7, 1e-7) and plan.efficiencies == (0.1, 1.0)
+    (task,) = plan.tasks.values()
+    seed = int(np.random.SeedSequence(7).spawn(2)[0].generate_state(1)[0])
+    assert list(plan.tasks) == ["mc/0"] and (task.design, task.efficiencies, task.seed) == (
+        "b", effs[0], seed)
+    assert (task.n_particles, task.duration_s, task.substeps, task.plant) == (8, 1e-5, 2, "linear")
+    check = OccupationCheck(predicted=np.array([1.0, 2.0, 3.0]), simulated=np.array([1.1, 2.0, 2.7]),
+                            sigma=np.array([0.1, 0.5, 0.1]), survived=1.0, n_samples=10)
+    ds = xr.Dataset(plan.variables(OccupationChecks.from_records([check, None])))
+    np.testing.assert_allclose(ds["mc_deviation_sigma"].values[0], [1.0, 0.0, -3.0], rtol=1e-12)
+    assert ds["mc_status"].values.tolist() == ["ok", "no design"]
+    assert ds["mc_simulated_occupation"].attrs["long_name"] == "8 particles, 1e-05 s, linear plant"
+    assert np.all(np.isnan(ds["mc_simulated_occupation"].values[1]))

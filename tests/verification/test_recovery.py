@@ -61,3 +61,28 @@ def test_assess_recovery_counts_recapture_recooling_and_excursions():
                             n_particles=10, radius_m=3.5e-8, capture_radius_m=8.5e-8,
                             excursion_radii_m=[0.0], quantiles=(0.5,))
     assert np.isnan(never.time_to_recool_s)
+
+
+def test_recovery_variables_stack_the_comparisons():
+    """Series of different lengths are NaN after the shorter one's end, numbers are one per recovery
+    (seconds for *_s), texts stay texts; every series of RECOVERY_SERIES is there with its units."""
+    import xarray as xr
+
+    from saddlectl.verification.recovery import RECOVERY_SERIES, recovery_variables
+
+    def comparison(n_snapshots, label, settle):
+        sizes = {"snapshot": n_snapshots, "predicted_snapshot": 6, "knot": 4, "particle": 8,
+                 "excursion_radius": 5, "quantile": 4, "mode": 3}
+        series = {key: np.ones(tuple(sizes[d] for d in dims)) for key, (dims, _) in RECOVERY_SERIES.items()}
+        return {**series, "time": np.arange(n_snapshots) * 1e-6, "label": label, "settle_time_s": settle,
+                "recapture_fraction": 0.5}
+
+    ds = xr.Dataset(recovery_variables([comparison(3, "first", 1e-5), comparison(5, "second", 2e-5)]))
+    assert set(RECOVERY_SERIES) <= set(ds.data_vars)
+    np.testing.assert_array_equal(ds["time"].values, [[0, 1e-6, 2e-6, np.nan, np.nan],
+                                                      np.arange(5) * 1e-6])
+    assert ds["occupation"].dims == ("recovery", "snapshot", "mode")
+    assert ds["knot_omega"].attrs["units"] == "rad/s" and ds["time"].attrs["units"] == "s"
+    assert ds["label"].values.tolist() == ["first", "second"] and ds["label"].attrs["units"] == "1"
+    np.testing.assert_array_equal(ds["settle_time_s"].values, [1e-5, 2e-5])
+    assert ds["settle_time_s"].attrs["units"] == "s" and ds["recapture_fraction"].attrs["units"] == "1"
