@@ -55,6 +55,7 @@ from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, check_before
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.studies.summaries import summary_entries
 from saddlectl.verification.designs import (
     OccupationChecks,
     OccupationPoint,
@@ -219,6 +220,16 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
 
 
 # ------------------------------------------------------------------------------------ summary
+#: the summary of the lowest point of each mode: entry -> variable
+_MINIMUM = {"occupation": "min_occupation", "pressure_Pa": "pressure_Pa", "efficiency": "efficiency",
+            "design": "best_design", "floor_occupation": "floor_occupation"}
+#: the summary of each Monte Carlo point: entry -> variable (the ratio between the two)
+_MC_POINT = {"pressure_Pa": "mc_pressure_Pa", "efficiency": "mc_efficiency", "design": "mc_design",
+             "status": "mc_status", "predicted": "mc_predicted_occupation",
+             "simulated": "mc_simulated_occupation", "sigma": "mc_simulated_sigma"}
+_MC_CHECK = {"deviation_sigma": "mc_deviation_sigma", "survived": "mc_survived"}
+
+
 def _reachable(ds: xr.Dataset, name: str) -> dict:
     """Where ``name`` < 1 on the grid, per mode (:func:`.occupation_designs.region_below`)."""
     p, eta = ds["pressure_Pa"].values, ds["efficiency"].values
@@ -231,12 +242,8 @@ def summarize(ds: xr.Dataset) -> dict:
     minimum = {}
     for mode in MODE_NAMES:
         at = lowest_point(ds["min_occupation"].sel(mode=mode).values)
-        minimum[mode] = None if at is None else {
-            "occupation": float(ds["min_occupation"].sel(mode=mode).values[at]),
-            "pressure_Pa": float(ds["pressure_Pa"].values[at[0]]),
-            "efficiency": float(ds["efficiency"].values[at[1]]),
-            "design": str(ds["best_design"].sel(mode=mode).values[at]),
-            "floor_occupation": float(ds["floor_occupation"].sel(mode=mode).values[at])}
+        minimum[mode] = None if at is None else summary_entries(
+            ds.sel(mode=mode).isel(pressure_Pa=at[0], efficiency=at[1]), _MINIMUM)
     rc = ds["recoil_comparison_quanta_per_s"]
     out = {
         "omega_rad_s": ds.attrs["omega_rad_s"], "omega_ratio": ds.attrs["omega_ratio"],
@@ -258,17 +265,10 @@ def summarize(ds: xr.Dataset) -> dict:
     }
     if "mc_point" in ds.coords:
         dev = ds["mc_deviation_sigma"].values
-        out["monte_carlo"] = [{
-            "pressure_Pa": float(ds["mc_pressure_Pa"].values[j]),
-            "efficiency": float(ds["mc_efficiency"].values[j]),
-            "design": str(ds["mc_design"].values[j]), "status": str(ds["mc_status"].values[j]),
-            "predicted": ds["mc_predicted_occupation"].values[j].tolist(),
-            "simulated": ds["mc_simulated_occupation"].values[j].tolist(),
-            "sigma": ds["mc_simulated_sigma"].values[j].tolist(),
-            "ratio_simulated_over_predicted": (ds["mc_simulated_occupation"].values[j]
-                                               / ds["mc_predicted_occupation"].values[j]).tolist(),
-            "deviation_sigma": dev[j].tolist(), "survived": float(ds["mc_survived"].values[j])}
-            for j in range(ds.sizes["mc_point"])]
+        points = [ds.isel(mc_point=j) for j in range(ds.sizes["mc_point"])]
+        out["monte_carlo"] = [{**summary_entries(at, _MC_POINT), "ratio_simulated_over_predicted": (
+            at["mc_simulated_occupation"] / at["mc_predicted_occupation"]).values.tolist(),
+            **summary_entries(at, _MC_CHECK)} for at in points]
         out["mc_max_abs_deviation_sigma"] = (float(np.nanmax(np.abs(dev)))
                                              if np.isfinite(dev).any() else None)
     return out

@@ -52,6 +52,7 @@ from saddlectl.studies.param_checks import (
     check_samples,
 )
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.studies.summaries import summary_entries
 from saddlectl.verification.recovery import (
     CaptureScan,
     RecoveryRun,
@@ -222,17 +223,10 @@ _PER_RECOVERY = ("label", "recapture_fraction", "recapture_sigma", "recapture_lo
                  "predicted_cycle_time_s", "settle_time_s", "final_occupations", "stages")
 
 
-def _value(da: xr.DataArray):
-    """A per-recovery entry of the summary: a string, a number or a list of numbers."""
-    if da.ndim:
-        return [float(v) for v in da.values]
-    return str(da.values) if da.dtype.kind in "US" else float(da.values)
-
-
 def summarize(ds: xr.Dataset) -> dict:
     """The optimised recovery at top level, both below, with the naive one's figures."""
     at = ds.attrs
-    per = {name: {key: _value(ds[key].sel(recovery=name)) for key in _PER_RECOVERY} for name in RECOVERIES}
+    per = {name: summary_entries(ds.sel(recovery=name), _PER_RECOVERY) for name in RECOVERIES}
     table = ds["candidate_value"]
     fields = [str(f) for f in ds["candidate_field"].values]
     candidates = [dict(zip(fields, (float(v) for v in row), strict=True)) for row in table.values]
