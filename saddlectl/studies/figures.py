@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from matplotlib.figure import Figure
 
 #: what a kind's ``plot(ds)`` returns: file stem (without ``.png``) -> figure
@@ -66,6 +67,35 @@ def new_figure(*, figsize: tuple[float, float], dpi: int = DPI, **subplots: Any)
     """
     fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
     return fig, fig.subplots(**subplots)
+
+
+def level_line(ax, x, y, values, level: float, **style: Any) -> bool:
+    """Draw the line ``values = level`` on a map, where the map can have one.
+
+    Drawn on a grid of at least 2 x 2 points whose finite values lie on both sides of ``level``
+    (the edge of a stable region, an occupation of one quantum); nothing otherwise.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    x, y : array_like
+        The map's axes, ``(n_x,)`` and ``(n_y,)`` (as drawn: display units).
+    values : array_like (n_y, n_x)
+        The mapped quantity (NaN where unknown; booleans count as 0 and 1).
+    level : float
+    **style
+        Passed to ``Axes.contour`` (``colors``, ``linestyles``, ``linewidths``...).
+
+    Returns
+    -------
+    bool
+        Whether the line was drawn.
+    """
+    values = np.asarray(values, float)
+    if np.size(x) < 2 or np.size(y) < 2 or not np.nanmin(values) < level < np.nanmax(values):
+        return False
+    ax.contour(x, y, values, levels=[level], **style)
+    return True
 
 
 def save_figures(figures: Mapping[str, Figure], folder: Path) -> list[Path]:

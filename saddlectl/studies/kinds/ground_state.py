@@ -52,7 +52,7 @@ from saddlectl.quantum.crossover import RECOIL_SOURCES, recoil_limits
 from saddlectl.quantum.heating import backaction_limited_occupation
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.executors import TaskFailure
-from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
+from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, level_line, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, check_before
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.studies.summaries import summary_entries
@@ -293,12 +293,9 @@ def _plot_maps(ds: xr.Dataset):
         grid = ds["min_occupation"].sel(mode=mode).transpose("efficiency", "pressure_Pa").values
         mesh = ax.pcolormesh(p_mbar, eta, np.where(grid > 0, grid, np.nan), norm=norm,
                              cmap="viridis", shading="nearest")
-        if p_mbar.size > 1 and eta.size > 1:
-            for name, style in (("min_occupation", "-"), ("floor_occupation", "--")):
-                g = ds[name].sel(mode=mode).transpose("efficiency", "pressure_Pa").values
-                if np.nanmin(g) < N_TARGET < np.nanmax(g):
-                    ax.contour(p_mbar, eta, g, levels=[N_TARGET], colors="w", linestyles=style,
-                               linewidths=1.5)
+        for name, style in (("min_occupation", "-"), ("floor_occupation", "--")):
+            level_line(ax, p_mbar, eta, ds[name].sel(mode=mode).transpose("efficiency", "pressure_Pa"),
+                       N_TARGET, colors="w", linestyles=style, linewidths=1.5)
         cross = float(ds["gas_recoil_crossover_pressure_Pa"].sel(mode=mode)) / PA_PER_MBAR
         if math.isfinite(cross):
             ax.axvline(cross, color="orange", ls=":", lw=1.5)

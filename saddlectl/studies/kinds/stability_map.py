@@ -33,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from saddlectl.errors import PointStatus
 from saddlectl.studies import map_tasks as maps
 from saddlectl.studies.executors import SerialExecutor
-from saddlectl.studies.figures import OMEGA_RATIO, PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
+from saddlectl.studies.figures import OMEGA_RATIO, PA_PER_MBAR, RAD_S_PER_KHZ, Figures, level_line, new_figure
 from saddlectl.studies.param_checks import OmegaRatioOrZero, Plant, check_steps
 from saddlectl.studies.registry import StudyKind, register
 from saddlectl.studies.task_fields import FieldSpec, gather_variables
@@ -220,10 +220,7 @@ def plot(ds: xr.Dataset) -> Figures:
         norm = colors.SymLogNorm(linthresh=gamma / 2, vmin=-vmax, vmax=vmax, base=10)
         mesh = ax.pcolormesh(xv, yv, growth, cmap="RdBu_r", norm=norm, shading="nearest")
         fig.colorbar(mesh, ax=ax, label=r"growth rate $\max\,\mathrm{Re}\,\mu$ (Floquet exponent) [s$^{-1}$]")
-        if xv.size > 1 and yv.size > 1:
-            stable = ds["stable"].transpose(yd, xd).values.astype(float)
-            if 0 < stable.mean() < 1:
-                ax.contour(xv, yv, stable, levels=[0.5], colors="k", linewidths=0.8)
+        level_line(ax, xv, yv, ds["stable"].transpose(yd, xd).values, 0.5, colors="k", linewidths=0.8)
     failed = ds["status"].transpose(yd, xd).values != PointStatus.OK.value
     if failed.any():
         gx, gy = np.meshgrid(xv, yv)
