@@ -290,13 +290,13 @@ def _plot_maps(ds: xr.Dataset):
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (1e-2, 1e2)
     norm = colors.LogNorm(vmin=min(lo, 0.5), vmax=max(hi, 2.0))
     for ax, mode in zip(axes[0], MODE_NAMES, strict=True):
-        grid = ds["min_occupation"].sel(mode=mode).transpose("efficiency", "pressure_Pa").values
+        at = ds.sel(mode=mode).transpose("efficiency", "pressure_Pa", ...)
+        grid = at["min_occupation"].values
         mesh = ax.pcolormesh(p_mbar, eta, np.where(grid > 0, grid, np.nan), norm=norm,
                              cmap="viridis", shading="nearest")
         for name, style in (("min_occupation", "-"), ("floor_occupation", "--")):
-            level_line(ax, p_mbar, eta, ds[name].sel(mode=mode).transpose("efficiency", "pressure_Pa"),
-                       N_TARGET, colors="w", linestyles=style, linewidths=1.5)
-        cross = float(ds["gas_recoil_crossover_pressure_Pa"].sel(mode=mode)) / PA_PER_MBAR
+            level_line(ax, p_mbar, eta, at[name], N_TARGET, colors="w", linestyles=style, linewidths=1.5)
+        cross = float(at["gas_recoil_crossover_pressure_Pa"]) / PA_PER_MBAR
         if math.isfinite(cross):
             ax.axvline(cross, color="orange", ls=":", lw=1.5)
         if ds.attrs["efficiency_axes"] == "equal":
@@ -304,14 +304,10 @@ def _plot_maps(ds: xr.Dataset):
         if "mc_point" in ds.coords:
             ax.plot(ds["mc_pressure_Pa"].values / PA_PER_MBAR, ds["mc_efficiency"].values, "o",
                     mfc="none", mec="k", ms=8)
-        k = list(MODE_NAMES).index(mode)
-        sign = "+" if int(ds["mode_krein_sign"].values[k]) > 0 else "-"
-        ax.set_title(f"{mode.replace('_', ' ')} "
-                     f"({ds['mode_frequency_rad_s'].values[k] / RAD_S_PER_KHZ:.0f} kHz, "
-                     f"Krein {sign})", fontsize=9)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("pressure [mbar]")
+        sign = "+" if int(at["mode_krein_sign"]) > 0 else "-"
+        ax.set_title(f"{mode.replace('_', ' ')} ({float(at['mode_frequency_rad_s']) / RAD_S_PER_KHZ:.0f} "
+                     f"kHz, Krein {sign})", fontsize=9)
+        ax.set(xscale="log", yscale="log", xlabel="pressure [mbar]")
     axes[0, 0].set_ylabel(r"total detection efficiency $\eta$")
     fig.colorbar(mesh, ax=axes[0, -1], label="lowest occupation by feedback")
     fig.suptitle(r"solid: $n = 1$ (best design); dashed: $n = 1$ of the conditional-state floor; "
@@ -323,18 +319,16 @@ def _plot_maps(ds: xr.Dataset):
 def _plot_cuts(ds: xr.Dataset):
     p_mbar, eta = ds["pressure_Pa"].values / PA_PER_MBAR, ds["efficiency"].values
     fig, axes = new_figure(figsize=(11, 4), nrows=1, ncols=2)
-    low_p = {"pressure_Pa": 0}
+    cuts = ((axes[0], eta, ds.isel(pressure_Pa=0), "conditional floor"),
+            (axes[1], p_mbar, ds.isel(efficiency=-1), "floor"))
     for k, mode in enumerate(MODE_NAMES):
-        c, marker = f"C{k}", "osd"[k]
-        sel = ds.isel(low_p).sel(mode=mode)
-        axes[0].plot(eta, sel["min_occupation"], marker, color=c, mfc="none",
-                     label=f"{mode}: best design")
-        axes[0].plot(eta, sel["floor_occupation"], "-", color=c, label=f"{mode}: conditional floor")
-        axes[0].plot(eta, sel["weak_measurement_floor_occupation"], ":", color=c)
-        sel = ds.isel(efficiency=-1).sel(mode=mode)
-        axes[1].plot(p_mbar, sel["min_occupation"], marker, color=c, mfc="none",
-                     label=f"{mode}: best design")
-        axes[1].plot(p_mbar, sel["floor_occupation"], "-", color=c, label=f"{mode}: floor")
+        c = f"C{k}"
+        for ax, x, at, floor in cuts:
+            sel = at.sel(mode=mode)
+            ax.plot(x, sel["min_occupation"], "osd"[k], color=c, mfc="none", label=f"{mode}: best design")
+            ax.plot(x, sel["floor_occupation"], "-", color=c, label=f"{mode}: {floor}")
+            if ax is axes[0]:
+                ax.plot(x, sel["weak_measurement_floor_occupation"], ":", color=c)
         axes[1].axhline(float(ds["recoil_limited_occupation"].values[k]), color=c, ls="-.", lw=0.8)
         cross = float(ds["gas_recoil_crossover_pressure_Pa"].values[k]) / PA_PER_MBAR
         if math.isfinite(cross):
@@ -343,16 +337,14 @@ def _plot_cuts(ds: xr.Dataset):
     dense = dense[dense < 0.999]
     axes[0].plot(dense, backaction_limited_occupation(dense), "k--", lw=1,
                  label=r"$(1/\sqrt{\eta} - 1)/2$")
-    axes[0].set_title(f"at {p_mbar[0]:.2g} mbar (dotted: weak-measurement formula)", fontsize=9)
-    axes[0].set_xlabel(r"total detection efficiency $\eta$")
-    axes[1].set_title(rf"at $\eta = {eta[-1]:.3g}$ (dash-dot: recoil-limited; dotted: gas = recoil)",
-                      fontsize=9)
-    axes[1].set_xlabel("pressure [mbar]")
+    axes[0].set(title=f"at {p_mbar[0]:.2g} mbar (dotted: weak-measurement formula)",
+                xlabel=r"total detection efficiency $\eta$")
+    axes[1].set(title=rf"at $\eta = {eta[-1]:.3g}$ (dash-dot: recoil-limited; dotted: gas = recoil)",
+                xlabel="pressure [mbar]")
     for ax in axes:
+        ax.title.set_fontsize(9)
         ax.axhline(N_TARGET, color="0.5", lw=0.6)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_ylabel("occupation")
+        ax.set(xscale="log", yscale="log", ylabel="occupation")
         ax.legend(fontsize=6)
     return fig
 
@@ -367,8 +359,7 @@ def _plot_recoil(ds: xr.Dataset):
     ax.bar(lab, ds["tweezer_axis_heating_rate_quanta_per_s"], 0.5, color="C3",
            label="tweezer same power, per lab axis")
     ax.set_xticks(np.r_[x, lab], [m.replace("_", " ") for m in MODE_NAMES] + ["tweezer x", "y", "z"])
-    ax.set_yscale("log")
-    ax.set_ylabel("photon-recoil heating [quanta/s]")
+    ax.set(yscale="log", ylabel="photon-recoil heating [quanta/s]")
     ax.set_title(f"{ds.attrs['setup_name']}, {ds.attrs['setup_power_W']:g} W", fontsize=9)
     ax.legend(fontsize=7)
     return fig
