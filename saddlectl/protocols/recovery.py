@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from saddlectl.control.lqg import closed_loop_transient, design_lti_lqg
+from saddlectl.control.lqg import LqgDesign, closed_loop_transient, design_lti_lqg
 from saddlectl.frames import frame_transform
 from saddlectl.linear.gaussian import LinearGaussianModel
 from saddlectl.protocols.gaussian import transverse_escape_probability
@@ -392,8 +392,8 @@ class RecoverySearch:
 
     spins: dict[float, SpinUp]
     naive: SpinUp
-    designs: dict
-    nominal: object
+    designs: dict[tuple[float, float], LqgDesign]
+    nominal: LqgDesign
     specs: tuple[CandidateSpec, ...]
     cooling_s: float
 

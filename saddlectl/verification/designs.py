@@ -454,8 +454,9 @@ class GridChecks:
     pressures_Pa, efficiencies : tuple of float
         The grid point each asked point snapped to: pressure [Pa] and total efficiency eta.
     designs : tuple of str
-        The design checked there: the lowest total occupation (:meth:`OccupationGrid.lowest_total_design`;
-        "" where no design has all three modes, and no check).
+        The design checked there: the lowest total occupation
+        (:meth:`~saddlectl.control.occupation_designs.OccupationGrid.lowest_total_design`; "" where
+        no design has all three modes, and no check).
     tasks : dict of str to OccupationPoint
         The payloads of the points with a design (:func:`check_occupation_point`), by key.
     description : str
