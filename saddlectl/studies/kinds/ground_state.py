@@ -48,20 +48,21 @@ from saddlectl.control.occupation_designs import (
     region_below,
 )
 from saddlectl.errors import ConfigError, PointStatus
-from saddlectl.quantum.crossover import recoil_limits
+from saddlectl.quantum.crossover import RECOIL_SOURCES, recoil_limits
 from saddlectl.quantum.heating import backaction_limited_occupation
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.studies.executors import TaskFailure
-from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, new_figure
+from saddlectl.studies.figures import PA_PER_MBAR, RAD_S_PER_KHZ, Figures, level_line, new_figure
 from saddlectl.studies.param_checks import OMEGA_RATIO_MAX, check_before
 from saddlectl.studies.registry import StudyKind, register
+from saddlectl.studies.summaries import summary_entries
 from saddlectl.verification.designs import (
     OccupationChecks,
     OccupationPoint,
     check_occupation_point,
+    plan_grid_checks,
 )
 
-SOURCES = ("saddle", "tweezer_same_power", "tweezer_same_frequency")
 #: occupation below which a mode counts as "in the ground state"
 N_TARGET = 1.0
 
@@ -173,10 +174,6 @@ def _or_status(result):
             if isinstance(result, TaskFailure) else result)
 
 
-def _var(dims, values, units: str = "1", long_name: str | None = None):
-    return (dims, values, {"units": units} | ({"long_name": long_name} if long_name else {}))
-
-
 def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     omega = params.omega_ratio * model.omega_c_closed_form()
     fs = params.samples_per_half_turn * omega / math.pi
@@ -185,57 +182,30 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     ref = model.setup.detection.efficiency.as_tuple() if model.setup.detection else (1.0,) * 3
     effs = [axis_efficiencies(e, ref, params.efficiency_axes) for e in etas]
     names = params.design_names()
-    common = (json.dumps(model.setup.model_dump(mode="json")), omega, fs)
-    tasks = {f"column/{i}": GridColumn(*common, float(p), tuple(effs), tuple(names))
+    setup_json = json.dumps(model.setup.model_dump(mode="json"))
+    tasks = {f"column/{i}": GridColumn(setup_json, omega, fs, float(p), tuple(effs), tuple(names))
              for i, p in enumerate(pressures)}
     columns = ctx.map(column_task, tasks, desc="ground-state grid")
     grid = OccupationGrid.from_columns([_or_status(columns[key]) for key in tasks],
                                        pressures_Pa=pressures, efficiencies=etas, names=names)
-    best, best_name = grid.lowest()
-    recoil = recoil_limits(model, modes)
-    cmp = recoil.comparison
-    dims, mode = ("pressure_Pa", "efficiency"), ("mode",)
-    data = {
-        "occupation": _var((*dims, "design", "mode"), grid.occupation,
-                           long_name="predicted <b^dagger b> per normal mode and design"),
-        "min_occupation": _var((*dims, "mode"), best,
-                               long_name="lowest predicted occupation over the designs"),
-        "best_design": _var((*dims, "mode"), best_name.astype(str)),
-        "floor_occupation": _var((*dims, "mode"), grid.floor, long_name=(
-            "conditional-state (Kalman-Bucy) occupation: no feedback goes below it")),
-        "weak_measurement_floor_occupation": _var((*dims, "mode"), grid.weak_floor, long_name=(
-            "(1/sqrt(eta_eff) - 1)/2, eta_eff = Gamma_meas/Gamma_tot")),
-        "weak_measurement_parameter": _var((*dims, "mode"), grid.weak_parameter, long_name=(
-            "sqrt(Gamma_meas Gamma_tot)/nu: << 1 for the weak-measurement formula")),
-        "gas_heating_rate_quanta_per_s": _var(("pressure_Pa", "mode"), grid.gas_heating, "1/s"),
-        "recoil_heating_rate_quanta_per_s": _var(mode, recoil.heating_rates_quanta_per_s, "1/s"),
-        "gas_recoil_crossover_pressure_Pa": _var(mode, recoil.crossover_pressure_Pa, "Pa",
-                                                 "gas heating = photon-recoil heating"),
-        "recoil_limited_occupation": _var(mode, recoil.limited_occupations, long_name=(
-            "conditional occupation at eta = 1 without gas")),
-        "mode_frequency_rad_s": _var(mode, modes.frequencies_rad_s, "rad/s"),
-        "mode_krein_sign": _var(mode, modes.krein_signs),
-        "recoil_comparison_quanta_per_s": _var(("source", "mode"), np.array([
-            cmp.saddle_quanta_per_s, cmp.tweezer_same_power_quanta_per_s,
-            cmp.tweezer_same_frequency_quanta_per_s]), "1/s", "photon-recoil heating rate"),
-        "same_frequency_power_factor": _var(mode, cmp.same_frequency_power_factors, long_name=(
-            "power of the same-frequency tweezer / setup power")),
-        "tweezer_frequency_rad_s": _var(("axis",), cmp.tweezer_frequencies_rad_s, "rad/s",
-                                        "Gaussian tweezer of the same power, at its equilibrium"),
-        "tweezer_focus_frequency_rad_s": _var(("axis",), model.gaussian_tweezer_frequencies_rad_s,
-                                              "rad/s", "the same tweezer, curvature at the focus"),
-        "tweezer_axis_heating_rate_quanta_per_s": _var(("axis",), cmp.tweezer_axis_quanta_per_s,
-                                                       "1/s"),
-        "status": _var(dims, grid.status),
-    }
-    coords = {"pressure_Pa": _var("pressure_Pa", pressures, "Pa"),
-              "efficiency": _var("efficiency", etas, long_name="total detection efficiency eta"),
-              "design": _var("design", names), "mode": _var("mode", list(MODE_NAMES)),
-              "source": _var("source", list(SOURCES)), "axis": _var("axis", ["x", "y", "z"])}
+    data = {**grid.variables(), **recoil_limits(model, modes).variables(),
+            "mode_frequency_rad_s": (("mode",), modes.frequencies_rad_s, {"units": "rad/s"}),
+            "mode_krein_sign": (("mode",), modes.krein_signs, {"units": "1"}),
+            "tweezer_focus_frequency_rad_s": (("axis",), model.gaussian_tweezer_frequencies_rad_s, {
+                "units": "rad/s", "long_name": "the same tweezer, curvature at the focus"})}
+    coords = {**grid.coordinates(), "source": ("source", list(RECOIL_SOURCES), {"units": "1"}),
+              "axis": ("axis", ["x", "y", "z"], {"units": "1"})}
     mc = params.monte_carlo
     if mc.enabled:
-        data.update(_monte_carlo(mc, common, grid, effs, ctx))
-        coords["mc_point"] = _var("mc_point", np.arange(len(mc.points)))
+        plan = plan_grid_checks(grid, mc.points, setup_json=setup_json, omega_rad_s=omega,
+                                sample_rate_hz=fs, axis_efficiencies=effs,
+                                seed_sequence=ctx.seed_sequence(), n_particles=mc.n_particles,
+                                duration_s=mc.duration_s, warmup_s=mc.warmup_s,
+                                substeps=mc.substeps, plant=mc.plant)
+        results = ctx.map(occupation_check_task, plan.tasks, desc="Monte Carlo check")
+        data.update(plan.variables(OccupationChecks.from_records(
+            [_or_status(results[key]) if key in results else None for key in plan.keys])))
+        coords["mc_point"] = ("mc_point", np.arange(len(mc.points)), {"units": "1"})
     attrs = {"omega_rad_s": omega, "omega_ratio": params.omega_ratio, "sample_rate_hz": fs,
              "samples_per_half_turn": params.samples_per_half_turn,
              "efficiency_axes": params.efficiency_axes, "setup_efficiencies": list(ref),
@@ -249,39 +219,17 @@ def compute(model, params: GroundStateParams, ctx) -> xr.Dataset:
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def _monte_carlo(mc: MonteCarloParams, common, grid: OccupationGrid, effs, ctx) -> dict:
-    children = ctx.seed_sequence().spawn(len(mc.points))
-    tasks, chosen = {}, []
-    for j, (p, eta) in enumerate(mc.points):
-        i, k = grid.nearest(p, eta)
-        design = grid.lowest_total_design(i, k)
-        chosen.append((i, k, design))
-        if design:
-            tasks[f"mc/{j}"] = OccupationPoint(
-                *common, float(grid.pressures_Pa[i]), effs[k], design,
-                int(children[j].generate_state(1)[0]), n_particles=mc.n_particles,
-                duration_s=mc.duration_s, warmup_s=mc.warmup_s, substeps=mc.substeps, plant=mc.plant)
-    results = ctx.map(occupation_check_task, tasks, desc="Monte Carlo check")
-    checks = OccupationChecks.from_records([_or_status(results[f"mc/{j}"]) if f"mc/{j}" in results
-                                            else None for j in range(len(mc.points))])
-    pt = ("mc_point",)
-    return {
-        "mc_pressure_Pa": _var(pt, grid.pressures_Pa[[c[0] for c in chosen]], "Pa"),
-        "mc_efficiency": _var(pt, grid.efficiencies[[c[1] for c in chosen]]),
-        "mc_design": _var(pt, np.array([c[2] for c in chosen], dtype=str)),
-        "mc_predicted_occupation": _var((*pt, "mode"), checks.predicted),
-        "mc_simulated_occupation": _var((*pt, "mode"), checks.simulated, long_name=(
-            f"{mc.n_particles} particles, {mc.duration_s:g} s, {mc.plant} plant")),
-        "mc_simulated_sigma": _var((*pt, "mode"), checks.sigma,
-                                   long_name="particle-to-particle std / sqrt(n)"),
-        "mc_deviation_sigma": _var((*pt, "mode"), checks.deviation_sigma,
-                                   long_name="(simulated - predicted) / sigma"),
-        "mc_survived": _var(pt, checks.survived),
-        "mc_status": _var(pt, np.array(checks.status, dtype=str)),
-    }
-
-
 # ------------------------------------------------------------------------------------ summary
+#: the summary of the lowest point of each mode: entry -> variable
+_MINIMUM = {"occupation": "min_occupation", "pressure_Pa": "pressure_Pa", "efficiency": "efficiency",
+            "design": "best_design", "floor_occupation": "floor_occupation"}
+#: the summary of each Monte Carlo point: entry -> variable (the ratio between the two)
+_MC_POINT = {"pressure_Pa": "mc_pressure_Pa", "efficiency": "mc_efficiency", "design": "mc_design",
+             "status": "mc_status", "predicted": "mc_predicted_occupation",
+             "simulated": "mc_simulated_occupation", "sigma": "mc_simulated_sigma"}
+_MC_CHECK = {"deviation_sigma": "mc_deviation_sigma", "survived": "mc_survived"}
+
+
 def _reachable(ds: xr.Dataset, name: str) -> dict:
     """Where ``name`` < 1 on the grid, per mode (:func:`.occupation_designs.region_below`)."""
     p, eta = ds["pressure_Pa"].values, ds["efficiency"].values
@@ -294,12 +242,8 @@ def summarize(ds: xr.Dataset) -> dict:
     minimum = {}
     for mode in MODE_NAMES:
         at = lowest_point(ds["min_occupation"].sel(mode=mode).values)
-        minimum[mode] = None if at is None else {
-            "occupation": float(ds["min_occupation"].sel(mode=mode).values[at]),
-            "pressure_Pa": float(ds["pressure_Pa"].values[at[0]]),
-            "efficiency": float(ds["efficiency"].values[at[1]]),
-            "design": str(ds["best_design"].sel(mode=mode).values[at]),
-            "floor_occupation": float(ds["floor_occupation"].sel(mode=mode).values[at])}
+        minimum[mode] = None if at is None else summary_entries(
+            ds.sel(mode=mode).isel(pressure_Pa=at[0], efficiency=at[1]), _MINIMUM)
     rc = ds["recoil_comparison_quanta_per_s"]
     out = {
         "omega_rad_s": ds.attrs["omega_rad_s"], "omega_ratio": ds.attrs["omega_ratio"],
@@ -309,11 +253,11 @@ def summarize(ds: xr.Dataset) -> dict:
         "min_occupation_per_mode": minimum,
         "ground_state_reachable": _reachable(ds, "min_occupation"),
         "ground_state_floor_region": _reachable(ds, "floor_occupation"),
-        "recoil_heating_quanta_per_s": {s: rc.sel(source=s).values.tolist() for s in SOURCES},
+        "recoil_heating_quanta_per_s": {s: rc.sel(source=s).values.tolist() for s in RECOIL_SOURCES},
         "tweezer_axis_recoil_heating_quanta_per_s": dict(zip(
             "xyz", ds["tweezer_axis_heating_rate_quanta_per_s"].values.tolist(), strict=True)),
         "recoil_heating_ratio_tweezer_over_saddle": {
-            s: (rc.sel(source=s) / rc.sel(source="saddle")).values.tolist() for s in SOURCES[1:]},
+            s: (rc.sel(source=s) / rc.sel(source="saddle")).values.tolist() for s in RECOIL_SOURCES[1:]},
         "gas_recoil_crossover_pressure_Pa": ds["gas_recoil_crossover_pressure_Pa"].values.tolist(),
         "recoil_limited_occupation": ds["recoil_limited_occupation"].values.tolist(),
         "backaction_efficiency_for_n1": ds.attrs["backaction_efficiency_for_n1"],
@@ -321,17 +265,10 @@ def summarize(ds: xr.Dataset) -> dict:
     }
     if "mc_point" in ds.coords:
         dev = ds["mc_deviation_sigma"].values
-        out["monte_carlo"] = [{
-            "pressure_Pa": float(ds["mc_pressure_Pa"].values[j]),
-            "efficiency": float(ds["mc_efficiency"].values[j]),
-            "design": str(ds["mc_design"].values[j]), "status": str(ds["mc_status"].values[j]),
-            "predicted": ds["mc_predicted_occupation"].values[j].tolist(),
-            "simulated": ds["mc_simulated_occupation"].values[j].tolist(),
-            "sigma": ds["mc_simulated_sigma"].values[j].tolist(),
-            "ratio_simulated_over_predicted": (ds["mc_simulated_occupation"].values[j]
-                                               / ds["mc_predicted_occupation"].values[j]).tolist(),
-            "deviation_sigma": dev[j].tolist(), "survived": float(ds["mc_survived"].values[j])}
-            for j in range(ds.sizes["mc_point"])]
+        points = [ds.isel(mc_point=j) for j in range(ds.sizes["mc_point"])]
+        out["monte_carlo"] = [{**summary_entries(at, _MC_POINT), "ratio_simulated_over_predicted": (
+            at["mc_simulated_occupation"] / at["mc_predicted_occupation"]).values.tolist(),
+            **summary_entries(at, _MC_CHECK)} for at in points]
         out["mc_max_abs_deviation_sigma"] = (float(np.nanmax(np.abs(dev)))
                                              if np.isfinite(dev).any() else None)
     return out
@@ -353,16 +290,13 @@ def _plot_maps(ds: xr.Dataset):
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (1e-2, 1e2)
     norm = colors.LogNorm(vmin=min(lo, 0.5), vmax=max(hi, 2.0))
     for ax, mode in zip(axes[0], MODE_NAMES, strict=True):
-        grid = ds["min_occupation"].sel(mode=mode).transpose("efficiency", "pressure_Pa").values
+        at = ds.sel(mode=mode).transpose("efficiency", "pressure_Pa", ...)
+        grid = at["min_occupation"].values
         mesh = ax.pcolormesh(p_mbar, eta, np.where(grid > 0, grid, np.nan), norm=norm,
                              cmap="viridis", shading="nearest")
-        if p_mbar.size > 1 and eta.size > 1:
-            for name, style in (("min_occupation", "-"), ("floor_occupation", "--")):
-                g = ds[name].sel(mode=mode).transpose("efficiency", "pressure_Pa").values
-                if np.nanmin(g) < N_TARGET < np.nanmax(g):
-                    ax.contour(p_mbar, eta, g, levels=[N_TARGET], colors="w", linestyles=style,
-                               linewidths=1.5)
-        cross = float(ds["gas_recoil_crossover_pressure_Pa"].sel(mode=mode)) / PA_PER_MBAR
+        for name, style in (("min_occupation", "-"), ("floor_occupation", "--")):
+            level_line(ax, p_mbar, eta, at[name], N_TARGET, colors="w", linestyles=style, linewidths=1.5)
+        cross = float(at["gas_recoil_crossover_pressure_Pa"]) / PA_PER_MBAR
         if math.isfinite(cross):
             ax.axvline(cross, color="orange", ls=":", lw=1.5)
         if ds.attrs["efficiency_axes"] == "equal":
@@ -370,14 +304,10 @@ def _plot_maps(ds: xr.Dataset):
         if "mc_point" in ds.coords:
             ax.plot(ds["mc_pressure_Pa"].values / PA_PER_MBAR, ds["mc_efficiency"].values, "o",
                     mfc="none", mec="k", ms=8)
-        k = list(MODE_NAMES).index(mode)
-        sign = "+" if int(ds["mode_krein_sign"].values[k]) > 0 else "-"
-        ax.set_title(f"{mode.replace('_', ' ')} "
-                     f"({ds['mode_frequency_rad_s'].values[k] / RAD_S_PER_KHZ:.0f} kHz, "
-                     f"Krein {sign})", fontsize=9)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("pressure [mbar]")
+        sign = "+" if int(at["mode_krein_sign"]) > 0 else "-"
+        ax.set_title(f"{mode.replace('_', ' ')} ({float(at['mode_frequency_rad_s']) / RAD_S_PER_KHZ:.0f} "
+                     f"kHz, Krein {sign})", fontsize=9)
+        ax.set(xscale="log", yscale="log", xlabel="pressure [mbar]")
     axes[0, 0].set_ylabel(r"total detection efficiency $\eta$")
     fig.colorbar(mesh, ax=axes[0, -1], label="lowest occupation by feedback")
     fig.suptitle(r"solid: $n = 1$ (best design); dashed: $n = 1$ of the conditional-state floor; "
@@ -389,18 +319,16 @@ def _plot_maps(ds: xr.Dataset):
 def _plot_cuts(ds: xr.Dataset):
     p_mbar, eta = ds["pressure_Pa"].values / PA_PER_MBAR, ds["efficiency"].values
     fig, axes = new_figure(figsize=(11, 4), nrows=1, ncols=2)
-    low_p = {"pressure_Pa": 0}
+    cuts = ((axes[0], eta, ds.isel(pressure_Pa=0), "conditional floor"),
+            (axes[1], p_mbar, ds.isel(efficiency=-1), "floor"))
     for k, mode in enumerate(MODE_NAMES):
-        c, marker = f"C{k}", "osd"[k]
-        sel = ds.isel(low_p).sel(mode=mode)
-        axes[0].plot(eta, sel["min_occupation"], marker, color=c, mfc="none",
-                     label=f"{mode}: best design")
-        axes[0].plot(eta, sel["floor_occupation"], "-", color=c, label=f"{mode}: conditional floor")
-        axes[0].plot(eta, sel["weak_measurement_floor_occupation"], ":", color=c)
-        sel = ds.isel(efficiency=-1).sel(mode=mode)
-        axes[1].plot(p_mbar, sel["min_occupation"], marker, color=c, mfc="none",
-                     label=f"{mode}: best design")
-        axes[1].plot(p_mbar, sel["floor_occupation"], "-", color=c, label=f"{mode}: floor")
+        c = f"C{k}"
+        for ax, x, at, floor in cuts:
+            sel = at.sel(mode=mode)
+            ax.plot(x, sel["min_occupation"], "osd"[k], color=c, mfc="none", label=f"{mode}: best design")
+            ax.plot(x, sel["floor_occupation"], "-", color=c, label=f"{mode}: {floor}")
+            if ax is axes[0]:
+                ax.plot(x, sel["weak_measurement_floor_occupation"], ":", color=c)
         axes[1].axhline(float(ds["recoil_limited_occupation"].values[k]), color=c, ls="-.", lw=0.8)
         cross = float(ds["gas_recoil_crossover_pressure_Pa"].values[k]) / PA_PER_MBAR
         if math.isfinite(cross):
@@ -409,16 +337,14 @@ def _plot_cuts(ds: xr.Dataset):
     dense = dense[dense < 0.999]
     axes[0].plot(dense, backaction_limited_occupation(dense), "k--", lw=1,
                  label=r"$(1/\sqrt{\eta} - 1)/2$")
-    axes[0].set_title(f"at {p_mbar[0]:.2g} mbar (dotted: weak-measurement formula)", fontsize=9)
-    axes[0].set_xlabel(r"total detection efficiency $\eta$")
-    axes[1].set_title(rf"at $\eta = {eta[-1]:.3g}$ (dash-dot: recoil-limited; dotted: gas = recoil)",
-                      fontsize=9)
-    axes[1].set_xlabel("pressure [mbar]")
+    axes[0].set(title=f"at {p_mbar[0]:.2g} mbar (dotted: weak-measurement formula)",
+                xlabel=r"total detection efficiency $\eta$")
+    axes[1].set(title=rf"at $\eta = {eta[-1]:.3g}$ (dash-dot: recoil-limited; dotted: gas = recoil)",
+                xlabel="pressure [mbar]")
     for ax in axes:
+        ax.title.set_fontsize(9)
         ax.axhline(N_TARGET, color="0.5", lw=0.6)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_ylabel("occupation")
+        ax.set(xscale="log", yscale="log", ylabel="occupation")
         ax.legend(fontsize=6)
     return fig
 
@@ -426,15 +352,14 @@ def _plot_cuts(ds: xr.Dataset):
 def _plot_recoil(ds: xr.Dataset):
     fig, ax = new_figure(figsize=(6, 3.8))
     x = np.arange(len(MODE_NAMES))
-    for j, source in enumerate(SOURCES):
+    for j, source in enumerate(RECOIL_SOURCES):
         ax.bar(x + 0.27 * (j - 1), ds["recoil_comparison_quanta_per_s"].sel(source=source),
                0.25, label=source.replace("_", " "))
     lab = np.arange(3) + len(MODE_NAMES) + 0.5  # the same-power tweezer along each lab axis
     ax.bar(lab, ds["tweezer_axis_heating_rate_quanta_per_s"], 0.5, color="C3",
            label="tweezer same power, per lab axis")
     ax.set_xticks(np.r_[x, lab], [m.replace("_", " ") for m in MODE_NAMES] + ["tweezer x", "y", "z"])
-    ax.set_yscale("log")
-    ax.set_ylabel("photon-recoil heating [quanta/s]")
+    ax.set(yscale="log", ylabel="photon-recoil heating [quanta/s]")
     ax.set_title(f"{ds.attrs['setup_name']}, {ds.attrs['setup_power_W']:g} W", fontsize=9)
     ax.legend(fontsize=7)
     return fig
