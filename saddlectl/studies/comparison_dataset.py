@@ -16,7 +16,7 @@ import xarray as xr
 
 from saddlectl.protocols.comparison import NOISES
 from saddlectl.quantum.gaussian_states import LAB_AXES
-from saddlectl.studies.expansion_setup import padded
+from saddlectl.results import padded
 
 __all__ = ["check_summary", "check_variables", "figures_summary", "method_figures", "method_scalars",
            "method_variables", "per_axis", "protocol_extras", "protocol_variables"]

@@ -24,7 +24,6 @@ from saddlectl.protocols.gaussian import ExpansionObjective, initial_covariance
 from saddlectl.protocols.optimal import ProblemSetup, optimal_ramp
 from saddlectl.protocols.protocol import Protocol
 from saddlectl.protocols.slow_stop import slow_stop
-from saddlectl.results import padded  # the per-protocol series of the expansion kinds' datasets
 from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.param_checks import (
     OmegaRatio,
@@ -38,7 +37,7 @@ from saddlectl.verification.protocols import ProtocolCheck, compare_with_predict
 
 __all__ = ["MPC_HOLD_S", "ExpansionParams", "InitialParams", "MpcControl", "MpcParams", "ObjectiveParams",
            "RampParams", "map_checked", "method_checks", "monte_carlo_check", "mpc_problem",
-           "mpc_problem_filling", "padded", "setup_problem", "study_ramp"]
+           "mpc_problem_filling", "setup_problem", "study_ramp"]
 
 #: the MPC of the slow stop holds the particle this long after Omega reaches 0 [s]
 MPC_HOLD_S = 1e-6

@@ -27,13 +27,13 @@ from pydantic import Field, model_validator
 from saddlectl.control.mpc import MpcController, predict_closed_loop
 from saddlectl.protocols.gaussian import expansion_metrics, predicted_metrics
 from saddlectl.protocols.protocol import Protocol
+from saddlectl.results import padded
 from saddlectl.studies.expansion_setup import (
     ExpansionParams,
     MpcParams,
     RampParams,
     monte_carlo_check,
     mpc_problem,
-    padded,
     setup_problem,
     study_ramp,
 )
