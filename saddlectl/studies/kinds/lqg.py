@@ -18,7 +18,7 @@ import xarray as xr
 from pydantic import Field, PositiveFloat, model_validator
 
 from saddlectl.control.lqg import design_lti_lqg
-from saddlectl.errors import SaddlectlError
+from saddlectl.errors import SolverError
 from saddlectl.physics.technical_noise import technical_noise
 from saddlectl.quantum.normal_modes import MODE_NAMES, normal_modes
 from saddlectl.stability.noise_model import NoiseLevels, white_levels
@@ -167,7 +167,7 @@ def compute(model, params: LqgParams, ctx) -> xr.Dataset:
 
 def _raise_failure(result):
     if isinstance(result, TaskFailure):
-        raise SaddlectlError(f"lqg: the check {result.key} failed ({result.message})")
+        raise SolverError(f"lqg: the check {result.key} failed ({result.message})")
     return result
 
 

@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from scipy import constants as sc
 
 from saddlectl.control import sampled
-from saddlectl.errors import SaddlectlError
+from saddlectl.errors import SolverError
 from saddlectl.quantum.normal_modes import MODE_NAMES
 from saddlectl.studies.executors import TaskFailure
 from saddlectl.studies.figures import Figures, new_figure
@@ -86,7 +86,7 @@ def compute(model, params: CompareParams, ctx) -> xr.Dataset:
     for d, r in zip(DESIGNS, ctx.map(compare_task, tasks, desc="designs on the plant").values(),
                     strict=True):
         if isinstance(r, TaskFailure):
-            raise SaddlectlError(f"lqg_compare: the run {r.key} failed ({r.message})")
+            raise SolverError(f"lqg_compare: the run {r.key} failed ({r.message})")
         res[d] = r
 
     def table(key):

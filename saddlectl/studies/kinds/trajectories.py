@@ -8,7 +8,7 @@ import numpy as np
 import xarray as xr
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from saddlectl.errors import SaddlectlError
+from saddlectl.errors import SolverError
 from saddlectl.physics.field import NUMPY, intensity
 from saddlectl.simulator.core import simulate
 from saddlectl.studies.executors import TaskFailure
@@ -102,7 +102,7 @@ def compute(model, params: TrajectoryParams, ctx) -> xr.Dataset:
 
 def _raise_failure(result):
     if isinstance(result, TaskFailure):
-        raise SaddlectlError(f"trajectories: the run {result.key} failed ({result.message})")
+        raise SolverError(f"trajectories: the run {result.key} failed ({result.message})")
     return result
 
 
