@@ -71,21 +71,7 @@ def test_inverted_y_channel_is_read_from_the_sense_of_rotation(linear_records):
     assert abs(g["y"].value + GAINS_V_PER_M[1]) < 4 * g["y"].stderr
 
 
-def test_coverage_of_the_95_percent_intervals_ci(linear_records, linear_fit):
-    """95 % intervals of power and pressure over 12 records (24 intervals, fixed seed).
-
-    Binomial(24, 0.95): fewer than the 3-sigma one-sided lower bound (p = 0.00135) covered
-    would reject the stated errors.
-    """
-    covered = []
-    for i in range(len(linear_records)):
-        covered += [abs(p) < 1.959964 for k, p in _pulls(linear_fit(i)).items() if k in TRUE_VALUES]
-    n = len(covered)
-    lower = stats.binom.ppf(0.00135, n, 0.95)
-    assert sum(covered) >= lower, (sum(covered), n)
-
-
-@pytest.mark.campaign
+@pytest.mark.slow
 def test_coverage_of_the_95_percent_intervals_50_realisations():
     """60 records, 120 intervals of power and pressure: covered within the two-sided 3-sigma
     binomial bounds of 95 % (p = 0.00135 each side)."""
