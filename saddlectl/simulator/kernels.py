@@ -99,7 +99,7 @@ SRA3 = Tableau("sra3", (0.0, 1.0, 0.5), ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.25
                (0.0, 0.0, 1.5), (1 / 6, 1 / 6, 2 / 3), 1.5, 2.0)
 TABLEAUS = {t.name: t for t in (SRA1, SRA3)}
 
-STEPPER_VERSION = "saddlectl-sra-stepper-7"
+STEPPER_VERSION = "saddlectl-sra-stepper-8"
 #: ``brownian`` of :meth:`Stepper.__call__` / ``blocks`` meaning "use the internal generator".
 NO_REPLAY = np.empty((0, 0, 2, 3))
 #: ``technical_noise`` of ``blocks`` in the shared variant (unused there).
@@ -229,6 +229,25 @@ def blocks(lo, hi, states, alive, escape_step, step0, n_steps, h, hp, ht, drives
             if active[l]:
                 for q in range(6):
                     states[lo + l, q] = x[q, l]
+
+
+@_nb.njit(**_OPTS)
+def advance(lo, hi, lanes, tile, states, alive, escape_step, step0, n_steps, h, hp, drives,
+            technical, forces, diffusion, rng, center, escape_scale, escape_r2, save_every, saved,
+            save_index0, brownian):
+    # One thread's particles lo..hi-1 over n_steps, in time tiles of at most `tile` steps: the
+    # time inputs' part of a tile (stage1) is computed here into a buffer that stays in the
+    # core's cache, then every block of at most `lanes` lanes advances through the tile (the
+    # blocks as if the run were chunked at the tiles' edges: the same numbers).
+    ht = np.empty((0 if PER_PARTICLE else min(tile, n_steps), _S, _N1))
+    for t0 in range(0, n_steps, tile):
+        m = min(tile, n_steps - t0)
+        sub = drives[t0:t0 + m]
+        stage1(0, m, sub, hp, ht)
+        for b in range(lo, hi, lanes):
+            blocks(b, min(hi, b + lanes), states, alive, escape_step, step0 + t0, m, h, hp, ht,
+                   sub, technical[t0:t0 + m], forces, diffusion, rng, center, escape_scale,
+                   escape_r2, save_every, saved, save_index0, brownian[t0:t0 + m])
 """
 
 _SHARED = """
@@ -447,11 +466,18 @@ MIN_PARALLEL_WORK = 2000
 #: to amortise its loops). The numbers do not depend on it.
 BLOCK_LANES = 256
 
+#: A thread computes the shared time inputs' part (``stage1``) for tiles of steps whose numbers
+#: take at most this many bytes, and advances its blocks through one tile before the next, so
+#: that they read them from the core's cache (the vectorial surrogate: 12 kB per step, 21 steps a
+#: tile; the full paraxial plant 0.2 kB, :data:`MAX_TILE_STEPS`). The numbers do not depend on it.
+TILE_BYTES = 2**18
+#: The most steps of a tile.
+MAX_TILE_STEPS = 1024
 
-def _blockwise(lo: int, hi: int, blocks, *args) -> None:
-    """``blocks(a, b, *args)`` over ``range(lo, hi)`` in consecutive parts of :data:`BLOCK_LANES`."""
-    for start in range(lo, hi, BLOCK_LANES):
-        blocks(start, min(hi, start + BLOCK_LANES), *args)
+
+def tile_steps(n1: int, stages: int) -> int:
+    """Steps per tile of a stepper with ``n1`` hoisted numbers per stage (:data:`TILE_BYTES`)."""
+    return max(1, min(MAX_TILE_STEPS, TILE_BYTES // (8 * stages * max(1, n1))))
 
 
 def _run_split(func, n_items: int, args: tuple, threads: int) -> None:
@@ -530,15 +556,11 @@ class Stepper:
             technical = NO_TECHNICAL_NOISE
         scale = np.ones(3) if escape_scale is None else np.asarray(escape_scale, dtype=float)
         threads = _threads() if n_steps * n_particles >= MIN_PARALLEL_WORK else 1
-        if self.per_particle:
-            ht = np.empty((0, self._stages, self._n1))
-        else:
-            ht = np.empty((n_steps, self._stages, self._n1))
-            _run_split(self.module.stage1, n_steps, (drives, self._hp, ht), threads)
-        _run_split(_blockwise, n_particles,
-                   (self.module.blocks, states, alive, escape_step, int(step0), n_steps, float(h),
-                    self._hp, ht, drives, technical, forces, diffusion, rng, center, scale, float(escape_r2),
-                    int(save_every), saved, int(save_index0), brownian), threads)
+        _run_split(self.module.advance, n_particles,
+                   (BLOCK_LANES, tile_steps(self._n1, self._stages), states, alive, escape_step,
+                    int(step0), n_steps, float(h), self._hp, drives, technical, forces, diffusion,
+                    rng, center, scale, float(escape_r2), int(save_every), saved,
+                    int(save_index0), brownian), threads)
 
 
 _MODULES: dict[str, tuple[object, int]] = {}

@@ -80,10 +80,14 @@ def stage1(n_lo, n_hi, drives, hp, ht):
                 h1[a] = hp[6 + a] / s[a]
                 h1[3 + a] = -(d[a] / s[a] + hp[3 + a]) * hp[6 + a]
                 gain = power / (sx * sy * s[a] * mass)
-                for j in range(_M):
+                c = _C0 + a * _M  # C[0, a, 0]; C[q, a, j] is hp[c + 3 q _M + j]
+                for j in range(_M):  # contiguous in j (vectorised), each sum in q order
                     w = 0.0
-                    for q in range(5):
-                        w += harm[q] * hp[_C0 + (q * 3 + a) * _M + j]
+                    w += harm[0] * hp[c + j]
+                    w += harm[1] * hp[c + 3 * _M + j]
+                    w += harm[2] * hp[c + 6 * _M + j]
+                    w += harm[3] * hp[c + 9 * _M + j]
+                    w += harm[4] * hp[c + 12 * _M + j]
                     h1[6 + a * _M + j] = gain * w
 
 
