@@ -199,8 +199,9 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
     e = plant_rhs.ellipticity
     run_chunk = kernels.stepper(plant_rhs, tableau, per_particle=noise_source is not None)
 
-    root = np.random.SeedSequence(seed)
-    children = root.spawn(n_particles + 2)
+    # the root seed's children: one per particle (its stream), then those of the measurement
+    # and of the initial states; the technical noise's streams are spawned after them
+    root = np.random.SeedSequence(seed, n_children_spawned=n_particles + 2)
     if noise_source is not None:
         noise_stream = noise_source.generator(dt_s=dt_s, duration_s=duration_s,
                                               seed_sequences=root.spawn(n_particles))
@@ -208,11 +209,13 @@ def simulate(model, *, omega, duration_s: float, dt_s: float | str, n_particles:
     else:
         max_run = n_steps
     if initial is None:
-        states = thermal_initial_states(model, np.random.default_rng(children[-1]), n_particles)
+        states = thermal_initial_states(
+            model, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(n_particles + 1,))),
+            n_particles)
     else:
         states = finite_array("initial", initial, shape=(n_particles, 6), unit="m, m/s")
-    rng_states = kernels.seed_rng_states(children[:n_particles])
-    measure_rng = np.random.default_rng(children[-2])
+    rng_states = kernels.spawned_rng_states(seed, n_particles)
+    measure_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(n_particles,)))
 
     diffusion = np.sqrt(white_force_psd(model, recoil=recoil)) / model.mass_kg
     dark_diffusion = np.sqrt(white_force_psd(model, recoil=False)) / model.mass_kg

@@ -151,3 +151,78 @@ def normals(r0, r1, g, raw, bad):
                     g[d, l] = x
             r0[l] = s0
             r1[l] = s1
+
+
+# numpy's SeedSequence (numpy/random/bit_generator.pyx): its hash constants and pool size
+_INIT_A = np.uint64(0x43B0D7E5)
+_MULT_A = np.uint64(0x931E8875)
+_INIT_B = np.uint64(0x8B51F9DD)
+_MULT_B = np.uint64(0x58F38DED)
+_MIX_MULT_L = np.uint64(0xCA01F9DD)
+_MIX_MULT_R = np.uint64(0x4973F715)
+_MASK32 = np.uint64(0xFFFFFFFF)
+_U16 = np.uint64(16)
+_U32 = np.uint64(32)
+POOL_SIZE = 4
+
+
+def uint32_words(value: int) -> np.ndarray:
+    """The little-endian 32-bit words of an integer >= 0, as SeedSequence reads its entropy."""
+    words = [value % 2**32]
+    value //= 2**32
+    while value:
+        words.append(value % 2**32)
+        value //= 2**32
+    return np.array(words, dtype=np.uint64)
+
+
+@numba.njit(**_OPTS)
+def _hashmix(value, hash_const):
+    value = (value ^ hash_const) & _MASK32
+    hash_const = (hash_const * _MULT_A) & _MASK32
+    value = (value * hash_const) & _MASK32
+    return value ^ (value >> _U16), hash_const
+
+
+@numba.njit(**_OPTS)
+def _mix(x, y):
+    result = (_MIX_MULT_L * x - _MIX_MULT_R * y) & _MASK32
+    return result ^ (result >> _U16)
+
+
+@numba.njit(**_OPTS)
+def spawned_states(run_entropy, first, n, out):
+    """``out[k]``: the first 2 uint64 words of ``SeedSequence(e, spawn_key=(first + k,))``.
+
+    ``run_entropy`` holds the root entropy's 32-bit words (:func:`uint32_words`), padded with
+    zeros to at least :data:`POOL_SIZE` words; ``first + k`` < 2**32. The same words as numpy's
+    ``SeedSequence.generate_state(2, np.uint64)`` of the children of ``spawn``.
+    """
+    n_run = run_entropy.shape[0]
+    entropy = np.zeros(n_run + 1, dtype=np.uint64)
+    pool = np.zeros(POOL_SIZE, dtype=np.uint64)
+    for i in range(n_run):
+        entropy[i] = run_entropy[i]
+    for k in range(n):
+        entropy[n_run] = np.uint64(first + k)
+        hash_const = _INIT_A
+        for i in range(POOL_SIZE):
+            pool[i], hash_const = _hashmix(entropy[i], hash_const)
+        for i_src in range(POOL_SIZE):
+            for i_dst in range(POOL_SIZE):
+                if i_src != i_dst:
+                    value, hash_const = _hashmix(pool[i_src], hash_const)
+                    pool[i_dst] = _mix(pool[i_dst], value)
+        for i_src in range(POOL_SIZE, n_run + 1):
+            for i_dst in range(POOL_SIZE):
+                value, hash_const = _hashmix(entropy[i_src], hash_const)
+                pool[i_dst] = _mix(pool[i_dst], value)
+        hash_const = _INIT_B
+        words = np.zeros(4, dtype=np.uint64)
+        for i in range(4):
+            value = (pool[i % POOL_SIZE] ^ hash_const) & _MASK32
+            hash_const = (hash_const * _MULT_B) & _MASK32
+            value = (value * hash_const) & _MASK32
+            words[i] = value ^ (value >> _U16)
+        out[k, 0] = words[0] | (words[1] << _U32)
+        out[k, 1] = words[2] | (words[3] << _U32)
