@@ -32,8 +32,11 @@ Run: python benchmarks/bench_simulator.py [--work 4e6] [--repeat 5] [--fig5-dura
 The last line is ``per-core: <n> M/s, 2-thread scaling: <s>x, time-to-solution ratio: <r>x``:
 the full paraxial plant's rate on one thread at 1000 particles [M particle-steps/s], the smallest
 2-thread scaling of the full plant from 64 particles up, and the Fig. 5 sweep's time at 1 ns over
-its time at ``dt_s="auto"``. The lines before it give the single trajectory's rates and the
-vectorial surrogate's CPU time per particle-step at 1000 particles on one thread.
+its time at ``dt_s="auto"``. The lines before it give the single trajectory's rates, the
+vectorial surrogate's CPU time per particle-step at 64 and 1000 particles on one thread, and the
+2-thread scaling at 64 particles of the full plant and the surrogate, by wall clock and by CPU
+time (2 x the CPU time per particle-step on one thread over that on two: the scaling two free
+cores give, which a machine shared with other jobs does not show by wall clock).
 """
 
 from __future__ import annotations
@@ -296,9 +299,15 @@ def main():
           f"M/s ({single['one lane'][1] / 1e6:.2f} by CPU time), simulate_record with "
           f"{DEFAULT_SEGMENTS} segments as lanes {single['segments'][0] / 1e6:.2f} M/s "
           f"({single['segments'][1] / 1e6:.2f} by CPU time) ({load()})")
-    surrogate = rates["vectorial surrogate", PARTICLES[-1]][1]
-    print(f"vectorial surrogate, {PARTICLES[-1]} particles, 1 thread: {surrogate[1] * 1e9:.0f} ns "
-          f"CPU per particle-step ({1e9 / surrogate[0]:.0f} ns wall)")
+    for n in PARTICLES[1:]:
+        surrogate = rates["vectorial surrogate", n][1]
+        print(f"vectorial surrogate, {n} particles, 1 thread: {surrogate[1] * 1e9:.0f} ns CPU per "
+              f"particle-step ({1e9 / surrogate[0]:.0f} ns wall)")
+    for label in ("full", "vectorial surrogate"):
+        one, many = rates[label, 64][1], rates[label, 64][all_threads]
+        print(f"{all_threads}-thread scaling at 64 particles, {label}: {many[0] / one[0]:.2f}x by wall "
+              f"clock, {all_threads * one[1] / many[1]:.2f}x by CPU time ({all_threads} x CPU per "
+              f"particle-step on 1 thread / on {all_threads}: the scaling on {all_threads} free cores)")
     ratio = fig5_time_to_solution(model, args.fig5_duration)
     per_core = rates["full", PARTICLES[-1]][1][0]
     scaling = min(rates["full", n][all_threads][0] / rates["full", n][1][0]

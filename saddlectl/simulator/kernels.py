@@ -29,8 +29,14 @@ Two variants, two generated modules (:func:`stepper`, ``per_particle``):
   everything else, the trigonometric functions of theta included, is evaluated per lane.
 
 Layout and speed (see ``benchmarks/bench_simulator.py``): the right-hand side loops over the
-particles of a block; each thread advances its share of the particles in blocks of at most
-:data:`BLOCK_LANES` lanes, one after the other, so that a block's arrays stay in the core's cache.
+particles of a block; each thread (one compiled call, ``advance``, per thread and call) advances
+its share of the particles in blocks of at most :data:`BLOCK_LANES` lanes, one after the other,
+so that a block's arrays stay in the core's cache, and in time tiles of :func:`tile_steps` steps:
+it computes the shared variant's ``stage1`` numbers of a tile into a buffer of at most
+:data:`TILE_BYTES` and advances every block through that tile before the next (the vectorial
+surrogate's 1.5k numbers per stage would otherwise stream through memory: 49 MB per call of
+4096 steps, read once per block). The tiles and blocks cut the run as chunking does: the numbers
+do not depend on them.
 In the shared variant exp is the only transcendental function left per particle (the field is
 factored so that trigonometric functions depend on theta alone), and it is not vectorised (no
 SVML), so LLVM calls it per lane; divisions by hoisted values are multiplications by their hoisted
