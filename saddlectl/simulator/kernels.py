@@ -468,9 +468,10 @@ MIN_PARALLEL_WORK = 2000
 
 
 #: A thread advances its particles in blocks of at most this many lanes, one after the other,
-#: so that a block's working set stays in the core's L2 cache (the vectorial surrogate's monomials
-#: take 1.3 kB per lane: a block of 500 lanes is 1.2x slower, of 1000 1.4x; 64 lanes are too few
-#: to amortise its loops). The numbers do not depend on it.
+#: so that a block's working set stays in the core's L2 cache (with the time tiles, 1000
+#: particles on one thread, CPU time: the vectorial surrogate 85, 77 and 75 ns per particle-step
+#: in blocks of 128, 256 and 512 lanes, the full paraxial plant 43-45 ns for 128 to 1000; 64
+#: lanes are too few to amortise the surrogate's loops). The numbers do not depend on it.
 BLOCK_LANES = 256
 
 #: A thread computes the shared time inputs' part (``stage1``) for tiles of steps whose numbers
