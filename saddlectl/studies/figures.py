@@ -92,7 +92,8 @@ def level_line(ax, x, y, values, level: float, **style: Any) -> bool:
         Whether the line was drawn.
     """
     values = np.asarray(values, float)
-    if np.size(x) < 2 or np.size(y) < 2 or not np.nanmin(values) < level < np.nanmax(values):
+    finite = values[np.isfinite(values)]  # a map whose every point failed has no line (no warning)
+    if np.size(x) < 2 or np.size(y) < 2 or not (finite.size and finite.min() < level < finite.max()):
         return False
     ax.contour(x, y, values, levels=[level], **style)
     return True

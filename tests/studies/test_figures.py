@@ -16,6 +16,7 @@ def _contours(ax):
     (np.array([[False, True, True], [False, False, True]]), 0.5, True),  # a stable region's edge
     (np.array([[np.nan, 2.0, 3.0], [1.5, np.nan, 4.0]]), 1.0, False),  # all finite values above
     (np.array([[0.5, 1.0, 3.0], [0.2, 0.9, 4.0]]), 4.0, False),  # the level is the largest value
+    (np.full((2, 3), np.nan), 1.0, False),  # every point failed: no line and no warning
 ])
 def test_level_line_is_drawn_only_where_the_map_crosses_the_level(values, level, drawn):
     _, ax = new_figure(figsize=(3, 2))
